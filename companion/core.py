@@ -1,0 +1,262 @@
+"""The pure estimation core: ordered samples in, one snapshot per output epoch out.
+
+No sockets, no files, no wall clock: time comes only from the samples. The live
+service and log replay drive this same class.
+
+Data flow for every sample (see ``docs/architecture.md``):
+
+1. ``Component.observe(sample, cache)`` for every component in order (the pre-filter
+   turns raw IMU into filtered IMU, the health validators see every sample …);
+   the sample then lands in the :class:`SensorCache`.
+2. When an output epoch is due, an :class:`EpochFrame` is built and every
+   component's ``epoch(frame)`` runs in order: pre-filter → EKF → analytical
+   estimators + frontend → health. Each writes its channels into ``frame.values``.
+   The frontend reads ``frame.health`` as left by the health monitor at the
+   previous epoch (one epoch of lag, by design: no circular dependency).
+3. The frame is frozen into a :class:`Snapshot`, which the sinks consume.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence
+
+from .channels import Channel, ChannelRegistry
+from .health_types import SENSORS, HealthEvent, HealthState, SensorHealth
+from .samples import (
+    AeroAnglesSample,
+    AirDataSample,
+    AttitudeSample,
+    GpsSample,
+    ImuSample,
+    MagSample,
+    Sample,
+    VehicleSample,
+    WindSample,
+)
+
+
+@dataclass
+class FilteredImu:
+    """IMU after the pre-filter: values are late by ``delay_s`` (known exactly)."""
+
+    time_s: float
+    specific_force_m_s2: tuple
+    gyro_rad_s: tuple
+    accel_delay_s: float
+    gyro_delay_s: float
+    accel_bandwidth_hz: Optional[float] = None
+
+
+class SensorCache:
+    """The latest sample of each kind (primary instance), with the time it arrived.
+
+    Air data arrives in pieces from several messages (VFR_HUD, SCALED_PRESSURE …),
+    so each air-data field keeps its own latest value and time.
+    """
+
+    AIR_FIELDS = ("ias_m_s", "tas_m_s", "diff_pressure_pa", "static_pressure_pa",
+                  "baro_alt_m", "climb_rate_m_s", "temperature_k")
+
+    def __init__(self) -> None:
+        self.imu: Optional[ImuSample] = None
+        self.imu_all: Dict[int, ImuSample] = {}
+        self.filtered_imu: Optional[FilteredImu] = None
+        self.mag: Optional[MagSample] = None
+        self.gps: Optional[GpsSample] = None
+        self.gps_all: Dict[int, GpsSample] = {}
+        self.aero: Optional[AeroAnglesSample] = None
+        self.wind: Optional[WindSample] = None
+        self.ahrs: Optional[AttitudeSample] = None
+        self.ahrs_all: Dict[str, AttitudeSample] = {}
+        self.vehicle: Optional[VehicleSample] = None
+        self.air: Dict[str, tuple] = {}  # field -> (time_s, value, source)
+        self.primary_imu_instance: Optional[int] = None
+
+    def store(self, sample: Sample) -> None:
+        if isinstance(sample, ImuSample):
+            self.imu_all[sample.instance] = sample
+            if self.primary_imu_instance is None:
+                self.primary_imu_instance = sample.instance
+            if sample.instance == self.primary_imu_instance:
+                self.imu = sample
+        elif isinstance(sample, GpsSample):
+            self.gps_all[sample.instance] = sample
+            if sample.instance == 0:
+                self.gps = sample
+        elif isinstance(sample, AirDataSample):
+            for name in self.AIR_FIELDS:
+                value = getattr(sample, name)
+                if value is not None:
+                    self.air[name] = (sample.time_s, value, sample.source)
+        elif isinstance(sample, MagSample):
+            if sample.instance == 0:
+                self.mag = sample
+        elif isinstance(sample, AttitudeSample):
+            self.ahrs_all[sample.source] = sample
+            if sample.source in ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"):
+                self.ahrs = sample
+        elif isinstance(sample, AeroAnglesSample):
+            self.aero = sample
+        elif isinstance(sample, WindSample):
+            self.wind = sample
+        elif isinstance(sample, VehicleSample):
+            self.vehicle = sample
+
+    def air_value(self, name: str, now_s: float, max_age_s: float = 1.0) -> Optional[float]:
+        """Latest value of one air-data field if younger than ``max_age_s``."""
+        entry = self.air.get(name)
+        if entry is None or now_s - entry[0] > max_age_s:
+            return None
+        return entry[1]
+
+    @staticmethod
+    def fresh(sample, now_s: float, max_age_s: float):
+        """``sample`` if it exists and is younger than ``max_age_s``, else ``None``."""
+        if sample is None or now_s - sample.time_s > max_age_s:
+            return None
+        return sample
+
+
+@dataclass
+class EpochFrame:
+    """Scratch space of one output epoch, filled by the components in order."""
+
+    time_s: float
+    log_time_s: float
+    cache: SensorCache
+    health: Mapping[str, SensorHealth]
+    values: Dict[str, Optional[float]] = field(default_factory=dict)
+    labels: Dict[str, str] = field(default_factory=dict)
+    events: List[HealthEvent] = field(default_factory=list)
+    diagnostics: Dict[str, object] = field(default_factory=dict)
+
+    def usable(self, sensor: str) -> bool:
+        """False once the health monitor has declared ``sensor`` failed."""
+        verdict = self.health.get(sensor)
+        return verdict is None or verdict.state.usable
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Everything computed at one output epoch; what every sink consumes."""
+
+    time_s: float
+    log_time_s: float
+    values: Mapping[str, Optional[float]]
+    labels: Mapping[str, str]
+    health: Mapping[str, SensorHealth]
+    events: Sequence[HealthEvent]
+    diagnostics: Mapping[str, object]
+
+
+class Component:
+    """Contract of a core component (pre-filter, EKF, estimators, health …).
+
+    Subclasses declare ``channels`` and override what they need. ``observe`` sees
+    every sample before it is cached; ``epoch`` writes into the frame.
+    """
+
+    name: str = "component"
+    channels: Sequence[Channel] = ()
+    #: label channels (strings), e.g. ``roll_source``
+    labels: Sequence[str] = ()
+
+    def observe(self, sample: Sample, cache: SensorCache) -> None:  # pragma: no cover - default
+        pass
+
+    def epoch(self, frame: EpochFrame) -> None:  # pragma: no cover - default
+        pass
+
+
+@dataclass(frozen=True)
+class EpochPolicy:
+    """When to emit a snapshot: on primary-IMU samples, at most ``max_rate_hz``;
+    at ``min_rate_hz`` from any stream while the IMU is silent."""
+
+    max_rate_hz: float = 50.0
+    min_rate_hz: float = 10.0
+    imu_silence_s: float = 0.25
+
+
+class Core:
+    """Runs the components over an ordered sample stream."""
+
+    def __init__(self, components: Iterable[Component], policy: EpochPolicy = EpochPolicy()):
+        self.components: List[Component] = list(components)
+        self.policy = policy
+        self.cache = SensorCache()
+        self.registry = ChannelRegistry()
+        self.label_names: List[str] = []
+        for component in self.components:
+            self.registry.extend(component.channels)
+            for label in component.labels:
+                if label not in self.label_names:
+                    self.label_names.append(label)
+        self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
+        self._last_epoch_s: Optional[float] = None
+        self._last_time_s: Optional[float] = None
+        self.epochs = 0
+
+    def push(self, sample: Sample) -> Optional[Snapshot]:
+        """Feed one sample (in time order); returns a snapshot when an epoch is due."""
+        if self._last_time_s is not None and sample.time_s < self._last_time_s:
+            # The time base guarantees order; a late sample is kept for caching but
+            # never moves the epoch clock backwards.
+            pass
+        else:
+            self._last_time_s = sample.time_s
+        for component in self.components:
+            component.observe(sample, self.cache)
+        self.cache.store(sample)
+        if self._epoch_due(sample):
+            return self._run_epoch(sample)
+        return None
+
+    def _epoch_due(self, sample: Sample) -> bool:
+        now = self._last_time_s
+        if self._last_epoch_s is not None and now < self._last_epoch_s:
+            self._last_epoch_s = now  # time went back (reset): restart the epoch clock
+        last = self._last_epoch_s
+        is_primary_imu = (isinstance(sample, ImuSample)
+                          and sample.instance == self.cache.primary_imu_instance)
+        if is_primary_imu:
+            min_gap = 1.0 / self.policy.max_rate_hz
+            return last is None or now - last >= min_gap * 0.999
+        imu = self.cache.imu
+        imu_silent = imu is None or now - imu.time_s > self.policy.imu_silence_s
+        if not imu_silent:
+            return False
+        return last is None or now - last >= 1.0 / self.policy.min_rate_hz
+
+    def _run_epoch(self, sample: Sample) -> Snapshot:
+        now = self._last_time_s
+        frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
+                           cache=self.cache, health=dict(self.health))
+        for component in self.components:
+            component.epoch(frame)
+        # A health component publishes its verdicts through frame.diagnostics.
+        verdicts = frame.diagnostics.get("health")
+        if isinstance(verdicts, Mapping):
+            self.health.update(verdicts)
+        self._last_epoch_s = now
+        self.epochs += 1
+        values = {ch.name: _finite_or_none(frame.values.get(ch.name)) for ch in self.registry}
+        return Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
+                        labels=dict(frame.labels), health=dict(self.health),
+                        events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
+
+
+def _finite_or_none(value) -> Optional[float]:
+    if value is None:
+        return None
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+__all__ = ["Component", "Core", "EpochFrame", "EpochPolicy", "FilteredImu", "HealthState",
+           "SensorCache", "Snapshot"]

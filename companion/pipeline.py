@@ -1,0 +1,27 @@
+"""Assembles the core from its components, in the order the core documents.
+
+Both ``companion replay`` and ``companion run`` call :func:`build_core`, so the live
+service and replay run the same pipeline.
+"""
+
+from __future__ import annotations
+
+from typing import List
+
+from .config import load_config
+from .core import Component, Core, EpochPolicy
+from .reference import AhrsPassthrough
+
+
+def build_components(config) -> List[Component]:
+    """The component chain: pre-filter → EKF → estimators + frontend → health."""
+    components: List[Component] = []
+    components.append(AhrsPassthrough())
+    return components
+
+
+def build_core(config=None) -> Core:
+    config = config or load_config()
+    policy = EpochPolicy(max_rate_hz=config.core.output_max_rate_hz,
+                         min_rate_hz=config.core.output_min_rate_hz)
+    return Core(build_components(config), policy)

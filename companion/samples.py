@@ -1,0 +1,173 @@
+"""Typed, timestamped sensor samples: the only input the estimation core sees.
+
+Conventions (every module relies on them):
+
+* SI units, angles in radians, units and frames spelled in field names.
+* Body frame is FRD (x forward, y right, z down); the navigation frame is NED.
+* ``time_s`` is seconds of the autopilot's clock (``time_boot_ms``/``time_usec``),
+  made monotonic across autopilot reboots by :mod:`companion.timebase`.
+* ``log_time_s`` is the receive time kept alongside (the tlog timestamp, or the
+  companion's monotonic clock when live), in seconds.
+* Specific force is what an accelerometer reads: about ``(0, 0, -9.81)`` m/s² when
+  level and at rest.
+* A field that the source message does not carry is ``None``; never a made-up 0.
+
+Samples are frozen dataclasses so they can be shared, logged and replayed safely.
+MAVLink scalings (cdeg, mm/s, degE7, mG …) are converted in ``mavlink_bridge`` only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Tuple, Union
+
+Vector3 = Tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSample:
+    """One inertial measurement: accelerometer and gyro, body FRD."""
+
+    time_s: float
+    log_time_s: float
+    specific_force_m_s2: Vector3
+    gyro_rad_s: Vector3
+    instance: int = 0
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class MagSample:
+    """Magnetometer field, body FRD, gauss."""
+
+    time_s: float
+    log_time_s: float
+    field_gauss: Vector3
+    instance: int = 0
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class GpsSample:
+    """GNSS fix. ``course_rad`` is the track over ground in [0, 2π)."""
+
+    time_s: float
+    log_time_s: float
+    fix_type: int
+    lat_rad: Optional[float] = None
+    lon_rad: Optional[float] = None
+    alt_msl_m: Optional[float] = None
+    vel_ned_m_s: Optional[Vector3] = None
+    ground_speed_m_s: Optional[float] = None
+    course_rad: Optional[float] = None
+    h_acc_m: Optional[float] = None
+    v_acc_m: Optional[float] = None
+    speed_acc_m_s: Optional[float] = None
+    satellites: Optional[int] = None
+    instance: int = 0
+    source: str = ""
+
+    @property
+    def has_fix(self) -> bool:
+        """A 3-D fix or better (MAVLink GPS_FIX_TYPE >= 3)."""
+        return self.fix_type >= 3
+
+
+@dataclass(frozen=True, slots=True)
+class AirDataSample:
+    """Air data. Different messages fill different fields; the rest stay ``None``."""
+
+    time_s: float
+    log_time_s: float
+    ias_m_s: Optional[float] = None
+    tas_m_s: Optional[float] = None
+    diff_pressure_pa: Optional[float] = None
+    static_pressure_pa: Optional[float] = None
+    baro_alt_m: Optional[float] = None
+    climb_rate_m_s: Optional[float] = None
+    temperature_k: Optional[float] = None
+    instance: int = 0
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class AeroAnglesSample:
+    """Angle of attack and sideslip where the autopilot sends them (AOA_SSA)."""
+
+    time_s: float
+    log_time_s: float
+    aoa_rad: Optional[float] = None
+    sideslip_rad: Optional[float] = None
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class WindSample:
+    """The autopilot's own wind estimate: the velocity the air moves *towards*, NED."""
+
+    time_s: float
+    log_time_s: float
+    wind_ned_m_s: Vector3
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSample:
+    """The autopilot's attitude (the "hardware AHRS" the service checks and backs up).
+
+    ``yaw_rad`` is in [0, 2π); ``source`` names the message (ATTITUDE, AHRS2, …).
+    """
+
+    time_s: float
+    log_time_s: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    rates_rad_s: Optional[Vector3] = None
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSample:
+    """What a HEARTBEAT tells: vehicle type, autopilot family and state."""
+
+    time_s: float
+    log_time_s: float
+    system_id: int
+    component_id: int
+    mav_type: int
+    autopilot: int
+    base_mode: int
+    system_status: int
+    source: str = "HEARTBEAT"
+
+
+Sample = Union[
+    ImuSample,
+    MagSample,
+    GpsSample,
+    AirDataSample,
+    AeroAnglesSample,
+    WindSample,
+    AttitudeSample,
+    VehicleSample,
+]
+
+#: Stream names used for health, injection and time alignment.
+STREAM_OF_TYPE = {
+    ImuSample: "imu",
+    MagSample: "mag",
+    GpsSample: "gps",
+    AirDataSample: "airdata",
+    AeroAnglesSample: "aero",
+    WindSample: "wind",
+    AttitudeSample: "ahrs",
+    VehicleSample: "vehicle",
+}
+
+
+def stream_key(sample: Sample) -> str:
+    """A key that identifies one stream: type, message and instance."""
+    kind = STREAM_OF_TYPE[type(sample)]
+    instance = getattr(sample, "instance", 0)
+    return f"{kind}:{sample.source}:{instance}"
