@@ -1,0 +1,56 @@
+"""The ``companion`` command. Each subcommand lives in its own module exposing
+``add_arguments(parser)`` and ``main(args) -> int``; this file only routes.
+
+Public, documented in README: ``replay``, ``simulate``, ``run``, ``report``, ``demo``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from typing import List, Optional
+
+#: subcommand -> (module, one-line help)
+SUBCOMMANDS = {
+    "replay": ("companion.replay_cli", "replay a .tlog/.bin log (or many) through the pipeline"),
+    "simulate": ("companion.sim.cli", "simulate a flight with JSBSim and write a .tlog + truth"),
+    "run": ("companion.service.cli", "run the live companion service on a MAVLink link"),
+    "report": ("companion.report.cli", "render report.html for an existing replay output folder"),
+    "demo": ("companion.demo", "simulate a flight with an AHRS loss and replay it (README demo)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="companion", description=__doc__.splitlines()[0])
+    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module_name, help_text) in SUBCOMMANDS.items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name and module_name.startswith(exc.name):
+                continue  # subcommand not built yet
+            raise
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def setup_logging(level: str) -> None:
+    # journald-friendly: no timestamps (journald adds them), level and logger name.
+    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level.upper(), logging.INFO),
+                        format="%(levelname)s %(name)s: %(message)s")
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(args.log_level)
+    return int(args._module.main(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
