@@ -1,0 +1,323 @@
+"""The report's figures, drawn with matplotlib's Agg backend into PNG bytes.
+
+Every figure is a pure function of the replay outputs, and PNGs are written with
+no "Software" metadata, so the same outputs give byte-identical files.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from scipy import signal  # noqa: E402
+
+from .data import (  # noqa: E402
+    CIRCULAR, REFERENCE_COLUMN, SOURCE_COLUMN, VIRTUAL_COLUMN, Estimator, ReplayOutputs,
+    error_of)
+from .injections import DrawnInjection  # noqa: E402
+
+STATE_COLORS = {"ok": "#2ca02c", "suspect": "#ffbf00", "failed": "#d62728",
+                "recovering": "#1f77b4", "stale": "#9467bd", "unknown": "#c7c7c7"}
+SOURCE_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2",
+                  "#17becf", "#bcbd22", "#7f7f7f", "#d62728")
+DPI = 100
+
+
+@dataclass(frozen=True)
+class Figure_:
+    """One rendered figure: file name (PNG in the output folder), title, caption."""
+
+    name: str
+    title: str
+    caption: str
+    png: bytes
+
+
+def png_bytes(fig: Figure) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _new(rows: int = 1, cols: int = 1, height: float = 3.2, width: float = 13.0, **kw):
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height * rows), squeeze=False, **kw)
+    return fig, axes
+
+
+def _break_wraps(values: np.ndarray) -> np.ndarray:
+    """NaN between samples that jump across 0/360 so a line is not drawn through the plot."""
+    out = values.astype(float).copy()
+    jumps = np.abs(np.diff(out)) > 180.0
+    out[1:][jumps] = np.nan
+    return out
+
+
+def estimator_colors(estimators: Sequence[Estimator]) -> Dict[str, str]:
+    cmap = plt.get_cmap("tab20")
+    names = sorted(e.column for e in estimators)
+    return {name: matplotlib.colors.to_hex(cmap(i % 20)) for i, name in enumerate(names)}
+
+
+def _shade_sources(ax, t: np.ndarray, labels: Optional[List[str]]) -> List[Patch]:
+    """Background colour per active source; returns legend handles."""
+    if labels is None or len(t) == 0:
+        return []
+    names = sorted({s for s in labels if s})
+    handles = []
+    trans = ax.get_xaxis_transform()
+    arr = np.array(labels, dtype=object)
+    for i, name in enumerate(names):
+        color = SOURCE_PALETTE[i % len(SOURCE_PALETTE)]
+        ax.fill_between(t, 0, 1, where=(arr == name), step="post", transform=trans,
+                        color=color, alpha=0.13, linewidth=0)
+        handles.append(Patch(color=color, alpha=0.3, label=f"source: {name}"))
+    return handles
+
+
+def _mark_faults(ax, injections: Sequence[DrawnInjection], events: Sequence[dict],
+                 t_end: float, sensors: Optional[set] = None) -> List:
+    handles = []
+    for inj in injections:
+        end = inj.end_s if inj.end_s is not None else t_end
+        ax.axvspan(inj.start_s, end, facecolor="none", edgecolor="#d62728", hatch="///",
+                   linewidth=0, alpha=0.5)
+        ax.axvline(inj.start_s, color="#d62728", linewidth=1.4)
+    if injections:
+        handles.append(Patch(facecolor="none", edgecolor="#d62728", hatch="///",
+                             label="injected fault"))
+    seen = set()
+    for event in events:
+        if sensors is not None and event.get("sensor") not in sensors:
+            continue
+        state = str(event.get("state", "unknown"))
+        color = STATE_COLORS.get(state, "#555555")
+        ax.axvline(event["time_boot_s"], color=color, linestyle=":", linewidth=1.0)
+        ax.plot([event["time_boot_s"]], [1.0], marker="v", color=color, markersize=7,
+                transform=ax.get_xaxis_transform(), clip_on=False)
+        if state not in seen:
+            seen.add(state)
+            handles.append(plt.Line2D([], [], color=color, linestyle=":", marker="v",
+                                      label=f"health: {state}"))
+    return handles
+
+
+def attitude_figure(outputs: ReplayOutputs, axis: str, injections, colors) -> Optional[Figure_]:
+    t = outputs.time_s
+    ref = outputs.column(REFERENCE_COLUMN[axis])
+    virtual = outputs.column(VIRTUAL_COLUMN[axis])
+    shown = outputs.estimators_on(axis) + (outputs.estimators_on("track") if axis == "heading" else [])
+    if len(t) == 0 or (ref is None and virtual is None and not shown):
+        return None
+    circular = axis in CIRCULAR
+    prep = (lambda v: _break_wraps(v % 360.0)) if circular else (lambda v: v)
+    fig, axes = _new(height=4.2)
+    ax = axes[0][0]
+    handles = _shade_sources(ax, t, outputs.labels.get(SOURCE_COLUMN[axis]))
+    for est in shown:
+        ax.plot(t, prep(outputs.numeric[est.column]), color=colors[est.column], linewidth=0.8,
+                linestyle="--" if est.axis == "track" else "-", label=est.column)
+    if virtual is not None:
+        ax.plot(t, prep(virtual), color="#000080", linewidth=2.0, alpha=0.8,
+                label=f"{VIRTUAL_COLUMN[axis]} (virtual output)")
+    if ref is not None:
+        ax.plot(t, prep(ref), color="black", linewidth=1.2, label=f"{REFERENCE_COLUMN[axis]} (recorded)")
+    handles += _mark_faults(ax, injections, outputs.events, float(t[-1]))
+    ax.set_xlabel("autopilot time [s]")
+    ax.set_ylabel(f"{axis} [deg]")
+    if circular:
+        ax.set_ylim(0, 360)
+        ax.set_yticks(range(0, 361, 90))
+    ax.grid(True, alpha=0.3)
+    line_handles, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=line_handles + handles, loc="upper left", bbox_to_anchor=(1.005, 1.0),
+              fontsize=8, frameon=False)
+    ax.set_title(f"{axis.capitalize()}: recorded reference, virtual output and every estimator")
+    fig.tight_layout()
+    caption = (f"{axis} over time. Black: recorded autopilot attitude; navy: the virtual output; "
+               f"thin lines: each estimator ({len(shown)}). Background colour: the source the "
+               "frontend chose; hatched red: injected fault; dotted lines with triangles: "
+               "health transitions.")
+    return Figure_(f"attitude_{axis}.png", f"{axis.capitalize()} over time", caption, png_bytes(fig))
+
+
+def error_figure(outputs: ReplayOutputs, est: Estimator, color: str, injections,
+                 scored: Optional[dict]) -> Optional[Figure_]:
+    err = error_of(outputs, est)
+    if err is None:
+        return None
+    t = outputs.time_s
+    unit = "deg" if est.unit == "deg" else "m/s"
+    fig, axes = _new(1, 2, height=2.8, gridspec_kw={"width_ratios": (3.2, 1.0)})
+    trace, hist = axes[0]
+    trace.plot(t, err, color=color, linewidth=0.8)
+    trace.axhline(0.0, color="black", linewidth=0.6)
+    _mark_faults(trace, injections, [], float(t[-1]))
+    trace.set_xlabel("autopilot time [s]")
+    trace.set_ylabel(f"error [{unit}]")
+    trace.grid(True, alpha=0.3)
+    finite = err[np.isfinite(err)]
+    if finite.size:
+        spread = float(np.ptp(finite))
+        centre = float(np.median(finite))
+        # a (near-)constant error would make 60 zero-width bins
+        span = (centre - 0.5, centre + 0.5) if spread < 1e-6 * max(1.0, abs(centre)) else None
+        hist.hist(finite, bins=60, range=span, color=color, alpha=0.85)
+    else:
+        hist.text(0.5, 0.5, "no samples with a reference", ha="center", transform=hist.transAxes)
+    hist.set_xlabel(f"error [{unit}]")
+    hist.set_ylabel("epochs")
+    hist.grid(True, alpha=0.3)
+    if scored and isinstance(scored.get("rms_deg"), (int, float)):
+        stats = f"summary RMS {scored['rms_deg']:.2f}, max {scored.get('max_deg', float('nan')):.2f}"
+    elif finite.size:
+        stats = f"RMS {np.sqrt(np.mean(finite ** 2)):.2f} (from estimates.csv rows)"
+    else:
+        stats = "no overlap with the reference"
+    trace.set_title(f"{est.column} \u2212 {REFERENCE_COLUMN[est.axis]}   ({stats})", fontsize=10)
+    fig.tight_layout()
+    return Figure_(f"error_{est.column}.png", f"Error of {est.column}",
+                   f"Error trace (left) and histogram (right) of {est.column} against "
+                   f"{REFERENCE_COLUMN[est.axis]}; {finite.size} epochs with both values.",
+                   png_bytes(fig))
+
+
+def _interp_nan(values: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(values)
+    if ok.all() or not ok.any():
+        return np.nan_to_num(values)
+    idx = np.arange(len(values))
+    return np.interp(idx, idx[ok], values[ok])
+
+
+def _sample_rate(t: np.ndarray) -> Optional[float]:
+    dt = np.diff(t)
+    dt = dt[np.isfinite(dt) & (dt > 0)]
+    return float(1.0 / np.median(dt)) if dt.size else None
+
+
+def spectrogram_figure(outputs: ReplayOutputs) -> Optional[Figure_]:
+    """Spectrogram of the accelerometer before and after the pre-filter, per body axis
+    for which both ``accel_raw_<a>_m_s2`` and ``accel_filt_<a>_m_s2`` exist."""
+    axes_present = [a for a in "xyz" if f"accel_raw_{a}_m_s2" in outputs.numeric
+                    and f"accel_filt_{a}_m_s2" in outputs.numeric]
+    t = outputs.time_s
+    fs = _sample_rate(t)
+    if not axes_present or fs is None or len(t) < 64:
+        return None
+    nperseg = int(min(256, max(32, len(t) // 16)))
+    fig, axes = _new(len(axes_present), 2, height=2.6, sharex=True, sharey=True)
+    for row, a in enumerate(axes_present):
+        spectra = []
+        for kind in ("raw", "filt"):
+            x = _interp_nan(outputs.numeric[f"accel_{kind}_{a}_m_s2"])
+            f, seg_t, sxx = signal.spectrogram(x - np.mean(x), fs=fs, nperseg=nperseg,
+                                               noverlap=nperseg // 2, detrend="constant")
+            spectra.append(10.0 * np.log10(sxx + 1e-12))
+        vmax = max(float(s.max()) for s in spectra)
+        for col, (kind, sxx_db) in enumerate(zip(("before (raw)", "after (filtered)"), spectra)):
+            ax = axes[row][col]
+            mesh = ax.pcolormesh(seg_t + t[0], f, sxx_db, shading="auto", cmap="viridis",
+                                 vmin=vmax - 80.0, vmax=vmax)
+            ax.set_title(f"accel {a} {kind}", fontsize=10)
+            ax.set_ylabel("frequency [Hz]")
+        fig.colorbar(mesh, ax=list(axes[row]), label="PSD [dB re (m/s\u00b2)\u00b2/Hz]")
+    for ax in axes[-1]:
+        ax.set_xlabel("autopilot time [s]")
+    bw = outputs.column("accel_bandwidth_hz")
+    if bw is not None:
+        for ax in axes[:, 1]:
+            ax.plot(t, bw, color="white", linewidth=1.0, label="chosen bandwidth")
+    return Figure_("prefilter_spectrogram.png", "Accelerometer spectrum before and after the pre-filter",
+                   f"Spectrogram (Hann window, {nperseg} samples at {fs:.1f} Hz) of the raw (left) "
+                   "and pre-filtered (right) specific force; white line: the bandwidth the "
+                   "pre-filter chose.", png_bytes(fig))
+
+
+def bandwidth_figure(outputs: ReplayOutputs, injections) -> Optional[Figure_]:
+    t = outputs.time_s
+    bw = outputs.column("accel_bandwidth_hz")
+    delay = outputs.column("accel_delay_s")
+    present = [(n, v) for n, v in (("accel_bandwidth_hz", bw), ("accel_delay_s", delay))
+               if v is not None and np.isfinite(v).any()]
+    if not present or len(t) == 0:
+        return None
+    fig, axes = _new(height=3.0)
+    ax = axes[0][0]
+    lines = []
+    if bw is not None:
+        lines += ax.plot(t, bw, color="#1f77b4", linewidth=1.2, label="accel bandwidth [Hz]")
+        ax.set_ylabel("bandwidth [Hz]")
+    if delay is not None:
+        twin = ax.twinx() if bw is not None else ax
+        lines += twin.plot(t, delay * 1000.0, color="#ff7f0e", linewidth=1.0,
+                           label="accel delay [ms]")
+        twin.set_ylabel("delay [ms]")
+    _mark_faults(ax, injections, [], float(t[-1]))
+    ax.set_xlabel("autopilot time [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(handles=lines, loc="upper right", fontsize=8)
+    ax.set_title("Pre-filter: chosen accelerometer bandwidth over time")
+    fig.tight_layout()
+    return Figure_("prefilter_bandwidth.png", "Pre-filter bandwidth over time",
+                   "Bandwidth the pre-filter chose (left axis) and the delay it adds (right axis).",
+                   png_bytes(fig))
+
+
+def health_state_spans(events: Sequence[dict], sensor: str, t0: float, t1: float):
+    """[(start, end, state)] for one sensor from its transitions; 'unknown' before the first."""
+    spans = []
+    state, since = "unknown", t0
+    for event in events:
+        if event.get("sensor") != sensor:
+            continue
+        time = float(event["time_boot_s"])
+        if time > since:
+            spans.append((since, time, state))
+        state, since = str(event.get("state", "unknown")), max(time, since)
+    if t1 > since:
+        spans.append((since, t1, state))
+    return spans
+
+
+def health_figure(outputs: ReplayOutputs, sensors: Sequence[str], injections) -> Optional[Figure_]:
+    t = outputs.time_s
+    if len(t) == 0:
+        return None
+    t0, t1 = float(t[0]), float(t[-1])
+    fig, axes = _new(height=max(1.6, 0.45 * len(sensors) + 1.0))
+    ax = axes[0][0]
+    used = set()
+    for i, sensor in enumerate(sensors):
+        for start, end, state in health_state_spans(outputs.events, sensor, t0, t1):
+            used.add(state)
+            ax.broken_barh([(start, end - start)], (i - 0.4, 0.8),
+                           facecolors=STATE_COLORS.get(state, "#555555"))
+    for inj in injections:
+        end = inj.end_s if inj.end_s is not None else t1
+        ax.axvspan(inj.start_s, end, facecolor="none", edgecolor="#d62728", hatch="///", linewidth=0)
+        ax.axvline(inj.start_s, color="#d62728", linewidth=1.4)
+    ax.set_yticks(range(len(sensors)))
+    ax.set_yticklabels(sensors)
+    ax.set_ylim(-0.6, len(sensors) - 0.4)
+    ax.invert_yaxis()
+    ax.set_xlim(t0, t1)
+    ax.set_xlabel("autopilot time [s]")
+    handles = [Patch(color=STATE_COLORS.get(s, "#555555"), label=s)
+               for s in STATE_COLORS if s in used]
+    if injections:
+        handles.append(Patch(facecolor="none", edgecolor="#d62728", hatch="///", label="injected fault"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
+    ax.set_title("Health per sensor (from events.jsonl)")
+    fig.tight_layout()
+    return Figure_("health_timeline.png", "Health timeline per sensor",
+                   "State of each sensor over time as the health monitor reported it "
+                   "(grey = no verdict yet).", png_bytes(fig))

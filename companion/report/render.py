@@ -1,0 +1,209 @@
+"""``render_report(out_dir)``: DIR/report.html plus every figure as DIR/<name>.png.
+
+The accuracy table takes its numbers from ``summary.json`` verbatim (the replay's
+scoring is the one source of truth); an estimator the summary does not score is
+listed as "not scored" rather than re-scored here, so the two can never disagree.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+from typing import List, Optional
+
+
+from ..health_types import SENSORS
+from . import figures, html
+from .data import AXES, ReplayOutputs, load_outputs
+from .injections import parse_injections
+from .paper import CITATION, OTHER_SECTIONS, TABLE_1, paper_row
+
+log = logging.getLogger(__name__)
+
+REPORT_NAME = "report.html"
+_VARIABLE = {"roll": "Roll angle", "pitch": "Pitch angle", "heading": "Heading",
+             "track": "Track angle", "groundspeed": "Ground speed"}
+
+
+def _metric(entry: Optional[dict], *keys):
+    if not isinstance(entry, dict):
+        return None
+    for key in keys:
+        value = entry.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return value
+    return None
+
+
+def accuracy_rows(outputs: ReplayOutputs) -> List[dict]:
+    """Rows of the Table-1-style accuracy table.
+
+    Paper rows first in the paper's order (with our column, or marked missing), then
+    every other column the summary scores or the CSV carries (EKF, virtual outputs …).
+    """
+    scored = outputs.summary.get("estimators")
+    scored = scored if isinstance(scored, dict) else {}
+    present = {e.column: e for e in outputs.estimators}
+    rows = []
+    for paper in TABLE_1:
+        entry = scored.get(paper.column)
+        rows.append(dict(number=str(paper.number), variable=paper.variable,
+                         section=f"000 \u00a7{paper.section}", column=paper.column,
+                         paper_rms=paper.rms_deg, entry=entry,
+                         status=("scored" if isinstance(entry, dict) else
+                                 "not scored" if paper.column in present else "not in this replay")))
+    listed = {r["column"] for r in rows}
+    extra = [c for c in scored if c not in listed] + [c for c in present if c not in listed and c not in scored]
+    for column in extra:
+        entry = scored.get(column)
+        variable, section = OTHER_SECTIONS.get(column, (None, "\u2014"))
+        if variable is None:
+            est = present.get(column)
+            from .data import axis_of
+            axis = est.axis if est else axis_of(column, entry if isinstance(entry, dict) else None)
+            variable = _VARIABLE.get(axis or "", "\u2014")
+        rows.append(dict(number="", variable=variable, section=section, column=column,
+                         paper_rms=None, entry=entry,
+                         status="scored" if isinstance(entry, dict) else "not scored"))
+    return rows
+
+
+def _accuracy_table(outputs: ReplayOutputs) -> str:
+    body = []
+    for r in accuracy_rows(outputs):
+        entry = r["entry"]
+        unit = "m/s" if r["column"].endswith("_m_s") else "deg"
+        rms = _metric(entry, "rms_deg", "rms_m_s", "rms")
+        mx = _metric(entry, "max_deg", "max_m_s", "max")
+        avail = _metric(entry, "availability")
+        cells = [html.text_cell(r["number"]), html.text_cell(r["variable"]),
+                 html.text_cell(r["section"]), f"<td><code>{html.esc(r['column'])}</code></td>",
+                 num_cell_tagged(rms, "rms"), num_cell_tagged(r["paper_rms"], "paper"),
+                 num_cell_tagged(mx, "max"),
+                 num_cell_tagged(avail, "availability", scale=100.0, digits=1, suffix=" %"),
+                 html.text_cell(unit), html.text_cell(r["status"])]
+        body.append(html.row(cells, "" if r["status"] == "scored" else "missing"))
+    headers = ["No", "Estimated variable", "Algorithm (section)", "Column", "RMS error (this replay)",
+               "RMS error (paper 000 Table 1) [deg]", "Max error", "Availability", "Unit", "Status"]
+    return html.table(headers, body, table_id="accuracy")
+
+
+def num_cell_tagged(value, tag: str, **kw) -> str:
+    cell = html.num_cell(value, **kw)
+    return cell.replace("<td ", f'<td data-metric="{tag}" ', 1)
+
+
+def _summary_table(summary: dict) -> str:
+    rows = []
+    for key, value in summary.items():
+        if key in ("estimators", "injections") or isinstance(value, (dict, list)):
+            continue
+        if isinstance(value, float):
+            rows.append(html.row([html.text_cell(key), html.num_cell(value, digits=3)]))
+        else:
+            rows.append(html.row([html.text_cell(key), html.text_cell(value)]))
+    return html.table(["Field", "Value"], rows, sortable=False, table_id="summary")
+
+
+def _events_table(events: List[dict]) -> str:
+    rows = [html.row([html.num_cell(e.get("time_boot_s"), digits=3), html.text_cell(e.get("sensor", "")),
+                      html.text_cell(e.get("state", "")), html.text_cell(e.get("reason", ""))],
+                     "failed" if e.get("state") == "failed" else "")
+            for e in events]
+    return html.table(["time_boot_s", "sensor", "state", "reason"], rows, table_id="events")
+
+
+def health_sensors(outputs: ReplayOutputs) -> List[str]:
+    seen = [e.get("sensor") for e in outputs.events if isinstance(e.get("sensor"), str)]
+    ordered = [s for s in SENSORS if s in seen]
+    return ordered + sorted({s for s in seen if s not in SENSORS}) or list(SENSORS)
+
+
+def build_figures(outputs: ReplayOutputs, injections) -> List[figures.Figure_]:
+    colors = figures.estimator_colors(outputs.estimators)
+    scored = outputs.summary.get("estimators") if isinstance(outputs.summary.get("estimators"), dict) else {}
+    out: List[Optional[figures.Figure_]] = []
+    for axis in AXES:
+        out.append(figures.attitude_figure(outputs, axis, injections, colors))
+    for est in outputs.estimators:
+        out.append(figures.error_figure(outputs, est, colors[est.column], injections, scored.get(est.column)))
+    out.append(figures.bandwidth_figure(outputs, injections))
+    out.append(figures.spectrogram_figure(outputs))
+    out.append(figures.health_figure(outputs, health_sensors(outputs), injections))
+    return [f for f in out if f is not None]
+
+
+def _fmt(summary: dict, *keys, digits=1, unit=""):
+    for key in keys:
+        value = summary.get(key)
+        if isinstance(value, (int, float)) and math.isfinite(value):
+            return f"{value:.{digits}f}{unit}"
+    return "?"
+
+
+def render_report(out_dir: Path) -> Path:
+    """Write ``out_dir/report.html`` and the figures as PNG files; return the HTML path."""
+    out_dir = Path(out_dir)
+    outputs = load_outputs(out_dir)
+    t0 = float(outputs.time_s[0]) if outputs.rows else 0.0
+    injections, bad_injections = parse_injections(outputs.summary, t0)
+    if bad_injections:
+        outputs.problems.append(f"summary.json: {bad_injections} injections not understood")
+    figs = build_figures(outputs, injections)
+    for fig in figs:
+        (out_dir / fig.name).write_bytes(fig.png)
+
+    title = f"Replay report: {Path(str(outputs.summary.get('input', out_dir.name))).name}"
+    parts = [f"<h1>{html.esc(title)}</h1>",
+             f'<p class="note">{outputs.rows} output epochs, {len(outputs.estimators)} estimator columns, '
+             f"{len(outputs.events)} health events, {len(injections)} injected faults; "
+             f"flight duration {_fmt(outputs.summary, 'flight_duration_s', 'duration_s')} s.</p>"]
+    if outputs.problems:
+        parts.append('<ul class="problems">' + "".join(f"<li>{html.esc(p)}</li>" for p in outputs.problems) + "</ul>")
+    parts.append("<h2>Run</h2>" + _summary_table(outputs.summary))
+    if injections:
+        parts.append("<h2>Injected faults</h2>" + html.table(
+            ["fault", "start (time_boot_s)", "end (time_boot_s)"],
+            [html.row([html.text_cell(i.label), html.num_cell(i.start_s, 3), html.num_cell(i.end_s, 3)])
+             for i in injections], table_id="injections"))
+    parts.append("<h2>Accuracy (layout of paper 000 Table 1)</h2>" + _accuracy_table(outputs)
+                 + f'<p class="note">Our columns: RMS, max error and availability exactly as in '
+                 f"<code>summary.json</code> (errors against the recorded autopilot attitude). "
+                 f"Paper column: {html.esc(CITATION)} (flight tests of a light aircraft at 10 Hz; "
+                 "the paper heads it \u201cmean square error value [deg]\u201d). Click a header to sort.</p>")
+    sections = [("Attitude over time", lambda f: f.name.startswith("attitude_")),
+                ("Errors per estimator", lambda f: f.name.startswith("error_")),
+                ("Pre-filter", lambda f: f.name.startswith("prefilter_")),
+                ("Health", lambda f: f.name.startswith("health_"))]
+    for heading, wanted in sections:
+        chosen = [f for f in figs if wanted(f)]
+        parts.append(f"<h2>{html.esc(heading)}</h2>")
+        if not chosen:
+            parts.append(f'<p class="note">{_missing_note(heading, outputs)}</p>')
+        for fig in chosen:
+            parts.append(f'<figure id="{html.esc(fig.name)}">{html.img(fig.png, fig.title, fig.name)}'
+                         f"<figcaption><b>{html.esc(fig.title)}</b> ({html.esc(fig.name)}). "
+                         f"{html.esc(fig.caption)}</figcaption></figure>")
+        if heading == "Pre-filter" and chosen and not any(f.name == "prefilter_spectrogram.png" for f in chosen):
+            parts.append(f'<p class="note">{_missing_note(heading, outputs)}</p>')
+    parts.append("<h2>Health events</h2>" + (_events_table(outputs.events) if outputs.events
+                                               else '<p class="note">No health transitions recorded.</p>'))
+    path = out_dir / REPORT_NAME
+    path.write_text(html.page(title, "".join(parts)), encoding="utf-8")
+    log.info("report written: %s (%d figures)", path, len(figs))
+    return path
+
+
+def _missing_note(heading: str, outputs: ReplayOutputs) -> str:
+    if heading == "Pre-filter":
+        return ("No accelerometer spectrogram: estimates.csv has no accel_raw_&lt;x|y|z&gt;_m_s2 / "
+                "accel_filt_&lt;x|y|z&gt;_m_s2 column pair."
+                if not any(c.startswith("accel_raw_") for c in outputs.numeric) else
+                "Not enough rows for a spectrogram.")
+    if heading == "Errors per estimator":
+        return "No estimator column has a recorded reference to be compared with."
+    return "Nothing to plot: estimates.csv has no rows."
+
+
+__all__ = ["render_report", "accuracy_rows", "REPORT_NAME"]
