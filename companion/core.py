@@ -18,6 +18,7 @@ Data flow for every sample (see ``docs/architecture.md``):
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Dict, Iterable, List, Mapping, Optional, Sequence
@@ -35,6 +36,8 @@ from .samples import (
     VehicleSample,
     WindSample,
 )
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -198,6 +201,8 @@ class Core:
         self._last_epoch_s: Optional[float] = None
         self._last_time_s: Optional[float] = None
         self.epochs = 0
+        #: "component.phase: Exception" -> count; reported in summary.json
+        self.errors: Dict[str, int] = {}
 
     def push(self, sample: Sample) -> Optional[Snapshot]:
         """Feed one sample (in time order); returns a snapshot when an epoch is due."""
@@ -208,11 +213,20 @@ class Core:
         else:
             self._last_time_s = sample.time_s
         for component in self.components:
-            component.observe(sample, self.cache)
+            try:
+                component.observe(sample, self.cache)
+            except Exception as exc:  # noqa: BLE001 - input must never kill the core
+                self._component_failed(component, "observe", exc)
         self.cache.store(sample)
         if self._epoch_due(sample):
             return self._run_epoch(sample)
         return None
+
+    def _component_failed(self, component: Component, phase: str, exc: Exception) -> None:
+        key = f"{component.name}.{phase}: {type(exc).__name__}"
+        self.errors[key] = self.errors.get(key, 0) + 1
+        if self.errors[key] == 1:
+            log.exception("component %s failed in %s (further ones counted)", component.name, phase)
 
     def _epoch_due(self, sample: Sample) -> bool:
         now = self._last_time_s
@@ -235,7 +249,10 @@ class Core:
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
         for component in self.components:
-            component.epoch(frame)
+            try:
+                component.epoch(frame)
+            except Exception as exc:  # noqa: BLE001 - one bad estimator must not stop the rest
+                self._component_failed(component, "epoch", exc)
         # A health component publishes its verdicts through frame.diagnostics.
         verdicts = frame.diagnostics.get("health")
         if isinstance(verdicts, Mapping):

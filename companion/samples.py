@@ -11,6 +11,8 @@ Conventions (every module relies on them):
 * Specific force is what an accelerometer reads: about ``(0, 0, -9.81)`` m/s² when
   level and at rest.
 * A field that the source message does not carry is ``None``; never a made-up 0.
+* Injected partial loss (``--inject accel:loss``) arrives as NaN components of an
+  otherwise valid sample: consumers must treat non-finite values as "missing".
 
 Samples are frozen dataclasses so they can be shared, logged and replayed safely.
 MAVLink scalings (cdeg, mm/s, degE7, mG …) are converted in ``mavlink_bridge`` only.
@@ -18,6 +20,7 @@ MAVLink scalings (cdeg, mm/s, degE7, mG …) are converted in ``mavlink_bridge``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional, Tuple, Union
 
@@ -49,7 +52,13 @@ class MagSample:
 
 @dataclass(frozen=True, slots=True)
 class GpsSample:
-    """GNSS fix. ``course_rad`` is the track over ground in [0, 2π)."""
+    """GNSS fix. ``course_rad`` is the track over ground in [0, 2π).
+
+    ``vel_ned_m_s`` only when the source carries all three components (GPS_RAW_INT
+    does not: it has ground speed and course; GLOBAL_POSITION_INT does). Instance
+    100 is the autopilot's own navigation solution (GLOBAL_POSITION_INT), not a
+    receiver.
+    """
 
     time_s: float
     log_time_s: float
@@ -71,6 +80,17 @@ class GpsSample:
     def has_fix(self) -> bool:
         """A 3-D fix or better (MAVLink GPS_FIX_TYPE >= 3)."""
         return self.fix_type >= 3
+
+    @property
+    def vel_ne_m_s(self) -> Optional[Tuple[float, float]]:
+        """Horizontal ground velocity (north, east): from ``vel_ned_m_s`` when the
+        receiver sends it, else from ground speed and course (GPS_RAW_INT)."""
+        if self.vel_ned_m_s is not None:
+            return self.vel_ned_m_s[0], self.vel_ned_m_s[1]
+        if self.ground_speed_m_s is None or self.course_rad is None:
+            return None
+        return (self.ground_speed_m_s * math.cos(self.course_rad),
+                self.ground_speed_m_s * math.sin(self.course_rad))
 
 
 @dataclass(frozen=True, slots=True)

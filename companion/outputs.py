@@ -1,0 +1,212 @@
+"""Replay outputs: ``estimates.csv``, ``events.jsonl`` and the accuracy scoring in
+``summary.json`` (public formats, see README "Replay outputs").
+
+* Rows are written line-complete and flushed, so a run that is killed leaves a
+  valid prefix, never half a line.
+* ``ref_*`` columns are the autopilot's *recorded* attitude (before injection),
+  linearly interpolated to the row time between the two bracketing recorded
+  samples when they are at most ``REF_MAX_GAP_S`` apart; otherwise empty. To
+  interpolate, rows wait (in a small queue) until the next recorded sample.
+* Errors are wrapped to (-180, 180] degrees before scoring.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections import deque
+from pathlib import Path
+from typing import Deque, Dict, List, Optional, Sequence, Tuple
+
+from .channels import ChannelRegistry
+from .core import Snapshot
+from .health_types import SENSORS, HealthEvent
+from .samples import AttitudeSample
+
+REF_MAX_GAP_S = 1.0
+#: how long (autopilot time) a row waits for the next reference sample
+REF_WAIT_S = 1.5
+REF_AXES = ("roll", "pitch", "yaw")
+VIRTUAL = ("roll", "pitch", "heading", "track", "groundspeed")
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(angle: float) -> float:
+    return math.remainder(angle, TWO_PI)
+
+
+def _fmt(value: Optional[float]) -> str:
+    if value is None:
+        return ""
+    return f"{value:.6g}" if abs(value) < 1e5 else f"{value:.3f}"
+
+
+class ReferenceTrack:
+    """The recorded attitude samples, for interpolation at row times."""
+
+    def __init__(self) -> None:
+        self._samples: Deque[AttitudeSample] = deque()
+        self.latest_time = -math.inf
+
+    def add(self, sample: AttitudeSample) -> None:
+        if sample.time_s <= self.latest_time:
+            return
+        self._samples.append(sample)
+        self.latest_time = sample.time_s
+
+    def at(self, t: float) -> Optional[Tuple[float, float, float]]:
+        samples = self._samples
+        while len(samples) >= 2 and samples[1].time_s <= t:
+            samples.popleft()
+        if not samples:
+            return None
+        a = samples[0]
+        if a.time_s == t:
+            return a.roll_rad, a.pitch_rad, a.yaw_rad
+        if len(samples) < 2 or a.time_s > t:
+            return None
+        b = samples[1]
+        gap = b.time_s - a.time_s
+        if gap > REF_MAX_GAP_S:
+            return None
+        w = (t - a.time_s) / gap
+        roll = a.roll_rad + w * wrap_pi(b.roll_rad - a.roll_rad)
+        pitch = a.pitch_rad + w * (b.pitch_rad - a.pitch_rad)
+        yaw = a.yaw_rad + w * wrap_pi(b.yaw_rad - a.yaw_rad)
+        return wrap_pi(roll), pitch, yaw % TWO_PI
+
+
+class Score:
+    """Running error statistics of one estimate column against the reference."""
+
+    __slots__ = ("n_rows", "n_value", "n_scored", "sum_sq", "max_abs")
+
+    def __init__(self) -> None:
+        self.n_rows = self.n_value = self.n_scored = 0
+        self.sum_sq = 0.0
+        self.max_abs = 0.0
+
+    def add(self, value: Optional[float], ref: Optional[float]) -> None:
+        self.n_rows += 1
+        if value is None:
+            return
+        self.n_value += 1
+        if ref is None:
+            return
+        err = abs(math.degrees(wrap_pi(value - ref)))
+        self.n_scored += 1
+        self.sum_sq += err * err
+        self.max_abs = max(self.max_abs, err)
+
+    def to_json(self) -> dict:
+        rms = math.sqrt(self.sum_sq / self.n_scored) if self.n_scored else None
+        return {"rms_deg": None if rms is None else round(rms, 4),
+                "max_deg": round(self.max_abs, 4) if self.n_scored else None,
+                "availability": round(self.n_value / self.n_rows, 4) if self.n_rows else 0.0,
+                "scored_rows": self.n_scored}
+
+
+class ReplayWriter:
+    """Writes rows as reference samples make them complete; scores as it goes."""
+
+    def __init__(self, out_dir: Path, registry: ChannelRegistry, label_names: Sequence[str]):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.registry = registry
+        self.channels = list(registry)
+        self.label_names = list(label_names)
+        # Column order: times, the virtual outputs, their source labels, every other
+        # channel in component order, the recorded reference, per-sensor health.
+        self.virtual_channels = [c for v in VIRTUAL for c in self.channels if c.name == v]
+        self.other_channels = [c for c in self.channels if c.name not in VIRTUAL]
+        self.channels = self.virtual_channels + self.other_channels
+        ordered = self.channels
+        self.columns = (["time_boot_s", "log_time_s"] + [c.column for c in self.virtual_channels]
+                        + self.label_names + [c.column for c in self.other_channels]
+                        + [f"ref_{a}_deg" for a in REF_AXES] + [f"health_{s}" for s in SENSORS])
+        self._csv_file = open(self.out_dir / "estimates.csv", "w", newline="", encoding="utf-8")
+        self._csv = csv.writer(self._csv_file, lineterminator="\n")
+        self._csv.writerow(self.columns)
+        self._events_file = open(self.out_dir / "events.jsonl", "w", encoding="utf-8")
+        self.reference = ReferenceTrack()
+        self._pending: Deque[Snapshot] = deque()
+        self.scores: Dict[str, Score] = {c.column: Score() for c in ordered if c.reference}
+        self.rows = 0
+        self.events = 0
+        self.first_time: Optional[float] = None
+        self.last_time: Optional[float] = None
+
+    # -- input ---------------------------------------------------------------
+    def add_reference(self, sample: AttitudeSample) -> None:
+        self.reference.add(sample)
+        self._drain(force=False)
+
+    def add_snapshot(self, snap: Snapshot) -> None:
+        for event in snap.events:
+            self.write_event(event)
+        self._pending.append(snap)
+        self._drain(force=False)
+
+    def write_event(self, event: HealthEvent) -> None:
+        self._events_file.write(json.dumps(event.to_json(), sort_keys=True) + "\n")
+        self._events_file.flush()
+        self.events += 1
+
+    # -- output --------------------------------------------------------------
+    def _drain(self, force: bool) -> None:
+        pending = self._pending
+        while pending:
+            snap = pending[0]
+            ready = (force or self.reference.latest_time >= snap.time_s
+                     or (self._pending[-1].time_s - snap.time_s) > REF_WAIT_S)
+            if not ready:
+                return
+            pending.popleft()
+            self._write_row(snap, self.reference.at(snap.time_s))
+
+    def _write_row(self, snap: Snapshot, ref) -> None:
+        values = snap.values
+        row: List[str] = [f"{snap.time_s:.6f}", f"{snap.log_time_s:.6f}"]
+        for channel in self.virtual_channels:
+            row.append(_fmt(channel.to_edge(values.get(channel.name))))
+        row.extend(snap.labels.get(name, "") for name in self.label_names)
+        for channel in self.other_channels:
+            row.append(_fmt(channel.to_edge(values.get(channel.name))))
+        ref_deg = [None, None, None] if ref is None else [math.degrees(ref[0]), math.degrees(ref[1]),
+                                                            math.degrees(ref[2]) % 360.0]
+        row.extend(_fmt(v) for v in ref_deg)
+        row.extend(snap.health[s].state.value if s in snap.health else "" for s in SENSORS)
+        self._csv.writerow(row)
+        self.rows += 1
+        if self.first_time is None:
+            self.first_time = snap.time_s
+        self.last_time = snap.time_s
+        for channel in self.channels:
+            if channel.reference:
+                axis = REF_AXES.index(channel.reference)
+                self.scores[channel.column].add(values.get(channel.name),
+                                                None if ref is None else ref[axis])
+        if self.rows % 200 == 0:
+            self._csv_file.flush()
+
+    def close(self) -> None:
+        self._drain(force=True)
+        self._csv_file.flush()
+        self._csv_file.close()
+        self._events_file.close()
+
+    def estimator_scores(self) -> dict:
+        return {column: score.to_json() for column, score in self.scores.items()}
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write JSON so a reader never sees half a file (write + rename)."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    buf = io.StringIO()
+    json.dump(data, buf, indent=2, sort_keys=True)
+    buf.write("\n")
+    tmp.write_text(buf.getvalue(), encoding="utf-8")
+    tmp.replace(path)

@@ -1,0 +1,127 @@
+"""Replay a recorded log through the pipeline, as fast as the machine allows.
+
+Python entry point (public): :func:`replay_log`. The CLI wrapper is
+``companion replay`` (:mod:`companion.replay_cli`). Writes ``estimates.csv``,
+``events.jsonl`` and ``summary.json`` into the output folder.
+
+This module is the replay *driver*: it reads the file (through
+``mavlink_bridge``), measures wall time for the summary and shows progress; the
+estimation itself is the same :class:`~companion.runner.SampleChain` the live
+service runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+from .config import config_to_dict, load_config
+from .inject import Injection, parse_injections
+from .outputs import ReplayWriter, write_json_atomic
+from .runner import SampleChain
+
+log = logging.getLogger(__name__)
+
+
+def _progress_bar(total_bytes: int, enabled: bool, desc: str):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total_bytes, unit="B", unit_scale=True, desc=desc, leave=False)
+
+
+def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
+               injections: Sequence[Union[str, Injection]] = (), config=None,
+               config_path: Optional[Union[str, Path]] = None, progress: bool = False) -> dict:
+    """Replay ``path`` into ``out_dir``; returns the summary (also ``summary.json``).
+
+    ``injections`` are :class:`~companion.inject.Injection` objects or spec strings.
+    """
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    path = Path(path)
+    out_dir = Path(out_dir)
+    if config is None:
+        config = load_config(config_path)
+    injections = [i if isinstance(i, Injection) else parse_injections([i])[0] for i in injections]
+    wall_start = time.perf_counter()
+    source = open_log(path)
+    decoder = Decoder()
+    writer_box = {}
+    chain = SampleChain(config, injections,
+                        on_reference=lambda s: writer_box["w"].add_reference(s))
+    writer = ReplayWriter(out_dir, chain.core.registry, chain.core.label_names)
+    writer_box["w"] = writer
+    bar = _progress_bar(source.size_bytes, progress, path.name)
+    last_pos = 0
+    switches = 0
+    try:
+        for n, (msg, log_time) in enumerate(source):
+            for sample in decoder.decode(msg, log_time):
+                for snap in chain.push(sample):
+                    writer.add_snapshot(snap)
+                    switches += _log_switches(snap)
+            if bar is not None and n % 500 == 0:
+                pos = source.bytes_read
+                bar.update(max(pos - last_pos, 0))
+                last_pos = pos
+        for snap in chain.flush():
+            writer.add_snapshot(snap)
+            switches += _log_switches(snap)
+    finally:
+        writer.close()
+        source.close()
+        if bar is not None:
+            bar.update(max(source.size_bytes - last_pos, 0))
+            bar.close()
+    wall = time.perf_counter() - wall_start
+    duration = 0.0
+    if writer.first_time is not None and writer.last_time is not None:
+        duration = writer.last_time - writer.first_time
+    decode = decoder.stats.to_dict()
+    summary = {
+        "schema": 1,
+        "input": str(path),
+        "input_kind": source.kind,
+        "messages_read": source.messages_read,
+        "bad_frames": decode["bad_frames"],
+        "read_errors": source.read_errors,
+        "decode": decode,
+        "pipeline": chain.counters(),
+        "component_errors": dict(sorted(chain.core.errors.items())),
+        "flight_duration_s": round(duration, 3),
+        "wall_time_s": round(wall, 3),
+        "realtime_factor": round(duration / wall, 2) if wall > 0 else None,
+        "rows": writer.rows,
+        "events": writer.events,
+        "source_switches": switches,
+        "injections": [i.to_json() for i in injections],
+        "log_start_time_boot_s": chain.injector.log_start_s(),
+        "estimators": writer.estimator_scores(),
+        "config": config_to_dict(config),
+    }
+    write_json_atomic(out_dir / "summary.json", _jsonable(summary))
+    return summary
+
+
+def _log_switches(snap) -> int:
+    messages = snap.diagnostics.get("frontend_switches") or ()
+    for message in messages:
+        log.info("t=%.2f s %s", snap.time_s, message)
+    return len(messages)
+
+
+def _jsonable(value):
+    """NaN/inf are not JSON: make them null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value

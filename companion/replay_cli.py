@@ -1,0 +1,105 @@
+"""``companion replay LOG --out DIR [--inject SPEC]... [--config FILE] [--no-progress]``
+
+Public interface (README "companion replay"). LOG may also be a folder or a glob
+(many logs in parallel, one output folder each) and ``--report`` renders
+``report.html``; ``--realtime [--speed X]`` plays the log out over MAVLink and
+Zenoh as if live.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import logging
+import sys
+from pathlib import Path
+
+from .config import ConfigError, load_config
+from .inject import InjectionSpecError, parse_injections
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p) -> None:
+    p.add_argument("log", help="a .tlog or .bin file, or a folder / glob of them")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="SENSOR:MODE[=VALUE]@START[:END], repeatable (e.g. ahrs:loss@120)")
+    p.add_argument("--config", help="TOML configuration file")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--report", action="store_true", help="also write report.html")
+    p.add_argument("--jobs", type=int, default=None, help="parallel logs (default: all cores)")
+    p.add_argument("--realtime", action="store_true",
+                   help="play the log at its own pace over MAVLink/Zenoh (service outputs)")
+    p.add_argument("--speed", type=float, default=1.0, help="with --realtime: playback speed factor")
+    p.add_argument("--mavlink-out", default="udpout:127.0.0.1:14551",
+                   help="with --realtime: where to publish MAVLink")
+    p.add_argument("--zenoh-config", help="with --realtime: Zenoh configuration file")
+
+
+def _expand(pattern: str):
+    from mavlink_bridge.logs import is_log_file
+
+    path = Path(pattern)
+    if path.is_dir():
+        return sorted(p for p in path.rglob("*") if is_log_file(p))
+    if any(ch in pattern for ch in "*?["):
+        return sorted(Path(p) for p in glob.glob(pattern, recursive=True) if is_log_file(Path(p)))
+    return None
+
+
+def main(args) -> int:
+    try:
+        injections = parse_injections(args.inject)
+        config = load_config(args.config)
+    except (InjectionSpecError, ConfigError) as exc:
+        print(f"companion replay: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    many = _expand(args.log)
+    if many is not None:
+        if not many:
+            print(f"companion replay: no logs match {args.log}", file=sys.stderr)
+            return 2
+        from .batch import run_batch
+
+        index = run_batch(many, out, injections=args.inject, config_path=args.config,
+                          report=args.report, jobs=args.jobs)
+        print(f"{len(many)} logs replayed; index: {index}")
+        return 0
+    if not Path(args.log).exists():
+        print(f"companion replay: {args.log}: no such file", file=sys.stderr)
+        return 2
+    if args.realtime:
+        from .service.realtime import run_realtime_replay
+
+        return run_realtime_replay(Path(args.log), speed=args.speed, config=config,
+                                   injections=injections, mavlink_out=args.mavlink_out,
+                                   zenoh_config=args.zenoh_config)
+    from .replay import replay_log
+
+    summary = replay_log(args.log, out, injections=injections, config=config,
+                         progress=not args.no_progress and sys.stderr.isatty())
+    if args.report:
+        from .report import render_report
+
+        report = render_report(out)
+        print(f"report:    {report}")
+    _print_summary(summary, out)
+    return 0
+
+
+def _print_summary(summary: dict, out: Path) -> None:
+    print(f"replayed {summary['input']}: {summary['messages_read']} messages, "
+          f"{summary['bad_frames']} bad frames, {summary['flight_duration_s']:.1f} s of flight "
+          f"in {summary['wall_time_s']:.2f} s ({summary['realtime_factor']}x real time)")
+    print(f"estimates: {out / 'estimates.csv'} ({summary['rows']} rows)")
+    print(f"events:    {out / 'events.jsonl'} ({summary['events']} health transitions)")
+    print(f"summary:   {out / 'summary.json'}")
+    scored = {k: v for k, v in summary["estimators"].items() if v.get("rms_deg") is not None}
+    if scored:
+        width = max(len(k) for k in scored)
+        print("accuracy against the recorded attitude:")
+        for name, s in scored.items():
+            print(f"  {name:<{width}}  rms {s['rms_deg']:7.2f} deg  max {s['max_deg']:7.2f} deg  "
+                  f"available {100 * s['availability']:5.1f} %")

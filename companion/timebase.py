@@ -1,0 +1,186 @@
+"""One time base: every stream's samples, ordered, in monotonic autopilot time.
+
+Streams arrive with their own ``time_boot_ms``/``time_usec``, jitter, gaps,
+duplicates, reordering and autopilot reboots; some messages (VFR_HUD, WIND,
+AHRS2, HEARTBEAT) carry no time at all. :class:`TimeAligner` turns that into one
+ordered stream:
+
+1. **Receive-time sanity.** The log (receive) time must move forward; a value that
+   jumps by more than ``max_log_jump_s`` or is not finite is replaced by the last
+   good one and counted (tlogs have garbage stamps next to corrupt frames).
+2. **Clock offset.** ``offset = autopilot_time - receive_time`` is tracked over the
+   timed samples (its running maximum over a short window: the least-delayed
+   frames). Untimed samples get ``receive_time + offset``.
+3. **Clock discontinuities.** A timed sample whose offset disagrees with the
+   current one by more than ``reboot_backstep_s`` (backwards) or
+   ``max_forward_jump_s`` (forwards) opens a *candidate* clock. If the next
+   ``CONFIRM`` timed samples agree with the candidate, it is a reboot (time went
+   back: an epoch offset keeps output time monotonic) or a time jump (kept as a
+   gap); otherwise the stray sample was an outlier and is dropped. Both counted.
+4. **Ordering.** Samples wait ``reorder_window_s`` (in output time) in a heap and
+   leave in time order; a sample older than what already left its stream, or an
+   exact duplicate, is dropped and counted.
+
+Pure: no clocks read, everything comes from the samples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import math
+from collections import Counter, deque
+from typing import Deque, Dict, Iterable, List, Optional, Tuple
+
+from .samples import Sample, stream_key
+
+CONFIRM = 3
+#: gap inserted between the last pre-reboot sample and the first one after it
+REBOOT_GAP_S = 1.0
+
+
+class TimeAligner:
+    def __init__(self, reorder_window_s: float = 0.2, max_forward_jump_s: float = 5.0,
+                 reboot_backstep_s: float = 1.0, max_log_jump_s: float = 3600.0):
+        self.reorder_window_s = reorder_window_s
+        self.max_forward_jump_s = max_forward_jump_s
+        self.reboot_backstep_s = reboot_backstep_s
+        self.max_log_jump_s = max_log_jump_s
+        self.counters = Counter()
+        self._last_log: Optional[float] = None
+        self._offset: Optional[float] = None  # autopilot raw time - receive time
+        self._recent_offsets: Deque[float] = deque(maxlen=20)
+        self._epoch_offset = 0.0  # added to raw autopilot time (reboots)
+        self._candidate: Optional[Tuple[float, List[Tuple[float, Sample]]]] = None
+        self._heap: List[Tuple[float, int, Sample]] = []
+        self._seq = 0
+        self._newest = -math.inf
+        self._released: Dict[str, float] = {}
+        self._last_out = -math.inf
+
+    # -- public --------------------------------------------------------------
+    def push(self, sample: Sample) -> List[Sample]:
+        """Take one decoded sample (raw autopilot time, NaN if none); return the
+        samples now ready, in time order."""
+        log_time = self._sanitise_log_time(sample.log_time_s)
+        raw = sample.time_s
+        if math.isfinite(raw):
+            self._timed(raw, log_time, sample)
+        elif self._offset is not None:
+            self._enqueue(log_time + self._offset + self._epoch_offset, log_time, sample)
+        else:
+            self.counters["untimed_before_clock"] += 1
+        return self._release(final=False)
+
+    def flush(self) -> List[Sample]:
+        """End of input: everything still held, in order."""
+        if self._candidate is not None:
+            self.counters["time_outlier"] += len(self._candidate[1])
+            self._candidate = None
+        return self._release(final=True)
+
+    def to_dict(self) -> dict:
+        return dict(sorted(self.counters.items()))
+
+    # -- receive time --------------------------------------------------------
+    def _sanitise_log_time(self, log_time: float) -> float:
+        last = self._last_log
+        if not math.isfinite(log_time):
+            self.counters["bad_log_time"] += 1
+            return last if last is not None else 0.0
+        if last is not None and (log_time - last > self.max_log_jump_s or last - log_time > 5.0):
+            self.counters["bad_log_time"] += 1
+            return last
+        if last is None or log_time > last:
+            self._last_log = log_time
+        return log_time
+
+    # -- autopilot time ------------------------------------------------------
+    def _timed(self, raw: float, log_time: float, sample: Sample) -> None:
+        offset = raw - log_time
+        if self._offset is None:
+            self._accept_offset(offset)
+            self._enqueue(raw + self._epoch_offset, log_time, sample)
+            return
+        if self._candidate is not None:
+            cand_offset, held = self._candidate
+            if abs(offset - cand_offset) < self.reboot_backstep_s:
+                held.append((raw, sample))
+                if len(held) >= CONFIRM:
+                    self._adopt_candidate(cand_offset, held)
+                return
+            if self._agrees(offset):
+                # Back on the old clock: the candidate was a stray stamp.
+                self.counters["time_outlier"] += len(held)
+                self._candidate = None
+            else:
+                self._candidate = (offset, [(raw, sample)])
+                return
+        if self._agrees(offset):
+            self._accept_offset(offset)
+            self._enqueue(raw + self._epoch_offset, log_time, sample)
+        else:
+            self._candidate = (offset, [(raw, sample)])
+
+    def _agrees(self, offset: float) -> bool:
+        delta = offset - self._offset
+        return -self.reboot_backstep_s <= delta <= self.max_forward_jump_s
+
+    def _accept_offset(self, offset: float) -> None:
+        self._recent_offsets.append(offset)
+        # Least-delayed frame = largest (autopilot - receive) offset in the window.
+        self._offset = max(self._recent_offsets)
+
+    def _adopt_candidate(self, cand_offset: float, held: List[Tuple[float, Sample]]) -> None:
+        old_offset = self._offset
+        self._candidate = None
+        self._recent_offsets.clear()
+        first_raw = held[0][0]
+        if cand_offset < old_offset:
+            # Autopilot reboot: its clock restarted. Continue after what came before.
+            self.counters["autopilot_reboot"] += 1
+            last = max(self._newest, self._last_out)
+            self._epoch_offset = (last + REBOOT_GAP_S) - first_raw
+        else:
+            self.counters["time_jump"] += 1
+        for raw, sample in held:
+            self._accept_offset(raw - sample.log_time_s)
+            self._enqueue(raw + self._epoch_offset, self._sanitise_log_time(sample.log_time_s), sample)
+
+    # -- ordering ------------------------------------------------------------
+    def _enqueue(self, time_s: float, log_time: float, sample: Sample) -> None:
+        if time_s != sample.time_s or log_time != sample.log_time_s:
+            sample = dataclasses.replace(sample, time_s=time_s, log_time_s=log_time)
+        self._seq += 1
+        heapq.heappush(self._heap, (time_s, self._seq, sample))
+        if time_s > self._newest:
+            self._newest = time_s
+
+    def _release(self, final: bool) -> List[Sample]:
+        out: List[Sample] = []
+        horizon = math.inf if final else self._newest - self.reorder_window_s
+        heap = self._heap
+        while heap and heap[0][0] <= horizon:
+            time_s, _, sample = heapq.heappop(heap)
+            key = stream_key(sample)
+            last = self._released.get(key)
+            if last is not None and time_s <= last:
+                self.counters["duplicate" if time_s == last else "late"] += 1
+                continue
+            if time_s < self._last_out:
+                self.counters["late"] += 1  # older than what already left: keep order strict
+                continue
+            self._released[key] = time_s
+            self._last_out = time_s
+            out.append(sample)
+        return out
+
+
+def align(samples: Iterable[Sample], **kwargs) -> List[Sample]:
+    """Batch helper: the whole ordered stream of ``samples``."""
+    aligner = TimeAligner(**kwargs)
+    out: List[Sample] = []
+    for sample in samples:
+        out.extend(aligner.push(sample))
+    out.extend(aligner.flush())
+    return out

@@ -1,0 +1,92 @@
+"""Open a recorded log and iterate ``(message, log_time_s)``.
+
+* ``.tlog`` — MAVLink telemetry log: each frame preceded by an 8-byte big-endian
+  microsecond UNIX timestamp (the receive time). Parsed by pymavlink with robust
+  parsing, so corrupt bytes come out as BAD_DATA and are counted, not fatal.
+* ``.bin`` — ArduPilot DataFlash log, read by pymavlink's DFReader.
+
+Anything else pymavlink can open (``udpin:…``, serial) works through
+:func:`open_source`. A truncated file simply ends.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from pathlib import Path
+from typing import Iterator, Optional, Tuple
+
+from pymavlink import mavutil
+
+log = logging.getLogger(__name__)
+
+LOG_SUFFIXES = (".tlog", ".bin", ".BIN", ".log")
+
+
+class LogSource:
+    """Iterates the messages of one log file with their receive time."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FileNotFoundError(f"{self.path}: no such log")
+        self.size_bytes = self.path.stat().st_size
+        self.kind = "bin" if self.path.suffix.lower() in (".bin", ".log") else "tlog"
+        self._conn = self._open()
+        self.messages_read = 0
+        self.read_errors = 0
+
+    def _open(self):
+        if self.kind == "bin":
+            return mavutil.mavlink_connection(str(self.path), zero_time_base=True)
+        conn = mavutil.mavlink_connection(str(self.path), robust_parsing=True, dialect="ardupilotmega")
+        return conn
+
+    @property
+    def bytes_read(self) -> int:
+        """How far into the file the reader is (for a progress bar)."""
+        conn = self._conn
+        if self.kind == "bin":
+            return int(getattr(conn, "offset", 0))
+        handle = getattr(conn, "filehandle", None) or getattr(conn, "f", None)
+        try:
+            return handle.tell() if handle is not None else 0
+        except (OSError, ValueError):
+            return self.size_bytes
+
+    def __iter__(self) -> Iterator[Tuple[object, float]]:
+        conn = self._conn
+        while True:
+            try:
+                msg = conn.recv_msg() if self.kind == "tlog" else conn.recv_msg()
+            except (OSError, ValueError, IndexError, KeyError, TypeError, AttributeError) as exc:
+                # pymavlink can raise on a frame cut off at the end of the file or on
+                # garbage it half-recognises; count it and carry on from there.
+                self.read_errors += 1
+                if self.read_errors == 1:
+                    log.warning("%s: read error %s (further ones counted)", self.path, exc)
+                if self.read_errors > 10_000:
+                    log.error("%s: too many read errors, stopping", self.path)
+                    return
+                continue
+            if msg is None:
+                return
+            self.messages_read += 1
+            stamp = getattr(msg, "_timestamp", None)
+            log_time = float(stamp) if stamp is not None and math.isfinite(stamp) else float("nan")
+            yield msg, log_time
+
+    def close(self) -> None:
+        try:
+            self._conn.close()
+        except Exception:  # pragma: no cover - closing a file never matters
+            pass
+
+
+def open_log(path) -> LogSource:
+    return LogSource(Path(path))
+
+
+def is_log_file(path: Path) -> bool:
+    return path.is_file() and path.suffix in LOG_SUFFIXES and not path.name.endswith(".truth.csv")
