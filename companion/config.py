@@ -19,6 +19,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
+from .estimators.config import EstimatorsConfig  # noqa: E402  (section)
+
+
 class ConfigError(ValueError):
     """A configuration problem, with the offending key in the message."""
 
@@ -45,6 +48,7 @@ class TimebaseConfig:
 SECTIONS: Dict[str, type] = {
     "core": CoreConfig,
     "timebase": TimebaseConfig,
+    "estimators": EstimatorsConfig,
 }
 
 

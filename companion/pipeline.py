@@ -10,13 +10,13 @@ from typing import List
 
 from .config import load_config
 from .core import Component, Core, EpochPolicy
-from .reference import AhrsPassthrough
+from .estimators import build_frontend
 
 
 def build_components(config) -> List[Component]:
     """The component chain: pre-filter → EKF → estimators + frontend → health."""
     components: List[Component] = []
-    components.append(AhrsPassthrough())
+    components.append(build_frontend(config))  # estimators + virtual-sensor frontend
     return components
 
 

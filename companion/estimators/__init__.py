@@ -1,0 +1,12 @@
+"""Analytical-redundancy estimators (paper 000 §2.1–2.7) and the virtual-sensor frontend.
+
+One module per estimator; :mod:`.signals` holds the shared derivatives and
+helpers; :mod:`.frontend` picks the best provider per quantity.
+"""
+
+from .base import Estimate, Estimator, Inputs
+from .config import EstimatorsConfig
+from .frontend import VirtualSensorFrontend, build_frontend
+
+__all__ = ["Estimate", "Estimator", "EstimatorsConfig", "Inputs", "VirtualSensorFrontend",
+           "build_frontend"]

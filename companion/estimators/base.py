@@ -1,0 +1,116 @@
+"""The contract every analytical-redundancy estimator follows.
+
+An estimator declares the health-monitored ``sensors`` and the ``signals`` it reads,
+and ``estimate(inputs)`` returns an :class:`Estimate` (value in SI/radians and a
+1-σ uncertainty) or ``None`` when an input or a validity condition is missing; the
+reason for the last ``None`` is kept in ``reason`` for the diagnostics.
+
+Inputs come in one :class:`Inputs` snapshot per epoch that the frontend fills: a
+field is ``None`` when the signal is absent, stale, or its sensor is not usable, so
+an estimator never sees a failed sensor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+from ..channels import Channel
+
+
+class Estimate(tuple):
+    """``(value, sigma)``: the estimate and its 1-σ uncertainty, same unit."""
+
+    __slots__ = ()
+
+    def __new__(cls, value: float, sigma: float):
+        return tuple.__new__(cls, (value, sigma))
+
+    @property
+    def value(self) -> float:
+        return self[0]
+
+    @property
+    def sigma(self) -> float:
+        return self[1]
+
+
+@dataclass
+class Inputs:
+    """Everything the estimators may read at one epoch (``None`` = not available).
+
+    Rates are ``(value, standard_error)`` from :class:`~.signals.WindowDerivative`.
+    ``roll``/``pitch`` are the frontend's best values so far (this epoch's chosen
+    value once decided, else the previous epoch's), so chains work without the AHRS.
+    """
+
+    now: float
+    specific_force: Optional[Tuple[float, float, float]] = None  # body FRD, m/s²
+    gyro: Optional[Tuple[float, float, float]] = None  # p, q, r rad/s
+    tas: Optional[float] = None
+    ias: Optional[float] = None
+    tas_rate: Optional[Tuple[float, float]] = None
+    climb_rate: Optional[Tuple[float, float]] = None  # dH/dt from baro, m/s
+    gps_speed: Optional[float] = None
+    gps_course: Optional[float] = None
+    gps_vel_ne: Optional[Tuple[float, float]] = None
+    course_rate: Optional[Tuple[float, float]] = None
+    mag_field: Optional[Tuple[float, float, float]] = None
+    mag_heading_rate: Optional[Tuple[float, float]] = None
+    aoa: Optional[float] = None  # measured angle of attack (AOA_SSA), if any
+    roll: Optional[float] = None
+    pitch: Optional[float] = None
+    #: the hardware AHRS attitude while it is fresh and usable (learning reference)
+    ahrs_roll: Optional[float] = None
+    ahrs_pitch: Optional[float] = None
+    ahrs_heading: Optional[float] = None
+    #: wind learned while GPS, airspeed and heading were good (m/s, N and E)
+    wind_ne: Optional[Tuple[float, float]] = None
+    #: heading from a provider that does not use GPS (for §2.6), radians
+    heading_no_gps: Optional[float] = None
+    g: float = 9.80665
+
+
+class Estimator:
+    """Base class: subclasses set the class attributes and implement ``compute``."""
+
+    name: str = "estimator"
+    channel: Channel
+    #: health-monitored sensors it needs (``frame.usable`` names)
+    sensors: Tuple[str, ...] = ()
+    #: the input signals it reads (documentation and diagnostics)
+    signals: Tuple[str, ...] = ()
+
+    def __init__(self, config) -> None:
+        self.config = config
+        self.reason = "not run yet"
+
+    def estimate(self, x: Inputs) -> Optional[Estimate]:
+        try:
+            result = self.compute(x)
+        except (ValueError, ZeroDivisionError, OverflowError, TypeError) as exc:
+            # Bad input never crashes the pipeline; the reason goes to diagnostics.
+            self.reason = f"error: {exc}"
+            return None
+        if result is None:
+            return None
+        value, sigma = result
+        if not (math.isfinite(value) and math.isfinite(sigma)):
+            self.reason = "non-finite result"
+            return None
+        self.reason = ""
+        return Estimate(value, sigma)
+
+    def compute(self, x: Inputs) -> Optional[Tuple[float, float]]:  # pragma: no cover
+        raise NotImplementedError
+
+    def missing(self, why: str) -> None:
+        """Record why there is no estimate and return ``None``."""
+        self.reason = why
+        return None
+
+
+def rss(*terms: float) -> float:
+    """Root sum of squares of independent 1-σ terms."""
+    return math.sqrt(sum(t * t for t in terms))

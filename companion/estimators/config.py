@@ -1,0 +1,75 @@
+"""Config section ``[estimators]``: provider orders and validity thresholds."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Tuple
+
+
+@dataclass(frozen=True)
+class EstimatorsConfig:
+    # --- frontend: ordered providers per quantity (default order: paper 000 Table 1,
+    # best accuracy first, hardware AHRS / GPS first while healthy) -------------
+    roll_providers: Tuple[str, ...] = ("ahrs", "roll_track_rate", "roll_yaw_rate",
+                                       "roll_mag_heading_rate", "roll_gravity")
+    pitch_providers: Tuple[str, ...] = ("ahrs", "pitch_accel", "pitch_fpa_aoa",
+                                        "pitch_gravity")
+    heading_providers: Tuple[str, ...] = ("ahrs", "heading_gps_wind", "heading_mag",
+                                          "heading_gps_course")
+    track_providers: Tuple[str, ...] = ("gps", "track_wind")
+    groundspeed_providers: Tuple[str, ...] = ("gps", "groundspeed_wind")
+    #: a provider higher in the list must be valid this long before we switch back up
+    switch_up_hold_s: float = 1.0
+
+    # --- freshness ------------------------------------------------------------
+    #: the autopilot's attitude counts as present for this long after a sample
+    ahrs_max_age_s: float = 0.6
+    #: propagate the last AHRS attitude with the gyro (eq. 1) between its samples
+    ahrs_gyro_propagation: bool = True
+    imu_max_age_s: float = 0.5
+    gps_max_age_s: float = 1.0
+    air_max_age_s: float = 1.0
+    mag_max_age_s: float = 1.0
+
+    # --- derivatives (local regression over sample timestamps) ----------------
+    #: dTAS/dt and dH/dt window and polynomial order (1: line, 2: parabola)
+    derivative_window_s: float = 2.0
+    derivative_order: int = 2
+    #: dΨ/dt (GPS track, magnetic heading) window and order
+    rate_window_s: float = 1.5
+    rate_order: int = 2
+
+    # --- validity -------------------------------------------------------------
+    min_tas_m_s: float = 6.0
+    min_groundspeed_m_s: float = 4.0
+    #: roll estimators assume a steady turn: none while |p| is above this
+    max_roll_rate_rad_s: float = 0.7
+    #: §2.1 assumes quasi-steady flight: none while |ω| is above this
+    max_body_rate_rad_s: float = 0.7
+    #: gravity-direction companions: only when |f| is within this of g …
+    gravity_max_accel_dev_m_s2: float = 0.4
+    #: … and the body rates are below this (not turning)
+    gravity_max_rate_rad_s: float = 0.06
+
+    # --- §2.2 parameter learning ---------------------------------------------
+    #: time constant of the recursive (exponentially forgetting) least squares
+    fpa_aoa_memory_s: float = 120.0
+    #: learning time before §2.2 gives estimates
+    fpa_aoa_min_learn_s: float = 5.0
+    #: learn an AoA offset α0 besides B (α = α0 + B·a_z/(g V_I² cosγ)); paper: False
+    fpa_aoa_offset: bool = True
+
+    # --- §2.6 / §2.7 wind learning --------------------------------------------
+    wind_tau_s: float = 30.0
+    wind_min_learn_s: float = 5.0
+
+    # --- §2.5 / magnetic heading ----------------------------------------------
+    #: learn the magnetic declination (+ installation offset) against the AHRS
+    mag_learn_declination: bool = True
+    mag_declination_tau_s: float = 30.0
+
+    # --- uncertainty model ----------------------------------------------------
+    accel_noise_m_s2: float = 0.15
+    gyro_noise_rad_s: float = 0.005
+    #: model-error floor added to every estimator's propagated uncertainty
+    model_sigma_rad: float = 0.01

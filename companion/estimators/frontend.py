@@ -1,0 +1,359 @@
+"""The virtual-sensor frontend: run every estimator each epoch, pick per quantity.
+
+Like ArduPilot's AP_AHRS frontend over its backends: every provider is updated at
+every epoch (a fallback is always warm), and for each quantity the first provider of
+a configured order (default: paper 000 Table 1, best accuracy first, the hardware
+AHRS / GPS first while healthy) that has a value and whose sensors are usable
+(``frame.usable``, the health monitor's verdict of the previous epoch) is chosen.
+A switch is announced once in ``frame.diagnostics["frontend_switches"]``; switching
+back *up* the list waits until the better provider has been valid for
+``switch_up_hold_s`` (no flapping on an estimator at its validity edge).
+
+Dependency order inside one epoch (so chains work when the AHRS is gone):
+pitch estimators → choose pitch → roll estimators (§2.3 uses this pitch) → choose
+roll → heading (magnetometer tilt-compensated with them) → wind learning → §2.6.
+Magnetometer headings for dΨ_M/dt are levelled at each magnetometer sample with
+the previous epoch's virtual roll/pitch.
+
+Writes the public virtual channels of :mod:`companion.reference` (``roll``,
+``pitch``, ``heading``, ``track``, ``groundspeed`` and the ``*_source`` labels),
+one channel per estimator, and per-estimator uncertainty for the health monitor in
+``frame.diagnostics["estimators"][name] = {"sigma_rad": …, "reason": …}``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional
+
+from ..channels import Channel
+from ..core import Component, EpochFrame, SensorCache
+from ..reference import VIRTUAL_CHANNELS, VIRTUAL_LABELS
+from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
+from .ahrs_provider import AHRS_SOURCES, AhrsTracker
+from .base import Estimate, Inputs
+from .config import EstimatorsConfig
+from .gravity import PitchGravity, RollGravity
+from .heading import HeadingGpsCourse, HeadingGpsWind, HeadingMag
+from .pitch_accel import PitchAccel
+from .pitch_fpa_aoa import PitchFpaAoa
+from .roll_mag_heading_rate import RollMagHeadingRate
+from .roll_track_rate import RollTrackRate
+from .roll_yaw_rate import RollYawRate
+from .signals import (RHO0, WindowDerivative, density_kg_m3, finite, pressure_altitude_m,
+                      tilt_compensated_heading)
+from .wind import GroundspeedWind, TrackWind, WindLearner
+
+QUANTITIES = ("roll", "pitch", "heading", "track", "groundspeed")
+EXTRA_LABELS = ("track_source", "groundspeed_source")
+WIND_CHANNELS = (
+    Channel("wind_north", "m_s", "wind (towards) north, learned while GPS/airspeed/AHRS good (§2.6)",
+            None, "e_wind_n"),
+    Channel("wind_east", "m_s", "wind (towards) east, learned while GPS/airspeed/AHRS good (§2.6)",
+            None, "e_wind_e"),
+)
+#: sensors that each non-estimator provider needs
+_PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",)}
+
+
+class _SourceLock:
+    """Follow one message source for a field (VFR_HUD vs SCALED_PRESSURE …), so a
+    derivative never mixes sources; move to another when it falls silent."""
+
+    __slots__ = ("source", "last_t", "silence_s")
+
+    def __init__(self, silence_s: float = 2.0):
+        self.source = None
+        self.last_t = -math.inf
+        self.silence_s = silence_s
+
+    def accept(self, source: str, t: float) -> bool:
+        if self.source is None or source == self.source or t - self.last_t > self.silence_s:
+            switched = self.source is not None and source != self.source
+            self.source = source
+            self.last_t = t
+            return True if not switched else None  # None = accepted after a switch
+        return False
+
+
+class VirtualSensorFrontend(Component):
+    name = "estimators"
+    labels = VIRTUAL_LABELS + EXTRA_LABELS
+
+    def __init__(self, config: Optional[EstimatorsConfig] = None):
+        self.cfg = c = config or EstimatorsConfig()
+        self.pitch_estimators = [PitchAccel(c), PitchFpaAoa(c), PitchGravity(c)]
+        self.roll_estimators = [RollTrackRate(c), RollYawRate(c), RollMagHeadingRate(c),
+                                RollGravity(c)]
+        self.heading_gps_wind = HeadingGpsWind(c)
+        self.heading_mag = HeadingMag(c)
+        self.heading_estimators = [self.heading_gps_wind, self.heading_mag, HeadingGpsCourse(c)]
+        self.track_wind = TrackWind(c)
+        self.groundspeed_wind = GroundspeedWind(c)
+        self.estimators = (self.pitch_estimators + self.roll_estimators
+                           + self.heading_estimators + [self.track_wind, self.groundspeed_wind])
+        self.channels = tuple(VIRTUAL_CHANNELS) + tuple(e.channel for e in self.estimators) \
+            + WIND_CHANNELS
+        self.sensors_of = {e.name: e.sensors for e in self.estimators}
+        self.sensors_of.update(_PROVIDER_SENSORS)
+        self.orders = {"roll": c.roll_providers, "pitch": c.pitch_providers,
+                       "heading": c.heading_providers, "track": c.track_providers,
+                       "groundspeed": c.groundspeed_providers}
+        known = set(self.sensors_of)
+        for quantity, order in self.orders.items():
+            for name in order:
+                if name not in known:
+                    raise ValueError(f"[estimators] {quantity}_providers: unknown provider "
+                                     f"{name!r} (known: {', '.join(sorted(known))})")
+        self.wind = WindLearner(c)
+        self.ahrs = AhrsTracker(c.ahrs_max_age_s, c.ahrs_gyro_propagation)
+        self.d_tas = WindowDerivative(c.derivative_window_s, c.derivative_order)
+        self.d_alt = WindowDerivative(c.derivative_window_s, c.derivative_order)
+        self.d_course = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
+        self.d_mag = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
+        self._tas_lock, self._alt_lock, self._gps_lock = _SourceLock(), _SourceLock(), _SourceLock()
+        self._tas = None  # (t, tas, ias)
+        self._gps: Optional[GpsSample] = None
+        self._current: Dict[str, Optional[str]] = {q: None for q in QUANTITIES}
+        self._valid_since: Dict[str, float] = {}
+        self._prev = {"roll": None, "pitch": None}
+        self.switch_count = 0
+        self.bad_samples = 0
+
+    # ------------------------------------------------------------------ observe
+    def observe(self, sample, cache: SensorCache) -> None:
+        try:
+            if isinstance(sample, ImuSample):
+                if cache.primary_imu_instance in (None, sample.instance):
+                    self.ahrs.on_gyro(sample.time_s, sample.gyro_rad_s)
+            elif isinstance(sample, AttitudeSample):
+                if sample.source in AHRS_SOURCES:
+                    self.ahrs.on_attitude(sample.time_s, sample.roll_rad, sample.pitch_rad,
+                                          sample.yaw_rad)
+            elif isinstance(sample, AirDataSample):
+                self._observe_air(sample, cache)
+            elif isinstance(sample, GpsSample):
+                self._observe_gps(sample)
+            elif isinstance(sample, MagSample):
+                if sample.instance == 0:
+                    self._observe_mag(sample)
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+            self.bad_samples += 1  # bad input is counted, never fatal
+
+    def _observe_air(self, s: AirDataSample, cache: SensorCache) -> None:
+        t = s.time_s
+        tas = s.tas_m_s
+        ias = s.ias_m_s
+        if not finite(tas) and finite(ias):
+            rho = density_kg_m3(_air(cache, "static_pressure_pa"), _air(cache, "temperature_k"))
+            tas = ias * math.sqrt(RHO0 / rho) if rho else ias
+        if finite(tas) and tas >= 0.0:
+            ok = self._tas_lock.accept(s.source, t)
+            if ok is None:
+                self.d_tas.reset()
+            if ok is not False:
+                self._tas = (t, tas, ias if finite(ias) else None)
+                self.d_tas.add(t, tas)
+        alt = s.baro_alt_m
+        if not finite(alt) and finite(s.static_pressure_pa):
+            alt = pressure_altitude_m(s.static_pressure_pa)
+        if finite(alt):
+            ok = self._alt_lock.accept(s.source, t)
+            if ok is None:
+                self.d_alt.reset()
+            if ok is not False:
+                self.d_alt.add(t, alt)
+
+    def _observe_gps(self, s: GpsSample) -> None:
+        if s.instance != 0 or not s.has_fix:
+            return
+        speed, course = s.ground_speed_m_s, s.course_rad
+        if s.vel_ned_m_s is not None and finite(s.vel_ned_m_s[0]) and finite(s.vel_ned_m_s[1]):
+            vn, ve = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
+            if not finite(speed):
+                speed = math.hypot(vn, ve)
+            if not finite(course):
+                course = math.atan2(ve, vn)
+        if not (finite(speed) and finite(course)):
+            return
+        ok = self._gps_lock.accept(s.source, s.time_s)
+        if ok is False:
+            return
+        if ok is None:
+            self.d_course.reset()
+        self._gps = s
+        if speed >= self.cfg.min_groundspeed_m_s:
+            self.d_course.add(s.time_s, course)
+        else:
+            self.d_course.reset()  # course is meaningless when (nearly) stopped
+
+    def _observe_mag(self, s: MagSample) -> None:
+        roll, pitch = self._prev["roll"], self._prev["pitch"]
+        if roll is None or pitch is None:
+            return
+        psi = tilt_compensated_heading(s.field_gauss, roll, pitch)
+        if psi is not None:
+            self.d_mag.add(s.time_s, psi)
+
+    # -------------------------------------------------------------------- epoch
+    def _inputs(self, frame: EpochFrame) -> Inputs:
+        c, cache, now = self.cfg, frame.cache, frame.time_s
+        usable = frame.usable
+        x = Inputs(now=now)
+        if usable("imu"):
+            f = w = None
+            fi = cache.filtered_imu
+            if fi is not None and now - fi.time_s <= c.imu_max_age_s + fi.accel_delay_s:
+                f, w = fi.specific_force_m_s2, fi.gyro_rad_s
+            else:
+                imu = cache.fresh(cache.imu, now, c.imu_max_age_s)
+                if imu is not None:
+                    f, w = imu.specific_force_m_s2, imu.gyro_rad_s
+            if f is not None and usable("accel") and all(finite(v) for v in f):
+                x.specific_force = tuple(f)
+            if w is not None and usable("gyro") and all(finite(v) for v in w):
+                x.gyro = tuple(w)
+        if usable("airspeed") and self._tas is not None and now - self._tas[0] <= c.air_max_age_s:
+            x.tas, x.ias = self._tas[1], self._tas[2]
+            x.tas_rate = self.d_tas.rate(now, c.air_max_age_s)
+        if usable("baro"):
+            x.climb_rate = self.d_alt.rate(now, c.air_max_age_s)
+        gps = self._gps
+        if usable("gps") and gps is not None and now - gps.time_s <= c.gps_max_age_s:
+            v = gps.vel_ned_m_s
+            if v is not None and finite(v[0]) and finite(v[1]):
+                x.gps_vel_ne = (v[0], v[1])
+            speed, course = gps.ground_speed_m_s, gps.course_rad
+            if not finite(speed) and x.gps_vel_ne:
+                speed = math.hypot(*x.gps_vel_ne)
+            if not finite(course) and x.gps_vel_ne:
+                course = math.atan2(x.gps_vel_ne[1], x.gps_vel_ne[0])
+            x.gps_speed = speed if finite(speed) else None
+            x.gps_course = course if finite(course) else None
+            if x.gps_vel_ne is None and x.gps_speed is not None and x.gps_course is not None:
+                x.gps_vel_ne = (x.gps_speed * math.cos(x.gps_course),
+                                x.gps_speed * math.sin(x.gps_course))
+            x.course_rate = self.d_course.rate(now, c.gps_max_age_s)
+        if usable("mag"):
+            mag = cache.fresh(cache.mag, now, c.mag_max_age_s)
+            if mag is not None and all(finite(v) for v in mag.field_gauss):
+                x.mag_field = tuple(mag.field_gauss)
+            x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
+        aero = cache.fresh(cache.aero, now, c.air_max_age_s)
+        if aero is not None and finite(aero.aoa_rad):
+            x.aoa = aero.aoa_rad
+        if usable("ahrs"):
+            att = self.ahrs.current(now, use_gyro=x.gyro is not None)
+            if att is not None:
+                x.ahrs_roll, x.ahrs_pitch, x.ahrs_heading = att
+        x.roll, x.pitch = self._prev["roll"], self._prev["pitch"]
+        return x
+
+    def _run(self, estimators, x, out: Dict[str, Optional[Estimate]], diag: dict) -> None:
+        for est in estimators:
+            result = est.estimate(x)
+            out[est.name] = result
+            diag[est.name] = {"sigma_rad": result.sigma if result else None,
+                              "reason": est.reason}
+
+    def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
+                frame: EpochFrame) -> Optional[Estimate]:
+        now, order = frame.time_s, self.orders[quantity]
+        valid = {}
+        for name in order:
+            est = candidates.get(name)
+            key = f"{quantity}:{name}"
+            if est is not None and all(frame.usable(s) for s in self.sensors_of[name]):
+                valid[name] = est
+                self._valid_since.setdefault(key, now)
+            else:
+                self._valid_since.pop(key, None)
+        current = self._current[quantity]
+        rank = {name: i for i, name in enumerate(order)}
+        chosen = None
+        for name in order:
+            if name not in valid:
+                continue
+            climbing_up = (current is not None and name != current
+                           and rank[name] < rank.get(current, len(order)))
+            if climbing_up and now - self._valid_since[f"{quantity}:{name}"] < self.cfg.switch_up_hold_s:
+                if current in valid:
+                    continue  # keep the current provider until the better one is settled
+            chosen = name
+            break
+        if chosen != current:
+            self.switch_count += 1
+            frame.diagnostics.setdefault("frontend_switches", []).append(
+                f"{quantity}: {current or 'none'} -> {chosen or 'none'}")
+            self._current[quantity] = chosen
+        if chosen is None:
+            return None
+        label = f"{quantity}_source"
+        if label in self.labels:
+            frame.labels[label] = chosen
+        return valid[chosen]
+
+    def epoch(self, frame: EpochFrame) -> None:
+        x = self._inputs(frame)
+        values, diag = frame.values, {}
+        results: Dict[str, Optional[Estimate]] = {}
+        ahrs = (Estimate(x.ahrs_roll, 0.0), Estimate(x.ahrs_pitch, 0.0),
+                Estimate(x.ahrs_heading, 0.0)) if x.ahrs_roll is not None else (None, None, None)
+        chosen: Dict[str, Optional[Estimate]] = {}
+
+        self._run(self.pitch_estimators, x, results, diag)
+        chosen["pitch"] = self._choose("pitch", dict(results, ahrs=ahrs[1]), frame)
+        if chosen["pitch"] is not None:
+            x.pitch = chosen["pitch"].value
+
+        self._run(self.roll_estimators, x, results, diag)
+        chosen["roll"] = self._choose("roll", dict(results, ahrs=ahrs[0]), frame)
+        if chosen["roll"] is not None:
+            x.roll = chosen["roll"].value
+
+        self.wind.update(x)
+        x.wind_ne = self.wind.wind_ne if self.wind.ready else None
+        for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
+            est.wind_sigma = self.wind.sigma_m_s
+        self._run(self.heading_estimators, x, results, diag)
+        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2]), frame)
+
+        # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
+        mag = results.get("heading_mag")
+        x.heading_no_gps = (x.ahrs_heading if x.ahrs_heading is not None
+                            else (mag.value if mag is not None else None))
+        self._run((self.track_wind, self.groundspeed_wind), x, results, diag)
+        gps_track = gps_speed = None
+        if x.gps_course is not None and x.gps_speed is not None:
+            gps_track = Estimate(x.gps_course, 0.01)
+            gps_speed = Estimate(x.gps_speed, 0.3)
+        chosen["track"] = self._choose("track", dict(results, gps=gps_track), frame)
+        chosen["groundspeed"] = self._choose("groundspeed", dict(results, gps=gps_speed), frame)
+
+        for est in self.estimators:
+            r = results.get(est.name)
+            values[est.channel.name] = r.value if r is not None else None
+        for q in QUANTITIES:
+            values[q] = chosen[q].value if chosen[q] is not None else None
+        wind = x.wind_ne
+        values["wind_north"] = wind[0] if wind else None
+        values["wind_east"] = wind[1] if wind else None
+        self._prev["roll"], self._prev["pitch"] = values["roll"], values["pitch"]
+
+        frame.diagnostics["estimators"] = diag
+        frame.diagnostics["frontend"] = {
+            q: {"source": self._current[q],
+                "sigma_rad": chosen[q].sigma if chosen[q] is not None else None}
+            for q in QUANTITIES}
+        frame.diagnostics["wind_ne_m_s"] = wind
+
+
+def _air(cache: SensorCache, name: str):
+    entry = cache.air.get(name)
+    return entry[1] if entry else None
+
+
+def build_frontend(config) -> VirtualSensorFrontend:
+    """The frontend from a full config (``config.estimators``) or defaults."""
+    section = getattr(config, "estimators", None) if config is not None else None
+    return VirtualSensorFrontend(section if isinstance(section, EstimatorsConfig) else None)

@@ -1,0 +1,70 @@
+"""Companions: roll and pitch from the gravity direction in steady flight.
+
+Not in paper 000; the classic accelerometer levelling a user expects as a last
+resort. In unaccelerated flight the specific force is −g expressed in body axes:
+f = (g sinΘ, −g sinΦ cosΘ, −g cosΦ cosΘ), so
+
+    Φ = atan2(−f_y, −f_z),   Θ = atan2(f_x, √(f_y² + f_z²)).
+
+In a coordinated turn the specific force stays on the body z axis and these read
+zero bank, so they are given only when |f| is within ``gravity_max_accel_dev`` of g
+*and* the gyro shows no turning (|ω| below ``gravity_max_rate``); without a usable
+gyro the steadiness cannot be checked and there is no estimate.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..channels import Channel
+from .base import Estimator, rss
+
+
+def _steady(x, c):
+    if x.specific_force is None:
+        return "no accelerometer"
+    if x.gyro is None:
+        return "no gyro to check steadiness"
+    fx, fy, fz = x.specific_force
+    if abs(math.sqrt(fx * fx + fy * fy + fz * fz) - x.g) > c.gravity_max_accel_dev_m_s2:
+        return "accelerated flight (|f| != g)"
+    p, q, r = x.gyro
+    if p * p + q * q + r * r > c.gravity_max_rate_rad_s ** 2:
+        return "rotating (turn or manoeuvre)"
+    return None
+
+
+class RollGravity(Estimator):
+    name = "roll_gravity"
+    channel = Channel("roll_gravity", "rad",
+                      "roll from the gravity direction, steady unaccelerated flight only (companion, not paper 000)",
+                      "roll", "e_r_grav")
+    sensors = ("imu", "accel", "gyro")
+    signals = ("specific_force", "gyro (steadiness)")
+
+    def compute(self, x):
+        why = _steady(x, self.config)
+        if why:
+            return self.missing(why)
+        fx, fy, fz = x.specific_force
+        sigma = rss(self.config.accel_noise_m_s2 / x.g, self.config.gravity_max_accel_dev_m_s2 / x.g,
+                    self.config.model_sigma_rad)
+        return math.atan2(-fy, -fz), sigma
+
+
+class PitchGravity(Estimator):
+    name = "pitch_gravity"
+    channel = Channel("pitch_gravity", "rad",
+                      "pitch from the gravity direction, steady unaccelerated flight only (companion, not paper 000)",
+                      "pitch", "e_p_grav")
+    sensors = ("imu", "accel", "gyro")
+    signals = ("specific_force", "gyro (steadiness)")
+
+    def compute(self, x):
+        why = _steady(x, self.config)
+        if why:
+            return self.missing(why)
+        fx, fy, fz = x.specific_force
+        sigma = rss(self.config.accel_noise_m_s2 / x.g, self.config.gravity_max_accel_dev_m_s2 / x.g,
+                    self.config.model_sigma_rad)
+        return math.atan2(fx, math.sqrt(fy * fy + fz * fz)), sigma

@@ -1,0 +1,110 @@
+"""Heading providers: §2.7 GPS minus learned wind, GPS course, magnetometer.
+
+§2.7 (heading from GPS): "determined using the method described in the case 2.6,
+using the ground speed, the track angle and wind speed components" — i.e. eq. 15
+solved for the air velocity: V_air = v_GPS − U, Ψ_E = atan2(V_air,E, V_air,N). Needs
+no airspeed, magnetometer or gyro; its error is the wind error over the airspeed.
+
+Companions (clearly not paper 000):
+* ``heading_gps_course`` — the GPS course itself, used when no wind is known; it
+  is off by the crab angle (asin(crosswind / V)).
+* ``heading_mag`` — the tilt-compensated magnetometer heading (with the frontend's
+  roll/pitch) plus a declination/installation offset learned against the AHRS
+  heading while it is trusted (circular mean), frozen otherwise. No estimate until
+  the offset has been learned.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..channels import Channel
+from .base import Estimator, rss
+from .signals import tilt_compensated_heading, wrap_2pi, wrap_pi
+
+
+class HeadingGpsWind(Estimator):
+    name = "heading_gps_wind"
+    channel = Channel("heading_gps_wind", "rad_2pi",
+                      "heading from GPS ground velocity minus learned wind (paper 000 §2.7)",
+                      "yaw", "e_h_gpsw")
+    sensors = ("gps",)
+    signals = ("gps velocity N/E", "learned wind")
+    wind_sigma = 1.0  # set by the frontend from the learner
+
+    def compute(self, x):
+        c = self.config
+        if x.gps_vel_ne is None:
+            return self.missing("no GPS velocity")
+        if x.wind_ne is None:
+            return self.missing("wind not learned")
+        an = x.gps_vel_ne[0] - x.wind_ne[0]
+        ae = x.gps_vel_ne[1] - x.wind_ne[1]
+        va = math.hypot(an, ae)
+        if va < c.min_tas_m_s:
+            return self.missing("air speed (GPS - wind) below minimum")
+        return wrap_2pi(math.atan2(ae, an)), rss(self.wind_sigma / va, 0.03, c.model_sigma_rad)
+
+
+class HeadingGpsCourse(Estimator):
+    name = "heading_gps_course"
+    channel = Channel("heading_gps_course", "rad_2pi",
+                      "heading := GPS course, wind unknown; off by the crab angle (companion, not paper 000)",
+                      "yaw", "e_h_cog")
+    sensors = ("gps",)
+    signals = ("gps course", "gps ground speed")
+    typical_wind_m_s = 3.0
+
+    def compute(self, x):
+        if x.gps_course is None or x.gps_speed is None:
+            return self.missing("no GPS course")
+        if x.gps_speed < self.config.min_groundspeed_m_s:
+            return self.missing("ground speed below minimum")
+        return wrap_2pi(x.gps_course), math.atan(self.typical_wind_m_s / x.gps_speed)
+
+
+class HeadingMag(Estimator):
+    name = "heading_mag"
+    channel = Channel("heading_mag", "rad_2pi",
+                      "tilt-compensated magnetometer heading + learned declination (companion, not paper 000)",
+                      "yaw", "e_h_mag")
+    sensors = ("mag",)
+    signals = ("mag field", "roll/pitch (frontend)", "ahrs heading (offset learning)")
+
+    def __init__(self, config):
+        super().__init__(config)
+        self._s = 0.0
+        self._c = 0.0
+        self.learn_time_s = 0.0
+        self._last_t = None
+
+    @property
+    def offset_rad(self):
+        if self.learn_time_s <= 0.0:
+            return None
+        return math.atan2(self._s, self._c)
+
+    def compute(self, x):
+        c = self.config
+        dt = 0.0 if self._last_t is None else min(max(x.now - self._last_t, 0.0), 0.2)
+        self._last_t = x.now
+        if x.mag_field is None:
+            return self.missing("no magnetometer")
+        if x.roll is None or x.pitch is None:
+            return self.missing("no roll/pitch for tilt compensation")
+        psi_m = tilt_compensated_heading(x.mag_field, x.roll, x.pitch)
+        if psi_m is None:
+            return self.missing("degenerate magnetic field")
+        if c.mag_learn_declination and x.ahrs_heading is not None and dt > 0.0:
+            d = wrap_pi(x.ahrs_heading - psi_m)
+            a = 1.0 - math.exp(-dt / c.mag_declination_tau_s) if self.learn_time_s > 0 else 1.0
+            self._s += a * (math.sin(d) - self._s)
+            self._c += a * (math.cos(d) - self._c)
+            self.learn_time_s += dt
+        off = self.offset_rad
+        if off is None:
+            return self.missing("declination not learned yet")
+        # spread of the learned offset (1 − R ≈ σ²/2 for a wrapped normal)
+        resultant = min(1.0, math.hypot(self._s, self._c))
+        spread = math.sqrt(max(2.0 * (1.0 - resultant), 0.0))
+        return wrap_2pi(psi_m + off), rss(spread, 0.03, c.model_sigma_rad)

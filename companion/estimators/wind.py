@@ -1,0 +1,121 @@
+"""§2.6 — track angle and ground speed from TAS, heading and the learned wind (eq. 15).
+
+Wind is learned while GPS, airspeed and a trusted (AHRS) heading are all good:
+U = v_GPS − V_h·(cosΨ, sinΨ), averaged with a first-order filter (time constant
+``wind_tau_s``); it is frozen otherwise (paper: "calculated before malfunctions").
+V_h is the horizontal TAS, √(V_T² − (dH/dt)²) when the baro climb rate is known.
+
+Eq. 15 as printed reads GS_E = V_T cosΨ + U_E and GS_N = V_T sinΨ + U_N. With Ψ
+measured clockwise from north (Figure 2, 0–360° headings) the north component of the
+air velocity is V cosΨ and the east one V sinΨ, so sin and cos are swapped in
+print. The correct form, used and tested here (heading 90° ⇒ flying east):
+
+    GS_N = V_T cosΨ + U_N,   GS_E = V_T sinΨ + U_E,   KD_E = atan2(GS_E, GS_N)
+
+(atan2 rather than arctan(GS_E/GS_N) gives the quadrant; the result is normalised
+to [0, 2π) as §2.6 asks). Heading comes from a provider that does not use GPS
+(AHRS, else the magnetometer), so these are independent of the GPS they replace.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..channels import Channel
+from .base import Estimator, rss
+from .signals import wrap_2pi
+
+
+class WindLearner:
+    """Wind (N, E) in m/s learned against GPS, with a scatter estimate."""
+
+    def __init__(self, config):
+        self.config = config
+        self.wind_ne = None
+        self.learn_time_s = 0.0
+        self.var = 4.0  # m²/s², scatter of the instantaneous wind about the mean
+        self._last_t = None
+
+    def update(self, x) -> None:
+        c = self.config
+        dt = 0.0 if self._last_t is None else min(max(x.now - self._last_t, 0.0), 0.2)
+        self._last_t = x.now
+        if (x.gps_vel_ne is None or x.tas is None or x.ahrs_heading is None
+                or x.tas < c.min_tas_m_s or dt <= 0.0):
+            return  # frozen
+        v_h = x.tas
+        if x.climb_rate is not None and abs(x.climb_rate[0]) < x.tas:
+            v_h = math.sqrt(x.tas * x.tas - x.climb_rate[0] ** 2)
+        un = x.gps_vel_ne[0] - v_h * math.cos(x.ahrs_heading)
+        ue = x.gps_vel_ne[1] - v_h * math.sin(x.ahrs_heading)
+        if self.wind_ne is None:
+            self.wind_ne = (un, ue)
+        else:
+            a = 1.0 - math.exp(-dt / c.wind_tau_s)
+            wn, we = self.wind_ne
+            dn, de = un - wn, ue - we
+            self.wind_ne = (wn + a * dn, we + a * de)
+            b = min(1.0, dt / 10.0)
+            self.var += b * (0.5 * (dn * dn + de * de) - self.var)
+        self.learn_time_s += dt
+
+    @property
+    def ready(self) -> bool:
+        return self.wind_ne is not None and self.learn_time_s >= self.config.wind_min_learn_s
+
+    @property
+    def sigma_m_s(self) -> float:
+        """Uncertainty of the mean wind: scatter over the filter's memory, floored."""
+        return max(0.3, math.sqrt(self.var) * 0.5)
+
+
+def _ground_velocity(x):
+    """Eq. 15 (corrected sin/cos): ground velocity N, E from TAS, heading, wind."""
+    psi = x.heading_no_gps
+    un, ue = x.wind_ne
+    return x.tas * math.cos(psi) + un, x.tas * math.sin(psi) + ue
+
+
+class TrackWind(Estimator):
+    name = "track_wind"
+    channel = Channel("track_wind", "rad_2pi",
+                      "track from TAS, heading and learned wind (paper 000 §2.6, eq. 15, sin/cos corrected)",
+                      None, "e_trk_w")
+    sensors = ("airspeed",)
+    signals = ("tas", "heading (AHRS or magnetometer)", "learned wind")
+    wind_sigma = 1.0  # set by the frontend from the learner
+
+    def compute(self, x):
+        c = self.config
+        if x.tas is None or x.tas < c.min_tas_m_s:
+            return self.missing("no TAS above minimum")
+        if x.heading_no_gps is None:
+            return self.missing("no heading independent of GPS")
+        if x.wind_ne is None:
+            return self.missing("wind not learned")
+        gn, ge = _ground_velocity(x)
+        gs = math.hypot(gn, ge)
+        if gs < c.min_groundspeed_m_s:
+            return self.missing("estimated ground speed below minimum")
+        return wrap_2pi(math.atan2(ge, gn)), rss(self.wind_sigma / gs, 0.03, c.model_sigma_rad)
+
+
+class GroundspeedWind(Estimator):
+    name = "groundspeed_wind"
+    channel = Channel("groundspeed_wind", "m_s",
+                      "ground speed from TAS, heading and learned wind (paper 000 §2.6, eq. 15)",
+                      None, "e_gs_w")
+    sensors = ("airspeed",)
+    signals = ("tas", "heading (AHRS or magnetometer)", "learned wind")
+    wind_sigma = 1.0
+
+    def compute(self, x):
+        c = self.config
+        if x.tas is None or x.tas < c.min_tas_m_s:
+            return self.missing("no TAS above minimum")
+        if x.heading_no_gps is None:
+            return self.missing("no heading independent of GPS")
+        if x.wind_ne is None:
+            return self.missing("wind not learned")
+        gn, ge = _ground_velocity(x)
+        return math.hypot(gn, ge), rss(self.wind_sigma, 0.03 * x.tas)
