@@ -61,6 +61,20 @@ def _break_wraps(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def finite_series(t: np.ndarray, values: np.ndarray, min_gap_s: float = 1.0):
+    """The finite points of a series, with a NaN break wherever consecutive points are
+    more than a gap apart. A 2.5 Hz reference in a 10 Hz table is mostly empty cells;
+    plotting it raw would leave isolated, invisible points."""
+    ok = np.isfinite(values) & np.isfinite(t)
+    tt, vv = t[ok], values[ok].astype(float)
+    if len(tt) < 2:
+        return tt, vv
+    dt = np.diff(tt)
+    gap = max(min_gap_s, 5.0 * float(np.median(dt)))
+    breaks = np.nonzero(dt > gap)[0] + 1
+    return np.insert(tt, breaks, np.nan), np.insert(vv, breaks, np.nan)
+
+
 def estimator_colors(estimators: Sequence[Estimator]) -> Dict[str, str]:
     cmap = plt.get_cmap("tab20")
     names = sorted(e.column for e in estimators)
@@ -73,6 +87,10 @@ def _shade_sources(ax, t: np.ndarray, labels: Optional[List[str]]) -> List[Patch
         return []
     names = sorted({s for s in labels if s})
     handles = []
+    if names and any(not s for s in labels):  # the virtual output was empty there
+        ax.fill_between(t, 0, 1, where=np.array([not s for s in labels]), step="post",
+                        transform=ax.get_xaxis_transform(), color="#7f7f7f", alpha=0.18, linewidth=0)
+        handles.append(Patch(color="#7f7f7f", alpha=0.3, label="source: none (no output)"))
     trans = ax.get_xaxis_transform()
     arr = np.array(labels, dtype=object)
     for i, name in enumerate(names):
@@ -118,19 +136,23 @@ def attitude_figure(outputs: ReplayOutputs, axis: str, injections, colors) -> Op
     if len(t) == 0 or (ref is None and virtual is None and not shown):
         return None
     circular = axis in CIRCULAR
-    prep = (lambda v: _break_wraps(v % 360.0)) if circular else (lambda v: v)
+    def series(v):
+        tt, vv = finite_series(t, v)
+        return tt, (_break_wraps(vv % 360.0) if circular else vv)
+
     fig, axes = _new(height=4.2)
     ax = axes[0][0]
     handles = _shade_sources(ax, t, outputs.labels.get(SOURCE_COLUMN[axis]))
     for est in shown:
-        ax.plot(t, prep(outputs.numeric[est.column]), color=colors[est.column], linewidth=0.8,
+        ax.plot(*series(outputs.numeric[est.column]), color=colors[est.column], linewidth=0.8,
                 linestyle="--" if est.axis == "track" else "-", label=est.column)
     if virtual is not None:
-        ax.plot(t, prep(virtual), color="#000080", linewidth=2.0, alpha=0.8,
+        ax.plot(*series(virtual), color="#000080", linewidth=2.0, alpha=0.8,
                 label=f"{VIRTUAL_COLUMN[axis]} (virtual output)")
     if ref is not None:
-        ax.plot(t, prep(ref), color="black", linewidth=1.2, label=f"{REFERENCE_COLUMN[axis]} (recorded)")
+        ax.plot(*series(ref), color="black", linewidth=1.2, label=f"{REFERENCE_COLUMN[axis]} (recorded)")
     handles += _mark_faults(ax, injections, outputs.events, float(t[-1]))
+    ax.set_xlim(float(t[0]), float(t[-1]))
     ax.set_xlabel("autopilot time [s]")
     ax.set_ylabel(f"{axis} [deg]")
     if circular:
@@ -158,9 +180,10 @@ def error_figure(outputs: ReplayOutputs, est: Estimator, color: str, injections,
     unit = "deg" if est.unit == "deg" else "m/s"
     fig, axes = _new(1, 2, height=2.8, gridspec_kw={"width_ratios": (3.2, 1.0)})
     trace, hist = axes[0]
-    trace.plot(t, err, color=color, linewidth=0.8)
+    trace.plot(*finite_series(t, err), color=color, linewidth=0.8)
     trace.axhline(0.0, color="black", linewidth=0.6)
     _mark_faults(trace, injections, [], float(t[-1]))
+    trace.set_xlim(float(t[0]), float(t[-1]))
     trace.set_xlabel("autopilot time [s]")
     trace.set_ylabel(f"error [{unit}]")
     trace.grid(True, alpha=0.3)
@@ -214,7 +237,7 @@ def spectrogram_figure(outputs: ReplayOutputs) -> Optional[Figure_]:
     if not axes_present or fs is None or len(t) < 64:
         return None
     nperseg = int(min(256, max(32, len(t) // 16)))
-    fig, axes = _new(len(axes_present), 2, height=2.6, sharex=True, sharey=True)
+    fig, axes = _new(len(axes_present), 2, height=2.8, sharex=True, sharey=True, layout="constrained")
     for row, a in enumerate(axes_present):
         spectra = []
         for kind in ("raw", "filt"):
@@ -232,10 +255,11 @@ def spectrogram_figure(outputs: ReplayOutputs) -> Optional[Figure_]:
         fig.colorbar(mesh, ax=list(axes[row]), label="PSD [dB re (m/s\u00b2)\u00b2/Hz]")
     for ax in axes[-1]:
         ax.set_xlabel("autopilot time [s]")
+        ax.set_xlim(float(t[0]), float(t[-1]))
     bw = outputs.column("accel_bandwidth_hz")
     if bw is not None:
         for ax in axes[:, 1]:
-            ax.plot(t, bw, color="white", linewidth=1.0, label="chosen bandwidth")
+            ax.plot(*finite_series(t, bw), color="white", linewidth=1.0, label="chosen bandwidth")
     return Figure_("prefilter_spectrogram.png", "Accelerometer spectrum before and after the pre-filter",
                    f"Spectrogram (Hann window, {nperseg} samples at {fs:.1f} Hz) of the raw (left) "
                    "and pre-filtered (right) specific force; white line: the bandwidth the "
@@ -254,14 +278,15 @@ def bandwidth_figure(outputs: ReplayOutputs, injections) -> Optional[Figure_]:
     ax = axes[0][0]
     lines = []
     if bw is not None:
-        lines += ax.plot(t, bw, color="#1f77b4", linewidth=1.2, label="accel bandwidth [Hz]")
+        lines += ax.plot(*finite_series(t, bw), color="#1f77b4", linewidth=1.2, label="accel bandwidth [Hz]")
         ax.set_ylabel("bandwidth [Hz]")
     if delay is not None:
         twin = ax.twinx() if bw is not None else ax
-        lines += twin.plot(t, delay * 1000.0, color="#ff7f0e", linewidth=1.0,
+        lines += twin.plot(*finite_series(t, delay * 1000.0), color="#ff7f0e", linewidth=1.0,
                            label="accel delay [ms]")
         twin.set_ylabel("delay [ms]")
     _mark_faults(ax, injections, [], float(t[-1]))
+    ax.set_xlim(float(t[0]), float(t[-1]))
     ax.set_xlabel("autopilot time [s]")
     ax.grid(True, alpha=0.3)
     ax.legend(handles=lines, loc="upper right", fontsize=8)
@@ -288,7 +313,24 @@ def health_state_spans(events: Sequence[dict], sensor: str, t0: float, t1: float
     return spans
 
 
+def label_spans(t: np.ndarray, labels: Sequence[str], empty: str = "unknown"):
+    """[(start, end, label)] runs of a per-row label column; a run ends where the next begins."""
+    spans = []
+    if len(t) == 0:
+        return spans
+    start, current = float(t[0]), labels[0] or empty
+    for time, label in zip(t[1:], labels[1:]):
+        label = label or empty
+        if label != current:
+            spans.append((start, float(time), current))
+            start, current = float(time), label
+    spans.append((start, float(t[-1]), current))
+    return spans
+
+
 def health_figure(outputs: ReplayOutputs, sensors: Sequence[str], injections) -> Optional[Figure_]:
+    """Per-sensor state bars from the ``health_<sensor>`` columns when the CSV has
+    them (state at every epoch), otherwise from the transitions in events.jsonl."""
     t = outputs.time_s
     if len(t) == 0:
         return None
@@ -297,7 +339,10 @@ def health_figure(outputs: ReplayOutputs, sensors: Sequence[str], injections) ->
     ax = axes[0][0]
     used = set()
     for i, sensor in enumerate(sensors):
-        for start, end, state in health_state_spans(outputs.events, sensor, t0, t1):
+        column = outputs.labels.get(f"health_{sensor}")
+        spans = (label_spans(t, column) if column is not None
+                 else health_state_spans(outputs.events, sensor, t0, t1))
+        for start, end, state in spans:
             used.add(state)
             ax.broken_barh([(start, end - start)], (i - 0.4, 0.8),
                            facecolors=STATE_COLORS.get(state, "#555555"))
@@ -316,7 +361,11 @@ def health_figure(outputs: ReplayOutputs, sensors: Sequence[str], injections) ->
     if injections:
         handles.append(Patch(facecolor="none", edgecolor="#d62728", hatch="///", label="injected fault"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
-    ax.set_title("Health per sensor (from events.jsonl)")
+    for event in outputs.events:
+        if event.get("sensor") in sensors:
+            ax.plot([event["time_boot_s"]], [list(sensors).index(event["sensor"])], marker="|",
+                    color="black", markersize=14)
+    ax.set_title("Health per sensor (bars: state; black ticks: transitions in events.jsonl)")
     fig.tight_layout()
     return Figure_("health_timeline.png", "Health timeline per sensor",
                    "State of each sensor over time as the health monitor reported it "

@@ -15,7 +15,7 @@ from typing import List, Optional
 
 from ..health_types import SENSORS
 from . import figures, html
-from .data import AXES, ReplayOutputs, load_outputs
+from .data import AXES, VIRTUAL_COLUMN, Estimator, ReplayOutputs, axis_of, load_outputs
 from .injections import parse_injections
 from .paper import CITATION, OTHER_SECTIONS, TABLE_1, paper_row
 
@@ -60,7 +60,6 @@ def accuracy_rows(outputs: ReplayOutputs) -> List[dict]:
         variable, section = OTHER_SECTIONS.get(column, (None, "\u2014"))
         if variable is None:
             est = present.get(column)
-            from .data import axis_of
             axis = est.axis if est else axis_of(column, entry if isinstance(entry, dict) else None)
             variable = _VARIABLE.get(axis or "", "\u2014")
         rows.append(dict(number="", variable=variable, section=section, column=column,
@@ -96,9 +95,15 @@ def num_cell_tagged(value, tag: str, **kw) -> str:
 
 def _summary_table(summary: dict) -> str:
     rows = []
+    flat = {}
     for key, value in summary.items():
-        if key in ("estimators", "injections") or isinstance(value, (dict, list)):
+        if key in ("estimators", "injections", "config"):
             continue
+        if isinstance(value, dict):  # one level of counters, e.g. decode.bad_frames
+            flat.update({f"{key}.{k}": v for k, v in value.items() if not isinstance(v, (dict, list))})
+        elif not isinstance(value, list):
+            flat[key] = value
+    for key, value in flat.items():
         if isinstance(value, float):
             rows.append(html.row([html.text_cell(key), html.num_cell(value, digits=3)]))
         else:
@@ -116,6 +121,7 @@ def _events_table(events: List[dict]) -> str:
 
 def health_sensors(outputs: ReplayOutputs) -> List[str]:
     seen = [e.get("sensor") for e in outputs.events if isinstance(e.get("sensor"), str)]
+    seen += [c[len("health_"):] for c in outputs.labels if c.startswith("health_")]
     ordered = [s for s in SENSORS if s in seen]
     return ordered + sorted({s for s in seen if s not in SENSORS}) or list(SENSORS)
 
@@ -126,6 +132,9 @@ def build_figures(outputs: ReplayOutputs, injections) -> List[figures.Figure_]:
     out: List[Optional[figures.Figure_]] = []
     for axis in AXES:
         out.append(figures.attitude_figure(outputs, axis, injections, colors))
+    virtual = [Estimator(VIRTUAL_COLUMN[a], a, "deg") for a in AXES if VIRTUAL_COLUMN[a] in outputs.numeric]
+    for est in virtual:  # how well the virtual output stands in for the recorded attitude
+        out.append(figures.error_figure(outputs, est, "#000080", injections, scored.get(est.column)))
     for est in outputs.estimators:
         out.append(figures.error_figure(outputs, est, colors[est.column], injections, scored.get(est.column)))
     out.append(figures.bandwidth_figure(outputs, injections))

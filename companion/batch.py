@@ -1,0 +1,199 @@
+"""Many logs at once: ``run_batch`` replays every log in its own process (one per
+core by default), one output folder per log, and writes an index report
+``OUT/index.html`` (+ ``OUT/index.json``) with one row per log.
+
+A log that fails — an exception in the replay, a worker that dies, a file with no
+readable data — becomes a row with its status and error; the batch carries on.
+Rows are in input order and every number comes from the log's own summary.json,
+so the same inputs give the same index.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import glob
+import json
+import logging
+import multiprocessing
+import os
+import traceback
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence
+
+log = logging.getLogger(__name__)
+
+LOG_SUFFIXES = (".tlog", ".bin", ".ulg")
+INDEX_NAME = "index.html"
+#: health states that count as a detection in the index
+DETECTION_STATES = ("suspect", "failed")
+
+
+def expand_inputs(inputs: Iterable) -> List[Path]:
+    """Files, folders (their logs, sorted) and glob patterns -> a list of log files."""
+    out: List[Path] = []
+    for item in inputs:
+        path = Path(item)
+        if path.is_dir():
+            out.extend(sorted(p for p in path.iterdir() if p.suffix.lower() in LOG_SUFFIXES))
+        elif any(ch in str(item) for ch in "*?[") and not path.exists():
+            out.extend(sorted(Path(p) for p in glob.glob(str(item))))
+        else:
+            out.append(path)
+    seen, unique = set(), []
+    for path in out:
+        key = str(path.resolve()) if path.exists() else str(path)
+        if key not in seen:
+            seen.add(key)
+            unique.append(path)
+    return unique
+
+
+def output_dirs(logs: Sequence[Path], out_root: Path) -> List[Path]:
+    """One folder per log named after its stem; repeated stems get ``_2``, ``_3`` …"""
+    used: Dict[str, int] = {}
+    dirs = []
+    for path in logs:
+        stem = path.stem or "log"
+        used[stem] = used.get(stem, 0) + 1
+        dirs.append(out_root / (stem if used[stem] == 1 else f"{stem}_{used[stem]}"))
+    return dirs
+
+
+def _replay_one(log_path: str, out_dir: str, injections: Sequence[str],
+                config_path: Optional[str], report: bool) -> dict:
+    """Worker: replay one log (and render its report). Never raises."""
+    result = {"log": log_path, "out_dir": out_dir, "status": "ok", "error": ""}
+    try:
+        from .config import load_config
+        from .replay import replay_log
+
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        config = load_config(config_path)  # None -> defaults
+        replay_log(Path(log_path), Path(out_dir), injections=tuple(injections), config=config,
+                   progress=False)
+    except Exception as exc:  # noqa: BLE001 - a bad log must not end the batch
+        result.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc(limit=8))
+        return result
+    if report:
+        try:
+            from .report import render_report
+
+            render_report(Path(out_dir))
+        except Exception as exc:  # noqa: BLE001
+            result.update(status="report failed", error=f"{type(exc).__name__}: {exc}",
+                          traceback=traceback.format_exc(limit=8))
+    return result
+
+
+def _number(summary: dict, *keys):
+    for key in keys:
+        value = summary.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return value
+    return None
+
+
+def index_row(result: dict) -> dict:
+    """Index row for one log from the worker's result and the files it left."""
+    out_dir = Path(result["out_dir"])
+    row = {"log": result["log"], "out_dir": out_dir.name, "status": result["status"],
+           "error": result.get("error", ""), "duration_s": None, "messages": None,
+           "bad_frames": None, "faults": 0, "detections": 0, "first_detection_s": None,
+           "rms_deg": {}, "report": None}
+    summary_path = out_dir / "summary.json"
+    if summary_path.exists():
+        try:
+            summary = json.loads(summary_path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            summary = {}
+            row["error"] = row["error"] or f"summary.json unreadable: {exc}"
+        row["duration_s"] = _number(summary, "flight_duration_s", "duration_s")
+        row["messages"] = _number(summary, "messages_read", "messages")
+        row["bad_frames"] = _number(summary, "bad_frames")
+        injections = summary.get("injections")
+        row["faults"] = len(injections) if isinstance(injections, list) else 0
+        estimators = summary.get("estimators") if isinstance(summary.get("estimators"), dict) else {}
+        row["rms_deg"] = {c: e.get("rms_deg") for c, e in estimators.items()
+                          if isinstance(e, dict) and isinstance(e.get("rms_deg"), (int, float))}
+        if row["status"] == "ok":
+            if not row["messages"]:
+                row.update(status="no data", error=row["error"] or "no messages could be read")
+            elif row["bad_frames"]:
+                row["status"] = "degraded"
+    elif row["status"] == "ok":
+        row.update(status="failed", error="replay wrote no summary.json")
+    events_path = out_dir / "events.jsonl"
+    if events_path.exists():
+        times = []
+        for line in events_path.read_text(errors="replace").splitlines():
+            try:
+                event = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(event, dict) and event.get("state") in DETECTION_STATES:
+                times.append(event.get("time_boot_s"))
+        row["detections"] = len(times)
+        finite = [t for t in times if isinstance(t, (int, float))]
+        row["first_detection_s"] = min(finite) if finite else None
+    if (out_dir / "report.html").exists():
+        row["report"] = f"{out_dir.name}/report.html"
+    return row
+
+
+def write_index(rows: List[dict], out_root: Path) -> Path:
+    from .report import html
+
+    columns = sorted({c for r in rows for c in r["rms_deg"]})
+    headers = ["log", "status", "duration [s]", "messages", "bad frames", "faults injected",
+               "detections", "first detection [s]"] + [f"RMS {c}" for c in columns] + ["error"]
+    body = []
+    for r in rows:
+        name = Path(r["log"]).name
+        link = (f'<td><a href="{html.esc(r["report"])}">{html.esc(name)}</a></td>' if r["report"]
+                else html.text_cell(name))
+        cells = [link, html.text_cell(r["status"]), html.num_cell(r["duration_s"], 1),
+                 html.num_cell(r["messages"], 0), html.num_cell(r["bad_frames"], 0),
+                 html.num_cell(r["faults"], 0), html.num_cell(r["detections"], 0),
+                 html.num_cell(r["first_detection_s"], 2)]
+        cells += [html.num_cell(r["rms_deg"].get(c), 2) for c in columns]
+        cells.append(html.text_cell(r["error"]))
+        cls = {"ok": ""}.get(r["status"], "failed" if r["status"] in ("failed", "no data") else "degraded")
+        body.append(html.row(cells, cls))
+    failed = sum(r["status"] not in ("ok", "degraded") for r in rows)
+    page = (f"<h1>Replay batch: {len(rows)} logs</h1><p class=\"note\">{len(rows) - failed} replayed, "
+            f"{failed} failed or empty. Click a header to sort; a log's name opens its report.</p>"
+            + html.table(headers, body, table_id="index"))
+    path = out_root / INDEX_NAME
+    path.write_text(html.page(f"Replay batch ({len(rows)} logs)", page), encoding="utf-8")
+    (out_root / "index.json").write_text(json.dumps(rows, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def run_batch(inputs: List[Path], out_root: Path, injections: Sequence[str] = (),
+              config_path: Optional[Path] = None, report: bool = True,
+              jobs: Optional[int] = None) -> Path:
+    """Replay every log in ``inputs`` (files, folders or globs) in parallel into
+    ``out_root/<log stem>/`` and write ``out_root/index.html``; returns its path."""
+    out_root = Path(out_root)
+    out_root.mkdir(parents=True, exist_ok=True)
+    logs = expand_inputs(inputs)
+    dirs = output_dirs(logs, out_root)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, max(1, len(logs))))
+    results: List[Optional[dict]] = [None] * len(logs)
+    args = [(str(p), str(d), tuple(injections), str(config_path) if config_path else None, report)
+            for p, d in zip(logs, dirs)]
+    log.info("batch: %d logs, %d worker processes", len(logs), jobs)
+    # spawn: workers start clean (no inherited threads or sockets from the caller)
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_replay_one, *a): i for i, a in enumerate(args)}
+        for future in cf.as_completed(futures):
+            i = futures[future]
+            try:
+                results[i] = future.result()
+            except Exception as exc:  # noqa: BLE001 - e.g. a worker killed by the OS
+                results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
+                              "error": f"worker died: {type(exc).__name__}: {exc}"}
+            log.info("batch: %s -> %s", Path(args[i][0]).name, results[i]["status"])
+    rows = [index_row(r) for r in results if r is not None]
+    return write_index(rows, out_root)
