@@ -1,0 +1,78 @@
+"""Replay throughput of the full pipeline against pymavlink's bare read of the same
+file, measured in the same run (issue 2's first figure).
+
+    python benchmarks/bench_replay.py [LOG ...]
+
+Prints JSON: for each log, messages/s of a bare ``recv_msg`` loop, messages/s and
+realtime factor of ``replay_log`` (decode, time base, every component, CSV), and
+their ratio (target >= 0.5: the pipeline costs no more than parsing does). Each
+figure is the best of ``--repeat`` runs, so a busy neighbour process does not
+decide it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pymavlink import mavutil  # noqa: E402
+
+from companion.replay import replay_log  # noqa: E402
+
+DEFAULT_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+
+
+def bare_read(path: Path) -> tuple[int, float]:
+    start = time.perf_counter()
+    conn = mavutil.mavlink_connection(str(path), robust_parsing=True, dialect="ardupilotmega")
+    n = 0
+    while conn.recv_msg() is not None:
+        n += 1
+    return n, time.perf_counter() - start
+
+
+def pipeline(path: Path) -> tuple[dict, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        summary = replay_log(path, Path(tmp))
+        return summary, time.perf_counter() - start
+
+
+def measure(path: Path, repeat: int) -> dict:
+    bare = min((bare_read(path) for _ in range(repeat)), key=lambda r: r[1])
+    full = min((pipeline(path) for _ in range(repeat)), key=lambda r: r[1])
+    summary, wall = full
+    bare_rate = bare[0] / bare[1]
+    pipe_rate = summary["messages_read"] / wall
+    return {
+        "log": path.name,
+        "messages": bare[0],
+        "bare_pymavlink_msgs_per_s": round(bare_rate),
+        "pipeline_msgs_per_s": round(pipe_rate),
+        "pipeline_realtime_factor": round(summary["flight_duration_s"] / wall, 1),
+        "throughput_ratio_vs_bare_read": round(pipe_rate / bare_rate, 3),
+        "target_ratio": 0.5,
+        "epochs": summary["rows"],
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("logs", nargs="*", type=Path)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    logs = args.logs or [DEFAULT_LOG]
+    results = [measure(p, args.repeat) for p in logs]
+    print(json.dumps({"benchmark": "replay_throughput", "results": results}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
