@@ -20,6 +20,7 @@ else:  # pragma: no cover
 
 
 from .estimators.config import EstimatorsConfig  # noqa: E402  (section)
+from .service.config import ServiceConfig, ZenohSectionConfig  # noqa: E402  (sections)
 
 
 class ConfigError(ValueError):
@@ -49,6 +50,8 @@ SECTIONS: Dict[str, type] = {
     "core": CoreConfig,
     "timebase": TimebaseConfig,
     "estimators": EstimatorsConfig,
+    "service": ServiceConfig,
+    "zenoh": ZenohSectionConfig,
 }
 
 

@@ -1,0 +1,91 @@
+"""Config sections of the live service: ``[service]`` (MAVLink side) and ``[zenoh]``.
+
+Both are frozen dataclasses registered in :data:`companion.config.SECTIONS`; every
+default below is the documented one (docs/service.md). An impossible value is a
+``ValueError`` naming the key, which the loader turns into a ``ConfigError``.
+No imports beyond the standard library: ``companion.config`` imports this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+def _check(ok: bool, key: str, message: str) -> None:
+    if not ok:
+        raise ValueError(f"{key}: {message}")
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    #: our MAVLink system id; 0 = the autopilot's own (the usual companion setup)
+    system_id: int = 0
+    #: our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)
+    component_id: int = 191
+    #: which vehicle to follow; 0 = the first autopilot heard
+    target_system: int = 0
+    #: HEARTBEAT rate
+    heartbeat_rate_hz: float = 1.0
+    #: highest rate of ATTITUDE / ATTITUDE_QUATERNION (one per output epoch up to this)
+    attitude_rate_hz: float = 50.0
+    #: rate of the NAMED_VALUE_FLOAT/INT set (one message per channel per cycle)
+    named_value_rate_hz: float = 2.0
+    #: rate of COMPANION_SNAPSHOT (project dialect)
+    snapshot_rate_hz: float = 5.0
+    #: ask the autopilot for the streams the pipeline needs
+    request_streams: bool = True
+    #: requested rate of the IMU messages (RAW_IMU/SCALED_IMU*/HIGHRES_IMU)
+    imu_rate_hz: float = 50.0
+    #: requested rate of the other messages (attitude, GPS, air data, wind)
+    stream_rate_hz: float = 10.0
+    #: no message from the autopilot for this long = link lost (inputs stale)
+    link_timeout_s: float = 2.0
+    #: time-base reorder window used live (replaces [timebase] reorder_window_s,
+    #: whose 0.2 s suits logs); it is the floor of input-to-output latency
+    reorder_window_s: float = 0.03
+    #: MAVLink 2 signing key file ("" = no signing); must be readable by the owner only
+    signing_key_file: str = ""
+    #: with a key: drop unsigned / wrongly signed incoming frames
+    signing_require: bool = True
+    #: signing link id of our outgoing frames
+    signing_link_id: int = 0
+    #: prefix of our STATUSTEXT messages
+    statustext_prefix: str = "AR"
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.system_id <= 255, "system_id", "must be 0 (autopilot's) or 1..255")
+        _check(1 <= self.component_id <= 255, "component_id", "must be 1..255")
+        _check(0 <= self.target_system <= 255, "target_system", "must be 0 (any) or 1..255")
+        for key in ("heartbeat_rate_hz", "attitude_rate_hz", "named_value_rate_hz",
+                    "snapshot_rate_hz", "imu_rate_hz", "stream_rate_hz"):
+            value = getattr(self, key)
+            _check(0.0 < value <= 1000.0, key, f"must be in (0, 1000] Hz, got {value}")
+        _check(self.link_timeout_s > 0.0, "link_timeout_s", "must be > 0")
+        _check(0.0 <= self.reorder_window_s <= 2.0, "reorder_window_s", "must be in [0, 2] s")
+        _check(0 <= self.signing_link_id <= 255, "signing_link_id", "must be 0..255")
+        _check(len(self.statustext_prefix) <= 10, "statustext_prefix", "at most 10 characters")
+
+
+@dataclass(frozen=True)
+class ZenohSectionConfig:
+    #: publish on Zenoh at all
+    enabled: bool = True
+    #: Zenoh's own JSON5 configuration (mode, endpoints, TLS, access control);
+    #: "" = the built-in localhost-only default below. --zenoh-config overrides it.
+    config_file: str = ""
+    #: with no config file: peer mode listening here, multicast scouting off
+    listen: str = "tcp/127.0.0.1:7447"
+    #: first element of every key: <key_prefix>/<sysid>/...
+    key_prefix: str = "companion"
+    #: highest rate of the attitude and estimates keys
+    rate_hz: float = 10.0
+    #: the health key is published on every change and at least this often
+    health_rate_hz: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check(0.0 < self.rate_hz <= 1000.0, "rate_hz", "must be in (0, 1000] Hz")
+        _check(0.0 < self.health_rate_hz <= 1000.0, "health_rate_hz", "must be in (0, 1000] Hz")
+        _check(bool(self.key_prefix) and not any(c in self.key_prefix for c in "*$?#"),
+               "key_prefix", "must be a plain, non-empty key expression")
+        _check("/" in self.listen or not self.listen, "listen",
+               "must be a Zenoh endpoint like tcp/127.0.0.1:7447")
