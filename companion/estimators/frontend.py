@@ -58,21 +58,27 @@ _PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",)}
 
 class _SourceLock:
     """Follow one message source for a field (VFR_HUD vs SCALED_PRESSURE …), so a
-    derivative never mixes sources; move to another when it falls silent."""
+    derivative never mixes sources. A higher-priority source takes over at once
+    (e.g. the 10 Hz pitot pressure over the 2.5 Hz VFR_HUD airspeed); otherwise move
+    to another source only when the current one falls silent."""
 
-    __slots__ = ("source", "last_t", "silence_s")
+    __slots__ = ("source", "priority", "last_t", "silence_s")
 
     def __init__(self, silence_s: float = 2.0):
         self.source = None
+        self.priority = -1
         self.last_t = -math.inf
         self.silence_s = silence_s
 
-    def accept(self, source: str, t: float) -> bool:
-        if self.source is None or source == self.source or t - self.last_t > self.silence_s:
-            switched = self.source is not None and source != self.source
-            self.source = source
+    def accept(self, source: str, t: float, priority: int = 0):
+        """True: same source; None: accepted as a new source (reset); False: ignore."""
+        if source == self.source:
             self.last_t = t
-            return True if not switched else None  # None = accepted after a switch
+            return True
+        if (self.source is None or priority > self.priority
+                or t - self.last_t > self.silence_s):
+            self.source, self.priority, self.last_t = source, priority, t
+            return None
         return False
 
 
@@ -113,7 +119,11 @@ class VirtualSensorFrontend(Component):
         self.d_mag = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
         self._tas_lock, self._alt_lock, self._gps_lock = _SourceLock(), _SourceLock(), _SourceLock()
         self._tas = None  # (t, tas, ias)
+        self._ias_report = None  # (t, ias) last IAS reported by the autopilot
+        self._pitot_k = math.sqrt(2.0 / RHO0)  # IAS = k·√Δp
         self._gps: Optional[GpsSample] = None
+        self._mag: Optional[MagSample] = None
+        self._mag_lock = _SourceLock()
         self._current: Dict[str, Optional[str]] = {q: None for q in QUANTITIES}
         self._valid_since: Dict[str, float] = {}
         self._prev = {"roll": None, "pitch": None}
@@ -135,30 +145,52 @@ class VirtualSensorFrontend(Component):
             elif isinstance(sample, GpsSample):
                 self._observe_gps(sample)
             elif isinstance(sample, MagSample):
-                if sample.instance == 0:
+                # one magnetometer stream (the first seen; instance numbers vary by
+                # autopilot), so a heading derivative never mixes two compasses
+                if self._mag_lock.accept(f"{sample.source}:{sample.instance}",
+                                         sample.time_s) is not False:
                     self._observe_mag(sample)
         except (TypeError, ValueError, ZeroDivisionError, OverflowError):
             self.bad_samples += 1  # bad input is counted, never fatal
 
     def _observe_air(self, s: AirDataSample, cache: SensorCache) -> None:
         t = s.time_s
+        if not finite(t):
+            return
+        ias, priority = s.ias_m_s, 0
+        dp = s.diff_pressure_pa
+        if finite(ias) and ias > self.cfg.min_tas_m_s:
+            # remember the latest reported IAS to calibrate the pitot pressure below
+            self._ias_report = (t, ias)
+        if not finite(ias) and finite(dp):
+            # IAS from the pitot differential pressure (10 Hz in ArduPilot's
+            # SCALED_PRESSURE): k·√Δp, k learned against a reported IAS (VFR_HUD,
+            # which carries the autopilot's airspeed calibration), else √(2/ρ0).
+            root = math.sqrt(max(dp, 0.0))
+            rep = self._ias_report
+            if rep is not None and t - rep[0] < 0.5 and root > 1.0:
+                self._pitot_k += 0.02 * (rep[1] / root - self._pitot_k)
+            ias, priority = self._pitot_k * root, 1
         tas = s.tas_m_s
-        ias = s.ias_m_s
-        if not finite(tas) and finite(ias):
+        if finite(tas):
+            priority = 2
+        elif finite(ias):
             rho = density_kg_m3(_air(cache, "static_pressure_pa"), _air(cache, "temperature_k"))
             tas = ias * math.sqrt(RHO0 / rho) if rho else ias
         if finite(tas) and tas >= 0.0:
-            ok = self._tas_lock.accept(s.source, t)
+            ok = self._tas_lock.accept(s.source, t, priority)
             if ok is None:
                 self.d_tas.reset()
             if ok is not False:
                 self._tas = (t, tas, ias if finite(ias) else None)
                 self.d_tas.add(t, tas)
-        alt = s.baro_alt_m
-        if not finite(alt) and finite(s.static_pressure_pa):
-            alt = pressure_altitude_m(s.static_pressure_pa)
+        # altitude: a static pressure (true baro) is preferred over a reported altitude
+        if finite(s.static_pressure_pa):
+            alt, priority = pressure_altitude_m(s.static_pressure_pa), 1
+        else:
+            alt, priority = s.baro_alt_m, 0
         if finite(alt):
-            ok = self._alt_lock.accept(s.source, t)
+            ok = self._alt_lock.accept(s.source, t, priority)
             if ok is None:
                 self.d_alt.reset()
             if ok is not False:
@@ -188,6 +220,7 @@ class VirtualSensorFrontend(Component):
             self.d_course.reset()  # course is meaningless when (nearly) stopped
 
     def _observe_mag(self, s: MagSample) -> None:
+        self._mag = s
         roll, pitch = self._prev["roll"], self._prev["pitch"]
         if roll is None or pitch is None:
             return
@@ -235,7 +268,7 @@ class VirtualSensorFrontend(Component):
                                 x.gps_speed * math.sin(x.gps_course))
             x.course_rate = self.d_course.rate(now, c.gps_max_age_s)
         if usable("mag"):
-            mag = cache.fresh(cache.mag, now, c.mag_max_age_s)
+            mag = cache.fresh(self._mag, now, c.mag_max_age_s)
             if mag is not None and all(finite(v) for v in mag.field_gauss):
                 x.mag_field = tuple(mag.field_gauss)
             x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
