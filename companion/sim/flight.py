@@ -1,0 +1,184 @@
+"""JSBSim driver: one aircraft flown by :mod:`companion.sim.autopilot` at a fixed
+integration rate, with the true state recorded at every step (:class:`TruthTrace`).
+
+Sensors are sampled afterwards from that trace (vectorised, seeded), so the flight
+dynamics and the sensor models stay independent and deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Dict, List
+
+import numpy as np
+
+from .atmosphere import FT, KT, WindProfile, configure_turbulence
+from .autopilot import Autopilot, ManoeuvreSequencer
+from .scenario import Scenario
+
+PSF_TO_PA = 47.880259
+SLUG_FT3_TO_KG_M3 = 515.378818
+
+#: truth channel -> (JSBSim property, scale to SI)
+_PROPS = {
+    "lat_rad": ("position/lat-geod-rad", 1.0),
+    "lon_rad": ("position/long-gc-rad", 1.0),
+    "alt_msl_m": ("position/h-sl-ft", FT),
+    "vn": ("velocities/v-north-fps", FT),
+    "ve": ("velocities/v-east-fps", FT),
+    "vd": ("velocities/v-down-fps", FT),
+    "roll": ("attitude/phi-rad", 1.0),
+    "pitch": ("attitude/theta-rad", 1.0),
+    "yaw": ("attitude/psi-rad", 1.0),
+    "p": ("velocities/p-rad_sec", 1.0),
+    "q": ("velocities/q-rad_sec", 1.0),
+    "r": ("velocities/r-rad_sec", 1.0),
+    "fx": ("accelerations/a-pilot-x-ft_sec2", FT),
+    "fy": ("accelerations/a-pilot-y-ft_sec2", FT),
+    "fz": ("accelerations/a-pilot-z-ft_sec2", FT),
+    "tas": ("velocities/vtrue-fps", FT),
+    "alpha": ("aero/alpha-rad", 1.0),
+    "beta": ("aero/beta-rad", 1.0),
+    "wind_n": ("atmosphere/total-wind-north-fps", FT),
+    "wind_e": ("atmosphere/total-wind-east-fps", FT),
+    "wind_d": ("atmosphere/total-wind-down-fps", FT),
+    "rho": ("atmosphere/rho-slugs_ft3", SLUG_FT3_TO_KG_M3),
+    "pressure_pa": ("atmosphere/P-psf", PSF_TO_PA),
+    "temperature_k": ("atmosphere/T-R", 5.0 / 9.0),
+    "rpm": ("propulsion/engine/engine-rpm", 1.0),
+    "throttle": ("fcs/throttle-cmd-norm", 1.0),
+}
+
+
+@dataclass
+class TruthTrace:
+    """The true state at every integration step (SI, NED, body FRD, radians).
+
+    ``t`` is seconds since the start of the simulated flight; the autopilot clock is
+    ``t + boot_time_s``. ``phase`` indexes ``phase_names`` (the manoeuvre flown).
+    """
+
+    dt: float
+    boot_time_s: float
+    arrays: Dict[str, np.ndarray]
+    phase_names: List[str] = field(default_factory=list)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.arrays[key]
+
+    @property
+    def n(self) -> int:
+        return len(self.arrays["t"])
+
+
+def _silence_jsbsim():
+    """JSBSim prints a banner to C stdout; keep our CLI output clean."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        saved = os.dup(1)
+        os.dup2(devnull, 1)
+        return saved, devnull
+    except OSError:  # pragma: no cover
+        return None
+
+
+def _restore(handles) -> None:
+    if handles:
+        saved, devnull = handles
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def make_fdm(sc: Scenario, seed: int):
+    import jsbsim
+
+    handles = _silence_jsbsim()
+    try:
+        fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
+        fdm.set_debug_level(0)
+        if not fdm.load_model(sc.aircraft):
+            raise RuntimeError(f"JSBSim could not load aircraft {sc.aircraft!r}")
+    finally:
+        _restore(handles)
+    fdm.set_dt(1.0 / sc.sim.integration_hz)
+    fdm["simulation/randomseed"] = int(seed + sc.atmosphere.turbulence_seed) % (2**31 - 1)
+    ini = sc.initial
+    fdm["ic/lat-geod-deg"] = ini.lat_deg
+    fdm["ic/long-gc-deg"] = ini.lon_deg
+    fdm["ic/terrain-elevation-ft"] = ini.terrain_msl_m / FT
+    fdm["ic/h-sl-ft"] = ini.alt_msl_m / FT
+    fdm["ic/psi-true-deg"] = ini.heading_deg
+    fdm["ic/vc-kts"] = ini.ias_m_s / KT
+    fdm["ic/gamma-deg"] = 0.0
+    wind = WindProfile(sc.atmosphere.wind)
+    wn, we = wind.ned(ini.alt_msl_m)
+    fdm["atmosphere/wind-north-fps"] = wn / FT
+    fdm["atmosphere/wind-east-fps"] = we / FT
+    configure_turbulence(fdm, sc.atmosphere, seed)
+    handles = _silence_jsbsim()
+    try:
+        fdm.run_ic()
+        fdm["propulsion/set-running"] = -1
+        fdm["fcs/mixture-cmd-norm"] = 1.0
+        fdm["fcs/throttle-cmd-norm"] = 0.7
+        fdm["simulation/do_simple_trim"] = 1  # level trim at the initial state
+    finally:
+        _restore(handles)
+    return fdm, wind
+
+
+def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
+    """Fly the scenario's manoeuvres for ``duration_s`` and record the true state."""
+    fdm, wind = make_fdm(sc, seed)
+    dt = 1.0 / sc.sim.integration_hz
+    n = int(round(duration_s * sc.sim.integration_hz))
+    ctrl_every = int(round(sc.sim.integration_hz / sc.sim.control_hz))
+    pm = fdm.get_property_manager()
+    nodes = [(key, pm.get_node(prop), scale) for key, (prop, scale) in _PROPS.items()]
+    arrays = {key: np.empty(n) for key in _PROPS}
+    arrays["t"] = np.arange(n) * dt
+    arrays["wind_steady_n"] = np.empty(n)
+    arrays["wind_steady_e"] = np.empty(n)
+    phase = np.empty(n, dtype=np.int32)
+    ap = Autopilot()
+    seq = ManoeuvreSequencer(sc.manoeuvres)
+    wind_n_node = pm.get_node("atmosphere/wind-north-fps")
+    wind_e_node = pm.get_node("atmosphere/wind-east-fps")
+    cmd_nodes = [pm.get_node(p) for p in ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm",
+                                          "fcs/rudder-cmd-norm", "fcs/throttle-cmd-norm")]
+    state = {}
+    wn = we = 0.0
+    for i in range(n):
+        for key, node, scale in nodes:
+            state[key] = node.get_double_value() * scale
+        if i % ctrl_every == 0:
+            state["ias"] = _ias(state)
+            guidance = seq.update(state, i * dt, ap)
+            cmds = ap.update(state, guidance, ctrl_every * dt)
+            for node, value in zip(cmd_nodes, cmds):
+                node.set_double_value(value)
+            wn, we = wind.ned(state["alt_msl_m"])
+            wind_n_node.set_double_value(wn / FT)
+            wind_e_node.set_double_value(we / FT)
+            state["throttle"] = cmds[3]
+        for key, _node, _scale in nodes:
+            arrays[key][i] = state[key]
+        arrays["wind_steady_n"][i] = wn
+        arrays["wind_steady_e"][i] = we
+        phase[i] = seq.phase_index
+        fdm.run()
+    arrays["phase"] = phase
+    arrays["yaw"] = np.mod(arrays["yaw"], 2 * math.pi)
+    return TruthTrace(dt=dt, boot_time_s=sc.sim.boot_time_s, arrays=arrays,
+                      phase_names=list(seq.phase_names))
+
+
+RHO0 = 1.225
+
+
+def _ias(state) -> float:
+    """Equivalent airspeed, which a pitot reads at low Mach: TAS * sqrt(rho / rho0)."""
+    return state["tas"] * math.sqrt(max(state["rho"], 1e-6) / RHO0)

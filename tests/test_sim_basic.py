@@ -1,0 +1,88 @@
+"""The simulator writes a parseable MAVLink 2 .tlog and a truth sidecar that align."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.sim import builtin_names, read_truth_csv, simulate
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim") / "flight.tlog"
+    return simulate("pattern", duration_s=25.0, seed=3, out_path=out)
+
+
+def _read_all(path):
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path))
+    msgs = []
+    while True:
+        m = conn.recv_match()
+        if m is None:
+            break
+        msgs.append(m)
+    return msgs
+
+
+def test_outputs_exist_with_sidecar_name(flight):
+    assert flight.tlog_path.exists() and flight.tlog_path.stat().st_size > 10_000
+    assert flight.truth_path.name == "flight.truth.csv"
+
+
+def test_tlog_parses_with_pymavlink_without_bad_data(flight):
+    msgs = _read_all(flight.tlog_path)
+    types = [m.get_type() for m in msgs]
+    assert "BAD_DATA" not in types
+    for name in ("HEARTBEAT", "RAW_IMU", "SCALED_IMU2", "SCALED_PRESSURE", "GPS_RAW_INT",
+                 "ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "WIND"):
+        assert name in types, name
+    hb = next(m for m in msgs if m.get_type() == "HEARTBEAT")
+    assert (hb.type, hb.autopilot) == (1, 3)
+    # MAVLink 2 frames (magic 0xFD)
+    raw = flight.tlog_path.read_bytes()
+    assert raw[8] == 0xFD
+    # tlog timestamps are non-decreasing and start at the fixed epoch 2026-01-01
+    stamps = np.array([m._timestamp for m in msgs])
+    assert np.all(np.diff(stamps) >= 0)
+    assert 1767225600 <= stamps[0] < 1767225600 + 3600
+
+
+def test_mavlogdump_reads_it(flight):
+    tool = Path(sys.executable).with_name("mavlogdump.py")
+    cmd = [sys.executable, str(tool)] if tool.exists() else ["mavlogdump.py"]
+    proc = subprocess.run(cmd + [str(flight.tlog_path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "RAW_IMU" in proc.stdout and "Traceback" not in proc.stderr
+
+
+def test_truth_rows_align_with_imu_messages(flight):
+    truth = read_truth_csv(flight.truth_path)
+    imu = [m for m in _read_all(flight.tlog_path) if m.get_type() == "RAW_IMU"]
+    t_imu = np.array([m.time_usec for m in imu]) / 1e6
+    assert len(t_imu) == len(truth["time_boot_s"])
+    np.testing.assert_allclose(t_imu, truth["time_boot_s"], atol=1e-6)
+    # the autopilot clock starts at the scenario's boot time, and the log time is a
+    # little later than the autopilot time (link latency), never earlier
+    assert truth["time_boot_s"][0] >= flight.boot_time_s
+    lag = np.array([m._timestamp for m in imu]) - 1767225600.0 - t_imu
+    assert np.all(lag > 0) and np.all(lag < 0.1)
+
+
+def test_same_seed_same_bytes(tmp_path):
+    a = simulate("pattern", duration_s=5.0, seed=7, out_path=tmp_path / "a.tlog")
+    b = simulate("pattern", duration_s=5.0, seed=7, out_path=tmp_path / "b.tlog")
+    c = simulate("pattern", duration_s=5.0, seed=8, out_path=tmp_path / "c.tlog")
+    assert a.tlog_path.read_bytes() == b.tlog_path.read_bytes()
+    assert a.truth_path.read_text() == b.truth_path.read_text()
+    assert a.tlog_path.read_bytes() != c.tlog_path.read_bytes()
+
+
+def test_builtin_scenarios_listed():
+    assert "pattern" in builtin_names()
