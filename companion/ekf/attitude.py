@@ -1,0 +1,272 @@
+"""Attitude EKF of the dual-structure estimator (thesis ch. 5 §2.1.2.1, eq. 15-19).
+
+State (eq. 15): ``x = [φ, θ, ψ, b_gx, b_gy, b_gz]``; control: the gyro rates
+``u = ω_ib^b``. The bias estimate is fed back to the gyro input (Fig. 4): every
+prediction uses ``ω - b``.
+
+Prediction (eq. 16): ``Θ̇ = E(φ, θ)·(ω - b)``, ``ḃ = 0``. The state is propagated
+with the *exact* rotation ``(ω - b)·T`` composed through a quaternion (equal to
+eq. 16 to first order, finite at θ = ±90°); the covariance uses the Jacobian of
+eq. (16) with ``cos θ`` floored at ``cos(euler_jacobian_max_pitch_deg)`` so that
+tan θ / sec θ cannot blow up in a steep manoeuvre.
+
+Accelerometer measurement (eq. 17): the thesis writes the expected reading in g as
+``[-sin θ, sin φ cos θ, cos φ cos θ]``, i.e. with the sensor's z axis up. With the
+project's FRD convention (specific force at rest level = (0, 0, -g)) the physically
+correct form is ``h = [sin θ, -sin φ cos θ, -cos φ cos θ]``, which is what ch. 8
+eq. (8.3) prints (its third row "-cos φ sin θ" is a typo for "-cos φ cos θ"; the
+vector must have unit norm). We measure the *direction* ``f/‖f‖``: the norm carries
+no attitude information and the dynamics detector (eq. 20) has already checked it
+against 1 g, so the 50 mg of A.2 act as direction noise.
+
+GNSS heading measurement (eq. 18-19): ``ψ_GNSS = atan2(V_E, V_N)`` against ``h = ψ``,
+residual wrapped to (-π, π], used only above 3 m/s ground speed.
+
+Filter mechanics: :class:`filterpy.kalman.ExtendedKalmanFilter` (its ``predict``
+with our exact ``predict_x``, its ``update`` with Jacobian/measurement functions),
+which also leaves the innovation ``y``, its covariance ``S`` and ``SI = S⁻¹``
+readable for the NIS. Profiled at ~5 µs per predict and ~20 µs per update, which
+is within the per-step budget (see benchmarks/bench_ekf.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from .config import EkfConfig
+from .rotations import propagate_euler, wrap_pi
+
+DEG = math.pi / 180.0
+G0 = 9.80665
+
+
+@dataclass
+class Innovation:
+    """One measurement update: what the health monitor reads."""
+
+    time_s: float
+    innovation: tuple
+    nis: float
+    dof: int
+
+    def as_dict(self) -> dict:
+        return {"time_s": self.time_s, "innovation": self.innovation,
+                "nis": self.nis, "dof": self.dof}
+
+
+class _EulerFilter(ExtendedKalmanFilter):
+    """filterpy EKF whose state prediction is the exact rotation (see module doc)."""
+
+    def __init__(self) -> None:
+        super().__init__(dim_x=6, dim_z=3)
+        self.rotation = (0.0, 0.0, 0.0)
+
+    def predict_x(self, u=0):
+        x = self.x
+        roll, pitch, yaw = propagate_euler(x[0, 0], x[1, 0], x[2, 0], *self.rotation)
+        x[0, 0], x[1, 0], x[2, 0] = roll, pitch, yaw
+
+
+def _heading_residual(a, b):
+    return np.array([[wrap_pi(float(a[0, 0]) - float(b[0, 0]))]])
+
+
+class AttitudeEkf:
+    """Euler-angle + gyro-bias EKF (eq. 15-19); time comes from the caller's dt."""
+
+    def __init__(self, config: EkfConfig = EkfConfig()) -> None:
+        self.config = config
+        self._q_angle = (config.att_q_angle_deg * DEG) ** 2
+        self._q_bias = config.att_q_bias_rad_s ** 2
+        self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
+        self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
+        self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
+        self._filter = _EulerFilter()
+        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3)
+        self.initialized = False
+        self.heading_initialized = False
+        self.last_accel: Optional[Innovation] = None
+        self.last_heading: Optional[Innovation] = None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def roll(self) -> float:
+        return float(self._filter.x[0, 0])
+
+    @property
+    def pitch(self) -> float:
+        return float(self._filter.x[1, 0])
+
+    @property
+    def yaw(self) -> float:
+        return float(self._filter.x[2, 0])
+
+    @property
+    def bias(self) -> tuple:
+        x = self._filter.x
+        return (float(x[3, 0]), float(x[4, 0]), float(x[5, 0]))
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._filter.P
+
+    def state(self) -> tuple:
+        return tuple(float(v) for v in self._filter.x[:, 0])
+
+    def copy_state_from(self, other: "AttitudeEkf") -> None:
+        self._filter.x = other._filter.x.copy()
+        self._filter.P = other._filter.P.copy()
+        self.initialized = other.initialized
+        self.heading_initialized = other.heading_initialized
+
+    def initialize(self, specific_force: Sequence[float], yaw: float = 0.0,
+                   bias: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """Level on the accelerometer (roll/pitch from gravity); yaw unknown until
+        the first GNSS heading unless given."""
+        fx, fy, fz = specific_force
+        roll = math.atan2(-fy, -fz)
+        pitch = math.atan2(fx, math.hypot(fy, fz))
+        cfg = self.config
+        self._filter.x = np.array([[roll], [pitch], [wrap_pi(yaw)],
+                                   [bias[0]], [bias[1]], [bias[2]]], dtype=float)
+        p_angle = (cfg.att_p0_angle_deg * DEG) ** 2
+        p_bias = (cfg.att_p0_bias_deg_s * DEG) ** 2
+        self._filter.P = np.diag([p_angle, p_angle, math.pi ** 2, p_bias, p_bias, p_bias])
+        self.initialized = True
+        self.heading_initialized = False
+
+    # ------------------------------------------------------------- prediction
+    def euler_rate_matrix(self):
+        """E(φ, θ) of eq. (16) with cos θ floored (see module doc)."""
+        roll, pitch = self.roll, self.pitch
+        sr, cr = math.sin(roll), math.cos(roll)
+        cp = math.cos(pitch)
+        if abs(cp) < self._cos_floor:
+            cp = math.copysign(self._cos_floor, cp if cp != 0.0 else 1.0)
+        sp = math.sin(pitch)
+        tp = sp / cp
+        return sr, cr, sp, cp, tp
+
+    def heading_rate(self, gyro: Sequence[float]) -> float:
+        """ψ̇ of eq. (22) from bias-corrected gyro rates."""
+        x = self._filter.x
+        q = gyro[1] - x[4, 0]
+        r = gyro[2] - x[5, 0]
+        sr, cr, _, cp, _ = self.euler_rate_matrix()
+        return (q * sr + r * cr) / cp
+
+    def predict(self, gyro: Sequence[float], dt: float) -> None:
+        """Time update with the gyro rates as control (eq. 16)."""
+        f = self._filter
+        x = f.x
+        p = gyro[0] - x[3, 0]
+        q = gyro[1] - x[4, 0]
+        r = gyro[2] - x[5, 0]
+        sr, cr, sp, cp, tp = self.euler_rate_matrix()
+        qs_rc = q * sr + r * cr
+        qc_rs = q * cr - r * sr
+        sec = 1.0 / cp
+        # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
+        F = np.array([
+            [1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, 0.0, -dt, -sr * tp * dt, -cr * tp * dt],
+            [-qs_rc * dt, 1.0, 0.0, 0.0, -cr * dt, sr * dt],
+            [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt],
+            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+        f.F = F
+        f.Q = self._q_base * dt
+        f.rotation = (p * dt, q * dt, r * dt)
+        f.predict()
+        self._normalize()
+
+    # ----------------------------------------------------------------- updates
+    @staticmethod
+    def _accel_h(x):
+        roll, pitch = x[0, 0], x[1, 0]
+        sr, cr = math.sin(roll), math.cos(roll)
+        sp, cp = math.sin(pitch), math.cos(pitch)
+        return np.array([[sp], [-sr * cp], [-cr * cp]])  # eq. (17)/(8.3), FRD
+
+    @staticmethod
+    def _accel_H(x):
+        roll, pitch = x[0, 0], x[1, 0]
+        sr, cr = math.sin(roll), math.cos(roll)
+        sp, cp = math.sin(pitch), math.cos(pitch)
+        return np.array([[0.0, cp, 0.0, 0.0, 0.0, 0.0],
+                         [-cr * cp, sr * sp, 0.0, 0.0, 0.0, 0.0],
+                         [sr * cp, cr * sp, 0.0, 0.0, 0.0, 0.0]])
+
+    def update_accel(self, specific_force: Sequence[float], time_s: float = 0.0) -> Optional[Innovation]:
+        """Measurement update with the gravity direction (eq. 17)."""
+        fx, fy, fz = specific_force
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if not norm > 1e-3:
+            return None
+        z = np.array([[fx / norm], [fy / norm], [fz / norm]])
+        f = self._filter
+        f.update(z, self._accel_H, self._accel_h, R=self._r_accel)
+        self._normalize()
+        self.last_accel = self._innovation(time_s)
+        return self.last_accel
+
+    @staticmethod
+    def _heading_h(x):
+        return np.array([[x[2, 0]]])
+
+    @staticmethod
+    def _heading_H(x):
+        return np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+
+    def heading_usable(self) -> bool:
+        return abs(math.cos(self.pitch)) >= self._cos_floor
+
+    def update_heading(self, heading: float, time_s: float = 0.0) -> Optional[Innovation]:
+        """Measurement update with the GNSS-velocity heading (eq. 17-18).
+
+        The first heading seen sets ψ directly (the initial yaw is unknown, a
+        180° error is outside any linearisation)."""
+        if not self.heading_usable():
+            return None
+        f = self._filter
+        if not self.heading_initialized:
+            f.x[2, 0] = wrap_pi(heading)
+            P = f.P
+            P[2, :] = 0.0
+            P[:, 2] = 0.0
+            P[2, 2] = self._r_heading[0, 0]
+            self.heading_initialized = True
+            return None
+        f.update(np.array([[heading]]), self._heading_H, self._heading_h,
+                 R=self._r_heading, residual=_heading_residual)
+        self._normalize()
+        self.last_heading = self._innovation(time_s)
+        return self.last_heading
+
+    # ----------------------------------------------------------------- helpers
+    def _innovation(self, time_s: float) -> Innovation:
+        f = self._filter
+        y = f.y
+        nis = float((y.T @ f.SI @ y)[0, 0])
+        return Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, y.shape[0])
+
+    def _normalize(self) -> None:
+        """Keep φ, ψ in (-π, π] and θ in [-π/2, π/2] (an update can push θ past
+        ±90°; the equivalent Euler triple is then taken)."""
+        x = self._filter.x
+        pitch = x[1, 0]
+        if abs(pitch) > 0.5 * math.pi:
+            pitch = wrap_pi(pitch)
+            if abs(pitch) > 0.5 * math.pi:
+                x[1, 0] = math.copysign(math.pi, pitch) - pitch
+                x[0, 0] += math.pi
+                x[2, 0] += math.pi
+            else:
+                x[1, 0] = pitch
+        x[0, 0] = wrap_pi(x[0, 0])
+        x[2, 0] = wrap_pi(x[2, 0])

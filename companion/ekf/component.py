@@ -1,0 +1,267 @@
+"""Pipeline component: the independent AHRS (dual-structure EKF, thesis ch. 5 + 8).
+
+``observe``: every primary :class:`ImuSample` drives one prediction (dt from the
+sample times, clamped; a long gap or time going back resets the filters); every
+:class:`GpsSample` queues a heading (eq. 18-19) and, once validated (eq. 27-28),
+updates the position/velocity EKF. ``epoch`` writes the channels and
+``frame.diagnostics["ekf"]`` (innovations, NIS, counters) for the health monitor.
+
+Accelerometer source: ``cache.filtered_imu`` (the adaptive pre-filter's output, late
+by its ``accel_delay_s``) when present, else the raw IMU with zero delay. The gyro is
+always the raw, current rate; the delayed estimator delays it itself (ch. 8).
+Health verdicts (``frame.usable``) are read at each epoch and applied to the next
+samples: a failed accelerometer stops accelerometer aiding, a failed GNSS stops
+heading/position aiding (the position EKF then coasts on perfect measurements), a
+failed gyro makes the attitude unavailable (it is re-initialised on recovery).
+The magnetometer is not used by this estimator (the thesis's AHRS has none).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, Optional
+
+from ..channels import Channel
+from ..core import Component, EpochFrame, SensorCache
+from ..samples import GpsSample, ImuSample, Sample
+from .config import EkfConfig
+from .delayed import DelayedAttitudeEstimator
+from .geodesy import LocalTangentPlane
+from .gnss_validation import GnssValidator
+from .position import PositionEkf, gnss_velocity_ned
+
+EKF_CHANNELS = (
+    Channel("ekf_roll", "rad", "independent AHRS (dual-structure EKF) roll", "roll", "ekf_roll"),
+    Channel("ekf_pitch", "rad", "independent AHRS (dual-structure EKF) pitch", "pitch", "ekf_pitch"),
+    Channel("ekf_yaw", "rad_2pi", "independent AHRS heading from GNSS-aided EKF, 0-360", "yaw", "ekf_yaw"),
+    Channel("ekf_accel_aiding", "1", "1 when the dynamics detector let the accelerometer aid (eq. 20-22)",
+            None, "ekf_aacc"),
+    Channel("ekf_gyro_bias_x", "rad_s", "estimated gyro bias, body x", None, "ekf_bgx"),
+    Channel("ekf_gyro_bias_y", "rad_s", "estimated gyro bias, body y", None, "ekf_bgy"),
+    Channel("ekf_gyro_bias_z", "rad_s", "estimated gyro bias, body z", None, "ekf_bgz"),
+    Channel("ekf_accel_delay", "s", "accelerometer delay compensated by the delayed estimator",
+            None, "ekf_adly"),
+    Channel("ekf_pos_n", "m", "EKF position north of the first GNSS fix", None, "ekf_pn"),
+    Channel("ekf_pos_e", "m", "EKF position east of the first GNSS fix", None, "ekf_pe"),
+    Channel("ekf_pos_d", "m", "EKF position down from the first GNSS fix", None, "ekf_pd"),
+    Channel("ekf_vel_n", "m_s", "EKF velocity north", None, "ekf_vn"),
+    Channel("ekf_vel_e", "m_s", "EKF velocity east", None, "ekf_ve"),
+    Channel("ekf_vel_d", "m_s", "EKF velocity down", None, "ekf_vd"),
+    Channel("ekf_gnss_outage", "1", "1 while no GNSS fix has been accepted for gnss_timeout_s",
+            None, "ekf_gout"),
+)
+
+
+def _finite(values) -> bool:
+    try:
+        return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+class EkfComponent(Component):
+    name = "ekf"
+    channels = EKF_CHANNELS
+
+    def __init__(self, config: EkfConfig = EkfConfig()) -> None:
+        self.config = config
+        self.attitude = DelayedAttitudeEstimator(config)
+        self.position = PositionEkf(config)
+        self.validator = GnssValidator(config)
+        self._ltp: Optional[LocalTangentPlane] = None
+        self._usable: Dict[str, bool] = {"accel": True, "gyro": True, "gps": True}
+        self._last_imu_s: Optional[float] = None
+        self._last_gnss_s: Optional[float] = None
+        self._last_perfect_s: Optional[float] = None
+        self._pos_acc = [0.0] * 6
+        self._pos_dt = 0.0
+        self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
+                         "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0}
+
+    # ------------------------------------------------------------------ core
+    def observe(self, sample: Sample, cache: SensorCache) -> None:
+        if not self.config.enabled:
+            return
+        if isinstance(sample, ImuSample):
+            primary = cache.primary_imu_instance
+            if primary is None or sample.instance == primary:
+                self._on_imu(sample, cache)
+        elif isinstance(sample, GpsSample) and sample.instance == 0:
+            self._on_gps(sample)
+
+    def epoch(self, frame: EpochFrame) -> None:
+        for sensor in self._usable:
+            self._usable[sensor] = frame.usable(sensor)
+        if not self.config.enabled:
+            return
+        att = self.attitude
+        fresh = (att.time_s is not None and att.initialized
+                 and frame.time_s - att.time_s <= self.config.max_output_age_s)
+        values = frame.values
+        outage = self._gnss_outage(att.time_s)
+        if fresh:
+            roll, pitch, yaw = att.attitude()
+            values["ekf_roll"] = roll
+            values["ekf_pitch"] = pitch
+            values["ekf_yaw"] = yaw if att.ekf.heading_initialized else None
+            values["ekf_accel_aiding"] = 1.0 if att.accel_aiding else 0.0
+            bx, by, bz = att.bias
+            values["ekf_gyro_bias_x"] = bx
+            values["ekf_gyro_bias_y"] = by
+            values["ekf_gyro_bias_z"] = bz
+            values["ekf_accel_delay"] = att.delay_s
+            if self.position.initialized:
+                pn, pe, pd = self.position.position
+                vn, ve, vd = self.position.velocity_ned()
+                values.update(ekf_pos_n=pn, ekf_pos_e=pe, ekf_pos_d=pd,
+                              ekf_vel_n=vn, ekf_vel_e=ve, ekf_vel_d=vd)
+            values["ekf_gnss_outage"] = 1.0 if outage else 0.0
+        frame.diagnostics["ekf"] = self.diagnostics(outage)
+
+    def diagnostics(self, outage: bool = False) -> dict:
+        att = self.attitude
+        innovations = {name: inn.as_dict() for name, inn in att.last_innovations()}
+        pos = self.position
+        for name, inn in (("gnss_pos", pos.last_position), ("gnss_vel_down", pos.last_velocity),
+                          ("perfect", pos.last_perfect)):
+            if inn is not None:
+                innovations[name] = inn.as_dict()
+        sigma = None
+        if att.initialized:
+            P = att.ekf.P
+            sigma = tuple(math.sqrt(max(float(P[i, i]), 0.0)) for i in range(3))
+        counters = dict(self.counters)
+        counters.update(accel_updates=att.accel_updates, heading_updates=att.heading_updates,
+                        stale_accel=att.stale_accel)
+        return {
+            "time_s": att.time_s,
+            "delayed_time_s": att.delayed_time_s,
+            "accel_delay_s": att.delay_s,
+            "accel_aiding": att.accel_aiding,
+            "dynamics_reason": att.detector.reason,
+            "heading_initialized": att.ekf.heading_initialized,
+            "attitude_sigma_rad": sigma,
+            "gnss_outage": outage,
+            "gnss_deviation_m": self.validator.last_deviation_m,
+            "innovations": innovations,
+            "counters": counters,
+        }
+
+    # ------------------------------------------------------------------- IMU
+    def _reset(self) -> None:
+        self.attitude.reset()
+        self.position.initialized = False
+        self.validator.reset()
+        self._last_gnss_s = None
+        self._last_perfect_s = None
+        self._pos_acc = [0.0] * 6
+        self._pos_dt = 0.0
+        self.counters["resets"] += 1
+
+    def _on_imu(self, sample: ImuSample, cache: SensorCache) -> None:
+        gyro = sample.gyro_rad_s
+        raw_accel = sample.specific_force_m_s2
+        t = sample.time_s
+        if not (_finite(gyro) and _finite(raw_accel) and math.isfinite(t)):
+            self.counters["bad_samples"] += 1
+            return
+        self.counters["imu"] += 1
+        last = self._last_imu_s
+        if last is None:
+            dt = 0.0
+        else:
+            dt = t - last
+            if dt < 0.0 or dt > self.config.reset_gap_s:
+                self._reset()
+                dt = 0.0
+            elif dt == 0.0:
+                return  # duplicate sample
+        self._last_imu_s = t
+        dt = min(dt, self.config.max_dt_s)
+        if not self._usable["gyro"]:
+            if self.attitude.initialized:
+                self._reset()
+            self.counters["gyro_unusable"] += 1
+            return
+        accel, delay = raw_accel, 0.0
+        filtered = cache.filtered_imu
+        if filtered is not None and abs(filtered.time_s - t) <= self.config.max_dt_s:
+            if _finite(filtered.specific_force_m_s2) and math.isfinite(filtered.accel_delay_s):
+                accel, delay = filtered.specific_force_m_s2, filtered.accel_delay_s
+        was_init = self.attitude.initialized
+        self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"])
+        if not was_init:
+            return
+        pos = self.position
+        if not pos.initialized or dt <= 0.0:
+            return
+        # pre-integrate to position_rate_hz: mean specific force and corrected rate
+        b = self.attitude.bias
+        acc = self._pos_acc
+        for i in range(3):
+            acc[i] += raw_accel[i] * dt
+            acc[3 + i] += (gyro[i] - b[i]) * dt
+        self._pos_dt += dt
+        if self._pos_dt < 0.999 / self.config.position_rate_hz:
+            return
+        span = self._pos_dt
+        mean_f = (acc[0] / span, acc[1] / span, acc[2] / span)
+        mean_w = (acc[3] / span, acc[4] / span, acc[5] / span)
+        self._pos_acc = [0.0] * 6
+        self._pos_dt = 0.0
+        pos.predict(mean_f, self.attitude.attitude(), mean_w, span)
+        if self._gnss_outage(t):
+            period = 1.0 / self.config.perfect_measurement_rate_hz
+            if self._last_perfect_s is None or t - self._last_perfect_s >= period * 0.999:
+                pos.update_perfect(self.config.perfect_measurement_r_m_s, t)
+                self._last_perfect_s = t
+                self.counters["perfect_updates"] += 1
+
+    def _gnss_outage(self, t: Optional[float]) -> bool:
+        if t is None or not self.position.initialized:
+            return False
+        return self._last_gnss_s is None or t - self._last_gnss_s > self.config.gnss_timeout_s
+
+    # ------------------------------------------------------------------- GPS
+    def _on_gps(self, gps: GpsSample) -> None:
+        if not self._usable["gps"] or not gps.has_fix:
+            return
+        if gps.lat_rad is None or gps.lon_rad is None or gps.alt_msl_m is None:
+            return
+        if not _finite((gps.lat_rad, gps.lon_rad, gps.alt_msl_m, gps.time_s)):
+            self.counters["bad_samples"] += 1
+            return
+        vel = gnss_velocity_ned(gps)
+        if vel is not None and not _finite(v for v in vel if v is not None):
+            self.counters["bad_samples"] += 1
+            vel = None
+        att = self.attitude
+        if vel is not None and att.initialized:
+            speed = math.hypot(vel[0], vel[1])  # eq. (19)
+            if speed > self.config.heading_min_speed_m_s:
+                att.heading(gps.time_s, math.atan2(vel[1], vel[0]))  # eq. (18)
+        if self._ltp is None:
+            self._ltp = LocalTangentPlane(gps.lat_rad, gps.lon_rad, gps.alt_msl_m)
+        ned = self._ltp.to_ned(gps.lat_rad, gps.lon_rad, gps.alt_msl_m)
+        if not self.validator.check(gps.time_s, ned):  # eq. (27-28)
+            self.counters["gnss_rejected"] += 1
+            return
+        self.counters["gnss_accepted"] += 1
+        cfg = self.config
+        std_h = gps.h_acc_m if gps.h_acc_m is not None and gps.h_acc_m > 0 else cfg.gnss_r_pos_m
+        std_v = gps.v_acc_m if gps.v_acc_m is not None and gps.v_acc_m > 0 else cfg.gnss_r_alt_m
+        pos = self.position
+        if not pos.initialized:
+            if not (att.initialized and att.ekf.heading_initialized):
+                return  # body velocity needs a heading: wait for it
+            v0 = vel if vel is not None else (0.0, 0.0, 0.0)
+            v0 = tuple(0.0 if v is None else v for v in v0)
+            pos.initialize(ned, v0, att.attitude(), std_h, 1.0)
+            self._last_gnss_s = gps.time_s
+            return
+        pos.update_position(ned, std_h, std_v, gps.time_s)
+        if vel is not None and vel[2] is not None:
+            std_vd = (gps.speed_acc_m_s if gps.speed_acc_m_s is not None and gps.speed_acc_m_s > 0
+                      else cfg.gnss_r_vel_down_m_s)
+            pos.update_down_velocity(vel, std_vd, gps.time_s)
+        self._last_gnss_s = gps.time_s

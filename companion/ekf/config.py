@@ -1,0 +1,113 @@
+"""Configuration section ``[ekf]``: defaults are the thesis tuning (Appendix A.2).
+
+Appendix A.2 lists standard deviations without a time base ("Q = diag[0.1°, …,
+1·10⁻⁶/s]"). We read the process-noise values as continuous-time noise densities
+per √s, i.e. ``Q_k = diag(σ²)·T``: that keeps the tuning independent of the IMU
+rate, which here varies from 10 to 250 Hz. (Read as per-sample values at the
+thesis's 200 Hz IMU they would be √200 ≈ 14× larger in σ.) Measurement values are
+per-measurement standard deviations: 50 mg on each accelerometer axis, 10° on the
+GNSS heading. A.2 gives no GNSS-position noise; the fix's own reported accuracy is
+used, with the defaults below when the receiver reports none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    #: run the independent AHRS at all
+    enabled: bool = True
+
+    # --- attitude estimator (eq. 15-17), Appendix A.2 ---
+    #: process noise on each Euler angle, deg/√s (A.2: 0.1°)
+    att_q_angle_deg: float = 0.1
+    #: process noise on each gyro bias, rad/s/√s (A.2: 1e-6 /s)
+    att_q_bias_rad_s: float = 1e-6
+    #: accelerometer measurement noise per axis, milli-g (A.2: 50 mg)
+    att_r_accel_mg: float = 50.0
+    #: GNSS-velocity heading measurement noise, deg (A.2: 10°)
+    att_r_heading_deg: float = 10.0
+    #: initial roll/pitch uncertainty after levelling on the accelerometer, deg
+    att_p0_angle_deg: float = 5.0
+    #: initial gyro-bias uncertainty, deg/s
+    att_p0_bias_deg_s: float = 1.0
+    #: GNSS heading is used only above this horizontal ground speed (eq. 19)
+    heading_min_speed_m_s: float = 3.0
+    #: above this |pitch| the Jacobian of eq. (16) is evaluated at this pitch, so
+    #: tan θ and sec θ stay bounded (the state itself is propagated exactly);
+    #: GNSS heading is not fused there (course says nothing about yaw near ±90°)
+    euler_jacobian_max_pitch_deg: float = 80.0
+
+    # --- dynamics detector (eq. 20-22) ---
+    #: all three conditions must hold throughout this window
+    dyn_window_s: float = 0.5
+    #: condition 1: |‖f‖ - 1 g| below this, in g
+    dyn_accel_threshold_g: float = 0.1
+    #: condition 2: ‖ω - b‖ below this, deg/s
+    dyn_gyro_threshold_deg_s: float = 6.0
+    #: condition 3: |ψ̇| below this, deg/s
+    dyn_heading_rate_threshold_deg_s: float = 3.0
+
+    # --- position/velocity estimator (eq. 23-26), Appendix A.2 ---
+    #: process noise on position, m/√s (A.2: 1 m)
+    pos_q_pos_m: float = 1.0
+    #: process noise on body velocity, m/s/√s (A.2: 5 m/s)
+    pos_q_vel_m_s: float = 5.0
+    #: process noise on accelerometer bias, g/√s (A.2: 50e-6 g)
+    pos_q_accel_bias_g: float = 50e-6
+    #: initial accelerometer-bias uncertainty, m/s²
+    pos_p0_accel_bias_m_s2: float = 0.2
+    #: GNSS horizontal / vertical position noise when the fix reports none, m
+    gnss_r_pos_m: float = 2.0
+    gnss_r_alt_m: float = 4.0
+    #: body-down velocity measurement noise (eq. 25) when the fix reports none, m/s
+    gnss_r_vel_down_m_s: float = 0.5
+    #: a GNSS outage starts this long after the last accepted fix, s
+    gnss_timeout_s: float = 1.0
+    #: "perfect measurement" v_y = v_z = 0 during outages: noise (m/s) and rate (Hz)
+    perfect_measurement_r_m_s: float = 0.5
+    perfect_measurement_rate_hz: float = 5.0
+
+    # --- GNSS validation (eq. 27-28) ---
+    #: history used for the quadratic prediction, s
+    gnss_validation_window_s: float = 2.0
+    #: fixes deviating more than this from the prediction are discarded, m
+    gnss_validation_threshold_m: float = 10.0
+    #: fewest fixes in the window before validation is attempted
+    gnss_validation_min_points: int = 4
+
+    # --- timing ---
+    #: rate of the attitude EKF steps, Hz: faster IMUs are pre-integrated (mean rate
+    #: over the interval) so per-sample cost stays low; 0 = one step per IMU sample.
+    #: The real-time attitude output is still propagated at every IMU sample.
+    filter_rate_hz: float = 50.0
+    #: rate of the position/velocity EKF steps, Hz (mean specific force and rate)
+    position_rate_hz: float = 25.0
+    #: dt between IMU samples is clamped to this, s
+    max_dt_s: float = 0.1
+    #: an IMU gap longer than this resets the filters, s
+    reset_gap_s: float = 1.0
+    #: accelerometer delays above this are clamped (ring-buffer length), s
+    max_delay_s: float = 1.0
+    #: attitude is reported as unavailable when the IMU is older than this, s
+    max_output_age_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        positive = ("att_q_angle_deg", "att_r_accel_mg", "att_r_heading_deg",
+                    "att_p0_angle_deg", "att_p0_bias_deg_s", "dyn_window_s",
+                    "gnss_r_pos_m", "gnss_r_alt_m", "gnss_r_vel_down_m_s",
+                    "perfect_measurement_r_m_s", "gnss_validation_window_s",
+                    "gnss_validation_threshold_m", "max_dt_s", "reset_gap_s")
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0")
+        if self.filter_rate_hz < 0.0 or not self.position_rate_hz > 0.0:
+            raise ValueError("filter_rate_hz must be >= 0 and position_rate_hz > 0")
+        if not 0.0 < self.euler_jacobian_max_pitch_deg < 90.0:
+            raise ValueError("euler_jacobian_max_pitch_deg must be in (0, 90)")
+        if self.gnss_validation_min_points < 3:
+            raise ValueError("gnss_validation_min_points must be >= 3 (quadratic fit)")
+        if self.max_delay_s < 0.0:
+            raise ValueError("max_delay_s must be >= 0")

@@ -1,0 +1,203 @@
+"""Delayed-accelerometer fusion (thesis ch. 8 §8.3, eq. 8.1-8.3).
+
+The pre-filtered accelerometer is late by the pre-filter's known, variable delay
+τ. Fusing it with current gyro data would compare a past gravity direction with a
+present attitude. Following Fig. 8.1:
+
+1. A *time-delayed* attitude/bias estimator (the attitude EKF of eq. 15-17, here
+   eq. 8.1-8.3) runs at ``t - τ``: it is fed the gyro delayed by the same τ,
+   ``ω(t - τ) = ω(t)·e^{-τs}`` (eq. 8.1), from a ring buffer, and the delayed
+   accelerometer. Its clock never runs backwards: when τ shrinks it waits.
+   GNSS headings are queued and fused when the delayed clock reaches their time,
+   so every measurement meets the state of its own instant.
+2. The delayed attitude and gyro bias are fed forward to a *real-time* attitude
+   propagation driven by the bias-compensated current gyro. Instead of
+   re-integrating the buffer every step (O(τ·rate)), a free-running quaternion
+   ``q_raw`` is integrated with ω - b and stored with each sample; the current
+   attitude is the delayed one carried forward by the gyro increment over the
+   last τ seconds:
+
+       q(t) = q_del(t - τ) ⊗ q_raw(t - τ)* ⊗ q_raw(t)
+
+   which equals re-integration from ``t - τ`` exactly (up to the bias having been
+   slightly different while ``q_raw`` was integrated).
+
+With τ = 0 the buffer holds one sample, the increment is the identity and the
+estimator is step for step the undelayed dual-structure attitude EKF.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Deque, List, Optional, Sequence, Tuple
+
+from .attitude import AttitudeEkf, Innovation
+from .config import EkfConfig
+from .dynamics import DynamicsDetector
+from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
+                        quat_from_rotvec, quat_mul, quat_normalize)
+
+
+class _Entry:
+    __slots__ = ("time_s", "gyro", "dt", "q_raw")
+
+    def __init__(self, time_s: float, gyro: Tuple[float, float, float], dt: float, q_raw: Quat):
+        self.time_s = time_s
+        self.gyro = gyro
+        self.dt = dt
+        self.q_raw = q_raw
+
+
+class DelayedAttitudeEstimator:
+    """Attitude EKF at ``t - τ`` + real-time propagation (Fig. 8.1)."""
+
+    #: tolerance when matching the delayed clock to buffered sample times, s
+    TIME_EPS = 1e-6
+
+    def __init__(self, config: EkfConfig = EkfConfig()) -> None:
+        self.config = config
+        self.ekf = AttitudeEkf(config)
+        self.detector = DynamicsDetector(config)
+        self._period = 1.0 / config.filter_rate_hz if config.filter_rate_hz > 0 else 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.ekf.initialized = False
+        self.ekf.heading_initialized = False
+        self.detector.reset()
+        self._buffer: Deque[_Entry] = deque()
+        self._headings: Deque[Tuple[float, float]] = deque()
+        self._q_raw: Quat = (1.0, 0.0, 0.0, 0.0)
+        self.delayed_time_s: Optional[float] = None
+        self.time_s: Optional[float] = None
+        self.delay_s = 0.0
+        self.accel_aiding = False
+        self.accel_updates = 0
+        self.heading_updates = 0
+        self.stale_accel = 0
+        self._pending_gyro_dt = [0.0, 0.0, 0.0]
+        self._pending_dt = 0.0
+
+    @property
+    def initialized(self) -> bool:
+        return self.ekf.initialized
+
+    @property
+    def bias(self) -> tuple:
+        return self.ekf.bias
+
+    # ---------------------------------------------------------------- inputs
+    def step(self, time_s: float, dt: float, gyro: Sequence[float],
+             accel: Optional[Sequence[float]], accel_delay_s: float,
+             accel_usable: bool = True) -> None:
+        """One primary-IMU sample.
+
+        ``gyro`` is the current (undelayed) rate; ``accel`` the specific force that
+        was valid at ``time_s - accel_delay_s`` (the pre-filter output), or None.
+        """
+        gyro = (float(gyro[0]), float(gyro[1]), float(gyro[2]))
+        delay = min(max(accel_delay_s, 0.0), self.config.max_delay_s)
+        self.delay_s = delay
+        if not self.ekf.initialized:
+            if accel is None:
+                return
+            self.ekf.initialize(accel)
+            self._q_raw = (1.0, 0.0, 0.0, 0.0)
+            self._buffer.clear()
+            self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
+            self.delayed_time_s = time_s
+            self.time_s = time_s
+            return
+        # real-time propagation with the fed-forward bias (Fig. 8.1), every sample
+        b = self.ekf.bias
+        self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
+            (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt, (gyro[2] - b[2]) * dt)))
+        self.time_s = time_s
+        # pre-integrate fast IMUs down to filter_rate_hz (mean rate over the interval)
+        pg = self._pending_gyro_dt
+        pg[0] += gyro[0] * dt
+        pg[1] += gyro[1] * dt
+        pg[2] += gyro[2] * dt
+        self._pending_dt += dt
+        if self._pending_dt < self._period * 0.999 or self._pending_dt <= 0.0:
+            return
+        span = self._pending_dt
+        mean_gyro = (pg[0] / span, pg[1] / span, pg[2] / span)
+        self._pending_gyro_dt = [0.0, 0.0, 0.0]
+        self._pending_dt = 0.0
+        self._buffer.append(_Entry(time_s, mean_gyro, span, self._q_raw))
+        # advance the delayed estimator to t - τ with equally delayed gyro (eq. 8.1-8.2)
+        target = time_s - delay
+        while len(self._buffer) > 1 and self._buffer[1].time_s <= target + self.TIME_EPS:
+            self._buffer.popleft()
+            entry = self._buffer[0]
+            self.ekf.predict(entry.gyro, entry.dt)
+            self.delayed_time_s = entry.time_s
+            self._feed_detector_gyro(entry)
+            self._fuse_headings()
+        # delayed accelerometer measurement (eq. 8.3), gated by the detector
+        self.accel_aiding = False
+        if accel is not None:
+            accel_time = time_s - delay
+            if accel_time < self.delayed_time_s - max(span, self.TIME_EPS) * 1.5:
+                self.stale_accel += 1  # the delay shrank: sample older than the state
+                return
+            fx, fy, fz = accel
+            self.detector.update_accel(self.delayed_time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
+            steady = self.detector.evaluate(self.delayed_time_s)
+            if steady and accel_usable:
+                if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
+                    self.accel_updates += 1
+                    self.accel_aiding = True
+
+    def heading(self, time_s: float, heading_rad: float) -> None:
+        """A GNSS-velocity heading (eq. 18) valid at ``time_s``; fused once the
+        delayed clock reaches it."""
+        if not self.ekf.initialized:
+            return
+        if self._headings and time_s < self._headings[-1][0]:
+            return
+        self._headings.append((time_s, heading_rad))
+        if len(self._headings) > 64:
+            self._headings.popleft()
+
+    # --------------------------------------------------------------- outputs
+    def attitude(self) -> Optional[Tuple[float, float, float]]:
+        """Current (not delayed) roll, pitch, yaw (yaw meaningful only once the
+        heading is initialised)."""
+        if not self.ekf.initialized or not self._buffer:
+            return None
+        e = self.ekf
+        q_del = quat_from_euler(e.roll, e.pitch, e.yaw)
+        q_then = self._buffer[0].q_raw
+        if q_then is self._q_raw:
+            return (e.roll, e.pitch, e.yaw)
+        q_now = quat_mul(q_del, quat_mul(quat_conj(q_then), self._q_raw))
+        return euler_from_quat(q_now)
+
+    def last_innovations(self) -> List[Tuple[str, Innovation]]:
+        out = []
+        if self.ekf.last_accel is not None:
+            out.append(("accel", self.ekf.last_accel))
+        if self.ekf.last_heading is not None:
+            out.append(("heading", self.ekf.last_heading))
+        return out
+
+    # --------------------------------------------------------------- helpers
+    def _feed_detector_gyro(self, entry: _Entry) -> None:
+        b = self.ekf.bias
+        p, q, r = entry.gyro[0] - b[0], entry.gyro[1] - b[1], entry.gyro[2] - b[2]
+        gyro_norm = math.sqrt(p * p + q * q + r * r)  # eq. (21)
+        self.detector.update_gyro(entry.time_s, gyro_norm, self.ekf.heading_rate(entry.gyro))
+
+    def _fuse_headings(self) -> None:
+        t = self.delayed_time_s
+        while self._headings and self._headings[0][0] <= t + self.TIME_EPS:
+            h_time, h = self._headings.popleft()
+            if t - h_time > 1.0:
+                continue  # far too old for this state (after a delay jump)
+            was_init = self.ekf.heading_initialized
+            self.ekf.update_heading(h, t)
+            if was_init:
+                self.heading_updates += 1

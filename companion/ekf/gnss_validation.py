@@ -1,0 +1,72 @@
+"""GNSS position validation (thesis ch. 5 §2.1.2.4, eq. 27-28).
+
+A quadratic polynomial fitted (least squares) to the last 2 s of accepted GNSS
+positions predicts the position at the new fix's time; the fix is discarded when
+
+    ‖dev‖ = ‖latest - predicted‖ > threshold_GNSS            (eq. 27-28)
+
+Rejected fixes do not enter the history. With fewer than ``min_points`` accepted
+fixes in the window (start-up, after an outage or a genuine jump that outlives the
+window) nothing can be predicted and the fix is accepted: the validator recovers by
+itself instead of locking out a receiver whose position really moved.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Deque, Optional, Tuple
+
+import numpy as np
+
+from .config import EkfConfig
+
+
+class GnssValidator:
+    def __init__(self, config: EkfConfig = EkfConfig()) -> None:
+        self.window_s = config.gnss_validation_window_s
+        self.threshold_m = config.gnss_validation_threshold_m
+        self.min_points = config.gnss_validation_min_points
+        self._history: Deque[Tuple[float, float, float, float]] = deque()
+        self.rejected = 0
+        self.accepted = 0
+        self.last_deviation_m: Optional[float] = None
+
+    def reset(self) -> None:
+        self._history.clear()
+        self.last_deviation_m = None
+
+    def predict(self, time_s: float) -> Optional[np.ndarray]:
+        """Quadratic-fit prediction of the NED position at ``time_s`` (or None)."""
+        self._prune(time_s)
+        if len(self._history) < self.min_points:
+            return None
+        data = np.asarray(self._history)
+        t = data[:, 0] - time_s
+        if t[-1] - t[0] < 0.5 * self.window_s:
+            return None
+        vander = np.stack([np.ones_like(t), t, t * t], axis=1)
+        coeffs, *_ = np.linalg.lstsq(vander, data[:, 1:], rcond=None)
+        return coeffs[0]  # value of the fit at t = time_s
+
+    def check(self, time_s: float, ned: Tuple[float, float, float]) -> bool:
+        """True if the fix is accepted (and then remembered)."""
+        predicted = self.predict(time_s)
+        if predicted is not None:
+            deviation = float(np.linalg.norm(np.asarray(ned) - predicted))  # eq. (27)
+            self.last_deviation_m = deviation
+            if deviation > self.threshold_m:  # eq. (28)
+                self.rejected += 1
+                return False
+        else:
+            self.last_deviation_m = None
+        if self._history and time_s <= self._history[-1][0]:
+            return True  # duplicate time: accept, but do not distort the fit
+        self._history.append((time_s, ned[0], ned[1], ned[2]))
+        self.accepted += 1
+        return True
+
+    def _prune(self, time_s: float) -> None:
+        while self._history and time_s - self._history[0][0] > self.window_s:
+            self._history.popleft()
+        while self._history and self._history[-1][0] > time_s:
+            self._history.pop()  # time went back (reset): drop the future

@@ -1,0 +1,168 @@
+"""Position/velocity EKF of the dual-structure estimator (ch. 5 §2.1.2.3, eq. 23-26).
+
+State (eq. 23): ``x = [p^n (NED, m), v^b (body FRD, m/s), b_a (m/s²)]``; control:
+the specific force ``f^b``, the attitude Θ (from the attitude EKF, cascaded) and the
+anti-centrifugal term ACF (eq. 26) built from the bias-corrected gyro rates.
+
+Transition (eq. 24). The printed matrix lost its position row and writes gravity as
+``C_b^n [0 0 1]^T``; the physically correct body-frame kinematics, used here, are
+
+    ṗ^n = C_b^n v^b
+    v̇^b = (f^b - b_a) + C_n^b [0, 0, g]^T - ACF,   ACF = ω × v^b   (eq. 26)
+    ḃ_a = 0
+
+(eq. 26 prints ``ACF = -(v × ω)`` component by component, which is ``ω × v``.)
+Measurements (eq. 25): GNSS position in local NED and the body-down velocity
+``(C_n^b v^n_GNSS)_z``. During a GNSS outage the "perfect measurement" of zero
+lateral and vertical body velocity (``v_y = v_z = 0``) keeps the accelerometer bias
+and the velocity from running away.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from .attitude import G0, Innovation
+from .config import EkfConfig
+from .rotations import dcm_body_to_ned
+
+
+class _PosVelFilter(ExtendedKalmanFilter):
+    def __init__(self) -> None:
+        super().__init__(dim_x=9, dim_z=3)
+        self.next_x = None
+
+    def predict_x(self, u=0):
+        self.x = self.next_x
+
+
+class PositionEkf:
+    def __init__(self, config: EkfConfig = EkfConfig()) -> None:
+        self.config = config
+        self._q_base = np.diag([config.pos_q_pos_m ** 2] * 3
+                                + [config.pos_q_vel_m_s ** 2] * 3
+                                + [(config.pos_q_accel_bias_g * G0) ** 2] * 3)
+        self._F = np.eye(9)
+        self._filter = _PosVelFilter()
+        self.initialized = False
+        self.last_position: Optional[Innovation] = None
+        self.last_velocity: Optional[Innovation] = None
+        self.last_perfect: Optional[Innovation] = None
+        self._H_pos = np.hstack([np.eye(3), np.zeros((3, 6))])
+        self._H_vd = np.zeros((1, 9))
+        self._H_vd[0, 5] = 1.0
+        self._H_perfect = np.zeros((2, 9))
+        self._H_perfect[0, 4] = 1.0
+        self._H_perfect[1, 5] = 1.0
+        self._dcm = dcm_body_to_ned(0.0, 0.0, 0.0)
+
+    @property
+    def position(self) -> tuple:
+        return tuple(float(v) for v in self._filter.x[0:3, 0])
+
+    @property
+    def velocity_body(self) -> tuple:
+        return tuple(float(v) for v in self._filter.x[3:6, 0])
+
+    @property
+    def accel_bias(self) -> tuple:
+        return tuple(float(v) for v in self._filter.x[6:9, 0])
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._filter.P
+
+    def velocity_ned(self) -> tuple:
+        c = self._dcm
+        u, v, w = self.velocity_body
+        return tuple(c[i][0] * u + c[i][1] * v + c[i][2] * w for i in range(3))
+
+    def initialize(self, ned: Sequence[float], vel_ned: Sequence[float],
+                   attitude: Sequence[float], pos_std_m: float, vel_std_m_s: float) -> None:
+        c = dcm_body_to_ned(*attitude)
+        self._dcm = c
+        vb = [sum(c[j][i] * vel_ned[j] for j in range(3)) for i in range(3)]  # C_n^b v^n
+        self._filter.x = np.array([[ned[0]], [ned[1]], [ned[2]],
+                                   [vb[0]], [vb[1]], [vb[2]], [0.0], [0.0], [0.0]])
+        pb = self.config.pos_p0_accel_bias_m_s2 ** 2
+        self._filter.P = np.diag([pos_std_m ** 2] * 3 + [vel_std_m_s ** 2] * 3 + [pb] * 3)
+        self.initialized = True
+
+    def predict(self, specific_force: Sequence[float], attitude: Sequence[float],
+                gyro_corrected: Sequence[float], dt: float) -> None:
+        """Time update (eq. 24) with ``f^b``, Θ and ω - b_g as control."""
+        f = self._filter
+        x = f.x
+        c = dcm_body_to_ned(*attitude)
+        self._dcm = c
+        u, v, w = x[3, 0], x[4, 0], x[5, 0]
+        p, q, r = gyro_corrected
+        # ACF = ω × v^b (eq. 26)
+        acf = (q * w - r * v, r * u - p * w, p * v - q * u)
+        # gravity in body axes: C_n^b [0, 0, g]^T = g·(third row of C_b^n)
+        gb = (c[2][0] * G0, c[2][1] * G0, c[2][2] * G0)
+        dv = [(specific_force[i] - x[6 + i, 0]) + gb[i] - acf[i] for i in range(3)]
+        nx = x.copy()
+        for i in range(3):
+            nx[i, 0] += dt * (c[i][0] * u + c[i][1] * v + c[i][2] * w)
+            nx[3 + i, 0] += dt * dv[i]
+        F = self._F
+        F[0:3, 3:6] = c
+        F[0:3, 3:6] *= dt
+        # ∂(-ω × v)/∂v = -[ω×]
+        F[3:6, 3:6] = ((1.0, r * dt, -q * dt), (-r * dt, 1.0, p * dt), (q * dt, -p * dt, 1.0))
+        F[3, 6] = F[4, 7] = F[5, 8] = -dt
+        f.F = F
+        f.Q = self._q_base * dt
+        f.next_x = nx
+        f.predict()
+
+    def update_position(self, ned: Sequence[float], std_h_m: float, std_v_m: float,
+                        time_s: float = 0.0) -> Innovation:
+        """GNSS position measurement (eq. 25)."""
+        R = np.diag([std_h_m ** 2, std_h_m ** 2, std_v_m ** 2])
+        z = np.array([[ned[0]], [ned[1]], [ned[2]]])
+        H = self._H_pos
+        self._filter.update(z, lambda _x: H, lambda x: x[0:3], R=R)
+        self.last_position = self._innovation(time_s)
+        return self.last_position
+
+    def update_down_velocity(self, vel_ned: Sequence[float], std_m_s: float,
+                             time_s: float = 0.0) -> Innovation:
+        """Body-down velocity from GNSS velocity: ``(C_n^b v^n)_z`` (eq. 25)."""
+        c = self._dcm
+        v_down_body = c[0][2] * vel_ned[0] + c[1][2] * vel_ned[1] + c[2][2] * vel_ned[2]
+        H = self._H_vd
+        self._filter.update(np.array([[v_down_body]]), lambda _x: H, lambda x: x[5:6],
+                            R=np.array([[std_m_s ** 2]]))
+        self.last_velocity = self._innovation(time_s)
+        return self.last_velocity
+
+    def update_perfect(self, std_m_s: float, time_s: float = 0.0) -> Innovation:
+        """"Perfect measurement" v_y^b = v_z^b = 0 during GNSS outages."""
+        H = self._H_perfect
+        self._filter.update(np.zeros((2, 1)), lambda _x: H, lambda x: x[4:6],
+                            R=np.eye(2) * std_m_s ** 2)
+        self.last_perfect = self._innovation(time_s)
+        return self.last_perfect
+
+    def _innovation(self, time_s: float) -> Innovation:
+        f = self._filter
+        y = f.y
+        nis = float((y.T @ f.SI @ y)[0, 0])
+        return Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, y.shape[0])
+
+
+def gnss_velocity_ned(gps) -> Optional[tuple]:
+    """NED velocity of a fix: ``vel_ned_m_s`` or, failing that, ground speed and
+    course with an unknown (None) vertical component."""
+    if gps.vel_ned_m_s is not None:
+        return tuple(gps.vel_ned_m_s)
+    if gps.ground_speed_m_s is not None and gps.course_rad is not None:
+        return (gps.ground_speed_m_s * math.cos(gps.course_rad),
+                gps.ground_speed_m_s * math.sin(gps.course_rad), None)
+    return None
