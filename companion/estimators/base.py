@@ -59,6 +59,7 @@ class Inputs:
     mag_field: Optional[Tuple[float, float, float]] = None
     mag_heading_rate: Optional[Tuple[float, float]] = None
     aoa: Optional[float] = None  # measured angle of attack (AOA_SSA), if any
+    alpha: Optional[float] = None  # best angle of attack (measured, else §2.2's model)
     roll: Optional[float] = None
     pitch: Optional[float] = None
     #: the hardware AHRS attitude while it is fresh and usable (learning reference)

@@ -88,7 +88,10 @@ class VirtualSensorFrontend(Component):
 
     def __init__(self, config: Optional[EstimatorsConfig] = None):
         self.cfg = c = config or EstimatorsConfig()
-        self.pitch_estimators = [PitchAccel(c), PitchFpaAoa(c), PitchGravity(c)]
+        self.pitch_fpa_aoa = PitchFpaAoa(c)
+        self.pitch_accel = PitchAccel(c)
+        # §2.2 first: its angle of attack refines §2.1's q·w term
+        self.pitch_estimators = [self.pitch_fpa_aoa, self.pitch_accel, PitchGravity(c)]
         self.roll_estimators = [RollTrackRate(c), RollYawRate(c), RollMagHeadingRate(c),
                                 RollGravity(c)]
         self.heading_gps_wind = HeadingGpsWind(c)
@@ -334,11 +337,14 @@ class VirtualSensorFrontend(Component):
                 Estimate(x.ahrs_heading, 0.0)) if x.ahrs_roll is not None else (None, None, None)
         chosen: Dict[str, Optional[Estimate]] = {}
 
-        self._run(self.pitch_estimators, x, results, diag)
+        self._run([self.pitch_fpa_aoa], x, results, diag)
+        x.alpha = self.pitch_fpa_aoa.alpha
+        self._run(self.pitch_estimators[1:], x, results, diag)
         chosen["pitch"] = self._choose("pitch", dict(results, ahrs=ahrs[1]), frame)
         if chosen["pitch"] is not None:
             x.pitch = chosen["pitch"].value
 
+        x.wind_ne = self.wind.wind_ne if self.wind.ready else None  # previous epoch's
         self._run(self.roll_estimators, x, results, diag)
         chosen["roll"] = self._choose("roll", dict(results, ahrs=ahrs[0]), frame)
         if chosen["roll"] is not None:

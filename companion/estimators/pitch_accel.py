@@ -6,6 +6,8 @@ In body FRD the accelerometer's x reading is ``f_x = u̇ + q·w − r·v + g·si
 quasi-steady flight (small body rates) the ``q·w − r·v`` terms vanish and
 ``u̇ ≈ dV_T/dt``, which is eq. 6. The estimate is dropped when |ω| says the flight is
 not quasi-steady, when the arcsin argument leaves [−1, 1], or below the minimum TAS.
+When §2.2 has an angle of attack, the ``q·w`` term (w = V_T·sinα) is removed from
+f_x first — a derived refinement of eq. 6 that matters in turns.
 dV_T/dt comes from a local regression over the TAS samples (signals.WindowDerivative).
 """
 
@@ -38,7 +40,12 @@ class PitchAccel(Estimator):
             if p * p + q * q + r * r > c.max_body_rate_rad_s ** 2:
                 return self.missing("not quasi-steady (body rate)")
         dv, dv_se = x.tas_rate
-        arg = (x.specific_force[0] - dv) / x.g  # eq. 6
+        fx = x.specific_force[0]
+        if x.gyro is not None and x.alpha is not None:
+            # derived refinement: remove the q·w term (w = V_T sinα, v ≈ 0 when
+            # coordinated) with the AoA of §2.2 — it is 0.5° in a 24° bank turn.
+            fx -= x.gyro[1] * x.tas * math.sin(x.alpha)
+        arg = (fx - dv) / x.g  # eq. 6
         if abs(arg) > 1.0:
             return self.missing("|arcsin argument| > 1")
         pitch = math.asin(arg)

@@ -47,8 +47,11 @@ class PitchFpaAoa(Estimator):
     def reset_learning(self):
         n = self.n_params
         self.theta = [0.0] * n  # [α0, B] or [B]
-        big = 1e4
-        self.P = [[big if i == j else 0.0 for j in range(n)] for i in range(n)]
+        # Prior: B free (σ 100 rad·m²/s²), α0 near 0 (σ 3°) — in straight flight only
+        # α0 + B·x is identifiable, and this keeps the split on B as in the paper.
+        prior = [0.05 ** 2, 1e4] if n == 2 else [1e4]
+        self.P = [[prior[i] if i == j else 0.0 for j in range(n)] for i in range(n)]
+        self.alpha = None  # last AoA estimate (rad), lent to §2.1's q·w correction
         self.learn_time_s = 0.0
         self.resid_var = 0.03 ** 2  # prior AoA model error (rad²)
 
@@ -80,6 +83,7 @@ class PitchFpaAoa(Estimator):
 
     def compute(self, x):
         c = self.config
+        self.alpha = None
         dt = 0.0 if self._last_t is None else min(max(x.now - self._last_t, 0.0), 0.2)
         self._last_t = x.now
         if x.climb_rate is None:
@@ -108,5 +112,6 @@ class PitchFpaAoa(Estimator):
                 return self.missing("B not learned yet (needs a trusted pitch first)")
             alpha = sum(p * t for p, t in zip(phi_vec, self.theta))  # eq. 9
             sigma_alpha = math.sqrt(self.resid_var)
+        self.alpha = alpha
         pitch = gamma + alpha * cos_phi  # eq. 7 (banked form)
         return pitch, rss(sigma_gamma, sigma_alpha, c.model_sigma_rad)

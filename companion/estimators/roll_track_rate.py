@@ -2,9 +2,13 @@
 
     Φ_E = arctg((dΨ_G/dt) · V_GS / g)                                   (eq. 13)
 
-In a steady coordinated turn the horizontal inertial acceleration is V_GS·dΨ_G/dt
-(velocity over ground turning at the track rate) and the lift's horizontal part
-g·tanΦ balances it, so eq. 13 is exact in steady wind too. dΨ_G/dt is a local
+In a steady coordinated turn the lift's horizontal part, g·tanΦ, is perpendicular
+to the *air* velocity; the part of the inertial acceleration perpendicular to the
+ground velocity is V_GS·dΨ_G/dt. So eq. 13 is exact in calm air and, in a steady
+wind, reads tanΦ·cos(crab) = V_GS·(dΨ_G/dt)/g with crab = Ψ_G − (direction of the
+air velocity). Derived correction applied here when a learned wind is known:
+the crab angle follows from v_GPS − U, and eq. 13 is divided by cos(crab)
+(1.3 % of tanΦ at 9° of crab — 0.3° of roll in a 24° turn). dΨ_G/dt is a local
 regression over the unwrapped GPS course (signals.WindowDerivative); below the
 minimum ground speed the course is meaningless and there is no estimate. The
 steady-turn assumption is checked with the gyro roll rate when the gyro is usable.
@@ -36,5 +40,13 @@ class RollTrackRate(Estimator):
             return self.missing("not a steady turn (roll rate)")
         rate, rate_se = x.course_rate
         k = x.gps_speed / x.g
+        if x.wind_ne is not None and x.gps_vel_ne is not None:
+            vn, ve = x.gps_vel_ne
+            an, ae = vn - x.wind_ne[0], ve - x.wind_ne[1]
+            va = math.hypot(an, ae)
+            if va > c.min_tas_m_s and x.gps_speed > 0.0:
+                cos_crab = (vn * an + ve * ae) / (va * x.gps_speed)
+                if cos_crab > 0.5:
+                    k /= cos_crab
         phi = math.atan(rate * k)  # eq. 13
         return phi, rss(math.cos(phi) ** 2 * k * rate_se, c.model_sigma_rad)
