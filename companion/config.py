@@ -21,6 +21,7 @@ else:  # pragma: no cover
 
 from .estimators.config import EstimatorsConfig  # noqa: E402  (section)
 from .service.config import ServiceConfig, ZenohSectionConfig  # noqa: E402  (sections)
+from .ekf.config import EkfConfig  # noqa: E402  (section)
 
 
 class ConfigError(ValueError):
@@ -52,6 +53,7 @@ SECTIONS: Dict[str, type] = {
     "estimators": EstimatorsConfig,
     "service": ServiceConfig,
     "zenoh": ZenohSectionConfig,
+    "ekf": EkfConfig,
 }
 
 

@@ -10,12 +10,14 @@ from typing import List
 
 from .config import load_config
 from .core import Component, Core, EpochPolicy
+from .ekf import EkfComponent
 from .estimators import build_frontend
 
 
 def build_components(config) -> List[Component]:
     """The component chain: pre-filter → EKF → estimators + frontend → health."""
     components: List[Component] = []
+    components.append(EkfComponent(config.ekf))  # independent AHRS (issue 6)
     components.append(build_frontend(config))  # estimators + virtual-sensor frontend
     return components
 
