@@ -38,6 +38,8 @@ class PitchFpaAoa(Estimator):
     sensors = ("baro", "airspeed", "imu", "accel")
     signals = ("dH_dt (baro)", "tas", "ias", "specific_force_z", "ahrs_pitch (learning)")
 
+    R_ALPHA = math.radians(0.5) ** 2  # variance of one AHRS-derived AoA sample
+
     def __init__(self, config):
         super().__init__(config)
         self.n_params = 2 if config.fpa_aoa_offset else 1
@@ -64,12 +66,13 @@ class PitchFpaAoa(Estimator):
         return [1.0, x] if self.n_params == 2 else [x]
 
     def _learn(self, phi_vec, alpha_meas, dt):
-        # Recursive least squares with forgetting λ = exp(−dt/T) (time-based).
+        # Recursive least squares with forgetting λ = exp(−dt/T) (time-based), in
+        # Kalman form with the measurement variance R of the AHRS-derived α.
         lam = math.exp(-dt / self.config.fpa_aoa_memory_s)
         P, th = self.P, self.theta
         n = self.n_params
         Pphi = [sum(P[i][j] * phi_vec[j] for j in range(n)) for i in range(n)]
-        denom = lam + sum(phi_vec[i] * Pphi[i] for i in range(n))
+        denom = self.R_ALPHA + sum(phi_vec[i] * Pphi[i] for i in range(n))
         K = [v / denom for v in Pphi]
         err = alpha_meas - sum(phi_vec[i] * th[i] for i in range(n))
         for i in range(n):
