@@ -22,6 +22,7 @@ else:  # pragma: no cover
 from .estimators.config import EstimatorsConfig  # noqa: E402  (section)
 from .service.config import ServiceConfig, ZenohSectionConfig  # noqa: E402  (sections)
 from .ekf.config import EkfConfig  # noqa: E402  (section)
+from .health.config import HealthConfig  # noqa: E402  (section)
 
 
 class ConfigError(ValueError):
@@ -54,6 +55,7 @@ SECTIONS: Dict[str, type] = {
     "service": ServiceConfig,
     "zenoh": ZenohSectionConfig,
     "ekf": EkfConfig,
+    "health": HealthConfig,
 }
 
 

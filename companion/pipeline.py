@@ -12,6 +12,7 @@ from .config import load_config
 from .core import Component, Core, EpochPolicy
 from .ekf import EkfComponent
 from .estimators import build_frontend
+from .health import HealthMonitor
 
 
 def build_components(config) -> List[Component]:
@@ -19,6 +20,7 @@ def build_components(config) -> List[Component]:
     components: List[Component] = []
     components.append(EkfComponent(config.ekf))  # independent AHRS (issue 6)
     components.append(build_frontend(config))  # estimators + virtual-sensor frontend
+    components.append(HealthMonitor(config.health))  # sensor health, LAST (issue 7)
     return components
 
 

@@ -1,0 +1,308 @@
+"""The health monitor component: validators on every sample, cross-checks, voting
+and the per-sensor state machines at every epoch.
+
+It runs LAST in the chain, so it sees this epoch's EKF and estimator outputs; its
+verdicts (``frame.diagnostics["health"]``) become ``frame.health`` of the next
+epoch (the core copies them), which is how a failed sensor stops being used.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional, Tuple
+
+from ..channels import Channel
+from ..core import Component, EpochFrame, SensorCache
+from ..health_types import SENSORS, HealthEvent, HealthState, SensorHealth
+from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample
+from . import bitmask
+from .config import HealthConfig
+from .crosschecks import ESTIMATOR_SENSORS, CheckStatus, CrossChecks, CrossCheckSpecs
+from .geo import RHO0, local_ne, pressure_altitude_m
+from .residuals import ResidualSpec
+from .state import Finding, SensorStateMachine, StateTiming
+from .validators import (HARD_FLAGS, HIGH_NOISE, STALE, TIMEOUT, SignalValidator,
+                         ValidatorSpec)
+from .voting import isolate
+
+HEALTH_CHANNELS = (
+    Channel("health_bitmask", "1", "2 bits per sensor (SENSORS order): 0 ok, 1 suspect, "
+            "2 failed, 3 recovering", None, "hlth_mask"),
+    Channel("health_failed_mask", "1", "bit i: SENSORS[i] failed or recovering (not usable)",
+            None, "hlth_fail"),
+    Channel("health_suspect_mask", "1", "bit i: SENSORS[i] suspect", None, "hlth_susp"),
+    Channel("health_present_mask", "1", "bit i: SENSORS[i] has produced data", None, "hlth_pres"),
+    Channel("health_confidence_min", "1", "lowest confidence over sensors with data",
+            None, "hlth_conf"),
+)
+
+#: sources that are analytical estimates, not hardware (voting architecture C)
+ESTIMATE_SOURCES = frozenset({"ekf"} | set(ESTIMATOR_SENSORS))
+_AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
+
+
+def _specs(c: HealthConfig) -> Dict[str, ValidatorSpec]:
+    base = dict(timeout_factor=c.timeout_factor, min_timeout_s=c.min_timeout_s,
+                max_timeout_s=c.max_timeout_s, stuck_repeats=c.stuck_repeats,
+                stuck_min_s=c.stuck_min_s, noise_ratio=c.noise_ratio)
+    no_noise = dict(base, noise_ratio=math.inf)
+    return {
+        "imu": ValidatorSpec(**no_noise),
+        "accel": ValidatorSpec(**base, low=-160.0, high=160.0, noise_floor=0.3),
+        "gyro": ValidatorSpec(**base, low=-35.0, high=35.0, noise_floor=0.03),
+        "mag": ValidatorSpec(**base, low=-4.0, high=4.0, norm_low=0.05, norm_high=2.0,
+                             noise_floor=0.005),
+        "gps": ValidatorSpec(**no_noise, low=-5e6, high=5e6),
+        "gps_innovation": ValidatorSpec(**dict(base, stuck_repeats=10 ** 9), noise_floor=1.0,
+                                        hp_tau_s=1e6, rms_tau_s=2.0),
+        "airspeed": ValidatorSpec(**base, low=-1.0, high=120.0, stuck_min_abs=3.0,
+                                  noise_floor=0.5),
+        "baro": ValidatorSpec(**base, low=-1000.0, high=15000.0, noise_floor=0.3),
+        "ahrs": ValidatorSpec(**base, low=-20.0, high=20.0, noise_floor=0.01),
+    }
+
+
+class HealthMonitor(Component):
+    name = "health"
+    channels = HEALTH_CHANNELS
+
+    def __init__(self, config: Optional[HealthConfig] = None):
+        self.config = c = config or HealthConfig()
+        self.specs = _specs(c)
+        self.validators: Dict[str, Dict[str, SignalValidator]] = {s: {} for s in SENSORS}
+        self.innovation = SignalValidator("gps_innovation", self.specs["gps_innovation"])
+        timing = StateTiming(c.suspect_after_s, c.fail_after_s, c.clear_after_s, c.recover_after_s)
+        self.machines = {s: SensorStateMachine(s, timing) for s in SENSORS}
+        rs = dict(enter_k=c.enter_k, exit_k=c.exit_k, hard_k=c.hard_k, warmup_s=c.residual_warmup_s)
+        d = CrossCheckSpecs()
+        self.checks = CrossChecks(CrossCheckSpecs(
+            **{k: _with(getattr(d, k), rs) for k in ("gyro", "accel", "imu_pair", "airspeed",
+                                                      "baro_alt", "baro_climb", "mag", "gps_vel",
+                                                      "attitude")},
+            jump_k=c.jump_k, jump_min_m=c.jump_min_m))
+        self._gps_origin: Optional[Tuple[float, float]] = None
+        self._yaw_unwrapped: Optional[float] = None
+        self._yaw_last: Optional[float] = None
+        self._innov_seen: Optional[tuple] = None
+        self.transitions = 0
+        self.last_checks: Dict[str, CheckStatus] = {}
+
+    # ---------------------------------------------------------------- samples
+    def _put(self, sensor: str, stream: str, t: float, values, gate: bool = True) -> None:
+        if t is None or not math.isfinite(t):
+            return
+        streams = self.validators[sensor]
+        v = streams.get(stream)
+        if v is None:
+            v = streams[stream] = SignalValidator(f"{sensor}:{stream}", self.specs[sensor])
+        v.put(t, values, stuck_gate=gate)
+
+    def observe(self, sample: Sample, cache: SensorCache) -> None:
+        if not self.config.enabled:
+            return
+        t = sample.time_s
+        primary = cache.primary_imu_instance
+        if isinstance(sample, ImuSample):
+            if primary is None or sample.instance == primary:
+                key = sample.source or "imu"
+                self._put("imu", key, t, ())
+                self._put("accel", key, t, sample.specific_force_m_s2)
+                self._put("gyro", key, t, sample.gyro_rad_s)
+        elif isinstance(sample, MagSample):
+            if sample.instance == 0:
+                self._put("mag", sample.source or "mag", t, sample.field_gauss)
+        elif isinstance(sample, GpsSample):
+            if sample.instance == 0 and sample.has_fix and sample.lat_rad is not None \
+                    and sample.lon_rad is not None:
+                if self._gps_origin is None and math.isfinite(sample.lat_rad) and math.isfinite(sample.lon_rad):
+                    self._gps_origin = (sample.lat_rad, sample.lon_rad)
+                if self._gps_origin is not None:
+                    try:
+                        n, e = local_ne(sample.lat_rad, sample.lon_rad, self._gps_origin)
+                    except (ValueError, OverflowError):
+                        n = e = math.nan
+                    vel = sample.vel_ne_m_s or (math.nan, math.nan)
+                    speed = sample.ground_speed_m_s
+                    moving = speed is not None and math.isfinite(speed) and speed > 3.0
+                    self._put("gps", sample.source or "gps", t, (n, e, sample.alt_msl_m, *vel),
+                              gate=moving)
+        elif isinstance(sample, AirDataSample):
+            key = sample.source or "air"
+            speed = _airspeed_of(sample)
+            if speed is not None:
+                self._put("airspeed", key, t, (speed,))
+            h = pressure_altitude_m(sample.static_pressure_pa) if sample.static_pressure_pa is not None \
+                else sample.baro_alt_m
+            if sample.static_pressure_pa is not None or sample.baro_alt_m is not None:
+                self._put("baro", key, t, (h,))
+        elif isinstance(sample, AttitudeSample):
+            if sample.source in _AHRS_SOURCES or not sample.source:
+                self._put("ahrs", sample.source or "ahrs", t,
+                          (sample.roll_rad, sample.pitch_rad, self._unwrap(sample.yaw_rad)))
+        self.checks.observe(sample, primary)
+        innov = self.checks.innovation
+        if innov is not None and innov is not self._innov_seen and isinstance(sample, GpsSample):
+            self._innov_seen = innov
+            self.innovation.put(t, innov)
+
+    def _unwrap(self, yaw: float) -> float:
+        if yaw is None or not math.isfinite(yaw):
+            return yaw
+        if self._yaw_last is None:
+            self._yaw_unwrapped = yaw
+        else:
+            self._yaw_unwrapped += (yaw - self._yaw_last + math.pi) % (2 * math.pi) - math.pi
+        self._yaw_last = yaw
+        return self._yaw_unwrapped
+
+    # ---------------------------------------------------------------- epoch
+    def epoch(self, frame: EpochFrame) -> None:
+        if not self.config.enabled:
+            return
+        now = frame.time_s
+        findings: Dict[str, List[Finding]] = {s: [] for s in SENSORS}
+        confidence: Dict[str, float] = {}
+        has_data: Dict[str, bool] = {}
+        for sensor in SENSORS:
+            has_data[sensor], confidence[sensor] = self._validate(sensor, now, findings[sensor])
+        res = self.innovation.check(now)
+        if HIGH_NOISE in res.flags and has_data["gps"]:
+            findings["gps"].append(Finding(HIGH_NOISE, False,
+                                           f"GPS position noise {res.noise_rms:.1f} m RMS vs "
+                                           f"{res.noise_baseline:.1f} m normal"))
+        # a lost IMU stream takes accel and gyro with it
+        for f in findings["imu"]:
+            if f.flag == TIMEOUT:
+                for part in ("accel", "gyro"):
+                    if not any(x.flag == TIMEOUT for x in findings[part]):
+                        findings[part].append(Finding(TIMEOUT, True, "IMU stream lost"))
+
+        suspicious = {s for s in SENSORS if findings[s] or
+                      self.machines[s].state not in (HealthState.OK, HealthState.UNKNOWN)}
+        checks = self.checks.evaluate(now, frame.cache, frame.values, frame.diagnostics, suspicious)
+        self.last_checks = checks
+        verdict = self._isolate(checks, findings)
+
+        health: Dict[str, SensorHealth] = {}
+        for sensor in SENSORS:
+            m = self.machines[sensor]
+            change = m.step(now, has_data[sensor], findings[sensor])
+            if change is not None:
+                state, reason = change
+                self.transitions += 1
+                frame.events.append(HealthEvent(now, sensor, state.value, reason,
+                                                {"flags": list(m.flags)}))
+            conf = min(confidence[sensor], m.probability) if has_data[sensor] else 0.0
+            health[sensor] = SensorHealth(sensor, m.state, round(conf, 4), m.flags, m.reason)
+        frame.diagnostics["health"] = health
+        frame.diagnostics["health_checks"] = {name: st.as_dict() for name, st in checks.items()}
+        frame.diagnostics["health_isolation"] = verdict
+        frame.diagnostics["health_wind_ne_m_s"] = tuple(self.checks.wind_ne) if self.checks.wind_ne else None
+        masks = bitmask.encode(health)
+        frame.values.update(masks)
+        confs = [h.confidence for s, h in health.items() if has_data[s]]
+        frame.values["health_confidence_min"] = min(confs) if confs else None
+
+    def _validate(self, sensor: str, now: float, out: List[Finding]) -> Tuple[bool, float]:
+        streams = self.validators[sensor]
+        results = {k: v.check(now) for k, v in streams.items() if v.has_data}
+        if not results:
+            return False, 0.0
+        timed_out = [k for k, r in results.items() if TIMEOUT in r.flags]
+        if len(timed_out) == len(results):
+            last = max(streams[k].last_time_s for k in results)
+            out.append(Finding(TIMEOUT, True, f"no {sensor} data for {now - last:.2f} s"))
+            return True, 0.0
+        conf = 1.0
+        for key, r in results.items():
+            if key in timed_out:
+                continue
+            conf = min(conf, r.confidence)
+            for flag in r.flags:
+                if flag == TIMEOUT:
+                    continue
+                out.append(Finding(flag, flag in HARD_FLAGS, _describe(sensor, key, flag, r,
+                                                                       streams[key])))
+        return True, conf
+
+    def _isolate(self, checks: Dict[str, CheckStatus], findings: Dict[str, List[Finding]]) -> dict:
+        """Turn active residuals into findings for the sensor they isolate."""
+        residual_sources = {n: _normalise(st.sources) for n, st in checks.items()}
+        active = [n for n, st in checks.items() if st.active]
+        available = [n for n, st in checks.items() if st.available]
+        if not active:
+            return {"sensor": None, "reason": "all cross-checks consistent", "active": []}
+        groups = [active]
+        iso = isolate(residual_sources, active, available, ESTIMATE_SOURCES)
+        results = []
+        if iso.sensor is None:
+            # prior knowledge: residuals touching an already-doubted sensor stay its own
+            doubted = [s for s in SENSORS if self.machines[s].state in
+                       (HealthState.SUSPECT, HealthState.FAILED, HealthState.RECOVERING)]
+            rest = list(active)
+            for s in doubted:
+                mine = [n for n in rest if s in residual_sources[n]]
+                if mine:
+                    results.append((s, mine, f"{', '.join(mine)} still inconsistent"))
+                    rest = [n for n in rest if n not in mine]
+            if rest and len(rest) < len(active):
+                iso2 = isolate(residual_sources, rest, available, ESTIMATE_SOURCES)
+                if iso2.sensor is not None:
+                    results.append((iso2.sensor, list(iso2.active), iso2.reason))
+            groups = [r[1] for r in results]
+        else:
+            results.append((iso.sensor, list(iso.active), iso.reason))
+        for sensor, names, why in results:
+            if sensor not in findings:
+                continue  # an estimate or the second IMU: reported, no health state
+            worst = max((checks[n] for n in names), key=lambda st: abs(st.z or 0.0))
+            hard = any(checks[n].hard for n in names)
+            findings[sensor].append(Finding("inconsistent", hard,
+                                            f"{worst.describe()} ({why})"))
+        return {"sensor": iso.sensor or (results[0][0] if results else None),
+                "architecture": iso.architecture, "candidates": list(iso.candidates),
+                "active": active, "reason": iso.reason if iso.sensor else
+                ("; ".join(r[2] for r in results) or iso.reason), "groups": groups}
+
+
+def _normalise(sources) -> Tuple[str, ...]:
+    """The IMU stream is implied by its accelerometer and gyro parts."""
+    out = list(dict.fromkeys(sources))
+    if ("accel" in out or "gyro" in out) and "imu" not in out:
+        out.append("imu")
+    return tuple(out)
+
+
+def _with(spec: ResidualSpec, overrides: dict) -> ResidualSpec:
+    import dataclasses
+    return dataclasses.replace(spec, **overrides)
+
+
+def _airspeed_of(a: AirDataSample) -> Optional[float]:
+    if a.ias_m_s is not None:
+        return a.ias_m_s
+    if a.tas_m_s is not None:
+        return a.tas_m_s
+    if a.diff_pressure_pa is not None:
+        dp = a.diff_pressure_pa
+        if not math.isfinite(dp):
+            return dp
+        return math.sqrt(2.0 * max(dp, 0.0) / RHO0)  # indicated airspeed, q = ½ρ0·V²
+    return None
+
+
+def _describe(sensor: str, stream: str, flag: str, r, validator: SignalValidator) -> str:
+    if flag == STALE:
+        return f"{sensor} ({stream}) stuck: identical values for {validator.repeats} samples"
+    if flag == HIGH_NOISE and r.noise_rms is not None and r.noise_baseline is not None:
+        return (f"{sensor} ({stream}) noise {r.noise_rms:.3g} RMS, "
+                f"{r.noise_rms / max(r.noise_baseline, 1e-12):.1f}x its normal level")
+    words = {"non_finite": "non-finite values", "out_of_range": "values out of physical range",
+             "high_error_density": "many invalid samples recently"}
+    return f"{sensor} ({stream}) {words.get(flag, flag)}"
+
+
+def build_health(config) -> HealthMonitor:
+    """The monitor from a full config (``config.health``) or defaults."""
+    section = getattr(config, "health", None) if config is not None else None
+    return HealthMonitor(section if isinstance(section, HealthConfig) else None)

@@ -1,0 +1,138 @@
+"""A residual between two redundant sources, judged against its own uncertainty.
+
+Every cross-check reduces to ``r = a − b`` (or a wrapped angle difference). The
+test statistic is ``z = (r̄ − offset) / σ`` where
+
+* ``r̄`` is ``r`` low-passed with ``filter_tau_s`` (white noise averages out, a
+  bias does not);
+* ``offset`` is a slowly learned constant part that is *not* a fault (baro vs GPS
+  datum, magnetic declination + mounting), learned only while ``|z| < learn_gate``;
+  checks with no legitimate offset set ``learn_offset=False``;
+* ``σ = max(σ_reported, σ_learned, σ_floor)``: ``σ_reported`` is the root-sum-square
+  of the uncertainties the two sources state themselves (GPS accuracy fields, EKF
+  covariance, estimator error figures), ``σ_learned`` is the RMS spread of the
+  filtered residual learned in healthy flight (model mismatch the stated
+  uncertainties do not cover). Using the larger of the two keeps the threshold
+  honest when a source under-states its own error.
+
+The finding has hysteresis: it becomes active when ``|z| > enter_k`` and clears only
+when ``|z| < exit_k`` (``exit_k < enter_k``), so noise at the threshold cannot make
+it flap. Nothing is judged before ``warmup_s`` of data (σ must be learned first).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+
+@dataclass(frozen=True)
+class ResidualSpec:
+    enter_k: float = 5.0
+    exit_k: float = 3.0
+    #: |z| above this is a hard inconsistency (fails the isolated sensor at once)
+    hard_k: float = 12.0
+    filter_tau_s: float = 0.5
+    sigma_tau_s: float = 60.0
+    offset_tau_s: float = 120.0
+    learn_offset: bool = False
+    learn_gate: float = 3.0
+    sigma_floor: float = 0.0
+    warmup_s: float = 20.0
+    #: a gap in the residual longer than this restarts its filter
+    max_gap_s: float = 2.0
+    wrap_angle: bool = False
+
+
+def wrap_pi(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass
+class ResidualStatus:
+    name: str
+    residual: Optional[float]
+    sigma: Optional[float]
+    z: Optional[float]
+    active: bool
+    hard: bool
+    ready: bool
+
+    def as_dict(self) -> dict:
+        return {"residual": self.residual, "sigma": self.sigma, "z": self.z,
+                "active": self.active, "hard": self.hard, "ready": self.ready}
+
+
+class LearnedResidual:
+    """State of one residual test."""
+
+    def __init__(self, name: str, spec: ResidualSpec = ResidualSpec()):
+        self.name = name
+        self.spec = spec
+        self.reset()
+
+    def reset(self) -> None:
+        self._filtered: Optional[float] = None
+        self._offset = 0.0
+        self._var: Optional[float] = None
+        self._time_last: Optional[float] = None
+        self._time_first: Optional[float] = None
+        self.active = False
+        self.status = ResidualStatus(self.name, None, None, None, False, False, False)
+
+    def update(self, time_s: float, residual: Optional[float], sigma_reported: float = 0.0,
+               learn: bool = True) -> ResidualStatus:
+        """Feed one residual (``None`` = not computable now). ``learn=False`` freezes
+        the learned offset and σ (an involved sensor is already under suspicion)."""
+        s = self.spec
+        if residual is None or not math.isfinite(residual):
+            # not available: the finding keeps its last verdict until the gap is long
+            if self._time_last is not None and time_s - self._time_last > s.max_gap_s:
+                self.active = False
+                self._filtered = None
+                self._time_first = None
+            self.status = ResidualStatus(self.name, None, None, None, self.active, False,
+                                         False)
+            return self.status
+        if self._time_last is None or time_s - self._time_last > s.max_gap_s or \
+                time_s < self._time_last:
+            self._filtered = None
+            self._time_first = time_s
+        dt = 0.0 if self._time_last is None else min(max(time_s - self._time_last, 0.0), 1.0)
+        self._time_last = time_s
+        if self._filtered is None:
+            self._filtered = residual
+        else:
+            step = residual - self._filtered
+            if s.wrap_angle:
+                step = wrap_pi(step)
+            self._filtered += dt / (s.filter_tau_s + dt) * step
+            if s.wrap_angle:
+                self._filtered = wrap_pi(self._filtered)
+        dev = self._filtered - self._offset
+        if s.wrap_angle:
+            dev = wrap_pi(dev)
+        ready = self._time_first is not None and time_s - self._time_first >= s.warmup_s
+        if self._var is None:
+            self._var = dev * dev
+        sigma = max(math.sqrt(self._var), sigma_reported, s.sigma_floor, 1e-9)
+        z = dev / sigma
+        # learning: fast during warm-up, then slow, and never on a suspicious residual
+        if learn and (not ready or abs(z) < s.learn_gate):
+            tau_v = s.sigma_tau_s if ready else min(s.sigma_tau_s, 5.0)
+            self._var += dt / (tau_v + dt) * (dev * dev - self._var)
+            if s.learn_offset:
+                tau_o = s.offset_tau_s if ready else min(s.offset_tau_s, 2.0)
+                self._offset += dt / (tau_o + dt) * dev
+                if s.wrap_angle:
+                    self._offset = wrap_pi(self._offset)
+        if not ready:
+            self.active = False
+        elif self.active:
+            self.active = abs(z) >= s.exit_k
+        else:
+            self.active = abs(z) > s.enter_k
+        hard = ready and abs(z) > s.hard_k
+        self.status = ResidualStatus(self.name, dev, sigma, z, self.active, hard, ready)
+        return self.status

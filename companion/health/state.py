@@ -1,0 +1,120 @@
+"""Health state of one sensor: ok / suspect / failed / recovering, with reasons.
+
+Falls fast, recovers slowly (the pattern of ArduPilot's ``AP_Airspeed_Health`` and
+PX4's AirspeedValidator fail/clear delays), driven only by the epoch time:
+
+* a **hard** finding (timeout, stuck, non-finite, out of range, position jump, an
+  isolated residual far past its threshold) fails the sensor at once;
+* a **soft** finding (noise, error density, a residual over threshold) must persist
+  ``suspect_after_s`` to make it SUSPECT and ``fail_after_s`` to make it FAILED;
+* with no finding, SUSPECT returns to OK after ``clear_after_s``; FAILED becomes
+  RECOVERING after ``clear_after_s`` and OK only after ``recover_after_s`` more of
+  clean data. Any finding while RECOVERING fails it again.
+
+The findings themselves carry threshold hysteresis (see ``residuals.py``), so the
+time hysteresis here is a second guard against flapping. Every transition returns a
+human-readable reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+from ..health_types import HealthState
+
+
+@dataclass(frozen=True)
+class StateTiming:
+    suspect_after_s: float = 0.5
+    fail_after_s: float = 3.0
+    clear_after_s: float = 2.0
+    recover_after_s: float = 10.0
+    #: health probability time constants (confidence): fall fast, rise slowly
+    fall_tau_s: float = 0.3
+    rise_tau_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One reason to doubt a sensor, as judged this epoch."""
+
+    flag: str
+    hard: bool
+    reason: str
+
+
+class SensorStateMachine:
+    def __init__(self, sensor: str, timing: StateTiming = StateTiming()):
+        self.sensor = sensor
+        self.timing = timing
+        self.state = HealthState.UNKNOWN
+        self.reason = "no data yet"
+        self.probability = 1.0
+        self._soft_since: Optional[float] = None
+        self._clean_since: Optional[float] = None
+        self._time_last: Optional[float] = None
+        self.flags: Tuple[str, ...] = ()
+
+    def step(self, now_s: float, has_data: bool,
+             findings: Sequence[Finding]) -> Optional[Tuple[HealthState, str]]:
+        """Advance to ``now_s``; returns ``(new_state, reason)`` on a transition."""
+        t = self.timing
+        dt = 0.0 if self._time_last is None else min(max(now_s - self._time_last, 0.0), 1.0)
+        self._time_last = now_s
+        self.flags = tuple(dict.fromkeys(f.flag for f in findings))
+        hard = [f for f in findings if f.hard]
+        soft = [f for f in findings if not f.hard]
+        target_p = 0.0 if findings else 1.0
+        tau = t.fall_tau_s if findings else t.rise_tau_s
+        self.probability += (dt / (tau + dt)) * (target_p - self.probability) if dt else 0.0
+
+        if not findings:
+            self._soft_since = None
+            if self._clean_since is None:
+                self._clean_since = now_s
+        else:
+            self._clean_since = None
+            if soft and self._soft_since is None:
+                self._soft_since = now_s
+
+        state = self.state
+        if state is HealthState.UNKNOWN:
+            if hard:
+                return self._go(HealthState.FAILED, _join(hard))
+            if has_data:
+                return self._go(HealthState.OK, "data received and valid")
+            return None
+        if hard:
+            if state is not HealthState.FAILED:
+                return self._go(HealthState.FAILED, _join(hard))
+            self.reason = _join(hard)
+            return None
+        if soft:
+            held = now_s - self._soft_since
+            if state is HealthState.OK and held >= t.suspect_after_s:
+                return self._go(HealthState.SUSPECT, _join(soft))
+            if state is HealthState.SUSPECT and held >= t.fail_after_s:
+                return self._go(HealthState.FAILED, f"{_join(soft)} for {held:.1f} s")
+            if state is HealthState.RECOVERING:
+                return self._go(HealthState.FAILED, f"fault returned while recovering: {_join(soft)}")
+            return None
+        clean = now_s - self._clean_since
+        if state is HealthState.SUSPECT and clean >= t.clear_after_s:
+            return self._go(HealthState.OK, f"consistent again for {clean:.1f} s")
+        if state is HealthState.FAILED and clean >= t.clear_after_s:
+            return self._go(HealthState.RECOVERING, f"no fault seen for {clean:.1f} s")
+        if state is HealthState.RECOVERING and clean >= t.clear_after_s + t.recover_after_s:
+            return self._go(HealthState.OK, f"healthy for {clean:.1f} s")
+        return None
+
+    def _go(self, state: HealthState, reason: str):
+        self.state = state
+        self.reason = reason
+        if state in (HealthState.FAILED, HealthState.SUSPECT):
+            self._clean_since = None
+        return state, reason
+
+
+def _join(findings: Sequence[Finding]) -> str:
+    return "; ".join(dict.fromkeys(f.reason for f in findings))

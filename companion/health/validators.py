@@ -1,0 +1,268 @@
+"""Per-signal validators: one job per signal, time passed in (never read from a clock).
+
+In the spirit of PX4's ``DataValidator`` (``put(timestamp, value, error_count)`` in,
+``confidence(timestamp)`` in [0, 1] plus named error flags out), with differences
+that matter for replay and for irregular MAVLink streams:
+
+* the timeout adapts to the stream's own rate: ``timeout = clamp(k · median(dt))``,
+  so a 2.5 Hz ATTITUDE stream and a 50 Hz IMU stream share one spec;
+* "stuck" needs both a count of identical samples *and* a minimum hold time, and can
+  be gated off while the value rests near zero (airspeed on the ground);
+* the noise level is the running RMS of the high-passed signal, compared against a
+  baseline the validator learns while the signal is healthy (PX4 keeps the RMS but
+  does not judge it). The high-pass is a first-order filter discretised with the
+  *measured* dt of every sample (scipy's designers assume a fixed rate, MAVLink
+  streams are not), ``lp += α (x − lp)``, ``α = dt / (τ + dt)``;
+* error density as PX4: +1 per bad sample (non-finite, out of range), −1 per good
+  one, capped at the window; confidence = 1 − density / window.
+
+A single bad sample (one corrupted frame) only raises the error density; a hard
+NON_FINITE / OUT_OF_RANGE finding needs ``bad_run`` consecutive bad samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from statistics import median
+from typing import Deque, Optional, Sequence, Tuple
+
+NO_DATA = "no_data"
+TIMEOUT = "timeout"
+STALE = "stuck"
+NON_FINITE = "non_finite"
+OUT_OF_RANGE = "out_of_range"
+HIGH_NOISE = "high_noise"
+HIGH_ERRDENSITY = "high_error_density"
+
+#: flags that fail a sensor at once (hard failures); the rest need persistence
+HARD_FLAGS = frozenset({TIMEOUT, STALE, NON_FINITE, OUT_OF_RANGE})
+SOFT_FLAGS = frozenset({HIGH_NOISE, HIGH_ERRDENSITY})
+
+
+@dataclass(frozen=True)
+class ValidatorSpec:
+    """How one signal is judged. Units are those of the signal's values."""
+
+    #: timeout = clamp(timeout_factor · median sample interval, min, max)
+    timeout_factor: float = 4.0
+    min_timeout_s: float = 0.3
+    max_timeout_s: float = 1.2
+    #: stuck: this many consecutive repeats (identical to the previous sample) ...
+    stuck_repeats: int = 3
+    #: ... held at least this long
+    stuck_min_s: float = 0.3
+    #: two samples are "identical" when every component differs by <= this
+    stuck_eps: float = 0.0
+    #: a repeat only counts while max |value| >= this (a resting zero is not stuck)
+    stuck_min_abs: float = 0.0
+    #: per-component physical range (None = unbounded)
+    low: Optional[float] = None
+    high: Optional[float] = None
+    #: range of the vector norm (None = unchecked)
+    norm_low: Optional[float] = None
+    norm_high: Optional[float] = None
+    #: noise: flagged when RMS(high-passed) > noise_ratio · baseline and > noise_floor
+    noise_ratio: float = 4.0
+    noise_floor: float = 0.0
+    hp_tau_s: float = 0.5
+    rms_tau_s: float = 1.0
+    baseline_tau_s: float = 60.0
+    #: signal time before the noise baseline is trusted
+    noise_warmup_s: float = 15.0
+    errdensity_window: int = 20
+    #: consecutive bad samples before NON_FINITE / OUT_OF_RANGE becomes a hard finding
+    bad_run: int = 2
+
+
+@dataclass(frozen=True)
+class ValidatorResult:
+    confidence: float
+    flags: Tuple[str, ...]
+    noise_rms: Optional[float] = None
+    noise_baseline: Optional[float] = None
+
+    @property
+    def hard(self) -> Tuple[str, ...]:
+        return tuple(f for f in self.flags if f in HARD_FLAGS)
+
+    @property
+    def soft(self) -> Tuple[str, ...]:
+        return tuple(f for f in self.flags if f in SOFT_FLAGS)
+
+
+class SignalValidator:
+    """Validates one (vector) signal from one stream."""
+
+    def __init__(self, name: str, spec: ValidatorSpec = ValidatorSpec()):
+        self.name = name
+        self.spec = spec
+        self.samples = 0
+        self.errors = 0
+        self._time_last: Optional[float] = None
+        self._time_first_good: Optional[float] = None
+        self._intervals: Deque[float] = deque(maxlen=21)
+        self._value: Optional[Tuple[float, ...]] = None
+        self._repeats = 0
+        self._repeat_since: Optional[float] = None
+        self._bad_run = 0
+        self._last_bad_flag: Optional[str] = None
+        self._density = 0
+        self._lp: Optional[list] = None
+        self._ms: Optional[float] = None  # mean square of the high-passed signal
+        self._baseline_ms: Optional[float] = None
+        self._time_good_last: Optional[float] = None
+
+    # -- input -------------------------------------------------------------------
+    def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True) -> None:
+        """One sample at ``time_s`` (autopilot clock). ``None`` components count as
+        non-finite: the message claimed the field and delivered nothing usable.
+        ``stuck_gate=False`` says a repeat is expected now (a GPS at rest)."""
+        self.samples += 1
+        if self._time_last is not None:
+            dt = time_s - self._time_last
+            if 0.0 < dt < 10.0:
+                self._intervals.append(dt)
+            elif dt <= 0.0 and dt > -1.0:
+                pass  # duplicate or slightly reordered sample: no interval
+            else:
+                self._reset_stats()  # long gap or reboot: the statistics start again
+        self._time_last = time_s
+        vals = tuple(float(v) if v is not None else math.nan for v in values)
+        bad = self._classify(vals)
+        if bad is not None:
+            self.errors += 1
+            self._bad_run += 1
+            self._last_bad_flag = bad
+            self._density = min(self._density + 1, self.spec.errdensity_window)
+            return
+        self._bad_run = 0
+        if self._density > 0:
+            self._density -= 1
+        if self._time_first_good is None:
+            self._time_first_good = time_s
+        self._update_stuck(time_s, vals, stuck_gate)
+        self._update_noise(time_s, vals)
+        self._time_good_last = time_s
+
+    def _classify(self, vals) -> Optional[str]:
+        s = self.spec
+        if not all(math.isfinite(v) for v in vals):
+            return NON_FINITE
+        if s.low is not None and any(v < s.low for v in vals):
+            return OUT_OF_RANGE
+        if s.high is not None and any(v > s.high for v in vals):
+            return OUT_OF_RANGE
+        if s.norm_low is not None or s.norm_high is not None:
+            norm = math.sqrt(sum(v * v for v in vals))
+            if (s.norm_low is not None and norm < s.norm_low) or \
+                    (s.norm_high is not None and norm > s.norm_high):
+                return OUT_OF_RANGE
+        return None
+
+    @property
+    def repeats(self) -> int:
+        return self._repeats
+
+    def _update_stuck(self, time_s: float, vals, gate: bool = True) -> None:
+        s = self.spec
+        prev = self._value
+        self._value = vals
+        same = bool(vals) and prev is not None and len(prev) == len(vals) and \
+            all(abs(a - b) <= s.stuck_eps for a, b in zip(prev, vals))
+        if same and gate and max(abs(v) for v in vals) >= s.stuck_min_abs:
+            if self._repeats == 0:
+                self._repeat_since = self._time_good_last
+            self._repeats += 1
+        else:
+            self._repeats = 0
+            self._repeat_since = None
+
+    def _update_noise(self, time_s: float, vals) -> None:
+        s = self.spec
+        if not vals or not math.isfinite(s.noise_ratio):
+            return
+        if self._lp is None or self._time_good_last is None:
+            self._lp = list(vals)
+            return
+        dt = min(max(time_s - self._time_good_last, 1e-3), 1.0)  # clamped dt
+        a_hp = dt / (s.hp_tau_s + dt)
+        sq = 0.0
+        for i, v in enumerate(vals):
+            hp = v - self._lp[i]
+            self._lp[i] += a_hp * hp
+            sq += hp * hp
+        a_rms = dt / (s.rms_tau_s + dt)
+        self._ms = sq if self._ms is None else self._ms + a_rms * (sq - self._ms)
+        # The baseline learns only while the noise is not flagged, so a noisy sensor
+        # cannot teach the validator that noise is normal.
+        if not self._noise_flag():
+            a_b = dt / (s.baseline_tau_s + dt)
+            if self._baseline_ms is None:
+                self._baseline_ms = self._ms
+            else:
+                self._baseline_ms += a_b * (self._ms - self._baseline_ms)
+
+    def _noise_flag(self) -> bool:
+        s = self.spec
+        if self._ms is None or self._baseline_ms is None or self._time_first_good is None \
+                or self._time_good_last is None:
+            return False
+        if self._time_good_last - self._time_first_good < s.noise_warmup_s:
+            return False
+        rms = math.sqrt(self._ms)
+        return rms > s.noise_floor and rms > s.noise_ratio * math.sqrt(self._baseline_ms)
+
+    def _reset_stats(self) -> None:
+        self._intervals.clear()
+        self._value = None
+        self._repeats = 0
+        self._repeat_since = None
+        self._lp = None
+        self._ms = None
+        self._time_first_good = None
+        self._time_good_last = None
+
+    # -- output ------------------------------------------------------------------
+    def timeout_s(self) -> float:
+        s = self.spec
+        if len(self._intervals) < 3:
+            return s.max_timeout_s
+        return min(max(s.timeout_factor * median(self._intervals), s.min_timeout_s),
+                   s.max_timeout_s)
+
+    @property
+    def has_data(self) -> bool:
+        return self._time_last is not None
+
+    @property
+    def last_time_s(self) -> Optional[float]:
+        return self._time_last
+
+    def check(self, now_s: float) -> ValidatorResult:
+        """Confidence and flags at ``now_s``."""
+        s = self.spec
+        if self._time_last is None:
+            return ValidatorResult(0.0, (NO_DATA,))
+        flags = []
+        if now_s - self._time_last > self.timeout_s():
+            flags.append(TIMEOUT)
+        if self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
+                self._time_good_last - self._repeat_since >= s.stuck_min_s:
+            flags.append(STALE)
+        if self._bad_run >= s.bad_run and self._last_bad_flag:
+            flags.append(self._last_bad_flag)
+        if self._density >= s.errdensity_window // 2:
+            flags.append(HIGH_ERRDENSITY)
+        if self._noise_flag():
+            flags.append(HIGH_NOISE)
+        if any(f in HARD_FLAGS for f in flags):
+            confidence = 0.0
+        else:
+            confidence = 1.0 - self._density / s.errdensity_window
+            if HIGH_NOISE in flags:
+                confidence *= 0.5
+        rms = math.sqrt(self._ms) if self._ms is not None else None
+        base = math.sqrt(self._baseline_ms) if self._baseline_ms is not None else None
+        return ValidatorResult(max(0.0, min(1.0, confidence)), tuple(flags), rms, base)

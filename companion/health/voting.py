@@ -1,0 +1,119 @@
+"""Fault isolation by structured residuals: which single source explains what fired.
+
+Paper 000, Figure 1, names three redundancy architectures; each is a special case of
+one rule over pairwise residuals (a residual compares two or more sources):
+
+* **A** - three hardware sources: r12, r13, r23. A fault in source 1 fires r12 and
+  r13 while r23 stays quiet, so 2-of-3 voting names source 1.
+* **B** - two hardware sources plus an analytical estimate E: r12, r1E, r2E. The
+  estimate is the third voter, so it arbitrates between the two.
+* **C** - one hardware source and the estimate: only r1E. When it fires the estimate
+  flags the hardware (the estimate's own inputs are checked elsewhere); the verdict
+  names the hardware source but is marked ``arbitrated=False`` (no second opinion).
+
+Rule (single-fault assumption): the candidates are the sources that appear in
+*every* active residual; among them, the one with the fewest residuals that are
+available but quiet (each such residual is evidence that the source is fine) wins.
+A tie between a hardware source and an estimate goes to the hardware (architecture
+C); any other tie is ambiguous and names no source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
+
+
+@dataclass(frozen=True)
+class Isolation:
+    sensor: Optional[str]
+    architecture: str  # "A", "B", "C" or "" when nothing fired
+    candidates: Tuple[str, ...]
+    active: Tuple[str, ...]
+    exonerating: Tuple[str, ...]
+    reason: str
+
+    @property
+    def isolated(self) -> bool:
+        return self.sensor is not None
+
+
+def architecture_of(sources: Iterable[str], estimates: Iterable[str]) -> str:
+    """A: >= 3 hardware sources; B: two hardware + an estimate; C: one hardware + an
+    estimate (fewer sources than that cannot be cross-checked)."""
+    sources = set(sources)
+    est = sources & set(estimates)
+    hw = sources - est
+    if len(hw) >= 3:
+        return "A"
+    if len(hw) == 2 and est:
+        return "B"
+    if len(hw) == 1 and est:
+        return "C"
+    if len(hw) == 2:
+        return "AB"  # two sources, no arbiter: a disagreement cannot be isolated
+    return ""
+
+
+def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str],
+            available: Iterable[str], estimates: Iterable[str] = ()) -> Isolation:
+    """Name the single source that explains the active residuals.
+
+    ``residual_sources``: residual name -> the sources it compares.
+    ``active``: residuals over their threshold now. ``available``: residuals that
+    could be evaluated now (active ones included). ``estimates``: sources that are
+    analytical estimates rather than hardware.
+    """
+    active = tuple(sorted(set(active)))
+    available = set(available) | set(active)
+    estimates = set(estimates)
+    if not active:
+        return Isolation(None, "", (), (), (), "no residual over threshold")
+    candidate_sets = [set(residual_sources[name]) for name in active]
+    candidates = set.intersection(*candidate_sets)
+    involved = set().union(*(set(residual_sources[n]) for n in available))
+    arch = architecture_of(involved, estimates)
+    if not candidates:
+        return Isolation(None, arch, (), active, (),
+                         f"{', '.join(active)} disagree with no common source (multiple faults?)")
+
+    def quiet(src: str) -> Tuple[str, ...]:
+        return tuple(sorted(n for n in available - set(active) if src in residual_sources[n]))
+
+    ranked = sorted(candidates, key=lambda c: (len(quiet(c)), c in estimates, c))
+    best = ranked[0]
+    best_quiet = len(quiet(best))
+    tied = [c for c in ranked if len(quiet(c)) == best_quiet]
+    if len(tied) > 1:
+        hardware = [c for c in tied if c not in estimates]
+        if len(hardware) == 1:
+            best = hardware[0]
+            arch = "C" if arch in ("", "C") else arch
+            return Isolation(best, "C", tuple(sorted(candidates)), active, quiet(best),
+                             f"{', '.join(active)} over threshold; only the estimate "
+                             f"checks {best}, so the estimate flags it")
+        return Isolation(None, arch, tuple(sorted(candidates)), active, (),
+                         f"{', '.join(active)} over threshold; cannot tell "
+                         f"{' / '.join(sorted(tied))} apart")
+    others = [c for c in candidates if c != best]
+    why = f"{', '.join(active)} over threshold and {best} is common to all"
+    if others:
+        why += f"; {', '.join(sorted(others))} agree elsewhere"
+    return Isolation(best, arch, tuple(sorted(candidates)), active, quiet(best), why)
+
+
+def vote_three(values: Mapping[str, float], tolerance: Mapping[Tuple[str, str], float],
+               estimates: Iterable[str] = ()) -> Isolation:
+    """Direct form for one quantity measured by several sources: pairwise residuals
+    ``|a − b| > tolerance[(a, b)]`` fed to :func:`isolate` (2-of-3 voting in A/B)."""
+    names = sorted(values)
+    residual_sources: Dict[str, Tuple[str, str]] = {}
+    active = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            key = f"{a}~{b}"
+            residual_sources[key] = (a, b)
+            tol = tolerance.get((a, b), tolerance.get((b, a)))
+            if tol is not None and abs(values[a] - values[b]) > tol:
+                active.append(key)
+    return isolate(residual_sources, active, residual_sources.keys(), estimates)
