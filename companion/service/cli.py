@@ -1,0 +1,57 @@
+"""``companion run --mavlink URL [--config FILE] [--zenoh-config FILE] [--source mavsdk]``
+
+Public interface (docs/service.md). Exit codes: 0 after SIGTERM/SIGINT, 2 for a bad
+command line, config or signing key (the message names the key or file).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+log = logging.getLogger("companion.service")
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--mavlink", required=True, metavar="URL",
+                   help="autopilot link: udpin:0.0.0.0:14550, tcp:HOST:PORT, /dev/ttyAMA0,921600 "
+                        "(with --source mavsdk: a MAVSDK URL such as udpin://0.0.0.0:14550)")
+    p.add_argument("--config", help="TOML configuration file ([service], [zenoh], … sections)")
+    p.add_argument("--zenoh-config", help="Zenoh JSON5 configuration file (overrides [zenoh])")
+    p.add_argument("--source", choices=("mavlink", "mavsdk"), default="mavlink",
+                   help="input path: pymavlink (default) or MAVSDK-Python telemetry")
+    p.add_argument("--mavlink-out", metavar="URL",
+                   help="with --source mavsdk: where to publish our MAVLink messages")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="test only: fault injection as in `companion replay` (times from the "
+                        "first sample)")
+
+
+def main(args) -> int:
+    from ..config import ConfigError, load_config
+    from ..inject import InjectionSpecError, parse_injections
+
+    try:
+        config = load_config(args.config)
+        injections = parse_injections(args.inject)
+    except (ConfigError, InjectionSpecError) as exc:
+        print(f"companion run: {exc}", file=sys.stderr)
+        return 2
+    from mavlink_bridge.link import SigningKeyError
+
+    try:
+        if args.source == "mavsdk":
+            from .mavsdk_runtime import run_mavsdk_service
+
+            return run_mavsdk_service(args.mavlink, config, zenoh_config_file=args.zenoh_config,
+                                      mavlink_out=args.mavlink_out, injections=injections)
+        from .runtime import run_service
+
+        return run_service(args.mavlink, config, zenoh_config_file=args.zenoh_config,
+                           injections=injections)
+    except SigningKeyError as exc:
+        print(f"companion run: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # e.g. a malformed serial URL
+        print(f"companion run: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,331 @@
+"""The service engine: input (MAVLink messages or ready samples) → decoder → the
+same :class:`~companion.runner.SampleChain` replay uses → MAVLink and Zenoh outputs.
+
+Input-agnostic, so the live link (:mod:`.runtime`), the MAVSDK source and the
+real-time log playback (:mod:`.realtime`) share it. It reads no clock itself: the
+caller passes ``now`` (its monotonic time) to every call.
+
+Behaviour on the link (docs/service.md):
+
+* **Identity.** The first autopilot HEARTBEAT (``[service] target_system`` or any)
+  fixes the vehicle: its system id becomes ours unless ``system_id`` is set, its
+  ``autopilot`` field tells ArduPilot from PX4. Nothing is sent before that.
+* **Streams.** MAV_CMD_SET_MESSAGE_INTERVAL for every message the pipeline reads;
+  if the autopilot refuses or does not answer within ``ACK_TIMEOUT_S`` and it is
+  ArduPilot, REQUEST_DATA_STREAM as a fallback. Whatever arrives is used.
+* **Link loss / reboot.** No message for ``link_timeout_s``: inputs are stale — no
+  ATTITUDE or values are published (never stale values), HEARTBEAT says STANDBY,
+  Zenoh health says ``link.connected = false``. When data returns (or the time base
+  sees the autopilot clock restart) the streams are requested again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections import Counter
+from typing import Callable, Dict, List, Optional, Sequence
+
+from ..core import Snapshot
+from ..health_types import SENSORS, SensorHealth
+from ..runner import SampleChain
+from ..samples import ImuSample, Sample
+from . import payloads as P
+
+log = logging.getLogger("companion.service")
+
+ACK_TIMEOUT_S = 2.0
+NAN3 = (math.nan, math.nan, math.nan)
+
+
+def live_config(config):
+    """The config with the live reorder window in place of the replay one."""
+    tb = dataclasses.replace(config.timebase, reorder_window_s=config.service.reorder_window_s)
+    return dataclasses.replace(config, timebase=tb)
+
+
+class Engine:
+    def __init__(self, config, link=None, zenoh_factory: Optional[Callable[[int], object]] = None,
+                 injections: Sequence = (), decoder=None):
+        from mavlink_bridge.decode import Decoder
+
+        self.config = config
+        self.svc = config.service
+        self.link = link
+        self.zenoh_factory = zenoh_factory
+        self.zenoh = None
+        self.chain = SampleChain(live_config(config), injections)
+        self.registry = self.chain.core.registry
+        self.decoder = decoder if decoder is not None else Decoder()
+        self.counters: Counter = Counter()
+        # vehicle
+        self.target_system: Optional[int] = self.svc.target_system or None
+        self.target_component: Optional[int] = None
+        self.autopilot: Optional[int] = None
+        self.sysid: Optional[int] = self.svc.system_id or None
+        # link state
+        self.last_rx: Optional[float] = None
+        self.link_ok = False
+        self._ack_deadline: Optional[float] = None
+        self._intervals_acked = 0
+        self._intervals_refused = 0
+        self._reboots_seen = 0
+        # outputs
+        self.latest: Optional[Snapshot] = None
+        self.health: Optional[Dict[str, SensorHealth]] = None
+        self._rates = NAN3
+        self._primary_imu: Optional[int] = None
+        self._lim_att = P.RateLimiter(self.svc.attitude_rate_hz)
+        self._lim_named = P.RateLimiter(self.svc.named_value_rate_hz)
+        self._lim_snap = P.RateLimiter(self.svc.snapshot_rate_hz)
+        self._lim_hb = P.RateLimiter(self.svc.heartbeat_rate_hz)
+        self._lim_z = P.RateLimiter(config.zenoh.rate_hz)
+        self._lim_zh = P.RateLimiter(config.zenoh.health_rate_hz)
+        self._last_mask: Optional[tuple] = None
+        self.snapshots = 0
+        #: called with (snapshot, now) after the outputs went out (benchmarks, tests)
+        self.on_snapshot: Optional[Callable[[Snapshot, float], None]] = None
+        if self.sysid is not None:
+            self._set_identity(self.sysid)
+
+    # -- input: MAVLink ------------------------------------------------------
+    def on_message(self, msg, now: float) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.counters["bad_frames"] += 1
+            self.decoder.decode(msg, now)  # counted there too
+            return
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if mtype == "HEARTBEAT":
+            from mavlink_bridge.link import is_autopilot_heartbeat
+
+            if is_autopilot_heartbeat(msg):
+                self._on_autopilot_heartbeat(msg, now)
+        if self.target_component is None or src_sys != self.target_system \
+                or src_comp != self.target_component:
+            self.counters["ignored_other_source"] += 1
+            return
+        self._on_link_data(now)
+        if mtype == "COMMAND_ACK":
+            self._on_ack(msg)
+            return
+        self.on_samples(self.decoder.decode(msg, now), now)
+
+    def _on_autopilot_heartbeat(self, msg, now: float) -> None:
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if self.target_system is not None and src_sys != self.target_system:
+            return
+        if self.target_component is not None and src_comp != self.target_component:
+            return
+        if self.target_component is None:
+            from mavlink_bridge.link import autopilot_family
+
+            self.target_system, self.target_component = src_sys, src_comp
+            self.autopilot = msg.autopilot
+            log.info("autopilot found: system %d component %d, %s (MAV_AUTOPILOT %d, MAV_TYPE %d)",
+                     src_sys, src_comp, autopilot_family(msg.autopilot), msg.autopilot, msg.type)
+            if self.sysid is None:
+                self._set_identity(src_sys)
+            self._on_link_data(now)
+            self.request_streams(now)
+        elif msg.autopilot != self.autopilot:
+            self.autopilot = msg.autopilot
+
+    def _set_identity(self, sysid: int) -> None:
+        self.sysid = sysid
+        if self.link is not None:
+            self.link.set_system_id(sysid)
+        if self.zenoh is None and self.zenoh_factory is not None:
+            try:
+                self.zenoh = self.zenoh_factory(sysid)
+            except Exception as exc:  # Zenoh trouble must not stop MAVLink output
+                self.counters["zenoh_open_errors"] += 1
+                log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
+
+    def _on_link_data(self, now: float) -> None:
+        if not self.link_ok and self.last_rx is not None:
+            log.info("autopilot link back after %.1f s; requesting streams again", now - self.last_rx)
+            self.counters["link_regained"] += 1
+            self.link_ok = True
+            self.request_streams(now)
+        self.link_ok = True
+        self.last_rx = now
+
+    def _on_ack(self, msg) -> None:
+        from mavlink_bridge.link import mavlink
+
+        if msg.command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return
+        if msg.result == mavlink.MAV_RESULT_ACCEPTED:
+            self._intervals_acked += 1
+        else:
+            self._intervals_refused += 1
+
+    # -- input: samples ------------------------------------------------------
+    def on_samples(self, samples: Sequence[Sample], now: float) -> None:
+        for sample in samples:
+            if isinstance(sample, ImuSample):
+                if self._primary_imu is None:
+                    self._primary_imu = sample.instance
+                if sample.instance == self._primary_imu:
+                    self._rates = sample.gyro_rad_s
+            for snap in self.chain.push(sample):
+                self._publish(snap, now)
+
+    # -- stream requests -----------------------------------------------------
+    def request_streams(self, now: float) -> None:
+        if self.link is None or not self.svc.request_streams or self.target_component is None:
+            return
+        sent = self.link.request_message_intervals(self.target_system, self.target_component,
+                                                   self.autopilot, self.svc.imu_rate_hz,
+                                                   self.svc.stream_rate_hz)
+        self.counters["interval_requests"] += sent
+        self._intervals_acked = self._intervals_refused = 0
+        self._ack_deadline = now + ACK_TIMEOUT_S
+
+    def _check_acks(self, now: float) -> None:
+        from mavlink_bridge.link import MAV_AUTOPILOT_ARDUPILOTMEGA
+
+        if self._ack_deadline is None or now < self._ack_deadline:
+            return
+        self._ack_deadline = None
+        if self._intervals_acked and not self._intervals_refused:
+            return
+        log.info("SET_MESSAGE_INTERVAL: %d accepted, %d refused, rest unanswered",
+                 self._intervals_acked, self._intervals_refused)
+        if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and self.link is not None:
+            self.counters["data_stream_requests"] += self.link.request_data_streams(
+                self.target_system, self.target_component, self.svc.imu_rate_hz,
+                self.svc.stream_rate_hz)
+
+    # -- periodic ------------------------------------------------------------
+    def tick(self, now: float) -> None:
+        if self.last_rx is not None and self.link_ok and now - self.last_rx > self.svc.link_timeout_s:
+            self.link_ok = False
+            self.counters["link_lost"] += 1
+            log.warning("no data from the autopilot for %.1f s: inputs stale, outputs paused",
+                        now - self.last_rx)
+            self._zenoh_health(now, force=True)
+        reboots = self.chain.aligner.counters.get("autopilot_reboot", 0)
+        if reboots != self._reboots_seen:
+            self._reboots_seen = reboots
+            log.warning("autopilot clock restarted (reboot); requesting streams again")
+            self.request_streams(now)
+        self._check_acks(now)
+        if self.link is not None and self.link.ready and self._lim_hb.ready(now):
+            self.link.send_heartbeat(P.system_status(self.health, self.link_ok))
+        self._zenoh_health(now, force=False)
+
+    # -- outputs -------------------------------------------------------------
+    def _publish(self, snap: Snapshot, now: float) -> None:
+        self.latest = snap
+        self.health = dict(snap.health)
+        self.snapshots += 1
+        t_ms = P.time_boot_ms(snap.time_s)
+        link = self.link if self.link is not None and self.link.ready else None
+        rates = tuple(self._rates)
+        if link is not None:
+            att = P.virtual_attitude(snap)
+            if att is not None and self._lim_att.ready(snap.time_s):
+                roll, pitch, heading = att
+                link.send_attitude(t_ms, roll, pitch, math.nan if heading is None else heading, rates)
+                if heading is not None:
+                    from mavlink_bridge.link import euler_to_quaternion
+
+                    link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading), rates)
+            if self._lim_named.ready(snap.time_s):
+                for name, value in P.named_values(self.registry, snap):
+                    link.send_named_float(t_ms, name, value)
+                link.send_named_int(t_ms, P.NAMED_HEALTH, P.health_bitmask(snap.health))
+            if self._lim_snap.ready(snap.time_s):
+                for page in P.snapshot_pages(self.registry, snap):
+                    link.send_snapshot(page)
+            for event in snap.events:
+                severity, text = P.statustext(event, self.svc.statustext_prefix)
+                link.send_statustext(severity, text)
+        for event in snap.events:
+            log.info("health: %s -> %s (%s)", event.sensor, event.state, event.reason)
+        if self.zenoh is not None:
+            sysid = self.sysid or 0
+            for event in snap.events:
+                self.zenoh.put("events", P.event_json(sysid, event))
+            if self._lim_z.ready(snap.time_s):
+                att_json = P.attitude_json(sysid, snap, rates)
+                if att_json is not None:
+                    self.zenoh.put("attitude", att_json)
+                self.zenoh.put("estimates", P.estimates_json(sysid, snap))
+            self._zenoh_health(now, force=bool(snap.events))
+        if self.on_snapshot is not None:
+            self.on_snapshot(snap, now)
+
+    def _zenoh_health(self, now: float, force: bool) -> None:
+        if self.zenoh is None:
+            return
+        health = self.health if self.health is not None else {s: SensorHealth(s) for s in SENSORS}
+        key = (P.health_bitmask(health), self.link_ok, tuple(h.state for h in health.values()))
+        changed = key != self._last_mask
+        if force or changed or self._lim_zh.ready(now):
+            self._last_mask = key
+            self.zenoh.put("health", P.health_json(self.sysid or 0, health, self.latest,
+                                                   self.link_state(now)))
+
+    # -- status (Zenoh queryable; any thread) --------------------------------
+    def link_state(self, now: Optional[float] = None) -> dict:
+        from mavlink_bridge.link import autopilot_family
+
+        age = None if (now is None or self.last_rx is None) else round(now - self.last_rx, 3)
+        return {"connected": self.link_ok, "age_s": age, "target_system": self.target_system,
+                "target_component": self.target_component,
+                "autopilot": autopilot_family(self.autopilot) if self.autopilot is not None else None}
+
+    def status(self, now: Optional[float] = None) -> dict:
+        from ..config import config_to_dict
+
+        snap = self.latest
+        out = {"schema": P.SCHEMA_VERSION, "sysid": self.sysid, "link": self.link_state(now),
+               "channels": P.channels_json(self.registry),
+               "layout_crc": P.layout_crc(self.registry),
+               "config": config_to_dict(self.config),
+               "counters": self.counters_dict()}
+        if snap is not None:
+            out["snapshot"] = {"time_boot_s": round(snap.time_s, 6), "values": dict(snap.values),
+                               "labels": dict(snap.labels),
+                               "health": P.health_json(self.sysid or 0, snap.health, snap, {})["sensors"],
+                               "bitmask": P.health_bitmask(snap.health)}
+        else:
+            out["snapshot"] = None
+        return out
+
+    def counters_dict(self) -> dict:
+        out = {"service": dict(self.counters), "snapshots": self.snapshots,
+               "decode": self.decoder.stats.to_dict() if hasattr(self.decoder, "stats") else {},
+               "pipeline": self.chain.counters()}
+        if self.link is not None:
+            out["link"] = dict(self.link.counters)
+            if self.link.signing:
+                out["signing"] = self.link.signing_counters()
+        return out
+
+    def close(self) -> None:
+        if self.zenoh is not None:
+            self.zenoh.close()
+            self.zenoh = None
+
+
+def zenoh_factory_from_config(config, zenoh_config_file: Optional[str], status: Callable[[], dict]):
+    """A function sysid -> ZenohFeed, or None when Zenoh is disabled."""
+    zc = config.zenoh
+    if not zc.enabled:
+        return None
+
+    def factory(sysid: int):
+        from .zenoh_feed import ZenohFeed, zenoh_config
+
+        conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen)
+        return ZenohFeed(conf, zc.key_prefix, sysid, status)
+
+    return factory
+
+
+__all__: List[str] = ["Engine", "live_config", "zenoh_factory_from_config"]

@@ -1,0 +1,145 @@
+"""``companion run``: the long-running service process.
+
+One thread does everything MAVLink (receive with a short timeout, then the periodic
+work), so there are no locks on the estimation path; Zenoh answers status queries
+on its own threads from references the main loop swaps atomically.
+
+systemd: ``READY=1`` once the link is open, ``WATCHDOG=1`` at half of
+``WatchdogSec`` (from ``WATCHDOG_USEC``), ``STATUS=`` lines, ``STOPPING=1`` on
+SIGTERM; all no-ops outside systemd. SIGTERM/SIGINT end the loop within one
+receive timeout; the Zenoh liveliness token is undeclared on the way out.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from typing import Optional, Sequence
+
+from .engine import Engine, zenoh_factory_from_config
+
+log = logging.getLogger("companion.service")
+
+RECV_TIMEOUT_S = 0.02
+OPEN_RETRY_S = 2.0
+
+
+class Notifier:
+    """sd_notify through the ``sdnotify`` package; silent when not under systemd."""
+
+    def __init__(self) -> None:
+        self._n = None
+        if os.environ.get("NOTIFY_SOCKET"):
+            try:
+                import sdnotify
+
+                self._n = sdnotify.SystemdNotifier()
+            except ImportError:  # pragma: no cover - it is a dependency
+                log.warning("sdnotify not installed: no systemd readiness/watchdog")
+        usec = os.environ.get("WATCHDOG_USEC")
+        self.watchdog_period = int(usec) / 2e6 if usec and usec.isdigit() and int(usec) > 0 else None
+        self._next_wd = 0.0
+
+    def notify(self, text: str) -> None:
+        if self._n is not None:
+            self._n.notify(text)
+
+    def watchdog(self, now: float) -> None:
+        if self.watchdog_period is not None and now >= self._next_wd:
+            self._next_wd = now + self.watchdog_period
+            self.notify("WATCHDOG=1")
+
+
+class StopFlag:
+    """Set by SIGTERM/SIGINT (or by a caller, e.g. a test thread)."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal: Optional[int] = None
+
+    def install(self) -> None:
+        def handler(signum, _frame):
+            self.signal = signum
+            self.event.set()
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, handler)
+
+    def __bool__(self) -> bool:
+        return self.event.is_set()
+
+
+def open_link(url: str, config, stop: StopFlag, notifier: Notifier):
+    """Open the MAVLink connection, retrying (a TCP autopilot may not be up yet)."""
+    from mavlink_bridge.link import MavLink, load_signing_key
+
+    svc = config.service
+    key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
+    while not stop:
+        try:
+            return MavLink(url, component_id=svc.component_id, system_id=svc.system_id,
+                           signing_key=key, signing_require=svc.signing_require,
+                           signing_link_id=svc.signing_link_id)
+        except (OSError, ValueError) as exc:
+            log.warning("cannot open %s (%s); retrying in %.0f s", url, exc, OPEN_RETRY_S)
+            notifier.notify(f"STATUS=waiting for {url}")
+            notifier.watchdog(time.monotonic())
+            stop.event.wait(OPEN_RETRY_S)
+    return None
+
+
+def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = None,
+                injections: Sequence = (), stop: Optional[StopFlag] = None,
+                install_signals: bool = True) -> int:
+    """Run until SIGTERM/SIGINT (or ``stop`` is set). Returns the exit code."""
+    stop = stop or StopFlag()
+    if install_signals:
+        stop.install()
+    notifier = Notifier()
+    link = open_link(mavlink_url, config, stop, notifier)
+    if link is None:
+        return 0
+    engine_box = {}
+    factory = zenoh_factory_from_config(config, zenoh_config_file,
+                                        lambda: engine_box["e"].status(time.monotonic()))
+    engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
+    engine_box["e"] = engine
+    log.info("listening on %s as component %d; %d output channels", mavlink_url,
+             config.service.component_id, len(engine.registry))
+    notifier.notify("READY=1")
+    notifier.notify(f"STATUS=listening on {mavlink_url}")
+    last_status = ""
+    try:
+        while not stop:
+            msg = link.recv(RECV_TIMEOUT_S)
+            now = time.monotonic()
+            if msg is not None:
+                engine.on_message(msg, now)
+            engine.tick(now)
+            notifier.watchdog(now)
+            status = _status_line(engine)
+            if status != last_status:
+                notifier.notify(f"STATUS={status}")
+                last_status = status
+    finally:
+        notifier.notify("STOPPING=1")
+        log.info("stopping (%s); counters: %s",
+                 signal.Signals(stop.signal).name if stop.signal else "requested",
+                 engine.counters_dict().get("service"))
+        engine.close()
+        link.close()
+    return 0
+
+
+def _status_line(engine: Engine) -> str:
+    if engine.target_system is None:
+        return "waiting for an autopilot HEARTBEAT"
+    if not engine.link_ok:
+        return f"autopilot {engine.target_system}: link lost, inputs stale"
+    return f"autopilot {engine.target_system}: running"
+
+
+__all__ = ["run_service", "StopFlag", "Notifier"]

@@ -1,0 +1,112 @@
+"""The Zenoh side of the service (eclipse-zenoh 1.x).
+
+Key space (``<prefix>`` = ``[zenoh] key_prefix``, default ``companion``):
+
+=============================  ===============================================
+``<prefix>/<sysid>/attitude``  virtual attitude, rate-limited to ``rate_hz``
+``<prefix>/<sysid>/estimates`` every channel value (SI) and label
+``<prefix>/<sysid>/health``    per-sensor health + bitmask + link state, on
+                               every change and at least ``health_rate_hz``
+``<prefix>/<sysid>/events``    one message per health transition
+``<prefix>/<sysid>/status``    queryable: latest snapshot, channel list, config,
+                               counters
+``<prefix>/<sysid>/alive``     liveliness token while the service runs
+=============================  ===============================================
+
+Payloads are UTF-8 JSON with ``"schema": 1`` (see :mod:`.payloads`). The Zenoh
+session comes from a Zenoh JSON5 config file when given (its own mode, endpoints,
+TLS, access control); otherwise a localhost-only default: peer mode listening on
+``[zenoh] listen`` (tcp/127.0.0.1:7447), multicast and gossip scouting off.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+from typing import Callable, Optional
+
+log = logging.getLogger(__name__)
+
+
+def zenoh_config(config_file: Optional[str], listen: str):
+    """A ``zenoh.Config``: from ``config_file`` if given, else the localhost default."""
+    import zenoh
+
+    if config_file:
+        return zenoh.Config.from_file(str(config_file))
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    return conf
+
+
+def dumps(payload) -> str:
+    """JSON with NaN/inf as null (JSON has no NaN)."""
+    return json.dumps(_clean(payload), separators=(",", ":"), sort_keys=True)
+
+
+def _clean(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+class ZenohFeed:
+    """Publishers, the status queryable and the liveliness token for one vehicle."""
+
+    TOPICS = ("attitude", "estimates", "health", "events")
+
+    def __init__(self, conf, prefix: str, sysid: int, status: Callable[[], dict]):
+        import zenoh
+
+        self.prefix = f"{prefix}/{sysid}"
+        self._status = status
+        self._lock = threading.Lock()
+        self.session = zenoh.open(conf)
+        self.publishers = {t: self.session.declare_publisher(f"{self.prefix}/{t}")
+                           for t in self.TOPICS}
+        self.queryable = self.session.declare_queryable(f"{self.prefix}/status", self._on_query)
+        self.token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
+        self.published = {t: 0 for t in self.TOPICS}
+        self.queries = 0
+        self.errors = 0
+        log.info("zenoh: publishing under %s/*", self.prefix)
+
+    def put(self, topic: str, payload: dict) -> None:
+        try:
+            self.publishers[topic].put(dumps(payload))
+            self.published[topic] += 1
+        except Exception as exc:  # a Zenoh error must never stop the service
+            self.errors += 1
+            if self.errors == 1:
+                log.warning("zenoh put %s failed: %s (further ones counted)", topic, exc)
+
+    def _on_query(self, query) -> None:
+        # Runs on a Zenoh thread; status() only reads references swapped atomically.
+        try:
+            self.queries += 1
+            query.reply(query.key_expr, dumps(self._status()))
+        except Exception as exc:
+            self.errors += 1
+            log.warning("zenoh status query failed: %s", exc)
+
+    def close(self) -> None:
+        """Undeclare the token first, so watchers see the service go at once."""
+        with self._lock:
+            for thing in (self.token, self.queryable, *self.publishers.values()):
+                try:
+                    thing.undeclare()
+                except Exception:  # pragma: no cover - best effort on shutdown
+                    pass
+            try:
+                self.session.close()
+            except Exception:  # pragma: no cover
+                pass

@@ -1,0 +1,279 @@
+"""The live MAVLink link of the service: connection, identity, stream requests,
+HEARTBEAT, publishing and MAVLink 2 signing.
+
+* Connection strings are pymavlink's: ``udpin:0.0.0.0:14550``, ``udpout:host:port``,
+  ``tcp:host:port``, ``tcpin:…``, or a serial device ``/dev/ttyAMA0,921600``.
+* The project dialect (:mod:`mavlink_bridge.dialect`, ArduPilot's + COMPANION_SNAPSHOT)
+  is used for both directions; outgoing frames are MAVLink 2.
+* **Never commands the vehicle.** Every outgoing frame passes :meth:`MavLink._send`,
+  which allows only telemetry we publish (:data:`ALLOWED_OUTGOING`) and, as the one
+  command, MAV_CMD_SET_MESSAGE_INTERVAL (plus ArduPilot's REQUEST_DATA_STREAM, a
+  stream-rate request). Anything else raises :class:`ForbiddenMessage`.
+* Signing: the 32-byte secret comes from a file that must be readable by its owner
+  only (mode ``0o600`` or stricter), as 64 hex characters or 32 raw bytes. With
+  ``require`` set, unsigned and wrongly signed frames are rejected (pymavlink turns
+  them into BAD_DATA; :attr:`MavLink.counters` counts them).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import stat
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
+
+from . import dialect
+
+log = logging.getLogger(__name__)
+
+mavutil = dialect.use()
+mavlink = dialect.mavlink
+
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+MAV_TYPE_ONBOARD_CONTROLLER = mavlink.MAV_TYPE_ONBOARD_CONTROLLER  # 18
+MAV_AUTOPILOT_INVALID = mavlink.MAV_AUTOPILOT_INVALID  # 8
+MAV_AUTOPILOT_ARDUPILOTMEGA = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA  # 3
+MAV_AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4  # 12
+
+#: messages we publish; nothing else leaves the service (see module docstring)
+ALLOWED_OUTGOING = frozenset({
+    "HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "NAMED_VALUE_FLOAT", "NAMED_VALUE_INT",
+    "STATUSTEXT", "COMPANION_SNAPSHOT", "COMMAND_LONG", "REQUEST_DATA_STREAM",
+})
+#: the only commands we send: telemetry-rate requests, never vehicle control
+ALLOWED_COMMANDS = frozenset({mavlink.MAV_CMD_SET_MESSAGE_INTERVAL})
+
+#: message id -> which rate (imu or other) the pipeline wants it at
+IMU_MESSAGES = ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "HIGHRES_IMU")
+OTHER_MESSAGES = ("ATTITUDE", "ATTITUDE_QUATERNION", "GPS_RAW_INT", "GLOBAL_POSITION_INT",
+                  "VFR_HUD", "SCALED_PRESSURE", "SCALED_PRESSURE2")
+ARDUPILOT_MESSAGES = ("AHRS2", "WIND", "AOA_SSA")
+PX4_MESSAGES = ("WIND_COV",)
+#: ArduPilot stream groups covering the messages above (REQUEST_DATA_STREAM fallback)
+ARDUPILOT_STREAMS = {
+    mavlink.MAV_DATA_STREAM_RAW_SENSORS: "imu",  # RAW_IMU, SCALED_IMU2, SCALED_PRESSURE
+    mavlink.MAV_DATA_STREAM_EXTRA1: "other",  # ATTITUDE
+    mavlink.MAV_DATA_STREAM_EXTRA2: "other",  # VFR_HUD
+    mavlink.MAV_DATA_STREAM_EXTRA3: "other",  # AHRS2, WIND
+    mavlink.MAV_DATA_STREAM_POSITION: "other",  # GLOBAL_POSITION_INT
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "other",  # GPS_RAW_INT
+}
+
+
+class ForbiddenMessage(RuntimeError):
+    """Something tried to send a message the service must never send."""
+
+
+class SigningKeyError(ValueError):
+    """The signing key file is missing, unreadable, badly formed or too open."""
+
+
+def load_signing_key(path) -> bytes:
+    """The 32-byte secret from ``path`` (64 hex chars, or 32 raw bytes).
+
+    Refuses a file that group or others may read or write: a signing key anyone
+    on the companion can read protects nothing.
+    """
+    path = Path(path)
+    try:
+        st = path.stat()
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SigningKeyError(f"signing key {path}: cannot read ({exc.strerror})") from exc
+    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise SigningKeyError(f"signing key {path}: mode {stat.S_IMODE(st.st_mode):04o} lets "
+                              f"others read it; chmod 600 it")
+    if hasattr(os, "geteuid") and st.st_uid != os.geteuid():
+        raise SigningKeyError(f"signing key {path}: owned by uid {st.st_uid}, not by the "
+                              f"service user (uid {os.geteuid()})")
+    text = data.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(data) == 32:
+        return data
+    raise SigningKeyError(f"signing key {path}: expected 64 hex characters or 32 raw bytes, "
+                          f"got {len(data)} bytes")
+
+
+def split_serial(url: str):
+    """``/dev/ttyAMA0,921600`` -> (device, baud); other URLs -> (url, None)."""
+    if "," in url and not url.split(":", 1)[0] in ("udp", "udpin", "udpout", "tcp", "tcpin", "udpbcast"):
+        device, baud = url.rsplit(",", 1)
+        try:
+            return device, int(baud)
+        except ValueError:
+            raise ValueError(f"--mavlink {url!r}: baud rate {baud!r} is not a number") from None
+    return url, None
+
+
+class MavLink:
+    """One MAVLink connection as the service uses it."""
+
+    def __init__(self, url: str, component_id: int = MAV_COMP_ID_ONBOARD_COMPUTER,
+                 system_id: int = 0, signing_key: Optional[bytes] = None,
+                 signing_require: bool = True, signing_link_id: int = 0):
+        device, baud = split_serial(url)
+        kwargs = {"source_system": system_id or 1, "source_component": component_id,
+                  "robust_parsing": True, "dialect": dialect.NAME, "autoreconnect": True}
+        if baud is not None:
+            kwargs["baud"] = baud
+        self.url = url
+        self.conn = mavutil.mavlink_connection(device, **kwargs)
+        self.mav = self.conn.mav
+        self.component_id = component_id
+        self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
+        self.counters: Counter = Counter()
+        self.signing = signing_key is not None
+        if signing_key is not None:
+            # allow_unsigned_callback=None with a key: pymavlink rejects every frame
+            # without a good signature. Without `require`, accept unsigned ones.
+            allow = None if signing_require else (lambda _mav, _msgid: True)
+            self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow,
+                                    link_id=signing_link_id)
+
+    # -- identity ------------------------------------------------------------
+    def set_system_id(self, system_id: int) -> None:
+        self.system_id = system_id
+        self.mav.srcSystem = system_id
+
+    @property
+    def ready(self) -> bool:
+        """We have an identity (our system id) and may send."""
+        return self.system_id > 0
+
+    # -- receiving -----------------------------------------------------------
+    def recv(self, timeout_s: float):
+        """The next message, or ``None`` after ``timeout_s``. Never raises on bad input."""
+        try:
+            msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
+        except (OSError, mavlink.MAVError, ValueError, TypeError, IndexError, KeyError) as exc:
+            self.counters["recv_errors"] += 1
+            if self.counters["recv_errors"] == 1:
+                log.warning("receive error on %s: %s (further ones counted)", self.url, exc)
+            time.sleep(min(timeout_s, 0.05))
+            return None
+        if msg is not None and msg.get_type() == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self.counters["bad_signature" if "signature" in reason.lower() else "bad_data"] += 1
+        return msg
+
+    def signing_counters(self) -> dict:
+        s = self.mav.signing
+        return {"good": s.goodsig_count, "bad": s.badsig_count, "unsigned_accepted": s.unsigned_count,
+                "rejected": s.reject_count}
+
+    # -- sending -------------------------------------------------------------
+    def _send(self, msg) -> bool:
+        mtype = msg.get_type()
+        if mtype not in ALLOWED_OUTGOING:
+            raise ForbiddenMessage(f"refusing to send {mtype}: the service never commands the vehicle")
+        if mtype == "COMMAND_LONG" and msg.command not in ALLOWED_COMMANDS:
+            raise ForbiddenMessage(f"refusing to send MAV_CMD {msg.command}: not a telemetry request")
+        if not self.ready:
+            self.counters["not_sent_no_identity"] += 1
+            return False
+        try:
+            self.mav.send(msg)
+        except (OSError, mavlink.MAVError, ValueError, TypeError) as exc:
+            self.counters["send_errors"] += 1
+            if self.counters["send_errors"] == 1:
+                log.warning("send error on %s: %s (further ones counted)", self.url, exc)
+            return False
+        self.counters[f"sent_{mtype}"] += 1
+        return True
+
+    def send_heartbeat(self, system_status: int) -> bool:
+        return self._send(self.mav.heartbeat_encode(
+            MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, int(system_status)))
+
+    def send_attitude(self, time_boot_ms: int, roll: float, pitch: float, yaw: float,
+                      rates: Sequence[float]) -> bool:
+        return self._send(self.mav.attitude_encode(time_boot_ms, roll, pitch, yaw, *rates))
+
+    def send_attitude_quaternion(self, time_boot_ms: int, q: Sequence[float],
+                                 rates: Sequence[float]) -> bool:
+        return self._send(self.mav.attitude_quaternion_encode(time_boot_ms, q[0], q[1], q[2], q[3],
+                                                              *rates))
+
+    def send_named_float(self, time_boot_ms: int, name: str, value: float) -> bool:
+        return self._send(self.mav.named_value_float_encode(time_boot_ms, name.encode("ascii"),
+                                                            float(value)))
+
+    def send_named_int(self, time_boot_ms: int, name: str, value: int) -> bool:
+        return self._send(self.mav.named_value_int_encode(time_boot_ms, name.encode("ascii"),
+                                                          int(value)))
+
+    def send_statustext(self, severity: int, text: str) -> bool:
+        return self._send(self.mav.statustext_encode(int(severity), text[:50].encode("ascii", "replace")))
+
+    def send_snapshot(self, page: dict) -> bool:
+        return self._send(self.mav.companion_snapshot_encode(**page))
+
+    # -- stream requests -----------------------------------------------------
+    def request_message_intervals(self, target_system: int, target_component: int,
+                                  autopilot: Optional[int], imu_rate_hz: float,
+                                  other_rate_hz: float) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for every message the pipeline reads."""
+        names = list(IMU_MESSAGES) + list(OTHER_MESSAGES)
+        if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+            names += ARDUPILOT_MESSAGES
+        elif autopilot == MAV_AUTOPILOT_PX4:
+            names += PX4_MESSAGES
+        sent = 0
+        for name in names:
+            msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+            rate = imu_rate_hz if name in IMU_MESSAGES else other_rate_hz
+            interval_us = int(round(1e6 / rate))
+            cmd = self.mav.command_long_encode(target_system, target_component,
+                                               mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                               msg_id, interval_us, 0, 0, 0, 0, 0)
+            sent += self._send(cmd)
+        return sent
+
+    def request_data_streams(self, target_system: int, target_component: int,
+                             imu_rate_hz: float, other_rate_hz: float) -> int:
+        """ArduPilot's older stream-rate request (REQUEST_DATA_STREAM), the fallback."""
+        sent = 0
+        for stream_id, kind in ARDUPILOT_STREAMS.items():
+            rate = imu_rate_hz if kind == "imu" else other_rate_hz
+            sent += self._send(self.mav.request_data_stream_encode(
+                target_system, target_component, stream_id, max(1, int(round(rate))), 1))
+        return sent
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:  # pragma: no cover - closing never matters
+            pass
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float):
+    """ZYX (yaw-pitch-roll) Euler angles -> unit quaternion (w, x, y, z), NED->body."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
+
+
+def autopilot_family(autopilot: Optional[int]) -> str:
+    return {MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot", MAV_AUTOPILOT_PX4: "px4"}.get(autopilot, "other")
+
+
+def is_autopilot_heartbeat(msg) -> bool:
+    """A HEARTBEAT from a vehicle's autopilot (not a GCS, companion, gimbal …)."""
+    return (msg.get_type() == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID
+            and msg.type not in (mavlink.MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER))
+
+
+__all__: Iterable[str] = ("MavLink", "ForbiddenMessage", "SigningKeyError", "load_signing_key",
+                          "euler_to_quaternion", "autopilot_family", "is_autopilot_heartbeat")
