@@ -41,17 +41,13 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
 
     ``injections`` are :class:`~companion.inject.Injection` objects or spec strings.
     """
-    from mavlink_bridge.decode import Decoder
-    from mavlink_bridge.logs import open_log
-
     path = Path(path)
     out_dir = Path(out_dir)
     if config is None:
         config = load_config(config_path)
     injections = [i if isinstance(i, Injection) else parse_injections([i])[0] for i in injections]
     wall_start = time.perf_counter()
-    source = open_log(path)
-    decoder = Decoder()
+    source, batches, decode_stats = _open_input(path)
     writer_box = {}
     chain = SampleChain(config, injections,
                         on_reference=lambda s: writer_box["w"].add_reference(s))
@@ -61,13 +57,13 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     last_pos = 0
     switches = 0
     try:
-        for n, (msg, log_time) in enumerate(source):
-            for sample in decoder.decode(msg, log_time):
+        for n, samples in enumerate(batches):
+            for sample in samples:
                 for snap in chain.push(sample):
                     writer.add_snapshot(snap)
                     switches += _log_switches(snap)
             if bar is not None and n % 500 == 0:
-                pos = source.bytes_read
+                pos = getattr(source, "bytes_read", 0)
                 bar.update(max(pos - last_pos, 0))
                 last_pos = pos
         for snap in chain.flush():
@@ -83,7 +79,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     duration = 0.0
     if writer.first_time is not None and writer.last_time is not None:
         duration = writer.last_time - writer.first_time
-    decode = decoder.stats.to_dict()
+    decode = decode_stats()
     summary = {
         "schema": 1,
         "input": str(path),
@@ -107,6 +103,24 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     }
     write_json_atomic(out_dir / "summary.json", _jsonable(summary))
     return summary
+
+
+def _open_input(path: Path):
+    """(source, iterator of sample lists, stats function) for a log file."""
+    if path.suffix.lower() == ".ulg":
+        from mavlink_bridge.ulog_source import UlogSource
+
+        source = UlogSource(path)
+        stats = lambda: {"messages": source.messages_read, "bad_frames": 0,  # noqa: E731
+                         "decoded": {"ulog_samples": source.messages_read},
+                         "rejected": dict(source.rejected), "ignored_types": 0}
+        return source, ((s,) for s in source.samples()), stats
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    source = open_log(path)
+    decoder = Decoder()
+    return source, (decoder.decode(m, t) for m, t in source), decoder.stats.to_dict
 
 
 def _log_switches(snap) -> int:

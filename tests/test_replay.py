@@ -64,36 +64,47 @@ def test_synthetic_values_reach_the_csv_in_degrees(tmp_path):
     replay_log(path, tmp_path / "o")
     rows = [r for r in read_rows(tmp_path / "o") if r["ref_roll_deg"]]
     assert rows
-    assert float(rows[-1]["ref_roll_deg"]) == pytest.approx(10.0, abs=1e-3)
-    assert float(rows[-1]["ref_yaw_deg"]) == pytest.approx(90.0, abs=1e-3)
-    assert float(rows[-1]["track_deg"]) == pytest.approx(90.0, abs=1e-3)
-    assert float(rows[-1]["groundspeed_m_s"]) == pytest.approx(20.0, abs=1e-3)
+    # noise: attitude sigma 0.002 rad = 0.11 deg, course 0.1 deg, speed 0.05 m/s
+    assert float(rows[-1]["ref_roll_deg"]) == pytest.approx(10.0, abs=0.5)
+    assert float(rows[-1]["ref_yaw_deg"]) == pytest.approx(90.0, abs=0.5)
+    assert float(rows[-1]["track_deg"]) == pytest.approx(90.0, abs=0.5)
+    assert float(rows[-1]["groundspeed_m_s"]) == pytest.approx(20.0, abs=0.3)
 
 
 def test_dataflash_bin_log_replays_with_units(tmp_path):
+    rng = random.Random(3)
+    n = lambda sigma: rng.gauss(0.0, sigma)  # noqa: E731 - realistic sensor noise, nothing frozen
     w = DataFlashWriter()
     for i in range(200):  # 20 s at 10 Hz
         us = 5_000_000 + i * 100_000
-        w.write("IMU", TimeUS=us, I=0, GyrX=0.01, GyrY=0.0, GyrZ=0.05, AccX=0.3, AccY=0.0, AccZ=-9.79)
+        w.write("IMU", TimeUS=us, I=0, GyrX=0.01 + n(0.002), GyrY=n(0.002), GyrZ=0.05 + n(0.002),
+                AccX=0.3 + n(0.05), AccY=n(0.05), AccZ=-9.79 + n(0.05))
         w.write("ATT", TimeUS=us, DesRoll=0, Roll=12.5, DesPitch=0, Pitch=3.25, DesYaw=0, Yaw=271.5)
-        w.write("BARO", TimeUS=us, I=0, Alt=120.0, Press=99_900.0, Temp=20.0, CRt=0.5)
-        w.write("ARSP", TimeUS=us, I=0, Airspeed=21.0, DiffPress=270.0, Temp=20.0)
-        w.write("MAG", TimeUS=us, I=0, MagX=200, MagY=-40, MagZ=400)
+        w.write("BARO", TimeUS=us, I=0, Alt=120.0 + n(0.2), Press=99_900.0 + n(2), Temp=20.0, CRt=n(0.1))
+        w.write("ARSP", TimeUS=us, I=0, Airspeed=21.0 + n(0.2), DiffPress=270.0 + n(3), Temp=20.0)
+        w.write("MAG", TimeUS=us, I=0, MagX=200 + int(n(3)), MagY=-40 + int(n(3)), MagZ=400 + int(n(3)))
         if i % 2 == 0:
+            lng = -79.8995372 - 22.5 * (i / 10) / 84_600.0  # flying west
             w.write("GPS", TimeUS=us, I=0, Status=3, GMS=0, GWk=0, NSats=12, HDop=0.8,
-                    Lat=40.5914601, Lng=-79.8995372, Alt=350.0, Spd=22.5, GCrs=268.0, VZ=-0.5)
+                    Lat=40.5914601 + n(1e-6), Lng=lng + n(1e-6), Alt=350.0 + n(0.3), Spd=22.5 + n(0.05),
+                    GCrs=268.0 + n(0.05), VZ=-0.5 + n(0.05))
     path = w.save(tmp_path / "flight.bin")
     summary = replay_log(path, tmp_path / "o")
     assert summary["input_kind"] == "bin"
     assert summary["decode"]["decoded"]["IMU"] == 200 and summary["decode"]["decoded"]["GPS"] == 100
-    rows = [r for r in read_rows(tmp_path / "o") if r["ref_roll_deg"]]
+    all_rows = read_rows(tmp_path / "o")
+    assert len(all_rows) == pytest.approx(200, abs=2)
+    rows = [r for r in all_rows if r["ref_roll_deg"]]
     last = rows[-1]
-    assert float(last["ref_roll_deg"]) == pytest.approx(12.5, abs=1e-3)  # ATT is in centidegrees
+    # ATT is in centidegrees on disk ('c'/'C' formats): DFReader scaling must reach the CSV exactly
+    assert float(last["ref_roll_deg"]) == pytest.approx(12.5, abs=1e-3)
     assert float(last["ref_pitch_deg"]) == pytest.approx(3.25, abs=1e-3)
     assert float(last["ref_yaw_deg"]) == pytest.approx(271.5, abs=1e-3)
-    assert float(last["track_deg"]) == pytest.approx(268.0, abs=1e-3)
-    assert float(last["groundspeed_m_s"]) == pytest.approx(22.5, abs=1e-3)
-    assert len(read_rows(tmp_path / "o")) == pytest.approx(200, abs=2)
+    tracks = [float(r["track_deg"]) for r in all_rows if r["track_deg"]]
+    speeds = [float(r["groundspeed_m_s"]) for r in all_rows if r["groundspeed_m_s"]]
+    assert tracks and speeds
+    assert sum(tracks) / len(tracks) == pytest.approx(268.0, abs=0.2)  # GCrs in degrees
+    assert sum(speeds) / len(speeds) == pytest.approx(22.5, abs=0.1)  # Spd in m/s
 
 
 def test_corrupt_inputs_replay_to_the_end_with_problems_counted(tmp_path):
@@ -137,3 +148,17 @@ def test_cli_prints_where_results_are(tmp_path, capsys):
     assert cli_main(["replay", str(path), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
     printed = capsys.readouterr().out
     assert "estimates.csv" in printed and "summary.json" in printed
+
+
+def test_real_px4_ulog_replays(tmp_path):
+    from real_data import PX4_ULG
+
+    summary = replay_log(require(PX4_ULG), tmp_path / "px4")
+    assert summary["input_kind"] == "ulg"
+    assert summary["flight_duration_s"] == pytest.approx(69, abs=3)  # README: 69 s
+    rows = read_rows(tmp_path / "px4")
+    # ~250 Hz sensor_combined, decimated to the 50 Hz output ceiling
+    assert 45 <= len(rows) / summary["flight_duration_s"] <= 51
+    refs = [float(r["ref_roll_deg"]) for r in rows if r["ref_roll_deg"]]
+    assert len(refs) > 0.95 * len(rows)
+    assert 10 < max(abs(v) for v in refs) < 35  # moved by hand, roll about +-22 deg
