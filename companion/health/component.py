@@ -54,7 +54,7 @@ def _specs(c: HealthConfig) -> Dict[str, ValidatorSpec]:
                              noise_floor=0.005),
         "gps": ValidatorSpec(**no_noise, low=-5e6, high=5e6),
         "gps_innovation": ValidatorSpec(**dict(base, stuck_repeats=10 ** 9), noise_floor=1.0,
-                                        hp_tau_s=1e6, rms_tau_s=2.0),
+                                        noise_window=10),
         "airspeed": ValidatorSpec(**base, low=-1.0, high=120.0, stuck_min_abs=3.0,
                                   noise_floor=0.5),
         "baro": ValidatorSpec(**base, low=-1000.0, high=15000.0, noise_floor=0.3),

@@ -131,15 +131,20 @@ class CrossCheckSpecs:
     """Residual specs per check family (units in each check's residual unit)."""
 
     gyro: ResidualSpec = ResidualSpec(sigma_floor=0.01, learn_offset=True, filter_tau_s=0.6)
-    accel: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
+    accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     imu_pair: ResidualSpec = ResidualSpec(sigma_floor=0.05, learn_offset=True)
     airspeed: ResidualSpec = ResidualSpec(sigma_floor=0.7, filter_tau_s=1.0)
-    baro_alt: ResidualSpec = ResidualSpec(sigma_floor=0.7, learn_offset=True, filter_tau_s=1.0)
+    #: pressure altitude vs geometric altitude differ by T/T_ISA (a few % of height
+    #: changes), so the datum offset is re-learned within about a minute
+    baro_alt: ResidualSpec = ResidualSpec(sigma_floor=1.5, learn_offset=True, filter_tau_s=1.0,
+                                          offset_tau_s=40.0)
     baro_climb: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
-    mag: ResidualSpec = ResidualSpec(sigma_floor=math.radians(3.0), learn_offset=True,
+    mag: ResidualSpec = ResidualSpec(sigma_floor=math.radians(4.0), learn_offset=True,
                                      wrap_angle=True, filter_tau_s=1.0)
     gps_vel: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
-    attitude: ResidualSpec = ResidualSpec(sigma_floor=math.radians(1.5), learn_offset=True,
+    #: analytical estimators are quasi-static approximations (paper 000 Table 1:
+    #: 1.2-3.3 deg RMS roll/pitch, ~11 deg heading); σ never below 3 deg
+    attitude: ResidualSpec = ResidualSpec(sigma_floor=math.radians(3.0), learn_offset=True,
                                           wrap_angle=True, filter_tau_s=1.0,
                                           offset_tau_s=300.0)
     #: GPS jump: innovation > max(jump_k · learned σ, jump_min_m) is a hard finding
@@ -318,11 +323,18 @@ class CrossChecks:
             a_n = float(np.polyfit(t - t[-1], [h[4] for h in hist], 1)[0])
             a_e = float(np.polyfit(t - t[-1], [h[5] for h in hist], 1)[0])
             f = [x for ts, x in self.accel_hist if t[0] <= ts <= t[-1]]
+            # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
+            # has no vertical velocity), a_d = −d²h/dt²
+            alt = [(h[0], h[3]) for h in self.gps_hist
+                   if h[3] is not None and self.gps_hist[-1][0] - h[0] <= 2.0]
+            a_d = 0.0
+            if len(alt) >= 6:
+                ta = np.array([x[0] for x in alt]) - t[-1] + 0.5
+                a_d = -2.0 * float(np.polyfit(ta, [x[1] for x in alt], 2)[0])
             if len(f) >= 3:
                 f_mean = np.mean(np.array(f), axis=0)
-                # specific force f = C_bn (a − g), g = (0, 0, +g) in NED; vertical
-                # acceleration is taken as 0 (quasi-steady flight, GPS_RAW has no vd)
-                exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, (a_n, a_e, -G))
+                # specific force f = C_bn (a − g), g = (0, 0, +g) in NED
+                exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, (a_n, a_e, a_d - G))
                 res = tuple(float(f_mean[i] - exp[i]) for i in range(3))
         st = self.r_accel.update(now, res, learn=not (sus & set(src)))
         return self._keep(fold("accel~gps", src, st, "m/s²"), now)

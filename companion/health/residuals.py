@@ -9,11 +9,11 @@ test statistic is ``z = (r̄ − offset) / σ`` where
   datum, magnetic declination + mounting), learned only while ``|z| < learn_gate``;
   checks with no legitimate offset set ``learn_offset=False``;
 * ``σ = max(σ_reported, σ_learned, σ_floor)``: ``σ_reported`` is the root-sum-square
-  of the uncertainties the two sources state themselves (GPS accuracy fields, EKF
-  covariance, estimator error figures), ``σ_learned`` is the RMS spread of the
-  filtered residual learned in healthy flight (model mismatch the stated
-  uncertainties do not cover). Using the larger of the two keeps the threshold
-  honest when a source under-states its own error.
+  of the uncertainties the two sources state themselves (EKF covariance, estimator
+  error figures), ``σ_learned`` is the RMS spread of the filtered residual learned
+  in healthy flight (model mismatch the stated uncertainties do not cover), learned
+  as an envelope (rises in ~20 s, decays in ~300 s). Using the largest keeps the
+  threshold honest when a source under-states its own error.
 
 The finding has hysteresis: it becomes active when ``|z| > enter_k`` and clears only
 when ``|z| < exit_k`` (``exit_k < enter_k``), so noise at the threshold cannot make
@@ -34,10 +34,14 @@ class ResidualSpec:
     #: |z| above this is a hard inconsistency (fails the isolated sensor at once)
     hard_k: float = 12.0
     filter_tau_s: float = 0.5
-    sigma_tau_s: float = 60.0
+    #: σ² learning: rises with sigma_up_tau_s, decays with sigma_tau_s (an envelope
+    #: of normal variability, so calm cruise does not shrink it below what the next
+    #: manoeuvre needs)
+    sigma_up_tau_s: float = 20.0
+    sigma_tau_s: float = 300.0
     offset_tau_s: float = 120.0
     learn_offset: bool = False
-    learn_gate: float = 3.0
+    learn_gate: float = 4.0
     sigma_floor: float = 0.0
     warmup_s: float = 20.0
     #: a gap in the residual longer than this restarts its filter
@@ -120,7 +124,10 @@ class LearnedResidual:
         z = dev / sigma
         # learning: fast during warm-up, then slow, and never on a suspicious residual
         if learn and (not ready or abs(z) < s.learn_gate):
-            tau_v = s.sigma_tau_s if ready else min(s.sigma_tau_s, 5.0)
+            if not ready:
+                tau_v = 5.0
+            else:
+                tau_v = s.sigma_up_tau_s if dev * dev > self._var else s.sigma_tau_s
             self._var += dt / (tau_v + dt) * (dev * dev - self._var)
             if s.learn_offset:
                 tau_o = s.offset_tau_s if ready else min(s.offset_tau_s, 2.0)

@@ -8,11 +8,15 @@ that matter for replay and for irregular MAVLink streams:
   so a 2.5 Hz ATTITUDE stream and a 50 Hz IMU stream share one spec;
 * "stuck" needs both a count of identical samples *and* a minimum hold time, and can
   be gated off while the value rests near zero (airspeed on the ground);
-* the noise level is the running RMS of the high-passed signal, compared against a
-  baseline the validator learns while the signal is healthy (PX4 keeps the RMS but
-  does not judge it). The high-pass is a first-order filter discretised with the
-  *measured* dt of every sample (scipy's designers assume a fixed rate, MAVLink
-  streams are not), ``lp += α (x − lp)``, ``α = dt / (τ + dt)``;
+* the noise level is a running RMS-equivalent of the high-passed signal, compared
+  against a baseline the validator learns while the signal is healthy (PX4 keeps the
+  RMS but does not judge it). The high-pass is the second difference
+  ``x[k] − 2x[k−1] + x[k−2]`` (for white noise of std σ its std is √6·σ, so dividing
+  by √6 gives σ back), which cancels constant rates: a first-order high-pass let
+  every turn entry through and flagged clean manoeuvring flights as noisy. The
+  "running RMS" is a running *median* of |Δ²x| over ``noise_window`` samples
+  (median(|n|) = 0.674σ for Gaussian noise, same scale for the baseline, so the
+  ratio is unaffected), so a short manoeuvre transient cannot raise it;
 * error density as PX4: +1 per bad sample (non-finite, out of range), −1 per good
   one, capped at the window; confidence = 1 − density / window.
 
@@ -66,8 +70,8 @@ class ValidatorSpec:
     #: noise: flagged when RMS(high-passed) > noise_ratio · baseline and > noise_floor
     noise_ratio: float = 4.0
     noise_floor: float = 0.0
-    hp_tau_s: float = 0.5
-    rms_tau_s: float = 1.0
+    #: samples in the running median of the high-passed signal
+    noise_window: int = 25
     baseline_tau_s: float = 60.0
     #: signal time before the noise baseline is trusted
     noise_warmup_s: float = 15.0
@@ -109,8 +113,9 @@ class SignalValidator:
         self._bad_run = 0
         self._last_bad_flag: Optional[str] = None
         self._density = 0
-        self._lp: Optional[list] = None
-        self._ms: Optional[float] = None  # mean square of the high-passed signal
+        self._recent: Deque[tuple] = deque(maxlen=3)
+        self._d2: Deque[float] = deque(maxlen=spec.noise_window)
+        self._ms: Optional[float] = None  # squared noise statistic
         self._baseline_ms: Optional[float] = None
         self._time_good_last: Optional[float] = None
 
@@ -180,23 +185,25 @@ class SignalValidator:
             self._repeat_since = None
 
     def _update_noise(self, time_s: float, vals) -> None:
+        """Noise statistic: median over ``noise_window`` samples of the summed
+        |second difference| (a high-pass that removes constant rates, so turns and
+        climbs barely register), learned baseline (EWMA, frozen while flagged)."""
         s = self.spec
         if not vals or not math.isfinite(s.noise_ratio):
             return
-        if self._lp is None or self._time_good_last is None:
-            self._lp = list(vals)
+        hist = self._recent
+        hist.append(vals)
+        if len(hist) < 3:
             return
-        dt = min(max(time_s - self._time_good_last, 1e-3), 1.0)  # clamped dt
-        a_hp = dt / (s.hp_tau_s + dt)
-        sq = 0.0
-        for i, v in enumerate(vals):
-            hp = v - self._lp[i]
-            self._lp[i] += a_hp * hp
-            sq += hp * hp
-        a_rms = dt / (s.rms_tau_s + dt)
-        self._ms = sq if self._ms is None else self._ms + a_rms * (sq - self._ms)
-        # The baseline learns only while the noise is not flagged, so a noisy sensor
-        # cannot teach the validator that noise is normal.
+        a, b, c = hist[-3], hist[-2], hist[-1]
+        d2 = sum(abs(x - 2.0 * y + z) for x, y, z in zip(a, b, c)) / math.sqrt(6.0)
+        win = self._d2
+        win.append(d2)
+        if len(win) < max(5, win.maxlen // 2):
+            return
+        stat = median(win)
+        self._ms = stat * stat
+        dt = 0.0 if self._time_good_last is None else min(max(time_s - self._time_good_last, 1e-3), 1.0)
         if not self._noise_flag():
             a_b = dt / (s.baseline_tau_s + dt)
             if self._baseline_ms is None:
@@ -219,7 +226,8 @@ class SignalValidator:
         self._value = None
         self._repeats = 0
         self._repeat_since = None
-        self._lp = None
+        self._recent.clear()
+        self._d2.clear()
         self._ms = None
         self._time_first_good = None
         self._time_good_last = None
