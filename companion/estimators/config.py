@@ -67,6 +67,8 @@ class EstimatorsConfig:
     #: learn the magnetic declination (+ installation offset) against the AHRS
     mag_learn_declination: bool = True
     mag_declination_tau_s: float = 30.0
+    #: low-pass time constant of an analytical roll/pitch used to level the mag
+    mag_level_tau_s: float = 1.0
 
     # --- uncertainty model ----------------------------------------------------
     accel_noise_m_s2: float = 0.15

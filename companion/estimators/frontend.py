@@ -130,6 +130,8 @@ class VirtualSensorFrontend(Component):
         self._current: Dict[str, Optional[str]] = {q: None for q in QUANTITIES}
         self._valid_since: Dict[str, float] = {}
         self._prev = {"roll": None, "pitch": None}
+        self._level_att = (None, None)
+        self._level_t = None
         self.switch_count = 0
         self.bad_samples = 0
 
@@ -224,12 +226,32 @@ class VirtualSensorFrontend(Component):
 
     def _observe_mag(self, s: MagSample) -> None:
         self._mag = s
-        roll, pitch = self._prev["roll"], self._prev["pitch"]
+        roll, pitch = self._level_att
         if roll is None or pitch is None:
             return
         psi = tilt_compensated_heading(s.field_gauss, roll, pitch)
         if psi is not None:
             self.d_mag.add(s.time_s, psi)
+
+    def _update_level_attitude(self, now, roll, pitch, from_ahrs):
+        """Attitude used to level the magnetometer for dΨ_M/dt (§2.5).
+
+        The AHRS attitude is used as is; an analytical one (noisy at 10 Hz) is
+        low-passed with ``mag_level_tau_s`` first — levelling noise would otherwise
+        be differentiated into heading-rate noise and feed back into §2.5's roll.
+        """
+        if roll is None or pitch is None:
+            self._level_att = (None, None)
+            self._level_t = None
+            return
+        prev_r, prev_p = self._level_att
+        if from_ahrs or prev_r is None or self._level_t is None:
+            self._level_att = (roll, pitch)
+        else:
+            dt = min(max(now - self._level_t, 0.0), 0.5)
+            a = 1.0 - math.exp(-dt / self.cfg.mag_level_tau_s)
+            self._level_att = (prev_r + a * (roll - prev_r), prev_p + a * (pitch - prev_p))
+        self._level_t = now
 
     # -------------------------------------------------------------------- epoch
     def _inputs(self, frame: EpochFrame) -> Inputs:
@@ -378,6 +400,8 @@ class VirtualSensorFrontend(Component):
         values["wind_north"] = wind[0] if wind else None
         values["wind_east"] = wind[1] if wind else None
         self._prev["roll"], self._prev["pitch"] = values["roll"], values["pitch"]
+        self._update_level_attitude(frame.time_s, values["roll"], values["pitch"],
+                                    self._current["roll"] == "ahrs")
 
         frame.diagnostics["estimators"] = diag
         frame.diagnostics["frontend"] = {

@@ -1,0 +1,167 @@
+"""The virtual-sensor frontend: provider choice, chains with the AHRS lost, health,
+the real ArduPlane log."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.config import config_from_mapping
+from companion.core import EpochFrame, SensorCache
+from companion.estimators import EstimatorsConfig, VirtualSensorFrontend
+from companion.estimators.synthetic import Noise, Segment, circuit, kinematic_flight, run_pipeline
+from companion.health_types import HealthState, SensorHealth
+
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+ALFA = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+NOISE = Noise(accel_m_s2=0.05, gyro_rad_s=0.002, gps_vel_m_s=0.1, tas_m_s=0.1, baro_m=0.1,
+              mag_gauss=0.002, quantise=True)
+
+
+def _errors(flight, snaps, key, truth, t_from=0.0, angle=True):
+    t = np.array([s.time_s for s in snaps if s.values.get(key) is not None and s.time_s >= t_from])
+    v = np.array([s.values[key] for s in snaps if s.values.get(key) is not None and s.time_s >= t_from])
+    if len(t) == 0:
+        return None, 0.0
+    err = v - flight.at(truth, t)
+    if angle:
+        err = (err + np.pi) % (2 * np.pi) - np.pi
+    n_all = sum(1 for s in snaps if s.time_s >= t_from)
+    rms = float(np.sqrt(np.mean(err ** 2)))
+    return (float(np.degrees(rms)) if angle else rms), len(t) / n_all
+
+
+@pytest.fixture(scope="module")
+def flight():
+    return kinematic_flight(circuit(), imu_rate_hz=25.0, wind_ne=(3.0, -4.0), noise=NOISE, seed=3)
+
+
+@pytest.fixture(scope="module")
+def healthy(flight):
+    return run_pipeline(flight.samples)[1]
+
+
+@pytest.fixture(scope="module")
+def ahrs_lost(flight):
+    return run_pipeline(flight.samples, drop=[("ahrs", 60.0)])[1]
+
+
+def test_every_estimator_close_to_truth_with_all_sensors(flight, healthy):
+    # Loose, noise-proof bounds; paper Table 1 in brackets. Full figures: benchmark.
+    bounds = {"roll_track_rate": ("roll", 2.5), "roll_yaw_rate": ("roll", 1.5),  # 1.2 / 2.1
+              "roll_mag_heading_rate": ("roll", 4.0),  # 3.3
+              "pitch_accel": ("pitch", 1.2), "pitch_fpa_aoa": ("pitch", 2.0),  # 1.6 / 2.7
+              "heading_gps_wind": ("yaw", 3.0), "track_wind": ("track", 3.0),  # 10.8 / 13.4
+              "heading_mag": ("yaw", 3.0)}
+    for key, (truth, bound) in bounds.items():
+        rms, avail = _errors(flight, healthy, key, truth, t_from=30.0)
+        assert rms is not None and rms < bound, (key, rms)
+        assert avail > 0.9, (key, avail)
+    rms_gs, _ = _errors(flight, healthy, "groundspeed_wind", "gs", 30.0, angle=False)
+    assert rms_gs < 1.0
+    assert {s.labels.get("roll_source") for s in healthy[100:]} == {"ahrs"}
+
+
+def test_ahrs_lost_chains_keep_best_provider_error(flight, healthy, ahrs_lost):
+    after = [s for s in ahrs_lost if s.time_s > 61.0]
+    assert {s.labels.get("roll_source") for s in after} == {"roll_track_rate"}
+    assert {s.labels.get("pitch_source") for s in after} == {"pitch_accel"}
+    assert {s.labels.get("heading_source") for s in after} == {"heading_gps_wind"}
+    for quantity, provider, truth in [("roll", "roll_track_rate", "roll"),
+                                      ("pitch", "pitch_accel", "pitch"),
+                                      ("heading", "heading_gps_wind", "yaw")]:
+        virt, avail = _errors(flight, ahrs_lost, quantity, truth, t_from=61.0)
+        best, _ = _errors(flight, ahrs_lost, provider, truth, t_from=61.0)
+        assert avail > 0.95
+        assert virt == pytest.approx(best, abs=0.05)  # the virtual value *is* the provider's
+        assert virt < 2.5
+    # §2.2 keeps working with B frozen
+    assert _errors(flight, ahrs_lost, "pitch_fpa_aoa", "pitch", 61.0)[0] < 2.0
+    # §2.5 levelled by the analytical chain is much worse than AHRS-levelled (known
+    # weakness, docs/estimators.md): only a gross bound here
+    assert _errors(flight, ahrs_lost, "roll_mag_heading_rate", "roll", 61.0)[0] < 20.0
+    # each switch announced exactly once
+    switches = [m for s in ahrs_lost for m in s.diagnostics.get("frontend_switches", ())]
+    for q in ("roll", "pitch", "heading"):
+        assert sum(1 for m in switches if m.startswith(f"{q}: ahrs ->")) == 1, switches
+
+
+def test_ahrs_and_gps_lost_falls_back_to_gyro_mag_and_wind(flight):
+    _, snaps = run_pipeline(flight.samples, drop=[("ahrs", 60.0), ("gps", 60.0)])
+    after = [s for s in snaps if s.time_s > 62.0]
+    assert {s.labels.get("roll_source") for s in after} == {"roll_yaw_rate"}
+    assert {s.labels.get("heading_source") for s in after} == {"heading_mag"}
+    assert {s.labels.get("track_source") for s in after} == {"track_wind"}
+    assert _errors(flight, snaps, "roll", "roll", 62.0)[0] < 2.0
+    assert _errors(flight, snaps, "heading", "yaw", 62.0)[0] < 4.0
+    assert _errors(flight, snaps, "track", "track", 62.0)[0] < 5.0
+    assert all(s.values["roll_track_rate"] is None for s in after)
+
+
+def _frame_after(samples, frontend, health):
+    cache = SensorCache()
+    frame = None
+    for s in samples:
+        frontend.observe(s, cache)
+        cache.store(s)
+        frame = EpochFrame(time_s=s.time_s, log_time_s=s.log_time_s, cache=cache, health={})
+        frontend.epoch(frame)
+    frame = EpochFrame(time_s=frame.time_s, log_time_s=frame.log_time_s, cache=cache,
+                       health=health)
+    frontend.epoch(frame)
+    return frame
+
+
+def test_failed_sensor_is_not_used_and_reported(flight):
+    samples = [s for s in flight.samples if s.time_s < 70.0]
+    failed = SensorHealth("gyro", HealthState.FAILED, 0.0, ("stuck",), "test")
+    fe = VirtualSensorFrontend()
+    frame = _frame_after(samples, fe, {"gyro": failed, "ahrs": SensorHealth("ahrs", HealthState.FAILED)})
+    assert frame.values["roll_yaw_rate"] is None
+    assert frame.values["roll_gravity"] is None
+    assert frame.labels["roll_source"] == "roll_track_rate"
+    diag = frame.diagnostics["estimators"]
+    assert diag["roll_yaw_rate"]["sigma_rad"] is None and diag["roll_yaw_rate"]["reason"]
+    assert diag["roll_track_rate"]["sigma_rad"] > 0
+    assert frame.diagnostics["frontend"]["roll"]["source"] == "roll_track_rate"
+
+
+def test_provider_order_is_configurable_and_validated():
+    fe = VirtualSensorFrontend(EstimatorsConfig(roll_providers=("roll_yaw_rate", "ahrs")))
+    assert fe.orders["roll"][0] == "roll_yaw_rate"
+    with pytest.raises(ValueError, match="unknown provider"):
+        VirtualSensorFrontend(EstimatorsConfig(pitch_providers=("nope",)))
+    cfg = config_from_mapping({"estimators": {"min_tas_m_s": 8}})
+    assert cfg.estimators.min_tas_m_s == 8.0
+
+
+def test_bad_samples_do_not_crash():
+    from companion.samples import AirDataSample, GpsSample, ImuSample, MagSample
+    nan = float("nan")
+    samples = [ImuSample(1.0, 1.0, (nan, 0.0, -9.8), (0.0, nan, 0.0)),
+               AirDataSample(1.01, 1.01, ias_m_s=nan, tas_m_s=nan, static_pressure_pa=-5.0),
+               GpsSample(1.02, 1.02, 3, ground_speed_m_s=nan, course_rad=nan),
+               MagSample(1.03, 1.03, (0.0, 0.0, 0.0))]
+    _, snaps = run_pipeline(samples)
+    assert snaps and all(v is None for v in snaps[-1].values.values())
+
+
+@pytest.mark.skipif(not ALFA.exists(), reason=f"real log folder absent: {REAL}")
+def test_real_arduplane_log_fills_every_estimator_column(tmp_path):
+    from companion.replay import replay_log
+    summary = replay_log(ALFA, tmp_path)
+    est = summary["estimators"]
+    # columns whose inputs exist in this log (10 Hz IMU, pitot, baro, 5 Hz GPS, mag)
+    for col in ("pitch_accel_deg", "pitch_fpa_aoa_deg", "roll_track_rate_deg",
+                "roll_yaw_rate_deg", "roll_mag_heading_rate_deg", "heading_gps_wind_deg",
+                "heading_gps_course_deg", "heading_mag_deg"):
+        assert est[col]["availability"] > 0.8, (col, est[col])
+    # steady-flight companions are rarely valid in this aggressive flight, but exist
+    assert est["roll_gravity_deg"]["availability"] > 0.0
+    # loose real-flight bounds (figures in docs/estimators.md / the benchmark)
+    assert est["roll_track_rate_deg"]["rms_deg"] < 10.0
+    assert est["roll_yaw_rate_deg"]["rms_deg"] < 10.0
+    assert est["heading_gps_wind_deg"]["rms_deg"] < 10.0
+    assert est["pitch_fpa_aoa_deg"]["rms_deg"] < 6.0
+    assert est["roll_deg"]["rms_deg"] < 2.0  # the AHRS propagated with the gyro
