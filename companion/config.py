@@ -23,6 +23,7 @@ from .estimators.config import EstimatorsConfig  # noqa: E402  (section)
 from .service.config import ServiceConfig, ZenohSectionConfig  # noqa: E402  (sections)
 from .ekf.config import EkfConfig  # noqa: E402  (section)
 from .health.config import HealthConfig  # noqa: E402  (section)
+from .prefilter.config import PrefilterConfig  # noqa: E402  (section)
 
 
 class ConfigError(ValueError):
@@ -56,6 +57,7 @@ SECTIONS: Dict[str, type] = {
     "zenoh": ZenohSectionConfig,
     "ekf": EkfConfig,
     "health": HealthConfig,
+    "prefilter": PrefilterConfig,
 }
 
 

@@ -13,11 +13,13 @@ from .core import Component, Core, EpochPolicy
 from .ekf import EkfComponent
 from .estimators import build_frontend
 from .health import HealthMonitor
+from .prefilter.component import PrefilterComponent
 
 
 def build_components(config) -> List[Component]:
     """The component chain: pre-filter → EKF → estimators + frontend → health."""
     components: List[Component] = []
+    components.append(PrefilterComponent(config.prefilter))  # pre-filter, FIRST (issue 4)
     components.append(EkfComponent(config.ekf))  # independent AHRS (issue 6)
     components.append(build_frontend(config))  # estimators + virtual-sensor frontend
     components.append(HealthMonitor(config.health))  # sensor health, LAST (issue 7)

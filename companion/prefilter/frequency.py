@@ -45,12 +45,13 @@ def preset_frequencies(fs: float, step_hz: float = 0.5, min_hz: float = 0.5,
 
 @dataclass
 class FitResult:
-    """Per sample (rows) and channel: best preset index, its SSE, the total sum of
-    squares about the mean, the fitted amplitude and whether the window was full."""
+    """Per sample (rows), preset and channel: SSE, the fit, the total sum of squares
+    about the mean, and whether the window was full."""
 
     sse: np.ndarray  # (n, P, C) SSE of every preset (eq. 8)
     sst: np.ndarray  # (n, C)
-    amplitude: np.ndarray  # (n, P, C) sqrt(A² + B²)
+    A: np.ndarray  # (n, P, C) fitted cosine amplitude (relative time)
+    B: np.ndarray  # (n, P, C) fitted sine amplitude; sqrt(A² + B²) is origin-free
     valid: np.ndarray  # (n,) bool: a full window was available
 
 
@@ -90,6 +91,37 @@ class SlidingSineFit:
         self._ref = None  # per-channel offset, reduces cancellation in Σx²
         self._raw = np.zeros((self.N - 1, self.C))  # last N-1 offset samples
         self._Q = np.zeros((self.N, len(self._omega), self.C), dtype=complex)  # Q(k-N..k-1)
+        self._qpos = 0  # ring start: self._Q[_qpos] holds Q(k-N) (single-sample path)
+        self._rpos = 0  # ring start of self._raw
+        self._col = np.ones((1, len(self._omega), 1))
+
+    def _ordered(self):
+        if self._qpos:
+            self._Q = np.roll(self._Q, -self._qpos, axis=0)
+            self._qpos = 0
+        if self._rpos:
+            self._raw = np.roll(self._raw, -self._rpos, axis=0)
+            self._rpos = 0
+
+    def _update_one(self, xr: np.ndarray):
+        """One sample inside a running segment: O(presets), same arithmetic as the
+        block path (so the result is bit-identical)."""
+        N, k = self.N, self.k
+        a = (k // self.R) * self.R
+        vals = xr[None, None, :] * self._col
+        vals[:, -1, :] = xr * xr
+        vals = vals * self._phase[k - a + N - 1][None, :, None]
+        q_prev = self._Q[(self._qpos - 1) % N]
+        q_new = q_prev[None] + vals[0][None]
+        oldest = self._Q[self._qpos]
+        W = np.conj(self._phase[k - a])[None, :, None] * (q_new - oldest[None])
+        self._Q[self._qpos] = q_new[0]
+        self._qpos = (self._qpos + 1) % N
+        if N > 1:
+            self._raw[self._rpos] = xr
+            self._rpos = (self._rpos + 1) % (N - 1)
+        self.k = k + 1
+        return W
 
     def update(self, x: np.ndarray) -> FitResult:
         """Feed ``x`` of shape (n, C); fits of the windows ending at each new sample."""
@@ -98,11 +130,14 @@ class SlidingSineFit:
         N, R = self.N, self.R
         if n == 0:
             e = np.zeros((0, len(self.presets_hz), self.C))
-            return FitResult(e, np.zeros((0, self.C)), e.copy(), np.zeros(0, bool))
+            return FitResult(e, np.zeros((0, self.C)), e.copy(), e.copy(), np.zeros(0, bool))
         if self._ref is None:
             self._ref = x[0].copy()
         xr = x - self._ref
         k0 = self.k
+        if n == 1 and k0 % R != 0 and k0 >= N:
+            return self._finish(self._update_one(xr[0]), k0, 1)
+        self._ordered()
         ext = np.concatenate([self._raw, xr])  # absolute indices k0-N+1 .. k0+n-1
         W = np.empty((n, len(self._omega), self.C), dtype=complex)
         Q_hist = self._Q
@@ -129,23 +164,26 @@ class SlidingSineFit:
             W[j0 - k0: j1 - k0] = rot[:, :, None] * (Q[js - base] - Q[js - N - base])
             Q_hist = Q[-N:]
             seg += 1
-        self._Q = Q_hist
-        self._raw = ext[-(N - 1):] if N > 1 else self._raw
+        self._Q = Q_hist.copy()
+        self._raw = ext[-(N - 1):].copy() if N > 1 else self._raw
         self.k = k0 + n
+        return self._finish(W, k0, n)
+
+    def _finish(self, W: np.ndarray, k0: int, n: int) -> FitResult:
+        N, P = self.N, len(self.presets_hz)
         valid = np.arange(k0, k0 + n) >= N - 1
-        P = len(self.presets_hz)
-        c, s = W[:, :P, :].real, W[:, :P, :].imag
-        s1 = W[:, P, :].real[:, None, :]
-        s2 = W[:, P + 1, :].real
+        c = W[:, :P, :].real.copy()  # Σ x cos ωt_m (relative time)
+        s = W[:, :P, :].imag.copy()  # Σ x sin ωt_m
+        s1 = W[:, P:P + 1, :].real.copy()  # Σ x
+        s2 = W[:, P + 1, :].real  # Σ x²
         g00, g11, g22, g01, g02, g12 = self._g
-        explained = (g00 * c * c + g11 * s * s + g22 * s1 * s1
-                     + 2.0 * (g01 * c * s + g02 * c * s1 + g12 * s * s1))
-        sse = np.maximum(s2[:, None, :] - explained, 0.0)
-        sst = np.maximum(s2 - s1[:, 0, :] ** 2 / N, 0.0)
-        # amplitude from θ = G^{-1} b (only A and B are needed)
-        A = g00 * c + g01 * s + g02 * s1
+        A = g00 * c + g01 * s + g02 * s1  # θ = G^{-1} b, eq. (6)
         B = g01 * c + g11 * s + g12 * s1
-        return FitResult(sse=sse, sst=sst, amplitude=np.hypot(A, B), valid=valid)
+        C = g02 * c + g12 * s + g22 * s1
+        explained = A * c + B * s + C * s1  # x^T D θ
+        sse = np.maximum(s2[:, None, :] - explained, 0.0)  # eq. (8) = x^T x - x^T D θ
+        sst = np.maximum(s2 - s1[:, 0, :] ** 2 / N, 0.0)
+        return FitResult(sse=sse, sst=sst, A=A, B=B, valid=valid)
 
 
 def direct_sse(x: np.ndarray, fs: float, presets_hz: np.ndarray, window: int) -> np.ndarray:

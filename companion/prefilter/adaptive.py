@@ -1,0 +1,261 @@
+"""Adaptive variable-bandwidth pre-filter (thesis ch. 4 Fig. 3; ch. 8 §8.2-8.3).
+
+Per sample: (1) fit sinusoids at every preset over the last 1 s (eqs. 1-8, recursive,
+:mod:`.frequency`); (2) periodicity decision — an F-test of the best fit against the
+residual, Bonferroni-corrected over the presets, plus a minimum amplitude; (3) the
+dominant frequency selects the widest bank that still attenuates it by >= 15 dB
+(Table 1 rule, :meth:`FilterBank.index_for`); without periodic vibration the
+constant-bandwidth bank is used, the same one the gyros get (§3.4), so both sensors
+mostly have the same delay.
+
+Switching without steps: every bank runs all the time on the same input (a bank's
+output is always settled), and a switch cross-fades the old bank's output into the
+new one over ``fade_s``. During the fade the output is ``w y_new + (1-w) y_old``;
+both have unit DC gain, so its DC group delay is exactly ``w d_new + (1-w) d_old`` —
+that is the delay reported per sample. A new switch waits for the fade to finish.
+
+The filters start from the first sample as if the signal had been constant before
+(steady-state start: no start-up transient). A non-finite sample outputs NaN and
+resets everything; the next finite sample starts afresh.
+
+Streaming and batch are the same code: ``filter`` continues the stream on each call
+and the result does not depend on how the stream is cut into calls (the frequency
+fit is bit-identical; the FIR outputs agree to rounding).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy import stats
+
+from .config import PrefilterConfig
+from .design import FilterBank, design_bank
+from .frequency import SlidingSineFit, preset_frequencies
+
+
+@dataclass
+class PrefilterOutput:
+    """Filtered samples and, per sample, what was applied."""
+
+    y: np.ndarray  # same shape as the input
+    bandwidth_hz: np.ndarray  # (n,) -3 dB bandwidth in force (NaN on reset samples)
+    delay_s: np.ndarray  # (n,) exact DC group delay of the output sample
+    bank: np.ndarray  # (n,) index of the bank fading in (-1 on reset samples)
+    dominant_hz: np.ndarray  # (n,) dominant frequency behind the choice, NaN if none
+    periodic: np.ndarray  # (n,) bool: variable bandwidth requested
+
+
+class AdaptivePrefilter:
+    """Streaming variable-bandwidth pre-filter for ``channels`` signals sharing one
+    bandwidth (e.g. the three accelerometer axes).
+
+    ``filter(x)`` takes a 1-D array (one channel) or (n, channels) and returns the
+    same shape. ``bandwidth_hz`` / ``delay_s`` are the values in force after the last
+    sample. ``adaptive=False`` gives the constant-bandwidth path (gyros).
+    """
+
+    def __init__(self, sample_rate_hz: float, config: PrefilterConfig = PrefilterConfig(),
+                 channels: int = 1, *, adaptive: bool = True, min_amplitude: float = 0.0):
+        if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
+            raise ValueError(f"sample rate must be positive, got {sample_rate_hz!r}")
+        self.fs = float(sample_rate_hz)
+        self.config = config
+        self.channels = int(channels)
+        self.adaptive = adaptive
+        self.min_amplitude = float(min_amplitude)
+        self.passthrough = self.fs < config.min_rate_hz
+        self.bank: Optional[FilterBank] = None
+        if not self.passthrough:
+            self.bank = design_bank(self.fs, config.bank_config())
+            self._const = self.bank.constant_index
+            taps = self.bank.taps_matrix()
+            if not adaptive:  # only the constant bank is ever used
+                taps = taps[self._const:, : len(self.bank.filters[self._const].taps)]
+            self._L = taps.shape[1]
+            self._taps_rev = np.ascontiguousarray(taps[:, ::-1].T)  # (L, K)
+            self._delay = np.array([f.delay_samples for f in self.bank.filters])
+            self._bw = self.bank.bandwidths_hz
+            self._edges = self.bank.stop_edges_hz
+            self._n_fade = max(1, int(round(config.fade_s * self.fs)))
+            if adaptive:
+                self.presets_hz = preset_frequencies(self.fs, config.preset_step_hz,
+                                                     config.min_preset_hz, config.max_preset_hz)
+                self.window = max(4, int(round(config.window_s * self.fs)))
+                self._fit = SlidingSineFit(self.fs, self.presets_hz, self.window, self.channels)
+                p = len(self.presets_hz)
+                self._f_crit = float(stats.f.isf(config.false_alarm / p, 2, self.window - 3))
+                self._chan = np.arange(self.channels)[None, :]
+        self.resets = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget everything (the next sample starts a fresh, steady-state stream)."""
+        self._hist: Optional[np.ndarray] = None  # (L-1, C) previous inputs
+        if self.adaptive and not self.passthrough:
+            self._fit.reset()
+        k = 0 if (self.passthrough or not self.adaptive) else self._const
+        self._cur = self._old = k
+        self._fade_pos = getattr(self, "_n_fade", 1)
+        self._weight = 1.0
+        self._amp_floor = np.full(self.channels, self.min_amplitude)
+
+    @property
+    def constant_delay_s(self) -> float:
+        if self.passthrough:
+            return 0.0
+        return float(self._delay[self._const]) / self.fs
+
+    @property
+    def constant_bandwidth_hz(self) -> float:
+        return self.fs / 2.0 if self.passthrough else float(self._bw[self._const])
+
+    @property
+    def delay_s(self) -> float:
+        """Exact group delay in force after the last sample."""
+        if self.passthrough:
+            return 0.0
+        if not self.adaptive:
+            return self.constant_delay_s
+        w = self._weight
+        return float(w * self._delay[self._cur] + (1.0 - w) * self._delay[self._old]) / self.fs
+
+    @property
+    def bandwidth_hz(self) -> float:
+        """-3 dB bandwidth in force after the last sample (the incoming bank from the
+        middle of a cross-fade on)."""
+        if self.passthrough:
+            return self.fs / 2.0
+        if not self.adaptive:
+            return self.constant_bandwidth_hz
+        k = self._cur if self._weight >= 0.5 else self._old
+        return float(self._bw[k])
+
+    # ------------------------------------------------------------------ API
+    def filter(self, x) -> np.ndarray:
+        """Filter consecutive samples, continuing the stream; same shape as ``x``."""
+        return self.filter_info(x).y
+
+    def filter_info(self, x) -> PrefilterOutput:
+        x = np.asarray(x, dtype=float)
+        shape = x.shape
+        X = x.reshape(-1, self.channels) if x.ndim <= 1 else x
+        if X.ndim != 2 or X.shape[1] != self.channels:
+            raise ValueError(f"expected (n,) or (n, {self.channels}) samples, got {shape}")
+        n = len(X)
+        out = PrefilterOutput(y=np.full_like(X, np.nan), bandwidth_hz=np.full(n, np.nan),
+                              delay_s=np.full(n, np.nan), bank=np.full(n, -1),
+                              dominant_hz=np.full(n, np.nan), periodic=np.zeros(n, bool))
+        bad = ~np.all(np.isfinite(X), axis=1)
+        start = 0
+        for stop in list(np.flatnonzero(bad)) + [n]:
+            if stop > start:
+                self._run(X[start:stop], out, start)
+            if stop < n:  # a non-finite sample: NaN out, clean reset
+                self.resets += 1
+                self.reset()
+            start = stop + 1
+        out.y = out.y.reshape(shape)
+        return out
+
+    # ------------------------------------------------------------------ core
+    def _run(self, X: np.ndarray, out: PrefilterOutput, at: int) -> None:
+        n = len(X)
+        sl = slice(at, at + n)
+        if self.passthrough:
+            out.y[sl] = X
+            out.bandwidth_hz[sl] = self.fs / 2.0
+            out.delay_s[sl] = 0.0
+            out.bank[sl] = 0
+            return
+        Y = self._fir(X)  # (n, C, K): every bank, in parallel
+        if not self.adaptive:
+            out.y[sl] = Y[:, :, 0]
+            out.bandwidth_hz[sl] = self.constant_bandwidth_hz
+            out.delay_s[sl] = self.constant_delay_s
+            out.bank[sl] = self._const
+            return
+        target, dominant, periodic = self._targets(X)
+        cur, old, weight = self._schedule(target)
+        rows = np.arange(n)
+        y_new = Y[rows, :, cur]
+        y_old = Y[rows, :, old]
+        out.y[sl] = weight[:, None] * y_new + (1.0 - weight[:, None]) * y_old
+        out.delay_s[sl] = (weight * self._delay[cur] + (1.0 - weight) * self._delay[old]) / self.fs
+        out.bandwidth_hz[sl] = np.where(weight >= 0.5, self._bw[cur], self._bw[old])
+        out.bank[sl] = cur
+        out.dominant_hz[sl] = dominant
+        out.periodic[sl] = periodic
+
+    def _fir(self, X: np.ndarray) -> np.ndarray:
+        """All banks on ``X``. The input history is a doubled ring buffer so a single
+        sample costs one (C, L) @ (L, K) product and no copying."""
+        L, n = self._L, len(X)
+        if self._hist is None:  # steady-state start: as if X[0] had always been there
+            self._hist = np.repeat(X[:1], 2 * L, axis=0)
+            self._pos = 0
+            # rounding-level "vibrations" of a constant signal never count
+            self._amp_floor = np.maximum(self.min_amplitude, 1e-9 * (1.0 + np.abs(X[0])))
+        if n == 1:
+            p = self._pos
+            self._hist[p] = self._hist[p + L] = X[0]
+            self._pos = p = (p + 1) % L
+            return (self._hist[p:p + L].T @ self._taps_rev)[None]
+        p = self._pos
+        ext = np.concatenate([self._hist[p + 1:p + L], X])  # last L-1 inputs, then X
+        self._hist[:L] = self._hist[L:] = ext[-L:]
+        self._pos = 0
+        windows = sliding_window_view(ext, L, axis=0)  # (n, C, L)
+        return windows @ self._taps_rev
+
+    def _targets(self, X: np.ndarray):
+        """Bank wanted at each sample: narrowest over the periodic channels (so every
+        channel's dominant vibration is attenuated >= stop_db), else constant."""
+        fit = self._fit.update(X)
+        n = len(X)
+        r = np.arange(n)[:, None]
+        c = self._chan
+        best = np.argmin(fit.sse, axis=1)  # (n, C): lowest SSE preset, eq. (8)
+        sse_min = fit.sse[r, best, c]
+        excess = fit.sst - sse_min  # variance the sinusoid explains beyond the mean
+        amp = np.hypot(fit.A[r, best, c], fit.B[r, best, c])
+        # F-test (2 and N-3 dof): explained vs residual variance, i.e. "fit quality
+        # well above noise"; written without division so a perfect fit is finite.
+        periodic = (excess * (self.window - 3)) > (self._f_crit * 2.0) * sse_min
+        periodic &= fit.valid[:, None] & (excess > 0.0) & (amp >= self._amp_floor)
+        freq = self.presets_hz[best]  # (n, C)
+        # lower edge of the preset cell: the true frequency is at least this
+        bank = np.searchsorted(self._edges, freq - self.config.preset_step_hz / 2.0,
+                               side="right") - 1
+        bank = np.where(periodic, np.maximum(bank, 0), self._const)
+        target = bank.min(axis=1)
+        any_periodic = periodic.any(axis=1)
+        dominant = np.where(periodic, freq, np.inf).min(axis=1)
+        dominant[~any_periodic] = np.nan
+        return target, dominant, any_periodic
+
+    def _schedule(self, target: np.ndarray):
+        """Cross-fade state machine over the block (scalar work per sample only)."""
+        n_fade = self._n_fade
+        cur, old, pos = self._cur, self._old, self._fade_pos
+        n = len(target)
+        cur_a = np.empty(n, dtype=np.intp)
+        old_a = np.empty(n, dtype=np.intp)
+        pos_a = np.empty(n)
+        tl = target.tolist()
+        for j in range(n):
+            t = tl[j]
+            if pos >= n_fade and t != cur:
+                old, cur, pos = cur, t, 0
+            if pos < n_fade:
+                pos += 1
+            cur_a[j], old_a[j], pos_a[j] = cur, old, pos
+        self._cur, self._old, self._fade_pos = cur, old, pos
+        weight = pos_a / n_fade
+        self._weight = float(weight[-1]) if n else self._weight
+        return cur_a, old_a, weight

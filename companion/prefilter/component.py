@@ -1,0 +1,133 @@
+"""Pipeline component: the pre-filter between the raw IMU and everything else.
+
+``observe`` runs before the core caches the sample, so ``cache.filtered_imu`` is
+always the filtered version of the IMU sample being stored. Accelerometers get the
+adaptive variable-bandwidth filter (three axes sharing one bandwidth: the narrowest
+any periodic axis asks for, so every axis's dominant vibration is attenuated >= 15
+dB); gyros get the constant-bandwidth bank (thesis ch. 4 §3.4), so without periodic
+vibration both have the same delay.
+
+The sample rate is estimated from the timestamps (median interval); a gap of more
+than ``gap_periods`` periods, time going backwards or a non-finite value resets the
+filters. Until the rate is known, and below ``min_rate_hz`` (the real ArduPlane log
+has a 10 Hz RAW_IMU: Nyquist 5 Hz leaves no room for a 10 Hz constant bank), samples
+pass through unfiltered with zero delay. Delays are reported in seconds of the
+*measured* period: exact for the FIR's sample delay at the actual rate.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, Optional
+
+import numpy as np
+
+from ..channels import Channel
+from ..core import Component, EpochFrame, FilteredImu, SensorCache
+from ..samples import ImuSample
+from .adaptive import AdaptivePrefilter
+from .config import PrefilterConfig
+from .rate import RateEstimator
+
+PREFILTER_CHANNELS = (
+    Channel("accel_bandwidth", "hz", "accelerometer pre-filter -3 dB bandwidth in force",
+            None, "acc_bw"),
+    Channel("accel_delay", "s", "exact group delay of the filtered accelerometer", None,
+            "acc_delay"),
+)
+
+
+def _finite3(v) -> bool:
+    return v is not None and len(v) == 3 and all(math.isfinite(c) for c in v)
+
+
+class PrefilterComponent(Component):
+    name = "prefilter"
+    channels = PREFILTER_CHANNELS
+
+    def __init__(self, config: PrefilterConfig = PrefilterConfig()):
+        self.config = config
+        self.rate = RateEstimator(config.rate_window, config.gap_periods)
+        self._accel: Optional[AdaptivePrefilter] = None
+        self._gyro: Optional[AdaptivePrefilter] = None
+        self._design_hz: Optional[float] = None
+        self._last_info: Dict[str, object] = {}
+        self.counters = {"samples": 0, "non_finite": 0, "gaps": 0, "backwards": 0,
+                         "duplicates": 0, "redesigns": 0, "passthrough": 0}
+
+    # ------------------------------------------------------------------ helpers
+    def _reset_filters(self) -> None:
+        for f in (self._accel, self._gyro):
+            if f is not None:
+                f.reset()
+
+    def _ensure_design(self, rate_hz: float) -> None:
+        if self._design_hz is not None and \
+                abs(rate_hz / self._design_hz - 1.0) <= self.config.rate_tolerance:
+            return
+        design_hz = round(rate_hz * 2.0) / 2.0  # 0.5 Hz grid: jitter never redesigns
+        self._design_hz = design_hz
+        self._accel = AdaptivePrefilter(design_hz, self.config, channels=3,
+                                        min_amplitude=self.config.min_vibration_m_s2)
+        self._gyro = AdaptivePrefilter(design_hz, self.config, channels=3, adaptive=False)
+        self.counters["redesigns"] += 1
+
+    # ------------------------------------------------------------------ contract
+    def observe(self, sample, cache: SensorCache) -> None:
+        if not isinstance(sample, ImuSample):
+            return
+        primary = cache.primary_imu_instance
+        if primary is not None and sample.instance != primary:
+            return
+        self.counters["samples"] += 1
+        accel, gyro = sample.specific_force_m_s2, sample.gyro_rad_s
+        if not self.config.enabled:
+            cache.filtered_imu = FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
+            return
+        status = self.rate.push(sample.time_s)
+        if status == "duplicate":
+            self.counters["duplicates"] += 1
+            return  # the previous filtered sample stands
+        if status in ("gap", "backwards"):
+            self.counters["gaps" if status == "gap" else "backwards"] += 1
+            self._reset_filters()
+        if not (_finite3(accel) and _finite3(gyro)):
+            self.counters["non_finite"] += 1
+            self._reset_filters()
+            cache.filtered_imu = None
+            return
+        rate_hz = self.rate.rate_hz
+        if rate_hz is None:  # warming up: raw, zero delay
+            self.counters["passthrough"] += 1
+            cache.filtered_imu = FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
+            self._last_info = {"mode": "warmup"}
+            return
+        self._ensure_design(rate_hz)
+        info = self._accel.filter_info(np.array([accel], dtype=float))
+        y_gyro = self._gyro.filter(np.array([gyro], dtype=float))[0]
+        period = self.rate.period_s
+        # delays in samples are exact; convert with the measured period
+        accel_delay = float(info.delay_s[0]) * self._design_hz * period
+        gyro_delay = self._gyro.delay_s * self._design_hz * period
+        bandwidth = float(info.bandwidth_hz[0]) * rate_hz / self._design_hz
+        if self._accel.passthrough:
+            self.counters["passthrough"] += 1
+        cache.filtered_imu = FilteredImu(
+            time_s=sample.time_s, specific_force_m_s2=tuple(float(v) for v in info.y[0]),
+            gyro_rad_s=tuple(float(v) for v in y_gyro), accel_delay_s=accel_delay,
+            gyro_delay_s=gyro_delay, accel_bandwidth_hz=bandwidth)
+        dominant = float(info.dominant_hz[0])
+        self._last_info = {
+            "mode": "passthrough" if self._accel.passthrough else "adaptive",
+            "rate_hz": rate_hz, "design_rate_hz": self._design_hz,
+            "bank": int(info.bank[0]), "periodic": bool(info.periodic[0]),
+            "dominant_hz": dominant if math.isfinite(dominant) else None,
+            "gyro_delay_s": gyro_delay,
+        }
+
+    def epoch(self, frame: EpochFrame) -> None:
+        f = frame.cache.filtered_imu
+        fresh = f is not None and abs(frame.time_s - f.time_s) <= 0.5
+        frame.values["accel_bandwidth"] = f.accel_bandwidth_hz if fresh else None
+        frame.values["accel_delay"] = f.accel_delay_s if fresh else None
+        frame.diagnostics["prefilter"] = dict(self._last_info, counters=dict(self.counters))

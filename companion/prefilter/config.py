@@ -1,0 +1,59 @@
+"""``[prefilter]`` configuration section (thesis ch. 4 / ch. 8 pre-filter)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .design import BankConfig
+
+
+@dataclass(frozen=True)
+class PrefilterConfig:
+    #: run the pre-filter; when false the pipeline sees raw IMU with zero delay
+    enabled: bool = True
+    #: sliding window of the frequency fit (§2.1: 1 s detects down to 0.5 Hz)
+    window_s: float = 1.0
+    #: preset frequencies (§2.2): min_preset_hz, +step, ... up to min(max, 0.45 fs)
+    preset_step_hz: float = 0.5
+    min_preset_hz: float = 0.5
+    max_preset_hz: float = 20.0
+    #: every bank passes up to protect_hz within ±pass_ripple_db (slow attitude content)
+    protect_hz: float = 0.2
+    pass_ripple_db: float = 1.0
+    #: the paper's rule: the chosen bank attenuates the dominant frequency >= stop_db
+    stop_db: float = 15.0
+    #: lowest stop edge of the bank; vibrations below it get the narrowest bank
+    narrowest_stop_hz: float = 1.25
+    #: successive stop edges of the adaptive banks grow by at least this factor
+    bank_ratio: float = 1.2
+    #: constant-bandwidth bank (gyros; accels without periodic vibration):
+    #: flat to constant_pass_hz, >= stop_db from constant_stop_hz (clipped to 0.4 fs)
+    constant_pass_hz: float = 2.0
+    constant_stop_hz: float = 10.0
+    #: sym4 wavelet levels the delay-optimal design may choose from (0 = none)
+    min_wavelet_level: int = 0
+    max_wavelet_level: int = 2
+    #: a bandwidth switch cross-fades the two banks' outputs over this time
+    fade_s: float = 0.25
+    #: periodicity test: F-test false-alarm probability per window (Bonferroni over presets)
+    false_alarm: float = 1e-3
+    #: smallest fitted vibration amplitude that changes the accel bandwidth (m/s²)
+    min_vibration_m_s2: float = 0.05
+    #: below this IMU rate the pre-filter passes samples through with zero delay
+    min_rate_hz: float = 20.0
+    #: a timestamp gap longer than this many sample periods resets the filters
+    gap_periods: float = 5.0
+    #: IMU intervals used to estimate the sample rate (median)
+    rate_window: int = 32
+    #: relative change of the estimated rate that triggers a re-design
+    rate_tolerance: float = 0.1
+
+    def bank_config(self) -> BankConfig:
+        return BankConfig(protect_hz=self.protect_hz, stop_db=self.stop_db,
+                          pass_ripple_db=self.pass_ripple_db,
+                          narrowest_stop_hz=self.narrowest_stop_hz, bank_ratio=self.bank_ratio,
+                          stop_grid_hz=self.preset_step_hz,
+                          constant_pass_hz=self.constant_pass_hz,
+                          constant_stop_hz=self.constant_stop_hz,
+                          min_wavelet_level=self.min_wavelet_level,
+                          max_wavelet_level=self.max_wavelet_level)
