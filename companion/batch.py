@@ -26,6 +26,9 @@ LOG_SUFFIXES = (".tlog", ".bin", ".ulg")
 INDEX_NAME = "index.html"
 #: health states that count as a detection in the index
 DETECTION_STATES = ("suspect", "failed")
+#: more bad frames than this fraction of the messages read marks a log "degraded"
+#: (the real ArduPlane log has 13 in 26,183: 0.05 %, which is normal for a radio link)
+BAD_FRAME_FRACTION = 0.01
 
 
 def expand_inputs(inputs: Iterable) -> List[Path]:
@@ -116,11 +119,20 @@ def index_row(result: dict) -> dict:
         estimators = summary.get("estimators") if isinstance(summary.get("estimators"), dict) else {}
         row["rms_deg"] = {c: e.get("rms_deg") for c, e in estimators.items()
                           if isinstance(e, dict) and isinstance(e.get("rms_deg"), (int, float))}
+        rows_written = _number(summary, "rows")
+        component_errors = summary.get("component_errors") or {}
         if row["status"] == "ok":
-            if not row["messages"]:
-                row.update(status="no data", error=row["error"] or "no messages could be read")
-            elif row["bad_frames"]:
+            if not row["messages"] or rows_written == 0:
+                row.update(status="no data", error=row["error"] or
+                           f"no output epochs ({row['messages'] or 0} messages read, "
+                           f"{row['bad_frames'] or 0} bad frames)")
+            elif (row["bad_frames"] or 0) > BAD_FRAME_FRACTION * row["messages"] or component_errors:
                 row["status"] = "degraded"
+                problems = [f"{row['bad_frames']} bad frames"] if row["bad_frames"] else []
+                if isinstance(component_errors, dict) and component_errors:
+                    problems.append("component errors: " + ", ".join(
+                        f"{k} {v}" for k, v in sorted(component_errors.items())))
+                row["error"] = row["error"] or "; ".join(problems)
     elif row["status"] == "ok":
         row.update(status="failed", error="replay wrote no summary.json")
     events_path = out_dir / "events.jsonl"
@@ -170,30 +182,52 @@ def write_index(rows: List[dict], out_root: Path) -> Path:
     return path
 
 
+def _run_pool(worker, args: List[tuple], jobs: int, results: List[Optional[dict]],
+              indices: Sequence[int]) -> List[int]:
+    """Run ``indices`` of ``args`` in one pool; returns the indices lost to a broken
+    pool (a worker killed by the OS or by a crash in native code)."""
+    lost: List[int] = []
+    # spawn: workers start clean (no inherited threads or sockets from the caller)
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(worker, *args[i]): i for i in indices}
+        for future in cf.as_completed(futures):
+            i = futures[future]
+            try:
+                results[i] = future.result()
+            except cf.process.BrokenProcessPool:
+                lost.append(i)
+                continue
+            except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
+                results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
+                              "error": f"{type(exc).__name__}: {exc}"}
+            log.info("batch: %s -> %s", Path(args[i][0]).name, results[i]["status"])
+    return sorted(lost)
+
+
 def run_batch(inputs: List[Path], out_root: Path, injections: Sequence[str] = (),
               config_path: Optional[Path] = None, report: bool = True,
-              jobs: Optional[int] = None) -> Path:
+              jobs: Optional[int] = None, _worker=None) -> Path:
     """Replay every log in ``inputs`` (files, folders or globs) in parallel into
-    ``out_root/<log stem>/`` and write ``out_root/index.html``; returns its path."""
+    ``out_root/<log stem>/`` and write ``out_root/index.html``; returns its path.
+
+    ``injections`` are ``--inject`` spec strings applied to every log. When a worker
+    process dies, the logs it took down with the pool are re-run one per fresh
+    process, so only the log that kills its process is marked failed.
+    """
+    worker = _worker or _replay_one
     out_root = Path(out_root)
     out_root.mkdir(parents=True, exist_ok=True)
     logs = expand_inputs(inputs)
     dirs = output_dirs(logs, out_root)
     jobs = max(1, min(jobs or os.cpu_count() or 1, max(1, len(logs))))
     results: List[Optional[dict]] = [None] * len(logs)
-    args = [(str(p), str(d), tuple(injections), str(config_path) if config_path else None, report)
-            for p, d in zip(logs, dirs)]
+    args = [(str(p), str(d), tuple(str(i) for i in injections),
+             str(config_path) if config_path else None, report) for p, d in zip(logs, dirs)]
     log.info("batch: %d logs, %d worker processes", len(logs), jobs)
-    # spawn: workers start clean (no inherited threads or sockets from the caller)
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_replay_one, *a): i for i, a in enumerate(args)}
-        for future in cf.as_completed(futures):
-            i = futures[future]
-            try:
-                results[i] = future.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. a worker killed by the OS
-                results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
-                              "error": f"worker died: {type(exc).__name__}: {exc}"}
-            log.info("batch: %s -> %s", Path(args[i][0]).name, results[i]["status"])
+    lost = _run_pool(worker, args, jobs, results, range(len(args))) if args else []
+    for i in lost:  # isolate: one process per log that was in a broken pool
+        if _run_pool(worker, args, 1, results, [i]):
+            results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
+                          "error": "worker process died (killed or crashed) while replaying this log"}
     rows = [index_row(r) for r in results if r is not None]
     return write_index(rows, out_root)

@@ -224,12 +224,34 @@ def wrap_deg(values: np.ndarray) -> np.ndarray:
     return (values + 180.0) % 360.0 - 180.0
 
 
-def error_of(outputs: ReplayOutputs, estimator: Estimator) -> Optional[np.ndarray]:
-    """Estimate minus reference per row (NaN where either is empty), or None when
-    the log has no reference for this axis."""
-    ref = outputs.column(REFERENCE_COLUMN.get(estimator.axis, ""))
+#: axes measured by GPS: without a ref_ column, the virtual output while its source is
+#: GPS is the measurement (paper 000 scores §2.6 against the GPS track)
+GPS_MEASURED = {"track": ("track_deg", "track_source"), "groundspeed": ("groundspeed_m_s", "groundspeed_source")}
+
+
+def reference_of(outputs: ReplayOutputs, axis: str):
+    """(reference values, label) for an axis, or (None, "") when the log has none."""
+    name = REFERENCE_COLUMN.get(axis, "")
+    ref = outputs.column(name)
+    if ref is not None and np.isfinite(ref).any():
+        return ref, name
+    if axis in GPS_MEASURED:
+        column, source = GPS_MEASURED[axis]
+        values, labels = outputs.column(column), outputs.labels.get(source)
+        if values is not None and labels is not None:
+            gps = np.array([label == "gps" for label in labels])
+            ref = np.where(gps, values, np.nan)
+            if np.isfinite(ref).any():
+                return ref, f"{column} while {source}=gps"
+    return None, ""
+
+
+def error_of(outputs: ReplayOutputs, estimator: Estimator):
+    """(estimate minus reference per row, NaN where either is empty; reference label),
+    or (None, "") when the log has no reference for this axis."""
+    ref, label = reference_of(outputs, estimator.axis)
     est = outputs.column(estimator.column)
-    if ref is None or est is None or not np.isfinite(ref).any():
-        return None
+    if ref is None or est is None:
+        return None, ""
     err = est - ref
-    return wrap_deg(err) if estimator.circular else err
+    return (wrap_deg(err) if estimator.circular else err), label

@@ -106,11 +106,13 @@ def _mark_faults(ax, injections: Sequence[DrawnInjection], events: Sequence[dict
     handles = []
     for inj in injections:
         end = inj.end_s if inj.end_s is not None else t_end
-        ax.axvspan(inj.start_s, end, facecolor="none", edgecolor="#d62728", hatch="///",
-                   linewidth=0, alpha=0.5)
-        ax.axvline(inj.start_s, color="#d62728", linewidth=1.4)
+        # a red band edged by a solid line at the onset (hatching is slow to rasterise)
+        ax.axvspan(inj.start_s, end, facecolor="#d62728", alpha=0.07, linewidth=0)
+        ax.axvline(inj.start_s, color="#d62728", linewidth=1.6)
+        if inj.end_s is not None:
+            ax.axvline(inj.end_s, color="#d62728", linewidth=1.0, linestyle="--")
     if injections:
-        handles.append(Patch(facecolor="none", edgecolor="#d62728", hatch="///",
+        handles.append(Patch(facecolor="#d62728", alpha=0.25, edgecolor="#d62728",
                              label="injected fault"))
     seen = set()
     for event in events:
@@ -163,17 +165,17 @@ def attitude_figure(outputs: ReplayOutputs, axis: str, injections, colors) -> Op
     ax.legend(handles=line_handles + handles, loc="upper left", bbox_to_anchor=(1.005, 1.0),
               fontsize=8, frameon=False)
     ax.set_title(f"{axis.capitalize()}: recorded reference, virtual output and every estimator")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.80, top=0.92, bottom=0.12)
     caption = (f"{axis} over time. Black: recorded autopilot attitude; navy: the virtual output; "
                f"thin lines: each estimator ({len(shown)}). Background colour: the source the "
-               "frontend chose; hatched red: injected fault; dotted lines with triangles: "
+               "frontend chose; red band: injected fault; dotted lines with triangles: "
                "health transitions.")
     return Figure_(f"attitude_{axis}.png", f"{axis.capitalize()} over time", caption, png_bytes(fig))
 
 
 def error_figure(outputs: ReplayOutputs, est: Estimator, color: str, injections,
                  scored: Optional[dict]) -> Optional[Figure_]:
-    err = error_of(outputs, est)
+    err, ref_label = error_of(outputs, est)
     if err is None:
         return None
     t = outputs.time_s
@@ -193,23 +195,23 @@ def error_figure(outputs: ReplayOutputs, est: Estimator, color: str, injections,
         centre = float(np.median(finite))
         # a (near-)constant error would make 60 zero-width bins
         span = (centre - 0.5, centre + 0.5) if spread < 1e-6 * max(1.0, abs(centre)) else None
-        hist.hist(finite, bins=60, range=span, color=color, alpha=0.85)
+        hist.hist(finite, bins=60, range=span, color=color, alpha=0.85, histtype="stepfilled")
     else:
         hist.text(0.5, 0.5, "no samples with a reference", ha="center", transform=hist.transAxes)
     hist.set_xlabel(f"error [{unit}]")
     hist.set_ylabel("epochs")
     hist.grid(True, alpha=0.3)
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.17, wspace=0.18)
     if scored and isinstance(scored.get("rms_deg"), (int, float)):
         stats = f"summary RMS {scored['rms_deg']:.2f}, max {scored.get('max_deg', float('nan')):.2f}"
     elif finite.size:
         stats = f"RMS {np.sqrt(np.mean(finite ** 2)):.2f} (from estimates.csv rows)"
     else:
         stats = "no overlap with the reference"
-    trace.set_title(f"{est.column} \u2212 {REFERENCE_COLUMN[est.axis]}   ({stats})", fontsize=10)
-    fig.tight_layout()
+    trace.set_title(f"{est.column} \u2212 {ref_label}   ({stats})", fontsize=10)
     return Figure_(f"error_{est.column}.png", f"Error of {est.column}",
                    f"Error trace (left) and histogram (right) of {est.column} against "
-                   f"{REFERENCE_COLUMN[est.axis]}; {finite.size} epochs with both values.",
+                   f"{ref_label}; {finite.size} epochs with both values.",
                    png_bytes(fig))
 
 
@@ -291,7 +293,7 @@ def bandwidth_figure(outputs: ReplayOutputs, injections) -> Optional[Figure_]:
     ax.grid(True, alpha=0.3)
     ax.legend(handles=lines, loc="upper right", fontsize=8)
     ax.set_title("Pre-filter: chosen accelerometer bandwidth over time")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.93, top=0.88, bottom=0.16)
     return Figure_("prefilter_bandwidth.png", "Pre-filter bandwidth over time",
                    "Bandwidth the pre-filter chose (left axis) and the delay it adds (right axis).",
                    png_bytes(fig))
@@ -347,9 +349,9 @@ def health_figure(outputs: ReplayOutputs, sensors: Sequence[str], injections) ->
             ax.broken_barh([(start, end - start)], (i - 0.4, 0.8),
                            facecolors=STATE_COLORS.get(state, "#555555"))
     for inj in injections:
-        end = inj.end_s if inj.end_s is not None else t1
-        ax.axvspan(inj.start_s, end, facecolor="none", edgecolor="#d62728", hatch="///", linewidth=0)
-        ax.axvline(inj.start_s, color="#d62728", linewidth=1.4)
+        ax.axvline(inj.start_s, color="#d62728", linewidth=2.0)
+        if inj.end_s is not None:
+            ax.axvline(inj.end_s, color="#d62728", linewidth=1.2, linestyle="--")
     ax.set_yticks(range(len(sensors)))
     ax.set_yticklabels(sensors)
     ax.set_ylim(-0.6, len(sensors) - 0.4)
@@ -359,14 +361,15 @@ def health_figure(outputs: ReplayOutputs, sensors: Sequence[str], injections) ->
     handles = [Patch(color=STATE_COLORS.get(s, "#555555"), label=s)
                for s in STATE_COLORS if s in used]
     if injections:
-        handles.append(Patch(facecolor="none", edgecolor="#d62728", hatch="///", label="injected fault"))
+        handles.append(plt.Line2D([], [], color="#d62728", linewidth=2.0, label="injected fault (onset)"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
     for event in outputs.events:
         if event.get("sensor") in sensors:
             ax.plot([event["time_boot_s"]], [list(sensors).index(event["sensor"])], marker="|",
                     color="black", markersize=14)
     ax.set_title("Health per sensor (bars: state; black ticks: transitions in events.jsonl)")
-    fig.tight_layout()
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.07, right=0.86, top=1.0 - 0.45 / height, bottom=0.6 / height)
     return Figure_("health_timeline.png", "Health timeline per sensor",
                    "State of each sensor over time as the health monitor reported it "
                    "(grey = no verdict yet).", png_bytes(fig))

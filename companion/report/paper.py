@@ -42,14 +42,19 @@ TABLE_1: Tuple[PaperRow, ...] = (
 )
 
 #: Estimates that are not in Table 1 but have a known algorithm reference.
+#: The accuracy table lists them in this order after the Table 1 rows.
 OTHER_SECTIONS = {
-    "groundspeed_wind_m_s": ("Ground speed", "000 \u00a72.6"),
-    "ekf_roll_deg": ("Roll angle", "001 ch.5 EKF"),
-    "ekf_pitch_deg": ("Pitch angle", "001 ch.5 EKF"),
-    "ekf_yaw_deg": ("Heading", "001 ch.5 EKF"),
     "roll_deg": ("Roll angle", "virtual output"),
     "pitch_deg": ("Pitch angle", "virtual output"),
     "heading_deg": ("Heading", "virtual output"),
+    "ekf_roll_deg": ("Roll angle", "001 ch.5 EKF"),
+    "ekf_pitch_deg": ("Pitch angle", "001 ch.5 EKF"),
+    "ekf_yaw_deg": ("Heading", "001 ch.5 EKF"),
+    "groundspeed_wind_m_s": ("Ground speed", "000 \u00a72.6"),
+    "roll_gravity_deg": ("Roll angle", "companion: gravity direction"),
+    "pitch_gravity_deg": ("Pitch angle", "companion: gravity direction"),
+    "heading_gps_course_deg": ("Heading", "companion: GPS course"),
+    "heading_mag_deg": ("Heading", "companion: magnetometer"),
 }
 
 

@@ -55,9 +55,11 @@ def accuracy_rows(outputs: ReplayOutputs) -> List[dict]:
                                  "not scored" if paper.column in present else "not in this replay")))
     listed = {r["column"] for r in rows}
     extra = [c for c in scored if c not in listed] + [c for c in present if c not in listed and c not in scored]
+    rank = {c: i for i, c in enumerate(OTHER_SECTIONS)}
+    extra.sort(key=lambda c: (rank.get(c, len(rank)), c))
     for column in extra:
         entry = scored.get(column)
-        variable, section = OTHER_SECTIONS.get(column, (None, "\u2014"))
+        variable, section = OTHER_SECTIONS.get(column, (None, "companion estimator"))
         if variable is None:
             est = present.get(column)
             axis = est.axis if est else axis_of(column, entry if isinstance(entry, dict) else None)
@@ -84,7 +86,7 @@ def _accuracy_table(outputs: ReplayOutputs) -> str:
                  html.text_cell(unit), html.text_cell(r["status"])]
         body.append(html.row(cells, "" if r["status"] == "scored" else "missing"))
     headers = ["No", "Estimated variable", "Algorithm (section)", "Column", "RMS error (this replay)",
-               "RMS error (paper 000 Table 1) [deg]", "Max error", "Availability", "Unit", "Status"]
+               "RMS error (paper 000 Table 1) [deg]", "Max |error|", "Availability", "Unit", "Status"]
     return html.table(headers, body, table_id="accuracy")
 
 
@@ -93,8 +95,18 @@ def num_cell_tagged(value, tag: str, **kw) -> str:
     return cell.replace("<td ", f'<td data-metric="{tag}" ', 1)
 
 
+#: run facts shown first; every other scalar of summary.json follows under "more"
+_RUN_KEYS = ("input", "input_kind", "flight_duration_s", "messages_read", "bad_frames", "read_errors",
+             "rows", "events", "source_switches", "wall_time_s", "realtime_factor")
+
+
+def _value_cell(value) -> str:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return html.text_cell(value)
+    return html.num_cell(value, digits=0 if isinstance(value, int) else 3)
+
+
 def _summary_table(summary: dict) -> str:
-    rows = []
     flat = {}
     for key, value in summary.items():
         if key in ("estimators", "injections", "config"):
@@ -103,12 +115,15 @@ def _summary_table(summary: dict) -> str:
             flat.update({f"{key}.{k}": v for k, v in value.items() if not isinstance(v, (dict, list))})
         elif not isinstance(value, list):
             flat[key] = value
-    for key, value in flat.items():
-        if isinstance(value, float):
-            rows.append(html.row([html.text_cell(key), html.num_cell(value, digits=3)]))
-        else:
-            rows.append(html.row([html.text_cell(key), html.text_cell(value)]))
-    return html.table(["Field", "Value"], rows, sortable=False, table_id="summary")
+    first = [k for k in _RUN_KEYS if k in flat]
+    rest = [k for k in flat if k not in first]
+    main = html.table(["Field", "Value"], [html.row([html.text_cell(k), _value_cell(flat[k])]) for k in first],
+                      sortable=False, table_id="summary")
+    if not rest:
+        return main
+    more = html.table(["Field", "Value"], [html.row([html.text_cell(k), _value_cell(flat[k])]) for k in rest],
+                      sortable=False, table_id="summary-more")
+    return main + f"<details><summary>more counters from summary.json ({len(rest)})</summary>{more}</details>"
 
 
 def _events_table(events: List[dict]) -> str:

@@ -1,0 +1,78 @@
+"""Reports of a real recorded flight and of a simulated one, rendered from the real
+replay outputs (``companion.replay.replay_log``), content checked against summary.json."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from companion.report import render_report
+from test_report import accuracy_by_column, check_report_content, parse_report
+
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+ALFA = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+
+
+def _replay_and_render(log_path: Path, out_dir: Path, injections):
+    from companion.replay import replay_log
+
+    replay_log(log_path, out_dir, injections=injections)
+    return render_report(out_dir)
+
+
+@pytest.fixture(scope="module")
+def real_report(tmp_path_factory):
+    if not ALFA.exists():
+        pytest.skip(f"real log folder absent: {ALFA}")
+    out_dir = tmp_path_factory.mktemp("alfa")
+    return out_dir, _replay_and_render(ALFA, out_dir, ["ahrs:loss@60"])
+
+
+def test_real_flight_report(real_report):
+    out_dir, html_path = real_report
+    summary = json.loads((out_dir / "summary.json").read_text())
+    parser = check_report_content(out_dir, html_path)
+    # every scored column with a reference gets its own error trace + histogram
+    for column, entry in summary["estimators"].items():
+        if entry.get("rms_deg") is not None:
+            assert f"error_{column}.png" in parser.images, column
+    # the injected AHRS loss is listed at log start + 60 s
+    inj = parser.tables["injections"][1]
+    assert inj[0]["text"] == "ahrs:loss@60"
+    assert float(inj[1]["data-value"]) == pytest.approx(summary["log_start_time_boot_s"] + 60.0)
+    # the accuracy rows for Table 1 estimators present in this replay carry summary numbers
+    table = accuracy_by_column(parser)
+    assert float(table["roll_track_rate_deg"]["rms"]["data-value"]) == \
+        summary["estimators"]["roll_track_rate_deg"]["rms_deg"]
+
+
+def test_real_flight_report_is_reproducible(real_report, tmp_path):
+    out_dir, html_path = real_report
+    again = tmp_path / "again"
+    second = _replay_and_render(ALFA, again, ["ahrs:loss@60"])
+    assert (again / "estimates.csv").read_bytes() == (out_dir / "estimates.csv").read_bytes()
+    for png in out_dir.glob("*.png"):
+        assert (again / png.name).read_bytes() == png.read_bytes(), png.name
+    # identical except the wall-clock facts of the run (wall time, realtime factor)
+    def without_wall_clock(text: str) -> str:
+        return re.sub(r"<tr><td>(wall_time_s|realtime_factor)</td>.*?</tr>", "", text)
+
+    assert without_wall_clock(second.read_text()) == without_wall_clock(html_path.read_text())
+    assert parse_report(second).tables["accuracy"] == parse_report(html_path).tables["accuracy"]
+
+
+def test_simulated_flight_report(tmp_path):
+    sim = pytest.importorskip("companion.sim")
+    result = sim.simulate("pattern", duration_s=60.0, seed=3, out_path=tmp_path / "sim.tlog")
+    out_dir = tmp_path / "out"
+    html_path = _replay_and_render(Path(result.tlog_path), out_dir, ["ahrs:loss@30"])
+    summary = json.loads((out_dir / "summary.json").read_text())
+    parser = check_report_content(out_dir, html_path)
+    assert len(summary["estimators"]) >= 3
+    events = [json.loads(line) for line in (out_dir / "events.jsonl").read_text().splitlines() if line]
+    assert events, "the simulated flight with an AHRS loss produced no health events"
+    shown = [(r[1]["text"], r[2]["text"]) for r in parser.tables["events"][1:]]
+    assert sorted(shown) == sorted((e["sensor"], e["state"]) for e in events)
