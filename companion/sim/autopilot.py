@@ -57,9 +57,10 @@ class Autopilot:
         else:
             phi_cmd = clamp(1.0 * wrap_pi(g.heading_rad - s["yaw"]), -self.MAX_BANK, self.MAX_BANK)
         e_phi = phi_cmd - s["roll"]
-        self.i_roll = clamp(self.i_roll + e_phi * dt, -0.5, 0.5)
-        p_cmd = 1.5 * e_phi
-        aileron = clamp(1.2 * (p_cmd - s["p"]) + 0.3 * self.i_roll, -1, 1)
+        if abs(e_phi) < 0.1:  # integrate near the target only: no wind-up while rolling in
+            self.i_roll = clamp(self.i_roll + e_phi * dt, -0.5, 0.5)
+        p_cmd = clamp(2.0 * e_phi, -0.5, 0.5)
+        aileron = clamp(1.0 * (p_cmd - s["p"]) + 0.8 * self.i_roll, -1, 1)
         self.i_beta = clamp(self.i_beta + s["beta"] * dt, -0.3, 0.3)
         rudder = clamp(-(4.0 * s["beta"] + 3.0 * self.i_beta) + 0.5 * s["r"] * 0.0, -1, 1)
 
@@ -135,9 +136,9 @@ class _Segment:
             target = math.radians(m.turn_deg)
             remaining = target - self.turned
             bank = math.radians(m.bank_deg)
-            # constant bank, rolling out proportionally in the last ~bank-degrees
-            cmd = math.copysign(min(bank, 1.0 * abs(remaining)), remaining)
-            if abs(remaining) < math.radians(2.0):
+            # constant bank, rolling out in the last few degrees of heading
+            cmd = math.copysign(min(bank, 2.5 * abs(remaining)), remaining)
+            if abs(remaining) < math.radians(3.0):
                 self.done = True
             heading = self.heading + target
             return Guidance(heading, self.alt, self.ias, bank_rad=cmd if not self.done else None)

@@ -15,7 +15,7 @@ from typing import Dict, List
 import numpy as np
 
 from .atmosphere import FT, KT, WindProfile, configure_turbulence
-from .autopilot import Autopilot, ManoeuvreSequencer
+from .autopilot import Autopilot, Guidance, ManoeuvreSequencer
 from .scenario import Scenario
 
 PSF_TO_PA = 47.880259
@@ -106,6 +106,8 @@ def make_fdm(sc: Scenario, seed: int):
     fdm.set_dt(1.0 / sc.sim.integration_hz)
     fdm["simulation/randomseed"] = int(seed + sc.atmosphere.turbulence_seed) % (2**31 - 1)
     ini = sc.initial
+    wind = WindProfile(sc.atmosphere.wind)
+    wn, we = wind.ned(ini.alt_msl_m)
     fdm["ic/lat-geod-deg"] = ini.lat_deg
     fdm["ic/long-gc-deg"] = ini.lon_deg
     fdm["ic/terrain-elevation-ft"] = ini.terrain_msl_m / FT
@@ -113,10 +115,6 @@ def make_fdm(sc: Scenario, seed: int):
     fdm["ic/psi-true-deg"] = ini.heading_deg
     fdm["ic/vc-kts"] = ini.ias_m_s / KT
     fdm["ic/gamma-deg"] = 0.0
-    wind = WindProfile(sc.atmosphere.wind)
-    wn, we = wind.ned(ini.alt_msl_m)
-    fdm["atmosphere/wind-north-fps"] = wn / FT
-    fdm["atmosphere/wind-east-fps"] = we / FT
     configure_turbulence(fdm, sc.atmosphere, seed)
     handles = _silence_jsbsim()
     try:
@@ -124,7 +122,10 @@ def make_fdm(sc: Scenario, seed: int):
         fdm["propulsion/set-running"] = -1
         fdm["fcs/mixture-cmd-norm"] = 1.0
         fdm["fcs/throttle-cmd-norm"] = 0.7
-        fdm["simulation/do_simple_trim"] = 1  # level trim at the initial state
+        # level trim in still air (run_ic and the trim both clear the wind); the wind
+        # and turbulence come in during the unrecorded pre-roll (run_flight)
+        fdm["simulation/do_simple_trim"] = 1
+        fdm.run()  # derived properties (airspeeds, accelerations) refresh only in run()
     finally:
         _restore(handles)
     return fdm, wind
@@ -151,6 +152,34 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
                                           "fcs/rudder-cmd-norm", "fcs/throttle-cmd-norm")]
     state = {}
     wn = we = 0.0
+
+    def read_state():
+        for key, node, scale in nodes:
+            state[key] = node.get_double_value() * scale
+        state["ias"] = _ias(state)
+
+    def set_wind():
+        wn, we = wind.ned(state["alt_msl_m"])
+        wind_n_node.set_double_value(wn / FT)
+        wind_e_node.set_double_value(we / FT)
+        return wn, we
+
+    # pre-roll (not recorded): the wind fades in and the autopilot settles, so the
+    # recorded flight starts in steady flight at the scenario's initial state
+    ini = sc.initial
+    hold = Guidance(math.radians(ini.heading_deg), ini.alt_msl_m, ini.ias_m_s)
+    n_pre = int(round(sc.sim.preroll_s * sc.sim.integration_hz))
+    wn_full, we_full = wind.ned(ini.alt_msl_m)
+    for i in range(n_pre):
+        if i % ctrl_every == 0:
+            read_state()
+            cmds = ap.update(state, hold, ctrl_every * dt)
+            for node, value in zip(cmd_nodes, cmds):
+                node.set_double_value(value)
+            ramp = min(1.0, 2.0 * i / max(n_pre, 1))
+            wind_n_node.set_double_value(ramp * wn_full / FT)
+            wind_e_node.set_double_value(ramp * we_full / FT)
+        fdm.run()
     for i in range(n):
         for key, node, scale in nodes:
             state[key] = node.get_double_value() * scale
@@ -160,9 +189,7 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
             cmds = ap.update(state, guidance, ctrl_every * dt)
             for node, value in zip(cmd_nodes, cmds):
                 node.set_double_value(value)
-            wn, we = wind.ned(state["alt_msl_m"])
-            wind_n_node.set_double_value(wn / FT)
-            wind_e_node.set_double_value(we / FT)
+            wn, we = set_wind()
             state["throttle"] = cmds[3]
         for key, _node, _scale in nodes:
             arrays[key][i] = state[key]
@@ -177,6 +204,12 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
 
 
 RHO0 = 1.225
+
+
+def _isa_density(alt_m: float) -> float:
+    """ISA troposphere density, kg/m^3."""
+    t = 288.15 - 0.0065 * alt_m
+    return 1.225 * (t / 288.15) ** 4.2559
 
 
 def _ias(state) -> float:

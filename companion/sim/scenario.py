@@ -39,6 +39,8 @@ class SimSection:
     boot_time_s: float = 90.0
     #: tlog timestamp of boot time 0, ISO-8601 UTC
     start_epoch: str = "2026-01-01T00:00:00Z"
+    #: unrecorded settling time before t = 0 (wind fades in, autopilot trims)
+    preroll_s: float = 30.0
     #: flight length when neither the caller nor the manoeuvre list sets one
     default_duration_s: float = 300.0
 

@@ -4,7 +4,6 @@ aligns with one RAW_IMU / HIGHRES_IMU message (same ``time_boot_s``)."""
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 from typing import Dict, List, Sequence
 
@@ -73,16 +72,17 @@ def truth_rows(trace, idx: np.ndarray, vibration: Dict, failures: Sequence[Failu
 
 def write_truth_csv(path: Path, cols: Dict[str, np.ndarray]) -> None:
     names = list(COLUMNS)
-    n = len(cols["time_boot_s"])
-    fmt = {k: ("{:.6f}" if k in ("time_boot_s",) else "{:.7f}" if k in ("lat_deg", "lon_deg")
-               else "{:.4f}") for k in names}
+    text = ("phase", "failure")
+    fmt = ",".join("%s" if k in text else "%.6f" if k == "time_boot_s"
+                   else "%.7f" if k in ("lat_deg", "lon_deg") else "%.4f" for k in names)
+    columns = [list(cols[k]) if k in text else np.asarray(cols[k], dtype=float).tolist()
+               for k in names]
+    # one %-format per row (not per cell): the 10-minute 250 Hz flight stays fast
+    lines = [fmt % row for row in zip(*columns)]
     with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        columns = [cols[k] for k in names]
-        for i in range(n):
-            w.writerow([c[i] if k in ("phase", "failure") else fmt[k].format(c[i])
-                        for k, c in zip(names, columns)])
+        fh.write(",".join(names) + "\n")
+        if lines:
+            fh.write("\n".join(lines) + "\n")
 
 
 def read_truth_csv(path) -> Dict[str, np.ndarray]:
