@@ -81,6 +81,7 @@ class HealthMonitor(Component):
                                                       "attitude")},
             jump_k=c.jump_k, jump_min_m=c.jump_min_m))
         self._gps_origin: Optional[Tuple[float, float]] = None
+        self._mag_instance: Optional[int] = None
         self._yaw_unwrapped: Optional[float] = None
         self._yaw_last: Optional[float] = None
         self._innov_seen: Optional[tuple] = None
@@ -109,7 +110,9 @@ class HealthMonitor(Component):
                 self._put("accel", key, t, sample.specific_force_m_s2)
                 self._put("gyro", key, t, sample.gyro_rad_s)
         elif isinstance(sample, MagSample):
-            if sample.instance == 0:
+            if self._mag_instance is None:
+                self._mag_instance = sample.instance  # first seen is primary (like the IMU)
+            if sample.instance == self._mag_instance:
                 self._put("mag", sample.source or "mag", t, sample.field_gauss)
         elif isinstance(sample, GpsSample):
             if sample.instance == 0 and sample.has_fix and sample.lat_rad is not None \
@@ -139,7 +142,7 @@ class HealthMonitor(Component):
             if sample.source in _AHRS_SOURCES or not sample.source:
                 self._put("ahrs", sample.source or "ahrs", t,
                           (sample.roll_rad, sample.pitch_rad, self._unwrap(sample.yaw_rad)))
-        self.checks.observe(sample, primary)
+        self.checks.observe(sample, primary, self._mag_instance)
         innov = self.checks.innovation
         if innov is not None and innov is not self._innov_seen and isinstance(sample, GpsSample):
             self._innov_seen = innov

@@ -195,7 +195,8 @@ class CrossChecks:
         self._status_time: Dict[str, float] = {}
 
     # ------------------------------------------------------------------ samples
-    def observe(self, sample: Sample, primary_imu: Optional[int]) -> None:
+    def observe(self, sample: Sample, primary_imu: Optional[int],
+                mag_instance: Optional[int] = 0) -> None:
         if isinstance(sample, ImuSample):
             if primary_imu is None or sample.instance == primary_imu:
                 if _finite3(sample.gyro_rad_s):
@@ -208,7 +209,8 @@ class CrossChecks:
             self._observe_gps(sample)
         elif isinstance(sample, AirDataSample):
             self._observe_air(sample)
-        elif isinstance(sample, MagSample) and sample.instance == 0:
+        elif isinstance(sample, MagSample) and sample.instance == (mag_instance or 0) \
+                if mag_instance is not None else isinstance(sample, MagSample):
             if _finite3(sample.field_gauss):
                 self.mag = sample
 
