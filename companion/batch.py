@@ -22,7 +22,10 @@ from typing import Dict, Iterable, List, Optional, Sequence
 
 log = logging.getLogger(__name__)
 
-LOG_SUFFIXES = (".tlog", ".bin", ".ulg")
+def _is_log(path: Path) -> bool:
+    from mavlink_bridge.logs import is_log_file  # the replay's own notion of a log file
+
+    return is_log_file(path)
 INDEX_NAME = "index.html"
 #: health states that count as a detection in the index
 DETECTION_STATES = ("suspect", "failed")
@@ -37,7 +40,7 @@ def expand_inputs(inputs: Iterable) -> List[Path]:
     for item in inputs:
         path = Path(item)
         if path.is_dir():
-            out.extend(sorted(p for p in path.iterdir() if p.suffix.lower() in LOG_SUFFIXES))
+            out.extend(sorted(p for p in path.iterdir() if _is_log(p)))
         elif any(ch in str(item) for ch in "*?[") and not path.exists():
             out.extend(sorted(Path(p) for p in glob.glob(str(item))))
         else:

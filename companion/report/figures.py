@@ -229,43 +229,44 @@ def _sample_rate(t: np.ndarray) -> Optional[float]:
     return float(1.0 / np.median(dt)) if dt.size else None
 
 
-def spectrogram_figure(outputs: ReplayOutputs) -> Optional[Figure_]:
-    """Spectrogram of the accelerometer before and after the pre-filter, per body axis
-    for which both ``accel_raw_<a>_m_s2`` and ``accel_filt_<a>_m_s2`` exist."""
-    axes_present = [a for a in "xyz" if f"accel_raw_{a}_m_s2" in outputs.numeric
-                    and f"accel_filt_{a}_m_s2" in outputs.numeric]
-    t = outputs.time_s
+def spectrogram_figure(series, outputs: ReplayOutputs) -> Optional[Figure_]:
+    """Spectrogram of the specific force before and after the pre-filter, one row per
+    body axis; the bandwidth the pre-filter chose (CSV column) drawn over "after"."""
+    if series is None:
+        return None
+    t = series.time_s
     fs = _sample_rate(t)
-    if not axes_present or fs is None or len(t) < 64:
+    if fs is None or len(t) < 64:
         return None
     nperseg = int(min(256, max(32, len(t) // 16)))
-    fig, axes = _new(len(axes_present), 2, height=2.8, sharex=True, sharey=True, layout="constrained")
-    for row, a in enumerate(axes_present):
+    fig, axes = _new(len(series.axes), 2, height=2.6, sharex=True, sharey=True, layout="constrained")
+    bw_t, bw = finite_series(outputs.time_s, outputs.column("accel_bandwidth_hz")) \
+        if outputs.column("accel_bandwidth_hz") is not None else (None, None)
+    for row, a in enumerate(series.axes):
         spectra = []
-        for kind in ("raw", "filt"):
-            x = _interp_nan(outputs.numeric[f"accel_{kind}_{a}_m_s2"])
+        for data in (series.raw[:, row], series.filtered[:, row]):
+            x = _interp_nan(np.asarray(data, dtype=float))
             f, seg_t, sxx = signal.spectrogram(x - np.mean(x), fs=fs, nperseg=nperseg,
                                                noverlap=nperseg // 2, detrend="constant")
             spectra.append(10.0 * np.log10(sxx + 1e-12))
-        vmax = max(float(s.max()) for s in spectra)
-        for col, (kind, sxx_db) in enumerate(zip(("before (raw)", "after (filtered)"), spectra)):
+        vmax = max(float(sp.max()) for sp in spectra)
+        for col, (kind, sxx_db) in enumerate(zip(("before (raw)", "after (pre-filtered)"), spectra)):
             ax = axes[row][col]
             mesh = ax.pcolormesh(seg_t + t[0], f, sxx_db, shading="auto", cmap="viridis",
                                  vmin=vmax - 80.0, vmax=vmax)
             ax.set_title(f"accel {a} {kind}", fontsize=10)
             ax.set_ylabel("frequency [Hz]")
-        fig.colorbar(mesh, ax=list(axes[row]), label="PSD [dB re (m/s\u00b2)\u00b2/Hz]")
+            if col == 1 and bw is not None:
+                ax.plot(bw_t, bw, color="white", linewidth=1.0)
+        fig.colorbar(mesh, ax=list(axes[row]), label="PSD [dB]")
     for ax in axes[-1]:
         ax.set_xlabel("autopilot time [s]")
         ax.set_xlim(float(t[0]), float(t[-1]))
-    bw = outputs.column("accel_bandwidth_hz")
-    if bw is not None:
-        for ax in axes[:, 1]:
-            ax.plot(*finite_series(t, bw), color="white", linewidth=1.0, label="chosen bandwidth")
     return Figure_("prefilter_spectrogram.png", "Accelerometer spectrum before and after the pre-filter",
-                   f"Spectrogram (Hann window, {nperseg} samples at {fs:.1f} Hz) of the raw (left) "
-                   "and pre-filtered (right) specific force; white line: the bandwidth the "
-                   "pre-filter chose.", png_bytes(fig))
+                   f"Spectrogram (Hann window, {nperseg} samples at {fs:.1f} Hz; PSD in dB re "
+                   "(m/s\u00b2)\u00b2/Hz, 80 dB range) of the raw (left) and pre-filtered (right) "
+                   "specific force; white line: the bandwidth the pre-filter chose "
+                   f"(accel_bandwidth_hz). Data: {series.origin}.", png_bytes(fig))
 
 
 def bandwidth_figure(outputs: ReplayOutputs, injections) -> Optional[Figure_]:

@@ -16,6 +16,7 @@ from typing import List, Optional
 from ..health_types import SENSORS
 from . import figures, html
 from .data import AXES, VIRTUAL_COLUMN, Estimator, ReplayOutputs, axis_of, load_outputs
+from .accel_series import accel_series
 from .injections import parse_injections
 from .paper import CITATION, OTHER_SECTIONS, TABLE_1, paper_row
 
@@ -141,7 +142,7 @@ def health_sensors(outputs: ReplayOutputs) -> List[str]:
     return ordered + sorted({s for s in seen if s not in SENSORS}) or list(SENSORS)
 
 
-def build_figures(outputs: ReplayOutputs, injections) -> List[figures.Figure_]:
+def build_figures(outputs: ReplayOutputs, injections, notes: dict) -> List[figures.Figure_]:
     colors = figures.estimator_colors(outputs.estimators)
     scored = outputs.summary.get("estimators") if isinstance(outputs.summary.get("estimators"), dict) else {}
     out: List[Optional[figures.Figure_]] = []
@@ -153,7 +154,9 @@ def build_figures(outputs: ReplayOutputs, injections) -> List[figures.Figure_]:
     for est in outputs.estimators:
         out.append(figures.error_figure(outputs, est, colors[est.column], injections, scored.get(est.column)))
     out.append(figures.bandwidth_figure(outputs, injections))
-    out.append(figures.spectrogram_figure(outputs))
+    series, why_not = accel_series(outputs)
+    notes["spectrogram"] = why_not
+    out.append(figures.spectrogram_figure(series, outputs))
     out.append(figures.health_figure(outputs, health_sensors(outputs), injections))
     return [f for f in out if f is not None]
 
@@ -174,7 +177,8 @@ def render_report(out_dir: Path) -> Path:
     injections, bad_injections = parse_injections(outputs.summary, t0)
     if bad_injections:
         outputs.problems.append(f"summary.json: {bad_injections} injections not understood")
-    figs = build_figures(outputs, injections)
+    notes: dict = {}
+    figs = build_figures(outputs, injections, notes)
     for fig in figs:
         (out_dir / fig.name).write_bytes(fig.png)
 
@@ -204,13 +208,13 @@ def render_report(out_dir: Path) -> Path:
         chosen = [f for f in figs if wanted(f)]
         parts.append(f"<h2>{html.esc(heading)}</h2>")
         if not chosen:
-            parts.append(f'<p class="note">{_missing_note(heading, outputs)}</p>')
+            parts.append(f'<p class="note">{_missing_note(heading, outputs, notes)}</p>')
         for fig in chosen:
             parts.append(f'<figure id="{html.esc(fig.name)}">{html.img(fig.png, fig.title, fig.name)}'
                          f"<figcaption><b>{html.esc(fig.title)}</b> ({html.esc(fig.name)}). "
                          f"{html.esc(fig.caption)}</figcaption></figure>")
         if heading == "Pre-filter" and chosen and not any(f.name == "prefilter_spectrogram.png" for f in chosen):
-            parts.append(f'<p class="note">{_missing_note(heading, outputs)}</p>')
+            parts.append(f'<p class="note">{_missing_note(heading, outputs, notes)}</p>')
     parts.append("<h2>Health events</h2>" + (_events_table(outputs.events) if outputs.events
                                                else '<p class="note">No health transitions recorded.</p>'))
     path = out_dir / REPORT_NAME
@@ -219,12 +223,11 @@ def render_report(out_dir: Path) -> Path:
     return path
 
 
-def _missing_note(heading: str, outputs: ReplayOutputs) -> str:
+def _missing_note(heading: str, outputs: ReplayOutputs, notes: dict) -> str:
     if heading == "Pre-filter":
-        return ("No accelerometer spectrogram: estimates.csv has no accel_raw_&lt;x|y|z&gt;_m_s2 / "
-                "accel_filt_&lt;x|y|z&gt;_m_s2 column pair."
-                if not any(c.startswith("accel_raw_") for c in outputs.numeric) else
-                "Not enough rows for a spectrogram.")
+        why = notes.get("spectrogram") or "not enough samples for a spectrogram"
+        return html.esc(f"No accelerometer spectrogram: estimates.csv has no accel_raw_<x|y|z>_m_s2 / "
+                        f"accel_filt_<x|y|z>_m_s2 columns and {why}.")
     if heading == "Errors per estimator":
         return "No estimator column has a recorded reference to be compared with."
     return "Nothing to plot: estimates.csv has no rows."
