@@ -63,6 +63,7 @@ MAX_FIELD_GAUSS = 20.0
 MAX_SPEED_M_S = 400.0
 MAX_ALT_M = 50_000.0
 MIN_ALT_M = -1_000.0
+MAX_WIND_Z_M_S = 50.0
 
 
 class DecodeStats:
@@ -73,12 +74,15 @@ class DecodeStats:
         self.decoded = Counter()  # message type -> samples produced
         self.ignored = Counter()  # message type -> not used
         self.rejected = Counter()  # "TYPE: reason" -> count
+        self.skipped = Counter()  # message type -> nothing to say (no fix yet, a GCS heartbeat)
+        self.used = 0  # messages that produced at least one sample
         self.bad_frames = 0
 
     def to_dict(self) -> dict:
         return {"messages": self.messages, "bad_frames": self.bad_frames,
                 "decoded": dict(sorted(self.decoded.items())),
                 "rejected": dict(sorted(self.rejected.items())),
+                "skipped": dict(sorted(self.skipped.items())), "used": self.used,
                 "ignored_types": len(self.ignored)}
 
 
@@ -108,7 +112,9 @@ def _vec(x: float, y: float, z: float, scale: float, limit: float, what: str):
 
 
 def _wrap_2pi(angle: float) -> float:
-    return angle % TWO_PI
+    wrapped = angle % TWO_PI
+    # (-1e-30) % 2π rounds to exactly 2π: keep the documented [0, 2π)
+    return 0.0 if wrapped >= TWO_PI else wrapped
 
 
 def _euler_from_quaternion(w: float, x: float, y: float, z: float):
@@ -188,9 +194,11 @@ class Decoder:
             self._reject(mtype, f"undecodable ({type(exc).__name__})")
             return []
         if out is None:
+            self.stats.skipped[mtype] += 1
             return []
         if not isinstance(out, list):
             out = [out]
+        self.stats.used += 1
         self.stats.decoded[mtype] += len(out)
         return out
 
@@ -306,34 +314,38 @@ class Decoder:
         roll = _within(msg.roll, -math.pi - 1e-3, math.pi + 1e-3, "roll")
         pitch = _within(msg.pitch, -math.pi / 2 - 1e-3, math.pi / 2 + 1e-3, "pitch")
         yaw = _within(msg.yaw, -TWO_PI, TWO_PI, "yaw")
+        rates = _vec(msg.rollspeed, msg.pitchspeed, msg.yawspeed, 1.0, MAX_RATE_RAD_S, "rates")
         return AttitudeSample(msg.time_boot_ms * 1e-3, log_time_s, roll, pitch, _wrap_2pi(yaw),
-                              (msg.rollspeed, msg.pitchspeed, msg.yawspeed), mtype)
+                              rates, mtype)
 
     def _attitude_quaternion(self, msg, mtype, log_time_s):
         _finite(msg.q1, msg.q2, msg.q3, msg.q4)
         roll, pitch, yaw = _euler_from_quaternion(msg.q1, msg.q2, msg.q3, msg.q4)
-        rates = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-        _finite(*rates)
+        rates = _vec(msg.rollspeed, msg.pitchspeed, msg.yawspeed, 1.0, MAX_RATE_RAD_S, "rates")
         return AttitudeSample(msg.time_boot_ms * 1e-3, log_time_s, roll, pitch, _wrap_2pi(yaw),
                               rates, mtype)
 
     def _ahrs2(self, msg, mtype, log_time_s):
         _finite(msg.roll, msg.pitch, msg.yaw)
+        roll = _within(msg.roll, -math.pi - 1e-3, math.pi + 1e-3, "roll")
         pitch = _within(msg.pitch, -math.pi / 2 - 1e-3, math.pi / 2 + 1e-3, "pitch")
-        return AttitudeSample(NAN, log_time_s, msg.roll, pitch, _wrap_2pi(msg.yaw), None, mtype)
+        yaw = _within(msg.yaw, -TWO_PI, TWO_PI, "yaw")
+        return AttitudeSample(NAN, log_time_s, roll, pitch, _wrap_2pi(yaw), None, mtype)
 
     # -- wind, aero angles ---------------------------------------------------
     def _wind(self, msg, mtype, log_time_s):
         _finite(msg.direction, msg.speed, msg.speed_z)
         speed = _within(msg.speed, 0.0, 150.0, "wind speed")
+        speed_z = _within(msg.speed_z, -MAX_WIND_Z_M_S, MAX_WIND_Z_M_S, "vertical wind")
         towards = msg.direction * DEG + math.pi  # "direction" is where it blows from
         return WindSample(NAN, log_time_s, (speed * math.cos(towards), speed * math.sin(towards),
-                                            msg.speed_z), mtype)
+                                            speed_z), mtype)
 
     def _wind_cov(self, msg, mtype, log_time_s):
         _finite(msg.wind_x, msg.wind_y)
         vz = msg.wind_z if math.isfinite(msg.wind_z) else 0.0
-        return WindSample(msg.time_usec * 1e-6, log_time_s, (msg.wind_x, msg.wind_y, vz), mtype)
+        wind = _vec(msg.wind_x, msg.wind_y, vz, 1.0, 150.0, "wind")
+        return WindSample(msg.time_usec * 1e-6, log_time_s, wind, mtype)
 
     def _aoa_ssa(self, msg, mtype, log_time_s):
         aoa = _within(msg.AOA, -90.0, 90.0, "angle of attack") * DEG
