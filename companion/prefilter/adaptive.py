@@ -2,7 +2,8 @@
 
 Per sample: (1) fit sinusoids at every preset over the last 1 s (eqs. 1-8, recursive,
 :mod:`.frequency`); (2) periodicity decision — an F-test of the best fit against the
-residual, Bonferroni-corrected over the presets, plus a minimum amplitude; (3) the
+residual, Bonferroni-corrected over the presets, plus a minimum amplitude, with
+hysteresis (entered at ``false_alarm``, kept while ``hold_false_alarm`` holds); (3) the
 dominant frequency selects the widest bank that still attenuates it by >= 15 dB
 (Table 1 rule, :meth:`FilterBank.index_for`); without periodic vibration the
 constant-bandwidth bank is used, the same one the gyros get (§3.4), so both sensors
@@ -47,7 +48,7 @@ class PrefilterOutput:
     delay_s: np.ndarray  # (n,) exact DC group delay of the output sample
     bank: np.ndarray  # (n,) index of the bank fading in (-1 on reset samples)
     dominant_hz: np.ndarray  # (n,) dominant frequency behind the choice, NaN if none
-    periodic: np.ndarray  # (n,) bool: variable bandwidth requested
+    periodic: np.ndarray  # (n,) bool: variable bandwidth in force (periodic vibration)
 
 
 class AdaptivePrefilter:
@@ -86,9 +87,13 @@ class AdaptivePrefilter:
                 self.presets_hz = preset_frequencies(self.fs, config.preset_step_hz,
                                                      config.min_preset_hz, config.max_preset_hz)
                 self.window = max(4, int(round(config.window_s * self.fs)))
-                self._fit = SlidingSineFit(self.fs, self.presets_hz, self.window, self.channels)
+                self._fit = SlidingSineFit(self.fs, self.presets_hz, self.window, self.channels,
+                                           detrend=config.detrend)
                 p = len(self.presets_hz)
-                self._f_crit = float(stats.f.isf(config.false_alarm / p, 2, self.window - 3))
+                self._dof = self.window - (4 if config.detrend else 3)  # residual dof
+                self._f_crit = float(stats.f.isf(config.false_alarm / p, 2, self._dof))
+                self._f_hold = min(self._f_crit, float(
+                    stats.f.isf(config.hold_false_alarm / p, 2, self._dof)))
                 self._chan = np.arange(self.channels)[None, :]
         self.resets = 0
         self.reset()
@@ -189,8 +194,9 @@ class AdaptivePrefilter:
         out.delay_s[sl] = (weight * self._delay[cur] + (1.0 - weight) * self._delay[old]) / self.fs
         out.bandwidth_hz[sl] = np.where(weight >= 0.5, self._bw[cur], self._bw[old])
         out.bank[sl] = cur
-        out.dominant_hz[sl] = dominant
-        out.periodic[sl] = periodic
+        variable = cur != self._const
+        out.dominant_hz[sl] = np.where(variable, dominant, np.nan)
+        out.periodic[sl] = variable
 
     def _fir(self, X: np.ndarray) -> np.ndarray:
         """All banks on ``X``. The input history is a doubled ring buffer so a single
@@ -222,34 +228,42 @@ class AdaptivePrefilter:
         c = self._chan
         best = np.argmin(fit.sse, axis=1)  # (n, C): lowest SSE preset, eq. (8)
         sse_min = fit.sse[r, best, c]
-        excess = fit.sst - sse_min  # variance the sinusoid explains beyond the mean
+        excess = fit.sse_base - sse_min  # what the sinusoid explains beyond the baseline
         amp = np.hypot(fit.A[r, best, c], fit.B[r, best, c])
-        # F-test (2 and N-3 dof): explained vs residual variance, i.e. "fit quality
-        # well above noise"; written without division so a perfect fit is finite.
-        periodic = (excess * (self.window - 3)) > (self._f_crit * 2.0) * sse_min
-        periodic &= fit.valid[:, None] & (excess > 0.0) & (amp >= self._amp_floor)
+        # F-test (2 and N-3, or N-4 with the trend, dof): explained vs residual
+        # variance, i.e. "fit quality well above noise"; written without division
+        # so that a perfect fit stays finite.
+        lhs = excess * self._dof
+        usable = fit.valid[:, None] & (excess > 0.0) & (amp >= self._amp_floor)
+        enter = usable & (lhs > (self._f_crit * 2.0) * sse_min)
+        hold = usable & (lhs > (self._f_hold * 2.0) * sse_min)  # hysteresis
         freq = self.presets_hz[best]  # (n, C)
         # lower edge of the preset cell: the true frequency is at least this
         bank = np.searchsorted(self._edges, freq - self.config.preset_step_hz / 2.0,
                                side="right") - 1
-        bank = np.where(periodic, np.maximum(bank, 0), self._const)
-        target = bank.min(axis=1)
-        any_periodic = periodic.any(axis=1)
-        dominant = np.where(periodic, freq, np.inf).min(axis=1)
+        bank = np.maximum(bank, 0)
+        target = np.where(enter, bank, self._const).min(axis=1)
+        target_hold = np.where(hold, bank, self._const).min(axis=1)
+        any_periodic = hold.any(axis=1)
+        dominant = np.where(hold, freq, np.inf).min(axis=1)
         dominant[~any_periodic] = np.nan
-        return target, dominant, any_periodic
+        return (target, target_hold), dominant, any_periodic
 
-    def _schedule(self, target: np.ndarray):
-        """Cross-fade state machine over the block (scalar work per sample only)."""
-        n_fade = self._n_fade
+    def _schedule(self, targets):
+        """Cross-fade state machine over the block (scalar work per sample only).
+
+        Variable bandwidth is entered on the strict periodicity test and kept while
+        the looser one holds (hysteresis against flicker near the threshold)."""
+        n_fade, const = self._n_fade, self._const
         cur, old, pos = self._cur, self._old, self._fade_pos
+        target, target_hold = targets
         n = len(target)
         cur_a = np.empty(n, dtype=np.intp)
         old_a = np.empty(n, dtype=np.intp)
         pos_a = np.empty(n)
-        tl = target.tolist()
+        tl, hl = target.tolist(), target_hold.tolist()
         for j in range(n):
-            t = tl[j]
+            t = tl[j] if cur == const else hl[j]
             if pos >= n_fade and t != cur:
                 old, cur, pos = cur, t, 0
             if pos < n_fade:

@@ -13,6 +13,9 @@ class PrefilterConfig:
     enabled: bool = True
     #: sliding window of the frequency fit (§2.1: 1 s detects down to 0.5 Hz)
     window_s: float = 1.0
+    #: add a linear trend to eq. (2) so manoeuvres (ramps) are not taken for a
+    #: 0.5 Hz vibration; false = the paper's model A cos + B sin + C exactly
+    detrend: bool = True
     #: preset frequencies (§2.2): min_preset_hz, +step, ... up to min(max, 0.45 fs)
     preset_step_hz: float = 0.5
     min_preset_hz: float = 0.5
@@ -37,6 +40,8 @@ class PrefilterConfig:
     fade_s: float = 0.25
     #: periodicity test: F-test false-alarm probability per window (Bonferroni over presets)
     false_alarm: float = 1e-3
+    #: ... and variable bandwidth is kept while the looser test at this level holds
+    hold_false_alarm: float = 0.1
     #: smallest fitted vibration amplitude that changes the accel bandwidth (m/s²)
     min_vibration_m_s2: float = 0.05
     #: below this IMU rate the pre-filter passes samples through with zero delay

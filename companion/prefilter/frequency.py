@@ -45,45 +45,54 @@ def preset_frequencies(fs: float, step_hz: float = 0.5, min_hz: float = 0.5,
 
 @dataclass
 class FitResult:
-    """Per sample (rows), preset and channel: SSE, the fit, the total sum of squares
-    about the mean, and whether the window was full."""
+    """Per sample (rows), preset and channel: SSE, the fit, the SSE of the baseline
+    model without the sinusoid, and whether the window was full."""
 
     sse: np.ndarray  # (n, P, C) SSE of every preset (eq. 8)
-    sst: np.ndarray  # (n, C)
+    sse_base: np.ndarray  # (n, C) SSE of the baseline: mean (eq. 2 without ω), or mean + trend
     A: np.ndarray  # (n, P, C) fitted cosine amplitude (relative time)
     B: np.ndarray  # (n, P, C) fitted sine amplitude; sqrt(A² + B²) is origin-free
     valid: np.ndarray  # (n,) bool: a full window was available
 
 
 class SlidingSineFit:
-    """Recursive least-squares sinusoid fits of C channels over an N-sample window."""
+    """Recursive least-squares sinusoid fits of C channels over an N-sample window.
+
+    ``detrend=True`` adds a linear term to eq. (2), ``A cos ωt + B sin ωt + C + D t``,
+    and the baseline becomes "mean + trend": a slow manoeuvre (a ramp over the 1 s
+    window) is then not mistaken for a half-cycle 0.5 Hz vibration. ``False`` is the
+    paper's model exactly.
+    """
 
     def __init__(self, fs: float, presets_hz: np.ndarray, window: int, channels: int = 1,
-                 restart: int = 0):
+                 restart: int = 0, detrend: bool = False):
         self.fs = float(fs)
         self.presets_hz = np.asarray(presets_hz, dtype=float)
         self.N = int(window)
         self.C = int(channels)
         self.R = int(restart) if restart > 0 else 4 * self.N
+        self.detrend = bool(detrend)
         P = len(self.presets_hz)
         omega = 2.0 * np.pi * self.presets_hz / self.fs  # rad per sample
-        # columns: presets, then ω = 0 (for Σx), then the energy column (Σx²)
-        self._omega = np.concatenate([omega, [0.0, 0.0]])
+        # columns: presets, ω = 0 (Σx), energy (Σx²), trend (Σ x (n - a))
+        self._omega = np.concatenate([omega, [0.0, 0.0, 0.0]])
+        self._col_dc, self._col_sq, self._col_tr = P, P + 1, P + 2
         m = np.arange(-(self.N - 1), self.R)
-        self._phase = np.exp(1j * np.outer(m, self._omega))  # (N-1+R, P+2)
-        # G = D^T D with relative times (eq. 6), identical for every window
+        self._phase = np.exp(1j * np.outer(m, self._omega))  # (N-1+R, P+3)
+        self._trend_w = m.astype(float)  # weight n - a of the trend column
+        # G = D^T D with relative, centred times (eq. 6): identical for every window
         t = np.arange(self.N)
-        cos, sin = np.cos(np.outer(t, omega)), np.sin(np.outer(t, omega))
-        G = np.empty((P, 3, 3))
-        G[:, 0, 0] = (cos * cos).sum(0)
-        G[:, 1, 1] = (sin * sin).sum(0)
-        G[:, 2, 2] = self.N
-        G[:, 0, 1] = G[:, 1, 0] = (cos * sin).sum(0)
-        G[:, 0, 2] = G[:, 2, 0] = cos.sum(0)
-        G[:, 1, 2] = G[:, 2, 1] = sin.sum(0)
+        tc = t - (self.N - 1) / 2.0
+        cols = [np.cos(np.outer(t, omega)), np.sin(np.outer(t, omega)),
+                np.ones((self.N, P))]
+        if self.detrend:
+            cols.append(np.repeat(tc[:, None], P, axis=1))
+        D = np.stack(cols, axis=-1)  # (N, P, q)
+        G = np.einsum("npi,npj->pij", D, D)
         Gi = np.linalg.inv(G)
-        self._g = [Gi[:, i, j][None, :, None] for i, j in
-                   ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))]
+        q = D.shape[-1]
+        self._gi = [[Gi[:, i, j][None, :, None].copy() for j in range(q)] for i in range(q)]
+        self._tc2 = float(np.sum(tc * tc))
         self.reset()
 
     def reset(self) -> None:
@@ -103,25 +112,29 @@ class SlidingSineFit:
             self._raw = np.roll(self._raw, -self._rpos, axis=0)
             self._rpos = 0
 
+    def _terms(self, v: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Summands of every running sum for samples ``v`` (m, C) at table ``rows``
+        (= index - anchor + N - 1). Same element-wise arithmetic on both paths."""
+        vals = v[:, None, :] * self._col
+        vals[:, self._col_sq, :] = v * v
+        vals[:, self._col_tr, :] = v * self._trend_w[rows][:, None]
+        return vals * self._phase[rows][:, :, None]
+
     def _update_one(self, xr: np.ndarray):
         """One sample inside a running segment: O(presets), same arithmetic as the
         block path (so the result is bit-identical)."""
         N, k = self.N, self.k
         a = (k // self.R) * self.R
-        vals = xr[None, None, :] * self._col
-        vals[:, -1, :] = xr * xr
-        vals = vals * self._phase[k - a + N - 1][None, :, None]
-        q_prev = self._Q[(self._qpos - 1) % N]
-        q_new = q_prev[None] + vals[0][None]
-        oldest = self._Q[self._qpos]
-        W = np.conj(self._phase[k - a])[None, :, None] * (q_new - oldest[None])
+        vals = self._terms(xr[None, :], np.array([k - a + N - 1]))
+        q_new = self._Q[(self._qpos - 1) % N][None] + vals
+        W = np.conj(self._phase[k - a])[None, :, None] * (q_new - self._Q[self._qpos][None])
         self._Q[self._qpos] = q_new[0]
         self._qpos = (self._qpos + 1) % N
         if N > 1:
             self._raw[self._rpos] = xr
             self._rpos = (self._rpos + 1) % (N - 1)
         self.k = k + 1
-        return W
+        return self._finish(W, np.array([k - a]), k, 1)
 
     def update(self, x: np.ndarray) -> FitResult:
         """Feed ``x`` of shape (n, C); fits of the windows ending at each new sample."""
@@ -136,10 +149,11 @@ class SlidingSineFit:
         xr = x - self._ref
         k0 = self.k
         if n == 1 and k0 % R != 0 and k0 >= N:
-            return self._finish(self._update_one(xr[0]), k0, 1)
+            return self._update_one(xr[0])
         self._ordered()
         ext = np.concatenate([self._raw, xr])  # absolute indices k0-N+1 .. k0+n-1
         W = np.empty((n, len(self._omega), self.C), dtype=complex)
+        shift = np.empty(n, dtype=np.intp)  # j - anchor of each window end
         Q_hist = self._Q
         seg = k0 // R
         while seg * R < k0 + n:
@@ -147,11 +161,9 @@ class SlidingSineFit:
             j0, j1 = max(a, k0), min(a + R, k0 + n)
             i0 = a - N + 1 if a >= k0 else k0  # first index accumulated in this call
             v = ext[i0 - k0 + N - 1: j1 - k0 + N - 1]  # (len, C)
-            vals = v[:, None, :] * np.ones((1, len(self._omega), 1))
-            vals[:, -1, :] = v * v  # energy column
-            vals = vals * self._phase[i0 - a + N - 1: j1 - a + N - 1, :, None]
+            vals = self._terms(v, np.arange(i0 - a + N - 1, j1 - a + N - 1))
             if a >= k0:
-                # new segment: Q(a-N) = 0, sums start at a-N+1
+                # new segment: Q(a-N) = 0, sums start at a-N+1 (exact restart)
                 Q = np.concatenate([np.zeros((1,) + vals.shape[1:], complex),
                                     np.cumsum(vals, axis=0)])  # indices a-N .. j1-1
                 base = a - N
@@ -160,34 +172,51 @@ class SlidingSineFit:
                 Q = np.concatenate([Q_hist, cont])  # indices k0-N .. j1-1
                 base = k0 - N
             js = np.arange(j0, j1)
-            rot = np.conj(self._phase[js - N + 1 - a + N - 1])  # e^{-jω(j-N+1-a)}
+            rot = np.conj(self._phase[js - a])  # e^{-jω(j-N+1-a)}
             W[j0 - k0: j1 - k0] = rot[:, :, None] * (Q[js - base] - Q[js - N - base])
+            shift[j0 - k0: j1 - k0] = js - a
             Q_hist = Q[-N:]
             seg += 1
         self._Q = Q_hist.copy()
         self._raw = ext[-(N - 1):].copy() if N > 1 else self._raw
         self.k = k0 + n
-        return self._finish(W, k0, n)
+        return self._finish(W, shift, k0, n)
 
-    def _finish(self, W: np.ndarray, k0: int, n: int) -> FitResult:
+    def _finish(self, W: np.ndarray, shift: np.ndarray, k0: int, n: int) -> FitResult:
         N, P = self.N, len(self.presets_hz)
         valid = np.arange(k0, k0 + n) >= N - 1
         c = W[:, :P, :].real.copy()  # Σ x cos ωt_m (relative time)
         s = W[:, :P, :].imag.copy()  # Σ x sin ωt_m
-        s1 = W[:, P:P + 1, :].real.copy()  # Σ x
-        s2 = W[:, P + 1, :].real  # Σ x²
-        g00, g11, g22, g01, g02, g12 = self._g
-        A = g00 * c + g01 * s + g02 * s1  # θ = G^{-1} b, eq. (6)
-        B = g01 * c + g11 * s + g12 * s1
-        C = g02 * c + g12 * s + g22 * s1
-        explained = A * c + B * s + C * s1  # x^T D θ
+        s1 = W[:, self._col_dc:self._col_dc + 1, :].real.copy()  # Σ x
+        s2 = W[:, self._col_sq, :].real  # Σ x²
+        base = s2 - s1[:, 0, :] ** 2 / N
+        b = [c, s, s1]
+        if self.detrend:
+            # Σ x (m - (N-1)/2) from Σ x (n - a): m = n - (j - N + 1)
+            off = (shift - (N - 1) / 2.0)[:, None, None]
+            st = W[:, self._col_tr:self._col_tr + 1, :].real - off * s1
+            b.append(st)
+            base = base - st[:, 0, :] ** 2 / self._tc2
+        gi = self._gi
+        q = len(b)
+        theta = []
+        for i in range(q):  # θ = G^{-1} b, eq. (6)
+            acc = gi[i][0] * b[0]
+            for j in range(1, q):
+                acc = acc + gi[i][j] * b[j]
+            theta.append(acc)
+        explained = theta[0] * b[0]
+        for i in range(1, q):
+            explained = explained + theta[i] * b[i]  # x^T D θ
         sse = np.maximum(s2[:, None, :] - explained, 0.0)  # eq. (8) = x^T x - x^T D θ
-        sst = np.maximum(s2 - s1[:, 0, :] ** 2 / N, 0.0)
-        return FitResult(sse=sse, sst=sst, A=A, B=B, valid=valid)
+        return FitResult(sse=sse, sse_base=np.maximum(base, 0.0), A=theta[0], B=theta[1],
+                         valid=valid)
 
 
-def direct_sse(x: np.ndarray, fs: float, presets_hz: np.ndarray, window: int) -> np.ndarray:
-    """Reference: literal eqs. (1)-(8) for every full window of 1-D ``x``.
+def direct_sse(x: np.ndarray, fs: float, presets_hz: np.ndarray, window: int,
+               detrend: bool = False) -> np.ndarray:
+    """Reference: literal eqs. (1)-(8) for every full window of 1-D ``x`` (with a
+    ``D t`` column when ``detrend``).
 
     Returns (n, P) with NaN where the window is not yet full. O(N P) per sample.
     """
@@ -198,7 +227,8 @@ def direct_sse(x: np.ndarray, fs: float, presets_hz: np.ndarray, window: int) ->
         xn = x[j - window + 1: j + 1]
         for i, f in enumerate(presets_hz):
             w = 2.0 * np.pi * f
-            D = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])  # eq. (4)
+            cols = [np.cos(w * t), np.sin(w * t), np.ones_like(t)] + ([t] if detrend else [])
+            D = np.column_stack(cols)  # eq. (4)
             theta = np.linalg.lstsq(D, xn, rcond=None)[0]  # eq. (6)
             xhat = D @ theta  # eq. (7)
             out[j, i] = np.sum((xn - xhat) ** 2)  # eq. (8)

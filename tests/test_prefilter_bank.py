@@ -1,0 +1,107 @@
+"""The filter bank: attenuation rule, exact linear-phase delays, Kaiser/sym4 stages."""
+
+import numpy as np
+import pytest
+import pywt
+from scipy import signal
+
+from companion.prefilter.design import (BankConfig, design_bank, kaiser_lowpass_matrix,
+                                        wavelet_lowpass)
+from companion.prefilter.frequency import preset_frequencies
+
+RATES = [43.0, 50.0, 100.0]
+
+
+def _response_db(taps, freqs, fs):
+    _, h = signal.freqz(taps, worN=freqs, fs=fs)
+    return 20 * np.log10(np.maximum(np.abs(h), 1e-12))
+
+
+@pytest.mark.parametrize("fs", RATES)
+def test_every_bank_meets_its_spec(fs):
+    bank = design_bank(fs)
+    nyq = fs / 2
+    assert len(bank.filters) >= 8
+    for f in bank.filters:
+        low = _response_db(f.taps, np.linspace(0, 0.2, 50), fs)
+        assert np.all(np.abs(low) <= 1.0), f  # 0.2 Hz passes within ±1 dB
+        stop = _response_db(f.taps, np.linspace(f.stop_hz, nyq, 20000), fs)
+        assert stop.max() <= -15.0, f  # >= 15 dB from the stop edge to Nyquist
+        assert f.delay_s(fs) <= 0.39  # paper Table 2 worst case
+        assert abs(f.taps.sum() - 1.0) < 1e-12
+    # ordered narrow -> wide; the last one is the constant (gyro) bank
+    assert np.all(np.diff(bank.stop_edges_hz) > 0)
+    assert np.all(np.diff(bank.bandwidths_hz) > 0)
+    assert bank.filters[-1].stop_hz == 10.0
+    assert bank.filters[0].stop_hz <= 1.5
+
+
+@pytest.mark.parametrize("fs", RATES)
+def test_delays_are_exact_linear_phase(fs):
+    for f in design_bank(fs).filters:
+        taps = f.taps
+        assert np.allclose(taps, taps[::-1], atol=1e-15)  # symmetric => linear phase
+        # impulse response centroid and group delay in the passband = (len-1)/2
+        impulse = np.zeros(len(taps) + 10)
+        impulse[0] = 1.0
+        h = signal.lfilter(taps, 1.0, impulse)
+        centroid = np.sum(np.arange(len(h)) * h) / np.sum(h)
+        assert centroid == pytest.approx(f.delay_samples, abs=1e-9)
+        w, gd = signal.group_delay((taps, [1.0]), w=np.linspace(0.01, f.bandwidth_hz, 30), fs=fs)
+        np.testing.assert_allclose(gd, f.delay_samples, atol=1e-6)
+
+
+@pytest.mark.parametrize("fs", RATES)
+def test_mapping_is_the_papers_rule(fs):
+    """Preset p (its cell starts at p - step/2) -> the widest bank attenuating every
+    frequency of the cell and above by >= 15 dB; a wider bank would not."""
+    bank = design_bank(fs)
+    for p in preset_frequencies(fs):
+        f_low = p - 0.25
+        k = bank.index_for(f_low)
+        f = bank.filters[k]
+        if f_low >= bank.filters[0].stop_hz:
+            assert f.stop_hz <= f_low
+            db = _response_db(f.taps, np.linspace(f_low, fs / 2, 4000), fs)
+            assert db.max() <= -15.0
+            if k + 1 < len(bank.filters):
+                assert bank.filters[k + 1].stop_hz > f_low
+        else:
+            assert k == 0  # below every stop edge: best effort, the narrowest
+
+
+def test_vibration_band_at_43hz_is_covered():
+    bank = design_bank(43.0)
+    for fv in np.arange(1.5, 14.01, 0.05):
+        k = bank.index_for(fv)
+        assert bank.filters[k].response_db([fv], 43.0)[0] <= -15.0
+
+
+def test_kaiser_stage_is_firwin():
+    rows = kaiser_lowpass_matrix(23, (0.0, 2.5), (1.0, 3.0), 43.0)
+    ref = [signal.firwin(23, fc, window=("kaiser", b), fs=43.0) for b in (0.0, 2.5)
+           for fc in (1.0, 3.0)]
+    np.testing.assert_allclose(rows, ref, atol=1e-15)
+
+
+def test_wavelet_stage_is_sym4_a_trous():
+    h = np.asarray(pywt.Wavelet("sym4").dec_lo)
+    w1 = wavelet_lowpass(1)
+    np.testing.assert_allclose(w1, np.convolve(h, h[::-1]) / 2.0, atol=1e-15)  # dec ∘ rec
+    for level in (1, 2, 3):
+        w = wavelet_lowpass(level)
+        assert len(w) == 14 * (2 ** level - 1) + 1
+        assert np.allclose(w, w[::-1]) and abs(w.sum() - 1) < 1e-12
+    up = np.zeros(15)
+    up[::2] = h
+    np.testing.assert_allclose(wavelet_lowpass(2), np.convolve(np.convolve(h, up), np.convolve(h, up)[::-1]) / 4.0, atol=1e-15)
+
+
+def test_forced_wavelet_cascade_still_meets_spec():
+    cfg = BankConfig(min_wavelet_level=1)
+    bank = design_bank(43.0, cfg)
+    for f in bank.filters:
+        assert f.wavelet_level >= 1
+        assert len(f.taps) == f.kaiser_taps + len(wavelet_lowpass(f.wavelet_level)) - 1
+        stop = _response_db(f.taps, np.linspace(f.stop_hz, 21.5, 8000), 43.0)
+        assert stop.max() <= -15.0
