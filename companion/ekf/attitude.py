@@ -242,11 +242,36 @@ class AttitudeEkf:
             P[2, 2] = self._r_heading[0, 0]
             self.heading_initialized = True
             return None
-        f.update(np.array([[heading]]), self._heading_H, self._heading_h,
-                 R=self._r_heading, residual=_heading_residual)
+        if self.config.heading_aids_tilt:
+            f.update(np.array([[heading]]), self._heading_H, self._heading_h,
+                     R=self._r_heading, residual=_heading_residual)
+        else:
+            self._update_heading_partial(heading)
         self._normalize()
         self.last_heading = self._innovation(time_s)
         return self.last_heading
+
+    def _update_heading_partial(self, heading: float) -> None:
+        """Scalar heading update whose gain is zero outside ψ and b_gz.
+
+        A suboptimal gain needs the Joseph form ``P = (I-KH) P (I-KH)ᵀ + K R Kᵀ``,
+        which filterpy's ``update`` uses but cannot be told to mask the gain, so
+        this one update is written out (it is scalar: no matrix inverse)."""
+        f = self._filter
+        P = f.P
+        r = self._r_heading[0, 0]
+        S = P[2, 2] + r
+        y = wrap_pi(heading - f.x[2, 0])
+        K = np.zeros((6, 1))
+        K[2, 0] = P[2, 2] / S
+        K[5, 0] = P[5, 2] / S
+        f.x = f.x + K * y
+        I_KH = np.eye(6)
+        I_KH[:, 2] -= K[:, 0]
+        f.P = I_KH @ P @ I_KH.T + (K * r) @ K.T
+        f.y = np.array([[y]])
+        f.S = np.array([[S]])
+        f.SI = np.array([[1.0 / S]])
 
     # ----------------------------------------------------------------- helpers
     def _innovation(self, time_s: float) -> Innovation:

@@ -19,6 +19,7 @@ The magnetometer is not used by this estimator (the thesis's AHRS has none).
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Dict, Optional
 
 from ..channels import Channel
@@ -29,6 +30,7 @@ from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
 from .gnss_validation import GnssValidator
 from .position import PositionEkf, gnss_velocity_ned
+from .rotations import dcm_body_to_ned
 
 EKF_CHANNELS = (
     Channel("ekf_roll", "rad", "independent AHRS (dual-structure EKF) roll", "roll", "ekf_roll"),
@@ -75,6 +77,8 @@ class EkfComponent(Component):
         self._last_perfect_s: Optional[float] = None
         self._pos_acc = [0.0] * 6
         self._pos_dt = 0.0
+        self._last_gnss_vel = None
+        self._speed_history = deque()
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0}
 
@@ -189,7 +193,9 @@ class EkfComponent(Component):
             if _finite(filtered.specific_force_m_s2) and math.isfinite(filtered.accel_delay_s):
                 accel, delay = filtered.specific_force_m_s2, filtered.accel_delay_s
         was_init = self.attitude.initialized
-        self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"])
+        vb = self._velocity_body(t) if self.config.centripetal_compensation else None
+        self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
+                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0)
         if not was_init:
             return
         pos = self.position
@@ -217,6 +223,30 @@ class EkfComponent(Component):
                 self._last_perfect_s = t
                 self.counters["perfect_updates"] += 1
 
+    def _velocity_body(self, t: float):
+        """Body-frame velocity for the centripetal term: the latest GNSS velocity
+        (≤ gnss_timeout_s old) rotated with the current attitude, else the
+        position EKF's v^b, else None."""
+        gv = self._last_gnss_vel
+        att = self.attitude.attitude() if self.attitude.initialized else None
+        if (gv is not None and att is not None and self.attitude.ekf.heading_initialized
+                and t - gv[0] <= self.config.gnss_timeout_s):
+            c = dcm_body_to_ned(*att)
+            vn = gv[1]
+            return tuple(c[0][i] * vn[0] + c[1][i] * vn[1] + c[2][i] * vn[2] for i in range(3))
+        if self.position.initialized:
+            return self.position.velocity_body
+        return None
+
+    def _speed_rate(self, t: float) -> float:
+        """dV/dt of the GNSS speed over the last ~1 s (0 when unknown)."""
+        hist = self._speed_history
+        if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
+            return 0.0
+        t0, v0 = hist[0]
+        t1, v1 = hist[-1]
+        return (v1 - v0) / (t1 - t0) if t1 - t0 >= 0.5 else 0.0
+
     def _gnss_outage(self, t: Optional[float]) -> bool:
         if t is None or not self.position.initialized:
             return False
@@ -236,6 +266,15 @@ class EkfComponent(Component):
             self.counters["bad_samples"] += 1
             vel = None
         att = self.attitude
+        if vel is not None:
+            v3 = tuple(0.0 if v is None else v for v in vel)
+            self._last_gnss_vel = (gps.time_s, v3)
+            hist = self._speed_history
+            if hist and gps.time_s <= hist[-1][0]:
+                hist.clear()
+            hist.append((gps.time_s, math.sqrt(v3[0] ** 2 + v3[1] ** 2 + v3[2] ** 2)))
+            while gps.time_s - hist[0][0] > 1.0:
+                hist.popleft()
         if vel is not None and att.initialized:
             speed = math.hypot(vel[0], vel[1])  # eq. (19)
             if speed > self.config.heading_min_speed_m_s:

@@ -35,6 +35,20 @@ class EkfConfig:
     att_p0_bias_deg_s: float = 1.0
     #: GNSS heading is used only above this horizontal ground speed (eq. 19)
     heading_min_speed_m_s: float = 3.0
+    #: let the GNSS heading correct roll, pitch and the x/y gyro bias through the
+    #: cross-covariance (plain EKF). Off by default: course over ground is heading
+    #: plus crab angle (the thesis's own caveat under eq. 19), a bias that must not
+    #: leak into the gravity-referenced states; then only ψ and b_gz are updated.
+    heading_aids_tilt: bool = False
+    #: start the attitude only once the dynamics detector has seen a steady window
+    #: (levelling on the accelerometer mid-manoeuvre gives an arbitrary error that
+    #: nothing can remove until the next steady phase)
+    init_requires_steady: bool = True
+    #: subtract the centripetal acceleration ω × v^b (v^b from the position EKF)
+    #: from the specific force before it is used as gravity direction and checked
+    #: against 1 g — the "compensated centripetal force" of the single-structure
+    #: measurement eq. (13), carried into the dual structure. Off = thesis §2.1.2.
+    centripetal_compensation: bool = False
     #: above this |pitch| the Jacobian of eq. (16) is evaluated at this pitch, so
     #: tan θ and sec θ stay bounded (the state itself is propagated exactly);
     #: GNSS heading is not fused there (course says nothing about yaw near ±90°)

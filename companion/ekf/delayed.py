@@ -90,19 +90,25 @@ class DelayedAttitudeEstimator:
     # ---------------------------------------------------------------- inputs
     def step(self, time_s: float, dt: float, gyro: Sequence[float],
              accel: Optional[Sequence[float]], accel_delay_s: float,
-             accel_usable: bool = True) -> None:
+             accel_usable: bool = True,
+             velocity_body: Optional[Sequence[float]] = None,
+             speed_rate_m_s2: float = 0.0) -> None:
         """One primary-IMU sample.
 
         ``gyro`` is the current (undelayed) rate; ``accel`` the specific force that
-        was valid at ``time_s - accel_delay_s`` (the pre-filter output), or None.
+        was valid at ``time_s - accel_delay_s`` (the pre-filter output), or None;
+        ``velocity_body`` (m/s, body) and ``speed_rate_m_s2`` (dV/dt along the
+        velocity) drive the optional kinematic compensation
+        (``EkfConfig.centripetal_compensation``).
         """
         gyro = (float(gyro[0]), float(gyro[1]), float(gyro[2]))
         delay = min(max(accel_delay_s, 0.0), self.config.max_delay_s)
         self.delay_s = delay
         if not self.ekf.initialized:
-            if accel is None:
+            if accel is None or not self._ready_to_initialize(time_s, gyro, accel):
                 return
             self.ekf.initialize(accel)
+            self.detector.reset()
             self._q_raw = (1.0, 0.0, 0.0, 0.0)
             self._buffer.clear()
             self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
@@ -144,6 +150,20 @@ class DelayedAttitudeEstimator:
                 self.stale_accel += 1  # the delay shrank: sample older than the state
                 return
             fx, fy, fz = accel
+            if velocity_body is not None and self.config.centripetal_compensation:
+                # gravity direction = f - a, a = ω × v + V̇·v/‖v‖ (eq. 13's a^b and
+                # ω × v terms: centripetal from the delayed rate, tangential from
+                # the GNSS speed change)
+                b = self.ekf.bias
+                g = self._buffer[0].gyro
+                p, q, r = g[0] - b[0], g[1] - b[1], g[2] - b[2]
+                u, v, w = velocity_body
+                speed = math.sqrt(u * u + v * v + w * w)
+                k = speed_rate_m_s2 / speed if speed > 1.0 else 0.0
+                fx -= q * w - r * v + k * u
+                fy -= r * u - p * w + k * v
+                fz -= p * v - q * u + k * w
+                accel = (fx, fy, fz)
             self.detector.update_accel(self.delayed_time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
             steady = self.detector.evaluate(self.delayed_time_s)
             if steady and accel_usable:
@@ -185,6 +205,20 @@ class DelayedAttitudeEstimator:
         return out
 
     # --------------------------------------------------------------- helpers
+    def _ready_to_initialize(self, time_s: float, gyro, accel) -> bool:
+        """Dynamics detector on raw rates and accelerometer-levelled angles."""
+        if not self.config.init_requires_steady:
+            return True
+        fx, fy, fz = accel
+        roll = math.atan2(-fy, -fz)
+        pitch = math.atan2(fx, math.hypot(fy, fz))
+        cp = max(math.cos(pitch), 0.1)
+        p, q, r = gyro
+        heading_rate = (q * math.sin(roll) + r * math.cos(roll)) / cp  # eq. (22)
+        self.detector.update_gyro(time_s, math.sqrt(p * p + q * q + r * r), heading_rate)
+        self.detector.update_accel(time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
+        return self.detector.evaluate(time_s)
+
     def _feed_detector_gyro(self, entry: _Entry) -> None:
         b = self.ekf.bias
         p, q, r = entry.gyro[0] - b[0], entry.gyro[1] - b[1], entry.gyro[2] - b[2]

@@ -177,3 +177,62 @@ def simulate_flight(segments: Sequence[Segment], imu_rate_hz: float = 100.0,
              "gyro_true": gyro_true, "f_body": f_body}
     samples = sorted(imu + gps, key=lambda s: (s.time_s, 0 if isinstance(s, GpsSample) else 1))
     return SyntheticFlight(imu, gps, truth, origin, samples)
+
+
+@dataclass
+class RunResult:
+    """Estimates recorded at every primary-IMU sample of a run."""
+
+    t: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    yaw: np.ndarray  # NaN until the heading is initialised
+    aiding: np.ndarray
+    bias: np.ndarray  # (n, 3)
+    pos: np.ndarray  # (n, 3) NaN until the position EKF starts
+    vel: np.ndarray  # (n, 3) NED
+    component: object = None
+
+
+def run_component(samples, component=None, config=None, filtered=None) -> RunResult:
+    """Drive an :class:`~companion.ekf.component.EkfComponent` over ``samples``
+    (``observe`` then cache, as the core does) and record its state after every
+    IMU sample. ``filtered(sample) -> FilteredImu | None`` plays the pre-filter."""
+    from ..core import SensorCache
+    from .component import EkfComponent
+    from .config import EkfConfig
+
+    comp = component or EkfComponent(config or EkfConfig())
+    cache = SensorCache()
+    rows = []
+    nan3 = (math.nan, math.nan, math.nan)
+    for s in samples:
+        if filtered is not None and isinstance(s, ImuSample):
+            cache.filtered_imu = filtered(s)
+        comp.observe(s, cache)
+        cache.store(s)
+        if isinstance(s, ImuSample):
+            att = comp.attitude
+            a = att.attitude()
+            if a is None:
+                rows.append((s.time_s, math.nan, math.nan, math.nan, 0.0) + nan3 + nan3 + nan3)
+                continue
+            yaw = a[2] if att.ekf.heading_initialized else math.nan
+            pos = comp.position
+            p = pos.position if pos.initialized else nan3
+            v = pos.velocity_ned() if pos.initialized else nan3
+            rows.append((s.time_s, a[0], a[1], yaw, 1.0 if att.accel_aiding else 0.0)
+                        + att.bias + p + v)
+    arr = np.array(rows, dtype=float).reshape(-1, 14)
+    return RunResult(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], arr[:, 5:8],
+                     arr[:, 8:11], arr[:, 11:14], comp)
+
+
+def angle_error(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Wrapped difference in (-π, π]."""
+    return (estimate - truth + math.pi) % (2 * math.pi) - math.pi
+
+
+def rms(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(values ** 2))) if values.size else math.nan
