@@ -75,6 +75,17 @@ def test_truth_rows_align_with_imu_messages(flight):
     assert np.all(lag > 0) and np.all(lag < 0.1)
 
 
+def test_replays_through_companion_replay(flight, tmp_path):
+    replay = pytest.importorskip("companion.replay")
+    summary = replay.replay_log(flight.tlog_path, tmp_path / "replay")
+    assert summary["bad_frames"] == 0 and summary["read_errors"] == 0
+    assert summary["component_errors"] == {}
+    decoded = summary["decode"]["decoded"]
+    assert decoded["ATTITUDE"] > 200 and decoded["GPS_RAW_INT"] > 100
+    # the replay's flight length matches the simulated one
+    assert summary["flight_duration_s"] == pytest.approx(flight.duration_s, abs=0.5)
+
+
 def test_same_seed_same_bytes(tmp_path):
     a = simulate("pattern", duration_s=5.0, seed=7, out_path=tmp_path / "a.tlog")
     b = simulate("pattern", duration_s=5.0, seed=7, out_path=tmp_path / "b.tlog")

@@ -139,10 +139,7 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
     ctrl_every = int(round(sc.sim.integration_hz / sc.sim.control_hz))
     pm = fdm.get_property_manager()
     nodes = [(key, pm.get_node(prop), scale) for key, (prop, scale) in _PROPS.items()]
-    arrays = {key: np.empty(n) for key in _PROPS}
-    arrays["t"] = np.arange(n) * dt
-    arrays["wind_steady_n"] = np.empty(n)
-    arrays["wind_steady_e"] = np.empty(n)
+    arrays = {"t": np.arange(n) * dt}
     phase = np.empty(n, dtype=np.int32)
     ap = Autopilot()
     seq = ManoeuvreSequencer(sc.manoeuvres)
@@ -180,23 +177,32 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
             wind_n_node.set_double_value(ramp * wn_full / FT)
             wind_e_node.set_double_value(ramp * we_full / FT)
         fdm.run()
+    keys = list(_PROPS)
+    scales = np.array([scale for _k, _n, scale in nodes])
+    getters = [node.get_double_value for _k, node, _s in nodes]
+    raw = np.empty((n, len(keys)))
+    steady_wind = np.empty((n, 2))
+    thr_col = keys.index("throttle")
     for i in range(n):
-        for key, node, scale in nodes:
-            state[key] = node.get_double_value() * scale
+        row = [get() for get in getters]  # one list per step: the hot loop stays lean
         if i % ctrl_every == 0:
+            state.update(zip(keys, (v * sc_ for v, sc_ in zip(row, scales))))
             state["ias"] = _ias(state)
             guidance = seq.update(state, i * dt, ap)
             cmds = ap.update(state, guidance, ctrl_every * dt)
             for node, value in zip(cmd_nodes, cmds):
                 node.set_double_value(value)
             wn, we = set_wind()
-            state["throttle"] = cmds[3]
-        for key, _node, _scale in nodes:
-            arrays[key][i] = state[key]
-        arrays["wind_steady_n"][i] = wn
-        arrays["wind_steady_e"][i] = we
+            row[thr_col] = cmds[3]
+        raw[i] = row
+        steady_wind[i] = (wn, we)
         phase[i] = seq.phase_index
         fdm.run()
+    raw *= scales
+    for j, key in enumerate(keys):
+        arrays[key] = raw[:, j].copy()
+    arrays["wind_steady_n"] = steady_wind[:, 0].copy()
+    arrays["wind_steady_e"] = steady_wind[:, 1].copy()
     arrays["phase"] = phase
     arrays["yaw"] = np.mod(arrays["yaw"], 2 * math.pi)
     return TruthTrace(dt=dt, boot_time_s=sc.sim.boot_time_s, arrays=arrays,
