@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import socket
 import stat
 import time
 from collections import Counter
@@ -127,6 +128,7 @@ class MavLink:
         self.url = url
         self.conn = mavutil.mavlink_connection(device, **kwargs)
         self.mav = self.conn.mav
+        _enlarge_udp_buffer(self.conn)
         self.component_id = component_id
         self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
         self.counters: Counter = Counter()
@@ -251,6 +253,18 @@ class MavLink:
         try:
             self.conn.close()
         except Exception:  # pragma: no cover - closing never matters
+            pass
+
+
+def _enlarge_udp_buffer(conn, size: int = 1 << 20) -> None:
+    """Bigger UDP receive buffer: ~1 kB of kernel memory per datagram means the
+    default (~200 kB) overflows after a fraction of a second of scheduling stall at a
+    few hundred messages/s. The kernel caps it at net.core.rmem_max."""
+    port = getattr(conn, "port", None)
+    if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
+        try:
+            port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+        except OSError:
             pass
 
 

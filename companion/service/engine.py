@@ -46,15 +46,20 @@ def live_config(config):
 
 
 class Engine:
-    def __init__(self, config, link=None, zenoh_factory: Optional[Callable[[int], object]] = None,
+    def __init__(self, config, link=None, zenoh_factory: Optional[Callable[[], object]] = None,
                  injections: Sequence = (), decoder=None):
         from mavlink_bridge.decode import Decoder
 
         self.config = config
         self.svc = config.service
         self.link = link
-        self.zenoh_factory = zenoh_factory
         self.zenoh = None
+        if zenoh_factory is not None:
+            try:
+                self.zenoh = zenoh_factory()
+            except Exception as exc:  # Zenoh trouble must not stop MAVLink output
+                self.counters["zenoh_errors"] += 1
+                log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
         self.chain = SampleChain(live_config(config), injections)
         self.registry = self.chain.core.registry
         self.decoder = decoder if decoder is not None else Decoder()
@@ -132,16 +137,29 @@ class Engine:
         elif msg.autopilot != self.autopilot:
             self.autopilot = msg.autopilot
 
+    def attach_vehicle(self, system_id: int, component_id: int, autopilot: Optional[int]) -> None:
+        """Fix the vehicle without a HEARTBEAT (MAVSDK found it for us)."""
+        self.target_system, self.target_component, self.autopilot = system_id, component_id, autopilot
+        self.decoder.autopilot = autopilot
+        if self.sysid is None:
+            self._set_identity(system_id)
+
+    def on_vehicle_message(self, msg, now: float) -> None:
+        """A message known to come from the vehicle (MAVSDK path): decode and run."""
+        self._on_link_data(now)
+        self.on_samples(self.decoder.decode(msg, now), now)
+
     def _set_identity(self, sysid: int) -> None:
         self.sysid = sysid
         if self.link is not None:
             self.link.set_system_id(sysid)
-        if self.zenoh is None and self.zenoh_factory is not None:
+        if self.zenoh is not None:
             try:
-                self.zenoh = self.zenoh_factory(sysid)
+                self.zenoh.bind(sysid)
             except Exception as exc:  # Zenoh trouble must not stop MAVLink output
-                self.counters["zenoh_open_errors"] += 1
-                log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
+                self.counters["zenoh_errors"] += 1
+                log.error("zenoh: cannot declare keys (%s); continuing without Zenoh", exc)
+                self.zenoh = None
 
     def _on_link_data(self, now: float) -> None:
         if not self.link_ok and self.last_rx is not None:
@@ -314,16 +332,17 @@ class Engine:
 
 
 def zenoh_factory_from_config(config, zenoh_config_file: Optional[str], status: Callable[[], dict]):
-    """A function sysid -> ZenohFeed, or None when Zenoh is disabled."""
+    """A function () -> ZenohFeed (session open, keys bound later), or None when
+    Zenoh is disabled."""
     zc = config.zenoh
     if not zc.enabled:
         return None
 
-    def factory(sysid: int):
+    def factory():
         from .zenoh_feed import ZenohFeed, zenoh_config
 
         conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen)
-        return ZenohFeed(conf, zc.key_prefix, sysid, status)
+        return ZenohFeed(conf, zc.key_prefix, status)
 
     return factory
 

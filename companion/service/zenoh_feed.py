@@ -60,27 +60,43 @@ def _clean(value):
 
 
 class ZenohFeed:
-    """Publishers, the status queryable and the liveliness token for one vehicle."""
+    """Publishers, the status queryable and the liveliness token for one vehicle.
+
+    The session opens at once (so peers can connect while we wait for the
+    autopilot); the keys are declared by :meth:`bind` once the system id is known.
+    """
 
     TOPICS = ("attitude", "estimates", "health", "events")
 
-    def __init__(self, conf, prefix: str, sysid: int, status: Callable[[], dict]):
+    def __init__(self, conf, prefix: str, status: Callable[[], dict]):
         import zenoh
 
-        self.prefix = f"{prefix}/{sysid}"
+        self.root = prefix
+        self.prefix: Optional[str] = None
         self._status = status
         self._lock = threading.Lock()
         self.session = zenoh.open(conf)
-        self.publishers = {t: self.session.declare_publisher(f"{self.prefix}/{t}")
-                           for t in self.TOPICS}
-        self.queryable = self.session.declare_queryable(f"{self.prefix}/status", self._on_query)
-        self.token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
+        self.publishers = {}
+        self.queryable = None
+        self.token = None
         self.published = {t: 0 for t in self.TOPICS}
         self.queries = 0
         self.errors = 0
+
+    def bind(self, sysid: int) -> None:
+        with self._lock:
+            if self.prefix is not None:
+                return
+            self.prefix = f"{self.root}/{sysid}"
+            self.publishers = {t: self.session.declare_publisher(f"{self.prefix}/{t}")
+                               for t in self.TOPICS}
+            self.queryable = self.session.declare_queryable(f"{self.prefix}/status", self._on_query)
+            self.token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
         log.info("zenoh: publishing under %s/*", self.prefix)
 
     def put(self, topic: str, payload: dict) -> None:
+        if topic not in self.publishers:
+            return  # not bound yet
         try:
             self.publishers[topic].put(dumps(payload))
             self.published[topic] += 1
@@ -102,6 +118,8 @@ class ZenohFeed:
         """Undeclare the token first, so watchers see the service go at once."""
         with self._lock:
             for thing in (self.token, self.queryable, *self.publishers.values()):
+                if thing is None:
+                    continue
                 try:
                     thing.undeclare()
                 except Exception:  # pragma: no cover - best effort on shutdown

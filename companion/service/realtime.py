@@ -1,0 +1,113 @@
+"""Real-time log playback: ``companion replay LOG --realtime [--speed X]``.
+
+Plays a ``.tlog`` (or ``.bin``) at its own pace, times ``speed``, through the live
+:class:`~.engine.Engine`, so MAVLink and Zenoh outputs look exactly as they would
+on a vehicle: for SITL-less integration and dashboard testing. Receive times are
+this machine's monotonic clock, as live.
+
+With ``forward_log`` (default) the autopilot's own frames from the log are sent
+out too (only those of the vehicle, never a ground station's commands), so a GCS
+on ``mavlink_out`` sees the vehicle and our component side by side.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+from .engine import Engine, zenoh_factory_from_config
+from .runtime import Notifier, StopFlag
+
+log = logging.getLogger("companion.service")
+
+MAX_STAMP_JUMP_S = 10.0
+
+
+def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=None,
+                        injections: Sequence = (), mavlink_out: str = "udpout:127.0.0.1:14551",
+                        zenoh_config: Optional[str] = None, forward_log: bool = True,
+                        stop: Optional[StopFlag] = None, install_signals: bool = True) -> int:
+    """Play ``log_path`` out over MAVLink (``mavlink_out``) and Zenoh; returns an exit code."""
+    from mavlink_bridge.link import MavLink, load_signing_key
+    from mavlink_bridge.logs import open_log
+
+    from ..config import load_config
+
+    if config is None:
+        config = load_config()
+    if not speed > 0:
+        raise ValueError(f"--speed must be > 0, got {speed}")
+    stop = stop or StopFlag()
+    if install_signals:
+        stop.install()
+    svc = config.service
+    key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
+    link = MavLink(mavlink_out, component_id=svc.component_id, system_id=svc.system_id,
+                   signing_key=key, signing_require=svc.signing_require,
+                   signing_link_id=svc.signing_link_id)
+    box = {}
+    factory = zenoh_factory_from_config(config, zenoh_config, lambda: box["e"].status(time.monotonic()))
+    engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
+    box["e"] = engine
+    source = open_log(Path(log_path))
+    notifier = Notifier()
+    notifier.notify("READY=1")
+    if source.kind == "bin" and engine.sysid is None:
+        engine._set_identity(1)  # DataFlash logs carry no MAVLink ids
+    log.info("real-time playback of %s at %.2gx to %s", log_path, speed, mavlink_out)
+    t0_log = t0_wall = last_stamp = None
+    played = 0
+    try:
+        for msg, log_time in source:
+            if stop:
+                break
+            # Pace by the receive stamps, skipping corrupt frames (their stamps are
+            # garbage) and any stamp more than MAX_STAMP_JUMP_S off the last good one.
+            good = (log_time == log_time and msg.get_type() != "BAD_DATA"
+                    and (last_stamp is None or -1.0 < log_time - last_stamp < MAX_STAMP_JUMP_S))
+            if good:
+                last_stamp = log_time
+                if t0_log is None:
+                    t0_log, t0_wall = log_time, time.monotonic()
+                due = t0_wall + (log_time - t0_log) / speed
+                while not stop:
+                    now = time.monotonic()
+                    if now >= due:
+                        break
+                    engine.tick(now)
+                    stop.event.wait(min(due - now, 0.02))
+            now = time.monotonic()
+            if source.kind == "bin":
+                engine.on_samples(engine.decoder.decode(msg, now), now)
+            else:
+                engine.on_message(msg, now)
+                if (forward_log and engine.target_component is not None
+                        and msg.get_type() != "BAD_DATA"
+                        and msg.get_srcSystem() == engine.target_system
+                        and msg.get_srcComponent() == engine.target_component):
+                    _forward(link, msg)
+            engine.tick(now)
+            notifier.watchdog(now)
+            played += 1
+        now = time.monotonic()
+        for snap in engine.chain.flush():
+            engine._publish(snap, now)
+    finally:
+        notifier.notify("STOPPING=1")
+        log.info("played %d messages; %d snapshots", played, engine.snapshots)
+        engine.close()
+        link.close()
+        source.close()
+    return 0
+
+
+def _forward(link, msg) -> None:
+    try:
+        link.conn.write(msg.get_msgbuf())
+    except OSError:
+        link.counters["forward_errors"] += 1
+
+
+__all__ = ["run_realtime_replay"]
