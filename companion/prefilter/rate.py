@@ -9,7 +9,7 @@ import numpy as np
 
 
 class RateEstimator:
-    """Median of the last ``window`` sample intervals.
+    """Mean of the last ``window`` sample intervals within 25 % of their median.
 
     ``push(t)`` classifies each timestamp: ``"ok"``, ``"first"``, ``"duplicate"``
     (same time), ``"backwards"`` or ``"gap"`` (longer than ``gap_periods`` median
@@ -42,7 +42,10 @@ class RateEstimator:
             return "gap"
         self._dts.append(dt)
         if len(self._dts) >= self.min_intervals:
-            self._median = float(np.median(self._dts))
+            d = np.asarray(self._dts)
+            med = float(np.median(d))
+            near = d[np.abs(d - med) <= 0.25 * med]  # trimmed mean: precise, outlier-proof
+            self._median = float(near.mean()) if len(near) else med
         return "ok"
 
     @property
