@@ -33,12 +33,14 @@ document.querySelectorAll('table.sortable').forEach(function(table){
       table.querySelectorAll('th').forEach(function(h){h.removeAttribute('data-asc');});
       if (asc) th.setAttribute('data-asc', '1');
       function key(row){
-        var cell = row.cells[col]; if (!cell) return '';
+        var cell = row.cells[col]; if (!cell) return null;
         var v = cell.getAttribute('data-value'); if (v === null) v = cell.textContent;
+        if (v === '') return null;
         var n = parseFloat(v); return isNaN(n) ? v.toLowerCase() : n;
       }
       rows.sort(function(a, b){
         var x = key(a), y = key(b);
+        if (x === null || y === null) return (x === null) - (y === null);  /* empty cells last */
         if (typeof x !== typeof y) { x = String(x); y = String(y); }
         return (x < y ? -1 : x > y ? 1 : 0) * (asc ? 1 : -1);
       });
