@@ -178,3 +178,51 @@ def test_low_frequency_vibration_during_rpm_reduction_10hz(tmp_path):
     assert truth["engine_rpm"][hold].max() < 1300.0
     peak, df = _spectrum_peak(z[hold], 10.0, 0.2, 4.9, 128)
     assert abs(peak - f_sched) <= max(df, 0.1), (peak, f_sched)
+
+
+def test_air_data_follows_tas_density_and_altitude(turns):
+    res, truth = turns
+    msgs = _messages(res.tlog_path, ["VFR_HUD", "SCALED_PRESSURE", "GLOBAL_POSITION_INT"])
+    boot = res.boot_time_s
+    tt = truth["time_boot_s"]
+    # IAS as a pitot reads it: TAS * sqrt(rho / rho0) = sqrt(2 q_c / rho0) at low Mach
+    sp = msgs["SCALED_PRESSURE"]
+    t_sp = np.array([m.time_boot_ms for m in sp]) / 1e3
+    ias_pitot = np.sqrt(2 * np.maximum(np.array([m.press_diff for m in sp]) * 100.0, 0) / 1.225)
+    ias_true = np.interp(t_sp, tt, truth["ias_m_s"])
+    assert np.sqrt(np.mean((ias_pitot - ias_true) ** 2)) < 0.3
+    assert np.all(truth["ias_m_s"] < truth["tas_m_s"])  # 1000 m up: thinner air
+    # static pressure -> ISA altitude tracks the true altitude (a constant offset only)
+    from companion.sim.sensors.airdata import pressure_altitude_m
+
+    h_baro = pressure_altitude_m(np.array([m.press_abs for m in sp]) * 100.0)
+    h_true = np.interp(t_sp, tt, truth["alt_msl_m"])
+    d = h_baro - h_true
+    assert np.std(d) < 0.6
+    # VFR_HUD climb rate follows -vD (lagged)
+    hud = msgs["VFR_HUD"]
+    gpi = msgs["GLOBAL_POSITION_INT"]
+    t_g = np.array([m.time_boot_ms for m in gpi]) / 1e3
+    vd_true = np.interp(t_g, tt, truth["vd_m_s"])
+    vz = np.array([m.vz for m in gpi]) / 100.0
+    assert np.sqrt(np.mean((vz - vd_true) ** 2)) < 0.15
+    climb = np.array([m.climb for m in hud])
+    assert np.max(np.abs(climb)) < 3.0 and len(hud) > 100
+    del boot
+
+
+def test_autopilot_attitude_is_truth_plus_small_error(turns):
+    res, truth = turns
+    att = _messages(res.tlog_path, ["ATTITUDE"])["ATTITUDE"]
+    t = np.array([m.time_boot_ms for m in att]) / 1e3
+    roll = np.degrees([m.roll for m in att])
+    pitch = np.degrees([m.pitch for m in att])
+    yaw = np.degrees([m.yaw for m in att]) % 360.0
+    tt = truth["time_boot_s"]
+    e_roll = roll - np.interp(t, tt, truth["roll_deg"])
+    e_pitch = pitch - np.interp(t, tt, truth["pitch_deg"])
+    yaw_true = np.degrees(np.interp(t, tt, np.unwrap(np.radians(truth["yaw_deg"])))) % 360.0
+    e_yaw = (yaw - yaw_true + 180.0) % 360.0 - 180.0
+    for e, hi in ((e_roll, 2.0), (e_pitch, 1.5), (e_yaw, 5.0)):
+        rms = np.sqrt(np.mean(e ** 2))
+        assert 0.01 < rms < hi, rms  # realistic: neither exact nor off

@@ -13,7 +13,7 @@ import numpy as np
 
 from .flight import TruthTrace, run_flight
 from .scenario import Scenario, load_scenario
-from .sensors.ahrs import simulate_attitude, simulate_navigation
+from .sensors.ahrs import attitude_error_field, simulate_attitude, simulate_navigation
 from .sensors.airdata import simulate_airdata
 from .sensors.gps import simulate_gps
 from .sensors.imu import simulate_imu, vibration_field
@@ -146,7 +146,8 @@ def build_telemetry(sc: Scenario, trace: TruthTrace, seed: int):
 
     # the autopilot's attitude, lost during ahrs_loss
     att_idx = schedule(n, dt, tel.attitude_hz, tel.sample_jitter_s, _rng(seed, "sched_att"), 0.003)
-    att = simulate_attitude(trace, att_idx, sens.ahrs, _rng(seed, "att"))
+    att_err = attitude_error_field(trace, sens.ahrs, _rng(seed, "att_err"))
+    att = simulate_attitude(trace, att_idx, sens.ahrs, att_err, _rng(seed, "att"))
     keep = ~_active(fails, "ahrs_loss", trace["t"][att_idx])
     t_att = t_of(att_idx[keep])
     streams.append(TelemetryStream("ATTITUDE", t_att, link_times(t_att, sc, _rng(seed, "l_att")),
@@ -156,7 +157,7 @@ def build_telemetry(sc: Scenario, trace: TruthTrace, seed: int):
     def nav_stream(name, rate, extra):
         idx = schedule(n, dt, rate, tel.sample_jitter_s, _rng(seed, "sched_" + name), 0.007)
         nav = simulate_navigation(trace, idx, sens.ahrs, _rng(seed, "nav_" + name), fails)
-        a = simulate_attitude(trace, idx, sens.ahrs, _rng(seed, "att_" + name))
+        a = simulate_attitude(trace, idx, sens.ahrs, att_err, _rng(seed, "att_" + name))
         t = t_of(idx)
         fields = {"lat_rad": nav["lat_rad"], "lon_rad": nav["lon_rad"], "alt_msl_m": nav["alt_msl_m"],
                   "vel_ned": nav["vel_ned"], "yaw": a["yaw"], "wind_ned": nav["wind_ned"],

@@ -84,11 +84,14 @@ class TelemetrySection:
     global_position_hz: float = 4.0
     wind_hz: float = 2.0
     heartbeat_hz: float = 1.0
-    #: autopilot scheduler jitter of sample times, std in seconds (quantised to steps)
-    sample_jitter_s: float = 0.002
+    #: autopilot scheduler jitter of sample times, std in seconds (quantised to
+    #: integration steps, clipped to a third of the period). The real ArduPlane log in
+    #: shared/data/real has RAW_IMU intervals of 43-158 ms (1st-99th percentile) at 10 Hz.
+    sample_jitter_s: float = 0.01
     #: link/receive latency added to tlog timestamps: base plus exponential jitter
-    link_latency_s: float = 0.004
-    link_jitter_s: float = 0.003
+    #: (the real log's receive lag varies with ~10 ms std)
+    link_latency_s: float = 0.005
+    link_jitter_s: float = 0.008
     system_id: int = 1
     component_id: int = 1
 

@@ -14,14 +14,21 @@ from ..scenario import AhrsSection, Failure
 from .common import gauss_markov
 
 
-def simulate_attitude(trace, idx: np.ndarray, p: AhrsSection, rng: np.random.Generator) -> dict:
+def attitude_error_field(trace, p: AhrsSection, rng: np.random.Generator) -> np.ndarray:
+    """The AHRS's slowly varying attitude error (roll, pitch, yaw; rad) at every step,
+    shared by every message that reports the attitude (ATTITUDE, VFR_HUD heading,
+    GLOBAL_POSITION_INT hdg), as one estimator would produce it."""
+    err = gauss_markov(rng, trace.n, trace.dt, [p.roll_pitch_error_deg, p.roll_pitch_error_deg,
+                                                p.yaw_error_deg], p.error_correlation_s, 3)
+    return np.radians(err)
+
+
+def simulate_attitude(trace, idx: np.ndarray, p: AhrsSection, error: np.ndarray,
+                      rng: np.random.Generator) -> dict:
+    """Attitude output at steps ``idx``: truth ``delay_s`` earlier + error + white noise."""
     lag = int(round(p.delay_s / trace.dt))
     src = np.maximum(idx - lag, 0)
-    n = idx.size
-    dt_mean = float(np.mean(np.diff(trace["t"][idx]))) if n > 1 else trace.dt
-    err = gauss_markov(rng, n, dt_mean, [p.roll_pitch_error_deg, p.roll_pitch_error_deg,
-                                         p.yaw_error_deg], p.error_correlation_s, 3)
-    err = np.radians(err + rng.normal(0.0, p.noise_deg, (n, 3)))
+    err = error[src] + np.radians(rng.normal(0.0, p.noise_deg, (idx.size, 3)))
     roll = trace["roll"][src] + err[:, 0]
     pitch = trace["pitch"][src] + err[:, 1]
     yaw = np.mod(trace["yaw"][src] + err[:, 2], 2 * math.pi)
