@@ -88,7 +88,7 @@ class MavsdkSource:
         self.telemetry = None
         self.system_id: Optional[int] = None
         self.autopilot: Optional[int] = None
-        self._rates = (math.nan, math.nan, math.nan)
+        self._euler = None
         self._gps_info = None
 
     # -- lifecycle -----------------------------------------------------------
@@ -121,8 +121,8 @@ class MavsdkSource:
         t = self.telemetry
         t.subscribe_raw_imu(self._on_raw_imu)
         t.subscribe_imu(self._on_imu)
-        t.subscribe_attitude_angular_velocity_body(self._on_rates)
         t.subscribe_attitude_euler(self._on_euler)
+        t.subscribe_attitude_angular_velocity_body(self._on_rates)
         t.subscribe_gps_info(self._on_gps_info)
         t.subscribe_raw_gps(self._on_raw_gps)
         t.subscribe_fixedwing_metrics(self._on_fixedwing)
@@ -175,15 +175,23 @@ class MavsdkSource:
                               fields_updated=0x1FF, abs_pressure=math.nan, diff_pressure=math.nan,
                               pressure_alt=math.nan, temperature=d.temperature_degc))
 
-    def _on_rates(self, d, _ud=None) -> None:
-        self._rates = (d.roll_rad_s, d.pitch_rad_s, d.yaw_rad_s)
-
     def _on_euler(self, d, _ud=None) -> None:
-        # MAVSDK delivers the body rates of the same ATTITUDE message just before the
-        # Euler angles (checked against the pymavlink path in tests/test_service_mavsdk.py).
-        p, q, r = self._rates
-        self._put(FakeMessage("ATTITUDE", self._src(), time_boot_ms=d.timestamp_us / 1000.0,
-                              roll=d.roll_deg * DEG, pitch=d.pitch_deg * DEG, yaw=d.yaw_deg * DEG,
+        # MAVSDK calls the Euler callback first and the body-rate callback second for
+        # one ATTITUDE message (checked against the pymavlink path in
+        # tests/test_service_mavsdk.py), so the sample is completed by the rates.
+        if self._euler is not None:  # no rates came for the previous one
+            self._emit_attitude(self._euler, (math.nan, math.nan, math.nan))
+        self._euler = d
+
+    def _on_rates(self, d, _ud=None) -> None:
+        if self._euler is not None:
+            self._emit_attitude(self._euler, (d.roll_rad_s, d.pitch_rad_s, d.yaw_rad_s))
+            self._euler = None
+
+    def _emit_attitude(self, e, rates) -> None:
+        p, q, r = rates
+        self._put(FakeMessage("ATTITUDE", self._src(), time_boot_ms=e.timestamp_us / 1000.0,
+                              roll=e.roll_deg * DEG, pitch=e.pitch_deg * DEG, yaw=e.yaw_deg * DEG,
                               rollspeed=p, pitchspeed=q, yawspeed=r))
 
     def _on_gps_info(self, d, _ud=None) -> None:
