@@ -13,7 +13,8 @@ gyro~ahrs_rate         IMU gyro − the AHRS's body rates, per axis, learned off
                        (raw vs bias-corrected gyro) (gyro, ahrs)
 accel~gps              mean specific force over 1 s − C_bn·(a_gps − g), a_gps the
                        slope of GPS velocity over the same window (accel, gps, ahrs)
-imu0~imu1              primary − second IMU, accel and gyro (accel|gyro, imu1)
+imu0~imu1              primary − second IMU, accel and gyro (accel|gyro, imu1_accel|
+                       imu1_gyro)
 airspeed~gps_wind      TAS·cosθ − |v_gps − w|, wind w learned while consistent
                        (airspeed, gps, ahrs)
 baro~gps_alt           baro altitude − GPS altitude, learned datum offset (baro, gps)
@@ -138,7 +139,7 @@ class CrossCheckSpecs:
     #: changes), so the datum offset is re-learned within about a minute
     baro_alt: ResidualSpec = ResidualSpec(sigma_floor=1.5, learn_offset=True, filter_tau_s=1.0,
                                           offset_tau_s=40.0)
-    baro_climb: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
+    baro_climb: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=0.5)
     mag: ResidualSpec = ResidualSpec(sigma_floor=math.radians(4.0), learn_offset=True,
                                      wrap_angle=True, filter_tau_s=1.0)
     gps_vel: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
@@ -306,7 +307,7 @@ class CrossChecks:
         src = ("gyro", "ahrs")
         res = None
         if new_ahrs and ahrs.rates_rad_s is not None and self.gyro_hist:
-            t, w = min(self.gyro_hist, key=lambda tw: abs(tw[0] - ahrs.time_s))
+            t, w = _nearest(self.gyro_hist, ahrs.time_s)
             if abs(t - ahrs.time_s) <= 0.06 and _finite3(ahrs.rates_rad_s):
                 res = tuple(a - b for a, b in zip(w, ahrs.rates_rad_s))
         if res is None and not new_ahrs and ahrs is not None:
@@ -322,9 +323,9 @@ class CrossChecks:
         hist = [h for h in self.gps_hist if h[4] is not None and self.gps_hist[-1][0] - h[0] <= 1.0]
         if ahrs is not None and len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.6:
             t = np.array([h[0] for h in hist])
-            a_n = float(np.polyfit(t - t[-1], [h[4] for h in hist], 1)[0])
-            a_e = float(np.polyfit(t - t[-1], [h[5] for h in hist], 1)[0])
-            f = [x for ts, x in self.accel_hist if t[0] <= ts <= t[-1]]
+            a_n = _slope(t, [h[4] for h in hist])
+            a_e = _slope(t, [h[5] for h in hist])
+            f = _window(self.accel_hist, t[0], t[-1])
             # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
             # has no vertical velocity), a_d = −d²h/dt²
             alt = [(h[0], h[3]) for h in self.gps_hist
@@ -342,12 +343,14 @@ class CrossChecks:
         return self._keep(fold("accel~gps", src, st, "m/s²"), now)
 
     def _imu_pair(self, now, sus) -> Dict[str, CheckStatus]:
-        a_src, g_src = ("accel", "imu1"), ("gyro", "imu1")
+        # the second IMU's two halves are separate sources: a gyro-only fault there
+        # must not be exonerated by its healthy accelerometer
+        a_src, g_src = ("accel", "imu1_accel"), ("gyro", "imu1_gyro")
         b = self.imu1
         ra = rg = None
         if b is not None and now - b.time_s <= 0.5 and self.accel_hist and self.gyro_hist:
-            ta, fa = min(self.accel_hist, key=lambda x: abs(x[0] - b.time_s))
-            tg, wg = min(self.gyro_hist, key=lambda x: abs(x[0] - b.time_s))
+            ta, fa = _nearest(self.accel_hist, b.time_s)
+            tg, wg = _nearest(self.gyro_hist, b.time_s)
             if abs(ta - b.time_s) <= 0.03 and _finite3(b.specific_force_m_s2):
                 ra = tuple(x - y for x, y in zip(fa, b.specific_force_m_s2))
             if abs(tg - b.time_s) <= 0.03 and _finite3(b.gyro_rad_s):
@@ -537,6 +540,30 @@ class CrossChecks:
         return CheckStatus(name, sources, False)
 
 
+def _nearest(hist, t: float):
+    """Entry of a time-ordered deque of (time, value) closest to ``t`` (searched
+    from the newest end, which is where ``t`` almost always is)."""
+    best = None
+    for item in reversed(hist):
+        d = abs(item[0] - t)
+        if best is None or d < best[0]:
+            best = (d, item)
+        elif item[0] < t:
+            break
+    return best[1] if best else None
+
+
+def _window(hist, t0: float, t1: float):
+    """Values of a time-ordered deque of (time, value) with t0 <= time <= t1."""
+    out = []
+    for ts, x in reversed(hist):
+        if ts < t0:
+            break
+        if ts <= t1:
+            out.append(x)
+    return out
+
+
 def _finite3(v) -> bool:
     return v is not None and len(v) == 3 and all(x is not None and math.isfinite(x) for x in v)
 
@@ -546,8 +573,14 @@ def _air_static(a: AirDataSample) -> Optional[float]:
 
 
 def _slope(t, y) -> float:
-    t = np.asarray(t, dtype=float)
-    return float(np.polyfit(t - t[-1], np.asarray(y, dtype=float), 1)[0])
+    """Least-squares slope dy/dt (closed form; np.polyfit costs ~20x more)."""
+    n = len(t)
+    mt = sum(t) / n
+    my = sum(y) / n
+    sxx = sum((a - mt) ** 2 for a in t)
+    if sxx <= 0.0:
+        return 0.0
+    return float(sum((a - mt) * (b - my) for a, b in zip(t, y)) / sxx)
 
 
 def _ekf_sigma(diag, axis: str) -> float:
