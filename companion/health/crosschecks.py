@@ -210,8 +210,9 @@ class CrossChecks:
             self._observe_gps(sample)
         elif isinstance(sample, AirDataSample):
             self._observe_air(sample)
-        elif isinstance(sample, MagSample) and sample.instance == (mag_instance or 0) \
-                if mag_instance is not None else isinstance(sample, MagSample):
+        elif isinstance(sample, MagSample):
+            if mag_instance is not None and sample.instance != mag_instance:
+                return
             if _finite3(sample.field_gauss):
                 self.mag = sample
 
