@@ -24,8 +24,8 @@ def test_recursive_fit_equals_direct_least_squares(fs, detrend):
     ref = direct_sse(x, fs, presets, N, detrend=detrend)
     v = res.valid
     assert v.sum() == len(x) - N + 1 and not np.any(np.isnan(ref[v]))
-    np.testing.assert_allclose(res.sse[v, :, 0], ref[v], rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(np.argmin(res.sse[v, :, 0], axis=1), np.argmin(ref[v], axis=1))
+    np.testing.assert_allclose(res.sse[v, 0, :], ref[v], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.argmin(res.sse[v, 0, :], axis=1), np.argmin(ref[v], axis=1))
     # the baseline is the SSE of the mean-only (or mean + trend) model
     base = []
     for j in range(N - 1, len(x)):
@@ -43,7 +43,7 @@ def test_no_drift_on_a_long_stream():
     res = fit.update(x[:, None])
     tail = x[-120:]
     ref = direct_sse(tail, fs, presets, N, detrend=True)
-    np.testing.assert_allclose(res.sse[-120 + N - 1:, :, 0], ref[N - 1:], atol=1e-9)
+    np.testing.assert_allclose(res.sse[-120 + N - 1:, 0, :], ref[N - 1:], atol=1e-9)
 
 
 def test_chunking_is_bit_identical():
@@ -73,10 +73,10 @@ def test_clean_sinusoid_picks_its_preset(fs):
     for f in presets[::3]:
         fit.reset()
         res = fit.update((4.0 + 0.8 * np.cos(2 * np.pi * f * t + 1.0))[:, None])
-        assert presets[np.argmin(res.sse[-1, :, 0])] == f
+        assert presets[np.argmin(res.sse[-1, 0, :])] == f
         # the fit recovers the amplitude (origin-independent)
-        i = np.argmin(res.sse[-1, :, 0])
-        assert np.hypot(res.A[-1, i, 0], res.B[-1, i, 0]) == pytest.approx(0.8, rel=1e-6)
+        i = np.argmin(res.sse[-1, 0, :])
+        assert np.hypot(res.A[-1, 0, i], res.B[-1, 0, i]) == pytest.approx(0.8, rel=1e-6)
 
 
 def test_presets_cover_half_hertz_to_045_fs():

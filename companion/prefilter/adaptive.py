@@ -226,10 +226,10 @@ class AdaptivePrefilter:
         n = len(X)
         r = np.arange(n)[:, None]
         c = self._chan
-        best = np.argmin(fit.sse, axis=1)  # (n, C): lowest SSE preset, eq. (8)
-        sse_min = fit.sse[r, best, c]
+        best = np.argmin(fit.sse, axis=2)  # (n, C): lowest SSE preset, eq. (8)
+        sse_min = fit.sse[r, c, best]
         excess = fit.sse_base - sse_min  # what the sinusoid explains beyond the baseline
-        amp = np.hypot(fit.A[r, best, c], fit.B[r, best, c])
+        amp = np.hypot(fit.A[r, c, best], fit.B[r, c, best])
         # F-test (2 and N-3, or N-4 with the trend, dof): explained vs residual
         # variance, i.e. "fit quality well above noise"; written without division
         # so that a perfect fit stays finite.

@@ -48,10 +48,10 @@ class FitResult:
     """Per sample (rows), preset and channel: SSE, the fit, the SSE of the baseline
     model without the sinusoid, and whether the window was full."""
 
-    sse: np.ndarray  # (n, P, C) SSE of every preset (eq. 8)
+    sse: np.ndarray  # (n, C, P) SSE of every preset (eq. 8)
     sse_base: np.ndarray  # (n, C) SSE of the baseline: mean (eq. 2 without ω), or mean + trend
-    A: np.ndarray  # (n, P, C) fitted cosine amplitude (relative time)
-    B: np.ndarray  # (n, P, C) fitted sine amplitude; sqrt(A² + B²) is origin-free
+    A: np.ndarray  # (n, C, P) fitted cosine amplitude (relative time)
+    B: np.ndarray  # (n, C, P) fitted sine amplitude; sqrt(A² + B²) is origin-free
     valid: np.ndarray  # (n,) bool: a full window was available
 
 
@@ -79,7 +79,10 @@ class SlidingSineFit:
         self._col_dc, self._col_sq, self._col_tr = P, P + 1, P + 2
         m = np.arange(-(self.N - 1), self.R)
         self._phase = np.exp(1j * np.outer(m, self._omega))  # (N-1+R, P+3)
-        self._trend_w = m.astype(float)  # weight n - a of the trend column
+        # per-sample multipliers of x: the phase, 1 for Σx, n - a for the trend column
+        # (the energy column is overwritten with x²)
+        self._mult = self._phase.copy()
+        self._mult[:, P + 2] = m.astype(float)
         # G = D^T D with relative, centred times (eq. 6): identical for every window
         t = np.arange(self.N)
         tc = t - (self.N - 1) / 2.0
@@ -90,8 +93,10 @@ class SlidingSineFit:
         D = np.stack(cols, axis=-1)  # (N, P, q)
         G = np.einsum("npi,npj->pij", D, D)
         Gi = np.linalg.inv(G)
-        q = D.shape[-1]
-        self._gi = [[Gi[:, i, j][None, :, None].copy() for j in range(q)] for i in range(q)]
+        self._q = D.shape[-1]
+        # (q, q, 1, C, P), repeated over channels so the product has no inner broadcast
+        self._gi = np.ascontiguousarray(np.broadcast_to(
+            Gi.transpose(1, 2, 0)[:, :, None, None, :], (self._q, self._q, 1, self.C, P)))
         self._tc2 = float(np.sum(tc * tc))
         self.reset()
 
@@ -99,7 +104,7 @@ class SlidingSineFit:
         self.k = 0  # samples since reset (absolute index of the next sample)
         self._ref = None  # per-channel offset, reduces cancellation in Σx²
         self._raw = np.zeros((self.N - 1, self.C))  # last N-1 offset samples
-        self._Q = np.zeros((self.N, len(self._omega), self.C), dtype=complex)  # Q(k-N..k-1)
+        self._Q = np.zeros((self.N, self.C, len(self._omega)), dtype=complex)  # Q(k-N..k-1)
         self._qpos = 0  # ring start: self._Q[_qpos] holds Q(k-N) (single-sample path)
         self._rpos = 0  # ring start of self._raw
         self._col = np.ones((1, len(self._omega), 1))
@@ -112,22 +117,21 @@ class SlidingSineFit:
             self._raw = np.roll(self._raw, -self._rpos, axis=0)
             self._rpos = 0
 
-    def _terms(self, v: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Summands of every running sum for samples ``v`` (m, C) at table ``rows``
-        (= index - anchor + N - 1). Same element-wise arithmetic on both paths."""
-        vals = v[:, None, :] * self._col
-        vals[:, self._col_sq, :] = v * v
-        vals[:, self._col_tr, :] = v * self._trend_w[rows][:, None]
-        return vals * self._phase[rows][:, :, None]
+    def _terms(self, v: np.ndarray, r0: int, r1: int) -> np.ndarray:
+        """Summands of every running sum for samples ``v`` (m, C) at table rows
+        r0..r1-1 (row = index - anchor + N - 1). Same arithmetic on both paths."""
+        vals = v[:, :, None] * self._mult[r0:r1, None, :]  # (m, C, P+3): long axis inner
+        vals[:, :, self._col_sq] = v * v
+        return vals
 
     def _update_one(self, xr: np.ndarray):
         """One sample inside a running segment: O(presets), same arithmetic as the
         block path (so the result is bit-identical)."""
         N, k = self.N, self.k
         a = (k // self.R) * self.R
-        vals = self._terms(xr[None, :], np.array([k - a + N - 1]))
-        q_new = self._Q[(self._qpos - 1) % N][None] + vals
-        W = np.conj(self._phase[k - a])[None, :, None] * (q_new - self._Q[self._qpos][None])
+        r = k - a + N - 1
+        q_new = self._Q[(self._qpos - 1) % N][None] + self._terms(xr[None, :], r, r + 1)
+        W = np.conj(self._phase[k - a: k - a + 1])[:, None, :] * (q_new - self._Q[self._qpos][None])
         self._Q[self._qpos] = q_new[0]
         self._qpos = (self._qpos + 1) % N
         if N > 1:
@@ -142,7 +146,7 @@ class SlidingSineFit:
         n = len(x)
         N, R = self.N, self.R
         if n == 0:
-            e = np.zeros((0, len(self.presets_hz), self.C))
+            e = np.zeros((0, self.C, len(self.presets_hz)))
             return FitResult(e, np.zeros((0, self.C)), e.copy(), e.copy(), np.zeros(0, bool))
         if self._ref is None:
             self._ref = x[0].copy()
@@ -152,7 +156,7 @@ class SlidingSineFit:
             return self._update_one(xr[0])
         self._ordered()
         ext = np.concatenate([self._raw, xr])  # absolute indices k0-N+1 .. k0+n-1
-        W = np.empty((n, len(self._omega), self.C), dtype=complex)
+        W = np.empty((n, self.C, len(self._omega)), dtype=complex)
         shift = np.empty(n, dtype=np.intp)  # j - anchor of each window end
         Q_hist = self._Q
         seg = k0 // R
@@ -161,7 +165,7 @@ class SlidingSineFit:
             j0, j1 = max(a, k0), min(a + R, k0 + n)
             i0 = a - N + 1 if a >= k0 else k0  # first index accumulated in this call
             v = ext[i0 - k0 + N - 1: j1 - k0 + N - 1]  # (len, C)
-            vals = self._terms(v, np.arange(i0 - a + N - 1, j1 - a + N - 1))
+            vals = self._terms(v, i0 - a + N - 1, j1 - a + N - 1)
             if a >= k0:
                 # new segment: Q(a-N) = 0, sums start at a-N+1 (exact restart)
                 Q = np.concatenate([np.zeros((1,) + vals.shape[1:], complex),
@@ -173,7 +177,7 @@ class SlidingSineFit:
                 base = k0 - N
             js = np.arange(j0, j1)
             rot = np.conj(self._phase[js - a])  # e^{-jω(j-N+1-a)}
-            W[j0 - k0: j1 - k0] = rot[:, :, None] * (Q[js - base] - Q[js - N - base])
+            W[j0 - k0: j1 - k0] = rot[:, None, :] * (Q[js - base] - Q[js - N - base])
             shift[j0 - k0: j1 - k0] = js - a
             Q_hist = Q[-N:]
             seg += 1
@@ -183,32 +187,23 @@ class SlidingSineFit:
         return self._finish(W, shift, k0, n)
 
     def _finish(self, W: np.ndarray, shift: np.ndarray, k0: int, n: int) -> FitResult:
-        N, P = self.N, len(self.presets_hz)
+        N, P, q = self.N, len(self.presets_hz), self._q
         valid = np.arange(k0, k0 + n) >= N - 1
-        c = W[:, :P, :].real.copy()  # Σ x cos ωt_m (relative time)
-        s = W[:, :P, :].imag.copy()  # Σ x sin ωt_m
-        s1 = W[:, self._col_dc:self._col_dc + 1, :].real.copy()  # Σ x
-        s2 = W[:, self._col_sq, :].real  # Σ x²
-        base = s2 - s1[:, 0, :] ** 2 / N
-        b = [c, s, s1]
+        b = np.empty((q, n, self.C, P))  # D^T x per preset, eq. (6)
+        b[0] = W[:, :, :P].real  # Σ x cos ωt_m (relative time)
+        b[1] = W[:, :, :P].imag  # Σ x sin ωt_m
+        s1 = W[:, :, self._col_dc].real  # Σ x, (n, C)
+        b[2] = s1[:, :, None]
+        s2 = W[:, :, self._col_sq].real  # Σ x²
+        base = s2 - s1 * s1 / N
         if self.detrend:
-            # Σ x (m - (N-1)/2) from Σ x (n - a): m = n - (j - N + 1)
-            off = (shift - (N - 1) / 2.0)[:, None, None]
-            st = W[:, self._col_tr:self._col_tr + 1, :].real - off * s1
-            b.append(st)
-            base = base - st[:, 0, :] ** 2 / self._tc2
-        gi = self._gi
-        q = len(b)
-        theta = []
-        for i in range(q):  # θ = G^{-1} b, eq. (6)
-            acc = gi[i][0] * b[0]
-            for j in range(1, q):
-                acc = acc + gi[i][j] * b[j]
-            theta.append(acc)
-        explained = theta[0] * b[0]
-        for i in range(1, q):
-            explained = explained + theta[i] * b[i]  # x^T D θ
-        sse = np.maximum(s2[:, None, :] - explained, 0.0)  # eq. (8) = x^T x - x^T D θ
+            # Σ x (m - (N-1)/2) from Σ x (n - a), with m = n - (j - N + 1)
+            st = W[:, :, self._col_tr].real - (shift - (N - 1) / 2.0)[:, None] * s1
+            b[3] = st[:, :, None]
+            base = base - st * st / self._tc2
+        theta = (self._gi * b[None]).sum(axis=1)  # θ = G^{-1} D^T x, eq. (6)
+        explained = (theta * b).sum(axis=0)  # x^T D θ
+        sse = np.maximum(s2[:, :, None] - explained, 0.0)  # eq. (8) = x^T x - x^T D θ
         return FitResult(sse=sse, sse_base=np.maximum(base, 0.0), A=theta[0], B=theta[1],
                          valid=valid)
 

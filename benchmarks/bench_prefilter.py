@@ -1,0 +1,245 @@
+"""Benchmark of the adaptive pre-filter (issue 4 targets); prints one JSON document.
+
+    python3 benchmarks/bench_prefilter.py [--quick]
+
+Sections:
+* ``targets``: per sample rate, a 0.2 Hz component plus one vibration tone swept over
+  1.5 Hz .. min(14 Hz, 0.4 fs) (43 Hz) or 1.5 Hz .. 0.4 fs; the adaptive filter runs
+  until settled and the tone gains are fitted on the tail. Worst cases vs the
+  targets (0.2 Hz within ±1 dB, vibration <= -15 dB, delay <= 0.39 s).
+* ``figure8``: 2 Hz then 3 Hz in unit-variance noise at 43 Hz (paper Fig. 8), several
+  amplitudes and seeds: how often / how fast the bandwidth follows.
+* ``table1`` / ``table2``: attenuation per bank per frequency and delay per bank at
+  43 Hz (like paper Tables 1-2), for the default (delay-optimal) bank and for the
+  bank with the sym4 stage forced (min level 1).
+* ``figure7``: paper §3.2: 2 Hz Kaiser M=25 / M=32 / M=25 + sym4 LoD 1 on white noise.
+* ``cost``: recursive fit vs direct least squares (same data, max |ΔSSE|), streaming
+  and batch cost of the 3-axis filter, and of the pipeline component per sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from companion.core import SensorCache  # noqa: E402
+from companion.prefilter import AdaptivePrefilter, PrefilterConfig  # noqa: E402
+from companion.prefilter.component import PrefilterComponent  # noqa: E402
+from companion.prefilter.design import BankConfig, design_bank, wavelet_lowpass  # noqa: E402
+from companion.prefilter.frequency import (SlidingSineFit, direct_sse,  # noqa: E402
+                                           preset_frequencies)
+from companion.samples import ImuSample  # noqa: E402
+
+PAPER_FREQS = [14, 12, 10, 8.0, 6.0, 5.0, 4.5, 4.0, 3.5, 3.0, 2.5, 2.0, 1.5, 1.0, 0.6, 0.5]
+
+
+def tone_gain_db(y, t, f):
+    D = np.column_stack([np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t), np.ones_like(t)])
+    a, b, _ = np.linalg.lstsq(D, y, rcond=None)[0]
+    return 20 * math.log10(max(math.hypot(a, b), 1e-12))
+
+
+def sweep(fs, quick):
+    top = min(14.0, 0.4 * fs) if fs < 50 else 0.4 * fs
+    fine = np.arange(1.5, min(14.0, top) + 1e-9, 0.25 if quick else 0.1)
+    coarse = np.arange(15.0, top + 1e-9, 5.0 if quick else 1.0)
+    freqs = np.concatenate([fine, coarse])
+    t = np.arange(int(10 * fs)) / fs
+    tail = slice(int(5 * fs), None)
+    slow = np.sin(2 * np.pi * 0.2 * t)
+    rows = []
+    for fv in freqs:
+        f = AdaptivePrefilter(fs)
+        out = f.filter_info(slow + np.sin(2 * np.pi * fv * t))
+        y, tt = out.y[tail], t[tail]
+        rows.append((float(fv), tone_gain_db(y, tt, 0.2), tone_gain_db(y, tt, fv),
+                     float(out.delay_s[tail].max()), float(out.bandwidth_hz[-1])))
+    slow_db = [r[1] for r in rows]
+    vib_db = [r[2] for r in rows]
+    worst = max(rows, key=lambda r: r[2])
+    bank = design_bank(fs)
+    return {
+        "sample_rate_hz": fs, "vibration_range_hz": [1.5, round(float(freqs[-1]), 2)],
+        "tones": len(rows),
+        "slow_0p2hz_gain_db_range": [round(min(slow_db), 3), round(max(slow_db), 3)],
+        "worst_vibration_gain_db": round(worst[2], 2), "worst_at_hz": round(worst[0], 2),
+        "tones_failing_15db": int(sum(v > -15.0 for v in vib_db)),
+        "max_delay_s": round(max(r[3] for r in rows), 4),
+        "mean_delay_s": round(float(np.mean([r[3] for r in rows])), 4),
+        "constant_bank": {"bandwidth_hz": round(float(bank.bandwidths_hz[-1]), 3),
+                          "delay_s": round(float(bank.delays_s[-1]), 4)},
+        "banks": len(bank.filters),
+        "targets_met": bool(max(abs(v) for v in slow_db) <= 1.0 and worst[2] <= -15.0
+                            and max(r[3] for r in rows) <= 0.39),
+    }
+
+
+def figure8(quick):
+    fs, T = 43.0, 8.0
+    t = np.arange(int(2 * T * fs)) / fs
+    out = {}
+    for amp in (1.0, 1.5, 2.0):
+        follow, times, frac = 0, [], []
+        seeds = 5 if quick else 20
+        for seed in range(seeds):
+            rng = np.random.default_rng(seed)
+            x = amp * np.where(t < T, np.sin(2 * np.pi * 2 * t), np.sin(2 * np.pi * 3 * t)) \
+                + rng.normal(size=len(t))
+            f = AdaptivePrefilter(fs)
+            o = f.filter_info(x)
+            b3 = f.bank.index_for(2.75)
+            iT = int(T * fs)
+            hit = np.flatnonzero(o.bank[iT:] == b3)
+            if len(hit):
+                times.append(hit[0] / fs)
+                follow += int(hit[0] / fs <= 1.0)
+            frac.append(float(np.mean(o.bank[iT + int(fs):] == b3)))
+        out[f"amplitude_{amp}"] = {
+            "snr_db": round(10 * math.log10(amp ** 2 / 2), 1), "runs": seeds,
+            "followed_within_1s": follow,
+            "median_follow_s": round(float(np.median(times)), 3) if times else None,
+            "time_on_3hz_bank_after_1s": round(float(np.mean(frac)), 3)}
+    return out
+
+
+def tables(cfg, fs=43.0):
+    bank = design_bank(fs, cfg)
+    t1 = {}
+    t2 = {}
+    for f in bank.filters:
+        key = f"{f.bandwidth_hz:.2f}"
+        gains = f.response_db(PAPER_FREQS, fs)
+        t1[key] = {"stop_hz": f.stop_hz, "M": f.kaiser_taps - 1, "beta": f.kaiser_beta,
+                   "L": f.wavelet_level,
+                   "attenuation_db": {str(p): round(float(g), 1) for p, g in zip(PAPER_FREQS, gains)}}
+        t2[key] = round(f.delay_s(fs), 3)
+    return t1, t2
+
+
+def figure7():
+    fs = 43.0
+    noise = np.random.default_rng(0).normal(size=200000)
+    out = {}
+    k25 = signal.firwin(25, 2.0, window=("kaiser", 2.0), fs=fs)
+    k32 = signal.firwin(33, 2.0, window=("kaiser", 2.0), fs=fs)
+    for name, taps in (("kaiser_M24", k25), ("kaiser_M32", k32),
+                       ("kaiser_M24+sym4_L1", np.convolve(k25, wavelet_lowpass(1)))):
+        _, h = signal.freqz(taps, worN=[5.0, 8.0, 12.0], fs=fs)
+        y = signal.lfilter(taps, 1.0, noise)
+        out[name] = {"delay_s": round((len(taps) - 1) / 2 / fs, 3),
+                     "noise_std": round(float(np.std(y)), 4),
+                     "gain_db_5_8_12hz": [round(float(20 * np.log10(abs(v))), 1) for v in h]}
+    return out
+
+
+def cost(quick):
+    fs = 43.0
+    N = int(fs)
+    presets = preset_frequencies(fs)
+    rng = np.random.default_rng(1)
+    n = 600 if quick else 1500
+    x = -9.81 + np.sin(2 * np.pi * 3 * np.arange(n) / fs) + rng.normal(0, 0.5, n)
+    t0 = time.perf_counter()
+    ref = direct_sse(x, fs, presets, N)
+    t_direct = (time.perf_counter() - t0) / (n - N + 1)
+    # vectorised direct baseline: all windows at once, normal equations in numpy
+    t0 = time.perf_counter()
+    win = np.lib.stride_tricks.sliding_window_view(x, N)
+    tt = np.arange(N) / fs
+    vec = []
+    for f in presets:
+        D = np.column_stack([np.cos(2 * np.pi * f * tt), np.sin(2 * np.pi * f * tt), np.ones(N)])
+        theta = np.linalg.solve(D.T @ D, D.T @ win.T)
+        vec.append(np.sum((win.T - D @ theta) ** 2, axis=0))
+    t_vec = (time.perf_counter() - t0) / (n - N + 1)
+    fit = SlidingSineFit(fs, presets, N)
+    t0 = time.perf_counter()
+    res = fit.update(x[:, None])
+    t_rec_batch = (time.perf_counter() - t0) / n
+    fit = SlidingSineFit(fs, presets, N)
+    t0 = time.perf_counter()
+    parts = [fit.update(x[i:i + 1, None]).sse for i in range(n)]
+    t_rec_stream = (time.perf_counter() - t0) / n
+    rec = np.concatenate(parts)[N - 1:, 0, :]
+    diff = float(np.max(np.abs(rec - ref[N - 1:])))
+    diff_vec = float(np.max(np.abs(np.array(vec).T - ref[N - 1:])))
+    same_choice = bool(np.array_equal(np.argmin(rec, 1), np.argmin(ref[N - 1:], 1)))
+
+    out = {"fit_presets": len(presets), "fit_window": N,
+           "direct_lstsq_us_per_sample": round(t_direct * 1e6, 1),
+           "direct_vectorised_us_per_sample": round(t_vec * 1e6, 2),
+           "recursive_batch_us_per_sample": round(t_rec_batch * 1e6, 2),
+           "recursive_stream_us_per_sample": round(t_rec_stream * 1e6, 1),
+           "speedup_stream_vs_direct": round(t_direct / t_rec_stream, 1),
+           "speedup_batch_vs_direct": round(t_direct / t_rec_batch, 1),
+           "speedup_batch_vs_vectorised_direct": round(t_vec / t_rec_batch, 2),
+           "max_abs_sse_difference": diff, "max_abs_sse_difference_vectorised": diff_vec,
+           "same_dominant_choice": same_choice}
+    # 3-axis filter, streaming (one sample per call) and batch
+    for fsx in (43.0, 200.0):
+        m = 1000 if quick else 4000
+        X = rng.normal(size=(m, 3))
+        f = AdaptivePrefilter(fsx, channels=3)
+        t0 = time.perf_counter()
+        for i in range(m):
+            f.filter(X[i:i + 1])
+        stream = (time.perf_counter() - t0) / m
+        f = AdaptivePrefilter(fsx, channels=3)
+        t0 = time.perf_counter()
+        f.filter(X)
+        batch = (time.perf_counter() - t0) / m
+        # the pipeline component (accel adaptive + gyro constant) per ImuSample
+        comp, cache = PrefilterComponent(PrefilterConfig()), SensorCache()
+        samples = [ImuSample(time_s=i / fsx, log_time_s=i / fsx,
+                             specific_force_m_s2=tuple(X[i]), gyro_rad_s=tuple(X[i] * 0.1))
+                   for i in range(m)]
+        for s in samples[:100]:  # rate estimate + one-off design
+            comp.observe(s, cache)
+        t0 = time.perf_counter()
+        for s in samples[100:]:
+            comp.observe(s, cache)
+        comp_cost = (time.perf_counter() - t0) / (m - 100)
+        out[f"filter_3axis_{int(fsx)}hz"] = {
+            "stream_us_per_sample": round(stream * 1e6, 1),
+            "batch_us_per_sample": round(batch * 1e6, 2),
+            "component_us_per_imu_sample": round(comp_cost * 1e6, 1),
+            "component_cpu_fraction_at_rate": round(comp_cost * fsx, 4)}
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer tones, seeds and samples")
+    args = ap.parse_args(argv)
+    result = {}
+    design = {}
+    for fs in (43.0, 50.0, 100.0, 200.0, 400.0):
+        t0 = time.perf_counter()
+        bank = design_bank(fs)
+        design[str(fs)] = {"design_s": round(time.perf_counter() - t0, 2),
+                           "banks": len(bank.filters),
+                           "max_delay_s": round(float(bank.delays_s.max()), 4),
+                           "wavelet_levels": sorted({f.wavelet_level for f in bank.filters})}
+    result["design"] = design
+    result["targets"] = [sweep(fs, args.quick) for fs in (43.0, 100.0, 200.0)]
+    result["figure8"] = figure8(args.quick)
+    t1, t2 = tables(BankConfig())
+    w1, w2 = tables(BankConfig(min_wavelet_level=1))
+    result["table1"], result["table2"] = t1, t2
+    result["table1_sym4_forced"], result["table2_sym4_forced"] = w1, w2
+    result["figure7"] = figure7()
+    result["cost"] = cost(args.quick)
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
