@@ -19,7 +19,7 @@ import math
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, Iterable, List, Mapping, Sequence, Union
+from typing import Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -36,6 +36,9 @@ class TelemetryStream:
     log_time_s: np.ndarray
     fields: Dict[str, np.ndarray] = field(default_factory=dict)
     constants: Dict[str, float] = field(default_factory=dict)
+    #: sender; None = the vehicle's (write_tlog arguments). A GCS heartbeat uses 255/190.
+    system_id: Optional[int] = None
+    component_id: Optional[int] = None
 
     def __len__(self) -> int:
         return len(self.t_boot_s)
@@ -192,11 +195,17 @@ def write_tlog(path: Union[str, Path], streams: Sequence[TelemetryStream],
     counts: Dict[str, int] = {s.name: 0 for s in streams}
     pack_ts = struct.Struct(">Q").pack
     chunks: List[bytes] = []
+    # one sequence counter per sender, as each system numbers its own frames
+    seqs: Dict[tuple, int] = {}
     for j in order:
         s = streams[s_all[j]]
+        sender = (s.system_id if s.system_id is not None else system_id,
+                  s.component_id if s.component_id is not None else component_id)
+        mav.srcSystem, mav.srcComponent = sender
+        mav.seq = seqs.get(sender, 0)
         msg = ENCODERS[s.name](mav, s, int(k_all[j]))
         chunks.append(pack_ts(int(round(t_all[j] * 1e6))) + msg.pack(mav))
-        mav.seq = (mav.seq + 1) % 256  # pack() does not advance it (send() would)
+        seqs[sender] = (mav.seq + 1) % 256  # pack() does not advance it (send() would)
         counts[s.name] += 1
     Path(path).write_bytes(b"".join(chunks))
     return counts

@@ -43,8 +43,11 @@ def test_tlog_parses_with_pymavlink_without_bad_data(flight):
     for name in ("HEARTBEAT", "RAW_IMU", "SCALED_IMU2", "SCALED_PRESSURE", "GPS_RAW_INT",
                  "ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "WIND"):
         assert name in types, name
-    hb = next(m for m in msgs if m.get_type() == "HEARTBEAT")
-    assert (hb.type, hb.autopilot) == (1, 3)
+    hbs = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+    vehicle = [m for m in hbs if m.get_srcSystem() == 1]
+    assert vehicle and all((m.type, m.autopilot) == (1, 3) for m in vehicle)
+    # a ground station's heartbeat is in the log too, as in real tlogs
+    assert any((m.get_srcSystem(), m.type, m.autopilot) == (255, 6, 8) for m in hbs)
     # MAVLink 2 frames (magic 0xFD)
     raw = flight.tlog_path.read_bytes()
     assert raw[8] == 0xFD
@@ -89,10 +92,12 @@ def test_replays_through_companion_replay(flight, tmp_path):
 def test_same_seed_same_bytes(tmp_path):
     a = simulate("pattern", duration_s=5.0, seed=7, out_path=tmp_path / "a.tlog")
     b = simulate("pattern", duration_s=5.0, seed=7, out_path=tmp_path / "b.tlog")
-    c = simulate("pattern", duration_s=5.0, seed=8, out_path=tmp_path / "c.tlog")
+    c = simulate("pattern", duration_s=5.0, seed=6, out_path=tmp_path / "c.tlog")
     assert a.tlog_path.read_bytes() == b.tlog_path.read_bytes()
     assert a.truth_path.read_text() == b.truth_path.read_text()
     assert a.tlog_path.read_bytes() != c.tlog_path.read_bytes()
+    # the seed reaches JSBSim's turbulence too: the true flight itself differs
+    assert a.truth_path.read_text() != c.truth_path.read_text()
 
 
 def test_builtin_scenarios_listed():

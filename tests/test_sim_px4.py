@@ -31,8 +31,8 @@ def px4(tmp_path_factory):
 def test_px4_message_set_and_rates(px4):
     res, msgs = px4
     assert "BAD_DATA" not in msgs and "RAW_IMU" not in msgs
-    hb = msgs["HEARTBEAT"][0]
-    assert (hb.type, hb.autopilot) == (1, 12)
+    hb = [m for m in msgs["HEARTBEAT"] if m.get_srcSystem() == 1]
+    assert hb and all((m.type, m.autopilot) == (1, 12) for m in hb)
     imu = msgs["HIGHRES_IMU"]
     t = np.array([m.time_usec for m in imu]) / 1e6
     rate = (len(t) - 1) / (t[-1] - t[0])

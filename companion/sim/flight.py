@@ -104,7 +104,9 @@ def make_fdm(sc: Scenario, seed: int):
     finally:
         _restore(handles)
     fdm.set_dt(1.0 / sc.sim.integration_hz)
-    fdm["simulation/randomseed"] = int(seed + sc.atmosphere.turbulence_seed) % (2**31 - 1)
+    # JSBSim's engine is a minstd LCG, which treats seeds 0 and 1 alike: spread them
+    mixed = (int(seed) * 2654435761 + int(sc.atmosphere.turbulence_seed) * 40503) % (2**31 - 2)
+    fdm["simulation/randomseed"] = 1 + mixed
     ini = sc.initial
     wind = WindProfile(sc.atmosphere.wind)
     wn, we = wind.ned(ini.alt_msl_m)

@@ -179,5 +179,9 @@ def build_telemetry(sc: Scenario, trace: TruthTrace, seed: int):
     t_hb = t_of(hb_idx)
     streams.append(TelemetryStream("HEARTBEAT", t_hb, link_times(t_hb, sc, _rng(seed, "l_hb")), {},
                                    dict(HEARTBEAT_CONSTANTS[tel.profile])))
+    if tel.gcs_heartbeat:  # the GCS's own heartbeat, logged at its (receive) time
+        gcs_t = t_of(schedule(n, dt, 1.0, tel.sample_jitter_s, _rng(seed, "sched_gcs"), 0.5))
+        streams.append(TelemetryStream("HEARTBEAT", gcs_t, link_times(gcs_t, sc, _rng(seed, "l_gcs")),
+                                       {}, dict(HEARTBEAT_CONSTANTS["gcs"]), 255, 190))
     truth = truth_rows(trace, imu_idx, vib, fails)
     return streams, truth

@@ -94,6 +94,8 @@ class TelemetrySection:
     link_jitter_s: float = 0.008
     system_id: int = 1
     component_id: int = 1
+    #: a ground station's HEARTBEAT (sysid 255, MAV_TYPE_GCS) in the log, as real tlogs have
+    gcs_heartbeat: bool = True
 
 
 @dataclass(frozen=True)

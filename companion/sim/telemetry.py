@@ -56,4 +56,6 @@ HEARTBEAT_CONSTANTS = {
     # MAV_AUTOPILOT_PX4, AUTO.MISSION: main mode 4, sub mode 4 packed in custom_mode
     "px4": {"type": 1, "autopilot": 12, "base_mode": 0x80 | 0x10 | 0x08 | 0x01,
             "custom_mode": (4 << 16) | (4 << 24), "system_status": 4},
+    # the ground station: MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID
+    "gcs": {"type": 6, "autopilot": 8, "base_mode": 0, "custom_mode": 0, "system_status": 0},
 }
