@@ -78,6 +78,7 @@ class EkfComponent(Component):
         self._pos_acc = [0.0] * 6
         self._pos_dt = 0.0
         self._last_gnss_vel = None
+        self._held_vyz = (0.0, 0.0)
         self._speed_history = deque()
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0}
@@ -216,10 +217,17 @@ class EkfComponent(Component):
         self._pos_acc = [0.0] * 6
         self._pos_dt = 0.0
         pos.predict(mean_f, self.attitude.attitude(), mean_w, span)
+        if not self._gnss_outage(t):
+            # 10 s average of v_y^b, v_z^b while GNSS is valid (held in outages)
+            k = min(span / 10.0, 1.0)
+            _, vy, vz = pos.velocity_body
+            hy, hz = self._held_vyz
+            self._held_vyz = (hy + k * (vy - hy), hz + k * (vz - hz))
         if self._gnss_outage(t):
             period = 1.0 / self.config.perfect_measurement_rate_hz
             if self._last_perfect_s is None or t - self._last_perfect_s >= period * 0.999:
-                pos.update_perfect(self.config.perfect_measurement_r_m_s, t)
+                target = self._held_vyz if self.config.perfect_measurement_hold else (0.0, 0.0)
+                pos.update_perfect(self.config.perfect_measurement_r_m_s, t, target)
                 self._last_perfect_s = t
                 self.counters["perfect_updates"] += 1
 

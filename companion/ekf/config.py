@@ -83,6 +83,12 @@ class EkfConfig:
     #: "perfect measurement" v_y = v_z = 0 during outages: noise (m/s) and rate (Hz)
     perfect_measurement_r_m_s: float = 0.5
     perfect_measurement_rate_hz: float = 5.0
+    #: pseudo-measure the lateral/vertical body velocity *held* from before the
+    #: outage (a 10 s average while GNSS was valid) instead of exactly zero. The
+    #: thesis's zero assumes no sideslip and no vertical body velocity; at an angle
+    #: of attack α the body-z ground velocity is ≈ V·sin α (1.3 m/s at 25 m/s and
+    #: 3°), which a zero pseudo-measurement turns into a climb-rate error.
+    perfect_measurement_hold: bool = True
 
     # --- GNSS validation (eq. 27-28) ---
     #: history used for the quadratic prediction, s

@@ -142,10 +142,12 @@ class PositionEkf:
         self.last_velocity = self._innovation(time_s)
         return self.last_velocity
 
-    def update_perfect(self, std_m_s: float, time_s: float = 0.0) -> Innovation:
-        """"Perfect measurement" v_y^b = v_z^b = 0 during GNSS outages."""
+    def update_perfect(self, std_m_s: float, time_s: float = 0.0,
+                       target: Sequence[float] = (0.0, 0.0)) -> Innovation:
+        """"Perfect measurement" v_y^b = v_z^b = target (thesis: 0) during outages."""
         H = self._H_perfect
-        self._filter.update(np.zeros((2, 1)), lambda _x: H, lambda x: x[4:6],
+        z = np.array([[target[0]], [target[1]]])
+        self._filter.update(z, lambda _x: H, lambda x: x[4:6],
                             R=np.eye(2) * std_m_s ** 2)
         self.last_perfect = self._innovation(time_s)
         return self.last_perfect
