@@ -9,6 +9,7 @@ scalings live here, mirroring what ArduPilot and PX4 put on the wire:
   (ArduPilot's units; ``time_usec`` resp. ``time_boot_ms`` since boot).
 * HIGHRES_IMU (PX4): m/s^2, rad/s, gauss, abs/diff pressure hPa, pressure_alt m.
 * SCALED_PRESSURE: press_abs and press_diff hPa, temperature cdegC.
+* AOA_SSA (ArduPilot dialect): angle of attack and sideslip in degrees.
 * GPS_RAW_INT: degE7, mm, cm/s, cdeg; ATTITUDE rad, rad/s; GLOBAL_POSITION_INT degE7,
   mm, cm/s, cdeg; VFR_HUD m/s, deg, %; WIND: direction the wind comes *from*, deg.
 """
@@ -153,6 +154,12 @@ def _enc_wind(mav, s, k):
     return mav.wind_encode(direction, math.hypot(w[0], w[1]), float(-w[2]))
 
 
+def _enc_aoa_ssa(mav, s, k):
+    f = s.fields
+    return mav.aoa_ssa_encode(_us(s.t_boot_s[k]), math.degrees(float(f["aoa_rad"][k])),
+                              math.degrees(float(f["sideslip_rad"][k])))
+
+
 def _enc_heartbeat(mav, s, k):
     c = s.constants
     return mav.heartbeat_encode(int(c["type"]), int(c["autopilot"]), int(c["base_mode"]),
@@ -169,6 +176,7 @@ ENCODERS: Dict[str, Callable] = {
     "GLOBAL_POSITION_INT": _enc_global_position_int,
     "VFR_HUD": _enc_vfr_hud,
     "WIND": _enc_wind,
+    "AOA_SSA": _enc_aoa_ssa,
     "HEARTBEAT": _enc_heartbeat,
 }
 

@@ -92,3 +92,29 @@ def test_cli_bad_scenario_is_an_error_not_a_crash(tmp_path):
     from companion.cli import main
 
     assert main(["simulate", "--scenario", "nope", "--out", str(tmp_path / "x.tlog")]) == 2
+
+
+def test_optional_aoa_ssa_stream(tmp_path):
+    import dataclasses
+
+    from pymavlink import mavutil
+
+    from companion.sim import simulate
+
+    sc = load_scenario("turns_calm")
+    sc = sc.replace(telemetry=dataclasses.replace(sc.telemetry, aoa_ssa_hz=10.0))
+    res = simulate(sc, duration_s=8.0, seed=1, out_path=tmp_path / "aoa.tlog")
+    assert res.message_counts["AOA_SSA"] == 80
+    conn = mavutil.mavlink_connection(str(res.tlog_path))
+    msgs = []
+    while True:
+        m = conn.recv_match(type="AOA_SSA")
+        if m is None:
+            break
+        msgs.append(m)
+    truth = read_truth_csv(res.truth_path)
+    t = np.array([m.time_usec for m in msgs]) / 1e6
+    err = np.array([m.AOA for m in msgs]) - np.interp(t, truth["time_boot_s"], truth["aoa_deg"])
+    assert np.std(err) < 0.6 and abs(np.mean(err)) < 0.2
+    assert "AOA_SSA" not in simulate("turns_calm", duration_s=2.0,
+                                     out_path=tmp_path / "no.tlog").message_counts

@@ -179,6 +179,14 @@ def build_telemetry(sc: Scenario, trace: TruthTrace, seed: int):
     t_hb = t_of(hb_idx)
     streams.append(TelemetryStream("HEARTBEAT", t_hb, link_times(t_hb, sc, _rng(seed, "l_hb")), {},
                                    dict(HEARTBEAT_CONSTANTS[tel.profile])))
+    if tel.aoa_ssa_hz > 0:
+        aoa_idx = schedule(n, dt, tel.aoa_ssa_hz, tel.sample_jitter_s, _rng(seed, "sched_aoa"), 0.009)
+        r = _rng(seed, "aoa")
+        noise = np.radians(sens.ahrs.aoa_noise_deg)
+        t_aoa = t_of(aoa_idx)
+        streams.append(TelemetryStream("AOA_SSA", t_aoa, link_times(t_aoa, sc, _rng(seed, "l_aoa")), {
+            "aoa_rad": trace["alpha"][aoa_idx] + r.normal(0.0, noise, aoa_idx.size),
+            "sideslip_rad": trace["beta"][aoa_idx] + r.normal(0.0, noise, aoa_idx.size)}))
     if tel.gcs_heartbeat:  # the GCS's own heartbeat, logged at its (receive) time
         gcs_t = t_of(schedule(n, dt, 1.0, tel.sample_jitter_s, _rng(seed, "sched_gcs"), 0.5))
         streams.append(TelemetryStream("HEARTBEAT", gcs_t, link_times(gcs_t, sc, _rng(seed, "l_gcs")),

@@ -84,6 +84,9 @@ class TelemetrySection:
     global_position_hz: float = 4.0
     wind_hz: float = 2.0
     heartbeat_hz: float = 1.0
+    #: AOA_SSA (angle of attack / sideslip, ardupilotmega dialect) rate; 0 = not sent.
+    #: Models a vane (or the autopilot's estimate): truth + noise, sensors.ahrs.aoa_noise_deg
+    aoa_ssa_hz: float = 0.0
     #: autopilot scheduler jitter of sample times, std in seconds (quantised to
     #: integration steps, clipped to a third of the period). The real ArduPlane log in
     #: shared/data/real has RAW_IMU intervals of 43-158 ms (1st-99th percentile) at 10 Hz.
@@ -186,6 +189,7 @@ class AhrsSection:
     noise_deg: float = 0.05
     delay_s: float = 0.02
     wind_error_m_s: float = 0.6
+    aoa_noise_deg: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -357,6 +361,8 @@ def validate(sc: Scenario) -> None:
                  "heartbeat_hz"):
         if not 0 < getattr(tel, name) <= rate:
             raise ScenarioError(f"telemetry.{name}: must be in (0, integration_hz]")
+    if not 0 <= tel.aoa_ssa_hz <= rate:
+        raise ScenarioError("telemetry.aoa_ssa_hz: must be in [0, integration_hz]")
     if sc.atmosphere.turbulence not in TURBULENCE_LEVELS:
         raise ScenarioError(f"atmosphere.turbulence: {sc.atmosphere.turbulence!r} not in "
                             f"{sorted(TURBULENCE_LEVELS)}")
