@@ -30,7 +30,7 @@ from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
 from .gnss_validation import GnssValidator
 from .position import PositionEkf, gnss_velocity_ned
-from .rotations import dcm_body_to_ned
+from .rotations import TWO_PI, dcm_body_to_ned
 
 EKF_CHANNELS = (
     Channel("ekf_roll", "rad", "independent AHRS (dual-structure EKF) roll", "roll", "ekf_roll"),
@@ -108,7 +108,7 @@ class EkfComponent(Component):
             roll, pitch, yaw = att.attitude()
             values["ekf_roll"] = roll
             values["ekf_pitch"] = pitch
-            values["ekf_yaw"] = yaw if att.ekf.heading_initialized else None
+            values["ekf_yaw"] = (yaw % TWO_PI) if att.ekf.heading_initialized else None
             values["ekf_accel_aiding"] = 1.0 if att.accel_aiding else 0.0
             bx, by, bz = att.bias
             values["ekf_gyro_bias_x"] = bx
