@@ -37,6 +37,8 @@ from .samples import Sample, stream_key
 CONFIRM = 3
 #: gap inserted between the last pre-reboot sample and the first one after it
 REBOOT_GAP_S = 1.0
+#: receive time may step back this much (reordered frames) before it is garbage
+LOG_BACKSTEP_S = 5.0
 
 
 class TimeAligner:
@@ -48,14 +50,22 @@ class TimeAligner:
         self.max_log_jump_s = max_log_jump_s
         self.counters = Counter()
         self._last_log: Optional[float] = None
+        #: receive time before a big forward step, until later stamps confirm the step
+        self._log_before_jump: Optional[float] = None
+        self._log_confirmations = 0
+        #: a rejected receive time and how many rejected ones agreed with it since
+        self._log_candidate: Optional[Tuple[float, int]] = None
         self._offset: Optional[float] = None  # autopilot raw time - receive time
         self._recent_offsets: Deque[float] = deque(maxlen=20)
         self._epoch_offset = 0.0  # added to raw autopilot time (reboots)
-        self._candidate: Optional[Tuple[float, List[Tuple[float, Sample]]]] = None
+        #: a possible new autopilot clock: (offset, held [(raw, log_time, sample)])
+        self._candidate: Optional[Tuple[float, List[Tuple[float, float, Sample]]]] = None
         self._heap: List[Tuple[float, int, Sample]] = []
         self._seq = 0
         self._newest = -math.inf
         self._released: Dict[str, float] = {}
+        #: newest output time enqueued per stream (delayed deliveries, duplicates)
+        self._stream_newest: Dict[str, float] = {}
         self._last_out = -math.inf
 
     # -- public --------------------------------------------------------------
@@ -67,7 +77,13 @@ class TimeAligner:
         if math.isfinite(raw):
             self._timed(raw, log_time, sample)
         elif self._offset is not None:
-            self._enqueue(log_time + self._offset + self._epoch_offset, log_time, sample)
+            time_s = log_time + self._offset + self._epoch_offset
+            if time_s - self._newest > self.max_forward_jump_s:
+                # Timed by a receive stamp far ahead of all data: a garbage stamp (or the
+                # first frame after a gap); it cannot be placed, and would break ordering.
+                self.counters["time_outlier"] += 1
+            else:
+                self._enqueue(time_s, log_time, sample)
         else:
             self.counters["untimed_before_clock"] += 1
         return self._release(final=False)
@@ -88,12 +104,51 @@ class TimeAligner:
         if not math.isfinite(log_time):
             self.counters["bad_log_time"] += 1
             return last if last is not None else 0.0
-        if last is not None and (log_time - last > self.max_log_jump_s or last - log_time > 5.0):
-            self.counters["bad_log_time"] += 1
-            return last
-        if last is None or log_time > last:
+        if last is None:
             self._last_log = log_time
-        return log_time
+            return log_time
+        step = log_time - last
+        if -LOG_BACKSTEP_S <= step <= self.max_log_jump_s:
+            if step > self.max_forward_jump_s:
+                # A link gap, or one garbage stamp: remember the clock from before, so
+                # that the next stamps can still prove the step was garbage.
+                self._log_before_jump, self._log_confirmations = last, 0
+            elif self._log_before_jump is not None:
+                self._log_confirmations += 1
+                if self._log_confirmations >= CONFIRM:
+                    self._log_before_jump = None
+            self._log_candidate = None
+            if step > 0:
+                self._last_log = log_time
+            return log_time
+        self.counters["bad_log_time"] += 1
+        before = self._log_before_jump
+        if before is not None and -LOG_BACKSTEP_S <= log_time - before <= self.max_forward_jump_s:
+            # Back on the clock from before the forward step: that stamp was garbage
+            # (without this, one bad stamp froze the receive time for the rest of the log).
+            self._last_log, self._log_before_jump = max(before, log_time), None
+            return log_time
+        cand = self._log_candidate
+        if cand is not None and -LOG_BACKSTEP_S <= log_time - cand[0] <= self.max_forward_jump_s:
+            if cand[1] + 1 >= CONFIRM:
+                # Consistent stamps far from the old clock: the receive clock stepped
+                # (two sessions in one file). Follow it.
+                self.counters["log_clock_step"] += 1
+                self._rebase_offset(last - log_time)
+                self._last_log, self._log_candidate, self._log_before_jump = log_time, None, None
+                return log_time
+            self._log_candidate = (max(cand[0], log_time), cand[1] + 1)
+        else:
+            self._log_candidate = (log_time, 1)
+        return last
+
+    def _rebase_offset(self, shift: float) -> None:
+        """The receive clock stepped: the autopilot clock did not, so the offset
+        between them moves by ``shift`` (else the step would look like a reboot)."""
+        if self._offset is not None:
+            self._offset += shift
+            self._recent_offsets = deque((o + shift for o in self._recent_offsets),
+                                         maxlen=self._recent_offsets.maxlen)
 
     # -- autopilot time ------------------------------------------------------
     def _timed(self, raw: float, log_time: float, sample: Sample) -> None:
@@ -102,36 +157,57 @@ class TimeAligner:
             self._accept_offset(offset)
             self._enqueue(raw + self._epoch_offset, log_time, sample)
             return
+        key = stream_key(sample)
+        stream_newest = self._stream_newest.get(key)
+        time_s = raw + self._epoch_offset
+        if stream_newest is not None and time_s == stream_newest:
+            # An exact repeat: drop it here, before it can touch the clock estimates.
+            self.counters["duplicate"] += 1
+            return
+        if (offset - self._offset < -self.reboot_backstep_s and stream_newest is not None
+                and stream_newest < time_s <= self._newest + self.max_forward_jump_s):
+            # Received late but newer than this stream's last sample: a buffered link
+            # flushing its backlog, not a reboot (after a reboot a stream's time goes
+            # back). Kept on the current clock; the release drops what is too late.
+            self.counters["delayed_delivery"] += 1
+            self._enqueue(time_s, log_time, sample)
+            return
         if self._candidate is not None:
             cand_offset, held = self._candidate
-            if abs(offset - cand_offset) < self.reboot_backstep_s:
-                held.append((raw, sample))
+            step = raw - held[-1][0]
+            if (abs(offset - cand_offset) < self.reboot_backstep_s
+                    and -self.reboot_backstep_s <= step <= self.max_forward_jump_s):
+                held.append((raw, log_time, sample))
                 if len(held) >= CONFIRM:
                     self._adopt_candidate(cand_offset, held)
                 return
-            if self._agrees(offset):
+            if self._agrees(offset, raw):
                 # Back on the old clock: the candidate was a stray stamp.
                 self.counters["time_outlier"] += len(held)
                 self._candidate = None
             else:
-                self._candidate = (offset, [(raw, sample)])
+                self._candidate = (offset, [(raw, log_time, sample)])
                 return
-        if self._agrees(offset):
+        if self._agrees(offset, raw):
             self._accept_offset(offset)
             self._enqueue(raw + self._epoch_offset, log_time, sample)
         else:
-            self._candidate = (offset, [(raw, sample)])
+            self._candidate = (offset, [(raw, log_time, sample)])
 
-    def _agrees(self, offset: float) -> bool:
+    def _agrees(self, offset: float, raw: float) -> bool:
+        """Same clock as before: the offset to receive time holds, and the time does
+        not leap ahead of everything seen (a DataFlash stamp moves both together)."""
         delta = offset - self._offset
-        return -self.reboot_backstep_s <= delta <= self.max_forward_jump_s
+        if not -self.reboot_backstep_s <= delta <= self.max_forward_jump_s:
+            return False
+        return raw + self._epoch_offset - self._newest <= self.max_forward_jump_s
 
     def _accept_offset(self, offset: float) -> None:
         self._recent_offsets.append(offset)
         # Least-delayed frame = largest (autopilot - receive) offset in the window.
         self._offset = max(self._recent_offsets)
 
-    def _adopt_candidate(self, cand_offset: float, held: List[Tuple[float, Sample]]) -> None:
+    def _adopt_candidate(self, cand_offset: float, held: List[Tuple[float, float, Sample]]) -> None:
         old_offset = self._offset
         self._candidate = None
         self._recent_offsets.clear()
@@ -143,9 +219,9 @@ class TimeAligner:
             self._epoch_offset = (last + REBOOT_GAP_S) - first_raw
         else:
             self.counters["time_jump"] += 1
-        for raw, sample in held:
-            self._accept_offset(raw - sample.log_time_s)
-            self._enqueue(raw + self._epoch_offset, self._sanitise_log_time(sample.log_time_s), sample)
+        for raw, log_time, sample in held:  # log times were sanitised on arrival
+            self._accept_offset(raw - log_time)
+            self._enqueue(raw + self._epoch_offset, log_time, sample)
 
     # -- ordering ------------------------------------------------------------
     def _enqueue(self, time_s: float, log_time: float, sample: Sample) -> None:
@@ -155,6 +231,9 @@ class TimeAligner:
         heapq.heappush(self._heap, (time_s, self._seq, sample))
         if time_s > self._newest:
             self._newest = time_s
+        key = stream_key(sample)
+        if time_s > self._stream_newest.get(key, -math.inf):
+            self._stream_newest[key] = time_s
 
     def _release(self, final: bool) -> List[Sample]:
         out: List[Sample] = []

@@ -33,15 +33,27 @@ class LogSource:
             raise FileNotFoundError(f"{self.path}: no such log")
         self.size_bytes = self.path.stat().st_size
         self.kind = "bin" if self.path.suffix.lower() in (".bin", ".log") else "tlog"
-        self._conn = self._open()
         self.messages_read = 0
         self.read_errors = 0
+        #: why the file could not be opened at all (then it reads as empty), else None
+        self.open_error: Optional[str] = None
+        try:
+            self._conn = self._open()
+        except Exception as exc:  # noqa: BLE001 - DFReader raises bare Exception on a corrupt FMT
+            # DataFlash is indexed at open; a corrupt format record makes the whole file
+            # unreadable to pymavlink. Count it and read nothing rather than crash.
+            self._conn = None
+            self.read_errors = 1
+            self.open_error = f"{type(exc).__name__}: {exc}"
+            log.error("%s: cannot read this log (%s)", self.path, self.open_error)
 
     def _open(self):
         if self.kind == "bin":
             return mavutil.mavlink_connection(str(self.path), zero_time_base=True)
-        conn = mavutil.mavlink_connection(str(self.path), robust_parsing=True, dialect="ardupilotmega")
-        return conn
+        # The streaming reader, not mavlink_connection's mmap one: that pre-scans the
+        # whole file at open and raises on corrupt frames (found by tests/test_fuzz_logs.py).
+        mavutil.set_dialect("ardupilotmega")
+        return mavutil.mavlogfile(str(self.path), robust_parsing=True)
 
     @property
     def bytes_read(self) -> int:
@@ -57,10 +69,12 @@ class LogSource:
 
     def __iter__(self) -> Iterator[Tuple[object, float]]:
         conn = self._conn
+        if conn is None:
+            return
         while True:
             try:
                 msg = conn.recv_msg() if self.kind == "tlog" else conn.recv_msg()
-            except (OSError, ValueError, IndexError, KeyError, TypeError, AttributeError) as exc:
+            except Exception as exc:  # noqa: BLE001 - third-party parser on untrusted bytes
                 # pymavlink can raise on a frame cut off at the end of the file or on
                 # garbage it half-recognises; count it and carry on from there.
                 self.read_errors += 1
@@ -78,6 +92,8 @@ class LogSource:
             yield msg, log_time
 
     def close(self) -> None:
+        if self._conn is None:
+            return
         try:
             self._conn.close()
         except Exception:  # pragma: no cover - closing a file never matters
