@@ -173,17 +173,18 @@ def expand_pattern(m: Manoeuvre) -> List[Tuple[Manoeuvre, str]]:
     d = -1.0 if m.direction == "left" else 1.0
     leg, bank = m.leg_s, m.bank_deg
     ias = m.ias_m_s if m.ias_m_s is not None else 40.0
+    turn = dict(kind="turn", bank_deg=bank, turn_deg=90 * d, ias_m_s=ias)
     out = [
         (Manoeuvre(kind="level", duration_s=leg, ias_m_s=ias), "pattern_upwind"),
-        (Manoeuvre(kind="turn", bank_deg=bank, turn_deg=90 * d), "pattern_crosswind_turn"),
+        (Manoeuvre(**turn), "pattern_crosswind_turn"),
         (Manoeuvre(kind="level", duration_s=0.6 * leg), "pattern_crosswind"),
-        (Manoeuvre(kind="turn", bank_deg=bank, turn_deg=90 * d), "pattern_downwind_turn"),
+        (Manoeuvre(**turn), "pattern_downwind_turn"),
         (Manoeuvre(kind="level", duration_s=1.2 * leg), "pattern_downwind"),
-        (Manoeuvre(kind="descent", throttle=0.25, ias_m_s=ias - 3), "pattern_downwind_descent"),
-        (Manoeuvre(kind="turn", bank_deg=bank, turn_deg=90 * d), "pattern_base_turn"),
-        (Manoeuvre(kind="descent", throttle=0.2), "pattern_base"),
-        (Manoeuvre(kind="turn", bank_deg=bank, turn_deg=90 * d), "pattern_final_turn"),
-        (Manoeuvre(kind="descent", throttle=0.2), "pattern_final"),
+        (Manoeuvre(kind="descent", throttle=0.25, ias_m_s=ias - 2), "pattern_downwind_descent"),
+        (Manoeuvre(**turn), "pattern_base_turn"),
+        (Manoeuvre(kind="descent", throttle=0.2, ias_m_s=ias - 2), "pattern_base"),
+        (Manoeuvre(**turn), "pattern_final_turn"),
+        (Manoeuvre(kind="descent", throttle=0.2, ias_m_s=ias - 2), "pattern_final"),
         (Manoeuvre(kind="climb", throttle=1.0, ias_m_s=ias), "pattern_go_around"),
     ]
     # altitude targets for the descent steps and the climb back to circuit height

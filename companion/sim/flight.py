@@ -117,6 +117,11 @@ def make_fdm(sc: Scenario, seed: int):
     fdm["ic/psi-true-deg"] = ini.heading_deg
     fdm["ic/vc-kts"] = ini.ias_m_s / KT
     fdm["ic/gamma-deg"] = 0.0
+    if ini.payload_kg > 0:
+        try:
+            fdm["inertia/pointmass-weight-lbs[1]"] = ini.payload_kg / 0.45359237
+        except Exception:  # pragma: no cover - an aircraft without a second point mass
+            pass
     configure_turbulence(fdm, sc.atmosphere, seed)
     handles = _silence_jsbsim()
     try:

@@ -53,6 +53,9 @@ class InitialSection:
     terrain_msl_m: float = 430.0
     heading_deg: float = 90.0
     ias_m_s: float = 50.0
+    #: extra load (passenger + baggage) on the c172p's second seat point mass; with it
+    #: the aircraft weighs ~2210 lb and climbs at a C172-like 4-5 m/s at full power
+    payload_kg: float = 150.0
 
 
 @dataclass(frozen=True)
