@@ -28,6 +28,7 @@ class ReportParser(HTMLParser):
         self._row = None
         self._cell = None
         self.images = {}
+        self.error_rows = {}  # estimate column -> errors_<axis>.png that has its row
         self.external = []
         self.scripts_with_src = 0
 
@@ -45,6 +46,9 @@ class ReportParser(HTMLParser):
             self._row = []
         elif tag in ("td", "th") and self._row is not None:
             self._cell = {"text": "", **a}
+        elif tag == "figure" and a.get("data-columns"):
+            for column in a["data-columns"].split():
+                self.error_rows[column] = a.get("id")
         elif tag == "img":
             self.images[a.get("data-file")] = a.get("src", "")
 
@@ -121,9 +125,10 @@ def test_report_content_matches_summary(rendered):
     assert html_path == out_dir / "report.html"
     parser = check_report_content(out_dir, html_path)
     names = set(parser.images)
-    for column in ("roll_yaw_rate_deg", "roll_track_rate_deg", "pitch_accel_deg",
-                   "heading_gps_wind_deg", "ekf_roll_deg", "ekf_pitch_deg", "ekf_yaw_deg"):
-        assert f"error_{column}.png" in names
+    expected = {"roll_yaw_rate_deg": "roll", "roll_track_rate_deg": "roll", "ekf_roll_deg": "roll",
+                "roll_deg": "roll", "pitch_accel_deg": "pitch", "ekf_pitch_deg": "pitch", "pitch_deg": "pitch",
+                "heading_gps_wind_deg": "heading", "ekf_yaw_deg": "heading", "heading_deg": "heading"}
+    assert parser.error_rows == {c: f"errors_{axis}.png" for c, axis in expected.items()}
     assert {"prefilter_bandwidth.png", "prefilter_spectrogram.png"} <= names
     # rows of the paper that this replay lacks are listed as such
     table = {row[3]["text"]: row[-1]["text"] for row in parser.tables["accuracy"][1:]}
@@ -158,7 +163,7 @@ def test_new_estimator_columns_are_discovered(tmp_path):
     assert by_column["roll_brand_new_deg"] == "roll"
     assert "health_mask" not in by_column and "accel_bandwidth_hz" not in by_column
     parser = parse_report(render_report(out_dir))
-    assert "error_roll_brand_new_deg.png" in parser.images
+    assert parser.error_rows["roll_brand_new_deg"] == "errors_roll.png"
     row = accuracy_by_column(parser)["roll_brand_new_deg"]
     assert row["rms"]["data-value"] == ""  # not scored by the summary: not re-scored here
     assert "prefilter_spectrogram.png" not in parser.images  # no raw/filtered accel columns
@@ -206,7 +211,10 @@ def test_bad_folder_still_renders(tmp_path):
 def test_cli_renders_and_rejects_non_output_folder(tmp_path, capsys):
     from companion.cli import main
 
-    out_dir = write_synthetic_outputs(tmp_path / "cli", duration_s=5.0, with_accel=False)
+    out_dir = tmp_path / "cli"  # a replay with no rows: the CLI routing is what is tested
+    out_dir.mkdir()
+    (out_dir / "estimates.csv").write_text("time_boot_s,log_time_s,roll_deg\n")
+    (out_dir / "summary.json").write_text('{"input": "x.tlog", "estimators": {}}')
     assert main(["report", str(out_dir)]) == 0
     assert (out_dir / "report.html").exists()
     assert str(out_dir / "report.html") in capsys.readouterr().out

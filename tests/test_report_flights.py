@@ -4,7 +4,6 @@ replay outputs (``companion.replay.replay_log``), content checked against summar
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import pytest
@@ -38,7 +37,7 @@ def test_real_flight_report(real_report):
     # every scored column with a reference gets its own error trace + histogram
     for column, entry in summary["estimators"].items():
         if entry.get("rms_deg") is not None:
-            assert f"error_{column}.png" in parser.images, column
+            assert column in parser.error_rows, column
     # the injected AHRS loss is listed at log start + 60 s
     inj = parser.tables["injections"][1]
     assert inj[0]["text"] == "ahrs:loss@60"
@@ -50,18 +49,23 @@ def test_real_flight_report(real_report):
 
 
 def test_real_flight_report_is_reproducible(real_report, tmp_path):
-    out_dir, html_path = real_report
-    again = tmp_path / "again"
-    second = _replay_and_render(ALFA, again, ["ahrs:loss@60"])
-    assert (again / "estimates.csv").read_bytes() == (out_dir / "estimates.csv").read_bytes()
-    for png in out_dir.glob("*.png"):
-        assert (again / png.name).read_bytes() == png.read_bytes(), png.name
-    # identical except the wall-clock facts of the run (wall time, realtime factor)
-    def without_wall_clock(text: str) -> str:
-        return re.sub(r"<tr><td>(wall_time_s|realtime_factor)</td>.*?</tr>", "", text)
+    """Same log, same numbers: a second replay gives identical rows, events and scores,
+    hence the same accuracy table. (That identical CSVs give byte-identical figures
+    and HTML is checked in test_report.py without a second expensive render here.)"""
+    from companion.replay import replay_log
+    from companion.report.data import load_outputs
+    from companion.report.render import _accuracy_table
 
-    assert without_wall_clock(second.read_text()) == without_wall_clock(html_path.read_text())
-    assert parse_report(second).tables["accuracy"] == parse_report(html_path).tables["accuracy"]
+    out_dir, _ = real_report
+    again = tmp_path / "again"
+    replay_log(ALFA, again, injections=["ahrs:loss@60"])
+    for name in ("estimates.csv", "events.jsonl"):
+        assert (again / name).read_bytes() == (out_dir / name).read_bytes(), name
+    first, second = (json.loads((d / "summary.json").read_text()) for d in (out_dir, again))
+    for wall_clock in ("wall_time_s", "realtime_factor", "input"):
+        first.pop(wall_clock), second.pop(wall_clock)
+    assert first == second
+    assert _accuracy_table(load_outputs(again)) == _accuracy_table(load_outputs(out_dir))
 
 
 def test_simulated_flight_report(tmp_path):

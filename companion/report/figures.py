@@ -39,6 +39,7 @@ class Figure_:
     title: str
     caption: str
     png: bytes
+    columns: tuple = ()  # estimate columns drawn with their own error row
 
 
 def png_bytes(fig: Figure) -> bytes:
@@ -173,46 +174,61 @@ def attitude_figure(outputs: ReplayOutputs, axis: str, injections, colors) -> Op
     return Figure_(f"attitude_{axis}.png", f"{axis.capitalize()} over time", caption, png_bytes(fig))
 
 
-def error_figure(outputs: ReplayOutputs, est: Estimator, color: str, injections,
-                 scored: Optional[dict]) -> Optional[Figure_]:
-    err, ref_label = error_of(outputs, est)
-    if err is None:
-        return None
-    t = outputs.time_s
-    unit = "deg" if est.unit == "deg" else "m/s"
-    fig, axes = _new(1, 2, height=2.8, gridspec_kw={"width_ratios": (3.2, 1.0)})
-    trace, hist = axes[0]
-    trace.plot(*finite_series(t, err), color=color, linewidth=0.8)
-    trace.axhline(0.0, color="black", linewidth=0.6)
-    _mark_faults(trace, injections, [], float(t[-1]))
-    trace.set_xlim(float(t[0]), float(t[-1]))
-    trace.set_xlabel("autopilot time [s]")
-    trace.set_ylabel(f"error [{unit}]")
-    trace.grid(True, alpha=0.3)
-    finite = err[np.isfinite(err)]
-    if finite.size:
-        spread = float(np.ptp(finite))
-        centre = float(np.median(finite))
-        # a (near-)constant error would make 60 zero-width bins
-        span = (centre - 0.5, centre + 0.5) if spread < 1e-6 * max(1.0, abs(centre)) else None
-        hist.hist(finite, bins=60, range=span, color=color, alpha=0.85, histtype="stepfilled")
-    else:
-        hist.text(0.5, 0.5, "no samples with a reference", ha="center", transform=hist.transAxes)
-    hist.set_xlabel(f"error [{unit}]")
-    hist.set_ylabel("epochs")
-    hist.grid(True, alpha=0.3)
-    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.17, wspace=0.18)
+def _error_stats(scored: Optional[dict], finite: np.ndarray) -> str:
     if scored and isinstance(scored.get("rms_deg"), (int, float)):
-        stats = f"summary RMS {scored['rms_deg']:.2f}, max {scored.get('max_deg', float('nan')):.2f}"
-    elif finite.size:
-        stats = f"RMS {np.sqrt(np.mean(finite ** 2)):.2f} (from estimates.csv rows)"
-    else:
-        stats = "no overlap with the reference"
-    trace.set_title(f"{est.column} \u2212 {ref_label}   ({stats})", fontsize=10)
-    return Figure_(f"error_{est.column}.png", f"Error of {est.column}",
-                   f"Error trace (left) and histogram (right) of {est.column} against "
-                   f"{ref_label}; {finite.size} epochs with both values.",
-                   png_bytes(fig))
+        mx = scored.get("max_deg")
+        return f"summary RMS {scored['rms_deg']:.2f}" + (f", max {mx:.2f}" if isinstance(mx, (int, float)) else "")
+    if finite.size:
+        return f"not scored in summary; RMS over CSV rows {np.sqrt(np.mean(finite ** 2)):.2f}"
+    return "no overlap with the reference"
+
+
+def errors_figure(outputs: ReplayOutputs, axis: str, estimators: Sequence[Estimator], colors: Dict[str, str],
+                  injections, scored: Dict[str, dict]) -> Optional[Figure_]:
+    """One row per estimator of an axis: error trace over time (left) and error
+    histogram (right), against the axis's reference."""
+    t = outputs.time_s
+    rows = []
+    for est in estimators:
+        err, ref_label = error_of(outputs, est)
+        if err is not None:
+            rows.append((est, err, ref_label))
+    if not rows or len(t) == 0:
+        return None
+    fig, axes = _new(len(rows), 2, height=2.1, sharex="col", gridspec_kw={"width_ratios": (3.2, 1.0)})
+    for i, (est, err, ref_label) in enumerate(rows):
+        trace, hist = axes[i]
+        color = colors.get(est.column, "#000080")
+        unit = "deg" if est.unit == "deg" else "m/s"
+        trace.plot(*finite_series(t, err), color=color, linewidth=0.8)
+        trace.axhline(0.0, color="black", linewidth=0.6)
+        _mark_faults(trace, injections, [], float(t[-1]))
+        trace.set_xlim(float(t[0]), float(t[-1]))
+        trace.set_ylabel(f"error [{unit}]")
+        trace.grid(True, alpha=0.3)
+        finite = err[np.isfinite(err)]
+        if finite.size:
+            spread = float(np.ptp(finite))
+            centre = float(np.median(finite))
+            # a (near-)constant error would make 60 zero-width bins
+            span = (centre - 0.5, centre + 0.5) if spread < 1e-6 * max(1.0, abs(centre)) else None
+            hist.hist(finite, bins=60, range=span, color=color, alpha=0.85, histtype="stepfilled")
+        else:
+            hist.text(0.5, 0.5, "no samples with a reference", ha="center", transform=hist.transAxes)
+        hist.set_ylabel("epochs")
+        hist.grid(True, alpha=0.3)
+        trace.set_title(f"{est.column} \u2212 {ref_label}   ({_error_stats(scored.get(est.column), finite)}; "
+                        f"{finite.size} epochs)", fontsize=9, loc="left")
+    axes[-1][0].set_xlabel("autopilot time [s]")
+    axes[-1][1].set_xlabel("error")
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.06, right=0.98, top=1.0 - 0.35 / height, bottom=0.5 / height,
+                        hspace=0.45, wspace=0.15)
+    names = ", ".join(est.column for est, _, _ in rows)
+    return Figure_(f"errors_{axis}.png", f"{axis.capitalize()} errors per estimator",
+                   f"Error (estimate minus reference) over time (left) and its histogram (right), one row "
+                   f"per estimator: {names}. Titles give the RMS and max from summary.json.",
+                   png_bytes(fig), tuple(est.column for est, _, _ in rows))
 
 
 def _interp_nan(values: np.ndarray) -> np.ndarray:

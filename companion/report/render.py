@@ -148,11 +148,11 @@ def build_figures(outputs: ReplayOutputs, injections, notes: dict) -> List[figur
     out: List[Optional[figures.Figure_]] = []
     for axis in AXES:
         out.append(figures.attitude_figure(outputs, axis, injections, colors))
-    virtual = [Estimator(VIRTUAL_COLUMN[a], a, "deg") for a in AXES if VIRTUAL_COLUMN[a] in outputs.numeric]
-    for est in virtual:  # how well the virtual output stands in for the recorded attitude
-        out.append(figures.error_figure(outputs, est, "#000080", injections, scored.get(est.column)))
-    for est in outputs.estimators:
-        out.append(figures.error_figure(outputs, est, colors[est.column], injections, scored.get(est.column)))
+    for axis in AXES + ("track", "groundspeed"):
+        # the virtual output first: how well it stands in for the recorded attitude
+        group = ([Estimator(VIRTUAL_COLUMN[axis], axis, "deg")] if VIRTUAL_COLUMN.get(axis) in outputs.numeric
+                 else []) + outputs.estimators_on(axis)
+        out.append(figures.errors_figure(outputs, axis, group, colors, injections, scored))
     out.append(figures.bandwidth_figure(outputs, injections))
     series, why_not = accel_series(outputs)
     notes["spectrogram"] = why_not
@@ -201,7 +201,7 @@ def render_report(out_dir: Path) -> Path:
                  f"Paper column: {html.esc(CITATION)} (flight tests of a light aircraft at 10 Hz; "
                  "the paper heads it \u201cmean square error value [deg]\u201d). Click a header to sort.</p>")
     sections = [("Attitude over time", lambda f: f.name.startswith("attitude_")),
-                ("Errors per estimator", lambda f: f.name.startswith("error_")),
+                ("Errors per estimator", lambda f: f.name.startswith("errors_")),
                 ("Pre-filter", lambda f: f.name.startswith("prefilter_")),
                 ("Health", lambda f: f.name.startswith("health_"))]
     for heading, wanted in sections:
@@ -210,7 +210,8 @@ def render_report(out_dir: Path) -> Path:
         if not chosen:
             parts.append(f'<p class="note">{_missing_note(heading, outputs, notes)}</p>')
         for fig in chosen:
-            parts.append(f'<figure id="{html.esc(fig.name)}">{html.img(fig.png, fig.title, fig.name)}'
+            columns = f' data-columns="{html.esc(" ".join(fig.columns))}"' if fig.columns else ""
+            parts.append(f'<figure id="{html.esc(fig.name)}"{columns}>{html.img(fig.png, fig.title, fig.name)}'
                          f"<figcaption><b>{html.esc(fig.title)}</b> ({html.esc(fig.name)}). "
                          f"{html.esc(fig.caption)}</figcaption></figure>")
         if heading == "Pre-filter" and chosen and not any(f.name == "prefilter_spectrogram.png" for f in chosen):
