@@ -3,8 +3,6 @@ truth sidecar's ``failure`` column, over exactly their scheduled windows."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 

@@ -3,7 +3,6 @@ geometry are what the docstrings say."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np

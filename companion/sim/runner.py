@@ -4,7 +4,6 @@ MAVLink 2 ``.tlog`` and the ``.truth.csv`` sidecar."""
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Union

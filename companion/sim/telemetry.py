@@ -16,9 +16,7 @@ jitter), so log time is always a little after the autopilot time, as on a real l
 
 from __future__ import annotations
 
-import math
 from datetime import datetime
-from typing import Dict, List
 
 import numpy as np
 
