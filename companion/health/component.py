@@ -236,7 +236,9 @@ class HealthMonitor(Component):
         if not active:
             return {"sensor": None, "reason": "all cross-checks consistent", "active": []}
         groups = [active]
-        iso = isolate(residual_sources, active, available, ESTIMATE_SOURCES)
+        indirect = {n for n, src in residual_sources.items() if ESTIMATE_SOURCES & set(src)}
+        kw = dict(indirect=indirect, general=("imu",))
+        iso = isolate(residual_sources, active, available, ESTIMATE_SOURCES, **kw)
         results = []
         if iso.sensor is None:
             # prior knowledge: residuals touching an already-doubted sensor stay its own
@@ -249,7 +251,7 @@ class HealthMonitor(Component):
                     results.append((s, mine, f"{', '.join(mine)} still inconsistent"))
                     rest = [n for n in rest if n not in mine]
             if rest and len(rest) < len(active):
-                iso2 = isolate(residual_sources, rest, available, ESTIMATE_SOURCES)
+                iso2 = isolate(residual_sources, rest, available, ESTIMATE_SOURCES, **kw)
                 if iso2.sensor is not None:
                     results.append((iso2.sensor, list(iso2.active), iso2.reason))
             groups = [r[1] for r in results]

@@ -131,7 +131,10 @@ def fold(name: str, sources: Tuple[str, ...], statuses: Iterable[ResidualStatus]
 class CrossCheckSpecs:
     """Residual specs per check family (units in each check's residual unit)."""
 
-    gyro: ResidualSpec = ResidualSpec(sigma_floor=0.01, learn_offset=True, filter_tau_s=0.6)
+    #: raw gyro vs bias-corrected AHRS rates: the offset (gyro bias) is learned in
+    #: warm-up, then only very slowly, so a bias step is not absorbed
+    gyro: ResidualSpec = ResidualSpec(sigma_floor=0.01, learn_offset=True, filter_tau_s=0.6,
+                                      offset_tau_s=900.0)
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     imu_pair: ResidualSpec = ResidualSpec(sigma_floor=0.05, learn_offset=True)
     airspeed: ResidualSpec = ResidualSpec(sigma_floor=0.7, filter_tau_s=1.0)

@@ -13,7 +13,8 @@ one rule over pairwise residuals (a residual compares two or more sources):
 
 Rule (single-fault assumption): the candidates are the sources that appear in
 *every* active residual; among them, the one with the fewest residuals that are
-available but quiet (each such residual is evidence that the source is fine) wins.
+available but quiet (each such residual is evidence that the source is fine) wins
+- direct comparisons first, residuals through an estimator only as a tie-break.
 A tie between a hardware source and an estimate goes to the hardware (architecture
 C); any other tie is ambiguous and names no source.
 """
@@ -56,17 +57,24 @@ def architecture_of(sources: Iterable[str], estimates: Iterable[str]) -> str:
 
 
 def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str],
-            available: Iterable[str], estimates: Iterable[str] = ()) -> Isolation:
+            available: Iterable[str], estimates: Iterable[str] = (),
+            indirect: Iterable[str] = (), general: Iterable[str] = ()) -> Isolation:
     """Name the single source that explains the active residuals.
 
     ``residual_sources``: residual name -> the sources it compares.
     ``active``: residuals over their threshold now. ``available``: residuals that
     could be evaluated now (active ones included). ``estimates``: sources that are
-    analytical estimates rather than hardware.
+    analytical estimates rather than hardware. ``indirect``: residuals that pass
+    through an estimator (which may be insensitive to a fault, e.g. an EKF that
+    estimates gyro bias): a quiet one exonerates less than a quiet direct
+    comparison, so they only break ties. ``general``: sources implied by more
+    specific ones (``imu`` by ``accel``/``gyro``): on a tie the specific one wins.
     """
     active = tuple(sorted(set(active)))
     available = set(available) | set(active)
     estimates = set(estimates)
+    indirect = set(indirect)
+    general = set(general)
     if not active:
         return Isolation(None, "", (), (), (), "no residual over threshold")
     candidate_sets = [set(residual_sources[name]) for name in active]
@@ -80,21 +88,28 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     def quiet(src: str) -> Tuple[str, ...]:
         return tuple(sorted(n for n in available - set(active) if src in residual_sources[n]))
 
-    ranked = sorted(candidates, key=lambda c: (len(quiet(c)), c in estimates, c))
+    def evidence(src: str) -> Tuple[int, int]:
+        q = quiet(src)
+        return (sum(1 for n in q if n not in indirect), sum(1 for n in q if n in indirect))
+
+    ranked = sorted(candidates, key=lambda c: (evidence(c), c in estimates, c in general, c))
     best = ranked[0]
-    best_quiet = len(quiet(best))
-    tied = [c for c in ranked if len(quiet(c)) == best_quiet]
+    tied = [c for c in ranked if evidence(c) == evidence(best)]
     if len(tied) > 1:
+        specific = [c for c in tied if c not in general]
+        if specific and len(specific) < len(tied):
+            tied = specific
         hardware = [c for c in tied if c not in estimates]
-        if len(hardware) == 1:
+        if len(hardware) == 1 and len(tied) > 1:
             best = hardware[0]
-            arch = "C" if arch in ("", "C") else arch
             return Isolation(best, "C", tuple(sorted(candidates)), active, quiet(best),
                              f"{', '.join(active)} over threshold; only the estimate "
                              f"checks {best}, so the estimate flags it")
-        return Isolation(None, arch, tuple(sorted(candidates)), active, (),
-                         f"{', '.join(active)} over threshold; cannot tell "
-                         f"{' / '.join(sorted(tied))} apart")
+        if len(tied) > 1:
+            return Isolation(None, arch, tuple(sorted(candidates)), active, (),
+                             f"{', '.join(active)} over threshold; cannot tell "
+                             f"{' / '.join(sorted(tied))} apart")
+        best = tied[0]
     others = [c for c in candidates if c != best]
     why = f"{', '.join(active)} over threshold and {best} is common to all"
     if others:
