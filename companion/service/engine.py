@@ -36,6 +36,8 @@ from . import payloads as P
 log = logging.getLogger("companion.service")
 
 ACK_TIMEOUT_S = 2.0
+#: primary-IMU autopilot time going back by more than this is a reboot
+REBOOT_BACKSTEP_S = 1.0
 NAN3 = (math.nan, math.nan, math.nan)
 
 
@@ -75,7 +77,8 @@ class Engine:
         self._ack_deadline: Optional[float] = None
         self._intervals_acked = 0
         self._intervals_refused = 0
-        self._reboots_seen = 0
+        self._last_raw_imu_s: Optional[float] = None
+        self._injections = tuple(injections)
         # outputs
         self.latest: Optional[Snapshot] = None
         self.health: Optional[Dict[str, SensorHealth]] = None
@@ -163,12 +166,28 @@ class Engine:
 
     def _on_link_data(self, now: float) -> None:
         if not self.link_ok and self.last_rx is not None:
-            log.info("autopilot link back after %.1f s; requesting streams again", now - self.last_rx)
+            log.info("autopilot link back after %.1f s; restarting the pipeline and "
+                     "requesting streams again", now - self.last_rx)
             self.counters["link_regained"] += 1
             self.link_ok = True
+            self._restart_pipeline()
             self.request_streams(now)
         self.link_ok = True
         self.last_rx = now
+
+    def _restart_pipeline(self) -> None:
+        """Fresh time base, estimators and health after a link loss or reboot.
+
+        A gap in the *link* is not a sensor failure: carrying the state over would
+        have the health monitor time out every sensor and hold them RECOVERING for
+        its recovery delay, with no outputs meanwhile. The registry is unchanged.
+        """
+        self.counters["pipeline_restarts"] += 1
+        self.chain = SampleChain(self.chain.config, self._injections)
+        self._primary_imu = None
+        self._rates = NAN3
+        for lim in (self._lim_att, self._lim_named, self._lim_snap, self._lim_z):
+            lim.reset()
 
     def _on_ack(self, msg) -> None:
         from mavlink_bridge.link import mavlink
@@ -188,8 +207,24 @@ class Engine:
                     self._primary_imu = sample.instance
                 if sample.instance == self._primary_imu:
                     self._rates = sample.gyro_rad_s
+                    self._check_reboot(sample.time_s, now)
             for snap in self.chain.push(sample):
                 self._publish(snap, now)
+
+    def _check_reboot(self, raw_time_s: float, now: float) -> None:
+        """Primary-IMU autopilot time went back by > REBOOT_BACKSTEP_S: the autopilot
+        restarted. Restart the pipeline and ask for the streams again."""
+        last = self._last_raw_imu_s
+        if not math.isfinite(raw_time_s):
+            return
+        self._last_raw_imu_s = raw_time_s
+        if last is None or raw_time_s >= last - REBOOT_BACKSTEP_S:
+            return
+        log.warning("autopilot clock restarted (%.1f s -> %.1f s): reboot; restarting the "
+                    "pipeline and requesting streams again", last, raw_time_s)
+        self.counters["autopilot_reboots"] += 1
+        self._restart_pipeline()
+        self.request_streams(now)
 
     # -- stream requests -----------------------------------------------------
     def request_streams(self, now: float) -> None:
@@ -225,11 +260,6 @@ class Engine:
             log.warning("no data from the autopilot for %.1f s: inputs stale, outputs paused",
                         now - self.last_rx)
             self._zenoh_health(now, force=True)
-        reboots = self.chain.aligner.counters.get("autopilot_reboot", 0)
-        if reboots != self._reboots_seen:
-            self._reboots_seen = reboots
-            log.warning("autopilot clock restarted (reboot); requesting streams again")
-            self.request_streams(now)
         self._check_acks(now)
         if self.link is not None and self.link.ready and self._lim_hb.ready(now):
             self.link.send_heartbeat(P.system_status(self.health, self.link_ok))

@@ -200,7 +200,12 @@ class RateLimiter:
         self.period = 1.0 / rate_hz
         self._next: Optional[float] = None
 
+    def reset(self) -> None:
+        self._next = None
+
     def ready(self, now: float) -> bool:
+        if self._next is not None and now < self._next - 2.0 * self.period:
+            self._next = None  # the clock went back (a new autopilot boot): start over
         # 10 % slack: epochs that jitter around the target period are not dropped
         if self._next is None or now >= self._next - 0.1 * self.period:
             # schedule from the previous slot, but never fall more than a period behind
