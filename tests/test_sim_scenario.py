@@ -92,6 +92,13 @@ def test_cli_bad_scenario_is_an_error_not_a_crash(tmp_path):
     from companion.cli import main
 
     assert main(["simulate", "--scenario", "nope", "--out", str(tmp_path / "x.tlog")]) == 2
+    assert main(["simulate", "--duration", "-5", "--out", str(tmp_path / "x.tlog")]) == 2
+    bad = tmp_path / "broken.toml"
+    bad.write_text("name = [unclosed")
+    assert main(["simulate", "--scenario", str(bad), "--out", str(tmp_path / "x.tlog")]) == 2
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert main(["simulate", "--duration", "1", "--out", str(blocker / "x.tlog")]) == 1
 
 
 def test_optional_aoa_ssa_stream(tmp_path):
@@ -118,3 +125,26 @@ def test_optional_aoa_ssa_stream(tmp_path):
     assert np.std(err) < 0.6 and abs(np.mean(err)) < 0.2
     assert "AOA_SSA" not in simulate("turns_calm", duration_s=2.0,
                                      out_path=tmp_path / "no.tlog").message_counts
+
+
+def test_flight_into_terrain_is_a_clear_error(tmp_path):
+    from companion.cli import main
+    from companion.sim import Manoeuvre, simulate
+    from companion.sim.flight import FlightError
+
+    sc = load_scenario("turns_calm").replace(
+        initial=dataclasses_replace(load_scenario("turns_calm").initial, alt_msl_m=480.0),
+        manoeuvres=(Manoeuvre(kind="descent", alt_m=0.0, throttle=0.0),))
+    with pytest.raises(FlightError, match="ground"):
+        simulate(sc, duration_s=120.0, out_path=tmp_path / "crash.tlog")
+    toml = tmp_path / "crash.toml"
+    toml.write_text('[initial]\nalt_msl_m = 480.0\n[[manoeuvre]]\nkind = "descent"\n'
+                    'alt_m = 0.0\nthrottle = 0.0\n')
+    assert main(["simulate", "--scenario", str(toml), "--duration", "120",
+                 "--out", str(tmp_path / "c.tlog")]) == 2
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+
+    return dataclasses.replace(obj, **kw)

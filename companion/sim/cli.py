@@ -29,6 +29,9 @@ def main(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as exc:
         log.error("%s", exc)
         return 2
+    except OSError as exc:  # unwritable output folder, full disk ...
+        log.error("cannot write the flight: %s", exc)
+        return 1
     print(json.dumps({"tlog": str(res.tlog_path), "truth": str(res.truth_path),
                       "scenario": res.scenario.name, "duration_s": res.duration_s,
                       "seed": res.seed, "messages": res.message_counts}))

@@ -195,6 +195,7 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
         if i % ctrl_every == 0:
             state.update(zip(keys, (v * sc_ for v, sc_ in zip(row, scales))))
             state["ias"] = _ias(state)
+            _check_flight(state, i * dt, sc.initial.terrain_msl_m)
             guidance = seq.update(state, i * dt, ap)
             cmds = ap.update(state, guidance, ctrl_every * dt)
             for node, value in zip(cmd_nodes, cmds):
@@ -217,6 +218,19 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
 
 
 RHO0 = 1.225
+
+
+class FlightError(ValueError):
+    """The scripted flight left the envelope (ground contact, stall/spin, NaN state)."""
+
+
+def _check_flight(state, t_s: float, terrain_m: float) -> None:
+    if not all(math.isfinite(v) for v in state.values()):
+        raise FlightError(f"JSBSim state became non-finite at t={t_s:.1f} s")
+    if state["alt_msl_m"] - terrain_m < 15.0:
+        raise FlightError(f"the aircraft reached the ground at t={t_s:.1f} s "
+                          f"(altitude {state['alt_msl_m']:.0f} m, terrain {terrain_m:.0f} m): "
+                          "raise initial.alt_msl_m or the manoeuvre altitudes")
 
 
 def _isa_density(alt_m: float) -> float:
