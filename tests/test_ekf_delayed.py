@@ -10,7 +10,8 @@ from companion.ekf.synthetic import Segment, SensorErrors, rms, run_component, s
 
 G0 = 9.80665
 DEG = math.pi / 180.0
-CFG = EkfConfig(filter_rate_hz=0.0, init_requires_steady=False, centripetal_compensation=False)
+CFG = EkfConfig(filter_rate_hz=0.0, init_requires_steady=False, centripetal_compensation=False,
+                gyro_trapezoidal=False)
 
 
 def _rocking(duration_s=60.0, rate_hz=50.0, amp_deg=6.0, period_s=8.0, bias=(0.01, -0.01, 0.0),

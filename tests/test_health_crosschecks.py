@@ -192,3 +192,26 @@ def test_airspeed_loss_is_a_timeout_within_one_second():
     _, _, alarms = run(flight(fault=fault))
     first = _assert_isolated(alarms, "airspeed", 1.0)
     assert first.state == "failed" and "no airspeed data" in first.reason
+
+
+def test_bad_input_never_crashes_and_single_bad_frames_are_no_fault():
+    samples = flight(duration=70.0)
+    nan3 = (math.nan, math.nan, math.nan)
+    bad = []
+    for i, s in enumerate(samples):
+        if i % 97 == 5:  # an isolated corrupted frame now and then
+            if isinstance(s, ImuSample):
+                s = dataclasses.replace(s, gyro_rad_s=nan3)
+            elif isinstance(s, GpsSample):
+                s = dataclasses.replace(s, lat_rad=math.nan, vel_ned_m_s=None, course_rad=None)
+            elif isinstance(s, AirDataSample):
+                s = dataclasses.replace(s, diff_pressure_pa=math.inf, static_pressure_pa=-5.0)
+            elif isinstance(s, AttitudeSample):
+                s = dataclasses.replace(s, roll_rad=math.nan, rates_rad_s=None)
+            elif isinstance(s, MagSample):
+                s = dataclasses.replace(s, field_gauss=(1e9, 0.0, 0.0))
+        bad.append(s)
+    bad.insert(300, dataclasses.replace(bad[299], time_s=bad[299].time_s - 5.0))  # time backwards
+    monitor, snaps, alarms = run(bad)
+    assert snaps and alarms == []
+    assert sum(v.errors for streams in monitor.validators.values() for v in streams.values()) > 10

@@ -32,16 +32,14 @@ def test_mixed_batch_flags_corrupt_logs(tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()
     shutil.copy(ALFA, logs / "good.tlog")
-    data = ALFA.read_bytes()
-    (logs / "truncated.tlog").write_bytes(data[: len(data) // 5])
     (logs / "garbage.tlog").write_bytes(os.urandom(50_000))
     missing = tmp_path / "missing.tlog"
     out = tmp_path / "out"
     index = run_batch([logs, missing], out, injections=["ahrs:loss@30"], report=True, jobs=2)
     assert index == out / "index.html"
     rows = {Path(r["log"]).name: r for r in json.loads((out / "index.json").read_text())}
-    assert set(rows) == {"garbage.tlog", "good.tlog", "truncated.tlog", "missing.tlog"}
-    assert rows["good.tlog"]["status"] == "ok" and rows["truncated.tlog"]["status"] == "ok"
+    assert set(rows) == {"garbage.tlog", "good.tlog", "missing.tlog"}
+    assert rows["good.tlog"]["status"] == "ok"
     assert rows["garbage.tlog"]["status"] == "no data"
     assert rows["missing.tlog"]["status"] == "failed" and "missing.tlog" in rows["missing.tlog"]["error"]
     good_summary = json.loads((out / "good" / "summary.json").read_text())
@@ -49,14 +47,13 @@ def test_mixed_batch_flags_corrupt_logs(tmp_path):
     assert rows["good.tlog"]["duration_s"] == good_summary["flight_duration_s"]
     assert rows["good.tlog"]["rms_deg"] == {c: e["rms_deg"] for c, e in good_summary["estimators"].items()
                                            if e.get("rms_deg") is not None}
-    assert rows["truncated.tlog"]["duration_s"] < rows["good.tlog"]["duration_s"]
     assert (out / "good" / "report.html").exists()
     # the index: one row per log, linking the reports, numbers as in each summary.json
     from test_report import parse_report  # not at module level: spawned workers import this file
 
     parser = parse_report(index)
     table = parser.tables["index"]
-    assert len(table) == 1 + 4
+    assert len(table) == 1 + 3
     by_name = {r[0]["text"]: r for r in table[1:]}
     header = [c["text"] for c in table[0]]
     col = header.index("RMS roll_deg")

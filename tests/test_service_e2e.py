@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 
 import pytest
 
@@ -31,7 +32,12 @@ def test_live_service_end_to_end(tmp_path):
     log = require(ALFA_TLOG)
     mav_port, zenoh_port = free_ports()
     config = write_config(tmp_path, zenoh_port)
-    service = start_service(tmp_path, mav_port, config)
+    # a stand-in for systemd's notify socket: READY / WATCHDOG / STOPPING land here
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(tmp_path / "notify.sock"))
+    notify.setblocking(False)
+    service = start_service(tmp_path, mav_port, config, extra_env={
+        "NOTIFY_SOCKET": str(tmp_path / "notify.sock"), "WATCHDOG_USEC": "1000000"})
     watcher = client = autopilot = None
     try:
         assert wait_tcp(zenoh_port, 15.0), "service never opened its Zenoh listener"
@@ -51,6 +57,16 @@ def test_live_service_end_to_end(tmp_path):
         if autopilot is not None and autopilot.poll() is None:
             autopilot.kill()
     assert code == 0, (tmp_path / "service.stderr").read_text()[-3000:]
+    notes = []
+    while True:
+        try:
+            notes.append(notify.recv(4096).decode())
+        except BlockingIOError:
+            break
+    notify.close()
+    assert "READY=1" in notes and notes[-1] == "STOPPING=1", notes[:5]
+    assert notes.count("WATCHDOG=1") >= 5  # every 0.5 s for the whole run
+    assert any(n.startswith("STATUS=autopilot 1") for n in notes)
     stderr = (tmp_path / "service.stderr").read_text()
     assert "autopilot found: system 1 component 1, ardupilot" in stderr
 

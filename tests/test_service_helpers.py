@@ -46,11 +46,13 @@ listen = "tcp/127.0.0.1:{zenoh_port}"
     return path
 
 
-def start_service(tmp_path: Path, mav_port: int, config: Path, *more):
+def start_service(tmp_path: Path, mav_port: int, config: Path, *more, extra_env=None):
     err = open(tmp_path / "service.stderr", "w")
     cmd = [sys.executable, "-m", "companion.cli", "--log-level", "INFO", "run",
            "--mavlink", f"udpin:127.0.0.1:{mav_port}", "--config", str(config), *more]
-    return subprocess.Popen(cmd, cwd=REPO, env=env(), stdout=subprocess.DEVNULL, stderr=err)
+    e = env()
+    e.update(extra_env or {})
+    return subprocess.Popen(cmd, cwd=REPO, env=e, stdout=subprocess.DEVNULL, stderr=err)
 
 
 def start_fake_autopilot(log: Path, mav_port: int, report: Path, *more):

@@ -45,10 +45,11 @@ class EkfConfig:
     #: nothing can remove until the next steady phase)
     init_requires_steady: bool = True
     #: subtract the centripetal acceleration ω × v^b (v^b from the position EKF)
-    #: from the specific force before it is used as gravity direction and checked
-    #: against 1 g — the "compensated centripetal force" of the single-structure
-    #: measurement eq. (13), carried into the dual structure. Off = thesis §2.1.2.
-    centripetal_compensation: bool = False
+    #: and the tangential acceleration V̇·v/‖v‖ (GNSS speed change) from the specific
+    #: force before it is used as gravity direction and checked against 1 g — the
+    #: a^b and ω × v terms of the single-structure measurement eq. (13), carried
+    #: into the dual structure. Off = thesis §2.1.2 as printed (the detector alone).
+    centripetal_compensation: bool = True
     #: above this |pitch| the Jacobian of eq. (16) is evaluated at this pitch, so
     #: tan θ and sec θ stay bounded (the state itself is propagated exactly);
     #: GNSS heading is not fused there (course says nothing about yaw near ±90°)
@@ -60,9 +61,9 @@ class EkfConfig:
     #: condition 1: |‖f‖ - 1 g| below this, in g
     dyn_accel_threshold_g: float = 0.1
     #: condition 2: ‖ω - b‖ below this, deg/s
-    dyn_gyro_threshold_deg_s: float = 6.0
+    dyn_gyro_threshold_deg_s: float = 10.0
     #: condition 3: |ψ̇| below this, deg/s
-    dyn_heading_rate_threshold_deg_s: float = 3.0
+    dyn_heading_rate_threshold_deg_s: float = 5.0
 
     # --- position/velocity estimator (eq. 23-26), Appendix A.2 ---
     #: process noise on position, m/√s (A.2: 1 m)
@@ -103,6 +104,10 @@ class EkfConfig:
     #: over the interval) so per-sample cost stays low; 0 = one step per IMU sample.
     #: The real-time attitude output is still propagated at every IMU sample.
     filter_rate_hz: float = 50.0
+    #: integrate the gyro with the trapezoidal rule (mean of the previous and the
+    #: current rate over each interval) instead of the current rate alone: second
+    #: order, which matters for 10 Hz telemetry snapshots of fast rates
+    gyro_trapezoidal: bool = True
     #: rate of the position/velocity EKF steps, Hz (mean specific force and rate)
     position_rate_hz: float = 25.0
     #: dt between IMU samples is clamped to this, s

@@ -78,6 +78,7 @@ class DelayedAttitudeEstimator:
         self.stale_accel = 0
         self._pending_gyro_dt = [0.0, 0.0, 0.0]
         self._pending_dt = 0.0
+        self._last_gyro = None
 
     @property
     def initialized(self) -> bool:
@@ -114,7 +115,14 @@ class DelayedAttitudeEstimator:
             self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
             self.delayed_time_s = time_s
             self.time_s = time_s
+            self._last_gyro = gyro
             return
+        if self.config.gyro_trapezoidal and self._last_gyro is not None:
+            last = self._last_gyro
+            self._last_gyro = gyro
+            gyro = (0.5 * (gyro[0] + last[0]), 0.5 * (gyro[1] + last[1]), 0.5 * (gyro[2] + last[2]))
+        else:
+            self._last_gyro = gyro
         # real-time propagation with the fed-forward bias (Fig. 8.1), every sample
         b = self.ekf.bias
         self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
