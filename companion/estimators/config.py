@@ -27,6 +27,8 @@ class EstimatorsConfig:
     #: propagate the last AHRS attitude with the gyro (eq. 1) between its samples
     ahrs_gyro_propagation: bool = True
     imu_max_age_s: float = 0.5
+    #: low-pass of the raw IMU while no pre-filtered IMU exists (0 = raw samples)
+    imu_lowpass_tau_s: float = 0.2
     gps_max_age_s: float = 1.0
     air_max_age_s: float = 1.0
     mag_max_age_s: float = 1.0

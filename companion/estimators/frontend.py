@@ -132,6 +132,7 @@ class VirtualSensorFrontend(Component):
         self._prev = {"roll": None, "pitch": None}
         self._level_att = (None, None)
         self._level_t = None
+        self._imu_lp = None  # (t, f, w) low-passed raw IMU
         self.switch_count = 0
         self.bad_samples = 0
 
@@ -141,6 +142,7 @@ class VirtualSensorFrontend(Component):
             if isinstance(sample, ImuSample):
                 if cache.primary_imu_instance in (None, sample.instance):
                     self.ahrs.on_gyro(sample.time_s, sample.gyro_rad_s)
+                    self._lowpass_imu(sample)
             elif isinstance(sample, AttitudeSample):
                 if sample.source in AHRS_SOURCES:
                     self.ahrs.on_attitude(sample.time_s, sample.roll_rad, sample.pitch_rad,
@@ -157,6 +159,22 @@ class VirtualSensorFrontend(Component):
                     self._observe_mag(sample)
         except (TypeError, ValueError, ZeroDivisionError, OverflowError):
             self.bad_samples += 1  # bad input is counted, never fatal
+
+    def _lowpass_imu(self, s: ImuSample) -> None:
+        """First-order low-pass of the raw IMU (``imu_lowpass_tau_s``), used only
+        while no pre-filtered IMU (``cache.filtered_imu``) exists: the estimators
+        assume quasi-steady flight, and one raw sample carries all the vibration."""
+        f, w = s.specific_force_m_s2, s.gyro_rad_s
+        if not all(finite(v) for v in f) or not all(finite(v) for v in w):
+            return
+        lp = self._imu_lp
+        tau = self.cfg.imu_lowpass_tau_s
+        if lp is None or tau <= 0.0 or not 0.0 < s.time_s - lp[0] < 1.0:
+            self._imu_lp = (s.time_s, tuple(f), tuple(w))
+            return
+        a = 1.0 - math.exp(-(s.time_s - lp[0]) / tau)
+        self._imu_lp = (s.time_s, tuple(p + a * (v - p) for p, v in zip(lp[1], f)),
+                        tuple(p + a * (v - p) for p, v in zip(lp[2], w)))
 
     def _observe_air(self, s: AirDataSample, cache: SensorCache) -> None:
         t = s.time_s
@@ -263,10 +281,8 @@ class VirtualSensorFrontend(Component):
             fi = cache.filtered_imu
             if fi is not None and now - fi.time_s <= c.imu_max_age_s + fi.accel_delay_s:
                 f, w = fi.specific_force_m_s2, fi.gyro_rad_s
-            else:
-                imu = cache.fresh(cache.imu, now, c.imu_max_age_s)
-                if imu is not None:
-                    f, w = imu.specific_force_m_s2, imu.gyro_rad_s
+            elif self._imu_lp is not None and now - self._imu_lp[0] <= c.imu_max_age_s:
+                f, w = self._imu_lp[1], self._imu_lp[2]
             if f is not None and usable("accel") and all(finite(v) for v in f):
                 x.specific_force = tuple(f)
             if w is not None and usable("gyro") and all(finite(v) for v in w):
