@@ -64,22 +64,24 @@ def _break_wraps(values: np.ndarray) -> np.ndarray:
 
 def finite_series(t: np.ndarray, values: np.ndarray, min_gap_s: float = 1.0):
     """The finite points of a series, with a NaN break wherever consecutive points are
-    more than a gap apart. A 2.5 Hz reference in a 10 Hz table is mostly empty cells;
-    plotting it raw would leave isolated, invisible points."""
+    further apart than max(``min_gap_s``, 5 table rows). A 2.5 Hz reference in a 10 Hz
+    table is mostly empty cells: plotted raw it would be isolated, invisible points;
+    joined blindly, a rarely available estimate would draw lines across its outages."""
     ok = np.isfinite(values) & np.isfinite(t)
     tt, vv = t[ok], values[ok].astype(float)
     if len(tt) < 2:
         return tt, vv
-    dt = np.diff(tt)
-    gap = max(min_gap_s, 5.0 * float(np.median(dt)))
-    breaks = np.nonzero(dt > gap)[0] + 1
+    row_dt = np.diff(t[np.isfinite(t)])
+    gap = max(min_gap_s, 5.0 * float(np.median(row_dt))) if row_dt.size else min_gap_s
+    breaks = np.nonzero(np.diff(tt) > gap)[0] + 1
     return np.insert(tt, breaks, np.nan), np.insert(vv, breaks, np.nan)
 
 
 def estimator_colors(estimators: Sequence[Estimator]) -> Dict[str, str]:
     cmap = plt.get_cmap("tab20")
+    order = list(range(0, 20, 2)) + list(range(1, 20, 2))  # the strong colours first
     names = sorted(e.column for e in estimators)
-    return {name: matplotlib.colors.to_hex(cmap(i % 20)) for i, name in enumerate(names)}
+    return {name: matplotlib.colors.to_hex(cmap(order[i % 20])) for i, name in enumerate(names)}
 
 
 def _shade_sources(ax, t: np.ndarray, labels: Optional[List[str]]) -> List[Patch]:
@@ -195,12 +197,16 @@ def errors_figure(outputs: ReplayOutputs, axis: str, estimators: Sequence[Estima
             rows.append((est, err, ref_label))
     if not rows or len(t) == 0:
         return None
-    fig, axes = _new(len(rows), 2, height=2.1, sharex="col", gridspec_kw={"width_ratios": (3.2, 1.0)})
+    fig, axes = _new(len(rows), 2, height=2.1, gridspec_kw={"width_ratios": (3.2, 1.0)})
     for i, (est, err, ref_label) in enumerate(rows):
         trace, hist = axes[i]
+        if i:  # traces share the time axis; each histogram keeps its own error range
+            trace.sharex(axes[0][0])
         color = colors.get(est.column, "#000080")
         unit = "deg" if est.unit == "deg" else "m/s"
-        trace.plot(*finite_series(t, err), color=color, linewidth=0.8)
+        finite_n = int(np.isfinite(err).sum())
+        trace.plot(*finite_series(t, err), color=color, linewidth=0.8,
+                   marker="." if finite_n < 300 else None, markersize=3)
         trace.axhline(0.0, color="black", linewidth=0.6)
         _mark_faults(trace, injections, [], float(t[-1]))
         trace.set_xlim(float(t[0]), float(t[-1]))

@@ -181,6 +181,7 @@ def render_report(out_dir: Path) -> Path:
     figs = build_figures(outputs, injections, notes)
     for fig in figs:
         (out_dir / fig.name).write_bytes(fig.png)
+    _remove_stale_figures(out_dir, {fig.name for fig in figs})
 
     title = f"Replay report: {Path(str(outputs.summary.get('input', out_dir.name))).name}"
     parts = [f"<h1>{html.esc(title)}</h1>",
@@ -222,6 +223,18 @@ def render_report(out_dir: Path) -> Path:
     path.write_text(html.page(title, "".join(parts)), encoding="utf-8")
     log.info("report written: %s (%d figures)", path, len(figs))
     return path
+
+
+#: file names the report writes; an older render's leftovers are removed so the folder
+#: holds exactly the figures of report.html
+_FIGURE_PATTERNS = ("attitude_*.png", "errors_*.png", "error_*.png", "prefilter_*.png", "health_*.png")
+
+
+def _remove_stale_figures(out_dir: Path, current: set) -> None:
+    for pattern in _FIGURE_PATTERNS:
+        for path in out_dir.glob(pattern):
+            if path.name not in current:
+                path.unlink(missing_ok=True)
 
 
 def _missing_note(heading: str, outputs: ReplayOutputs, notes: dict) -> str:
