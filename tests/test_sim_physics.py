@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
+from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
 from scipy.signal import welch
 from scipy.spatial.transform import Rotation
 
@@ -74,16 +74,18 @@ def test_coordinated_turn_bank_matches_turn_rate(turns, bank_deg):
     yaw = np.unwrap(np.radians(truth["yaw_deg"]))
     psi_dot = np.gradient(yaw, t)
     roll = truth["roll_deg"]
-    # steady: over +-1 s the bank and the vertical speed hold still, no sideslip
+    # steady: over +-1 s the bank holds still, no sideslip
     win = int(round(2.0 / np.median(np.diff(t))))
 
     def still(x, tol):
         return (maximum_filter1d(x, win) - minimum_filter1d(x, win)) < tol
 
+    # and no vertical acceleration: the lift's vertical part carries exactly 1 g
+    vert_acc = uniform_filter1d(np.gradient(truth["vd_m_s"], t), 25)
     steady = ((truth["phase"] == "turn") & (np.abs(np.abs(roll) - bank_deg) < 1.5)
-              & still(roll, 0.3) & still(truth["vd_m_s"], 0.2)
+              & still(roll, 0.3) & (np.abs(vert_acc) < 0.05)
               & (np.abs(truth["sideslip_deg"]) < 0.2))
-    assert steady.sum() > 100, "no steady part in the turn"
+    assert steady.sum() > 100, "no steady part in the turn"  # > 2 s at 50 Hz
     predicted = np.degrees(np.arctan(truth["tas_m_s"] * psi_dot / G))
     err = roll[steady] - predicted[steady]
     assert np.max(np.abs(err)) < 1.0, (np.mean(err), np.max(np.abs(err)))
