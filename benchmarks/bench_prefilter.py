@@ -15,6 +15,8 @@ Sections:
 * ``figure7``: paper §3.2: 2 Hz Kaiser M=25 / M=32 / M=25 + sym4 LoD 1 on white noise.
 * ``cost``: recursive fit vs direct least squares (same data, max |ΔSSE|), streaming
   and batch cost of the 3-axis filter, and of the pipeline component per sample.
+  Times are CPU time of this process (``time.process_time``), so other load on the
+  machine inflates them less than wall time would.
 """
 
 from __future__ import annotations
@@ -141,18 +143,18 @@ def figure7():
     return out
 
 
-def cost(quick):
-    fs = 43.0
-    N = int(fs)
+def fit_cost(fs, n):
+    """Recursive fit (stream: one sample per call; batch: one call) vs the direct
+    per-window least squares of eqs. (1)-(8), on the same data."""
+    N = int(round(fs))
     presets = preset_frequencies(fs)
     rng = np.random.default_rng(1)
-    n = 600 if quick else 1500
     x = -9.81 + np.sin(2 * np.pi * 3 * np.arange(n) / fs) + rng.normal(0, 0.5, n)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     ref = direct_sse(x, fs, presets, N)
-    t_direct = (time.perf_counter() - t0) / (n - N + 1)
+    t_direct = (time.process_time() - t0) / (n - N + 1)
     # vectorised direct baseline: all windows at once, normal equations in numpy
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     win = np.lib.stride_tricks.sliding_window_view(x, N)
     tt = np.arange(N) / fs
     vec = []
@@ -160,43 +162,46 @@ def cost(quick):
         D = np.column_stack([np.cos(2 * np.pi * f * tt), np.sin(2 * np.pi * f * tt), np.ones(N)])
         theta = np.linalg.solve(D.T @ D, D.T @ win.T)
         vec.append(np.sum((win.T - D @ theta) ** 2, axis=0))
-    t_vec = (time.perf_counter() - t0) / (n - N + 1)
+    t_vec = (time.process_time() - t0) / (n - N + 1)
     fit = SlidingSineFit(fs, presets, N)
-    t0 = time.perf_counter()
-    res = fit.update(x[:, None])
-    t_rec_batch = (time.perf_counter() - t0) / n
+    t0 = time.process_time()
+    fit.update(x[:, None])
+    t_rec_batch = (time.process_time() - t0) / n
     fit = SlidingSineFit(fs, presets, N)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     parts = [fit.update(x[i:i + 1, None]).sse for i in range(n)]
-    t_rec_stream = (time.perf_counter() - t0) / n
+    t_rec_stream = (time.process_time() - t0) / n
     rec = np.concatenate(parts)[N - 1:, 0, :]
-    diff = float(np.max(np.abs(rec - ref[N - 1:])))
-    diff_vec = float(np.max(np.abs(np.array(vec).T - ref[N - 1:])))
-    same_choice = bool(np.array_equal(np.argmin(rec, 1), np.argmin(ref[N - 1:], 1)))
+    return {"sample_rate_hz": fs, "fit_presets": len(presets), "fit_window": N,
+            "direct_lstsq_us_per_sample": round(t_direct * 1e6, 1),
+            "direct_vectorised_us_per_sample": round(t_vec * 1e6, 2),
+            "recursive_batch_us_per_sample": round(t_rec_batch * 1e6, 2),
+            "recursive_stream_us_per_sample": round(t_rec_stream * 1e6, 1),
+            "speedup_stream_vs_direct": round(t_direct / t_rec_stream, 1),
+            "speedup_batch_vs_direct": round(t_direct / t_rec_batch, 1),
+            "speedup_batch_vs_vectorised_direct": round(t_vec / t_rec_batch, 2),
+            "max_abs_sse_difference": float(np.max(np.abs(rec - ref[N - 1:]))),
+            "max_abs_sse_difference_vectorised": float(np.max(np.abs(np.array(vec).T - ref[N - 1:]))),
+            "same_dominant_choice": bool(np.array_equal(np.argmin(rec, 1), np.argmin(ref[N - 1:], 1)))}
 
-    out = {"fit_presets": len(presets), "fit_window": N,
-           "direct_lstsq_us_per_sample": round(t_direct * 1e6, 1),
-           "direct_vectorised_us_per_sample": round(t_vec * 1e6, 2),
-           "recursive_batch_us_per_sample": round(t_rec_batch * 1e6, 2),
-           "recursive_stream_us_per_sample": round(t_rec_stream * 1e6, 1),
-           "speedup_stream_vs_direct": round(t_direct / t_rec_stream, 1),
-           "speedup_batch_vs_direct": round(t_direct / t_rec_batch, 1),
-           "speedup_batch_vs_vectorised_direct": round(t_vec / t_rec_batch, 2),
-           "max_abs_sse_difference": diff, "max_abs_sse_difference_vectorised": diff_vec,
-           "same_dominant_choice": same_choice}
+
+def cost(quick):
+    rng = np.random.default_rng(2)
+    out = {"fit_43hz": fit_cost(43.0, 600 if quick else 1500),
+           "fit_200hz": fit_cost(200.0, 500 if quick else 1000)}
     # 3-axis filter, streaming (one sample per call) and batch
     for fsx in (43.0, 200.0):
         m = 1000 if quick else 4000
         X = rng.normal(size=(m, 3))
         f = AdaptivePrefilter(fsx, channels=3)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for i in range(m):
             f.filter(X[i:i + 1])
-        stream = (time.perf_counter() - t0) / m
+        stream = (time.process_time() - t0) / m
         f = AdaptivePrefilter(fsx, channels=3)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         f.filter(X)
-        batch = (time.perf_counter() - t0) / m
+        batch = (time.process_time() - t0) / m
         # the pipeline component (accel adaptive + gyro constant) per ImuSample
         comp, cache = PrefilterComponent(PrefilterConfig()), SensorCache()
         samples = [ImuSample(time_s=i / fsx, log_time_s=i / fsx,
@@ -204,10 +209,10 @@ def cost(quick):
                    for i in range(m)]
         for s in samples[:100]:  # rate estimate + one-off design
             comp.observe(s, cache)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for s in samples[100:]:
             comp.observe(s, cache)
-        comp_cost = (time.perf_counter() - t0) / (m - 100)
+        comp_cost = (time.process_time() - t0) / (m - 100)
         out[f"filter_3axis_{int(fsx)}hz"] = {
             "stream_us_per_sample": round(stream * 1e6, 1),
             "batch_us_per_sample": round(batch * 1e6, 2),
@@ -223,9 +228,9 @@ def main(argv=None):
     result = {}
     design = {}
     for fs in (43.0, 50.0, 100.0, 200.0, 400.0):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         bank = design_bank(fs)
-        design[str(fs)] = {"design_s": round(time.perf_counter() - t0, 2),
+        design[str(fs)] = {"design_s": round(time.process_time() - t0, 2),
                            "banks": len(bank.filters),
                            "max_delay_s": round(float(bank.delays_s.max()), 4),
                            "wavelet_levels": sorted({f.wavelet_level for f in bank.filters})}

@@ -95,6 +95,13 @@ class AdaptivePrefilter:
                 self._f_hold = min(self._f_crit, float(
                     stats.f.isf(config.hold_false_alarm / p, 2, self._dof)))
                 self._chan = np.arange(self.channels)[None, :]
+                # lower edge of each preset's cell (the true frequency is at least
+                # this) -> the widest bank attenuating it >= stop_db (Table 1 rule)
+                lower = self.presets_hz - config.preset_step_hz / 2.0
+                self._bank_of_preset = np.maximum(
+                    np.searchsorted(self._edges, lower, side="right") - 1, 0)
+                self._bank_list = self._bank_of_preset.tolist()
+                self._preset_list = self.presets_hz.tolist()
         self.resets = 0
         self.reset()
 
@@ -108,7 +115,11 @@ class AdaptivePrefilter:
         self._cur = self._old = k
         self._fade_pos = getattr(self, "_n_fade", 1)
         self._weight = 1.0
-        self._amp_floor = np.full(self.channels, self.min_amplitude)
+        self._set_floor(np.full(self.channels, self.min_amplitude))
+
+    def _set_floor(self, floor: np.ndarray) -> None:
+        self._amp_floor2 = floor * floor  # compared with A² + B²
+        self._amp_floor2_list = self._amp_floor2.tolist()
 
     @property
     def constant_delay_s(self) -> float:
@@ -153,10 +164,19 @@ class AdaptivePrefilter:
         if X.ndim != 2 or X.shape[1] != self.channels:
             raise ValueError(f"expected (n,) or (n, {self.channels}) samples, got {shape}")
         n = len(X)
-        out = PrefilterOutput(y=np.full_like(X, np.nan), bandwidth_hz=np.full(n, np.nan),
-                              delay_s=np.full(n, np.nan), bank=np.full(n, -1),
-                              dominant_hz=np.full(n, np.nan), periodic=np.zeros(n, bool))
-        bad = ~np.all(np.isfinite(X), axis=1)
+        bad = ~np.isfinite(X).all(axis=1)
+        out = PrefilterOutput(y=np.empty_like(X), bandwidth_hz=np.empty(n), delay_s=np.empty(n),
+                              bank=np.empty(n, dtype=np.intp), dominant_hz=np.empty(n),
+                              periodic=np.empty(n, dtype=bool))
+        if bad.any():  # reset samples: NaN out, no bank
+            out.y[bad] = np.nan
+            out.bandwidth_hz[bad] = out.delay_s[bad] = out.dominant_hz[bad] = np.nan
+            out.bank[bad] = -1
+            out.periodic[bad] = False
+        else:
+            self._run(X, out, 0)
+            out.y = out.y.reshape(shape)
+            return out
         start = 0
         for stop in list(np.flatnonzero(bad)) + [n]:
             if stop > start:
@@ -177,6 +197,8 @@ class AdaptivePrefilter:
             out.bandwidth_hz[sl] = self.fs / 2.0
             out.delay_s[sl] = 0.0
             out.bank[sl] = 0
+            out.dominant_hz[sl] = np.nan
+            out.periodic[sl] = False
             return
         Y = self._fir(X)  # (n, C, K): every bank, in parallel
         if not self.adaptive:
@@ -184,6 +206,8 @@ class AdaptivePrefilter:
             out.bandwidth_hz[sl] = self.constant_bandwidth_hz
             out.delay_s[sl] = self.constant_delay_s
             out.bank[sl] = self._const
+            out.dominant_hz[sl] = np.nan
+            out.periodic[sl] = False
             return
         target, dominant, periodic = self._targets(X)
         cur, old, weight = self._schedule(target)
@@ -206,7 +230,7 @@ class AdaptivePrefilter:
             self._hist = np.repeat(X[:1], 2 * L, axis=0)
             self._pos = 0
             # rounding-level "vibrations" of a constant signal never count
-            self._amp_floor = np.maximum(self.min_amplitude, 1e-9 * (1.0 + np.abs(X[0])))
+            self._set_floor(np.maximum(self.min_amplitude, 1e-9 * (1.0 + np.abs(X[0]))))
         if n == 1:
             p = self._pos
             self._hist[p] = self._hist[p + L] = X[0]
@@ -224,30 +248,60 @@ class AdaptivePrefilter:
         channel's dominant vibration is attenuated >= stop_db), else constant."""
         fit = self._fit.update(X)
         n = len(X)
+        if n == 1:
+            return self._targets1(fit)
         r = np.arange(n)[:, None]
         c = self._chan
         best = np.argmin(fit.sse, axis=2)  # (n, C): lowest SSE preset, eq. (8)
         sse_min = fit.sse[r, c, best]
         excess = fit.sse_base - sse_min  # what the sinusoid explains beyond the baseline
-        amp = np.hypot(fit.A[r, c, best], fit.B[r, c, best])
+        a, b = fit.A[r, c, best], fit.B[r, c, best]
+        amp2 = a * a + b * b
         # F-test (2 and N-3, or N-4 with the trend, dof): explained vs residual
         # variance, i.e. "fit quality well above noise"; written without division
         # so that a perfect fit stays finite.
         lhs = excess * self._dof
-        usable = fit.valid[:, None] & (excess > 0.0) & (amp >= self._amp_floor)
+        usable = fit.valid[:, None] & (excess > 0.0) & (amp2 >= self._amp_floor2)
         enter = usable & (lhs > (self._f_crit * 2.0) * sse_min)
         hold = usable & (lhs > (self._f_hold * 2.0) * sse_min)  # hysteresis
         freq = self.presets_hz[best]  # (n, C)
-        # lower edge of the preset cell: the true frequency is at least this
-        bank = np.searchsorted(self._edges, freq - self.config.preset_step_hz / 2.0,
-                               side="right") - 1
-        bank = np.maximum(bank, 0)
+        bank = self._bank_of_preset[best]
         target = np.where(enter, bank, self._const).min(axis=1)
         target_hold = np.where(hold, bank, self._const).min(axis=1)
         any_periodic = hold.any(axis=1)
         dominant = np.where(hold, freq, np.inf).min(axis=1)
         dominant[~any_periodic] = np.nan
         return (target, target_hold), dominant, any_periodic
+
+    def _targets1(self, fit):
+        """``_targets`` for one sample with Python floats (same IEEE operations in the
+        same order, so the same decisions): numpy overhead dominates on 3 values."""
+        sse = fit.sse[0]
+        best = sse.argmin(axis=1).tolist()
+        base = fit.sse_base[0].tolist()
+        A, B = fit.A[0], fit.B[0]
+        valid = bool(fit.valid[0])
+        const = self._const
+        t = th = const
+        dom, periodic = math.inf, False
+        f_enter, f_hold = self._f_crit * 2.0, self._f_hold * 2.0
+        for ch in range(self.channels):
+            i = best[ch]
+            smin = float(sse[ch, i])
+            ex = base[ch] - smin
+            a, b = float(A[ch, i]), float(B[ch, i])
+            if not (valid and ex > 0.0 and a * a + b * b >= self._amp_floor2_list[ch]):
+                continue
+            lhs = ex * self._dof
+            k = self._bank_list[i]
+            if lhs > f_enter * smin:
+                t = min(t, k)
+            if lhs > f_hold * smin:
+                th = min(th, k)
+                periodic = True
+                dom = min(dom, self._preset_list[i])
+        return ((np.array([t]), np.array([th])), np.array([dom if periodic else math.nan]),
+                np.array([periodic]))
 
     def _schedule(self, targets):
         """Cross-fade state machine over the block (scalar work per sample only).

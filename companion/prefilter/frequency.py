@@ -81,6 +81,7 @@ class SlidingSineFit:
         self._phase = np.exp(1j * np.outer(m, self._omega))  # (N-1+R, P+3)
         # per-sample multipliers of x: the phase, 1 for Σx, n - a for the trend column
         # (the energy column is overwritten with x²)
+        self._phase_conj = np.conj(self._phase)
         self._mult = self._phase.copy()
         self._mult[:, P + 2] = m.astype(float)
         # G = D^T D with relative, centred times (eq. 6): identical for every window
@@ -131,14 +132,14 @@ class SlidingSineFit:
         a = (k // self.R) * self.R
         r = k - a + N - 1
         q_new = self._Q[(self._qpos - 1) % N][None] + self._terms(xr[None, :], r, r + 1)
-        W = np.conj(self._phase[k - a: k - a + 1])[:, None, :] * (q_new - self._Q[self._qpos][None])
+        W = self._phase_conj[k - a: k - a + 1, None, :] * (q_new - self._Q[self._qpos][None])
         self._Q[self._qpos] = q_new[0]
         self._qpos = (self._qpos + 1) % N
         if N > 1:
             self._raw[self._rpos] = xr
             self._rpos = (self._rpos + 1) % (N - 1)
         self.k = k + 1
-        return self._finish(W, np.array([k - a]), k, 1)
+        return self._finish(W, k - a, k, 1)
 
     def update(self, x: np.ndarray) -> FitResult:
         """Feed ``x`` of shape (n, C); fits of the windows ending at each new sample."""
@@ -176,7 +177,7 @@ class SlidingSineFit:
                 Q = np.concatenate([Q_hist, cont])  # indices k0-N .. j1-1
                 base = k0 - N
             js = np.arange(j0, j1)
-            rot = np.conj(self._phase[js - a])  # e^{-jω(j-N+1-a)}
+            rot = self._phase_conj[js - a]  # e^{-jω(j-N+1-a)}
             W[j0 - k0: j1 - k0] = rot[:, None, :] * (Q[js - base] - Q[js - N - base])
             shift[j0 - k0: j1 - k0] = js - a
             Q_hist = Q[-N:]
@@ -186,9 +187,16 @@ class SlidingSineFit:
         self.k = k0 + n
         return self._finish(W, shift, k0, n)
 
-    def _finish(self, W: np.ndarray, shift: np.ndarray, k0: int, n: int) -> FitResult:
+    def _finish(self, W: np.ndarray, shift, k0: int, n: int) -> FitResult:
+        """SSEs from the sliding sums; ``shift`` = window end - segment anchor (an int
+        for a single sample, else an array)."""
         N, P, q = self.N, len(self.presets_hz), self._q
-        valid = np.arange(k0, k0 + n) >= N - 1
+        if n == 1:
+            valid = np.array([k0 >= N - 1])
+            off = float(np.ravel(shift)[0]) - (N - 1) / 2.0  # same IEEE op as the array path
+        else:
+            valid = np.arange(k0, k0 + n) >= N - 1
+            off = (shift - (N - 1) / 2.0)[:, None]
         b = np.empty((q, n, self.C, P))  # D^T x per preset, eq. (6)
         b[0] = W[:, :, :P].real  # Σ x cos ωt_m (relative time)
         b[1] = W[:, :, :P].imag  # Σ x sin ωt_m
@@ -198,7 +206,7 @@ class SlidingSineFit:
         base = s2 - s1 * s1 / N
         if self.detrend:
             # Σ x (m - (N-1)/2) from Σ x (n - a), with m = n - (j - N + 1)
-            st = W[:, :, self._col_tr].real - (shift - (N - 1) / 2.0)[:, None] * s1
+            st = W[:, :, self._col_tr].real - off * s1
             b[3] = st[:, :, None]
             base = base - st * st / self._tc2
         theta = (self._gi * b[None]).sum(axis=1)  # θ = G^{-1} D^T x, eq. (6)

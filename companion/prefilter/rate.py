@@ -26,6 +26,7 @@ class RateEstimator:
         self._dts: deque = deque(maxlen=self.window)
         self._last: Optional[float] = None
         self._median: Optional[float] = None
+        self._pushes = 0
 
     def push(self, time_s: float) -> str:
         last, self._last = self._last, time_s
@@ -41,7 +42,9 @@ class RateEstimator:
         if dt > limit:
             return "gap"
         self._dts.append(dt)
-        if len(self._dts) >= self.min_intervals:
+        self._pushes += 1
+        # the rate moves slowly: refresh the estimate every 16 intervals (cheap per sample)
+        if len(self._dts) >= self.min_intervals and (self._median is None or self._pushes % 16 == 0):
             d = np.asarray(self._dts)
             med = float(np.median(d))
             near = d[np.abs(d - med) <= 0.25 * med]  # trimmed mean: precise, outlier-proof
