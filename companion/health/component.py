@@ -124,11 +124,12 @@ class HealthMonitor(Component):
                         n, e = local_ne(sample.lat_rad, sample.lon_rad, self._gps_origin)
                     except (ValueError, OverflowError):
                         n = e = math.nan
-                    vel = sample.vel_ne_m_s or (math.nan, math.nan)
+                    # only the fields this receiver sends (a missing course is no fault)
+                    values = (n, e) + ((sample.alt_msl_m,) if sample.alt_msl_m is not None else ()) \
+                        + tuple(sample.vel_ne_m_s or ())
                     speed = sample.ground_speed_m_s
                     moving = speed is not None and math.isfinite(speed) and speed > 3.0
-                    self._put("gps", sample.source or "gps", t, (n, e, sample.alt_msl_m, *vel),
-                              gate=moving)
+                    self._put("gps", sample.source or "gps", t, values, gate=moving)
         elif isinstance(sample, AirDataSample):
             key = sample.source or "air"
             speed = _airspeed_of(sample)

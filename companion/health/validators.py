@@ -104,6 +104,7 @@ class SignalValidator:
         self.spec = spec
         self.samples = 0
         self.errors = 0
+        self.late = 0
         self._time_last: Optional[float] = None
         self._time_first_good: Optional[float] = None
         self._intervals: Deque[float] = deque(maxlen=21)
@@ -127,12 +128,15 @@ class SignalValidator:
         self.samples += 1
         if self._time_last is not None:
             dt = time_s - self._time_last
+            if dt < 0.0:
+                # late or out-of-order (the time base makes reboots monotonic):
+                # counted, never moves this signal's clock back
+                self.late += 1
+                return
             if 0.0 < dt < 10.0:
                 self._intervals.append(dt)
-            elif dt <= 0.0 and dt > -1.0:
-                pass  # duplicate or slightly reordered sample: no interval
-            else:
-                self._reset_stats()  # long gap or reboot: the statistics start again
+            elif dt >= 10.0:
+                self._reset_stats()  # long gap: the statistics start again
         self._time_last = time_s
         vals = tuple(float(v) if v is not None else math.nan for v in values)
         bad = self._classify(vals)
