@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -37,19 +38,21 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--scenario", nargs="+", default=["pattern", "px4_highrate"])
     args = ap.parse_args()
-    results = {"duration_s": args.duration, "scenarios": {}}
+    results = {"duration_s": args.duration, "load_average_1min": round(os.getloadavg()[0], 2),
+               "scenarios": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenario:
             base = bare_jsbsim_s(name, args.duration)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = simulate(name, duration_s=args.duration, seed=0, out_path=Path(tmp) / f"{name}.tlog")
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             sc = res.scenario
             results["scenarios"][name] = {
                 "profile": sc.telemetry.profile,
                 "imu_hz": sc.telemetry.imu_hz,
                 "integration_hz": sc.sim.integration_hz,
                 "wall_s": round(wall, 2),
+                "cpu_s": round(cpu, 2),  # less sensitive to other jobs on a shared machine
                 "realtime_factor": round(args.duration / wall, 1),
                 "bare_jsbsim_s": round(base, 2),
                 "ratio_vs_bare_jsbsim": round(wall / base, 2),
