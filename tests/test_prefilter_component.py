@@ -147,3 +147,14 @@ def test_real_log_imu_rate_degrades_to_passthrough():
     pre, probe, _ = _run(samples)
     assert 5.0 < pre.rate.rate_hz < 20.0  # the README's 10 Hz RAW_IMU
     assert all(f is None or f.accel_delay_s == 0.0 for _, f in probe.seen)
+
+
+def test_config_section_validates():
+    from companion.config import ConfigError, config_from_mapping
+
+    cfg = config_from_mapping({"prefilter": {"enabled": False, "fade_s": 0.5}})
+    assert cfg.prefilter.enabled is False and cfg.prefilter.fade_s == 0.5
+    with pytest.raises(ConfigError):
+        config_from_mapping({"prefilter": {"false_alarm": 2.0}})
+    with pytest.raises(ConfigError):
+        config_from_mapping({"prefilter": {"no_such_key": 1}})

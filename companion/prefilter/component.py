@@ -17,6 +17,7 @@ pass through unfiltered with zero delay. Delays are reported in seconds of the
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Dict, Optional
 
@@ -28,6 +29,8 @@ from ..samples import ImuSample
 from .adaptive import AdaptivePrefilter
 from .config import PrefilterConfig
 from .rate import RateEstimator
+
+log = logging.getLogger(__name__)
 
 PREFILTER_CHANNELS = (
     Channel("accel_bandwidth", "hz", "accelerometer pre-filter -3 dB bandwidth in force",
@@ -53,7 +56,8 @@ class PrefilterComponent(Component):
         self._design_hz: Optional[float] = None
         self._last_info: Dict[str, object] = {}
         self.counters = {"samples": 0, "non_finite": 0, "gaps": 0, "backwards": 0,
-                         "duplicates": 0, "redesigns": 0, "passthrough": 0}
+                         "duplicates": 0, "redesigns": 0, "design_failures": 0,
+                         "passthrough": 0}
 
     # ------------------------------------------------------------------ helpers
     def _reset_filters(self) -> None:
@@ -67,10 +71,17 @@ class PrefilterComponent(Component):
             return
         design_hz = round(rate_hz * 2.0) / 2.0  # 0.5 Hz grid: jitter never redesigns
         self._design_hz = design_hz
-        self._accel = AdaptivePrefilter(design_hz, self.config, channels=3,
-                                        min_amplitude=self.config.min_vibration_m_s2)
-        self._gyro = AdaptivePrefilter(design_hz, self.config, channels=3, adaptive=False)
         self.counters["redesigns"] += 1
+        try:
+            self._accel = AdaptivePrefilter(design_hz, self.config, channels=3,
+                                            min_amplitude=self.config.min_vibration_m_s2)
+            self._gyro = AdaptivePrefilter(design_hz, self.config, channels=3, adaptive=False)
+        except ValueError as exc:  # no design meets the spec at this rate: raw, zero delay
+            log.warning("prefilter: no filter bank at %.1f Hz (%s); passing through", design_hz, exc)
+            self.counters["design_failures"] += 1
+            fallback = PrefilterConfig(min_rate_hz=max(self.config.min_rate_hz, design_hz * 2.0))
+            self._accel = AdaptivePrefilter(design_hz, fallback, channels=3)
+            self._gyro = AdaptivePrefilter(design_hz, fallback, channels=3, adaptive=False)
 
     # ------------------------------------------------------------------ contract
     def observe(self, sample, cache: SensorCache) -> None:

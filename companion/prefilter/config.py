@@ -53,6 +53,30 @@ class PrefilterConfig:
     #: relative change of the estimated rate that triggers a re-design
     rate_tolerance: float = 0.1
 
+    def __post_init__(self) -> None:
+        positive = ("window_s", "preset_step_hz", "min_preset_hz", "max_preset_hz",
+                    "protect_hz", "pass_ripple_db", "stop_db", "narrowest_stop_hz",
+                    "constant_pass_hz", "constant_stop_hz", "min_rate_hz", "gap_periods",
+                    "rate_tolerance")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("false_alarm", "hold_false_alarm"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {getattr(self, name)!r}")
+        if self.fade_s < 0 or self.min_vibration_m_s2 < 0:
+            raise ValueError("fade_s and min_vibration_m_s2 must be >= 0")
+        if self.bank_ratio < 1.0:
+            raise ValueError(f"bank_ratio must be >= 1, got {self.bank_ratio!r}")
+        if not 0 <= self.min_wavelet_level <= self.max_wavelet_level <= 4:
+            raise ValueError("need 0 <= min_wavelet_level <= max_wavelet_level <= 4")
+        if self.rate_window < 3:
+            raise ValueError(f"rate_window must be >= 3, got {self.rate_window!r}")
+        if self.window_s * self.min_rate_hz < 8:
+            raise ValueError("window_s * min_rate_hz must give at least 8 samples per window")
+        if self.protect_hz >= self.narrowest_stop_hz:
+            raise ValueError("protect_hz must be below narrowest_stop_hz")
+
     def bank_config(self) -> BankConfig:
         return BankConfig(protect_hz=self.protect_hz, stop_db=self.stop_db,
                           pass_ripple_db=self.pass_ripple_db,

@@ -63,6 +63,11 @@ def _amplitude(taps: np.ndarray, freqs_hz: np.ndarray, fs: float) -> np.ndarray:
     """Real (zero-phase) amplitude of a symmetric odd-length FIR at ``freqs_hz``."""
     taps = np.atleast_2d(taps)
     n = taps.shape[-1]
+    c = (n - 1) // 2
+    if n % 2 == 1 and n > 1:  # fold the symmetric halves: half the work
+        m = np.arange(1, c + 1)
+        folded = 2.0 * taps[:, c + 1:]
+        return taps[:, c:c + 1] + folded @ np.cos(2.0 * np.pi * np.outer(m, freqs_hz) / fs)
     m = np.arange(n) - (n - 1) / 2.0
     return taps @ np.cos(2.0 * np.pi * np.outer(m, freqs_hz) / fs)
 
