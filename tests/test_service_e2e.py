@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import math
 import socket
+import threading
+import time
 
 import pytest
 
@@ -15,6 +17,7 @@ from test_service_helpers import (Client, free_ports, start_fake_autopilot, star
                                   start_zenoh_watch, stop, wait_tcp, write_config)
 
 OUR_COMP = 191
+GPS_BIT = 1 << 4  # SENSORS order: imu, accel, gyro, mag, gps, ...
 
 
 def _ours(msgs, mtype):
@@ -25,7 +28,8 @@ def _complete(msgs) -> bool:
     texts = [m.text for m in _ours(msgs, "STATUSTEXT")]
     return (all(_ours(msgs, t) for t in ("HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION",
                                          "NAMED_VALUE_FLOAT", "NAMED_VALUE_INT", "COMPANION_SNAPSHOT"))
-            and any("gps" in t and "failed" in t for t in texts))
+            and any("gps" in t and "failed" in t for t in texts)
+            and any(m.value & GPS_BIT for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == "health"))
 
 
 def test_live_service_end_to_end(tmp_path):
@@ -35,7 +39,19 @@ def test_live_service_end_to_end(tmp_path):
     # a stand-in for systemd's notify socket: READY / WATCHDOG / STOPPING land here
     notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     notify.bind(str(tmp_path / "notify.sock"))
-    notify.setblocking(False)
+    notify.settimeout(0.2)
+    notes = []
+    done = threading.Event()
+
+    def drain():
+        while not done.is_set():
+            try:
+                notes.append(notify.recv(4096).decode())
+            except socket.timeout:
+                pass
+
+    drainer = threading.Thread(target=drain, daemon=True)
+    drainer.start()
     service = start_service(tmp_path, mav_port, config, extra_env={
         "NOTIFY_SOCKET": str(tmp_path / "notify.sock"), "WATCHDOG_USEC": "1000000"})
     watcher = client = autopilot = None
@@ -57,12 +73,9 @@ def test_live_service_end_to_end(tmp_path):
         if autopilot is not None and autopilot.poll() is None:
             autopilot.kill()
     assert code == 0, (tmp_path / "service.stderr").read_text()[-3000:]
-    notes = []
-    while True:
-        try:
-            notes.append(notify.recv(4096).decode())
-        except BlockingIOError:
-            break
+    time.sleep(0.3)
+    done.set()
+    drainer.join(timeout=2)
     notify.close()
     assert "READY=1" in notes and notes[-1] == "STOPPING=1", notes[:5]
     assert notes.count("WATCHDOG=1") >= 5  # every 0.5 s for the whole run
@@ -91,8 +104,7 @@ def test_live_service_end_to_end(tmp_path):
     assert {m.name for m in _ours(msgs, "NAMED_VALUE_INT")} >= {"health"}
     texts = [m.text for m in _ours(msgs, "STATUSTEXT")]
     assert any("gps" in t and "failed" in t for t in texts), texts
-    gps_bit = 1 << 4  # SENSORS order: imu, accel, gyro, mag, gps, ...
-    assert any(m.value & gps_bit for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == "health")
+    assert any(m.value & GPS_BIT for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == "health")
 
     # the project dialect's message: decoded, consistent with the channel list and ATTITUDE
     from companion.config import load_config

@@ -37,6 +37,9 @@ class Notifier:
                 import sdnotify
 
                 self._n = sdnotify.SystemdNotifier()
+                if self._n.socket is not None:
+                    # never block the MAVLink loop on a slow reader: drop instead
+                    self._n.socket.setblocking(False)
             except ImportError:  # pragma: no cover - it is a dependency
                 log.warning("sdnotify not installed: no systemd readiness/watchdog")
         usec = os.environ.get("WATCHDOG_USEC")
