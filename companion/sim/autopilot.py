@@ -14,6 +14,7 @@ Gains are tuned for JSBSim's c172p (+aileron rolls right, +elevator pitches down
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
@@ -168,13 +169,22 @@ class _Segment:
         raise ValueError(m.kind)
 
 
-def expand_pattern(m: Manoeuvre) -> List[Tuple[Manoeuvre, str]]:
-    """A traffic-pattern circuit as a list of elementary manoeuvres (relative turns)."""
+#: pattern legs that end at a height below the circuit: fraction of ``descent_m``
+_PATTERN_HEIGHT = {"pattern_downwind_descent": 0.35, "pattern_base": 0.7, "pattern_final": 1.0,
+                   "pattern_go_around": 0.0}
+
+
+def expand_pattern(m: Manoeuvre) -> List[Tuple[Manoeuvre, str, Optional[float]]]:
+    """A traffic-pattern circuit as elementary manoeuvres (relative turns).
+
+    Each item is (manoeuvre, label, height below circuit height or None); the circuit
+    height is the altitude held when the upwind leg starts, resolved while flying.
+    """
     d = -1.0 if m.direction == "left" else 1.0
     leg, bank = m.leg_s, m.bank_deg
     ias = m.ias_m_s if m.ias_m_s is not None else 40.0
     turn = dict(kind="turn", bank_deg=bank, turn_deg=90 * d, ias_m_s=ias)
-    out = [
+    legs = [
         (Manoeuvre(kind="level", duration_s=leg, ias_m_s=ias), "pattern_upwind"),
         (Manoeuvre(**turn), "pattern_crosswind_turn"),
         (Manoeuvre(kind="level", duration_s=0.6 * leg), "pattern_crosswind"),
@@ -187,40 +197,40 @@ def expand_pattern(m: Manoeuvre) -> List[Tuple[Manoeuvre, str]]:
         (Manoeuvre(kind="descent", throttle=0.2, ias_m_s=ias - 2), "pattern_final"),
         (Manoeuvre(kind="climb", throttle=1.0, ias_m_s=ias), "pattern_go_around"),
     ]
-    # altitude targets for the descent steps and the climb back to circuit height
-    return out
+    return [(mm, label, _PATTERN_HEIGHT[label] * m.descent_m if label in _PATTERN_HEIGHT else None)
+            for mm, label in legs]
 
 
 class ManoeuvreSequencer:
     """Flies the manoeuvre list in order and starts over when it ends."""
 
     def __init__(self, manoeuvres: Sequence[Manoeuvre]):
-        self.items: List[Tuple[Manoeuvre, str]] = []
-        for k, m in enumerate(manoeuvres):
+        self.items: List[Tuple[Manoeuvre, str, Optional[float]]] = []
+        for m in manoeuvres:
             if m.kind == "pattern":
-                self.items.extend((mm, lab) for mm, lab in expand_pattern(m))
-                self.items[-11:] = _pattern_altitudes(self.items[-11:], m.descent_m)
+                self.items.extend(expand_pattern(m))
             else:
-                self.items.append((m, m.kind))
+                self.items.append((m, m.kind, None))
         self.phase_names: List[str] = []
-        for _m, label in self.items:
+        for _m, label, _h in self.items:
             if label not in self.phase_names:
                 self.phase_names.append(label)
         self.k = -1
         self.seg: Optional[_Segment] = None
         self.guid: Optional[Guidance] = None
         self.phase_index = 0
-        self.pattern_base_alt = None
+        self.circuit_alt: Optional[float] = None
 
     def update(self, s, t, ap: Autopilot) -> Guidance:
         if self.guid is None:
             self.guid = Guidance(s["yaw"], s["alt_msl_m"], s["ias"])
         if self.seg is None or self.seg.done:
             self.k = (self.k + 1) % len(self.items)
-            m, label = self.items[self.k]
+            m, label, below = self.items[self.k]
             if label == "pattern_upwind":
-                self.pattern_base_alt = self.guid.alt_m
-            m = _resolve_relative_alt(m, self.pattern_base_alt)
+                self.circuit_alt = self.guid.alt_m
+            if below is not None and self.circuit_alt is not None:
+                m = dataclasses.replace(m, alt_m=self.circuit_alt - below)
             self.seg = _Segment(m, label)
             prev = self.guid
             if prev.mode == "speed":  # capture where the climb/glide ended
@@ -232,35 +242,3 @@ class ManoeuvreSequencer:
             g = Guidance(g.heading_rad, s["alt_msl_m"], g.ias_m_s)
         self.guid = g
         return g
-
-
-_REL = "__relative__"
-
-
-def _pattern_altitudes(items, descent_m):
-    """Descent targets as offsets below the circuit height; resolved at run time."""
-    fractions = {"pattern_downwind_descent": 0.35, "pattern_base": 0.7, "pattern_final": 1.0,
-                 "pattern_go_around": 0.0}
-    out = []
-    for m, label in items:
-        if label in fractions:
-            m = Manoeuvre(**{**m.__dict__, "alt_m": -fractions[label] * descent_m,
-                             "heading_deg": None})
-            m = _tag_relative(m)
-        out.append((m, label))
-    return out
-
-
-class _RelativeManoeuvre(Manoeuvre):
-    pass
-
-
-def _tag_relative(m: Manoeuvre) -> Manoeuvre:
-    obj = _RelativeManoeuvre(**m.__dict__)
-    return obj
-
-
-def _resolve_relative_alt(m: Manoeuvre, base: Optional[float]) -> Manoeuvre:
-    if isinstance(m, _RelativeManoeuvre) and base is not None:
-        return Manoeuvre(**{**m.__dict__, "alt_m": base + m.alt_m})
-    return m
