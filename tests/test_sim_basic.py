@@ -63,6 +63,10 @@ def test_mavlogdump_reads_it(flight):
     proc = subprocess.run(cmd + [str(flight.tlog_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "RAW_IMU" in proc.stdout and "Traceback" not in proc.stderr
+    # one line per frame written: nothing was dropped as bad data
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    assert len(lines) == sum(flight.message_counts.values())
+    assert "BAD_DATA" not in proc.stdout
 
 
 def test_truth_rows_align_with_imu_messages(flight):
