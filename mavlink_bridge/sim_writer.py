@@ -9,6 +9,7 @@ scalings live here, mirroring what ArduPilot and PX4 put on the wire:
   (ArduPilot's units; ``time_usec`` resp. ``time_boot_ms`` since boot).
 * HIGHRES_IMU (PX4): m/s^2, rad/s, gauss, abs/diff pressure hPa, pressure_alt m.
 * SCALED_PRESSURE: press_abs and press_diff hPa, temperature cdegC.
+* VIBRATION: vibration levels m/s^2 (no clipping is simulated).
 * AOA_SSA (ArduPilot dialect): angle of attack and sideslip in degrees.
 * GPS_RAW_INT: degE7, mm, cm/s, cdeg; ATTITUDE rad, rad/s; GLOBAL_POSITION_INT degE7,
   mm, cm/s, cdeg; VFR_HUD m/s, deg, %; WIND: direction the wind comes *from*, deg.
@@ -160,6 +161,11 @@ def _enc_aoa_ssa(mav, s, k):
                               math.degrees(float(f["sideslip_rad"][k])))
 
 
+def _enc_vibration(mav, s, k):
+    v = s.fields["vibration_m_s2"][k]
+    return mav.vibration_encode(_us(s.t_boot_s[k]), float(v[0]), float(v[1]), float(v[2]), 0, 0, 0)
+
+
 def _enc_heartbeat(mav, s, k):
     c = s.constants
     return mav.heartbeat_encode(int(c["type"]), int(c["autopilot"]), int(c["base_mode"]),
@@ -177,6 +183,7 @@ ENCODERS: Dict[str, Callable] = {
     "VFR_HUD": _enc_vfr_hud,
     "WIND": _enc_wind,
     "AOA_SSA": _enc_aoa_ssa,
+    "VIBRATION": _enc_vibration,
     "HEARTBEAT": _enc_heartbeat,
 }
 

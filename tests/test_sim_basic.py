@@ -41,8 +41,11 @@ def test_tlog_parses_with_pymavlink_without_bad_data(flight):
     types = [m.get_type() for m in msgs]
     assert "BAD_DATA" not in types
     for name in ("HEARTBEAT", "RAW_IMU", "SCALED_IMU2", "SCALED_PRESSURE", "GPS_RAW_INT",
-                 "ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "WIND"):
+                 "ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "WIND", "VIBRATION"):
         assert name in types, name
+    vib = [m for m in msgs if m.get_type() == "VIBRATION"][5:]
+    # engine vibration is strongest along z (default amplitudes), levels of ~1 m/s^2
+    assert all(0.2 < m.vibration_z < 3.0 and m.vibration_z > m.vibration_y for m in vib)
     hbs = [m for m in msgs if m.get_type() == "HEARTBEAT"]
     vehicle = [m for m in hbs if m.get_srcSystem() == 1]
     assert vehicle and all((m.type, m.autopilot) == (1, 3) for m in vehicle)

@@ -15,7 +15,7 @@ from .scenario import Scenario, load_scenario
 from .sensors.ahrs import attitude_error_field, simulate_attitude, simulate_navigation
 from .sensors.airdata import simulate_airdata
 from .sensors.gps import simulate_gps
-from .sensors.imu import simulate_imu, vibration_field
+from .sensors.imu import simulate_imu, vibration_field, vibration_levels
 from .sensors.mag import simulate_mag
 from .telemetry import HEARTBEAT_CONSTANTS, link_times, schedule
 from .truth import truth_rows, write_truth_csv
@@ -178,6 +178,14 @@ def build_telemetry(sc: Scenario, trace: TruthTrace, seed: int):
     t_hb = t_of(hb_idx)
     streams.append(TelemetryStream("HEARTBEAT", t_hb, link_times(t_hb, sc, _rng(seed, "l_hb")), {},
                                    dict(HEARTBEAT_CONSTANTS[tel.profile])))
+    if tel.profile == "ardupilot" and tel.vibration_hz > 0:
+        vib_idx = schedule(n, dt, tel.vibration_hz, tel.sample_jitter_s, _rng(seed, "sched_vib"), 0.013)
+        t_vib = t_of(vib_idx)
+        # ArduPilot measures it on the raw (unfiltered) accel: same phases, no low-pass
+        raw_vib = vibration_field(trace, sens.vibration, 1e9, _rng(seed, "vibration"))["accel"]
+        raw = raw_vib + np.column_stack([trace["fx"], trace["fy"], trace["fz"]])
+        streams.append(TelemetryStream("VIBRATION", t_vib, link_times(t_vib, sc, _rng(seed, "l_vib")),
+                                       {"vibration_m_s2": vibration_levels(raw, dt)[vib_idx]}))
     if tel.aoa_ssa_hz > 0:
         aoa_idx = schedule(n, dt, tel.aoa_ssa_hz, tel.sample_jitter_s, _rng(seed, "sched_aoa"), 0.009)
         r = _rng(seed, "aoa")

@@ -86,6 +86,8 @@ class TelemetrySection:
     vfr_hud_hz: float = 4.0
     global_position_hz: float = 4.0
     wind_hz: float = 2.0
+    #: ArduPilot's VIBRATION message (ardupilot profile only); 0 = not sent
+    vibration_hz: float = 2.0
     heartbeat_hz: float = 1.0
     #: AOA_SSA (angle of attack / sideslip, ardupilotmega dialect) rate; 0 = not sent.
     #: Models a vane (or the autopilot's estimate): truth + noise, sensors.ahrs.aoa_noise_deg
@@ -364,6 +366,8 @@ def validate(sc: Scenario) -> None:
                  "heartbeat_hz"):
         if not 0 < getattr(tel, name) <= rate:
             raise ScenarioError(f"telemetry.{name}: must be in (0, integration_hz]")
+    if not 0 <= tel.vibration_hz <= rate:
+        raise ScenarioError("telemetry.vibration_hz: must be in [0, integration_hz]")
     if not 0 <= tel.aoa_ssa_hz <= rate:
         raise ScenarioError("telemetry.aoa_ssa_hz: must be in [0, integration_hz]")
     if sc.atmosphere.turbulence not in TURBULENCE_LEVELS:

@@ -67,6 +67,18 @@ def vibration_field(trace, vib: VibrationSection, lpf_hz: float,
     return {"accel": accel, "freq_hz": freq_hz, "amp_m_s2": amp}
 
 
+def vibration_levels(accel: np.ndarray, dt: float) -> np.ndarray:
+    """ArduPilot-style vibration level per axis (what its VIBRATION message reports):
+    the high-passed accel (minus a 5 Hz low-pass) squared, low-passed at 2 Hz, sqrt."""
+    from scipy.signal import butter, lfilter
+
+    fs = 1.0 / dt
+    b, a = butter(1, 5.0 / (fs / 2.0))
+    hp = accel - lfilter(b, a, accel, axis=0)
+    b2, a2 = butter(1, 2.0 / (fs / 2.0))
+    return np.sqrt(np.maximum(lfilter(b2, a2, hp ** 2, axis=0), 0.0))
+
+
 def _error_matrix(rng: np.random.Generator, scale_sigma: float, misalign_deg: float) -> np.ndarray:
     mis = rng.normal(0.0, math.radians(misalign_deg), (3, 3))
     np.fill_diagonal(mis, 0.0)
