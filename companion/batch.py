@@ -203,7 +203,7 @@ def _run_pool(worker, args: List[tuple], jobs: int, results: List[Optional[dict]
             except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
                 results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
                               "error": f"{type(exc).__name__}: {exc}"}
-            log.info("batch: %s -> %s", Path(args[i][0]).name, results[i]["status"])
+            log.debug("batch: %s worker finished (%s)", Path(args[i][0]).name, results[i]["status"])
     return sorted(lost)
 
 
@@ -233,4 +233,7 @@ def run_batch(inputs: List[Path], out_root: Path, injections: Sequence[str] = ()
             results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
                           "error": "worker process died (killed or crashed) while replaying this log"}
     rows = [index_row(r) for r in results if r is not None]
+    for row in rows:
+        log.info("batch: %s: %s%s", Path(row["log"]).name, row["status"],
+                 f" ({row['error']})" if row["error"] else "")
     return write_index(rows, out_root)
