@@ -158,3 +158,20 @@ def test_config_section_validates():
         config_from_mapping({"prefilter": {"false_alarm": 2.0}})
     with pytest.raises(ConfigError):
         config_from_mapping({"prefilter": {"no_such_key": 1}})
+
+
+def test_garbage_samples_never_crash():
+    s = _stream(seconds=4.0)
+    junk = [
+        ImuSample(time_s=float("nan"), log_time_s=0.0, specific_force_m_s2=(0.0, 0.0, -9.8),
+                  gyro_rad_s=(0.0, 0.0, 0.0)),
+        ImuSample(time_s=s[60].time_s + 1e-4, log_time_s=0.0, specific_force_m_s2=None,
+                  gyro_rad_s=(0.0, 0.0, 0.0)),
+        ImuSample(time_s=s[60].time_s + 2e-4, log_time_s=0.0, specific_force_m_s2=(1.0, 2.0),
+                  gyro_rad_s=(0.0, float("inf"), 0.0)),
+        ImuSample(time_s=s[60].time_s - 5.0, log_time_s=0.0,  # time going backwards
+                  specific_force_m_s2=(0.0, 0.0, -9.8), gyro_rad_s=(0.0, 0.0, 0.0)),
+    ]
+    pre, probe, _ = _run(s[:61] + junk + s[61:])
+    assert pre.counters["non_finite"] == 3 and pre.counters["backwards"] == 1
+    assert probe.seen[-1][1] is not None and probe.seen[-1][1].time_s == s[-1].time_s

@@ -41,7 +41,10 @@ PREFILTER_CHANNELS = (
 
 
 def _finite3(v) -> bool:
-    return v is not None and len(v) == 3 and all(math.isfinite(c) for c in v)
+    try:
+        return len(v) == 3 and all(math.isfinite(c) for c in v)
+    except TypeError:  # None, or something that is not three numbers
+        return False
 
 
 class PrefilterComponent(Component):
@@ -93,7 +96,17 @@ class PrefilterComponent(Component):
         self.counters["samples"] += 1
         accel, gyro = sample.specific_force_m_s2, sample.gyro_rad_s
         if not self.config.enabled:
-            cache.filtered_imu = FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
+            ok = _finite3(accel) and _finite3(gyro)
+            cache.filtered_imu = (FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
+                                  if ok else None)
+            return
+        try:
+            time_ok = math.isfinite(sample.time_s)
+        except TypeError:
+            time_ok = False
+        if not time_ok:
+            self.counters["non_finite"] += 1
+            cache.filtered_imu = None
             return
         status = self.rate.push(sample.time_s)
         if status == "duplicate":
