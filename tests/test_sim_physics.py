@@ -227,3 +227,32 @@ def test_autopilot_attitude_is_truth_plus_small_error(turns):
     for e, hi in ((e_roll, 2.0), (e_pitch, 1.5), (e_yaw, 5.0)):
         rms = np.sqrt(np.mean(e ** 2))
         assert 0.01 < rms < hi, rms  # realistic: neither exact nor off
+
+
+def test_traffic_pattern_circuit_is_flown(tmp_path):
+    sc = load_scenario("turns_calm")
+    sc = sc.replace(telemetry=dataclasses.replace(sc.telemetry, imu_hz=10.0), manoeuvres=(
+        Manoeuvre(kind="pattern", bank_deg=25.0, leg_s=8.0, direction="left", descent_m=60.0,
+                  ias_m_s=40.0),))
+    res = simulate(sc, duration_s=150.0, seed=1, out_path=tmp_path / "pattern.tlog")
+    truth = read_truth_csv(res.truth_path)
+    phase = truth["phase"]
+    legs = ["pattern_upwind", "pattern_crosswind_turn", "pattern_crosswind",
+            "pattern_downwind_turn", "pattern_downwind", "pattern_downwind_descent",
+            "pattern_base_turn", "pattern_base", "pattern_final_turn", "pattern_final",
+            "pattern_go_around"]
+    order = [p for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
+    assert order[:len(legs)] == legs
+    done = np.nonzero(phase == "pattern_go_around")[0][-1]
+    first = np.nonzero(phase == "pattern_final")[0]
+    # crosswind, downwind, base and final turns, 90 deg left each: on final the
+    # heading has come round by -360 deg
+    yaw = np.degrees(np.unwrap(np.radians(truth["yaw_deg"])))
+    turned = yaw[first[0]] - yaw[0]
+    assert turned == pytest.approx(-360.0, abs=12.0)
+    assert np.all(truth["roll_deg"][phase == "pattern_base_turn"] < 5.0)  # left bank
+    # descended on downwind/base/final by ~descent_m below circuit height, then climbed back
+    h0 = truth["alt_msl_m"][0]
+    assert truth["alt_msl_m"][first[-1]] == pytest.approx(h0 - 60.0, abs=12.0)
+    assert truth["alt_msl_m"][done] == pytest.approx(h0, abs=12.0)
+    assert np.min(truth["ias_m_s"][(phase != "pattern_upwind")]) > 30.0  # never near the stall

@@ -37,7 +37,14 @@ class SimResult:
 
     @property
     def boot_time_s(self) -> float:
+        """Autopilot clock at the first recorded sample (flight time 0)."""
         return self.scenario.sim.boot_time_s
+
+    def read_truth(self) -> Dict[str, np.ndarray]:
+        """The truth sidecar as numpy arrays (see :func:`companion.sim.read_truth_csv`)."""
+        from .truth import read_truth_csv
+
+        return read_truth_csv(self.truth_path)
 
 
 def truth_path_for(tlog_path: Union[str, Path]) -> Path:
