@@ -81,7 +81,8 @@ class EkfComponent(Component):
         self._held_vyz = (0.0, 0.0)
         self._speed_history = deque()
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
-                         "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0}
+                         "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0,
+                         "out_of_order": 0}
 
     # ------------------------------------------------------------------ core
     def observe(self, sample: Sample, cache: SensorCache) -> None:
@@ -176,11 +177,12 @@ class EkfComponent(Component):
             dt = 0.0
         else:
             dt = t - last
-            if dt < 0.0 or dt > self.config.reset_gap_s:
-                self._reset()
+            if dt > self.config.reset_gap_s or dt < -self.config.reset_gap_s:
+                self._reset()  # a long gap, or the clock went back (reboot)
                 dt = 0.0
-            elif dt == 0.0:
-                return  # duplicate sample
+            elif dt <= 0.0:
+                self.counters["out_of_order"] += 1  # duplicate or slightly late: skip
+                return
         self._last_imu_s = t
         dt = min(dt, self.config.max_dt_s)
         if not self._usable["gyro"]:
