@@ -105,3 +105,11 @@ def test_forced_wavelet_cascade_still_meets_spec():
         assert len(f.taps) == f.kaiser_taps + len(wavelet_lowpass(f.wavelet_level)) - 1
         stop = _response_db(f.taps, np.linspace(f.stop_hz, 21.5, 8000), 43.0)
         assert stop.max() <= -15.0
+
+
+@pytest.mark.parametrize("fs", [20.0, 22.0, 27.5, 33.0, 60.0])
+def test_bank_exists_at_odd_rates(fs):
+    bank = design_bank(fs)
+    assert np.all(np.diff(bank.bandwidths_hz) > 0) and np.all(np.diff(bank.stop_edges_hz) > 0)
+    assert bank.delays_s.max() <= 0.39
+    assert bank.filters[-1].stop_hz <= 0.4 * fs + 1e-12

@@ -304,6 +304,10 @@ def design_bank(fs: float, cfg: BankConfig = BankConfig()) -> FilterBank:
             continue
         filters.append(design_filter(fs, FilterSpec(cfg.protect_hz, float(s), cfg.stop_db,
                                                     cfg.pass_ripple_db), levels=levels))
-    filters.append(design_filter(fs, FilterSpec(max(const_pass, cfg.protect_hz), const_stop,
-                                                cfg.stop_db, cfg.pass_ripple_db), levels=levels))
+    const = design_filter(fs, FilterSpec(max(const_pass, cfg.protect_hz), const_stop,
+                                         cfg.stop_db, cfg.pass_ripple_db), levels=levels)
+    # an adaptive bank at least as wide as the constant one would never be the better
+    # choice (happens when 0.4 fs clips the constant stop edge onto the last one)
+    filters = [f for f in filters if f.bandwidth_hz < const.bandwidth_hz]
+    filters.append(const)
     return FilterBank(sample_rate_hz=float(fs), filters=tuple(filters))
