@@ -128,16 +128,28 @@ def tables(cfg, fs=43.0):
 
 
 def figure7():
+    """Paper §3.2 / Figs. 6-7: 2 Hz Kaiser M=24 and M=32 vs M=24 + sym4 level 1, on
+    white noise. 'sym4_dec_lo' is the paper's analysis-only stage (M=7, not linear
+    phase: its group delay varies over the passband); 'sym4_L1' is ours (dec ∘ rec,
+    exactly linear phase, M=14)."""
+    import pywt
+
     fs = 43.0
     noise = np.random.default_rng(0).normal(size=200000)
     out = {}
     k25 = signal.firwin(25, 2.0, window=("kaiser", 2.0), fs=fs)
-    k32 = signal.firwin(33, 2.0, window=("kaiser", 2.0), fs=fs)
-    for name, taps in (("kaiser_M24", k25), ("kaiser_M32", k32),
+    k33 = signal.firwin(33, 2.0, window=("kaiser", 2.0), fs=fs)
+    dec = np.asarray(pywt.Wavelet("sym4").dec_lo)
+    dec = dec / dec.sum()
+    for name, taps in (("kaiser_M24", k25), ("kaiser_M32", k33),
+                       ("kaiser_M24+sym4_dec_lo", np.convolve(k25, dec)),
                        ("kaiser_M24+sym4_L1", np.convolve(k25, wavelet_lowpass(1)))):
         _, h = signal.freqz(taps, worN=[5.0, 8.0, 12.0], fs=fs)
+        _, gd = signal.group_delay((taps, [1.0]), w=np.linspace(0.01, 1.5, 50), fs=fs)
         y = signal.lfilter(taps, 1.0, noise)
-        out[name] = {"delay_s": round((len(taps) - 1) / 2 / fs, 3),
+        out[name] = {"M": len(taps) - 1,
+                     "dc_delay_s": round(float(np.sum(np.arange(len(taps)) * taps) / taps.sum() / fs), 4),
+                     "group_delay_spread_0_1p5hz_s": round(float((gd.max() - gd.min()) / fs), 5),
                      "noise_std": round(float(np.std(y)), 4),
                      "gain_db_5_8_12hz": [round(float(20 * np.log10(abs(v))), 1) for v in h]}
     return out
