@@ -44,6 +44,8 @@ def test_imu_rates_cover_10hz_and_100hz_plus():
     ({"failure": [{"kind": "gps_outage"}]}, "start_s"),
     ({"failure": [{"kind": "engine_fire", "start_s": 1.0}]}, "kind"),
     ({"initial": {"alt_msl_m": "high"}}, "alt_msl_m"),
+    ({"manoeuvre": []}, "manoeuvre"),
+    ({"sim": {"integration_hz": 200.0, "control_hz": 30.0}}, "control_hz"),
 ])
 def test_mistakes_are_scenario_errors_naming_the_key(data, key):
     with pytest.raises(ScenarioError, match=key):

@@ -373,6 +373,8 @@ def validate(sc: Scenario) -> None:
     if sc.atmosphere.turbulence not in TURBULENCE_LEVELS:
         raise ScenarioError(f"atmosphere.turbulence: {sc.atmosphere.turbulence!r} not in "
                             f"{sorted(TURBULENCE_LEVELS)}")
+    if not sc.manoeuvres:
+        raise ScenarioError("manoeuvre: a scenario needs at least one [[manoeuvre]]")
     for i, m in enumerate(sc.manoeuvres):
         if m.kind not in MANOEUVRE_KINDS:
             raise ScenarioError(f"manoeuvre[{i}].kind: {m.kind!r} not in {MANOEUVRE_KINDS}")
