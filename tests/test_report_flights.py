@@ -70,9 +70,9 @@ def test_real_flight_report_is_reproducible(real_report, tmp_path):
 
 def test_simulated_flight_report(tmp_path):
     sim = pytest.importorskip("companion.sim")
-    result = sim.simulate("pattern", duration_s=60.0, seed=3, out_path=tmp_path / "sim.tlog")
+    result = sim.simulate("pattern", duration_s=40.0, seed=3, out_path=tmp_path / "sim.tlog")
     out_dir = tmp_path / "out"
-    html_path = _replay_and_render(Path(result.tlog_path), out_dir, ["ahrs:loss@30"])
+    html_path = _replay_and_render(Path(result.tlog_path), out_dir, ["ahrs:loss@20"])
     summary = json.loads((out_dir / "summary.json").read_text())
     parser = check_report_content(out_dir, html_path)
     assert len(summary["estimators"]) >= 3
