@@ -101,6 +101,9 @@ def test_one_dimensional_entry_point():
     assert f.delay_s == pytest.approx(f.constant_delay_s)
     y2 = AdaptivePrefilter(43.0).filter(x[:50])
     np.testing.assert_allclose(y2, y[:50], atol=1e-12)
+    assert f.filter(np.array([])).shape == (0,)  # empty chunks are fine
+    with pytest.raises(ValueError):
+        f.filter(np.ones((4, 2)))  # wrong channel count
 
 
 def test_nan_resets_cleanly():

@@ -168,6 +168,9 @@ class AdaptivePrefilter:
         out = PrefilterOutput(y=np.empty_like(X), bandwidth_hz=np.empty(n), delay_s=np.empty(n),
                               bank=np.empty(n, dtype=np.intp), dominant_hz=np.empty(n),
                               periodic=np.empty(n, dtype=bool))
+        if n == 0:
+            out.y = out.y.reshape(shape)
+            return out
         if bad.any():  # reset samples: NaN out, no bank
             out.y[bad] = np.nan
             out.bandwidth_hz[bad] = out.delay_s[bad] = out.dominant_hz[bad] = np.nan
