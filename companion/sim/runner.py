@@ -11,7 +11,7 @@ from typing import Dict, List, Optional, Union
 import numpy as np
 
 from .flight import TruthTrace, run_flight
-from .scenario import Scenario, load_scenario
+from .scenario import Scenario, load_scenario, validate
 from .sensors.ahrs import attitude_error_field, simulate_attitude, simulate_navigation
 from .sensors.airdata import simulate_airdata
 from .sensors.gps import simulate_gps
@@ -72,6 +72,7 @@ def simulate(scenario: Union[str, Path, Scenario, None] = "pattern", duration_s:
     manoeuvre list repeats if it is shorter). The same seed gives the same files.
     """
     sc = load_scenario(scenario)
+    validate(sc)  # a Scenario built in Python (replace()) skipped the TOML checks
     duration = flight_duration(sc, duration_s)
     if duration <= 0:
         raise ValueError("duration_s must be positive")
