@@ -8,6 +8,7 @@ are a :class:`ConfigError` naming the key, never a silent default.
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +38,12 @@ class CoreConfig:
     #: epoch rate kept from other streams while the IMU is silent
     output_min_rate_hz: float = 10.0
 
+    def __post_init__(self) -> None:
+        # 0 or negative rates divide by zero in the epoch clock (found by fuzzing)
+        if not 0.0 < self.output_min_rate_hz <= self.output_max_rate_hz <= 10_000.0:
+            raise ValueError("output_min_rate_hz, output_max_rate_hz: need "
+                             "0 < output_min_rate_hz <= output_max_rate_hz <= 10000")
+
 
 @dataclass(frozen=True)
 class TimebaseConfig:
@@ -46,6 +53,15 @@ class TimebaseConfig:
     max_forward_jump_s: float = 5.0
     #: autopilot time going back by more than this is a reboot
     reboot_backstep_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.reorder_window_s <= 10.0:
+            raise ValueError("reorder_window_s: must be in [0, 10] s")
+        # below ~1 s an ordinary gap between samples of a slow stream looks like a jump
+        if not 1.0 <= self.max_forward_jump_s <= 3600.0:
+            raise ValueError("max_forward_jump_s: must be in [1, 3600] s")
+        if not 0.0 < self.reboot_backstep_s <= 3600.0:
+            raise ValueError("reboot_backstep_s: must be in (0, 3600] s")
 
 
 #: section name -> dataclass. Components add their own section here.
@@ -79,6 +95,8 @@ def _coerce(section: str, key: str, hint, value):
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):  # TOML has nan/inf; no setting here means them
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):

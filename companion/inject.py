@@ -79,7 +79,7 @@ def _number(text: str, what: str, spec: str) -> float:
         raise InjectionSpecError(f"--inject {spec!r}: {what} {text!r} is not a number") from None
     if not math.isfinite(value):
         raise InjectionSpecError(f"--inject {spec!r}: {what} must be finite")
-    return value
+    return value + 0.0  # -0.0 -> 0.0 (numpy refuses noise scale -0.0: found by fuzzing)
 
 
 def parse_injection(spec: str) -> Injection:
@@ -253,7 +253,8 @@ def _airspeed(fault: _Fault, s: AirDataSample, dt: float):
         new_tas = tas * ratio
     new_dp = None
     if dp is not None:
-        ratio = (new_ias / ias) ** 2 if (ias and new_ias is not None) else 1.0
+        # a product, not ** 2: float ** raises OverflowError where * gives inf (fuzzing)
+        ratio = (new_ias / ias) * (new_ias / ias) if (ias and new_ias is not None) else 1.0
         new_dp = dp * ratio
     return dataclasses.replace(s, ias_m_s=new_ias, tas_m_s=new_tas, diff_pressure_pa=new_dp)
 

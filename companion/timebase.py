@@ -186,6 +186,8 @@ class TimeAligner:
                 self.counters["time_outlier"] += len(held)
                 self._candidate = None
             else:
+                # Neither clock: the held strays are dropped (counted), this one is held.
+                self.counters["time_outlier"] += len(held)
                 self._candidate = (offset, [(raw, log_time, sample)])
                 return
         if self._agrees(offset, raw):
