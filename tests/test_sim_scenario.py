@@ -150,3 +150,12 @@ def dataclasses_replace(obj, **kw):
     import dataclasses
 
     return dataclasses.replace(obj, **kw)
+
+
+def test_cli_lists_builtins_and_needs_out(capsys):
+    from companion.cli import main
+
+    assert main(["simulate", "--list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in builtin_names())
+    assert main(["simulate"]) == 2

@@ -17,13 +17,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None,
                         help="flight length in seconds (default: the scenario's)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same files)")
-    parser.add_argument("--out", required=True, help="output FLIGHT.tlog (FLIGHT.truth.csv beside it)")
+    parser.add_argument("--out", help="output FLIGHT.tlog (FLIGHT.truth.csv is written beside it)")
+    parser.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
 
 
 def main(args: argparse.Namespace) -> int:
     from .runner import simulate
-    from .scenario import ScenarioError
+    from .scenario import ScenarioError, builtin_names, load_scenario
 
+    if args.list:
+        for name in builtin_names():
+            sc = load_scenario(name)
+            print(f"{name:18s} {sc.telemetry.profile:9s} {sc.telemetry.imu_hz:5.0f} Hz IMU  "
+                  f"{sc.description}")
+        return 0
+    if not args.out:
+        log.error("--out FLIGHT.tlog is required")
+        return 2
     try:
         res = simulate(args.scenario, duration_s=args.duration, seed=args.seed, out_path=args.out)
     except (ScenarioError, ValueError) as exc:
