@@ -22,6 +22,8 @@ import math
 import os
 import socket
 import stat
+import struct
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -132,6 +134,7 @@ class MavLink:
         self.component_id = component_id
         self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
         self.counters: Counter = Counter()
+        self._send_lock = threading.Lock()
         self.signing = signing_key is not None
         if signing_key is not None:
             # allow_unsigned_callback=None with a key: pymavlink rejects every frame
@@ -182,8 +185,9 @@ class MavLink:
             self.counters["not_sent_no_identity"] += 1
             return False
         try:
-            self.mav.send(msg)
-        except (OSError, mavlink.MAVError, ValueError, TypeError) as exc:
+            with self._send_lock:  # heartbeats come from the keep-alive thread
+                self.mav.send(msg)
+        except (OSError, mavlink.MAVError, ValueError, TypeError, struct.error) as exc:
             self.counters["send_errors"] += 1
             if self.counters["send_errors"] == 1:
                 log.warning("send error on %s: %s (further ones counted)", self.url, exc)

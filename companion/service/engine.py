@@ -92,6 +92,8 @@ class Engine:
         self._lim_zh = P.RateLimiter(config.zenoh.health_rate_hz)
         self._last_mask: Optional[tuple] = None
         self.snapshots = 0
+        #: HEARTBEAT sent by the caller's keep-alive thread instead of tick()
+        self.external_heartbeat = False
         #: called with (snapshot, now) after the outputs went out (benchmarks, tests)
         self.on_snapshot: Optional[Callable[[Snapshot, float], None]] = None
         if self.sysid is not None:
@@ -253,16 +255,24 @@ class Engine:
                 self.svc.stream_rate_hz)
 
     # -- periodic ------------------------------------------------------------
-    def tick(self, now: float) -> None:
-        if self.last_rx is not None and self.link_ok and now - self.last_rx > self.svc.link_timeout_s:
+    def heartbeat(self, now: float) -> None:
+        """HEARTBEAT when due (any thread: the link serialises sends)."""
+        if self.link is not None and self.link.ready and self._lim_hb.ready(now):
+            self.link.send_heartbeat(P.system_status(self.health, self.link_ok))
+
+    def tick(self, now: float, backlog: bool = False) -> None:
+        """Periodic work. ``backlog``: input is queued but not processed yet, so a
+        quiet spell is our own delay, not a lost link."""
+        if (not backlog and self.last_rx is not None and self.link_ok
+                and now - self.last_rx > self.svc.link_timeout_s):
             self.link_ok = False
             self.counters["link_lost"] += 1
             log.warning("no data from the autopilot for %.1f s: inputs stale, outputs paused",
                         now - self.last_rx)
             self._zenoh_health(now, force=True)
         self._check_acks(now)
-        if self.link is not None and self.link.ready and self._lim_hb.ready(now):
-            self.link.send_heartbeat(P.system_status(self.health, self.link_ok))
+        if not self.external_heartbeat:
+            self.heartbeat(now)
         self._zenoh_health(now, force=False)
 
     # -- outputs -------------------------------------------------------------

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import signal
 import threading
 import time
@@ -25,6 +26,9 @@ log = logging.getLogger("companion.service")
 
 RECV_TIMEOUT_S = 0.02
 OPEN_RETRY_S = 2.0
+INBOX_SIZE = 100_000
+#: a main loop making no progress for this long stops the watchdog (systemd restarts us)
+STALL_LIMIT_S = 30.0
 
 
 class Notifier:
@@ -112,22 +116,41 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     engine_box["e"] = engine
     log.info("listening on %s as component %d; %d output channels", mavlink_url,
              config.service.component_id, len(engine.registry))
+    engine.external_heartbeat = True
+    inbox: "queue.Queue" = queue.Queue(maxsize=INBOX_SIZE)
+    progress = {"t": time.monotonic()}
+    threads = [threading.Thread(target=_receive, args=(link, inbox, stop, engine), daemon=True,
+                                name="mavlink-rx"),
+               threading.Thread(target=_keepalive, args=(engine, notifier, stop, progress),
+                                daemon=True, name="keepalive")]
+    for t in threads:
+        t.start()
     notifier.notify("READY=1")
     notifier.notify(f"STATUS=listening on {mavlink_url}")
     last_status = ""
     try:
         while not stop:
-            msg = link.recv(RECV_TIMEOUT_S)
+            batch = []
+            try:
+                batch.append(inbox.get(timeout=RECV_TIMEOUT_S))
+                while len(batch) < 500:
+                    batch.append(inbox.get_nowait())
+            except queue.Empty:
+                pass
+            for msg, t_rx in batch:
+                engine.on_message(msg, t_rx)
+                progress["t"] = time.monotonic()
             now = time.monotonic()
-            if msg is not None:
-                engine.on_message(msg, now)
-            engine.tick(now)
-            notifier.watchdog(now)
+            progress["t"] = now
+            engine.tick(now, backlog=not inbox.empty())
             status = _status_line(engine)
             if status != last_status:
                 notifier.notify(f"STATUS={status}")
                 last_status = status
     finally:
+        stop.event.set()
+        for t in threads:
+            t.join(timeout=2.0)
         notifier.notify("STOPPING=1")
         log.info("stopping (%s); counters: %s",
                  signal.Signals(stop.signal).name if stop.signal else "requested",
@@ -135,6 +158,31 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         engine.close()
         link.close()
     return 0
+
+
+def _receive(link, inbox, stop: StopFlag, engine) -> None:
+    """Receiver thread: read the link into the inbox with each frame's arrival time,
+    so a slow pipeline step (a filter design, a GC pause) loses nothing."""
+    while not stop:
+        msg = link.recv(0.05)
+        if msg is None:
+            continue
+        try:
+            inbox.put_nowait((msg, time.monotonic()))
+        except queue.Full:
+            engine.counters["inbox_overflow"] += 1
+
+
+def _keepalive(engine, notifier: Notifier, stop: StopFlag, progress: dict) -> None:
+    """HEARTBEAT and the systemd watchdog from their own thread: a pipeline step that
+    takes seconds must not silence us on the link or get us killed; a main loop
+    stuck for STALL_LIMIT_S stops the watchdog, and systemd restarts the service."""
+    while not stop:
+        now = time.monotonic()
+        engine.heartbeat(now)
+        if now - progress["t"] < STALL_LIMIT_S:
+            notifier.watchdog(now)
+        stop.event.wait(0.05)
 
 
 def _status_line(engine: Engine) -> str:

@@ -1,0 +1,246 @@
+"""Input-to-output latency and CPU of ``companion run`` at a 200 Hz IMU stream.
+
+    python3 benchmarks/bench_service_latency.py [--seconds 20] [--windows 0.03,0]
+
+A synthetic ArduPilot (HEARTBEAT 1 Hz, RAW_IMU 200 Hz, ATTITUDE 50 Hz, GPS_RAW_INT
+5 Hz, VFR_HUD and SCALED_PRESSURE 10 Hz; level flight at 15 m/s with sensor noise)
+streams over loopback UDP to the service running as its own process. Latency is
+from sending the RAW_IMU sample whose time an output epoch carries to receiving
+our ATTITUDE with that ``time_boot_ms``. CPU is the service process's user+system
+time over the streaming period, in % of one core.
+
+Baseline, measured in the same run: a bare pymavlink relay process that answers
+every RAW_IMU with an ATTITUDE at once (the cost of the I/O path alone). Prints one
+JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+IMU_HZ = 200.0
+
+
+def _free_port(kind=socket.SOCK_DGRAM):
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _env():
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(REPO) + os.pathsep + e.get("PYTHONPATH", "")
+    return e
+
+
+def relay(port: int) -> int:
+    """Baseline: receive on udpin, answer each RAW_IMU with ATTITUDE immediately."""
+    from mavlink_bridge import dialect
+
+    mavutil = dialect.use()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191,
+                                      dialect=dialect.NAME)
+    while True:
+        m = conn.recv_match(blocking=True, timeout=0.5)
+        if m is not None and m.get_type() == "RAW_IMU":
+            conn.mav.attitude_send(int(m.time_usec // 1000), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def stream(port: int, seconds: float, target_pid: int):
+    """Send the synthetic autopilot stream; returns (latencies_s, att_rate_hz, cpu_pct)."""
+    from mavlink_bridge import dialect
+
+    m = dialect.mavlink
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    sock.setblocking(False)
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    rx = m.MAVLink(None)
+    rng = random.Random(1)
+    dest = ("127.0.0.1", port)
+
+    def send(msg):
+        sock.sendto(bytes(msg.pack(mav)), dest)
+
+    sent_at = {}
+    lat = []
+    att_times = []
+
+    def poll():
+        while True:
+            try:
+                data, _ = sock.recvfrom(65535)
+            except BlockingIOError:
+                return
+            for msg in rx.parse_buffer(data) or []:
+                if msg.get_type() == "ATTITUDE" and msg.get_srcComponent() == 191:
+                    t_send = sent_at.get(msg.time_boot_ms)
+                    if t_send is not None:
+                        lat.append(time.perf_counter() - t_send)
+                    att_times.append(msg.time_boot_ms)
+
+    boot0 = 1000.0  # autopilot seconds since boot at the start
+    # heartbeats so the service finds the vehicle
+    for _ in range(3):
+        send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
+        time.sleep(0.3)
+        poll()
+    wall0 = time.perf_counter()
+    # Warm-up, streaming all along: until outputs keep up (the pipeline designs its
+    # filters on the first IMU samples, which takes seconds at 200 Hz), at most 60 s.
+    timed_from = None
+    i = 0
+    while True:
+        if timed_from is None:
+            recent = lat[-50:]
+            if (len(recent) == 50 and max(recent) < 0.2) or i >= 60 * IMU_HZ:
+                timed_from = i
+                warmup_s = i / IMU_HZ
+                lat.clear()
+                att_times.clear()
+                cpu0 = _cpu_seconds(target_pid)
+                wall_t0 = time.perf_counter()
+        elif i >= timed_from + seconds * IMU_HZ:
+            break
+        t = boot0 + i / IMU_HZ
+        due = wall0 + i / IMU_HZ
+        while True:
+            poll()
+            d = due - time.perf_counter()
+            if d <= 0:
+                break
+            time.sleep(min(d, 0.002))
+        t_us = int(round(t * 1e6))
+        sent_at[t_us // 1000] = time.perf_counter()
+        send(mav.raw_imu_encode(t_us, int(rng.gauss(0, 20)), int(rng.gauss(0, 20)),
+                                int(-1000 + rng.gauss(0, 20)), int(rng.gauss(0, 5)),
+                                int(rng.gauss(0, 5)), int(rng.gauss(0, 5)),
+                                int(200 + rng.gauss(0, 3)), int(rng.gauss(0, 3)), int(400 + rng.gauss(0, 3))))
+        t_ms = t_us // 1000
+        if i % 4 == 0:
+            send(mav.attitude_encode(t_ms, rng.gauss(0, 0.01), rng.gauss(0, 0.01), math.pi / 2,
+                                     0.0, 0.0, 0.0))
+        if i % 20 == 0:
+            send(mav.vfr_hud_encode(15.0 + rng.gauss(0, 0.2), 15.0, 90, 50, 100.0 + rng.gauss(0, 0.1),
+                                    rng.gauss(0, 0.1)))
+            send(mav.scaled_pressure_encode(t_ms, 1000.0 + rng.gauss(0, 0.01), 1.4 + rng.gauss(0, 0.02),
+                                            int(2000 + rng.gauss(0, 5))))
+        if i % 40 == 0:
+            lon = int((-79.9 + (15.0 * (t - boot0)) / 84_000.0) * 1e7)
+            send(mav.gps_raw_int_encode(t_us, 3, int(40.59e7), lon, 100_000, 80, 120, 1500, 9000, 12))
+        if i % 200 == 0:
+            send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
+        i += 1
+    wall = time.perf_counter() - wall_t0
+    cpu = _cpu_seconds(target_pid) - cpu0
+    end = time.perf_counter() + 0.5
+    while time.perf_counter() < end:
+        poll()
+        time.sleep(0.005)
+    sock.close()
+    span = (max(att_times) - min(att_times)) / 1000.0 if len(att_times) > 1 else 0.0
+    rate = (len(set(att_times)) - 1) / span if span > 0 else 0.0
+    return lat, rate, 100.0 * cpu / wall, warmup_s
+
+
+def _pct(values, q):
+    if not values:
+        return None
+    v = sorted(values)
+    return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
+
+
+def _summary(lat, rate, cpu, warmup_s):
+    return {"warmup_s": round(warmup_s, 1), "samples": len(lat), "latency_p50_ms": round(1e3 * _pct(lat, 50), 2) if lat else None,
+            "latency_p99_ms": round(1e3 * _pct(lat, 99), 2) if lat else None,
+            "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1)}
+
+
+def run_service(seconds: float, window: float) -> dict:
+    port, zport = _free_port(), _free_port(socket.SOCK_STREAM)
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "bench.toml"
+        cfg.write_text(f"[service]\nreorder_window_s = {window}\n"
+                       f"[zenoh]\nlisten = \"tcp/127.0.0.1:{zport}\"\n")
+        proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "--log-level", "WARNING",
+                                 "run", "--mavlink", f"udpin:127.0.0.1:{port}", "--config", str(cfg)],
+                                cwd=REPO, env=_env(), stderr=subprocess.DEVNULL)
+        try:
+            _wait_tcp(zport, 30.0)
+            res = stream(port, seconds, proc.pid)
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=15)
+    out = _summary(*res)
+    out["reorder_window_s"] = window
+    return out
+
+
+def run_relay(seconds: float) -> dict:
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, __file__, "--relay", str(port)], cwd=REPO, env=_env())
+    try:
+        time.sleep(2.0)
+        res = stream(port, seconds, proc.pid)
+    finally:
+        proc.kill()
+        proc.wait(timeout=5)
+    return _summary(*res)
+
+
+def _wait_tcp(port, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.1)
+    raise RuntimeError("service did not start")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--windows", default="0.03,0", help="reorder windows to measure, comma-separated")
+    ap.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.relay is not None:
+        return relay(args.relay)
+    baseline = run_relay(args.seconds)
+    results = {"imu_rate_hz": IMU_HZ, "seconds": args.seconds, "cores": os.cpu_count(),
+               "load_average_1min": round(os.getloadavg()[0], 2),
+               "baseline_pymavlink_relay": baseline, "service": []}
+    for w in (float(x) for x in args.windows.split(",")):
+        r = run_service(args.seconds, w)
+        if r["latency_p50_ms"] and baseline["latency_p50_ms"]:
+            r["p50_vs_baseline"] = round(r["latency_p50_ms"] / baseline["latency_p50_ms"], 1)
+            r["cpu_vs_baseline"] = round(r["cpu_percent_of_one_core"]
+                                         / max(baseline["cpu_percent_of_one_core"], 0.1), 1)
+        results["service"].append(r)
+    print(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
