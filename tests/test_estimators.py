@@ -292,3 +292,20 @@ def test_heading_gps_course_and_mag():
     mag.estimate(Inputs(now=0.1, mag_field=field, roll=0.0, pitch=0.0, ahrs_heading=0.0))
     value, _ = mag.estimate(Inputs(now=0.2, mag_field=field, roll=0.0, pitch=0.0))
     assert abs(wrap_pi(value)) < 1e-9
+
+
+def test_pitch_accel_uses_inertial_acceleration_projected_on_air_velocity():
+    # steady turn in wind: TAS constant, the GPS velocity accelerates sideways only
+    # relative to the air velocity; projecting on v_GPS − wind gives u̇ = 0 exactly.
+    theta, va, wind = D(3), 25.0, (0.0, 6.0)
+    psi = D(40)
+    air = (va * math.cos(psi), va * math.sin(psi))
+    a_turn = 2.0  # m/s², perpendicular to the air velocity
+    acc = (-a_turn * math.sin(psi), a_turn * math.cos(psi))
+    x = Inputs(now=0.0, specific_force=(G * math.sin(theta), 0.0, -G), tas=va,
+               tas_rate=(0.7, 0.0),  # a gust: airspeed changes, no inertial acceleration
+               gps_vel_ne=(air[0] + wind[0], air[1] + wind[1]), gps_speed=30.0,
+               gps_accel_ne=(acc[0], acc[1], 0.0), wind_ne=wind)
+    assert PitchAccel(CFG).estimate(x)[0] == pytest.approx(theta, abs=1e-12)
+    paper = PitchAccel(EstimatorsConfig(pitch_accel_speed_rate="tas")).estimate(x)[0]
+    assert paper == pytest.approx(math.asin(math.sin(theta) - 0.7 / G), abs=1e-12)

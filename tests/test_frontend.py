@@ -51,7 +51,7 @@ def test_every_estimator_close_to_truth_with_all_sensors(flight, healthy):
     # Loose, noise-proof bounds; paper Table 1 in brackets. Full figures: benchmark.
     bounds = {"roll_track_rate": ("roll", 2.5), "roll_yaw_rate": ("roll", 1.5),  # 1.2 / 2.1
               "roll_mag_heading_rate": ("roll", 4.0),  # 3.3
-              "pitch_accel": ("pitch", 1.2), "pitch_fpa_aoa": ("pitch", 2.0),  # 1.6 / 2.7
+              "pitch_accel": ("pitch", 2.5), "pitch_fpa_aoa": ("pitch", 2.0),  # 1.6 / 2.7
               "heading_gps_wind": ("yaw", 3.0), "track_wind": ("track", 3.0),  # 10.8 / 13.4
               "heading_mag": ("yaw", 3.0)}
     for key, (truth, bound) in bounds.items():

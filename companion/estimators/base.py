@@ -56,6 +56,8 @@ class Inputs:
     gps_course: Optional[float] = None
     gps_vel_ne: Optional[Tuple[float, float]] = None
     course_rate: Optional[Tuple[float, float]] = None
+    #: horizontal inertial acceleration from GPS velocity (a_N, a_E, standard error)
+    gps_accel_ne: Optional[Tuple[float, float, float]] = None
     mag_field: Optional[Tuple[float, float, float]] = None
     mag_heading_rate: Optional[Tuple[float, float]] = None
     aoa: Optional[float] = None  # measured angle of attack (AOA_SSA), if any

@@ -41,6 +41,13 @@ class EstimatorsConfig:
     rate_window_s: float = 1.5
     rate_order: int = 2
 
+    #: §2.1's dV/dt: "gps_then_tas" = inertial along-heading acceleration from the
+    #: GPS velocity when GPS is usable, else dTAS/dt; "tas" = the paper's dTAS/dt only
+    pitch_accel_speed_rate: str = "gps_then_tas"
+    #: window and order of the GPS-velocity derivative used for that
+    gps_accel_window_s: float = 1.5
+    gps_accel_order: int = 2
+
     # --- validity -------------------------------------------------------------
     min_tas_m_s: float = 6.0
     min_groundspeed_m_s: float = 4.0

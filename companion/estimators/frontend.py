@@ -120,6 +120,8 @@ class VirtualSensorFrontend(Component):
         self.d_alt = WindowDerivative(c.derivative_window_s, c.derivative_order)
         self.d_course = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
         self.d_mag = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
+        self.d_vn = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
+        self.d_ve = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
         self._tas_lock, self._alt_lock, self._gps_lock = _SourceLock(), _SourceLock(), _SourceLock()
         self._tas = None  # (t, tas, ias)
         self._ias_report = None  # (t, ias) last IAS reported by the autopilot
@@ -237,6 +239,15 @@ class VirtualSensorFrontend(Component):
         if ok is None:
             self.d_course.reset()
         self._gps = s
+        if s.vel_ned_m_s is not None and finite(s.vel_ned_m_s[0]) and finite(s.vel_ned_m_s[1]):
+            vn, ve = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
+        else:
+            vn, ve = speed * math.cos(course), speed * math.sin(course)
+        if ok is None:
+            self.d_vn.reset()
+            self.d_ve.reset()
+        self.d_vn.add(s.time_s, vn)
+        self.d_ve.add(s.time_s, ve)
         if speed >= self.cfg.min_groundspeed_m_s:
             self.d_course.add(s.time_s, course)
         else:
@@ -308,6 +319,9 @@ class VirtualSensorFrontend(Component):
                 x.gps_vel_ne = (x.gps_speed * math.cos(x.gps_course),
                                 x.gps_speed * math.sin(x.gps_course))
             x.course_rate = self.d_course.rate(now, c.gps_max_age_s)
+            an, ae = self.d_vn.rate(now, c.gps_max_age_s), self.d_ve.rate(now, c.gps_max_age_s)
+            if an is not None and ae is not None:
+                x.gps_accel_ne = (an[0], ae[0], math.hypot(an[1], ae[1]))
         if usable("mag"):
             mag = cache.fresh(self._mag, now, c.mag_max_age_s)
             if mag is not None and all(finite(v) for v in mag.field_gauss):
@@ -375,6 +389,7 @@ class VirtualSensorFrontend(Component):
                 Estimate(x.ahrs_heading, 0.0)) if x.ahrs_roll is not None else (None, None, None)
         chosen: Dict[str, Optional[Estimate]] = {}
 
+        x.wind_ne = self.wind.wind_ne if self.wind.ready else None  # previous epoch's
         self._run([self.pitch_fpa_aoa], x, results, diag)
         x.alpha = self.pitch_fpa_aoa.alpha
         self._run(self.pitch_estimators[1:], x, results, diag)
@@ -382,7 +397,6 @@ class VirtualSensorFrontend(Component):
         if chosen["pitch"] is not None:
             x.pitch = chosen["pitch"].value
 
-        x.wind_ne = self.wind.wind_ne if self.wind.ready else None  # previous epoch's
         self._run(self.roll_estimators, x, results, diag)
         chosen["roll"] = self._choose("roll", dict(results, ahrs=ahrs[0]), frame)
         if chosen["roll"] is not None:
