@@ -90,6 +90,8 @@ class AttitudeEkf:
         self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3)
         self.initialized = False
         self.heading_initialized = False
+        #: bumped by every change of the state (cache key for derived values)
+        self.revision = 0
         self.last_accel: Optional[Innovation] = None
         self.last_heading: Optional[Innovation] = None
 
@@ -123,6 +125,7 @@ class AttitudeEkf:
         self._filter.P = other._filter.P.copy()
         self.initialized = other.initialized
         self.heading_initialized = other.heading_initialized
+        self.revision += 1
 
     def initialize(self, specific_force: Sequence[float], yaw: float = 0.0,
                    bias: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -139,6 +142,7 @@ class AttitudeEkf:
         self._filter.P = np.diag([p_angle, p_angle, math.pi ** 2, p_bias, p_bias, p_bias])
         self.initialized = True
         self.heading_initialized = False
+        self.revision += 1
 
     # ------------------------------------------------------------- prediction
     def euler_rate_matrix(self):
@@ -241,6 +245,7 @@ class AttitudeEkf:
             P[:, 2] = 0.0
             P[2, 2] = self._r_heading[0, 0]
             self.heading_initialized = True
+            self.revision += 1
             return None
         if self.config.heading_aids_tilt:
             f.update(np.array([[heading]]), self._heading_H, self._heading_h,
@@ -283,6 +288,7 @@ class AttitudeEkf:
     def _normalize(self) -> None:
         """Keep φ, ψ in (-π, π] and θ in [-π/2, π/2] (an update can push θ past
         ±90°; the equivalent Euler triple is then taken)."""
+        self.revision += 1
         x = self._filter.x
         pitch = x[1, 0]
         if abs(pitch) > 0.5 * math.pi:

@@ -196,7 +196,8 @@ class EkfComponent(Component):
             if _finite(filtered.specific_force_m_s2) and math.isfinite(filtered.accel_delay_s):
                 accel, delay = filtered.specific_force_m_s2, filtered.accel_delay_s
         was_init = self.attitude.initialized
-        vb = self._velocity_body(t) if self.config.centripetal_compensation else None
+        vb = (self._velocity_body(t)
+              if self.config.centripetal_compensation and self.attitude.will_step(dt) else None)
         self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
                            velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0)
         if not was_init:

@@ -79,6 +79,7 @@ class DelayedAttitudeEstimator:
         self._pending_gyro_dt = [0.0, 0.0, 0.0]
         self._pending_dt = 0.0
         self._last_gyro = None
+        self._attitude_cache = None
 
     @property
     def initialized(self) -> bool:
@@ -196,6 +197,18 @@ class DelayedAttitudeEstimator:
         heading is initialised)."""
         if not self.ekf.initialized or not self._buffer:
             return None
+        key = (self._q_raw, self.delayed_time_s, self.ekf.revision)
+        if self._attitude_cache is not None and self._attitude_cache[0] == key:
+            return self._attitude_cache[1]
+        value = self._attitude_now()
+        self._attitude_cache = (key, value)
+        return value
+
+    def will_step(self, dt: float) -> bool:
+        """True when the next ``step`` with this dt runs the (decimated) EKF."""
+        return self._pending_dt + dt >= self._period * 0.999
+
+    def _attitude_now(self):
         e = self.ekf
         q_del = quat_from_euler(e.roll, e.pitch, e.yaw)
         q_then = self._buffer[0].q_raw
