@@ -116,3 +116,13 @@ def test_gps_latency_course_and_outage():
     t_rep = tr["t"][g["report_idx"]]
     out = (t_rep >= 5.0) & (t_rep < 8.0)
     assert np.all(g["fix_type"][out] == 1) and np.all(g["fix_type"][~out] == 3)
+
+
+def test_truth_at_interpolates_headings_across_north():
+    from companion.sim import truth_at
+
+    truth = {"time_boot_s": np.array([10.0, 11.0, 12.0]), "yaw_deg": np.array([350.0, 10.0, 30.0]),
+             "roll_deg": np.array([0.0, 10.0, 20.0])}
+    np.testing.assert_allclose(truth_at(truth, [10.5, 11.5], "yaw_deg"), [0.0, 20.0], atol=1e-9)
+    np.testing.assert_allclose(truth_at(truth, [10.25], "roll_deg"), [2.5])
+    assert np.isnan(truth_at(truth, [9.0, 13.0], "roll_deg")).all()

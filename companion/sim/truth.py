@@ -98,3 +98,23 @@ def read_truth_csv(path) -> Dict[str, np.ndarray]:
         else:
             out[name] = np.array(vals, dtype=float)
     return out
+
+
+#: columns that wrap at 360 deg (interpolated on the unwrapped angle)
+WRAPPING = ("yaw_deg", "track_deg")
+
+
+def truth_at(truth: Dict[str, np.ndarray], time_boot_s, column: str) -> np.ndarray:
+    """A truth column interpolated at autopilot times (e.g. a replay's ``time_boot_s``).
+
+    Headings are interpolated unwrapped and returned in [0, 360); times outside the
+    flight give NaN rather than a held value.
+    """
+    t = truth["time_boot_s"]
+    x = np.asarray(time_boot_s, dtype=float)
+    y = np.asarray(truth[column], dtype=float)
+    if column in WRAPPING:
+        out = np.mod(np.degrees(np.interp(x, t, np.unwrap(np.radians(y)))), 360.0)
+    else:
+        out = np.interp(x, t, y)
+    return np.where((x >= t[0]) & (x <= t[-1]), out, np.nan)
