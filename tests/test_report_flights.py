@@ -42,10 +42,31 @@ def test_real_flight_report(real_report):
     inj = parser.tables["injections"][1]
     assert inj[0]["text"] == "ahrs:loss@60"
     assert float(inj[1]["data-value"]) == pytest.approx(summary["log_start_time_boot_s"] + 60.0)
+    # no raw/filtered accel columns in the CSV: the spectrogram is recomputed from the log
+    assert "prefilter_spectrogram.png" in parser.images
+    assert "recomputed from alfa_carbonZ" in html_path.read_text()
     # the accuracy rows for Table 1 estimators present in this replay carry summary numbers
     table = accuracy_by_column(parser)
     assert float(table["roll_track_rate_deg"]["rms"]["data-value"]) == \
         summary["estimators"]["roll_track_rate_deg"]["rms_deg"]
+
+
+def test_spectrogram_data_recomputed_from_the_real_log(real_report):
+    """Every primary IMU sample (10 Hz over 132 s) before and after the pre-filter; at
+    10 Hz the pre-filter passes samples through (below its min rate), so they agree."""
+    import numpy as np
+
+    from companion.report.accel_series import accel_series
+    from companion.report.data import load_outputs
+
+    out_dir, _ = real_report
+    series, why_not = accel_series(load_outputs(out_dir))
+    assert why_not == "" and series.axes == ("x", "y", "z")
+    assert 1250 <= len(series.time_s) <= 1340
+    assert np.all(np.diff(series.time_s) > 0)
+    # level-ish flight: mean specific force z near -g (body FRD)
+    assert -11.0 < float(np.mean(series.raw[:, 2])) < -8.5
+    np.testing.assert_allclose(series.filtered, series.raw, atol=1e-9)
 
 
 def test_real_flight_report_is_reproducible(real_report, tmp_path):
