@@ -106,7 +106,9 @@ def index_row(result: dict) -> dict:
     row = {"log": result["log"], "out_dir": out_dir.name, "status": result["status"],
            "error": result.get("error", ""), "duration_s": None, "messages": None,
            "bad_frames": None, "faults": 0, "detections": 0, "first_detection_s": None,
+           "detection_delay_s": None,
            "rms_deg": {}, "report": None}
+    onset = None  # autopilot time of the first injected fault
     summary_path = out_dir / "summary.json"
     if summary_path.exists():
         try:
@@ -119,6 +121,10 @@ def index_row(result: dict) -> dict:
         row["bad_frames"] = _number(summary, "bad_frames")
         injections = summary.get("injections")
         row["faults"] = len(injections) if isinstance(injections, list) else 0
+        starts = [i.get("start_s") for i in injections or [] if isinstance(i, dict)
+                  and isinstance(i.get("start_s"), (int, float))]
+        log_start = _number(summary, "log_start_time_boot_s")
+        onset = log_start + min(starts) if starts and log_start is not None else None
         estimators = summary.get("estimators") if isinstance(summary.get("estimators"), dict) else {}
         row["rms_deg"] = {c: e.get("rms_deg") for c, e in estimators.items()
                           if isinstance(e, dict) and isinstance(e.get("rms_deg"), (int, float))}
@@ -151,6 +157,9 @@ def index_row(result: dict) -> dict:
         row["detections"] = len(times)
         finite = [t for t in times if isinstance(t, (int, float))]
         row["first_detection_s"] = min(finite) if finite else None
+        after = [t for t in finite if onset is not None and t >= onset]
+        # how long after the first injected fault the monitor first said suspect/failed
+        row["detection_delay_s"] = round(min(after) - onset, 6) if after else None
     if (out_dir / "report.html").exists():
         row["report"] = f"{out_dir.name}/report.html"
     return row
@@ -160,25 +169,28 @@ def write_index(rows: List[dict], out_root: Path) -> Path:
     from .report import html
 
     columns = sorted({c for r in rows for c in r["rms_deg"]})
-    headers = ["log", "status", "duration [s]", "messages", "bad frames", "faults injected",
-               "detections", "first detection [s]"] + [f"RMS {c}" for c in columns] + ["error"]
+    headers = ["log", "status", "problem", "duration [s]", "messages", "bad frames", "faults injected",
+               "detections", "first detection (time_boot_s)", "detection delay after first fault [s]"] \
+        + [f"RMS {c}" for c in columns]
     body = []
     for r in rows:
         name = Path(r["log"]).name
         link = (f'<td><a href="{html.esc(r["report"])}">{html.esc(name)}</a></td>' if r["report"]
                 else html.text_cell(name))
-        cells = [link, html.text_cell(r["status"]), html.num_cell(r["duration_s"], 1),
-                 html.num_cell(r["messages"], 0), html.num_cell(r["bad_frames"], 0),
-                 html.num_cell(r["faults"], 0), html.num_cell(r["detections"], 0),
-                 html.num_cell(r["first_detection_s"], 2)]
+        cells = [link, html.text_cell(r["status"]), f'<td class="err">{html.esc(r["error"])}</td>',
+                 html.num_cell(r["duration_s"], 1), html.num_cell(r["messages"], 0),
+                 html.num_cell(r["bad_frames"], 0), html.num_cell(r["faults"], 0),
+                 html.num_cell(r["detections"], 0), html.num_cell(r["first_detection_s"], 2),
+                 html.num_cell(r.get("detection_delay_s"), 2)]
         cells += [html.num_cell(r["rms_deg"].get(c), 2) for c in columns]
-        cells.append(html.text_cell(r["error"]))
         cls = {"ok": ""}.get(r["status"], "failed" if r["status"] in ("failed", "no data") else "degraded")
         body.append(html.row(cells, cls))
     failed = sum(r["status"] not in ("ok", "degraded") for r in rows)
     page = (f"<h1>Replay batch: {len(rows)} logs</h1><p class=\"note\">{len(rows) - failed} replayed, "
             f"{failed} failed or empty. Click a header to sort; a log's name opens its report.</p>"
-            + html.table(headers, body, table_id="index"))
+            + '<div class="wide">' + html.table(headers, body, table_id="index") + "</div>"
+            + '<p class="note">RMS columns: error in degrees against the recorded attitude, from each '
+            "log's summary.json.</p>")
     path = out_root / INDEX_NAME
     path.write_text(html.page(f"Replay batch ({len(rows)} logs)", page), encoding="utf-8")
     (out_root / "index.json").write_text(json.dumps(rows, indent=2, sort_keys=True) + "\n")

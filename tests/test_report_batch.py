@@ -100,11 +100,15 @@ def test_index_marks_degraded_and_empty(tmp_path):
     empty = index_row(folder("empty", {"messages_read": 50, "bad_frames": 50, "rows": 0}))
     buggy = index_row(folder("buggy", {"messages_read": 100, "bad_frames": 0, "rows": 10,
                                        "component_errors": {"health.epoch: AttributeError": 3}}))
-    fine = index_row(folder("fine", {"messages_read": 26183, "bad_frames": 13, "rows": 10}))
+    fine = index_row(folder("fine", {"messages_read": 26183, "bad_frames": 13, "rows": 10,
+                                     "log_start_time_boot_s": 1.0,
+                                     "injections": [{"spec": "mag:noise=20@3", "start_s": 3.0}]}))
     assert noisy["status"] == "degraded" and "30 bad frames" in noisy["error"]
     assert empty["status"] == "no data"
     assert buggy["status"] == "degraded" and "health.epoch" in buggy["error"]
     assert fine["status"] == "ok"
     assert fine["detections"] == 2 and fine["first_detection_s"] == 2.0
+    assert fine["detection_delay_s"] == 1.0  # fault at 1 + 3 s, gps failed at 5 s
+    assert noisy["detection_delay_s"] is None  # no fault injected
     page = write_index([noisy, empty, buggy, fine], tmp_path).read_text()
     assert page.count('<tr class="degraded">') == 2 and page.count('<tr class="failed">') == 1

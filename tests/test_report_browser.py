@@ -96,5 +96,5 @@ def test_index_opens_without_errors_and_sorts(tmp_path):
             for n, s, e, d, m, r in (("a", "ok", "", 50.0, 100, 3.0), ("b", "failed", "boom", None, None, None),
                                      ("c", "ok", "", 20.0, 40, 1.0))]
     page = write_index(rows, tmp_path)
-    probe = _probe(page, "index", 2)  # duration
+    probe = _probe(page, "index", 3)  # duration
     assert probe["asc"] == [20.0, 50.0, None] and probe["desc"] == [50.0, 20.0, None]
