@@ -81,6 +81,21 @@ def wait_tcp(port: int, timeout_s: float) -> bool:
     return False
 
 
+def wait_udp_bound(port: int, timeout_s: float) -> bool:
+    """Until something on this machine listens on UDP ``port`` (Linux /proc/net/udp)."""
+    deadline = time.monotonic() + timeout_s
+    needle = f":{port:04X} "
+    while time.monotonic() < deadline:
+        try:
+            if any(needle in line.split()[1] + " " for line in
+                   Path("/proc/net/udp").read_text().splitlines()[1:]):
+                return True
+        except (OSError, IndexError):
+            return True  # cannot tell here: carry on
+        time.sleep(0.1)
+    return False
+
+
 def stop(proc, timeout_s: float = 10.0):
     """SIGTERM, wait; SIGKILL if it hangs. Returns the exit code."""
     if proc.poll() is None:

@@ -98,3 +98,47 @@ def test_mavsdk_source_yields_the_same_samples(tmp_path):
         expected = [k for k in reference if k[1] == source_name and mine[0] <= k[2] <= mine[-1]]
         expected_times = {k[2] for k in expected}
         assert len(set(round(t, 6) for t in mine)) >= 0.95 * len(expected_times), source_name
+
+
+def test_companion_run_with_the_mavsdk_source(tmp_path):
+    """``companion run --source mavsdk``: MAVSDK in, the same engine, MAVLink out."""
+    import subprocess
+    import sys
+
+    from test_service_helpers import REPO, env, free_ports, wait_udp_bound, write_config
+
+    log = require(ALFA_TLOG)
+    in_port, zenoh_port = free_ports()
+    out_port = free_port()
+    config = write_config(tmp_path, zenoh_port)
+    from mavlink_bridge import dialect
+
+    mavutil = dialect.use()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{out_port}", dialect=dialect.NAME)
+    service = subprocess.Popen(
+        [sys.executable, "-m", "companion.cli", "run", "--source", "mavsdk",
+         "--mavlink", f"udpin://127.0.0.1:{in_port}", "--mavlink-out", f"udpout:127.0.0.1:{out_port}",
+         "--config", str(config)], cwd=REPO, env=env(), stdout=subprocess.DEVNULL,
+        stderr=open(tmp_path / "service.stderr", "w"))
+    autopilot = None
+    got = []
+    try:
+        assert wait_udp_bound(in_port, 30.0), "MAVSDK never bound its UDP port"
+        autopilot = start_fake_autopilot(log, in_port, tmp_path / "ap.json", "--start", "20",
+                                         "--duration", "12", "--speed", "3")
+        deadline = time.monotonic() + 25.0
+        while time.monotonic() < deadline:
+            m = listener.recv_match(blocking=True, timeout=0.2)
+            if m is not None and m.get_srcComponent() == 191:
+                got.append(m)
+                if sum(x.get_type() == "ATTITUDE" for x in got) >= 10:
+                    break
+    finally:
+        if autopilot is not None and autopilot.poll() is None:
+            autopilot.kill()
+        service.terminate()
+        code = service.wait(timeout=15)
+        listener.close()
+    assert code == 0, (tmp_path / "service.stderr").read_text()[-2000:]
+    assert sum(m.get_type() == "ATTITUDE" for m in got) >= 10, (tmp_path / "service.stderr").read_text()[-2000:]
+    assert any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 for m in got)
