@@ -209,11 +209,13 @@ class SlidingSineFit:
             st = W[:, :, self._col_tr].real - off * s1
             b[3] = st[:, :, None]
             base = base - st * st / self._tc2
-        theta = (self._gi * b[None]).sum(axis=1)  # θ = G^{-1} D^T x, eq. (6)
-        explained = (theta * b).sum(axis=0)  # x^T D θ
-        sse = np.maximum(s2[:, :, None] - explained, 0.0)  # eq. (8) = x^T x - x^T D θ
-        return FitResult(sse=sse, sse_base=np.maximum(base, 0.0), A=theta[0], B=theta[1],
-                         valid=valid)
+        # np.add.reduce = np.sum without its Python wrapper (per-sample cost)
+        theta = np.add.reduce(self._gi * b[None], axis=1)  # θ = G^{-1} D^T x, eq. (6)
+        explained = np.add.reduce(theta * b, axis=0)  # x^T D θ
+        sse = np.subtract(s2[:, :, None], explained)  # eq. (8) = x^T x - x^T D θ
+        np.maximum(sse, 0.0, out=sse)
+        np.maximum(base, 0.0, out=base)
+        return FitResult(sse=sse, sse_base=base, A=theta[0], B=theta[1], valid=valid)
 
 
 def direct_sse(x: np.ndarray, fs: float, presets_hz: np.ndarray, window: int,
