@@ -22,6 +22,7 @@ from .config import config_to_dict, load_config
 from .inject import Injection, parse_injections
 from .outputs import ReplayWriter, write_json_atomic
 from .runner import SampleChain
+from .truth_scoring import score_against_truth, truth_path_for
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +102,12 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
         "estimators": writer.estimator_scores(),
         "config": config_to_dict(config),
     }
+    truth = truth_path_for(path)
+    if truth is not None:
+        windows = [(f"during {i.spec}", i.start_s, i.end_s) for i in injections]
+        summary["truth"] = str(truth)
+        summary["estimators_vs_truth"] = score_against_truth(
+            out_dir / "estimates.csv", truth, list(chain.core.registry), windows)
     write_json_atomic(out_dir / "summary.json", _jsonable(summary))
     return summary
 
