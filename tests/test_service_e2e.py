@@ -18,6 +18,7 @@ from test_service_helpers import (Client, free_ports, start_fake_autopilot, star
 
 OUR_COMP = 191
 GPS_BIT = 1 << 4  # SENSORS order: imu, accel, gyro, mag, gps, ...
+FAILED_MASK = "hlth_fail"  # the health monitor's health_failed_mask channel, as NAMED_VALUE_INT
 
 
 def _ours(msgs, mtype):
@@ -29,7 +30,7 @@ def _complete(msgs) -> bool:
     return (all(_ours(msgs, t) for t in ("HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION",
                                          "NAMED_VALUE_FLOAT", "NAMED_VALUE_INT", "COMPANION_SNAPSHOT"))
             and any("gps" in t and "failed" in t for t in texts)
-            and any(m.value & GPS_BIT for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == "health"))
+            and any(m.value & GPS_BIT for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == FAILED_MASK))
 
 
 def test_live_service_end_to_end(tmp_path):
@@ -101,10 +102,10 @@ def test_live_service_end_to_end(tmp_path):
     assert quat and all(abs(math.sqrt(q.q1**2 + q.q2**2 + q.q3**2 + q.q4**2) - 1) < 1e-4 for q in quat)
     names = {m.name for m in _ours(msgs, "NAMED_VALUE_FLOAT")}
     assert {"v_roll", "v_pitch"} <= names and all(len(n) <= 10 for n in names)
-    assert {m.name for m in _ours(msgs, "NAMED_VALUE_INT")} >= {"health"}
+    assert {m.name for m in _ours(msgs, "NAMED_VALUE_INT")} >= {FAILED_MASK}
     texts = [m.text for m in _ours(msgs, "STATUSTEXT")]
     assert any("gps" in t and "failed" in t for t in texts), texts
-    assert any(m.value & GPS_BIT for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == "health")
+    assert any(m.value & GPS_BIT for m in _ours(msgs, "NAMED_VALUE_INT") if m.name == FAILED_MASK)
 
     # the project dialect's message: decoded, consistent with the channel list and ATTITUDE
     from companion.config import load_config

@@ -105,10 +105,16 @@ def test_snapshot_pages_cover_every_channel_generically():
 def test_named_values_only_available_channels_with_short_names():
     reg = _registry(10)
     snap = _snap(reg)
-    named = dict(P.named_values(reg, snap))
-    assert named["v_roll"] == 0.2
+    named = {n: (v, i) for n, v, i in P.named_values(reg, snap)}
+    assert named["v_roll"] == (0.2, False)
     expected = {c.short for c in reg if c.short and snap.values[c.name] is not None}
-    assert set(named) == expected and all(len(n) <= 10 for n in named)
+    # no bit-mask channel in this registry: the service's own bitmask is added as int
+    assert set(named) == expected | {"health"} and named["health"] == (0, True)
+    assert all(len(n) <= 10 for n in named)
+    reg.add(Channel("health_failed_mask", "1", "bit i: sensor i failed", None, "hlth_fail"))
+    snap = _snap(reg)
+    named = {n: (v, i) for n, v, i in P.named_values(reg, snap)}
+    assert "health" not in named and named.get("hlth_fail", (None, True))[1] is True
 
 
 def test_statustext_fits_and_ranks_severity():

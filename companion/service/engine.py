@@ -293,9 +293,11 @@ class Engine:
 
                     link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading), rates)
             if self._lim_named.ready(snap.time_s):
-                for name, value in P.named_values(self.registry, snap):
-                    link.send_named_float(t_ms, name, value)
-                link.send_named_int(t_ms, P.NAMED_HEALTH, P.health_bitmask(snap.health))
+                for name, value, as_int in P.named_values(self.registry, snap):
+                    if as_int:
+                        link.send_named_int(t_ms, name, int(value))
+                    else:
+                        link.send_named_float(t_ms, name, value)
             if self._lim_snap.ready(snap.time_s):
                 for page in P.snapshot_pages(self.registry, snap):
                     link.send_snapshot(page)

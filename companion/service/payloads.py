@@ -4,11 +4,13 @@ plumbing. Pure: no sockets, no clocks (rate limiting takes the caller's time).
 
 Public formats (docs/service.md):
 
-* **Health bitmask** (NAMED_VALUE_INT ``health``, COMPANION_SNAPSHOT, Zenoh): bit i
-  set when sensor ``SENSORS[i]`` (imu, accel, gyro, mag, gps, airspeed, baro, ahrs)
+* **Health bitmask** (COMPANION_SNAPSHOT ``health_bitmask``, Zenoh ``bitmask``): bit
+  i set when sensor ``SENSORS[i]`` (imu, accel, gyro, mag, gps, airspeed, baro, ahrs)
   is FAILED or RECOVERING, i.e. not used; bit 16+i when it is SUSPECT.
 * **NAMED_VALUE_FLOAT**: one per channel that has a ``short`` name, value in the
   channel's SI unit (radians, m/s …), sent only while available (never stale).
+  Bit-mask channels (``*_mask``, e.g. the health monitor's ``hlth_fail``) go as
+  NAMED_VALUE_INT instead.
 * **Zenoh JSON**: every payload has ``"schema": SCHEMA_VERSION`` and ``"sysid"``.
 """
 
@@ -76,13 +78,26 @@ def virtual_attitude(snap: Snapshot) -> Optional[Tuple[float, float, Optional[fl
     return roll, pitch, snap.values.get("heading")
 
 
-def named_values(registry: ChannelRegistry, snap: Snapshot) -> List[Tuple[str, float]]:
-    """(MAVLink name, SI value) of every available channel that has a short name."""
+def is_integer_channel(channel) -> bool:
+    """Bit masks (dimensionless channels named ``*_mask``) travel as NAMED_VALUE_INT."""
+    return channel.unit == "1" and channel.name.endswith("_mask")
+
+
+def named_values(registry: ChannelRegistry, snap: Snapshot) -> List[Tuple[str, float, bool]]:
+    """(MAVLink name, SI value, as-int) of every available channel with a short name.
+
+    If no channel is a bit mask, the service's own health bitmask is added as the
+    NAMED_VALUE_INT ``health`` so the MAVLink side always carries one."""
     out = []
+    masks = False
     for channel in registry:
         value = snap.values.get(channel.name)
+        as_int = is_integer_channel(channel)
+        masks |= as_int
         if channel.short and value is not None:
-            out.append((channel.short, value))
+            out.append((channel.short, value, as_int))
+    if not masks:
+        out.append((NAMED_HEALTH, health_bitmask(snap.health), True))
     return out
 
 
