@@ -309,3 +309,23 @@ def test_pitch_accel_uses_inertial_acceleration_projected_on_air_velocity():
     assert PitchAccel(CFG).estimate(x)[0] == pytest.approx(theta, abs=1e-12)
     paper = PitchAccel(EstimatorsConfig(pitch_accel_speed_rate="tas")).estimate(x)[0]
     assert paper == pytest.approx(math.asin(math.sin(theta) - 0.7 / G), abs=1e-12)
+
+
+def test_mag_calibrator_learns_hard_iron_and_declination():
+    from companion.estimators.mag_calibration import MagCalibrator, _dcm
+    rng = np.random.default_rng(4)
+    m_ned = np.array([0.18, 0.03, 0.43])
+    b = np.array([-0.09, -0.03, 0.03])
+    cal = MagCalibrator(min_learn_s=5.0)
+    for i in range(600):
+        t = i * 0.1
+        roll, pitch, yaw = D(30) * math.sin(0.3 * t), D(10) * math.sin(0.2 * t), D(6) * t
+        c = np.array(_dcm(roll, pitch, yaw))
+        field = c.T @ m_ned + b + rng.normal(0, 0.002, 3)
+        cal.update(t, tuple(field), roll, pitch, yaw)
+    assert cal.ready
+    assert cal.offset == pytest.approx(tuple(b), abs=0.003)
+    assert cal.declination_rad == pytest.approx(math.atan2(m_ned[1], m_ned[0]), abs=D(0.5))
+    corrected = cal.correct(tuple(np.array(_dcm(0.0, 0.0, D(77))).T @ m_ned + b))
+    heading = wrap_2pi(tilt_compensated_heading(corrected, 0.0, 0.0) + cal.declination_rad)
+    assert heading == pytest.approx(D(77), abs=D(0.5))

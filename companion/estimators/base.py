@@ -60,6 +60,8 @@ class Inputs:
     gps_accel_ne: Optional[Tuple[float, float, float]] = None
     mag_field: Optional[Tuple[float, float, float]] = None
     mag_heading_rate: Optional[Tuple[float, float]] = None
+    #: declination of the in-flight compass calibration (None until it is ready)
+    mag_declination: Optional[float] = None
     aoa: Optional[float] = None  # measured angle of attack (AOA_SSA), if any
     alpha: Optional[float] = None  # best angle of attack (measured, else §2.2's model)
     roll: Optional[float] = None

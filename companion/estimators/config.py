@@ -76,6 +76,10 @@ class EstimatorsConfig:
     #: learn the magnetic declination (+ installation offset) against the AHRS
     mag_learn_declination: bool = True
     mag_declination_tau_s: float = 30.0
+    #: learn the hard-iron offset and Earth field against the trusted AHRS
+    mag_calibrate: bool = True
+    mag_cal_memory_s: float = 600.0
+    mag_cal_min_learn_s: float = 20.0
     #: low-pass time constant of an analytical roll/pitch used to level the mag
     mag_level_tau_s: float = 1.0
 

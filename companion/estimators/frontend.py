@@ -35,6 +35,7 @@ from .base import Estimate, Inputs
 from .config import EstimatorsConfig
 from .gravity import PitchGravity, RollGravity
 from .heading import HeadingGpsCourse, HeadingGpsWind, HeadingMag
+from .mag_calibration import MagCalibrator
 from .pitch_accel import PitchAccel
 from .pitch_fpa_aoa import PitchFpaAoa
 from .roll_mag_heading_rate import RollMagHeadingRate
@@ -127,14 +128,18 @@ class VirtualSensorFrontend(Component):
         self._ias_report = None  # (t, ias) last IAS reported by the autopilot
         self._pitot_k = math.sqrt(2.0 / RHO0)  # IAS = k·√Δp
         self._gps: Optional[GpsSample] = None
-        self._mag: Optional[MagSample] = None
-        self._mag_lock = _SourceLock()
+        self._mag = None  # (t, calibrated field) of the compass in use
         self._current: Dict[str, Optional[str]] = {q: None for q in QUANTITIES}
         self._valid_since: Dict[str, float] = {}
         self._prev = {"roll": None, "pitch": None}
         self._level_att = (None, None)
         self._level_t = None
         self._imu_lp = None  # (t, f, w) low-passed raw IMU
+        self._mag_cals: Dict[str, MagCalibrator] = {}
+        self._mag_key: Optional[str] = None
+        self._mag_cal_used = False
+        self.mag_cal: Optional[MagCalibrator] = None  # the calibration in use
+        self._ahrs_trusted = False  # previous epoch's verdict, for learning in observe
         self.switch_count = 0
         self.bad_samples = 0
 
@@ -154,11 +159,7 @@ class VirtualSensorFrontend(Component):
             elif isinstance(sample, GpsSample):
                 self._observe_gps(sample)
             elif isinstance(sample, MagSample):
-                # one magnetometer stream (the first seen; instance numbers vary by
-                # autopilot), so a heading derivative never mixes two compasses
-                if self._mag_lock.accept(f"{sample.source}:{sample.instance}",
-                                         sample.time_s) is not False:
-                    self._observe_mag(sample)
+                self._observe_mag(sample)
         except (TypeError, ValueError, ZeroDivisionError, OverflowError):
             self.bad_samples += 1  # bad input is counted, never fatal
 
@@ -254,11 +255,42 @@ class VirtualSensorFrontend(Component):
             self.d_course.reset()  # course is meaningless when (nearly) stopped
 
     def _observe_mag(self, s: MagSample) -> None:
-        self._mag = s
+        """Calibrate every compass stream against the trusted AHRS, use one.
+
+        The stream used is the one whose calibrated model fits best (lowest
+        residual), switching only for a clearly better one; without calibration,
+        the first stream seen. A heading derivative never mixes two compasses.
+        """
+        key = f"{s.source}:{s.instance}"
+        cal = None
+        if self.cfg.mag_calibrate:
+            cal = self._mag_cals.get(key)
+            if cal is None:
+                cal = self._mag_cals[key] = MagCalibrator(self.cfg.mag_cal_memory_s,
+                                                          self.cfg.mag_cal_min_learn_s)
+            if self._ahrs_trusted:
+                att = self.ahrs.current(s.time_s, use_gyro=True)
+                if att is not None:
+                    cal.update(s.time_s, s.field_gauss, *att)
+        if self._mag_key is None:
+            self._mag_key = key
+        elif key != self._mag_key and cal is not None and cal.ready:
+            cur = self._mag_cals.get(self._mag_key)
+            if cur is None or not cur.ready or cal.residual_ms < 0.5 * cur.residual_ms:
+                self._mag_key = key
+                self.d_mag.reset()
+        if key != self._mag_key:
+            return
+        if cal is not None and cal.ready and not self._mag_cal_used:
+            self.d_mag.reset()  # do not differentiate across the calibration step
+        self._mag_cal_used = cal is not None and cal.ready
+        self.mag_cal = cal
+        field = cal.correct(s.field_gauss) if cal is not None else tuple(s.field_gauss)
+        self._mag = (s.time_s, field)
         roll, pitch = self._level_att
         if roll is None or pitch is None:
             return
-        psi = tilt_compensated_heading(s.field_gauss, roll, pitch)
+        psi = tilt_compensated_heading(field, roll, pitch)
         if psi is not None:
             self.d_mag.add(s.time_s, psi)
 
@@ -323,17 +355,22 @@ class VirtualSensorFrontend(Component):
             if an is not None and ae is not None:
                 x.gps_accel_ne = (an[0], ae[0], math.hypot(an[1], ae[1]))
         if usable("mag"):
-            mag = cache.fresh(self._mag, now, c.mag_max_age_s)
-            if mag is not None and all(finite(v) for v in mag.field_gauss):
-                x.mag_field = tuple(mag.field_gauss)
+            mag = self._mag
+            if mag is not None and now - mag[0] <= c.mag_max_age_s \
+                    and all(finite(v) for v in mag[1]):
+                x.mag_field = mag[1]
+                if self.mag_cal is not None and self.mag_cal.ready:
+                    x.mag_declination = self.mag_cal.declination_rad
             x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
         aero = cache.fresh(cache.aero, now, c.air_max_age_s)
         if aero is not None and finite(aero.aoa_rad):
             x.aoa = aero.aoa_rad
+        self._ahrs_trusted = False
         if usable("ahrs"):
             att = self.ahrs.current(now, use_gyro=x.gyro is not None)
             if att is not None:
                 x.ahrs_roll, x.ahrs_pitch, x.ahrs_heading = att
+                self._ahrs_trusted = x.gyro is not None or not c.ahrs_gyro_propagation
         x.roll, x.pitch = self._prev["roll"], self._prev["pitch"]
         return x
 

@@ -9,9 +9,10 @@ Companions (clearly not paper 000):
 * ``heading_gps_course`` — the GPS course itself, used when no wind is known; it
   is off by the crab angle (asin(crosswind / V)).
 * ``heading_mag`` — the tilt-compensated magnetometer heading (with the frontend's
-  roll/pitch) plus a declination/installation offset learned against the AHRS
-  heading while it is trusted (circular mean), frozen otherwise. No estimate until
-  the offset has been learned.
+  roll/pitch) plus the declination: from the in-flight compass calibration
+  (:mod:`.mag_calibration`) once it is ready, before that an offset learned against
+  the AHRS heading while it is trusted (circular mean), frozen otherwise. No
+  estimate until one of them exists.
 """
 
 from __future__ import annotations
@@ -101,6 +102,9 @@ class HeadingMag(Estimator):
             self._s += a * (math.sin(d) - self._s)
             self._c += a * (math.cos(d) - self._c)
             self.learn_time_s += dt
+        if x.mag_declination is not None:
+            # calibrated compass: the learned Earth field's azimuth is the declination
+            return wrap_2pi(psi_m + x.mag_declination), rss(0.05, c.model_sigma_rad)
         off = self.offset_rad
         if off is None:
             return self.missing("declination not learned yet")

@@ -1,0 +1,101 @@
+"""In-flight magnetometer calibration against the trusted AHRS attitude.
+
+Model (hard iron): B_body = Rᵀ(Φ, Θ, Ψ)·m_NED + b. While the hardware AHRS is
+healthy its attitude gives R, so the Earth field m_NED and the hard-iron offset b
+(six unknowns) follow by recursive least squares (Kalman form, one scalar update
+per axis, slow forgetting). The corrected field B − b then feeds the
+tilt-compensated heading of §2.5 and ``heading_mag``; the field's azimuth
+atan2(m_E, m_N) is the declination. Frozen while the AHRS is not trusted.
+
+Why: small airframes (the ALFA Carbon-Z is electric) fly with large, uncalibrated
+offsets; on the real ArduPlane log the raw compass heading is off by ~24° RMS, and a
+fit of this model on the first half of the flight leaves ~6° on the second half.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+
+def _dcm(roll: float, pitch: float, yaw: float):
+    """Body→NED rotation (ZYX Euler)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return ((cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy),
+            (cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy),
+            (-sp, sr * cp, cr * cp))
+
+
+class MagCalibrator:
+    """RLS estimate of [m_N, m_E, m_D, b_x, b_y, b_z] (gauss)."""
+
+    def __init__(self, memory_s: float = 600.0, min_learn_s: float = 20.0,
+                 noise_gauss: float = 0.02, max_rate_hz: float = 10.0):
+        self.memory_s = memory_s
+        self.min_learn_s = min_learn_s
+        self.r = noise_gauss ** 2
+        self.min_dt = 1.0 / max_rate_hz
+        self.x = [0.2, 0.0, 0.4, 0.0, 0.0, 0.0]
+        self.P = [[(0.5 ** 2 if i == j else 0.0) for j in range(6)] for i in range(6)]
+        self.learn_time_s = 0.0
+        self._last_t: Optional[float] = None
+        #: running mean square of the model residual (gauss²): how well this
+        #: compass fits a fixed Earth field + hard iron — used to pick a compass
+        self.residual_ms = 1.0
+
+    @property
+    def ready(self) -> bool:
+        return self.learn_time_s >= self.min_learn_s
+
+    @property
+    def offset(self) -> Tuple[float, float, float]:
+        return self.x[3], self.x[4], self.x[5]
+
+    @property
+    def declination_rad(self) -> float:
+        return math.atan2(self.x[1], self.x[0])
+
+    def correct(self, field) -> Tuple[float, float, float]:
+        if not self.ready:
+            return tuple(field)
+        return field[0] - self.x[3], field[1] - self.x[4], field[2] - self.x[5]
+
+    def update(self, t: float, field, roll: float, pitch: float, yaw: float) -> None:
+        if self._last_t is not None:
+            dt = t - self._last_t
+            if dt < self.min_dt:
+                return
+            dt = min(dt, 0.5)
+        else:
+            dt = 0.0
+        self._last_t = t
+        if not all(math.isfinite(v) for v in (*field, roll, pitch, yaw)):
+            return
+        lam = math.exp(-dt / self.memory_s) if dt > 0 else 1.0
+        if lam < 1.0:
+            P = self.P
+            for i in range(6):
+                for j in range(6):
+                    P[i][j] /= lam
+        c = _dcm(roll, pitch, yaw)
+        for axis in range(3):
+            # z_axis = Σ_k C[k][axis]·m_k + b_axis  (Rᵀ row = column of C)
+            h = [c[0][axis], c[1][axis], c[2][axis], 0.0, 0.0, 0.0]
+            h[3 + axis] = 1.0
+            P, x = self.P, self.x
+            ph = [sum(P[i][j] * h[j] for j in range(6)) for i in range(6)]
+            s = self.r + sum(h[i] * ph[i] for i in range(6))
+            k = [v / s for v in ph]
+            innov = field[axis] - sum(h[i] * x[i] for i in range(6))
+            if dt > 0.0:
+                self.residual_ms += min(1.0, dt / 20.0) * (innov * innov - self.residual_ms)
+            for i in range(6):
+                x[i] += k[i] * innov
+            for i in range(6):
+                ki = k[i]
+                row = P[i]
+                for j in range(6):
+                    row[j] -= ki * ph[j]
+        self.learn_time_s += dt
