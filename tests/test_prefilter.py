@@ -196,3 +196,17 @@ def test_manoeuvre_ramp_is_not_a_vibration():
     assert np.all(f.filter_info(x).bank == f.bank.constant_index)
     g = AdaptivePrefilter(fs, PrefilterConfig(detrend=False))
     assert g.filter_info(x).bank[-1] == 0
+
+
+def test_noise_only_axis_does_not_pull_the_bandwidth_narrower():
+    """Three accel axes: 3 Hz vibration on x and y, noise only on z. The shared bank
+    is the 3 Hz one; z's chance fits (loose test) only hold, never narrow it."""
+    fs = 50.0
+    rng = np.random.default_rng(8)
+    t = np.arange(int(80 * fs)) / fs
+    vib = 2.0 * np.sin(2 * np.pi * 3.0 * t)
+    x = np.column_stack([vib, 0.5 * vib, -9.81 + np.zeros_like(t)]) + rng.normal(0, 0.05, (len(t), 3))
+    f = AdaptivePrefilter(fs, channels=3, min_amplitude=0.05)
+    out = f.filter_info(x)
+    want = f.bank.index_for(2.75)
+    assert np.mean(out.bank[int(2 * fs):] == want) > 0.99

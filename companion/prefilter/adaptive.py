@@ -270,11 +270,11 @@ class AdaptivePrefilter:
         freq = self.presets_hz[best]  # (n, C)
         bank = self._bank_of_preset[best]
         target = np.where(enter, bank, self._const).min(axis=1)
-        target_hold = np.where(hold, bank, self._const).min(axis=1)
-        any_periodic = hold.any(axis=1)
-        dominant = np.where(hold, freq, np.inf).min(axis=1)
-        dominant[~any_periodic] = np.nan
-        return (target, target_hold), dominant, any_periodic
+        any_hold = hold.any(axis=1)
+        strict = enter.any(axis=1)
+        dominant = np.where(np.where(strict[:, None], enter, hold), freq, np.inf).min(axis=1)
+        dominant[~any_hold] = np.nan
+        return (target, any_hold), dominant, any_hold
 
     def _targets1(self, fit):
         """``_targets`` for one sample with Python floats (same IEEE operations in the
@@ -285,8 +285,9 @@ class AdaptivePrefilter:
         A, B = fit.A[0], fit.B[0]
         valid = bool(fit.valid[0])
         const = self._const
-        t = th = const
-        dom, periodic = math.inf, False
+        t = const
+        dom_enter = dom_hold = math.inf
+        held = False
         f_enter, f_hold = self._f_crit * 2.0, self._f_hold * 2.0
         for ch in range(self.channels):
             i = best[ch]
@@ -296,31 +297,34 @@ class AdaptivePrefilter:
             if not (valid and ex > 0.0 and a * a + b * b >= self._amp_floor2_list[ch]):
                 continue
             lhs = ex * self._dof
-            k = self._bank_list[i]
             if lhs > f_enter * smin:
-                t = min(t, k)
+                t = min(t, self._bank_list[i])
+                dom_enter = min(dom_enter, self._preset_list[i])
             if lhs > f_hold * smin:
-                th = min(th, k)
-                periodic = True
-                dom = min(dom, self._preset_list[i])
-        return ((np.array([t]), np.array([th])), np.array([dom if periodic else math.nan]),
-                np.array([periodic]))
+                held = True
+                dom_hold = min(dom_hold, self._preset_list[i])
+        dom = dom_enter if dom_enter < math.inf else (dom_hold if held else math.nan)
+        return (np.array([t]), np.array([held])), np.array([dom]), np.array([held])
 
     def _schedule(self, targets):
         """Cross-fade state machine over the block (scalar work per sample only).
 
-        Variable bandwidth is entered on the strict periodicity test and kept while
-        the looser one holds (hysteresis against flicker near the threshold)."""
+        Only the strict periodicity test selects a bank; while variable bandwidth is
+        in force, the looser test on any channel keeps the current bank (hysteresis
+        against flicker near the threshold, without letting a noise-only channel
+        pull the bandwidth narrower)."""
         n_fade, const = self._n_fade, self._const
         cur, old, pos = self._cur, self._old, self._fade_pos
-        target, target_hold = targets
+        target, any_hold = targets
         n = len(target)
         cur_a = np.empty(n, dtype=np.intp)
         old_a = np.empty(n, dtype=np.intp)
         pos_a = np.empty(n)
-        tl, hl = target.tolist(), target_hold.tolist()
+        tl, hl = target.tolist(), any_hold.tolist()
         for j in range(n):
-            t = tl[j] if cur == const else hl[j]
+            t = tl[j]
+            if t == const and cur != const and hl[j]:
+                t = cur  # only the strict test moves the bank; the loose one holds it
             if pos >= n_fade and t != cur:
                 old, cur, pos = cur, t, 0
             if pos < n_fade:
