@@ -247,3 +247,85 @@ def test_systemd_unit_verifies(tmp_path):
                          timeout=60)
     assert out.returncode == 0, out.stderr
     assert "companion.service" not in out.stderr, out.stderr  # no warnings about our unit
+
+
+# -- engine logic with a recording link ------------------------------------------------
+class _RecordingLink:
+    """Duck-typed MavLink that records what the engine asks it to send."""
+
+    def __init__(self):
+        self.calls = []
+        self.system_id = 0
+        self.counters = {}
+        self.signing = False
+
+    ready = property(lambda self: self.system_id > 0)
+
+    def set_system_id(self, sysid):
+        self.system_id = sysid
+
+    def __getattr__(self, name):
+        if name.startswith(("send_", "request_")):
+            return lambda *a, **k: self.calls.append((name, a)) or 1
+        raise AttributeError(name)
+
+
+def _engine(**service):
+    import dataclasses
+
+    from companion.service.engine import Engine
+
+    cfg = load_config()
+    cfg = dataclasses.replace(cfg, service=dataclasses.replace(cfg.service, **service))
+    link = _RecordingLink()
+    return Engine(cfg, link=link), link
+
+
+def _msg(mav, encoded, src):
+    from mavlink_bridge import dialect
+
+    mav.srcSystem, mav.srcComponent = src
+    return dialect.mavlink.MAVLink(None).parse_char(encoded.pack(mav))
+
+
+def test_engine_identity_streams_and_ardupilot_fallback():
+    from mavlink_bridge import dialect
+
+    m = dialect.mavlink
+    mav = m.MAVLink(None)
+    engine, link = _engine()
+    gcs = _msg(mav, mav.heartbeat_encode(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0), (255, 190))
+    engine.on_message(gcs, 0.0)
+    assert engine.target_system is None and not link.calls  # a GCS is not the vehicle
+    hb = _msg(mav, mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4), (7, 1))
+    engine.on_message(hb, 0.1)
+    assert (engine.target_system, engine.sysid, link.system_id) == (7, 7, 7)
+    assert [c[0] for c in link.calls] == ["request_message_intervals"]
+    denied = _msg(mav, mav.command_ack_encode(m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_RESULT_DENIED), (7, 1))
+    engine.on_message(denied, 0.2)
+    engine.tick(1.0)
+    assert "request_data_streams" not in [c[0] for c in link.calls]  # still waiting for acks
+    engine.tick(2.5)
+    assert "request_data_streams" in [c[0] for c in link.calls]  # refused: ArduPilot fallback
+    assert ("send_heartbeat", (P.MAV_STATE_BOOT,)) in link.calls  # no output yet: BOOT
+
+
+def test_engine_px4_accepted_and_target_filter():
+    from mavlink_bridge import dialect
+
+    m = dialect.mavlink
+    mav = m.MAVLink(None)
+    engine, link = _engine(target_system=3)
+    other = _msg(mav, mav.heartbeat_encode(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, 0, 0, 4), (2, 1))
+    engine.on_message(other, 0.0)
+    assert engine.target_system == 3 and engine.target_component is None  # not ours
+    px4 = _msg(mav, mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_PX4, 0, 0, 4), (3, 1))
+    engine.on_message(px4, 0.1)
+    assert engine.link_state()["autopilot"] == "px4"
+    ok = _msg(mav, mav.command_ack_encode(m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_RESULT_ACCEPTED), (3, 1))
+    engine.on_message(ok, 0.2)
+    engine.tick(2.15)  # ack deadline passed, link still fresh (1.95 s of silence)
+    assert engine.link_ok and "request_data_streams" not in [c[0] for c in link.calls]
+    engine.tick(5.0)  # silent for > link_timeout_s: stale
+    assert not engine.link_ok and P.system_status(engine.health, engine.link_ok) in (
+        P.MAV_STATE_BOOT, P.MAV_STATE_STANDBY)
