@@ -329,3 +329,15 @@ def test_engine_px4_accepted_and_target_filter():
     engine.tick(5.0)  # silent for > link_timeout_s: stale
     assert not engine.link_ok and P.system_status(engine.health, engine.link_ok) in (
         P.MAV_STATE_BOOT, P.MAV_STATE_STANDBY)
+
+
+def test_journal_format_keeps_severity(monkeypatch):
+    import logging
+
+    from companion.service.cli import JournalFormatter, use_journal_format
+
+    fmt = JournalFormatter("%(levelname)s %(name)s: %(message)s")
+    rec = logging.LogRecord("companion.service", logging.WARNING, __file__, 1, "link lost\nsecond", None, None)
+    assert fmt.format(rec) == "<4>WARNING companion.service: link lost\n<4>second"
+    monkeypatch.delenv("JOURNAL_STREAM", raising=False)
+    assert use_journal_format() is False

@@ -27,8 +27,34 @@ def add_arguments(p) -> None:
                         "first sample)")
 
 
+class JournalFormatter(logging.Formatter):
+    """``<priority>LEVEL logger: message``: the sd-daemon prefix lets journald keep each
+    line's severity (``journalctl -p warning`` works); used when stderr is the journal."""
+
+    PRIORITY = {logging.CRITICAL: 2, logging.ERROR: 3, logging.WARNING: 4, logging.INFO: 6,
+                logging.DEBUG: 7}
+
+    def format(self, record) -> str:
+        prio = self.PRIORITY.get(record.levelno, 6)
+        return "\n".join(f"<{prio}>{line}" for line in super().format(record).splitlines())
+
+
+def use_journal_format() -> bool:
+    """Switch stderr logging to :class:`JournalFormatter` under systemd (JOURNAL_STREAM)."""
+    import os
+
+    if not os.environ.get("JOURNAL_STREAM"):
+        return False
+    fmt = JournalFormatter("%(levelname)s %(name)s: %(message)s")
+    for handler in logging.getLogger().handlers:
+        handler.setFormatter(fmt)
+    return True
+
+
 def main(args) -> int:
     from ..config import ConfigError, load_config
+
+    use_journal_format()
     from ..inject import InjectionSpecError, parse_injections
 
     try:
