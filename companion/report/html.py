@@ -21,7 +21,7 @@ table.sortable th:after{content:' \\2195';color:#999}
 tr.missing td{color:#888}tr.failed td{background:#fde7e7}tr.degraded td{background:#fff6da}
 figure{margin:12px 0}figure img{max-width:100%;border:1px solid #eee}
 figcaption{font-size:0.85em;color:#444}.note{font-size:0.85em;color:#555}
-.problems{color:#a00}.wide{overflow-x:auto}td.err{max-width:22em;font-size:0.85em;color:#700}code{background:#f4f4f4;padding:0 3px}
+.problems{color:#a00}.wide{overflow-x:auto}td.err{min-width:12em;max-width:24em;font-size:0.85em;color:#700}code{background:#f4f4f4;padding:0 3px}
 """
 
 SORT_JS = """
