@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from companion.report import render_report
-from test_report import accuracy_by_column, check_report_content, parse_report
+from test_report import accuracy_by_column, check_report_content
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 ALFA = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"

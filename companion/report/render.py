@@ -18,7 +18,7 @@ from . import figures, html
 from .data import AXES, VIRTUAL_COLUMN, Estimator, ReplayOutputs, axis_of, load_outputs
 from .accel_series import accel_series
 from .injections import parse_injections
-from .paper import CITATION, OTHER_SECTIONS, TABLE_1, paper_row
+from .paper import CITATION, OTHER_SECTIONS, TABLE_1
 
 log = logging.getLogger(__name__)
 
