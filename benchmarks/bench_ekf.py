@@ -9,12 +9,14 @@ Prints one JSON document:
   vibration (incl. the 0.5-3.5 Hz structural vibration at low RPM): the same EKF
   fed by the adaptive pre-filter (companion.prefilter) vs by a constant 10 Hz
   linear-phase low-pass (thesis ch. 8), each with its exact delay.
-* ``gnss_outages``: 30 s outages every 5 min (thesis §4.3), position and velocity
+* ``vibration_synthetic``: the same comparison on synthetic truth with a 1.5 Hz /
+  3 Hz structural vibration small enough to pass the dynamics detector.
+* ``outages``: 30 s outages every 5 min (thesis §4.3), position and velocity
   drift at the end of each outage, A.2 tuning and a lower velocity noise.
 * ``cost``: EKF per IMU step at 100 Hz, as fraction of real time, and relative
   to pymavlink's per-message parse cost measured in the same run.
 
-Usage: ``python3 benchmarks/bench_ekf.py [--quick] [--out DIR]``
+Usage: ``python3 benchmarks/bench_ekf.py [--quick] [--out DIR] [--only PART,...]``
 """
 
 from __future__ import annotations
@@ -214,7 +216,40 @@ def bench_vibration(out_dir, quick):
                       "rpm_reduction_roll_rms_deg": s_low["roll_rms_deg"],
                       "rpm_reduction_pitch_rms_deg": s_low["pitch_rms_deg"],
                       "accel_aiding_fraction": round(float(rec["aiding"].mean()), 3)}
-    out["adaptive_delay_s_mean"] = None
+    return out
+
+
+def bench_vibration_synthetic(out_dir, quick):
+    """Synthetic truth (companion.ekf.synthetic), 100 Hz IMU: engine vibration at
+    35 Hz (2 m/s² on z) plus a 1.5 Hz structural vibration of 0.9 m/s² — small enough
+    to pass the dynamics detector's 0.1 g norm test, so it reaches the attitude unless
+    the pre-filter removes it (the thesis ch. 8 situation)."""
+    from companion.ekf.synthetic import (Segment, SensorErrors, Vibration, angle_error,
+                                         simulate_flight)
+    from companion.prefilter.component import PrefilterComponent
+    from companion.prefilter.config import PrefilterConfig
+
+    segs = [Segment(20, 0, 0, 0), Segment(60, 0, 0, 25), Segment(30, 8, 0, 25),
+            Segment(60, 0, 2, 25), Segment(30, -8, 0, 25), Segment(60, 0, 0, 25)]
+    if quick:
+        segs = segs[:3]
+    out = {"imu_hz": 100.0, "vibration": "35 Hz (1.0, 0.6, 2.0) m/s² + 1.5 Hz (0.45, 0.27, 0.9) m/s²"}
+    for low_hz in (1.5, 3.0):
+        err = SensorErrors(gyro_bias_rad_s=(0.005, -0.004, 0.002),
+                           vibration=(Vibration(low_hz, (0.45, 0.27, 0.9)),
+                                      Vibration(35.0, (1.0, 0.6, 2.0))))
+        flight = simulate_flight(segs, imu_rate_hz=100.0, errors=err, seed=3)
+        res = {}
+        for label in ("adaptive_prefilter", "constant_10hz_lowpass"):
+            pre = (PrefilterComponent(PrefilterConfig()).observe if label == "adaptive_prefilter"
+                   else ConstantLowPass(10.0, 100.0))
+            rec, _, _, _ = _run(flight.samples, load_config().ekf, prefilter=pre)
+            m = rec["t"] > 30.0
+            er = np.degrees(angle_error(np.radians(rec["roll"][m]), flight.truth_at("roll", rec["t"][m])))
+            ep = np.degrees(angle_error(np.radians(rec["pitch"][m]), flight.truth_at("pitch", rec["t"][m])))
+            res[label] = {"roll_rms_deg": _rms(er), "pitch_rms_deg": _rms(ep),
+                          "accel_aiding_fraction": round(float(rec["aiding"][m].mean()), 3)}
+        out[f"low_{low_hz}hz"] = res
     return out
 
 
@@ -293,11 +328,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter flights")
     ap.add_argument("--out", default=None, help="keep the simulated logs here")
-    ap.add_argument("--only", default=None, help="comma list: attitude,vibration,outages,cost")
+    ap.add_argument("--only", default=None, help="comma list: attitude,vibration,vibration_synthetic,outages,cost")
     args = ap.parse_args(argv)
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_ekf_"))
     out_dir.mkdir(parents=True, exist_ok=True)
     parts = {"attitude": bench_attitude, "vibration": bench_vibration,
+             "vibration_synthetic": bench_vibration_synthetic,
              "outages": bench_outages, "cost": bench_cost}
     chosen = args.only.split(",") if args.only else list(parts)
     report = {"benchmark": "ekf", "quick": args.quick}
