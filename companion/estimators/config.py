@@ -27,6 +27,8 @@ class EstimatorsConfig:
     #: propagate the last AHRS attitude with the gyro (eq. 1) between its samples
     ahrs_gyro_propagation: bool = True
     imu_max_age_s: float = 0.5
+    #: use the pre-filter's output (cache.filtered_imu) when it exists
+    use_prefiltered_imu: bool = True
     #: low-pass of the raw IMU while no pre-filtered IMU exists (0 = raw samples)
     imu_lowpass_tau_s: float = 0.2
     gps_max_age_s: float = 1.0

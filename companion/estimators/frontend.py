@@ -321,8 +321,11 @@ class VirtualSensorFrontend(Component):
         x = Inputs(now=now)
         if usable("imu"):
             f = w = None
-            fi = cache.filtered_imu
-            if fi is not None and now - fi.time_s <= c.imu_max_age_s + fi.accel_delay_s:
+            fi = cache.filtered_imu if c.use_prefiltered_imu else None
+            # a zero-delay "filtered" IMU is the pre-filter passing raw data through
+            # (warm-up, or no design at a 10 Hz rate): our own low-pass is better then
+            if fi is not None and (fi.accel_delay_s > 0.0 or self._imu_lp is None) \
+                    and now - fi.time_s <= c.imu_max_age_s + fi.accel_delay_s:
                 f, w = fi.specific_force_m_s2, fi.gyro_rad_s
             elif self._imu_lp is not None and now - self._imu_lp[0] <= c.imu_max_age_s:
                 f, w = self._imu_lp[1], self._imu_lp[2]
