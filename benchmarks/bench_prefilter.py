@@ -13,6 +13,8 @@ Sections:
   43 Hz (like paper Tables 1-2), for the default (delay-optimal) bank and for the
   bank with the sym4 stage forced (min level 1).
 * ``figure7``: paper §3.2: 2 Hz Kaiser M=25 / M=32 / M=25 + sym4 LoD 1 on white noise.
+* ``pipeline_vibration``: the whole pipeline at 50 Hz with a 3 Hz vibration, EKF
+  roll/pitch error and CPU per IMU sample with the pre-filter on and off.
 * ``cost``: recursive fit vs direct least squares (same data, max |ΔSSE|), streaming
   and batch cost of the 3-axis filter, and of the pipeline component per sample.
   Times are CPU time of this process (``time.process_time``), so other load on the
@@ -233,6 +235,50 @@ def cost(quick):
     return out
 
 
+def pipeline_vibration(quick):
+    """Whole pipeline (build_core) on a level-flight IMU at 50 Hz with a 3 Hz, 2 m/s²
+    vibration on accel x (1 m/s² on y) from t = 30 s: EKF roll/pitch error (truth is
+    level) and CPU per IMU sample, with and without the pre-filter."""
+    from companion.config import config_from_mapping
+    from companion.pipeline import build_core
+
+    fs, T = 50.0, (60.0 if quick else 120.0)
+    design_bank(fs, PrefilterConfig().bank_config())  # one-off design, cached: not timed
+    out = {}
+    for enabled in (False, True):
+        core = build_core(config_from_mapping({"prefilter": {"enabled": enabled}}))
+        rng = np.random.default_rng(0)
+        rows = []
+        t0 = time.process_time()
+        for i in range(int(T * fs)):
+            t = 10.0 + i / fs
+            vib = 2.0 * math.sin(2 * math.pi * 3.0 * t) if t > 40.0 else 0.0
+            snap = core.push(ImuSample(
+                time_s=t, log_time_s=t,
+                specific_force_m_s2=(vib + rng.normal(0, 0.05), 0.5 * vib + rng.normal(0, 0.05),
+                                     -9.81 + rng.normal(0, 0.05)),
+                gyro_rad_s=tuple(rng.normal(0, 0.002, 3))))
+            if snap is not None:
+                rows.append((t, snap.values.get("ekf_roll"), snap.values.get("ekf_pitch"),
+                             snap.values.get("accel_bandwidth"), snap.values.get("accel_delay")))
+        cpu = (time.process_time() - t0) / (T * fs)
+
+        def rms(sel, k):
+            v = [math.degrees(r[k]) for r in rows if sel(r[0]) and r[k] is not None]
+            return round(float(np.sqrt(np.mean(np.square(v)))), 4) if v else None
+
+        calm, shaken = (lambda t: 20 < t < 40), (lambda t: t > 45)
+        out["prefilter_on" if enabled else "prefilter_off"] = {
+            "ekf_roll_rms_deg_calm": rms(calm, 1), "ekf_pitch_rms_deg_calm": rms(calm, 2),
+            "ekf_roll_rms_deg_vibrating": rms(shaken, 1), "ekf_pitch_rms_deg_vibrating": rms(shaken, 2),
+            "accel_bandwidth_hz_end": rows[-1][3], "accel_delay_s_end": rows[-1][4],
+            "pipeline_cpu_us_per_imu_sample": round(cpu * 1e6, 1)}
+    on, off = out["prefilter_on"], out["prefilter_off"]
+    out["pipeline_cost_ratio_on_vs_off"] = round(on["pipeline_cpu_us_per_imu_sample"]
+                                                 / off["pipeline_cpu_us_per_imu_sample"], 2)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer tones, seeds and samples")
@@ -255,6 +301,7 @@ def main(argv=None):
     result["table1_sym4_forced"], result["table2_sym4_forced"] = w1, w2
     result["figure7"] = figure7()
     result["cost"] = cost(args.quick)
+    result["pipeline_vibration"] = pipeline_vibration(args.quick)
     print(json.dumps(result, indent=1))
 
 

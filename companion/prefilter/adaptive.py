@@ -81,6 +81,7 @@ class AdaptivePrefilter:
             self._taps_rev = np.ascontiguousarray(taps[:, ::-1].T)  # (L, K)
             self._delay = np.array([f.delay_samples for f in self.bank.filters])
             self._bw = self.bank.bandwidths_hz
+            self._delay_list, self._bw_list = self._delay.tolist(), self._bw.tolist()
             self._edges = self.bank.stop_edges_hz
             self._n_fade = max(1, int(round(config.fade_s * self.fs)))
             if adaptive:
@@ -214,6 +215,17 @@ class AdaptivePrefilter:
             return
         target, dominant, periodic = self._targets(X)
         cur, old, weight = self._schedule(target)
+        if n == 1:  # same IEEE operations with Python scalars: no per-call array overhead
+            c, o, w = int(cur[0]), int(old[0]), float(weight[0])
+            y_c = Y[0, :, c]
+            out.y[at] = y_c if w == 1.0 else w * y_c + (1.0 - w) * Y[0, :, o]
+            out.delay_s[at] = (w * self._delay_list[c] + (1.0 - w) * self._delay_list[o]) / self.fs
+            out.bandwidth_hz[at] = self._bw_list[c] if w >= 0.5 else self._bw_list[o]
+            out.bank[at] = c
+            variable = c != self._const
+            out.dominant_hz[at] = float(dominant[0]) if variable else math.nan
+            out.periodic[at] = variable
+            return
         rows = np.arange(n)
         y_new = Y[rows, :, cur]
         y_old = Y[rows, :, old]

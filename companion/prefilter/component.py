@@ -137,8 +137,8 @@ class PrefilterComponent(Component):
         if self._accel.passthrough:
             self.counters["passthrough"] += 1
         cache.filtered_imu = FilteredImu(
-            time_s=sample.time_s, specific_force_m_s2=tuple(float(v) for v in info.y[0]),
-            gyro_rad_s=tuple(float(v) for v in y_gyro), accel_delay_s=accel_delay,
+            time_s=sample.time_s, specific_force_m_s2=tuple(info.y[0].tolist()),
+            gyro_rad_s=tuple(y_gyro.tolist()), accel_delay_s=accel_delay,
             gyro_delay_s=gyro_delay, accel_bandwidth_hz=bandwidth)
         dominant = float(info.dominant_hz[0])
         self._last_info = {
