@@ -66,7 +66,8 @@ def test_live_service_end_to_end(tmp_path):
                                          "--start", "20", "--duration", "30", "--speed", "4",
                                          "--drop", "GPS_RAW_INT@8", "--drop", "GLOBAL_POSITION_INT@8")
         msgs = client.collect(25.0, until=_complete)
-        autopilot.wait(timeout=30)
+        autopilot.terminate()  # enough seen; it still writes its report
+        autopilot.wait(timeout=10)
     finally:
         code = stop(service)
         if client is not None:

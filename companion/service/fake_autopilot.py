@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import socket
 import sys
 import time
@@ -46,6 +47,8 @@ def main(argv=None) -> int:
     ap.add_argument("--refuse-intervals", action="store_true")
     ap.add_argument("--report", default=None, help="write a JSON report here at the end")
     args = ap.parse_args(argv)
+    # SIGTERM ends the stream early but still writes the report (finally below)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
 
     from mavlink_bridge import dialect
 
