@@ -341,3 +341,14 @@ def test_journal_format_keeps_severity(monkeypatch):
     assert fmt.format(rec) == "<4>WARNING companion.service: link lost\n<4>second"
     monkeypatch.delenv("JOURNAL_STREAM", raising=False)
     assert use_journal_format() is False
+
+
+def test_zenoh_config_from_file_and_localhost_default():
+    from companion.service.zenoh_feed import zenoh_config
+
+    conf = zenoh_config(str(REPO / "examples" / "zenoh-peer-localhost.json5"), "")
+    assert "127.0.0.1" in conf.get_json("listen/endpoints")
+    conf = zenoh_config(None, "tcp/127.0.0.1:17999")
+    assert conf.get_json("mode") == '"peer"'
+    assert conf.get_json("scouting/multicast/enabled") == "false"
+    assert "tcp/127.0.0.1:17999" in conf.get_json("listen/endpoints")

@@ -109,7 +109,14 @@ class ZenohFeed:
         # Runs on a Zenoh thread; status() only reads references swapped atomically.
         try:
             self.queries += 1
-            query.reply(query.key_expr, dumps(self._status()))
+            for attempt in range(3):
+                try:
+                    status = self._status()
+                    break
+                except RuntimeError:  # a counter dict changed under us: read again
+                    if attempt == 2:
+                        raise
+            query.reply(query.key_expr, dumps(status))
         except Exception as exc:
             self.errors += 1
             log.warning("zenoh status query failed: %s", exc)
