@@ -165,3 +165,21 @@ def test_real_arduplane_log_fills_every_estimator_column(tmp_path):
     assert est["heading_gps_wind_deg"]["rms_deg"] < 10.0
     assert est["pitch_fpa_aoa_deg"]["rms_deg"] < 6.0
     assert est["roll_deg"]["rms_deg"] < 2.0  # the AHRS propagated with the gyro
+
+
+@pytest.mark.skipif(not ALFA.exists(), reason=f"real log folder absent: {REAL}")
+def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path):
+    import csv
+    from companion.replay import replay_log
+    replay_log(ALFA, tmp_path, injections=["ahrs:loss@60"])
+    rows = list(csv.DictReader(open(tmp_path / "estimates.csv")))
+    t0 = float(rows[0]["time_boot_s"])
+    after = [r for r in rows if float(r["time_boot_s"]) > t0 + 62.0]
+    sources = {r["roll_source"] for r in after}
+    assert "ahrs" not in sources and "roll_track_rate" in sources, sources
+    assert all(r["roll_deg"] != "" for r in after)
+    assert {r["pitch_source"] for r in after} <= {"pitch_accel", "pitch_fpa_aoa", "pitch_gravity"}
+    # scored against the *recorded* attitude, which the injection leaves intact
+    err = [float(r["roll_deg"]) - float(r["ref_roll_deg"]) for r in after if r["ref_roll_deg"]]
+    assert len(err) > 100
+    assert float(np.sqrt(np.mean(np.square(err)))) < 8.0
