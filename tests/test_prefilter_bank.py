@@ -94,7 +94,8 @@ def test_wavelet_stage_is_sym4_a_trous():
         assert np.allclose(w, w[::-1]) and abs(w.sum() - 1) < 1e-12
     up = np.zeros(15)
     up[::2] = h
-    np.testing.assert_allclose(wavelet_lowpass(2), np.convolve(np.convolve(h, up), np.convolve(h, up)[::-1]) / 4.0, atol=1e-15)
+    h2 = np.convolve(h, up)  # level-2 scaling filter, à trous
+    np.testing.assert_allclose(wavelet_lowpass(2), np.convolve(h2, h2[::-1]) / 4.0, atol=1e-15)
 
 
 def test_forced_wavelet_cascade_still_meets_spec():

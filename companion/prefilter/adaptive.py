@@ -109,7 +109,7 @@ class AdaptivePrefilter:
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """Forget everything (the next sample starts a fresh, steady-state stream)."""
-        self._hist: Optional[np.ndarray] = None  # (L-1, C) previous inputs
+        self._hist: Optional[np.ndarray] = None  # (2L, C) doubled ring of past inputs
         if self.adaptive and not self.passthrough:
             self._fit.reset()
         k = 0 if (self.passthrough or not self.adaptive) else self._const
@@ -282,11 +282,12 @@ class AdaptivePrefilter:
         freq = self.presets_hz[best]  # (n, C)
         bank = self._bank_of_preset[best]
         target = np.where(enter, bank, self._const).min(axis=1)
+        loose = np.where(hold, bank, self._const).min(axis=1)
         any_hold = hold.any(axis=1)
         strict = enter.any(axis=1)
         dominant = np.where(np.where(strict[:, None], enter, hold), freq, np.inf).min(axis=1)
         dominant[~any_hold] = np.nan
-        return (target, any_hold), dominant, any_hold
+        return (target, loose, any_hold), dominant, any_hold
 
     def _targets1(self, fit):
         """``_targets`` for one sample with Python floats (same IEEE operations in the
@@ -297,7 +298,7 @@ class AdaptivePrefilter:
         A, B = fit.A[0], fit.B[0]
         valid = bool(fit.valid[0])
         const = self._const
-        t = const
+        t = loose = const
         dom_enter = dom_hold = math.inf
         held = False
         f_enter, f_hold = self._f_crit * 2.0, self._f_hold * 2.0
@@ -314,29 +315,32 @@ class AdaptivePrefilter:
                 dom_enter = min(dom_enter, self._preset_list[i])
             if lhs > f_hold * smin:
                 held = True
+                loose = min(loose, self._bank_list[i])
                 dom_hold = min(dom_hold, self._preset_list[i])
         dom = dom_enter if dom_enter < math.inf else (dom_hold if held else math.nan)
-        return (np.array([t]), np.array([held])), np.array([dom]), np.array([held])
+        return (np.array([t]), np.array([loose]), np.array([held])), np.array([dom]), np.array([held])
 
     def _schedule(self, targets):
         """Cross-fade state machine over the block (scalar work per sample only).
 
-        Only the strict periodicity test selects a bank; while variable bandwidth is
-        in force, the looser test on any channel keeps the current bank (hysteresis
-        against flicker near the threshold, without letting a noise-only channel
-        pull the bandwidth narrower)."""
+        Only the strict periodicity test can narrow the bandwidth; while variable
+        bandwidth is in force, the looser test keeps the current bank or widens it
+        (hysteresis against flicker near the threshold, without letting a noise-only
+        channel pull the bandwidth narrower)."""
         n_fade, const = self._n_fade, self._const
         cur, old, pos = self._cur, self._old, self._fade_pos
-        target, any_hold = targets
+        target, loose, any_hold = targets
         n = len(target)
         cur_a = np.empty(n, dtype=np.intp)
         old_a = np.empty(n, dtype=np.intp)
         pos_a = np.empty(n)
-        tl, hl = target.tolist(), any_hold.tolist()
+        tl, ll, hl = target.tolist(), loose.tolist(), any_hold.tolist()
         for j in range(n):
             t = tl[j]
             if t == const and cur != const and hl[j]:
-                t = cur  # only the strict test moves the bank; the loose one holds it
+                # loose evidence only: keep the bank, or widen it when every loosely
+                # periodic axis points wider; never narrow it
+                t = max(cur, ll[j])
             if pos >= n_fade and t != cur:
                 old, cur, pos = cur, t, 0
             if pos < n_fade:
