@@ -129,6 +129,18 @@ def _euler_from_quaternion(w: float, x: float, y: float, z: float):
     return roll, pitch, yaw
 
 
+def _instance_field(msg) -> int:
+    """The ``id`` (IMU instance) extension field of RAW_IMU/HIGHRES_IMU.
+
+    Not ``getattr(msg, "id")``: message classes also have a class attribute ``id``
+    (the message id, 27 for RAW_IMU) that shows through when a dialect or a MAVLink 1
+    frame lacks the extension field.
+    """
+    if "id" not in msg.get_fieldnames():
+        return 0
+    return int(msg.__dict__.get("id", 0) or 0)
+
+
 class Decoder:
     """Stateless per message except for what HEARTBEAT tells about the autopilot."""
 
@@ -221,7 +233,7 @@ class Decoder:
     def _raw_imu(self, msg, mtype, log_time_s):
         if self.autopilot is not None and self.autopilot != MAV_AUTOPILOT_ARDUPILOTMEGA:
             raise RejectedValue("unscaled RAW_IMU from a non-ArduPilot autopilot")
-        instance = getattr(msg, "id", 0) or 0
+        instance = _instance_field(msg)
         return self._imu_from_milli(msg, msg.time_usec * 1e-6, log_time_s, instance, mtype)
 
     def _scaled_imu(self, msg, mtype, log_time_s):
@@ -230,7 +242,7 @@ class Decoder:
 
     def _highres_imu(self, msg, mtype, log_time_s):
         time_s = msg.time_usec * 1e-6
-        instance = getattr(msg, "id", 0) or 0
+        instance = _instance_field(msg)
         accel = _vec(msg.xacc, msg.yacc, msg.zacc, 1.0, MAX_SPECIFIC_FORCE_M_S2, "accel")
         gyro = _vec(msg.xgyro, msg.ygyro, msg.zgyro, 1.0, MAX_RATE_RAD_S, "gyro")
         out: List[Sample] = [ImuSample(time_s, log_time_s, accel, gyro, instance, mtype)]

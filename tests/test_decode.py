@@ -144,3 +144,12 @@ def test_heartbeats_from_ground_stations_are_not_the_vehicle():
     plane = _roundtrip(mav2.MAVLink_heartbeat_message(1, 3, 217, 15, 4, 3))
     (vehicle,) = decoder.decode(plane, 0.0)
     assert vehicle.mav_type == 1 and vehicle.autopilot == 3 and decoder.autopilot == 3
+
+
+def test_imu_instance_is_the_id_field_not_the_message_id():
+    # MAVLink 1 RAW_IMU (real log) has no `id` extension: instance 0, not 27 (RAW_IMU's msg id)
+    conn = mavutil.mavlink_connection(str(require(ALFA_TLOG)), robust_parsing=True)
+    msg = conn.recv_match(type="RAW_IMU")
+    assert Decoder().decode(msg, 0.0)[0].instance == 0
+    msg = _roundtrip(mav2.MAVLink_raw_imu_message(1, 0, 0, -1000, 0, 0, 0, 0, 0, 0, 2, 0))
+    assert Decoder().decode(msg, 0.0)[0].instance == 2
