@@ -80,7 +80,7 @@ def test_ahrs_lost_chains_keep_best_provider_error(flight, healthy, ahrs_lost):
     assert _errors(flight, ahrs_lost, "pitch_fpa_aoa", "pitch", 61.0)[0] < 2.0
     # §2.5 levelled by the analytical chain is much worse than AHRS-levelled (known
     # weakness, docs/estimators.md): only a gross bound here
-    assert _errors(flight, ahrs_lost, "roll_mag_heading_rate", "roll", 61.0)[0] < 20.0
+    assert _errors(flight, ahrs_lost, "roll_mag_heading_rate", "roll", 61.0)[0] < 12.0
     # each switch announced exactly once
     switches = [m for s in ahrs_lost for m in s.diagnostics.get("frontend_switches", ())]
     for q in ("roll", "pitch", "heading"):

@@ -42,6 +42,9 @@ class EstimatorsConfig:
     #: dΨ/dt (GPS track, magnetic heading) window and order
     rate_window_s: float = 1.5
     rate_order: int = 2
+    #: dΨ_M/dt (magnetometer heading, §2.5) window and order
+    mag_rate_window_s: float = 1.5
+    mag_rate_order: int = 1
 
     #: §2.1's dV/dt: "gps_then_tas" = inertial along-heading acceleration from the
     #: GPS velocity when GPS is usable, else dTAS/dt; "tas" = the paper's dTAS/dt only

@@ -120,7 +120,7 @@ class VirtualSensorFrontend(Component):
         self.d_tas = WindowDerivative(c.derivative_window_s, c.derivative_order)
         self.d_alt = WindowDerivative(c.derivative_window_s, c.derivative_order)
         self.d_course = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
-        self.d_mag = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
+        self.d_mag = WindowDerivative(c.mag_rate_window_s, c.mag_rate_order, angle=True)
         self.d_vn = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
         self.d_ve = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
         self._tas_lock, self._alt_lock, self._gps_lock = _SourceLock(), _SourceLock(), _SourceLock()
