@@ -93,7 +93,7 @@ def only(kind, fn):
 
 @pytest.fixture(scope="module")
 def clean():
-    return run(flight(second_imu=True))
+    return run(flight(second_imu=True), HealthConfig(mag_gps_heading_check=True))
 
 
 def test_clean_flight_no_alarm_and_checks_available(clean):
@@ -158,7 +158,7 @@ def test_mag_heading_vs_gps_derived_heading():
     # the magnetometer turned 25 deg on its mount: a constant heading error
     fault = only(MagSample, lambda s: dataclasses.replace(
         s, field_gauss=_rotate_z(s.field_gauss, math.radians(25.0))))
-    _, _, alarms = run(flight(fault=fault, duration=100.0))
+    _, _, alarms = run(flight(fault=fault, duration=100.0), HealthConfig(mag_gps_heading_check=True))
     _assert_isolated(alarms, "mag", 5.0, "mag~gps_heading")
 
 

@@ -13,7 +13,6 @@ from companion.runner import SampleChain
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 LOG = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
-AIRSPEED_ESTIMATORS = ("pitch_accel", "pitch_fpa_aoa", "roll_mag_heading_rate")
 
 pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"real log folder absent: {REAL}")
 
@@ -66,13 +65,18 @@ def test_injected_pitot_blockage_is_detected_isolated_and_airspeed_dropped(sampl
     assert {e.sensor for e in alarms} == {"airspeed"}
     assert not [e for s in snaps for e in s.events
                 if e.state in ("suspect", "failed") and e.time_s < t_fault]
+    frontend = [c for c in chain.core.components if hasattr(c, "sensors_of")][0]
+    needs_airspeed = [n for n, sensors in frontend.sensors_of.items()
+                      if "airspeed" in sensors and n in chain.core.registry]
+    assert needs_airspeed  # e.g. pitch_fpa_aoa (§2.2), roll_mag_heading_rate (§2.5)
     later = [s for s in snaps if s.time_s > first.time_s + 0.5]
     assert later
     bit = 1 << SENSORS.index("airspeed")
     for s in later:
         assert s.health["airspeed"].state.value in ("failed", "recovering")
         assert int(s.values["health_failed_mask"]) & bit
-        for name in AIRSPEED_ESTIMATORS:  # estimators stop using the failed sensor
+        for name in needs_airspeed:  # estimators stop using the failed sensor
             assert s.values.get(name) is None, (name, s.time_s)
     before = [s for s in snaps if t_fault - 20 < s.time_s < t_fault]
-    assert any(s.values.get("pitch_accel") is not None for s in before)  # it did run before
+    for name in needs_airspeed:  # they did run before the fault
+        assert any(s.values.get(name) is not None for s in before), name

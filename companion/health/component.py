@@ -79,9 +79,11 @@ class HealthMonitor(Component):
             **{k: _with(getattr(d, k), rs) for k in ("gyro", "accel", "imu_pair", "airspeed",
                                                       "baro_alt", "baro_climb", "mag", "gps_vel",
                                                       "attitude")},
-            jump_k=c.jump_k, jump_min_m=c.jump_min_m))
+            jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check))
         self._gps_origin: Optional[Tuple[float, float]] = None
         self._mag_instance: Optional[int] = None
+        self._ever_checked: set = set()
+        self._failed_by_residual: Dict[str, bool] = {}
         self._yaw_unwrapped: Optional[float] = None
         self._yaw_last: Optional[float] = None
         self._innov_seen: Optional[tuple] = None
@@ -187,10 +189,24 @@ class HealthMonitor(Component):
         self.last_checks = checks
         verdict = self._isolate(checks, findings)
 
+        # evidence: a sensor with cross-checks recovers only while one of them runs
+        for name, st in checks.items():
+            if st.available:
+                self._ever_checked.update(st.sources)
+        checked_now = set()
+        for st in checks.values():
+            if st.available:
+                checked_now.update(_normalise(st.sources))
         health: Dict[str, SensorHealth] = {}
         for sensor in SENSORS:
             m = self.machines[sensor]
-            change = m.step(now, has_data[sensor], findings[sensor])
+            evidence = sensor in checked_now or sensor not in self._ever_checked or \
+                not self._failed_by_residual.get(sensor, False)
+            change = m.step(now, has_data[sensor], findings[sensor], evidence)
+            if change is not None and change[0] is HealthState.FAILED:
+                self._failed_by_residual[sensor] = all(f.flag == "inconsistent" or f.flag in
+                                                       ("high_noise", "high_error_density")
+                                                       for f in findings[sensor])
             if change is not None:
                 state, reason = change
                 self.transitions += 1

@@ -39,6 +39,9 @@ class HealthConfig:
     # --- GPS jump ----------------------------------------------------------------
     jump_k: float = 8.0
     jump_min_m: float = 8.0
+    #: magnetic heading vs GPS-derived heading (needs a compass-deviation model to
+    #: be reliable; off by default, see docs/health.md)
+    mag_gps_heading_check: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.exit_k < self.enter_k <= self.hard_k:

@@ -48,8 +48,8 @@ from .residuals import LearnedResidual, ResidualSpec, ResidualStatus
 #: the sensors the companion EKF fuses (its attitude residuals depend on all of them)
 EKF_SOURCES = ("ekf", "gyro", "accel", "mag", "gps")
 
-#: analytical estimators -> the sensors they read (paper 000 §2.1-2.7); used when the
-#: estimator package does not publish its own ``sensors`` in the diagnostics
+#: analytical estimators -> the sensors they read (paper 000 §2.1-2.7); a fallback,
+#: replaced below by what each estimator class declares
 ESTIMATOR_SENSORS: Dict[str, Tuple[str, ...]] = {
     "roll_track_rate": ("gps",),              # eq. (13)
     "roll_yaw_rate": ("imu", "gyro", "gps"),  # eq. (11)-(12)
@@ -62,6 +62,28 @@ ESTIMATOR_SENSORS: Dict[str, Tuple[str, ...]] = {
     "heading_mag": ("mag",),
     "heading_gps_course": ("gps",),
 }
+
+
+def _discover_estimator_sensors() -> Dict[str, Tuple[str, ...]]:
+    """``{name: sensors}`` declared by the analytical estimators themselves (their
+    public ``Estimator.sensors`` contract), over the fallback table above."""
+    table = dict(ESTIMATOR_SENSORS)
+    try:
+        from ..estimators import frontend as _frontend  # noqa: F401  (imports every estimator)
+        from ..estimators.base import Estimator
+    except Exception:  # pragma: no cover - estimators package absent or broken
+        return table
+    stack = list(Estimator.__subclasses__())
+    while stack:
+        cls = stack.pop()
+        stack.extend(cls.__subclasses__())
+        name, sensors = getattr(cls, "name", None), getattr(cls, "sensors", None)
+        if isinstance(name, str) and name in table and isinstance(sensors, tuple) and sensors:
+            table[name] = tuple(sensors)
+    return table
+
+
+ESTIMATOR_SENSORS = _discover_estimator_sensors()
 AXES = ("roll", "pitch", "yaw")
 #: a check evaluated on new samples only repeats its last verdict this long
 HOLD_S = 1.5
@@ -160,6 +182,12 @@ class CrossCheckSpecs:
     min_flight_speed_m_s: float = 6.0
     #: mag-vs-GPS heading only while nearly wings-level (sideslip and turn errors)
     mag_max_roll_rad: float = math.radians(25.0)
+    #: off by default: a constant learned offset cannot follow compass deviation,
+    #: which varies with heading (on the real ArduPlane log the residual reaches
+    #: 78 deg in turns with no fault); a deviation model (A + B sinψ + C cosψ …)
+    #: would be needed. The magnetometer is still checked through the heading_mag /
+    #: roll_mag_heading_rate estimator residuals and its validators.
+    mag_gps_heading: bool = False
 
 
 class CrossChecks:
@@ -301,7 +329,8 @@ class CrossChecks:
         out.update(self._imu_pair(now, sus))
         out["airspeed~gps_wind"] = self._airspeed(now, ahrs, values, sus)
         out["baro~gps_alt"], out["baro~gps_climb"] = self._baro(now, gps_new, sus)
-        out["mag~gps_heading"] = self._mag(now, ahrs, sus)
+        if self.specs.mag_gps_heading:
+            out["mag~gps_heading"] = self._mag(now, ahrs, sus)
         out["gps_jump"] = self._gps_jump(now)
         out["gps_pos~vel"] = self._gps_pos_vel(now, gps_new, sus)
         out.update(self._attitude(now, ahrs, values, diagnostics, sus))

@@ -41,7 +41,10 @@ class ResidualSpec:
     sigma_tau_s: float = 300.0
     offset_tau_s: float = 120.0
     learn_offset: bool = False
-    learn_gate: float = 4.0
+    #: σ is learned while |z| < learn_gate, the offset while |z| < offset_gate
+    #: (tighter: offsets are slow by nature, and a drift must not be absorbed)
+    learn_gate: float = 3.0
+    offset_gate: float = 2.5
     sigma_floor: float = 0.0
     warmup_s: float = 20.0
     #: a gap in the residual longer than this restarts its filter
@@ -83,6 +86,7 @@ class LearnedResidual:
         self._time_last: Optional[float] = None
         self._time_first: Optional[float] = None
         self.active = False
+        self._warmed = False
         self.status = ResidualStatus(self.name, None, None, None, False, False, False)
 
     def update(self, time_s: float, residual: Optional[float], sigma_reported: float = 0.0,
@@ -101,6 +105,9 @@ class LearnedResidual:
             return self.status
         if self._time_last is None or time_s - self._time_last > s.max_gap_s or \
                 time_s < self._time_last:
+            # a gap restarts the filter but keeps what was learned (offset, σ): after
+            # the first warm-up only a short settling time, so a fault that starts
+            # during a gap (a turn, say) is not learned away as a new "normal"
             self._filtered = None
             self._time_first = time_s
         dt = 0.0 if self._time_last is None else min(max(time_s - self._time_last, 0.0), 1.0)
@@ -117,23 +124,27 @@ class LearnedResidual:
         dev = self._filtered - self._offset
         if s.wrap_angle:
             dev = wrap_pi(dev)
-        ready = self._time_first is not None and time_s - self._time_first >= s.warmup_s
+        settle = s.warmup_s if not self._warmed else min(s.warmup_s, 3.0 * s.filter_tau_s + 0.5)
+        ready = self._time_first is not None and time_s - self._time_first >= settle
+        if ready:
+            self._warmed = True
+        warming = not self._warmed
         if self._var is None:
             self._var = dev * dev
         sigma = max(math.sqrt(self._var), sigma_reported, s.sigma_floor, 1e-9)
         z = dev / sigma
         # learning: fast during warm-up, then slow, and never on a suspicious residual
-        if learn and (not ready or abs(z) < s.learn_gate):
-            if not ready:
+        if learn and (warming or abs(z) < s.learn_gate):
+            if warming:
                 tau_v = 5.0
             else:
                 tau_v = s.sigma_up_tau_s if dev * dev > self._var else s.sigma_tau_s
             self._var += dt / (tau_v + dt) * (dev * dev - self._var)
-            if s.learn_offset:
-                tau_o = s.offset_tau_s if ready else min(s.offset_tau_s, 2.0)
-                self._offset += dt / (tau_o + dt) * dev
-                if s.wrap_angle:
-                    self._offset = wrap_pi(self._offset)
+        if s.learn_offset and learn and (warming or abs(z) < s.offset_gate):
+            tau_o = s.offset_tau_s if not warming else min(s.offset_tau_s, 2.0)
+            self._offset += dt / (tau_o + dt) * dev
+            if s.wrap_angle:
+                self._offset = wrap_pi(self._offset)
         if not ready:
             self.active = False
         elif self.active:

@@ -9,7 +9,9 @@ PX4's AirspeedValidator fail/clear delays), driven only by the epoch time:
   ``suspect_after_s`` to make it SUSPECT and ``fail_after_s`` to make it FAILED;
 * with no finding, SUSPECT returns to OK after ``clear_after_s``; FAILED becomes
   RECOVERING after ``clear_after_s`` and OK only after ``recover_after_s`` more of
-  clean data. Any finding while RECOVERING fails it again.
+  clean data. Any finding while RECOVERING fails it again. Clean time counts only
+  while some check that could see the fault runs (``evidence``), or once
+  ``retest_after_s`` has passed since the last finding.
 
 The findings themselves carry threshold hysteresis (see ``residuals.py``), so the
 time hysteresis here is a second guard against flapping. Every transition returns a
@@ -30,6 +32,9 @@ class StateTiming:
     fail_after_s: float = 3.0
     clear_after_s: float = 2.0
     recover_after_s: float = 10.0
+    #: without any running check that could see the fault, a failed sensor is held
+    #: this long after its last finding before it may start recovering (re-test)
+    retest_after_s: float = 30.0
     #: health probability time constants (confidence): fall fast, rise slowly
     fall_tau_s: float = 0.3
     rise_tau_s: float = 5.0
@@ -54,11 +59,17 @@ class SensorStateMachine:
         self._soft_since: Optional[float] = None
         self._clean_since: Optional[float] = None
         self._time_last: Optional[float] = None
+        self._last_finding_s = -float("inf")
         self.flags: Tuple[str, ...] = ()
 
-    def step(self, now_s: float, has_data: bool,
-             findings: Sequence[Finding]) -> Optional[Tuple[HealthState, str]]:
-        """Advance to ``now_s``; returns ``(new_state, reason)`` on a transition."""
+    def step(self, now_s: float, has_data: bool, findings: Sequence[Finding],
+             evidence: bool = True) -> Optional[Tuple[HealthState, str]]:
+        """Advance to ``now_s``; returns ``(new_state, reason)`` on a transition.
+
+        ``evidence=False`` says no check that could see this sensor's fault runs
+        now (its cross-checks are all unavailable, e.g. the magnetometer check in
+        a steep turn): the absence of findings then proves nothing, so a failed
+        or recovering sensor does not count clean time."""
         t = self.timing
         dt = 0.0 if self._time_last is None else min(max(now_s - self._time_last, 0.0), 1.0)
         self._time_last = now_s
@@ -71,10 +82,15 @@ class SensorStateMachine:
 
         if not findings:
             self._soft_since = None
+            if not evidence and self.state in (HealthState.FAILED, HealthState.RECOVERING) \
+                    and now_s - self._last_finding_s < t.retest_after_s:
+                self._clean_since = None
+                return None
             if self._clean_since is None:
                 self._clean_since = now_s
         else:
             self._clean_since = None
+            self._last_finding_s = now_s
             if soft and self._soft_since is None:
                 self._soft_since = now_s
 
