@@ -53,6 +53,10 @@ class EstimatorsConfig:
     gps_accel_window_s: float = 1.5
     gps_accel_order: int = 2
 
+    #: §2.3's speed: "tas_then_gps" (derived: the yaw rate turns the air velocity)
+    #: or "gps" (the paper's V_GS)
+    roll_yaw_rate_speed: str = "tas_then_gps"
+
     # --- validity -------------------------------------------------------------
     min_tas_m_s: float = 6.0
     min_groundspeed_m_s: float = 4.0

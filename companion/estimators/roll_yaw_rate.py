@@ -43,7 +43,8 @@ class RollYawRate(Estimator):
         c = self.config
         if x.gyro is None:
             return self.missing("no gyro")
-        if x.tas is not None and x.tas >= c.min_tas_m_s:
+        if (c.roll_yaw_rate_speed == "tas_then_gps" and x.tas is not None
+                and x.tas >= c.min_tas_m_s):
             v = x.tas
         elif x.gps_speed is not None and x.gps_speed >= c.min_groundspeed_m_s:
             v = x.gps_speed
