@@ -28,6 +28,7 @@ estimator is step for step the undelayed dual-structure attitude EKF.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from typing import Deque, List, Optional, Sequence, Tuple
@@ -80,6 +81,8 @@ class DelayedAttitudeEstimator:
         self._pending_dt = 0.0
         self._last_gyro = None
         self._attitude_cache = None
+        self._cum_times: List[float] = []
+        self._cum_values: List[Tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
 
     @property
     def initialized(self) -> bool:
@@ -101,7 +104,11 @@ class DelayedAttitudeEstimator:
         was valid at ``time_s - accel_delay_s`` (the pre-filter output), or None;
         ``velocity_body`` (m/s, body) and ``speed_rate_m_s2`` (dV/dt along the
         velocity) drive the optional kinematic compensation
-        (``EkfConfig.centripetal_compensation``).
+        (``EkfConfig.centripetal_compensation``). With a delay τ > 0 the ω of the
+        ω × v term is the mean rate over [t-2τ, t]: centred on t-τ like the
+        linear-phase pre-filter's output and of comparable bandwidth, so the
+        compensation does not add back the high-frequency content (turbulence)
+        that the pre-filter removed from the accelerometer.
         """
         gyro = (float(gyro[0]), float(gyro[1]), float(gyro[2]))
         delay = min(max(accel_delay_s, 0.0), self.config.max_delay_s)
@@ -117,6 +124,8 @@ class DelayedAttitudeEstimator:
             self.delayed_time_s = time_s
             self.time_s = time_s
             self._last_gyro = gyro
+            self._cum_times = [time_s]
+            self._cum_values = [(0.0, 0.0, 0.0)]
             return
         if self.config.gyro_trapezoidal and self._last_gyro is not None:
             last = self._last_gyro
@@ -129,6 +138,13 @@ class DelayedAttitudeEstimator:
         self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
             (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt, (gyro[2] - b[2]) * dt)))
         self.time_s = time_s
+        c = self._cum_values[-1]
+        self._cum_times.append(time_s)
+        self._cum_values.append((c[0] + gyro[0] * dt, c[1] + gyro[1] * dt, c[2] + gyro[2] * dt))
+        if len(self._cum_times) > 4096:
+            keep = bisect.bisect_left(self._cum_times, time_s - 2.0 * self.config.max_delay_s - 0.5)
+            del self._cum_times[:keep]
+            del self._cum_values[:keep]
         # pre-integrate fast IMUs down to filter_rate_hz (mean rate over the interval)
         pg = self._pending_gyro_dt
         pg[0] += gyro[0] * dt
@@ -159,12 +175,13 @@ class DelayedAttitudeEstimator:
                 self.stale_accel += 1  # the delay shrank: sample older than the state
                 return
             fx, fy, fz = accel
-            if velocity_body is not None and self.config.centripetal_compensation:
+            if (velocity_body is not None and self.config.centripetal_compensation
+                    and (delay <= 0.0 or self.config.compensate_filtered_accel)):
                 # gravity direction = f - a, a = ω × v + V̇·v/‖v‖ (eq. 13's a^b and
                 # ω × v terms: centripetal from the delayed rate, tangential from
                 # the GNSS speed change)
                 b = self.ekf.bias
-                g = self._buffer[0].gyro
+                g = self._buffer[0].gyro if delay <= 0.0 else self._mean_gyro(time_s - 2.0 * delay, time_s)
                 p, q, r = g[0] - b[0], g[1] - b[1], g[2] - b[2]
                 u, v, w = velocity_body
                 speed = math.sqrt(u * u + v * v + w * w)
@@ -226,6 +243,17 @@ class DelayedAttitudeEstimator:
         return out
 
     # --------------------------------------------------------------- helpers
+    def _mean_gyro(self, start_s: float, end_s: float) -> Tuple[float, float, float]:
+        """Mean raw rate over [start_s, end_s] from the cumulative integral."""
+        times, values = self._cum_times, self._cum_values
+        i = max(bisect.bisect_left(times, start_s), 0)
+        start_s = times[i] if i < len(times) else times[-1]
+        span = end_s - start_s
+        a, b = values[min(i, len(values) - 1)], values[-1]
+        if span <= 0.0:
+            return self._buffer[0].gyro
+        return ((b[0] - a[0]) / span, (b[1] - a[1]) / span, (b[2] - a[2]) / span)
+
     def _ready_to_initialize(self, time_s: float, gyro, accel) -> bool:
         """Dynamics detector on raw rates and accelerometer-levelled angles."""
         if not self.config.init_requires_steady:
