@@ -187,7 +187,7 @@ class MavLink:
         try:
             with self._send_lock:  # heartbeats come from the keep-alive thread
                 self.mav.send(msg)
-        except (OSError, mavlink.MAVError, ValueError, TypeError, struct.error) as exc:
+        except (OSError, mavlink.MAVError, ValueError, TypeError, OverflowError, struct.error) as exc:
             self.counters["send_errors"] += 1
             if self.counters["send_errors"] == 1:
                 log.warning("send error on %s: %s (further ones counted)", self.url, exc)
