@@ -11,9 +11,9 @@ test statistic is ``z = (r̄ − offset) / σ`` where
 * ``σ = max(σ_reported, σ_learned, σ_floor)``: ``σ_reported`` is the root-sum-square
   of the uncertainties the two sources state themselves (EKF covariance, estimator
   error figures), ``σ_learned`` is the RMS spread of the filtered residual learned
-  in healthy flight (model mismatch the stated uncertainties do not cover), learned
-  as an envelope (rises in ~20 s, decays in ~300 s). Using the largest keeps the
-  threshold honest when a source under-states its own error.
+  in healthy flight (model mismatch the stated uncertainties do not cover): fast
+  during the warm-up, then a slow EWMA (300 s), gated at 3σ. Using the largest keeps
+  the threshold honest when a source under-states its own error.
 
 The finding has hysteresis: it becomes active when ``|z| > enter_k`` and clears only
 when ``|z| < exit_k`` (``exit_k < enter_k``), so noise at the threshold cannot make
@@ -34,10 +34,10 @@ class ResidualSpec:
     #: |z| above this is a hard inconsistency (fails the isolated sensor at once)
     hard_k: float = 12.0
     filter_tau_s: float = 0.5
-    #: σ² learning: rises with sigma_up_tau_s, decays with sigma_tau_s (an envelope
-    #: of normal variability, so calm cruise does not shrink it below what the next
-    #: manoeuvre needs)
-    sigma_up_tau_s: float = 20.0
+    #: σ² learning after warm-up: rises with sigma_up_tau_s, decays with sigma_tau_s.
+    #: Both slow: a faster rise (20 s was tried) lets σ grow with a drifting fault
+    #: so that z never crosses the threshold (a 1 m/s baro drift stayed at 2.5σ)
+    sigma_up_tau_s: float = 300.0
     sigma_tau_s: float = 300.0
     offset_tau_s: float = 120.0
     learn_offset: bool = False
