@@ -1,0 +1,112 @@
+"""Hardening of the live service: it never dies on input (fuzzed MAVLink through the
+engine, values beyond float32 on the way out), and only the configured ports are
+open (checked in /proc for the service process)."""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings, strategies as st
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.config import load_config
+from test_fuzz_frames import mavlink_messages, pack, parse_all
+from test_service_helpers import free_port, free_ports, start_service, stop, wait_tcp, write_config
+
+
+def _link():
+    from mavlink_bridge.link import MavLink
+
+    link = MavLink(f"udpout:127.0.0.1:{free_port()}")  # nobody listens: sends just go out
+    link.set_system_id(1)
+    return link
+
+
+def test_send_value_beyond_float32_is_counted_not_raised():
+    # Regression: struct.pack("<f", 1e39) raises OverflowError, which _send did not
+    # catch; any estimate beyond float32 range would have killed the service.
+    link = _link()
+    assert link.send_named_float(1, "x", 1e39) is False
+    assert link.send_attitude(1, 1e39, 0.0, 0.0, (0.0, 0.0, 0.0)) is False
+    assert link.counters["send_errors"] == 2
+    assert link.send_named_float(1, "x", 1.5) is True
+    link.close()
+
+
+def _autopilot_heartbeat():
+    return parse_all(pack(mav2.MAVLink_heartbeat_message(1, 3, 81, 0, 4, 3)))[0]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(mavlink_messages(), st.integers(0, 3), st.floats(0.0, 0.5)),
+                min_size=1, max_size=40))
+def test_engine_never_raises_on_fuzzed_messages(items):
+    from companion.service.engine import Engine
+
+    config = load_config()
+    link = _link()
+    engine = Engine(config, link=link)
+    logging.disable(logging.WARNING)
+    try:
+        now = 100.0
+        engine.on_message(_autopilot_heartbeat(), now)
+        for msg, source, dt in items:
+            now += dt
+            wire = parse_all(pack(msg, system_id=1 if source else 7, component_id=1 if source != 3 else 9))
+            for m in wire:
+                engine.on_message(m, now)
+            engine.tick(now, backlog=False)
+            engine.heartbeat(now)
+        engine.tick(now + 10.0)  # past link_timeout_s: the link-lost path
+        status = engine.status(now + 10.0)
+        assert status["link"]["connected"] is False
+    finally:
+        logging.disable(logging.NOTSET)
+        engine.close()
+        link.close()
+
+
+def _listening_sockets(pid: int):
+    """(proto, local address, port) of every socket the process holds (Linux /proc)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    out = []
+    for proto in ("tcp", "tcp6", "udp", "udp6"):
+        for line in Path(f"/proc/net/{proto}").read_text().splitlines()[1:]:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if inode not in inodes:
+                continue
+            if proto.startswith("tcp") and state != "0A":  # only LISTEN sockets are "open ports"
+                continue
+            addr_hex, port_hex = local.rsplit(":", 1)
+            out.append((proto, addr_hex, int(port_hex, 16)))
+    return out
+
+
+def test_only_the_configured_ports_are_open(tmp_path):
+    mav_port, zenoh_port = free_ports()
+    config = write_config(tmp_path, zenoh_port)
+    service = start_service(tmp_path, mav_port, config)
+    try:
+        assert wait_tcp(zenoh_port, 30.0), (tmp_path / "service.stderr").read_text()[-2000:]
+        time.sleep(1.0)  # everything it opens at start-up is open by now
+        sockets = _listening_sockets(service.pid)
+    finally:
+        stop(service)
+    ports = {(proto.rstrip("6"), port) for proto, _, port in sockets}
+    assert ("udp", mav_port) in ports and ("tcp", zenoh_port) in ports, sockets
+    # UDP sockets without a fixed port (ephemeral, e.g. Zenoh's internal ones) would
+    # show up here too: anything beyond the two configured ports is a finding.
+    assert ports == {("udp", mav_port), ("tcp", zenoh_port)}, sockets
+    loopback = {"0100007F", "00000000000000000000000001000000"}  # 127.0.0.1, ::1
+    assert all(addr in loopback for _, addr, _ in sockets), f"bound beyond loopback: {sockets}"
