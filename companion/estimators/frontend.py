@@ -13,7 +13,10 @@ Dependency order inside one epoch (so chains work when the AHRS is gone):
 pitch estimators → choose pitch → roll estimators (§2.3 uses this pitch) → choose
 roll → heading (magnetometer tilt-compensated with them) → wind learning → §2.6.
 Magnetometer headings for dΨ_M/dt are levelled at each magnetometer sample with
-the previous epoch's virtual roll/pitch.
+the previous epoch's virtual roll/pitch (low-passed when analytical); every compass
+stream is calibrated in flight against the trusted AHRS (:mod:`.mag_calibration`)
+and the best-fitting one is used. Without a real pre-filter output the raw IMU is
+low-passed (``imu_lowpass_tau_s``).
 
 Writes the public virtual channels of :mod:`companion.reference` (``roll``,
 ``pitch``, ``heading``, ``track``, ``groundspeed`` and the ``*_source`` labels),
@@ -164,9 +167,10 @@ class VirtualSensorFrontend(Component):
             self.bad_samples += 1  # bad input is counted, never fatal
 
     def _lowpass_imu(self, s: ImuSample) -> None:
-        """First-order low-pass of the raw IMU (``imu_lowpass_tau_s``), used only
-        while no pre-filtered IMU (``cache.filtered_imu``) exists: the estimators
-        assume quasi-steady flight, and one raw sample carries all the vibration."""
+        """First-order low-pass of the raw IMU (``imu_lowpass_tau_s``), used while
+        the pre-filter gives nothing or passes raw data through with zero delay
+        (warm-up; no filter design at 10 Hz): the estimators assume quasi-steady
+        flight, and one raw sample carries all the vibration."""
         f, w = s.specific_force_m_s2, s.gyro_rad_s
         if not all(finite(v) for v in f) or not all(finite(v) for v in w):
             return
