@@ -183,3 +183,21 @@ def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path):
     err = [float(r["roll_deg"]) - float(r["ref_roll_deg"]) for r in after if r["ref_roll_deg"]]
     assert len(err) > 100
     assert float(np.sqrt(np.mean(np.square(err)))) < 8.0
+
+
+def test_reported_uncertainty_matches_actual_errors(flight, ahrs_lost):
+    # the health monitor sets its thresholds from sigma_rad: it must be neither
+    # wildly optimistic nor uselessly loose (normalised error RMS within [0.2, 3])
+    for key, truth in [("roll_track_rate", "roll"), ("roll_yaw_rate", "roll"),
+                       ("roll_mag_heading_rate", "roll"), ("pitch_accel", "pitch"),
+                       ("pitch_fpa_aoa", "pitch"), ("heading_gps_wind", "yaw"),
+                       ("heading_mag", "yaw"), ("track_wind", "track")]:
+        z = []
+        for s in ahrs_lost:
+            v, d = s.values.get(key), s.diagnostics["estimators"][key]["sigma_rad"]
+            if s.time_s < 62.0 or v is None:
+                continue
+            assert d is not None and d > 0.0
+            z.append(((v - float(flight.at(truth, s.time_s)) + np.pi) % (2 * np.pi) - np.pi) / d)
+        rms = float(np.sqrt(np.mean(np.square(z))))
+        assert 0.2 < rms < 3.0, (key, rms)

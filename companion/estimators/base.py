@@ -72,8 +72,13 @@ class Inputs:
     ahrs_heading: Optional[float] = None
     #: wind learned while GPS, airspeed and heading were good (m/s, N and E)
     wind_ne: Optional[Tuple[float, float]] = None
-    #: heading from a provider that does not use GPS (for §2.6), radians
+    #: heading from a provider that does not use GPS (for §2.6), radians, and its σ
     heading_no_gps: Optional[float] = None
+    heading_no_gps_sigma: float = 0.0
+    #: σ of the roll/pitch that levelled the compass (0 when it was the AHRS), and
+    #: tan of the magnetic inclination (how roll errors leak into the heading)
+    level_sigma: float = 0.0
+    tan_inclination: float = 2.0
     g: float = 9.80665
 
 

@@ -24,6 +24,8 @@ class EstimatorsConfig:
     # --- freshness ------------------------------------------------------------
     #: the autopilot's attitude counts as present for this long after a sample
     ahrs_max_age_s: float = 0.6
+    #: assumed 1-σ error of the autopilot's roll/pitch (heading: twice this)
+    ahrs_sigma_rad: float = 0.01
     #: propagate the last AHRS attitude with the gyro (eq. 1) between its samples
     ahrs_gyro_propagation: bool = True
     imu_max_age_s: float = 0.5

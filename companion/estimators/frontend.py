@@ -138,6 +138,7 @@ class VirtualSensorFrontend(Component):
         self._level_att = (None, None)
         self._level_t = None
         self._imu_lp = None  # (t, f, w) low-passed raw IMU
+        self._level_sigma = 0.0  # σ of the roll that levels the compass
         self._mag_cals: Dict[str, MagCalibrator] = {}
         self._mag_key: Optional[str] = None
         self._mag_cal_used = False
@@ -379,6 +380,12 @@ class VirtualSensorFrontend(Component):
                 x.ahrs_roll, x.ahrs_pitch, x.ahrs_heading = att
                 self._ahrs_trusted = x.gyro is not None or not c.ahrs_gyro_propagation
         x.roll, x.pitch = self._prev["roll"], self._prev["pitch"]
+        x.level_sigma = self._level_sigma
+        if self.mag_cal is not None and self.mag_cal.ready:
+            mn, me, md = self.mag_cal.x[0], self.mag_cal.x[1], self.mag_cal.x[2]
+            horizontal = math.hypot(mn, me)
+            if horizontal > 1e-3:
+                x.tan_inclination = min(abs(md) / horizontal, 10.0)
         return x
 
     def _run(self, estimators, x, out: Dict[str, Optional[Estimate]], diag: dict) -> None:
@@ -429,8 +436,9 @@ class VirtualSensorFrontend(Component):
         x = self._inputs(frame)
         values, diag = frame.values, {}
         results: Dict[str, Optional[Estimate]] = {}
-        ahrs = (Estimate(x.ahrs_roll, 0.0), Estimate(x.ahrs_pitch, 0.0),
-                Estimate(x.ahrs_heading, 0.0)) if x.ahrs_roll is not None else (None, None, None)
+        sa = self.cfg.ahrs_sigma_rad
+        ahrs = (Estimate(x.ahrs_roll, sa), Estimate(x.ahrs_pitch, sa),
+                Estimate(x.ahrs_heading, 2.0 * sa)) if x.ahrs_roll is not None else (None, None, None)
         chosen: Dict[str, Optional[Estimate]] = {}
 
         x.wind_ne = self.wind.wind_ne if self.wind.ready else None  # previous epoch's
@@ -455,8 +463,10 @@ class VirtualSensorFrontend(Component):
 
         # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
         mag = results.get("heading_mag")
-        x.heading_no_gps = (x.ahrs_heading if x.ahrs_heading is not None
-                            else (mag.value if mag is not None else None))
+        if x.ahrs_heading is not None:
+            x.heading_no_gps, x.heading_no_gps_sigma = x.ahrs_heading, 0.0
+        elif mag is not None:
+            x.heading_no_gps, x.heading_no_gps_sigma = mag.value, mag.sigma
         self._run((self.track_wind, self.groundspeed_wind), x, results, diag)
         gps_track = gps_speed = None
         if x.gps_course is not None and x.gps_speed is not None:
@@ -476,6 +486,7 @@ class VirtualSensorFrontend(Component):
         self._prev["roll"], self._prev["pitch"] = values["roll"], values["pitch"]
         self._update_level_attitude(frame.time_s, values["roll"], values["pitch"],
                                     self._current["roll"] == "ahrs")
+        self._level_sigma = (chosen["roll"].sigma if chosen["roll"] is not None else 0.1)
 
         frame.diagnostics["estimators"] = diag
         frame.diagnostics["frontend"] = {

@@ -36,4 +36,7 @@ class RollMagHeadingRate(Estimator):
         rate, rate_se = x.mag_heading_rate
         k = x.tas / x.g
         phi = math.atan(rate * k)  # eq. 14
-        return phi, rss(math.cos(phi) ** 2 * k * rate_se, c.model_sigma_rad)
+        # a levelling-attitude error δΦ tilts the heading by ≈ tan(I)·δΦ; changing
+        # over the derivative window it becomes a heading-rate error
+        level = 2.0 * x.tan_inclination * x.level_sigma / c.mag_rate_window_s
+        return phi, rss(math.cos(phi) ** 2 * k * rss(rate_se, level), c.model_sigma_rad)

@@ -97,7 +97,10 @@ class TrackWind(Estimator):
         gs = math.hypot(gn, ge)
         if gs < c.min_groundspeed_m_s:
             return self.missing("estimated ground speed below minimum")
-        return wrap_2pi(math.atan2(ge, gn)), rss(self.wind_sigma / gs, 0.03, c.model_sigma_rad)
+        # a heading error turns the air-velocity part of the ground velocity
+        heading_part = x.heading_no_gps_sigma * x.tas / gs
+        return (wrap_2pi(math.atan2(ge, gn)),
+                rss(self.wind_sigma / gs, heading_part, 0.03, c.model_sigma_rad))
 
 
 class GroundspeedWind(Estimator):
@@ -118,4 +121,5 @@ class GroundspeedWind(Estimator):
         if x.wind_ne is None:
             return self.missing("wind not learned")
         gn, ge = _ground_velocity(x)
-        return math.hypot(gn, ge), rss(self.wind_sigma, 0.03 * x.tas)
+        return math.hypot(gn, ge), rss(self.wind_sigma, 0.03 * x.tas,
+                                       x.heading_no_gps_sigma * self.wind_sigma)
