@@ -132,6 +132,11 @@ def test_provider_order_is_configurable_and_validated():
     assert fe.orders["roll"][0] == "roll_yaw_rate"
     with pytest.raises(ValueError, match="unknown provider"):
         VirtualSensorFrontend(EstimatorsConfig(pitch_providers=("nope",)))
+    from companion.config import ConfigError
+    with pytest.raises(ConfigError, match="roll_providers: unknown provider 'bogus'"):
+        config_from_mapping({"estimators": {"roll_providers": ["ahrs", "bogus"]}})
+    with pytest.raises(ConfigError, match="rate_order"):
+        config_from_mapping({"estimators": {"rate_order": 3}})
     cfg = config_from_mapping({"estimators": {"min_tas_m_s": 8}})
     assert cfg.estimators.min_tas_m_s == 8.0
 

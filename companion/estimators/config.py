@@ -6,6 +6,16 @@ from dataclasses import dataclass
 from typing import Tuple
 
 
+#: provider names each quantity may list (``ahrs``/``gps`` = the hardware source)
+PROVIDERS = {
+    "roll": ("ahrs", "roll_track_rate", "roll_yaw_rate", "roll_mag_heading_rate", "roll_gravity"),
+    "pitch": ("ahrs", "pitch_accel", "pitch_fpa_aoa", "pitch_gravity"),
+    "heading": ("ahrs", "heading_gps_wind", "heading_mag", "heading_gps_course"),
+    "track": ("gps", "track_wind"),
+    "groundspeed": ("gps", "groundspeed_wind"),
+}
+
+
 @dataclass(frozen=True)
 class EstimatorsConfig:
     # --- frontend: ordered providers per quantity (default order: paper 000 Table 1,
@@ -99,3 +109,17 @@ class EstimatorsConfig:
     gyro_noise_rad_s: float = 0.005
     #: model-error floor added to every estimator's propagated uncertainty
     model_sigma_rad: float = 0.01
+
+    def __post_init__(self) -> None:
+        for quantity, known in PROVIDERS.items():
+            for name in getattr(self, f"{quantity}_providers"):
+                if name not in known:
+                    raise ValueError(f"{quantity}_providers: unknown provider {name!r} "
+                                     f"(known: {', '.join(known)})")
+        if self.pitch_accel_speed_rate not in ("gps_then_tas", "tas"):
+            raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
+        if self.roll_yaw_rate_speed not in ("tas_then_gps", "gps"):
+            raise ValueError("roll_yaw_rate_speed: expected 'tas_then_gps' or 'gps'")
+        for key in ("derivative_order", "rate_order", "mag_rate_order", "gps_accel_order"):
+            if getattr(self, key) not in (1, 2):
+                raise ValueError(f"{key}: expected 1 or 2")
