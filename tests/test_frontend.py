@@ -1,7 +1,6 @@
 """The virtual-sensor frontend: provider choice, chains with the AHRS lost, health,
 the real ArduPlane log."""
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +9,7 @@ import pytest
 from companion.config import config_from_mapping
 from companion.core import EpochFrame, SensorCache
 from companion.estimators import EstimatorsConfig, VirtualSensorFrontend
-from companion.estimators.synthetic import Noise, Segment, circuit, kinematic_flight, run_pipeline
+from companion.estimators.synthetic import Noise, circuit, kinematic_flight, run_pipeline
 from companion.health_types import HealthState, SensorHealth
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"

@@ -27,7 +27,7 @@ one channel per estimator, and per-estimator uncertainty for the health monitor 
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional
+from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache

@@ -13,7 +13,7 @@ noise and quantisation (GPS course in cdeg, …) make them earn their keep.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
