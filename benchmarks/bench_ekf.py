@@ -240,10 +240,13 @@ def bench_vibration_synthetic(out_dir, quick):
                                       Vibration(35.0, (1.0, 0.6, 2.0))))
         flight = simulate_flight(segs, imu_rate_hz=100.0, errors=err, seed=3)
         res = {}
-        for label in ("adaptive_prefilter", "constant_10hz_lowpass"):
-            pre = (PrefilterComponent(PrefilterConfig()).observe if label == "adaptive_prefilter"
+        variants = (("adaptive_prefilter", False), ("constant_10hz_lowpass", False),
+                    ("adaptive_prefilter_compensated", True), ("constant_10hz_lowpass_compensated", True))
+        for label, compensate in variants:
+            pre = (PrefilterComponent(PrefilterConfig()).observe if label.startswith("adaptive")
                    else ConstantLowPass(10.0, 100.0))
-            rec, _, _, _ = _run(flight.samples, load_config().ekf, prefilter=pre)
+            cfg = dataclasses.replace(load_config().ekf, compensate_filtered_accel=compensate)
+            rec, _, _, _ = _run(flight.samples, cfg, prefilter=pre)
             m = rec["t"] > 30.0
             er = np.degrees(angle_error(np.radians(rec["roll"][m]), flight.truth_at("roll", rec["t"][m])))
             ep = np.degrees(angle_error(np.radians(rec["pitch"][m]), flight.truth_at("pitch", rec["t"][m])))
