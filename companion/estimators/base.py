@@ -62,6 +62,10 @@ class Inputs:
     mag_heading_rate: Optional[Tuple[float, float]] = None
     #: declination of the in-flight compass calibration (None until it is ready)
     mag_declination: Optional[float] = None
+    #: compass heading σ implied by the calibration's residual (None: uncalibrated)
+    mag_heading_sigma: Optional[float] = None
+    #: True while an in-flight compass calibration is still learning
+    mag_calibrating: bool = False
     aoa: Optional[float] = None  # measured angle of attack (AOA_SSA), if any
     alpha: Optional[float] = None  # best angle of attack (measured, else §2.2's model)
     roll: Optional[float] = None

@@ -367,8 +367,13 @@ class VirtualSensorFrontend(Component):
             if mag is not None and now - mag[0] <= c.mag_max_age_s \
                     and all(finite(v) for v in mag[1]):
                 x.mag_field = mag[1]
-                if self.mag_cal is not None and self.mag_cal.ready:
-                    x.mag_declination = self.mag_cal.declination_rad
+                cal = self.mag_cal
+                if cal is not None and cal.ready:
+                    x.mag_declination = cal.declination_rad
+                    horizontal = math.hypot(cal.x[0], cal.x[1])
+                    if horizontal > 1e-3:
+                        x.mag_heading_sigma = math.sqrt(cal.residual_ms) / horizontal
+                x.mag_calibrating = cal is not None and not cal.ready
             x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
         aero = cache.fresh(cache.aero, now, c.air_max_age_s)
         if aero is not None and finite(aero.aoa_rad):

@@ -103,8 +103,12 @@ class HeadingMag(Estimator):
             self._c += a * (math.cos(d) - self._c)
             self.learn_time_s += dt
         if x.mag_declination is not None:
-            # calibrated compass: the learned Earth field's azimuth is the declination
-            return wrap_2pi(psi_m + x.mag_declination), rss(0.05, c.model_sigma_rad)
+            # calibrated compass: the learned Earth field's azimuth is the declination;
+            # the calibration's residual says how well the compass fits its model
+            sigma = x.mag_heading_sigma if x.mag_heading_sigma is not None else 0.05
+            return wrap_2pi(psi_m + x.mag_declination), rss(sigma, c.model_sigma_rad)
+        if x.mag_calibrating:
+            return self.missing("compass calibration still learning")
         off = self.offset_rad
         if off is None:
             return self.missing("declination not learned yet")
