@@ -269,8 +269,13 @@ def bench_outages(out_dir, quick):
         return isinstance(s, GpsSample) and any(a <= s.time_s < b for a, b in windows)
 
     out = {"outages": [[round(a - t0), round(b - t0)] for a, b in windows]}
-    for label, cfg in (("A2_tuning", load_config().ekf),
-                       ("pos_q_vel_0.5", dataclasses.replace(load_config().ekf, pos_q_vel_m_s=0.5))):
+    base = load_config().ekf
+    lag = res.scenario.sensors.gps.latency_s  # the simulated receiver's latency
+    out["gnss_latency_s"] = lag
+    for label, cfg in (("A2_tuning", base),
+                       ("A2_tuning_gnss_delay", dataclasses.replace(base, gnss_delay_s=lag)),
+                       ("pos_q_vel_0.5_gnss_delay",
+                        dataclasses.replace(base, pos_q_vel_m_s=0.5, gnss_delay_s=lag))):
         rec, comp, _, _ = _run(samples, cfg, drop=drop)
         ltp = comp._ltp
         tn = np.array([ltp.to_ned(la, lo, al) for la, lo, al in zip(truth["lat"], truth["lon"], truth["alt"])])

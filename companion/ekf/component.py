@@ -293,6 +293,10 @@ class EkfComponent(Component):
         if self._ltp is None:
             self._ltp = LocalTangentPlane(gps.lat_rad, gps.lon_rad, gps.alt_msl_m)
         ned = self._ltp.to_ned(gps.lat_rad, gps.lon_rad, gps.alt_msl_m)
+        lag = self.config.gnss_delay_s
+        if lag > 0.0 and vel is not None:
+            ned = (ned[0] + vel[0] * lag, ned[1] + vel[1] * lag,
+                   ned[2] + (vel[2] or 0.0) * lag)
         if not self.validator.check(gps.time_s, ned):  # eq. (27-28)
             self.counters["gnss_rejected"] += 1
             return

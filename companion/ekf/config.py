@@ -84,6 +84,10 @@ class EkfConfig:
     gnss_r_alt_m: float = 4.0
     #: body-down velocity measurement noise (eq. 25) when the fix reports none, m/s
     gnss_r_vel_down_m_s: float = 0.5
+    #: receiver latency: a fix describes the position this long before its
+    #: timestamp; positions are moved forward by v_GNSS·delay (ArduPilot's
+    #: GPS_DELAY_MS plays this role, typically 0.2 s); 0 = take fixes as current
+    gnss_delay_s: float = 0.0
     #: a GNSS outage starts this long after the last accepted fix, s
     gnss_timeout_s: float = 1.0
     #: "perfect measurement" v_y = v_z = 0 during outages: noise (m/s) and rate (Hz)
