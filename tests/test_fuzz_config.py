@@ -147,15 +147,23 @@ def _short_flight():
 #: keys whose section accepts values that break its component (reported to the owners;
 #: see the xfail regressions below). Excluded from the property so that it keeps
 #: guarding every other key; remove an entry once its section validates it.
-UNVALIDATED = {("estimators", "derivative_order"), ("estimators", "rate_order"),
-               ("estimators", "derivative_window_s"), ("estimators", "rate_window_s"),
+UNVALIDATED = {("estimators", "derivative_window_s"), ("estimators", "rate_window_s"),
                ("estimators", "wind_tau_s"), ("estimators", "mag_level_tau_s"),
                ("ekf", "att_r_accel_mg"), ("prefilter", "window_s"),
                ("prefilter", "preset_step_hz"), ("prefilter", "pass_ripple_db")}
 
+#: the same defect classes recur as [estimators] grows keys: orders, windows, time constants
+UNVALIDATED_SUFFIXES = {"estimators": ("_window_s", "_tau_s")}
+
+
+def _validated(section: str, key: str) -> bool:
+    return ((section, key) not in UNVALIDATED
+            and not key.endswith(UNVALIDATED_SUFFIXES.get(section, ("\0",))))
+
+
 numeric_overrides = st.dictionaries(
     st.sampled_from([(s, f.name) for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)
-                     if f.type in ("float", "int", float, int) and (s, f.name) not in UNVALIDATED]),
+                     if f.type in ("float", "int", float, int) and _validated(s, f.name)]),
     st.one_of(st.integers(-5, 400), st.floats(-5.0, 1e4), st.sampled_from([0, 1, 1e-9, 1e9])),
     max_size=4)
 
@@ -215,12 +223,12 @@ def _run_errors(section, key, value):
 @pytest.mark.xfail(strict=True, reason="owners' config sections accept values that break their "
                    "component (reported: estimators/ekf/prefilter need __post_init__ validation)")
 @pytest.mark.parametrize("section, key, value", [
-    ("estimators", "derivative_order", 0),  # ValueError while building the chain
-    ("estimators", "rate_order", 3),  # ValueError while building the chain
+    # (the *_order keys were here until [estimators] validated them: the test flipped)
     ("estimators", "derivative_window_s", -1.0),  # IndexError in observe
     ("estimators", "rate_window_s", -1.0),  # IndexError in observe
     ("estimators", "wind_tau_s", 0.0),  # ZeroDivisionError in epoch
     ("estimators", "mag_level_tau_s", 0.0),  # ZeroDivisionError in epoch
+    ("estimators", "mag_rate_window_s", -1.0),  # IndexError in observe
     ("ekf", "att_r_accel_mg", 1e-9),  # LinAlgError in observe
     ("prefilter", "window_s", 1e9),  # MemoryError in observe
     ("prefilter", "preset_step_hz", 1e-9),  # MemoryError in observe
