@@ -110,3 +110,51 @@ def test_only_the_configured_ports_are_open(tmp_path):
     assert ports == {("udp", mav_port), ("tcp", zenoh_port)}, sockets
     loopback = {"0100007F", "00000000000000000000000001000000"}  # 127.0.0.1, ::1
     assert all(addr in loopback for _, addr, _ in sockets), f"bound beyond loopback: {sockets}"
+
+
+def test_signing_required_accepts_only_correctly_signed_fresh_frames():
+    """A signed link (signing_require) takes nothing but frames signed with its key:
+    not unsigned MAVLink 2, not MAVLink 1 (which cannot be signed), not a wrong key,
+    not a tampered frame, not a replayed one."""
+    import random
+    import socket
+
+    from mavlink_bridge.link import MavLink
+
+    key, wrong = bytes(range(32)), bytes(range(1, 33))
+    port = free_port()
+    link = MavLink(f"udpin:127.0.0.1:{port}", signing_key=key, signing_require=True)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rng = random.Random(11)
+
+    def signed(k, ts, roll):
+        sender = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+        sender.signing.secret_key, sender.signing.sign_outgoing = k, True
+        sender.signing.link_id, sender.signing.timestamp = 0, ts
+        return mav2.MAVLink_attitude_message(1000, roll, 0.0, 0.0, 0.0, 0.0, 0.0).pack(sender)
+
+    now = link.mav.signing.timestamp  # 10 µs units since 2015: older stamps are refused
+    good = [signed(key, now + 10 * i, 0.01 * i) for i in range(5)]
+    bad = [pack(mav2.MAVLink_attitude_message(1000, 9.0, 0, 0, 0, 0, 0)),  # unsigned v2
+           pack(mav2.MAVLink_attitude_message(1000, 9.0, 0, 0, 0, 0, 0), version=1),  # v1
+           signed(wrong, now + 100, 9.0)]  # wrong key
+    tampered = bytearray(signed(key, now + 200, 9.0))
+    tampered[12] ^= 0x40  # a payload byte: the signature no longer matches
+    bad.append(bytes(tampered))
+    for _ in range(20):  # random signatures on a signed-looking frame
+        frame = bytearray(signed(key, now + 300, 9.0))
+        frame[-6:] = bytes(rng.randrange(256) for _ in range(6))
+        bad.append(bytes(frame))
+    for frame in good:
+        sock.sendto(frame, ("127.0.0.1", port))
+    for frame in bad + [good[0]]:  # ... and a replay of an accepted frame at the end
+        sock.sendto(frame, ("127.0.0.1", port))
+    accepted = []
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        msg = link.recv(0.1)
+        if msg is not None and msg.get_type() == "ATTITUDE":
+            accepted.append(round(msg.roll, 3))
+    sock.close()
+    link.close()
+    assert accepted == [0.0, 0.01, 0.02, 0.03, 0.04], accepted
