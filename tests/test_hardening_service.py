@@ -158,3 +158,45 @@ def test_signing_required_accepts_only_correctly_signed_fresh_frames():
     sock.close()
     link.close()
     assert accepted == [0.0, 0.01, 0.02, 0.03, 0.04], accepted
+
+
+def test_status_queryable_survives_odd_queries():
+    """Zenoh queries with odd parameters (garbage selectors, huge or binary payloads,
+    wildcards, unicode) never break the status queryable: it answers a plain query
+    afterwards, and trouble is counted in ``errors`` rather than raised."""
+    import json as _json
+    import socket
+
+    zenoh = __import__("pytest").importorskip("zenoh")
+    from companion.service.zenoh_feed import ZenohFeed, zenoh_config
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    feed = ZenohFeed(zenoh_config(None, f"tcp/127.0.0.1:{port}"), "companion",
+                     lambda: {"schema": 1, "value": float("nan")})
+    feed.bind(1)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", _json.dumps([f"tcp/127.0.0.1:{port}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    try:
+        time.sleep(0.5)
+        odd = ["companion/1/status?" + "&" * 50, "companion/1/status?x=" + "é" * 300,
+               "companion/1/status?;;==;;", "companion/**", "companion/*/status?_time=[..]",
+               "companion/1/status?" + "a=b&" * 500]
+        for selector in odd:
+            for payload in (None, b"\x00\xff" * 4096, "{not json"):
+                try:
+                    list(session.get(selector, payload=payload, timeout=1.0))
+                except Exception:  # noqa: BLE001 - refusing a malformed selector client-side is fine
+                    pass
+        replies = [r for r in session.get("companion/1/status", timeout=2.0) if r.ok is not None]
+    finally:
+        session.close()
+        feed.close()
+    assert replies, "the queryable stopped answering after odd queries"
+    body = _json.loads(replies[0].ok.payload.to_string())
+    assert body == {"schema": 1, "value": None}  # NaN goes out as null, valid JSON
+    assert feed.queries >= 2
