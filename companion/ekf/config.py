@@ -50,10 +50,11 @@ class EkfConfig:
     #: a^b and ω × v terms of the single-structure measurement eq. (13), carried
     #: into the dual structure. Off = thesis §2.1.2 as printed (the detector alone).
     centripetal_compensation: bool = True
-    #: also compensate a *pre-filtered* (delayed) accelerometer. Off: the
-    #: instantaneous kinematic terms do not match an adaptively low-passed signal
-    #: (on the simulated 250 Hz turbulent flight compensation made roll/pitch RMS
-    #: 7.9/5.7° instead of 3.1/3.3°); the detector alone gates the filtered data.
+    #: also subtract ω × v from a *pre-filtered* (delayed) accelerometer, with the
+    #: mean rate over [t-2τ, t]. Off: only the smooth tangential term V̇·v̂ is
+    #: applied to filtered data — the rate-based term does not match an adaptively
+    #: low-passed signal in turbulence (simulated 250 Hz flight, first 150 s:
+    #: roll/pitch RMS 7.9/5.7° with it, 2.2/1.1° tangential only, 3.1/3.3° none).
     compensate_filtered_accel: bool = False
     #: above this |pitch| the Jacobian of eq. (16) is evaluated at this pitch, so
     #: tan θ and sec θ stay bounded (the state itself is propagated exactly);

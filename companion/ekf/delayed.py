@@ -175,8 +175,7 @@ class DelayedAttitudeEstimator:
                 self.stale_accel += 1  # the delay shrank: sample older than the state
                 return
             fx, fy, fz = accel
-            if (velocity_body is not None and self.config.centripetal_compensation
-                    and (delay <= 0.0 or self.config.compensate_filtered_accel)):
+            if velocity_body is not None and self.config.centripetal_compensation:
                 # gravity direction = f - a, a = ω × v + V̇·v/‖v‖ (eq. 13's a^b and
                 # ω × v terms: centripetal from the delayed rate, tangential from
                 # the GNSS speed change)
@@ -186,6 +185,8 @@ class DelayedAttitudeEstimator:
                 u, v, w = velocity_body
                 speed = math.sqrt(u * u + v * v + w * w)
                 k = speed_rate_m_s2 / speed if speed > 1.0 else 0.0
+                if delay > 0.0 and not self.config.compensate_filtered_accel:
+                    p = q = r = 0.0  # filtered accel: the smooth tangential term only
                 fx -= q * w - r * v + k * u
                 fy -= r * u - p * w + k * v
                 fz -= p * v - q * u + k * w
