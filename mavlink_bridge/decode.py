@@ -136,9 +136,7 @@ def _instance_field(msg) -> int:
     (the message id, 27 for RAW_IMU) that shows through when a dialect or a MAVLink 1
     frame lacks the extension field.
     """
-    if "id" not in msg.get_fieldnames():
-        return 0
-    return int(msg.__dict__.get("id", 0) or 0)
+    return int(vars(msg).get("id", 0) or 0)
 
 
 class Decoder:

@@ -82,11 +82,6 @@ def test_mavsdk_source_yields_the_same_samples(tmp_path):
         ref = reference.get((type(s).__name__, s.source, round(s.time_s, 6)))
         assert ref is not None, f"MAVSDK sample at a time the log does not have: {s}"
         fields = [f for f in s.__slots__ if f != "log_time_s"]
-        if ref.source == "RAW_IMU" and ref.instance == 27:
-            # The pymavlink path reads RAW_IMU's instance from `msg.id`, which for a
-            # MAVLink 1 frame (no `id` extension) is the class's message id, 27; the
-            # MAVSDK path says 0. Reported to the decoder's owner; compare the rest.
-            fields.remove("instance")
         # MAVSDK carries angles as float32 degrees: 1e-5 relative covers that round trip.
         if not all(_close(getattr(s, f), getattr(ref, f), 1e-5) for f in fields):
             mismatched.append((s, ref))
