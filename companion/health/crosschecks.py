@@ -159,7 +159,9 @@ class CrossCheckSpecs:
                                       offset_tau_s=900.0)
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     imu_pair: ResidualSpec = ResidualSpec(sigma_floor=0.05, learn_offset=True)
-    airspeed: ResidualSpec = ResidualSpec(sigma_floor=0.7, filter_tau_s=1.0)
+    #: the wind triangle misses wind shear in climbs and lags the learned wind: a
+    #: 0.7 m/s floor gave 7 false alarms per clean hour in the JSBSim flights
+    airspeed: ResidualSpec = ResidualSpec(sigma_floor=1.0, filter_tau_s=1.0, sigma_up_tau_s=60.0)
     #: pressure altitude vs geometric altitude differ by T/T_ISA (a few % of height
     #: changes), so the datum offset is re-learned within about a minute
     baro_alt: ResidualSpec = ResidualSpec(sigma_floor=1.5, learn_offset=True, filter_tau_s=1.0,
@@ -170,9 +172,10 @@ class CrossCheckSpecs:
     gps_vel: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
     #: analytical estimators are quasi-static approximations (paper 000 Table 1:
     #: 1.2-3.3 deg RMS roll/pitch, ~11 deg heading); σ never below 3 deg
+    #: (their σ may follow manoeuvre-dependent errors faster: sigma_up_tau_s 20 s)
     attitude: ResidualSpec = ResidualSpec(sigma_floor=math.radians(3.0), learn_offset=True,
                                           wrap_angle=True, filter_tau_s=1.0,
-                                          offset_tau_s=300.0)
+                                          offset_tau_s=300.0, sigma_up_tau_s=20.0)
     #: GPS jump: innovation > max(jump_k · learned σ, jump_min_m) is a hard finding
     jump_k: float = 8.0
     jump_min_m: float = 8.0
