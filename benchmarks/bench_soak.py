@@ -215,7 +215,9 @@ def main() -> int:
                 if "yaw" in name or "heading" in name or "track" in name:
                     d = abs(math.remainder(va - vb, 2 * math.pi))
                 diffs[name] = max(diffs.get(name, 0.0), d)
-    worst = dict(sorted(((k, v) for k, v in diffs.items() if v > 0), key=lambda kv: -kv[1])[:10])
+    differing = sorted(((k, v) for k, v in diffs.items() if v > 0), key=lambda kv: -kv[1])
+    worst = dict(differing[:12])
+    virtual = {k: diffs.get(k) for k in ("roll", "pitch", "heading", "track", "groundspeed")}
 
     result = {
         "benchmark": "soak",
@@ -234,7 +236,10 @@ def main() -> int:
         "prefix_identical_to_short_run": prefix_identical,
         "steady_state_epochs_compared": min(len(early), len(late)) - unmatched,
         "steady_state_epochs_misaligned": unmatched,
-        "steady_state_channels_differing": len(worst),
+        "steady_state_channels_compared": len(diffs),
+        "steady_state_channels_differing": len(differing),
+        "steady_state_differing_channels": [k for k, _ in differing],
+        "steady_state_virtual_outputs_max_diff_si": virtual,
         "steady_state_max_diff_si": {k: (None if math.isinf(v) else float(f"{v:.3g}")) for k, v in worst.items()},
         "timebase_counters": chain.aligner.to_dict(),
         "component_errors": dict(chain.core.errors),
