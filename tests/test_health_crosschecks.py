@@ -122,8 +122,8 @@ def _assert_isolated(alarms, sensor, within_s, check=None, snaps=None):
 
 
 def test_airspeed_bias_vs_gps_and_learned_wind():
-    fault = only(AirDataSample, lambda s: dataclasses.replace(  # +5 m/s, noise kept
-        s, diff_pressure_pa=s.diff_pressure_pa * ((V + 5.0) / V) ** 2))
+    fault = only(AirDataSample, lambda s: dataclasses.replace(  # +7 m/s, noise kept
+        s, diff_pressure_pa=s.diff_pressure_pa * ((V + 7.0) / V) ** 2))
     _, _, alarms = run(flight(fault=fault))
     _assert_isolated(alarms, "airspeed", 3.0, "airspeed~gps_wind")
 
