@@ -180,9 +180,12 @@ def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path):
     t0 = float(rows[0]["time_boot_s"])
     after = [r for r in rows if float(r["time_boot_s"]) > t0 + 62.0]
     sources = {r["roll_source"] for r in after}
-    assert "ahrs" not in sources and "roll_track_rate" in sources, sources
+    # the independent EKF stands in first (paper 000 Fig. 1 "version B"), the §2.x
+    # estimators wherever the EKF has no attitude
+    assert "ahrs" not in sources and "ekf" in sources, sources
+    assert sources <= {"ekf", "roll_track_rate", "roll_yaw_rate", "roll_mag_heading_rate", "roll_gravity"}
     assert all(r["roll_deg"] != "" for r in after)
-    assert {r["pitch_source"] for r in after} <= {"pitch_accel", "pitch_fpa_aoa", "pitch_gravity"}
+    assert {r["pitch_source"] for r in after} <= {"ekf", "pitch_accel", "pitch_fpa_aoa", "pitch_gravity"}
     # scored against the *recorded* attitude, which the injection leaves intact
     err = [float(r["roll_deg"]) - float(r["ref_roll_deg"]) for r in after if r["ref_roll_deg"]]
     assert len(err) > 100

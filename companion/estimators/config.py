@@ -8,9 +8,9 @@ from typing import Tuple
 
 #: provider names each quantity may list (``ahrs``/``gps`` = the hardware source)
 PROVIDERS = {
-    "roll": ("ahrs", "roll_track_rate", "roll_yaw_rate", "roll_mag_heading_rate", "roll_gravity"),
-    "pitch": ("ahrs", "pitch_accel", "pitch_fpa_aoa", "pitch_gravity"),
-    "heading": ("ahrs", "heading_gps_wind", "heading_mag", "heading_gps_course"),
+    "roll": ("ahrs", "ekf", "roll_track_rate", "roll_yaw_rate", "roll_mag_heading_rate", "roll_gravity"),
+    "pitch": ("ahrs", "ekf", "pitch_accel", "pitch_fpa_aoa", "pitch_gravity"),
+    "heading": ("ahrs", "heading_gps_wind", "ekf", "heading_mag", "heading_gps_course"),
     "track": ("gps", "track_wind"),
     "groundspeed": ("gps", "groundspeed_wind"),
 }
@@ -19,12 +19,15 @@ PROVIDERS = {
 @dataclass(frozen=True)
 class EstimatorsConfig:
     # --- frontend: ordered providers per quantity (default order: paper 000 Table 1,
-    # best accuracy first, hardware AHRS / GPS first while healthy) -------------
-    roll_providers: Tuple[str, ...] = ("ahrs", "roll_track_rate", "roll_yaw_rate",
+    # best accuracy first, hardware AHRS / GPS first while healthy). "ekf" is the
+    # independent attitude EKF (companion.ekf): paper 000 Fig. 1 "version B", a
+    # second attitude module ahead of the analytical estimates; for heading it
+    # follows §2.7, which is better while GPS and wind are good ---------------
+    roll_providers: Tuple[str, ...] = ("ahrs", "ekf", "roll_track_rate", "roll_yaw_rate",
                                        "roll_mag_heading_rate", "roll_gravity")
-    pitch_providers: Tuple[str, ...] = ("ahrs", "pitch_accel", "pitch_fpa_aoa",
+    pitch_providers: Tuple[str, ...] = ("ahrs", "ekf", "pitch_accel", "pitch_fpa_aoa",
                                         "pitch_gravity")
-    heading_providers: Tuple[str, ...] = ("ahrs", "heading_gps_wind", "heading_mag",
+    heading_providers: Tuple[str, ...] = ("ahrs", "heading_gps_wind", "ekf", "heading_mag",
                                           "heading_gps_course")
     track_providers: Tuple[str, ...] = ("gps", "track_wind")
     groundspeed_providers: Tuple[str, ...] = ("gps", "groundspeed_wind")

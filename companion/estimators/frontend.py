@@ -57,7 +57,9 @@ WIND_CHANNELS = (
             None, "e_wind_e"),
 )
 #: sensors that each non-estimator provider needs
-_PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",)}
+_PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",), "ekf": ("imu", "accel", "gyro")}
+#: ekf provider: channel written by companion.ekf earlier in the same epoch
+_EKF_CHANNELS = {"roll": "ekf_roll", "pitch": "ekf_pitch", "heading": "ekf_yaw"}
 
 
 class _SourceLock:
@@ -393,6 +395,20 @@ class VirtualSensorFrontend(Component):
                 x.tan_inclination = min(abs(md) / horizontal, 10.0)
         return x
 
+    @staticmethod
+    def _ekf_estimates(frame: EpochFrame) -> Dict[str, Optional[Estimate]]:
+        """The independent EKF's attitude as providers (None where it has none)."""
+        diag = frame.diagnostics.get("ekf") or {}
+        sigma = diag.get("attitude_sigma_rad") or (None, None, None)
+        out: Dict[str, Optional[Estimate]] = {}
+        for i, (quantity, channel) in enumerate(_EKF_CHANNELS.items()):
+            value = frame.values.get(channel)
+            if quantity == "heading" and not diag.get("heading_initialized", False):
+                value = None  # gyro-only yaw with no absolute reference yet
+            s = sigma[i] if i < len(sigma) and sigma[i] is not None else 0.02
+            out[quantity] = Estimate(value, s) if value is not None and math.isfinite(value) else None
+        return out
+
     def _run(self, estimators, x, out: Dict[str, Optional[Estimate]], diag: dict) -> None:
         for est in estimators:
             result = est.estimate(x)
@@ -445,17 +461,18 @@ class VirtualSensorFrontend(Component):
         ahrs = (Estimate(x.ahrs_roll, sa), Estimate(x.ahrs_pitch, sa),
                 Estimate(x.ahrs_heading, 2.0 * sa)) if x.ahrs_roll is not None else (None, None, None)
         chosen: Dict[str, Optional[Estimate]] = {}
+        ekf = self._ekf_estimates(frame)
 
         x.wind_ne = self.wind.wind_ne if self.wind.ready else None  # previous epoch's
         self._run([self.pitch_fpa_aoa], x, results, diag)
         x.alpha = self.pitch_fpa_aoa.alpha
         self._run(self.pitch_estimators[1:], x, results, diag)
-        chosen["pitch"] = self._choose("pitch", dict(results, ahrs=ahrs[1]), frame)
+        chosen["pitch"] = self._choose("pitch", dict(results, ahrs=ahrs[1], ekf=ekf["pitch"]), frame)
         if chosen["pitch"] is not None:
             x.pitch = chosen["pitch"].value
 
         self._run(self.roll_estimators, x, results, diag)
-        chosen["roll"] = self._choose("roll", dict(results, ahrs=ahrs[0]), frame)
+        chosen["roll"] = self._choose("roll", dict(results, ahrs=ahrs[0], ekf=ekf["roll"]), frame)
         if chosen["roll"] is not None:
             x.roll = chosen["roll"].value
 
@@ -464,7 +481,7 @@ class VirtualSensorFrontend(Component):
         for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
             est.wind_sigma = self.wind.sigma_m_s
         self._run(self.heading_estimators, x, results, diag)
-        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2]), frame)
+        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]), frame)
 
         # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
         mag = results.get("heading_mag")
