@@ -35,7 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from companion.config import config_from_mapping, load_config  # noqa: E402
+from companion.config import load_config  # noqa: E402
 from companion.core import FilteredImu, SensorCache  # noqa: E402
 from companion.ekf import EkfComponent, EkfConfig  # noqa: E402
 from companion.samples import GpsSample, ImuSample  # noqa: E402
