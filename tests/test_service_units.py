@@ -79,7 +79,9 @@ def test_health_bitmask_and_heartbeat_status():
     health["gps"] = SensorHealth("gps", HealthState.FAILED)
     health["mag"] = SensorHealth("mag", HealthState.SUSPECT)
     health["baro"] = SensorHealth("baro", HealthState.RECOVERING)
-    assert P.health_bitmask(health) == (1 << 4) | (1 << 6) | (1 << (16 + 3))
+    # two bits per sensor (imu, accel, gyro, mag, gps, airspeed, baro, ahrs): 1 suspect,
+    # 2 failed, 3 recovering
+    assert P.health_bitmask(health) == (1 << 2 * 3) | (2 << 2 * 4) | (3 << 2 * 6)
     assert P.system_status(health, link_ok=True) == P.MAV_STATE_CRITICAL
     assert P.system_status(health, link_ok=False) == P.MAV_STATE_STANDBY
     assert P.system_status(None, link_ok=False) == P.MAV_STATE_BOOT

@@ -4,9 +4,10 @@ plumbing. Pure: no sockets, no clocks (rate limiting takes the caller's time).
 
 Public formats (docs/service.md):
 
-* **Health bitmask** (COMPANION_SNAPSHOT ``health_bitmask``, Zenoh ``bitmask``): bit
-  i set when sensor ``SENSORS[i]`` (imu, accel, gyro, mag, gps, airspeed, baro, ahrs)
-  is FAILED or RECOVERING, i.e. not used; bit 16+i when it is SUSPECT.
+* **Health bitmask** (COMPANION_SNAPSHOT ``health_bitmask``, Zenoh ``bitmask``): the one
+  encoding of :mod:`companion.health.bitmask`, two bits per sensor ``SENSORS[i]`` (imu,
+  accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok/unknown,
+  1 suspect, 2 failed, 3 recovering.
 * **NAMED_VALUE_FLOAT**: one per channel that has a ``short`` name, value in the
   channel's SI unit (radians, m/s …), sent only while available (never stale).
   Bit-mask channels (``*_mask``, e.g. the health monitor's ``hlth_fail``) go as
@@ -22,6 +23,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ..channels import ChannelRegistry
 from ..core import Snapshot
+from ..health.bitmask import encode as encode_bitmask
 from ..health_types import SENSORS, HealthEvent, HealthState, SensorHealth
 
 #: version of every Zenoh JSON payload; bumped on any incompatible change
@@ -46,16 +48,8 @@ NAMED_HEALTH = "health"  # NAMED_VALUE_INT carrying the bitmask
 
 
 def health_bitmask(health: Mapping[str, SensorHealth]) -> int:
-    mask = 0
-    for i, sensor in enumerate(SENSORS):
-        verdict = health.get(sensor)
-        if verdict is None:
-            continue
-        if verdict.state in (HealthState.FAILED, HealthState.RECOVERING):
-            mask |= 1 << i
-        elif verdict.state == HealthState.SUSPECT:
-            mask |= 1 << (16 + i)
-    return mask
+    """The same packed value as the ``health_bitmask`` channel (one definition)."""
+    return encode_bitmask(health)["health_bitmask"]
 
 
 def system_status(health: Optional[Mapping[str, SensorHealth]], link_ok: bool) -> int:

@@ -23012,7 +23012,7 @@ class MAVLink(object):
 
         time_boot_ms              : Autopilot time of the snapshot. [ms] (type:uint32_t)
         layout_crc                : CRC-32 (zlib) of the channel names in registry order, joined with newlines. (type:uint32_t)
-        health_bitmask            : Bit i set: sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) is FAILED or RECOVERING; bit 16+i: SUSPECT. (type:uint32_t)
+        health_bitmask            : Two bits per sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok or unknown, 1 suspect, 2 failed, 3 recovering (the health_bitmask channel). (type:uint32_t)
         first_channel             : Channel index of values[0]. (type:uint16_t)
         page                      : Index of this message within the snapshot. (type:uint8_t)
         page_count                : Number of messages making up the snapshot. (type:uint8_t)
@@ -23035,7 +23035,7 @@ class MAVLink(object):
 
         time_boot_ms              : Autopilot time of the snapshot. [ms] (type:uint32_t)
         layout_crc                : CRC-32 (zlib) of the channel names in registry order, joined with newlines. (type:uint32_t)
-        health_bitmask            : Bit i set: sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) is FAILED or RECOVERING; bit 16+i: SUSPECT. (type:uint32_t)
+        health_bitmask            : Two bits per sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok or unknown, 1 suspect, 2 failed, 3 recovering (the health_bitmask channel). (type:uint32_t)
         first_channel             : Channel index of values[0]. (type:uint16_t)
         page                      : Index of this message within the snapshot. (type:uint8_t)
         page_count                : Number of messages making up the snapshot. (type:uint8_t)
