@@ -14,7 +14,8 @@ component 191. Figures per speed, over the steady part of the run:
 * ``lag_growth_s``: how far the published autopilot time fell behind the input
   over the run (the backlog, in autopilot seconds; ~0 = keeping up);
 * service CPU share, and the service's own counters from its Zenoh status
-  queryable at the end (``inbox_overflow``: frames dropped because its inbox was full).
+  queryable at the end (``inbox_dropped_oldest``: old frames dropped because the inbox
+  was full; ``inbox_depth``/``inbox_depth_max``: the backlog in frames).
 
 Prints JSON, with the 5x/1x ratios measured in the same run.
 """

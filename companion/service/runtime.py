@@ -26,7 +26,10 @@ log = logging.getLogger("companion.service")
 
 RECV_TIMEOUT_S = 0.02
 OPEN_RETRY_S = 2.0
-INBOX_SIZE = 100_000
+#: frames held between the receiver thread and the pipeline (about 5 s at 5x a typical
+#: 200 msg/s link); beyond it the OLDEST frames are dropped and counted, so a slow
+#: pipeline degrades by losing old input, never by publishing stale outputs
+INBOX_SIZE = 5_000
 #: a main loop making no progress for this long stops the watchdog (systemd restarts us)
 STALL_LIMIT_S = 30.0
 
@@ -142,7 +145,11 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
                 progress["t"] = time.monotonic()
             now = time.monotonic()
             progress["t"] = now
-            engine.tick(now, backlog=not inbox.empty())
+            depth = inbox.qsize()
+            engine.counters["inbox_depth"] = depth  # the backlog, reported in status
+            if depth > engine.counters.get("inbox_depth_max", 0):
+                engine.counters["inbox_depth_max"] = depth
+            engine.tick(now, backlog=depth > 0)
             status = _status_line(engine)
             if status != last_status:
                 notifier.notify(f"STATUS={status}")
@@ -167,10 +174,17 @@ def _receive(link, inbox, stop: StopFlag, engine) -> None:
         msg = link.recv(0.05)
         if msg is None:
             continue
-        try:
-            inbox.put_nowait((msg, time.monotonic()))
-        except queue.Full:
-            engine.counters["inbox_overflow"] += 1
+        item = (msg, time.monotonic())
+        while True:
+            try:
+                inbox.put_nowait(item)
+                break
+            except queue.Full:
+                try:
+                    inbox.get_nowait()  # drop the oldest frame, keep the newest
+                    engine.counters["inbox_dropped_oldest"] += 1
+                except queue.Empty:
+                    pass
 
 
 def _keepalive(engine, notifier: Notifier, stop: StopFlag, progress: dict) -> None:
