@@ -12,13 +12,19 @@ Modules, one job each:
 * :mod:`.synthetic` — synthetic flights with known truth (tests, benchmarks)
 """
 
-from .attitude import AttitudeEkf
-from .component import EKF_CHANNELS, EkfComponent
-from .config import EkfConfig
-from .delayed import DelayedAttitudeEstimator
-from .dynamics import DynamicsDetector
-from .gnss_validation import GnssValidator
-from .position import PositionEkf
+import importlib
 
-__all__ = ["AttitudeEkf", "DelayedAttitudeEstimator", "DynamicsDetector", "EKF_CHANNELS",
-           "EkfComponent", "EkfConfig", "GnssValidator", "PositionEkf"]
+#: public name -> module; loaded on first use (PEP 562) so that reading the config
+#: (``companion.ekf.config``) does not import filterpy and scipy.stats
+_LAZY = {"AttitudeEkf": ".attitude", "EKF_CHANNELS": ".component", "EkfComponent": ".component",
+         "EkfConfig": ".config", "DelayedAttitudeEstimator": ".delayed",
+         "DynamicsDetector": ".dynamics", "GnssValidator": ".gnss_validation",
+         "PositionEkf": ".position"}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
