@@ -144,26 +144,9 @@ def _short_flight():
         return tuple(s for msg, t in open_log(path) for s in decoder.decode(msg, t))
 
 
-#: keys whose section accepts values that break its component (reported to the owners;
-#: see the xfail regressions below). Excluded from the property so that it keeps
-#: guarding every other key; remove an entry once its section validates it.
-UNVALIDATED = {("estimators", "derivative_window_s"), ("estimators", "rate_window_s"),
-               ("estimators", "wind_tau_s"), ("estimators", "mag_level_tau_s"),
-               ("ekf", "att_r_accel_mg"), ("prefilter", "window_s"),
-               ("prefilter", "preset_step_hz"), ("prefilter", "pass_ripple_db")}
-
-#: the same defect classes recur as [estimators] grows keys: orders, windows, time constants
-UNVALIDATED_SUFFIXES = {"estimators": ("_window_s", "_tau_s")}
-
-
-def _validated(section: str, key: str) -> bool:
-    return ((section, key) not in UNVALIDATED
-            and not key.endswith(UNVALIDATED_SUFFIXES.get(section, ("\0",))))
-
-
 numeric_overrides = st.dictionaries(
     st.sampled_from([(s, f.name) for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)
-                     if f.type in ("float", "int", float, int) and _validated(s, f.name)]),
+                     if f.type in ("float", "int", float, int)]),
     st.one_of(st.integers(-5, 400), st.floats(-5.0, 1e4), st.sampled_from([0, 1, 1e-9, 1e9])),
     max_size=4)
 
@@ -220,10 +203,8 @@ def _run_errors(section, key, value):
     return chain.core.errors
 
 
-@pytest.mark.xfail(strict=True, reason="owners' config sections accept values that break their "
-                   "component (reported: estimators/ekf/prefilter need __post_init__ validation)")
 @pytest.mark.parametrize("section, key, value", [
-    # (the *_order keys were here until [estimators] validated them: the test flipped)
+    # each of these once broke its component (found by the property above); now refused
     ("estimators", "derivative_window_s", -1.0),  # IndexError in observe
     ("estimators", "rate_window_s", -1.0),  # IndexError in observe
     ("estimators", "wind_tau_s", 0.0),  # ZeroDivisionError in epoch
@@ -235,8 +216,5 @@ def _run_errors(section, key, value):
     ("prefilter", "pass_ripple_db", 1e9),  # OverflowError in observe
 ])
 def test_owner_sections_refuse_values_that_break_their_component(section, key, value):
-    try:
-        errors = _run_errors(section, key, value)
-    except ConfigError:
-        return  # refused at load: the fix
-    assert errors == {}
+    with pytest.raises(ConfigError, match=key):
+        _run_errors(section, key, value)

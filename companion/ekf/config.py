@@ -138,6 +138,16 @@ class EkfConfig:
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
+        if self.att_r_accel_mg < 0.1:  # a near-zero R makes the innovation covariance singular
+            raise ValueError("att_r_accel_mg must be >= 0.1")
+        # noise terms beyond physical sense overflow the covariance algebra
+        for name, high in (("att_q_angle_deg", 100.0), ("att_q_bias_rad_s", 1.0),
+                           ("att_r_accel_mg", 1e4), ("att_r_heading_deg", 180.0),
+                           ("pos_q_pos_m", 1e3), ("pos_q_vel_m_s", 1e3), ("pos_q_accel_bias_g", 1.0),
+                           ("gnss_r_pos_m", 1e4), ("gnss_r_alt_m", 1e4), ("gnss_r_vel_down_m_s", 1e3),
+                           ("perfect_measurement_r_m_s", 1e3)):
+            if getattr(self, name) > high:
+                raise ValueError(f"{name} must be <= {high:g}")
         if self.filter_rate_hz < 0.0 or not self.position_rate_hz > 0.0:
             raise ValueError("filter_rate_hz must be >= 0 and position_rate_hz > 0")
         if not 0.0 < self.euler_jacobian_max_pitch_deg < 90.0:

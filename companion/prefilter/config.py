@@ -72,6 +72,13 @@ class PrefilterConfig:
             raise ValueError("need 0 <= min_wavelet_level <= max_wavelet_level <= 4")
         if self.rate_window < 3:
             raise ValueError(f"rate_window must be >= 3, got {self.rate_window!r}")
+        # upper bounds: beyond them the fit buffers or the bank design explode
+        # (found by tests/test_fuzz_config.py)
+        for name, high in (("window_s", 10.0), ("pass_ripple_db", 6.0)):
+            if getattr(self, name) > high:
+                raise ValueError(f"{name} must be <= {high:g}, got {getattr(self, name)!r}")
+        if self.preset_step_hz < 0.05:
+            raise ValueError(f"preset_step_hz must be >= 0.05, got {self.preset_step_hz!r}")
         if self.window_s * self.min_rate_hz < 8:
             raise ValueError("window_s * min_rate_hz must give at least 8 samples per window")
         if self.protect_hz >= self.narrowest_stop_hz:
