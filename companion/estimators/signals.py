@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
+
+import numpy as np
 from typing import Optional, Tuple
 
 TWO_PI = 2.0 * math.pi
@@ -132,6 +134,8 @@ class WindowDerivative:
         ts, ys = self._t, self._y
         t_ref, y_ref = ts[-1], ys[-1]
         n = len(ts)
+        if n >= _NUMPY_MIN_N:
+            return self._linear_np(n, t_ref, y_ref)
         st = sy = stt = sty = 0.0
         for t, y in zip(ts, ys):
             t -= t_ref
@@ -152,10 +156,33 @@ class WindowDerivative:
         stderr = math.sqrt(sse / max(n - 2, 1) / sxx)
         return slope, stderr
 
+    def _linear_np(self, n, t_ref, y_ref):
+        # the same fit as the loop in _linear (sums in numpy's order: rounding-level
+        # differences only); on a 250 Hz window the Python loop dominated the replay
+        t = np.array(self._t) - t_ref
+        y = np.array(self._y) - y_ref
+        st, sy = float(t.sum()), float(y.sum())
+        sxx = float(t @ t) - st * st / n
+        if sxx <= 1e-12:
+            return None
+        slope = (float(t @ y) - st * sy / n) / sxx
+        icpt = (sy - slope * st) / n
+        e = y - icpt - slope * t
+        stderr = math.sqrt(float(e @ e) / max(n - 2, 1) / sxx)
+        return slope, stderr
+
     def _quadratic(self):
         ts, ys = self._t, self._y
         t_ref, y_ref = ts[-1], ys[-1]
         n = len(ts)
+        if n >= _NUMPY_MIN_N:
+            # the sums of the loop below, vectorised (see _linear_np)
+            t = np.array(ts) - t_ref
+            y = np.array(ys) - y_ref
+            t2 = t * t
+            sums = (float(t.sum()), float(t2.sum()), float((t2 * t).sum()),
+                    float((t2 * t2).sum()), float(y.sum()), float(t @ y), float(t2 @ y))
+            return self._solve_quadratic(n, *sums, t_ref, y_ref, (t, y))
         s1 = s2 = s3 = s4 = 0.0
         b0 = b1 = b2 = 0.0
         for t, y in zip(ts, ys):
@@ -169,6 +196,9 @@ class WindowDerivative:
             b0 += y
             b1 += t * y
             b2 += t2 * y
+        return self._solve_quadratic(n, s1, s2, s3, s4, b0, b1, b2, t_ref, y_ref)
+
+    def _solve_quadratic(self, n, s1, s2, s3, s4, b0, b1, b2, t_ref, y_ref, arrays=None):
         # Normal equations [[n,s1,s2],[s1,s2,s3],[s2,s3,s4]] c = b; derivative at
         # t_ref is c1. Inverse by cofactors (symmetric 3×3).
         a, b, c, d, e, f = float(n), s1, s2, s2, s3, s4  # [[a,b,c],[b,d,e],[c,e,f]]
@@ -185,13 +215,22 @@ class WindowDerivative:
         k0 = (c00 * b0 + c01 * b1 + c02 * b2) * inv
         k1 = (c01 * b0 + c11 * b1 + c12 * b2) * inv
         k2 = (c02 * b0 + c12 * b1 + c22 * b2) * inv
-        sse = 0.0
-        for t, y in zip(ts, ys):
-            t -= t_ref
-            r = (y - y_ref) - k0 - k1 * t - k2 * t * t
-            sse += r * r
+        if arrays is not None:
+            t, y = arrays
+            r = y - k0 - k1 * t - k2 * t * t
+            sse = float(r @ r)
+        else:
+            sse = 0.0
+            for t, y in zip(self._t, self._y):
+                t -= t_ref
+                r = (y - y_ref) - k0 - k1 * t - k2 * t * t
+                sse += r * r
         var = sse / max(n - 3, 1)
         return k1, math.sqrt(max(var * c11 * inv, 0.0))
+
+
+#: windows at least this long are fitted with numpy (below, the loop is cheaper)
+_NUMPY_MIN_N = 40
 
 
 def pressure_altitude_m(static_pressure_pa: float) -> Optional[float]:
