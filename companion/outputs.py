@@ -7,7 +7,12 @@
   linearly interpolated to the row time between the two bracketing recorded
   samples when they are at most ``REF_MAX_GAP_S`` apart; otherwise empty. To
   interpolate, rows wait (in a small queue) until the next recorded sample.
-* Errors are wrapped to (-180, 180] degrees before scoring.
+* ``ref_track_deg`` / ``ref_groundspeed_m_s`` are the recorded GPS course and ground
+  speed (primary receiver, before injection), interpolated the same way: the reference
+  for the track and ground-speed estimators (paper 000 §2.6), which stand in for a lost
+  GPS.
+* Errors are wrapped to (-180, 180] degrees before scoring; speeds are scored in m/s
+  (``rms_m_s``, ``max_m_s``).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from typing import Deque, Dict, List, Optional, Sequence, Tuple
 from .channels import ChannelRegistry
 from .core import Snapshot
 from .health_types import SENSORS, HealthEvent
-from .samples import AttitudeSample
+from .samples import AttitudeSample, GpsSample
 
 REF_MAX_GAP_S = 1.0
 #: how long (autopilot time) a row waits for the next reference sample
@@ -78,12 +83,54 @@ class ReferenceTrack:
         return wrap_pi(roll), pitch, yaw % TWO_PI
 
 
+class GpsReferenceTrack:
+    """The recorded GPS course and ground speed, for interpolation at row times."""
+
+    def __init__(self) -> None:
+        self._samples: Deque[Tuple[float, float, float]] = deque()  # (t, course, speed)
+        self.latest_time = -math.inf
+        self.seen = False
+
+    def add(self, sample: GpsSample) -> None:
+        if (sample.instance != 0 or not sample.has_fix or sample.course_rad is None
+                or sample.ground_speed_m_s is None or sample.time_s <= self.latest_time):
+            return
+        self.seen = True
+        self._samples.append((sample.time_s, sample.course_rad, sample.ground_speed_m_s))
+        self.latest_time = sample.time_s
+
+    def at(self, t: float) -> Optional[Tuple[float, float]]:
+        samples = self._samples
+        while len(samples) >= 2 and samples[1][0] <= t:
+            samples.popleft()
+        if not samples or samples[0][0] > t:
+            return None
+        t0, c0, v0 = samples[0]
+        if t0 == t:
+            return c0, v0
+        if len(samples) < 2 or samples[1][0] - t0 > REF_MAX_GAP_S:
+            return None
+        t1, c1, v1 = samples[1]
+        w = (t - t0) / (t1 - t0)
+        return (c0 + w * wrap_pi(c1 - c0)) % TWO_PI, v0 + w * (v1 - v0)
+
+
+def gps_reference_kind(channel) -> Optional[str]:
+    """"track" / "groundspeed" when a channel estimates what the GPS measures."""
+    if channel.unit == "rad_2pi" and channel.name.startswith("track"):
+        return "track"
+    if channel.unit == "m_s" and channel.name.startswith("groundspeed"):
+        return "groundspeed"
+    return None
+
+
 class Score:
     """Running error statistics of one estimate column against the reference."""
 
-    __slots__ = ("n_rows", "n_value", "n_scored", "sum_sq", "max_abs")
+    __slots__ = ("n_rows", "n_value", "n_scored", "sum_sq", "max_abs", "angle")
 
-    def __init__(self) -> None:
+    def __init__(self, angle: bool = True) -> None:
+        self.angle = angle  # angles in degrees (wrapped); otherwise SI as is (m/s)
         self.n_rows = self.n_value = self.n_scored = 0
         self.sum_sq = 0.0
         self.max_abs = 0.0
@@ -95,15 +142,16 @@ class Score:
         self.n_value += 1
         if ref is None:
             return
-        err = abs(math.degrees(wrap_pi(value - ref)))
+        err = abs(math.degrees(wrap_pi(value - ref))) if self.angle else abs(value - ref)
         self.n_scored += 1
         self.sum_sq += err * err
         self.max_abs = max(self.max_abs, err)
 
     def to_json(self) -> dict:
         rms = math.sqrt(self.sum_sq / self.n_scored) if self.n_scored else None
-        return {"rms_deg": None if rms is None else round(rms, 4),
-                "max_deg": round(self.max_abs, 4) if self.n_scored else None,
+        unit = "deg" if self.angle else "m_s"
+        return {f"rms_{unit}": None if rms is None else round(rms, 4),
+                f"max_{unit}": round(self.max_abs, 4) if self.n_scored else None,
                 "availability": round(self.n_value / self.n_rows, 4) if self.n_rows else 0.0,
                 "scored_rows": self.n_scored}
 
@@ -125,22 +173,31 @@ class ReplayWriter:
         ordered = self.channels
         self.columns = (["time_boot_s", "log_time_s"] + [c.column for c in self.virtual_channels]
                         + self.label_names + [c.column for c in self.other_channels]
-                        + [f"ref_{a}_deg" for a in REF_AXES] + [f"health_{s}" for s in SENSORS])
+                        + [f"ref_{a}_deg" for a in REF_AXES] + ["ref_track_deg", "ref_groundspeed_m_s"]
+                        + [f"health_{s}" for s in SENSORS])
         self._csv_file = open(self.out_dir / "estimates.csv", "w", newline="", encoding="utf-8")
         self._csv = csv.writer(self._csv_file, lineterminator="\n")
         self._csv.writerow(self.columns)
         self._events_file = open(self.out_dir / "events.jsonl", "w", encoding="utf-8")
         self.reference = ReferenceTrack()
+        self.gps_reference = GpsReferenceTrack()
         self._pending: Deque[Snapshot] = deque()
         self.scores: Dict[str, Score] = {c.column: Score() for c in ordered if c.reference}
+        self.gps_scored = [(c, gps_reference_kind(c)) for c in ordered if gps_reference_kind(c)]
+        for c, kind in self.gps_scored:
+            self.scores[c.column] = Score(angle=kind == "track")
         self.rows = 0
         self.events = 0
         self.first_time: Optional[float] = None
         self.last_time: Optional[float] = None
 
     # -- input ---------------------------------------------------------------
-    def add_reference(self, sample: AttitudeSample) -> None:
-        self.reference.add(sample)
+    def add_reference(self, sample) -> None:
+        """A recorded (never injected) attitude or GPS sample."""
+        if isinstance(sample, GpsSample):
+            self.gps_reference.add(sample)
+        else:
+            self.reference.add(sample)
         self._drain(force=False)
 
     def add_snapshot(self, snap: Snapshot) -> None:
@@ -159,14 +216,16 @@ class ReplayWriter:
         pending = self._pending
         while pending:
             snap = pending[0]
-            ready = (force or self.reference.latest_time >= snap.time_s
-                     or (self._pending[-1].time_s - snap.time_s) > REF_WAIT_S)
+            t = snap.time_s
+            ready = (force or (pending[-1].time_s - t) > REF_WAIT_S
+                     or (self.reference.latest_time >= t
+                         and (not self.gps_reference.seen or self.gps_reference.latest_time >= t)))
             if not ready:
                 return
             pending.popleft()
-            self._write_row(snap, self.reference.at(snap.time_s))
+            self._write_row(snap, self.reference.at(t), self.gps_reference.at(t))
 
-    def _write_row(self, snap: Snapshot, ref) -> None:
+    def _write_row(self, snap: Snapshot, ref, gps_ref=None) -> None:
         values = snap.values
         row: List[str] = [f"{snap.time_s:.6f}", f"{snap.log_time_s:.6f}"]
         for channel in self.virtual_channels:
@@ -177,6 +236,8 @@ class ReplayWriter:
         ref_deg = [None, None, None] if ref is None else [math.degrees(ref[0]), math.degrees(ref[1]),
                                                             math.degrees(ref[2]) % 360.0]
         row.extend(_fmt(v) for v in ref_deg)
+        row.append("" if gps_ref is None else _fmt(math.degrees(gps_ref[0]) % 360.0))
+        row.append("" if gps_ref is None else _fmt(gps_ref[1]))
         row.extend(snap.health[s].state.value if s in snap.health else "" for s in SENSORS)
         self._csv.writerow(row)
         self.rows += 1
@@ -188,6 +249,9 @@ class ReplayWriter:
                 axis = REF_AXES.index(channel.reference)
                 self.scores[channel.column].add(values.get(channel.name),
                                                 None if ref is None else ref[axis])
+        for channel, kind in self.gps_scored:
+            truth = None if gps_ref is None else gps_ref[0 if kind == "track" else 1]
+            self.scores[channel.column].add(values.get(channel.name), truth)
         if self.rows % 200 == 0:
             self._csv_file.flush()
 

@@ -96,10 +96,15 @@ def _print_summary(summary: dict, out: Path) -> None:
     print(f"estimates: {out / 'estimates.csv'} ({summary['rows']} rows)")
     print(f"events:    {out / 'events.jsonl'} ({summary['events']} health transitions)")
     print(f"summary:   {out / 'summary.json'}")
-    scored = {k: v for k, v in summary["estimators"].items() if v.get("rms_deg") is not None}
+    scored = {}
+    for name, s in summary["estimators"].items():
+        unit = "deg" if "rms_deg" in s else "m_s"
+        if s.get(f"rms_{unit}") is not None:
+            scored[name] = (s, unit)
     if scored:
         width = max(len(k) for k in scored)
-        print("accuracy against the recorded attitude:")
-        for name, s in scored.items():
-            print(f"  {name:<{width}}  rms {s['rms_deg']:7.2f} deg  max {s['max_deg']:7.2f} deg  "
-                  f"available {100 * s['availability']:5.1f} %")
+        print("accuracy against the recorded attitude and GPS:")
+        for name, (s, unit) in scored.items():
+            label = "deg" if unit == "deg" else "m/s"
+            print(f"  {name:<{width}}  rms {s[f'rms_{unit}']:7.2f} {label:<3}  "
+                  f"max {s[f'max_{unit}']:7.2f} {label:<3}  available {100 * s['availability']:5.1f} %")

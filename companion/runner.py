@@ -14,7 +14,7 @@ from typing import Callable, List, Optional, Sequence
 from .core import Core, Snapshot
 from .inject import Injection, Injector
 from .pipeline import build_core
-from .samples import AttitudeSample, Sample
+from .samples import AttitudeSample, GpsSample, Sample
 from .timebase import TimeAligner
 
 #: the recorded attitude used as reference, in order of preference
@@ -53,6 +53,8 @@ class SampleChain:
         for sample in ready:
             if isinstance(sample, AttitudeSample):
                 self._tap_reference(sample)
+            elif isinstance(sample, GpsSample) and self.on_reference is not None:
+                self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
             seen = self.injector.apply(sample)
             if seen is None:
                 self.samples_lost += 1

@@ -398,7 +398,8 @@ class Decoder:
         vz = getattr(msg, "VZ", None)
         vel = None
         if vz is not None and math.isfinite(vz):
-            vel = (speed * math.cos(course), speed * math.sin(course), float(vz))
+            vz = _within(float(vz), -MAX_SPEED_M_S, MAX_SPEED_M_S, "vertical speed")
+            vel = (speed * math.cos(course), speed * math.sin(course), vz)
         return GpsSample(time_s, log_time_s, fix, lat_rad=lat, lon_rad=lon,
                          alt_msl_m=_within(msg.Alt, MIN_ALT_M, MAX_ALT_M, "altitude"),
                          vel_ned_m_s=vel, ground_speed_m_s=speed, course_rad=course,

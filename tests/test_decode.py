@@ -153,3 +153,14 @@ def test_imu_instance_is_the_id_field_not_the_message_id():
     assert Decoder().decode(msg, 0.0)[0].instance == 0
     msg = _roundtrip(mav2.MAVLink_raw_imu_message(1, 0, 0, -1000, 0, 0, 0, 0, 0, 0, 2, 0))
     assert Decoder().decode(msg, 0.0)[0].instance == 2
+
+
+def test_dataflash_gps_with_absurd_vertical_speed_is_rejected():
+    # found by tests/test_fuzz_logs.py: a corrupted VZ float reached the samples
+    from types import SimpleNamespace
+
+    msg = SimpleNamespace(TimeUS=1_000_000, I=0, Status=3, Lat=40.6, Lng=-79.9, Alt=300.0,
+                          Spd=20.0, GCrs=90.0, VZ=-7.8e19, NSats=10, get_type=lambda: "GPS")
+    decoder = Decoder()
+    assert decoder.decode(msg, 0.0) == []
+    assert any(k.startswith("GPS: vertical speed out of range") for k in decoder.stats.rejected)

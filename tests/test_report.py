@@ -100,7 +100,8 @@ def check_report_content(out_dir: Path, html_path: Path) -> ReportParser:
     table = accuracy_by_column(parser)
     for column, entry in summary.get("estimators", {}).items():
         assert column in table, column
-        for metric, key in (("rms", "rms_deg"), ("max", "max_deg"), ("availability", "availability")):
+        unit = "m_s" if "rms_m_s" in entry else "deg"  # speeds are scored in m/s
+        for metric, key in (("rms", f"rms_{unit}"), ("max", f"max_{unit}"), ("availability", "availability")):
             value = entry.get(key)
             cell = table[column][metric]
             if isinstance(value, (int, float)):

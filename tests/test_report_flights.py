@@ -36,7 +36,7 @@ def test_real_flight_report(real_report):
     parser = check_report_content(out_dir, html_path)
     # every scored column with a reference gets its own error trace + histogram
     for column, entry in summary["estimators"].items():
-        if entry.get("rms_deg") is not None:
+        if entry.get("rms_deg", entry.get("rms_m_s")) is not None:
             assert column in parser.error_rows, column
     # the injected AHRS loss is listed at log start + 60 s
     inj = parser.tables["injections"][1]

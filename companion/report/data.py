@@ -26,7 +26,8 @@ AXES = ("roll", "pitch", "heading")
 REFERENCE_COLUMN = {"roll": "ref_roll_deg", "pitch": "ref_pitch_deg", "heading": "ref_yaw_deg",
                     "track": "ref_track_deg", "groundspeed": "ref_groundspeed_m_s"}
 #: the virtual (chosen) output per axis and the label naming its source
-VIRTUAL_COLUMN = {"roll": "roll_deg", "pitch": "pitch_deg", "heading": "heading_deg"}
+VIRTUAL_COLUMN = {"roll": "roll_deg", "pitch": "pitch_deg", "heading": "heading_deg",
+                  "track": "track_deg", "groundspeed": "groundspeed_m_s"}
 SOURCE_COLUMN = {"roll": "roll_source", "pitch": "pitch_source", "heading": "heading_source"}
 #: axes whose values live on a circle (0-360): errors are wrapped, plots are broken at wraps
 CIRCULAR = {"heading", "track"}

@@ -150,7 +150,9 @@ def build_figures(outputs: ReplayOutputs, injections, notes: dict) -> List[figur
         out.append(figures.attitude_figure(outputs, axis, injections, colors))
     for axis in AXES + ("track", "groundspeed"):
         # the virtual output first: how well it stands in for the recorded attitude
-        group = ([Estimator(VIRTUAL_COLUMN[axis], axis, "deg")] if VIRTUAL_COLUMN.get(axis) in outputs.numeric
+        virtual = VIRTUAL_COLUMN.get(axis)
+        unit = "m_s" if virtual and virtual.endswith("_m_s") else "deg"
+        group = ([Estimator(virtual, axis, unit)] if virtual in outputs.numeric
                  else []) + outputs.estimators_on(axis)
         out.append(figures.errors_figure(outputs, axis, group, colors, injections, scored))
     out.append(figures.bandwidth_figure(outputs, injections))
