@@ -289,6 +289,20 @@ class HealthMonitor(Component):
 
 def _normalise(sources) -> Tuple[str, ...]:
     """The IMU stream is implied by its accelerometer and gyro parts."""
+    # memoised: called for every check several times per epoch, on a few tuples
+    try:
+        return _NORMALISED[sources]
+    except KeyError:
+        out = _NORMALISED[sources] = _normalise_uncached(sources)
+        return out
+    except TypeError:  # unhashable (a list): compute
+        return _normalise_uncached(sources)
+
+
+_NORMALISED: Dict[tuple, Tuple[str, ...]] = {}
+
+
+def _normalise_uncached(sources) -> Tuple[str, ...]:
     out = list(dict.fromkeys(sources))
     if ("accel" in out or "gyro" in out) and "imu" not in out:
         out.append("imu")

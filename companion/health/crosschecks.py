@@ -89,7 +89,7 @@ AXES = ("roll", "pitch", "yaw")
 HOLD_S = 1.5
 
 
-@dataclass
+@dataclass(slots=True)
 class CheckStatus:
     """One cross-check's verdict this epoch (a vector check folds its axes)."""
 
@@ -129,23 +129,33 @@ class VectorResidual:
 
     def update(self, t: float, values: Optional[Sequence[Optional[float]]],
                sigmas: Sequence[float] = (), learn: bool = True) -> List[ResidualStatus]:
-        out = []
-        for i, part in enumerate(self.parts):
-            v = None if values is None else values[i]
-            s = sigmas[i] if i < len(sigmas) else 0.0
-            out.append(part.update(t, v, s, learn))
-        return out
+        if values is None:
+            return [part.update(t, None, 0.0, learn) for part in self.parts]
+        ns = len(sigmas)
+        return [part.update(t, values[i], sigmas[i] if i < ns else 0.0, learn)
+                for i, part in enumerate(self.parts)]
 
 
 def fold(name: str, sources: Tuple[str, ...], statuses: Iterable[ResidualStatus],
          unit: str) -> CheckStatus:
-    statuses = [s for s in statuses if s.residual is not None or s.active]
-    if not statuses:
+    # one pass (runs ~25 times per epoch); ``worst`` is the first of the largest |z|,
+    # as max() would pick
+    worst = None
+    worst_key = 0.0
+    ready = active = hard = False
+    for s in statuses:
+        if s.residual is None and not s.active:
+            continue
+        z = s.z
+        key = abs(z) if z is not None else (1e9 if s.active else 0)
+        if worst is None or key > worst_key:
+            worst, worst_key = s, key
+        ready = ready or s.ready
+        active = active or s.active
+        hard = hard or s.hard
+    if worst is None:
         return CheckStatus(name, sources, False)
-    ready = [s for s in statuses if s.ready]
-    worst = max(statuses, key=lambda s: abs(s.z) if s.z is not None else (1e9 if s.active else 0))
-    return CheckStatus(name, sources, bool(ready), any(s.active for s in statuses),
-                       any(s.hard for s in statuses), worst.z, worst.residual, worst.sigma,
+    return CheckStatus(name, sources, ready, active, hard, worst.z, worst.residual, worst.sigma,
                        unit, worst.name)
 
 
@@ -226,6 +236,7 @@ class CrossChecks:
         self.r_gpsvel = VectorResidual("gps_pos~vel", ("n", "e"), s.gps_vel)
         self.r_att: Dict[str, VectorResidual] = {}
         self.att_sources: Dict[str, Tuple[str, ...]] = {}
+        self._merged_cache: Dict[Tuple[Tuple[str, ...], Tuple[str, ...]], Tuple[str, ...]] = {}
         self._cache_status: Dict[str, CheckStatus] = {}
         self._status_time: Dict[str, float] = {}
 
@@ -348,7 +359,7 @@ class CrossChecks:
                 res = tuple(a - b for a, b in zip(w, ahrs.rates_rad_s))
         if res is None and not new_ahrs and ahrs is not None:
             return self._hold("gyro~ahrs_rate", src, self.r_gyro, now)
-        st = self.r_gyro.update(now, res, learn=not (sus & set(src)))
+        st = self.r_gyro.update(now, res, learn=sus.isdisjoint(src))
         return self._keep(fold("gyro~ahrs_rate", src, st, "rad/s"), now)
 
     def _accel_vs_gps(self, now, ahrs, gps_new, sus) -> CheckStatus:
@@ -375,7 +386,7 @@ class CrossChecks:
                 # specific force f = C_bn (a − g), g = (0, 0, +g) in NED
                 exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, (a_n, a_e, a_d - G))
                 res = tuple(float(f_mean[i] - exp[i]) for i in range(3))
-        st = self.r_accel.update(now, res, learn=not (sus & set(src)))
+        st = self.r_accel.update(now, res, learn=sus.isdisjoint(src))
         return self._keep(fold("accel~gps", src, st, "m/s²"), now)
 
     def _imu_pair(self, now, sus) -> Dict[str, CheckStatus]:
@@ -393,8 +404,8 @@ class CrossChecks:
                 rg = tuple(x - y for x, y in zip(wg, b.gyro_rad_s))
         if b is None:
             return {}
-        sa = self.r_pair_acc.update(now, ra, learn=not (sus & set(a_src)))
-        sg = self.r_pair_gyr.update(now, rg, learn=not (sus & set(g_src)))
+        sa = self.r_pair_acc.update(now, ra, learn=sus.isdisjoint(a_src))
+        sg = self.r_pair_gyr.update(now, rg, learn=sus.isdisjoint(g_src))
         return {"imu0~imu1.accel": fold("imu0~imu1.accel", a_src, sa, "m/s²"),
                 "imu0~imu1.gyro": fold("imu0~imu1.gyro", g_src, sg, "rad/s")}
 
@@ -417,7 +428,7 @@ class CrossChecks:
                 wn, we = self.wind_ne
                 res = horiz - math.hypot(vn - wn, ve - we)
                 z_prev = self.r_air.status.z
-                learn_ok = not (sus & set(src)) and (z_prev is None or abs(z_prev) < 2.0)
+                learn_ok = sus.isdisjoint(src) and (z_prev is None or abs(z_prev) < 2.0)
                 if learn_ok:
                     dt = 0.02 if self._last_wind_t is None else min(max(now - self._last_wind_t, 0.0), 1.0)
                     k = dt / (s.wind_tau_s + dt)
@@ -427,7 +438,7 @@ class CrossChecks:
                 self._last_wind_t = now
         if self.wind_time_s < s.wind_tau_s:
             res = None if res is None else res  # judged only after warm-up (residual spec)
-        st = self.r_air.update(now, res, learn=not (sus & set(src)))
+        st = self.r_air.update(now, res, learn=sus.isdisjoint(src))
         return self._keep(fold("airspeed~gps_wind", src, [st], "m/s"), now)
 
     _last_wind_t: Optional[float] = None
@@ -455,7 +466,7 @@ class CrossChecks:
             else:
                 climb_g = _slope([x[0] for x in gwin], [x[3] for x in gwin])
             rc = climb_b - climb_g
-        learn = not (sus & set(src))
+        learn = sus.isdisjoint(src)
         sa = self.r_baro.update(now, ra, learn=learn)
         sc = self.r_climb.update(now, rc, learn=learn)
         return (self._keep(fold("baro~gps_alt", src, [sa], "m"), now),
@@ -475,7 +486,7 @@ class CrossChecks:
                 hdg = tilt_compensated_heading(m.field_gauss, ahrs.roll_rad, ahrs.pitch_rad)
                 if hdg is not None:
                     res = wrap_pi(hdg - math.atan2(ve, vn))  # §2.7: heading from GS, track, wind
-        st = self.r_mag.update(now, res, learn=not (sus & set(src)))
+        st = self.r_mag.update(now, res, learn=sus.isdisjoint(src))
         return self._keep(fold("mag~gps_heading", src, [st], "rad"), now)
 
     def _gps_jump(self, now) -> CheckStatus:
@@ -502,7 +513,7 @@ class CrossChecks:
             mean_ve = float(_trapezoid(ve, t) / span)
             res = ((win[-1][1] - win[0][1]) / span - mean_vn,
                    (win[-1][2] - win[0][2]) / span - mean_ve)
-        st = self.r_gpsvel.update(now, res, learn=not (sus & set(src)))
+        st = self.r_gpsvel.update(now, res, learn=sus.isdisjoint(src))
         return self._keep(fold("gps_pos~vel", src, st, "m/s"), now)
 
     # ---------------------------------------------------------- attitude voting
@@ -528,8 +539,7 @@ class CrossChecks:
                 continue
             axis = "yaw" if name.startswith("heading") else name.split("_", 1)[0]
             sig, published = _estimator_info(est_diag, name)
-            sources[name] = (tuple(dict.fromkeys((name,) + tuple(published or sensors))),
-                             {axis: (v, sig)})
+            sources[name] = (self._merged((name,), tuple(published or sensors)), {axis: (v, sig)})
         out: Dict[str, CheckStatus] = {}
         names = sorted(sources)
         pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
@@ -538,21 +548,23 @@ class CrossChecks:
         for a, b in pairs:
             key = f"{a}~{b}"
             seen.add(key)
-            src = tuple(dict.fromkeys(sources[a][0] + sources[b][0]))
+            src_a, axes_a = sources[a]
+            src_b, axes_b = sources[b]
+            src = self._merged(src_a, src_b)
             self.att_sources[key] = src
             vr = self.r_att.get(key)
             if vr is None:
                 vr = self.r_att[key] = VectorResidual(key, AXES, self.specs.attitude)
             res, sig = [], []
             for axis in AXES:
-                va, vb = sources[a][1].get(axis), sources[b][1].get(axis)
+                va, vb = axes_a.get(axis), axes_b.get(axis)
                 if va is None or vb is None:
                     res.append(None)
                     sig.append(0.0)
                 else:
                     res.append(wrap_pi(va[0] - vb[0]))
                     sig.append(math.hypot(va[1], vb[1]))
-            st = vr.update(now, res, sig, learn=not (sus & set(src)))
+            st = vr.update(now, res, sig, learn=sus.isdisjoint(src))
             out[key] = fold(key, src, st, "rad")
         for key, vr in self.r_att.items():  # sources that vanished this epoch
             if key not in seen:
@@ -561,6 +573,15 @@ class CrossChecks:
         return out
 
     # -------------------------------------------------------------- helpers
+    def _merged(self, a: Tuple[str, ...], b: Tuple[str, ...]) -> Tuple[str, ...]:
+        """``a + b`` without repeats, in order; memoised (the same few source tuples
+        recur every epoch)."""
+        key = (a, b)
+        out = self._merged_cache.get(key)
+        if out is None:
+            out = self._merged_cache[key] = tuple(dict.fromkeys(a + b))
+        return out
+
     def _keep(self, status: CheckStatus, now: Optional[float] = None) -> CheckStatus:
         self._cache_status[status.name] = status
         if now is not None:

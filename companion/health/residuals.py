@@ -52,11 +52,15 @@ class ResidualSpec:
     wrap_angle: bool = False
 
 
+_isfinite = math.isfinite
+_sqrt = math.sqrt
+
+
 def wrap_pi(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@dataclass
+@dataclass(slots=True)
 class ResidualStatus:
     name: str
     residual: Optional[float]
@@ -93,64 +97,78 @@ class LearnedResidual:
                learn: bool = True) -> ResidualStatus:
         """Feed one residual (``None`` = not computable now). ``learn=False`` freezes
         the learned offset and σ (an involved sensor is already under suspicion)."""
+        # Called ~70 times per epoch: spec fields and state live in locals (the same
+        # float operations in the same order as the straightforward version).
         s = self.spec
-        if residual is None or not math.isfinite(residual):
+        last = self._time_last
+        if residual is None or not _isfinite(residual):
             # not available: the finding keeps its last verdict until the gap is long
-            if self._time_last is not None and time_s - self._time_last > s.max_gap_s:
+            if last is not None and time_s - last > s.max_gap_s:
                 self.active = False
                 self._filtered = None
                 self._time_first = None
             self.status = ResidualStatus(self.name, None, None, None, self.active, False,
                                          False)
             return self.status
-        if self._time_last is None or time_s - self._time_last > s.max_gap_s or \
-                time_s < self._time_last:
+        wrap = s.wrap_angle
+        if last is None or time_s - last > s.max_gap_s or time_s < last:
             # a gap restarts the filter but keeps what was learned (offset, σ): after
             # the first warm-up only a short settling time, so a fault that starts
             # during a gap (a turn, say) is not learned away as a new "normal"
             self._filtered = None
             self._time_first = time_s
-        dt = 0.0 if self._time_last is None else min(max(time_s - self._time_last, 0.0), 1.0)
+        dt = 0.0 if last is None else min(max(time_s - last, 0.0), 1.0)
         self._time_last = time_s
-        if self._filtered is None:
-            self._filtered = residual
+        filtered = self._filtered
+        if filtered is None:
+            filtered = residual
         else:
-            step = residual - self._filtered
-            if s.wrap_angle:
+            step = residual - filtered
+            if wrap:
                 step = wrap_pi(step)
-            self._filtered += dt / (s.filter_tau_s + dt) * step
-            if s.wrap_angle:
-                self._filtered = wrap_pi(self._filtered)
-        dev = self._filtered - self._offset
-        if s.wrap_angle:
+            filtered += dt / (s.filter_tau_s + dt) * step
+            if wrap:
+                filtered = wrap_pi(filtered)
+        self._filtered = filtered
+        offset = self._offset
+        dev = filtered - offset
+        if wrap:
             dev = wrap_pi(dev)
-        settle = s.warmup_s if not self._warmed else min(s.warmup_s, 3.0 * s.filter_tau_s + 0.5)
-        ready = self._time_first is not None and time_s - self._time_first >= settle
+        warmup = s.warmup_s
+        warmed = self._warmed
+        settle = warmup if not warmed else min(warmup, 3.0 * s.filter_tau_s + 0.5)
+        first = self._time_first
+        ready = first is not None and time_s - first >= settle
         if ready:
-            self._warmed = True
-        warming = not self._warmed
-        if self._var is None:
-            self._var = dev * dev
-        sigma = max(math.sqrt(self._var), sigma_reported, s.sigma_floor, 1e-9)
+            self._warmed = warmed = True
+        warming = not warmed
+        var = self._var
+        if var is None:
+            var = dev * dev
+        sigma = max(_sqrt(var), sigma_reported, s.sigma_floor, 1e-9)
         z = dev / sigma
+        az = abs(z)
         # learning: fast during warm-up, then slow, and never on a suspicious residual
-        if learn and (warming or abs(z) < s.learn_gate):
+        if learn and (warming or az < s.learn_gate):
             if warming:
                 tau_v = 5.0
             else:
-                tau_v = s.sigma_up_tau_s if dev * dev > self._var else s.sigma_tau_s
-            self._var += dt / (tau_v + dt) * (dev * dev - self._var)
-        if s.learn_offset and learn and (warming or abs(z) < s.offset_gate):
+                tau_v = s.sigma_up_tau_s if dev * dev > var else s.sigma_tau_s
+            var += dt / (tau_v + dt) * (dev * dev - var)
+        self._var = var
+        if s.learn_offset and learn and (warming or az < s.offset_gate):
             tau_o = s.offset_tau_s if not warming else min(s.offset_tau_s, 2.0)
-            self._offset += dt / (tau_o + dt) * dev
-            if s.wrap_angle:
-                self._offset = wrap_pi(self._offset)
+            offset += dt / (tau_o + dt) * dev
+            if wrap:
+                offset = wrap_pi(offset)
+            self._offset = offset
         if not ready:
-            self.active = False
+            active = False
         elif self.active:
-            self.active = abs(z) >= s.exit_k
+            active = az >= s.exit_k
         else:
-            self.active = abs(z) > s.enter_k
-        hard = ready and abs(z) > s.hard_k
-        self.status = ResidualStatus(self.name, dev, sigma, z, self.active, hard, ready)
+            active = az > s.enter_k
+        self.active = active
+        hard = ready and az > s.hard_k
+        self.status = ResidualStatus(self.name, dev, sigma, z, active, hard, ready)
         return self.status

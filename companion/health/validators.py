@@ -32,6 +32,8 @@ from dataclasses import dataclass
 from statistics import median
 from typing import Deque, Optional, Sequence, Tuple
 
+_SQRT6 = math.sqrt(6.0)
+
 NO_DATA = "no_data"
 TIMEOUT = "timeout"
 STALE = "stuck"
@@ -119,6 +121,8 @@ class SignalValidator:
         self._ms: Optional[float] = None  # squared noise statistic
         self._baseline_ms: Optional[float] = None
         self._time_good_last: Optional[float] = None
+        #: timeout_s() memo, cleared whenever _intervals changes (asked every epoch)
+        self._timeout: Optional[float] = None
 
     # -- input -------------------------------------------------------------------
     def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True) -> None:
@@ -135,6 +139,7 @@ class SignalValidator:
                 return
             if 0.0 < dt < 10.0:
                 self._intervals.append(dt)
+                self._timeout = None
             elif dt >= 10.0:
                 self._reset_stats()  # long gap: the statistics start again
         self._time_last = time_s
@@ -200,12 +205,16 @@ class SignalValidator:
         if len(hist) < 3:
             return
         a, b, c = hist[-3], hist[-2], hist[-1]
-        d2 = sum(abs(x - 2.0 * y + z) for x, y, z in zip(a, b, c)) / math.sqrt(6.0)
+        d2 = sum(abs(x - 2.0 * y + z) for x, y, z in zip(a, b, c)) / _SQRT6
         win = self._d2
         win.append(d2)
-        if len(win) < max(5, win.maxlen // 2):
+        n = len(win)
+        if n < max(5, win.maxlen // 2):
             return
-        stat = median(win)
+        # statistics.median, inlined (runs on every sample of every stream)
+        ordered = sorted(win)
+        i = n // 2
+        stat = ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
         self._ms = stat * stat
         dt = 0.0 if self._time_good_last is None else min(max(time_s - self._time_good_last, 1e-3), 1.0)
         if not self._noise_flag():
@@ -227,6 +236,7 @@ class SignalValidator:
 
     def _reset_stats(self) -> None:
         self._intervals.clear()
+        self._timeout = None
         self._value = None
         self._repeats = 0
         self._repeat_since = None
@@ -238,11 +248,14 @@ class SignalValidator:
 
     # -- output ------------------------------------------------------------------
     def timeout_s(self) -> float:
-        s = self.spec
-        if len(self._intervals) < 3:
-            return s.max_timeout_s
-        return min(max(s.timeout_factor * median(self._intervals), s.min_timeout_s),
-                   s.max_timeout_s)
+        if self._timeout is None:
+            s = self.spec
+            if len(self._intervals) < 3:
+                self._timeout = s.max_timeout_s
+            else:
+                self._timeout = min(max(s.timeout_factor * median(self._intervals),
+                                        s.min_timeout_s), s.max_timeout_s)
+        return self._timeout
 
     @property
     def has_data(self) -> bool:

@@ -85,12 +85,19 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
         return Isolation(None, arch, (), active, (),
                          f"{', '.join(active)} disagree with no common source (multiple faults?)")
 
+    quiet_pool = available - set(active)
+    evidence_of: Dict[str, Tuple[int, int]] = {}  # evidence() is asked repeatedly per source
+
     def quiet(src: str) -> Tuple[str, ...]:
-        return tuple(sorted(n for n in available - set(active) if src in residual_sources[n]))
+        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]))
 
     def evidence(src: str) -> Tuple[int, int]:
-        q = quiet(src)
-        return (sum(1 for n in q if n not in indirect), sum(1 for n in q if n in indirect))
+        ev = evidence_of.get(src)
+        if ev is None:
+            q = quiet(src)
+            ev = evidence_of[src] = (sum(1 for n in q if n not in indirect),
+                                     sum(1 for n in q if n in indirect))
+        return ev
 
     ranked = sorted(candidates, key=lambda c: (evidence(c), c in estimates, c in general, c))
     best = ranked[0]
