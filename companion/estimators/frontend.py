@@ -136,6 +136,8 @@ class VirtualSensorFrontend(Component):
         self._mag = None  # (t, calibrated field) of the compass in use
         self._current: Dict[str, Optional[str]] = {q: None for q in QUANTITIES}
         self._valid_since: Dict[str, float] = {}
+        self._usable_frame = None  # the frame _usable memoises frame.usable for
+        self._usable: Dict[str, bool] = {}
         self._prev = {"roll": None, "pitch": None}
         self._level_att = (None, None)
         self._level_t = None
@@ -419,11 +421,18 @@ class VirtualSensorFrontend(Component):
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
                 frame: EpochFrame) -> Optional[Estimate]:
         now, order = frame.time_s, self.orders[quantity]
+        # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
+        # candidate and quantity
+        if self._usable_frame is not frame:
+            self._usable_frame, self._usable = frame, {}
+        usable = self._usable
         valid = {}
         for name in order:
             est = candidates.get(name)
             key = f"{quantity}:{name}"
-            if est is not None and all(frame.usable(s) for s in self.sensors_of[name]):
+            if est is not None and all(
+                    usable[s] if s in usable else usable.setdefault(s, frame.usable(s))
+                    for s in self.sensors_of[name]):
                 valid[name] = est
                 self._valid_since.setdefault(key, now)
             else:

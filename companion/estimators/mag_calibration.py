@@ -80,15 +80,17 @@ class MagCalibrator:
                 for j in range(6):
                     P[i][j] /= lam
         c = _dcm(roll, pitch, yaw)
+        P, x = self.P, self.x
         for axis in range(3):
             # z_axis = Σ_k C[k][axis]·m_k + b_axis  (Rᵀ row = column of C)
-            h = [c[0][axis], c[1][axis], c[2][axis], 0.0, 0.0, 0.0]
-            h[3 + axis] = 1.0
-            P, x = self.P, self.x
-            ph = [sum(P[i][j] * h[j] for j in range(6)) for i in range(6)]
-            s = self.r + sum(h[i] * ph[i] for i in range(6))
+            # h = [C[0][axis], C[1][axis], C[2][axis], e_axis]: the products with its
+            # three zeros are skipped (adding ±0.0 changes no sum: same results)
+            h0, h1, h2 = c[0][axis], c[1][axis], c[2][axis]
+            b = 3 + axis
+            ph = [row[0] * h0 + row[1] * h1 + row[2] * h2 + row[b] for row in P]
+            s = self.r + (h0 * ph[0] + h1 * ph[1] + h2 * ph[2] + ph[b])
             k = [v / s for v in ph]
-            innov = field[axis] - sum(h[i] * x[i] for i in range(6))
+            innov = field[axis] - (h0 * x[0] + h1 * x[1] + h2 * x[2] + x[b])
             if dt > 0.0:
                 self.residual_ms += min(1.0, dt / 20.0) * (innov * innov - self.residual_ms)
             for i in range(6):
