@@ -379,8 +379,7 @@ class CrossChecks:
                    if h[3] is not None and self.gps_hist[-1][0] - h[0] <= 2.0]
             a_d = 0.0
             if len(alt) >= 6:
-                ta = np.array([x[0] for x in alt]) - t[-1] + 0.5
-                a_d = -2.0 * float(np.polyfit(ta, [x[1] for x in alt], 2)[0])
+                a_d = -2.0 * _quadratic_coefficient([x[0] for x in alt], [x[1] for x in alt])
             if len(f) >= 3:
                 f_mean = np.mean(np.array(f), axis=0)
                 # specific force f = C_bn (a − g), g = (0, 0, +g) in NED
@@ -638,6 +637,30 @@ def _slope(t, y) -> float:
     if sxx <= 0.0:
         return 0.0
     return float(sum((a - mt) * (b - my) for a, b in zip(t, y)) / sxx)
+
+
+def _quadratic_coefficient(t, y) -> float:
+    """Leading coefficient of the least-squares parabola through ``(t, y)``: what
+    ``np.polyfit(t, y, 2)[0]`` gives (rounding aside) at a tenth of the cost. The
+    coefficient does not depend on the time origin, so times are centred (then
+    the normal equations lose their odd first moment)."""
+    n = len(t)
+    mt = sum(t) / n
+    s2 = s3 = s4 = sy = sty = st2y = 0.0
+    for a, b in zip(t, y):
+        u = a - mt
+        u2 = u * u
+        s2 += u2
+        s3 += u2 * u
+        s4 += u2 * u2
+        sy += b
+        sty += u * b
+        st2y += u2 * b
+    # Cramer's rule on [[n, 0, s2], [0, s2, s3], [s2, s3, s4]] c = [sy, sty, st2y]
+    det = n * (s2 * s4 - s3 * s3) - s2 * s2 * s2
+    if det == 0.0:
+        return 0.0
+    return (n * (s2 * st2y - s3 * sty) - sy * s2 * s2) / det
 
 
 def _ekf_sigma(diag, axis: str) -> float:
