@@ -28,7 +28,9 @@ frequency by >= 15 dB) is then a monotone lookup on the stop edges.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import pickle
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Tuple
@@ -293,9 +295,46 @@ def bank_stop_edges(fs: float, cfg: BankConfig) -> Tuple[np.ndarray, float, floa
     return np.array(edges), const_pass, const_stop
 
 
+#: optional persistent store for designed banks, provided by the edge (the live service
+#: sets one so that a restart does not spend seconds re-designing; see
+#: :func:`use_design_store`). The core itself never touches files.
+_design_store = None
+
+
+def use_design_store(store) -> None:
+    """Keep designed banks in ``store`` (an object with ``get(key) -> bytes | None`` and
+    ``put(key, bytes)``), or stop doing so with ``None``."""
+    global _design_store
+    _design_store = store
+    design_bank.cache_clear()
+
+
 @lru_cache(maxsize=32)
 def design_bank(fs: float, cfg: BankConfig = BankConfig()) -> FilterBank:
-    """Design the whole bank for sample rate ``fs`` (cached per (fs, cfg))."""
+    """Design the whole bank for sample rate ``fs`` (cached per (fs, cfg), in the
+    process and, when the edge provides one, in a persistent design store)."""
+    store = _design_store
+    if store is None:
+        return _design_bank(fs, cfg)
+    key = hashlib.sha256(repr((DESIGN_VERSION, float(fs), cfg)).encode()).hexdigest()
+    blob = store.get(key)
+    if blob is not None:
+        try:
+            bank = pickle.loads(blob)
+            if isinstance(bank, FilterBank) and bank.sample_rate_hz == float(fs):
+                return bank
+        except Exception:  # noqa: BLE001 - a damaged entry is simply designed again
+            pass
+    bank = _design_bank(fs, cfg)
+    store.put(key, pickle.dumps(bank, protocol=pickle.HIGHEST_PROTOCOL))
+    return bank
+
+
+#: bump when the design procedure changes, so stored banks from older code are ignored
+DESIGN_VERSION = 1
+
+
+def _design_bank(fs: float, cfg: BankConfig) -> FilterBank:
     edges, const_pass, const_stop = bank_stop_edges(fs, cfg)
     levels = tuple(range(cfg.min_wavelet_level, cfg.max_wavelet_level + 1))
     filters = []

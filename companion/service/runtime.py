@@ -20,6 +20,7 @@ import threading
 import time
 from typing import Optional, Sequence
 
+from . import design_store
 from .engine import Engine, zenoh_factory_from_config
 
 log = logging.getLogger("companion.service")
@@ -109,6 +110,7 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     if install_signals:
         stop.install()
     notifier = Notifier()
+    design_store.install()  # a restart reuses the pre-filter designs (seconds at 200 Hz)
     link = open_link(mavlink_url, config, stop, notifier)
     if link is None:
         return 0
