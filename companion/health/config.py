@@ -30,7 +30,7 @@ class HealthConfig:
     #: timeout = clamp(timeout_factor · median sample interval, min, max)
     timeout_factor: float = 3.0
     min_timeout_s: float = 0.35
-    max_timeout_s: float = 1.2
+    max_timeout_s: float = 1.0  # hard failures detected within 1 s (issue 7); real 2.5 Hz ATTITUDE gaps reach 0.62 s
     #: identical consecutive samples (and hold time) that make a signal "stuck"
     stuck_repeats: int = 3
     stuck_min_s: float = 0.3
