@@ -34,6 +34,12 @@ def _steady(x, c):
     return None
 
 
+def _gravity_sigma(x, c) -> float:
+    """Angle uncertainty of the gravity direction: accelerometer noise and the
+    largest acceleration the steadiness test lets through, both over g."""
+    return rss(c.accel_noise_m_s2 / x.g, c.gravity_max_accel_dev_m_s2 / x.g, c.model_sigma_rad)
+
+
 class RollGravity(Estimator):
     name = "roll_gravity"
     channel = Channel("roll_gravity", "rad",
@@ -47,8 +53,7 @@ class RollGravity(Estimator):
         if why:
             return self.missing(why)
         fx, fy, fz = x.specific_force
-        sigma = rss(self.config.accel_noise_m_s2 / x.g, self.config.gravity_max_accel_dev_m_s2 / x.g,
-                    self.config.model_sigma_rad)
+        sigma = _gravity_sigma(x, self.config)
         return math.atan2(-fy, -fz), sigma
 
 
@@ -65,6 +70,5 @@ class PitchGravity(Estimator):
         if why:
             return self.missing(why)
         fx, fy, fz = x.specific_force
-        sigma = rss(self.config.accel_noise_m_s2 / x.g, self.config.gravity_max_accel_dev_m_s2 / x.g,
-                    self.config.model_sigma_rad)
+        sigma = _gravity_sigma(x, self.config)
         return math.atan2(fx, math.sqrt(fy * fy + fz * fz)), sigma
