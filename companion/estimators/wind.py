@@ -76,6 +76,17 @@ def _ground_velocity(x):
     return x.tas * math.cos(psi) + un, x.tas * math.sin(psi) + ue
 
 
+def _eq15_inputs_missing(x, c):
+    """Why eq. (15) cannot run now (TAS, a GPS-free heading, a learned wind), or None."""
+    if x.tas is None or x.tas < c.min_tas_m_s:
+        return "no TAS above minimum"
+    if x.heading_no_gps is None:
+        return "no heading independent of GPS"
+    if x.wind_ne is None:
+        return "wind not learned"
+    return None
+
+
 class TrackWind(Estimator):
     name = "track_wind"
     channel = Channel("track_wind", "rad_2pi",
@@ -87,12 +98,9 @@ class TrackWind(Estimator):
 
     def compute(self, x):
         c = self.config
-        if x.tas is None or x.tas < c.min_tas_m_s:
-            return self.missing("no TAS above minimum")
-        if x.heading_no_gps is None:
-            return self.missing("no heading independent of GPS")
-        if x.wind_ne is None:
-            return self.missing("wind not learned")
+        why = _eq15_inputs_missing(x, c)
+        if why:
+            return self.missing(why)
         gn, ge = _ground_velocity(x)
         gs = math.hypot(gn, ge)
         if gs < c.min_groundspeed_m_s:
@@ -114,12 +122,9 @@ class GroundspeedWind(Estimator):
 
     def compute(self, x):
         c = self.config
-        if x.tas is None or x.tas < c.min_tas_m_s:
-            return self.missing("no TAS above minimum")
-        if x.heading_no_gps is None:
-            return self.missing("no heading independent of GPS")
-        if x.wind_ne is None:
-            return self.missing("wind not learned")
+        why = _eq15_inputs_missing(x, c)
+        if why:
+            return self.missing(why)
         gn, ge = _ground_velocity(x)
         return math.hypot(gn, ge), rss(self.wind_sigma, 0.03 * x.tas,
                                        x.heading_no_gps_sigma * self.wind_sigma)
