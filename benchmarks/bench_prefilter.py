@@ -15,8 +15,10 @@ Sections:
 * ``figure7``: paper §3.2: 2 Hz Kaiser M=25 / M=32 / M=25 + sym4 LoD 1 on white noise.
 * ``pipeline_vibration``: the whole pipeline at 50 Hz with a 3 Hz vibration, EKF
   roll/pitch error and CPU per IMU sample with the pre-filter on and off.
-* ``cost``: recursive fit vs direct least squares (same data, max |ΔSSE|), streaming
-  and batch cost of the 3-axis filter, and of the pipeline component per sample.
+* ``cost``: recursive fit vs direct least squares (same data, max |ΔSSE|): one
+  channel streamed and batch, and per 3-axis sample streamed as the pipeline does
+  (direct reference run on each axis); streaming and batch cost of the 3-axis
+  filter, and of the pipeline component per sample.
   Times are CPU time of this process (``time.process_time``), so other load on the
   machine inflates them less than wall time would.
 """
@@ -199,10 +201,33 @@ def fit_cost(fs, n):
             "same_dominant_choice": bool(np.array_equal(np.argmin(rec, 1), np.argmin(ref[N - 1:], 1)))}
 
 
+def fit_cost_3axis(fs, n):
+    """Per 3-axis sample, as the pipeline streams it (one call per IMU sample, three
+    channels): the recursive fit vs the direct reference run on each axis."""
+    N = int(round(fs))
+    presets = preset_frequencies(fs)
+    X = np.random.default_rng(3).normal(size=(n, 3))
+    t0 = time.process_time()
+    ref = [direct_sse(X[:, c], fs, presets, N) for c in range(3)]
+    t_direct = (time.process_time() - t0) / (n - N + 1)
+    fit = SlidingSineFit(fs, presets, N, channels=3)
+    t0 = time.process_time()
+    parts = [fit.update(X[i:i + 1]).sse for i in range(n)]
+    t_stream = (time.process_time() - t0) / n
+    rec = np.concatenate(parts)
+    diff = max(float(np.max(np.abs(rec[N - 1:, c, :] - ref[c][N - 1:]))) for c in range(3))
+    return {"sample_rate_hz": fs, "direct_lstsq_us_per_3axis_sample": round(t_direct * 1e6, 1),
+            "recursive_stream_us_per_3axis_sample": round(t_stream * 1e6, 1),
+            "speedup_stream_3axis_vs_direct": round(t_direct / t_stream, 1),
+            "max_abs_sse_difference": diff}
+
+
 def cost(quick):
     rng = np.random.default_rng(2)
     out = {"fit_43hz": fit_cost(43.0, 600 if quick else 1500),
-           "fit_200hz": fit_cost(200.0, 500 if quick else 1000)}
+           "fit_200hz": fit_cost(200.0, 500 if quick else 1000),
+           "fit_3axis_43hz": fit_cost_3axis(43.0, 400 if quick else 800),
+           "fit_3axis_200hz": fit_cost_3axis(200.0, 400 if quick else 600)}
     # 3-axis filter, streaming (one sample per call) and batch
     for fsx in (43.0, 200.0):
         m = 1000 if quick else 4000
