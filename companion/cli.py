@@ -1,7 +1,8 @@
 """The ``companion`` command. Each subcommand lives in its own module exposing
 ``add_arguments(parser)`` and ``main(args) -> int``; this file only routes.
 
-Public, documented in README: ``replay``, ``simulate``, ``run``, ``report``, ``demo``.
+Public, documented in README: ``replay``, ``simulate``, ``run``, ``report``, ``demo``,
+``dashboard``.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ SUBCOMMANDS = {
     "run": ("companion.service.cli", "run the live companion service on a MAVLink link"),
     "report": ("companion.report.cli", "render report.html for an existing replay output folder"),
     "demo": ("companion.demo", "simulate a flight with an AHRS loss and replay it (README demo)"),
+    "dashboard": ("companion.dashboard.cli", "live fleet health from the services' Zenoh feeds"),
 }
 
 

@@ -18,4 +18,5 @@ def test_version_flag_prints_the_installed_version():
 def test_every_documented_subcommand_is_registered():
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    assert set(sub.choices) == set(SUBCOMMANDS) == {"replay", "simulate", "run", "report", "demo"}
+    assert set(sub.choices) == set(SUBCOMMANDS) == {"replay", "simulate", "run", "report", "demo",
+                                                          "dashboard"}

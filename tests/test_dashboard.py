@@ -1,0 +1,202 @@
+"""``companion dashboard``: the fleet model, its table, and the real Zenoh path
+(the service's own ZenohFeed publishing, the dashboard subscribing, on loopback)."""
+
+from __future__ import annotations
+
+import io
+import socket
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from rich.console import Console
+
+from companion.dashboard.model import FleetState
+from companion.dashboard.render import render
+from companion.health_types import HealthEvent, HealthState, SensorHealth
+from companion.service import payloads
+from test_service_helpers import env, free_port
+
+LINK = {"connected": True, "age_s": 0.1, "target_system": 7, "autopilot": "ardupilot"}
+
+
+def health(failed=()):
+    return {name: SensorHealth(name, HealthState.FAILED if name in failed else HealthState.OK,
+                               0.0 if name in failed else 1.0, (),
+                               "no data for 1.2 s" if name in failed else "data received and valid")
+            for name in ("imu", "gps", "airspeed", "ahrs")}
+
+
+def text_of(state, now, stale=3.0) -> str:
+    console = Console(file=io.StringIO(), width=200, record=True)
+    console.print(render(state, now, stale))
+    return console.export_text()
+
+
+def test_health_attitude_and_events_payloads_of_the_service_fill_the_model():
+    state = FleetState()
+    h = payloads.health_json(7, health(failed=("ahrs",)), None, LINK)
+    assert state.on_payload("health", json.dumps(h).encode(), now_s=100.0)
+    att = {"schema": 1, "sysid": 7, "time_boot_s": 12.0, "roll_rad": 0.1, "pitch_rad": -0.05,
+           "heading_rad": -0.2, "rates_rad_s": [0, 0, 0], "sources": {}}
+    assert state.on_payload("attitude", json.dumps(att), now_s=100.1)
+    ev = payloads.event_json(7, HealthEvent(11.5, "ahrs", "failed", "no ahrs data for 1.00 s"))
+    assert state.on_payload("events", json.dumps(ev), now_s=100.2)
+    v = state.vehicles[7]
+    assert v.sensors["ahrs"].state == "failed" and v.sensors["gps"].state == "ok"
+    assert v.worst_state() == "failed"
+    assert v.bitmask == payloads.health_bitmask(health(failed=("ahrs",)))
+    roll, pitch, hdg = v.attitude_deg
+    assert roll == pytest.approx(5.7296, abs=1e-3) and pitch == pytest.approx(-2.8648, abs=1e-3)
+    assert hdg == pytest.approx(360.0 - 11.459, abs=1e-3)  # degrees at the edge, 0-360
+    assert v.events[-1]["sensor"] == "ahrs" and v.events[-1]["time_boot_s"] == 11.5
+    assert not state.rejected
+
+
+@pytest.mark.parametrize("payload, reason", [
+    (b"\xff\xfe", "not UTF-8"),
+    ("{not json", "not JSON"),
+    ("[1, 2]", "not a JSON object"),
+    ('{"schema": 2, "sysid": 1}', "schema 2 (expected 1)"),
+    ('{"schema": 1}', "sysid missing or not 0-255"),
+    ('{"schema": 1, "sysid": true}', "sysid missing or not 0-255"),
+    ('{"schema": 1, "sysid": 999}', "sysid missing or not 0-255"),
+    ('{"schema": 1, "sysid": 1, "sensors": [1]}', "health: bad field"),
+    ('{"schema": 1, "sysid": 1, "sensors": {"gps": {"confidence": 1}}}', "health: bad field"),
+])
+def test_bad_payloads_are_counted_never_raised(payload, reason):
+    state = FleetState()
+    assert state.on_payload("health", payload, now_s=1.0) is False
+    assert sum(state.rejected.values()) == 1
+    assert any(k.startswith(reason) for k in state.rejected), state.rejected
+    # what was computed before survives a bad payload
+    good = FleetState()
+    good.on_payload("health", json.dumps(payloads.health_json(3, health(), None, LINK)), 1.0)
+    good.on_payload("health", payload, 2.0)
+    assert good.vehicles[3].sensors["gps"].state == "ok"
+
+
+def test_bad_attitude_and_event_fields_are_rejected():
+    state = FleetState()
+    assert not state.on_payload("attitude", '{"schema":1,"sysid":1,"roll_rad":"x","pitch_rad":0}', 1.0)
+    assert not state.on_payload("events", '{"schema":1,"sysid":1,"state":"failed"}', 1.0)
+    assert sum(state.rejected.values()) == 2
+    assert state.vehicles[1].attitude_deg is None and not state.vehicles[1].events
+
+
+def test_table_shows_states_staleness_and_offline():
+    state = FleetState()
+    state.on_payload("health", json.dumps(payloads.health_json(7, health(("ahrs",)), None, LINK)), 10.0)
+    state.on_payload("health", json.dumps(payloads.health_json(9, health(), None, LINK)), 10.0)
+    live = text_of(state, now=11.0)
+    rows = {line.split("│")[1].strip(): line for line in live.splitlines() if line.count("│") > 5}
+    assert "FAIL" in rows["7"] and "live" in rows["7"]
+    assert "FAIL" not in rows["9"] and "ok" in rows["9"]
+    stale = text_of(state, now=20.0)  # 10 s without health > 3 s
+    assert "stale 10s" in stale
+    state.on_alive(9, False)
+    assert "offline" in text_of(state, now=11.0)
+    state.on_payload("health", "garbage", 11.0)
+    assert "rejected payloads: 1 (not JSON: 1)" in text_of(state, now=11.0)
+
+
+class Publisher:
+    """The service's real ZenohFeed on a loopback port, publishing built payloads."""
+
+    def __init__(self, port):
+        from companion.service.zenoh_feed import ZenohFeed, zenoh_config
+
+        self.feed = ZenohFeed(zenoh_config(None, f"tcp/127.0.0.1:{port}"), "companion",
+                              status=lambda: {"counters": {}})
+        self.feed.bind(42)
+        self.failed = ()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def _run(self):
+        t = 0.0
+        while not self._stop.is_set():
+            self.feed.put("health", payloads.health_json(42, health(self.failed), None, LINK))
+            self.feed.put("attitude", {"schema": 1, "sysid": 42, "time_boot_s": t, "roll_rad": 0.2,
+                                       "pitch_rad": 0.0, "heading_rad": 1.0, "rates_rad_s": [0, 0, 0],
+                                       "sources": {}})
+            t += 0.1
+            self._stop.wait(0.1)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(5)
+        self.feed.close()
+
+
+def wait_for(predicate, timeout=15.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_real_zenoh_feed_reaches_the_dashboard_and_its_going_away_is_seen():
+    from companion.dashboard.feed import FleetSubscriber, dashboard_config
+
+    port = free_port(socket.SOCK_STREAM)
+    pub = Publisher(port).start()
+    sub = FleetSubscriber(dashboard_config(None, [f"tcp/127.0.0.1:{port}"]))
+    try:
+        assert wait_for(lambda: 42 in sub.state.vehicles
+                        and sub.state.vehicles[42].attitude_deg is not None), "nothing arrived"
+        with sub.lock:
+            v = sub.state.vehicles[42]
+            assert v.sensors["gps"].state == "ok" and v.alive is True
+            assert v.attitude_deg[0] == pytest.approx(11.459, abs=1e-3)
+        pub.close()
+        assert wait_for(lambda: sub.state.vehicles[42].alive is False), "liveliness loss not seen"
+        assert "offline" in text_of(sub.state, sub.clock())
+    finally:
+        sub.close()
+        if not pub._stop.is_set():
+            pub.close()
+
+
+@pytest.mark.parametrize("failed, code", [((), 0), (("gps",), 1)])
+def test_cli_once_json_and_exit_code(failed, code):
+    port = free_port(socket.SOCK_STREAM)
+    pub = Publisher(port)
+    pub.failed = failed
+    pub.start()
+    try:
+        out = subprocess.run([sys.executable, "-m", "companion.cli", "dashboard", "--once",
+                              "--wait", "3", "--json", "--connect", f"tcp/127.0.0.1:{port}"],
+                             capture_output=True, text=True, timeout=60, env=env())
+    finally:
+        pub.close()
+    assert out.returncode == code, out.stderr
+    view = json.loads(out.stdout)
+    v = view["vehicles"]["42"]
+    assert v["status"] == "live" and v["roll_deg"] == pytest.approx(11.459, abs=1e-3)
+    assert v["sensors"]["gps"]["state"] == ("failed" if failed else "ok")
+
+
+def test_cli_once_with_nothing_to_see_says_so():
+    port = free_port(socket.SOCK_STREAM)  # nobody listens there
+    out = subprocess.run([sys.executable, "-m", "companion.cli", "dashboard", "--once", "--wait", "0.5",
+                          "--connect", f"tcp/127.0.0.1:{port}"],
+                         capture_output=True, text=True, timeout=60, env=env())
+    assert out.returncode == 1
+    assert "no vehicle seen yet" in out.stdout
+
+
+def test_cli_bad_endpoint_is_a_clear_error():
+    out = subprocess.run([sys.executable, "-m", "companion.cli", "dashboard", "--once",
+                          "--connect", "bogus"], capture_output=True, text=True, timeout=60, env=env())
+    assert out.returncode == 2
+    assert "cannot open the Zenoh session" in out.stderr
