@@ -42,6 +42,7 @@ def main(args) -> int:
     replay_dir = out / "replay"
     summary = replay_log(flight, replay_dir, injections=[spec])
     _print_summary(summary, replay_dir)
+    _print_stand_in(summary, spec)
     if not args.no_report:
         try:
             from .report import render_report
@@ -50,3 +51,18 @@ def main(args) -> int:
         else:
             print(f"report:    {render_report(replay_dir)}")
     return 0
+
+
+def _print_stand_in(summary: dict, spec: str) -> None:
+    """The demo's headline: how well the virtual attitude stood in for the lost AHRS,
+    against the simulator's truth (``summary.json["estimators_vs_truth"]``)."""
+    truth = summary.get("estimators_vs_truth") or {}
+    window = f"during {spec}"
+    parts = []
+    for col, label in (("roll_deg", "roll"), ("pitch_deg", "pitch"), ("heading_deg", "heading")):
+        rms = (truth.get(col) or {}).get(window, {}).get("rms")
+        if rms is not None:
+            parts.append(f"{label} {rms:.2f} deg")
+    if parts:
+        print(f"while the AHRS was lost, the virtual attitude vs the simulator's truth (RMS): "
+              + ", ".join(parts))
