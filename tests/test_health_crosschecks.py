@@ -103,8 +103,8 @@ def test_clean_flight_no_alarm_and_checks_available(clean):
     for name in ("gyro~ahrs_rate", "accel~gps", "imu0~imu1.accel", "imu0~imu1.gyro",
                  "airspeed~gps_wind", "baro~gps_alt", "baro~gps_climb", "mag~gps_heading",
                  "gps_jump", "gps_pos~vel"):
-        assert checks[name]["available"], name
-        assert not checks[name]["active"], name
+        assert checks[name].available and checks[name].as_dict()["available"], name
+        assert not checks[name].active, name
     wind = snaps[-1].diagnostics["health_wind_ne_m_s"]
     assert wind[0] == pytest.approx(WIND[0], abs=0.7) and wind[1] == pytest.approx(WIND[1], abs=0.7)
     assert snaps[-1].values["health_failed_mask"] == 0

@@ -215,7 +215,9 @@ class HealthMonitor(Component):
             conf = min(confidence[sensor], m.probability) if has_data[sensor] else 0.0
             health[sensor] = SensorHealth(sensor, m.state, round(conf, 4), m.flags, m.reason)
         frame.diagnostics["health"] = health
-        frame.diagnostics["health_checks"] = {name: st.as_dict() for name, st in checks.items()}
+        # the verdict objects themselves (never mutated; ``.as_dict()`` for JSON):
+        # turning ~30 of them into dicts every epoch cost ~5 % of a replay, unread
+        frame.diagnostics["health_checks"] = checks
         frame.diagnostics["health_isolation"] = verdict
         frame.diagnostics["health_wind_ne_m_s"] = tuple(self.checks.wind_ne) if self.checks.wind_ne else None
         masks = bitmask.encode(health)
