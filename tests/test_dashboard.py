@@ -200,3 +200,32 @@ def test_cli_bad_endpoint_is_a_clear_error():
                           "--connect", "bogus"], capture_output=True, text=True, timeout=60, env=env())
     assert out.returncode == 2
     assert "cannot open the Zenoh session" in out.stderr
+
+
+# ---------------------------------------------------------------- fuzzing
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True)
+    | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=20)
+# payloads that look like the service's (schema 1, a sysid) with arbitrary fields, so
+# the field checks are reached, not only the header checks
+shaped = st.fixed_dictionaries(
+    {"schema": st.just(1), "sysid": st.integers(0, 255)},
+    optional={"sensors": json_values, "link": json_values, "bitmask": json_values,
+              "roll_rad": json_values, "pitch_rad": json_values, "heading_rad": json_values,
+              "time_boot_s": json_values, "sensor": json_values, "state": json_values,
+              "reason": json_values})
+
+
+@settings(max_examples=300, deadline=None)
+@given(topic=st.sampled_from(["health", "attitude", "events", "estimates", "other"]),
+       payload=json_values | shaped | st.binary(max_size=64))
+def test_any_payload_is_accepted_or_counted_and_the_table_still_renders(topic, payload):
+    state = FleetState()
+    raw = payload if isinstance(payload, bytes) else json.dumps(payload)
+    ok = state.on_payload(topic, raw, now_s=1.0)
+    assert ok or sum(state.rejected.values()) == 1
+    text_of(state, now=2.0)  # rendering whatever was accepted never raises
