@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Dict, Iterable, List, Mapping, Optional, Sequence
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from .channels import Channel, ChannelRegistry
 from .health_types import SENSORS, HealthEvent, HealthState, SensorHealth
@@ -76,6 +76,9 @@ class SensorCache:
         self.vehicle: Optional[VehicleSample] = None
         self.air: Dict[str, tuple] = {}  # field -> (time_s, value, source)
         self.primary_imu_instance: Optional[int] = None
+        #: (time_s, m/s): the true airspeed the frontend selected (source lock,
+        #: IAS -> TAS); written by the frontend, read by the EKF's wind states
+        self.true_airspeed: Optional[Tuple[float, float]] = None
 
     def store(self, sample: Sample) -> None:
         if isinstance(sample, ImuSample):

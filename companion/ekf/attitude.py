@@ -62,8 +62,8 @@ class Innovation:
 class _EulerFilter(ExtendedKalmanFilter):
     """filterpy EKF whose state prediction is the exact rotation (see module doc)."""
 
-    def __init__(self) -> None:
-        super().__init__(dim_x=6, dim_z=3)
+    def __init__(self, dim_x: int = 6) -> None:
+        super().__init__(dim_x=dim_x, dim_z=3)
         self.rotation = (0.0, 0.0, 0.0)
 
     def predict_x(self, u=0):
@@ -86,8 +86,11 @@ class AttitudeEkf:
         self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
-        self._filter = _EulerFilter()
-        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3)
+        #: states 6-7: wind north/east (config att_wind_states)
+        self.n = 8 if config.att_wind_states else 6
+        self._filter = _EulerFilter(self.n)
+        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3
+                               + [config.att_q_wind_m_s ** 2] * (self.n - 6))
         self.initialized = False
         self.heading_initialized = False
         #: bumped by every change of the state (cache key for derived values)
@@ -136,10 +139,12 @@ class AttitudeEkf:
         pitch = math.atan2(fx, math.hypot(fy, fz))
         cfg = self.config
         self._filter.x = np.array([[roll], [pitch], [wrap_pi(yaw)],
-                                   [bias[0]], [bias[1]], [bias[2]]], dtype=float)
+                                   [bias[0]], [bias[1]], [bias[2]]] + [[0.0]] * (self.n - 6),
+                                  dtype=float)
         p_angle = (cfg.att_p0_angle_deg * DEG) ** 2
         p_bias = (cfg.att_p0_bias_deg_s * DEG) ** 2
-        self._filter.P = np.diag([p_angle, p_angle, math.pi ** 2, p_bias, p_bias, p_bias])
+        self._filter.P = np.diag([p_angle, p_angle, math.pi ** 2, p_bias, p_bias, p_bias]
+                                 + [cfg.att_p0_wind_m_s ** 2] * (self.n - 6))
         self.initialized = True
         self.heading_initialized = False
         self.revision += 1
@@ -176,13 +181,11 @@ class AttitudeEkf:
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
         # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
-        F = np.array([
+        F = np.eye(self.n)  # bias and wind: random walks
+        F[:3, :6] = (
             [1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, 0.0, -dt, -sr * tp * dt, -cr * tp * dt],
             [-qs_rc * dt, 1.0, 0.0, 0.0, -cr * dt, sr * dt],
-            [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt],
-            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+            [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt])
         f.F = F
         f.Q = self._q_base * dt
         f.rotation = (p * dt, q * dt, r * dt)
@@ -202,9 +205,9 @@ class AttitudeEkf:
         roll, pitch = x[0, 0], x[1, 0]
         sr, cr = math.sin(roll), math.cos(roll)
         sp, cp = math.sin(pitch), math.cos(pitch)
-        return np.array([[0.0, cp, 0.0, 0.0, 0.0, 0.0],
-                         [-cr * cp, sr * sp, 0.0, 0.0, 0.0, 0.0],
-                         [sr * cp, cr * sp, 0.0, 0.0, 0.0, 0.0]])
+        H = np.zeros((3, x.shape[0]))
+        H[:, :2] = ((0.0, cp), (-cr * cp, sr * sp), (sr * cp, cr * sp))
+        return H
 
     def update_accel(self, specific_force: Sequence[float], time_s: float = 0.0) -> Optional[Innovation]:
         """Measurement update with the gravity direction (eq. 17)."""
@@ -225,7 +228,9 @@ class AttitudeEkf:
 
     @staticmethod
     def _heading_H(x):
-        return np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+        H = np.zeros((1, x.shape[0]))
+        H[0, 2] = 1.0
+        return H
 
     def heading_usable(self) -> bool:
         return abs(math.cos(self.pitch)) >= self._cos_floor
@@ -267,16 +272,91 @@ class AttitudeEkf:
         r = self._r_heading[0, 0]
         S = P[2, 2] + r
         y = wrap_pi(heading - f.x[2, 0])
-        K = np.zeros((6, 1))
+        K = np.zeros((self.n, 1))
         K[2, 0] = P[2, 2] / S
         K[5, 0] = P[5, 2] / S
         f.x = f.x + K * y
-        I_KH = np.eye(6)
+        I_KH = np.eye(self.n)
         I_KH[:, 2] -= K[:, 0]
         f.P = I_KH @ P @ I_KH.T + (K * r) @ K.T
         f.y = np.array([[y]])
         f.S = np.array([[S]])
         f.SI = np.array([[1.0 / S]])
+
+    @property
+    def wind_ne(self) -> Optional[tuple]:
+        """Wind (north, east) m/s and its 1-σ (largest axis), or None without wind states."""
+        if self.n < 8:
+            return None
+        x = self._filter.x
+        return float(x[6, 0]), float(x[7, 0]), self._wind_sigma(self._filter.P)
+
+    @staticmethod
+    def _wind_sigma(P) -> float:
+        """1-σ of the wind along its worst-known axis."""
+        return math.sqrt(max(float(np.max(np.linalg.eigvalsh(P[6:8, 6:8]))), 0.0))
+
+    def update_air_velocity(self, vel_ne: Sequence[float], airspeed_h: float,
+                            time_s: float = 0.0) -> Optional[Innovation]:
+        """GNSS horizontal velocity with the wind states (air-relative eq. 18).
+
+        While the wind's 1-σ is above ``att_wind_release_m_s`` it is learned from the
+        heading-free wind triangle ``‖v − w‖ = V_h`` (a circle fit: one straight leg
+        fixes only the along-track wind, turns fix the rest) and ψ, b_gz take the
+        track as in eq. (18): a free wind must not absorb the heading innovations
+        the z gyro bias needs. Then the measurement is ``h = V_h·[cos ψ, sin ψ] + w``
+        with the gain masked to ψ, b_gz and the wind (as for the heading with
+        ``heading_aids_tilt`` off), noise ``att_r_airspeed_m_s`` along the track and
+        V_h·``att_r_heading_deg`` across it (the A.2 heading noise). Joseph form."""
+        if self.n < 8 or not self.heading_usable():
+            return None
+        track = math.atan2(vel_ne[1], vel_ne[0])
+        if not self.heading_initialized:
+            return self.update_heading(track, time_s)
+        f = self._filter
+        x, P = f.x, f.P
+        if self._wind_sigma(P) > self.config.att_wind_release_m_s:
+            a = np.array([vel_ne[0] - x[6, 0], vel_ne[1] - x[7, 0]])
+            norm = float(np.hypot(a[0], a[1]))
+            if norm > 1.0:
+                H = np.zeros((1, self.n))
+                H[0, 6:8] = -a / norm
+                y = np.array([[airspeed_h - norm]])
+                R = np.array([[self.config.att_r_airspeed_m_s ** 2]])
+                self._masked_update(H, y, R, (6, 7))
+            self.update_heading(track, time_s)
+            return self.last_heading
+        psi = x[2, 0]
+        c, s_ = math.cos(psi), math.sin(psi)
+        H = np.zeros((2, self.n))
+        H[0, 2], H[1, 2] = -airspeed_h * s_, airspeed_h * c
+        H[0, 6] = H[1, 7] = 1.0
+        y = np.array([[vel_ne[0] - (airspeed_h * c + x[6, 0])],
+                      [vel_ne[1] - (airspeed_h * s_ + x[7, 0])]])
+        rot = np.array([[c, -s_], [s_, c]])
+        R = rot @ np.diag([self.config.att_r_airspeed_m_s ** 2,
+                           (airspeed_h * self.config.att_r_heading_deg * DEG) ** 2]) @ rot.T
+        self._masked_update(H, y, R, None if self.config.heading_aids_tilt else (2, 5, 6, 7))
+        self.last_heading = self._innovation(time_s)
+        return self.last_heading
+
+    def _masked_update(self, H, y, R, states) -> None:
+        """Linearised update whose gain is zero outside ``states`` (None = all),
+        Joseph form (valid for a suboptimal gain)."""
+        f = self._filter
+        P = f.P
+        S = H @ P @ H.T + R
+        SI = np.linalg.inv(S)
+        K = P @ H.T @ SI
+        if states is not None:
+            mask = np.zeros((self.n, 1))
+            mask[list(states), 0] = 1.0
+            K = K * mask
+        f.x = f.x + K @ y
+        I_KH = np.eye(self.n) - K @ H
+        f.P = I_KH @ P @ I_KH.T + K @ R @ K.T
+        f.y, f.S, f.SI = y, S, SI
+        self._normalize()
 
     # ----------------------------------------------------------------- helpers
     def _innovation(self, time_s: float) -> Innovation:

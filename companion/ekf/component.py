@@ -71,7 +71,8 @@ class EkfComponent(Component):
         self.position = PositionEkf(config)
         self.validator = GnssValidator(config)
         self._ltp: Optional[LocalTangentPlane] = None
-        self._usable: Dict[str, bool] = {"accel": True, "gyro": True, "gps": True}
+        self._usable: Dict[str, bool] = {"accel": True, "gyro": True, "gps": True,
+                                         "airspeed": True}
         self._last_imu_s: Optional[float] = None
         self._last_gnss_s: Optional[float] = None
         self._last_perfect_s: Optional[float] = None
@@ -93,7 +94,7 @@ class EkfComponent(Component):
             if primary is None or sample.instance == primary:
                 self._on_imu(sample, cache)
         elif isinstance(sample, GpsSample) and sample.instance == 0:
-            self._on_gps(sample)
+            self._on_gps(sample, cache)
 
     def epoch(self, frame: EpochFrame) -> None:
         for sensor in self._usable:
@@ -242,6 +243,11 @@ class EkfComponent(Component):
         att = self.attitude.attitude() if self.attitude.initialized else None
         if (gv is not None and att is not None and self.attitude.ekf.heading_initialized
                 and t - gv[0] <= self.config.gnss_timeout_s):
+            if self.config.att_wind_states and math.hypot(gv[1][0], gv[1][1]) > 3.0:
+                # keep the track-aligned ground velocity (no lateral part), as with
+                # eq. (18) as printed; rotating it with the now crab-free ψ gives a
+                # lateral term that measured worse (docs/ekf.md)
+                att = (att[0], att[1], math.atan2(gv[1][1], gv[1][0]))
             c = dcm_body_to_ned(*att)
             vn = gv[1]
             return tuple(c[0][i] * vn[0] + c[1][i] * vn[1] + c[2][i] * vn[2] for i in range(3))
@@ -258,13 +264,34 @@ class EkfComponent(Component):
         t1, v1 = hist[-1]
         return (v1 - v0) / (t1 - t0) if t1 - t0 >= 0.5 else 0.0
 
+    def _gnss_heading(self, t: float, vel, cache: SensorCache):
+        """(ψ measurement, air) for the attitude filter. With wind states and a fresh,
+        healthy true airspeed: air = (v_N, v_E, V_h), V_h = √(TAS² − v_D²), fused as a
+        velocity. Without airspeed: ψ from the air-relative velocity once the wind is
+        known (1-σ below ``att_wind_release_m_s``), else the track (eq. 18 as printed)."""
+        course = math.atan2(vel[1], vel[0])  # eq. (18)
+        wind = self.attitude.ekf.wind_ne
+        if wind is None:
+            return course, None
+        tas = cache.true_airspeed
+        vd = vel[2] or 0.0
+        if tas is not None and abs(t - tas[0]) <= 1.0 and self._usable["airspeed"]:
+            vh2 = tas[1] * tas[1] - vd * vd
+            if vh2 > self.config.heading_min_speed_m_s ** 2:
+                return course, (vel[0], vel[1], math.sqrt(vh2))
+        wn, we, sigma = wind
+        if (sigma <= self.config.att_wind_release_m_s
+                and math.hypot(vel[0] - wn, vel[1] - we) > self.config.heading_min_speed_m_s):
+            return math.atan2(vel[1] - we, vel[0] - wn), None
+        return course, None
+
     def _gnss_outage(self, t: Optional[float]) -> bool:
         if t is None or not self.position.initialized:
             return False
         return self._last_gnss_s is None or t - self._last_gnss_s > self.config.gnss_timeout_s
 
     # ------------------------------------------------------------------- GPS
-    def _on_gps(self, gps: GpsSample) -> None:
+    def _on_gps(self, gps: GpsSample, cache: SensorCache) -> None:
         if not self._usable["gps"] or not gps.has_fix:
             return
         if gps.lat_rad is None or gps.lon_rad is None or gps.alt_msl_m is None:
@@ -289,7 +316,8 @@ class EkfComponent(Component):
         if vel is not None and att.initialized:
             speed = math.hypot(vel[0], vel[1])  # eq. (19)
             if speed > self.config.heading_min_speed_m_s:
-                att.heading(gps.time_s, math.atan2(vel[1], vel[0]))  # eq. (18)
+                heading, air = self._gnss_heading(gps.time_s, vel, cache)
+                att.heading(gps.time_s, heading, air)
         if self._ltp is None:
             self._ltp = LocalTangentPlane(gps.lat_rad, gps.lon_rad, gps.alt_msl_m)
         ned = self._ltp.to_ned(gps.lat_rad, gps.lon_rad, gps.alt_msl_m)

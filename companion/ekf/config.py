@@ -35,6 +35,21 @@ class EkfConfig:
     att_p0_bias_deg_s: float = 1.0
     #: GNSS heading is used only above this horizontal ground speed (eq. 19)
     heading_min_speed_m_s: float = 3.0
+    #: wind (north, east) as two more states of this filter; while a true airspeed
+    #: is known the GNSS measurement is the ground velocity V_h·[cos ψ, sin ψ] + w
+    #: (the air-relative form of eq. 18, no crab-angle bias). Off by default = eq. (18)
+    #: as printed: heading RMS improves on every flight measured (real log 6.2 → 5.3°,
+    #: JSBSim 7.8 → 2.6° and 4.6 → 4.1°) but the JSBSim pattern's roll/pitch get
+    #: worse (1.08/0.93 → 1.26/1.06°); see docs/ekf.md
+    att_wind_states: bool = False
+    #: along-track noise of that measurement (TAS error, gusts), m/s; across the track
+    #: it is V_h times att_r_heading_deg, i.e. the A.2 heading noise
+    att_r_airspeed_m_s: float = 1.5
+    #: wind random walk, m/s/√s, and its initial uncertainty, m/s
+    att_q_wind_m_s: float = 0.01
+    att_p0_wind_m_s: float = 10.0
+    #: the velocity may correct ψ and b_gz only once the wind's 1-σ is below this, m/s
+    att_wind_release_m_s: float = 0.5
     #: let the GNSS heading correct roll, pitch and the x/y gyro bias through the
     #: cross-covariance (plain EKF). Off by default: course over ground is heading
     #: plus crab angle (the thesis's own caveat under eq. 19), a bias that must not
@@ -134,14 +149,19 @@ class EkfConfig:
                     "att_p0_angle_deg", "att_p0_bias_deg_s", "dyn_window_s",
                     "gnss_r_pos_m", "gnss_r_alt_m", "gnss_r_vel_down_m_s",
                     "perfect_measurement_r_m_s", "gnss_validation_window_s",
-                    "gnss_validation_threshold_m", "max_dt_s", "reset_gap_s")
+                    "gnss_validation_threshold_m", "max_dt_s", "reset_gap_s",
+                    "att_r_airspeed_m_s", "att_p0_wind_m_s", "att_wind_release_m_s")
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         if self.att_r_accel_mg < 0.1:  # a near-zero R makes the innovation covariance singular
             raise ValueError("att_r_accel_mg must be >= 0.1")
         # noise terms beyond physical sense overflow the covariance algebra
+        if self.att_q_wind_m_s < 0.0:
+            raise ValueError("att_q_wind_m_s must be >= 0")
         for name, high in (("att_q_angle_deg", 100.0), ("att_q_bias_rad_s", 1.0),
+                           ("att_r_airspeed_m_s", 100.0), ("att_q_wind_m_s", 10.0),
+                           ("att_p0_wind_m_s", 100.0),
                            ("att_r_accel_mg", 1e4), ("att_r_heading_deg", 180.0),
                            ("pos_q_pos_m", 1e3), ("pos_q_vel_m_s", 1e3), ("pos_q_accel_bias_g", 1.0),
                            ("gnss_r_pos_m", 1e4), ("gnss_r_alt_m", 1e4), ("gnss_r_vel_down_m_s", 1e3),

@@ -198,14 +198,15 @@ class DelayedAttitudeEstimator:
                     self.accel_updates += 1
                     self.accel_aiding = True
 
-    def heading(self, time_s: float, heading_rad: float) -> None:
+    def heading(self, time_s: float, heading_rad: float, air=None) -> None:
         """A GNSS-velocity heading (eq. 18) valid at ``time_s``; fused once the
-        delayed clock reaches it."""
+        delayed clock reaches it. ``air = (v_N, v_E, V_h)``: fuse the velocity with
+        the wind states instead (``AttitudeEkf.update_air_velocity``)."""
         if not self.ekf.initialized:
             return
         if self._headings and time_s < self._headings[-1][0]:
             return
-        self._headings.append((time_s, heading_rad))
+        self._headings.append((time_s, heading_rad, air))
         if len(self._headings) > 64:
             self._headings.popleft()
 
@@ -278,10 +279,13 @@ class DelayedAttitudeEstimator:
     def _fuse_headings(self) -> None:
         t = self.delayed_time_s
         while self._headings and self._headings[0][0] <= t + self.TIME_EPS:
-            h_time, h = self._headings.popleft()
+            h_time, h, air = self._headings.popleft()
             if t - h_time > 1.0:
                 continue  # far too old for this state (after a delay jump)
             was_init = self.ekf.heading_initialized
-            self.ekf.update_heading(h, t)
+            if air is not None and self.ekf.n >= 8:
+                self.ekf.update_air_velocity(air[:2], air[2], t)
+            else:
+                self.ekf.update_heading(h, t)
             if was_init:
                 self.heading_updates += 1

@@ -218,6 +218,7 @@ class VirtualSensorFrontend(Component):
                 self.d_tas.reset()
             if ok is not False:
                 self._tas = (t, tas, ias if finite(ias) else None)
+                cache.true_airspeed = (t, tas)
                 self.d_tas.add(t, tas)
         # altitude: a static pressure (true baro) is preferred over a reported altitude
         if finite(s.static_pressure_pa):
