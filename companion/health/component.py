@@ -216,7 +216,8 @@ class HealthMonitor(Component):
             health[sensor] = SensorHealth(sensor, m.state, round(conf, 4), m.flags, m.reason)
         frame.diagnostics["health"] = health
         # the verdict objects themselves (never mutated; ``.as_dict()`` for JSON):
-        # turning ~30 of them into dicts every epoch cost ~5 % of a replay, unread
+        # turning ~30 of them into dicts every epoch was unread work (bench_replay
+        # ratio 0.151 -> 0.159, within run-to-run noise of about that size)
         frame.diagnostics["health_checks"] = checks
         frame.diagnostics["health_isolation"] = verdict
         frame.diagnostics["health_wind_ne_m_s"] = tuple(self.checks.wind_ne) if self.checks.wind_ne else None
