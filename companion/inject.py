@@ -38,13 +38,14 @@ from typing import Dict, Iterable, List, Optional, Sequence
 import numpy as np
 
 from .health_types import SENSORS
+from .physics import G0, RHO0
 from .samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample
 
 MODES = ("loss", "stuck", "bias", "drift", "noise", "scale", "jump")
 MODES_WITH_VALUE = ("bias", "drift", "noise", "scale", "jump")
 EARTH_RADIUS_M = 6_378_137.0
 #: barometric slope near sea level: dp/dh = -rho*g ≈ -12 Pa/m (ISA, 1.225 kg/m³)
-PA_PER_M = 1.225 * 9.80665
+PA_PER_M = RHO0 * G0
 MICROTESLA_TO_GAUSS = 0.01
 
 _SPEC = re.compile(
@@ -241,10 +242,10 @@ def _airspeed(fault: _Fault, s: AirDataSample, dt: float):
         return dataclasses.replace(s, ias_m_s=frozen[0], tas_m_s=frozen[1], diff_pressure_pa=frozen[2])
     ias, tas, dp = s.ias_m_s, s.tas_m_s, s.diff_pressure_pa
     if ias is None and dp is not None:
-        ias_from_dp = math.sqrt(2.0 * max(dp, 0.0) / 1.225)
+        ias_from_dp = math.sqrt(2.0 * max(dp, 0.0) / RHO0)
         (new_ias,) = fault.perturb("v", (ias_from_dp,), dt)
         new_ias = max(new_ias, 0.0)
-        return dataclasses.replace(s, diff_pressure_pa=0.5 * 1.225 * new_ias * new_ias)
+        return dataclasses.replace(s, diff_pressure_pa=0.5 * RHO0 * new_ias * new_ias)
     (new_ias,) = fault.perturb("v", (ias,), dt) if ias is not None else (None,)
     new_ias = None if new_ias is None else max(new_ias, 0.0)
     new_tas = None

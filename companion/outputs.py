@@ -28,6 +28,7 @@ from typing import Deque, Dict, List, Optional, Sequence, Tuple
 from .channels import ChannelRegistry
 from .core import Snapshot
 from .health_types import SENSORS, HealthEvent
+from .physics import wrap_pi
 from .samples import AttitudeSample, GpsSample
 
 REF_MAX_GAP_S = 1.0
@@ -36,10 +37,6 @@ REF_WAIT_S = 1.5
 REF_AXES = ("roll", "pitch", "yaw")
 VIRTUAL = ("roll", "pitch", "heading", "track", "groundspeed")
 TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(angle: float) -> float:
-    return math.remainder(angle, TWO_PI)
 
 
 def _fmt(value: Optional[float]) -> str:

@@ -31,6 +31,7 @@ import math
 from collections import Counter
 from typing import Callable, Dict, List, Optional
 
+from companion.physics import G0
 from companion.samples import (
     AeroAnglesSample,
     AirDataSample,
@@ -45,7 +46,6 @@ from companion.samples import (
 
 log = logging.getLogger(__name__)
 
-G0 = 9.80665
 NAN = float("nan")
 DEG = math.pi / 180.0
 TWO_PI = 2.0 * math.pi

@@ -26,7 +26,8 @@ from typing import Callable, Dict, List, Optional, Sequence, Union
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-G0 = 9.80665
+from companion.physics import G0, wrap_pi
+
 
 
 @dataclass
@@ -60,10 +61,6 @@ def _us(t) -> int:
 
 def _deg_e7(rad) -> int:
     return int(round(math.degrees(float(rad)) * 1e7))
-
-
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def _enc_raw_imu(mav, s, k):
@@ -128,7 +125,7 @@ def _enc_attitude(mav, s, k):
     f = s.fields
     r = f["rates"][k]
     return mav.attitude_encode(_ms(s.t_boot_s[k]), float(f["roll"][k]), float(f["pitch"][k]),
-                               _wrap_pi(float(f["yaw"][k])), float(r[0]), float(r[1]), float(r[2]))
+                               wrap_pi(float(f["yaw"][k])), float(r[0]), float(r[1]), float(r[2]))
 
 
 def _enc_global_position_int(mav, s, k):

@@ -14,8 +14,8 @@ from companion.estimators.pitch_fpa_aoa import PitchFpaAoa
 from companion.estimators.roll_mag_heading_rate import RollMagHeadingRate
 from companion.estimators.roll_track_rate import RollTrackRate
 from companion.estimators.roll_yaw_rate import RollYawRate
-from companion.estimators.signals import (WindowDerivative, euler_rates, tilt_compensated_heading,
-                                          wrap_2pi, wrap_pi)
+from companion.estimators.signals import WindowDerivative, euler_rates
+from companion.physics import tilt_compensated_heading, wrap_2pi, wrap_pi
 from companion.estimators.wind import GroundspeedWind, TrackWind, WindLearner
 
 G = 9.80665

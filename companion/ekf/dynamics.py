@@ -17,9 +17,9 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+from ..physics import G0
 from .config import EkfConfig
 
-G0 = 9.80665
 DEG = math.pi / 180.0
 
 

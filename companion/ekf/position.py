@@ -26,7 +26,8 @@ from typing import Optional, Sequence
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from .attitude import G0, Innovation
+from ..physics import G0
+from .attitude import Innovation
 from .config import EkfConfig
 from .rotations import dcm_body_to_ned
 

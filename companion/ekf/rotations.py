@@ -10,14 +10,13 @@ from __future__ import annotations
 import math
 from typing import Tuple
 
+from ..physics import TWO_PI, wrap_pi
+
+# TWO_PI and wrap_pi are re-exported: attitude.py and component.py import them from here
+__all__ = ["TWO_PI", "wrap_pi", "quat_mul", "quat_conj", "quat_normalize", "quat_from_rotvec", "quat_from_euler",
+           "euler_from_quat", "dcm_body_to_ned", "propagate_euler"]
+
 Quat = Tuple[float, float, float, float]
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(angle: float) -> float:
-    """Angle in (-π, π]."""
-    return angle - TWO_PI * math.floor((angle + math.pi) / TWO_PI)
 
 
 def quat_mul(a: Quat, b: Quat) -> Quat:

@@ -18,10 +18,10 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..physics import G0
 from ..samples import GpsSample, ImuSample
 from .geodesy import LocalTangentPlane
 
-G0 = 9.80665
 DEG = math.pi / 180.0
 
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 from typing import Optional, Tuple
 
-from .signals import euler_rates, wrap_2pi, wrap_pi
+from ..physics import wrap_2pi, wrap_pi
+from .signals import euler_rates
 
 AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
 

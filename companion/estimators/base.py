@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 from ..channels import Channel
+from ..physics import G0
 
 
 class Estimate(tuple):
@@ -83,7 +84,7 @@ class Inputs:
     #: tan of the magnetic inclination (how roll errors leak into the heading)
     level_sigma: float = 0.0
     tan_inclination: float = 2.0
-    g: float = 9.80665
+    g: float = G0
 
 
 class Estimator:

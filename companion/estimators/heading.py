@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 
 from ..channels import Channel
+from ..physics import tilt_compensated_heading, wrap_2pi, wrap_pi
 from .base import Estimator, rss
-from .signals import tilt_compensated_heading, wrap_2pi, wrap_pi
 
 
 class HeadingGpsWind(Estimator):

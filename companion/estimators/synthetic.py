@@ -18,10 +18,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..physics import G0, RHO0
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
-
-G = 9.80665
-
 
 @dataclass(frozen=True)
 class Segment:
@@ -105,11 +103,11 @@ def kinematic_flight(segments: Sequence[Segment], imu_rate_hz: float = 50.0,
                    -v * np.sin(gamma)], -1)
     vg = va + np.array([wind_ne[0], wind_ne[1], 0.0])
     acc = np.gradient(vg, dt, axis=0)
-    f_ned = acc - np.array([0.0, 0.0, G])
+    f_ned = acc - np.array([0.0, 0.0, G0])
     r_path = _rot_z(chi) @ _rot_y(gamma)
     f_path = np.einsum("nji,nj->ni", r_path, f_ned)
     mu = np.arctan2(f_path[:, 1], -f_path[:, 2])  # coordinated: no lateral force
-    n_load = np.hypot(f_path[:, 1], f_path[:, 2]) / G
+    n_load = np.hypot(f_path[:, 1], f_path[:, 2]) / G0
     alpha = alpha0_rad + lift_b * n_load / (v * v)
     r_nb = r_path @ _rot_x(mu) @ _rot_y(alpha)
     roll = np.arctan2(r_nb[:, 2, 1], r_nb[:, 2, 2])
@@ -129,7 +127,7 @@ def kinematic_flight(segments: Sequence[Segment], imu_rate_hz: float = 50.0,
     temp = 288.15 - 0.0065 * alt
     p_static = 101325.0 * (temp / 288.15) ** (1.0 / 0.190263)
     rho = p_static / (287.053 * temp)
-    ias = v * np.sqrt(rho / 1.225)
+    ias = v * np.sqrt(rho / RHO0)
     gs = np.hypot(vg[:, 0], vg[:, 1])
     track = np.mod(np.arctan2(vg[:, 1], vg[:, 0]), 2 * np.pi)
 

@@ -22,8 +22,8 @@ from __future__ import annotations
 import math
 
 from ..channels import Channel
+from ..physics import wrap_2pi
 from .base import Estimator, rss
-from .signals import wrap_2pi
 
 
 class WindLearner:

@@ -19,11 +19,8 @@ import math
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
+from ..physics import wrap_pi
 from .scenario import Manoeuvre
-
-
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def clamp(x: float, lo: float, hi: float) -> float:

@@ -14,6 +14,7 @@ from typing import Dict, List
 
 import numpy as np
 
+from ..physics import RHO0
 from .atmosphere import FT, KT, WindProfile, configure_turbulence
 from .autopilot import Autopilot, Guidance, ManoeuvreSequencer
 from .scenario import Scenario
@@ -215,9 +216,6 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
     arrays["yaw"] = np.mod(arrays["yaw"], 2 * math.pi)
     return TruthTrace(dt=dt, boot_time_s=sc.sim.boot_time_s, arrays=arrays,
                       phase_names=list(seq.phase_names))
-
-
-RHO0 = 1.225
 
 
 class FlightError(ValueError):

@@ -9,6 +9,7 @@ from typing import Dict, List, Sequence
 
 import numpy as np
 
+from ..physics import RHO0
 from .scenario import Failure
 
 #: column -> description (documented in docs/simulation.md)
@@ -47,7 +48,7 @@ def truth_rows(trace, idx: np.ndarray, vibration: Dict, failures: Sequence[Failu
         "roll_deg": deg(a["roll"][idx]), "pitch_deg": deg(a["pitch"][idx]),
         "yaw_deg": np.mod(deg(a["yaw"][idx]), 360.0),
         "track_deg": np.mod(deg(np.arctan2(ve, vn)), 360.0), "ground_speed_m_s": vh,
-        "tas_m_s": a["tas"][idx], "ias_m_s": a["tas"][idx] * np.sqrt(a["rho"][idx] / 1.225),
+        "tas_m_s": a["tas"][idx], "ias_m_s": a["tas"][idx] * np.sqrt(a["rho"][idx] / RHO0),
         "aoa_deg": deg(a["alpha"][idx]), "sideslip_deg": deg(a["beta"][idx]),
         "fpa_deg": deg(np.arctan2(-vd, vh)),
         "wind_n_m_s": a["wind_n"][idx], "wind_e_m_s": a["wind_e"][idx],

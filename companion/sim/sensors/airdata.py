@@ -17,12 +17,9 @@ from typing import Sequence
 
 import numpy as np
 
+from ...physics import R_AIR, RHO0, pressure_altitude_m as _pressure_altitude_m
 from ..scenario import AirDataSection, Failure
 from .common import first_order_lag
-
-RHO0 = 1.225
-P0 = 101325.0
-R_AIR = 287.053
 
 
 def impact_pressure(tas: np.ndarray, pressure_pa: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
@@ -31,8 +28,9 @@ def impact_pressure(tas: np.ndarray, pressure_pa: np.ndarray, temperature_k: np.
 
 
 def pressure_altitude_m(p_pa: np.ndarray) -> np.ndarray:
-    """ISA troposphere: h = 44330.77 [1 - (P/P0)^0.190263]."""
-    return 44330.77 * (1.0 - (np.asarray(p_pa) / P0) ** 0.190263)
+    """ISA pressure altitude of each static pressure (:func:`companion.physics.pressure_altitude_m`)."""
+    return np.array([_pressure_altitude_m(float(p)) for p in np.asarray(p_pa).ravel()],
+                    dtype=float).reshape(np.shape(p_pa))
 
 
 def ias_from_qc(qc_pa: np.ndarray) -> np.ndarray:
