@@ -1,8 +1,10 @@
 """Configuration: validated, frozen dataclasses loaded from TOML at the edge.
 
 Each component owns one section (a frozen dataclass with documented defaults) and
-registers it in :data:`SECTIONS`. Unknown sections or keys and wrongly typed values
-are a :class:`ConfigError` naming the key, never a silent default.
+registers it with :func:`register_section`; this module knows no component. The
+application's sections are registered by importing :mod:`companion.sections`, which
+:func:`config_from_mapping` does on first use. Unknown sections or keys and wrongly
+typed values are a :class:`ConfigError` naming the key, never a silent default.
 """
 
 from __future__ import annotations
@@ -20,19 +22,31 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
-from .estimators.config import EstimatorsConfig  # noqa: E402  (section)
-from .service.config import ServiceConfig, ZenohSectionConfig  # noqa: E402  (sections)
-from .ekf.config import EkfConfig  # noqa: E402  (section)
-from .health.config import HealthConfig  # noqa: E402  (section)
-from .prefilter.config import PrefilterConfig  # noqa: E402  (section)
-
-
 class ConfigError(ValueError):
     """A configuration problem, with the offending key in the message."""
 
 
+#: section name -> dataclass, in the order of the sections' ``order`` keys (the
+#: order of ``summary.json`` → ``config`` and of the "known:" list in messages)
+SECTIONS: Dict[str, type] = {}
+_ORDER: Dict[str, float] = {}
+
+
+def register_section(name: str, cls: type, order: float) -> type:
+    """Register config section ``[name]`` as dataclass ``cls``; ``order`` places it among the others."""
+    if SECTIONS.get(name, cls) is not cls:
+        raise ValueError(f"config section [{name}] registered twice")
+    _ORDER[name] = order
+    SECTIONS[name] = cls
+    for key in sorted(SECTIONS, key=_ORDER.__getitem__):
+        SECTIONS[key] = SECTIONS.pop(key)
+    return cls
+
+
 @dataclass(frozen=True)
 class CoreConfig:
+    """Section ``[core]``: the output-epoch rates."""
+
     #: highest output-epoch rate; epochs follow the primary IMU up to this rate
     output_max_rate_hz: float = 50.0
     #: epoch rate kept from other streams while the IMU is silent
@@ -47,6 +61,8 @@ class CoreConfig:
 
 @dataclass(frozen=True)
 class TimebaseConfig:
+    """Section ``[timebase]``: reordering window, jump and reboot thresholds."""
+
     #: samples are held this long (log time) so that reordered ones come out in order
     reorder_window_s: float = 0.2
     #: a forward jump of autopilot time larger than this is treated as a discontinuity
@@ -64,20 +80,13 @@ class TimebaseConfig:
             raise ValueError("reboot_backstep_s: must be in (0, 3600] s")
 
 
-#: section name -> dataclass. Components add their own section here.
-SECTIONS: Dict[str, type] = {
-    "core": CoreConfig,
-    "timebase": TimebaseConfig,
-    "estimators": EstimatorsConfig,
-    "service": ServiceConfig,
-    "zenoh": ZenohSectionConfig,
-    "ekf": EkfConfig,
-    "health": HealthConfig,
-    "prefilter": PrefilterConfig,
-}
+register_section("core", CoreConfig, order=10)
+register_section("timebase", TimebaseConfig, order=20)
 
 
 def _make_config_class():
+    from . import sections  # noqa: F401  (registers the application's sections)
+
     fields = [(name, cls, field(default_factory=cls)) for name, cls in SECTIONS.items()]
     return dataclasses.make_dataclass("Config", fields, frozen=True)
 
@@ -133,6 +142,7 @@ def section_from_mapping(section: str, cls: type, data: Mapping[str, Any]):
 
 
 def config_from_mapping(data: Mapping[str, Any]):
+    """The configuration with every registered section, ``data`` overriding defaults."""
     Config = _make_config_class()
     sections = {}
     for name, value in data.items():
@@ -159,4 +169,5 @@ def load_config(path: Optional[Union[str, Path]] = None):
 
 
 def config_to_dict(config) -> Dict[str, Any]:
+    """The configuration as plain dicts (for ``summary.json``)."""
     return dataclasses.asdict(config)

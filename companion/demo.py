@@ -26,7 +26,7 @@ def add_arguments(p) -> None:
 
 def main(args) -> int:
     from .replay import replay_log
-    from .replay_cli import _print_summary
+    from .replay_cli import print_summary
     from .sim import simulate
 
     out = Path(args.out)
@@ -41,7 +41,7 @@ def main(args) -> int:
     print(f"replaying with the autopilot's attitude lost at {loss_at} s (--inject {spec}) ...")
     replay_dir = out / "replay"
     summary = replay_log(flight, replay_dir, injections=[spec])
-    _print_summary(summary, replay_dir)
+    print_summary(summary, replay_dir)
     _print_stand_in(summary, spec)
     if not args.no_report:
         try:

@@ -48,7 +48,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
         config = load_config(config_path)
     injections = [i if isinstance(i, Injection) else parse_injections([i])[0] for i in injections]
     wall_start = time.perf_counter()
-    source, batches, decode_stats = _open_input(path)
+    source, batches, decode_stats = open_input(path)
     writer_box = {}
     chain = SampleChain(config, injections,
                         on_reference=lambda s: writer_box["w"].add_reference(s))
@@ -112,8 +112,11 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     return summary
 
 
-def _open_input(path: Path):
-    """(source, iterator of sample lists, stats function) for a log file."""
+def open_input(path: Path):
+    """(source, iterator of sample lists, stats function) for a ``.tlog``/``.bin``/``.ulg`` log.
+
+    What every reader of a log file uses (the replay, the report's spectrogram), so
+    that all formats decode the same way."""
     if path.suffix.lower() == ".ulg":
         from mavlink_bridge.ulog_source import UlogSource
 

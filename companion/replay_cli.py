@@ -85,11 +85,11 @@ def main(args) -> int:
 
         report = render_report(out)
         print(f"report:    {report}")
-    _print_summary(summary, out)
+    print_summary(summary, out)
     return 0
 
 
-def _print_summary(summary: dict, out: Path) -> None:
+def print_summary(summary: dict, out: Path) -> None:
     print(f"replayed {summary['input']}: {summary['messages_read']} messages, "
           f"{summary['bad_frames']} bad frames, {summary['flight_duration_s']:.1f} s of flight "
           f"in {summary['wall_time_s']:.2f} s ({summary['realtime_factor']}x real time)")

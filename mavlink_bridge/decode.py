@@ -117,7 +117,7 @@ def _wrap_2pi(angle: float) -> float:
     return 0.0 if wrapped >= TWO_PI else wrapped
 
 
-def _euler_from_quaternion(w: float, x: float, y: float, z: float):
+def euler_from_quaternion(w: float, x: float, y: float, z: float):
     """ZYX Euler angles from a unit quaternion (paper 000 eq. 5)."""
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not math.isfinite(norm) or norm < 1e-6:
@@ -330,7 +330,7 @@ class Decoder:
 
     def _attitude_quaternion(self, msg, mtype, log_time_s):
         _finite(msg.q1, msg.q2, msg.q3, msg.q4)
-        roll, pitch, yaw = _euler_from_quaternion(msg.q1, msg.q2, msg.q3, msg.q4)
+        roll, pitch, yaw = euler_from_quaternion(msg.q1, msg.q2, msg.q3, msg.q4)
         rates = _vec(msg.rollspeed, msg.pitchspeed, msg.yawspeed, 1.0, MAX_RATE_RAD_S, "rates")
         return AttitudeSample(msg.time_boot_ms * 1e-3, log_time_s, roll, pitch, _wrap_2pi(yaw),
                               rates, mtype)

@@ -21,7 +21,7 @@ import numpy as np
 
 from companion.samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample, VehicleSample
 
-from .decode import MAV_AUTOPILOT_PX4, _euler_from_quaternion
+from .decode import MAV_AUTOPILOT_PX4, euler_from_quaternion
 
 log = logging.getLogger(__name__)
 DEG = math.pi / 180.0
@@ -92,7 +92,7 @@ class UlogSource:
         for i in range(len(t)):
             q = [float(d[f"q[{k}]"][i]) for k in range(4)]
             try:
-                roll, pitch, yaw = _euler_from_quaternion(*q)
+                roll, pitch, yaw = euler_from_quaternion(*q)
             except ValueError:
                 self.rejected["vehicle_attitude: degenerate quaternion"] += 1
                 continue

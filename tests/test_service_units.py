@@ -193,13 +193,13 @@ def test_link_refuses_anything_that_commands_the_vehicle():
 
 
 def test_euler_quaternion_round_trip():
-    from mavlink_bridge.decode import _euler_from_quaternion
+    from mavlink_bridge.decode import euler_from_quaternion
     from mavlink_bridge.link import euler_to_quaternion
 
     for roll, pitch, yaw in ((0.3, -0.2, 1.0), (-1.2, 0.7, 5.5), (0.0, 0.0, 0.0)):
         q = euler_to_quaternion(roll, pitch, yaw)
         assert sum(x * x for x in q) == pytest.approx(1.0)
-        r2, p2, y2 = _euler_from_quaternion(*q)
+        r2, p2, y2 = euler_from_quaternion(*q)
         assert (r2, p2) == pytest.approx((roll, pitch)) and math.remainder(y2 - yaw, 2 * math.pi) == pytest.approx(0, abs=1e-9)
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..config import register_section
+
 
 @dataclass(frozen=True)
 class EkfConfig:
@@ -176,3 +178,6 @@ class EkfConfig:
             raise ValueError("gnss_validation_min_points must be >= 3 (quadratic fit)")
         if self.max_delay_s < 0.0:
             raise ValueError("max_delay_s must be >= 0")
+
+
+register_section("ekf", EkfConfig, order=50)

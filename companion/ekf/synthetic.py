@@ -18,6 +18,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..core import Component, Core, EpochPolicy
 from ..physics import G0
 from ..samples import GpsSample, ImuSample
 from .geodesy import LocalTangentPlane
@@ -194,23 +195,35 @@ class RunResult:
     component: object = None
 
 
+class _PrefilterStandIn(Component):
+    """Leaves ``filtered(sample)`` in the cache for every IMU sample, as the pre-filter does."""
+
+    name = "prefilter_stand_in"
+
+    def __init__(self, filtered):
+        self._filtered = filtered
+
+    def observe(self, sample, cache) -> None:
+        if isinstance(sample, ImuSample):
+            cache.filtered_imu = self._filtered(sample)
+
+
 def run_component(samples, component=None, config=None, filtered=None) -> RunResult:
-    """Drive an :class:`~companion.ekf.component.EkfComponent` over ``samples``
-    (``observe`` then cache, as the core does) and record its state after every
-    IMU sample. ``filtered(sample) -> FilteredImu | None`` plays the pre-filter."""
-    from ..core import SensorCache
+    """Drive an :class:`~companion.ekf.component.EkfComponent` through a
+    :class:`~companion.core.Core` of its own over ``samples`` and record its state
+    after every IMU sample. ``filtered(sample) -> FilteredImu | None`` plays the
+    pre-filter (a component ahead of the EKF). A component error, which the core
+    counts and survives, is raised here at the end: a test must not pass over it."""
     from .component import EkfComponent
     from .config import EkfConfig
 
     comp = component or EkfComponent(config or EkfConfig())
-    cache = SensorCache()
+    components = [comp] if filtered is None else [_PrefilterStandIn(filtered), comp]
+    core = Core(components, EpochPolicy())
     rows = []
     nan3 = (math.nan, math.nan, math.nan)
     for s in samples:
-        if filtered is not None and isinstance(s, ImuSample):
-            cache.filtered_imu = filtered(s)
-        comp.observe(s, cache)
-        cache.store(s)
+        core.push(s)
         if isinstance(s, ImuSample):
             att = comp.attitude
             a = att.attitude()
@@ -223,6 +236,8 @@ def run_component(samples, component=None, config=None, filtered=None) -> RunRes
             v = pos.velocity_ned() if pos.initialized else nan3
             rows.append((s.time_s, a[0], a[1], yaw, 1.0 if att.accel_aiding else 0.0)
                         + att.bias + p + v)
+    if core.errors:
+        raise RuntimeError(f"component errors during the run: {core.errors}")
     arr = np.array(rows, dtype=float).reshape(-1, 14)
     return RunResult(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], arr[:, 5:8],
                      arr[:, 8:11], arr[:, 11:14], comp)

@@ -7,6 +7,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Tuple
 
+from ..config import register_section
+
 
 #: provider names each quantity may list (``ahrs``/``gps`` = the hardware source)
 PROVIDERS = {
@@ -20,6 +22,8 @@ PROVIDERS = {
 
 @dataclass(frozen=True)
 class EstimatorsConfig:
+    """Section ``[estimators]``: provider order per quantity and validity thresholds."""
+
     # --- frontend: ordered providers per quantity (default order: paper 000 Table 1,
     # best accuracy first, hardware AHRS / GPS first while healthy). "ekf" is the
     # independent attitude EKF (companion.ekf): paper 000 Fig. 1 "version B", a
@@ -132,3 +136,6 @@ class EstimatorsConfig:
         for key in ("derivative_order", "rate_order", "mag_rate_order", "gps_accel_order"):
             if getattr(self, key) not in (1, 2):
                 raise ValueError(f"{key}: expected 1 or 2")
+
+
+register_section("estimators", EstimatorsConfig, order=30)

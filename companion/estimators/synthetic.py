@@ -178,22 +178,22 @@ def kinematic_flight(segments: Sequence[Segment], imu_rate_hz: float = 50.0,
     return SyntheticFlight([s[2] for s in samples], truth)
 
 
-def run_pipeline(samples, config=None, drop: Sequence[Tuple[str, float]] = (),
-                 full: bool = False):
+def run_pipeline(samples, config=None, drop: Sequence[Tuple[str, float]] = (), core=None):
     """Push samples through a core; returns ``(core, snapshots)``.
 
-    By default the core holds only the estimators frontend (isolated from the other
-    components); ``full=True`` runs the whole pipeline of :mod:`companion.pipeline`.
+    ``core``: the :class:`~companion.core.Core` to drive; by default one holding only
+    the estimators frontend (isolated from the other components; for the whole chain
+    pass ``companion.pipeline.build_core(config)``).
     ``drop``: (stream, start_time_s) pairs — samples of that kind ("ahrs", "gps",
     "airspeed", "mag", "imu") at or after the time are withheld, a simple loss.
     """
     from ..core import Core, EpochPolicy
-    from ..pipeline import build_core
     from .frontend import build_frontend
 
     kinds = {"ahrs": AttitudeSample, "gps": GpsSample, "airspeed": AirDataSample,
              "mag": MagSample, "imu": ImuSample}
-    core = build_core(config) if full else Core([build_frontend(config)], EpochPolicy())
+    if core is None:
+        core = Core([build_frontend(config)], EpochPolicy())
     out = []
     for s in samples:
         if any(isinstance(s, kinds[k]) and s.time_s >= t for k, t in drop):

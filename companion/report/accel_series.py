@@ -2,7 +2,8 @@
 
 Preferred source: ``accel_raw_<x|y|z>_m_s2`` / ``accel_filt_<x|y|z>_m_s2`` columns in
 estimates.csv (only at the output-epoch rate). The replay does not write them today,
-so the fallback re-reads the log named in ``summary.json`` and runs the same chain
+so the fallback re-reads the log named in ``summary.json`` (through the replay's own
+:func:`~companion.replay.open_input`, so every log format works) and runs the same chain
 the replay ran up to the pre-filter — same time base, same injections (from the
 summary's specs), the pre-filter built from the summary's recorded config — and
 records every primary-IMU sample before and after the filter at the full IMU rate.
@@ -50,13 +51,11 @@ def from_log(outputs: ReplayOutputs) -> Tuple[Optional[AccelSeries], str]:
     if not summary.get("input") or not path.is_file():
         return None, f"the log {str(path)!r} named in summary.json is not readable here"
     try:
-        from mavlink_bridge.decode import Decoder
-        from mavlink_bridge.logs import open_log
-
         from ..config import config_from_mapping, load_config
         from ..core import Component, Core
         from ..inject import parse_injections
         from ..prefilter.component import PrefilterComponent
+        from ..replay import open_input
         from ..runner import SampleChain
         from ..samples import ImuSample
 
@@ -85,11 +84,10 @@ def from_log(outputs: ReplayOutputs) -> Tuple[Optional[AccelSeries], str]:
 
         core = Core([PrefilterComponent(config.prefilter), Tap()])
         chain = SampleChain(config, injections, core=core)
-        decoder = Decoder()
-        source = open_log(path)
+        source, batches, _ = open_input(path)
         try:
-            for msg, log_time in source:
-                for sample in decoder.decode(msg, log_time):
+            for samples in batches:
+                for sample in samples:
                     chain.push(sample)
             chain.flush()
         finally:
