@@ -1,7 +1,7 @@
 """Health-monitor benchmark: detection, delay, isolation and false alarms.
 
 Simulates clean flights (``companion.sim.simulate``), replays each through the full
-pipeline (``companion.runner.SampleChain``, the chain ``companion replay`` runs)
+pipeline (``companion.chain.SampleChain``, the chain ``companion replay`` runs)
 once without faults and once per injected fault (``--inject`` syntax of
 ``companion.inject``), at a random start time per flight, and prints JSON:
 
@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 from companion.config import load_config  # noqa: E402
 from companion.inject import parse_injections  # noqa: E402
-from companion.runner import SampleChain  # noqa: E402
+from companion.chain import SampleChain  # noqa: E402
 
 REAL_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
 HARD_MODES = ("loss", "stuck", "jump")

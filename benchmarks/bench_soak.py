@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from companion.outputs import ReplayWriter  # noqa: E402
-from companion.runner import SampleChain  # noqa: E402
+from companion.chain import SampleChain  # noqa: E402
 from mavlink_bridge.decode import Decoder  # noqa: E402
 from mavlink_bridge.logs import open_log  # noqa: E402
 

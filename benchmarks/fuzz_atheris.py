@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib
+import importlib.util
 import json
 import math
 import os
@@ -56,8 +58,8 @@ def child(args) -> None:
     # Only our code and pymavlink's parser are instrumented (numpy/scipy would take
     # minutes and are not what is being fuzzed).
     with atheris.instrument_imports(include=["companion", "mavlink_bridge", "pymavlink"]):
-        import pymavlink.dialects.v20.ardupilotmega  # noqa: F401
-        from companion.runner import SampleChain
+        importlib.import_module("pymavlink.dialects.v20.ardupilotmega")
+        from companion.chain import SampleChain
         from companion import samples as S
         from mavlink_bridge.decode import Decoder
         from mavlink_bridge.logs import open_log
@@ -250,9 +252,7 @@ def main() -> int:
     if args.child:
         child(args)
         return 0
-    try:
-        import atheris  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("atheris") is None:
         print(json.dumps({"benchmark": "fuzz_atheris", "error": "atheris is not installed "
                           "(pip install atheris)", "executions": 0}))
         return 1

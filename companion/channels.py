@@ -93,3 +93,15 @@ class ChannelRegistry:
 
     def __len__(self) -> int:
         return len(self._channels)
+
+
+#: the public virtual outputs every frontend writes (the chosen provider's value)
+VIRTUAL_CHANNELS = (
+    Channel("roll", "rad", "virtual roll: the chosen provider's value", "roll", "v_roll"),
+    Channel("pitch", "rad", "virtual pitch: the chosen provider's value", "pitch", "v_pitch"),
+    Channel("heading", "rad_2pi", "virtual heading (true), 0-360", "yaw", "v_hdg"),
+    Channel("track", "rad_2pi", "virtual track over ground, 0-360", None, "v_track"),
+    Channel("groundspeed", "m_s", "virtual ground speed", None, "v_gs"),
+)
+#: the label channels naming the provider behind each virtual attitude output
+VIRTUAL_LABELS = ("roll_source", "pitch_source", "heading_source")

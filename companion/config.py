@@ -10,6 +10,7 @@ typed values are a :class:`ConfigError` naming the key, never a silent default.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 import sys
 from dataclasses import dataclass, field
@@ -85,7 +86,7 @@ register_section("timebase", TimebaseConfig, order=20)
 
 
 def _make_config_class():
-    from . import sections  # noqa: F401  (registers the application's sections)
+    importlib.import_module(".sections", __package__)  # registers the application's sections
 
     fields = [(name, cls, field(default_factory=cls)) for name, cls in SECTIONS.items()]
     return dataclasses.make_dataclass("Config", fields, frozen=True)

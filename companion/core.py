@@ -110,13 +110,6 @@ class SensorCache:
         elif isinstance(sample, VehicleSample):
             self.vehicle = sample
 
-    def air_value(self, name: str, now_s: float, max_age_s: float = 1.0) -> Optional[float]:
-        """Latest value of one air-data field if younger than ``max_age_s``."""
-        entry = self.air.get(name)
-        if entry is None or now_s - entry[0] > max_age_s:
-            return None
-        return entry[1]
-
     @staticmethod
     def fresh(sample, now_s: float, max_age_s: float):
         """``sample`` if it exists and is younger than ``max_age_s``, else ``None``."""
@@ -209,11 +202,9 @@ class Core:
 
     def push(self, sample: Sample) -> Optional[Snapshot]:
         """Feed one sample (in time order); returns a snapshot when an epoch is due."""
-        if self._last_time_s is not None and sample.time_s < self._last_time_s:
-            # The time base guarantees order; a late sample is kept for caching but
-            # never moves the epoch clock backwards.
-            pass
-        else:
+        # The time base guarantees order; a late sample is kept for caching but
+        # never moves the epoch clock backwards.
+        if self._last_time_s is None or sample.time_s >= self._last_time_s:
             self._last_time_s = sample.time_s
         for component in self.components:
             try:
@@ -232,9 +223,7 @@ class Core:
             log.exception("component %s failed in %s (further ones counted)", component.name, phase)
 
     def _epoch_due(self, sample: Sample) -> bool:
-        now = self._last_time_s
-        if self._last_epoch_s is not None and now < self._last_epoch_s:
-            self._last_epoch_s = now  # time went back (reset): restart the epoch clock
+        now = self._last_time_s  # never below _last_epoch_s: the clock only moves forward
         last = self._last_epoch_s
         is_primary_imu = (isinstance(sample, ImuSample)
                           and sample.instance == self.cache.primary_imu_instance)

@@ -64,5 +64,5 @@ def _print_stand_in(summary: dict, spec: str) -> None:
         if rms is not None:
             parts.append(f"{label} {rms:.2f} deg")
     if parts:
-        print(f"while the AHRS was lost, the virtual attitude vs the simulator's truth (RMS): "
+        print("while the AHRS was lost, the virtual attitude vs the simulator's truth (RMS): "
               + ", ".join(parts))

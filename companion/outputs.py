@@ -25,7 +25,7 @@ from collections import deque
 from pathlib import Path
 from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
-from .channels import ChannelRegistry
+from .channels import VIRTUAL_CHANNELS, ChannelRegistry
 from .core import Snapshot
 from .health_types import SENSORS, HealthEvent
 from .physics import wrap_pi
@@ -35,7 +35,7 @@ REF_MAX_GAP_S = 1.0
 #: how long (autopilot time) a row waits for the next reference sample
 REF_WAIT_S = 1.5
 REF_AXES = ("roll", "pitch", "yaw")
-VIRTUAL = ("roll", "pitch", "heading", "track", "groundspeed")
+VIRTUAL = tuple(c.name for c in VIRTUAL_CHANNELS)
 TWO_PI = 2.0 * math.pi
 
 

@@ -6,7 +6,7 @@ Python entry point (public): :func:`replay_log`. The CLI wrapper is
 
 This module is the replay *driver*: it reads the file (through
 ``mavlink_bridge``), measures wall time for the summary and shows progress; the
-estimation itself is the same :class:`~companion.runner.SampleChain` the live
+estimation itself is the same :class:`~companion.chain.SampleChain` the live
 service runs.
 """
 
@@ -21,7 +21,7 @@ from typing import Optional, Sequence, Union
 from .config import config_to_dict, load_config
 from .inject import Injection, parse_injections
 from .outputs import ReplayWriter, write_json_atomic
-from .runner import SampleChain
+from .chain import SampleChain
 from .truth_scoring import score_against_truth, truth_path_for
 
 log = logging.getLogger(__name__)

@@ -9,7 +9,6 @@ Zenoh as if live.
 from __future__ import annotations
 
 import glob
-import json
 import logging
 import sys
 from pathlib import Path

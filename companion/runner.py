@@ -1,77 +1,8 @@
-"""The sample chain shared by replay and the live service.
-
-decoded samples (raw autopilot time) → :class:`~companion.timebase.TimeAligner`
-→ reference tap (the recorded attitude, before any injection) →
-:class:`~companion.inject.Injector` → :class:`~companion.core.Core` → snapshots.
-
-Still pure: the caller decodes MAVLink (``mavlink_bridge``) and owns all I/O.
+"""Old name of :mod:`companion.chain` (SampleChain), kept while
+``companion/service/engine.py`` imports it from here; delete once it reads
+``from ..chain import SampleChain``.
 """
 
-from __future__ import annotations
+from .chain import REFERENCE_SOURCES, SampleChain
 
-from typing import Callable, List, Optional, Sequence
-
-from .core import Core, Snapshot
-from .inject import Injection, Injector
-from .pipeline import build_core
-from .samples import AttitudeSample, GpsSample, Sample
-from .timebase import TimeAligner
-
-#: the recorded attitude used as reference, in order of preference
-REFERENCE_SOURCES = ("ATTITUDE", "ATT", "ATTITUDE_QUATERNION")
-
-
-class SampleChain:
-    def __init__(self, config=None, injections: Sequence[Injection] = (),
-                 on_reference: Optional[Callable[[AttitudeSample], None]] = None,
-                 core: Optional[Core] = None):
-        from .config import load_config
-
-        self.config = config or load_config()
-        tb = self.config.timebase
-        self.aligner = TimeAligner(reorder_window_s=tb.reorder_window_s,
-                                   max_forward_jump_s=tb.max_forward_jump_s,
-                                   reboot_backstep_s=tb.reboot_backstep_s)
-        self.injector = Injector(injections)
-        self.core = core or build_core(self.config)
-        self.on_reference = on_reference
-        self._reference_source: Optional[str] = None
-        self.samples_in = 0
-        self.samples_lost = 0
-        self.component_errors = 0
-
-    def push(self, sample: Sample) -> List[Snapshot]:
-        """One decoded sample in; the snapshots it completes out."""
-        self.samples_in += 1
-        return self._process(self.aligner.push(sample))
-
-    def flush(self) -> List[Snapshot]:
-        return self._process(self.aligner.flush())
-
-    def _process(self, ready: List[Sample]) -> List[Snapshot]:
-        out: List[Snapshot] = []
-        for sample in ready:
-            if isinstance(sample, AttitudeSample):
-                self._tap_reference(sample)
-            elif isinstance(sample, GpsSample) and self.on_reference is not None:
-                self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
-            seen = self.injector.apply(sample)
-            if seen is None:
-                self.samples_lost += 1
-                continue
-            snap = self.core.push(seen)
-            if snap is not None:
-                out.append(snap)
-        return out
-
-    def _tap_reference(self, sample: AttitudeSample) -> None:
-        if self.on_reference is None or sample.source not in REFERENCE_SOURCES:
-            return
-        if self._reference_source is None:
-            self._reference_source = sample.source
-        if sample.source == self._reference_source:
-            self.on_reference(sample)
-
-    def counters(self) -> dict:
-        return {"timebase": self.aligner.to_dict(), "samples_in": self.samples_in,
-                "samples_dropped_by_injection": self.samples_lost, "epochs": self.core.epochs}
+__all__ = ["REFERENCE_SOURCES", "SampleChain"]

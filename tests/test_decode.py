@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from mavlink_bridge.decode import Decoder, G0
 from mavlink_bridge.logs import open_log
-from companion.samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, WindSample
+from companion.samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
 from real_data import ALFA_TLOG, require
 
 

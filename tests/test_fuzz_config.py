@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from companion.config import SECTIONS, ConfigError, config_from_mapping, load_config
-from companion.runner import SampleChain
+from companion.chain import SampleChain
 from mavlink_bridge.decode import Decoder
 from mavlink_bridge.logs import open_log
 from tlog import level_flight

@@ -15,7 +15,7 @@ from hypothesis import given, settings, strategies as st
 
 from companion.inject import MODES, Injection, InjectionSpecError, Injector, parse_injection
 from companion.health_types import SENSORS
-from companion.runner import SampleChain
+from companion.chain import SampleChain
 from companion.samples import AirDataSample, MagSample
 from mavlink_bridge.decode import Decoder
 from mavlink_bridge.logs import open_log

@@ -9,7 +9,7 @@ import pytest
 from companion.config import load_config
 from companion.health_types import SENSORS
 from companion.inject import parse_injections
-from companion.runner import SampleChain
+from companion.chain import SampleChain
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 LOG = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"

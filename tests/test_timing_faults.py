@@ -22,7 +22,7 @@ from hypothesis import given, settings, strategies as st
 
 from companion.health_types import HealthState
 from companion.replay import replay_log
-from companion.runner import SampleChain
+from companion.chain import SampleChain
 from companion.samples import AttitudeSample, GpsSample, ImuSample, MagSample
 from companion.timebase import TimeAligner
 from mavlink_bridge.decode import Decoder

@@ -56,7 +56,7 @@ def from_log(outputs: ReplayOutputs) -> Tuple[Optional[AccelSeries], str]:
         from ..inject import parse_injections
         from ..prefilter.component import PrefilterComponent
         from ..replay import open_input
-        from ..runner import SampleChain
+        from ..chain import SampleChain
         from ..samples import ImuSample
 
         try:

@@ -12,7 +12,7 @@ a root-mean-square, so the report shows it beside our RMS error.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Tuple
 
 CITATION = ("Kosacki K., Tomczyk A. (2022), \u201cApplication of analytical redundancy "
             "of measurements to increase the reliability of aircraft attitude "
@@ -57,9 +57,3 @@ OTHER_SECTIONS = {
     "heading_mag_deg": ("Heading", "companion: magnetometer"),
 }
 
-
-def paper_row(column: str) -> Optional[PaperRow]:
-    for row in TABLE_1:
-        if row.column == column:
-            return row
-    return None

@@ -231,12 +231,6 @@ def _check_flight(state, t_s: float, terrain_m: float) -> None:
                           "raise initial.alt_msl_m or the manoeuvre altitudes")
 
 
-def _isa_density(alt_m: float) -> float:
-    """ISA troposphere density, kg/m^3."""
-    t = 288.15 - 0.0065 * alt_m
-    return 1.225 * (t / 288.15) ** 4.2559
-
-
 def _ias(state) -> float:
     """Equivalent airspeed, which a pitot reads at low Mach: TAS * sqrt(rho / rho0)."""
     return state["tas"] * math.sqrt(max(state["rho"], 1e-6) / RHO0)
