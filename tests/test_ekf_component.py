@@ -41,12 +41,12 @@ def test_config_section_defaults_and_overrides():
 
 
 def test_pipeline_places_ekf_before_the_estimators():
-    names = [type(c).__name__ for c in build_components(load_config())]
-    assert "EkfComponent" in names
-    frontend = [i for i, n in enumerate(names) if "Frontend" in n]
-    assert not frontend or names.index("EkfComponent") < frontend[0]
-    prefilter = [i for i, n in enumerate(names) if "Prefilter" in n or "PreFilter" in n]
-    assert not prefilter or prefilter[0] < names.index("EkfComponent")
+    from companion.estimators import VirtualSensorFrontend
+    from companion.prefilter.component import PrefilterComponent
+
+    kinds = [type(c) for c in build_components(load_config())]
+    # list.index raises if a component is missing: a renamed class fails here
+    assert kinds.index(PrefilterComponent) < kinds.index(EkfComponent) < kinds.index(VirtualSensorFrontend)
 
 
 def test_channel_columns():

@@ -10,19 +10,16 @@ integration alone or a wrongly signed/timed filter gives (tens of degrees).
 
 import csv
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
-LOG = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from real_data import ALFA_TLOG as LOG, require
 
 
 @pytest.fixture(scope="module")
 def replayed(tmp_path_factory):
-    if not LOG.exists():
-        pytest.skip(f"real data folder absent: {REAL}")
+    require(LOG)
     from companion.replay import replay_log
 
     out = tmp_path_factory.mktemp("ekf_real")

@@ -1,7 +1,6 @@
 """The virtual-sensor frontend: provider choice, chains with the AHRS lost, health,
 the real ArduPlane log."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,7 @@ from companion.estimators import EstimatorsConfig, VirtualSensorFrontend
 from companion.estimators.synthetic import Noise, circuit, kinematic_flight, run_pipeline
 from companion.health_types import HealthState, SensorHealth
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
-ALFA = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from real_data import ALFA_TLOG as ALFA, needs
 NOISE = Noise(accel_m_s2=0.05, gyro_rad_s=0.002, gps_vel_m_s=0.1, tas_m_s=0.1, baro_m=0.1,
               mag_gauss=0.002, quantise=True)
 
@@ -151,7 +149,7 @@ def test_bad_samples_do_not_crash():
     assert snaps and all(v is None for v in snaps[-1].values.values())
 
 
-@pytest.mark.skipif(not ALFA.exists(), reason=f"real log folder absent: {REAL}")
+@needs(ALFA)
 def test_real_arduplane_log_fills_every_estimator_column(tmp_path):
     from companion.replay import replay_log
     summary = replay_log(ALFA, tmp_path)
@@ -171,7 +169,7 @@ def test_real_arduplane_log_fills_every_estimator_column(tmp_path):
     assert est["roll_deg"]["rms_deg"] < 2.0  # the AHRS propagated with the gyro
 
 
-@pytest.mark.skipif(not ALFA.exists(), reason=f"real log folder absent: {REAL}")
+@needs(ALFA)
 def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path):
     import csv
     from companion.replay import replay_log

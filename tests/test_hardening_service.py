@@ -167,7 +167,7 @@ def test_status_queryable_survives_odd_queries():
     import json as _json
     import socket
 
-    zenoh = __import__("pytest").importorskip("zenoh")
+    import zenoh
     from companion.service.zenoh_feed import ZenohFeed, zenoh_config
 
     with socket.socket() as s:

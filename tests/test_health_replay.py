@@ -2,19 +2,14 @@
 cut at ~116 s included); an injected pitot blockage (airspeed:stuck) is detected,
 isolated, and the estimators that need airspeed stop producing values."""
 
-from pathlib import Path
-
 import pytest
 
 from companion.config import load_config
 from companion.health_types import SENSORS
-from companion.inject import parse_injections
 from companion.chain import SampleChain
+from companion.inject import parse_injections
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
-LOG = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
-
-pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"real log folder absent: {REAL}")
+from real_data import ALFA_TLOG as LOG, require
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +18,7 @@ def samples():
     from mavlink_bridge.logs import open_log
 
     decoder, out = Decoder(), []
-    source = open_log(LOG)
+    source = open_log(require(LOG))
     for msg, log_time in source:
         out.extend(decoder.decode(msg, log_time))
     source.close()

@@ -1,7 +1,6 @@
 """PrefilterComponent on synthetic IMU streams through the real core."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ from companion.prefilter import PrefilterConfig
 from companion.prefilter.component import PrefilterComponent
 from companion.samples import ImuSample
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+from real_data import ALFA_TLOG, require
 
 
 class Probe(Component):
@@ -126,9 +125,7 @@ def test_pipeline_has_the_prefilter_first():
 
 
 def test_real_log_imu_rate_degrades_to_passthrough():
-    tlogs = sorted(REAL.glob("*.tlog")) if REAL.exists() else []
-    if not tlogs:
-        pytest.skip(f"no real .tlog under {REAL}")
+    tlogs = [require(ALFA_TLOG)]
     from mavlink_bridge.decode import Decoder
     from mavlink_bridge.logs import open_log
 
@@ -141,8 +138,7 @@ def test_real_log_imu_rate_degrades_to_passthrough():
                 break
     finally:
         source.close()
-    if len(samples) < 50:
-        pytest.skip("too few RAW_IMU messages in the real log")
+    assert len(samples) >= 50, "too few RAW_IMU messages in the real log"
     samples.sort(key=lambda s: s.time_s)
     pre, probe, _ = _run(samples)
     assert 5.0 < pre.rate.rate_hz < 20.0  # the README's 10 Hz RAW_IMU

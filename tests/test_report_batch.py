@@ -8,12 +8,9 @@ import os
 import shutil
 from pathlib import Path
 
-import pytest
-
 from companion.batch import expand_inputs, index_row, output_dirs, run_batch, write_index
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
-ALFA = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from real_data import ALFA_TLOG as ALFA, needs
 
 
 def crash_on_bomb(log_path, out_dir, injections, config_path, report):
@@ -27,7 +24,7 @@ def crash_on_bomb(log_path, out_dir, injections, config_path, report):
     return {"log": log_path, "out_dir": out_dir, "status": "ok", "error": ""}
 
 
-@pytest.mark.skipif(not ALFA.exists(), reason=f"real log folder absent: {ALFA}")
+@needs(ALFA)
 def test_mixed_batch_flags_corrupt_logs(tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()

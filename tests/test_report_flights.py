@@ -11,8 +11,7 @@ import pytest
 from companion.report import render_report
 from test_report import accuracy_by_column, check_report_content
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
-ALFA = REAL / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from real_data import ALFA_TLOG as ALFA, require
 
 
 def _replay_and_render(log_path: Path, out_dir: Path, injections):
@@ -24,8 +23,7 @@ def _replay_and_render(log_path: Path, out_dir: Path, injections):
 
 @pytest.fixture(scope="module")
 def real_report(tmp_path_factory):
-    if not ALFA.exists():
-        pytest.skip(f"real log folder absent: {ALFA}")
+    require(ALFA)
     out_dir = tmp_path_factory.mktemp("alfa")
     return out_dir, _replay_and_render(ALFA, out_dir, ["ahrs:loss@60"])
 
@@ -90,7 +88,8 @@ def test_real_flight_report_is_reproducible(real_report, tmp_path):
 
 
 def test_simulated_flight_report(tmp_path):
-    sim = pytest.importorskip("companion.sim")
+    from companion import sim
+
     result = sim.simulate("pattern", duration_s=40.0, seed=3, out_path=tmp_path / "sim.tlog")
     out_dir = tmp_path / "out"
     html_path = _replay_and_render(Path(result.tlog_path), out_dir, ["ahrs:loss@20"])

@@ -11,12 +11,8 @@ from __future__ import annotations
 import math
 import time
 
-import pytest
-
 from real_data import ALFA_TLOG, require
 from test_service_helpers import free_port, start_fake_autopilot
-
-mavsdk = pytest.importorskip("mavsdk")
 
 TIMED = ("RAW_IMU", "ATTITUDE", "GPS_RAW_INT", "SCALED_PRESSURE")
 

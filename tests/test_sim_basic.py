@@ -86,7 +86,8 @@ def test_truth_rows_align_with_imu_messages(flight):
 
 
 def test_replays_through_companion_replay(flight, tmp_path):
-    replay = pytest.importorskip("companion.replay")
+    from companion import replay
+
     summary = replay.replay_log(flight.tlog_path, tmp_path / "replay")
     assert summary["bad_frames"] == 0 and summary["read_errors"] == 0
     assert summary["component_errors"] == {}

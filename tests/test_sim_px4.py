@@ -72,7 +72,8 @@ def test_timestamps_jitter_like_a_real_link(px4):
 
 
 def test_replays_through_the_pipeline(tmp_path):
-    replay = pytest.importorskip("companion.replay")
+    from companion import replay
+
     # a short flight: the pipeline runs every epoch at 250 Hz
     res = simulate("px4_highrate", duration_s=3.0, seed=9, out_path=tmp_path / "short.tlog")
     summary = replay.replay_log(res.tlog_path, tmp_path / "replay")
