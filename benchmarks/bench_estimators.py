@@ -31,7 +31,9 @@ sys.path.insert(0, str(ROOT))
 
 from companion.estimators.synthetic import Noise, circuit, kinematic_flight, run_pipeline  # noqa: E402
 
-REAL = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from benchmarks.real_data import alfa_tlog  # noqa: E402
+
+REAL = alfa_tlog()
 TABLE1 = {"roll_yaw_rate": 2.1, "roll_track_rate": 1.2, "roll_mag_heading_rate": 3.3,
           "pitch_accel": 1.6, "pitch_fpa_aoa": 2.7, "heading_gps_wind": 10.8, "track_wind": 13.4}
 SCORED = {"roll_yaw_rate": "roll", "roll_track_rate": "roll", "roll_mag_heading_rate": "roll",

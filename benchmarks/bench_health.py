@@ -38,7 +38,9 @@ from companion.config import load_config  # noqa: E402
 from companion.inject import parse_injections  # noqa: E402
 from companion.chain import SampleChain  # noqa: E402
 
-REAL_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from benchmarks.real_data import alfa_tlog  # noqa: E402
+
+REAL_LOG = alfa_tlog()
 HARD_MODES = ("loss", "stuck", "jump")
 #: sensor:mode=value; magnitudes are several times the simulated sensors' noise
 #: (sim noise, measured by the validators on clean flights: gyro ~0.004 rad/s,

@@ -13,6 +13,9 @@ component 191. Figures per speed, over the steady part of the run:
   equals the speed while the service keeps up, and falls short when input queues;
 * ``lag_growth_s``: how far the published autopilot time fell behind the input
   over the run (the backlog, in autopilot seconds; ~0 = keeping up);
+* ``input_msgs_per_s``: frames the fake autopilot reports it sent, over the wall
+  time from its start to its end (process start-up included, so slightly low);
+  ``log_msgs_per_s``: the given log's own message rate times the speed;
 * service CPU share, and the service's own counters from its Zenoh status
   queryable at the end (``inbox_dropped_oldest``: old frames dropped because the inbox
   was full; ``inbox_depth``/``inbox_depth_max``: the backlog in frames).
@@ -31,14 +34,28 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
-from test_service_helpers import (Client, free_ports, start_fake_autopilot, start_service,  # noqa: E402
-                                  stop, wait_tcp, write_config)
+from benchmarks.real_data import alfa_tlog  # noqa: E402
+from companion.testing.processes import (Client, free_ports, start_fake_autopilot,  # noqa: E402
+                                         start_service, stop, wait_tcp, write_config)
 
-DEFAULT_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
 OUR_COMP = 191
-LOG_RATE_MSG_S = 26183 / 132.4  # messages per second in the recorded log (1x)
+
+
+def log_message_rate(path: Path) -> float:
+    """Messages per second of log time in ``path`` (what the fake autopilot sends at 1x)."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    n, first, last = 0, None, None
+    while (msg := conn.recv_msg()) is not None:
+        stamp = getattr(msg, "_timestamp", None)
+        if msg.get_type() == "BAD_DATA" or stamp is None:
+            continue
+        n += 1
+        first = stamp if first is None else first
+        last = stamp
+    return n / (last - first) if n > 1 and last > first else float("nan")
 
 
 def cpu_seconds(pid: int) -> float:
@@ -73,6 +90,7 @@ def measure(args, speed: float) -> dict:
         for _ in range(5):
             client.hello()
             time.sleep(0.05)
+        autopilot_started = time.monotonic()
         autopilot = start_fake_autopilot(args.log, mav_port, work / "autopilot.json", "--start", "5",
                                          "--duration", str(args.seconds * speed + 5), "--speed", str(speed))
         cpu0, wall0 = cpu_seconds(service.pid), time.monotonic()
@@ -94,11 +112,16 @@ def measure(args, speed: float) -> dict:
         if autopilot is not None:
             autopilot.terminate()
             autopilot.wait(timeout=10)
+            autopilot_s = time.monotonic() - autopilot_started
         code = stop(service)
         if client is not None:
             client.close()
     steady = [a for a in att if a[0] >= att[0][0] + 2.0] if att else []
-    out = {"speed": speed, "input_msgs_per_s": round(LOG_RATE_MSG_S * speed), "wall_s": round(wall, 1),
+    report = work / "autopilot.json"
+    sent = json.loads(report.read_text()).get("sent") if report.exists() else None
+    out = {"speed": speed,
+           "input_msgs_per_s": round(sent / autopilot_s) if sent and autopilot is not None else None,
+           "log_msgs_per_s": round(args.log_rate * speed), "wall_s": round(wall, 1),
            "attitude_messages": len(att), "service_exit_code": code,
            "service_cpu_share": round(cpu / wall, 3)}
     if len(steady) >= 3:
@@ -125,9 +148,10 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=20.0, help="measured wall time per speed")
     p.add_argument("--speeds", type=float, nargs="+", default=[1.0, 5.0])
-    p.add_argument("--log", type=Path, default=DEFAULT_LOG)
+    p.add_argument("--log", type=Path, default=alfa_tlog())
     p.add_argument("--workdir", type=Path, default=Path("/tmp/companion_bench_load"))
     args = p.parse_args()
+    args.log_rate = log_message_rate(args.log)
     runs = [measure(args, s) for s in args.speeds]
     result = {"benchmark": "load", "log": args.log.name, "runs": runs}
     base = runs[0]

@@ -26,7 +26,9 @@ from pymavlink import mavutil  # noqa: E402
 
 from companion.replay import replay_log  # noqa: E402
 
-DEFAULT_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from benchmarks.real_data import alfa_tlog  # noqa: E402
+
+DEFAULT_LOG = alfa_tlog()
 
 
 def bare_read(path: Path) -> tuple[int, float]:

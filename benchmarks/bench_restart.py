@@ -28,12 +28,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
-from test_service_helpers import (Client, env, free_ports, start_fake_autopilot,  # noqa: E402
-                                  start_service, stop, write_config)
+from benchmarks.real_data import alfa_tlog  # noqa: E402
+from companion.testing.processes import (Client, env, free_ports, start_fake_autopilot,  # noqa: E402
+                                         start_service, stop, write_config)
 
-DEFAULT_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+DEFAULT_LOG = alfa_tlog()
 OUR_COMP = 191
 
 

@@ -45,7 +45,9 @@ from companion.chain import SampleChain  # noqa: E402
 from mavlink_bridge.decode import Decoder  # noqa: E402
 from mavlink_bridge.logs import open_log  # noqa: E402
 
-DEFAULT_LOG = ROOT.parent / "shared" / "data" / "real" / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
+from benchmarks.real_data import alfa_tlog  # noqa: E402
+
+DEFAULT_LOG = alfa_tlog()
 
 
 def decode_once(path: Path):

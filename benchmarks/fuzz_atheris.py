@@ -12,7 +12,7 @@ Each input is split by its first byte into one of four targets:
 3. samples built straight from the input (any floats) → time base → chain
 
 Oracle: no exception escapes; every decoded sample passes the test suite's sanity
-check (tests/test_fuzz_frames.py); every output value is finite or None; epoch
+check (companion.testing.mavlink_frames); every output value is finite or None; epoch
 times strictly increase. A violation is a "crash": recorded (signature, count, the
 input saved under ``--crashes``) and fuzzing goes on. The fuzzer runs in a child
 process (libFuzzer ends it by exit()); the parent prints JSON: executions, exec/s,
@@ -39,7 +39,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
 STATS = {"executions": 0, "by_target": [0, 0, 0, 0], "crashes": {}}
 
@@ -64,7 +63,8 @@ def child(args) -> None:
         from mavlink_bridge.decode import Decoder
         from mavlink_bridge.logs import open_log
     from pymavlink.dialects.v20 import ardupilotmega as mav2
-    from test_fuzz_frames import CLASS_BY_NAME, DECODED_TYPES, INT_RANGE, pack, sample_problems
+    from companion.testing.mavlink_frames import (CLASS_BY_NAME, DECODED_TYPES, INT_RANGE, pack,
+                                                  sample_problems)
 
     import logging
     logging.disable(logging.CRITICAL)
