@@ -3,7 +3,7 @@
 Prints one JSON object:
 * ``simulated``: per scenario (10 Hz ArduPlane-like and >= 50 Hz PX4-like IMU, via
   ``companion.sim.simulate``), with all sensors and with ``ahrs:loss`` mid-flight:
-  RMS error vs the simulator's truth, availability, and the ratio to paper 000
+  RMS error vs the simulator's truth, availability, and the ratio to Kosacki & Tomczyk
   Table 1 (< 1 = better than the paper);
 * ``synthetic``: the same on the kinematic circuit of ``companion.estimators.synthetic``
   (exact truth, white noise), 10 Hz and 50 Hz;

@@ -9,7 +9,7 @@
   interpolate, rows wait (in a small queue) until the next recorded sample.
 * ``ref_track_deg`` / ``ref_groundspeed_m_s`` are the recorded GPS course and ground
   speed (primary receiver, before injection), interpolated the same way: the reference
-  for the track and ground-speed estimators (paper 000 §2.6), which stand in for a lost
+  for the track and ground-speed estimators (Kosacki & Tomczyk §2.6), which stand in for a lost
   GPS.
 * Errors are wrapped to (-180, 180] degrees before scoring; speeds are scored in m/s
   (``rms_m_s``, ``max_m_s``).

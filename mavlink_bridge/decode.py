@@ -118,7 +118,7 @@ def _wrap_2pi(angle: float) -> float:
 
 
 def euler_from_quaternion(w: float, x: float, y: float, z: float):
-    """ZYX Euler angles from a unit quaternion (paper 000 eq. 5)."""
+    """ZYX Euler angles from a unit quaternion (Kosacki & Tomczyk eq. 5)."""
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not math.isfinite(norm) or norm < 1e-6:
         raise RejectedValue("degenerate quaternion")

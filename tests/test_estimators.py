@@ -1,4 +1,4 @@
-"""Each estimator of paper 000 §2.1-2.7 (and the companions) on exact synthetic truth."""
+"""Each estimator of Kosacki & Tomczyk §2.1-2.7 (and the companions) on exact synthetic truth."""
 
 import math
 

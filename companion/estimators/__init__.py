@@ -1,4 +1,4 @@
-"""Analytical-redundancy estimators (paper 000 §2.1–2.7) and the virtual-sensor frontend.
+"""Analytical-redundancy estimators (Kosacki & Tomczyk §2.1–2.7) and the virtual-sensor frontend.
 
 One module per estimator; :mod:`.signals` holds the shared derivatives and
 helpers; :mod:`.frontend` picks the best provider per quantity.

@@ -2,7 +2,7 @@
 
 The autopilot's attitude often arrives slowly (ATTITUDE at 2.5 Hz in the ArduPlane
 log); between its samples the last attitude is carried forward with the body rates
-through the Euler kinematics of paper 000 eq. (1). Each new AHRS sample resets it,
+through the Euler kinematics of Kosacki & Tomczyk eq. (1). Each new AHRS sample resets it,
 so the gyro's bias only acts over one AHRS period. The AHRS counts as present for
 ``max_age_s`` after its last sample; after that it is gone (no stale values).
 """

@@ -24,9 +24,9 @@ PROVIDERS = {
 class EstimatorsConfig:
     """Section ``[estimators]``: provider order per quantity and validity thresholds."""
 
-    # --- frontend: ordered providers per quantity (default order: paper 000 Table 1,
+    # --- frontend: ordered providers per quantity (default order: Kosacki & Tomczyk Table 1,
     # best accuracy first, hardware AHRS / GPS first while healthy). "ekf" is the
-    # independent attitude EKF (companion.ekf): paper 000 Fig. 1 "version B", a
+    # independent attitude EKF (companion.ekf): Kosacki & Tomczyk Fig. 1 "version B", a
     # second attitude module ahead of the analytical estimates; for heading it
     # follows §2.7, which is better while GPS and wind are good ---------------
     roll_providers: Tuple[str, ...] = ("ahrs", "ekf", "roll_track_rate", "roll_yaw_rate",

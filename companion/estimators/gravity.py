@@ -1,6 +1,6 @@
 """Companions: roll and pitch from the gravity direction in steady flight.
 
-Not in paper 000; the classic accelerometer levelling a user expects as a last
+Not in Kosacki & Tomczyk; the classic accelerometer levelling a user expects as a last
 resort. In unaccelerated flight the specific force is −g expressed in body axes:
 f = (g sinΘ, −g sinΦ cosΘ, −g cosΦ cosΘ), so
 
@@ -43,7 +43,7 @@ def _gravity_sigma(x, c) -> float:
 class RollGravity(Estimator):
     name = "roll_gravity"
     channel = Channel("roll_gravity", "rad",
-                      "roll from the gravity direction, steady unaccelerated flight only (companion, not paper 000)",
+                      "roll from the gravity direction, steady unaccelerated flight only (companion, not Kosacki & Tomczyk)",
                       "roll", "e_r_grav")
     sensors = ("imu", "accel", "gyro")
     signals = ("specific_force", "gyro (steadiness)")
@@ -60,7 +60,7 @@ class RollGravity(Estimator):
 class PitchGravity(Estimator):
     name = "pitch_gravity"
     channel = Channel("pitch_gravity", "rad",
-                      "pitch from the gravity direction, steady unaccelerated flight only (companion, not paper 000)",
+                      "pitch from the gravity direction, steady unaccelerated flight only (companion, not Kosacki & Tomczyk)",
                       "pitch", "e_p_grav")
     sensors = ("imu", "accel", "gyro")
     signals = ("specific_force", "gyro (steadiness)")

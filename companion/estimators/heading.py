@@ -5,7 +5,7 @@ using the ground speed, the track angle and wind speed components" — i.e. eq. 
 solved for the air velocity: V_air = v_GPS − U, Ψ_E = atan2(V_air,E, V_air,N). Needs
 no airspeed, magnetometer or gyro; its error is the wind error over the airspeed.
 
-Companions (clearly not paper 000):
+Companions (clearly not Kosacki & Tomczyk):
 * ``heading_gps_course`` — the GPS course itself, used when no wind is known; it
   is off by the crab angle (asin(crosswind / V)).
 * ``heading_mag`` — the tilt-compensated magnetometer heading (with the frontend's
@@ -27,7 +27,7 @@ from .base import Estimator, rss
 class HeadingGpsWind(Estimator):
     name = "heading_gps_wind"
     channel = Channel("heading_gps_wind", "rad_2pi",
-                      "heading from GPS ground velocity minus learned wind (paper 000 §2.7)",
+                      "heading from GPS ground velocity minus learned wind (Kosacki & Tomczyk §2.7)",
                       "yaw", "e_h_gpsw")
     sensors = ("gps",)
     signals = ("gps velocity N/E", "learned wind")
@@ -50,7 +50,7 @@ class HeadingGpsWind(Estimator):
 class HeadingGpsCourse(Estimator):
     name = "heading_gps_course"
     channel = Channel("heading_gps_course", "rad_2pi",
-                      "heading := GPS course, wind unknown; off by the crab angle (companion, not paper 000)",
+                      "heading := GPS course, wind unknown; off by the crab angle (companion, not Kosacki & Tomczyk)",
                       "yaw", "e_h_cog")
     sensors = ("gps",)
     signals = ("gps course", "gps ground speed")
@@ -67,7 +67,7 @@ class HeadingGpsCourse(Estimator):
 class HeadingMag(Estimator):
     name = "heading_mag"
     channel = Channel("heading_mag", "rad_2pi",
-                      "tilt-compensated magnetometer heading + learned declination (companion, not paper 000)",
+                      "tilt-compensated magnetometer heading + learned declination (companion, not Kosacki & Tomczyk)",
                       "yaw", "e_h_mag")
     sensors = ("mag",)
     signals = ("mag field", "roll/pitch (frontend)", "ahrs heading (offset learning)")

@@ -31,7 +31,7 @@ from .base import Estimator, rss
 class PitchAccel(Estimator):
     name = "pitch_accel"
     channel = Channel("pitch_accel", "rad",
-                      "pitch from longitudinal specific force and dTAS/dt (paper 000 §2.1, eq. 6)",
+                      "pitch from longitudinal specific force and dTAS/dt (Kosacki & Tomczyk §2.1, eq. 6)",
                       "pitch", "e_p_acc")
     sensors = ("imu", "accel")  # + airspeed or GPS, gated through the inputs
     signals = ("specific_force_x", "tas", "dtas_dt or GPS acceleration",

@@ -33,7 +33,7 @@ from .base import Estimator, rss
 class PitchFpaAoa(Estimator):
     name = "pitch_fpa_aoa"
     channel = Channel("pitch_fpa_aoa", "rad",
-                      "pitch = flight-path angle (baro dH/dt, TAS) + learned AoA (paper 000 §2.2, eq. 7-10)",
+                      "pitch = flight-path angle (baro dH/dt, TAS) + learned AoA (Kosacki & Tomczyk §2.2, eq. 7-10)",
                       "pitch", "e_p_fpa")
     sensors = ("baro", "airspeed", "imu", "accel")
     signals = ("dH_dt (baro)", "tas", "ias", "specific_force_z", "ahrs_pitch (learning)")

@@ -20,7 +20,7 @@ from .base import Estimator, rss
 class RollMagHeadingRate(Estimator):
     name = "roll_mag_heading_rate"
     channel = Channel("roll_mag_heading_rate", "rad",
-                      "roll from tilt-compensated magnetic heading rate and TAS (paper 000 §2.5, eq. 14)",
+                      "roll from tilt-compensated magnetic heading rate and TAS (Kosacki & Tomczyk §2.5, eq. 14)",
                       "roll", "e_r_mag")
     sensors = ("mag", "airspeed")
     signals = ("mag heading rate", "tas", "roll/pitch (frontend, tilt compensation)")

@@ -25,7 +25,7 @@ from .base import Estimator, rss
 class RollTrackRate(Estimator):
     name = "roll_track_rate"
     channel = Channel("roll_track_rate", "rad",
-                      "roll from GPS track-angle rate and ground speed (paper 000 §2.4, eq. 13)",
+                      "roll from GPS track-angle rate and ground speed (Kosacki & Tomczyk §2.4, eq. 13)",
                       "roll", "e_r_trk")
     sensors = ("gps",)
     signals = ("gps course rate", "gps ground speed", "gyro p (steadiness check, optional)")

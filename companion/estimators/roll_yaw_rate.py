@@ -32,7 +32,7 @@ from .base import Estimator, rss
 class RollYawRate(Estimator):
     name = "roll_yaw_rate"
     channel = Channel("roll_yaw_rate", "rad",
-                      "roll from body yaw/pitch rates and speed in a steady turn (paper 000 §2.3, eq. 11-12 corrected)",
+                      "roll from body yaw/pitch rates and speed in a steady turn (Kosacki & Tomczyk §2.3, eq. 11-12 corrected)",
                       "roll", "e_r_yaw")
     sensors = ("imu", "gyro")
     signals = ("gyro q, r", "tas (else gps ground speed)", "pitch (frontend)")

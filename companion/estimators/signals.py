@@ -1,4 +1,4 @@
-"""Shared signal helpers for the analytical-redundancy estimators (paper 000 §2).
+"""Shared signal helpers for the analytical-redundancy estimators (Kosacki & Tomczyk §2).
 
 Plain-float math only: these run for every sample and every output epoch.
 
@@ -116,7 +116,7 @@ class WindowDerivative:
 
 
 def euler_rates(roll: float, pitch: float, p: float, q: float, r: float):
-    """Euler-angle rates from body rates, paper 000 eq. (1)."""
+    """Euler-angle rates from body rates, Kosacki & Tomczyk eq. (1)."""
     sr, cr = math.sin(roll), math.cos(roll)
     cp = math.cos(pitch)
     if abs(cp) < 1e-3:

@@ -6,7 +6,7 @@ piecewise-constant TAS, turn rate and flight-path angle (smoothly blended), flow
 steady wind, with an angle of attack that follows the lift law
 α = α0 + B·n/V² (n = load factor). Everything else — attitude, body rates, specific
 force, magnetic field, GPS velocity, pressures — follows from kinematics, so the
-estimators of paper 000 can be checked against exact expectations. Optional white
+estimators of Kosacki & Tomczyk can be checked against exact expectations. Optional white
 noise and quantisation (GPS course in cdeg, …) make them earn their keep.
 """
 

@@ -90,7 +90,7 @@ def _eq15_inputs_missing(x, c):
 class TrackWind(Estimator):
     name = "track_wind"
     channel = Channel("track_wind", "rad_2pi",
-                      "track from TAS, heading and learned wind (paper 000 §2.6, eq. 15, sin/cos corrected)",
+                      "track from TAS, heading and learned wind (Kosacki & Tomczyk §2.6, eq. 15, sin/cos corrected)",
                       None, "e_trk_w")
     sensors = ("airspeed",)
     signals = ("tas", "heading (AHRS or magnetometer)", "learned wind")
@@ -114,7 +114,7 @@ class TrackWind(Estimator):
 class GroundspeedWind(Estimator):
     name = "groundspeed_wind"
     channel = Channel("groundspeed_wind", "m_s",
-                      "ground speed from TAS, heading and learned wind (paper 000 §2.6, eq. 15)",
+                      "ground speed from TAS, heading and learned wind (Kosacki & Tomczyk §2.6, eq. 15)",
                       None, "e_gs_w")
     sensors = ("airspeed",)
     signals = ("tas", "heading (AHRS or magnetometer)", "learned wind")

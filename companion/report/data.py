@@ -226,7 +226,7 @@ def wrap_deg(values: np.ndarray) -> np.ndarray:
 
 
 #: axes measured by GPS: without a ref_ column, the virtual output while its source is
-#: GPS is the measurement (paper 000 scores §2.6 against the GPS track)
+#: GPS is the measurement (Kosacki & Tomczyk scores §2.6 against the GPS track)
 GPS_MEASURED = {"track": ("track_deg", "track_source"), "groundspeed": ("groundspeed_m_s", "groundspeed_source")}
 
 

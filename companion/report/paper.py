@@ -21,7 +21,7 @@ CITATION = ("Kosacki K., Tomczyk A. (2022), \u201cApplication of analytical redu
 
 @dataclass(frozen=True)
 class PaperRow:
-    """One row of paper 000 Table 1 and the estimate column that implements it."""
+    """One row of Kosacki & Tomczyk Table 1 and the estimate column that implements it."""
 
     number: int
     variable: str  # "Roll angle", "Pitch angle", ...
@@ -30,7 +30,7 @@ class PaperRow:
     column: str  # estimates.csv column of our implementation
 
 
-#: Table 1 of paper 000, in its own row order.
+#: Table 1 of Kosacki & Tomczyk, in its own row order.
 TABLE_1: Tuple[PaperRow, ...] = (
     PaperRow(1, "Roll angle", "2.3", 2.1, "roll_yaw_rate_deg"),
     PaperRow(2, "Roll angle", "2.4", 1.2, "roll_track_rate_deg"),
@@ -47,10 +47,10 @@ OTHER_SECTIONS = {
     "roll_deg": ("Roll angle", "virtual output"),
     "pitch_deg": ("Pitch angle", "virtual output"),
     "heading_deg": ("Heading", "virtual output"),
-    "ekf_roll_deg": ("Roll angle", "001 ch.5 EKF"),
-    "ekf_pitch_deg": ("Pitch angle", "001 ch.5 EKF"),
-    "ekf_yaw_deg": ("Heading", "001 ch.5 EKF"),
-    "groundspeed_wind_m_s": ("Ground speed", "000 \u00a72.6"),
+    "ekf_roll_deg": ("Roll angle", "Alam thesis ch.5 EKF"),
+    "ekf_pitch_deg": ("Pitch angle", "Alam thesis ch.5 EKF"),
+    "ekf_yaw_deg": ("Heading", "Alam thesis ch.5 EKF"),
+    "groundspeed_wind_m_s": ("Ground speed", "Kosacki & Tomczyk \u00a72.6"),
     "roll_gravity_deg": ("Roll angle", "companion: gravity direction"),
     "pitch_gravity_deg": ("Pitch angle", "companion: gravity direction"),
     "heading_gps_course_deg": ("Heading", "companion: GPS course"),

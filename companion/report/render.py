@@ -50,7 +50,7 @@ def accuracy_rows(outputs: ReplayOutputs) -> List[dict]:
     for paper in TABLE_1:
         entry = scored.get(paper.column)
         rows.append(dict(number=str(paper.number), variable=paper.variable,
-                         section=f"000 \u00a7{paper.section}", column=paper.column,
+                         section=f"Kosacki & Tomczyk \u00a7{paper.section}", column=paper.column,
                          paper_rms=paper.rms_deg, entry=entry,
                          status=("scored" if isinstance(entry, dict) else
                                  "not scored" if paper.column in present else "not in this replay")))
@@ -87,7 +87,7 @@ def _accuracy_table(outputs: ReplayOutputs) -> str:
                  html.text_cell(unit), html.text_cell(r["status"])]
         body.append(html.row(cells, "" if r["status"] == "scored" else "missing"))
     headers = ["No", "Estimated variable", "Algorithm (section)", "Column", "RMS error (this replay)",
-               "RMS error (paper 000 Table 1) [deg]", "Max |error|", "Availability", "Unit", "Status"]
+               "RMS error (Kosacki & Tomczyk Table 1) [deg]", "Max |error|", "Availability", "Unit", "Status"]
     return html.table(headers, body, table_id="accuracy")
 
 
@@ -198,7 +198,7 @@ def render_report(out_dir: Path) -> Path:
             ["fault", "start (time_boot_s)", "end (time_boot_s)"],
             [html.row([html.text_cell(i.label), html.num_cell(i.start_s, 3), html.num_cell(i.end_s, 3)])
              for i in injections], table_id="injections"))
-    parts.append("<h2>Accuracy (layout of paper 000 Table 1)</h2>" + _accuracy_table(outputs)
+    parts.append("<h2>Accuracy (layout of Kosacki &amp; Tomczyk's Table 1)</h2>" + _accuracy_table(outputs)
                  + f'<p class="note">Our columns: RMS, max error and availability exactly as in '
                  f"<code>summary.json</code> (errors against the recorded autopilot attitude). "
                  f"Paper column: {html.esc(CITATION)} (flight tests of a light aircraft at 10 Hz; "
