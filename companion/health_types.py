@@ -12,6 +12,8 @@ SENSORS: Tuple[str, ...] = ("imu", "accel", "gyro", "mag", "gps", "airspeed", "b
 
 
 class HealthState(str, Enum):
+    """A sensor's health state, as written to health_<sensor> columns and events."""
+
     OK = "ok"
     SUSPECT = "suspect"
     FAILED = "failed"
@@ -26,6 +28,8 @@ class HealthState(str, Enum):
 
 @dataclass(frozen=True)
 class SensorHealth:
+    """One sensor's verdict: state, confidence, flags and the reason in words."""
+
     sensor: str
     state: HealthState = HealthState.UNKNOWN
     confidence: float = 1.0

@@ -58,6 +58,8 @@ class InjectionSpecError(ValueError):
 
 @dataclass(frozen=True)
 class Injection:
+    """One parsed ``--inject`` fault: sensor, mode, value and time window."""
+
     sensor: str
     mode: str
     value: Optional[float]

@@ -42,6 +42,8 @@ LOG_BACKSTEP_S = 5.0
 
 
 class TimeAligner:
+    """Orders every stream's samples in one monotonic autopilot time (jitter, reordering, jumps, reboots)."""
+
     def __init__(self, reorder_window_s: float = 0.2, max_forward_jump_s: float = 5.0,
                  reboot_backstep_s: float = 1.0, max_log_jump_s: float = 3600.0):
         self.reorder_window_s = reorder_window_s

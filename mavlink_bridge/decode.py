@@ -87,7 +87,7 @@ class DecodeStats:
 
 
 class RejectedValue(ValueError):
-    pass
+    """A decoded field outside its physical range or not finite (counted, never fatal)."""
 
 
 def _finite(*values) -> None:

@@ -28,6 +28,8 @@ DEG = math.pi / 180.0
 
 
 class UlogSource:
+    """Reads a PX4 ULog file (pyulog) as the same typed samples the MAVLink decoder makes."""
+
     kind = "ulg"
 
     def __init__(self, path: Path):

@@ -19,6 +19,8 @@ from ..config import register_section
 
 @dataclass(frozen=True)
 class EkfConfig:
+    """Section ``[ekf]``: the independent AHRS's noise, gating and dynamics-detection settings
+    (Alam thesis ch. 5, App. A.2)."""
     #: run the independent AHRS at all
     enabled: bool = True
 

@@ -24,6 +24,9 @@ DEG = math.pi / 180.0
 
 
 class DynamicsDetector:
+    """Decides from accel norm, gyro and heading rate over a window whether the aircraft is
+    manoeuvring (accelerometer aiding off)."""
+
     def __init__(self, config: EkfConfig = EkfConfig()) -> None:
         self.window_s = config.dyn_window_s
         self.accel_threshold_m_s2 = config.dyn_accel_threshold_g * G0

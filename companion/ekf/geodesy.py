@@ -14,6 +14,8 @@ WGS84_E2 = 6.69437999014e-3
 
 
 class LocalTangentPlane:
+    """Converts geodetic latitude/longitude/altitude to NED metres about a fixed origin, and back."""
+
     def __init__(self, lat_rad: float, lon_rad: float, alt_m: float) -> None:
         self.lat0 = lat_rad
         self.lon0 = lon_rad

@@ -22,6 +22,8 @@ from .config import EkfConfig
 
 
 class GnssValidator:
+    """Rejects GNSS fixes that jump away from a polynomial fit of the recent track."""
+
     def __init__(self, config: EkfConfig = EkfConfig()) -> None:
         self.window_s = config.gnss_validation_window_s
         self.threshold_m = config.gnss_validation_threshold_m

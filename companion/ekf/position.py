@@ -42,6 +42,8 @@ class _PosVelFilter(ExtendedKalmanFilter):
 
 
 class PositionEkf:
+    """Position/velocity/accelerometer-bias EKF driven by the attitude and aided by GNSS."""
+
     def __init__(self, config: EkfConfig = EkfConfig()) -> None:
         self.config = config
         self._q_base = np.diag([config.pos_q_pos_m ** 2] * 3

@@ -28,6 +28,8 @@ DEG = math.pi / 180.0
 
 @dataclass(frozen=True)
 class Segment:
+    """One leg of a synthetic EKF test flight: duration, turn rate, climb angle, speed."""
+
     duration_s: float
     turn_rate_deg_s: float = 0.0
     climb_deg: float = 0.0
@@ -50,6 +52,8 @@ class Vibration:
 
 @dataclass(frozen=True)
 class SensorErrors:
+    """Biases and noise put on the synthetic IMU and GPS samples."""
+
     gyro_bias_rad_s: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     accel_bias_m_s2: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_noise_rad_s: float = 0.002
@@ -62,6 +66,8 @@ class SensorErrors:
 
 @dataclass
 class SyntheticFlight:
+    """A synthetic flight for the EKF tests: IMU and GPS samples with their exact truth."""
+
     imu: List[ImuSample]
     gps: List[GpsSample]
     truth: Dict[str, np.ndarray]

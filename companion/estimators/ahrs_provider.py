@@ -19,6 +19,8 @@ AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
 
 
 class AhrsTracker:
+    """The autopilot's attitude as a provider, propagated with the gyros between its samples."""
+
     def __init__(self, max_age_s: float = 0.6, propagate: bool = True,
                  max_step_s: float = 0.25):
         self.max_age_s = max_age_s

@@ -41,6 +41,8 @@ def _gravity_sigma(x, c) -> float:
 
 
 class RollGravity(Estimator):
+    """Roll from the gravity direction in steady unaccelerated flight (accelerometer levelling)."""
+
     name = "roll_gravity"
     channel = Channel("roll_gravity", "rad",
                       "roll from the gravity direction, steady unaccelerated flight only (companion, not Kosacki & Tomczyk)",
@@ -58,6 +60,8 @@ class RollGravity(Estimator):
 
 
 class PitchGravity(Estimator):
+    """Pitch from the gravity direction in steady unaccelerated flight (accelerometer levelling)."""
+
     name = "pitch_gravity"
     channel = Channel("pitch_gravity", "rad",
                       "pitch from the gravity direction, steady unaccelerated flight only (companion, not Kosacki & Tomczyk)",

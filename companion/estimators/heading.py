@@ -25,6 +25,8 @@ from .base import Estimator, rss
 
 
 class HeadingGpsWind(Estimator):
+    """Heading from the GPS ground velocity minus the learned wind (Kosacki & Tomczyk §2.7)."""
+
     name = "heading_gps_wind"
     channel = Channel("heading_gps_wind", "rad_2pi",
                       "heading from GPS ground velocity minus learned wind (Kosacki & Tomczyk §2.7)",
@@ -48,6 +50,8 @@ class HeadingGpsWind(Estimator):
 
 
 class HeadingGpsCourse(Estimator):
+    """Heading taken as the GPS course while no wind is known (off by the crab angle)."""
+
     name = "heading_gps_course"
     channel = Channel("heading_gps_course", "rad_2pi",
                       "heading := GPS course, wind unknown; off by the crab angle (companion, not Kosacki & Tomczyk)",
@@ -65,6 +69,8 @@ class HeadingGpsCourse(Estimator):
 
 
 class HeadingMag(Estimator):
+    """Tilt-compensated magnetometer heading plus the calibrated or learned declination."""
+
     name = "heading_mag"
     channel = Channel("heading_mag", "rad_2pi",
                       "tilt-compensated magnetometer heading + learned declination (companion, not Kosacki & Tomczyk)",

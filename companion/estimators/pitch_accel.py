@@ -29,6 +29,8 @@ from .base import Estimator, rss
 
 
 class PitchAccel(Estimator):
+    """Pitch from the longitudinal specific force corrected by dTAS/dt (Kosacki & Tomczyk §2.1, eq. 6)."""
+
     name = "pitch_accel"
     channel = Channel("pitch_accel", "rad",
                       "pitch from longitudinal specific force and dTAS/dt (Kosacki & Tomczyk §2.1, eq. 6)",

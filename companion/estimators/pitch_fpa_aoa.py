@@ -31,6 +31,8 @@ from .base import Estimator, rss
 
 
 class PitchFpaAoa(Estimator):
+    """Pitch as flight-path angle plus learned angle of attack (Kosacki & Tomczyk §2.2, eqs. 7-10)."""
+
     name = "pitch_fpa_aoa"
     channel = Channel("pitch_fpa_aoa", "rad",
                       "pitch = flight-path angle (baro dH/dt, TAS) + learned AoA (Kosacki & Tomczyk §2.2, eq. 7-10)",

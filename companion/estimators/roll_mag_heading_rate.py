@@ -18,6 +18,8 @@ from .base import Estimator, rss
 
 
 class RollMagHeadingRate(Estimator):
+    """Roll from the magnetic-heading rate and TAS (Kosacki & Tomczyk §2.5, eq. 14)."""
+
     name = "roll_mag_heading_rate"
     channel = Channel("roll_mag_heading_rate", "rad",
                       "roll from tilt-compensated magnetic heading rate and TAS (Kosacki & Tomczyk §2.5, eq. 14)",

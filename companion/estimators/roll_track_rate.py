@@ -23,6 +23,8 @@ from .base import Estimator, rss
 
 
 class RollTrackRate(Estimator):
+    """Roll from the GPS track-angle rate and ground speed (Kosacki & Tomczyk §2.4, eq. 13)."""
+
     name = "roll_track_rate"
     channel = Channel("roll_track_rate", "rad",
                       "roll from GPS track-angle rate and ground speed (Kosacki & Tomczyk §2.4, eq. 13)",

@@ -30,6 +30,8 @@ from .base import Estimator, rss
 
 
 class RollYawRate(Estimator):
+    """Roll from the body yaw/pitch rates and speed in a steady turn (Kosacki & Tomczyk §2.3, eqs. 11-12)."""
+
     name = "roll_yaw_rate"
     channel = Channel("roll_yaw_rate", "rad",
                       "roll from body yaw/pitch rates and speed in a steady turn (Kosacki & Tomczyk §2.3, eq. 11-12 corrected)",

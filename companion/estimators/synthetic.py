@@ -23,6 +23,8 @@ from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSa
 
 @dataclass(frozen=True)
 class Segment:
+    """One leg of a synthetic estimator test flight: duration, TAS, turn rate, flight-path angle."""
+
     duration_s: float
     tas_m_s: float = 25.0
     turn_rate_rad_s: float = 0.0  # of the air-velocity direction (≈ heading rate)
@@ -31,6 +33,8 @@ class Segment:
 
 @dataclass
 class Noise:
+    """White noise put on the synthetic sensor samples (σ per sensor)."""
+
     accel_m_s2: float = 0.0
     gyro_rad_s: float = 0.0
     gps_vel_m_s: float = 0.0
@@ -42,6 +46,8 @@ class Noise:
 
 @dataclass
 class SyntheticFlight:
+    """A kinematic synthetic flight for the estimator tests: samples and their exact truth."""
+
     samples: List[object]
     truth: Dict[str, np.ndarray]
 

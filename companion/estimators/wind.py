@@ -88,6 +88,8 @@ def _eq15_inputs_missing(x, c):
 
 
 class TrackWind(Estimator):
+    """Track over ground from TAS, heading and the learned wind (Kosacki & Tomczyk §2.6, eq. 15)."""
+
     name = "track_wind"
     channel = Channel("track_wind", "rad_2pi",
                       "track from TAS, heading and learned wind (Kosacki & Tomczyk §2.6, eq. 15, sin/cos corrected)",
@@ -112,6 +114,8 @@ class TrackWind(Estimator):
 
 
 class GroundspeedWind(Estimator):
+    """Ground speed from TAS, heading and the learned wind (Kosacki & Tomczyk §2.6, eq. 15)."""
+
     name = "groundspeed_wind"
     channel = Channel("groundspeed_wind", "m_s",
                       "ground speed from TAS, heading and learned wind (Kosacki & Tomczyk §2.6, eq. 15)",

@@ -27,6 +27,8 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class AccelSeries:
+    """Raw and pre-filtered specific force over time, for the report's spectrogram."""
+
     time_s: np.ndarray  # autopilot time
     raw: np.ndarray  # (N, 3) m/s², body FRD
     filtered: np.ndarray  # (N, 3)

@@ -52,6 +52,8 @@ _REFERENCE_AXIS = {"roll": "roll", "pitch": "pitch", "yaw": "heading", "heading"
 
 @dataclass
 class Estimator:
+    """One scored estimate column of a replay and the quantity it stands for."""
+
     column: str
     axis: str  # roll / pitch / heading / track / groundspeed
     unit: str  # "deg" or "m_s"

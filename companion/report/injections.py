@@ -19,6 +19,8 @@ _SPEC = re.compile(r"^\s*(?P<sensor>\w+):(?P<mode>\w+)(?:=(?P<value>[^@]+))?"
 
 @dataclass(frozen=True)
 class DrawnInjection:
+    """An injection window as the report's plots shade it."""
+
     label: str
     start_s: float  # autopilot time (time_boot_s)
     end_s: Optional[float]  # None = until the end of the log

@@ -29,6 +29,8 @@ def clamp(x: float, lo: float, hi: float) -> float:
 
 @dataclass
 class Guidance:
+    """What the simulated autopilot is asked to hold: heading, altitude, airspeed, mode."""
+
     heading_rad: float
     alt_m: float
     ias_m_s: float
@@ -38,6 +40,8 @@ class Guidance:
 
 
 class Autopilot:
+    """The simulator's small PID autopilot: guidance in, JSBSim control surfaces and throttle out."""
+
     MAX_BANK = math.radians(25.0)
 
     def __init__(self):

@@ -31,6 +31,7 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class SimSection:
+    """Scenario ``[sim]``: integration and control rates, boot time."""
     #: fixed JSBSim integration rate; every sensor rate must divide it
     integration_hz: float = 200.0
     #: autopilot control-loop rate (a divisor of integration_hz)
@@ -47,6 +48,8 @@ class SimSection:
 
 @dataclass(frozen=True)
 class InitialSection:
+    """Scenario ``[initial]``: where and how the flight starts."""
+
     lat_deg: float = 47.3977
     lon_deg: float = 8.5456
     alt_msl_m: float = 900.0
@@ -60,6 +63,8 @@ class InitialSection:
 
 @dataclass(frozen=True)
 class WindLayer:
+    """A steady wind at one altitude (interpolated between layers)."""
+
     alt_msl_m: float = 0.0
     speed_m_s: float = 0.0
     #: direction the wind blows FROM, degrees true (meteorological convention)
@@ -68,6 +73,7 @@ class WindLayer:
 
 @dataclass(frozen=True)
 class AtmosphereSection:
+    """Scenario ``[atmosphere]``: wind layers and turbulence."""
     #: steady wind, linearly interpolated in altitude between layers
     wind: Tuple[WindLayer, ...] = ()
     #: "calm", "light", "moderate" (JSBSim MIL-F-8785C Dryden, turb-type 3) or "severe"
@@ -78,6 +84,7 @@ class AtmosphereSection:
 
 @dataclass(frozen=True)
 class TelemetrySection:
+    """Scenario ``[telemetry]``: autopilot profile and message rates."""
     #: "ardupilot" (RAW_IMU/SCALED_IMU2/SCALED_PRESSURE...) or "px4" (HIGHRES_IMU ...)
     profile: str = "ardupilot"
     imu_hz: float = 10.0
@@ -108,6 +115,7 @@ class TelemetrySection:
 
 @dataclass(frozen=True)
 class VibrationSection:
+    """Scenario ``[sensors.vibration]``: engine-order vibration on the accelerometers."""
     #: shaft orders (multiples of RPM/60) and their amplitudes before the IMU low-pass,
     #: m/s^2 per axis (x, y, z). Order 2 = blade passing of a 2-blade propeller.
     orders: Tuple[float, ...] = (1.0, 2.0)
@@ -131,6 +139,8 @@ class VibrationSection:
 
 @dataclass(frozen=True)
 class ImuSection:
+    """Scenario ``[sensors.imu]``: IMU noise, biases and low-pass."""
+
     accel_noise_density: float = 0.003        # m/s^2/sqrt(Hz)
     gyro_noise_density: float = 0.0002         # rad/s/sqrt(Hz)
     accel_bias_sigma: float = 0.05             # m/s^2, turn-on bias (per axis)
@@ -151,6 +161,7 @@ class ImuSection:
 
 @dataclass(frozen=True)
 class MagSection:
+    """Scenario ``[sensors.mag]``: Earth field and calibration errors of the magnetometer."""
     #: Earth field at the site (WMM-like defaults for central Europe)
     field_gauss: float = 0.48
     inclination_deg: float = 63.5
@@ -163,6 +174,8 @@ class MagSection:
 
 @dataclass(frozen=True)
 class GpsSection:
+    """Scenario ``[sensors.gps]``: GPS rate, latency and errors."""
+
     rate_hz: float = 5.0
     latency_s: float = 0.15
     pos_noise_m: float = 0.3            # white
@@ -176,6 +189,8 @@ class GpsSection:
 
 @dataclass(frozen=True)
 class AirDataSection:
+    """Scenario ``[sensors.airdata]``: pitot-static noise, offsets and lag."""
+
     diff_pressure_noise_pa: float = 1.5
     diff_pressure_offset_pa: float = 0.5
     static_noise_pa: float = 3.0
@@ -187,6 +202,7 @@ class AirDataSection:
 
 @dataclass(frozen=True)
 class AhrsSection:
+    """Scenario ``[sensors.ahrs]``: the autopilot attitude's error and delay."""
     #: the autopilot's attitude = truth + slowly varying error + white noise, late by delay_s
     roll_pitch_error_deg: float = 0.4
     yaw_error_deg: float = 1.5
@@ -199,6 +215,8 @@ class AhrsSection:
 
 @dataclass(frozen=True)
 class SensorsSection:
+    """Scenario ``[sensors]``: every simulated sensor's section."""
+
     imu: ImuSection = field(default_factory=ImuSection)
     vibration: VibrationSection = field(default_factory=VibrationSection)
     mag: MagSection = field(default_factory=MagSection)
@@ -271,6 +289,8 @@ class Failure:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A complete simulated flight: aircraft, sections, manoeuvres and failures."""
+
     name: str = "unnamed"
     description: str = ""
     aircraft: str = "c172p"
