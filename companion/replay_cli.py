@@ -22,7 +22,7 @@ log = logging.getLogger(__name__)
 
 def add_arguments(p) -> None:
     p.add_argument("log", help="a .tlog or .bin file, or a folder / glob of them")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", help="output folder (required, except with --realtime)")
     p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                    help="SENSOR:MODE[=VALUE]@START[:END], repeatable (e.g. ahrs:loss@120)")
     p.add_argument("--config", help="TOML configuration file")
@@ -31,9 +31,11 @@ def add_arguments(p) -> None:
     p.add_argument("--jobs", type=int, default=None, help="parallel logs (default: all cores)")
     p.add_argument("--realtime", action="store_true",
                    help="play the log at its own pace over MAVLink/Zenoh (service outputs)")
-    p.add_argument("--speed", type=float, default=1.0, help="with --realtime: playback speed factor")
-    p.add_argument("--mavlink-out", default="udpout:127.0.0.1:14551",
-                   help="with --realtime: where to publish MAVLink")
+    p.add_argument("--speed", type=float, default=None,
+                   help="with --realtime: playback speed factor (default 1)")
+    p.add_argument("--mavlink-out", action="append", default=None, metavar="URL",
+                   help="with --realtime: where to publish MAVLink, repeatable "
+                        "(default udpout:127.0.0.1:14551)")
     p.add_argument("--zenoh-config", help="with --realtime: Zenoh configuration file")
 
 
@@ -48,18 +50,42 @@ def _expand(pattern: str):
     return None
 
 
+#: options that mean something only with --realtime, and those it would ignore
+REALTIME_ONLY = ("speed", "mavlink_out", "zenoh_config")
+NOT_REALTIME = ("out", "report", "jobs")
+
+
+def _ignored_options(args) -> list:
+    """Options this command line would silently ignore (refused, exit 2)."""
+    given = [n for n in (NOT_REALTIME if args.realtime else REALTIME_ONLY)
+             if getattr(args, n, None) not in (None, False)]
+    return ["--" + n.replace("_", "-") for n in given]
+
+
 def main(args) -> int:
+    ignored = _ignored_options(args)
+    if ignored:
+        mode = "with --realtime" if args.realtime else "without --realtime"
+        print(f"companion replay: {', '.join(ignored)} would be ignored {mode}", file=sys.stderr)
+        return 2
+    if not args.realtime and not args.out:
+        print("companion replay: --out DIR is required (except with --realtime)", file=sys.stderr)
+        return 2
     try:
         injections = parse_injections(args.inject)
         config = load_config(args.config)
     except (InjectionSpecError, ConfigError) as exc:
         print(f"companion replay: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = Path(args.out) if args.out else None
     many = _expand(args.log)
     if many is not None:
         if not many:
             print(f"companion replay: no logs match {args.log}", file=sys.stderr)
+            return 2
+        if args.realtime:
+            print("companion replay: --realtime plays one log file, not a folder or glob",
+                  file=sys.stderr)
             return 2
         from .batch import run_batch
 
@@ -73,8 +99,11 @@ def main(args) -> int:
     if args.realtime:
         from .service.realtime import run_realtime_replay
 
-        return run_realtime_replay(Path(args.log), speed=args.speed, config=config,
-                                   injections=injections, mavlink_out=args.mavlink_out,
+        from .service.realtime import DEFAULT_MAVLINK_OUT
+
+        return run_realtime_replay(Path(args.log), speed=args.speed or 1.0, config=config,
+                                   injections=injections,
+                                   mavlink_out=args.mavlink_out or [DEFAULT_MAVLINK_OUT],
                                    zenoh_config=args.zenoh_config)
     from .replay import replay_log
 

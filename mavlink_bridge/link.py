@@ -2,7 +2,11 @@
 HEARTBEAT, publishing and MAVLink 2 signing.
 
 * Connection strings are pymavlink's: ``udpin:0.0.0.0:14550``, ``udpout:host:port``,
-  ``tcp:host:port``, ``tcpin:…``, or a serial device ``/dev/ttyAMA0,921600``.
+  ``tcp:host:port``, ``tcpin:…``, or a serial device ``/dev/ttyAMA0,921600`` (pyserial).
+* Outputs: the first URL is the input link (also used for output: a ``udpin`` answers
+  every peer that sent to it); ``outputs`` are more connections every published frame
+  goes out on too (``--mavlink-out``), e.g. a GCS or a router's input. Each output
+  keeps its own sequence numbers, as MAVLink wants per link.
 * The project dialect (:mod:`mavlink_bridge.dialect`, ArduPilot's + COMPANION_SNAPSHOT)
   is used for both directions; outgoing frames are MAVLink 2.
 * **Never commands the vehicle.** Every outgoing frame passes :meth:`MavLink._send`,
@@ -121,32 +125,42 @@ class MavLink:
 
     def __init__(self, url: str, component_id: int = MAV_COMP_ID_ONBOARD_COMPUTER,
                  system_id: int = 0, signing_key: Optional[bytes] = None,
-                 signing_require: bool = True, signing_link_id: int = 0):
-        device, baud = split_serial(url)
-        kwargs = {"source_system": system_id or 1, "source_component": component_id,
-                  "robust_parsing": True, "dialect": dialect.NAME, "autoreconnect": True}
-        if baud is not None:
-            kwargs["baud"] = baud
+                 signing_require: bool = True, signing_link_id: int = 0,
+                 outputs: Sequence[str] = ()):
         self.url = url
-        self.conn = mavutil.mavlink_connection(device, **kwargs)
-        self.mav = self.conn.mav
-        _enlarge_udp_buffer(self.conn)
         self.component_id = component_id
         self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
         self.counters: Counter = Counter()
         self._send_lock = threading.Lock()
         self.signing = signing_key is not None
-        if signing_key is not None:
+        self._signing = (signing_key, signing_require, signing_link_id)
+        self.conns = [self._open(u) for u in (url, *outputs)]
+        self.conn = self.conns[0]
+        self.mav = self.conn.mav
+
+    def _open(self, url: str):
+        device, baud = split_serial(url)
+        kwargs = {"source_system": self.system_id or 1, "source_component": self.component_id,
+                  "robust_parsing": True, "dialect": dialect.NAME, "autoreconnect": True}
+        if baud is not None:
+            kwargs["baud"] = baud
+            _require_pyserial(url)
+        conn = mavutil.mavlink_connection(device, **kwargs)
+        _enlarge_udp_buffer(conn)
+        key, require, link_id = self._signing
+        if key is not None:
             # allow_unsigned_callback=None with a key: pymavlink rejects every frame
             # without a good signature. Without `require`, accept unsigned ones.
-            allow = None if signing_require else (lambda _mav, _msgid: True)
-            self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow,
-                                    link_id=signing_link_id)
+            allow = None if require else (lambda _mav, _msgid: True)
+            conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=allow,
+                               link_id=link_id)
+        return conn
 
     # -- identity ------------------------------------------------------------
     def set_system_id(self, system_id: int) -> None:
         self.system_id = system_id
-        self.mav.srcSystem = system_id
+        for conn in self.conns:
+            conn.mav.srcSystem = system_id
 
     @property
     def ready(self) -> bool:
@@ -184,16 +198,34 @@ class MavLink:
         if not self.ready:
             self.counters["not_sent_no_identity"] += 1
             return False
-        try:
-            with self._send_lock:  # heartbeats come from the keep-alive thread
-                self.mav.send(msg)
-        except (OSError, mavlink.MAVError, ValueError, TypeError, OverflowError, struct.error) as exc:
-            self.counters["send_errors"] += 1
-            if self.counters["send_errors"] == 1:
-                log.warning("send error on %s: %s (further ones counted)", self.url, exc)
-            return False
-        self.counters[f"sent_{mtype}"] += 1
-        return True
+        sent = False
+        with self._send_lock:  # heartbeats come from the keep-alive thread
+            for conn in self.conns:  # packed per link: each has its own sequence
+                try:
+                    conn.mav.send(msg)
+                    sent = True
+                except (OSError, mavlink.MAVError, ValueError, TypeError, OverflowError,
+                        struct.error) as exc:
+                    self._send_error(exc)
+        if sent:
+            self.counters[f"sent_{mtype}"] += 1
+        return sent
+
+    def _send_error(self, exc) -> None:
+        self.counters["send_errors"] += 1
+        if self.counters["send_errors"] == 1:
+            log.warning("send error on %s: %s (further ones counted)", self.url, exc)
+
+    def forward(self, buf: bytes) -> None:
+        """Another component's frame, unchanged, on every connection (real-time playback
+        forwards the vehicle's own frames; the guard above is for what *we* author)."""
+        with self._send_lock:
+            for conn in self.conns:
+                try:
+                    conn.write(buf)
+                except OSError:
+                    self.counters["forward_errors"] += 1
+        self.counters["forwarded"] += 1
 
     def send_heartbeat(self, system_status: int) -> bool:
         return self._send(self.mav.heartbeat_encode(
@@ -227,16 +259,8 @@ class MavLink:
                                   autopilot: Optional[int], imu_rate_hz: float,
                                   other_rate_hz: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL for every message the pipeline reads."""
-        names = list(IMU_MESSAGES) + list(OTHER_MESSAGES)
-        if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            names += ARDUPILOT_MESSAGES
-        elif autopilot == MAV_AUTOPILOT_PX4:
-            names += PX4_MESSAGES
         sent = 0
-        for name in names:
-            msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
-            rate = imu_rate_hz if name in IMU_MESSAGES else other_rate_hz
-            interval_us = int(round(1e6 / rate))
+        for _name, msg_id, interval_us in stream_requests(autopilot, imu_rate_hz, other_rate_hz):
             cmd = self.mav.command_long_encode(target_system, target_component,
                                                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                                msg_id, interval_us, 0, 0, 0, 0, 0)
@@ -254,10 +278,35 @@ class MavLink:
         return sent
 
     def close(self) -> None:
-        try:
-            self.conn.close()
-        except Exception:  # pragma: no cover - closing never matters
-            pass
+        for conn in self.conns:
+            try:
+                conn.close()
+            except Exception:  # pragma: no cover - closing never matters
+                pass
+
+
+def stream_requests(autopilot: Optional[int], imu_rate_hz: float, other_rate_hz: float):
+    """[(name, message id, interval µs)] the pipeline asks for: one list for every
+    source (pymavlink and MAVSDK send the same MAV_CMD_SET_MESSAGE_INTERVAL set)."""
+    names = list(IMU_MESSAGES) + list(OTHER_MESSAGES)
+    if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+        names += ARDUPILOT_MESSAGES
+    elif autopilot == MAV_AUTOPILOT_PX4:
+        names += PX4_MESSAGES
+    out = []
+    for name in names:
+        rate = imu_rate_hz if name in IMU_MESSAGES else other_rate_hz
+        out.append((name, getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), int(round(1e6 / rate))))
+    return out
+
+
+def _require_pyserial(url: str) -> None:
+    """A serial URL without pyserial: say so instead of pymavlink's bare ImportError."""
+    try:
+        import serial  # noqa: F401  (pymavlink opens serial ports with it)
+    except ImportError:
+        raise ValueError(f"{url}: serial links need pyserial (pip install pyserial; it is a "
+                         f"dependency of companion-ar, so the install is incomplete)") from None
 
 
 def _enlarge_udp_buffer(conn, size: int = 1 << 20) -> None:
@@ -294,4 +343,5 @@ def is_autopilot_heartbeat(msg) -> bool:
 
 
 __all__: Iterable[str] = ("MavLink", "ForbiddenMessage", "SigningKeyError", "load_signing_key",
+                          "stream_requests",
                           "euler_to_quaternion", "autopilot_family", "is_autopilot_heartbeat")

@@ -13,8 +13,8 @@ MAVSDK subscription                 MAVLink message it came from (as decoded)
 ==================================  ===============================================
 ``raw_imu`` (values passed raw)     RAW_IMU (ArduPilot: mG, mrad/s, mGauss)
 ``imu`` (SI)                        HIGHRES_IMU (PX4)
-``attitude_euler`` (deg) + ``attitude_angular_velocity_body``
-                                    ATTITUDE (rad, rad/s)
+ATTITUDE via ``MavlinkDirect``      ATTITUDE (rad, rad/s), fields as sent, only
+                                    from the autopilot's component (below)
 ``raw_gps`` (deg, m, m/s) + ``gps_info`` (fix, satellites)
                                     GPS_RAW_INT
 ``fixedwing_metrics``               VFR_HUD (untimed, as in MAVLink)
@@ -22,26 +22,38 @@ MAVSDK subscription                 MAVLink message it came from (as decoded)
 ``wind`` (NED m/s, no time)         WIND_COV, untimed
 ==================================  ===============================================
 
+ATTITUDE is read raw (``MavlinkDirect``) and only from the autopilot's component:
+MAVSDK's ``Telemetry.attitude_euler`` merges ATTITUDE from every component of the
+system, so our own ATTITUDE looped back by a router (or another companion's) would
+pass for the autopilot's and mask an AHRS loss. The other subscriptions carry
+messages only an autopilot sends.
+
 Not available through MAVSDK telemetry, so absent on this path: SCALED_IMU2/3,
-GLOBAL_POSITION_INT timing, AHRS2, ArduPilot WIND, AOA_SSA. MAVSDK itself sends
-REQUEST_MESSAGE / REQUEST_AUTOPILOT_CAPABILITIES and its own HEARTBEAT (component
-``component_id``); it sends no vehicle commands unless asked, and this module never
-asks. Callbacks arrive on MAVSDK's thread; messages are queued with their receive
-time (monotonic) for the service's main thread.
+GLOBAL_POSITION_INT timing, AHRS2, ArduPilot WIND, AOA_SSA. Stream requests: the same
+MAV_CMD_SET_MESSAGE_INTERVAL set and rates as the pymavlink path
+(:func:`mavlink_bridge.link.stream_requests`), sent through MAVSDK (which retries and
+matches each COMMAND_ACK); accepted / refused / unanswered are counted and logged.
+MAVSDK itself sends REQUEST_MESSAGE / REQUEST_AUTOPILOT_CAPABILITIES and its own
+HEARTBEAT (component ``component_id``); this module sends no other command. MAVSDK's
+own log lines go to Python logging (logger ``mavsdk``) without its ANSI colours.
+Callbacks arrive on MAVSDK's thread; messages are queued with their receive time
+(monotonic) for the service's main thread.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import queue
+import threading
 import time
+from collections import Counter
 from types import SimpleNamespace
 from typing import List, Optional, Tuple
 
 log = logging.getLogger(__name__)
 
-DEG = math.pi / 180.0
 MAV_AUTOPILOT = {"PX4": 12, "ARDUPILOT": 3, "GENERIC": 0}
 #: MAVSDK Vehicle enum name -> MAV_TYPE (only the ones that matter for logs)
 MAV_TYPE = {"FIXED_WING": 1, "QUADROTOR": 2, "HELICOPTER": 4, "HEXAROTOR": 13, "OCTOROTOR": 14,
@@ -66,6 +78,25 @@ class FakeMessage(SimpleNamespace):
         return self._src[1]
 
 
+#: the autopilot's component (MAV_COMP_ID_AUTOPILOT1): the one first_autopilot finds
+AUTOPILOT_COMPONENT = 1
+_MAVSDK_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging.ERROR}
+
+
+def route_mavsdk_log() -> None:
+    """MAVSDK's log lines into Python logging: no ANSI colour codes in the journal, and
+    the service's log level applies to them (debug chatter at DEBUG)."""
+    from mavsdk.logging import log_subscribe
+
+    mlog = logging.getLogger("mavsdk")
+
+    def handler(level, message, _file, _line) -> bool:
+        mlog.log(_MAVSDK_LEVELS.get(int(level), logging.INFO), "%s", message)
+        return True  # suppress MAVSDK's own coloured stdout line
+
+    log_subscribe(handler)
+
+
 class MavsdkSource:
     """Connects with MAVSDK and queues (FakeMessage, receive_time) tuples."""
 
@@ -73,6 +104,7 @@ class MavsdkSource:
                  connect_timeout_s: float = 10.0, clock=time.monotonic):
         from mavsdk import ComponentType, Configuration, Mavsdk
 
+        route_mavsdk_log()
         self.url = url
         self.clock = clock
         if system_id:
@@ -88,8 +120,12 @@ class MavsdkSource:
         self.telemetry = None
         self.system_id: Optional[int] = None
         self.autopilot: Optional[int] = None
-        self._euler = None
         self._gps_info = None
+        self.direct = None
+        #: frames not taken: ATTITUDE from other components (our own looped back …)
+        self.ignored: Counter = Counter()
+        self.requests: Counter = Counter()  # accepted / refused / unanswered
+        self._req_lock = threading.Lock()
 
     # -- lifecycle -----------------------------------------------------------
     def open(self) -> None:
@@ -105,6 +141,7 @@ class MavsdkSource:
 
     def wait_autopilot(self, timeout_s: float) -> bool:
         """Wait for the first autopilot and subscribe; False on timeout."""
+        from mavsdk.plugins.mavlink_direct import MavlinkDirect
         from mavsdk.plugins.telemetry import Telemetry
 
         system = self._mavsdk.first_autopilot(timeout_s)
@@ -121,8 +158,8 @@ class MavsdkSource:
         t = self.telemetry
         t.subscribe_raw_imu(self._on_raw_imu)
         t.subscribe_imu(self._on_imu)
-        t.subscribe_attitude_euler(self._on_euler)
-        t.subscribe_attitude_angular_velocity_body(self._on_rates)
+        self.direct = MavlinkDirect(system)
+        self.direct.subscribe_message("ATTITUDE", self._on_attitude)
         t.subscribe_gps_info(self._on_gps_info)
         t.subscribe_raw_gps(self._on_raw_gps)
         t.subscribe_fixedwing_metrics(self._on_fixedwing)
@@ -175,24 +212,50 @@ class MavsdkSource:
                               fields_updated=0x1FF, abs_pressure=math.nan, diff_pressure=math.nan,
                               pressure_alt=math.nan, temperature=d.temperature_degc))
 
-    def _on_euler(self, d, _ud=None) -> None:
-        # MAVSDK calls the Euler callback first and the body-rate callback second for
-        # one ATTITUDE message (checked against the pymavlink path in
-        # tests/test_service_mavsdk.py), so the sample is completed by the rates.
-        if self._euler is not None:  # no rates came for the previous one
-            self._emit_attitude(self._euler, (math.nan, math.nan, math.nan))
-        self._euler = d
+    def _on_attitude(self, m, _ud=None) -> None:
+        if (m.system_id, m.component_id) != (self.system_id, AUTOPILOT_COMPONENT):
+            self.ignored[f"{m.message_name} from {m.system_id}/{m.component_id}"] += 1
+            return
+        f = json.loads(m.fields_json)
+        self._put(FakeMessage("ATTITUDE", self._src(), **{k: f.get(k, math.nan) for k in (
+            "time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed")}))
 
-    def _on_rates(self, d, _ud=None) -> None:
-        if self._euler is not None:
-            self._emit_attitude(self._euler, (d.roll_rad_s, d.pitch_rad_s, d.yaw_rad_s))
-            self._euler = None
+    # -- stream requests -----------------------------------------------------
+    def request_streams(self, imu_rate_hz: float, other_rate_hz: float) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for the pipeline's streams (same set and rates as
+        the pymavlink path); the answers land in :attr:`requests`. Returns the count sent."""
+        from mavlink_bridge.link import stream_requests
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
 
-    def _emit_attitude(self, e, rates) -> None:
-        p, q, r = rates
-        self._put(FakeMessage("ATTITUDE", self._src(), time_boot_ms=e.timestamp_us / 1000.0,
-                              roll=e.roll_deg * DEG, pitch=e.pitch_deg * DEG, yaw=e.yaw_deg * DEG,
-                              rollspeed=p, pitchspeed=q, yawspeed=r))
+        if self.direct is None:
+            return 0
+        with self._req_lock:
+            self.requests.clear()
+        items = stream_requests(self.autopilot, imu_rate_hz, other_rate_hz)
+        for name, msg_id, interval_us in items:
+            fields = {"target_system": self.system_id, "target_component": AUTOPILOT_COMPONENT,
+                      "command": 511, "confirmation": 0, "param1": msg_id, "param2": interval_us,
+                      "param3": 0, "param4": 0, "param5": 0, "param6": 0, "param7": 0}
+            cmd = MavlinkMessage("COMMAND_LONG", 0, 0, self.system_id, AUTOPILOT_COMPONENT,
+                                 json.dumps(fields))
+            self.direct.send_command_async(cmd, self._on_ack, name)
+        return len(items)
+
+    def _on_ack(self, result, ack, name) -> None:
+        from mavsdk.plugins.mavlink_direct import MavlinkDirectResult
+
+        if result != MavlinkDirectResult.SUCCESS:
+            outcome = "unanswered"
+        else:
+            outcome = "accepted" if json.loads(ack.fields_json).get("result") == 0 else "refused"
+        with self._req_lock:
+            self.requests[outcome] += 1
+        log.debug("SET_MESSAGE_INTERVAL %s: %s", name, outcome)
+
+    def request_counts(self) -> dict:
+        """{accepted, refused, unanswered} so far for the last :meth:`request_streams`."""
+        with self._req_lock:
+            return {k: self.requests[k] for k in ("accepted", "refused", "unanswered")}
 
     def _on_gps_info(self, d, _ud=None) -> None:
         self._gps_info = d

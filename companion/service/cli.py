@@ -1,4 +1,5 @@
-"""``companion run --mavlink URL [--config FILE] [--zenoh-config FILE] [--source mavsdk]``
+"""``companion run --mavlink URL [--config FILE] [--zenoh-config FILE] [--source mavsdk]
+[--mavlink-out URL]...``
 
 Public interface (docs/service.md). Exit codes: 0 after SIGTERM/SIGINT, 2 for a bad
 command line, config or signing key (the message names the key or file).
@@ -20,8 +21,10 @@ def add_arguments(p) -> None:
     p.add_argument("--zenoh-config", help="Zenoh JSON5 configuration file (overrides [zenoh])")
     p.add_argument("--source", choices=("mavlink", "mavsdk"), default="mavlink",
                    help="input path: pymavlink (default) or MAVSDK-Python telemetry")
-    p.add_argument("--mavlink-out", metavar="URL",
-                   help="with --source mavsdk: where to publish our MAVLink messages")
+    p.add_argument("--mavlink-out", metavar="URL", action="append", default=[],
+                   help="also publish our MAVLink messages here, repeatable (a GCS or a "
+                        "router's input, e.g. udpout:127.0.0.1:14560); with --source mavsdk "
+                        "the only MAVLink output")
     p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                    help="test only: fault injection as in `companion replay` (times from the "
                         "first sample)")
@@ -51,6 +54,22 @@ def use_journal_format() -> bool:
     return True
 
 
+def _url_problem(args) -> str:
+    """A URL of the wrong family for its option ('' if all fit): a MAVSDK URL given to
+    the pymavlink source (or the reverse) would otherwise fail late or be misread."""
+    mavsdk_url = "://" in args.mavlink
+    if args.source == "mavsdk" and not mavsdk_url:
+        return (f"--mavlink {args.mavlink!r}: --source mavsdk takes a MAVSDK URL such as "
+                f"udpin://0.0.0.0:14550 or serial:///dev/ttyAMA0:921600")
+    if args.source == "mavlink" and mavsdk_url:
+        return (f"--mavlink {args.mavlink!r} is a MAVSDK URL: add --source mavsdk, or use "
+                f"pymavlink syntax such as udpin:0.0.0.0:14550")
+    bad = [u for u in args.mavlink_out if "://" in u]
+    if bad:
+        return f"--mavlink-out {bad[0]!r}: pymavlink syntax, e.g. udpout:127.0.0.1:14560"
+    return ""
+
+
 def main(args) -> int:
     from ..config import ConfigError, load_config
 
@@ -65,6 +84,10 @@ def main(args) -> int:
         return 2
     from mavlink_bridge.link import SigningKeyError
 
+    problem = _url_problem(args)
+    if problem:
+        print(f"companion run: {problem}", file=sys.stderr)
+        return 2
     try:
         if args.source == "mavsdk":
             from .mavsdk_runtime import run_mavsdk_service
@@ -74,7 +97,7 @@ def main(args) -> int:
         from .runtime import run_service
 
         return run_service(args.mavlink, config, zenoh_config_file=args.zenoh_config,
-                           injections=injections)
+                           injections=injections, mavlink_out=args.mavlink_out)
     except SigningKeyError as exc:
         print(f"companion run: {exc}", file=sys.stderr)
         return 2

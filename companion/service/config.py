@@ -16,8 +16,14 @@ def _check(ok: bool, key: str, message: str) -> None:
         raise ValueError(f"{key}: {message}")
 
 
+#: values of [service] attitude_output
+ATTITUDE_OUTPUT = ("fallback", "always", "never")
+
+
 @dataclass(frozen=True)
 class ServiceConfig:
+    """``[service]``: identity, rates and link behaviour of ``companion run``."""
+
     #: our MAVLink system id; 0 = the autopilot's own (the usual companion setup)
     system_id: int = 0
     #: our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)
@@ -28,6 +34,10 @@ class ServiceConfig:
     heartbeat_rate_hz: float = 1.0
     #: highest rate of ATTITUDE / ATTITUDE_QUATERNION (one per output epoch up to this)
     attitude_rate_hz: float = 50.0
+    #: when we send ATTITUDE / ATTITUDE_QUATERNION: "fallback" = only while the virtual
+    #: roll/pitch does not come from the autopilot's AHRS (docs/service.md "ATTITUDE"),
+    #: "always", or "never" (the values still go as NAMED_VALUE_FLOAT and snapshots)
+    attitude_output: str = "fallback"
     #: rate of the NAMED_VALUE_FLOAT/INT set (one message per channel per cycle)
     named_value_rate_hz: float = 2.0
     #: rate of COMPANION_SNAPSHOT (project dialect)
@@ -60,6 +70,8 @@ class ServiceConfig:
                     "snapshot_rate_hz", "imu_rate_hz", "stream_rate_hz"):
             value = getattr(self, key)
             _check(0.0 < value <= 1000.0, key, f"must be in (0, 1000] Hz, got {value}")
+        _check(self.attitude_output in ATTITUDE_OUTPUT, "attitude_output",
+               f"must be one of {', '.join(ATTITUDE_OUTPUT)}, got {self.attitude_output!r}")
         _check(self.link_timeout_s > 0.0, "link_timeout_s", "must be > 0")
         _check(0.0 <= self.reorder_window_s <= 2.0, "reorder_window_s", "must be in [0, 2] s")
         _check(0 <= self.signing_link_id <= 255, "signing_link_id", "must be 0..255")
@@ -68,6 +80,8 @@ class ServiceConfig:
 
 @dataclass(frozen=True)
 class ZenohSectionConfig:
+    """``[zenoh]``: the session and key space of the Zenoh feed."""
+
     #: publish on Zenoh at all
     enabled: bool = True
     #: Zenoh's own JSON5 configuration (mode, endpoints, TLS, access control);

@@ -97,7 +97,7 @@ class Engine:
         #: called with (snapshot, now) after the outputs went out (benchmarks, tests)
         self.on_snapshot: Optional[Callable[[Snapshot, float], None]] = None
         if self.sysid is not None:
-            self._set_identity(self.sysid)
+            self.set_identity(self.sysid)
 
     # -- input: MAVLink ------------------------------------------------------
     def on_message(self, msg, now: float) -> None:
@@ -107,6 +107,10 @@ class Engine:
             self.decoder.decode(msg, now)  # counted there too
             return
         src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if src_comp == self.svc.component_id and src_sys in (self.sysid, self.target_system):
+            # our own frames looped back by a router: never the autopilot's data
+            self.counters["own_frames_ignored"] += 1
+            return
         if mtype == "HEARTBEAT":
             from mavlink_bridge.link import is_autopilot_heartbeat
 
@@ -136,7 +140,7 @@ class Engine:
             log.info("autopilot found: system %d component %d, %s (MAV_AUTOPILOT %d, MAV_TYPE %d)",
                      src_sys, src_comp, autopilot_family(msg.autopilot), msg.autopilot, msg.type)
             if self.sysid is None:
-                self._set_identity(src_sys)
+                self.set_identity(src_sys)
             self._on_link_data(now)
             self.request_streams(now)
         elif msg.autopilot != self.autopilot:
@@ -147,14 +151,15 @@ class Engine:
         self.target_system, self.target_component, self.autopilot = system_id, component_id, autopilot
         self.decoder.autopilot = autopilot
         if self.sysid is None:
-            self._set_identity(system_id)
+            self.set_identity(system_id)
 
     def on_vehicle_message(self, msg, now: float) -> None:
         """A message known to come from the vehicle (MAVSDK path): decode and run."""
         self._on_link_data(now)
         self.on_samples(self.decoder.decode(msg, now), now)
 
-    def _set_identity(self, sysid: int) -> None:
+    def set_identity(self, sysid: int) -> None:
+        """Our system id (the autopilot's, or 1 for a DataFlash log without ids)."""
         self.sysid = sysid
         if self.link is not None:
             self.link.set_system_id(sysid)
@@ -236,6 +241,7 @@ class Engine:
                                                    self.autopilot, self.svc.imu_rate_hz,
                                                    self.svc.stream_rate_hz)
         self.counters["interval_requests"] += sent
+        self.counters["interval_requests_last"] = sent
         self._intervals_acked = self._intervals_refused = 0
         self._ack_deadline = now + ACK_TIMEOUT_S
 
@@ -245,10 +251,12 @@ class Engine:
         if self._ack_deadline is None or now < self._ack_deadline:
             return
         self._ack_deadline = None
+        log.info("SET_MESSAGE_INTERVAL: %d accepted, %d refused, %d unanswered",
+                 self._intervals_acked, self._intervals_refused,
+                 max(0, self.counters["interval_requests_last"] - self._intervals_acked
+                     - self._intervals_refused))
         if self._intervals_acked and not self._intervals_refused:
             return
-        log.info("SET_MESSAGE_INTERVAL: %d accepted, %d refused, rest unanswered",
-                 self._intervals_acked, self._intervals_refused)
         if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and self.link is not None:
             self.counters["data_stream_requests"] += self.link.request_data_streams(
                 self.target_system, self.target_component, self.svc.imu_rate_hz,
@@ -276,6 +284,20 @@ class Engine:
         self._zenoh_health(now, force=False)
 
     # -- outputs -------------------------------------------------------------
+    def flush(self, now: float) -> None:
+        """End of input (a log played out): publish what the time base still holds."""
+        for snap in self.chain.flush():
+            self._publish(snap, now)
+
+    def _sends_attitude(self, snap: Snapshot) -> bool:
+        """``[service] attitude_output``: while the autopilot's AHRS feeds the virtual
+        roll/pitch, "fallback" sends no ATTITUDE, so clients that merge every component
+        of a system (MAVSDK's Telemetry) see only the autopilot's (docs/service.md)."""
+        mode = self.svc.attitude_output
+        if mode == "fallback":
+            return "ahrs" not in (snap.labels.get("roll_source"), snap.labels.get("pitch_source"))
+        return mode == "always"
+
     def _publish(self, snap: Snapshot, now: float) -> None:
         self.latest = snap
         self.health = dict(snap.health)
@@ -284,7 +306,7 @@ class Engine:
         link = self.link if self.link is not None and self.link.ready else None
         rates = tuple(self._rates)
         if link is not None:
-            att = P.virtual_attitude(snap)
+            att = P.virtual_attitude(snap) if self._sends_attitude(snap) else None
             if att is not None and self._lim_att.ready(snap.time_s):
                 roll, pitch, heading = att
                 link.send_attitude(t_ms, roll, pitch, math.nan if heading is None else heading, rates)

@@ -7,11 +7,15 @@ this machine's monotonic clock, as live.
 
 With ``forward_log`` (default) the autopilot's own frames from the log are sent
 out too (only those of the vehicle, never a ground station's commands), so a GCS
-on ``mavlink_out`` sees the vehicle and our component side by side.
+on ``mavlink_out`` sees the vehicle and our component side by side. A frame whose
+every sample an injection drops (``--inject ahrs:loss@T``: the vehicle's ATTITUDE,
+ATTITUDE_QUATERNION, AHRS2) is not forwarded: the GCS sees the loss too. Nothing is
+requested from anyone (no stream requests: a log cannot answer them).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -23,30 +27,44 @@ from .runtime import Notifier, StopFlag
 log = logging.getLogger("companion.service")
 
 MAX_STAMP_JUMP_S = 10.0
+DEFAULT_MAVLINK_OUT = "udpout:127.0.0.1:14551"
 
 
 def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=None,
-                        injections: Sequence = (), mavlink_out: str = "udpout:127.0.0.1:14551",
+                        injections: Sequence = (),
+                        mavlink_out: Union[str, Sequence[str]] = DEFAULT_MAVLINK_OUT,
                         zenoh_config: Optional[str] = None, forward_log: bool = True,
                         stop: Optional[StopFlag] = None, install_signals: bool = True) -> int:
-    """Play ``log_path`` out over MAVLink (``mavlink_out``) and Zenoh; returns an exit code."""
+    """Play ``log_path`` out over MAVLink (every URL of ``mavlink_out``) and Zenoh;
+    returns an exit code."""
     from mavlink_bridge.link import MavLink, load_signing_key
     from mavlink_bridge.logs import open_log
 
     from ..config import load_config
+    from ..inject import Injector
 
     if config is None:
         config = load_config()
     if not speed > 0:
         raise ValueError(f"--speed must be > 0, got {speed}")
+    outs = [mavlink_out] if isinstance(mavlink_out, str) else list(mavlink_out or [DEFAULT_MAVLINK_OUT])
     stop = stop or StopFlag()
     if install_signals:
         stop.install()
+    # a log cannot answer stream requests: ask nobody for anything
+    config = dataclasses.replace(config, service=dataclasses.replace(config.service,
+                                                                     request_streams=False))
     svc = config.service
     key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
-    link = MavLink(mavlink_out, component_id=svc.component_id, system_id=svc.system_id,
+    link = MavLink(outs[0], component_id=svc.component_id, system_id=svc.system_id,
                    signing_key=key, signing_require=svc.signing_require,
-                   signing_link_id=svc.signing_link_id)
+                   signing_link_id=svc.signing_link_id, outputs=outs[1:])
+    # the same injections on a decoder of its own: which vehicle frames the fault removes
+    shadow_decoder, shadow = None, Injector(injections)
+    if injections:
+        from mavlink_bridge.decode import Decoder
+
+        shadow_decoder = Decoder()
     box = {}
     factory = zenoh_factory_from_config(config, zenoh_config, lambda: box["e"].status(time.monotonic()))
     engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
@@ -55,8 +73,8 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     notifier = Notifier()
     notifier.notify("READY=1")
     if source.kind == "bin" and engine.sysid is None:
-        engine._set_identity(1)  # DataFlash logs carry no MAVLink ids
-    log.info("real-time playback of %s at %.2gx to %s", log_path, speed, mavlink_out)
+        engine.set_identity(1)  # DataFlash logs carry no MAVLink ids
+    log.info("real-time playback of %s at %.2gx to %s", log_path, speed, ", ".join(outs))
     t0_log = t0_wall = last_stamp = None
     played = 0
     try:
@@ -86,14 +104,13 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
                 if (forward_log and engine.target_component is not None
                         and msg.get_type() != "BAD_DATA"
                         and msg.get_srcSystem() == engine.target_system
-                        and msg.get_srcComponent() == engine.target_component):
-                    _forward(link, msg)
+                        and msg.get_srcComponent() == engine.target_component
+                        and not _removed_by_injection(shadow_decoder, shadow, msg, now)):
+                    link.forward(msg.get_msgbuf())
             engine.tick(now)
             notifier.watchdog(now)
             played += 1
-        now = time.monotonic()
-        for snap in engine.chain.flush():
-            engine._publish(snap, now)
+        engine.flush(time.monotonic())
     finally:
         notifier.notify("STOPPING=1")
         log.info("played %d messages; %d snapshots", played, engine.snapshots)
@@ -103,11 +120,13 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     return 0
 
 
-def _forward(link, msg) -> None:
-    try:
-        link.conn.write(msg.get_msgbuf())
-    except OSError:
-        link.counters["forward_errors"] += 1
+def _removed_by_injection(decoder, injector, msg, now: float) -> bool:
+    """Every sample of this vehicle frame is lost under the injections (a frame with no
+    samples, or only perturbed ones, is still forwarded as recorded)."""
+    if decoder is None:
+        return False
+    samples = decoder.decode(msg, now)
+    return bool(samples) and all(injector.apply(s) is None for s in samples)
 
 
 __all__ = ["run_realtime_replay"]

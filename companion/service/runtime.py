@@ -83,8 +83,9 @@ class StopFlag:
         return self.event.is_set()
 
 
-def open_link(url: str, config, stop: StopFlag, notifier: Notifier):
-    """Open the MAVLink connection, retrying (a TCP autopilot may not be up yet)."""
+def open_link(url: str, config, stop: StopFlag, notifier: Notifier, outputs: Sequence[str] = ()):
+    """Open the MAVLink connection (and the extra outputs), retrying (a TCP autopilot
+    may not be up yet)."""
     from mavlink_bridge.link import MavLink, load_signing_key
 
     svc = config.service
@@ -93,8 +94,10 @@ def open_link(url: str, config, stop: StopFlag, notifier: Notifier):
         try:
             return MavLink(url, component_id=svc.component_id, system_id=svc.system_id,
                            signing_key=key, signing_require=svc.signing_require,
-                           signing_link_id=svc.signing_link_id)
+                           signing_link_id=svc.signing_link_id, outputs=outputs)
         except (OSError, ValueError) as exc:
+            if "pyserial" in str(exc):
+                raise  # an incomplete install: retrying will not help
             log.warning("cannot open %s (%s); retrying in %.0f s", url, exc, OPEN_RETRY_S)
             notifier.notify(f"STATUS=waiting for {url}")
             notifier.watchdog(time.monotonic())
@@ -104,14 +107,14 @@ def open_link(url: str, config, stop: StopFlag, notifier: Notifier):
 
 def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = None,
                 injections: Sequence = (), stop: Optional[StopFlag] = None,
-                install_signals: bool = True) -> int:
+                install_signals: bool = True, mavlink_out: Sequence[str] = ()) -> int:
     """Run until SIGTERM/SIGINT (or ``stop`` is set). Returns the exit code."""
     stop = stop or StopFlag()
     if install_signals:
         stop.install()
     notifier = Notifier()
     design_store.install()  # a restart reuses the pre-filter designs (seconds at 200 Hz)
-    link = open_link(mavlink_url, config, stop, notifier)
+    link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
     if link is None:
         return 0
     engine_box = {}
@@ -119,8 +122,9 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
                                         lambda: engine_box["e"].status(time.monotonic()))
     engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
     engine_box["e"] = engine
-    log.info("listening on %s as component %d; %d output channels", mavlink_url,
-             config.service.component_id, len(engine.registry))
+    log.info("listening on %s as component %d; %d output channels%s", mavlink_url,
+             config.service.component_id, len(engine.registry),
+             "".join(f"; also publishing to {u}" for u in mavlink_out))
     engine.external_heartbeat = True
     inbox: "queue.Queue" = queue.Queue(maxsize=INBOX_SIZE)
     progress = {"t": time.monotonic()}

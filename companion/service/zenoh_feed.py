@@ -13,7 +13,9 @@ Key space (``<prefix>`` = ``[zenoh] key_prefix``, default ``companion``):
 ``<prefix>/<sysid>/alive``     liveliness token while the service runs
 =============================  ===============================================
 
-Payloads are UTF-8 JSON with ``"schema": 1`` (see :mod:`.payloads`). The Zenoh
+Payloads are UTF-8 JSON with ``"schema": 1`` (see :mod:`.payloads`), encoding
+``application/json`` on every put and on the status reply, which is sent on the
+concrete key ``<prefix>/<sysid>/status`` whatever wildcard the query used. The Zenoh
 session comes from a Zenoh JSON5 config file when given (its own mode, endpoints,
 TLS, access control); otherwise a localhost-only default: peer mode listening on
 ``[zenoh] listen`` (tcp/127.0.0.1:7447), multicast and gossip scouting off.
@@ -28,6 +30,8 @@ import threading
 from typing import Callable, Optional
 
 log = logging.getLogger(__name__)
+#: the encoding of every payload (a Zenoh encoding string, understood by any binding)
+JSON = "application/json"
 
 
 def zenoh_config(config_file: Optional[str], listen: str):
@@ -88,7 +92,8 @@ class ZenohFeed:
             if self.prefix is not None:
                 return
             self.prefix = f"{self.root}/{sysid}"
-            self.publishers = {t: self.session.declare_publisher(f"{self.prefix}/{t}")
+            self.publishers = {t: self.session.declare_publisher(f"{self.prefix}/{t}",
+                                                                 encoding=JSON)
                                for t in self.TOPICS}
             self.queryable = self.session.declare_queryable(f"{self.prefix}/status", self._on_query)
             self.token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
@@ -116,7 +121,7 @@ class ZenohFeed:
                 except RuntimeError:  # a counter dict changed under us: read again
                     if attempt == 2:
                         raise
-            query.reply(query.key_expr, dumps(status))
+            query.reply(f"{self.prefix}/status", dumps(status), encoding=JSON)
         except Exception as exc:
             self.errors += 1
             log.warning("zenoh status query failed: %s", exc)
