@@ -5,12 +5,12 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test venv clean
+.PHONY: demo test venv clean constraints
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[all,test]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -20,6 +20,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# after changing dependencies: re-pin what the tested environment has
+constraints: $(STAMP)
+	{ echo '# Tested pins (make venv installs with them, so CI tests exactly these).'; \
+	  echo "# Deploy: pip install -c constraints.txt '.[mavsdk]'   Regenerate: make constraints"; \
+	  $(BIN)/pip freeze --exclude-editable | grep -v '^companion-ar'; } > constraints.txt
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -14,6 +14,10 @@ import sys
 from typing import List, Optional
 
 from . import __version__
+from .extras import missing_extra
+
+DESCRIPTION = ("MAVLink companion-computer service: analytical-redundancy virtual sensors, "
+               "an independent attitude EKF and sensor health; replays logs with the same core.")
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS = {
@@ -27,7 +31,7 @@ SUBCOMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="companion", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="companion", description=DESCRIPTION)
     parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -49,7 +53,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     setup_logging(args.log_level)
-    return int(args._module.main(args) or 0)
+    try:
+        return int(args._module.main(args) or 0)
+    except ModuleNotFoundError as exc:
+        message = missing_extra(exc)
+        if message is None:
+            raise
+        print(f"companion {args.command}: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover
