@@ -41,7 +41,6 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     from mavlink_bridge.logs import open_log
 
     from ..config import load_config
-    from ..inject import Injector
 
     if config is None:
         config = load_config()
@@ -59,12 +58,7 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     link = MavLink(outs[0], component_id=svc.component_id, system_id=svc.system_id,
                    signing_key=key, signing_require=svc.signing_require,
                    signing_link_id=svc.signing_link_id, outputs=outs[1:])
-    # the same injections on a decoder of its own: which vehicle frames the fault removes
-    shadow_decoder, shadow = None, Injector(injections)
-    if injections:
-        from mavlink_bridge.decode import Decoder
-
-        shadow_decoder = Decoder()
+    removed = _ForwardFilter(injections).removed if injections else (lambda *_: False)
     box = {}
     factory = zenoh_factory_from_config(config, zenoh_config, lambda: box["e"].status(time.monotonic()))
     engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
@@ -105,7 +99,7 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
                         and msg.get_type() != "BAD_DATA"
                         and msg.get_srcSystem() == engine.target_system
                         and msg.get_srcComponent() == engine.target_component
-                        and not _removed_by_injection(shadow_decoder, shadow, msg, now)):
+                        and not removed(engine, msg, now)):
                     link.forward(msg.get_msgbuf())
             engine.tick(now)
             notifier.watchdog(now)
@@ -120,13 +114,36 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     return 0
 
 
-def _removed_by_injection(decoder, injector, msg, now: float) -> bool:
-    """Every sample of this vehicle frame is lost under the injections (a frame with no
-    samples, or only perturbed ones, is still forwarded as recorded)."""
-    if decoder is None:
-        return False
-    samples = decoder.decode(msg, now)
-    return bool(samples) and all(injector.apply(s) is None for s in samples)
+#: the vehicle's other attitude messages: silenced with its ATTITUDE (the pipeline's
+#: AHRS), whether or not the pipeline reads them
+AHRS_FOLLOWERS = ("ATTITUDE_QUATERNION", "AHRS2", "AHRS3")
+
+
+class _ForwardFilter:
+    """Which recorded vehicle frames an injected *loss* removes: the same injections
+    on a decoder of their own, timed from the pipeline's first sample (as the
+    pipeline's injector). A frame with no samples, or only perturbed ones, is still
+    forwarded as recorded."""
+
+    def __init__(self, injections):
+        from mavlink_bridge.decode import Decoder
+
+        from ..inject import Injector
+
+        self.decoder = Decoder()
+        self.injector = Injector(injections)
+        self.ahrs_lost = False
+
+    def removed(self, engine, msg, now: float) -> bool:
+        self.injector._t0 = engine.chain.injector.log_start_s()
+        samples = self.decoder.decode(msg, now)
+        if self.injector._t0 is None:
+            return False
+        mtype = msg.get_type()
+        lost = bool(samples) and all(self.injector.apply(s) is None for s in samples)
+        if mtype == "ATTITUDE":
+            self.ahrs_lost = lost
+        return lost or (mtype in AHRS_FOLLOWERS and self.ahrs_lost)
 
 
 __all__ = ["run_realtime_replay"]
