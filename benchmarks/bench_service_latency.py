@@ -180,7 +180,7 @@ def run_service(seconds: float, window: float) -> dict:
     port, zport = _free_port(), _free_port(socket.SOCK_STREAM)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"
-        cfg.write_text(f"[service]\nreorder_window_s = {window}\n"
+        cfg.write_text(f"[service]\nreorder_window_s = {window}\nattitude_output = \"always\"\n"
                        f"[zenoh]\nlisten = \"tcp/127.0.0.1:{zport}\"\n")
         proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "--log-level", "WARNING",
                                  "run", "--mavlink", f"udpin:127.0.0.1:{port}", "--config", str(cfg)],

@@ -113,7 +113,7 @@ def test_service_over_a_pty_serial_pair_with_a_gcs_over_udp(tmp_path):
     socat = need_tool("socat")
     log = require(ALFA_TLOG)
     pty, ap_port, gcs_port = tmp_path / "ttyAP", free_port(), free_port()
-    write_config(tmp_path, free_port(socket.SOCK_STREAM))
+    write_config(tmp_path, free_port(socket.SOCK_STREAM), attitude_output="fallback")
     # the pty end is the service's "serial port"; the UDP end is the fake autopilot's
     bridge = subprocess.Popen([socat, f"PTY,link={pty},raw,echo=0",
                                f"UDP4-LISTEN:{ap_port},bind=127.0.0.1"],
@@ -195,7 +195,7 @@ def test_mavproxy_router_gcs_sees_the_companion_and_a_loop_does_not_mask_an_ahrs
         tmp_path, source):
     log = require(ALFA_TLOG)
     ap_in, companion_in, service_port, gcs_port, sdk_port = (free_port() for _ in range(5))
-    write_config(tmp_path, free_port(socket.SOCK_STREAM))
+    write_config(tmp_path, free_port(socket.SOCK_STREAM), attitude_output="fallback")
     outs = [service_port, gcs_port] + ([sdk_port] if source == "mavlink" else [])
     router = _mavproxy(tmp_path, [ap_in, companion_in], outs)
     gcs = Gcs(gcs_port)
@@ -261,7 +261,7 @@ def _check_mavsdk_client(client, vehicle_att, ours_att):
 def test_mavsdk_source_sends_the_same_stream_requests(tmp_path):
     log = require(ALFA_TLOG)
     in_port, gcs_port = free_port(), free_port()
-    write_config(tmp_path, free_port(socket.SOCK_STREAM))
+    write_config(tmp_path, free_port(socket.SOCK_STREAM), attitude_output="fallback")
     service = _service(tmp_path, f"udpin://127.0.0.1:{in_port}", [f"udpout:127.0.0.1:{gcs_port}"],
                        "--source", "mavsdk")
     gcs = Gcs(gcs_port)

@@ -33,12 +33,16 @@ def env():
     return e
 
 
-def write_config(tmp_path: Path, zenoh_port: int, extra: str = "") -> Path:
+def write_config(tmp_path: Path, zenoh_port: int, extra: str = "",
+                 attitude_output: str = "always") -> Path:
+    """A service config on these ports; ATTITUDE "always" (most tests read it while the
+    log's AHRS is healthy), the deployment tests use the default "fallback"."""
     path = tmp_path / "companion.toml"
     path.write_text(f"""
 [service]
 named_value_rate_hz = 2.0
 snapshot_rate_hz = 5.0
+attitude_output = "{attitude_output}"
 {extra}
 [zenoh]
 listen = "tcp/127.0.0.1:{zenoh_port}"

@@ -40,7 +40,7 @@ def _play(tmp_path, log, *more):
 
     mavutil = dialect.use()
     ports = [free_port(), free_port()]
-    config = write_config(tmp_path, free_ports()[1])
+    config = write_config(tmp_path, free_ports()[1], attitude_output="fallback")
     listeners = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", dialect=dialect.NAME)
                  for p in ports]
     cmd = [sys.executable, "-m", "companion.cli", "replay", str(log), "--realtime", "--speed", "4",

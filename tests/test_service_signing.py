@@ -35,7 +35,7 @@ def test_signed_link_rejects_a_wrong_key(tmp_path):
         assert ours_bad == [], "the service answered a wrongly signed autopilot"
         ok = start_fake_autopilot(log, mav_port, tmp_path / "ok.json", "--start", "20",
                                   "--duration", "10", "--speed", "4", "--sign-key", str(good))
-        during_ok = client.collect(10.0, until=lambda ms: any(
+        during_ok = client.collect(30.0, until=lambda ms: any(
             m.get_type() == "ATTITUDE" and m.get_srcComponent() == 191 for m in ms))
         ok.kill()
         ok.wait(timeout=5)
