@@ -155,6 +155,11 @@ class Injector:
     def log_start_s(self) -> Optional[float]:
         return self._t0
 
+    def set_log_start(self, t0: Optional[float]) -> None:
+        """Count injection times from ``t0`` (another injector's origin: to act in step
+        with it, as real-time playback does on the frames it forwards)."""
+        self._t0 = t0
+
     def apply(self, sample: Sample) -> Optional[Sample]:
         """The sample as the pipeline should see it, or ``None`` if it is lost."""
         if not self.faults:

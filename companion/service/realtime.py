@@ -135,10 +135,11 @@ class _ForwardFilter:
         self.ahrs_lost = False
 
     def removed(self, engine, msg, now: float) -> bool:
-        self.injector._t0 = engine.chain.injector.log_start_s()
+        start = engine.chain.injector.log_start_s()
         samples = self.decoder.decode(msg, now)
-        if self.injector._t0 is None:
+        if start is None:
             return False
+        self.injector.set_log_start(start)
         mtype = msg.get_type()
         lost = bool(samples) and all(self.injector.apply(s) is None for s in samples)
         if mtype == "ATTITUDE":
