@@ -271,10 +271,9 @@ class MavLink:
                              imu_rate_hz: float, other_rate_hz: float) -> int:
         """ArduPilot's older stream-rate request (REQUEST_DATA_STREAM), the fallback."""
         sent = 0
-        for stream_id, kind in ARDUPILOT_STREAMS.items():
-            rate = imu_rate_hz if kind == "imu" else other_rate_hz
+        for stream_id, rate in data_stream_requests(imu_rate_hz, other_rate_hz):
             sent += self._send(self.mav.request_data_stream_encode(
-                target_system, target_component, stream_id, max(1, int(round(rate))), 1))
+                target_system, target_component, stream_id, rate, 1))
         return sent
 
     def close(self) -> None:
@@ -298,6 +297,12 @@ def stream_requests(autopilot: Optional[int], imu_rate_hz: float, other_rate_hz:
         rate = imu_rate_hz if name in IMU_MESSAGES else other_rate_hz
         out.append((name, getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), int(round(1e6 / rate))))
     return out
+
+
+def data_stream_requests(imu_rate_hz: float, other_rate_hz: float):
+    """[(MAV_DATA_STREAM id, rate Hz)] of ArduPilot's REQUEST_DATA_STREAM fallback."""
+    return [(stream_id, max(1, int(round(imu_rate_hz if kind == "imu" else other_rate_hz))))
+            for stream_id, kind in ARDUPILOT_STREAMS.items()]
 
 
 def _require_pyserial(url: str) -> None:
@@ -343,5 +348,5 @@ def is_autopilot_heartbeat(msg) -> bool:
 
 
 __all__: Iterable[str] = ("MavLink", "ForbiddenMessage", "SigningKeyError", "load_signing_key",
-                          "stream_requests",
+                          "stream_requests", "data_stream_requests",
                           "euler_to_quaternion", "autopilot_family", "is_autopilot_heartbeat")

@@ -252,6 +252,24 @@ class MavsdkSource:
             self.requests[outcome] += 1
         log.debug("SET_MESSAGE_INTERVAL %s: %s", name, outcome)
 
+    def request_data_streams(self, imu_rate_hz: float, other_rate_hz: float) -> int:
+        """ArduPilot's REQUEST_DATA_STREAM fallback, as the pymavlink path sends it."""
+        from mavlink_bridge.link import data_stream_requests
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        sent = 0
+        for stream_id, rate in data_stream_requests(imu_rate_hz, other_rate_hz):
+            fields = {"target_system": self.system_id, "target_component": AUTOPILOT_COMPONENT,
+                      "req_stream_id": stream_id, "req_message_rate": rate, "start_stop": 1}
+            try:
+                self.direct.send_message(MavlinkMessage(
+                    "REQUEST_DATA_STREAM", 0, 0, self.system_id, AUTOPILOT_COMPONENT,
+                    json.dumps(fields)))
+                sent += 1
+            except Exception as exc:  # MavlinkDirectError: count it, never stop the service
+                log.warning("MAVSDK: REQUEST_DATA_STREAM not sent (%s)", exc)
+        return sent
+
     def request_counts(self) -> dict:
         """{accepted, refused, unanswered} so far for the last :meth:`request_streams`."""
         with self._req_lock:

@@ -92,12 +92,14 @@ class Gcs:
 
 
 def _service(tmp_path, mavlink_url, outs, *more, name="service"):
+    """``companion run`` in its own process; stdout and stderr both go to the log file
+    (as under systemd, where both are the journal)."""
     cmd = [sys.executable, "-m", "companion.cli", "--log-level", "INFO", "run",
            "--mavlink", mavlink_url, "--config", str(tmp_path / "companion.toml"), *more]
     for url in outs:
         cmd += ["--mavlink-out", url]
-    return subprocess.Popen(cmd, cwd=REPO, env=env(), stdout=subprocess.DEVNULL,
-                            stderr=open(tmp_path / f"{name}.stderr", "w"))
+    out = open(tmp_path / f"{name}.stderr", "w")
+    return subprocess.Popen(cmd, cwd=REPO, env=env(), stdout=out, stderr=subprocess.STDOUT)
 
 
 def _texts(gcs):
@@ -258,7 +260,10 @@ def _check_mavsdk_client(client, vehicle_att, ours_att):
 
 
 # -- MAVSDK source: stream requests reach the autopilot ----------------------------------
-def test_mavsdk_source_sends_the_same_stream_requests(tmp_path):
+@pytest.mark.parametrize("refuse", [False, True])
+def test_mavsdk_source_sends_the_same_stream_requests(tmp_path, refuse):
+    """Same SET_MESSAGE_INTERVAL set and rates as the pymavlink path; refused on
+    ArduPilot: the REQUEST_DATA_STREAM fallback too. Answers are logged."""
     log = require(ALFA_TLOG)
     in_port, gcs_port = free_port(), free_port()
     write_config(tmp_path, free_port(socket.SOCK_STREAM), attitude_output="fallback")
@@ -269,7 +274,8 @@ def test_mavsdk_source_sends_the_same_stream_requests(tmp_path):
     try:
         assert wait_udp_bound(in_port, 60.0), "MAVSDK never bound its UDP port"
         autopilot = start_fake_autopilot(log, in_port, tmp_path / "ap.json", "--start", "20",
-                                         "--duration", "20", "--speed", "2")
+                                         "--duration", "20", "--speed", "2",
+                                         *(["--refuse-intervals"] if refuse else []))
         autopilot.wait(timeout=60)
     finally:
         if autopilot is not None and autopilot.poll() is None:
@@ -282,7 +288,10 @@ def test_mavsdk_source_sends_the_same_stream_requests(tmp_path):
 
     expected = Counter(mid for _, mid, _ in stream_requests(MAV_AUTOPILOT_ARDUPILOTMEGA, 50.0, 10.0))
     report = json.loads((tmp_path / "ap.json").read_text())
-    assert report["commands"].get("511", 0) >= sum(expected.values()), report["commands"]
-    assert f"SET_MESSAGE_INTERVAL (MAVSDK): {sum(expected.values())} accepted, 0 refused" in err, \
-        err[-3000:]
-    assert "\x1b[" not in err  # MAVSDK's colour codes stay out of the journal
+    n = sum(expected.values())
+    assert report["commands"].get("511", 0) >= n, report["commands"]
+    answer = f"0 accepted, {n} refused" if refuse else f"{n} accepted, 0 refused"
+    assert f"SET_MESSAGE_INTERVAL (MAVSDK): {answer}" in err, err[-3000:]
+    assert (report["received"].get("REQUEST_DATA_STREAM", 0) >= 6) is refuse, report["received"]
+    # MAVSDK's own lines go through Python logging: in the journal, without colour codes
+    assert "INFO mavsdk: MAVSDK version" in err and "\x1b[" not in err

@@ -3,7 +3,8 @@ and MAVLink out on every ``--mavlink-out`` (MAVSDK owns the input link).
 
 Stream requests: the pymavlink path's SET_MESSAGE_INTERVAL set and rates, sent through
 MAVSDK once the autopilot is found and again after a link loss; the answers are logged
-once they are in (or after ``REQUEST_LOG_AFTER_S``).
+once they are in (or after ``REQUEST_LOG_AFTER_S``); on ArduPilot, anything short of
+all accepted adds the REQUEST_DATA_STREAM fallback, as on the pymavlink path.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from __future__ import annotations
 import logging
 import time
 from typing import Optional, Sequence
+
+from mavlink_bridge.link import MAV_AUTOPILOT_ARDUPILOTMEGA
 
 from .engine import Engine, zenoh_factory_from_config
 from .runtime import Notifier, StopFlag, _status_line
@@ -49,6 +52,9 @@ class _StreamRequests:
             self.engine.counters[f"interval_{key}"] += value
         log.info("SET_MESSAGE_INTERVAL (MAVSDK): %d accepted, %d refused, %d unanswered",
                  counts["accepted"], counts["refused"], counts["unanswered"])
+        if counts["accepted"] < self.sent and self.source.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+            self.engine.counters["data_stream_requests"] += self.source.request_data_streams(
+                self.svc.imu_rate_hz, self.svc.stream_rate_hz)
 
 
 def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None,
