@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -146,3 +147,20 @@ def test_zenoh_status_reply_on_the_concrete_key_and_json_encoding():
         if client is not None:
             client.close()
         feed.close()
+
+
+def test_unit_documentation_is_a_file_the_install_puts_there():
+    import re
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    unit = (REPO / "systemd" / "companion.service").read_text()
+    doc = re.search(r"^Documentation=file://(\S+)$", unit, re.M).group(1)
+    venv, _, rel = doc.partition("/venv/")
+    assert venv == "/opt/companion" and "/opt/companion/venv/bin/companion" in unit
+    data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["data-files"]
+    folder, name = rel.rsplit("/", 1)
+    assert any(Path(f).name == name and (REPO / f).exists() for f in data[folder]), data
