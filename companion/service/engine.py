@@ -75,6 +75,7 @@ class Engine:
         self.last_rx: Optional[float] = None
         self.link_ok = False
         self._ack_deadline: Optional[float] = None
+        self._intervals_sent = 0
         self._intervals_acked = 0
         self._intervals_refused = 0
         self._last_raw_imu_s: Optional[float] = None
@@ -241,7 +242,7 @@ class Engine:
                                                    self.autopilot, self.svc.imu_rate_hz,
                                                    self.svc.stream_rate_hz)
         self.counters["interval_requests"] += sent
-        self.counters["interval_requests_last"] = sent
+        self._intervals_sent = sent
         self._intervals_acked = self._intervals_refused = 0
         self._ack_deadline = now + ACK_TIMEOUT_S
 
@@ -253,8 +254,7 @@ class Engine:
         self._ack_deadline = None
         log.info("SET_MESSAGE_INTERVAL: %d accepted, %d refused, %d unanswered",
                  self._intervals_acked, self._intervals_refused,
-                 max(0, self.counters["interval_requests_last"] - self._intervals_acked
-                     - self._intervals_refused))
+                 max(0, self._intervals_sent - self._intervals_acked - self._intervals_refused))
         if self._intervals_acked and not self._intervals_refused:
             return
         if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and self.link is not None:
