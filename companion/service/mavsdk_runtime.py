@@ -62,7 +62,7 @@ def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None
                        stop: Optional[StopFlag] = None, install_signals: bool = True) -> int:
     """Run with MAVSDK as the input until SIGTERM/SIGINT (or ``stop``); the exit code."""
     from mavlink_bridge.link import MavLink, load_signing_key
-    from mavlink_bridge.mavsdk_source import MavsdkSource
+    from mavlink_bridge.mavsdk_source import AUTOPILOT_COMPONENT, MavsdkSource
 
     stop = stop or StopFlag()
     if install_signals:
@@ -95,7 +95,7 @@ def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None
             notifier.watchdog(time.monotonic())
         if stop:
             return 0
-        engine.attach_vehicle(source.system_id, 1, source.autopilot)
+        engine.attach_vehicle(source.system_id, AUTOPILOT_COMPONENT, source.autopilot)
         requests.send(time.monotonic())
         while not stop:
             batch = source.get(RECV_TIMEOUT_S)
