@@ -6,8 +6,9 @@
 
 Live (default): a table refreshed twice a second until Ctrl-C. ``--once``: listen
 for ``--wait`` seconds, print the table (or ``--json``) once and exit with 0 when
-every vehicle seen is live and no sensor is failed, 1 otherwise (including "no
-vehicle seen") — for scripts and monitoring.
+every vehicle seen is live, its autopilot link up and no sensor failed, 1 otherwise
+(including "no vehicle seen") — for scripts and monitoring. ``--web``: the same
+feed as a live web page (:mod:`.web`, docs/dashboard.md).
 """
 
 from __future__ import annotations
@@ -31,51 +32,56 @@ def add_arguments(p) -> None:
     p.add_argument("--once", action="store_true", help="print once and exit (exit code 1 = attention)")
     p.add_argument("--wait", type=float, default=3.0, help="with --once: listen this long, s")
     p.add_argument("--json", action="store_true", help="with --once: JSON instead of a table")
-
-
-def summary(state, now_s: float, stale_after_s: float) -> dict:
-    """Machine-readable view of the fleet (``--once --json``), degrees at the edge."""
-    from .render import vehicle_status
-
-    out = {"vehicles": {}, "rejected": dict(state.rejected)}
-    for sysid, v in sorted(state.vehicles.items()):
-        att = v.attitude_deg
-        out["vehicles"][str(sysid)] = {
-            "status": vehicle_status(state, v, now_s, stale_after_s),
-            "health_age_s": None if v.last_health_s is None else round(now_s - v.last_health_s, 3),
-            "time_boot_s": v.time_boot_s, "bitmask": v.bitmask, "link": v.link,
-            "roll_deg": att[0] if att else None, "pitch_deg": att[1] if att else None,
-            "heading_deg": att[2] if att else None,
-            "sensors": {n: {"state": s.state, "confidence": s.confidence, "reason": s.reason}
-                        for n, s in v.sensors.items()},
-            "events": list(v.events)}
-    return out
-
-
-def attention(summary_: dict) -> bool:
-    """True when a person should look: nothing seen, a vehicle not live, a sensor failed."""
-    vehicles = summary_["vehicles"].values()
-    if not vehicles:
-        return True
-    return any(v["status"] != "live" or any(s["state"] == "failed" for s in v["sensors"].values())
-               for v in vehicles)
+    p.add_argument("--web", action="store_true",
+                   help="serve the live web page (and GET /api/fleet) instead of the table")
+    p.add_argument("--listen", default="127.0.0.1:8080", metavar="HOST:PORT",
+                   help="with --web: address to serve on (default loopback 127.0.0.1:8080)")
+    p.add_argument("--token", default=None,
+                   help="with --web: access token required of every request (default: "
+                        "$COMPANION_DASHBOARD_TOKEN; none = open)")
 
 
 def main(args) -> int:
     if args.stale_s <= 0 or args.wait < 0:
         print("companion dashboard: --stale-s must be > 0 and --wait >= 0", file=sys.stderr)
         return 2
+    if args.web and args.once:
+        print("companion dashboard: --web and --once exclude each other", file=sys.stderr)
+        return 2
+    web_options = None
+    if args.web:
+        from .web_options import WebOptions
+
+        try:
+            web_options = WebOptions.from_args(args.listen, args.token)
+        except ValueError as exc:
+            print(f"companion dashboard: {exc}", file=sys.stderr)
+            return 2
     from rich.console import Console
 
-    from .feed import FleetSubscriber, dashboard_config
+    from .feed import WEB_TOPICS, FleetSubscriber, dashboard_config
+    from .model import fleet_summary, needs_attention
     from .render import render
 
     try:
         conf = dashboard_config(args.zenoh_config, args.connect or ["tcp/127.0.0.1:7447"])
-        sub = FleetSubscriber(conf, prefix=args.prefix)
+        sub = FleetSubscriber(conf, prefix=args.prefix,
+                              **({"topics": WEB_TOPICS} if args.web else {}))
     except Exception as exc:  # zenoh raises its own ZError for a bad config/endpoint
         print(f"companion dashboard: cannot open the Zenoh session: {exc}", file=sys.stderr)
         return 2
+    if web_options is not None:
+        try:
+            from .web import serve
+        except ImportError as exc:  # the optional [web] extra is not installed
+            sub.close()
+            print(f"companion dashboard --web needs the 'web' extra "
+                  f"(pip install 'companion-ar[web]'): {exc}", file=sys.stderr)
+            return 2
+        try:
+            return serve(sub, web_options, args.stale_s)
+        finally:
+            sub.close()
     console = Console()
     if not console.is_terminal:
         console = Console(width=200)  # piped or logged: do not squeeze the columns to 80
@@ -84,12 +90,12 @@ def main(args) -> int:
             time.sleep(args.wait)
             with sub.lock:
                 now = sub.clock()
-                view = summary(sub.state, now, args.stale_s)
+                view = fleet_summary(sub.state, now, args.stale_s)
                 if args.json:
                     print(json.dumps(view, indent=1))
                 else:
                     console.print(render(sub.state, now, args.stale_s))
-            return 1 if attention(view) else 0
+            return 1 if needs_attention(view) else 0
         from rich.live import Live
 
         stop = threading.Event()

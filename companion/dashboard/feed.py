@@ -1,6 +1,7 @@
 """Zenoh subscription that feeds a :class:`FleetState` (eclipse-zenoh 1.x).
 
-Subscribes to ``<prefix>/*/{attitude,health,events}`` and the liveliness tokens
+Subscribes to ``<prefix>/*/{attitude,health,events}`` (the web page: ``estimates``
+too) and the liveliness tokens
 ``<prefix>/*/alive`` (with history, so vehicles already up are seen at once). The
 callbacks run on Zenoh's threads; the state is guarded by one lock, and every
 callback swallows what it cannot parse (counted by the model) so a bad payload
@@ -20,6 +21,8 @@ from .model import FleetState
 log = logging.getLogger(__name__)
 
 TOPICS = ("attitude", "health", "events")
+#: the web page also draws the independent EKF's roll/pitch (from ``estimates``)
+WEB_TOPICS = TOPICS + ("estimates",)
 
 
 def dashboard_config(config_file: Optional[str], connect: Sequence[str]):
@@ -55,7 +58,7 @@ class FleetSubscriber:
     dashboard's own time (monotonic seconds) for staleness."""
 
     def __init__(self, conf, prefix: str = "companion", state: Optional[FleetState] = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, topics: Sequence[str] = TOPICS):
         import zenoh
 
         self._zenoh = zenoh
@@ -66,7 +69,7 @@ class FleetSubscriber:
         self.session = zenoh.open(conf)
         self._subs: List[object] = [
             self.session.declare_subscriber(f"{prefix}/*/{topic}", self._on_sample)
-            for topic in TOPICS]
+            for topic in topics]
         self._alive = self.session.liveliness().declare_subscriber(
             f"{prefix}/*/alive", self._on_alive, history=True)
 

@@ -4,6 +4,12 @@ Pure: payloads (already decoded JSON, or the raw text) and the caller's clock in
 state out. Nothing here trusts a payload: a non-JSON text, a wrong ``schema``, a
 missing ``sysid`` or a field of the wrong type is counted in ``rejected`` (by
 reason) and logged once per reason, never raised.
+
+:func:`fleet_summary` is the one machine-readable view: ``companion dashboard --once
+--json`` prints it and the web page's ``GET /api/fleet`` serves it. An attitude is
+*current* only while the vehicle is live, its link is not lost and the attitude
+itself is younger than ``stale_after_s``; otherwise the top-level angles are
+``null`` (the last known ones stay under ``attitude``, marked not current).
 """
 
 from __future__ import annotations
@@ -18,8 +24,11 @@ from typing import Deque, Dict, Mapping, Optional
 log = logging.getLogger(__name__)
 
 SCHEMA = 1
-#: health states in the order a dashboard sorts them (worst last)
+#: health states in the order a dashboard sorts them (worst last); ``absent`` (a
+#: sensor the vehicle does not have) and ``unknown`` (no data yet) rank with ok
 STATES = ("ok", "recovering", "suspect", "failed")
+#: seconds of roll/pitch trace kept per vehicle (the web page's last minute)
+TRACE_S = 60.0
 
 
 @dataclass
@@ -39,8 +48,13 @@ class VehicleView:
     link: Dict[str, object] = field(default_factory=dict)
     sensors: Dict[str, SensorView] = field(default_factory=dict)
     attitude_deg: Optional[tuple] = None  # roll, pitch, heading (heading may be None)
+    attitude_sources: Dict[str, str] = field(default_factory=dict)  # roll/pitch/heading -> provider
     last_attitude_s: Optional[float] = None
     events: Deque[dict] = field(default_factory=lambda: deque(maxlen=20))
+    #: (received_s, kind, roll_deg, pitch_deg); kind "ahrs" (the published attitude
+    #: while it is the autopilot's), "virtual" (published, from another provider)
+    #: or "ekf" (the independent EKF from the estimates payload)
+    trace: Deque[tuple] = field(default_factory=lambda: deque(maxlen=4000))
 
     def worst_state(self) -> Optional[str]:
         states = [s.state for s in self.sensors.values() if s.state in STATES]
@@ -55,6 +69,8 @@ class FleetState:
         self.rejected: Counter = Counter()
         self.received: Counter = Counter()
         self._max_events = max_events
+        #: bumped on every accepted payload or liveliness change (the web pusher's cue)
+        self.version = 0
 
     # ----------------------------------------------------------------- inputs
     def on_payload(self, topic: str, payload, now_s: float) -> bool:
@@ -64,7 +80,7 @@ class FleetState:
         if data is None:
             return False
         handler = {"health": self._health, "attitude": self._attitude,
-                   "events": self._event}.get(topic)
+                   "events": self._event, "estimates": self._estimates}.get(topic)
         if handler is None:
             return True  # a topic the dashboard does not show (estimates)
         try:
@@ -73,11 +89,13 @@ class FleetState:
             self._reject(f"{topic}: bad field ({exc.__class__.__name__}: {exc})")
             return False
         self.received[topic] += 1
+        self.version += 1
         return True
 
     def on_alive(self, sysid: int, present: bool) -> None:
         """The vehicle's liveliness token appeared (True) or went away (False)."""
         self._vehicle(sysid).alive = bool(present)
+        self.version += 1
 
     # ---------------------------------------------------------------- queries
     def is_stale(self, vehicle: VehicleView, now_s: float, stale_after_s: float) -> bool:
@@ -117,7 +135,28 @@ class FleetState:
         heading = _number(d.get("heading_rad"))
         v.attitude_deg = (math.degrees(roll), math.degrees(pitch),
                           None if heading is None else math.degrees(heading) % 360.0)
+        sources = d.get("sources")
+        # the service's labels are "<axis>_source"; a missing one is shown as unknown
+        v.attitude_sources = ({k[:-len("_source")]: str(x) for k, x in sources.items()
+                               if isinstance(k, str) and k.endswith("_source")}
+                              if isinstance(sources, Mapping) else {})
         v.last_attitude_s = now_s
+        kind = "ahrs" if v.attitude_sources.get("roll") == "ahrs" else "virtual"
+        self._trace(v, now_s, kind, v.attitude_deg[0], v.attitude_deg[1])
+
+    def _estimates(self, v: VehicleView, d: Mapping, now_s: float) -> None:
+        values = d.get("values")
+        if not isinstance(values, Mapping):
+            raise TypeError("values is not an object")
+        roll, pitch = _number(values.get("ekf_roll")), _number(values.get("ekf_pitch"))
+        if roll is not None and pitch is not None:
+            self._trace(v, now_s, "ekf", math.degrees(roll), math.degrees(pitch))
+
+    @staticmethod
+    def _trace(v: VehicleView, now_s: float, kind: str, roll_deg: float, pitch_deg: float) -> None:
+        v.trace.append((now_s, kind, roll_deg, pitch_deg))
+        while v.trace and now_s - v.trace[0][0] > TRACE_S:
+            v.trace.popleft()
 
     def _event(self, v: VehicleView, d: Mapping, now_s: float) -> None:
         v.events.append({"time_boot_s": _number(d.get("time_boot_s")),
@@ -160,6 +199,105 @@ class FleetState:
         if reason not in self.rejected:
             log.warning("dashboard: rejected a payload: %s (counted from now on)", reason)
         self.rejected[reason] += 1
+
+
+# ----------------------------------------------------------- shared views
+def vehicle_status(state: FleetState, v: VehicleView, now_s: float, stale_after_s: float) -> str:
+    """"offline" (liveliness token gone), "stale" (no health lately) or "live"."""
+    if v.alive is False:
+        return "offline"
+    return "stale" if state.is_stale(v, now_s, stale_after_s) else "live"
+
+
+def attitude_current(state: FleetState, v: VehicleView, now_s: float, stale_after_s: float) -> bool:
+    """Whether the last attitude may be shown as now: the vehicle live, its autopilot
+    link not lost, and the attitude itself younger than ``stale_after_s``."""
+    return (v.attitude_deg is not None and v.last_attitude_s is not None
+            and vehicle_status(state, v, now_s, stale_after_s) == "live"
+            and v.link.get("connected") is not False
+            and now_s - v.last_attitude_s <= stale_after_s)
+
+
+#: rank of what a vehicle needs from a person (higher = worse), for "worst first"
+_STATUS_RANK = {"offline": 60, "stale": 50}
+_SENSOR_RANK = {"failed": 30, "suspect": 20, "recovering": 10}
+
+
+def severity(status: str, link_lost: bool, worst_sensor: Optional[str]) -> int:
+    """Sort key of a vehicle card/row: offline > stale > link lost > failed > suspect
+    > recovering > ok (the maximum of what applies)."""
+    return max(_STATUS_RANK.get(status, 0), 40 if link_lost else 0,
+               _SENSOR_RANK.get(worst_sensor or "", 0))
+
+
+def fleet_summary(state: FleetState, now_s: float, stale_after_s: float) -> dict:
+    """Machine-readable view of the fleet (``--once --json``, ``GET /api/fleet``),
+    degrees at the edge; ``order`` lists the system ids worst first."""
+    vehicles = {}
+    for sysid, v in sorted(state.vehicles.items()):
+        status = vehicle_status(state, v, now_s, stale_after_s)
+        current = attitude_current(state, v, now_s, stale_after_s)
+        att = v.attitude_deg
+        link_lost = v.link.get("connected") is False
+        worst = v.worst_state()
+        vehicles[str(sysid)] = {
+            "status": status,
+            "health_age_s": _age(now_s, v.last_health_s),
+            "time_boot_s": v.time_boot_s, "bitmask": v.bitmask, "link": v.link,
+            "roll_deg": att[0] if current else None, "pitch_deg": att[1] if current else None,
+            "heading_deg": att[2] if current else None,
+            "attitude": {"current": current, "age_s": _age(now_s, v.last_attitude_s),
+                         "roll_deg": att[0] if att else None, "pitch_deg": att[1] if att else None,
+                         "heading_deg": att[2] if att else None,
+                         "sources": dict(v.attitude_sources)},
+            "sensors": {n: {"state": s.state, "confidence": s.confidence, "reason": s.reason}
+                        for n, s in v.sensors.items()},
+            "worst_sensor": worst,
+            "severity": severity(status, link_lost, worst),
+            "events": [{"time_boot_s": e["time_boot_s"], "sensor": e["sensor"], "state": e["state"],
+                        "reason": e["reason"], "age_s": _age(now_s, e["received_s"])}
+                       for e in v.events]}
+    order = sorted(vehicles, key=lambda k: (-vehicles[k]["severity"], int(k)))
+    return {"vehicles": vehicles, "order": order, "rejected": dict(state.rejected)}
+
+
+def worst_first(state: FleetState, now_s: float, stale_after_s: float) -> list:
+    """System ids ordered by :func:`severity`, worst first (ties by id)."""
+    def key(sysid):
+        v = state.vehicles[sysid]
+        status = vehicle_status(state, v, now_s, stale_after_s)
+        return -severity(status, v.link.get("connected") is False, v.worst_state()), sysid
+    return sorted(state.vehicles, key=key)
+
+
+def needs_attention(summary: dict) -> bool:
+    """True when a person should look: nothing seen, a vehicle not live, its
+    autopilot link lost, or a sensor failed."""
+    vehicles = summary["vehicles"].values()
+    if not vehicles:
+        return True
+    return any(v["status"] != "live" or v["link"].get("connected") is False
+               or any(s["state"] == "failed" for s in v["sensors"].values())
+               for v in vehicles)
+
+
+def trace_points(state: FleetState, since_s: Optional[float] = None) -> Dict[str, list]:
+    """Trace points received after ``since_s`` (all kept ones for None), per system id,
+    as ``[received_s, kind, roll_deg, pitch_deg]`` rounded for the wire."""
+    out = {}
+    for sysid, v in state.vehicles.items():
+        pts = []
+        for t, k, r, p in reversed(v.trace):  # newest first: stop at the cursor
+            if since_s is not None and t <= since_s:
+                break
+            pts.append([round(t, 3), k, round(r, 2), round(p, 2)])
+        if pts:
+            out[str(sysid)] = pts[::-1]
+    return out
+
+
+def _age(now_s: float, then_s: Optional[float]) -> Optional[float]:
+    return None if then_s is None else round(now_s - then_s, 3)
 
 
 def _number(x) -> Optional[float]:

@@ -1,6 +1,9 @@
 """The fleet table (rich): one row per vehicle, one column per sensor, recent events.
 
-Degrees only here, at the edge; the payloads carry radians.
+Degrees only here, at the edge; the payloads carry radians. Rows are worst first
+(:func:`~.model.severity`). Roll/pitch/heading are blanked ("–") whenever the
+attitude is not current (vehicle stale or offline, autopilot link lost, attitude
+older than ``--stale-s``): a number on screen is always a live one.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ from rich.table import Table
 from rich.text import Text
 
 from ..health_types import SENSORS
-from .model import FleetState, VehicleView
+from .model import FleetState, attitude_current, vehicle_status, worst_first
 
 #: state -> (cell text, style); unknown states are shown verbatim
 STATE_CELL = {
@@ -19,14 +22,10 @@ STATE_CELL = {
     "suspect": ("SUSP", "bold yellow"),
     "failed": ("FAIL", "bold red"),
     "unknown": ("?", "dim"),  # no data from that sensor yet
+    "absent": ("abs", "bright_black"),  # the vehicle has no such sensor
 }
 
-
-def vehicle_status(state: FleetState, v: VehicleView, now_s: float, stale_after_s: float) -> str:
-    """"offline" (liveliness token gone), "stale" (no health lately) or "live"."""
-    if v.alive is False:
-        return "offline"
-    return "stale" if state.is_stale(v, now_s, stale_after_s) else "live"
+__all__ = ["render", "vehicle_status", "STATE_CELL"]
 
 
 def render(state: FleetState, now_s: float, stale_after_s: float = 3.0,
@@ -38,22 +37,24 @@ def render(state: FleetState, now_s: float, stale_after_s: float = 3.0,
     table.add_column("roll°", justify="right")
     table.add_column("pitch°", justify="right")
     table.add_column("hdg°", justify="right")
+    table.add_column("att. source")
     sensors = list(SENSORS) + sorted({n for v in state.vehicles.values() for n in v.sensors}
                                      - set(SENSORS))
     for name in sensors:
         table.add_column(name)
-    for sysid in sorted(state.vehicles):
+    for sysid in worst_first(state, now_s, stale_after_s):
         v = state.vehicles[sysid]
         status = vehicle_status(state, v, now_s, stale_after_s)
         style = {"live": "green", "stale": "yellow", "offline": "red"}[status]
         age = "" if v.last_health_s is None else f" {now_s - v.last_health_s:.0f}s"
         connected = v.link.get("connected")
         link = "–" if connected is None else ("up" if connected else "LOST")
-        att = v.attitude_deg
-        old = status != "live"  # last known values: shown dim
+        old = status != "live"
+        att = v.attitude_deg if attitude_current(state, v, now_s, stale_after_s) else None
         cells = [Text(str(sysid)), Text(status + (age if old else ""), style=style),
-                 Text(link, style="dim" if old else ("red" if connected is False else "")),
-                 *(_angle(att[i] if att else None, old) for i in range(3))]
+                 Text(link, style="dim" if old else ("bold red" if connected is False else "")),
+                 *(_angle(att[i] if att else None) for i in range(3)),
+                 _sources(v.attitude_sources if att else {})]
         for name in sensors:
             s = v.sensors.get(name)
             if s is None:
@@ -85,5 +86,15 @@ def render(state: FleetState, now_s: float, stale_after_s: float = 3.0,
     return Group(*parts)
 
 
-def _angle(x, dim: bool = False) -> Text:
-    return Text("–" if x is None else f"{x:.1f}", style="dim" if dim else "")
+def _angle(x) -> Text:
+    return Text("–" if x is None else f"{x:.1f}")
+
+
+def _sources(sources: dict) -> Text:
+    """One name when roll, pitch and heading share a provider, else r:/p:/h: each."""
+    if not sources:
+        return Text("–", style="dim")
+    names = [sources.get(axis, "?") for axis in ("roll", "pitch", "heading")]
+    text = names[0] if len(set(names)) == 1 else " ".join(
+        f"{axis[0]}:{name}" for axis, name in zip(("roll", "pitch", "heading"), names))
+    return Text(text, style="" if set(names) == {"ahrs"} else "yellow")
