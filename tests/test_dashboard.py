@@ -14,13 +14,20 @@ import time
 import pytest
 from rich.console import Console
 
-from companion.dashboard.model import FleetState
+from companion.dashboard.model import FleetState, fleet_summary, needs_attention, worst_first
 from companion.dashboard.render import render
 from companion.health_types import HealthEvent, HealthState, SensorHealth
 from companion.service import payloads
 from test_service_helpers import env, free_port
 
 LINK = {"connected": True, "age_s": 0.1, "target_system": 7, "autopilot": "ardupilot"}
+LOST = {"connected": False, "age_s": 11.0, "target_system": 7, "autopilot": "ardupilot"}
+SOURCES = {"roll_source": "ahrs", "pitch_source": "ahrs", "heading_source": "ahrs"}
+
+
+def attitude(sysid, roll=0.2, sources=SOURCES, t=12.0):
+    return {"schema": 1, "sysid": sysid, "time_boot_s": t, "roll_rad": roll, "pitch_rad": 0.0,
+            "heading_rad": 1.0, "rates_rad_s": [0, 0, 0], "sources": dict(sources)}
 
 
 def health(failed=()):
@@ -103,16 +110,80 @@ def test_table_shows_states_staleness_and_offline():
     assert "rejected payloads: 1 (not JSON: 1)" in text_of(state, now=11.0)
 
 
+def row_of(text, sysid):
+    return next(line for line in text.splitlines()
+                if line.count("│") > 5 and line.split("│")[1].strip() == str(sysid))
+
+
+def test_attitude_is_current_only_while_live_with_the_link_up():
+    """Issue 16 item 6: no attitude number survives a lost link, staleness or offline."""
+    state = FleetState()
+    state.on_payload("health", json.dumps(payloads.health_json(7, health(), None, LINK)), 10.0)
+    state.on_payload("attitude", json.dumps(attitude(7)), 10.0)
+    v = fleet_summary(state, 10.5, 3.0)["vehicles"]["7"]
+    assert v["attitude"]["current"] and v["roll_deg"] == pytest.approx(11.459, abs=1e-3)
+    assert v["attitude"]["sources"] == {"roll": "ahrs", "pitch": "ahrs", "heading": "ahrs"}
+    assert "11.5" in row_of(text_of(state, 10.5), 7) and "ahrs" in row_of(text_of(state, 10.5), 7)
+    # the service says the autopilot link is lost; health keeps coming, attitude stops
+    state.on_payload("health", json.dumps(payloads.health_json(7, health(), None, LOST)), 11.0)
+    for now in (11.0, 12.0):
+        view = fleet_summary(state, now, 3.0)
+        v = view["vehicles"]["7"]
+        assert v["status"] == "live" and not v["attitude"]["current"]
+        assert v["roll_deg"] is None and v["pitch_deg"] is None and v["heading_deg"] is None
+        assert v["attitude"]["roll_deg"] == pytest.approx(11.459, abs=1e-3)  # kept, marked old
+        assert needs_attention(view)
+        row = row_of(text_of(state, now), 7)
+        assert "LOST" in row and "11.5" not in row and "57.3" not in row and "ahrs" not in row
+    # link back, attitude flowing again, then the attitude alone goes quiet
+    state.on_payload("health", json.dumps(payloads.health_json(7, health(), None, LINK)), 12.0)
+    state.on_payload("attitude", json.dumps(attitude(7, roll=0.3)), 12.0)
+    assert fleet_summary(state, 12.1, 3.0)["vehicles"]["7"]["attitude"]["current"]
+    state.on_payload("health", json.dumps(payloads.health_json(7, health(), None, LINK)), 15.5)
+    assert not fleet_summary(state, 15.5, 3.0)["vehicles"]["7"]["attitude"]["current"]  # 3.5 s old
+    state.on_alive(7, False)
+    v = fleet_summary(state, 15.6, 3.0)["vehicles"]["7"]
+    assert v["status"] == "offline" and v["roll_deg"] is None
+    assert "17.2" not in row_of(text_of(state, 15.6), 7)
+
+
+def test_sources_other_than_the_ahrs_are_shown_per_axis():
+    state = FleetState()
+    state.on_payload("health", json.dumps(payloads.health_json(7, health(("ahrs",)), None, LINK)), 1.0)
+    state.on_payload("attitude", json.dumps(attitude(7, sources={
+        "roll_source": "ekf", "pitch_source": "ekf", "heading_source": "heading_gps_wind"})), 1.0)
+    assert "r:ekf p:ekf h:heading_gps_wind" in row_of(text_of(state, 1.5), 7)
+    assert state.vehicles[7].trace[-1][1] == "virtual"  # not the autopilot's: traced apart
+
+
+def test_worst_vehicle_first_and_absent_sensors_are_grey_not_bad():
+    state = FleetState()
+    sensors = {1: health(), 2: health(("gps",)), 3: health(), 4: health()}
+    for sysid, h in sensors.items():
+        state.on_payload("health", json.dumps(payloads.health_json(sysid, h, None,
+                                                                  LOST if sysid == 3 else LINK)), 10.0)
+    state.on_alive(4, False)
+    absent = json.loads(json.dumps(payloads.health_json(1, health(), None, LINK)))
+    absent["sensors"]["airspeed"] = {"state": "absent", "confidence": None, "reason": "no pitot fitted"}
+    state.on_payload("health", json.dumps(absent), 10.0)
+    assert worst_first(state, 10.5, 3.0) == [4, 3, 2, 1]  # offline, link lost, failed, ok
+    assert fleet_summary(state, 10.5, 3.0)["order"] == ["4", "3", "2", "1"]
+    assert state.vehicles[1].worst_state() == "ok"
+    assert "abs" in row_of(text_of(state, 10.5), 1)
+
+
 class Publisher:
     """The service's real ZenohFeed on a loopback port, publishing built payloads."""
 
-    def __init__(self, port):
+    def __init__(self, port, sysid=42):
         from companion.service.zenoh_feed import ZenohFeed, zenoh_config
 
         self.feed = ZenohFeed(zenoh_config(None, f"tcp/127.0.0.1:{port}"), "companion",
                               status=lambda: {"counters": {}})
-        self.feed.bind(42)
+        self.feed.bind(sysid)
+        self.sysid = sysid
         self.failed = ()
+        self.link = LINK
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -123,10 +194,9 @@ class Publisher:
     def _run(self):
         t = 0.0
         while not self._stop.is_set():
-            self.feed.put("health", payloads.health_json(42, health(self.failed), None, LINK))
-            self.feed.put("attitude", {"schema": 1, "sysid": 42, "time_boot_s": t, "roll_rad": 0.2,
-                                       "pitch_rad": 0.0, "heading_rad": 1.0, "rates_rad_s": [0, 0, 0],
-                                       "sources": {}})
+            self.feed.put("health", payloads.health_json(self.sysid, health(self.failed), None, self.link))
+            if self.link["connected"]:  # the service publishes no attitude while the link is lost
+                self.feed.put("attitude", attitude(self.sysid, t=t))
             t += 0.1
             self._stop.wait(0.1)
 
@@ -184,6 +254,24 @@ def test_cli_once_json_and_exit_code(failed, code):
     v = view["vehicles"]["42"]
     assert v["status"] == "live" and v["roll_deg"] == pytest.approx(11.459, abs=1e-3)
     assert v["sensors"]["gps"]["state"] == ("failed" if failed else "ok")
+
+
+def test_cli_once_exits_1_while_the_autopilot_link_is_lost():
+    """Issue 16 item 6: the service live, its autopilot link LOST for 11 s -> exit 1,
+    and no attitude number in the table."""
+    port = free_port(socket.SOCK_STREAM)
+    pub = Publisher(port)
+    pub.link = LOST
+    pub.start()
+    try:
+        out = subprocess.run([sys.executable, "-m", "companion.cli", "dashboard", "--once",
+                              "--wait", "3", "--connect", f"tcp/127.0.0.1:{port}"],
+                             capture_output=True, text=True, timeout=60, env=env())
+    finally:
+        pub.close()
+    assert out.returncode == 1, out.stdout + out.stderr
+    row = row_of(out.stdout, 42)
+    assert "live" in row and "LOST" in row and "11.5" not in row
 
 
 def test_cli_once_with_nothing_to_see_says_so():

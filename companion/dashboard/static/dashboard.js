@@ -13,7 +13,8 @@ const token = new URLSearchParams(location.search).get("token");
 const cards = new Map();  // sysid -> {el, parts, trace: {kind: [[t, roll, pitch]]}, lastT, data}
 let serverNow = 0, lastMessageAt = 0, socket = null, linkToServer = false, order = [];
 // read by the tests and benchmarks/bench_dashboard_web.py
-window.__dash = {messages: 0, bytes: 0, points: {}, applyMs: 0, drawMs: 0, lastFleet: null};
+window.__dash = {messages: 0, bytes: 0, points: {}, applyMs: 0, drawMs: 0, lastFleet: null,
+  traceCounts: (sysid) => Object.fromEntries(Object.entries(cards.get(sysid).trace).map(([k, v]) => [k, v.length]))};
 
 function connect() {
   const url = new URL("ws", location.href);
