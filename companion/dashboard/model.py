@@ -51,10 +51,12 @@ class VehicleView:
     attitude_sources: Dict[str, str] = field(default_factory=dict)  # roll/pitch/heading -> provider
     last_attitude_s: Optional[float] = None
     events: Deque[dict] = field(default_factory=lambda: deque(maxlen=20))
-    #: (received_s, kind, roll_deg, pitch_deg); kind "ahrs" (the published attitude
-    #: while it is the autopilot's), "virtual" (published, from another provider)
-    #: or "ekf" (the independent EKF from the estimates payload)
+    #: (received_s, kind, roll_deg, pitch_deg, seq); kind "ahrs" (the published
+    #: attitude while it is the autopilot's), "virtual" (published, from another
+    #: provider) or "ekf" (the independent EKF from the estimates payload); seq counts
+    #: the vehicle's points, so a reader can ask for "what came after N"
     trace: Deque[tuple] = field(default_factory=lambda: deque(maxlen=4000))
+    trace_seq: int = 0
 
     def worst_state(self) -> Optional[str]:
         states = [s.state for s in self.sensors.values() if s.state in STATES]
@@ -154,7 +156,8 @@ class FleetState:
 
     @staticmethod
     def _trace(v: VehicleView, now_s: float, kind: str, roll_deg: float, pitch_deg: float) -> None:
-        v.trace.append((now_s, kind, roll_deg, pitch_deg))
+        v.trace_seq += 1
+        v.trace.append((now_s, kind, roll_deg, pitch_deg, v.trace_seq))
         while v.trace and now_s - v.trace[0][0] > TRACE_S:
             v.trace.popleft()
 
@@ -281,16 +284,18 @@ def needs_attention(summary: dict) -> bool:
                for v in vehicles)
 
 
-def trace_points(state: FleetState, since_s: Optional[float] = None) -> Dict[str, list]:
-    """Trace points received after ``since_s`` (all kept ones for None), per system id,
-    as ``[received_s, kind, roll_deg, pitch_deg]`` rounded for the wire."""
+def trace_points(state: FleetState, since: Optional[Mapping[int, int]] = None) -> Dict[str, list]:
+    """Trace points after sequence number ``since[sysid]`` (all kept ones where it has
+    none, or for ``since=None``), per system id, as ``[received_s, kind, roll_deg,
+    pitch_deg, seq]`` rounded for the wire."""
     out = {}
     for sysid, v in state.vehicles.items():
+        after = (since or {}).get(sysid, 0)
         pts = []
-        for t, k, r, p in reversed(v.trace):  # newest first: stop at the cursor
-            if since_s is not None and t <= since_s:
+        for t, k, r, p, seq in reversed(v.trace):  # newest first: stop at the cursor
+            if seq <= after:
                 break
-            pts.append([round(t, 3), k, round(r, 2), round(p, 2)])
+            pts.append([round(t, 3), k, round(r, 2), round(p, 2), seq])
         if pts:
             out[str(sysid)] = pts[::-1]
     return out

@@ -22,7 +22,7 @@ import logging
 import signal
 import sys
 from pathlib import Path
-from typing import Optional, Set
+from typing import Dict, Optional, Set
 
 from aiohttp import WSMsgType, web
 
@@ -45,7 +45,7 @@ class FleetPusher:
         self.stale_after_s = stale_after_s
         self.clients: Set[web.WebSocketResponse] = set()
         self.pushes = 0
-        self._cursor: Optional[float] = None
+        self._sent: Dict[int, int] = {}  # sysid -> last trace seq pushed
         self._version = -1
 
     def message(self, full: bool) -> str:
@@ -56,11 +56,15 @@ class FleetPusher:
             data = {"type": "full" if full else "update", "now_s": round(now, 3),
                     "stale_s": self.stale_after_s,
                     "fleet": fleet_summary(self.sub.state, now, self.stale_after_s),
-                    "trace": trace_points(self.sub.state, None if full else self._cursor)}
+                    "trace": trace_points(self.sub.state, None if full else self._sent)}
             if not full:
-                self._cursor = now
-                self._version = self.sub.state.version
+                self._mark_sent()
         return json.dumps(data, separators=(",", ":"))
+
+    def _mark_sent(self) -> None:
+        """Everything up to now counts as pushed (caller holds the lock)."""
+        self._sent = {sysid: v.trace_seq for sysid, v in self.sub.state.vehicles.items()}
+        self._version = self.sub.state.version
 
     async def run(self, stop: asyncio.Event) -> None:
         """Push until ``stop``: when the state changed, or every ``KEEPALIVE_S``."""
@@ -76,7 +80,8 @@ class FleetPusher:
             changed = self.sub.state.version != self._version
             if not self.clients or not (changed or loop.time() - last >= KEEPALIVE_S):
                 if not self.clients:
-                    self._cursor = self.sub.clock()  # nobody missed anything
+                    with self.sub.lock:
+                        self._mark_sent()  # nobody missed anything
                 continue
             last = loop.time()
             text = self.message(full=False)

@@ -9,11 +9,24 @@ const TRACE_S = 60;
 const SERVER_SILENT_MS = 2000;  // the server pushes at least every 0.5 s
 const KIND_STYLE = {ahrs: ["#1f6feb", []], virtual: ["#e8590c", []], ekf: ["#2b8a3e", [4, 3]]};
 
+const TRACE_REDRAW_MS = 250;  // the minute-long trace need not move at 10 Hz
+const EVENTS_REDRAW_MS = 1000;  // their "… s ago" ages
+
 const token = new URLSearchParams(location.search).get("token");
-const cards = new Map();  // sysid -> {el, parts, trace: {kind: [[t, roll, pitch]]}, lastT, data}
+const cards = new Map();  // sysid -> {el, parts, trace: {kind: [[t, roll, pitch]]}, lastSeq, data, visible}
 let serverNow = 0, lastMessageAt = 0, socket = null, linkToServer = false, order = [];
+const dirty = new Set();
+let frameQueued = false;
+// only cards on screen draw their canvases (a fleet of 80 is mostly scrolled away)
+const onScreen = new IntersectionObserver((entries) => {
+  for (const e of entries) {
+    const card = cards.get(e.target.dataset.sysid);
+    card.visible = e.isIntersecting;
+    if (card.visible) { card.traceDrawnAt = 0; schedule(card); }
+  }
+});
 // read by the tests and benchmarks/bench_dashboard_web.py
-window.__dash = {messages: 0, bytes: 0, points: {}, applyMs: 0, drawMs: 0, lastFleet: null,
+window.__dash = {messages: 0, bytes: 0, points: {}, applyMs: 0, drawMs: 0, frames: 0, lastFleet: null,
   traceCounts: (sysid) => Object.fromEntries(Object.entries(cards.get(sysid).trace).map(([k, v]) => [k, v.length]))};
 
 function connect() {
@@ -40,7 +53,7 @@ function setServerLink(up, text) {
   conn.textContent = text;
   conn.className = "badge " + (up ? "conn-up" : "conn-down");
   conn.dataset.state = up ? "live" : "down";
-  if (!up) for (const card of cards.values()) renderCard(card, null);
+  for (const card of cards.values()) schedule(card);
 }
 
 // the push stream went quiet without closing: nothing on the page is live any more
@@ -59,12 +72,13 @@ function apply(msg) {
   lastMessageAt = performance.now();
   if (!linkToServer) setServerLink(true, "live");
   serverNow = msg.now_s;
-  if (msg.type === "full") for (const card of cards.values()) { card.trace = newTrace(); card.lastT = -Infinity; }
+  if (msg.type === "full") for (const card of cards.values()) { card.trace = newTrace(); card.lastSeq = 0; }
   const fleet = msg.fleet;
   for (const sysid of fleet.order) {
     const card = cards.get(sysid) || addCard(sysid);
     addTrace(card, msg.trace[sysid] || []);
     card.data = fleet.vehicles[sysid];
+    schedule(card);
   }
   if (fleet.order.join() !== order.join()) {
     order = fleet.order.slice();
@@ -73,19 +87,32 @@ function apply(msg) {
   }
   document.getElementById("empty").hidden = fleet.order.length > 0;
   renderHeader(fleet);
+}
+
+function schedule(card) {
+  dirty.add(card);
+  if (!frameQueued) { frameQueued = true; requestAnimationFrame(frame); }
+}
+
+// one frame draws every card that changed since the last one (pushes are coalesced)
+function frame() {
+  frameQueued = false;
   const t0 = performance.now();
-  for (const sysid of fleet.order) renderCard(cards.get(sysid), fleet.vehicles[sysid]);
+  for (const card of dirty) renderCard(card);
+  dirty.clear();
+  window.__dash.frames += 1;
   window.__dash.drawMs += performance.now() - t0;
 }
 
 function newTrace() { return {ahrs: [], virtual: [], ekf: []}; }
 
 function addTrace(card, points) {
-  for (const [t, kind, roll, pitch] of points) {
-    if (t <= card.lastT || !(kind in card.trace)) continue;
+  const counts = window.__dash.points[card.sysid] || (window.__dash.points[card.sysid] = {});
+  for (const [t, kind, roll, pitch, seq] of points) {
+    if (seq <= card.lastSeq || !(kind in card.trace)) continue;  // already have it
     card.trace[kind].push([t, roll, pitch]);
-    card.lastT = t;
-    window.__dash.points[card.sysid] = (window.__dash.points[card.sysid] || 0) + 1;
+    card.lastSeq = seq;
+    counts[kind] = (counts[kind] || 0) + 1;
   }
   for (const kind in card.trace) {
     const pts = card.trace[kind];
@@ -104,9 +131,11 @@ function addCard(sysid) {
                  horizon: q(".horizon"), roll: q(".roll"), pitch: q(".pitch"), heading: q(".heading"),
                  sources: q(".sources"), note: q(".att-note"), sensors: q(".sensors"),
                  trace: q(".trace"), events: q(".events"), tiles: {}};
-  const card = {sysid, el, parts, trace: newTrace(), lastT: -Infinity, data: null};
+  const card = {sysid, el, parts, trace: newTrace(), lastSeq: 0, data: null, visible: false,
+                traceDrawnAt: 0, eventsDrawnAt: 0, eventsKey: "", horizonKey: ""};
   cards.set(sysid, card);
   document.getElementById("fleet").appendChild(el);
+  onScreen.observe(el);
   return card;
 }
 
@@ -122,37 +151,58 @@ function renderHeader(fleet) {
   el.title = Object.entries(fleet.rejected).map(([k, n]) => `${k}: ${n}`).join("\n");
 }
 
-// v: the vehicle's summary, or null = the page has no live feed (all marked stale)
-function renderCard(card, v) {
-  const p = card.parts;
-  const data = v || card.data;
+// the push stream gone quiet: every card is shown as stale, whatever it said last
+function renderCard(card) {
+  const p = card.parts, data = card.data;
   if (!data) return;
-  const status = v ? data.status : (data.status === "offline" ? "offline" : "stale");
-  const current = Boolean(v && data.attitude.current);
-  card.el.dataset.status = status;
+  const fed = linkToServer;
+  const status = fed ? data.status : (data.status === "offline" ? "offline" : "stale");
+  const current = fed && data.attitude.current;
+  setData(card.el, "status", status);
   const conn = data.link.connected;
-  card.el.dataset.severity = conn === false ? "link" : (data.worst_sensor || "ok");
-  p.status.dataset.status = status;
-  p.status.textContent = status === "live" ? "LIVE"
-    : status === "stale" ? (v ? `STALE ${fmtAge(data.health_age_s)}` : "STALE (no feed)") : "OFFLINE";
+  setData(card.el, "severity", conn === false ? "link" : (data.worst_sensor || "ok"));
+  setData(p.status, "status", status);
+  setText(p.status, status === "live" ? "LIVE"
+    : status === "stale" ? (fed ? `STALE ${fmtAge(data.health_age_s)}` : "STALE (no feed)") : "OFFLINE");
   const linkState = status !== "live" ? "unknown" : conn === true ? "up" : conn === false ? "lost" : "unknown";
-  p.link.dataset.link = linkState;
-  p.link.textContent = linkState === "up" ? "link up" : linkState === "lost"
-    ? `link LOST ${data.link.age_s != null ? fmtAge(data.link.age_s) : ""}` : "link ?";
-  p.boot.textContent = data.time_boot_s != null ? `t_boot ${data.time_boot_s.toFixed(1)} s` : "";
+  setData(p.link, "link", linkState);
+  setText(p.link, linkState === "up" ? "link up" : linkState === "lost"
+    ? `link LOST ${data.link.age_s != null ? fmtAge(data.link.age_s) : ""}` : "link ?");
+  setText(p.boot, data.time_boot_s != null ? `t_boot ${data.time_boot_s.toFixed(1)} s` : "");
   renderAttitude(card, data, current, status, linkState);
   renderSensors(card, data);
-  renderEvents(card, data);
-  drawTrace(p.trace, card.trace);
+  const now = performance.now();
+  const eventsKey = data.events.length + (data.events.length ? data.events[data.events.length - 1].time_boot_s : "");
+  if (eventsKey !== card.eventsKey || now - card.eventsDrawnAt > EVENTS_REDRAW_MS) {
+    card.eventsKey = eventsKey;
+    card.eventsDrawnAt = now;
+    renderEvents(card, data);
+  }
+  if (card.visible && now - card.traceDrawnAt > TRACE_REDRAW_MS) {
+    card.traceDrawnAt = now;
+    drawTrace(p.trace, card.trace);
+  } else if (card.visible && !card.traceTimer) {  // drawn a moment ago: once more, later
+    card.traceTimer = setTimeout(() => { card.traceTimer = null; schedule(card); },
+                                 TRACE_REDRAW_MS - (now - card.traceDrawnAt));
+  }
 }
+
+function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
+function setData(el, key, value) { if (el.dataset[key] !== value) el.dataset[key] = value; }
 
 function renderAttitude(card, data, current, status, linkState) {
   const p = card.parts, a = data.attitude;
-  p.att.dataset.current = String(current);
+  setData(p.att, "current", String(current));
   const show = (x, digits) => (current && x != null ? x.toFixed(digits) : "–");
-  p.roll.textContent = show(a.roll_deg, 1);
-  p.pitch.textContent = show(a.pitch_deg, 1);
-  p.heading.textContent = show(a.heading_deg, 0);
+  setText(p.roll, show(a.roll_deg, 1));
+  setText(p.pitch, show(a.pitch_deg, 1));
+  setText(p.heading, show(a.heading_deg, 0));
+  const key = current ? `${a.roll_deg},${a.pitch_deg},${a.heading_deg}` : "none";
+  if (card.visible && key !== card.horizonKey) { card.horizonKey = key; drawHorizon(p.horizon, current ? a : null); }
+  if (!card.visible) card.horizonKey = "";  // redraw when it comes into view
+  const sourcesKey = current ? JSON.stringify(a.sources) : "";
+  if (sourcesKey === card.sourcesKey && current) return;
+  card.sourcesKey = sourcesKey;
   p.sources.replaceChildren();
   if (current) {
     for (const axis of ["roll", "pitch", "heading"]) {
@@ -171,7 +221,6 @@ function renderAttitude(card, data, current, status, linkState) {
       : a.age_s == null ? "none received" : "attitude stale";
     p.note.textContent = `no current attitude: ${why}` + (a.age_s != null ? ` (last ${fmtAge(a.age_s)} ago)` : "");
   }
-  drawHorizon(p.horizon, current ? a : null);
 }
 
 function renderSensors(card, data) {
@@ -189,10 +238,11 @@ function renderSensors(card, data) {
       p.sensors.appendChild(tile);
     }
     const s = data.sensors[name];
-    tile.dataset.state = s.state;
-    tile.lastChild.textContent = s.state;
+    setData(tile, "state", s.state);
+    setText(tile.lastChild, s.state);
     const conf = s.confidence != null ? ` (confidence ${Math.round(100 * s.confidence)} %)` : "";
-    tile.title = `${name}: ${s.state}${conf}\n${s.reason || "(no reason given)"}`;
+    const title = `${name}: ${s.state}${conf}\n${s.reason || "(no reason given)"}`;
+    if (tile.title !== title) tile.title = title;
   }
 }
 
