@@ -30,11 +30,14 @@ def attitude(sysid, roll=0.2, sources=SOURCES, t=12.0):
             "heading_rad": 1.0, "rates_rad_s": [0, 0, 0], "sources": dict(sources)}
 
 
-def health(failed=()):
-    return {name: SensorHealth(name, HealthState.FAILED if name in failed else HealthState.OK,
-                               0.0 if name in failed else 1.0, (),
-                               "no data for 1.2 s" if name in failed else "data received and valid")
-            for name in ("imu", "gps", "airspeed", "ahrs")}
+def health(failed=(), suspect=()):
+    def one(name):
+        if name in failed:
+            return SensorHealth(name, HealthState.FAILED, 0.0, (), "no data for 1.2 s")
+        if name in suspect:
+            return SensorHealth(name, HealthState.SUSPECT, 0.5, (), "disagrees with its estimate")
+        return SensorHealth(name, HealthState.OK, 1.0, (), "data received and valid")
+    return {name: one(name) for name in ("imu", "gps", "airspeed", "ahrs")}
 
 
 def text_of(state, now, stale=3.0) -> str:
@@ -183,6 +186,7 @@ class Publisher:
         self.feed.bind(sysid)
         self.sysid = sysid
         self.failed = ()
+        self.suspect = ()
         self.link = LINK
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -194,7 +198,7 @@ class Publisher:
     def _run(self):
         t = 0.0
         while not self._stop.is_set():
-            self.feed.put("health", payloads.health_json(self.sysid, health(self.failed), None, self.link))
+            self.feed.put("health", payloads.health_json(self.sysid, health(self.failed, self.suspect), None, self.link))
             if self.link["connected"]:  # the service publishes no attitude while the link is lost
                 self.feed.put("attitude", attitude(self.sysid, t=t))
             t += 0.1
