@@ -21,7 +21,9 @@ publisher, not the page, is the limit), the page's main-thread busy share from
 Chromium's own ``Performance.getMetrics`` (TaskDuration; 1.0 = one core), the
 dashboard server's CPU share, and bytes pushed per second. "Keeps 10 Hz" = the
 slowest vehicle's ``page_attitude_hz`` >= 9.5 and p95 age < 0.5 s. Ratios are
-against N = 1 of the same run. The machine is shared: figures are noisy.
+against the first N of the same run. The page draws the canvases of on-screen cards
+only (``cards_on_screen``; 1440x900 shows about four); ``--all-visible`` makes the
+viewport tall enough for every card. The machine is shared: figures are noisy.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -52,6 +55,8 @@ def publish(n: int, port: int, seconds: float) -> None:
 
     from companion.service.zenoh_feed import zenoh_config
 
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))  # the bench is done measuring
     session = zenoh.open(zenoh_config(None, f"tcp/127.0.0.1:{port}"))
     sysids = range(1, n + 1)
     tokens = [session.liveliness().declare_token(f"companion/{i}/alive") for i in sysids]
@@ -62,7 +67,7 @@ def publish(n: int, port: int, seconds: float) -> None:
     link = {"connected": True, "age_s": 0.02, "target_system": 1, "autopilot": "ardupilot"}
     values = {f"channel_{k}": 0.001 * k for k in range(46)}
     sent, tick, t0 = 0, 0, time.monotonic()
-    while time.monotonic() - t0 < seconds:
+    while time.monotonic() - t0 < seconds and not stop:
         for i in sysids:
             now = time.time()
             att = {"schema": 1, "sysid": i, "time_boot_s": now, "roll_rad": now % 1.0,
@@ -106,9 +111,9 @@ AGES_JS = """() => {
 }"""
 
 
-def measure(n: int, seconds: float, pw) -> dict:
+def measure(n: int, seconds: float, pw, all_visible: bool) -> dict:
     zport = free_port(__import__("socket").SOCK_STREAM)
-    warmup = 25.0 + n * 0.2
+    warmup = 120.0  # the publisher is stopped once measured; this is only its upper bound
     fleet = subprocess.Popen([sys.executable, __file__, "--publish", str(n), "--port", str(zport),
                               "--seconds", str(seconds + warmup)], cwd=ROOT, env=env(),
                              stdout=subprocess.PIPE, text=True)
@@ -117,7 +122,9 @@ def measure(n: int, seconds: float, pw) -> dict:
         with WebDashboard("--connect", f"tcp/127.0.0.1:{zport}") as web:
             chromium = browser(pw)
             try:
-                page = chromium.new_page(viewport={"width": 1440, "height": 900})
+                # 1440 px wide = two cards a row, each about 330 px tall
+                height = min(16000, 100 + 345 * math.ceil(n / 2)) if all_visible else 900
+                page = chromium.new_page(viewport={"width": 1440, "height": height})
                 cdp = page.context.new_cdp_session(page)
                 cdp.send("Performance.enable")
                 page.goto(web.url)
@@ -136,14 +143,17 @@ def measure(n: int, seconds: float, pw) -> dict:
                     page.wait_for_timeout(250)
                 end = page.evaluate("() => JSON.stringify(window.__dash)")
                 m1, c1, wall = task_s(), cpu_seconds(web.proc.pid), time.monotonic() - w0
+                visible = page.evaluate("() => [...document.querySelectorAll('.vehicle')].filter("
+                                        "(c) => c.getBoundingClientRect().top < innerHeight).length")
             finally:
                 chromium.close()
     finally:
-        out, _ = fleet.communicate(timeout=warmup + seconds + 60)
+        fleet.terminate()
+        out, _ = fleet.communicate(timeout=60)
     a, b = json.loads(start), json.loads(end)
     rates = [(b["points"][s].get("ahrs", 0) - a["points"].get(s, {}).get("ahrs", 0)) / wall
              for s in b["points"]]
-    return {"vehicles": n, "cards": len(b["points"]),
+    return {"vehicles": n, "cards": len(b["points"]), "cards_on_screen": visible,
             "page_attitude_hz_median": round(statistics.median(rates), 2),
             "page_attitude_hz_min": round(min(rates), 2),
             "shown_age_s_p50": round(percentile(ages, 0.5), 3), "shown_age_s_p95": round(percentile(ages, 0.95), 3),
@@ -159,6 +169,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, nargs="+", default=[1, 10, 20, 40, 80])
     ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--all-visible", action="store_true",
+                    help="a viewport tall enough for every card (all canvases drawn)")
     ap.add_argument("--publish", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -169,7 +181,7 @@ def main() -> None:
     rows = []
     with sync_playwright() as pw:
         for n in args.vehicles:
-            row = measure(n, args.seconds, pw)
+            row = measure(n, args.seconds, pw, args.all_visible)
             row["keeps_10_hz"] = row["page_attitude_hz_min"] >= 9.5 and row["shown_age_s_p95"] < 0.5
             rows.append(row)
             print(json.dumps(row), flush=True)

@@ -1,5 +1,6 @@
-"""Fleet health dashboard: the services' Zenoh health feeds as one live table.
+"""Fleet health dashboard: the services' Zenoh health feeds as one live table or page.
 
-``model`` (pure: payloads in, fleet state out), ``render`` (rich table), ``feed``
-(Zenoh subscription), ``cli`` (``companion dashboard``).
+``model`` (pure: payloads in, fleet state and the one JSON view out), ``render``
+(rich table), ``feed`` (Zenoh subscription), ``web`` + ``web_options`` + ``static/``
+(``--web``: aiohttp page with WebSocket push), ``cli`` (``companion dashboard``).
 """

@@ -3,6 +3,7 @@
     companion dashboard [--connect ENDPOINT]... [--zenoh-config FILE]
                         [--prefix companion] [--stale-s 3]
                         [--once [--wait S] [--json]]
+                        [--web [--listen HOST:PORT] [--token TOKEN]]
 
 Live (default): a table refreshed twice a second until Ctrl-C. ``--once``: listen
 for ``--wait`` seconds, print the table (or ``--json``) once and exit with 0 when
@@ -28,7 +29,8 @@ def add_arguments(p) -> None:
                    help="Zenoh JSON5 config instead of --connect (TLS, routers, access control)")
     p.add_argument("--prefix", default="companion", help="[zenoh] key_prefix of the services")
     p.add_argument("--stale-s", type=float, default=3.0,
-                   help="a vehicle with no health message for this long is 'stale'")
+                   help="a vehicle with no health message for this long is 'stale'; "
+                        "an attitude older than this is not shown")
     p.add_argument("--once", action="store_true", help="print once and exit (exit code 1 = attention)")
     p.add_argument("--wait", type=float, default=3.0, help="with --once: listen this long, s")
     p.add_argument("--json", action="store_true", help="with --once: JSON instead of a table")
