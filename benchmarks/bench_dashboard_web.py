@@ -162,6 +162,8 @@ def measure(n: int, seconds: float, pw, all_visible: bool) -> dict:
             "pushed_kB_per_s": round((b["bytes"] - a["bytes"]) / wall / 1000, 1),
             "page_main_thread_share": round((m1["TaskDuration"] - m0["TaskDuration"]) / wall, 3),
             "page_script_share": round((m1["ScriptDuration"] - m0["ScriptDuration"]) / wall, 3),
+            "page_layout_style_share": round((m1["LayoutDuration"] + m1["RecalcStyleDuration"]
+                                              - m0["LayoutDuration"] - m0["RecalcStyleDuration"]) / wall, 3),
             "server_cpu_share": round((c1 - c0) / wall, 3)}
 
 

@@ -68,6 +68,9 @@ class WebDashboard:
             return err.code, err.read(), dict(err.headers)
 
     def close(self) -> int:
+        """SIGTERM (the way systemd and Ctrl-C stop it); its exit code."""
+        if self.proc.stdout.closed:
+            return self.proc.returncode
         if self.proc.poll() is None:
             self.proc.terminate()
             try:

@@ -44,6 +44,7 @@ def test_api_fleet_is_the_once_json_view(feed):
                                "--json", "--connect", f"tcp/127.0.0.1:{feed}"],
                               capture_output=True, text=True, timeout=60, env=env())
         status, body, headers = web.get("/api/fleet")
+        assert web.close() == 0  # SIGTERM: a clean stop
     assert once.returncode == 1  # gps failed
     assert status == 200 and headers["Content-Type"].startswith("application/json")
     api = json.loads(body)
@@ -111,6 +112,7 @@ def test_listen_options():
     (["--listen", "nonsense"], "--listen must be HOST:PORT"),
     (["--web", "--once"], "exclude each other"),
     (["--token", " "], "--token must not be empty"),
+    (["--zenoh-config", "/nonexistent/client.json5"], "cannot open the Zenoh session"),  # as the table
 ])
 def test_bad_web_options_are_exit_2(args, message):
     cmd = [sys.executable, "-m", "companion.cli", "dashboard", "--web", *args]

@@ -9,7 +9,7 @@ const TRACE_S = 60;
 const SERVER_SILENT_MS = 2000;  // the server pushes at least every 0.5 s
 const KIND_STYLE = {ahrs: ["#1f6feb", []], virtual: ["#e8590c", []], ekf: ["#2b8a3e", [4, 3]]};
 
-const TRACE_REDRAW_MS = 250;  // the minute-long trace need not move at 10 Hz
+const TRACE_REDRAW_MS = 500;  // the minute-long trace (7 px a second) need not move at 10 Hz
 const EVENTS_REDRAW_MS = 1000;  // their "… s ago" ages
 
 const token = new URLSearchParams(location.search).get("token");
