@@ -178,10 +178,10 @@ def test_worst_vehicle_first_and_absent_sensors_are_grey_not_bad():
 class Publisher:
     """The service's real ZenohFeed on a loopback port, publishing built payloads."""
 
-    def __init__(self, port, sysid=42):
+    def __init__(self, port, sysid=42, config_file=None):
         from companion.service.zenoh_feed import ZenohFeed, zenoh_config
 
-        self.feed = ZenohFeed(zenoh_config(None, f"tcp/127.0.0.1:{port}"), "companion",
+        self.feed = ZenohFeed(zenoh_config(config_file, f"tcp/127.0.0.1:{port}"), "companion",
                               status=lambda: {"counters": {}})
         self.feed.bind(sysid)
         self.sysid = sysid

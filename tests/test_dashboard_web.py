@@ -14,6 +14,7 @@ import pytest
 from companion.dashboard.web_options import WebOptions
 from dashboard_web import WebDashboard
 from test_dashboard import Publisher, wait_for
+from test_hardening_zenoh_tls import free_tcp_port, pki, service_config  # noqa: F401 (fixture)
 from test_service_helpers import env, free_port
 
 
@@ -129,3 +130,32 @@ def test_address_in_use_is_exit_2():
                               f"127.0.0.1:{port}", "--connect", f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"],
                              capture_output=True, text=True, timeout=60, env=env())
     assert out.returncode == 2 and "cannot listen on" in out.stderr, out.stderr
+
+
+def _client_json5(pki, port: int, stem: str):
+    """A dashboard's --zenoh-config: client over TLS with ``stem``'s certificate."""
+    path = pki / f"dashboard-{stem}-{port}.json5"
+    path.write_text(json.dumps({
+        "mode": "client", "connect": {"endpoints": [f"tls/127.0.0.1:{port}"], "timeout_ms": 3000},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tls": {
+            "root_ca_certificate": str(pki / "ca.pem"), "enable_mtls": True,
+            "connect_certificate": str(pki / f"{stem}.pem"),
+            "connect_private_key": str(pki / f"{stem}-key.pem")}}}}))
+    return path
+
+
+def test_web_subscription_uses_the_zenoh_tls_and_access_control_config(pki):  # noqa: F811
+    """examples/zenoh-secure.json5 on the service: the listed ground station's
+    certificate shows the vehicle on the page's API, an unlisted one sees nothing."""
+    port = free_tcp_port()
+    pub = Publisher(port, sysid=1, config_file=str(service_config(pki, port))).start()
+    try:
+        with WebDashboard("--zenoh-config", str(_client_json5(pki, port, "ground"))) as web:
+            assert wait_for(lambda: "1" in json.loads(web.get("/api/fleet")[1])["vehicles"], 20), \
+                "the listed ground station saw no vehicle"
+        with WebDashboard("--zenoh-config", str(_client_json5(pki, port, "intruder"))) as web:
+            assert not wait_for(lambda: json.loads(web.get("/api/fleet")[1])["vehicles"], 4), \
+                "a certificate not in the access-control list saw the fleet"
+    finally:
+        pub.close()
