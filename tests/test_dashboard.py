@@ -14,7 +14,8 @@ import time
 import pytest
 from rich.console import Console
 
-from companion.dashboard.model import FleetState, fleet_summary, needs_attention, worst_first
+from companion.dashboard.model import (TRACE_S, FleetState, fleet_summary, needs_attention,
+                                       trace_points, worst_first)
 from companion.dashboard.render import render
 from companion.health_types import HealthEvent, HealthState, SensorHealth
 from companion.service import payloads
@@ -175,6 +176,33 @@ def test_worst_vehicle_first_and_absent_sensors_are_grey_not_bad():
     assert "abs" in row_of(text_of(state, 10.5), 1)
 
 
+def test_trace_keeps_a_minute_and_hands_out_each_point_once():
+    """The web page's trace: attitude points by source kind, EKF points from estimates,
+    a minute kept, and a sequence cursor so a push neither repeats nor skips a point
+    even when two arrive within the same millisecond."""
+    state = FleetState()
+    for i in range(700):  # 70 s at 10 Hz, attitude and estimates at the same instant
+        t = 100.0 + 0.1 * i
+        sources = SOURCES if i < 400 else {"roll_source": "ekf", "pitch_source": "ekf"}
+        state.on_payload("attitude", json.dumps(attitude(5, roll=0.01 * i, sources=sources)), t)
+        est = {"schema": 1, "sysid": 5, "values": {"ekf_roll": 0.01 * i, "ekf_pitch": None}}
+        state.on_payload("estimates", json.dumps(est), t)  # no EKF pitch: no EKF point
+        if i == 50:
+            state.on_payload("estimates", json.dumps(dict(est, values={"ekf_roll": 0.0, "ekf_pitch": 0.0})), t)
+    trace = state.vehicles[5].trace
+    assert trace[-1][0] - trace[0][0] <= TRACE_S and trace[0][0] >= 169.9 - TRACE_S
+    kinds = {k for _, k, *_ in trace}
+    assert kinds == {"ahrs", "virtual"}  # the single EKF point (105 s) is older than a minute
+    first = trace_points(state)["5"]
+    assert [p[4] for p in first] == sorted({p[4] for p in first})  # seq strictly increasing
+    cursor = {5: first[-1][4]}
+    assert trace_points(state, cursor) == {}
+    state.on_payload("attitude", json.dumps(attitude(5)), 170.0)
+    state.on_payload("attitude", json.dumps(attitude(5)), 170.0)  # same instant, both kept
+    assert [p[4] for p in trace_points(state, cursor)["5"]] == [cursor[5] + 1, cursor[5] + 2]
+    assert state.on_payload("estimates", '{"schema": 1, "sysid": 5, "values": [1]}', 170.0) is False
+
+
 class Publisher:
     """The service's real ZenohFeed on a loopback port, publishing built payloads."""
 
@@ -226,7 +254,8 @@ def test_real_zenoh_feed_reaches_the_dashboard_and_its_going_away_is_seen():
     pub = Publisher(port).start()
     sub = FleetSubscriber(dashboard_config(None, [f"tcp/127.0.0.1:{port}"]))
     try:
-        assert wait_for(lambda: 42 in sub.state.vehicles
+        # health and attitude come on separate subscriptions: wait for both
+        assert wait_for(lambda: 42 in sub.state.vehicles and sub.state.vehicles[42].sensors
                         and sub.state.vehicles[42].attitude_deg is not None), "nothing arrived"
         with sub.lock:
             v = sub.state.vehicles[42]
