@@ -13,6 +13,9 @@ EXTRA_OF = {
     "jsbsim": "sim",
     "matplotlib": "report",
     "rich": "dashboard",
+    "aiohttp": "web",
+    "dask": "fleet",
+    "distributed": "fleet",
 }
 
 
