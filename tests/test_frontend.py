@@ -172,12 +172,27 @@ def test_real_arduplane_log_fills_every_estimator_column(tmp_path):
 
 
 @pytest.mark.skipif(not ALFA.exists(), reason=f"real log folder absent: {REAL}")
-def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path):
+def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path, caplog):
     import csv
+    import logging
     from companion.replay import replay_log
-    replay_log(ALFA, tmp_path, injections=["ahrs:loss@60"])
+    with caplog.at_level(logging.INFO, logger="companion.replay"):
+        summary = replay_log(ALFA, tmp_path, injections=["ahrs:loss@60"])
     rows = list(csv.DictReader(open(tmp_path / "estimates.csv")))
     t0 = float(rows[0]["time_boot_s"])
+    announced = [r.getMessage().split(" s ", 1)[1] for r in caplog.records
+                 if r.name == "companion.replay" and r.getMessage().startswith("t=")]
+    assert summary["source_switches"] == len(announced)
+    for q in ("roll", "pitch", "heading"):
+        # leaving the AHRS is announced exactly once, and it never comes back
+        away = [m for m in announced if m.startswith(f"{q}: ahrs ->")]
+        assert len(away) == 1, announced
+        assert not any(m.startswith(f"{q}: ") and m.endswith("-> ahrs") and "none" not in m
+                       for m in announced[announced.index(away[0]):]), announced
+        # every change of the CSV's source column is one announcement, no silent switch
+        col = [r[f"{q}_source"] for r in rows]
+        changes = sum(1 for a, b in zip(col, col[1:]) if a != b) + (col[0] != "")
+        assert changes == sum(1 for m in announced if m.startswith(f"{q}: ")), (q, announced)
     after = [r for r in rows if float(r["time_boot_s"]) > t0 + 62.0]
     sources = {r["roll_source"] for r in after}
     # the independent EKF stands in first (paper 000 Fig. 1 "version B"), the §2.x

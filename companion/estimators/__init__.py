@@ -1,7 +1,8 @@
 """Analytical-redundancy estimators (paper 000 §2.1–2.7) and the virtual-sensor frontend.
 
 One module per estimator; :mod:`.signals` holds the shared derivatives and
-helpers; :mod:`.frontend` picks the best provider per quantity.
+helpers; :mod:`.inputs` builds each epoch's inputs, :mod:`.selector` picks the
+provider per quantity and :mod:`.frontend` runs them as one pipeline component.
 """
 
 from .base import Estimate, Estimator, Inputs

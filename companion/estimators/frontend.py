@@ -1,22 +1,13 @@
 """The virtual-sensor frontend: run every estimator each epoch, pick per quantity.
 
 Like ArduPilot's AP_AHRS frontend over its backends: every provider is updated at
-every epoch (a fallback is always warm), and for each quantity the first provider of
-a configured order (default: paper 000 Table 1, best accuracy first, the hardware
-AHRS / GPS first while healthy) that has a value and whose sensors are usable
-(``frame.usable``, the health monitor's verdict of the previous epoch) is chosen.
-A switch is announced once in ``frame.diagnostics["frontend_switches"]``; switching
-back *up* the list waits until the better provider has been valid for
-``switch_up_hold_s`` (no flapping on an estimator at its validity edge).
+every epoch (a fallback is always warm); :mod:`.inputs` turns the samples into one
+:class:`~.base.Inputs` per epoch and :mod:`.selector` picks the provider per
+quantity (configured order, health, switch-up hold, each switch announced once).
 
 Dependency order inside one epoch (so chains work when the AHRS is gone):
 pitch estimators → choose pitch → roll estimators (§2.3 uses this pitch) → choose
 roll → heading (magnetometer tilt-compensated with them) → wind learning → §2.6.
-Magnetometer headings for dΨ_M/dt are levelled at each magnetometer sample with
-the previous epoch's virtual roll/pitch (low-passed when analytical); every compass
-stream is calibrated in flight against the trusted AHRS (:mod:`.mag_calibration`)
-and the best-fitting one is used. Without a real pre-filter output the raw IMU is
-low-passed (``imu_lowpass_tau_s``).
 
 Writes the public virtual channels of :mod:`companion.reference` (``roll``,
 ``pitch``, ``heading``, ``track``, ``groundspeed`` and the ``*_source`` labels),
@@ -32,20 +23,17 @@ from typing import Dict, Optional
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
 from ..reference import VIRTUAL_CHANNELS, VIRTUAL_LABELS
-from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
-from .ahrs_provider import AHRS_SOURCES, AhrsTracker
-from .base import Estimate, Inputs
+from .base import Estimate
 from .config import EstimatorsConfig
 from .gravity import PitchGravity, RollGravity
 from .heading import HeadingGpsCourse, HeadingGpsWind, HeadingMag
-from .mag_calibration import MagCalibrator
+from .inputs import InputBuilder
 from .pitch_accel import PitchAccel
 from .pitch_fpa_aoa import PitchFpaAoa
 from .roll_mag_heading_rate import RollMagHeadingRate
 from .roll_track_rate import RollTrackRate
 from .roll_yaw_rate import RollYawRate
-from .signals import (RHO0, WindowDerivative, density_kg_m3, finite, pressure_altitude_m,
-                      tilt_compensated_heading)
+from .selector import ProviderSelector
 from .wind import GroundspeedWind, TrackWind, WindLearner
 
 QUANTITIES = ("roll", "pitch", "heading", "track", "groundspeed")
@@ -62,33 +50,9 @@ _PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",), "ekf": ("imu", "accel",
 _EKF_CHANNELS = {"roll": "ekf_roll", "pitch": "ekf_pitch", "heading": "ekf_yaw"}
 
 
-class _SourceLock:
-    """Follow one message source for a field (VFR_HUD vs SCALED_PRESSURE …), so a
-    derivative never mixes sources. A higher-priority source takes over at once
-    (e.g. the 10 Hz pitot pressure over the 2.5 Hz VFR_HUD airspeed); otherwise move
-    to another source only when the current one falls silent."""
-
-    __slots__ = ("source", "priority", "last_t", "silence_s")
-
-    def __init__(self, silence_s: float = 2.0):
-        self.source = None
-        self.priority = -1
-        self.last_t = -math.inf
-        self.silence_s = silence_s
-
-    def accept(self, source: str, t: float, priority: int = 0):
-        """True: same source; None: accepted as a new source (reset); False: ignore."""
-        if source == self.source:
-            self.last_t = t
-            return True
-        if (self.source is None or priority > self.priority
-                or t - self.last_t > self.silence_s):
-            self.source, self.priority, self.last_t = source, priority, t
-            return None
-        return False
-
-
 class VirtualSensorFrontend(Component):
+    """Pipeline component: every analytical estimator each epoch, one chosen provider per quantity."""
+
     name = "estimators"
     labels = VIRTUAL_LABELS + EXTRA_LABELS
 
@@ -109,295 +73,35 @@ class VirtualSensorFrontend(Component):
                            + self.heading_estimators + [self.track_wind, self.groundspeed_wind])
         self.channels = tuple(VIRTUAL_CHANNELS) + tuple(e.channel for e in self.estimators) \
             + WIND_CHANNELS
-        self.sensors_of = {e.name: e.sensors for e in self.estimators}
-        self.sensors_of.update(_PROVIDER_SENSORS)
-        self.orders = {"roll": c.roll_providers, "pitch": c.pitch_providers,
-                       "heading": c.heading_providers, "track": c.track_providers,
-                       "groundspeed": c.groundspeed_providers}
-        known = set(self.sensors_of)
-        for quantity, order in self.orders.items():
-            for name in order:
-                if name not in known:
-                    raise ValueError(f"[estimators] {quantity}_providers: unknown provider "
-                                     f"{name!r} (known: {', '.join(sorted(known))})")
+        sensors_of = {e.name: e.sensors for e in self.estimators}
+        sensors_of.update(_PROVIDER_SENSORS)
+        self.selector = ProviderSelector(
+            {"roll": c.roll_providers, "pitch": c.pitch_providers,
+             "heading": c.heading_providers, "track": c.track_providers,
+             "groundspeed": c.groundspeed_providers},
+            sensors_of, c.switch_up_hold_s)
+        self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
-        self.ahrs = AhrsTracker(c.ahrs_max_age_s, c.ahrs_gyro_propagation)
-        self.d_tas = WindowDerivative(c.derivative_window_s, c.derivative_order)
-        self.d_alt = WindowDerivative(c.derivative_window_s, c.derivative_order)
-        self.d_course = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
-        self.d_mag = WindowDerivative(c.mag_rate_window_s, c.mag_rate_order, angle=True)
-        self.d_vn = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
-        self.d_ve = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
-        self._tas_lock, self._alt_lock, self._gps_lock = _SourceLock(), _SourceLock(), _SourceLock()
-        self._tas = None  # (t, tas, ias)
-        self._ias_report = None  # (t, ias) last IAS reported by the autopilot
-        self._pitot_k = math.sqrt(2.0 / RHO0)  # IAS = k·√Δp
-        self._gps: Optional[GpsSample] = None
-        self._mag = None  # (t, calibrated field) of the compass in use
-        self._current: Dict[str, Optional[str]] = {q: None for q in QUANTITIES}
-        self._valid_since: Dict[str, float] = {}
-        self._usable_frame = None  # the frame _usable memoises frame.usable for
-        self._usable: Dict[str, bool] = {}
-        self._prev = {"roll": None, "pitch": None}
-        self._level_att = (None, None)
-        self._level_t = None
-        self._imu_lp = None  # (t, f, w) low-passed raw IMU
-        self._level_sigma = 0.0  # σ of the roll that levels the compass
-        self._mag_cals: Dict[str, MagCalibrator] = {}
-        self._mag_key: Optional[str] = None
-        self._mag_cal_used = False
-        self.mag_cal: Optional[MagCalibrator] = None  # the calibration in use
-        self._ahrs_trusted = False  # previous epoch's verdict, for learning in observe
-        self.switch_count = 0
-        self.bad_samples = 0
 
-    # ------------------------------------------------------------------ observe
+    @property
+    def orders(self):
+        """The configured provider order per quantity."""
+        return self.selector.orders
+
+    @property
+    def switch_count(self) -> int:
+        """Provider switches announced so far."""
+        return self.selector.switch_count
+
+    @property
+    def bad_samples(self) -> int:
+        """Samples whose decoding into inputs failed (counted, never fatal)."""
+        return self.inputs.bad_samples
+
     def observe(self, sample, cache: SensorCache) -> None:
-        try:
-            if isinstance(sample, ImuSample):
-                if cache.primary_imu_instance in (None, sample.instance):
-                    self.ahrs.on_gyro(sample.time_s, sample.gyro_rad_s)
-                    self._lowpass_imu(sample)
-            elif isinstance(sample, AttitudeSample):
-                if sample.source in AHRS_SOURCES:
-                    self.ahrs.on_attitude(sample.time_s, sample.roll_rad, sample.pitch_rad,
-                                          sample.yaw_rad)
-            elif isinstance(sample, AirDataSample):
-                self._observe_air(sample, cache)
-            elif isinstance(sample, GpsSample):
-                self._observe_gps(sample)
-            elif isinstance(sample, MagSample):
-                self._observe_mag(sample)
-        except (TypeError, ValueError, ZeroDivisionError, OverflowError):
-            self.bad_samples += 1  # bad input is counted, never fatal
-
-    def _lowpass_imu(self, s: ImuSample) -> None:
-        """First-order low-pass of the raw IMU (``imu_lowpass_tau_s``), used while
-        the pre-filter gives nothing or passes raw data through with zero delay
-        (warm-up; no filter design at 10 Hz): the estimators assume quasi-steady
-        flight, and one raw sample carries all the vibration."""
-        f, w = s.specific_force_m_s2, s.gyro_rad_s
-        if not all(finite(v) for v in f) or not all(finite(v) for v in w):
-            return
-        lp = self._imu_lp
-        tau = self.cfg.imu_lowpass_tau_s
-        if lp is None or tau <= 0.0 or not 0.0 < s.time_s - lp[0] < 1.0:
-            self._imu_lp = (s.time_s, tuple(f), tuple(w))
-            return
-        a = 1.0 - math.exp(-(s.time_s - lp[0]) / tau)
-        self._imu_lp = (s.time_s, tuple(p + a * (v - p) for p, v in zip(lp[1], f)),
-                        tuple(p + a * (v - p) for p, v in zip(lp[2], w)))
-
-    def _observe_air(self, s: AirDataSample, cache: SensorCache) -> None:
-        t = s.time_s
-        if not finite(t):
-            return
-        ias, priority = s.ias_m_s, 0
-        dp = s.diff_pressure_pa
-        if finite(ias) and ias > self.cfg.min_tas_m_s:
-            # remember the latest reported IAS to calibrate the pitot pressure below
-            self._ias_report = (t, ias)
-        if not finite(ias) and finite(dp):
-            # IAS from the pitot differential pressure (10 Hz in ArduPilot's
-            # SCALED_PRESSURE): k·√Δp, k learned against a reported IAS (VFR_HUD,
-            # which carries the autopilot's airspeed calibration), else √(2/ρ0).
-            root = math.sqrt(max(dp, 0.0))
-            rep = self._ias_report
-            if rep is not None and t - rep[0] < 0.5 and root > 1.0:
-                self._pitot_k += 0.02 * (rep[1] / root - self._pitot_k)
-            ias, priority = self._pitot_k * root, 1
-        tas = s.tas_m_s
-        if finite(tas):
-            priority = 2
-        elif finite(ias):
-            rho = density_kg_m3(_air(cache, "static_pressure_pa"), _air(cache, "temperature_k"))
-            tas = ias * math.sqrt(RHO0 / rho) if rho else ias
-        if finite(tas) and tas >= 0.0:
-            ok = self._tas_lock.accept(s.source, t, priority)
-            if ok is None:
-                self.d_tas.reset()
-            if ok is not False:
-                self._tas = (t, tas, ias if finite(ias) else None)
-                cache.true_airspeed = (t, tas)
-                self.d_tas.add(t, tas)
-        # altitude: a static pressure (true baro) is preferred over a reported altitude
-        if finite(s.static_pressure_pa):
-            alt, priority = pressure_altitude_m(s.static_pressure_pa), 1
-        else:
-            alt, priority = s.baro_alt_m, 0
-        if finite(alt):
-            ok = self._alt_lock.accept(s.source, t, priority)
-            if ok is None:
-                self.d_alt.reset()
-            if ok is not False:
-                self.d_alt.add(t, alt)
-
-    def _observe_gps(self, s: GpsSample) -> None:
-        if s.instance != 0 or not s.has_fix:
-            return
-        speed, course = s.ground_speed_m_s, s.course_rad
-        if s.vel_ned_m_s is not None and finite(s.vel_ned_m_s[0]) and finite(s.vel_ned_m_s[1]):
-            vn, ve = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
-            if not finite(speed):
-                speed = math.hypot(vn, ve)
-            if not finite(course):
-                course = math.atan2(ve, vn)
-        if not (finite(speed) and finite(course)):
-            return
-        ok = self._gps_lock.accept(s.source, s.time_s)
-        if ok is False:
-            return
-        if ok is None:
-            self.d_course.reset()
-        self._gps = s
-        if s.vel_ned_m_s is not None and finite(s.vel_ned_m_s[0]) and finite(s.vel_ned_m_s[1]):
-            vn, ve = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
-        else:
-            vn, ve = speed * math.cos(course), speed * math.sin(course)
-        if ok is None:
-            self.d_vn.reset()
-            self.d_ve.reset()
-        self.d_vn.add(s.time_s, vn)
-        self.d_ve.add(s.time_s, ve)
-        if speed >= self.cfg.min_groundspeed_m_s:
-            self.d_course.add(s.time_s, course)
-        else:
-            self.d_course.reset()  # course is meaningless when (nearly) stopped
-
-    def _observe_mag(self, s: MagSample) -> None:
-        """Calibrate every compass stream against the trusted AHRS, use one.
-
-        The stream used is the one whose calibrated model fits best (lowest
-        residual), switching only for a clearly better one; without calibration,
-        the first stream seen. A heading derivative never mixes two compasses.
-        """
-        key = f"{s.source}:{s.instance}"
-        cal = None
-        if self.cfg.mag_calibrate:
-            cal = self._mag_cals.get(key)
-            if cal is None:
-                cal = self._mag_cals[key] = MagCalibrator(self.cfg.mag_cal_memory_s,
-                                                          self.cfg.mag_cal_min_learn_s)
-            if self._ahrs_trusted:
-                att = self.ahrs.current(s.time_s, use_gyro=True)
-                if att is not None:
-                    cal.update(s.time_s, s.field_gauss, *att)
-        if self._mag_key is None:
-            self._mag_key = key
-        elif key != self._mag_key and cal is not None and cal.ready:
-            cur = self._mag_cals.get(self._mag_key)
-            if cur is None or not cur.ready or cal.residual_ms < 0.5 * cur.residual_ms:
-                self._mag_key = key
-                self.d_mag.reset()
-        if key != self._mag_key:
-            return
-        if cal is not None and cal.ready and not self._mag_cal_used:
-            self.d_mag.reset()  # do not differentiate across the calibration step
-        self._mag_cal_used = cal is not None and cal.ready
-        self.mag_cal = cal
-        field = cal.correct(s.field_gauss) if cal is not None else tuple(s.field_gauss)
-        self._mag = (s.time_s, field)
-        roll, pitch = self._level_att
-        if roll is None or pitch is None:
-            return
-        psi = tilt_compensated_heading(field, roll, pitch)
-        if psi is not None:
-            self.d_mag.add(s.time_s, psi)
-
-    def _update_level_attitude(self, now, roll, pitch, from_ahrs):
-        """Attitude used to level the magnetometer for dΨ_M/dt (§2.5).
-
-        The AHRS attitude is used as is; an analytical one (noisy at 10 Hz) is
-        low-passed with ``mag_level_tau_s`` first — levelling noise would otherwise
-        be differentiated into heading-rate noise and feed back into §2.5's roll.
-        """
-        if roll is None or pitch is None:
-            self._level_att = (None, None)
-            self._level_t = None
-            return
-        prev_r, prev_p = self._level_att
-        if from_ahrs or prev_r is None or self._level_t is None:
-            self._level_att = (roll, pitch)
-        else:
-            dt = min(max(now - self._level_t, 0.0), 0.5)
-            a = 1.0 - math.exp(-dt / self.cfg.mag_level_tau_s)
-            self._level_att = (prev_r + a * (roll - prev_r), prev_p + a * (pitch - prev_p))
-        self._level_t = now
+        self.inputs.observe(sample, cache)
 
     # -------------------------------------------------------------------- epoch
-    def _inputs(self, frame: EpochFrame) -> Inputs:
-        c, cache, now = self.cfg, frame.cache, frame.time_s
-        usable = frame.usable
-        x = Inputs(now=now)
-        if usable("imu"):
-            f = w = None
-            fi = cache.filtered_imu if c.use_prefiltered_imu else None
-            # a zero-delay "filtered" IMU is the pre-filter passing raw data through
-            # (warm-up, or no design at a 10 Hz rate): our own low-pass is better then
-            if fi is not None and (fi.accel_delay_s > 0.0 or self._imu_lp is None) \
-                    and now - fi.time_s <= c.imu_max_age_s + fi.accel_delay_s:
-                f, w = fi.specific_force_m_s2, fi.gyro_rad_s
-            elif self._imu_lp is not None and now - self._imu_lp[0] <= c.imu_max_age_s:
-                f, w = self._imu_lp[1], self._imu_lp[2]
-            if f is not None and usable("accel") and all(finite(v) for v in f):
-                x.specific_force = tuple(f)
-            if w is not None and usable("gyro") and all(finite(v) for v in w):
-                x.gyro = tuple(w)
-        if usable("airspeed") and self._tas is not None and now - self._tas[0] <= c.air_max_age_s:
-            x.tas, x.ias = self._tas[1], self._tas[2]
-            x.tas_rate = self.d_tas.rate(now, c.air_max_age_s)
-        if usable("baro"):
-            x.climb_rate = self.d_alt.rate(now, c.air_max_age_s)
-        gps = self._gps
-        if usable("gps") and gps is not None and now - gps.time_s <= c.gps_max_age_s:
-            v = gps.vel_ned_m_s
-            if v is not None and finite(v[0]) and finite(v[1]):
-                x.gps_vel_ne = (v[0], v[1])
-            speed, course = gps.ground_speed_m_s, gps.course_rad
-            if not finite(speed) and x.gps_vel_ne:
-                speed = math.hypot(*x.gps_vel_ne)
-            if not finite(course) and x.gps_vel_ne:
-                course = math.atan2(x.gps_vel_ne[1], x.gps_vel_ne[0])
-            x.gps_speed = speed if finite(speed) else None
-            x.gps_course = course if finite(course) else None
-            if x.gps_vel_ne is None and x.gps_speed is not None and x.gps_course is not None:
-                x.gps_vel_ne = (x.gps_speed * math.cos(x.gps_course),
-                                x.gps_speed * math.sin(x.gps_course))
-            x.course_rate = self.d_course.rate(now, c.gps_max_age_s)
-            an, ae = self.d_vn.rate(now, c.gps_max_age_s), self.d_ve.rate(now, c.gps_max_age_s)
-            if an is not None and ae is not None:
-                x.gps_accel_ne = (an[0], ae[0], math.hypot(an[1], ae[1]))
-        if usable("mag"):
-            mag = self._mag
-            if mag is not None and now - mag[0] <= c.mag_max_age_s \
-                    and all(finite(v) for v in mag[1]):
-                x.mag_field = mag[1]
-                cal = self.mag_cal
-                if cal is not None and cal.ready:
-                    x.mag_declination = cal.declination_rad
-                    horizontal = math.hypot(cal.x[0], cal.x[1])
-                    if horizontal > 1e-3:
-                        x.mag_heading_sigma = math.sqrt(cal.residual_ms) / horizontal
-                x.mag_calibrating = cal is not None and not cal.ready
-            x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
-        aero = cache.fresh(cache.aero, now, c.air_max_age_s)
-        if aero is not None and finite(aero.aoa_rad):
-            x.aoa = aero.aoa_rad
-        self._ahrs_trusted = False
-        if usable("ahrs"):
-            att = self.ahrs.current(now, use_gyro=x.gyro is not None)
-            if att is not None:
-                x.ahrs_roll, x.ahrs_pitch, x.ahrs_heading = att
-                self._ahrs_trusted = x.gyro is not None or not c.ahrs_gyro_propagation
-        x.roll, x.pitch = self._prev["roll"], self._prev["pitch"]
-        x.level_sigma = self._level_sigma
-        if self.mag_cal is not None and self.mag_cal.ready:
-            mn, me, md = self.mag_cal.x[0], self.mag_cal.x[1], self.mag_cal.x[2]
-            horizontal = math.hypot(mn, me)
-            if horizontal > 1e-3:
-                x.tan_inclination = min(abs(md) / horizontal, 10.0)
-        return x
-
     @staticmethod
     def _ekf_estimates(frame: EpochFrame) -> Dict[str, Optional[Estimate]]:
         """The independent EKF's attitude as providers (None where it has none)."""
@@ -421,50 +125,16 @@ class VirtualSensorFrontend(Component):
 
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
                 frame: EpochFrame) -> Optional[Estimate]:
-        now, order = frame.time_s, self.orders[quantity]
-        # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
-        # candidate and quantity
-        if self._usable_frame is not frame:
-            self._usable_frame, self._usable = frame, {}
-        usable = self._usable
-        valid = {}
-        for name in order:
-            est = candidates.get(name)
-            key = f"{quantity}:{name}"
-            if est is not None and all(
-                    usable[s] if s in usable else usable.setdefault(s, frame.usable(s))
-                    for s in self.sensors_of[name]):
-                valid[name] = est
-                self._valid_since.setdefault(key, now)
-            else:
-                self._valid_since.pop(key, None)
-        current = self._current[quantity]
-        rank = {name: i for i, name in enumerate(order)}
-        chosen = None
-        for name in order:
-            if name not in valid:
-                continue
-            climbing_up = (current is not None and name != current
-                           and rank[name] < rank.get(current, len(order)))
-            if climbing_up and now - self._valid_since[f"{quantity}:{name}"] < self.cfg.switch_up_hold_s:
-                if current in valid:
-                    continue  # keep the current provider until the better one is settled
-            chosen = name
-            break
-        if chosen != current:
-            self.switch_count += 1
-            frame.diagnostics.setdefault("frontend_switches", []).append(
-                f"{quantity}: {current or 'none'} -> {chosen or 'none'}")
-            self._current[quantity] = chosen
-        if chosen is None:
+        picked = self.selector.choose(quantity, candidates, frame)
+        if picked is None:
             return None
         label = f"{quantity}_source"
         if label in self.labels:
-            frame.labels[label] = chosen
-        return valid[chosen]
+            frame.labels[label] = picked[0]
+        return picked[1]
 
     def epoch(self, frame: EpochFrame) -> None:
-        x = self._inputs(frame)
+        x = self.inputs.build(frame)
         values, diag = frame.values, {}
         results: Dict[str, Optional[Estimate]] = {}
         sa = self.cfg.ahrs_sigma_rad
@@ -515,22 +185,17 @@ class VirtualSensorFrontend(Component):
         wind = x.wind_ne
         values["wind_north"] = wind[0] if wind else None
         values["wind_east"] = wind[1] if wind else None
-        self._prev["roll"], self._prev["pitch"] = values["roll"], values["pitch"]
-        self._update_level_attitude(frame.time_s, values["roll"], values["pitch"],
-                                    self._current["roll"] == "ahrs")
-        self._level_sigma = (chosen["roll"].sigma if chosen["roll"] is not None else 0.1)
+        current = self.selector.current
+        self.inputs.after_epoch(frame.time_s, values["roll"], values["pitch"],
+                                current["roll"] == "ahrs",
+                                chosen["roll"].sigma if chosen["roll"] is not None else 0.1)
 
         frame.diagnostics["estimators"] = diag
         frame.diagnostics["frontend"] = {
-            q: {"source": self._current[q],
+            q: {"source": current[q],
                 "sigma_rad": chosen[q].sigma if chosen[q] is not None else None}
             for q in QUANTITIES}
         frame.diagnostics["wind_ne_m_s"] = wind
-
-
-def _air(cache: SensorCache, name: str):
-    entry = cache.air.get(name)
-    return entry[1] if entry else None
 
 
 def build_frontend(config) -> VirtualSensorFrontend:
