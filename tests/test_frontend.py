@@ -223,3 +223,55 @@ def test_reported_uncertainty_matches_actual_errors(flight, ahrs_lost):
             z.append(((v - float(flight.at(truth, s.time_s)) + np.pi) % (2 * np.pi) - np.pi) / d)
         rms = float(np.sqrt(np.mean(np.square(z))))
         assert 0.2 < rms < 3.0, (key, rms)
+
+
+def _ahrs_rows_roll_rms(flight, samples, propagate=True):
+    cfg = config_from_mapping({"estimators": {"ahrs_gyro_propagation": propagate}})
+    _, snaps = run_pipeline(samples, cfg)
+    rows = [s for s in snaps if s.labels.get("roll_source") == "ahrs"]
+    t = np.array([s.time_s for s in rows])
+    err = np.array([s.values["roll"] for s in rows]) - flight.at("roll", t)
+    return float(np.degrees(np.sqrt(np.mean(err ** 2)))), len(rows)
+
+
+@pytest.mark.parametrize("imu_first", [True, False])
+def test_ahrs_gyro_propagation_on_a_2_5_hz_imu(imu_first):
+    # 2.5 Hz IMU and 2.5 Hz ATTITUDE at the same instants (a GCS tlog at default
+    # stream rates): rows between them come from the 5 Hz GPS while the IMU is silent
+    from companion.samples import ImuSample
+    from companion.timebase import align
+    fl = kinematic_flight(circuit(turn_deg_s=15.0), imu_rate_hz=2.5, ahrs_rate_hz=2.5,
+                          wind_ne=(3.0, -4.0), seed=2, noise=NOISE)
+    samples = sorted(fl.samples, key=lambda s: (s.time_s, isinstance(s, ImuSample) != imu_first))
+    held, n = _ahrs_rows_roll_rms(fl, samples, propagate=False)
+    propagated, n2 = _ahrs_rows_roll_rms(fl, samples)
+    assert n == n2 > 500
+    # the whole 0.4 s interval is integrated (interpolated rates) and carried to the
+    # epoch time: an order of magnitude better than holding the last attitude
+    assert held > 1.0 and propagated < 0.35 and propagated < 0.25 * held, (held, propagated)
+    # through the time base, same-time messages reach the epoch in one order whatever
+    # order they were written in: both orders give the same output
+    aligned, _ = _ahrs_rows_roll_rms(fl, align(samples))
+    reference, _ = _ahrs_rows_roll_rms(
+        fl, align(sorted(fl.samples, key=lambda s: (s.time_s, isinstance(s, ImuSample)))))
+    assert aligned == pytest.approx(reference, abs=1e-9)
+
+
+def test_ahrs_propagation_at_2_5_hz_agrees_with_50_hz():
+    # the same motion sampled at 2.5 Hz and 50 Hz: the propagated AHRS agrees within
+    # a bound set by the rate interpolation over 0.4 s
+    from companion.estimators.ahrs_provider import AhrsTracker
+    fl = kinematic_flight(circuit(turn_deg_s=15.0), imu_rate_hz=200.0, seed=1)
+    t, p, q, r = (fl.truth[k] for k in ("t", "p", "q", "r"))
+    roll, pitch, yaw = (fl.truth[k] for k in ("roll", "pitch", "yaw"))
+    errs = {}
+    for step in (80, 4):  # 2.5 Hz and 50 Hz on the 200 Hz truth grid
+        tracker, e = AhrsTracker(max_age_s=10.0, max_step_s=0.6), []
+        for i in range(0, len(t), step):
+            if i % 400 == 0:  # the AHRS every 2 s: propagation over 2 s
+                tracker.on_attitude(t[i], roll[i], pitch[i], yaw[i])
+            tracker.on_gyro(t[i], (p[i], q[i], r[i]))
+            if i % 400 == 400 - step:
+                e.append(tracker.current(t[i], use_gyro=True)[0] - roll[i])
+        errs[step] = np.degrees(np.sqrt(np.mean(np.square(e))))
+    assert errs[4] < 0.1 and errs[80] < 0.5, errs

@@ -1,10 +1,24 @@
 """The hardware AHRS as the frontend's first provider, propagated with the gyro.
 
-The autopilot's attitude often arrives slowly (ATTITUDE at 2.5 Hz in the ArduPlane
-log); between its samples the last attitude is carried forward with the body rates
-through the Euler kinematics of paper 000 eq. (1). Each new AHRS sample resets it,
-so the gyro's bias only acts over one AHRS period. The AHRS counts as present for
-``max_age_s`` after its last sample; after that it is gone (no stale values).
+The autopilot's attitude often arrives slowly (ATTITUDE at 2.5 Hz in ArduPlane
+logs, the IMU sometimes at 2.5 Hz too); between its samples the last attitude is
+carried forward with the body rates through the Euler kinematics of paper 000
+eq. (1), integrated over the *real* interval: the body rate is interpolated
+linearly between consecutive gyro samples and the kinematics are integrated in
+sub-steps of at most ``substep_s`` (midpoint rule), so a 0.4 s gap between two
+2.5 Hz gyro samples is integrated whole, not clamped. Between the last gyro
+sample and the epoch time the last rate is held (an epoch driven by GPS while the
+IMU is silent gets the attitude *now*, not at the last IMU sample). Each new AHRS
+sample resets the propagation, so the gyro's bias only acts over one AHRS period.
+
+The AHRS counts as present for ``max_age_s`` after its last sample; after that it
+is gone (no stale values). Gyro gaps longer than ``max_step_s`` are not
+integrated (the attitude is then held until the next AHRS sample).
+
+Uncertainty (:meth:`AhrsTracker.sigma`): the AHRS's own ``sigma_rad`` plus, for
+the propagated part, a rate-error term that grows with the time since the AHRS
+sample: held/interpolated rates miss the rate change over the interval, about
+½·|Δω|·Δt where Δω is the change between the last two gyro samples.
 """
 
 from __future__ import annotations
@@ -17,14 +31,34 @@ from .signals import euler_rates, wrap_2pi, wrap_pi
 AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
 
 
+def _propagate(att, w0, w1, dt: float, substep_s: float):
+    """Integrate eq. (1) over ``dt`` with the body rate going linearly from w0 to w1."""
+    roll, pitch, yaw = att
+    n = max(1, int(math.ceil(dt / substep_s)))
+    h = dt / n
+    for k in range(n):
+        a = (k + 0.5) / n  # midpoint of the sub-step
+        p, q, r = (u + a * (v - u) for u, v in zip(w0, w1))
+        droll, dpitch, dyaw = euler_rates(roll, pitch, p, q, r)
+        roll += droll * h
+        pitch = max(-math.pi / 2, min(math.pi / 2, pitch + dpitch * h))
+        yaw += dyaw * h
+    return wrap_pi(roll), pitch, wrap_2pi(yaw)
+
+
 class AhrsTracker:
+    """The autopilot's last attitude, carried forward with the gyro (eq. 1) until the next one."""
+
     def __init__(self, max_age_s: float = 0.6, propagate: bool = True,
-                 max_step_s: float = 0.25):
+                 max_step_s: float = 0.6, substep_s: float = 0.02):
         self.max_age_s = max_age_s
         self.propagate = propagate
         self.max_step_s = max_step_s
+        self.substep_s = substep_s
         self._base: Optional[Tuple[float, float, float, float]] = None  # t, roll, pitch, yaw
-        self._state: Optional[list] = None  # [t, roll, pitch, yaw]
+        self._state: Optional[list] = None  # [t, roll, pitch, yaw] propagated to the last gyro
+        self._gyro: Optional[Tuple[float, Tuple[float, float, float]]] = None  # last (t, w)
+        self._rate_change = 0.0  # |Δω| between the last two gyro samples, rad/s
 
     def on_attitude(self, t: float, roll: float, pitch: float, yaw: float) -> None:
         if not all(math.isfinite(v) for v in (t, roll, pitch, yaw)):
@@ -32,29 +66,53 @@ class AhrsTracker:
         self._base = (t, roll, pitch, yaw)
         self._state = [t, roll, pitch, yaw]
 
+    def _rate_at(self, t: float, w1, t1: float):
+        """Body rate at ``t`` (between the previous gyro sample and (t1, w1))."""
+        g = self._gyro
+        if g is None or not g[0] < t1 or t1 - g[0] > self.max_step_s or t < g[0]:
+            return w1
+        a = (t - g[0]) / (t1 - g[0])
+        return tuple(u + a * (v - u) for u, v in zip(g[1], w1))
+
     def on_gyro(self, t: float, gyro) -> None:
+        w = tuple(gyro)
+        if not all(math.isfinite(v) for v in w) or not math.isfinite(t):
+            return
         s = self._state
-        if s is None or not self.propagate:
-            return
-        dt = t - s[0]
-        if dt <= 0.0:
-            return
-        if dt > self.max_step_s:  # a gap: stop propagating until the next AHRS sample
-            s[0] = t
-            return
-        p, q, r = gyro
-        if not (math.isfinite(p) and math.isfinite(q) and math.isfinite(r)):
-            return
-        droll, dpitch, dyaw = euler_rates(s[1], s[2], p, q, r)  # eq. 1
-        s[1] = wrap_pi(s[1] + droll * dt)
-        s[2] = max(-math.pi / 2, min(math.pi / 2, s[2] + dpitch * dt))
-        s[3] = wrap_2pi(s[3] + dyaw * dt)
-        s[0] = t
+        if s is not None and self.propagate:
+            dt = t - s[0]
+            if dt > self.max_step_s:  # a gap: hold the attitude until the next AHRS sample
+                s[0] = t
+            elif dt > 0.0:
+                w0 = self._rate_at(s[0], w, t)
+                s[1], s[2], s[3] = _propagate(s[1:], w0, w, dt, self.substep_s)
+                s[0] = t
+        g = self._gyro
+        if g is not None and t > g[0]:
+            self._rate_change = math.sqrt(sum((v - u) ** 2 for u, v in zip(g[1], w)))
+        if g is None or t > g[0]:
+            self._gyro = (t, w)
 
     def current(self, now: float, use_gyro: bool):
         """(roll, pitch, yaw) or ``None`` when the last sample is older than max age."""
         if self._base is None or now - self._base[0] > self.max_age_s:
             return None
-        if use_gyro and self.propagate and self._state is not None:
-            return self._state[1], self._state[2], self._state[3]
-        return self._base[1], self._base[2], self._base[3]
+        s = self._state
+        if not (use_gyro and self.propagate and s is not None):
+            return self._base[1], self._base[2], self._base[3]
+        g = self._gyro
+        ahead = now - s[0]
+        if g is None or not 0.0 < ahead <= self.max_step_s or now - g[0] > self.max_step_s:
+            return s[1], s[2], s[3]
+        return _propagate(s[1:], g[1], g[1], ahead, self.substep_s)  # hold the last rate
+
+    def age(self, now: float) -> Optional[float]:
+        """Seconds since the last AHRS sample (``None`` without one)."""
+        return None if self._base is None else now - self._base[0]
+
+    def sigma(self, now: float, sigma_rad: float, use_gyro: bool) -> float:
+        """1-σ of :meth:`current` (roll/pitch; heading: twice), see the module docstring."""
+        age = self.age(now)
+        if age is None or not (use_gyro and self.propagate):
+            return sigma_rad
+        return math.hypot(sigma_rad, 0.5 * self._rate_change * max(age, 0.0))
