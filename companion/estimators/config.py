@@ -35,6 +35,20 @@ class EstimatorsConfig:
     groundspeed_providers: Tuple[str, ...] = ("gps", "groundspeed_wind")
     #: a provider higher in the list must be valid this long before we switch back up
     switch_up_hold_s: float = 1.0
+    #: voting (paper 000 Fig. 1, extended to the providers): a provider that
+    #: disagrees by more than vote_k·√(σa²+σb²) with two others that agree is voted
+    #: out after vote_hold_s, readmitted after agreeing again for vote_readmit_s
+    #: (0 = no voting)
+    vote_k: float = 3.0
+    vote_hold_s: float = 0.5
+    vote_readmit_s: float = 2.0
+    #: blend the agreeing providers by inverse variance instead of picking one
+    blend: bool = True
+    #: scale each provider's σ by its normalised error against the trusted AHRS
+    #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
+    sigma_calibrate: bool = True
+    sigma_cal_memory_s: float = 60.0
+    sigma_cal_min_learn_s: float = 10.0
 
     # --- freshness ------------------------------------------------------------
     #: the autopilot's attitude counts as present for this long after a sample

@@ -33,7 +33,8 @@ from .pitch_fpa_aoa import PitchFpaAoa
 from .roll_mag_heading_rate import RollMagHeadingRate
 from .roll_track_rate import RollTrackRate
 from .roll_yaw_rate import RollYawRate
-from .selector import ProviderSelector
+from .selector import LINEAR_QUANTITIES, ProviderSelector
+from .sigma_scale import SigmaCalibrator
 from .wind import GroundspeedWind, TrackWind, WindLearner
 
 QUANTITIES = ("roll", "pitch", "heading", "track", "groundspeed")
@@ -79,9 +80,10 @@ class VirtualSensorFrontend(Component):
             {"roll": c.roll_providers, "pitch": c.pitch_providers,
              "heading": c.heading_providers, "track": c.track_providers,
              "groundspeed": c.groundspeed_providers},
-            sensors_of, c.switch_up_hold_s)
+            sensors_of, c.switch_up_hold_s, c.vote_k, c.vote_hold_s, c.vote_readmit_s, c.blend)
         self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
+        self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
 
     @property
     def orders(self):
@@ -125,6 +127,11 @@ class VirtualSensorFrontend(Component):
 
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
                 frame: EpochFrame) -> Optional[Estimate]:
+        candidates = self._calibrated(quantity, candidates, frame.time_s)
+        # every provider's (value, σ) this epoch: what voting saw, for calibration
+        frame.diagnostics.setdefault("frontend_providers", {})[quantity] = {
+            name: tuple(candidates[name]) for name in self.selector.orders[quantity]
+            if candidates.get(name) is not None}
         picked = self.selector.choose(quantity, candidates, frame)
         if picked is None:
             return None
@@ -133,11 +140,29 @@ class VirtualSensorFrontend(Component):
             frame.labels[label] = picked[0]
         return picked[1]
 
+    def _calibrated(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
+                    now: float) -> Dict[str, Optional[Estimate]]:
+        """Candidates with σ scaled by what each showed against the trusted AHRS."""
+        if not self.cfg.sigma_calibrate or quantity not in ("roll", "pitch", "heading"):
+            return candidates
+        ref = candidates.get("ahrs") if self.inputs.ahrs_trusted else None
+        out = {}
+        for name, est in candidates.items():
+            if est is None or name == "ahrs":
+                out[name] = est
+                continue
+            key = f"{quantity}:{name}"
+            if ref is not None:
+                self.sigma_cal.learn(now, key, est.value, est.sigma, ref.value,
+                                     quantity not in LINEAR_QUANTITIES)
+            out[name] = Estimate(est.value, est.sigma * self.sigma_cal.factor(key))
+        return out
+
     def epoch(self, frame: EpochFrame) -> None:
         x = self.inputs.build(frame)
         values, diag = frame.values, {}
         results: Dict[str, Optional[Estimate]] = {}
-        sa = self.cfg.ahrs_sigma_rad
+        sa = self.inputs.ahrs.sigma(frame.time_s, self.cfg.ahrs_sigma_rad, x.gyro is not None)
         ahrs = (Estimate(x.ahrs_roll, sa), Estimate(x.ahrs_pitch, sa),
                 Estimate(x.ahrs_heading, 2.0 * sa)) if x.ahrs_roll is not None else (None, None, None)
         chosen: Dict[str, Optional[Estimate]] = {}

@@ -85,6 +85,11 @@ class InputBuilder:
         self._ahrs_trusted = False  # previous epoch's verdict, for learning in observe
         self.bad_samples = 0
 
+    @property
+    def ahrs_trusted(self) -> bool:
+        """This epoch's AHRS is present, usable and (if propagated) gyro-propagated."""
+        return self._ahrs_trusted
+
     # ------------------------------------------------------------------ observe
     def observe(self, sample, cache: SensorCache) -> None:
         """Take one sample (before the cache stores it); bad input is counted."""

@@ -7,21 +7,58 @@ are usable (``frame.usable``, the health monitor's verdict of the previous epoch
 is chosen. A switch is announced once in ``frame.diagnostics["frontend_switches"]``;
 switching back *up* the list waits until the better provider has been valid for
 ``switch_up_hold_s`` (no flapping on an estimator at its validity edge).
+
+**Voting** (paper 000 Fig. 1's voting, extended from the sensors to the virtual
+sensors themselves): a provider whose value disagrees with two other valid
+providers that agree with each other is dropped. Two providers a, b agree when
+|a − b| ≤ k·√(σa² + σb²) (``vote_k``), so the test is only as good as the σ each
+provider reports (calibrated in :mod:`.calibration`). A provider is voted out after
+disagreeing for ``vote_hold_s`` and comes back after agreeing again for
+``vote_readmit_s``; both are announced once ("roll: ekf voted out (disagrees with
+roll_track_rate, roll_yaw_rate)"). With fewer than three valid providers nobody
+can be outvoted: the order decides.
+
+**Blending** (``blend``): the chosen provider's value is replaced by the
+inverse-variance mean of every valid, not voted-out provider that agrees with it;
+the source label stays the provider with the largest weight.
 """
 
 from __future__ import annotations
 
-from typing import Dict, Mapping, Optional, Sequence, Tuple
+import math
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ..core import EpochFrame
 from .base import Estimate
+from .signals import wrap_2pi, wrap_pi
+
+#: quantities that are not angles (differences are not wrapped)
+LINEAR_QUANTITIES = ("groundspeed",)
+#: the autopilot's own outputs: passed through as they are while chosen (never blended)
+HARDWARE = ("ahrs", "gps")
+#: providers that are one system across quantities: voted out in one, out in all
+SYSTEMS = ("ekf",)
+#: providers fed by the virtual output itself (the compass is levelled with the
+#: chosen roll/pitch): they can be voted out but do not vote — their agreement
+#: with a wrong output would only echo it
+NON_VOTERS = ("roll_mag_heading_rate", "heading_mag")
+
+
+def agree(a: Estimate, b: Estimate, k: float, angle: bool = True) -> bool:
+    """|a − b| ≤ k·√(σa² + σb²): the two estimates are consistent at k σ."""
+    d = a.value - b.value
+    if angle:
+        d = wrap_pi(d)
+    return abs(d) <= k * math.hypot(a.sigma, b.sigma)
 
 
 class ProviderSelector:
     """Chooses one provider per quantity from its ordered list, announcing each switch once."""
 
     def __init__(self, orders: Mapping[str, Sequence[str]],
-                 sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float):
+                 sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float,
+                 vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
+                 blend: bool = False):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -36,6 +73,15 @@ class ProviderSelector:
         self._usable_frame = None  # the frame _usable memoises frame.usable for
         self._usable: Dict[str, bool] = {}
         self.switch_count = 0
+        self.vote_k, self.vote_hold_s, self.vote_readmit_s = vote_k, vote_hold_s, vote_readmit_s
+        self.blend = blend
+        #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
+        self._disagree_since: Dict[str, float] = {}
+        self._agree_since: Dict[str, float] = {}
+        self.voted_out: Dict[str, set] = {q: set() for q in self.orders}
+        self.vote_count = 0
+        #: "quantity:provider" -> the quantity whose vote dropped it (systems)
+        self._out_origin: Dict[str, str] = {}
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
                frame: EpochFrame) -> Optional[Tuple[str, Estimate]]:
@@ -57,9 +103,29 @@ class ProviderSelector:
                 self._valid_since.setdefault(key, now)
             else:
                 self._valid_since.pop(key, None)
+        if self.vote_k > 0.0:
+            self._vote(quantity, valid, frame)
+            for name in self.voted_out[quantity]:
+                valid.pop(name, None)
         current = self.current[quantity]
+        first = next((n for n in order if n in valid), None)
+        if self.blend and first is not None and first not in HARDWARE:
+            chosen, estimate = self._blend(quantity, valid, current)
+        else:
+            chosen = self._by_order(quantity, valid, current, now)
+            estimate = valid.get(chosen)
+        if chosen != current:
+            self.switch_count += 1
+            self._announce(frame, f"{quantity}: {current or 'none'} -> {chosen or 'none'}")
+            self.current[quantity] = chosen
+        if chosen is None:
+            return None
+        return chosen, estimate
+
+    def _by_order(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
+                  now: float) -> Optional[str]:
+        order = self.orders[quantity]
         rank = {name: i for i, name in enumerate(order)}
-        chosen = None
         for name in order:
             if name not in valid:
                 continue
@@ -68,13 +134,98 @@ class ProviderSelector:
             if climbing_up and now - self._valid_since[f"{quantity}:{name}"] < self.switch_up_hold_s:
                 if current in valid:
                     continue  # keep the current provider until the better one is settled
-            chosen = name
-            break
-        if chosen != current:
-            self.switch_count += 1
-            frame.diagnostics.setdefault("frontend_switches", []).append(
-                f"{quantity}: {current or 'none'} -> {chosen or 'none'}")
-            self.current[quantity] = chosen
-        if chosen is None:
-            return None
-        return chosen, valid[chosen]
+            return name
+        return None
+
+    def _vote(self, quantity: str, valid: Mapping[str, Estimate], frame: EpochFrame) -> None:
+        """Update who is voted out of ``quantity`` this epoch (announced once each way)."""
+        now, k, out = frame.time_s, self.vote_k, self.voted_out[quantity]
+        angle = quantity not in LINEAR_QUANTITIES
+        voters = [n for n in valid if n not in NON_VOTERS]
+        dropped = False  # at most one provider voted out per quantity and epoch
+        for name in self.orders[quantity]:
+            key = f"{quantity}:{name}"
+            if name not in valid:
+                self._disagree_since.pop(key, None)
+                self._agree_since.pop(key, None)
+                continue  # absent: neither voted out further nor readmitted
+            others = [n for n in voters if n != name]
+            against = _outvoted_by(name, others, valid, k, angle)
+            if name not in out:
+                if against:
+                    since = self._disagree_since.setdefault(key, now)
+                    if now - since >= self.vote_hold_s and not dropped:
+                        dropped = True
+                        self._vote_out(quantity, name, f"disagrees with {', '.join(against)}", frame)
+                else:
+                    self._disagree_since.pop(key, None)
+            else:
+                # back once it agrees with most of the others for vote_readmit_s
+                agreeing = sum(1 for n in others if agree(valid[name], valid[n], k, angle))
+                origin = self._out_origin.get(key, quantity)
+                # a system dropped by another quantity's vote waits for that one
+                cleared = origin == quantity or name not in self.voted_out.get(origin, ())
+                if cleared and others and not against and 2 * agreeing >= len(others):
+                    since = self._agree_since.setdefault(key, now)
+                    if now - since >= self.vote_readmit_s:
+                        out.discard(name)
+                        self._disagree_since.pop(key, None)
+                        self._announce(frame, f"{quantity}: {name} readmitted (agrees again)")
+                else:
+                    self._agree_since.pop(key, None)
+
+    def _vote_out(self, quantity: str, name: str, why: str, frame: EpochFrame) -> None:
+        """Drop ``name`` from ``quantity`` (a system: from every quantity), announced once."""
+        quantities = [quantity] + ([q for q in self.orders if q != quantity and name in self.orders[q]]
+                                   if name in SYSTEMS else [])
+        for q in quantities:
+            if name in self.voted_out[q]:
+                continue
+            self.voted_out[q].add(name)
+            self._out_origin[f"{q}:{name}"] = quantity
+            self.vote_count += 1
+            self._agree_since.pop(f"{q}:{name}", None)
+            self._announce(frame, f"{q}: {name} voted out ({why if q == quantity else 'with ' + quantity})")
+
+    @staticmethod
+    def _announce(frame: EpochFrame, message: str) -> None:
+        frame.diagnostics.setdefault("frontend_switches", []).append(message)
+
+    def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str]):
+        """Inverse-variance mean of the providers that agree with the lowest-σ one.
+
+        Label: the provider with the largest weight, but the current label is kept
+        while it is a member with at least half that weight (no flapping)."""
+        angle = quantity not in LINEAR_QUANTITIES
+        ranked = sorted((e.sigma, n) for n, e in valid.items() if e.sigma > 0.0)
+        if not ranked:
+            name = next(iter(valid))
+            return name, valid[name]
+        base_name = ranked[0][1]
+        base = valid[base_name]
+        k = self.vote_k or 3.0
+        members = [(n, e) for n, e in valid.items()
+                   if e.sigma > 0.0 and (n == base_name or agree(base, e, k, angle))]
+        w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
+        # deviations from the base value (wrapped), so 359° and 1° average to 0°
+        dev = {n: wrap_pi(e.value - base.value) if angle else e.value - base.value
+               for n, e in members}
+        total = sum(w.values())
+        mean = base.value + sum(w[n] * dev[n] for n in w) / total
+        if quantity in ("heading", "track"):
+            mean = wrap_2pi(mean)
+        label = base_name
+        if current in w and w[current] >= 0.5 * w[base_name]:
+            label = current
+        return label, Estimate(mean, 1.0 / math.sqrt(total))
+
+
+def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
+                 angle: bool) -> List[str]:
+    """The pair (or more) of agreeing providers ``name`` disagrees with, else []."""
+    dis = [n for n in others if not agree(valid[name], valid[n], k, angle)]
+    for i, a in enumerate(dis):
+        for b in dis[i + 1:]:
+            if agree(valid[a], valid[b], k, angle):
+                return [a, b]
+    return []

@@ -1,0 +1,67 @@
+"""In-flight σ calibration of each provider against the trusted AHRS.
+
+A provider's model σ (propagated input noise + a model floor) misses what the
+model cannot see: a 2.5 Hz IMU or 4 Hz GPS differentiated over 1.5 s, ground speed
+standing in for a missing airspeed, sideslip in a "coordinated" turn. Voting and
+blending (:mod:`.selector`) need σ to be honest, so while the hardware AHRS is
+present and trusted each provider's normalised error z = (value − AHRS)/σ is
+tracked (exponentially forgetting mean of z², time constant ``memory_s``) and the
+σ handed to the selector is σ·√E[z²] (clipped to [``min_scale``, ``max_scale``]).
+When the AHRS is lost the scale freezes at what it learned: the providers keep the
+uncertainty they showed while it could still be checked. The same idea as the
+compass and §2.2 calibrations, learned against the same reference.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict
+
+from .signals import wrap_pi
+
+
+class SigmaScale:
+    """Running √E[z²] of one provider's error against the AHRS (1 until learned)."""
+
+    __slots__ = ("mean_z2", "weight", "last_t")
+
+    def __init__(self):
+        self.mean_z2 = 1.0
+        self.weight = 0.0  # effective learning time, s
+        self.last_t = None
+
+    def update(self, t: float, err: float, sigma: float, memory_s: float, angle: bool) -> None:
+        if not (sigma > 0.0 and math.isfinite(err)):
+            return
+        dt = 0.1 if self.last_t is None else min(max(t - self.last_t, 0.0), 1.0)
+        self.last_t = t
+        if dt <= 0.0:
+            return
+        z = (wrap_pi(err) if angle else err) / sigma
+        a = 1.0 - math.exp(-dt / memory_s)
+        self.mean_z2 += a * (min(z * z, 400.0) - self.mean_z2)  # one outlier ≤ 20σ
+        self.weight = min(self.weight + dt, memory_s)
+
+
+class SigmaCalibrator:
+    """σ scales per (quantity, provider), learned while the AHRS is trusted."""
+
+    def __init__(self, memory_s: float = 60.0, min_learn_s: float = 10.0,
+                 min_scale: float = 0.5, max_scale: float = 20.0):
+        self.memory_s, self.min_learn_s = memory_s, min_learn_s
+        self.min_scale, self.max_scale = min_scale, max_scale
+        self.scales: Dict[str, SigmaScale] = {}
+
+    def learn(self, t: float, key: str, value: float, sigma: float, reference: float,
+              angle: bool = True) -> None:
+        scale = self.scales.get(key)
+        if scale is None:
+            scale = self.scales[key] = SigmaScale()
+        scale.update(t, value - reference, sigma, self.memory_s, angle)
+
+    def factor(self, key: str) -> float:
+        """The σ multiplier for ``key`` (1 while not learned long enough)."""
+        scale = self.scales.get(key)
+        if scale is None or scale.weight < self.min_learn_s:
+            return 1.0
+        return min(max(math.sqrt(scale.mean_z2), self.min_scale), self.max_scale)

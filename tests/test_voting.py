@@ -1,0 +1,127 @@
+"""Voting among the virtual sensors' providers (paper 000 Fig. 1 extended): a biased
+EKF or a biased analytical estimator is dropped within 2 s, announced once; the
+σ each provider reports is calibrated on a simulated flight."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.config import config_from_mapping
+from companion.core import Component, Core, EpochPolicy
+from companion.estimators import build_frontend
+from companion.estimators.calibration import sigma_calibration
+from companion.estimators.synthetic import Noise, circuit, kinematic_flight
+
+NOISE = Noise(accel_m_s2=0.05, gyro_rad_s=0.002, gps_vel_m_s=0.1, tas_m_s=0.1, baro_m=0.1,
+              mag_gauss=0.002, quantise=True)
+T_LOSS, T_BIAS = 60.0, 100.0
+
+
+class ConstructedEkf(Component):
+    """Stands in for companion.ekf: truth + 0.3° noise, σ 0.6°, roll biased from T_BIAS."""
+
+    name = "ekf"
+
+    def __init__(self, flight, bias_rad):
+        self.flight, self.bias = flight, bias_rad
+        self.rng = np.random.default_rng(4)
+
+    def epoch(self, frame):
+        t = frame.time_s
+        noise = self.rng.normal(0.0, math.radians(0.3), 3)
+        frame.values["ekf_roll"] = float(self.flight.at("roll", t)) + noise[0] + (
+            self.bias if t >= T_BIAS else 0.0)
+        frame.values["ekf_pitch"] = float(self.flight.at("pitch", t)) + noise[1]
+        frame.values["ekf_yaw"] = float(self.flight.at("yaw", t)) + noise[2]
+        frame.diagnostics["ekf"] = {"attitude_sigma_rad": (math.radians(0.6),) * 3,
+                                    "heading_initialized": True}
+
+
+@pytest.fixture(scope="module")
+def flight():
+    return kinematic_flight(circuit(), imu_rate_hz=25.0, wind_ne=(3.0, -4.0), noise=NOISE, seed=3)
+
+
+def _run(flight, components, t_loss=T_LOSS):
+    from companion.samples import AttitudeSample
+    core = Core(components, EpochPolicy())
+    snaps = []
+    for s in flight.samples:
+        if isinstance(s, AttitudeSample) and s.time_s >= t_loss:
+            continue  # the AHRS is lost
+        snap = core.push(s)
+        if snap is not None:
+            snaps.append(snap)
+    return snaps
+
+
+def _announcements(snaps):
+    return [(s.time_s, m) for s in snaps for m in s.diagnostics.get("frontend_switches", ())]
+
+
+@pytest.mark.parametrize("blend", [False, True])
+def test_biased_ekf_is_voted_out_within_2_s(flight, blend):
+    cfg = config_from_mapping({"estimators": {"blend": blend}})
+    snaps = _run(flight, [ConstructedEkf(flight, math.radians(12.0)), build_frontend(cfg)])
+    t0 = 0.0  # T_LOSS, T_BIAS are autopilot times (the flight starts at 10 s)
+    before = [s for s in snaps if t0 + T_LOSS + 2.0 < s.time_s < t0 + T_BIAS]
+    assert all(s.labels.get("roll_source") for s in before)
+    if not blend:  # by order the (good) EKF stands in for the AHRS, never voted out
+        assert {s.labels["roll_source"] for s in before} == {"ekf"}
+    out = [(t, m) for t, m in _announcements(snaps) if "ekf voted out" in m]
+    assert out, _announcements(snaps)
+    t_out, first = out[0]
+    assert first.startswith("roll: ekf voted out (disagrees with "), first
+    assert t0 + T_BIAS <= t_out <= t0 + T_BIAS + 2.0, (t_out - t0, out)
+    # announced once per quantity it is dropped from (the EKF is one system)
+    assert len({m.split(":")[0] for _, m in out}) == len(out)
+    after = [s for s in snaps if s.time_s > t_out]
+    assert after and all(s.labels["roll_source"] != "ekf" for s in after)
+    err = [s.values["roll"] - float(flight.at("roll", s.time_s)) for s in after]
+    assert math.degrees(float(np.sqrt(np.mean(np.square(err))))) < 3.0
+
+
+@pytest.mark.parametrize("blend", [False, True])
+def test_biased_analytical_estimator_is_voted_out_within_2_s(flight, blend):
+    cfg = config_from_mapping({"estimators": {"blend": blend, "roll_providers": [
+        "ahrs", "roll_track_rate", "ekf", "roll_yaw_rate", "roll_mag_heading_rate", "roll_gravity"]}})
+    frontend = build_frontend(cfg)
+    est = next(e for e in frontend.roll_estimators if e.name == "roll_track_rate")
+    original = est.estimate
+
+    def biased(x):  # a constructed fault: §2.4 off by 15° from T_BIAS
+        r = original(x)
+        if r is not None and x.now >= T_BIAS:
+            return type(r)(r.value + math.radians(15.0), r.sigma)
+        return r
+
+    est.estimate = biased
+    snaps = _run(flight, [ConstructedEkf(flight, 0.0), frontend])
+    t0 = 0.0  # T_LOSS, T_BIAS are autopilot times (the flight starts at 10 s)
+    before = [s for s in snaps if t0 + T_LOSS + 2.0 < s.time_s < t0 + T_BIAS]
+    if not blend:  # by this order §2.4 stands in for the AHRS
+        assert "roll_track_rate" in {s.labels["roll_source"] for s in before}
+    out = [(t, m) for t, m in _announcements(snaps) if "roll_track_rate voted out" in m]
+    assert len(out) == 1, _announcements(snaps)
+    assert t0 + T_BIAS <= out[0][0] <= t0 + T_BIAS + 2.0
+    after = [s for s in snaps if s.time_s > out[0][0]]
+    assert all(s.labels["roll_source"] != "roll_track_rate" for s in after)
+    err = [s.values["roll"] - float(flight.at("roll", s.time_s)) for s in after]
+    assert math.degrees(float(np.sqrt(np.mean(np.square(err))))) < 3.0
+
+
+def test_no_vote_without_a_disagreement(flight):
+    snaps = _run(flight, [ConstructedEkf(flight, 0.0), build_frontend(None)])
+    assert not [m for _, m in _announcements(snaps) if "ekf voted out" in m]
+
+
+def test_sigma_calibration_counts():
+    rng = np.random.default_rng(0)
+    sigma = rng.uniform(0.5, 2.0, 20000)
+    cal = sigma_calibration(rng.normal(0.0, sigma), sigma)
+    assert cal["within_1sigma"] == pytest.approx(0.683, abs=0.01)
+    assert cal["within_2sigma"] == pytest.approx(0.954, abs=0.01)
+    assert cal["z_rms"] == pytest.approx(1.0, abs=0.02)
+    assert sigma_calibration([1.0], [0.0])["n"] == 0  # no σ, no verdict
+    assert sigma_calibration(2.0 * rng.normal(0.0, sigma), sigma)["within_1sigma"] < 0.45
