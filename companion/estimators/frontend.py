@@ -132,7 +132,12 @@ class VirtualSensorFrontend(Component):
         frame.diagnostics.setdefault("frontend_providers", {})[quantity] = {
             name: tuple(candidates[name]) for name in self.selector.orders[quantity]
             if candidates.get(name) is not None}
-        picked = self.selector.choose(quantity, candidates, frame)
+        voters = None
+        if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
+            # only a σ checked against the AHRS may vote (model σ are optimistic)
+            voters = {n for n in candidates
+                      if n == "ahrs" or self.sigma_cal.learned(f"{quantity}:{n}")}
+        picked = self.selector.choose(quantity, candidates, frame, voters)
         if picked is None:
             return None
         label = f"{quantity}_source"

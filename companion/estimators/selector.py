@@ -84,8 +84,10 @@ class ProviderSelector:
         self._out_origin: Dict[str, str] = {}
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
-               frame: EpochFrame) -> Optional[Tuple[str, Estimate]]:
-        """``(provider, estimate)`` chosen for ``quantity`` this epoch, or ``None``."""
+               frame: EpochFrame, voters=None) -> Optional[Tuple[str, Estimate]]:
+        """``(provider, estimate)`` chosen for ``quantity`` this epoch, or ``None``.
+
+        ``voters``: the providers whose σ can be trusted to vote (default: all)."""
         now, order = frame.time_s, self.orders[quantity]
         # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
         # candidate and quantity
@@ -104,7 +106,7 @@ class ProviderSelector:
             else:
                 self._valid_since.pop(key, None)
         if self.vote_k > 0.0:
-            self._vote(quantity, valid, frame)
+            self._vote(quantity, valid, frame, voters)
             for name in self.voted_out[quantity]:
                 valid.pop(name, None)
         current = self.current[quantity]
@@ -137,11 +139,12 @@ class ProviderSelector:
             return name
         return None
 
-    def _vote(self, quantity: str, valid: Mapping[str, Estimate], frame: EpochFrame) -> None:
+    def _vote(self, quantity: str, valid: Mapping[str, Estimate], frame: EpochFrame,
+              allowed=None) -> None:
         """Update who is voted out of ``quantity`` this epoch (announced once each way)."""
         now, k, out = frame.time_s, self.vote_k, self.voted_out[quantity]
         angle = quantity not in LINEAR_QUANTITIES
-        voters = [n for n in valid if n not in NON_VOTERS]
+        voters = [n for n in valid if n not in NON_VOTERS and (allowed is None or n in allowed)]
         dropped = False  # at most one provider voted out per quantity and epoch
         for name in self.orders[quantity]:
             key = f"{quantity}:{name}"

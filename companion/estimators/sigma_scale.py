@@ -59,6 +59,11 @@ class SigmaCalibrator:
             scale = self.scales[key] = SigmaScale()
         scale.update(t, value - reference, sigma, self.memory_s, angle)
 
+    def learned(self, key: str) -> bool:
+        """True once ``key`` has been checked against the AHRS for ``min_learn_s``."""
+        scale = self.scales.get(key)
+        return scale is not None and scale.weight >= self.min_learn_s
+
     def factor(self, key: str) -> float:
         """The σ multiplier for ``key`` (1 while not learned long enough)."""
         scale = self.scales.get(key)
