@@ -9,9 +9,14 @@ Prints one JSON object:
   (exact truth, white noise), 10 Hz and 50 Hz;
 * ``real``: the ArduPlane log vs its recorded ATTITUDE (from replay's summary);
 * ``cost``: frontend time per epoch, and replay of the real log / bare pymavlink read
-  of the same file (measured in this run).
+  of the same file (measured in this run);
+* ``voting``: per log (every real log at hand: the 10 Hz log and alfa_2hz/*, and
+  simulated flights at 2.5/10/50 Hz IMU) with ``ahrs:loss`` at 30 % of the flight,
+  scored from the loss + 5 s: virtual RMS, the best single provider on the same rows
+  and their ratio (target <= 1.1), sources; and the σ calibration per provider
+  (share of |err| within 1σ / 2σ, ≈ 0.68 / 0.95 when honest) over the flight.
 
-Usage: python3 benchmarks/bench_estimators.py [--duration 300] [--quick]
+Usage: python3 benchmarks/bench_estimators.py [--duration 300] [--quick] [--voting-only]
 """
 
 from __future__ import annotations
@@ -164,12 +169,87 @@ def cost():
     return res
 
 
+def _vote_case(log, use_truth):
+    """Virtual vs best single provider after ahrs:loss@30 %, and σ calibration."""
+    from companion.estimators.calibration import (_err_deg, calibrate_traces, column,
+                                                  provider_traces, reference_deg)
+    from mavlink_bridge.logs import open_log
+
+    src = open_log(log)
+    times = [t for _, t in src]
+    src.close()
+    t_loss = 0.3 * (times[-1] - times[0])
+    tr = provider_traces(log, [f"ahrs:loss@{t_loss:.1f}"])
+    t = np.asarray(tr.t)
+    sel = t >= t[0] + t_loss + 5.0
+    res = {"ahrs_loss_at_s": round(t_loss, 1)}
+    for q in ("roll", "pitch", "heading"):
+        ref = reference_deg(tr, q, use_truth)[sel]
+        virt = _err_deg(column(tr.output[q], 0)[sel], ref)
+        best = None
+        for name, col in tr.providers.get(q, {}).items():
+            e = _err_deg(column(col, 0)[sel], ref)
+            ok = np.isfinite(e) & np.isfinite(virt)
+            if name == "ahrs" or not ok.any() or ok.sum() < 0.9 * np.isfinite(virt).sum():
+                continue  # the best *single* provider must cover the rows
+            rp, rv = (float(np.sqrt(np.mean(x[ok] ** 2))) for x in (e, virt))
+            if best is None or rp < best[1]:
+                best = (name, rp, rv)
+        srcs = {}
+        for o in np.array(tr.output[q], dtype=object)[sel]:
+            if o is not None:
+                srcs[o[2]] = srcs.get(o[2], 0) + 1
+        okv = np.isfinite(virt)
+        res[q] = {"virtual_rms_deg": round(float(np.sqrt(np.mean(virt[okv] ** 2))), 2) if okv.any() else None,
+                  "availability": round(float(okv.mean()), 3),
+                  "best_provider": best[0] if best else None,
+                  "best_rms_deg_same_rows": round(best[1], 2) if best else None,
+                  "ratio_virtual_to_best": round(best[2] / best[1], 2) if best else None,
+                  "sources": srcs}
+    cal = calibrate_traces(tr, t[0] + 20.0, use_truth)
+    res["sigma_calibration"] = {q: {n: {k: c[k] for k in ("within_1sigma", "within_2sigma", "n")}
+                                    for n, c in per.items()} for q, per in cal.items()}
+    return res
+
+
+def voting(duration, quick):
+    from companion.sim import simulate
+
+    out = {}
+    logs = [] if not REAL.exists() else [REAL] + sorted((REAL.parent / "alfa_2hz").glob("*.tlog"))
+    for log in logs[: 2 if quick else None]:
+        out[log.stem] = _vote_case(log, use_truth=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        for rate in ((10.0,) if quick else (2.5, 10.0, 50.0)):
+            import dataclasses
+
+            from companion.sim.scenario import load_scenario
+            sc = load_scenario("pattern")
+            # 2.5 Hz: the ATTITUDE at the IMU rate too (a GCS tlog at default rates)
+            tel = dataclasses.replace(sc.telemetry, imu_hz=rate,
+                                      attitude_hz=min(sc.telemetry.attitude_hz, rate))
+            r = simulate(dataclasses.replace(sc, telemetry=tel), duration_s=duration, seed=7,
+                         out_path=Path(tmp) / f"p{rate:g}.tlog")
+            out[f"sim_pattern_{rate:g}hz"] = _vote_case(r.tlog_path, use_truth=True)
+    rat = {q: [v[q]["ratio_virtual_to_best"] for v in out.values()
+               if isinstance(v, dict) and v.get(q, {}).get("ratio_virtual_to_best") is not None]
+           for q in ("roll", "pitch", "heading")}
+    out["summary"] = {q: {"median_ratio": round(float(np.median(r)), 2), "max_ratio": max(r),
+                          "cases_over_1.1": sum(1 for x in r if x > 1.1), "cases": len(r)}
+                      for q, r in rat.items() if r}
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--voting-only", action="store_true")
     args = ap.parse_args()
-    out = {"synthetic": synthetic(), "real": real(), "cost": cost()}
+    if args.voting_only:
+        print(json.dumps({"voting": voting(min(args.duration, 180.0), args.quick)}, indent=1))
+        return
+    out = {"voting": voting(min(args.duration, 180.0), args.quick), "synthetic": synthetic(), "real": real(), "cost": cost()}
     try:
         out["simulated"] = simulated(args.duration, args.quick)
     except ImportError as exc:
