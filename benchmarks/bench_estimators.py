@@ -207,7 +207,8 @@ def _vote_case(log, use_truth):
                   "ratio_virtual_to_best": round(best[2] / best[1], 2) if best else None,
                   "sources": srcs}
     cal = calibrate_traces(tr, t[0] + 20.0, use_truth)
-    res["sigma_calibration"] = {q: {n: {k: c[k] for k in ("within_1sigma", "within_2sigma", "n")}
+    keys = ("within_1sigma", "within_2sigma", "model_within_1sigma", "model_within_2sigma", "n")
+    res["sigma_calibration"] = {q: {n: {k: c[k] for k in keys if k in c}
                                     for n, c in per.items()} for q, per in cal.items()}
     return res
 

@@ -125,3 +125,30 @@ def test_sigma_calibration_counts():
     assert cal["z_rms"] == pytest.approx(1.0, abs=0.02)
     assert sigma_calibration([1.0], [0.0])["n"] == 0  # no σ, no verdict
     assert sigma_calibration(2.0 * rng.normal(0.0, sigma), sigma)["within_1sigma"] < 0.45
+
+
+@pytest.fixture(scope="module")
+def sim_traces(tmp_path_factory):
+    # a real JSBSim flight (10 Hz ArduPlane-like), the AHRS lost at 36 s
+    from companion.estimators.calibration import provider_traces
+    from companion.sim import simulate
+    r = simulate("pattern", duration_s=120.0, seed=0,
+                 out_path=tmp_path_factory.mktemp("sim") / "pattern.tlog")
+    return provider_traces(r.tlog_path, ["ahrs:loss@36"])
+
+
+def test_sigma_calibration_on_a_simulated_flight(sim_traces):
+    from companion.estimators.calibration import calibrate_traces
+    t0 = sim_traces.t[0]
+    cal = calibrate_traces(sim_traces, t0 + 20.0)  # against the simulator's truth
+    checked = {"roll": ("roll_track_rate", "roll_yaw_rate"),
+               "pitch": ("pitch_accel", "pitch_fpa_aoa"), "heading": ("heading_gps_wind",)}
+    for quantity, names in checked.items():
+        for name in names:
+            c = cal[quantity][name]
+            assert c["n"] > 500 and c["availability"] > 0.9, (name, c)
+            # honest: ≈ 0.68 / 0.95; bounds wide enough for one 120 s flight
+            assert 0.4 <= c["within_1sigma"] <= 0.95 and c["within_2sigma"] >= 0.75, (name, c)
+    # §2.3's model σ misses the sideslip of real turns: the in-flight scale fixes it
+    c = cal["roll"]["roll_yaw_rate"]
+    assert c["model_within_2sigma"] < 0.7 < c["within_2sigma"], c

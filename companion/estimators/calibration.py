@@ -7,7 +7,8 @@ of |err| within 1σ, 95 % within 2σ, RMS(z) ≈ 1.
 
 :func:`sigma_calibration` does that count; :func:`provider_traces` replays a log
 through the full pipeline and records, per epoch, every provider's (value, σ)
-(``frame.diagnostics["frontend_providers"]``), the virtual output and the
+(``frame.diagnostics["frontend_providers"]``: the σ the selector used and the
+estimator's model σ before the in-flight scaling), the virtual output and the
 references (the simulator's ``.truth.csv`` when the log has one, and the recorded
 attitude before any injection); :func:`calibrate_traces` combines both. Shared by
 ``benchmarks/bench_estimators.py`` and the tests. Edge code: reads files.
@@ -44,7 +45,7 @@ class Traces:
     """Per-epoch provider values/σ, virtual output and references of one replay."""
 
     t: List[float] = field(default_factory=list)
-    #: quantity -> provider -> list of (value, σ) or None per epoch (radians)
+    #: quantity -> provider -> list of (value, σ used, model σ) or None per epoch (radians)
     providers: Dict[str, Dict[str, list]] = field(default_factory=dict)
     #: quantity -> list of (value, σ, source) or None per epoch
     output: Dict[str, list] = field(default_factory=dict)
@@ -151,5 +152,8 @@ def calibrate_traces(traces: Traces, t_from: float = -math.inf, use_truth: bool 
             res[name] = {"rms_deg": round(float(np.sqrt(np.mean(err[ok] ** 2))), 3),
                          "availability": round(float(np.mean(np.isfinite(v))), 3),
                          **sigma_calibration(err, np.degrees(s))}
+            if name != "virtual":  # the σ before the in-flight scaling (sigma_scale.py)
+                model = sigma_calibration(err, np.degrees(column(col, 2)[sel]))
+                res[name].update({f"model_{k}": model[k] for k in ("within_1sigma", "within_2sigma")})
         out[q] = res
     return out

@@ -44,6 +44,10 @@ class EstimatorsConfig:
     vote_readmit_s: float = 2.0
     #: blend the agreeing providers by inverse variance instead of picking one
     blend: bool = True
+    #: the provider the blend is built around: "sigma" (lowest calibrated σ: better
+    #: on the real 2.5 Hz flights) or "order" (first valid in the lists above: better
+    #: for heading on the simulated pattern, where the EKF heading σ is optimistic)
+    blend_base: str = "sigma"
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
@@ -141,6 +145,8 @@ class EstimatorsConfig:
                                      f"(known: {', '.join(known)})")
         if self.pitch_accel_speed_rate not in ("gps_then_tas", "tas"):
             raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
+        if self.blend_base not in ("order", "sigma"):
+            raise ValueError("blend_base: expected 'order' or 'sigma'")
         if self.roll_yaw_rate_speed not in ("tas_then_gps", "gps"):
             raise ValueError("roll_yaw_rate_speed: expected 'tas_then_gps' or 'gps'")
         for key in ("derivative_order", "rate_order", "mag_rate_order", "gps_accel_order"):

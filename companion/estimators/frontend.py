@@ -80,7 +80,8 @@ class VirtualSensorFrontend(Component):
             {"roll": c.roll_providers, "pitch": c.pitch_providers,
              "heading": c.heading_providers, "track": c.track_providers,
              "groundspeed": c.groundspeed_providers},
-            sensors_of, c.switch_up_hold_s, c.vote_k, c.vote_hold_s, c.vote_readmit_s, c.blend)
+            sensors_of, c.switch_up_hold_s, c.vote_k, c.vote_hold_s, c.vote_readmit_s, c.blend,
+            c.blend_base)
         self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
@@ -127,11 +128,12 @@ class VirtualSensorFrontend(Component):
 
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
                 frame: EpochFrame) -> Optional[Estimate]:
+        model = candidates
         candidates = self._calibrated(quantity, candidates, frame.time_s)
-        # every provider's (value, σ) this epoch: what voting saw, for calibration
+        # every provider's (value, σ used, model σ) this epoch: what voting saw
         frame.diagnostics.setdefault("frontend_providers", {})[quantity] = {
-            name: tuple(candidates[name]) for name in self.selector.orders[quantity]
-            if candidates.get(name) is not None}
+            name: (candidates[name].value, candidates[name].sigma, model[name].sigma)
+            for name in self.selector.orders[quantity] if candidates.get(name) is not None}
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)

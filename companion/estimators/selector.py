@@ -58,7 +58,7 @@ class ProviderSelector:
     def __init__(self, orders: Mapping[str, Sequence[str]],
                  sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float,
                  vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
-                 blend: bool = False):
+                 blend: bool = False, blend_base: str = "sigma"):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -74,7 +74,7 @@ class ProviderSelector:
         self._usable: Dict[str, bool] = {}
         self.switch_count = 0
         self.vote_k, self.vote_hold_s, self.vote_readmit_s = vote_k, vote_hold_s, vote_readmit_s
-        self.blend = blend
+        self.blend, self.blend_base = blend, blend_base
         #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
         self._disagree_since: Dict[str, float] = {}
         self._agree_since: Dict[str, float] = {}
@@ -195,7 +195,9 @@ class ProviderSelector:
         frame.diagnostics.setdefault("frontend_switches", []).append(message)
 
     def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str]):
-        """Inverse-variance mean of the providers that agree with the lowest-σ one.
+        """Inverse-variance mean of the providers that agree with the base provider
+        (``blend_base``: "order" = the first valid one in the configured order,
+        "sigma" = the one with the lowest σ).
 
         Label: the provider with the largest weight, but the current label is kept
         while it is a member with at least half that weight (no flapping)."""
@@ -205,6 +207,8 @@ class ProviderSelector:
             name = next(iter(valid))
             return name, valid[name]
         base_name = ranked[0][1]
+        if self.blend_base == "order":  # the configured preference picks the cluster
+            base_name = next(n for n in self.orders[quantity] if n in valid and valid[n].sigma > 0.0)
         base = valid[base_name]
         k = self.vote_k or 3.0
         members = [(n, e) for n, e in valid.items()
@@ -217,8 +221,8 @@ class ProviderSelector:
         mean = base.value + sum(w[n] * dev[n] for n in w) / total
         if quantity in ("heading", "track"):
             mean = wrap_2pi(mean)
-        label = base_name
-        if current in w and w[current] >= 0.5 * w[base_name]:
+        label = max(w, key=w.__getitem__)
+        if current in w and w[current] >= 0.5 * w[label]:
             label = current
         return label, Estimate(mean, 1.0 / math.sqrt(total))
 

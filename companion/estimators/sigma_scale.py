@@ -39,7 +39,7 @@ class SigmaScale:
             return
         z = (wrap_pi(err) if angle else err) / sigma
         a = 1.0 - math.exp(-dt / memory_s)
-        self.mean_z2 += a * (min(z * z, 400.0) - self.mean_z2)  # one outlier ≤ 20σ
+        self.mean_z2 += a * (min(z * z, 1e4) - self.mean_z2)  # one outlier counts ≤ 100σ
         self.weight = min(self.weight + dt, memory_s)
 
 
@@ -47,7 +47,7 @@ class SigmaCalibrator:
     """σ scales per (quantity, provider), learned while the AHRS is trusted."""
 
     def __init__(self, memory_s: float = 60.0, min_learn_s: float = 10.0,
-                 min_scale: float = 0.5, max_scale: float = 20.0):
+                 min_scale: float = 0.5, max_scale: float = 100.0):
         self.memory_s, self.min_learn_s = memory_s, min_learn_s
         self.min_scale, self.max_scale = min_scale, max_scale
         self.scales: Dict[str, SigmaScale] = {}
