@@ -171,7 +171,7 @@ def cost():
 
 def _vote_case(log, use_truth):
     """Virtual vs best single provider after ahrs:loss@30 %, and σ calibration."""
-    from companion.estimators.calibration import (_err_deg, calibrate_traces, column,
+    from companion.estimators.calibration import (angle_error_deg, calibrate_traces, column,
                                                   provider_traces, reference_deg)
     from mavlink_bridge.logs import open_log
 
@@ -185,10 +185,10 @@ def _vote_case(log, use_truth):
     res = {"ahrs_loss_at_s": round(t_loss, 1)}
     for q in ("roll", "pitch", "heading"):
         ref = reference_deg(tr, q, use_truth)[sel]
-        virt = _err_deg(column(tr.output[q], 0)[sel], ref)
+        virt = angle_error_deg(column(tr.output[q], 0)[sel], ref)
         best = None
         for name, col in tr.providers.get(q, {}).items():
-            e = _err_deg(column(col, 0)[sel], ref)
+            e = angle_error_deg(column(col, 0)[sel], ref)
             ok = np.isfinite(e) & np.isfinite(virt)
             if name == "ahrs" or not ok.any() or ok.sum() < 0.9 * np.isfinite(virt).sum():
                 continue  # the best *single* provider must cover the rows
@@ -214,7 +214,10 @@ def _vote_case(log, use_truth):
 
 
 def voting(duration, quick):
+    import dataclasses
+
     from companion.sim import simulate
+    from companion.sim.scenario import load_scenario
 
     out = {}
     logs = [] if not REAL.exists() else [REAL] + sorted((REAL.parent / "alfa_2hz").glob("*.tlog"))
@@ -222,9 +225,6 @@ def voting(duration, quick):
         out[log.stem] = _vote_case(log, use_truth=False)
     with tempfile.TemporaryDirectory() as tmp:
         for rate in ((10.0,) if quick else (2.5, 10.0, 50.0)):
-            import dataclasses
-
-            from companion.sim.scenario import load_scenario
             sc = load_scenario("pattern")
             # 2.5 Hz: the ATTITUDE at the IMU rate too (a GCS tlog at default rates)
             tel = dataclasses.replace(sc.telemetry, imu_hz=rate,

@@ -122,7 +122,8 @@ def reference_deg(traces: Traces, quantity: str, use_truth: bool = True) -> np.n
     return np.where((t >= r[0, 0]) & (t <= r[-1, 0]), out, np.nan)
 
 
-def _err_deg(values_rad, ref_deg) -> np.ndarray:
+def angle_error_deg(values_rad, ref_deg) -> np.ndarray:
+    """Wrapped error in degrees of radian values against a reference in degrees."""
     e = np.degrees(values_rad) - ref_deg
     return (e + 180.0) % 360.0 - 180.0
 
@@ -145,7 +146,7 @@ def calibrate_traces(traces: Traces, t_from: float = -math.inf, use_truth: bool 
         for name, col in list(entries.items()) + [("virtual", traces.output.get(q, []))]:
             v = column(col, 0)[sel]
             s = column(col, 1)[sel]
-            err = _err_deg(v, ref)
+            err = angle_error_deg(v, ref)
             ok = np.isfinite(err)
             if not ok.any():
                 continue
