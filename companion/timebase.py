@@ -19,9 +19,7 @@ ordered stream:
    gap); otherwise the stray sample was an outlier and is dropped. Both counted.
 4. **Ordering.** Samples wait ``reorder_window_s`` (in output time) in a heap and
    leave in time order; a sample older than what already left its stream, or an
-   exact duplicate, is dropped and counted. At equal times IMU samples leave
-   last: an IMU sample triggers the output epoch, which must see every sample of
-   the same instant (e.g. the same-time ATTITUDE written after RAW_IMU).
+   exact duplicate, is dropped and counted.
 
 Pure: no clocks read, everything comes from the samples.
 """
@@ -34,7 +32,7 @@ import math
 from collections import Counter, deque
 from typing import Deque, Dict, Iterable, List, Optional, Tuple
 
-from .samples import ImuSample, Sample, stream_key
+from .samples import Sample, stream_key
 
 CONFIRM = 3
 #: gap inserted between the last pre-reboot sample and the first one after it
@@ -62,7 +60,7 @@ class TimeAligner:
         self._epoch_offset = 0.0  # added to raw autopilot time (reboots)
         #: a possible new autopilot clock: (offset, held [(raw, log_time, sample)])
         self._candidate: Optional[Tuple[float, List[Tuple[float, float, Sample]]]] = None
-        self._heap: List[Tuple[float, bool, int, Sample]] = []
+        self._heap: List[Tuple[float, int, Sample]] = []
         self._seq = 0
         self._newest = -math.inf
         self._released: Dict[str, float] = {}
@@ -232,7 +230,7 @@ class TimeAligner:
         if time_s != sample.time_s or log_time != sample.log_time_s:
             sample = dataclasses.replace(sample, time_s=time_s, log_time_s=log_time)
         self._seq += 1
-        heapq.heappush(self._heap, (time_s, isinstance(sample, ImuSample), self._seq, sample))
+        heapq.heappush(self._heap, (time_s, self._seq, sample))
         if time_s > self._newest:
             self._newest = time_s
         key = stream_key(sample)
@@ -244,7 +242,7 @@ class TimeAligner:
         horizon = math.inf if final else self._newest - self.reorder_window_s
         heap = self._heap
         while heap and heap[0][0] <= horizon:
-            time_s, _, _, sample = heapq.heappop(heap)
+            time_s, _, sample = heapq.heappop(heap)
             key = stream_key(sample)
             last = self._released.get(key)
             if last is not None and time_s <= last:

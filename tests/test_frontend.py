@@ -262,8 +262,9 @@ def _ahrs_rows_roll_rms(flight, samples, propagate=True):
 def test_ahrs_gyro_propagation_on_a_2_5_hz_imu(imu_first):
     # 2.5 Hz IMU and 2.5 Hz ATTITUDE at the same instants (a GCS tlog at default
     # stream rates): rows between them come from the 5 Hz GPS while the IMU is silent
+    # RAW_IMU before or after the same-time ATTITUDE: the epoch the IMU sample opens
+    # gets the propagated attitude either way (no reordering needed)
     from companion.samples import ImuSample
-    from companion.timebase import align
     fl = kinematic_flight(circuit(turn_deg_s=15.0), imu_rate_hz=2.5, ahrs_rate_hz=2.5,
                           wind_ne=(3.0, -4.0), seed=2, noise=NOISE)
     samples = sorted(fl.samples, key=lambda s: (s.time_s, isinstance(s, ImuSample) != imu_first))
@@ -273,12 +274,6 @@ def test_ahrs_gyro_propagation_on_a_2_5_hz_imu(imu_first):
     # the whole 0.4 s interval is integrated (interpolated rates) and carried to the
     # epoch time: an order of magnitude better than holding the last attitude
     assert held > 1.0 and propagated < 0.35 and propagated < 0.25 * held, (held, propagated)
-    # through the time base, same-time messages reach the epoch in one order whatever
-    # order they were written in: both orders give the same output
-    aligned, _ = _ahrs_rows_roll_rms(fl, align(samples))
-    reference, _ = _ahrs_rows_roll_rms(
-        fl, align(sorted(fl.samples, key=lambda s: (s.time_s, isinstance(s, ImuSample)))))
-    assert aligned == pytest.approx(reference, abs=1e-9)
 
 
 def test_ahrs_propagation_at_2_5_hz_agrees_with_50_hz():
