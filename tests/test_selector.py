@@ -59,3 +59,53 @@ def test_switch_up_is_immediate_when_the_current_provider_is_gone():
 def test_unknown_provider_is_rejected():
     with pytest.raises(ValueError, match="unknown provider 'bogus'"):
         ProviderSelector({"roll": ("ahrs", "bogus")}, SENSORS, 1.0)
+
+
+def test_voting_drops_the_odd_one_out_after_the_hold_and_readmits_it():
+    sel = ProviderSelector({"roll": ("ekf", "track", "yaw"), "pitch": ("ekf", "track")},
+                           SENSORS, 1.0, vote_k=3.0, vote_hold_s=0.5, vote_readmit_s=2.0)
+    msgs, names = [], []
+    for i in range(100):  # 0.1 s epochs; the EKF is 10 sigma off between 1 s and 4 s
+        t = 0.1 * i
+        frame = _frame(t)
+        bias = 0.2 if 1.0 <= t < 4.0 else 0.0
+        roll = {"ekf": Estimate(0.1 + bias, 0.01), "track": Estimate(0.1, 0.01),
+                "yaw": Estimate(0.105, 0.01)}
+        names.append(sel.choose("roll", roll, frame)[0])
+        sel.choose("pitch", {"ekf": Estimate(0.0, 0.01), "track": Estimate(0.0, 0.01)}, frame)
+        msgs += [(round(t, 1), m) for m in frame.diagnostics.get("frontend_switches", [])]
+    out = [(t, m) for t, m in msgs if "voted out" in m]
+    # after vote_hold_s of disagreement, once per quantity: the EKF is one system
+    assert out == [(1.5, "roll: ekf voted out (disagrees with track, yaw)"),
+                   (1.5, "pitch: ekf voted out (with roll)")], msgs
+    assert names[16:40] == ["track"] * 24
+    back = [(t, m) for t, m in msgs if "readmitted" in m]
+    # agrees again from 4.0 s: back after vote_readmit_s, roll first; pitch waits for roll
+    assert back[0] == (6.0, "roll: ekf readmitted (agrees again)"), msgs
+    assert back[1] == (8.0, "pitch: ekf readmitted (agrees again)"), msgs
+    assert names[-1] == "ekf"
+
+
+def test_no_vote_with_two_providers_or_agreement():
+    sel = ProviderSelector({"roll": ("ekf", "track", "yaw")}, SENSORS, 1.0, vote_k=3.0)
+    for i in range(30):
+        frame = _frame(0.1 * i)
+        # two disagree, nobody to break the tie; then all three within 3 sigma
+        cands = {"ekf": Estimate(0.3, 0.01), "track": Estimate(0.1, 0.01)} if i < 15 else \
+            {"ekf": Estimate(0.12, 0.01), "track": Estimate(0.1, 0.01), "yaw": Estimate(0.11, 0.01)}
+        assert sel.choose("roll", cands, frame)[0] == "ekf"
+    assert sel.vote_count == 0
+
+
+def test_blend_is_the_inverse_variance_mean_of_the_agreeing_providers():
+    sel = ProviderSelector({"heading": ("ekf", "track", "yaw")}, SENSORS, 1.0, vote_k=3.0,
+                           blend=True)
+    two_pi = 2.0 * 3.141592653589793
+    # 359.9° and 0.1° (σ 1 and 2 mrad): the mean wraps; the far-off one is left out
+    cands = {"ekf": Estimate(two_pi - 0.002, 0.001), "track": Estimate(0.002, 0.002),
+             "yaw": Estimate(1.0, 0.0015)}
+    name, est = sel.choose("heading", cands, _frame(0.0))
+    w1, w2 = 1 / 0.001 ** 2, 1 / 0.002 ** 2
+    expect = (w1 * -0.002 + w2 * 0.002) / (w1 + w2) % two_pi
+    assert name == "ekf"  # the blend is built around the lowest σ; the largest weight labels it
+    assert est.value == pytest.approx(expect) and est.sigma == pytest.approx((w1 + w2) ** -0.5)
