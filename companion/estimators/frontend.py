@@ -92,6 +92,11 @@ class VirtualSensorFrontend(Component):
         return self.selector.orders
 
     @property
+    def sensors_of(self):
+        """Provider name -> the health-monitored sensors it needs."""
+        return self.selector.sensors_of
+
+    @property
     def switch_count(self) -> int:
         """Provider switches announced so far."""
         return self.selector.switch_count
