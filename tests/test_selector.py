@@ -1,0 +1,111 @@
+"""The per-quantity provider selector on its own: order, health, switch-up hold,
+each switch announced once."""
+
+import pytest
+
+from companion.core import EpochFrame, SensorCache
+from companion.estimators.base import Estimate
+from companion.estimators.selector import ProviderSelector
+from companion.health_types import HealthState, SensorHealth
+
+SENSORS = {"ahrs": ("ahrs",), "ekf": ("imu", "gyro"), "track": ("gps",), "yaw": ("gyro",)}
+
+
+def _frame(t, failed=()):
+    health = {s: SensorHealth(s, HealthState.FAILED) for s in failed}
+    return EpochFrame(time_s=t, log_time_s=t, cache=SensorCache(), health=health)
+
+
+def _selector(hold=1.0):
+    return ProviderSelector({"roll": ("ahrs", "ekf", "track", "yaw")}, SENSORS, hold)
+
+
+def test_first_valid_provider_in_order_wins_and_failed_sensors_are_skipped():
+    sel = _selector()
+    cands = {"ahrs": Estimate(0.1, 0.01), "ekf": Estimate(0.2, 0.02), "track": Estimate(0.3, 0.03)}
+    assert sel.choose("roll", cands, _frame(0.0)) == ("ahrs", cands["ahrs"])
+    # the AHRS failed: the EKF; gyro failed too: the EKF needs it, so the track estimator
+    assert sel.choose("roll", cands, _frame(0.1, failed=("ahrs",)))[0] == "ekf"
+    assert sel.choose("roll", cands, _frame(0.2, failed=("ahrs", "gyro")))[0] == "track"
+    assert sel.choose("roll", {}, _frame(0.3)) is None
+    assert sel.current["roll"] is None
+
+
+def test_switch_up_waits_for_the_hold_and_each_switch_is_announced_once():
+    sel = _selector(hold=1.0)
+    ekf, ahrs = Estimate(0.2, 0.02), Estimate(0.1, 0.01)
+    msgs = []
+    for i in range(40):  # 0.1 s epochs: EKF only until 1.0 s, then the AHRS comes back
+        t = 0.1 * i
+        frame = _frame(t)
+        cands = {"ekf": ekf} if t < 1.0 else {"ekf": ekf, "ahrs": ahrs}
+        name, _ = sel.choose("roll", cands, frame)
+        msgs += frame.diagnostics.get("frontend_switches", [])
+        if 1.0 <= t < 1.95:
+            assert name == "ekf", t  # the better provider must be valid 1 s first
+        if t >= 2.05:
+            assert name == "ahrs", t
+    assert msgs == ["roll: none -> ekf", "roll: ekf -> ahrs"]
+    assert sel.switch_count == 2
+
+
+def test_switch_up_is_immediate_when_the_current_provider_is_gone():
+    sel = _selector(hold=5.0)
+    sel.choose("roll", {"ekf": Estimate(0.2, 0.02)}, _frame(0.0))
+    name, _ = sel.choose("roll", {"ahrs": Estimate(0.1, 0.01)}, _frame(0.1))
+    assert name == "ahrs"  # no hold when there is nothing else to keep
+
+
+def test_unknown_provider_is_rejected():
+    with pytest.raises(ValueError, match="unknown provider 'bogus'"):
+        ProviderSelector({"roll": ("ahrs", "bogus")}, SENSORS, 1.0)
+
+
+def test_voting_drops_the_odd_one_out_after_the_hold_and_readmits_it():
+    sel = ProviderSelector({"roll": ("ekf", "track", "yaw"), "pitch": ("ekf", "track")},
+                           SENSORS, 1.0, vote_k=3.0, vote_hold_s=0.5, vote_readmit_s=2.0)
+    msgs, names = [], []
+    for i in range(100):  # 0.1 s epochs; the EKF is 10 sigma off between 1 s and 4 s
+        t = 0.1 * i
+        frame = _frame(t)
+        bias = 0.2 if 1.0 <= t < 4.0 else 0.0
+        roll = {"ekf": Estimate(0.1 + bias, 0.01), "track": Estimate(0.1, 0.01),
+                "yaw": Estimate(0.105, 0.01)}
+        names.append(sel.choose("roll", roll, frame)[0])
+        sel.choose("pitch", {"ekf": Estimate(0.0, 0.01), "track": Estimate(0.0, 0.01)}, frame)
+        msgs += [(round(t, 1), m) for m in frame.diagnostics.get("frontend_switches", [])]
+    out = [(t, m) for t, m in msgs if "voted out" in m]
+    # after vote_hold_s of disagreement, once per quantity: the EKF is one system
+    assert out == [(1.5, "roll: ekf voted out (disagrees with track, yaw)"),
+                   (1.5, "pitch: ekf voted out (with roll)")], msgs
+    assert names[16:40] == ["track"] * 24
+    back = [(t, m) for t, m in msgs if "readmitted" in m]
+    # agrees again from 4.0 s: back after vote_readmit_s, roll first; pitch waits for roll
+    assert back[0] == (6.0, "roll: ekf readmitted (agrees again)"), msgs
+    assert back[1] == (8.0, "pitch: ekf readmitted (agrees again)"), msgs
+    assert names[-1] == "ekf"
+
+
+def test_no_vote_with_two_providers_or_agreement():
+    sel = ProviderSelector({"roll": ("ekf", "track", "yaw")}, SENSORS, 1.0, vote_k=3.0)
+    for i in range(30):
+        frame = _frame(0.1 * i)
+        # two disagree, nobody to break the tie; then all three within 3 sigma
+        cands = {"ekf": Estimate(0.3, 0.01), "track": Estimate(0.1, 0.01)} if i < 15 else \
+            {"ekf": Estimate(0.12, 0.01), "track": Estimate(0.1, 0.01), "yaw": Estimate(0.11, 0.01)}
+        assert sel.choose("roll", cands, frame)[0] == "ekf"
+    assert sel.vote_count == 0
+
+
+def test_blend_is_the_inverse_variance_mean_of_the_agreeing_providers():
+    sel = ProviderSelector({"heading": ("ekf", "track", "yaw")}, SENSORS, 1.0, vote_k=3.0,
+                           blend=True)
+    two_pi = 2.0 * 3.141592653589793
+    # 359.9° and 0.1° (σ 1 and 2 mrad): the mean wraps; the far-off one is left out
+    cands = {"ekf": Estimate(two_pi - 0.002, 0.001), "track": Estimate(0.002, 0.002),
+             "yaw": Estimate(1.0, 0.0015)}
+    name, est = sel.choose("heading", cands, _frame(0.0))
+    w1, w2 = 1 / 0.001 ** 2, 1 / 0.002 ** 2
+    expect = (w1 * -0.002 + w2 * 0.002) / (w1 + w2) % two_pi
+    assert name == "ekf"  # the blend is built around the lowest σ; the largest weight labels it
+    assert est.value == pytest.approx(expect) and est.sigma == pytest.approx((w1 + w2) ** -0.5)
