@@ -30,6 +30,11 @@ COMPONENTS = {"companion.prefilter", "companion.ekf", "companion.estimators", "c
 KNOWN = {
     ("companion.health", "companion.estimators"):
         "health/crosschecks.py imports the frontend for the estimators' sensor map (issue 17 item 1)",
+    # estimators/calibration.py scores sigma by simulating and replaying flights: an
+    # edge tool inside a component package (move it to an edge module)
+    ("companion.estimators", "companion.chain"): "estimators/calibration.py replays through SampleChain",
+    ("companion.estimators", "companion.truth_scoring"): "estimators/calibration.py scores against truth",
+    ("companion.estimators", "companion.sim"): "estimators/calibration.py simulates flights",
 }
 
 

@@ -20,14 +20,7 @@ from collections import deque
 
 from typing import Optional, Tuple
 
-from ..physics import RHO0, finite, fit_line, fit_parabola, pressure_altitude_m, \
-    tilt_compensated_heading, wrap_pi
-from ..physics import air_density_kg_m3 as density_kg_m3
-
-# RHO0, density_kg_m3, finite, pressure_altitude_m and tilt_compensated_heading are
-# re-exported for frontend.py until it imports companion.physics itself.
-__all__ = ["WindowDerivative", "euler_rates", "RHO0", "density_kg_m3", "finite",
-           "pressure_altitude_m", "tilt_compensated_heading"]
+from ..physics import finite, fit_line, fit_parabola, wrap_pi
 
 
 class WindowDerivative:
