@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 from .config import config_to_dict, load_config
+from .fleet.flight_stats import FlightHealthStats
 from .inject import Injection, parse_injections
 from .outputs import ReplayWriter, write_json_atomic
 from .runner import SampleChain
@@ -54,6 +55,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
                         on_reference=lambda s: writer_box["w"].add_reference(s))
     writer = ReplayWriter(out_dir, chain.core.registry, chain.core.label_names)
     writer_box["w"] = writer
+    trend = FlightHealthStats(chain.core)  # summary["health_trend"], read by fleet.json
     bar = _progress_bar(source.size_bytes, progress, path.name)
     last_pos = 0
     switches = 0
@@ -62,6 +64,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
             for sample in samples:
                 for snap in chain.push(sample):
                     writer.add_snapshot(snap)
+                    trend.add(snap)
                     switches += _log_switches(snap)
             if bar is not None and n % 500 == 0:
                 pos = getattr(source, "bytes_read", 0)
@@ -69,6 +72,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
                 last_pos = pos
         for snap in chain.flush():
             writer.add_snapshot(snap)
+            trend.add(snap)
             switches += _log_switches(snap)
     finally:
         writer.close()
@@ -101,6 +105,8 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
         "log_start_time_boot_s": chain.injector.log_start_s(),
         "estimators": writer.estimator_scores(),
         "config": config_to_dict(config),
+        "vehicle": trend.vehicle(),
+        "health_trend": trend.to_json(getattr(config, "health", None)),
     }
     truth = truth_path_for(path)
     if truth is not None:
