@@ -100,6 +100,81 @@ def _number(summary: dict, *keys):
     return None
 
 
+def _read_summary(out_dir: Path, row: dict) -> Optional[dict]:
+    """The log's summary.json, {} if unreadable (noted in the row), None if absent."""
+    path = out_dir / "summary.json"
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        row["error"] = row["error"] or f"summary.json unreadable: {exc}"
+        return {}
+
+
+def _fault_onset(summary: dict) -> Optional[float]:
+    """Autopilot time of the first injected fault (None without injections)."""
+    injections = summary.get("injections")
+    starts = [i.get("start_s") for i in injections or [] if isinstance(i, dict)
+              and isinstance(i.get("start_s"), (int, float))]
+    log_start = _number(summary, "log_start_time_boot_s")
+    return log_start + min(starts) if starts and log_start is not None else None
+
+
+def _summary_fields(summary: dict, row: dict) -> None:
+    """Duration, counts and RMS columns of the row, from the summary."""
+    row["duration_s"] = _number(summary, "flight_duration_s", "duration_s")
+    row["messages"] = _number(summary, "messages_read", "messages")
+    row["bad_frames"] = _number(summary, "bad_frames")
+    injections = summary.get("injections")
+    row["faults"] = len(injections) if isinstance(injections, list) else 0
+    estimators = summary.get("estimators") if isinstance(summary.get("estimators"), dict) else {}
+    row["rms_deg"] = {c: e.get("rms_deg") for c, e in estimators.items()
+                      if isinstance(e, dict) and isinstance(e.get("rms_deg"), (int, float))}
+
+
+def _judge_status(summary: dict, row: dict) -> None:
+    """An ``ok`` replay becomes ``no data`` (nothing out) or ``degraded`` (too many
+    bad frames, component errors)."""
+    if row["status"] != "ok":
+        return
+    rows_written = _number(summary, "rows")
+    component_errors = summary.get("component_errors") or {}
+    if not row["messages"] or rows_written == 0:
+        row.update(status="no data", error=row["error"] or
+                   f"no output epochs ({row['messages'] or 0} messages read, "
+                   f"{row['bad_frames'] or 0} bad frames)")
+    elif (row["bad_frames"] or 0) > BAD_FRAME_FRACTION * row["messages"] or component_errors:
+        row["status"] = "degraded"
+        problems = [f"{row['bad_frames']} bad frames"] if row["bad_frames"] else []
+        if isinstance(component_errors, dict) and component_errors:
+            problems.append("component errors: " + ", ".join(
+                f"{k} {v}" for k, v in sorted(component_errors.items())))
+        row["error"] = row["error"] or "; ".join(problems)
+
+
+def _detection_times(events_path: Path) -> List:
+    """time_boot_s of every suspect/failed transition in events.jsonl."""
+    times = []
+    for line in events_path.read_text(errors="replace").splitlines():
+        try:
+            event = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(event, dict) and event.get("state") in DETECTION_STATES:
+            times.append(event.get("time_boot_s"))
+    return times
+
+
+def _detection_fields(times: List, onset: Optional[float], row: dict) -> None:
+    row["detections"] = len(times)
+    finite = [t for t in times if isinstance(t, (int, float))]
+    row["first_detection_s"] = min(finite) if finite else None
+    after = [t for t in finite if onset is not None and t >= onset]
+    # how long after the first injected fault the monitor first said suspect/failed
+    row["detection_delay_s"] = round(min(after) - onset, 6) if after else None
+
+
 def index_row(result: dict) -> dict:
     """Index row for one log from the worker's result and the files it left."""
     out_dir = Path(result["out_dir"])
@@ -108,58 +183,17 @@ def index_row(result: dict) -> dict:
            "bad_frames": None, "faults": 0, "detections": 0, "first_detection_s": None,
            "detection_delay_s": None,
            "rms_deg": {}, "report": None}
-    onset = None  # autopilot time of the first injected fault
-    summary_path = out_dir / "summary.json"
-    if summary_path.exists():
-        try:
-            summary = json.loads(summary_path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            summary = {}
-            row["error"] = row["error"] or f"summary.json unreadable: {exc}"
-        row["duration_s"] = _number(summary, "flight_duration_s", "duration_s")
-        row["messages"] = _number(summary, "messages_read", "messages")
-        row["bad_frames"] = _number(summary, "bad_frames")
-        injections = summary.get("injections")
-        row["faults"] = len(injections) if isinstance(injections, list) else 0
-        starts = [i.get("start_s") for i in injections or [] if isinstance(i, dict)
-                  and isinstance(i.get("start_s"), (int, float))]
-        log_start = _number(summary, "log_start_time_boot_s")
-        onset = log_start + min(starts) if starts and log_start is not None else None
-        estimators = summary.get("estimators") if isinstance(summary.get("estimators"), dict) else {}
-        row["rms_deg"] = {c: e.get("rms_deg") for c, e in estimators.items()
-                          if isinstance(e, dict) and isinstance(e.get("rms_deg"), (int, float))}
-        rows_written = _number(summary, "rows")
-        component_errors = summary.get("component_errors") or {}
-        if row["status"] == "ok":
-            if not row["messages"] or rows_written == 0:
-                row.update(status="no data", error=row["error"] or
-                           f"no output epochs ({row['messages'] or 0} messages read, "
-                           f"{row['bad_frames'] or 0} bad frames)")
-            elif (row["bad_frames"] or 0) > BAD_FRAME_FRACTION * row["messages"] or component_errors:
-                row["status"] = "degraded"
-                problems = [f"{row['bad_frames']} bad frames"] if row["bad_frames"] else []
-                if isinstance(component_errors, dict) and component_errors:
-                    problems.append("component errors: " + ", ".join(
-                        f"{k} {v}" for k, v in sorted(component_errors.items())))
-                row["error"] = row["error"] or "; ".join(problems)
+    onset = None
+    summary = _read_summary(out_dir, row)
+    if summary is not None:
+        _summary_fields(summary, row)
+        onset = _fault_onset(summary)
+        _judge_status(summary, row)
     elif row["status"] == "ok":
         row.update(status="failed", error="replay wrote no summary.json")
     events_path = out_dir / "events.jsonl"
     if events_path.exists():
-        times = []
-        for line in events_path.read_text(errors="replace").splitlines():
-            try:
-                event = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(event, dict) and event.get("state") in DETECTION_STATES:
-                times.append(event.get("time_boot_s"))
-        row["detections"] = len(times)
-        finite = [t for t in times if isinstance(t, (int, float))]
-        row["first_detection_s"] = min(finite) if finite else None
-        after = [t for t in finite if onset is not None and t >= onset]
-        # how long after the first injected fault the monitor first said suspect/failed
-        row["detection_delay_s"] = round(min(after) - onset, 6) if after else None
+        _detection_fields(_detection_times(events_path), onset, row)
     if (out_dir / "report.html").exists():
         row["report"] = f"{out_dir.name}/report.html"
     return row
