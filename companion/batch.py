@@ -253,16 +253,49 @@ def _run_pool(worker, args: List[tuple], jobs: int, results: List[Optional[dict]
     return sorted(lost)
 
 
+def _skip_up_to_date(args: List[tuple], results: List[Optional[dict]], wanted: List[Optional[dict]]) -> List[int]:
+    """Fill ``results`` for logs whose outputs are complete and current; the rest to run."""
+    from .fleet import manifest
+
+    todo = []
+    for i, a in enumerate(args):
+        have = manifest.is_up_to_date(Path(a[1]), wanted[i])
+        if have is None:
+            todo.append(i)
+        else:
+            results[i] = {"log": a[0], "out_dir": a[1], "status": have["status"], "error": have["error"]}
+    if len(todo) < len(args):
+        log.info("batch: %d of %d logs up to date (same input, settings and version), skipped",
+                 len(args) - len(todo), len(args))
+    return todo
+
+
+def _write_fleet(rows: List[dict], out_root: Path) -> None:
+    """fleet.json/fleet.html; a failure here is logged, never loses the index."""
+    try:
+        from .fleet.trends import write_fleet
+
+        write_fleet(rows, out_root)
+    except Exception:  # noqa: BLE001 - the trends are a view over outputs already written
+        log.exception("batch: could not write the fleet health trends")
+
+
 def run_batch(inputs: List[Path], out_root: Path, injections: Sequence[str] = (),
               config_path: Optional[Path] = None, report: bool = True,
-              jobs: Optional[int] = None, _worker=None) -> Path:
+              jobs: Optional[int] = None, _worker=None, scheduler: Optional[str] = None) -> Path:
     """Replay every log in ``inputs`` (files, folders or globs) in parallel into
     ``out_root/<log stem>/`` and write ``out_root/index.html``; returns its path.
 
     ``injections`` are ``--inject`` spec strings applied to every log. When a worker
     process dies, the logs it took down with the pool are re-run one per fresh
-    process, so only the log that kills its process is marked failed.
+    process, so only the log that kills its process is marked failed. ``scheduler``
+    (``tcp://host:port``) runs each log as a task on that Dask cluster instead
+    (:mod:`companion.fleet.dask_batch`). Logs whose outputs are complete and current
+    (:mod:`companion.fleet.manifest`) are not replayed again. Also writes
+    ``out_root/fleet.json`` and ``fleet.html`` (:mod:`companion.fleet.trends`).
     """
+    from .fleet import manifest
+
     worker = _worker or _replay_one
     out_root = Path(out_root)
     out_root.mkdir(parents=True, exist_ok=True)
@@ -272,14 +305,33 @@ def run_batch(inputs: List[Path], out_root: Path, injections: Sequence[str] = ()
     results: List[Optional[dict]] = [None] * len(logs)
     args = [(str(p), str(d), tuple(str(i) for i in injections),
              str(config_path) if config_path else None, report) for p, d in zip(logs, dirs)]
-    log.info("batch: %d logs, %d worker processes", len(logs), jobs)
-    lost = _run_pool(worker, args, jobs, results, range(len(args))) if args else []
-    for i in lost:  # isolate: one process per log that was in a broken pool
-        if _run_pool(worker, args, 1, results, [i]):
-            results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
-                          "error": "worker process died (killed or crashed) while replaying this log"}
+    settings = None
+    if args and _worker is None:
+        try:
+            settings = manifest.settings_hash(args[0][3], args[0][2], report)
+        except Exception as exc:  # noqa: BLE001 - a bad config fails every log below, as before
+            log.warning("batch: settings not hashable (%s); nothing is skipped", exc)
+    wanted = [manifest.expected(Path(a[0]), settings) if settings else None for a in args]
+    todo = _skip_up_to_date(args, results, wanted)
+    if scheduler is not None:
+        from .fleet.dask_batch import run_on_dask
+
+        run_on_dask(scheduler, args, results, todo)
+    else:
+        log.info("batch: %d logs, %d worker processes", len(todo), jobs)
+        lost = _run_pool(worker, args, jobs, results, todo) if todo else []
+        for i in lost:  # isolate: one process per log that was in a broken pool
+            if _run_pool(worker, args, 1, results, [i]):
+                results[i] = {"log": args[i][0], "out_dir": args[i][1], "status": "failed",
+                              "error": "worker process died (killed or crashed) while replaying this log"}
+    for i in todo:
+        if results[i] is not None:
+            want = wanted[i] and dict(wanted[i], **(results[i].get("worker_version") or {}))
+            manifest.write(Path(args[i][1]), want, results[i])
     rows = [index_row(r) for r in results if r is not None]
     for row in rows:
         log.info("batch: %s: %s%s", Path(row["log"]).name, row["status"],
                  f" ({row['error']})" if row["error"] else "")
-    return write_index(rows, out_root)
+    index = write_index(rows, out_root)
+    _write_fleet(rows, out_root)
+    return index

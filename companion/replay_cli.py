@@ -29,6 +29,8 @@ def add_arguments(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report", action="store_true", help="also write report.html")
     p.add_argument("--jobs", type=int, default=None, help="parallel logs (default: all cores)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run the batch on this Dask scheduler, one task per log (extra [fleet])")
     p.add_argument("--realtime", action="store_true",
                    help="play the log at its own pace over MAVLink/Zenoh (service outputs)")
     p.add_argument("--speed", type=float, default=None,
@@ -79,6 +81,8 @@ def main(args) -> int:
         return 2
     out = Path(args.out) if args.out else None
     many = _expand(args.log)
+    if many is None and getattr(args, "scheduler", None) and Path(args.log).is_file():
+        many = [Path(args.log)]  # one log on the cluster: still a batch (index, fleet view)
     if many is not None:
         if not many:
             print(f"companion replay: no logs match {args.log}", file=sys.stderr)
@@ -88,9 +92,14 @@ def main(args) -> int:
                   file=sys.stderr)
             return 2
         from .batch import run_batch
+        from .fleet.dask_batch import SchedulerError
 
-        index = run_batch(many, out, injections=args.inject, config_path=args.config,
-                          report=args.report, jobs=args.jobs)
+        try:
+            index = run_batch(many, out, injections=args.inject, config_path=args.config,
+                              report=args.report, jobs=args.jobs, scheduler=args.scheduler)
+        except SchedulerError as exc:
+            print(f"companion replay: {exc}", file=sys.stderr)
+            return 2
         print(f"{len(many)} logs replayed; index: {index}")
         return 0
     if not Path(args.log).exists():
