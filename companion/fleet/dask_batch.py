@@ -148,7 +148,7 @@ def run_on_dask(scheduler: str, args: List[tuple], results: List[Optional[dict]]
         threads = max(1, sum(client.nthreads().values()))
         todo = iter(indices)
         futures = {}
-        stream = as_completed()
+        stream = as_completed(loop=client.loop)  # topped up as tasks finish
         batch_id = uuid.uuid4().hex[:8]
 
         def submit_next() -> None:
