@@ -34,16 +34,29 @@ def _plot_lines(ax, flights: List[dict], kind: str, field: str, highlight: set, 
         ax.legend(fontsize=7, loc="upper left")
 
 
+def _extrapolate(ax, figures: List[dict], kind: str, n: int) -> None:
+    """The fitted line of each trending figure, on to where it meets the threshold."""
+    for f in figures:
+        if not f["trending"] or f["kind"] != kind:
+            continue
+        ahead = min(f["flights_to_threshold"] or 0.0, 20.0)
+        x = np.array([0.0, n - 1 + ahead])
+        y = f["fitted_last"] + f["slope_per_flight"] * (x - (n - 1))
+        ax.plot(x, y, ls=":", color="black", lw=1)
+
+
 def vehicle_figure(name: str, vehicle: dict) -> bytes:
     """Per flight: check |z| p95, noise ratio p95, learned σ (relative to the first
-    flight), AHRS-vs-EKF and faults per sensor."""
+    flight), AHRS-vs-EKF and the compass offset, faults per sensor."""
     flights = [f for f in vehicle["flights"] if f["has_trend_data"]]
     hot = {f["name"] for f in vehicle["figures"] if f["trending"]}
-    fig, axes = plt.subplots(4, 1, figsize=(13.0, 10.4), sharex=True)
+    fig, axes = plt.subplots(5, 1, figsize=(13.0, 12.0), sharex=True)
     th = flights[-1]["thresholds"] if flights else {}
     _plot_lines(axes[0], flights, "checks", "z_p95", hot, th.get("enter_k"))
+    _extrapolate(axes[0], vehicle["figures"], "check", len(flights))
     axes[0].set_ylabel("check |z| p95")
     _plot_lines(axes[1], flights, "noise", "ratio_p95", hot, th.get("noise_ratio"))
+    _extrapolate(axes[1], vehicle["figures"], "noise", len(flights))
     axes[1].set_ylabel("noise / baseline p95")
     x = np.arange(len(flights))
     for check in sorted({c for f in flights for c in f["checks"]}):
@@ -54,18 +67,26 @@ def vehicle_figure(name: str, vehicle: dict) -> bytes:
                          alpha=1.0 if check in hot else 0.45, label=check if check in hot else None)
     axes[2].set_ylabel("learned σ / first")
     disagree = np.array([(f.get("ahrs_vs_ekf") or {}).get("residual_p95_deg") for f in flights], dtype=float)
-    axes[3].plot(x, disagree, marker="o", color="black", label="AHRS vs EKF p95 [deg]")
+    axes[3].plot(x, disagree, marker="o", color="black", label="AHRS vs EKF |residual| p95 [deg]")
+    axes[3].set_ylabel("AHRS vs EKF [deg]")
+    axes[3].legend(fontsize=7, loc="upper left")
+    compass = axes[3].twinx()
+    offset = np.array([(f.get("compass") or {}).get("offset_norm_gauss") for f in flights], dtype=float)
+    compass.plot(x, offset * 1000.0, marker="s", color="tab:purple", label="compass hard-iron |b| [mG]")
+    compass.set_ylabel("compass |b| [mG]")
+    compass.legend(fontsize=7, loc="upper right")
     faults = {s for f in flights for s in f["faults"]}
     bottom = np.zeros(len(flights))
     for sensor in sorted(faults):
         counts = np.array([f["faults"].get(sensor, {}).get("count", 0) for f in flights], dtype=float)
-        axes[3].bar(x, counts, bottom=bottom, alpha=0.5, label=f"faults {sensor}")
+        axes[4].bar(x, counts, bottom=bottom, alpha=0.6, label=sensor)
         bottom += counts
-    axes[3].set_ylabel("deg / faults")
-    axes[3].legend(fontsize=7, loc="upper left")
-    axes[3].set_xlabel("flight (time order)")
-    axes[3].set_xticks(x)
-    axes[3].set_xticklabels([Path(f["log"]).stem for f in flights], rotation=30, fontsize=7)
+    axes[4].set_ylabel("suspect/failed events")
+    if faults:
+        axes[4].legend(fontsize=7, loc="upper left")
+    axes[4].set_xlabel("flight (time order)")
+    axes[4].set_xticks(x)
+    axes[4].set_xticklabels([Path(f["log"]).stem for f in flights], rotation=30, fontsize=7)
     fig.suptitle(f"{name}: health figures per flight")
     return png_bytes(fig)
 
