@@ -121,8 +121,11 @@ def test_a_worker_killed_mid_batch_does_not_stop_it(logs, local_run, cluster, tm
     assert_same_outputs(local_run, out)
 
 
-def test_unreachable_scheduler_is_a_clear_error(logs, tmp_path, capsys):
+def test_unreachable_scheduler_is_a_clear_error(logs, tmp_path, capsys, monkeypatch):
     from companion.cli import main
+    from companion.fleet import dask_batch
+
+    monkeypatch.setattr(dask_batch, "CONNECT_TIMEOUT_S", 2)  # nothing listens on port 9
 
     code = main(["replay", str(logs), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:9"])
     assert code == 2

@@ -64,13 +64,11 @@ class _CheckSeries:
         self.active = 0
 
     def add(self, st) -> None:
-        if st.z is not None and math.isfinite(st.z):
-            self.z.append(abs(st.z))
-        if st.sigma is not None and math.isfinite(st.sigma):
-            self.sigma.append(st.sigma)
-        if st.residual is not None and math.isfinite(st.residual):
-            self.residual.append(abs(st.residual))
-        self.active += bool(st.active)
+        for value, out in ((getattr(st, "z", None), self.z), (getattr(st, "sigma", None), self.sigma),
+                           (getattr(st, "residual", None), self.residual)):
+            if isinstance(value, (int, float)) and math.isfinite(value):
+                out.append(abs(value))
+        self.active += bool(getattr(st, "active", False))
 
     def to_json(self) -> dict:
         z = _percentiles(self.z)
@@ -96,6 +94,7 @@ class FlightHealthStats:
         self._noise: Dict[str, Dict[str, List[float]]] = {}
         self.first_log_time_s: Optional[float] = None
         self.samples = 0
+        self._noise_ok = True
         self.unavailable: List[str] = []
 
     def add(self, snap) -> None:
@@ -111,12 +110,17 @@ class FlightHealthStats:
                 continue
             series = self._checks.get(name)
             if series is None:
-                series = self._checks[name] = _CheckSeries(st.sources, st.unit)
+                series = self._checks[name] = _CheckSeries(getattr(st, "sources", ()),
+                                                           getattr(st, "unit", ""))
             series.add(st)
-        self._add_noise(snap.time_s)
+        try:
+            self._add_noise(snap.time_s)
+        except (AttributeError, TypeError) as exc:  # a validator API this version does not know
+            self.unavailable.append(f"validator noise ({type(exc).__name__})")
+            self._noise_ok = False
 
     def _add_noise(self, now: float) -> None:
-        validators = getattr(self._monitor, "validators", None)
+        validators = getattr(self._monitor, "validators", None) if self._noise_ok else None
         if not isinstance(validators, dict):
             return
         for sensor, streams in validators.items():
