@@ -92,7 +92,7 @@ def vehicle_figure(name: str, vehicle: dict) -> bytes:
 
 
 def _flags_table(vehicle: dict) -> str:
-    rows = [html.row([html.text_cell(f["sensor"] or "not isolated"), html.text_cell(", ".join(f["evidence"])),
+    rows = [html.row([html.text_cell(f["sensor"] or "no sensor"), html.text_cell(", ".join(f["evidence"])),
                       html.num_cell(f["flights_to_threshold"], 1), html.text_cell(f["reason"])], "degraded")
             for f in vehicle["flags"]]
     return html.table(["sensor", "trending figures", "flights to threshold", "why"], rows, table_id="flags")

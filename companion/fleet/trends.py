@@ -52,19 +52,31 @@ def _read_json(path: Path):
         return None
 
 
-def _faults(events_path: Path) -> Dict[str, dict]:
-    """Per sensor: suspect/failed transitions and the flags behind them."""
-    out: Dict[str, dict] = {}
+#: states that say a sensor delivered data (its first is ``unknown -> ok``)
+WITH_DATA = ("ok", "suspect", "failed", "recovering")
+
+
+def _events(events_path: Path) -> List[dict]:
     try:
         lines = events_path.read_text(errors="replace").splitlines()
     except OSError:
-        return out
+        return []
+    out = []
     for line in lines:
         try:
             event = json.loads(line)
         except ValueError:
             continue
-        if not isinstance(event, dict) or event.get("state") not in DETECTIONS:
+        if isinstance(event, dict):
+            out.append(event)
+    return out
+
+
+def _faults(events: List[dict]) -> Dict[str, dict]:
+    """Per sensor: suspect/failed transitions and the flags behind them."""
+    out: Dict[str, dict] = {}
+    for event in events:
+        if event.get("state") not in DETECTIONS:
             continue
         entry = out.setdefault(str(event.get("sensor")), {"count": 0, "failed": 0, "kinds": []})
         entry["count"] += 1
@@ -82,10 +94,12 @@ def flight_record(row: dict, out_root: Path) -> dict:
     trend = summary.get("health_trend") if isinstance(summary.get("health_trend"), dict) else {}
     vehicle = summary.get("vehicle") if isinstance(summary.get("vehicle"), dict) else {}
     checks = trend.get("checks") if isinstance(trend.get("checks"), dict) else {}
+    events = _events(out_dir / "events.jsonl")
     return {"log": row["log"], "out_dir": row["out_dir"], "status": row["status"],
             "sysid": vehicle.get("sysid"), "start_log_time_s": trend.get("log_start_log_time_s"),
             "duration_s": row.get("duration_s"), "thresholds": trend.get("thresholds") or {},
-            "faults": _faults(out_dir / "events.jsonl"),
+            "faults": _faults(events),
+            "sensors_with_data": sorted({str(e.get("sensor")) for e in events if e.get("state") in WITH_DATA}),
             "checks": {k: {f: v.get(f) for f in ("sources", "unit", "sigma_median", "sigma_end",
                                                   "z_p50", "z_p95", "z_max", "active_fraction")}
                        for k, v in sorted(checks.items()) if isinstance(v, dict)},
@@ -149,11 +163,13 @@ def _threshold(flights: List[dict], key: str) -> Optional[float]:
 def vehicle_trends(flights: List[dict], horizon: int = HORIZON_FLIGHTS) -> dict:
     """Figures with a threshold, their trend, and the sensors they flag."""
     figures, sources = [], {}
+    # a sensor that never delivered data cannot be what a check's trend is about
+    present = {s for f in flights for s in f.get("sensors_with_data", ())}
     enter_k, noise_ratio = _threshold(flights, "enter_k"), _threshold(flights, "noise_ratio")
     for name in sorted({c for f in flights for c in f["checks"]}):
         fit = fit_trend(_series(flights, "checks", name, "z_p95"), enter_k, horizon)
         srcs = next(f["checks"][name]["sources"] for f in flights if name in f["checks"])
-        sources[name] = tuple(srcs or ())
+        sources[name] = tuple(s for s in srcs or () if s not in SENSORS or not present or s in present)
         if fit is not None:
             figures.append(dict(fit, kind="check", name=name, figure="z_p95", sources=list(sources[name])))
     for name in sorted({s for f in flights for s in f["noise"]}):
@@ -194,7 +210,9 @@ def _flags(figures: List[dict], sources: Dict[str, tuple]) -> List[dict]:
                                    "flights_to_threshold": min((f["flights_to_threshold"] for f in trending
                                                                 if f["flights_to_threshold"] is not None),
                                                                default=None),
-                                   "reason": f"not isolated: {iso.reason}"})
+                                   "reason": (f"points at the companion's own estimate {iso.sensor}, "
+                                              f"not a sensor: {iso.reason}") if iso.sensor
+                                   else f"not isolated: {iso.reason}"})
     return [flags[k] for k in sorted(flags, key=str)]
 
 
