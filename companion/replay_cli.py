@@ -54,7 +54,7 @@ def _expand(pattern: str):
 
 #: options that mean something only with --realtime, and those it would ignore
 REALTIME_ONLY = ("speed", "mavlink_out", "zenoh_config")
-NOT_REALTIME = ("out", "report", "jobs")
+NOT_REALTIME = ("out", "report", "jobs", "scheduler")
 
 
 def _ignored_options(args) -> list:

@@ -127,7 +127,9 @@ def connect(scheduler: str):
     try:
         from distributed import Client
     except ImportError as exc:
-        raise SchedulerError("--scheduler needs Dask distributed: pip install 'companion-ar[fleet]'") from exc
+        from ..extras import missing_extra
+
+        raise SchedulerError(f"--scheduler {missing_extra(exc) or exc}") from exc
     try:
         return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:

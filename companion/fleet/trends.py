@@ -26,6 +26,7 @@ Vehicle: the folder a log sits in when the batch's logs come from several folder
 from __future__ import annotations
 
 import json
+import logging
 import math
 from pathlib import Path
 from typing import Dict, List, Optional
@@ -34,6 +35,7 @@ import numpy as np
 
 from ..health_types import SENSORS
 
+log = logging.getLogger(__name__)
 FLEET_JSON = "fleet.json"
 SCHEMA = 1
 #: flights a figure needs before its trend is judged
@@ -234,14 +236,23 @@ def build_fleet(rows: List[dict], out_root: Path, horizon: int = HORIZON_FLIGHTS
 
 
 def write_fleet(rows: List[dict], out_root: Path) -> Path:
-    """Write ``OUT/fleet.json`` and ``OUT/fleet.html``; returns the JSON path."""
-    from .fleet_html import write_fleet_html
-
+    """Write ``OUT/fleet.json`` and ``OUT/fleet.html`` (the page needs the ``report``
+    extra's matplotlib; without it only the JSON is written and the log says so)."""
     out_root = Path(out_root)
     fleet = build_fleet(rows, out_root)
     path = out_root / FLEET_JSON
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(fleet, indent=2, sort_keys=True) + "\n")
     tmp.replace(path)
+    try:
+        from .fleet_html import write_fleet_html
+    except ImportError as exc:
+        from ..extras import missing_extra
+
+        why = missing_extra(exc)
+        if why is None:
+            raise
+        log.warning("fleet.html not written: %s", why)
+        return path
     write_fleet_html(fleet, out_root)
     return path
