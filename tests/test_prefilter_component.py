@@ -101,7 +101,7 @@ def test_non_finite_sample_is_counted_and_not_published():
 def test_low_rate_imu_passes_through_with_zero_delay():
     pre, probe, snaps = _run(_stream(fs=10.0, seconds=20.0, jitter=0.01))
     assert pre.rate.rate_hz == pytest.approx(10.0, rel=0.02)
-    for sample, filt in probe.seen[20:]:
+    for sample, filt in probe.seen[60:]:  # after the rate estimate (two fits agree)
         assert filt.specific_force_m_s2 == sample.specific_force_m_s2
         assert filt.accel_delay_s == 0.0 and filt.gyro_delay_s == 0.0
         assert filt.accel_bandwidth_hz == pytest.approx(5.0, rel=0.05)  # Nyquist

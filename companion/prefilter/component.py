@@ -7,11 +7,17 @@ any periodic axis asks for, so every axis's dominant vibration is attenuated >= 
 dB); gyros get the constant-bandwidth bank (thesis ch. 4 §3.4), so without periodic
 vibration both have the same delay.
 
-The sample rate is estimated from the timestamps (median interval); a gap of more
-than ``gap_periods`` periods, time going backwards or a non-finite value resets the
+The sample rate is estimated from the timestamps (:mod:`.rate`: a robust line fit
+of time against sample count, so scheduler jitter and late delivery do not move it);
+the banks are designed once for it and re-designed only when the estimate stays more
+than ``rate_tolerance`` off the design rate for ``rate_change_s`` (a real change of
+the stream rate, not jitter); designs are cached per rate. A gap of more than
+``gap_periods`` periods, time going backwards or a non-finite value resets the
 filters. Until the rate is known, and below ``min_rate_hz`` (the real ArduPlane log
-has a 10 Hz RAW_IMU: Nyquist 5 Hz leaves no room for a 10 Hz constant bank), samples
-pass through unfiltered with zero delay. Delays are reported in seconds of the
+has a 10 Hz RAW_IMU: Nyquist 5 Hz leaves no room for a 10 Hz constant bank, and
+vibration above Nyquist has already aliased: no filter after sampling can remove
+it), samples pass through unfiltered with zero delay, and the diagnostic says why
+(``mode`` = "bypass", ``bypass_reason``). Delays are reported in seconds of the
 *measured* period: exact for the FIR's sample delay at the actual rate.
 """
 
@@ -54,10 +60,12 @@ class PrefilterComponent(Component):
     def __init__(self, config: PrefilterConfig = PrefilterConfig()):
         self.config = config
         self.rate = RateEstimator(config.rate_window, config.gap_periods)
+        self._off_rate_since: Optional[float] = None  # estimate off the design since
         self._accel: Optional[AdaptivePrefilter] = None
         self._gyro: Optional[AdaptivePrefilter] = None
         self._design_hz: Optional[float] = None
         self._last_info: Dict[str, object] = {}
+        self._bypass_reason: Optional[str] = None
         self.counters = {"samples": 0, "non_finite": 0, "gaps": 0, "backwards": 0,
                          "duplicates": 0, "redesigns": 0, "design_failures": 0,
                          "passthrough": 0}
@@ -68,13 +76,26 @@ class PrefilterComponent(Component):
             if f is not None:
                 f.reset()
 
-    def _ensure_design(self, rate_hz: float) -> None:
-        if self._design_hz is not None and \
-                abs(rate_hz / self._design_hz - 1.0) <= self.config.rate_tolerance:
-            return
-        design_hz = round(rate_hz * 2.0) / 2.0  # 0.5 Hz grid: jitter never redesigns
+    def _ensure_design(self, rate_hz: float, time_s: float) -> None:
+        if self._design_hz is not None:
+            if abs(rate_hz / self._design_hz - 1.0) <= self.config.rate_tolerance:
+                self._off_rate_since = None
+                return
+            # hysteresis: only a sustained change of the stream rate re-designs
+            # (each re-design restarts the filters and the frequency fit)
+            if self._off_rate_since is None:
+                self._off_rate_since = time_s
+            if time_s - self._off_rate_since < self.config.rate_change_s:
+                return
+        self._off_rate_since = None
+        design_hz = round(rate_hz * 2.0) / 2.0  # 0.5 Hz grid (cache key)
         self._design_hz = design_hz
         self.counters["redesigns"] += 1
+        self._bypass_reason = (
+            f"IMU at {design_hz:g} Hz is below min_rate_hz ({self.config.min_rate_hz:g} Hz): "
+            f"its Nyquist frequency ({design_hz / 2:g} Hz) leaves no room for the constant "
+            "bank, and vibration above it has already aliased (no filter after sampling "
+            "can remove it); samples pass through with zero delay")
         try:
             self._accel = AdaptivePrefilter(design_hz, self.config, channels=3,
                                             min_amplitude=self.config.min_vibration_m_s2)
@@ -82,6 +103,7 @@ class PrefilterComponent(Component):
         except ValueError as exc:  # no design meets the spec at this rate: raw, zero delay
             log.warning("prefilter: no filter bank at %.1f Hz (%s); passing through", design_hz, exc)
             self.counters["design_failures"] += 1
+            self._bypass_reason = f"no filter bank meets the spec at {design_hz:g} Hz ({exc})"
             fallback = PrefilterConfig(min_rate_hz=max(self.config.min_rate_hz, design_hz * 2.0))
             self._accel = AdaptivePrefilter(design_hz, fallback, channels=3)
             self._gyro = AdaptivePrefilter(design_hz, fallback, channels=3, adaptive=False)
@@ -126,7 +148,7 @@ class PrefilterComponent(Component):
             cache.filtered_imu = FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
             self._last_info = {"mode": "warmup"}
             return
-        self._ensure_design(rate_hz)
+        self._ensure_design(rate_hz, sample.time_s)
         info = self._accel.filter_info(np.array([accel], dtype=float))
         y_gyro = self._gyro.filter(np.array([gyro], dtype=float))[0]
         period = self.rate.period_s
@@ -142,7 +164,8 @@ class PrefilterComponent(Component):
             gyro_delay_s=gyro_delay, accel_bandwidth_hz=bandwidth)
         dominant = float(info.dominant_hz[0])
         self._last_info = {
-            "mode": "passthrough" if self._accel.passthrough else "adaptive",
+            "mode": "bypass" if self._accel.passthrough else "adaptive",
+            "bypass_reason": self._bypass_reason if self._accel.passthrough else None,
             "rate_hz": rate_hz, "design_rate_hz": self._design_hz,
             "bank": int(info.bank[0]), "periodic": bool(info.periodic[0]),
             "dominant_hz": dominant if math.isfinite(dominant) else None,

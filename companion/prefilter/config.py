@@ -48,10 +48,12 @@ class PrefilterConfig:
     min_rate_hz: float = 20.0
     #: a timestamp gap longer than this many sample periods resets the filters
     gap_periods: float = 5.0
-    #: IMU intervals used to estimate the sample rate (median)
-    rate_window: int = 32
-    #: relative change of the estimated rate that triggers a re-design
+    #: IMU timestamps in the sample-rate line fit (rate.RateEstimator)
+    rate_window: int = 64
+    #: relative change of the estimated rate that triggers a re-design ...
     rate_tolerance: float = 0.1
+    #: ... once it has lasted this long (s): jitter and late samples never re-design
+    rate_change_s: float = 2.0
 
     def __post_init__(self) -> None:
         positive = ("window_s", "preset_step_hz", "min_preset_hz", "max_preset_hz",
@@ -70,8 +72,10 @@ class PrefilterConfig:
             raise ValueError(f"bank_ratio must be >= 1, got {self.bank_ratio!r}")
         if not 0 <= self.min_wavelet_level <= self.max_wavelet_level <= 4:
             raise ValueError("need 0 <= min_wavelet_level <= max_wavelet_level <= 4")
-        if self.rate_window < 3:
-            raise ValueError(f"rate_window must be >= 3, got {self.rate_window!r}")
+        if self.rate_window < 4:
+            raise ValueError(f"rate_window must be >= 4, got {self.rate_window!r}")
+        if not self.rate_change_s >= 0:
+            raise ValueError(f"rate_change_s must be >= 0, got {self.rate_change_s!r}")
         # upper bounds: beyond them the fit buffers or the bank design explode
         # (found by tests/test_fuzz_config.py)
         for name, high in (("window_s", 10.0), ("pass_ripple_db", 6.0)):
