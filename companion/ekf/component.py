@@ -30,7 +30,7 @@ from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
 from .gnss_validation import GnssValidator
 from .position import PositionEkf, gnss_velocity_ned
-from .rotations import TWO_PI, dcm_body_to_ned
+from .rotations import TWO_PI, dcm_body_to_ned, wrap_pi
 
 EKF_CHANNELS = (
     Channel("ekf_roll", "rad", "independent AHRS (dual-structure EKF) roll", "roll", "ekf_roll"),
@@ -200,7 +200,8 @@ class EkfComponent(Component):
         vb = (self._velocity_body(t)
               if self.config.centripetal_compensation and self.attitude.will_step(dt) else None)
         self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
-                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0)
+                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0,
+                           track_rate_rad_s=self._track_rate(t) if vb and delay > 0.0 else None)
         if not was_init:
             return
         pos = self.position
@@ -260,9 +261,21 @@ class EkfComponent(Component):
         hist = self._speed_history
         if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
             return 0.0
-        t0, v0 = hist[0]
-        t1, v1 = hist[-1]
+        t0, v0 = hist[0][:2]
+        t1, v1 = hist[-1][:2]
         return (v1 - v0) / (t1 - t0) if t1 - t0 >= 0.5 else 0.0
+
+    def _track_rate(self, t: float) -> Optional[float]:
+        """dχ/dt of the GNSS ground track over the last ~1 s, rad/s; None when
+        unknown (no recent fix, too slow for a course)."""
+        hist = self._speed_history
+        if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
+            return None
+        t0, _, c0, h0 = hist[0]
+        t1, _, c1, h1 = hist[-1]
+        if t1 - t0 < 0.5 or min(h0, h1) < self.config.heading_min_speed_m_s:
+            return None
+        return wrap_pi(c1 - c0) / (t1 - t0)
 
     def _gnss_heading(self, t: float, vel, cache: SensorCache):
         """(ψ measurement, air) for the attitude filter. With wind states and a fresh,
@@ -310,7 +323,8 @@ class EkfComponent(Component):
             hist = self._speed_history
             if hist and gps.time_s <= hist[-1][0]:
                 hist.clear()
-            hist.append((gps.time_s, math.sqrt(v3[0] ** 2 + v3[1] ** 2 + v3[2] ** 2)))
+            hist.append((gps.time_s, math.sqrt(v3[0] ** 2 + v3[1] ** 2 + v3[2] ** 2),
+                         math.atan2(v3[1], v3[0]), math.hypot(v3[0], v3[1])))
             while gps.time_s - hist[0][0] > 1.0:
                 hist.popleft()
         if vel is not None and att.initialized:

@@ -97,7 +97,8 @@ class DelayedAttitudeEstimator:
              accel: Optional[Sequence[float]], accel_delay_s: float,
              accel_usable: bool = True,
              velocity_body: Optional[Sequence[float]] = None,
-             speed_rate_m_s2: float = 0.0) -> None:
+             speed_rate_m_s2: float = 0.0,
+             track_rate_rad_s: Optional[float] = None) -> None:
         """One primary-IMU sample.
 
         ``gyro`` is the current (undelayed) rate; ``accel`` the specific force that
@@ -108,7 +109,14 @@ class DelayedAttitudeEstimator:
         ω × v term is the mean rate over [t-2τ, t]: centred on t-τ like the
         linear-phase pre-filter's output and of comparable bandwidth, so the
         compensation does not add back the high-frequency content (turbulence)
-        that the pre-filter removed from the accelerometer.
+        that the pre-filter removed from the accelerometer. ``track_rate_rad_s``
+        (dχ/dt of the GNSS ground track): when given with a delayed (pre-filtered)
+        accelerometer, the rate in ω × v is the path's, ω_path = χ̇·(body
+        components of NED down), instead of the gyro's. In a coordinated turn the
+        two agree; in turbulence the body oscillates about a nearly straight path
+        (v̇_b = -ω × v_b cancels the gyro's ω × v_b), so the gyro term adds a
+        gust-sized error (simulated moderate turbulence, 250 Hz: EKF roll 90° RMS,
+        diverged) while the track rate does not: issue 13, docs/prefilter.md.
         """
         gyro = (float(gyro[0]), float(gyro[1]), float(gyro[2]))
         delay = min(max(accel_delay_s, 0.0), self.config.max_delay_s)
@@ -182,11 +190,16 @@ class DelayedAttitudeEstimator:
                 b = self.ekf.bias
                 g = self._buffer[0].gyro if delay <= 0.0 else self._mean_gyro(time_s - 2.0 * delay, time_s)
                 p, q, r = g[0] - b[0], g[1] - b[1], g[2] - b[2]
+                if delay > 0.0 and track_rate_rad_s is not None:
+                    # the path's rate at the delayed attitude (the accel's own instant)
+                    sr, cr, sp, cp, _ = self.ekf.euler_rate_matrix()
+                    chi = track_rate_rad_s
+                    p, q, r = -chi * sp, chi * sr * cp, chi * cr * cp
+                elif delay > 0.0 and not self.config.compensate_filtered_accel:
+                    p = q = r = 0.0  # filtered accel: the smooth tangential term only
                 u, v, w = velocity_body
                 speed = math.sqrt(u * u + v * v + w * w)
                 k = speed_rate_m_s2 / speed if speed > 1.0 else 0.0
-                if delay > 0.0 and not self.config.compensate_filtered_accel:
-                    p = q = r = 0.0  # filtered accel: the smooth tangential term only
                 fx -= q * w - r * v + k * u
                 fy -= r * u - p * w + k * v
                 fz -= p * v - q * u + k * w
