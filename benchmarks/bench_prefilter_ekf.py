@@ -8,7 +8,8 @@ moderate turbulence with a steady wind, telemetry jitter as on a real link) and
 replayed twice through the whole pipeline (``SampleChain``: time base → pre-filter →
 EKF → estimators → health), once with ``[prefilter] enabled = false``. Printed per
 flight: EKF roll/pitch RMS against truth on the rows where both runs have a value,
-``on - off`` (target: never more than +0.1°), availability of each, and what the
+``on - off`` (target: never more than +0.1°), availability of each and its RMS on
+its own rows (the only figure when the other run never started), and what the
 pre-filter did (mode or bypass reason, re-designs, mean accelerometer delay, share
 of samples on a variable-bandwidth bank).
 
@@ -174,8 +175,11 @@ def compare(tlog: Path, on: dict, off: dict) -> dict:
     out = {}
     for name in ("on", "off"):
         er, ep, ok = err[name]
+        own = lambda e: _r(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else None  # noqa: E731
         out[name] = {"roll_deg": _r(rms(er)), "pitch_deg": _r(rms(ep)),
-                     "availability": round(float(ok.sum() / max(inside.sum(), 1)), 3)}
+                     "availability": round(float(ok.sum() / max(inside.sum(), 1)), 3),
+                     # on the run's own rows (when the other run never started)
+                     "own_rows_roll_deg": own(er), "own_rows_pitch_deg": own(ep)}
     out["on_minus_off_deg"] = {k: _r(out["on"][k] - out["off"][k])
                                for k in ("roll_deg", "pitch_deg")
                                if out["on"][k] is not None and out["off"][k] is not None}
