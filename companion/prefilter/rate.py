@@ -12,10 +12,13 @@ Here the period is the slope of a straight line through the last ``window``
 timestamps against their sample counts (least squares, then once more without the
 points whose residual exceeds 4 robust sigmas: late deliveries). Timestamp jitter does not
 accumulate — each time is a nominal time plus its own error — so the slope's error
-falls as N^-1.5 instead of the single interval's N^0. Lost samples are counted: an
-interval of about n periods counts n (periods from the previous estimate), unless it
-ended on a late sample, which the short interval after it shows (then the long and
-the short interval are one period each).
+falls as N^-1.5 instead of the single interval's N^0. An interval of at least 2.5
+periods counts as ``round(dt / period)`` periods (lost samples). A single lost sample
+(an interval of ~2 periods) is not told from an interval that ends on a late sample
+under a third-of-a-period jitter; counting either wrongly shifts every later count,
+so it counts as one period and biases the slope by ~1/window while it is in the
+window (measured: a few %, inside the 10 % re-design tolerance). The estimate is
+published once two successive fits (16 samples apart) agree within 2 %.
 """
 
 from __future__ import annotations
