@@ -9,7 +9,7 @@
   interpolate, rows wait (in a small queue) until the next recorded sample.
 * ``ref_track_deg`` / ``ref_groundspeed_m_s`` are the recorded GPS course and ground
   speed (primary receiver, before injection), interpolated the same way: the reference
-  for the track and ground-speed estimators (paper 000 §2.6), which stand in for a lost
+  for the track and ground-speed estimators (Kosacki & Tomczyk §2.6), which stand in for a lost
   GPS.
 * Errors are wrapped to (-180, 180] degrees before scoring; speeds are scored in m/s
   (``rms_m_s``, ``max_m_s``).
@@ -25,21 +25,18 @@ from collections import deque
 from pathlib import Path
 from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
-from .channels import ChannelRegistry
+from .channels import VIRTUAL_CHANNELS, ChannelRegistry
 from .core import Snapshot
 from .health_types import SENSORS, HealthEvent
+from .physics import wrap_pi
 from .samples import AttitudeSample, GpsSample
 
 REF_MAX_GAP_S = 1.0
 #: how long (autopilot time) a row waits for the next reference sample
 REF_WAIT_S = 1.5
 REF_AXES = ("roll", "pitch", "yaw")
-VIRTUAL = ("roll", "pitch", "heading", "track", "groundspeed")
+VIRTUAL = tuple(c.name for c in VIRTUAL_CHANNELS)
 TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(angle: float) -> float:
-    return math.remainder(angle, TWO_PI)
 
 
 def _fmt(value: Optional[float]) -> str:

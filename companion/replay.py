@@ -6,7 +6,7 @@ Python entry point (public): :func:`replay_log`. The CLI wrapper is
 
 This module is the replay *driver*: it reads the file (through
 ``mavlink_bridge``), measures wall time for the summary and shows progress; the
-estimation itself is the same :class:`~companion.runner.SampleChain` the live
+estimation itself is the same :class:`~companion.chain.SampleChain` the live
 service runs.
 """
 
@@ -22,7 +22,7 @@ from .config import config_to_dict, load_config
 from .fleet.flight_stats import FlightHealthStats
 from .inject import Injection, parse_injections
 from .outputs import ReplayWriter, write_json_atomic
-from .runner import SampleChain
+from .chain import SampleChain
 from .truth_scoring import score_against_truth, truth_path_for
 
 log = logging.getLogger(__name__)
@@ -49,7 +49,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
         config = load_config(config_path)
     injections = [i if isinstance(i, Injection) else parse_injections([i])[0] for i in injections]
     wall_start = time.perf_counter()
-    source, batches, decode_stats = _open_input(path)
+    source, batches, decode_stats = open_input(path)
     writer_box = {}
     chain = SampleChain(config, injections,
                         on_reference=lambda s: writer_box["w"].add_reference(s))
@@ -118,8 +118,11 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     return summary
 
 
-def _open_input(path: Path):
-    """(source, iterator of sample lists, stats function) for a log file."""
+def open_input(path: Path):
+    """(source, iterator of sample lists, stats function) for a ``.tlog``/``.bin``/``.ulg`` log.
+
+    What every reader of a log file uses (the replay, the report's spectrogram), so
+    that all formats decode the same way."""
     if path.suffix.lower() == ".ulg":
         from mavlink_bridge.ulog_source import UlogSource
 

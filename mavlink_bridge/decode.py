@@ -31,6 +31,7 @@ import math
 from collections import Counter
 from typing import Callable, Dict, List, Optional
 
+from companion.physics import G0
 from companion.samples import (
     AeroAnglesSample,
     AirDataSample,
@@ -45,7 +46,6 @@ from companion.samples import (
 
 log = logging.getLogger(__name__)
 
-G0 = 9.80665
 NAN = float("nan")
 DEG = math.pi / 180.0
 TWO_PI = 2.0 * math.pi
@@ -87,7 +87,7 @@ class DecodeStats:
 
 
 class RejectedValue(ValueError):
-    pass
+    """A decoded field outside its physical range or not finite (counted, never fatal)."""
 
 
 def _finite(*values) -> None:
@@ -117,8 +117,8 @@ def _wrap_2pi(angle: float) -> float:
     return 0.0 if wrapped >= TWO_PI else wrapped
 
 
-def _euler_from_quaternion(w: float, x: float, y: float, z: float):
-    """ZYX Euler angles from a unit quaternion (paper 000 eq. 5)."""
+def euler_from_quaternion(w: float, x: float, y: float, z: float):
+    """ZYX Euler angles from a unit quaternion (Kosacki & Tomczyk eq. 5)."""
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not math.isfinite(norm) or norm < 1e-6:
         raise RejectedValue("degenerate quaternion")
@@ -330,7 +330,7 @@ class Decoder:
 
     def _attitude_quaternion(self, msg, mtype, log_time_s):
         _finite(msg.q1, msg.q2, msg.q3, msg.q4)
-        roll, pitch, yaw = _euler_from_quaternion(msg.q1, msg.q2, msg.q3, msg.q4)
+        roll, pitch, yaw = euler_from_quaternion(msg.q1, msg.q2, msg.q3, msg.q4)
         rates = _vec(msg.rollspeed, msg.pitchspeed, msg.yawspeed, 1.0, MAX_RATE_RAD_S, "rates")
         return AttitudeSample(msg.time_boot_ms * 1e-3, log_time_s, roll, pitch, _wrap_2pi(yaw),
                               rates, mtype)

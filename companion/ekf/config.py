@@ -14,9 +14,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..config import register_section
+
 
 @dataclass(frozen=True)
 class EkfConfig:
+    """Section ``[ekf]``: the independent AHRS's noise, gating and dynamics-detection settings
+    (Alam thesis ch. 5, App. A.2)."""
     #: run the independent AHRS at all
     enabled: bool = True
 
@@ -176,3 +180,6 @@ class EkfConfig:
             raise ValueError("gnss_validation_min_points must be >= 3 (quadratic fit)")
         if self.max_delay_s < 0.0:
             raise ValueError("max_delay_s must be >= 0")
+
+
+register_section("ekf", EkfConfig, order=50)

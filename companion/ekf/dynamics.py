@@ -17,13 +17,16 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+from ..physics import G0
 from .config import EkfConfig
 
-G0 = 9.80665
 DEG = math.pi / 180.0
 
 
 class DynamicsDetector:
+    """Decides from accel norm, gyro and heading rate over a window whether the aircraft is
+    manoeuvring (accelerometer aiding off)."""
+
     def __init__(self, config: EkfConfig = EkfConfig()) -> None:
         self.window_s = config.dyn_window_s
         self.accel_threshold_m_s2 = config.dyn_accel_threshold_g * G0

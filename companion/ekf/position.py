@@ -26,7 +26,8 @@ from typing import Optional, Sequence
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from .attitude import G0, Innovation
+from ..physics import G0
+from .attitude import Innovation
 from .config import EkfConfig
 from .rotations import dcm_body_to_ned
 
@@ -41,6 +42,8 @@ class _PosVelFilter(ExtendedKalmanFilter):
 
 
 class PositionEkf:
+    """Position/velocity/accelerometer-bias EKF driven by the attitude and aided by GNSS."""
+
     def __init__(self, config: EkfConfig = EkfConfig()) -> None:
         self.config = config
         self._q_base = np.diag([config.pos_q_pos_m ** 2] * 3

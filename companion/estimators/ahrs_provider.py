@@ -2,7 +2,7 @@
 
 The autopilot's attitude often arrives slowly (ATTITUDE at 2.5 Hz in ArduPlane
 logs, the IMU sometimes at 2.5 Hz too); between its samples the last attitude is
-carried forward with the body rates through the Euler kinematics of paper 000
+carried forward with the body rates through the Euler kinematics of Kosacki & Tomczyk
 eq. (1), integrated over the *real* interval: the body rate is interpolated
 linearly between consecutive gyro samples and the kinematics are integrated in
 sub-steps of at most ``substep_s`` (midpoint rule), so a 0.4 s gap between two
@@ -26,7 +26,8 @@ from __future__ import annotations
 import math
 from typing import Optional, Tuple
 
-from .signals import euler_rates, wrap_2pi, wrap_pi
+from ..physics import wrap_2pi, wrap_pi
+from .signals import euler_rates
 
 AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
 

@@ -76,7 +76,7 @@ def provider_traces(log_path, injections: Sequence = (), config=None) -> Traces:
 
     from ..config import load_config
     from ..inject import Injection, parse_injections
-    from ..runner import SampleChain
+    from ..chain import SampleChain
     from ..samples import AttitudeSample
     from ..truth_scoring import truth_path_for
 

@@ -20,13 +20,14 @@ import math
 from typing import Dict, Optional
 
 from ..core import EpochFrame, SensorCache
+from ..physics import RHO0, finite, pressure_altitude_m, tilt_compensated_heading
+from ..physics import air_density_kg_m3 as density_kg_m3
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
 from .ahrs_provider import AHRS_SOURCES, AhrsTracker
 from .base import Inputs
 from .config import EstimatorsConfig
 from .mag_calibration import MagCalibrator
-from .signals import (RHO0, WindowDerivative, density_kg_m3, finite, pressure_altitude_m,
-                      tilt_compensated_heading)
+from .signals import WindowDerivative
 
 
 class _SourceLock:

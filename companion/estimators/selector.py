@@ -29,8 +29,8 @@ import math
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ..core import EpochFrame
+from ..physics import wrap_2pi, wrap_pi
 from .base import Estimate
-from .signals import wrap_2pi, wrap_pi
 
 #: quantities that are not angles (differences are not wrapped)
 LINEAR_QUANTITIES = ("groundspeed",)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import Dict
 
-from .signals import wrap_pi
+from ..physics import wrap_pi
 
 
 class SigmaScale:

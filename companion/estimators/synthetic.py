@@ -6,7 +6,7 @@ piecewise-constant TAS, turn rate and flight-path angle (smoothly blended), flow
 steady wind, with an angle of attack that follows the lift law
 α = α0 + B·n/V² (n = load factor). Everything else — attitude, body rates, specific
 force, magnetic field, GPS velocity, pressures — follows from kinematics, so the
-estimators of paper 000 can be checked against exact expectations. Optional white
+estimators of Kosacki & Tomczyk can be checked against exact expectations. Optional white
 noise and quantisation (GPS course in cdeg, …) make them earn their keep.
 """
 
@@ -18,13 +18,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..physics import G0, RHO0
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
-
-G = 9.80665
-
 
 @dataclass(frozen=True)
 class Segment:
+    """One leg of a synthetic estimator test flight: duration, TAS, turn rate, flight-path angle."""
+
     duration_s: float
     tas_m_s: float = 25.0
     turn_rate_rad_s: float = 0.0  # of the air-velocity direction (≈ heading rate)
@@ -33,6 +33,8 @@ class Segment:
 
 @dataclass
 class Noise:
+    """White noise put on the synthetic sensor samples (σ per sensor)."""
+
     accel_m_s2: float = 0.0
     gyro_rad_s: float = 0.0
     gps_vel_m_s: float = 0.0
@@ -44,6 +46,8 @@ class Noise:
 
 @dataclass
 class SyntheticFlight:
+    """A kinematic synthetic flight for the estimator tests: samples and their exact truth."""
+
     samples: List[object]
     truth: Dict[str, np.ndarray]
 
@@ -105,11 +109,11 @@ def kinematic_flight(segments: Sequence[Segment], imu_rate_hz: float = 50.0,
                    -v * np.sin(gamma)], -1)
     vg = va + np.array([wind_ne[0], wind_ne[1], 0.0])
     acc = np.gradient(vg, dt, axis=0)
-    f_ned = acc - np.array([0.0, 0.0, G])
+    f_ned = acc - np.array([0.0, 0.0, G0])
     r_path = _rot_z(chi) @ _rot_y(gamma)
     f_path = np.einsum("nji,nj->ni", r_path, f_ned)
     mu = np.arctan2(f_path[:, 1], -f_path[:, 2])  # coordinated: no lateral force
-    n_load = np.hypot(f_path[:, 1], f_path[:, 2]) / G
+    n_load = np.hypot(f_path[:, 1], f_path[:, 2]) / G0
     alpha = alpha0_rad + lift_b * n_load / (v * v)
     r_nb = r_path @ _rot_x(mu) @ _rot_y(alpha)
     roll = np.arctan2(r_nb[:, 2, 1], r_nb[:, 2, 2])
@@ -129,7 +133,7 @@ def kinematic_flight(segments: Sequence[Segment], imu_rate_hz: float = 50.0,
     temp = 288.15 - 0.0065 * alt
     p_static = 101325.0 * (temp / 288.15) ** (1.0 / 0.190263)
     rho = p_static / (287.053 * temp)
-    ias = v * np.sqrt(rho / 1.225)
+    ias = v * np.sqrt(rho / RHO0)
     gs = np.hypot(vg[:, 0], vg[:, 1])
     track = np.mod(np.arctan2(vg[:, 1], vg[:, 0]), 2 * np.pi)
 
@@ -180,22 +184,22 @@ def kinematic_flight(segments: Sequence[Segment], imu_rate_hz: float = 50.0,
     return SyntheticFlight([s[2] for s in samples], truth)
 
 
-def run_pipeline(samples, config=None, drop: Sequence[Tuple[str, float]] = (),
-                 full: bool = False):
+def run_pipeline(samples, config=None, drop: Sequence[Tuple[str, float]] = (), core=None):
     """Push samples through a core; returns ``(core, snapshots)``.
 
-    By default the core holds only the estimators frontend (isolated from the other
-    components); ``full=True`` runs the whole pipeline of :mod:`companion.pipeline`.
+    ``core``: the :class:`~companion.core.Core` to drive; by default one holding only
+    the estimators frontend (isolated from the other components; for the whole chain
+    pass ``companion.pipeline.build_core(config)``).
     ``drop``: (stream, start_time_s) pairs — samples of that kind ("ahrs", "gps",
     "airspeed", "mag", "imu") at or after the time are withheld, a simple loss.
     """
     from ..core import Core, EpochPolicy
-    from ..pipeline import build_core
     from .frontend import build_frontend
 
     kinds = {"ahrs": AttitudeSample, "gps": GpsSample, "airspeed": AirDataSample,
              "mag": MagSample, "imu": ImuSample}
-    core = build_core(config) if full else Core([build_frontend(config)], EpochPolicy())
+    if core is None:
+        core = Core([build_frontend(config)], EpochPolicy())
     out = []
     for s in samples:
         if any(isinstance(s, kinds[k]) and s.time_s >= t for k, t in drop):

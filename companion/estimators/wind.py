@@ -22,8 +22,8 @@ from __future__ import annotations
 import math
 
 from ..channels import Channel
+from ..physics import wrap_2pi
 from .base import Estimator, rss
-from .signals import wrap_2pi
 
 
 class WindLearner:
@@ -88,9 +88,11 @@ def _eq15_inputs_missing(x, c):
 
 
 class TrackWind(Estimator):
+    """Track over ground from TAS, heading and the learned wind (Kosacki & Tomczyk §2.6, eq. 15)."""
+
     name = "track_wind"
     channel = Channel("track_wind", "rad_2pi",
-                      "track from TAS, heading and learned wind (paper 000 §2.6, eq. 15, sin/cos corrected)",
+                      "track from TAS, heading and learned wind (Kosacki & Tomczyk §2.6, eq. 15, sin/cos corrected)",
                       None, "e_trk_w")
     sensors = ("airspeed",)
     signals = ("tas", "heading (AHRS or magnetometer)", "learned wind")
@@ -112,9 +114,11 @@ class TrackWind(Estimator):
 
 
 class GroundspeedWind(Estimator):
+    """Ground speed from TAS, heading and the learned wind (Kosacki & Tomczyk §2.6, eq. 15)."""
+
     name = "groundspeed_wind"
     channel = Channel("groundspeed_wind", "m_s",
-                      "ground speed from TAS, heading and learned wind (paper 000 §2.6, eq. 15)",
+                      "ground speed from TAS, heading and learned wind (Kosacki & Tomczyk §2.6, eq. 15)",
                       None, "e_gs_w")
     sensors = ("airspeed",)
     signals = ("tas", "heading (AHRS or magnetometer)", "learned wind")

@@ -52,6 +52,8 @@ _REFERENCE_AXIS = {"roll": "roll", "pitch": "pitch", "yaw": "heading", "heading"
 
 @dataclass
 class Estimator:
+    """One scored estimate column of a replay and the quantity it stands for."""
+
     column: str
     axis: str  # roll / pitch / heading / track / groundspeed
     unit: str  # "deg" or "m_s"
@@ -226,7 +228,7 @@ def wrap_deg(values: np.ndarray) -> np.ndarray:
 
 
 #: axes measured by GPS: without a ref_ column, the virtual output while its source is
-#: GPS is the measurement (paper 000 scores §2.6 against the GPS track)
+#: GPS is the measurement (Kosacki & Tomczyk scores §2.6 against the GPS track)
 GPS_MEASURED = {"track": ("track_deg", "track_source"), "groundspeed": ("groundspeed_m_s", "groundspeed_source")}
 
 

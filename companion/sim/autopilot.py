@@ -19,11 +19,8 @@ import math
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
+from ..physics import wrap_pi
 from .scenario import Manoeuvre
-
-
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def clamp(x: float, lo: float, hi: float) -> float:
@@ -32,6 +29,8 @@ def clamp(x: float, lo: float, hi: float) -> float:
 
 @dataclass
 class Guidance:
+    """What the simulated autopilot is asked to hold: heading, altitude, airspeed, mode."""
+
     heading_rad: float
     alt_m: float
     ias_m_s: float
@@ -41,6 +40,8 @@ class Guidance:
 
 
 class Autopilot:
+    """The simulator's small PID autopilot: guidance in, JSBSim control surfaces and throttle out."""
+
     MAX_BANK = math.radians(25.0)
 
     def __init__(self):

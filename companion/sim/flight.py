@@ -14,6 +14,7 @@ from typing import Dict, List
 
 import numpy as np
 
+from ..physics import RHO0
 from .atmosphere import FT, KT, WindProfile, configure_turbulence
 from .autopilot import Autopilot, Guidance, ManoeuvreSequencer
 from .scenario import Scenario
@@ -217,9 +218,6 @@ def run_flight(sc: Scenario, duration_s: float, seed: int) -> TruthTrace:
                       phase_names=list(seq.phase_names))
 
 
-RHO0 = 1.225
-
-
 class FlightError(ValueError):
     """The scripted flight left the envelope (ground contact, stall/spin, NaN state)."""
 
@@ -231,12 +229,6 @@ def _check_flight(state, t_s: float, terrain_m: float) -> None:
         raise FlightError(f"the aircraft reached the ground at t={t_s:.1f} s "
                           f"(altitude {state['alt_msl_m']:.0f} m, terrain {terrain_m:.0f} m): "
                           "raise initial.alt_msl_m or the manoeuvre altitudes")
-
-
-def _isa_density(alt_m: float) -> float:
-    """ISA troposphere density, kg/m^3."""
-    t = 288.15 - 0.0065 * alt_m
-    return 1.225 * (t / 288.15) ** 4.2559
 
 
 def _ias(state) -> float:
