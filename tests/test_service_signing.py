@@ -35,8 +35,9 @@ def test_signed_link_rejects_a_wrong_key(tmp_path):
         assert ours_bad == [], "the service answered a wrongly signed autopilot"
         ok = start_fake_autopilot(log, mav_port, tmp_path / "ok.json", "--start", "20",
                                   "--duration", "10", "--speed", "4", "--sign-key", str(good))
-        during_ok = client.collect(30.0, until=lambda ms: any(
-            m.get_type() == "ATTITUDE" and m.get_srcComponent() == 191 for m in ms))
+        # wait for both: ATTITUDE can come before the next 1 Hz HEARTBEAT on a busy machine
+        during_ok = client.collect(30.0, until=lambda ms: {"ATTITUDE", "HEARTBEAT"} <= {
+            m.get_type() for m in ms if m.get_srcComponent() == 191})
         ok.kill()
         ok.wait(timeout=5)
     finally:
