@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.config import config_from_mapping  # noqa: E402
-from companion.runner import SampleChain  # noqa: E402
+from companion.chain import SampleChain  # noqa: E402
 from companion.samples import ImuSample  # noqa: E402
 
 VIBRATION = {

@@ -16,11 +16,10 @@ LAYERS = {
     "companion.physics": 0,
     # 1: the pure core and its inputs' plumbing
     "companion.core": 1, "companion.timebase": 1, "companion.inject": 1, "companion.config": 1,
-    "companion.reference": 1,
     # 2: components
     "companion.prefilter": 2, "companion.ekf": 2, "companion.estimators": 2, "companion.health": 2,
     # 3: assembly of the core
-    "companion.pipeline": 3, "companion.chain": 3, "companion.runner": 3,
+    "companion.pipeline": 3, "companion.chain": 3,
     # the decoders: samples in, no knowledge of the core
     "mavlink_bridge": 1,
 }

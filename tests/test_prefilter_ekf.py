@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from companion.config import config_from_mapping
-from companion.runner import SampleChain
+from companion.chain import SampleChain
 from companion.sim import simulate
 
 

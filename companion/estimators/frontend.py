@@ -9,7 +9,7 @@ Dependency order inside one epoch (so chains work when the AHRS is gone):
 pitch estimators → choose pitch → roll estimators (§2.3 uses this pitch) → choose
 roll → heading (magnetometer tilt-compensated with them) → wind learning → §2.6.
 
-Writes the public virtual channels of :mod:`companion.reference` (``roll``,
+Writes the public virtual channels of :mod:`companion.channels` (``roll``,
 ``pitch``, ``heading``, ``track``, ``groundspeed`` and the ``*_source`` labels),
 one channel per estimator, and per-estimator uncertainty for the health monitor in
 ``frame.diagnostics["estimators"][name] = {"sigma_rad": …, "reason": …}``.
@@ -22,7 +22,7 @@ from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
-from ..reference import VIRTUAL_CHANNELS, VIRTUAL_LABELS
+from ..channels import VIRTUAL_CHANNELS, VIRTUAL_LABELS
 from .base import Estimate
 from .config import EstimatorsConfig
 from .gravity import PitchGravity, RollGravity

@@ -1,5 +1,5 @@
 """The service engine: input (MAVLink messages or ready samples) → decoder → the
-same :class:`~companion.runner.SampleChain` replay uses → MAVLink and Zenoh outputs.
+same :class:`~companion.chain.SampleChain` replay uses → MAVLink and Zenoh outputs.
 
 Input-agnostic, so the live link (:mod:`.runtime`), the MAVSDK source and the
 real-time log playback (:mod:`.realtime`) share it. It reads no clock itself: the
@@ -29,7 +29,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from ..core import Snapshot
 from ..health_types import SENSORS, SensorHealth
-from ..runner import SampleChain
+from ..chain import SampleChain
 from ..samples import ImuSample, Sample
 from . import payloads as P
 

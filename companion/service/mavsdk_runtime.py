@@ -16,7 +16,7 @@ from typing import Optional, Sequence
 from mavlink_bridge.link import MAV_AUTOPILOT_ARDUPILOTMEGA
 
 from .engine import Engine, zenoh_factory_from_config
-from .runtime import Notifier, StopFlag, _status_line
+from .runtime import Notifier, StopFlag, status_line
 
 log = logging.getLogger("companion.service")
 
@@ -108,7 +108,7 @@ def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None
             requests.check(now)
             engine.tick(now)
             notifier.watchdog(now)
-            status = f"{_status_line(engine)} (MAVSDK)"
+            status = f"{status_line(engine)} (MAVSDK)"
             if status != last_status:
                 notifier.notify(f"STATUS={status}")
                 last_status = status

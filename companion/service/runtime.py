@@ -156,7 +156,7 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
             if depth > engine.counters.get("inbox_depth_max", 0):
                 engine.counters["inbox_depth_max"] = depth
             engine.tick(now, backlog=depth > 0)
-            status = _status_line(engine)
+            status = status_line(engine)
             if status != last_status:
                 notifier.notify(f"STATUS={status}")
                 last_status = status
@@ -205,7 +205,7 @@ def _keepalive(engine, notifier: Notifier, stop: StopFlag, progress: dict) -> No
         stop.event.wait(0.05)
 
 
-def _status_line(engine: Engine) -> str:
+def status_line(engine: Engine) -> str:
     if engine.target_system is None:
         return "waiting for an autopilot HEARTBEAT"
     if not engine.link_ok:
