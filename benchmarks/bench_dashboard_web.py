@@ -41,10 +41,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
-from dashboard_web import WebDashboard, browser  # noqa: E402
-from test_service_helpers import env, free_port, wait_tcp  # noqa: E402
+from companion.testing.web_dashboard import WebDashboard, browser  # noqa: E402
+from companion.testing.processes import env, free_port, wait_tcp  # noqa: E402
 
 RATE_HZ = 10.0
 

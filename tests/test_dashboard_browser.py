@@ -60,7 +60,7 @@ def test_page_follows_a_real_replay_through_an_ahrs_loss_to_offline(tmp_path):
     log = _excerpt(require(ALFA_TLOG), tmp_path / "excerpt.tlog", 20.0, 36.0)
     mav_port, zenoh_port = free_ports()
     config = write_config(tmp_path, zenoh_port)
-    replay_cmd = [sys.executable, "-m", "companion.cli", "replay", str(log), "--out", str(tmp_path / "out"),
+    replay_cmd = [sys.executable, "-m", "companion.cli", "replay", str(log),
                   "--realtime", "--speed", "2", "--config", str(config), "--inject", "ahrs:loss@16",
                   "--mavlink-out", f"udpout:127.0.0.1:{mav_port}"]
     replay = None
