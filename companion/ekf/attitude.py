@@ -39,7 +39,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from .config import EkfConfig
-from .rotations import propagate_euler, wrap_pi
+from .rotations import dcm_body_to_ned, propagate_euler, wrap_pi
 
 DEG = math.pi / 180.0
 G0 = 9.80665
@@ -97,6 +97,7 @@ class AttitudeEkf:
         self.revision = 0
         self.last_accel: Optional[Innovation] = None
         self.last_heading: Optional[Innovation] = None
+        self.last_gravity: Optional[Innovation] = None
 
     # ------------------------------------------------------------------ state
     @property
@@ -169,8 +170,10 @@ class AttitudeEkf:
         sr, cr, _, cp, _ = self.euler_rate_matrix()
         return (q * sr + r * cr) / cp
 
-    def predict(self, gyro: Sequence[float], dt: float) -> None:
-        """Time update with the gyro rates as control (eq. 16)."""
+    def predict(self, gyro: Sequence[float], dt: float, q_extra: float = 0.0) -> None:
+        """Time update with the gyro rates as control (eq. 16); ``q_extra`` (rad²)
+        is added to each angle's process noise (the unknown rate path between
+        low-rate samples, see DelayedAttitudeEstimator.step)."""
         f = self._filter
         x = f.x
         p = gyro[0] - x[3, 0]
@@ -188,6 +191,11 @@ class AttitudeEkf:
             [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt])
         f.F = F
         f.Q = self._q_base * dt
+        if q_extra > 0.0:
+            f.Q = f.Q.copy()
+            f.Q[0, 0] += q_extra
+            f.Q[1, 1] += q_extra
+            f.Q[2, 2] += q_extra
         f.rotation = (p * dt, q * dt, r * dt)
         f.predict()
         self._normalize()
@@ -282,6 +290,58 @@ class AttitudeEkf:
         f.y = np.array([[y]])
         f.S = np.array([[S]])
         f.SI = np.array([[1.0 / S]])
+
+    def _gravity_h(self, x, w_ned) -> np.ndarray:
+        c = dcm_body_to_ned(float(x[0, 0]), float(x[1, 0]), float(x[2, 0]))
+        return np.array([[sum(c[r][i] * w_ned[r] for r in range(3))] for i in range(3)])
+
+    def update_gnss_gravity(self, f_body: Sequence[float], w_ned: Sequence[float], cov_ned,
+                            time_s: float = 0.0, gate_nis: float = 0.0) -> Optional[Innovation]:
+        """Measurement update with eq. (2) of :mod:`companion.ekf.gnss_gravity`:
+        the mean specific force over a GNSS interval (body frame at the state's
+        instant) against ``C_n^b(Θ)·w^n``, ``w^n = Δv/Δt - g^n`` (eq. 17 with the
+        inertial acceleration kept, as in eq. 13). ``cov_ned``: 3×3 noise of w^n;
+        the accelerometer's share (``att_gnss_gravity_r_accel_m_s2``) is added in
+        the body frame. Jacobian by central differences (three angles). Rejected
+        (None) when the NIS exceeds ``gate_nis`` (> 0)."""
+        f = self._filter
+        x = f.x
+        h0 = self._gravity_h(x, w_ned)
+        H = np.zeros((3, self.n))
+        for j in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[j, 0] += 1e-6
+            xm[j, 0] -= 1e-6
+            H[:, j] = ((self._gravity_h(xp, w_ned) - self._gravity_h(xm, w_ned)) / 2e-6)[:, 0]
+        c = np.array(dcm_body_to_ned(float(x[0, 0]), float(x[1, 0]), float(x[2, 0])))
+        R = c.T @ np.asarray(cov_ned, float) @ c + np.eye(3) * self.config.att_gnss_gravity_r_accel_m_s2 ** 2
+        y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
+        S = H @ f.P @ H.T + R
+        SI = np.linalg.inv(S)
+        nis = float((y.T @ SI @ y)[0, 0])
+        if gate_nis > 0.0 and nis > gate_nis:
+            return None
+        K = f.P @ H.T @ SI
+        f.x = f.x + K @ y
+        I_KH = np.eye(self.n) - K @ H
+        f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T
+        f.y, f.S, f.SI = y, S, SI
+        self._normalize()
+        self.last_gravity = Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, 3)
+        return self.last_gravity
+
+    def set_attitude(self, roll: float, pitch: float, yaw: float, sigma_tilt: float,
+                     sigma_yaw: float, bias: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """Initialise to a known attitude with its 1-σ (TRIAD start, issue 13)."""
+        cfg = self.config
+        self._filter.x = np.array([[roll], [pitch], [wrap_pi(yaw)], [bias[0]], [bias[1]], [bias[2]]]
+                                  + [[0.0]] * (self.n - 6), dtype=float)
+        p_bias = (cfg.att_p0_bias_deg_s * DEG) ** 2
+        self._filter.P = np.diag([sigma_tilt ** 2, sigma_tilt ** 2, sigma_yaw ** 2, p_bias, p_bias, p_bias]
+                                 + [cfg.att_p0_wind_m_s ** 2] * (self.n - 6))
+        self.initialized = True
+        self.heading_initialized = True
+        self.revision += 1
 
     @property
     def wind_ne(self) -> Optional[tuple]:

@@ -54,6 +54,10 @@ EKF_CHANNELS = (
 )
 
 
+#: the pre-filter's output belongs to this IMU sample when within this of its time, s
+FILTERED_MATCH_S = 0.1
+
+
 def _finite(values) -> bool:
     try:
         return all(math.isfinite(v) for v in values)
@@ -83,7 +87,8 @@ class EkfComponent(Component):
         self._speed_history = deque()
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0,
-                         "out_of_order": 0}
+                         "out_of_order": 0, "long_gap_reinit": 0}
+        self.last_reinit: Optional[dict] = None
 
     # ------------------------------------------------------------------ core
     def observe(self, sample: Sample, cache: SensorCache) -> None:
@@ -139,7 +144,8 @@ class EkfComponent(Component):
             sigma = tuple(math.sqrt(max(float(P[i, i]), 0.0)) for i in range(3))
         counters = dict(self.counters)
         counters.update(accel_updates=att.accel_updates, heading_updates=att.heading_updates,
-                        stale_accel=att.stale_accel)
+                        stale_accel=att.stale_accel, gravity_updates=att.gravity_updates,
+                        gravity_rejected=att.gravity_rejected)
         return {
             "time_s": att.time_s,
             "delayed_time_s": att.delayed_time_s,
@@ -147,14 +153,27 @@ class EkfComponent(Component):
             "accel_aiding": att.accel_aiding,
             "dynamics_reason": att.detector.reason,
             "heading_initialized": att.ekf.heading_initialized,
+            "init_source": att.init_source,
             "attitude_sigma_rad": sigma,
             "gnss_outage": outage,
             "gnss_deviation_m": self.validator.last_deviation_m,
             "innovations": innovations,
             "counters": counters,
+            "last_reinit": self.last_reinit,
         }
 
     # ------------------------------------------------------------------- IMU
+    def _reinit(self, t: float, dt: float) -> None:
+        """Re-initialise after a gap longer than ``max_dt_s`` (or a backstep), said
+        in the output: counted and kept as ``last_reinit`` in the diagnostics."""
+        was = self.attitude.initialized
+        self._reset()
+        if dt > 0.0:
+            self.counters["long_gap_reinit"] += 1
+        self.last_reinit = {"time_s": t, "gap_s": dt, "was_initialized": was,
+                            "reason": (f"IMU gap {dt:.2f} s > max_dt_s {self.config.max_dt_s:g} s"
+                                       if dt > 0.0 else f"clock went back {-dt:.2f} s")}
+
     def _reset(self) -> None:
         self.attitude.reset()
         self.position.initialized = False
@@ -178,14 +197,14 @@ class EkfComponent(Component):
             dt = 0.0
         else:
             dt = t - last
-            if dt > self.config.reset_gap_s or dt < -self.config.reset_gap_s:
-                self._reset()  # a long gap, or the clock went back (reboot)
+            if dt > self.config.max_dt_s or dt < -self.config.reset_gap_s:
+                # a gap too long to integrate, or the clock went back (reboot)
+                self._reinit(t, dt)
                 dt = 0.0
             elif dt <= 0.0:
                 self.counters["out_of_order"] += 1  # duplicate or slightly late: skip
                 return
         self._last_imu_s = t
-        dt = min(dt, self.config.max_dt_s)
         if not self._usable["gyro"]:
             if self.attitude.initialized:
                 self._reset()
@@ -193,14 +212,15 @@ class EkfComponent(Component):
             return
         accel, delay = raw_accel, 0.0
         filtered = cache.filtered_imu
-        if filtered is not None and abs(filtered.time_s - t) <= self.config.max_dt_s:
+        if filtered is not None and abs(filtered.time_s - t) <= FILTERED_MATCH_S:
             if _finite(filtered.specific_force_m_s2) and math.isfinite(filtered.accel_delay_s):
                 accel, delay = filtered.specific_force_m_s2, filtered.accel_delay_s
         was_init = self.attitude.initialized
         vb = (self._velocity_body(t)
               if self.config.centripetal_compensation and self.attitude.will_step(dt) else None)
         self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
-                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0)
+                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0,
+                           raw_accel=raw_accel)
         if not was_init:
             return
         pos = self.position
@@ -313,6 +333,8 @@ class EkfComponent(Component):
             hist.append((gps.time_s, math.sqrt(v3[0] ** 2 + v3[1] ** 2 + v3[2] ** 2)))
             while gps.time_s - hist[0][0] > 1.0:
                 hist.popleft()
+        if vel is not None:
+            att.gnss_velocity(gps.time_s, vel, gps.speed_acc_m_s)
         if vel is not None and att.initialized:
             speed = math.hypot(vel[0], vel[1])  # eq. (19)
             if speed > self.config.heading_min_speed_m_s:

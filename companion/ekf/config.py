@@ -50,6 +50,25 @@ class EkfConfig:
     att_p0_wind_m_s: float = 10.0
     #: the velocity may correct ψ and b_gz only once the wind's 1-σ is below this, m/s
     att_wind_release_m_s: float = 0.5
+    #: aid roll/pitch (and yaw) with the GNSS velocity increment and the specific
+    #: force integrated over the same interval (companion/ekf/gnss_gravity.py, issue
+    #: 13): the gravity direction in any manoeuvre, no airspeed needed. Off = the
+    #: thesis's accelerometer aiding only while the dynamics detector allows it.
+    att_gnss_gravity: bool = True
+    #: its accelerometer share (bias, scale, integration noise), m/s², body frame
+    att_gnss_gravity_r_accel_m_s2: float = 0.15
+    #: GNSS velocity noise per axis when the fix reports no speed accuracy, m/s
+    gnss_r_vel_m_s: float = 0.15
+    #: where the receiver gives no vertical velocity (GPS_RAW_INT) Δv_D is taken as
+    #: 0 with this noise on w_D, m/s²
+    att_gnss_gravity_r_vertical_m_s2: float = 1.5
+    #: updates with a normalised innovation above this are rejected (χ²₃, 0.999)
+    att_gnss_gravity_gate_nis: float = 16.3
+    #: before the first steady window, start from the GNSS gravity direction and the
+    #: ground velocity (TRIAD, within a second of IMU + GNSS) rather than wait
+    init_from_gnss: bool = True
+    #: 1-σ given to that start's yaw (sideslip/crab between body x and the track), deg
+    init_gnss_yaw_sigma_deg: float = 15.0
     #: let the GNSS heading correct roll, pitch and the x/y gyro bias through the
     #: cross-covariance (plain EKF). Off by default: course over ground is heading
     #: plus crab angle (the thesis's own caveat under eq. 19), a bias that must not
@@ -135,9 +154,21 @@ class EkfConfig:
     gyro_trapezoidal: bool = True
     #: rate of the position/velocity EKF steps, Hz (mean specific force and rate)
     position_rate_hz: float = 25.0
-    #: dt between IMU samples is clamped to this, s
-    max_dt_s: float = 0.1
-    #: an IMU gap longer than this resets the filters, s
+    #: longest IMU interval integrated, s. Every interval up to this is integrated
+    #: in full (sub-steps below); a longer gap re-initialises the filters, counted
+    #: as ``long_gap_reinit`` with ``last_reinit`` in the diagnostics. Until issue 13
+    #: each step was *clamped* to 0.1 s, so a 2.5 Hz IMU integrated 0.1 s of every
+    #: 0.4 s. 1 s: with a linearly interpolated rate the angle error of one interval
+    #: grows as dt³·|ω̈|/12 (docs/ekf.md), 2.5× the 0.4 s of 2.5 Hz telemetry.
+    max_dt_s: float = 1.0
+    #: long intervals are integrated in sub-steps of at most this, s, with the rate
+    #: interpolated linearly between the two samples (gyro_trapezoidal)
+    max_substep_s: float = 0.02
+    #: scale of the interpolation process noise (|Δω|·dt)²/12 added per IMU interval
+    #: (1 = the uniform-change model of DelayedAttitudeEstimator.step; 0 = off)
+    att_q_interp_scale: float = 1.0
+    #: the clock going back by more than this resets the filters (a reboot), s;
+    #: smaller backsteps are skipped as out of order
     reset_gap_s: float = 1.0
     #: accelerometer delays above this are clamped (ring-buffer length), s
     max_delay_s: float = 1.0
@@ -149,7 +180,9 @@ class EkfConfig:
                     "att_p0_angle_deg", "att_p0_bias_deg_s", "dyn_window_s",
                     "gnss_r_pos_m", "gnss_r_alt_m", "gnss_r_vel_down_m_s",
                     "perfect_measurement_r_m_s", "gnss_validation_window_s",
-                    "gnss_validation_threshold_m", "max_dt_s", "reset_gap_s",
+                    "gnss_validation_threshold_m", "max_dt_s", "max_substep_s", "reset_gap_s", "gnss_r_vel_m_s",
+                    "att_gnss_gravity_r_accel_m_s2", "att_gnss_gravity_r_vertical_m_s2",
+                    "init_gnss_yaw_sigma_deg",
                     "att_r_airspeed_m_s", "att_p0_wind_m_s", "att_wind_release_m_s")
         for name in positive:
             if not getattr(self, name) > 0.0:

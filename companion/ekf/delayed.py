@@ -36,18 +36,21 @@ from typing import Deque, List, Optional, Sequence, Tuple
 from .attitude import AttitudeEkf, Innovation
 from .config import EkfConfig
 from .dynamics import DynamicsDetector
+from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
 from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_normalize)
 
 
 class _Entry:
-    __slots__ = ("time_s", "gyro", "dt", "q_raw")
+    __slots__ = ("time_s", "gyro", "dt", "q_raw", "q_extra")
 
-    def __init__(self, time_s: float, gyro: Tuple[float, float, float], dt: float, q_raw: Quat):
+    def __init__(self, time_s: float, gyro: Tuple[float, float, float], dt: float, q_raw: Quat,
+                 q_extra: float = 0.0):
         self.time_s = time_s
         self.gyro = gyro
         self.dt = dt
         self.q_raw = q_raw
+        self.q_extra = q_extra
 
 
 class DelayedAttitudeEstimator:
@@ -60,6 +63,9 @@ class DelayedAttitudeEstimator:
         self.config = config
         self.ekf = AttitudeEkf(config)
         self.detector = DynamicsDetector(config)
+        self._gravity = (GnssGravity(config.gnss_r_vel_m_s, config.att_gnss_gravity_r_vertical_m_s2,
+                                     config.gnss_delay_s)
+                         if config.att_gnss_gravity or config.init_from_gnss else None)
         self._period = 1.0 / config.filter_rate_hz if config.filter_rate_hz > 0 else 0.0
         self.reset()
 
@@ -79,7 +85,17 @@ class DelayedAttitudeEstimator:
         self.stale_accel = 0
         self._pending_gyro_dt = [0.0, 0.0, 0.0]
         self._pending_dt = 0.0
+        self._pending_q = 0.0
+        self._last_span = 0.0
         self._last_gyro = None
+        self._last_f = None
+        self._accel_usable = True
+        self.gravity_updates = 0
+        self.gravity_rejected = 0
+        #: how the current run of the filter started: "accel" (steady window) or "gnss"
+        self.init_source: Optional[str] = None
+        if self._gravity is not None:
+            self._gravity.reset()
         self._attitude_cache = None
         self._cum_times: List[float] = []
         self._cum_values: List[Tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
@@ -97,11 +113,14 @@ class DelayedAttitudeEstimator:
              accel: Optional[Sequence[float]], accel_delay_s: float,
              accel_usable: bool = True,
              velocity_body: Optional[Sequence[float]] = None,
-             speed_rate_m_s2: float = 0.0) -> None:
+             speed_rate_m_s2: float = 0.0,
+             raw_accel: Optional[Sequence[float]] = None) -> None:
         """One primary-IMU sample.
 
         ``gyro`` is the current (undelayed) rate; ``accel`` the specific force that
         was valid at ``time_s - accel_delay_s`` (the pre-filter output), or None;
+        ``raw_accel`` the current, unfiltered one (for the GNSS-gravity integral;
+        defaults to ``accel`` when the delay is 0);
         ``velocity_body`` (m/s, body) and ``speed_rate_m_s2`` (dV/dt along the
         velocity) drive the optional kinematic compensation
         (``EkfConfig.centripetal_compensation``). With a delay τ > 0 the ω of the
@@ -113,57 +132,60 @@ class DelayedAttitudeEstimator:
         gyro = (float(gyro[0]), float(gyro[1]), float(gyro[2]))
         delay = min(max(accel_delay_s, 0.0), self.config.max_delay_s)
         self.delay_s = delay
-        if not self.ekf.initialized:
-            if accel is None or not self._ready_to_initialize(time_s, gyro, accel):
-                return
-            self.ekf.initialize(accel)
-            self.detector.reset()
-            self._q_raw = (1.0, 0.0, 0.0, 0.0)
-            self._buffer.clear()
-            self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
-            self.delayed_time_s = time_s
+        self._accel_usable = accel_usable
+        if raw_accel is None and delay <= 0.0:
+            raw_accel = accel
+        last = self._last_gyro if self._last_gyro is not None else gyro
+        last_f = self._last_f if self._last_f is not None else raw_accel
+        self._last_gyro = gyro
+        self._last_f = raw_accel
+        initialized = self.ekf.initialized
+        # Long intervals (low-rate telemetry) are integrated in sub-steps of at most
+        # max_substep_s with the rate interpolated linearly between the two samples
+        # (gyro_trapezoidal; else held at the current sample): the trapezoidal rule
+        # per sub-step, and the EKF covariance is propagated through every sub-step,
+        # so Q grows with the true interval (docs/ekf.md "Long IMU intervals").
+        n = max(1, int(math.ceil(dt / self.config.max_substep_s - 1e-9))) if dt > 0.0 else 1
+        h = dt / n
+        t_start = time_s - dt
+        # The rate's path between two samples is unknown: if its change Δω happens
+        # anywhere in the interval (uniformly), the integrated angle error of the
+        # linear interpolation has RMS |Δω|·dt/√12 — process noise of this step,
+        # negligible at high rates, dominant at 2.5 Hz (the σ must say so)
+        dw2 = sum((gyro[i] - last[i]) ** 2 for i in range(3))
+        q_interp = self.config.att_q_interp_scale * dw2 * dt * dt / 12.0 / n
+        stepped = False
+        for k in range(n):
+            if self.config.gyro_trapezoidal:
+                w = (k + 0.5) / n
+                g = (last[0] + w * (gyro[0] - last[0]), last[1] + w * (gyro[1] - last[1]),
+                     last[2] + w * (gyro[2] - last[2]))
+            else:
+                g = gyro
+            t_k = time_s if k == n - 1 else t_start + (k + 1) * h
+            if initialized:
+                stepped |= self._propagate(t_k, h, g, q_interp)
+            elif h > 0.0:  # before the start: the free gyro quaternion only (b = 0)
+                self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
+                    g[0] * h, g[1] * h, g[2] * h)))
+            if self._gravity is not None and raw_accel is not None and last_f is not None:
+                wf = (k + 1) / n
+                f = tuple(last_f[i] + wf * (raw_accel[i] - last_f[i]) for i in range(3))
+                self._gravity.add_imu(t_k, h, f, self._q_raw)
+        if not initialized:
             self.time_s = time_s
-            self._last_gyro = gyro
-            self._cum_times = [time_s]
-            self._cum_values = [(0.0, 0.0, 0.0)]
+            self._try_initialize(time_s, gyro, accel)
             return
-        if self.config.gyro_trapezoidal and self._last_gyro is not None:
-            last = self._last_gyro
-            self._last_gyro = gyro
-            gyro = (0.5 * (gyro[0] + last[0]), 0.5 * (gyro[1] + last[1]), 0.5 * (gyro[2] + last[2]))
-        else:
-            self._last_gyro = gyro
-        # real-time propagation with the fed-forward bias (Fig. 8.1), every sample
-        b = self.ekf.bias
-        self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
-            (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt, (gyro[2] - b[2]) * dt)))
-        self.time_s = time_s
-        c = self._cum_values[-1]
-        self._cum_times.append(time_s)
-        self._cum_values.append((c[0] + gyro[0] * dt, c[1] + gyro[1] * dt, c[2] + gyro[2] * dt))
-        if len(self._cum_times) > 4096:
-            keep = bisect.bisect_left(self._cum_times, time_s - 2.0 * self.config.max_delay_s - 0.5)
-            del self._cum_times[:keep]
-            del self._cum_values[:keep]
-        # pre-integrate fast IMUs down to filter_rate_hz (mean rate over the interval)
-        pg = self._pending_gyro_dt
-        pg[0] += gyro[0] * dt
-        pg[1] += gyro[1] * dt
-        pg[2] += gyro[2] * dt
-        self._pending_dt += dt
-        if self._pending_dt < self._period * 0.999 or self._pending_dt <= 0.0:
+        if not stepped:
+            self._fuse_gnss_gravity()
             return
-        span = self._pending_dt
-        mean_gyro = (pg[0] / span, pg[1] / span, pg[2] / span)
-        self._pending_gyro_dt = [0.0, 0.0, 0.0]
-        self._pending_dt = 0.0
-        self._buffer.append(_Entry(time_s, mean_gyro, span, self._q_raw))
+        span = self._last_span
         # advance the delayed estimator to t - τ with equally delayed gyro (eq. 8.1-8.2)
         target = time_s - delay
         while len(self._buffer) > 1 and self._buffer[1].time_s <= target + self.TIME_EPS:
             self._buffer.popleft()
             entry = self._buffer[0]
-            self.ekf.predict(entry.gyro, entry.dt)
+            self.ekf.predict(entry.gyro, entry.dt, entry.q_extra)
             self.delayed_time_s = entry.time_s
             self._feed_detector_gyro(entry)
             self._fuse_headings()
@@ -173,6 +195,7 @@ class DelayedAttitudeEstimator:
             accel_time = time_s - delay
             if accel_time < self.delayed_time_s - max(span, self.TIME_EPS) * 1.5:
                 self.stale_accel += 1  # the delay shrank: sample older than the state
+                self._fuse_gnss_gravity()
                 return
             fx, fy, fz = accel
             if velocity_body is not None and self.config.centripetal_compensation:
@@ -197,6 +220,98 @@ class DelayedAttitudeEstimator:
                 if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
                     self.accel_updates += 1
                     self.accel_aiding = True
+        self._fuse_gnss_gravity()
+
+    def _propagate(self, time_s: float, dt: float, gyro, q_extra: float = 0.0) -> bool:
+        """Real-time propagation over one (sub-)step with the mean rate ``gyro``;
+        True when a decimated EKF step was queued (``filter_rate_hz``)."""
+        b = self.ekf.bias
+        self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
+            (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt, (gyro[2] - b[2]) * dt)))
+        self.time_s = time_s
+        c = self._cum_values[-1]
+        self._cum_times.append(time_s)
+        self._cum_values.append((c[0] + gyro[0] * dt, c[1] + gyro[1] * dt, c[2] + gyro[2] * dt))
+        if len(self._cum_times) > 4096:
+            keep = bisect.bisect_left(self._cum_times, time_s - 2.0 * self.config.max_delay_s - 0.5)
+            del self._cum_times[:keep]
+            del self._cum_values[:keep]
+        # pre-integrate fast IMUs down to filter_rate_hz (mean rate over the interval)
+        pg = self._pending_gyro_dt
+        pg[0] += gyro[0] * dt
+        pg[1] += gyro[1] * dt
+        pg[2] += gyro[2] * dt
+        self._pending_dt += dt
+        self._pending_q += q_extra
+        if self._pending_dt < self._period * 0.999 or self._pending_dt <= 0.0:
+            return False
+        span = self._pending_dt
+        mean_gyro = (pg[0] / span, pg[1] / span, pg[2] / span)
+        self._pending_gyro_dt = [0.0, 0.0, 0.0]
+        self._pending_dt = 0.0
+        self._buffer.append(_Entry(time_s, mean_gyro, span, self._q_raw, self._pending_q))
+        self._pending_q = 0.0
+        self._last_span = span
+        return True
+
+    def gnss_velocity(self, time_s: float, vel_ned, sigma_v: Optional[float] = None) -> None:
+        """A GNSS velocity (NED, v_D may be None) for the gravity aiding and the start."""
+        if self._gravity is not None:
+            self._gravity.add_velocity(time_s, vel_ned, sigma_v)
+
+    def _start(self, time_s: float, gyro) -> None:
+        self.detector.reset()
+        self._buffer.clear()
+        self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
+        self.delayed_time_s = time_s
+        self.time_s = time_s
+        self._cum_times = [time_s]
+        self._cum_values = [(0.0, 0.0, 0.0)]
+        self._pending_gyro_dt = [0.0, 0.0, 0.0]
+        self._pending_dt = 0.0
+        self._pending_q = 0.0
+
+    def _try_initialize(self, time_s: float, gyro, accel) -> None:
+        """Start on the first steady accelerometer window (thesis) or, sooner, on
+        the GNSS gravity direction + ground velocity (TRIAD, issue 13)."""
+        if accel is not None and self._ready_to_initialize(time_s, gyro, accel):
+            self.ekf.initialize(accel)
+            self._start(time_s, gyro)
+            self.init_source = "accel"
+            return
+        if self._gravity is None:
+            return
+        for inc in self._gravity.increments(time_s):
+            if (not self.config.init_from_gnss
+                    or math.hypot(inc.velocity[0], inc.velocity[1]) <= self.config.heading_min_speed_m_s):
+                continue  # eq. (19): the track gives no heading below 3 m/s
+            att = triad(quat_rotate_inverse(self._q_raw, inc.f_raw), inc.w_ned, inc.velocity)
+            if att is None:
+                continue
+            g = math.sqrt(sum(v * v for v in inc.w_ned))
+            var = float(inc.cov_ned[0, 0]) + self.config.att_gnss_gravity_r_accel_m_s2 ** 2
+            sigma_tilt = max(math.sqrt(var) / g, self.config.att_q_angle_deg * math.pi / 180.0)
+            self.ekf.set_attitude(*att, sigma_tilt, math.radians(self.config.init_gnss_yaw_sigma_deg))
+            self._start(time_s, gyro)
+            self.init_source = "gnss"
+            return
+
+    def _fuse_gnss_gravity(self) -> None:
+        """Fuse the GNSS intervals the IMU integral now covers (eq. 2 of gnss_gravity)."""
+        if self._gravity is None:
+            return
+        increments = self._gravity.increments(self.time_s)
+        if not (increments and self.config.att_gnss_gravity and self._accel_usable
+                and self.ekf.initialized and self._buffer):
+            return
+        q_del = self._buffer[0].q_raw
+        for inc in increments:
+            f_body = quat_rotate_inverse(q_del, inc.f_raw)
+            if self.ekf.update_gnss_gravity(f_body, inc.w_ned, inc.cov_ned, self.delayed_time_s,
+                                            self.config.att_gnss_gravity_gate_nis) is None:
+                self.gravity_rejected += 1
+            else:
+                self.gravity_updates += 1
 
     def heading(self, time_s: float, heading_rad: float, air=None) -> None:
         """A GNSS-velocity heading (eq. 18) valid at ``time_s``; fused once the
@@ -242,6 +357,8 @@ class DelayedAttitudeEstimator:
             out.append(("accel", self.ekf.last_accel))
         if self.ekf.last_heading is not None:
             out.append(("heading", self.ekf.last_heading))
+        if self.ekf.last_gravity is not None:
+            out.append(("gnss_gravity", self.ekf.last_gravity))
         return out
 
     # --------------------------------------------------------------- helpers
