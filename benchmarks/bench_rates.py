@@ -232,21 +232,22 @@ def sigma_table(pool: dict) -> dict:
 
 
 # ------------------------------------------------------------------- parts
-def real_flights(out_dir: Path):
+def real_flights(out_dir: Path, real_dir: Path = REAL_DIR):
     flights = []
-    if ALFA_10HZ.exists():
-        flights.append(("alfa_10hz", ALFA_10HZ, 10.0))
+    alfa_10hz = real_dir / ALFA_10HZ.name
+    if alfa_10hz.exists():
+        flights.append(("alfa_10hz", alfa_10hz, 10.0))
         for rate in (5.0, 2.5):
-            dst = decimate_tlog(ALFA_10HZ, out_dir / f"alfa_10hz_to_{rate:g}hz.tlog", rate)
+            dst = decimate_tlog(alfa_10hz, out_dir / f"alfa_10hz_to_{rate:g}hz.tlog", rate)
             flights.append((f"alfa_10hz_to_{rate:g}hz", dst, rate))
-    for path in sorted(ALFA_2HZ.glob("*.tlog")):
+    for path in sorted((real_dir / ALFA_2HZ.name).glob("*.tlog")):
         flights.append((path.stem, path, 2.5))
     return flights
 
 
-def bench_real(out_dir: Path, config, pool: dict) -> dict:
+def bench_real(out_dir: Path, config, pool: dict, real_dir: Path = REAL_DIR) -> dict:
     results = {}
-    for name, path, rate in real_flights(out_dir):
+    for name, path, rate in real_flights(out_dir, real_dir):
         t0, t1 = flight_span_s(path)
         loss = round(0.3 * (t1 - t0), 1)
         cols = drive(path, out_dir / f"real_{name}", [f"ahrs:loss@{loss}"], config)
@@ -337,6 +338,7 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="keep logs and outputs here")
     ap.add_argument("--only", default="real,sim", help="comma list: real,sim")
     ap.add_argument("--config", default=None, help="a companion config file (TOML)")
+    ap.add_argument("--real-dir", default=str(REAL_DIR), help="the real logs (shared/data/real)")
     args = ap.parse_args(argv)
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_rates_"))
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -346,7 +348,9 @@ def main(argv=None):
     if "real" in parts:
         t0 = time.perf_counter()
         pool = defaultdict(list)
-        report["real"] = bench_real(out_dir, config, pool)
+        report["real"] = bench_real(out_dir, config, pool, Path(args.real_dir))
+        if not report["real"]:
+            raise SystemExit(f"no real logs found in {args.real_dir}")
         report["sigma_real_vs_recorded"] = sigma_table(pool)
         report["real_wall_s"] = round(time.perf_counter() - t0, 1)
     if "sim" in parts:

@@ -322,6 +322,9 @@ class AttitudeEkf:
         if gate_nis > 0.0 and nis > gate_nis:
             return None
         K = f.P @ H.T @ SI
+        if not self.config.att_gnss_gravity_aids_yaw:
+            K[2, :] = 0.0  # ψ and b_gz stay with the heading measurement (Joseph form)
+            K[5, :] = 0.0
         f.x = f.x + K @ y
         I_KH = np.eye(self.n) - K @ H
         f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T

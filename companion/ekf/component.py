@@ -141,7 +141,10 @@ class EkfComponent(Component):
         sigma = None
         if att.initialized:
             P = att.ekf.P
-            sigma = tuple(math.sqrt(max(float(P[i, i]), 0.0)) for i in range(3))
+            var = [max(float(P[i, i]), 0.0) for i in range(3)]
+            if not self.config.att_wind_states:  # crab bias of eq. (18), see config
+                var[2] += math.radians(self.config.att_yaw_consider_sigma_deg) ** 2
+            sigma = tuple(math.sqrt(v) for v in var)
         counters = dict(self.counters)
         counters.update(accel_updates=att.accel_updates, heading_updates=att.heading_updates,
                         stale_accel=att.stale_accel, gravity_updates=att.gravity_updates,

@@ -55,6 +55,10 @@ class EkfConfig:
     #: 13): the gravity direction in any manoeuvre, no airspeed needed. Off = the
     #: thesis's accelerometer aiding only while the dynamics detector allows it.
     att_gnss_gravity: bool = True
+    #: let that measurement correct ψ and b_gz too (the horizontal acceleration in
+    #: a turn makes yaw observable, free of the crab angle). Off: measured worse on
+    #: the real 10 Hz log (EKF heading 6.3 → 7.0°, roll/pitch ±0.05°), docs/ekf.md
+    att_gnss_gravity_aids_yaw: bool = False
     #: its accelerometer share (bias, scale, integration noise), m/s², body frame
     att_gnss_gravity_r_accel_m_s2: float = 0.15
     #: GNSS velocity noise per axis when the fix reports no speed accuracy, m/s
@@ -69,6 +73,11 @@ class EkfConfig:
     init_from_gnss: bool = True
     #: 1-σ given to that start's yaw (sideslip/crab between body x and the track), deg
     init_gnss_yaw_sigma_deg: float = 15.0
+    #: the GNSS course differs from the heading by the crab angle, a slowly varying
+    #: bias the filter does not estimate (eq. 18 takes it as white noise, so P_ψ
+    #: shrinks below it); this 1-σ is added in quadrature to the *reported* yaw σ
+    #: (``attitude_sigma_rad``; a consider term, the filter is unchanged), deg
+    att_yaw_consider_sigma_deg: float = 5.0
     #: let the GNSS heading correct roll, pitch and the x/y gyro bias through the
     #: cross-covariance (plain EKF). Off by default: course over ground is heading
     #: plus crab angle (the thesis's own caveat under eq. 19), a bias that must not
