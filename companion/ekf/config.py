@@ -172,7 +172,7 @@ class EkfConfig:
     max_dt_s: float = 1.0
     #: long intervals are integrated in sub-steps of at most this, s, with the rate
     #: interpolated linearly between the two samples (gyro_trapezoidal)
-    max_substep_s: float = 0.02
+    max_substep_s: float = 0.05
     #: scale of the interpolation process noise (|Δω|·dt)²/12 added per IMU interval
     #: (1 = the uniform-change model of DelayedAttitudeEstimator.step; 0 = off)
     att_q_interp_scale: float = 1.0

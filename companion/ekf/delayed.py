@@ -153,7 +153,10 @@ class DelayedAttitudeEstimator:
         # linear interpolation has RMS |Δω|·dt/√12 — process noise of this step,
         # negligible at high rates, dominant at 2.5 Hz (the σ must say so)
         dw2 = sum((gyro[i] - last[i]) ** 2 for i in range(3))
-        q_interp = self.config.att_q_interp_scale * dw2 * dt * dt / 12.0 / n
+        # (only for intervals that are sub-stepped: at faster rates the path is
+        # sampled and A.2's white process noise covers it; a single large Δω there
+        # is a glitch or noise, not an unknown path)
+        q_interp = self.config.att_q_interp_scale * dw2 * dt * dt / 12.0 / n if n > 1 else 0.0
         stepped = False
         for k in range(n):
             if self.config.gyro_trapezoidal:
