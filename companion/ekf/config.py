@@ -59,6 +59,9 @@ class EkfConfig:
     #: a turn makes yaw observable, free of the crab angle). Off: measured worse on
     #: the real 10 Hz log (EKF heading 6.3 → 7.0°, roll/pitch ±0.05°), docs/ekf.md
     att_gnss_gravity_aids_yaw: bool = False
+    #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
+    #: (< 1 s); off: the detector-gated accelerometer aids only without them
+    accel_aiding_with_gnss_gravity: bool = False
     #: its accelerometer share (bias, scale, integration noise), m/s², body frame
     att_gnss_gravity_r_accel_m_s2: float = 0.15
     #: GNSS velocity noise per axis when the fix reports no speed accuracy, m/s

@@ -219,6 +219,9 @@ class DelayedAttitudeEstimator:
                 accel = (fx, fy, fz)
             self.detector.update_accel(self.delayed_time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
             steady = self.detector.evaluate(self.delayed_time_s)
+            if (steady and accel_usable and not self.config.accel_aiding_with_gnss_gravity
+                    and self._gravity_fresh()):
+                steady = False  # the GNSS gravity measurement carries this information
             if steady and accel_usable:
                 if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
                     self.accel_updates += 1
@@ -298,6 +301,10 @@ class DelayedAttitudeEstimator:
             self._start(time_s, gyro)
             self.init_source = "gnss"
             return
+
+    def _gravity_fresh(self) -> bool:
+        last = self.ekf.last_gravity
+        return last is not None and self.delayed_time_s - last.time_s < 1.0
 
     def _fuse_gnss_gravity(self) -> None:
         """Fuse the GNSS intervals the IMU integral now covers (eq. 2 of gnss_gravity)."""
