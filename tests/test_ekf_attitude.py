@@ -94,10 +94,16 @@ def test_ungated_turn_would_be_wrong():
     segs = [Segment(30.0, speed_m_s=25.0), Segment(40.0, turn_rate_deg_s=12.0, speed_m_s=25.0)]
     flight = simulate_flight(segs, imu_rate_hz=25.0, seed=3)
     cfg = EkfConfig(centripetal_compensation=False, dyn_accel_threshold_g=10.0,
-                    dyn_gyro_threshold_deg_s=1000.0, dyn_heading_rate_threshold_deg_s=1000.0)
+                    dyn_gyro_threshold_deg_s=1000.0, dyn_heading_rate_threshold_deg_s=1000.0,
+                    att_gnss_gravity=False)  # the thesis's accelerometer path alone
     run = run_component(flight.samples, config=cfg)
     in_turn = (run.t > 45.0) & (run.t < 70.0)
     assert rms(_err_deg(run, flight, "roll", in_turn)) > 5.0
+    # with the GNSS-gravity measurement (issue 13) the same ungated turn stays right
+    run = run_component(flight.samples, config=EkfConfig(
+        centripetal_compensation=False, dyn_accel_threshold_g=10.0,
+        dyn_gyro_threshold_deg_s=1000.0, dyn_heading_rate_threshold_deg_s=1000.0))
+    assert rms(_err_deg(run, flight, "roll", in_turn)) < 1.0
 
 
 def test_compensated_turn_can_aid():

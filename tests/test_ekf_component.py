@@ -69,7 +69,8 @@ def test_core_run_writes_channels_and_diagnostics(flight):
     assert any(s.values["ekf_accel_aiding"] == 1.0 for s in snaps)
     assert abs(last.values["ekf_gyro_bias_x"] - 0.01) < 0.002
     diag = last.diagnostics["ekf"]
-    for name in ("accel", "heading", "gnss_pos"):
+    # eq. (17) yields to the GNSS-gravity measurement while it is fresh (issue 13)
+    for name in ("gnss_gravity", "heading", "gnss_pos"):
         inn = diag["innovations"][name]
         assert inn["nis"] >= 0.0 and len(inn["innovation"]) == inn["dof"]
     assert diag["counters"]["gnss_accepted"] > 100

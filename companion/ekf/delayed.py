@@ -221,7 +221,10 @@ class DelayedAttitudeEstimator:
             steady = self.detector.evaluate(self.delayed_time_s)
             if (steady and accel_usable and not self.config.accel_aiding_with_gnss_gravity
                     and self._gravity_fresh()):
-                steady = False  # the GNSS gravity measurement carries this information
+                # the GNSS-gravity measurement carries this information (and more):
+                # the accelerometer aids through it; eq. (17) would count it twice
+                self.accel_aiding = True
+                steady = False
             if steady and accel_usable:
                 if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
                     self.accel_updates += 1
