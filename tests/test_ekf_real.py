@@ -1,8 +1,9 @@
 """The real ArduPlane log (ALFA carbonZ, 10 Hz RAW_IMU) through the whole replay:
 the independent AHRS must track the autopilot's recorded ATTITUDE.
 
-Measured with the defaults (docs/ekf.md): roll RMS 5.3°, pitch 3.6°, yaw 6.2°,
-available 94 % of the epochs (it starts at the first 0.5 s steady window). The
+Measured with the defaults (docs/ekf.md): roll RMS 1.7°, pitch 1.8°, yaw 6.2° over
+the whole flight since issue 13 (GNSS-gravity aiding, start within 0.3 s; before:
+5.3 / 3.6 / 6.2°, available 94 % of the epochs from the first steady window). The
 flight is aggressive (roll rates to 117°/s sampled at 10 Hz, the accelerometer
 may aid in only ~3 % of it), so the bounds are loose but far below what gyro
 integration alone or a wrongly signed/timed filter gives (tens of degrees).
@@ -37,8 +38,8 @@ def test_ekf_attitude_close_to_recorded_attitude(replayed):
     scores = summary["estimators"]
     roll, pitch, yaw = scores["ekf_roll_deg"], scores["ekf_pitch_deg"], scores["ekf_yaw_deg"]
     assert roll["availability"] > 0.9 and pitch["availability"] > 0.9
-    assert roll["rms_deg"] < 7.0, roll
-    assert pitch["rms_deg"] < 5.0, pitch
+    assert roll["rms_deg"] < 3.0, roll
+    assert pitch["rms_deg"] < 3.0, pitch
     assert yaw["rms_deg"] < 9.0, yaw
     assert summary["component_errors"] == {}
 
