@@ -26,7 +26,9 @@ The pipeline is driven in-process (``companion.runner.SampleChain`` +
 σ in the diagnostics can be read; estimates.csv is written as by a replay.
 
 Usage: ``python3 benchmarks/bench_rates.py [--quick] [--out DIR] [--only real,sim]
-[--config FILE]``. ``--quick``: 2.5/10/50/250 Hz, no vibration variant, 120 s.
+[--config FILE] [--rates 10,50] [--turbulence calm,moderate]``. ``--quick``:
+2.5/10/50/250 Hz, no vibration variant, 120 s. Every simulated flight carries the
+scenario's scheduler and link jitter (``[telemetry] sample_jitter_s``, ``link_jitter_s``).
 """
 
 from __future__ import annotations
@@ -291,15 +293,18 @@ def sweep_scenario(rate: float, vibration: bool, turbulence: str = "moderate"):
                                sensors=dataclasses.replace(sc.sensors, vibration=vib))
 
 
-def bench_sim(out_dir: Path, config, quick: bool, pool: dict) -> dict:
-    rates = QUICK_RATES if quick else RATES
+def bench_sim(out_dir: Path, config, quick: bool, pool: dict, rates=None,
+              turbulences=("moderate",)) -> dict:
+    rates = rates or (QUICK_RATES if quick else RATES)
     duration = 120.0 if quick else 150.0
     loss = round(0.3 * duration, 1)
     results = {}
-    for vibration in ((False,) if quick else (False, True)):
+    cases = [(turb, vib) for turb in turbulences for vib in ((False,) if quick else (False, True))]
+    for turbulence, vibration in cases:
         for rate in rates:
-            label = f"{rate:g}hz" + ("_lowrpm_vib" if vibration else "")
-            res = simulate(sweep_scenario(rate, vibration), duration_s=duration, seed=7,
+            label = (f"{rate:g}hz" + ("_lowrpm_vib" if vibration else "")
+                     + ("" if turbulence == "moderate" else f"_{turbulence}"))
+            res = simulate(sweep_scenario(rate, vibration, turbulence), duration_s=duration, seed=7,
                            out_path=out_dir / f"sim_{label}.tlog")
             entry = {}
             for pre in (False, True):
@@ -339,6 +344,9 @@ def main(argv=None):
     ap.add_argument("--only", default="real,sim", help="comma list: real,sim")
     ap.add_argument("--config", default=None, help="a companion config file (TOML)")
     ap.add_argument("--real-dir", default=str(REAL_DIR), help="the real logs (shared/data/real)")
+    ap.add_argument("--rates", default=None, help="comma list of simulated IMU rates, Hz")
+    ap.add_argument("--turbulence", default="moderate",
+                    help="comma list of simulated turbulence levels (calm, light, moderate, severe)")
     args = ap.parse_args(argv)
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_rates_"))
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -356,7 +364,9 @@ def main(argv=None):
     if "sim" in parts:
         t0 = time.perf_counter()
         pool = defaultdict(list)
-        report["sim"] = bench_sim(out_dir, config, args.quick, pool)
+        rates = tuple(float(r) for r in args.rates.split(",")) if args.rates else None
+        report["sim"] = bench_sim(out_dir, config, args.quick, pool, rates,
+                                  tuple(args.turbulence.split(",")))
         report["sigma_sim_vs_truth"] = sigma_table(pool)
         report["sim_wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(report, indent=1))
