@@ -18,6 +18,7 @@ The magnetometer is not used by this estimator (the thesis's AHRS has none).
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from typing import Dict, Optional
@@ -53,6 +54,8 @@ EKF_CHANNELS = (
             None, "ekf_gout"),
 )
 
+
+log = logging.getLogger(__name__)
 
 #: the pre-filter's output belongs to this IMU sample when within this of its time, s
 FILTERED_MATCH_S = 0.1
@@ -176,6 +179,9 @@ class EkfComponent(Component):
         self.last_reinit = {"time_s": t, "gap_s": dt, "was_initialized": was,
                             "reason": (f"IMU gap {dt:.2f} s > max_dt_s {self.config.max_dt_s:g} s"
                                        if dt > 0.0 else f"clock went back {-dt:.2f} s")}
+        if dt > 0.0 and self.counters["long_gap_reinit"] == 1:
+            log.warning("ekf re-initialised at t=%.2f s: %s (further ones counted as "
+                        "long_gap_reinit)", t, self.last_reinit["reason"])
 
     def _reset(self) -> None:
         self.attitude.reset()
