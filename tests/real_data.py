@@ -16,6 +16,8 @@ REAL_DIR = Path(os.environ.get("COMPANION_REAL_DATA")
                 or Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real")
 ALFA_TLOG = REAL_DIR / "alfa_carbonZ_2018-07-18-15-53-31_engine_failure.tlog"
 PX4_ULG = REAL_DIR / "px4_auavx21_handheld_sample.ulg"
+#: ten real Carbon-Z flights at ~2.5 Hz IMU / 4 Hz GPS, no air data (README there)
+ALFA_2HZ_DIR = REAL_DIR / "alfa_2hz"
 
 
 def require(path: Path) -> Path:
