@@ -21,7 +21,7 @@ Prints one JSON document with
   (0.683 / 0.954 if honest), pooled over the real flights (vs the recorded
   attitude) and over the simulated flights (vs truth).
 
-The pipeline is driven in-process (``companion.runner.SampleChain`` +
+The pipeline is driven in-process (``companion.chain.SampleChain`` +
 ``companion.outputs.ReplayWriter``, i.e. what ``companion replay`` runs) so the
 σ in the diagnostics can be read; estimates.csv is written as by a replay.
 
@@ -53,7 +53,7 @@ sys.path.insert(0, str(ROOT))
 from companion.config import load_config  # noqa: E402
 from companion.inject import parse_injections  # noqa: E402
 from companion.outputs import ReplayWriter  # noqa: E402
-from companion.runner import SampleChain  # noqa: E402
+from companion.chain import SampleChain  # noqa: E402
 from companion.sim import load_scenario, simulate  # noqa: E402
 from companion.truth_scoring import score_against_truth  # noqa: E402
 

@@ -63,7 +63,7 @@ def test_first_estimate_with_sigma_within_seconds_on_a_30_s_real_flight(tmp_path
     from mavlink_bridge.decode import Decoder
     from mavlink_bridge.logs import open_log
 
-    from companion.runner import SampleChain
+    from companion.chain import SampleChain
     from companion.samples import GpsSample, ImuSample
 
     src = require(ALFA_2HZ_DIR / "alfa_no_failure__2018-09-11-14-41-38.tlog")
