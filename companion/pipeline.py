@@ -21,8 +21,13 @@ def build_components(config) -> List[Component]:
     components: List[Component] = []
     components.append(PrefilterComponent(config.prefilter))  # pre-filter, FIRST (issue 4)
     components.append(EkfComponent(config.ekf))  # independent AHRS (issue 6)
-    components.append(build_frontend(config))  # estimators + virtual-sensor frontend
-    components.append(HealthMonitor(config.health))  # sensor health, LAST (issue 7)
+    frontend = build_frontend(config)
+    components.append(frontend)  # estimators + virtual-sensor frontend
+    # the health monitor votes the estimators' attitudes against the AHRS and the EKF
+    # and must know which sensors each estimator reads (issue 17: passed in, not
+    # discovered by importing the estimators)
+    estimator_sensors = {e.name: tuple(e.sensors) for e in frontend.estimators}
+    components.append(HealthMonitor(config.health, estimator_sensors))  # sensor health, LAST (issue 7)
     return components
 
 

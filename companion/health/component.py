@@ -9,7 +9,7 @@ epoch (the core copies them), which is how a failed sensor stops being used.
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
@@ -17,13 +17,13 @@ from ..health_types import SENSORS, HealthEvent, HealthState, SensorHealth
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample
 from . import bitmask
 from .config import HealthConfig
-from .crosschecks import ESTIMATOR_SENSORS, CheckStatus, CrossChecks, CrossCheckSpecs
+from .crosschecks import CheckStatus, CrossChecks, CrossCheckSpecs
 from .geo import RHO0, local_ne, pressure_altitude_m
 from .residuals import ResidualSpec
 from .state import Finding, SensorStateMachine, StateTiming
 from .validators import (HARD_FLAGS, HIGH_NOISE, STALE, TIMEOUT, SignalValidator,
                          ValidatorSpec)
-from .voting import isolate
+from .voting import isolate_with_prior
 
 HEALTH_CHANNELS = (
     Channel("health_bitmask", "1", "2 bits per sensor (SENSORS order): 0 ok, 1 suspect, "
@@ -36,8 +36,6 @@ HEALTH_CHANNELS = (
             None, "hlth_conf"),
 )
 
-#: sources that are analytical estimates, not hardware (voting architecture C)
-ESTIMATE_SOURCES = frozenset({"ekf"} | set(ESTIMATOR_SENSORS))
 _AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
 
 
@@ -63,10 +61,16 @@ def _specs(c: HealthConfig) -> Dict[str, ValidatorSpec]:
 
 
 class HealthMonitor(Component):
+    """Sensor health verdicts from validators, cross-checks and voting (docs/health.md)."""
+
     name = "health"
     channels = HEALTH_CHANNELS
 
-    def __init__(self, config: Optional[HealthConfig] = None):
+    def __init__(self, config: Optional[HealthConfig] = None,
+                 estimator_sensors: Optional[Mapping[str, Tuple[str, ...]]] = None):
+        """``estimator_sensors``: ``{estimator name: sensors it reads}`` of the
+        analytical estimators in the pipeline (their roll/pitch/heading values are
+        voted against the AHRS and the EKF); none when the monitor runs alone."""
         self.config = c = config or HealthConfig()
         self.specs = _specs(c)
         self.validators: Dict[str, Dict[str, SignalValidator]] = {s: {} for s in SENSORS}
@@ -79,7 +83,10 @@ class HealthMonitor(Component):
             **{k: _with(getattr(d, k), rs) for k in ("gyro", "accel", "imu_pair", "airspeed",
                                                       "baro_alt", "baro_climb", "mag", "gps_vel",
                                                       "attitude")},
-            jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check))
+            jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check),
+            estimator_sensors)
+        #: sources that are analytical estimates, not hardware (voting architecture C)
+        self.estimate_sources = frozenset({"ekf"} | set(self.checks.estimator_sensors))
         self._gps_origin: Optional[Tuple[float, float]] = None
         self._mag_instance: Optional[int] = None
         self._ever_checked: set = set()
@@ -255,28 +262,14 @@ class HealthMonitor(Component):
         available = [n for n, st in checks.items() if st.available]
         if not active:
             return {"sensor": None, "reason": "all cross-checks consistent", "active": []}
-        groups = [active]
-        indirect = {n for n, src in residual_sources.items() if ESTIMATE_SOURCES & set(src)}
-        kw = dict(indirect=indirect, general=("imu",))
-        iso = isolate(residual_sources, active, available, ESTIMATE_SOURCES, **kw)
-        results = []
-        if iso.sensor is None:
-            # prior knowledge: residuals touching an already-doubted sensor stay its own
-            doubted = [s for s in SENSORS if self.machines[s].state in
-                       (HealthState.SUSPECT, HealthState.FAILED, HealthState.RECOVERING)]
-            rest = list(active)
-            for s in doubted:
-                mine = [n for n in rest if s in residual_sources[n]]
-                if mine:
-                    results.append((s, mine, f"{', '.join(mine)} still inconsistent"))
-                    rest = [n for n in rest if n not in mine]
-            if rest and len(rest) < len(active):
-                iso2 = isolate(residual_sources, rest, available, ESTIMATE_SOURCES, **kw)
-                if iso2.sensor is not None:
-                    results.append((iso2.sensor, list(iso2.active), iso2.reason))
-            groups = [r[1] for r in results]
-        else:
-            results.append((iso.sensor, list(iso.active), iso.reason))
+        indirect = {n for n, src in residual_sources.items() if self.estimate_sources & set(src)}
+        # prior knowledge for a second pass: residuals touching an already-doubted
+        # sensor stay its own
+        doubted = [s for s in SENSORS if self.machines[s].state in
+                   (HealthState.SUSPECT, HealthState.FAILED, HealthState.RECOVERING)]
+        iso, results = isolate_with_prior(residual_sources, active, available,
+                                          self.estimate_sources, doubted, indirect, ("imu",))
+        groups = [active] if iso.sensor is not None else [r[1] for r in results]
         for sensor, names, why in results:
             if sensor not in findings:
                 continue  # an estimate or the second IMU: reported, no health state
@@ -341,7 +334,8 @@ def _describe(sensor: str, stream: str, flag: str, r, validator: SignalValidator
     return f"{sensor} ({stream}) {words.get(flag, flag)}"
 
 
-def build_health(config) -> HealthMonitor:
+def build_health(config, estimator_sensors: Optional[Mapping[str, Tuple[str, ...]]] = None
+                 ) -> HealthMonitor:
     """The monitor from a full config (``config.health``) or defaults."""
     section = getattr(config, "health", None) if config is not None else None
-    return HealthMonitor(section if isinstance(section, HealthConfig) else None)
+    return HealthMonitor(section if isinstance(section, HealthConfig) else None, estimator_sensors)

@@ -124,6 +124,35 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     return Isolation(best, arch, tuple(sorted(candidates)), active, quiet(best), why)
 
 
+def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Sequence[str],
+                       available: Iterable[str], estimates: Iterable[str],
+                       doubted: Sequence[str], indirect: Iterable[str] = (),
+                       general: Iterable[str] = ()) -> Tuple[Isolation, list]:
+    """:func:`isolate`, then, if no single source explains every active residual (two
+    faults), a second pass with prior knowledge: residuals that involve an
+    already-doubted source (``doubted``, in order) stay that source's own, and the
+    rest is isolated again.
+
+    Returns the first-pass :class:`Isolation` and the findings as a list of
+    ``(source, residual names, reason)``."""
+    kw = dict(indirect=indirect, general=general)
+    iso = isolate(residual_sources, active, available, estimates, **kw)
+    if iso.sensor is not None:
+        return iso, [(iso.sensor, list(iso.active), iso.reason)]
+    results = []
+    rest = list(active)
+    for s in doubted:
+        mine = [n for n in rest if s in residual_sources[n]]
+        if mine:
+            results.append((s, mine, f"{', '.join(mine)} still inconsistent"))
+            rest = [n for n in rest if n not in mine]
+    if rest and len(rest) < len(active):
+        iso2 = isolate(residual_sources, rest, available, estimates, **kw)
+        if iso2.sensor is not None:
+            results.append((iso2.sensor, list(iso2.active), iso2.reason))
+    return iso, results
+
+
 def vote_three(values: Mapping[str, float], tolerance: Mapping[Tuple[str, str], float],
                estimates: Iterable[str] = ()) -> Isolation:
     """Direct form for one quantity measured by several sources: pairwise residuals

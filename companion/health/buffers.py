@@ -1,0 +1,96 @@
+"""The recent samples every cross-check reads: IMU, GPS, baro and airspeed history.
+
+Filled from ``HealthMonitor.observe`` with each sample's own time; the checks read
+these buffers directly (not ``frame.usable``), so a failed sensor keeps being
+judged and can recover.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Deque, Optional, Tuple
+
+from ..samples import AirDataSample, GpsSample, ImuSample, MagSample
+from .checkbase import finite3
+from .geo import RHO0, density, local_ne, pressure_altitude_m
+
+#: one GPS history entry: (t, n, e, alt, vn, ve, vd|None)
+GpsEntry = tuple
+
+
+class SampleBuffers:
+    """Recent primary-instance samples, in the units the checks use (SI, NED)."""
+
+    def __init__(self) -> None:
+        self.gyro_hist: Deque[Tuple[float, Tuple[float, float, float]]] = deque(maxlen=400)
+        self.accel_hist: Deque[Tuple[float, Tuple[float, float, float]]] = deque(maxlen=400)
+        self.imu1: Optional[ImuSample] = None
+        self.gps_hist: Deque[GpsEntry] = deque(maxlen=60)
+        self.baro_hist: Deque[Tuple[float, float]] = deque(maxlen=200)
+        self.tas: Optional[Tuple[float, float]] = None  # (t, m/s)
+        self.mag: Optional[MagSample] = None
+        self.origin: Optional[Tuple[float, float]] = None
+        self._has_static = False
+
+    def add_imu(self, sample: ImuSample, primary_imu: Optional[int]) -> None:
+        if primary_imu is None or sample.instance == primary_imu:
+            if finite3(sample.gyro_rad_s):
+                self.gyro_hist.append((sample.time_s, sample.gyro_rad_s))
+            if finite3(sample.specific_force_m_s2):
+                self.accel_hist.append((sample.time_s, sample.specific_force_m_s2))
+        elif sample.instance == 1 or self.imu1 is None or sample.instance == self.imu1.instance:
+            self.imu1 = sample
+
+    def add_mag(self, sample: MagSample, mag_instance: Optional[int]) -> None:
+        if mag_instance is not None and sample.instance != mag_instance:
+            return
+        if finite3(sample.field_gauss):
+            self.mag = sample
+
+    def add_gps(self, g: GpsSample) -> Optional[Tuple[GpsEntry, Optional[GpsEntry]]]:
+        """Append a valid primary fix; returns ``(entry, previous entry)``, or None
+        when the fix was not used (no fix, non-finite, duplicate or reordered)."""
+        if g.instance != 0 or not g.has_fix or g.lat_rad is None or g.lon_rad is None:
+            return None
+        if not (math.isfinite(g.lat_rad) and math.isfinite(g.lon_rad)):
+            return None
+        if self.origin is None:
+            self.origin = (g.lat_rad, g.lon_rad)
+        n, e = local_ne(g.lat_rad, g.lon_rad, self.origin)
+        vel = g.vel_ne_m_s
+        vd = g.vel_ned_m_s[2] if g.vel_ned_m_s is not None else None
+        prev = self.gps_hist[-1] if self.gps_hist else None
+        if prev is not None and g.time_s <= prev[0]:
+            return None  # duplicate or reordered fix
+        if prev is not None and g.time_s - prev[0] > 2.0:
+            self.gps_hist.clear()
+        entry = (g.time_s, n, e, g.alt_msl_m, vel[0] if vel else None,
+                 vel[1] if vel else None, vd)
+        self.gps_hist.append(entry)
+        return entry, prev
+
+    def add_air(self, a: AirDataSample) -> None:
+        rho = density(a.static_pressure_pa, a.temperature_k)
+        tas = None
+        if a.tas_m_s is not None and math.isfinite(a.tas_m_s):
+            tas = a.tas_m_s
+        elif a.diff_pressure_pa is not None and math.isfinite(a.diff_pressure_pa):
+            tas = math.sqrt(2.0 * max(a.diff_pressure_pa, 0.0) / rho)  # Bernoulli, q = ½ρV²
+        elif a.ias_m_s is not None and math.isfinite(a.ias_m_s):
+            tas = a.ias_m_s * math.sqrt(RHO0 / rho)  # EAS -> TAS
+        if tas is not None:
+            self.tas = (a.time_s, tas)
+        h = pressure_altitude_m(a.static_pressure_pa)
+        if h is None and a.static_pressure_pa is None and a.baro_alt_m is not None and \
+                math.isfinite(a.baro_alt_m) and not self._has_static:
+            h = a.baro_alt_m
+        if a.static_pressure_pa is not None:
+            self._has_static = True
+        if h is not None:
+            if self.baro_hist and a.time_s <= self.baro_hist[-1][0]:
+                return
+            self.baro_hist.append((a.time_s, h))
+
+    def latest_gps(self) -> Optional[GpsEntry]:
+        return self.gps_hist[-1] if self.gps_hist else None

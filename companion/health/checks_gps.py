@@ -1,0 +1,91 @@
+"""GPS self-consistency: position jumps against dead reckoning, position rate vs Doppler."""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .buffers import GpsEntry, SampleBuffers
+from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
+from .residuals import ResidualSpec
+
+_trapezoid = getattr(np, "trapezoid", None) or getattr(np, "trapz")
+
+
+class GpsJump(CrossCheck):
+    """GPS position − previous fix + trapezoid Doppler velocity·dt; an innovation
+    above max(jump_k·σ, jump_min_m) holds a hard finding for ``hold_s``."""
+
+    name, sources, unit = "gps_jump", ("gps",), "m"
+
+    def __init__(self, jump_k: float, jump_min_m: float, hold_s: float):
+        super().__init__()
+        self.jump_k, self.jump_min_m, self.hold_s = jump_k, jump_min_m, hold_s
+        self._until = -math.inf
+        self._size = 0.0
+        self._innov_var: Optional[float] = None
+        #: the latest dead-reckoning innovation (n, e), m (its noise is validated too)
+        self.innovation: Optional[Tuple[float, float]] = None
+
+    def on_fix(self, entry: GpsEntry, prev: Optional[GpsEntry]) -> None:
+        """Dead-reckon from the previous fix to this one; called on every new fix."""
+        t, n, e, vel_n, vel_e = entry[0], entry[1], entry[2], entry[4], entry[5]
+        if prev is not None and vel_n is not None and prev[4] is not None and \
+                0.0 < t - prev[0] <= 2.0:
+            dt = t - prev[0]
+            pn = prev[1] + 0.5 * (prev[4] + vel_n) * dt  # dead reckoning (trapezoid)
+            pe = prev[2] + 0.5 * (prev[5] + vel_e) * dt
+            innov = (n - pn, e - pe)
+            size = math.hypot(*innov)
+            self.innovation = innov
+            sigma = math.sqrt(self._innov_var) if self._innov_var is not None else 1.0
+            limit = max(self.jump_k * max(sigma, 0.3), self.jump_min_m)
+            if size > limit:
+                self._until = t + self.hold_s
+                self._size = size
+            else:
+                v = size * size
+                self._innov_var = v if self._innov_var is None else \
+                    self._innov_var + 0.02 * (v - self._innov_var)
+        else:
+            self.innovation = None
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        active = now <= self._until
+        sigma = math.sqrt(self._innov_var) if self._innov_var is not None else None
+        size = self._size if active else (math.hypot(*self.innovation) if self.innovation else None)
+        z = None if sigma is None or size is None else size / max(sigma, 1e-6)
+        return CheckStatus(self.name, self.sources, self._innov_var is not None, active, active,
+                           z, size, sigma, self.unit,
+                           f"position jumped {self._size:.1f} m from dead reckoning" if active else "")
+
+
+class GpsPosVsVel(CrossCheck):
+    """Position rate over 2 s − mean Doppler velocity (velocity scale, position drift)."""
+
+    name, sources, unit = "gps_pos~vel", ("gps",), "m/s"
+
+    def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
+        super().__init__()
+        self.buf = buffers
+        self.residual = VectorResidual(self.name, ("n", "e"), spec)
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        if not epoch.gps_new:
+            return self.hold(now)
+        hist = self.buf.gps_hist
+        win = [h for h in hist if h[4] is not None and hist[-1][0] - h[0] <= 2.0]
+        res = None
+        if len(win) >= 4 and win[-1][0] - win[0][0] >= 1.0:
+            span = win[-1][0] - win[0][0]
+            t = np.array([h[0] for h in win])
+            vn = np.array([h[4] for h in win])
+            ve = np.array([h[5] for h in win])
+            mean_vn = float(_trapezoid(vn, t) / span)
+            mean_ve = float(_trapezoid(ve, t) / span)
+            res = ((win[-1][1] - win[0][1]) / span - mean_vn,
+                   (win[-1][2] - win[0][2]) / span - mean_ve)
+        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)

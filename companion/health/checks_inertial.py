@@ -1,0 +1,107 @@
+"""Inertial cross-checks: gyro vs AHRS rates, accelerometer vs GPS, IMU vs second IMU."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from .buffers import SampleBuffers
+from .checkbase import (CheckStatus, CrossCheck, EpochInputs, VectorResidual, finite3,
+                        nearest, quadratic_coefficient, slope, window)
+from .geo import G, body_from_ned
+from .residuals import ResidualSpec
+
+
+class GyroVsAhrsRate(CrossCheck):
+    """IMU gyro − the AHRS's body rates (ATTITUDE rollspeed…), per axis; the learned
+    offset is the raw vs bias-corrected gyro difference."""
+
+    name, sources, unit = "gyro~ahrs_rate", ("gyro", "ahrs"), "rad/s"
+
+    def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
+        super().__init__()
+        self.buf = buffers
+        self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        ahrs, new_ahrs = epoch.ahrs, epoch.new_ahrs
+        res = None
+        if new_ahrs and ahrs.rates_rad_s is not None and self.buf.gyro_hist:
+            t, w = nearest(self.buf.gyro_hist, ahrs.time_s)
+            if abs(t - ahrs.time_s) <= 0.06 and finite3(ahrs.rates_rad_s):
+                res = tuple(a - b for a, b in zip(w, ahrs.rates_rad_s))
+        if res is None and not new_ahrs and ahrs is not None:
+            return self.hold(now)
+        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)
+
+
+class AccelVsGps(CrossCheck):
+    """Mean specific force over 1 s − C_bn·(a_GPS − g), a_GPS from the slope of GPS
+    velocity and the curvature of GPS altitude (f = C_bn (a − g), g = (0, 0, +g) NED)."""
+
+    name, sources, unit = "accel~gps", ("accel", "gps", "ahrs"), "m/s²"
+
+    def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
+        super().__init__()
+        self.buf = buffers
+        self.residual = VectorResidual(self.name, ("x", "y", "z"), spec)
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        if not epoch.gps_new:
+            return self.hold(now)
+        ahrs = epoch.ahrs
+        gps_hist = self.buf.gps_hist
+        res = None
+        hist = [h for h in gps_hist if h[4] is not None and gps_hist[-1][0] - h[0] <= 1.0]
+        if ahrs is not None and len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.6:
+            t = np.array([h[0] for h in hist])
+            a_n = slope(t, [h[4] for h in hist])
+            a_e = slope(t, [h[5] for h in hist])
+            f = window(self.buf.accel_hist, t[0], t[-1])
+            # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
+            # has no vertical velocity), a_d = −d²h/dt²
+            alt = [(h[0], h[3]) for h in gps_hist
+                   if h[3] is not None and gps_hist[-1][0] - h[0] <= 2.0]
+            a_d = 0.0
+            if len(alt) >= 6:
+                a_d = -2.0 * quadratic_coefficient([x[0] for x in alt], [x[1] for x in alt])
+            if len(f) >= 3:
+                f_mean = np.mean(np.array(f), axis=0)
+                exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, (a_n, a_e, a_d - G))
+                res = tuple(float(f_mean[i] - exp[i]) for i in range(3))
+        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)
+
+
+class ImuPairHalf(CrossCheck):
+    """Primary − second IMU, accelerometer or gyro half (where the autopilot sends
+    two IMUs). The halves are separate sources: a gyro-only fault in the second IMU
+    must not be exonerated by its healthy accelerometer."""
+
+    def __init__(self, buffers: SampleBuffers, part: str, spec: ResidualSpec):
+        super().__init__()
+        self.buf = buffers
+        self.part = part  # "accel" or "gyro"
+        self.name = f"imu0~imu1.{part}"
+        self.sources = (part, f"imu1_{part}")
+        self.unit = "m/s²" if part == "accel" else "rad/s"
+        self.residual = VectorResidual(self.name, ("x", "y", "z"), spec)
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> Optional[CheckStatus]:
+        b = self.buf.imu1
+        if b is None:
+            return None  # no second IMU on this vehicle: the check does not exist
+        res = None
+        if now - b.time_s <= 0.5 and self.buf.accel_hist and self.buf.gyro_hist:
+            if self.part == "accel":
+                hist, other = self.buf.accel_hist, b.specific_force_m_s2
+            else:
+                hist, other = self.buf.gyro_hist, b.gyro_rad_s
+            t, mine = nearest(hist, b.time_s)
+            if abs(t - b.time_s) <= 0.03 and finite3(other):
+                res = tuple(x - y for x, y in zip(mine, other))
+        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)
+
