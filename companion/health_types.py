@@ -19,11 +19,19 @@ class HealthState(str, Enum):
     FAILED = "failed"
     RECOVERING = "recovering"
     UNKNOWN = "unknown"  # no data seen yet
+    #: the vehicle does not have this sensor (no data while the others report, or a
+    #: placeholder such as all-zero RAW_IMU mag fields): not a fault, never "failed"
+    ABSENT = "absent"
 
     @property
     def usable(self) -> bool:
         """Whether estimators may use a sensor in this state."""
         return self in (HealthState.OK, HealthState.SUSPECT, HealthState.UNKNOWN)
+
+    @property
+    def faulty(self) -> bool:
+        """Failed or recovering: the sensor is there and is not trusted."""
+        return self in (HealthState.FAILED, HealthState.RECOVERING)
 
 
 @dataclass(frozen=True)

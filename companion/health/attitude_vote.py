@@ -13,6 +13,7 @@ from typing import Dict, Mapping, Tuple
 
 from .checkbase import CheckStatus, EpochInputs, VectorResidual, fold
 from .geo import wrap_pi
+from .models import COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS
 from .residuals import ResidualSpec
 
 #: the sensors the companion EKF fuses (its attitude residuals depend on all of them)
@@ -54,8 +55,15 @@ class AttitudeVote:
             v = values.get(name)
             if v is None or not math.isfinite(v):
                 continue
+            # an estimate whose model does not hold now is no evidence (issue 14)
+            if name in FIXED_WING_ESTIMATORS and not epoch.fixed_wing:
+                continue
+            coordinated = name in COORDINATED_ESTIMATORS
+            if coordinated and not epoch.coordinated:
+                continue
             sig, published = estimator_info(est_diag, name)
-            sources[name] = (self._merged((name,), tuple(published or sensors)),
+            own = (name, COORDINATED) if coordinated else (name,)
+            sources[name] = (self._merged(own, tuple(published or sensors)),
                              {axis_of(name): (v, sig)})
         out: Dict[str, CheckStatus] = {}
         names = sorted(sources)

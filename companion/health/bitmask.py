@@ -6,7 +6,8 @@
 =====  =========================================================
 code   meaning
 =====  =========================================================
-0      ok, or unknown (no data seen yet: see ``health_present_mask``)
+0      ok, unknown (no data seen yet) or absent (the vehicle has no such
+       sensor): ``health_present_mask`` and ``health_absent_mask`` tell them apart
 1      suspect (still used by the estimators)
 2      failed (not used)
 3      recovering (not used yet)
@@ -14,9 +15,11 @@ code   meaning
 
 16 bits in all, so the value is exact in a float32 NAMED_VALUE_FLOAT. Two plain
 masks (one bit per sensor, bit ``i``) are published alongside for consumers that
-only need "may I use it": ``health_failed_mask`` (failed or recovering, i.e. not
-usable) and ``health_suspect_mask``; ``health_present_mask`` marks sensors that have
-produced data.
+only need "may I use it": ``health_failed_mask`` (failed or recovering, i.e. there
+and not trusted) and ``health_suspect_mask``; ``health_present_mask`` marks sensors
+that have produced data; ``health_absent_mask`` marks sensors the vehicle does not
+have (issue 14: never failed, never in the failed mask). The 2-bit codes keep their
+meaning: an absent sensor packs as 0, like an unknown one.
 """
 
 from __future__ import annotations
@@ -25,26 +28,30 @@ from typing import Dict, Mapping
 
 from ..health_types import SENSORS, HealthState, SensorHealth
 
-STATE_CODE = {HealthState.OK: 0, HealthState.UNKNOWN: 0, HealthState.SUSPECT: 1,
-              HealthState.FAILED: 2, HealthState.RECOVERING: 3}
+STATE_CODE = {HealthState.OK: 0, HealthState.UNKNOWN: 0, HealthState.ABSENT: 0,
+              HealthState.SUSPECT: 1, HealthState.FAILED: 2, HealthState.RECOVERING: 3}
 CODE_STATE = {0: HealthState.OK, 1: HealthState.SUSPECT, 2: HealthState.FAILED,
               3: HealthState.RECOVERING}
 
 
 def encode(health: Mapping[str, SensorHealth]) -> Dict[str, int]:
-    packed = failed = suspect = present = 0
+    """The packed field and the one-bit-per-sensor masks of one verdict set."""
+    packed = failed = suspect = present = absent = 0
     for i, sensor in enumerate(SENSORS):
         h = health.get(sensor)
         state = h.state if h is not None else HealthState.UNKNOWN
         packed |= STATE_CODE[state] << (2 * i)
-        if not state.usable:
+        if state.faulty:
             failed |= 1 << i
         if state is HealthState.SUSPECT:
             suspect |= 1 << i
-        if state is not HealthState.UNKNOWN:
+        if state is HealthState.ABSENT:
+            absent |= 1 << i
+        elif state is not HealthState.UNKNOWN:
             present |= 1 << i
     return {"health_bitmask": packed, "health_failed_mask": failed,
-            "health_suspect_mask": suspect, "health_present_mask": present}
+            "health_suspect_mask": suspect, "health_present_mask": present,
+            "health_absent_mask": absent}
 
 
 def decode(packed: int) -> Dict[str, HealthState]:

@@ -64,6 +64,10 @@ class EpochInputs:
     suspicious: frozenset
     values: Mapping[str, Optional[float]]
     diagnostics: Mapping[str, object]
+    #: the vehicle flies as a fixed wing (HEARTBEAT; assumed without one)
+    fixed_wing: bool = True
+    #: the flight is coordinated (no large lateral specific force): models.py
+    coordinated: bool = True
 
 
 class VectorResidual:

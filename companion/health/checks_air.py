@@ -46,8 +46,9 @@ class AirspeedVsGpsWind(CrossCheck):
         g = self.buf.latest_gps()
         tas_s = self.buf.tas
         res = None
-        if g is not None and now - g[0] <= 1.0 and g[4] is not None and tas_s is not None \
-                and now - tas_s[0] <= 1.0 and ahrs is not None:
+        # the wind triangle along the heading holds for a fixed wing only
+        if epoch.fixed_wing and g is not None and now - g[0] <= 1.0 and g[4] is not None \
+                and tas_s is not None and now - tas_s[0] <= 1.0 and ahrs is not None:
             tas = tas_s[1]
             vn, ve = g[4], g[5]
             if math.hypot(vn, ve) > self.min_speed or tas > self.min_speed:

@@ -32,11 +32,17 @@ HEALTH_CHANNELS = (
             None, "hlth_fail"),
     Channel("health_suspect_mask", "1", "bit i: SENSORS[i] suspect", None, "hlth_susp"),
     Channel("health_present_mask", "1", "bit i: SENSORS[i] has produced data", None, "hlth_pres"),
+    Channel("health_absent_mask", "1", "bit i: the vehicle has no SENSORS[i] (never failed)",
+            None, "hlth_abs"),
     Channel("health_confidence_min", "1", "lowest confidence over sensors with data",
             None, "hlth_conf"),
 )
 
 _AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
+#: seconds of data before the stream rates are judged for the low-rate report
+LOW_RATE_AFTER_S = 20.0
+#: physical limits of the AHRS angles (a little margin for rounding at the edges)
+_ANGLE_ROLL, _ANGLE_PITCH, _ANGLE_YAW = math.pi + 0.01, math.pi / 2 + 0.01, 2 * math.pi + 0.01
 
 
 def _specs(c: HealthConfig) -> Dict[str, ValidatorSpec]:
@@ -56,7 +62,11 @@ def _specs(c: HealthConfig) -> Dict[str, ValidatorSpec]:
         "airspeed": ValidatorSpec(**base, low=-1.0, high=120.0, stuck_min_abs=3.0,
                                   noise_floor=0.5),
         "baro": ValidatorSpec(**base, low=-1000.0, high=15000.0, noise_floor=0.3),
-        "ahrs": ValidatorSpec(**base, low=-20.0, high=20.0, noise_floor=0.01),
+        # roll ±π, pitch ±π/2, yaw as sent ±2π (ArduPilot −π…π, some 0…2π); the noise
+        # check sees the unwrapped yaw, the range check never does (issue 14: a range
+        # of ±20 rad on the unwrapped yaw failed the AHRS after 3.2 turns of loiter)
+        "ahrs": ValidatorSpec(**base, low=(-_ANGLE_ROLL, -_ANGLE_PITCH, -_ANGLE_YAW),
+                              high=(_ANGLE_ROLL, _ANGLE_PITCH, _ANGLE_YAW), noise_floor=0.01),
     }
 
 
@@ -86,7 +96,7 @@ class HealthMonitor(Component):
             jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check),
             estimator_sensors)
         #: sources that are analytical estimates, not hardware (voting architecture C)
-        self.estimate_sources = frozenset({"ekf"} | set(self.checks.estimator_sensors))
+        self.estimate_sources = self.checks.estimate_sources
         self._gps_origin: Optional[Tuple[float, float]] = None
         self._mag_instance: Optional[int] = None
         self._ever_checked: set = set()
@@ -94,35 +104,52 @@ class HealthMonitor(Component):
         self._yaw_unwrapped: Optional[float] = None
         self._yaw_last: Optional[float] = None
         self._innov_seen: Optional[tuple] = None
+        self._first_sample_t: Optional[float] = None
+        self._link_reported = False
+        #: all-zero magnetometer fields seen (a placeholder: no magnetometer)
+        self._mag_placeholders = 0
+        #: baro streams -> first value, until the value first changes (a field that
+        #: never changed since the first sample is a placeholder: the PX4 sample log
+        #: carries a constant baro_alt_meter and has no barometer)
+        self._baro_first: Dict[str, object] = {}
+        self._baro_varied: set = set()
         self.transitions = 0
         self.last_checks: Dict[str, CheckStatus] = {}
 
     # ---------------------------------------------------------------- samples
-    def _put(self, sensor: str, stream: str, t: float, values, gate: bool = True) -> None:
+    def _put(self, sensor: str, stream: str, t: float, values, gate: bool = True,
+             range_values=None) -> None:
         if t is None or not math.isfinite(t):
             return
         streams = self.validators[sensor]
         v = streams.get(stream)
         if v is None:
             v = streams[stream] = SignalValidator(f"{sensor}:{stream}", self.specs[sensor])
-        v.put(t, values, stuck_gate=gate)
+        v.put(t, values, stuck_gate=gate, range_values=range_values)
 
     def observe(self, sample: Sample, cache: SensorCache) -> None:
         if not self.config.enabled:
             return
         t = sample.time_s
+        if self._first_sample_t is None and t is not None and math.isfinite(t):
+            self._first_sample_t = t
         primary = cache.primary_imu_instance
         if isinstance(sample, ImuSample):
             if primary is None or sample.instance == primary:
                 key = sample.source or "imu"
+                moving = self._moving(t)
                 self._put("imu", key, t, ())
-                self._put("accel", key, t, sample.specific_force_m_s2)
-                self._put("gyro", key, t, sample.gyro_rad_s)
+                self._put("accel", key, t, sample.specific_force_m_s2, gate=moving)
+                self._put("gyro", key, t, sample.gyro_rad_s, gate=moving)
         elif isinstance(sample, MagSample):
             if self._mag_instance is None:
                 self._mag_instance = sample.instance  # first seen is primary (like the IMU)
             if sample.instance == self._mag_instance:
-                self._put("mag", sample.source or "mag", t, sample.field_gauss)
+                if _placeholder(sample.field_gauss) and not self.validators["mag"]:
+                    self._mag_placeholders += 1  # no magnetometer fitted: not data
+                else:
+                    self._put("mag", sample.source or "mag", t, sample.field_gauss,
+                              gate=self._moving(t))
         elif isinstance(sample, GpsSample):
             if sample.instance == 0 and sample.has_fix and sample.lat_rad is not None \
                     and sample.lon_rad is not None:
@@ -147,16 +174,43 @@ class HealthMonitor(Component):
             h = pressure_altitude_m(sample.static_pressure_pa) if sample.static_pressure_pa is not None \
                 else sample.baro_alt_m
             if sample.static_pressure_pa is not None or sample.baro_alt_m is not None:
-                self._put("baro", key, t, (h,))
+                if self._baro_varies(key, h):
+                    self._put("baro", key, t, (h,), gate=self._moving(t))
         elif isinstance(sample, AttitudeSample):
             if sample.source in _AHRS_SOURCES or not sample.source:
                 self._put("ahrs", sample.source or "ahrs", t,
-                          (sample.roll_rad, sample.pitch_rad, self._unwrap(sample.yaw_rad)))
+                          (sample.roll_rad, sample.pitch_rad, self._unwrap(sample.yaw_rad)),
+                          range_values=(sample.roll_rad, sample.pitch_rad, sample.yaw_rad))
         self.checks.observe(sample, primary, self._mag_instance)
         innov = self.checks.innovation
         if innov is not None and innov is not self._innov_seen and isinstance(sample, GpsSample):
             self._innov_seen = innov
             self.innovation.put(t, innov)
+
+    def _baro_varies(self, stream: str, h) -> bool:
+        """False while a baro stream still repeats its very first value."""
+        if stream in self._baro_varied:
+            return True
+        first = self._baro_first.setdefault(stream, h)
+        if h == first:
+            return False
+        self._baro_varied.add(stream)
+        return True
+
+    def _moving(self, t: float) -> bool:
+        """Whether the vehicle moves now (a quantised sensor at rest may repeat its
+        value exactly: that is not "stuck"; issue 14). Moving = rotating faster
+        than 0.05 rad/s, or a GPS fix younger than 2 s with more than 1 m/s
+        horizontal or 0.5 m/s vertical speed. Without GPS only rotation counts."""
+        buf = self.checks.buffers
+        if buf.gyro_hist:
+            w = buf.gyro_hist[-1][1]
+            if w[0] * w[0] + w[1] * w[1] + w[2] * w[2] > 0.05 ** 2:
+                return True
+        g = buf.latest_gps()
+        if g is None or t - g[0] > 2.0 or g[4] is None:
+            return False
+        return math.hypot(g[4], g[5]) > 1.0 or (g[6] is not None and abs(g[6]) > 0.5)
 
     def _unwrap(self, yaw: float) -> float:
         if yaw is None or not math.isfinite(yaw):
@@ -190,8 +244,8 @@ class HealthMonitor(Component):
                     if not any(x.flag == TIMEOUT for x in findings[part]):
                         findings[part].append(Finding(TIMEOUT, True, "IMU stream lost"))
 
-        suspicious = {s for s in SENSORS if findings[s] or
-                      self.machines[s].state not in (HealthState.OK, HealthState.UNKNOWN)}
+        suspicious = {s for s in SENSORS if findings[s] or self.machines[s].state not in
+                      (HealthState.OK, HealthState.UNKNOWN, HealthState.ABSENT)}
         checks = self.checks.evaluate(now, frame.cache, frame.values, frame.diagnostics, suspicious)
         self.last_checks = checks
         verdict = self._isolate(checks, findings)
@@ -210,6 +264,9 @@ class HealthMonitor(Component):
             evidence = sensor in checked_now or sensor not in self._ever_checked or \
                 not self._failed_by_residual.get(sensor, False)
             change = m.step(now, has_data[sensor], findings[sensor], evidence)
+            if change is None and not has_data[sensor] and self._first_sample_t is not None \
+                    and now - self._first_sample_t >= self.config.absent_after_s:
+                change = m.mark_absent(self._absent_reason(sensor, now))
             if change is not None and change[0] is HealthState.FAILED:
                 self._failed_by_residual[sensor] = all(f.flag == "inconsistent" or f.flag in
                                                        ("high_noise", "high_error_density")
@@ -217,11 +274,20 @@ class HealthMonitor(Component):
             if change is not None:
                 state, reason = change
                 self.transitions += 1
-                frame.events.append(HealthEvent(now, sensor, state.value, reason,
-                                                {"flags": list(m.flags)}))
+                extra = {"flags": list(m.flags)}
+                if m.flaps:
+                    extra["flaps"] = m.flaps
+                frame.events.append(HealthEvent(now, sensor, state.value, reason, extra))
             conf = min(confidence[sensor], m.probability) if has_data[sensor] else 0.0
             health[sensor] = SensorHealth(sensor, m.state, round(conf, 4), m.flags, m.reason)
         frame.diagnostics["health"] = health
+        if not self._link_reported:
+            self._report_low_rate(now, frame)
+        frame.diagnostics["health_models"] = {
+            "fixed_wing": self.checks.vehicle.fixed_wing, "mav_type": self.checks.vehicle.mav_type,
+            "coordinated": self.checks.coordinated.holds,
+            "lateral_m_s2": self.checks.coordinated.lateral_m_s2,
+            "coordinated_breaks": self.checks.coordinated.breaks}
         # the verdict objects themselves (never mutated; ``.as_dict()`` for JSON):
         # turning ~30 of them into dicts every epoch was unread work (bench_replay
         # ratio 0.151 -> 0.159, within run-to-run noise of about that size)
@@ -232,6 +298,35 @@ class HealthMonitor(Component):
         frame.values.update(masks)
         confs = [h.confidence for s, h in health.items() if has_data[s]]
         frame.values["health_confidence_min"] = min(confs) if confs else None
+
+    def _report_low_rate(self, now: float, frame: EpochFrame) -> None:
+        """Once per run: the streams so slow that a lost one cannot be seen within
+        ``max_timeout_s`` (their timeout follows their own interval instead). A
+        link property, reported as such - not as sensor failures (issue 14)."""
+        if self._first_sample_t is None or now - self._first_sample_t < LOW_RATE_AFTER_S:
+            return
+        self._link_reported = True
+        slow = []
+        for sensor in SENSORS:
+            for stream, v in self.validators[sensor].items():
+                med = v.median_interval_s()
+                if med is not None and v.timeout_s() > self.config.max_timeout_s + 1e-9:
+                    slow.append(f"{sensor}:{stream} {1.0 / med:.1f} Hz (timeout {v.timeout_s():.1f} s)")
+        if slow:
+            frame.events.append(HealthEvent(now, "link", "low_rate",
+                                            "low-rate telemetry: " + ", ".join(slow) +
+                                            "; a lost stream is seen after its own timeout",
+                                            {"streams": slow}))
+
+    def _absent_reason(self, sensor: str, now: float) -> str:
+        waited = now - self._first_sample_t
+        if sensor == "mag" and self._mag_placeholders:
+            return (f"no magnetometer: {self._mag_placeholders} all-zero field samples and "
+                    f"no real one in {waited:.1f} s")
+        if sensor == "baro" and self._baro_first:
+            return (f"no barometer: {', '.join(self._baro_first)} has not changed since its "
+                    f"first sample ({waited:.1f} s): a placeholder field")
+        return f"no {sensor} data in {waited:.1f} s while other sensors report: not fitted"
 
     def _validate(self, sensor: str, now: float, out: List[Finding]) -> Tuple[bool, float]:
         streams = self.validators[sensor]
@@ -258,6 +353,10 @@ class HealthMonitor(Component):
     def _isolate(self, checks: Dict[str, CheckStatus], findings: Dict[str, List[Finding]]) -> dict:
         """Turn active residuals into findings for the sensor they isolate."""
         residual_sources = {n: _normalise(st.sources) for n, st in checks.items()}
+        absent = {s for s, m in self.machines.items() if m.state is HealthState.ABSENT}
+        if absent:  # a sensor the vehicle does not have cannot be the culprit
+            residual_sources = {n: tuple(x for x in src if x not in absent)
+                                for n, src in residual_sources.items()}
         active = [n for n, st in checks.items() if st.active]
         available = [n for n, st in checks.items() if st.available]
         if not active:
@@ -308,6 +407,11 @@ def _normalise_uncached(sources) -> Tuple[str, ...]:
 def _with(spec: ResidualSpec, overrides: dict) -> ResidualSpec:
     import dataclasses
     return dataclasses.replace(spec, **overrides)
+
+
+def _placeholder(field) -> bool:
+    """All-zero magnetometer fields: what RAW_IMU sends without a magnetometer."""
+    return field is not None and len(field) == 3 and all(v == 0.0 for v in field)
 
 
 def _airspeed_of(a: AirDataSample) -> Optional[float]:

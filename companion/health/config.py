@@ -26,6 +26,9 @@ class HealthConfig:
     clear_after_s: float = 2.0
     #: further clean time before RECOVERING -> OK
     recover_after_s: float = 10.0
+    #: a sensor with no data this long after the first sample of any sensor is
+    #: reported ``absent`` (the vehicle does not have it), never failed
+    absent_after_s: float = 5.0
     # --- validators --------------------------------------------------------------
     #: timeout = clamp(timeout_factor · median sample interval, min, max)
     timeout_factor: float = 3.0
@@ -47,7 +50,7 @@ class HealthConfig:
         if not 0.0 < self.exit_k < self.enter_k <= self.hard_k:
             raise ValueError("need 0 < exit_k < enter_k <= hard_k (hysteresis)")
         for name in ("suspect_after_s", "fail_after_s", "clear_after_s", "recover_after_s",
-                     "min_timeout_s", "max_timeout_s", "stuck_min_s"):
+                     "absent_after_s", "min_timeout_s", "max_timeout_s", "stuck_min_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
         if self.min_timeout_s > self.max_timeout_s:

@@ -40,7 +40,7 @@ import math
 from dataclasses import dataclass
 from typing import Dict, Iterable, List, Mapping, Optional, Tuple
 
-from ..samples import AirDataSample, GpsSample, ImuSample, MagSample, Sample
+from ..samples import AirDataSample, GpsSample, ImuSample, MagSample, Sample, VehicleSample
 from .attitude_vote import AXES, AttitudeVote, axis_of
 from .buffers import SampleBuffers
 from .checkbase import CheckStatus, CrossCheck, EpochInputs
@@ -48,6 +48,7 @@ from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, L
                          MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
 from .checks_inertial import AccelVsGps, GyroVsAhrsRate, ImuPairHalf
+from .models import COORDINATED, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
 
 __all__ = ["CheckStatus", "CrossCheckSpecs", "CrossChecks", "attitude_estimators"]
@@ -127,6 +128,8 @@ class CrossChecks:
         #: every single-status check by its name (``gps_jump``, ``baro~gps_alt`` …)
         self.by_name: Dict[str, CrossCheck] = {c.name: c for c in checks}
         self.attitude = AttitudeVote(s.attitude, attitude_estimators(estimator_sensors or {}))
+        self.vehicle = VehicleKind()
+        self.coordinated = CoordinatedFlight(buf)
         self._last_ahrs_t: Optional[float] = None
         self._last_gps_t: Optional[float] = None
 
@@ -134,6 +137,11 @@ class CrossChecks:
     def estimator_sensors(self) -> Dict[str, Tuple[str, ...]]:
         """The attitude estimators voted on and the sensors each reads."""
         return self.attitude.estimator_sensors
+
+    @property
+    def estimate_sources(self) -> frozenset:
+        """Sources that are analytical estimates or models, not hardware."""
+        return frozenset({"ekf", COORDINATED} | set(self.estimator_sensors))
 
     @property
     def innovation(self) -> Optional[Tuple[float, float]]:
@@ -158,6 +166,8 @@ class CrossChecks:
             buf.add_air(sample)
         elif isinstance(sample, MagSample):
             buf.add_mag(sample, mag_instance)
+        elif isinstance(sample, VehicleSample):
+            self.vehicle.observe(sample)
 
     # ------------------------------------------------------------------ epoch
     def evaluate(self, now: float, cache, values: Mapping[str, Optional[float]],
@@ -172,7 +182,8 @@ class CrossChecks:
         gps_new = bool(gps_hist) and gps_hist[-1][0] != self._last_gps_t
         if gps_hist:
             self._last_gps_t = gps_hist[-1][0]
-        epoch = EpochInputs(ahrs, new_ahrs, gps_new, frozenset(suspicious), values, diagnostics)
+        epoch = EpochInputs(ahrs, new_ahrs, gps_new, frozenset(suspicious), values, diagnostics,
+                            self.vehicle.fixed_wing, self.coordinated.update(now))
         out: Dict[str, CheckStatus] = {}
         for check in self.checks:
             status = check.evaluate(now, epoch)

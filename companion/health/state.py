@@ -38,6 +38,10 @@ class StateTiming:
     #: health probability time constants (confidence): fall fast, rise slowly
     fall_tau_s: float = 0.3
     rise_tau_s: float = 5.0
+    #: flapping: a failure within flap_window_s of the previous one doubles the
+    #: clean time RECOVERING needs (recover_after_s · 2^flaps, at most max_recover_s)
+    flap_window_s: float = 120.0
+    max_recover_s: float = 300.0
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,8 @@ class Finding:
 
 
 class SensorStateMachine:
+    """ok / suspect / failed / recovering (and unknown / absent) of one sensor."""
+
     def __init__(self, sensor: str, timing: StateTiming = StateTiming()):
         self.sensor = sensor
         self.timing = timing
@@ -60,7 +66,10 @@ class SensorStateMachine:
         self._clean_since: Optional[float] = None
         self._time_last: Optional[float] = None
         self._last_finding_s = -float("inf")
+        self._last_failure_s = -float("inf")
         self.flags: Tuple[str, ...] = ()
+        #: failures that followed the previous one within ``flap_window_s``
+        self.flaps = 0
 
     def step(self, now_s: float, has_data: bool, findings: Sequence[Finding],
              evidence: bool = True) -> Optional[Tuple[HealthState, str]]:
@@ -95,7 +104,7 @@ class SensorStateMachine:
                 self._soft_since = now_s
 
         state = self.state
-        if state is HealthState.UNKNOWN:
+        if state in (HealthState.UNKNOWN, HealthState.ABSENT):
             if hard:
                 return self._go(HealthState.FAILED, _join(hard))
             if has_data:
@@ -120,11 +129,30 @@ class SensorStateMachine:
             return self._go(HealthState.OK, f"consistent again for {clean:.1f} s")
         if state is HealthState.FAILED and clean >= t.clear_after_s:
             return self._go(HealthState.RECOVERING, f"no fault seen for {clean:.1f} s")
-        if state is HealthState.RECOVERING and clean >= t.clear_after_s + t.recover_after_s:
+        if state is HealthState.RECOVERING and clean >= t.clear_after_s + self.recover_s():
             return self._go(HealthState.OK, f"healthy for {clean:.1f} s")
         return None
 
+    def recover_s(self) -> float:
+        """Clean time RECOVERING needs after ``clear_after_s``: doubled per flap."""
+        t = self.timing
+        return min(t.recover_after_s * 2.0 ** self.flaps, max(t.max_recover_s, t.recover_after_s))
+
+    def mark_absent(self, reason: str) -> Optional[Tuple[HealthState, str]]:
+        """The vehicle has no such sensor: UNKNOWN -> ABSENT (data arriving later
+        makes it OK through the usual first-data path)."""
+        if self.state is not HealthState.UNKNOWN:
+            return None
+        return self._go(HealthState.ABSENT, reason)
+
     def _go(self, state: HealthState, reason: str):
+        if state is HealthState.FAILED and self._time_last is not None:
+            if self._time_last - self._last_failure_s <= self.timing.flap_window_s:
+                self.flaps += 1
+                reason += (f" (repeated failure #{self.flaps + 1} within "
+                           f"{self.timing.flap_window_s:.0f} s: recovery now needs "
+                           f"{self.timing.clear_after_s + self.recover_s():.0f} s clean)")
+            self._last_failure_s = self._time_last
         self.state = state
         self.reason = reason
         if state in (HealthState.FAILED, HealthState.SUSPECT):

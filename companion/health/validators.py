@@ -55,17 +55,25 @@ class ValidatorSpec:
     timeout_factor: float = 4.0
     min_timeout_s: float = 0.3
     max_timeout_s: float = 1.2
+    #: slow streams: the timeout is at least interval_factor × the median interval
+    #: and quantile_factor × the 90th percentile interval, up to cap_timeout_s
+    interval_factor: float = 2.0
+    quantile_factor: float = 1.5
+    cap_timeout_s: float = 5.0
     #: stuck: this many consecutive repeats (identical to the previous sample) ...
     stuck_repeats: int = 3
-    #: ... held at least this long
+    #: ... held at least this long (and stuck_run_factor × the longest recent run
+    #: of repeats that ended by itself: sample-and-hold streams)
     stuck_min_s: float = 0.3
+    stuck_run_factor: float = 3.0
     #: two samples are "identical" when every component differs by <= this
     stuck_eps: float = 0.0
     #: a repeat only counts while max |value| >= this (a resting zero is not stuck)
     stuck_min_abs: float = 0.0
-    #: per-component physical range (None = unbounded)
-    low: Optional[float] = None
-    high: Optional[float] = None
+    #: physical range: one bound for every component, or a tuple of per-component
+    #: bounds (None = unbounded)
+    low: Optional[object] = None
+    high: Optional[object] = None
     #: range of the vector norm (None = unchecked)
     norm_low: Optional[float] = None
     norm_high: Optional[float] = None
@@ -109,10 +117,14 @@ class SignalValidator:
         self.late = 0
         self._time_last: Optional[float] = None
         self._time_first_good: Optional[float] = None
-        self._intervals: Deque[float] = deque(maxlen=21)
+        self._intervals: Deque[float] = deque(maxlen=41)
         self._value: Optional[Tuple[float, ...]] = None
         self._repeats = 0
         self._repeat_since: Optional[float] = None
+        #: how long recent runs of identical values lasted before the value changed:
+        #: a sensor sampled-and-held inside a faster message (a PX4 baro inside
+        #: sensor_combined) repeats by design, and only a much longer run is stuck
+        self._runs: Deque[float] = deque(maxlen=20)
         self._bad_run = 0
         self._last_bad_flag: Optional[str] = None
         self._density = 0
@@ -125,10 +137,13 @@ class SignalValidator:
         self._timeout: Optional[float] = None
 
     # -- input -------------------------------------------------------------------
-    def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True) -> None:
+    def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True,
+            range_values: Optional[Sequence[Optional[float]]] = None) -> None:
         """One sample at ``time_s`` (autopilot clock). ``None`` components count as
         non-finite: the message claimed the field and delivered nothing usable.
-        ``stuck_gate=False`` says a repeat is expected now (a GPS at rest)."""
+        ``stuck_gate=False`` says a repeat is expected now (a GPS at rest).
+        ``range_values``: the values as sent, when ``values`` is a derived form
+        (the AHRS's unwrapped yaw, whose noise is judged but whose range is not)."""
         self.samples += 1
         if self._time_last is not None:
             dt = time_s - self._time_last
@@ -144,7 +159,8 @@ class SignalValidator:
                 self._reset_stats()  # long gap: the statistics start again
         self._time_last = time_s
         vals = tuple(float(v) if v is not None else math.nan for v in values)
-        bad = self._classify(vals)
+        bad = self._classify(vals if range_values is None else
+                             tuple(float(v) if v is not None else math.nan for v in range_values))
         if bad is not None:
             self.errors += 1
             self._bad_run += 1
@@ -164,9 +180,11 @@ class SignalValidator:
         s = self.spec
         if not all(math.isfinite(v) for v in vals):
             return NON_FINITE
-        if s.low is not None and any(v < s.low for v in vals):
+        if s.low is not None and any(v < lo for v, lo in zip(vals, _bounds(s.low, vals))
+                                     if lo is not None):
             return OUT_OF_RANGE
-        if s.high is not None and any(v > s.high for v in vals):
+        if s.high is not None and any(v > hi for v, hi in zip(vals, _bounds(s.high, vals))
+                                      if hi is not None):
             return OUT_OF_RANGE
         if s.norm_low is not None or s.norm_high is not None:
             norm = math.sqrt(sum(v * v for v in vals))
@@ -190,8 +208,16 @@ class SignalValidator:
                 self._repeat_since = self._time_good_last
             self._repeats += 1
         else:
+            if self._repeats and self._repeat_since is not None and self._time_good_last is not None:
+                self._runs.append(self._time_good_last - self._repeat_since)
             self._repeats = 0
             self._repeat_since = None
+
+    def stuck_hold_s(self) -> float:
+        """Hold time that makes a run of identical values "stuck": ``stuck_min_s``,
+        or ``stuck_run_factor`` × the longest recent run that ended by itself."""
+        longest = max(self._runs) if self._runs else 0.0
+        return max(self.spec.stuck_min_s, self.spec.stuck_run_factor * longest)
 
     def _update_noise(self, time_s: float, vals) -> None:
         """Noise statistic: median over ``noise_window`` samples of the summed
@@ -248,14 +274,27 @@ class SignalValidator:
 
     # -- output ------------------------------------------------------------------
     def timeout_s(self) -> float:
+        """Silence that counts as a lost stream: ``clamp(k · median dt, min, max)``,
+        raised for slow or irregular streams to ``interval_factor`` × their median
+        and ``quantile_factor`` × the 90th percentile of their recent intervals
+        (a 1 Hz stream with 1.3 s gaps must not time out at 1.0 s; issue 14), never
+        above ``cap_timeout_s``."""
         if self._timeout is None:
             s = self.spec
             if len(self._intervals) < 3:
                 self._timeout = s.max_timeout_s
             else:
-                self._timeout = min(max(s.timeout_factor * median(self._intervals),
-                                        s.min_timeout_s), s.max_timeout_s)
+                ordered = sorted(self._intervals)
+                med = median(ordered)
+                p90 = ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))]
+                base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
+                self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90),
+                                    s.cap_timeout_s)
         return self._timeout
+
+    def median_interval_s(self) -> Optional[float]:
+        """Median sample interval of this stream (None before 3 intervals)."""
+        return median(self._intervals) if len(self._intervals) >= 3 else None
 
     @property
     def has_data(self) -> bool:
@@ -274,7 +313,7 @@ class SignalValidator:
         if now_s - self._time_last > self.timeout_s():
             flags.append(TIMEOUT)
         if self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
-                self._time_good_last - self._repeat_since >= s.stuck_min_s:
+                self._time_good_last - self._repeat_since >= self.stuck_hold_s():
             flags.append(STALE)
         if self._bad_run >= s.bad_run and self._last_bad_flag:
             flags.append(self._last_bad_flag)
@@ -291,3 +330,8 @@ class SignalValidator:
         rms = math.sqrt(self._ms) if self._ms is not None else None
         base = math.sqrt(self._baseline_ms) if self._baseline_ms is not None else None
         return ValidatorResult(max(0.0, min(1.0, confidence)), tuple(flags), rms, base)
+
+
+def _bounds(bound, vals):
+    """One bound per component (a scalar applies to all)."""
+    return bound if isinstance(bound, tuple) else (bound,) * len(vals)

@@ -16,7 +16,7 @@ Rule (single-fault assumption): the candidates are the sources that appear in
 available but quiet (each such residual is evidence that the source is fine) wins
 - direct comparisons first, residuals through an estimator only as a tie-break.
 A tie between a hardware source and an estimate goes to the hardware (architecture
-C); any other tie is ambiguous and names no source.
+C) when nothing else checks either; any other tie is ambiguous and names no source.
 """
 
 from __future__ import annotations
@@ -107,7 +107,11 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
         if specific and len(specific) < len(tied):
             tied = specific
         hardware = [c for c in tied if c not in estimates]
-        if len(hardware) == 1 and len(tied) > 1:
+        # architecture C: the estimate flags the hardware only when nothing else
+        # checks it; if other residuals vouch for the hardware as much as for the
+        # estimate (both quiet elsewhere), the disagreement is ambiguous (issue 14:
+        # a 2.5 Hz EKF off in an aileron-failure flight must not fail the AHRS)
+        if len(hardware) == 1 and len(tied) > 1 and evidence(best) == (0, 0):
             best = hardware[0]
             return Isolation(best, "C", tuple(sorted(candidates)), active, quiet(best),
                              f"{', '.join(active)} over threshold; only the estimate "
