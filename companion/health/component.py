@@ -39,6 +39,9 @@ HEALTH_CHANNELS = (
 )
 
 _AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
+#: a baro constant since its first sample while the vehicle moved this long is a
+#: placeholder field, not a barometer
+BARO_PLACEHOLDER_MOVING_S = 2.0
 #: seconds of data before the stream rates are judged for the low-rate report
 LOW_RATE_AFTER_S = 20.0
 #: physical limits of the AHRS angles (a little margin for rounding at the edges)
@@ -113,6 +116,8 @@ class HealthMonitor(Component):
         #: carries a constant baro_alt_meter and has no barometer)
         self._baro_first: Dict[str, object] = {}
         self._baro_varied: set = set()
+        self._baro_moving_s = 0.0
+        self._baro_last_t: Optional[float] = None
         self.transitions = 0
         self.last_checks: Dict[str, CheckStatus] = {}
 
@@ -174,8 +179,9 @@ class HealthMonitor(Component):
             h = pressure_altitude_m(sample.static_pressure_pa) if sample.static_pressure_pa is not None \
                 else sample.baro_alt_m
             if sample.static_pressure_pa is not None or sample.baro_alt_m is not None:
-                if self._baro_varies(key, h):
-                    self._put("baro", key, t, (h,), gate=self._moving(t))
+                moving = self._moving(t)
+                if self._baro_varies(key, h, t, moving):
+                    self._put("baro", key, t, (h,), gate=moving)
         elif isinstance(sample, AttitudeSample):
             if sample.source in _AHRS_SOURCES or not sample.source:
                 self._put("ahrs", sample.source or "ahrs", t,
@@ -187,15 +193,25 @@ class HealthMonitor(Component):
             self._innov_seen = innov
             self.innovation.put(t, innov)
 
-    def _baro_varies(self, stream: str, h) -> bool:
-        """False while a baro stream still repeats its very first value."""
+    def _baro_varies(self, stream: str, h, t: float, moving: bool) -> bool:
+        """False while a baro stream still repeats its very first value (not data
+        yet). Decided once ``absent_after_s`` has passed: constant while the vehicle
+        moved for ``BARO_PLACEHOLDER_MOVING_S`` → a placeholder (absent); constant at
+        rest → a quantised barometer at rest, accepted (issue 14)."""
         if stream in self._baro_varied:
             return True
-        first = self._baro_first.setdefault(stream, h)
-        if h == first:
-            return False
-        self._baro_varied.add(stream)
-        return True
+        first = self._baro_first.setdefault(stream, (h, t))
+        if h != first[0]:
+            self._baro_varied.add(stream)
+            return True
+        if moving and self._baro_last_t is not None:
+            self._baro_moving_s += min(max(t - self._baro_last_t, 0.0), 1.0)
+        self._baro_last_t = t
+        if t - first[1] >= self.config.absent_after_s and \
+                self._baro_moving_s < BARO_PLACEHOLDER_MOVING_S:
+            self._baro_varied.add(stream)
+            return True
+        return False
 
     def _moving(self, t: float) -> bool:
         """Whether the vehicle moves now (a quantised sensor at rest may repeat its

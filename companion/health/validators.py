@@ -282,7 +282,9 @@ class SignalValidator:
         if self._timeout is None:
             s = self.spec
             if len(self._intervals) < 3:
-                self._timeout = s.max_timeout_s
+                # the stream's rate is not known yet: lenient (a 1 Hz stream's
+                # first gaps reach 1.3 s)
+                self._timeout = min(2.0 * s.max_timeout_s, s.cap_timeout_s)
             else:
                 ordered = sorted(self._intervals)
                 med = median(ordered)
