@@ -45,7 +45,10 @@ class SampleBuffers:
     def add_mag(self, sample: MagSample, mag_instance: Optional[int]) -> None:
         if mag_instance is not None and sample.instance != mag_instance:
             return
-        if finite3(sample.field_gauss):
+        # only a physically possible field (|B| 0.05-2 G, as the validator's range):
+        # a single corrupted frame must not reach the field checks
+        if finite3(sample.field_gauss) and \
+                0.05 <= math.sqrt(sum(v * v for v in sample.field_gauss)) <= 2.0:
             self.mag = sample
 
     def add_gps(self, g: GpsSample) -> Optional[Tuple[GpsEntry, Optional[GpsEntry]]]:

@@ -94,7 +94,7 @@ class HealthMonitor(Component):
         d = CrossCheckSpecs()
         self.checks = CrossChecks(CrossCheckSpecs(
             **{k: _with(getattr(d, k), rs) for k in ("gyro", "accel", "imu_pair", "airspeed",
-                                                      "baro_alt", "baro_climb", "mag", "gps_vel",
+                                                      "baro_alt", "baro_climb", "mag", "gps_vel", "mag_field",
                                                       "attitude")},
             jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check),
             estimator_sensors)

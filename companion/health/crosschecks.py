@@ -45,7 +45,7 @@ from .attitude_vote import AXES, AttitudeVote, axis_of
 from .buffers import SampleBuffers
 from .checkbase import CheckStatus, CrossCheck, EpochInputs
 from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, LearnedWind,
-                         MagVsGpsHeading)
+                         MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
 from .checks_inertial import AccelVsGps, GyroVsAhrsRate, ImuPairHalf
 from .models import COORDINATED, CoordinatedFlight, VehicleKind
@@ -82,6 +82,11 @@ class CrossCheckSpecs:
     mag: ResidualSpec = ResidualSpec(sigma_floor=math.radians(4.0), learn_offset=True,
                                      wrap_angle=True, filter_tau_s=1.0)
     gps_vel: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
+    #: compass field vs the learned Earth field (G): σ never below 1.5 µT; the
+    #: Earth field (offset) learned in warm-up, then over 900 s
+    mag_field: ResidualSpec = ResidualSpec(sigma_floor=0.015, learn_offset=True, filter_tau_s=1.0,
+                                           offset_tau_s=900.0, offset_from_first=True)
+    mag_earth_field: bool = True
     #: analytical estimators are quasi-static approximations (paper 000 Table 1:
     #: 1.2-3.3 deg RMS roll/pitch, ~11 deg heading); σ never below 3 deg
     #: (their σ may follow manoeuvre-dependent errors faster: sigma_up_tau_s 20 s)
@@ -123,6 +128,8 @@ class CrossChecks:
         if s.mag_gps_heading:
             checks.append(MagVsGpsHeading(buf, s.mag, self.wind, s.min_flight_speed_m_s,
                                           s.mag_max_roll_rad))
+        if s.mag_earth_field:
+            checks.append(MagVsEarthField(buf, s.mag_field))
         checks += [self.gps_jump, GpsPosVsVel(buf, s.gps_vel)]
         self.checks = checks
         #: every single-status check by its name (``gps_jump``, ``baro~gps_alt`` …)

@@ -41,6 +41,9 @@ class ResidualSpec:
     sigma_tau_s: float = 300.0
     offset_tau_s: float = 120.0
     learn_offset: bool = False
+    #: start the learned offset at the first residual (a large legitimate constant,
+    #: the Earth field, would otherwise inflate σ through the warm-up)
+    offset_from_first: bool = False
     #: σ is learned while |z| < learn_gate, the offset while |z| < offset_gate
     #: (tighter: offsets are slow by nature, and a drift must not be absorbed)
     learn_gate: float = 3.0
@@ -130,6 +133,8 @@ class LearnedResidual:
             if wrap:
                 filtered = wrap_pi(filtered)
         self._filtered = filtered
+        if s.offset_from_first and self._var is None:
+            self._offset = filtered
         offset = self._offset
         dev = filtered - offset
         if wrap:
