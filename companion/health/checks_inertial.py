@@ -47,10 +47,19 @@ class AccelVsGps(CrossCheck):
         super().__init__()
         self.buf = buffers
         self.residual = VectorResidual(self.name, ("x", "y", "z"), spec)
+        #: this epoch's raw residual (None when not computable), for AccelBiasVsGps
+        self.last_residual = None
+        self.last_time: Optional[float] = None
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         if not epoch.gps_new:
             return self.hold(now)
+        self.last_residual, self.last_time = self._residual(epoch), now
+        st = self.residual.update(now, self.last_residual,
+                                  learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)
+
+    def _residual(self, epoch: EpochInputs):
         ahrs = epoch.ahrs
         gps_hist = self.buf.gps_hist
         res = None
@@ -71,7 +80,26 @@ class AccelVsGps(CrossCheck):
                 f_mean = np.mean(np.array(f), axis=0)
                 exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, (a_n, a_e, a_d - G))
                 res = tuple(float(f_mean[i] - exp[i]) for i in range(3))
-        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        return res
+
+
+class AccelBiasVsGps(CrossCheck):
+    """The ``accel~gps`` residual averaged over several seconds (``filter_tau_s``
+    4 s): turbulence and GPS-velocity noise average out, a bias does not, so a
+    2 m/s² accelerometer bias - below 5σ of the 1 s check - is seen (issue 14)."""
+
+    name, sources, unit = "accel~gps.slow", ("accel", "gps", "ahrs"), "m/s²"
+
+    def __init__(self, fast: AccelVsGps, spec: ResidualSpec):
+        super().__init__()
+        self.fast = fast
+        self.residual = VectorResidual(self.name, ("x", "y", "z"), spec)
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        if self.fast.last_time != now:
+            return self.hold(now)
+        st = self.residual.update(now, self.fast.last_residual,
+                                  learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
 
 

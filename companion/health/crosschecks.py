@@ -47,7 +47,7 @@ from .checkbase import CheckStatus, CrossCheck, EpochInputs
 from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, LearnedWind,
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
-from .checks_inertial import AccelVsGps, GyroVsAhrsRate, ImuPairHalf
+from .checks_inertial import AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, ImuPairHalf
 from .models import COORDINATED, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
 
@@ -70,6 +70,9 @@ class CrossCheckSpecs:
     gyro: ResidualSpec = ResidualSpec(sigma_floor=0.01, learn_offset=True, filter_tau_s=0.6,
                                       offset_tau_s=900.0)
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
+    #: the same residual averaged over ~4 s (accelerometer bias)
+    accel_slow: ResidualSpec = ResidualSpec(sigma_floor=0.25, filter_tau_s=4.0)
+    accel_slow_check: bool = True
     imu_pair: ResidualSpec = ResidualSpec(sigma_floor=0.05, learn_offset=True)
     #: the wind triangle misses wind shear in climbs and lags the learned wind: a
     #: 0.7 m/s floor gave 7 false alarms per clean hour in the JSBSim flights
@@ -119,8 +122,9 @@ class CrossChecks:
         self.buffers = buf = SampleBuffers()
         self.wind = LearnedWind(s.wind_tau_s)
         self.gps_jump = GpsJump(s.jump_k, s.jump_min_m, s.jump_hold_s)
+        accel = AccelVsGps(buf, s.accel)
         checks: List[CrossCheck] = [
-            GyroVsAhrsRate(buf, s.gyro), AccelVsGps(buf, s.accel),
+            GyroVsAhrsRate(buf, s.gyro), accel,
             ImuPairHalf(buf, "accel", s.imu_pair),
             ImuPairHalf(buf, "gyro", ResidualSpec(sigma_floor=0.01, learn_offset=True)),
             AirspeedVsGpsWind(buf, s.airspeed, self.wind, s.min_flight_speed_m_s),
@@ -128,6 +132,8 @@ class CrossChecks:
         if s.mag_gps_heading:
             checks.append(MagVsGpsHeading(buf, s.mag, self.wind, s.min_flight_speed_m_s,
                                           s.mag_max_roll_rad))
+        if s.accel_slow_check:
+            checks.append(AccelBiasVsGps(accel, s.accel_slow))
         if s.mag_earth_field:
             checks.append(MagVsEarthField(buf, s.mag_field))
         checks += [self.gps_jump, GpsPosVsVel(buf, s.gps_vel)]
