@@ -33,7 +33,8 @@ SENSOR_SLOTS = 8
 
 #: HealthState -> COMPANION_SENSOR_STATE (dialect enum)
 STATE_CODE = {HealthState.UNKNOWN: 0, HealthState.OK: 1, HealthState.SUSPECT: 2,
-              HealthState.FAILED: 3, HealthState.RECOVERING: 4}
+              HealthState.FAILED: 3, HealthState.RECOVERING: 4,
+              HealthState.ABSENT: 5}  # COMPANION_SENSOR_STATE_ABSENT (issue 14)
 
 # MAV_STATE values used in our HEARTBEAT
 MAV_STATE_BOOT = 1
@@ -42,7 +43,8 @@ MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5
 
 # MAV_SEVERITY of STATUSTEXT per new health state
-SEVERITY = {"failed": 3, "suspect": 4, "recovering": 5, "ok": 6, "unknown": 6}  # ERROR..INFO
+SEVERITY = {"failed": 3, "suspect": 4, "recovering": 5, "ok": 6, "unknown": 6,  # ERROR..INFO
+            "absent": 6, "low_rate": 5}
 
 NAMED_HEALTH = "health"  # NAMED_VALUE_INT carrying the bitmask
 
