@@ -175,3 +175,56 @@ def test_bitmask_roundtrip_and_masks():
     assert back["airspeed"] is HealthState.FAILED and back["gps"] is HealthState.RECOVERING
     assert back["mag"] is HealthState.SUSPECT and back["imu"] is HealthState.OK
     assert m["health_bitmask"] < 2 ** 16
+
+
+def test_timeout_follows_a_slow_jittered_stream_and_still_fires():
+    rng = np.random.default_rng(4)
+    v = SignalValidator("gps:GPS_RAW_INT", ValidatorSpec(timeout_factor=3.0, min_timeout_s=0.35,
+                                                        max_timeout_s=1.0))
+    t = 100.0
+    for _ in range(60):  # ~1 Hz with gaps of 0.8-1.3 s (a copter's low-rate link)
+        v.put(t, (1.0 + rng.normal(0, 0.1),))
+        t += rng.uniform(0.8, 1.3)
+    last = v.last_time_s
+    assert 1.3 < v.timeout_s() <= 5.0
+    assert TIMEOUT not in v.check(last + 1.3).flags  # a normal gap of this stream
+    assert TIMEOUT in v.check(last + 5.0).flags  # a real loss
+
+
+def test_a_fast_stream_keeps_its_short_timeout():
+    v = SignalValidator("imu", ValidatorSpec(timeout_factor=3.0, min_timeout_s=0.35,
+                                             max_timeout_s=1.0))
+    for k in range(100):
+        v.put(100.0 + 0.1 * k, (float(k % 7),))
+    assert v.timeout_s() == pytest.approx(0.35)
+
+
+def test_repeated_failures_double_the_recovery_time():
+    m = SensorStateMachine("baro", StateTiming(recover_after_s=10.0, clear_after_s=2.0))
+    bad = [Finding("stuck", True, "baro stuck")]
+    states = {}
+    t = 0.0
+    while t <= 80.0:
+        fault = t < 0.5 or 20.0 <= t < 20.5
+        change = m.step(t, True, bad if fault else [])
+        if change is not None:
+            states.setdefault(change[0].value, []).append(round(t, 1))
+        t = round(t + 0.1, 1)
+    assert states["failed"] == [0.0, 20.0]
+    assert m.flaps == 1
+    assert states["ok"][0] == pytest.approx(12.5, abs=0.2)  # first recovery: 2 + 10 s
+    assert states["ok"][1] == pytest.approx(20.5 + 2 + 20, abs=0.2)  # then 2 + 20 s
+
+
+def test_absent_sensor_is_in_the_absent_mask_only():
+    health = {s: SensorHealth(s, HealthState.OK) for s in SENSORS}
+    health["mag"] = SensorHealth("mag", HealthState.ABSENT)
+    health["baro"] = SensorHealth("baro", HealthState.FAILED)
+    m = bitmask.encode(health)
+    mag, baro = SENSORS.index("mag"), SENSORS.index("baro")
+    assert m["health_absent_mask"] == 1 << mag
+    assert m["health_failed_mask"] == 1 << baro  # absent is never "failed"
+    assert not m["health_present_mask"] & (1 << mag)
+    assert (m["health_bitmask"] >> (2 * mag)) & 3 == 0  # 2-bit codes keep their meaning
+    assert bitmask.decode(m["health_bitmask"])["baro"] is HealthState.FAILED
+    assert not HealthState.ABSENT.usable
