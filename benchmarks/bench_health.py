@@ -252,6 +252,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--cases", nargs="*", default=None, help="subset of CASES")
     ap.add_argument("--no-real", action="store_true", help="skip the real logs")
+    ap.add_argument("--no-cases", action="store_true", help="false alarms only")
     ap.add_argument("--quick", action="store_true",
                     help="1 clean flight per rate, 1 faulty 180 s flight per case at 10 Hz")
     args = ap.parse_args(argv)
@@ -261,7 +262,7 @@ def main(argv=None) -> int:
     rng = random.Random(args.seed)
     wall0 = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix="bench_health_"))
-    cases = args.cases or CASES
+    cases = () if args.no_cases else (args.cases or CASES)
     clean, per_rate = {}, {}
     for rate in sorted(set(args.rates) | set(args.case_rates)):
         n = max(args.clean_flights if rate in args.rates else 0,
@@ -269,7 +270,7 @@ def main(argv=None) -> int:
         flights = simulate_flights(rate, n, args.duration, args.seed, tmp)
         if rate in args.rates:
             clean[f"{rate:g}_hz"] = clean_rate(flights[:args.clean_flights])
-        if rate in args.case_rates:
+        if rate in args.case_rates and cases:
             per_rate[f"{rate:g}_hz"] = fault_cases(flights[:args.flights], cases, args.duration, rng)
     all_cases = {f"{r}:{k}": v for r, pc in per_rate.items() for k, v in pc.items()}
     out = {
