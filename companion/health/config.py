@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class HealthConfig:
+    """Config section ``[health]``: thresholds and timings (docs/health.md §6)."""
+
     #: master switch: when false the monitor publishes nothing (all sensors usable)
     enabled: bool = True
     # --- residual tests (units of σ) -----------------------------------------

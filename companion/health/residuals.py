@@ -29,6 +29,8 @@ from typing import Optional
 
 @dataclass(frozen=True)
 class ResidualSpec:
+    """How one residual is judged: thresholds in σ, filter and learning time constants."""
+
     enter_k: float = 5.0
     exit_k: float = 3.0
     #: |z| above this is a hard inconsistency (fails the isolated sensor at once)
@@ -65,6 +67,8 @@ def wrap_pi(angle: float) -> float:
 
 @dataclass(slots=True)
 class ResidualStatus:
+    """One residual's verdict at one update."""
+
     name: str
     residual: Optional[float]
     sigma: Optional[float]

@@ -28,6 +28,8 @@ from ..health_types import HealthState
 
 @dataclass(frozen=True)
 class StateTiming:
+    """Delays of the health state machine, seconds."""
+
     suspect_after_s: float = 0.5
     fail_after_s: float = 3.0
     clear_after_s: float = 2.0

@@ -92,6 +92,8 @@ class ValidatorSpec:
 
 @dataclass(frozen=True)
 class ValidatorResult:
+    """Confidence and flags of one signal at one time."""
+
     confidence: float
     flags: Tuple[str, ...]
     noise_rms: Optional[float] = None

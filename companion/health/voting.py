@@ -27,6 +27,8 @@ from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
 
 @dataclass(frozen=True)
 class Isolation:
+    """The source that explains the active residuals, or None, and why."""
+
     sensor: Optional[str]
     architecture: str  # "A", "B", "C" or "" when nothing fired
     candidates: Tuple[str, ...]
