@@ -43,7 +43,7 @@ def test_pipeline_passes_the_estimators_sensor_map():
     assert "track_wind" not in voters  # not an attitude: never voted
     assert "roll_yaw_rate" in monitor.estimate_sources and "gyro" not in monitor.estimate_sources
     alone = HealthMonitor()
-    assert alone.checks.estimator_sensors == {} and alone.estimate_sources == {"ekf", "coordinated_flight"}
+    assert alone.checks.estimator_sensors == {} and alone.estimate_sources == {"ekf", "coordinated_flight", "gravity_reference"}
 
 
 def test_health_package_does_not_import_the_estimators():

@@ -13,11 +13,13 @@ from typing import Dict, Mapping, Tuple
 
 from .checkbase import CheckStatus, EpochInputs, VectorResidual, fold
 from .geo import wrap_pi
-from .models import COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS
+from .models import (COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS,
+                     GRAVITY_ESTIMATORS, GRAVITY_REFERENCE)
 from .residuals import ResidualSpec
 
-#: the sensors the companion EKF fuses (its attitude residuals depend on all of them)
-EKF_SOURCES = ("ekf", "gyro", "accel", "mag", "gps")
+#: the sensors the companion EKF fuses (its attitude residuals depend on all of
+#: them), and the gravity-reference model its roll/pitch correction rests on
+EKF_SOURCES = ("ekf", GRAVITY_REFERENCE, "gyro", "accel", "mag", "gps")
 AXES = ("roll", "pitch", "yaw")
 
 
@@ -62,7 +64,8 @@ class AttitudeVote:
             if coordinated and not epoch.coordinated:
                 continue
             sig, published = estimator_info(est_diag, name)
-            own = (name, COORDINATED) if coordinated else (name,)
+            own = (name, COORDINATED) if coordinated else \
+                (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else (name,)
             sources[name] = (self._merged(own, tuple(published or sensors)),
                              {axis_of(name): (v, sig)})
         out: Dict[str, CheckStatus] = {}

@@ -11,7 +11,7 @@ import math
 from collections import deque
 from typing import Deque, Optional, Tuple
 
-from ..samples import AirDataSample, GpsSample, ImuSample, MagSample
+from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
 from .checkbase import finite3
 from .geo import RHO0, density, local_ne, pressure_altitude_m
 
@@ -32,6 +32,16 @@ class SampleBuffers:
         self.mag: Optional[MagSample] = None
         self.origin: Optional[Tuple[float, float]] = None
         self._has_static = False
+        #: recent AHRS attitudes (t, (roll, pitch, yaw)): a window-mean check rotates
+        #: with the attitude at the window's centre, not the latest one
+        self.ahrs_hist: Deque[Tuple[float, Tuple[float, float, float]]] = deque(maxlen=100)
+
+    def add_ahrs(self, a: AttitudeSample) -> None:
+        if a.source not in ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"):
+            return
+        if finite3((a.roll_rad, a.pitch_rad, a.yaw_rad)) and \
+                (not self.ahrs_hist or a.time_s > self.ahrs_hist[-1][0]):
+            self.ahrs_hist.append((a.time_s, (a.roll_rad, a.pitch_rad, a.yaw_rad)))
 
     def add_imu(self, sample: ImuSample, primary_imu: Optional[int]) -> None:
         if primary_imu is None or sample.instance == primary_imu:

@@ -9,7 +9,7 @@ from typing import List, Optional
 import numpy as np
 
 from .buffers import SampleBuffers
-from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual, slope
+from .checkbase import CheckStatus, CrossCheck, EpochInputs, slope
 from .geo import tilt_compensated_heading, wrap_pi
 from .residuals import LearnedResidual, ResidualSpec
 
@@ -158,36 +158,29 @@ class MagVsGpsHeading(CrossCheck):
 
 
 class MagVsEarthField(CrossCheck):
-    """The compass field − the learned Earth field: its magnitude |B| (attitude-free),
-    and, levelled with the AHRS roll/pitch, its horizontal magnitude |B_H| and
-    vertical component B_D (inclination). Both are heading-free, so compass deviation
-    with heading and a yaw that follows the compass do not enter; a hard-iron bias
-    or a magnetic disturbance changes them (issue 14 item 5). The Earth field is the
-    residual's learned offset: fast in the warm-up, then with a 900 s time constant
-    (a slow disturbance is not absorbed)."""
+    """The compass field magnitude |B| − the learned Earth field magnitude. It is
+    attitude- and heading-free: compass deviation with heading, a yaw that follows
+    the compass and AHRS attitude errors do not enter, so a quiet or active
+    residual speaks of the magnetometer alone. A hard-iron bias or a magnetic
+    disturbance changes |B| (issue 14 item 5). The Earth field is the residual's
+    learned offset: started at the first value, then with a 900 s time constant (a
+    slow disturbance is not absorbed)."""
 
-    name, sources, unit = "mag~earth_field", ("mag", "ahrs"), "G"
+    name, sources, unit = "mag~earth_field", ("mag",), "G"
 
     def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
         super().__init__()
         self.buf = buffers
-        self.residual = VectorResidual(self.name, ("magnitude", "horizontal", "down"), spec)
+        self.residual = LearnedResidual(self.name, spec)
         self._last_mag_t: Optional[float] = None
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
-        m, ahrs = self.buf.mag, epoch.ahrs
-        if m is None or m.time_s == self._last_mag_t or ahrs is None:
+        m = self.buf.mag
+        if m is None or m.time_s == self._last_mag_t:
             return self.hold(now)
         self._last_mag_t = m.time_s
         res = None
-        if now - m.time_s <= 0.5 and abs(ahrs.time_s - m.time_s) <= 0.25:
-            mx, my, mz = m.field_gauss
-            sr, cr = math.sin(ahrs.roll_rad), math.cos(ahrs.roll_rad)
-            sp, cp = math.sin(ahrs.pitch_rad), math.cos(ahrs.pitch_rad)
-            # body FRD -> local level (undo roll, then pitch), as tilt_compensated_heading
-            hx = mx * cp + (my * sr + mz * cr) * sp
-            hy = my * cr - mz * sr
-            down = -mx * sp + (my * sr + mz * cr) * cp
-            res = (math.sqrt(mx * mx + my * my + mz * mz), math.hypot(hx, hy), down)
+        if now - m.time_s <= 0.5:
+            res = math.sqrt(sum(v * v for v in m.field_gauss))
         st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
-        return self.verdict(now, st)
+        return self.verdict(now, [st])

@@ -47,20 +47,23 @@ class AccelVsGps(CrossCheck):
         super().__init__()
         self.buf = buffers
         self.residual = VectorResidual(self.name, ("x", "y", "z"), spec)
-        #: this epoch's raw residual (None when not computable), for AccelBiasVsGps
-        self.last_residual = None
+        #: this epoch's residual rotated with the AHRS attitude at the window's
+        #: centre (None when not computable), for AccelBiasVsGps
+        self.centred_residual = None
         self.last_time: Optional[float] = None
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         if not epoch.gps_new:
             return self.hold(now)
-        self.last_residual, self.last_time = self._residual(epoch), now
-        st = self.residual.update(now, self.last_residual,
-                                  learn=epoch.suspicious.isdisjoint(self.sources))
+        res, self.centred_residual = self._residual(epoch)
+        self.last_time = now
+        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
 
     def _residual(self, epoch: EpochInputs):
+        """(residual with the latest attitude, residual with the window-centre one)."""
         ahrs = epoch.ahrs
+        centred = None
         gps_hist = self.buf.gps_hist
         res = None
         hist = [h for h in gps_hist if h[4] is not None and gps_hist[-1][0] - h[0] <= 1.0]
@@ -78,9 +81,17 @@ class AccelVsGps(CrossCheck):
                 a_d = -2.0 * quadratic_coefficient([x[0] for x in alt], [x[1] for x in alt])
             if len(f) >= 3:
                 f_mean = np.mean(np.array(f), axis=0)
-                exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, (a_n, a_e, a_d - G))
+                a_ned = (a_n, a_e, a_d - G)
+                exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, a_ned)
                 res = tuple(float(f_mean[i] - exp[i]) for i in range(3))
-        return res
+                # the latest attitude lags the window means by half a window: in a
+                # 45° turn that rotates ~1 m/s² into the residual (clean JSBSim
+                # flights); the slow check uses the attitude at the window's centre
+                mid = nearest(self.buf.ahrs_hist, 0.5 * (t[0] + t[-1]))
+                if mid is not None and abs(mid[0] - 0.5 * (t[0] + t[-1])) <= 0.3:
+                    exp_c = body_from_ned(*mid[1], a_ned)
+                    centred = tuple(float(f_mean[i] - exp_c[i]) for i in range(3))
+        return res, centred
 
 
 class AccelBiasVsGps(CrossCheck):
@@ -98,7 +109,7 @@ class AccelBiasVsGps(CrossCheck):
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         if self.fast.last_time != now:
             return self.hold(now)
-        st = self.residual.update(now, self.fast.last_residual,
+        st = self.residual.update(now, self.fast.centred_residual,
                                   learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
 

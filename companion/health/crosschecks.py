@@ -40,7 +40,8 @@ import math
 from dataclasses import dataclass
 from typing import Dict, Iterable, List, Mapping, Optional, Tuple
 
-from ..samples import AirDataSample, GpsSample, ImuSample, MagSample, Sample, VehicleSample
+from ..samples import (AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample,
+                       VehicleSample)
 from .attitude_vote import AXES, AttitudeVote, axis_of
 from .buffers import SampleBuffers
 from .checkbase import CheckStatus, CrossCheck, EpochInputs
@@ -48,7 +49,7 @@ from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, L
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
 from .checks_inertial import AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, ImuPairHalf
-from .models import COORDINATED, CoordinatedFlight, VehicleKind
+from .models import COORDINATED, GRAVITY_REFERENCE, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
 
 __all__ = ["CheckStatus", "CrossCheckSpecs", "CrossChecks", "attitude_estimators"]
@@ -71,7 +72,7 @@ class CrossCheckSpecs:
                                       offset_tau_s=900.0)
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     #: the same residual averaged over ~4 s (accelerometer bias)
-    accel_slow: ResidualSpec = ResidualSpec(sigma_floor=0.25, filter_tau_s=4.0)
+    accel_slow: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=4.0)
     accel_slow_check: bool = True
     imu_pair: ResidualSpec = ResidualSpec(sigma_floor=0.05, learn_offset=True)
     #: the wind triangle misses wind shear in climbs and lags the learned wind: a
@@ -154,7 +155,7 @@ class CrossChecks:
     @property
     def estimate_sources(self) -> frozenset:
         """Sources that are analytical estimates or models, not hardware."""
-        return frozenset({"ekf", COORDINATED} | set(self.estimator_sensors))
+        return frozenset({"ekf", COORDINATED, GRAVITY_REFERENCE} | set(self.estimator_sensors))
 
     @property
     def innovation(self) -> Optional[Tuple[float, float]]:
@@ -179,6 +180,8 @@ class CrossChecks:
             buf.add_air(sample)
         elif isinstance(sample, MagSample):
             buf.add_mag(sample, mag_instance)
+        elif isinstance(sample, AttitudeSample):
+            buf.add_ahrs(sample)
         elif isinstance(sample, VehicleSample):
             self.vehicle.observe(sample)
 

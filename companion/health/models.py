@@ -20,7 +20,8 @@ the estimator's model applies. Two conditions are tested here (issue 14):
 Estimators that rest on coordinated flight also carry the pseudo-source
 :data:`COORDINATED` in their residual signatures, so that if the gate is late, the
 isolation step can name the *model* (an estimate: reported, no sensor state)
-rather than a healthy sensor.
+rather than a healthy sensor; those that level on the accelerometer carry
+:data:`GRAVITY_REFERENCE` for the same reason.
 """
 
 from __future__ import annotations
@@ -32,6 +33,13 @@ from .checkbase import window
 
 #: pseudo-source of every residual through a coordinated-flight estimator
 COORDINATED = "coordinated_flight"
+#: pseudo-source of every residual through an estimate that levels itself on the
+#: accelerometer's gravity direction: the quasi-static gravity estimators, and the
+#: companion EKF, whose roll/pitch correction does the same when its centripetal
+#: compensation falls short (a 50 Hz JSBSim flight: EKF and roll_gravity both 16°
+#: off the AHRS in a 15° turn, and the gyro was blamed)
+GRAVITY_REFERENCE = "gravity_reference"
+GRAVITY_ESTIMATORS = frozenset({"roll_gravity", "pitch_gravity"})
 #: estimators whose model assumes coordinated (zero-sideslip) flight
 COORDINATED_ESTIMATORS = frozenset({"roll_track_rate", "roll_yaw_rate", "roll_mag_heading_rate",
                                     "heading_gps_wind", "heading_gps_course"})

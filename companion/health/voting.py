@@ -17,6 +17,8 @@ available but quiet (each such residual is evidence that the source is fine) win
 - direct comparisons first, residuals through an estimator only as a tie-break.
 A tie between a hardware source and an estimate goes to the hardware (architecture
 C) when nothing else checks either; any other tie is ambiguous and names no source.
+A hardware source is never named by residuals through estimates alone while one of
+its direct comparisons is quiet.
 """
 
 from __future__ import annotations
@@ -123,6 +125,15 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
                              f"{', '.join(active)} over threshold; cannot tell "
                              f"{' / '.join(sorted(tied))} apart")
         best = tied[0]
+    if best not in estimates and evidence(best)[0] > 0 and indirect and \
+            all(n in indirect for n in active):
+        # only residuals through estimates fired, and a direct comparison of the
+        # hardware is quiet: the estimates are the likelier culprits (issue 14: a
+        # 2.5 Hz EKF yaw divergence plus a coordinated-turn estimate in a turn blamed
+        # the gyro while gyro~ahrs_rate agreed)
+        return Isolation(None, arch, tuple(sorted(candidates)), active, quiet(best),
+                         f"{', '.join(active)} over threshold, all through estimates, "
+                         f"while a direct comparison of {best} agrees")
     others = [c for c in candidates if c != best]
     why = f"{', '.join(active)} over threshold and {best} is common to all"
     if others:
