@@ -15,7 +15,7 @@ from companion.health import HealthMonitor
 from companion.health.models import COORDINATED
 from companion.health.voting import isolate
 from companion.health_types import SENSORS
-from companion.runner import SampleChain
+from companion.chain import SampleChain
 from companion.samples import (AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample,
                                VehicleSample)
 from real_data import ALFA_TLOG, REAL_DIR, require

@@ -1,4 +1,4 @@
-"""Isolation by structured residuals: paper 000 Figure 1 architectures A, B, C."""
+"""Isolation by structured residuals: Kosacki & Tomczyk Figure 1 architectures A, B, C."""
 
 from companion.health.voting import architecture_of, isolate, vote_three
 

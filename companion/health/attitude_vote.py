@@ -1,5 +1,5 @@
 """Attitude voting: pairwise residuals among the AHRS, the companion EKF and every
-analytical estimator with a value this epoch, per axis (paper 000 Figure 1, A/B/C).
+analytical estimator with a value this epoch, per axis (Kosacki & Tomczyk Figure 1, A/B/C).
 
 The estimators and the sensors each reads come in from the pipeline
 (``pipeline.build_components`` passes the frontend's map); an estimator that

@@ -1,5 +1,5 @@
 """Air-data and compass cross-checks: airspeed vs GPS + wind, baro vs GPS, compass vs
-the GPS-wind heading (paper 000 §2.7)."""
+the GPS-wind heading (Kosacki & Tomczyk §2.7)."""
 
 from __future__ import annotations
 
@@ -126,7 +126,7 @@ class BaroVsGpsClimb(CrossCheck):
 
 class MagVsGpsHeading(CrossCheck):
     """Tilt-compensated magnetic heading − air-relative GPS course
-    atan2(v_E − w_E, v_N − w_N) (paper 000 §2.7), wings-level only, with a learned
+    atan2(v_E − w_E, v_N − w_N) (Kosacki & Tomczyk §2.7), wings-level only, with a learned
     declination offset."""
 
     name, sources, unit = "mag~gps_heading", ("mag", "gps", "ahrs"), "rad"

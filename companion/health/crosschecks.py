@@ -23,14 +23,14 @@ airspeed~gps_wind      TAS·cosθ − |v_gps − w|, wind w learned while consis
 baro~gps_alt           baro altitude − GPS altitude, learned datum offset (baro, gps)
 baro~gps_climb         dH_baro/dt − GPS climb rate over 2 s windows (baro, gps)
 mag~gps_heading        tilt-compensated magnetic heading − air-relative GPS course
-                       atan2(v_E − w_E, v_N − w_N) (paper 000 §2.7), learned
+                       atan2(v_E − w_E, v_N − w_N) (Kosacki & Tomczyk §2.7), learned
                        declination offset (mag, gps, ahrs)
 gps_jump               GPS position − dead reckoning from the previous fix with the
                        Doppler velocity (gps); a hard finding
 gps_pos~vel            position rate over 2 s − mean Doppler velocity (gps)
 ahrs~ekf, ahrs~<est>   attitude voting: AHRS vs companion EKF vs each analytical
 ekf~<est>              estimator, per axis (ahrs / ekf + its inputs / estimator's
-                       sensors); architectures A/B/C of paper 000 Figure 1
+                       sensors); architectures A/B/C of Kosacki & Tomczyk Figure 1
 =====================  ==========================================================
 """
 
@@ -91,7 +91,7 @@ class CrossCheckSpecs:
     mag_field: ResidualSpec = ResidualSpec(sigma_floor=0.015, learn_offset=True, filter_tau_s=1.0,
                                            offset_tau_s=900.0, offset_from_first=True)
     mag_earth_field: bool = True
-    #: analytical estimators are quasi-static approximations (paper 000 Table 1:
+    #: analytical estimators are quasi-static approximations (Kosacki & Tomczyk Table 1:
     #: 1.2-3.3 deg RMS roll/pitch, ~11 deg heading); σ never below 3 deg
     #: (their σ may follow manoeuvre-dependent errors faster: sigma_up_tau_s 20 s)
     attitude: ResidualSpec = ResidualSpec(sigma_floor=math.radians(3.0), learn_offset=True,

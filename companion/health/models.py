@@ -3,7 +3,7 @@
 A residual against an analytical estimator is evidence about a *sensor* only while
 the estimator's model applies. Two conditions are tested here (issue 14):
 
-* **Vehicle type** (HEARTBEAT ``type``): the fixed-wing physics of paper 000 -
+* **Vehicle type** (HEARTBEAT ``type``): the fixed-wing physics of Kosacki & Tomczyk -
   coordinated turn (§2.3-2.5), flight-path angle + angle of attack (§2.2), pitch
   from the longitudinal acceleration (§2.1), heading from track and wind (§2.7),
   the wind triangle of ``airspeed~gps_wind``, and the quasi-static gravity
