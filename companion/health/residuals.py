@@ -29,6 +29,8 @@ from typing import Optional
 
 @dataclass(frozen=True)
 class ResidualSpec:
+    """How one residual is judged: thresholds in σ, filter and learning time constants."""
+
     enter_k: float = 5.0
     exit_k: float = 3.0
     #: |z| above this is a hard inconsistency (fails the isolated sensor at once)
@@ -41,6 +43,9 @@ class ResidualSpec:
     sigma_tau_s: float = 300.0
     offset_tau_s: float = 120.0
     learn_offset: bool = False
+    #: start the learned offset at the first residual (a large legitimate constant,
+    #: the Earth field, would otherwise inflate σ through the warm-up)
+    offset_from_first: bool = False
     #: σ is learned while |z| < learn_gate, the offset while |z| < offset_gate
     #: (tighter: offsets are slow by nature, and a drift must not be absorbed)
     learn_gate: float = 3.0
@@ -62,6 +67,8 @@ def wrap_pi(angle: float) -> float:
 
 @dataclass(slots=True)
 class ResidualStatus:
+    """One residual's verdict at one update."""
+
     name: str
     residual: Optional[float]
     sigma: Optional[float]
@@ -130,6 +137,8 @@ class LearnedResidual:
             if wrap:
                 filtered = wrap_pi(filtered)
         self._filtered = filtered
+        if s.offset_from_first and self._var is None:
+            self._offset = filtered
         offset = self._offset
         dev = filtered - offset
         if wrap:

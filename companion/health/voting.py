@@ -16,7 +16,9 @@ Rule (single-fault assumption): the candidates are the sources that appear in
 available but quiet (each such residual is evidence that the source is fine) wins
 - direct comparisons first, residuals through an estimator only as a tie-break.
 A tie between a hardware source and an estimate goes to the hardware (architecture
-C); any other tie is ambiguous and names no source.
+C) when nothing else checks either; any other tie is ambiguous and names no source.
+A hardware source is never named by residuals through estimates alone while one of
+its direct comparisons is quiet.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
 
 @dataclass(frozen=True)
 class Isolation:
+    """The source that explains the active residuals, or None, and why."""
+
     sensor: Optional[str]
     architecture: str  # "A", "B", "C" or "" when nothing fired
     candidates: Tuple[str, ...]
@@ -107,7 +111,11 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
         if specific and len(specific) < len(tied):
             tied = specific
         hardware = [c for c in tied if c not in estimates]
-        if len(hardware) == 1 and len(tied) > 1:
+        # architecture C: the estimate flags the hardware only when nothing else
+        # checks it; if other residuals vouch for the hardware as much as for the
+        # estimate (both quiet elsewhere), the disagreement is ambiguous (issue 14:
+        # a 2.5 Hz EKF off in an aileron-failure flight must not fail the AHRS)
+        if len(hardware) == 1 and len(tied) > 1 and evidence(best) == (0, 0):
             best = hardware[0]
             return Isolation(best, "C", tuple(sorted(candidates)), active, quiet(best),
                              f"{', '.join(active)} over threshold; only the estimate "
@@ -117,11 +125,49 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
                              f"{', '.join(active)} over threshold; cannot tell "
                              f"{' / '.join(sorted(tied))} apart")
         best = tied[0]
+    if best not in estimates and evidence(best)[0] > 0 and indirect and \
+            all(n in indirect for n in active):
+        # only residuals through estimates fired, and a direct comparison of the
+        # hardware is quiet: the estimates are the likelier culprits (issue 14: a
+        # 2.5 Hz EKF yaw divergence plus a coordinated-turn estimate in a turn blamed
+        # the gyro while gyro~ahrs_rate agreed)
+        return Isolation(None, arch, tuple(sorted(candidates)), active, quiet(best),
+                         f"{', '.join(active)} over threshold, all through estimates, "
+                         f"while a direct comparison of {best} agrees")
     others = [c for c in candidates if c != best]
     why = f"{', '.join(active)} over threshold and {best} is common to all"
     if others:
         why += f"; {', '.join(sorted(others))} agree elsewhere"
     return Isolation(best, arch, tuple(sorted(candidates)), active, quiet(best), why)
+
+
+def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Sequence[str],
+                       available: Iterable[str], estimates: Iterable[str],
+                       doubted: Sequence[str], indirect: Iterable[str] = (),
+                       general: Iterable[str] = ()) -> Tuple[Isolation, list]:
+    """:func:`isolate`, then, if no single source explains every active residual (two
+    faults), a second pass with prior knowledge: residuals that involve an
+    already-doubted source (``doubted``, in order) stay that source's own, and the
+    rest is isolated again.
+
+    Returns the first-pass :class:`Isolation` and the findings as a list of
+    ``(source, residual names, reason)``."""
+    kw = dict(indirect=indirect, general=general)
+    iso = isolate(residual_sources, active, available, estimates, **kw)
+    if iso.sensor is not None:
+        return iso, [(iso.sensor, list(iso.active), iso.reason)]
+    results = []
+    rest = list(active)
+    for s in doubted:
+        mine = [n for n in rest if s in residual_sources[n]]
+        if mine:
+            results.append((s, mine, f"{', '.join(mine)} still inconsistent"))
+            rest = [n for n in rest if n not in mine]
+    if rest and len(rest) < len(active):
+        iso2 = isolate(residual_sources, rest, available, estimates, **kw)
+        if iso2.sensor is not None:
+            results.append((iso2.sensor, list(iso2.active), iso2.reason))
+    return iso, results
 
 
 def vote_three(values: Mapping[str, float], tolerance: Mapping[Tuple[str, str], float],
