@@ -371,8 +371,10 @@ COMPANION_SENSOR_STATE_FAILED = 3
 enums["COMPANION_SENSOR_STATE"][3] = EnumEntry("COMPANION_SENSOR_STATE_FAILED", """Declared failed; estimators no longer use it.""")
 COMPANION_SENSOR_STATE_RECOVERING = 4
 enums["COMPANION_SENSOR_STATE"][4] = EnumEntry("COMPANION_SENSOR_STATE_RECOVERING", """Checks pass again; not yet trusted.""")
-COMPANION_SENSOR_STATE_ENUM_END = 5
-enums["COMPANION_SENSOR_STATE"][5] = EnumEntry("COMPANION_SENSOR_STATE_ENUM_END", """""")
+COMPANION_SENSOR_STATE_ABSENT = 5
+enums["COMPANION_SENSOR_STATE"][5] = EnumEntry("COMPANION_SENSOR_STATE_ABSENT", """The vehicle does not have this sensor (no data, or all-zero fields): never failed.""")
+COMPANION_SENSOR_STATE_ENUM_END = 6
+enums["COMPANION_SENSOR_STATE"][6] = EnumEntry("COMPANION_SENSOR_STATE_ENUM_END", """""")
 
 # ACCELCAL_VEHICLE_POS
 enums["ACCELCAL_VEHICLE_POS"] = Enum()
@@ -23012,7 +23014,7 @@ class MAVLink(object):
 
         time_boot_ms              : Autopilot time of the snapshot. [ms] (type:uint32_t)
         layout_crc                : CRC-32 (zlib) of the channel names in registry order, joined with newlines. (type:uint32_t)
-        health_bitmask            : Two bits per sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok or unknown, 1 suspect, 2 failed, 3 recovering (the health_bitmask channel). (type:uint32_t)
+        health_bitmask            : Two bits per sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok, unknown or absent, 1 suspect, 2 failed, 3 recovering (the health_bitmask channel; absent sensors are in health_absent_mask). (type:uint32_t)
         first_channel             : Channel index of values[0]. (type:uint16_t)
         page                      : Index of this message within the snapshot. (type:uint8_t)
         page_count                : Number of messages making up the snapshot. (type:uint8_t)
@@ -23035,7 +23037,7 @@ class MAVLink(object):
 
         time_boot_ms              : Autopilot time of the snapshot. [ms] (type:uint32_t)
         layout_crc                : CRC-32 (zlib) of the channel names in registry order, joined with newlines. (type:uint32_t)
-        health_bitmask            : Two bits per sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok or unknown, 1 suspect, 2 failed, 3 recovering (the health_bitmask channel). (type:uint32_t)
+        health_bitmask            : Two bits per sensor i (order imu, accel, gyro, mag, gps, airspeed, baro, ahrs) at bits 2i, 2i+1: 0 ok, unknown or absent, 1 suspect, 2 failed, 3 recovering (the health_bitmask channel; absent sensors are in health_absent_mask). (type:uint32_t)
         first_channel             : Channel index of values[0]. (type:uint16_t)
         page                      : Index of this message within the snapshot. (type:uint8_t)
         page_count                : Number of messages making up the snapshot. (type:uint8_t)
