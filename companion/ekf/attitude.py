@@ -38,11 +38,11 @@ from typing import Optional, Sequence
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from ..physics import G0
 from .config import EkfConfig
 from .rotations import dcm_body_to_ned, propagate_euler, wrap_pi
 
 DEG = math.pi / 180.0
-G0 = 9.80665
 
 
 @dataclass

@@ -48,9 +48,8 @@ from typing import Deque, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..physics import G0
 from .rotations import Quat, euler_from_quat
-
-G0 = 9.80665
 
 
 def quat_rotate(q: Quat, v: Sequence[float]) -> Tuple[float, float, float]:

@@ -23,6 +23,8 @@ it flap. Nothing is judged before ``warmup_s`` of data (σ must be learned first
 from __future__ import annotations
 
 import math
+
+from ..physics import wrap_pi
 from dataclasses import dataclass
 from typing import Optional
 
@@ -59,10 +61,6 @@ class ResidualSpec:
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
-
-
-def wrap_pi(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(slots=True)
