@@ -33,6 +33,7 @@ TRACE_S = 60.0
 
 @dataclass
 class SensorView:
+    """One sensor's last health as a dashboard shows it."""
     state: str
     confidence: Optional[float]
     reason: str
@@ -40,6 +41,7 @@ class SensorView:
 
 @dataclass
 class VehicleView:
+    """Everything the dashboards know of one vehicle (health, attitude, link, events, trace)."""
     sysid: int
     alive: Optional[bool] = None  # liveliness token: None = never seen either way
     last_health_s: Optional[float] = None  # caller's clock when health last arrived

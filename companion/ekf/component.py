@@ -69,6 +69,7 @@ def _finite(values) -> bool:
 
 
 class EkfComponent(Component):
+    """Core component: the independent dual-structure EKF (attitude + position) on filtered IMU + GNSS."""
     name = "ekf"
     channels = EKF_CHANNELS
 

@@ -54,6 +54,7 @@ def _finite3(v) -> bool:
 
 
 class PrefilterComponent(Component):
+    """Core component: raw primary IMU in, filtered IMU with its exact delay out (``filtered_imu``)."""
     name = "prefilter"
     channels = PREFILTER_CHANNELS
 

@@ -9,6 +9,7 @@ from .design import BankConfig
 
 @dataclass(frozen=True)
 class PrefilterConfig:
+    """The [prefilter] section: adaptive pre-filter settings (thesis ch. 4, Tables 1-2)."""
     #: run the pre-filter; when false the pipeline sees raw IMU with zero delay
     enabled: bool = True
     #: sliding window of the frequency fit (§2.1: 1 s detects down to 0.5 Hz)

@@ -26,6 +26,7 @@ def default_cache_dir() -> Path:
 
 
 class DirectoryStore:
+    """Pre-filter bank designs cached as files in one folder (warm restarts); write errors are counted, never raised."""
     def __init__(self, path: Path):
         self.path = Path(path)
         self.errors = 0

@@ -48,6 +48,7 @@ def live_config(config):
 
 
 class Engine:
+    """The live service's glue: decoded MAVLink in, the shared SampleChain, MAVLink/Zenoh outputs out."""
     def __init__(self, config, link=None, zenoh_factory: Optional[Callable[[], object]] = None,
                  injections: Sequence = (), decoder=None):
         from mavlink_bridge.decode import Decoder
