@@ -27,8 +27,6 @@ LAYERS = {
 COMPONENTS = {"companion.prefilter", "companion.ekf", "companion.estimators", "companion.health"}
 #: known violations, each with the reason it is still there; delete an entry when fixed
 KNOWN = {
-    ("companion.health", "companion.estimators"):
-        "health/crosschecks.py imports the frontend for the estimators' sensor map (issue 17 item 1)",
     # estimators/calibration.py scores sigma by simulating and replaying flights: an
     # edge tool inside a component package (move it to an edge module)
     ("companion.estimators", "companion.chain"): "estimators/calibration.py replays through SampleChain",
