@@ -72,6 +72,13 @@ RATES = (2.5, 5.0, 10.0, 25.0, 50.0, 100.0, 250.0)
 QUICK_RATES = (2.5, 10.0, 50.0, 250.0)
 AXES = (("roll", "roll"), ("pitch", "pitch"), ("heading", "yaw"))
 EKF_COLUMNS = {"roll": "ekf_roll_deg", "pitch": "ekf_pitch_deg", "yaw": "ekf_yaw_deg"}
+#: single providers per quantity (estimates.csv columns) for "virtual vs best single provider"
+PROVIDER_COLUMNS = {
+    "roll": ("ekf_roll_deg", "roll_track_rate_deg", "roll_yaw_rate_deg", "roll_mag_heading_rate_deg",
+             "roll_gravity_deg"),
+    "pitch": ("ekf_pitch_deg", "pitch_accel_deg", "pitch_fpa_aoa_deg", "pitch_gravity_deg"),
+    "heading": ("ekf_yaw_deg", "heading_gps_wind_deg", "heading_mag_deg", "heading_gps_course_deg"),
+}
 #: messages thinned by decimate_tlog: the IMUs and the recorded attitude
 DECIMATED_TYPES = ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "ATTITUDE",
                    "ATTITUDE_QUATERNION", "AHRS2", "AHRS3")
@@ -203,10 +210,32 @@ def score_rows(cols: dict, mask: np.ndarray, ref: dict) -> dict:
             err = _wrap_deg(cols[column] - ref[axis])[mask]
             out[f"{label}_{quantity}_rms_deg"] = _rms(err)
         out[f"virtual_{quantity}_availability"] = round(float(np.isfinite(cols[f"{quantity}_deg"][mask]).mean()), 3)
+        out.update(best_single(cols, mask, ref, quantity, axis))
         src = Counter(cols[f"{quantity}_source"][mask])
         total = max(sum(src.values()), 1)
         out[f"{quantity}_sources"] = {k or "none": round(v / total, 3) for k, v in src.most_common()}
     return out
+
+
+def best_single(cols: dict, mask: np.ndarray, ref: dict, quantity: str, axis: str) -> dict:
+    """The best single provider on the virtual output's rows (it must cover ≥ 90 % of
+    them, as in bench_estimators) and virtual RMS / its RMS on the rows both have."""
+    virt = _wrap_deg(cols[f"{quantity}_deg"] - ref[axis])[mask]
+    best = None
+    for column in PROVIDER_COLUMNS[quantity]:
+        if column not in cols:
+            continue
+        err = _wrap_deg(cols[column] - ref[axis])[mask]
+        ok = np.isfinite(err) & np.isfinite(virt)
+        if not ok.any() or ok.sum() < 0.9 * np.isfinite(virt).sum():
+            continue
+        rp, rv = _rms(err[ok]), _rms(virt[ok])
+        if best is None or rp < best[1]:
+            best = (column[:-4], rp, rv)
+    if best is None:
+        return {f"best_{quantity}_provider": None}
+    return {f"best_{quantity}_provider": best[0], f"best_{quantity}_rms_deg": best[1],
+            f"ratio_{quantity}_virtual_to_best": round(best[2] / best[1], 3) if best[1] else None}
 
 
 def sigma_errors(cols: dict, mask: np.ndarray, ref: dict, pool: dict) -> None:
@@ -247,9 +276,11 @@ def real_flights(out_dir: Path, real_dir: Path = REAL_DIR):
     return flights
 
 
-def bench_real(out_dir: Path, config, pool: dict, real_dir: Path = REAL_DIR) -> dict:
+def bench_real(out_dir: Path, config, pool: dict, real_dir: Path = REAL_DIR, flights=None) -> dict:
     results = {}
     for name, path, rate in real_flights(out_dir, real_dir):
+        if flights and not any(f in name for f in flights):
+            continue
         t0, t1 = flight_span_s(path)
         loss = round(0.3 * (t1 - t0), 1)
         cols = drive(path, out_dir / f"real_{name}", [f"ahrs:loss@{loss}"], config)
@@ -273,6 +304,16 @@ def bench_real(out_dir: Path, config, pool: dict, real_dir: Path = REAL_DIR) -> 
             for k in ("virtual_roll_rms_deg", "virtual_pitch_rms_deg", "virtual_heading_rms_deg",
                       "virtual_roll_availability", "ekf_roll_rms_deg", "ekf_pitch_rms_deg",
                       "ekf_heading_rms_deg")}
+    flights = [e for n, e in results.items() if "imu_hz" in e]
+    ratios = {q: [e[f"ratio_{q}_virtual_to_best"] for e in flights
+                  if e.get(f"ratio_{q}_virtual_to_best") is not None] for q, _ in AXES}
+    results["ratio_virtual_to_best_all_real"] = {
+        q: {"median": round(float(np.median(r)), 3), "max": max(r),
+            "cases_over_1.1": sum(1 for x in r if x > 1.1), "cases": len(r)}
+        for q, r in ratios.items() if r}
+    results["min_availability_all_real"] = {
+        q: min(e[f"virtual_{q}_availability"] for e in flights)
+        for q, _ in AXES}
     return results
 
 
@@ -344,6 +385,8 @@ def main(argv=None):
     ap.add_argument("--only", default="real,sim", help="comma list: real,sim")
     ap.add_argument("--config", default=None, help="a companion config file (TOML)")
     ap.add_argument("--real-dir", default=str(REAL_DIR), help="the real logs (shared/data/real)")
+    ap.add_argument("--flights", default=None,
+                    help="comma list of substrings: only the real flights whose name holds one")
     ap.add_argument("--rates", default=None, help="comma list of simulated IMU rates, Hz")
     ap.add_argument("--turbulence", default="moderate",
                     help="comma list of simulated turbulence levels (calm, light, moderate, severe)")
@@ -356,7 +399,8 @@ def main(argv=None):
     if "real" in parts:
         t0 = time.perf_counter()
         pool = defaultdict(list)
-        report["real"] = bench_real(out_dir, config, pool, Path(args.real_dir))
+        report["real"] = bench_real(out_dir, config, pool, Path(args.real_dir),
+                                    args.flights.split(",") if args.flights else None)
         if not report["real"]:
             raise SystemExit(f"no real logs found in {args.real_dir}")
         report["sigma_real_vs_recorded"] = sigma_table(pool)

@@ -126,6 +126,20 @@ class Estimator:
         return None
 
 
+def turn_model_sigma(x: Inputs, phi: float) -> float:
+    """1-σ model error of a coordinated-turn roll (§2.3 eq. 11, §2.4 eq. 13), rad.
+
+    Both read the turn's horizontal acceleration a_h (V·ψ̇ or V_GS·dΨ_G/dt) as
+    g·tanΦ, which holds only with no lateral specific force. With gravity in body
+    axes (pitch ≈ 0) f_y = a_h cosΦ − g sinΦ, so a_h/g = tanΦ + f_y/(g cosΦ) and the
+    estimators' error is dΦ = cos²Φ · f_y/(g cosΦ) = f_y cosΦ / g (derived here; a
+    skidding turn, e.g. after a rudder failure, gives several degrees that the
+    input-noise σ does not show). 0 without a usable accelerometer."""
+    if x.specific_force is None:
+        return 0.0
+    return abs(x.specific_force[1]) * math.cos(phi) / x.g
+
+
 def rss(*terms: float) -> float:
     """Root sum of squares of independent 1-σ terms."""
     return math.sqrt(sum(t * t for t in terms))

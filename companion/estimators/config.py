@@ -52,6 +52,10 @@ class EstimatorsConfig:
     #: on the real 2.5 Hz flights) or "order" (first valid in the lists above: better
     #: for heading on the simulated pattern, where the EKF heading σ is optimistic)
     blend_base: str = "sigma"
+    #: quantities in which the EKF is blended with the analytical providers; in the
+    #: others a valid, not voted-out EKF is the output as is (blending roll/pitch
+    #: into it measured worse on every real log, docs/estimators.md)
+    blend_ekf_quantities: Tuple[str, ...] = ("heading",)
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
@@ -151,6 +155,10 @@ class EstimatorsConfig:
             raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
         if self.blend_base not in ("order", "sigma"):
             raise ValueError("blend_base: expected 'order' or 'sigma'")
+        for name in self.blend_ekf_quantities:
+            if name not in ("roll", "pitch", "heading"):
+                raise ValueError(f"blend_ekf_quantities: unknown quantity {name!r} "
+                                 "(known: roll, pitch, heading)")
         if self.roll_yaw_rate_speed not in ("tas_then_gps", "gps"):
             raise ValueError("roll_yaw_rate_speed: expected 'tas_then_gps' or 'gps'")
         for key in ("derivative_order", "rate_order", "mag_rate_order", "gps_accel_order"):

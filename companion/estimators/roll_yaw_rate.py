@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from ..channels import Channel
-from .base import Estimator, rss
+from .base import Estimator, rss, turn_model_sigma
 
 
 class RollYawRate(Estimator):
@@ -63,5 +63,6 @@ class RollYawRate(Estimator):
         for _ in range(self.iterations):
             phi = math.atan(k * (q * math.sin(phi) + r * math.cos(phi)))  # eq. 11 + eq. 1
         # dΦ = cos²Φ · (V/g) dψ̇, with dψ̇ ≈ gyro noise / cosΘ
-        sigma = rss(math.cos(phi) ** 2 * k * c.gyro_noise_rad_s, c.model_sigma_rad)
+        sigma = rss(math.cos(phi) ** 2 * k * c.gyro_noise_rad_s, c.model_sigma_rad,
+                    turn_model_sigma(x, phi))
         return phi, sigma

@@ -20,7 +20,12 @@ can be outvoted: the order decides.
 
 **Blending** (``blend``): the chosen provider's value is replaced by the
 inverse-variance mean of every valid, not voted-out provider that agrees with it;
-the source label stays the provider with the largest weight.
+the source label stays the provider with the largest weight. The hardware, and a
+system (the EKF) in a quantity not listed in ``blend_systems``, is passed through
+as is while it is the first valid provider: the inverse-variance mean assumes
+independent errors, and the analytical roll/pitch models' errors are slow, shared
+(the coordinated-turn assumption of §2.3/§2.4) and partly the EKF's own GNSS
+information, so blending them into the EKF measured worse (docs/estimators.md).
 """
 
 from __future__ import annotations
@@ -58,7 +63,8 @@ class ProviderSelector:
     def __init__(self, orders: Mapping[str, Sequence[str]],
                  sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float,
                  vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
-                 blend: bool = False, blend_base: str = "sigma"):
+                 blend: bool = False, blend_base: str = "sigma",
+                 blend_systems: Sequence[str] = None):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -75,6 +81,9 @@ class ProviderSelector:
         self.switch_count = 0
         self.vote_k, self.vote_hold_s, self.vote_readmit_s = vote_k, vote_hold_s, vote_readmit_s
         self.blend, self.blend_base = blend, blend_base
+        #: quantities in which a system (the EKF) is blended with the analytical
+        #: providers; elsewhere it is passed through like the hardware (None = all)
+        self.blend_systems = None if blend_systems is None else tuple(blend_systems)
         #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
         self._disagree_since: Dict[str, float] = {}
         self._agree_since: Dict[str, float] = {}
@@ -111,7 +120,7 @@ class ProviderSelector:
                 valid.pop(name, None)
         current = self.current[quantity]
         first = next((n for n in order if n in valid), None)
-        if self.blend and first is not None and first not in HARDWARE:
+        if self.blend and first is not None and not self._passed_through(quantity, first):
             chosen, estimate = self._blend(quantity, valid, current)
         else:
             chosen = self._by_order(quantity, valid, current, now)
@@ -123,6 +132,12 @@ class ProviderSelector:
         if chosen is None:
             return None
         return chosen, estimate
+
+    def _passed_through(self, quantity: str, first: str) -> bool:
+        """True when the first valid provider is used as is, never blended."""
+        if first in HARDWARE:
+            return True
+        return first in SYSTEMS and self.blend_systems is not None and quantity not in self.blend_systems
 
     def _by_order(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
                   now: float) -> Optional[str]:
