@@ -212,6 +212,29 @@ def test_roll_track_rate_eq13():
     assert RollTrackRate(CFG).estimate(x) is None
 
 
+@pytest.mark.parametrize("estimator", ["track", "yaw"])
+@pytest.mark.parametrize("phi_deg,f_y", [(30.0, 1.5), (-40.0, 2.5), (10.0, -1.0)])
+def test_coordinated_turn_sigma_covers_a_skidding_turn(estimator, phi_deg, f_y):
+    # a skidding level turn: f_y = a_h cosΦ − g sinΦ ≠ 0, so the turn's acceleration
+    # a_h = g tanΦ + f_y/cosΦ no longer gives the bank (§2.3/§2.4 assume f_y = 0)
+    phi, v = D(phi_deg), 22.0
+    a_h = G * math.tan(phi) + f_y / math.cos(phi)
+    psi_dot = a_h / v
+    skid = (0.0, f_y, -G / math.cos(phi) - f_y * math.tan(phi))  # f_z = −a_h sinΦ − g cosΦ
+    if estimator == "track":
+        est, x = RollTrackRate(CFG), Inputs(now=0.0, gps_speed=v, course_rate=(psi_dot, 0.001))
+    else:
+        est, x = RollYawRate(CFG), Inputs(now=0.0, gyro=steady_turn_rates(phi, 0.0, psi_dot), gps_speed=v)
+    _, sigma_blind = est.estimate(x)  # no accelerometer: input noise + floor only
+    x.specific_force = skid
+    value, sigma = est.estimate(x)
+    err = abs(value - phi)
+    assert err > 3.0 * sigma_blind  # the model error the old σ did not show
+    assert err <= 1.3 * sigma  # ≈ |f_y| cosΦ / g (first order), within 30 %
+    x.specific_force = (0.0, 0.0, -G / math.cos(phi))  # coordinated: no extra σ
+    assert est.estimate(x)[1] == pytest.approx(sigma_blind)
+
+
 def test_roll_track_rate_crab_correction_in_wind():
     # air velocity east at 25 m/s, wind 6 m/s from the south (towards north)
     phi, va, w = D(20), 25.0, (6.0, 0.0)

@@ -109,3 +109,20 @@ def test_blend_is_the_inverse_variance_mean_of_the_agreeing_providers():
     expect = (w1 * -0.002 + w2 * 0.002) / (w1 + w2) % two_pi
     assert name == "ekf"  # the blend is built around the lowest σ; the largest weight labels it
     assert est.value == pytest.approx(expect) and est.sigma == pytest.approx((w1 + w2) ** -0.5)
+
+
+def test_ekf_is_passed_through_where_it_is_not_blended():
+    # blend_systems=("heading",): in roll a valid EKF is the output as is (the
+    # analytical roll's errors are not independent of it); in heading it is blended
+    sel = ProviderSelector({"roll": ("ahrs", "ekf", "track", "yaw"),
+                            "heading": ("ahrs", "ekf", "track", "yaw")}, SENSORS, 1.0,
+                           vote_k=3.0, blend=True, blend_systems=("heading",))
+    cands = {"ekf": Estimate(0.10, 0.02), "track": Estimate(0.12, 0.01), "yaw": Estimate(0.11, 0.01)}
+    name, est = sel.choose("roll", cands, _frame(0.0))
+    assert name == "ekf" and est == cands["ekf"]
+    name, est = sel.choose("heading", cands, _frame(0.0))
+    assert 0.10 < est.value < 0.12 and est.sigma < 0.01  # the inverse-variance mean
+    sel.choose("roll", {"track": cands["track"], "yaw": cands["yaw"]}, _frame(0.1))
+    # without the EKF the analytical providers are blended again
+    name, est = sel.choose("roll", {"track": cands["track"], "yaw": cands["yaw"]}, _frame(0.2))
+    assert est.value == pytest.approx(0.115) and est.sigma < 0.01
