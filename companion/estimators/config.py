@@ -55,7 +55,10 @@ class EstimatorsConfig:
     #: quantities in which the EKF is blended with the analytical providers; in the
     #: others a valid, not voted-out EKF is the output as is (blending roll/pitch
     #: into it measured worse on every real log, docs/estimators.md)
-    blend_ekf_quantities: Tuple[str, ...] = ("heading",)
+    blend_ekf_quantities: Tuple[str, ...] = ("pitch", "heading")
+    #: providers fed by the GNSS-velocity derivative the EKF fuses itself (its
+    #: gravity aiding): never blended with a valid EKF (errors not independent)
+    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel")
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True

@@ -64,7 +64,7 @@ class ProviderSelector:
                  sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float,
                  vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
                  blend: bool = False, blend_base: str = "sigma",
-                 blend_systems: Sequence[str] = None):
+                 blend_systems: Sequence[str] = None, correlated: Sequence[str] = ()):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -84,6 +84,8 @@ class ProviderSelector:
         #: quantities in which a system (the EKF) is blended with the analytical
         #: providers; elsewhere it is passed through like the hardware (None = all)
         self.blend_systems = None if blend_systems is None else tuple(blend_systems)
+        #: providers left out of a blend while a system (the EKF) is valid
+        self.correlated = frozenset(correlated)
         #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
         self._disagree_since: Dict[str, float] = {}
         self._agree_since: Dict[str, float] = {}
@@ -121,7 +123,7 @@ class ProviderSelector:
         current = self.current[quantity]
         first = next((n for n in order if n in valid), None)
         if self.blend and first is not None and not self._passed_through(quantity, first):
-            chosen, estimate = self._blend(quantity, valid, current)
+            chosen, estimate = self._blend(quantity, self._independent(valid), current)
         else:
             chosen = self._by_order(quantity, valid, current, now)
             estimate = valid.get(chosen)
@@ -132,6 +134,13 @@ class ProviderSelector:
         if chosen is None:
             return None
         return chosen, estimate
+
+    def _independent(self, valid: Mapping[str, Estimate]) -> Mapping[str, Estimate]:
+        """``valid`` without the providers that share a valid system's information
+        (``correlated``): the inverse-variance mean assumes independent errors."""
+        if not self.correlated or not any(n in SYSTEMS for n in valid):
+            return valid
+        return {n: e for n, e in valid.items() if n not in self.correlated}
 
     def _passed_through(self, quantity: str, first: str) -> bool:
         """True when the first valid provider is used as is, never blended."""
