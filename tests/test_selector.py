@@ -126,3 +126,15 @@ def test_ekf_is_passed_through_where_it_is_not_blended():
     # without the EKF the analytical providers are blended again
     name, est = sel.choose("roll", {"track": cands["track"], "yaw": cands["yaw"]}, _frame(0.2))
     assert est.value == pytest.approx(0.115) and est.sigma < 0.01
+
+
+def test_providers_sharing_the_ekf_information_are_not_blended_with_it():
+    # "track" stands for roll_track_rate: fed by the GNSS velocity the EKF fuses too
+    sel = ProviderSelector({"pitch": ("ahrs", "ekf", "track", "yaw")}, SENSORS, 1.0,
+                           vote_k=3.0, blend=True, correlated=("track",))
+    cands = {"ekf": Estimate(0.10, 0.02), "track": Estimate(0.12, 0.01), "yaw": Estimate(0.11, 0.02)}
+    _, est = sel.choose("pitch", cands, _frame(0.0))
+    assert est.value == pytest.approx(0.105)  # EKF and "yaw" only, equal weights
+    _, est = sel.choose("pitch", {"track": cands["track"], "yaw": cands["yaw"]}, _frame(0.1))
+    w1, w2 = 1 / 0.01 ** 2, 1 / 0.02 ** 2  # without the EKF "track" is blended again
+    assert est.value == pytest.approx((w1 * 0.12 + w2 * 0.11) / (w1 + w2))
