@@ -52,13 +52,14 @@ class EstimatorsConfig:
     #: on the real 2.5 Hz flights) or "order" (first valid in the lists above: better
     #: for heading on the simulated pattern, where the EKF heading σ is optimistic)
     blend_base: str = "sigma"
-    #: quantities in which the EKF is blended with the analytical providers; in the
-    #: others a valid, not voted-out EKF is the output as is (blending roll/pitch
-    #: into it measured worse on every real log, docs/estimators.md)
-    blend_ekf_quantities: Tuple[str, ...] = ("pitch", "heading")
-    #: providers fed by the GNSS-velocity derivative the EKF fuses itself (its
-    #: gravity aiding): never blended with a valid EKF (errors not independent)
-    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel")
+    #: quantities in which a valid EKF is blended with the analytical providers; in
+    #: the others it is the output as is (docs/estimators.md)
+    blend_ekf_quantities: Tuple[str, ...] = ("roll", "pitch", "heading")
+    #: providers whose errors are not independent of a valid EKF's: never blended
+    #: with it. roll_track_rate and pitch_accel read the GNSS-velocity derivative
+    #: the EKF fuses itself (gravity aiding); roll_yaw_rate the same gyro, and it
+    #: shares §2.4's coordinated-turn model error
+    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate")
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
