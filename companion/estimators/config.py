@@ -52,6 +52,14 @@ class EstimatorsConfig:
     #: on the real 2.5 Hz flights) or "order" (first valid in the lists above: better
     #: for heading on the simulated pattern, where the EKF heading σ is optimistic)
     blend_base: str = "sigma"
+    #: quantities in which a valid EKF is blended with the analytical providers; in
+    #: the others it is the output as is (docs/estimators.md)
+    blend_ekf_quantities: Tuple[str, ...] = ("roll", "pitch", "heading")
+    #: providers whose errors are not independent of a valid EKF's: never blended
+    #: with it. roll_track_rate and pitch_accel read the GNSS-velocity derivative
+    #: the EKF fuses itself (gravity aiding); roll_yaw_rate the same gyro, and it
+    #: shares §2.4's coordinated-turn model error
+    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate")
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
@@ -151,6 +159,10 @@ class EstimatorsConfig:
             raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
         if self.blend_base not in ("order", "sigma"):
             raise ValueError("blend_base: expected 'order' or 'sigma'")
+        for name in self.blend_ekf_quantities:
+            if name not in ("roll", "pitch", "heading"):
+                raise ValueError(f"blend_ekf_quantities: unknown quantity {name!r} "
+                                 "(known: roll, pitch, heading)")
         if self.roll_yaw_rate_speed not in ("tas_then_gps", "gps"):
             raise ValueError("roll_yaw_rate_speed: expected 'tas_then_gps' or 'gps'")
         for key in ("derivative_order", "rate_order", "mag_rate_order", "gps_accel_order"):
