@@ -19,7 +19,7 @@ from dashboard_web import WebDashboard, browser, require_chromium
 from real_data import ALFA_TLOG, require
 from test_dashboard import Publisher
 from test_service_helpers import REPO, env, free_port, free_ports, write_config
-from test_service_realtime import _excerpt
+from companion.testing.tlog import tlog_excerpt as _excerpt
 
 CARD = ".vehicle"
 

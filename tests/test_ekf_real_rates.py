@@ -7,11 +7,12 @@ and the 30 s flight no EKF value at all.
 """
 
 import math
-import struct
 
 import numpy as np
 import pytest
 from real_data import ALFA_2HZ_DIR, require
+
+from companion.testing.tlog import tlog_excerpt
 
 #: flight -> (roll, pitch) RMS bound over the whole flight, deg. Measured with the
 #: defaults (bench_rates.py "ekf_whole_flight", 2026-12-17): 3.81/2.74 and 4.14/2.21;
@@ -37,28 +38,6 @@ def test_ekf_tracks_recorded_attitude_on_2_5_hz_flight(stem, tmp_path):
     assert summary["component_errors"] == {}
 
 
-def _cut_tlog(src, dst, seconds):
-    """The first ``seconds`` (log time) of a tlog, frame for frame."""
-    from pymavlink import mavutil
-
-    mavutil.set_dialect("ardupilotmega")
-    conn = mavutil.mavlogfile(str(src), robust_parsing=True)
-    start = None
-    with open(dst, "wb") as out:
-        while True:
-            msg = conn.recv_msg()
-            if msg is None:
-                break
-            if msg.get_type() == "BAD_DATA":
-                continue
-            start = msg._timestamp if start is None else start
-            if msg._timestamp - start > seconds:
-                break
-            out.write(struct.pack(">Q", int(round(msg._timestamp * 1e6))) + msg.get_msgbuf())
-    conn.close()
-    return dst
-
-
 def test_first_estimate_with_sigma_within_seconds_on_a_30_s_real_flight(tmp_path):
     from mavlink_bridge.decode import Decoder
     from mavlink_bridge.logs import open_log
@@ -67,7 +46,7 @@ def test_first_estimate_with_sigma_within_seconds_on_a_30_s_real_flight(tmp_path
     from companion.samples import GpsSample, ImuSample
 
     src = require(ALFA_2HZ_DIR / "alfa_no_failure__2018-09-11-14-41-38.tlog")
-    log = _cut_tlog(src, tmp_path / "first30.tlog", 30.0)
+    log = tlog_excerpt(src, tmp_path / "first30.tlog", 0.0, 30.0)
     chain = SampleChain()
     decoder = Decoder()
     first_imu = first_gps = first_value = sigma = None

@@ -3,7 +3,6 @@ Zenoh) as if live, to pymavlink listeners on loopback (no ``--out``: nothing is 
 
 from __future__ import annotations
 
-import struct
 import subprocess
 import sys
 import time
@@ -11,27 +10,7 @@ import time
 from real_data import ALFA_TLOG, require
 from test_service_helpers import env, free_port, free_ports, write_config
 
-
-def _excerpt(src, dst, start_s, length_s):
-    """A valid .tlog holding [start, start+length) s of ``src`` (original frames)."""
-    from pymavlink import mavutil
-
-    conn = mavutil.mavlink_connection(str(src), dialect="ardupilotmega", robust_parsing=True)
-    t0 = None
-    with open(dst, "wb") as f:
-        while True:
-            msg = conn.recv_msg()
-            if msg is None:
-                break
-            if msg.get_type() == "BAD_DATA":
-                continue
-            t0 = msg._timestamp if t0 is None else t0
-            rel = msg._timestamp - t0
-            if start_s <= rel < start_s + length_s:
-                f.write(struct.pack(">Q", int(msg._timestamp * 1e6)) + bytes(msg.get_msgbuf()))
-            elif rel >= start_s + length_s:
-                break
-    return dst
+from companion.testing.tlog import tlog_excerpt as _excerpt
 
 
 def _play(tmp_path, log, *more):
