@@ -83,6 +83,10 @@ def test_page_follows_a_real_replay_through_an_ahrs_loss_to_offline(tmp_path):
             page.wait_for_selector(f"{real}[data-status=live] .tile[data-sensor=ahrs][data-state=ok]",
                                    timeout=40_000)
             page.wait_for_selector(f"{real} .att[data-current=true]", timeout=10_000)
+            # the selector returns to the AHRS 1 s after its health turns ok (switch-up hold)
+            page.wait_for_function("() => [...document.querySelectorAll("
+                                   "'.vehicle:not([data-sysid=\"42\"]) .src')]"
+                                   ".every((s) => s.dataset.source === 'ahrs')", timeout=10_000)
             before = _card(page)
             assert _order(page) == ["42", before["sysid"]]  # worst first: 42's suspect GPS
             assert before["sources"] == {"roll": "ahrs", "pitch": "ahrs", "heading": "ahrs"}, before
