@@ -19,13 +19,26 @@ vibration above Nyquist has already aliased: no filter after sampling can remove
 it), samples pass through unfiltered with zero delay, and the diagnostic says why
 (``mode`` = "bypass", ``bypass_reason``). Delays are reported in seconds of the
 *measured* period: exact for the FIR's sample delay at the actual rate.
+
+Block processing (``block_s`` > 0): the control path (rate, design, resets, counters)
+stays per sample, but the raw samples are filtered in blocks of ``B = max(1,
+floor(block_s · design rate))`` (one vectorised call per block: the filters give the
+same outputs however the stream is cut). The core still hands samples one by one and
+its consumers (the EKF's delayed fusion) take one filtered sample per IMU sample, so
+each output is published ``B - 1`` samples after its own: at IMU sample ``i`` the
+cache holds the output of sample ``i - B + 1`` with ``accel_delay_s`` / ``gyro_delay_s``
+= its FIR delay + ``t_i - t_{i-B+1}`` (the latency blocks add, exact in the samples'
+own times). A block never spans a reset or a re-design (it is flushed first); the
+outputs still queued at a gap or a step back are superseded and dropped (counted).
+With ``B = 1`` (the default ``block_s = 0``) this is the per-sample path exactly.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from typing import Dict, Optional
+from collections import deque
+from typing import Deque, Dict, List, Optional
 
 import numpy as np
 
@@ -70,9 +83,18 @@ class PrefilterComponent(Component):
         self.counters = {"samples": 0, "non_finite": 0, "gaps": 0, "backwards": 0,
                          "duplicates": 0, "redesigns": 0, "design_failures": 0,
                          "passthrough": 0}
+        if config.block_s > 0.0:  # (kept out of the per-sample default's diagnostics)
+            self.counters.update(blocks=0, dropped_at_reset=0)
+        self._block = 1  # samples per block at the current design rate
+        #: one slot per accepted sample, oldest first: [time_s, output or None]
+        #: (output = (FilteredImu, info dict) or None for a non-finite sample)
+        self._slots: Deque[list] = deque()
+        #: raw samples not yet filtered: (slot, accel, gyro, rate_hz, period_s)
+        self._pending: List[tuple] = []
 
     # ------------------------------------------------------------------ helpers
     def _reset_filters(self) -> None:
+        self._flush()
         for f in (self._accel, self._gyro):
             if f is not None:
                 f.reset()
@@ -89,7 +111,9 @@ class PrefilterComponent(Component):
             if time_s - self._off_rate_since < self.config.rate_change_s:
                 return
         self._off_rate_since = None
+        self._flush()  # a block never spans a re-design
         design_hz = round(rate_hz * 2.0) / 2.0  # 0.5 Hz grid (cache key)
+        self._block = max(1, int(math.floor(self.config.block_s * design_hz + 1e-9)))
         self._design_hz = design_hz
         self.counters["redesigns"] += 1
         self._bypass_reason = (
@@ -138,40 +162,86 @@ class PrefilterComponent(Component):
         if status in ("gap", "backwards"):
             self.counters["gaps" if status == "gap" else "backwards"] += 1
             self._reset_filters()
+            self._drop(len(self._slots))  # superseded: one slot per sample, these are old
+        slot = [sample.time_s, None]
+        self._slots.append(slot)
         if not (_finite3(accel) and _finite3(gyro)):
             self.counters["non_finite"] += 1
             self._reset_filters()
+        else:
+            rate_hz = self.rate.rate_hz
+            if rate_hz is None:  # warming up: raw, zero delay
+                self.counters["passthrough"] += 1
+                slot[1] = (FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0),
+                           {"mode": "warmup"})
+            else:
+                self._ensure_design(rate_hz, sample.time_s)
+                self._pending.append((slot, accel, gyro, rate_hz, self.rate.period_s))
+                if len(self._pending) >= self._block:
+                    self._flush()
+        self._publish(cache)
+
+    def _publish(self, cache: SensorCache) -> None:
+        """The output due at this sample: that of the sample ``block - 1`` slots back,
+        late by the time since then (block latency) on top of its FIR delay."""
+        if len(self._slots) < self._block:
+            cache.filtered_imu = None  # the first block is still filling
+            return
+        self._drop(len(self._slots) - self._block)  # the block shrank at a re-design
+        now = self._slots[-1][0]
+        time_s, out = self._slots.popleft()
+        if out is None:  # a non-finite sample
             cache.filtered_imu = None
             return
-        rate_hz = self.rate.rate_hz
-        if rate_hz is None:  # warming up: raw, zero delay
-            self.counters["passthrough"] += 1
-            cache.filtered_imu = FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
-            self._last_info = {"mode": "warmup"}
+        f, info = out
+        lag = now - time_s
+        if lag:
+            f = FilteredImu(now, f.specific_force_m_s2, f.gyro_rad_s, f.accel_delay_s + lag,
+                            f.gyro_delay_s + lag, f.accel_bandwidth_hz)
+            info = dict(info, block_latency_s=lag)
+        cache.filtered_imu = f
+        self._last_info = info
+
+    def _drop(self, n: int) -> None:
+        for _ in range(n):
+            self._slots.popleft()
+        if n:  # only with block_s > 0 (one sample per block has no queue)
+            self.counters["dropped_at_reset"] += n
+
+    def _flush(self) -> None:
+        """Filter the pending raw samples in one call per sensor and fill their slots."""
+        pending, self._pending = self._pending, []
+        if not pending:
             return
-        self._ensure_design(rate_hz, sample.time_s)
-        info = self._accel.filter_info(np.array([accel], dtype=float))
-        y_gyro = self._gyro.filter(np.array([gyro], dtype=float))[0]
-        period = self.rate.period_s
-        # delays in samples are exact; convert with the measured period
-        accel_delay = float(info.delay_s[0]) * self._design_hz * period
-        gyro_delay = self._gyro.delay_s * self._design_hz * period
-        bandwidth = float(info.bandwidth_hz[0]) * rate_hz / self._design_hz
-        if self._accel.passthrough:
-            self.counters["passthrough"] += 1
-        cache.filtered_imu = FilteredImu(
-            time_s=sample.time_s, specific_force_m_s2=tuple(info.y[0].tolist()),
-            gyro_rad_s=tuple(y_gyro.tolist()), accel_delay_s=accel_delay,
-            gyro_delay_s=gyro_delay, accel_bandwidth_hz=bandwidth)
-        dominant = float(info.dominant_hz[0])
-        self._last_info = {
-            "mode": "bypass" if self._accel.passthrough else "adaptive",
-            "bypass_reason": self._bypass_reason if self._accel.passthrough else None,
-            "rate_hz": rate_hz, "design_rate_hz": self._design_hz,
-            "bank": int(info.bank[0]), "periodic": bool(info.periodic[0]),
-            "dominant_hz": dominant if math.isfinite(dominant) else None,
-            "gyro_delay_s": gyro_delay,
-        }
+        if "blocks" in self.counters:
+            self.counters["blocks"] += 1
+        info = self._accel.filter_info(np.array([p[1] for p in pending], dtype=float))
+        y_gyro = self._gyro.filter(np.array([p[2] for p in pending], dtype=float)).tolist()
+        y_acc = info.y.tolist()
+        delays, bws = info.delay_s.tolist(), info.bandwidth_hz.tolist()
+        banks, periodic, dominant = info.bank.tolist(), info.periodic.tolist(), info.dominant_hz.tolist()
+        design = self._design_hz
+        bypass = self._accel.passthrough
+        gyro_samples = self._gyro.delay_s * design
+        for k, (slot, _, _, rate_hz, period) in enumerate(pending):
+            # delays in samples are exact; convert with the measured period
+            gyro_delay = gyro_samples * period
+            f = FilteredImu(time_s=slot[0], specific_force_m_s2=tuple(y_acc[k]),
+                            gyro_rad_s=tuple(y_gyro[k]),
+                            accel_delay_s=delays[k] * design * period,
+                            gyro_delay_s=gyro_delay,
+                            accel_bandwidth_hz=bws[k] * rate_hz / design)
+            if bypass:
+                self.counters["passthrough"] += 1
+            dom = dominant[k]
+            slot[1] = (f, {
+                "mode": "bypass" if bypass else "adaptive",
+                "bypass_reason": self._bypass_reason if bypass else None,
+                "rate_hz": rate_hz, "design_rate_hz": design,
+                "bank": banks[k], "periodic": periodic[k],
+                "dominant_hz": dom if math.isfinite(dom) else None,
+                "gyro_delay_s": gyro_delay,
+            })
 
     def epoch(self, frame: EpochFrame) -> None:
         f = frame.cache.filtered_imu

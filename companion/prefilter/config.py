@@ -55,6 +55,10 @@ class PrefilterConfig:
     rate_tolerance: float = 0.1
     #: ... once it has lasted this long (s): jitter and late samples never re-design
     rate_change_s: float = 2.0
+    #: block processing: raw samples are filtered in blocks of max(1, floor(block_s ·
+    #: rate)) samples and each output is published block - 1 periods later, that
+    #: latency added to the reported delays (0 = per sample, no added latency)
+    block_s: float = 0.0
 
     def __post_init__(self) -> None:
         positive = ("window_s", "preset_step_hz", "min_preset_hz", "max_preset_hz",
@@ -75,6 +79,8 @@ class PrefilterConfig:
             raise ValueError("need 0 <= min_wavelet_level <= max_wavelet_level <= 4")
         if self.rate_window < 4:
             raise ValueError(f"rate_window must be >= 4, got {self.rate_window!r}")
+        if not 0.0 <= self.block_s <= 0.5:
+            raise ValueError(f"block_s must be in [0, 0.5] s, got {self.block_s!r}")
         if not self.rate_change_s >= 0:
             raise ValueError(f"rate_change_s must be >= 0, got {self.rate_change_s!r}")
         # upper bounds: beyond them the fit buffers or the bank design explode

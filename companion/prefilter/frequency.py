@@ -187,6 +187,16 @@ class SlidingSineFit:
         self.k = k0 + n
         return self._finish(W, shift, k0, n)
 
+    def _solve_block(self, b: np.ndarray):
+        """θ = G⁻¹ b and bᵀθ for a long block (eq. 6) in q² passes over (n, C, P)
+        arrays: the one-shot broadcast of the short path builds a q²·n·C·P
+        temporary whose memory traffic made a whole segment slower per sample than
+        sample-by-sample. Same products, same summation order: the same bits."""
+        theta = np.empty_like(b)
+        for i in range(self._q):
+            _sum_products(self._gi[i], b, out=theta[i])
+        return theta, _sum_products(theta, b)
+
     def _finish(self, W: np.ndarray, shift, k0: int, n: int) -> FitResult:
         """SSEs from the sliding sums; ``shift`` = window end - segment anchor (an int
         for a single sample, else an array)."""
@@ -209,13 +219,26 @@ class SlidingSineFit:
             st = W[:, :, self._col_tr].real - off * s1
             b[3] = st[:, :, None]
             base = base - st * st / self._tc2
-        # np.add.reduce = np.sum without its Python wrapper (per-sample cost)
-        theta = np.add.reduce(self._gi * b[None], axis=1)  # θ = G^{-1} D^T x, eq. (6)
-        explained = np.add.reduce(theta * b, axis=0)  # x^T D θ
+        if n <= 8:
+            # np.add.reduce = np.sum without its Python wrapper (per-sample cost)
+            theta = np.add.reduce(self._gi * b[None], axis=1)  # θ = G^{-1} D^T x, eq. (6)
+            explained = np.add.reduce(theta * b, axis=0)  # x^T D θ
+        else:
+            theta, explained = self._solve_block(b)
         sse = np.subtract(s2[:, :, None], explained)  # eq. (8) = x^T x - x^T D θ
         np.maximum(sse, 0.0, out=sse)
         np.maximum(base, 0.0, out=base)
         return FitResult(sse=sse, sse_base=base, A=theta[0], B=theta[1], valid=valid)
+
+
+def _sum_products(coef, b, out=None) -> np.ndarray:
+    """``Σ_j coef[j] * b[j]`` accumulated left to right, as ``np.add.reduce`` does
+    over a short outer axis (bit-identical), without its (q, q, n, C, P) temporary."""
+    acc = np.multiply(coef[0], b[0], out=out)
+    term = np.empty_like(acc)
+    for j in range(1, len(b)):
+        acc += np.multiply(coef[j], b[j], out=term)
+    return acc
 
 
 def direct_sse(x: np.ndarray, fs: float, presets_hz: np.ndarray, window: int,
