@@ -28,6 +28,8 @@ from ..physics import wrap_pi
 from dataclasses import dataclass
 from typing import Optional
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class ResidualSpec:
@@ -179,3 +181,123 @@ class LearnedResidual:
         hard = ready and az > s.hard_k
         self.status = ResidualStatus(self.name, dev, sigma, z, active, hard, ready)
         return self.status
+
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi_array(x: np.ndarray) -> np.ndarray:
+    """:func:`~companion.physics.wrap_pi` element-wise, to the same bits: ``fmod`` is
+    exact, and stepping a remainder in (π, 2π) by 2π is exact (Sterbenz), which
+    gives the IEEE remainder; a tie at ±π ends at +π on both paths."""
+    r = np.fmod(x, TWO_PI)
+    r = np.where(r > math.pi, r - TWO_PI, r)
+    r = np.where(r < -math.pi, r + TWO_PI, r)
+    return np.where(r <= -math.pi, r + TWO_PI, r)
+
+
+@dataclass
+class BankStatus:
+    """Per-row verdicts of one :meth:`ResidualBank.update` (NaN = not available)."""
+
+    residual: np.ndarray
+    sigma: np.ndarray
+    z: np.ndarray
+    active: np.ndarray
+    hard: np.ndarray
+    ready: np.ndarray
+
+
+class ResidualBank:
+    """Many :class:`LearnedResidual` s with one spec, updated together in one numpy
+    pass per epoch (the attitude vote's ~70 per epoch). Row ``i`` follows exactly the
+    float operations of a ``LearnedResidual`` fed the same inputs (a test checks the
+    bits on real-log data); ``None`` state is NaN, a missing residual is NaN."""
+
+    def __init__(self, spec: ResidualSpec = ResidualSpec()):
+        self.spec = spec
+        self.size = 0
+        self._filtered = self._offset = self._var = np.zeros(0)
+        self._time_last = self._time_first = np.zeros(0)
+        self._active = self._warmed = np.zeros(0, dtype=bool)
+
+    def add(self, n: int) -> int:
+        """``n`` new rows in their reset state; returns the first row's index."""
+        first = self.size
+        nan = np.full(n, math.nan)
+        self._filtered = np.concatenate([self._filtered, nan])
+        self._offset = np.concatenate([self._offset, np.zeros(n)])
+        self._var = np.concatenate([self._var, nan])
+        self._time_last = np.concatenate([self._time_last, nan])
+        self._time_first = np.concatenate([self._time_first, nan])
+        self._active = np.concatenate([self._active, np.zeros(n, dtype=bool)])
+        self._warmed = np.concatenate([self._warmed, np.zeros(n, dtype=bool)])
+        self.size += n
+        return first
+
+    def update(self, time_s: float, residual: np.ndarray, sigma_reported: np.ndarray,
+               learn: np.ndarray) -> BankStatus:
+        """Every row at ``time_s``: ``residual`` (NaN = not computable now), the
+        sources' stated σ and whether the row may learn (see LearnedResidual.update)."""
+        s, wrap = self.spec, self.spec.wrap_angle
+        with np.errstate(invalid="ignore"):
+            return self._update(s, wrap, time_s, residual, sigma_reported, learn)
+
+    def _update(self, s, wrap, time_s, residual, sigma_reported, learn) -> BankStatus:
+        last = self._time_last
+        avail = np.isfinite(residual)
+        has_last = ~np.isnan(last)
+        since = time_s - last
+        long_gap = has_last & (since > s.max_gap_s)
+        # not available: the finding keeps its verdict until the gap is long
+        cleared = ~avail & long_gap
+        self._active[cleared] = False
+        self._filtered[cleared] = math.nan
+        self._time_first[cleared] = math.nan
+        # a gap restarts the filter (keeps offset and σ)
+        restart = avail & (~has_last | long_gap | (time_s < last))
+        self._filtered[restart] = math.nan
+        self._time_first[restart] = time_s
+        dt = np.where(has_last, np.minimum(np.maximum(since, 0.0), 1.0), 0.0)
+        self._time_last = np.where(avail, time_s, last)
+        prev = self._filtered
+        step = residual - prev
+        if wrap:
+            step = wrap_pi_array(step)
+        filtered = prev + dt / (s.filter_tau_s + dt) * step
+        if wrap:
+            filtered = wrap_pi_array(filtered)
+        filtered = np.where(np.isnan(prev), residual, filtered)
+        self._filtered = filtered = np.where(avail, filtered, prev)
+        if s.offset_from_first:
+            self._offset = np.where(avail & np.isnan(self._var), filtered, self._offset)
+        offset = self._offset
+        dev = filtered - offset
+        if wrap:
+            dev = wrap_pi_array(dev)
+        settle = np.where(self._warmed, min(s.warmup_s, 3.0 * s.filter_tau_s + 0.5), s.warmup_s)
+        first = self._time_first
+        ready = avail & ~np.isnan(first) & (time_s - first >= settle)
+        self._warmed |= ready
+        warming = ~self._warmed
+        var = np.where(np.isnan(self._var), dev * dev, self._var)
+        sigma = np.maximum(np.maximum(np.maximum(np.sqrt(var), sigma_reported), s.sigma_floor), 1e-9)
+        z = dev / sigma
+        az = np.abs(z)
+        learning = learn & avail & (warming | (az < s.learn_gate))
+        tau_v = np.where(warming, 5.0, np.where(dev * dev > var, s.sigma_up_tau_s, s.sigma_tau_s))
+        learned = var + dt / (tau_v + dt) * (dev * dev - var)
+        self._var = np.where(avail, np.where(learning, learned, var), self._var)
+        if s.learn_offset:
+            moving = learn & avail & (warming | (az < s.offset_gate))
+            tau_o = np.where(warming, min(s.offset_tau_s, 2.0), s.offset_tau_s)
+            moved = offset + dt / (tau_o + dt) * dev
+            if wrap:
+                moved = wrap_pi_array(moved)
+            self._offset = np.where(moving, moved, offset)
+        active = np.where(ready, np.where(self._active, az >= s.exit_k, az > s.enter_k), False)
+        self._active = np.where(avail, active, self._active)
+        hard = ready & (az > s.hard_k)
+        nan = math.nan
+        return BankStatus(np.where(avail, dev, nan), np.where(avail, sigma, nan),
+                          np.where(avail, z, nan), self._active.copy(), hard, ready)
