@@ -9,7 +9,7 @@ Still pure: the caller decodes MAVLink (``mavlink_bridge``) and owns all I/O.
 
 from __future__ import annotations
 
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, Iterator, List, Optional, Sequence
 
 from .core import Core, Snapshot
 from .inject import Injection, Injector
@@ -26,8 +26,12 @@ class SampleChain:
 
     def __init__(self, config=None, injections: Sequence[Injection] = (),
                  on_reference: Optional[Callable[[AttitudeSample], None]] = None,
-                 core: Optional[Core] = None):
+                 core: Optional[Core] = None, lookahead_s: float = 0.0):
+        """``lookahead_s`` > 0 (replay only): the pre-filter filters windows of that
+        many seconds at once (prefilter/lookahead.py: same outputs); ``push`` and
+        ``flush`` then return lazy iterators that must be consumed."""
         from .config import load_config
+        from .prefilter.lookahead import ImuLookahead
 
         self.config = config or load_config()
         tb = self.config.timebase
@@ -36,6 +40,7 @@ class SampleChain:
                                    reboot_backstep_s=tb.reboot_backstep_s)
         self.injector = Injector(injections)
         self.core = core or build_core(self.config)
+        self.lookahead = ImuLookahead(self.core, lookahead_s) if lookahead_s > 0 else None
         self.on_reference = on_reference
         self._reference_source: Optional[str] = None
         self.samples_in = 0
@@ -45,27 +50,48 @@ class SampleChain:
     def push(self, sample: Sample) -> List[Snapshot]:
         """One decoded sample in; the snapshots it completes out."""
         self.samples_in += 1
+        if self.lookahead is not None:
+            return self._ahead(self.aligner.push(sample))
         return self._process(self.aligner.push(sample))
 
     def flush(self) -> List[Snapshot]:
         """Release the samples the time base still holds (end of a log)."""
+        if self.lookahead is not None:
+            return self._ahead(self.aligner.flush(), end=True)
         return self._process(self.aligner.flush())
 
     def _process(self, ready: List[Sample]) -> List[Snapshot]:
         out: List[Snapshot] = []
         for sample in ready:
-            if isinstance(sample, AttitudeSample):
-                self._tap_reference(sample)
-            elif isinstance(sample, GpsSample) and self.on_reference is not None:
-                self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
-            seen = self.injector.apply(sample)
+            seen = self._admit(sample)
             if seen is None:
-                self.samples_lost += 1
                 continue
             snap = self.core.push(seen)
             if snap is not None:
                 out.append(snap)
         return out
+
+    def _ahead(self, ready: List[Sample], end: bool = False) -> Iterator[Snapshot]:
+        """:meth:`_process` through the look-ahead, lazily: the snapshots of one
+        batch of ``ready`` samples are yielded once the core has taken that batch, as
+        without the look-ahead, so whoever reads the core's state beside its
+        snapshots (the replay's flight statistics) sees the same state."""
+        admitted = [seen for seen in map(self._admit, ready) if seen is not None]
+        if admitted:
+            yield from self.lookahead.push(admitted)
+        if end:
+            yield from self.lookahead.flush()
+
+    def _admit(self, sample: Sample) -> Optional[Sample]:
+        """Reference tap, then injection: the sample the core gets (None = dropped)."""
+        if isinstance(sample, AttitudeSample):
+            self._tap_reference(sample)
+        elif isinstance(sample, GpsSample) and self.on_reference is not None:
+            self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
+        seen = self.injector.apply(sample)
+        if seen is None:
+            self.samples_lost += 1
+        return seen
 
     def _tap_reference(self, sample: AttitudeSample) -> None:
         if self.on_reference is None or sample.source not in REFERENCE_SOURCES:

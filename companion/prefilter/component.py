@@ -51,6 +51,9 @@ from .rate import RateEstimator
 
 log = logging.getLogger(__name__)
 
+#: effect of a duplicate timestamp: the previous filtered sample stands
+_KEEP = object()
+
 PREFILTER_CHANNELS = (
     Channel("accel_bandwidth", "hz", "accelerometer pre-filter -3 dB bandwidth in force",
             None, "acc_bw"),
@@ -91,6 +94,8 @@ class PrefilterComponent(Component):
         self._slots: Deque[list] = deque()
         #: raw samples not yet filtered: (slot, accel, gyro, rate_hz, period_s)
         self._pending: List[tuple] = []
+        #: look-ahead (:meth:`prime`): (promised sample, its effect), oldest first
+        self._primed: Deque[tuple] = deque()
 
     # ------------------------------------------------------------------ helpers
     def _reset_filters(self) -> None:
@@ -140,46 +145,101 @@ class PrefilterComponent(Component):
         primary = cache.primary_imu_instance
         if primary is not None and sample.instance != primary:
             return
+        if self._primed:
+            self._observe_primed(sample, cache)
+            return
+        effect = self._accept(sample, self._block)
+        if effect is _KEEP:
+            return  # the previous filtered sample stands
+        if effect is None or isinstance(effect, FilteredImu):
+            cache.filtered_imu = effect  # immediate: disabled, or a non-finite time
+            return
+        self._slots.append(effect)
+        self._publish(cache)
+
+    def prime(self, samples, cache: SensorCache) -> None:
+        """Look-ahead (replay): ``samples`` are the next ones :meth:`observe` will get,
+        in this order. Their primary-IMU samples run through the per-sample control
+        path now and are filtered as one block per segment; :meth:`observe` then
+        publishes each one's output at its own sample, with no added latency (the
+        outputs of the per-sample path, the FIR within rounding). A sample other than
+        the one promised breaks the contract: logged, counted, and the pre-filter
+        starts afresh (as after a restart). Not with ``block_s`` > 0 or disabled."""
+        if not self.config.enabled or self.config.block_s > 0.0:
+            return
+        primary = cache.primary_imu_instance
+        for s in samples:
+            if not isinstance(s, ImuSample):
+                continue
+            if primary is None:
+                primary = s.instance  # the cache's rule: the first IMU is primary
+            if s.instance == primary:
+                self._primed.append((s, self._accept(s, 1 << 30)))
+        self._flush()
+
+    def _observe_primed(self, sample: ImuSample, cache: SensorCache) -> None:
+        promised, effect = self._primed.popleft()
+        if promised is not sample:
+            log.error("prefilter: look-ahead broken (got a sample at %.3f s, promised %.3f s); "
+                      "restarting the pre-filter", sample.time_s, promised.time_s)
+            counters = self.counters
+            self.__init__(self.config)
+            self.counters = counters
+            counters["lookahead_broken"] = counters.get("lookahead_broken", 0) + 1
+            self.observe(sample, cache)
+            return
+        if effect is _KEEP:
+            return
+        if effect is None or isinstance(effect, FilteredImu):
+            cache.filtered_imu = effect
+            return
+        if effect[1] is None:  # a non-finite sample
+            cache.filtered_imu = None
+            return
+        cache.filtered_imu, self._last_info = effect[1]
+
+    def _accept(self, sample: ImuSample, block: int):
+        """The per-sample control path: counters, rate, resets, design; queues the raw
+        sample for filtering (flushed once ``block`` are pending). Returns the effect
+        on ``cache.filtered_imu``: ``_KEEP`` (a duplicate), an immediate value (a
+        FilteredImu or None), or the sample's slot ``[time_s, output]``, filled once
+        its block is filtered (output None = a non-finite sample)."""
         self.counters["samples"] += 1
         accel, gyro = sample.specific_force_m_s2, sample.gyro_rad_s
         if not self.config.enabled:
             ok = _finite3(accel) and _finite3(gyro)
-            cache.filtered_imu = (FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0)
-                                  if ok else None)
-            return
+            return FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0) if ok else None
         try:
             time_ok = math.isfinite(sample.time_s)
         except TypeError:
             time_ok = False
         if not time_ok:
             self.counters["non_finite"] += 1
-            cache.filtered_imu = None
-            return
+            return None
         status = self.rate.push(sample.time_s)
         if status == "duplicate":
             self.counters["duplicates"] += 1
-            return  # the previous filtered sample stands
+            return _KEEP
         if status in ("gap", "backwards"):
             self.counters["gaps" if status == "gap" else "backwards"] += 1
             self._reset_filters()
             self._drop(len(self._slots))  # superseded: one slot per sample, these are old
         slot = [sample.time_s, None]
-        self._slots.append(slot)
         if not (_finite3(accel) and _finite3(gyro)):
             self.counters["non_finite"] += 1
             self._reset_filters()
-        else:
-            rate_hz = self.rate.rate_hz
-            if rate_hz is None:  # warming up: raw, zero delay
-                self.counters["passthrough"] += 1
-                slot[1] = (FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0),
-                           {"mode": "warmup"})
-            else:
-                self._ensure_design(rate_hz, sample.time_s)
-                self._pending.append((slot, accel, gyro, rate_hz, self.rate.period_s))
-                if len(self._pending) >= self._block:
-                    self._flush()
-        self._publish(cache)
+            return slot
+        rate_hz = self.rate.rate_hz
+        if rate_hz is None:  # warming up: raw, zero delay
+            self.counters["passthrough"] += 1
+            slot[1] = (FilteredImu(sample.time_s, tuple(accel), tuple(gyro), 0.0, 0.0),
+                       {"mode": "warmup"})
+            return slot
+        self._ensure_design(rate_hz, sample.time_s)
+        self._pending.append((slot, accel, gyro, rate_hz, self.rate.period_s))
+        if len(self._pending) >= block:
+            self._flush()
+        return slot
 
     def _publish(self, cache: SensorCache) -> None:
         """The output due at this sample: that of the sample ``block - 1`` slots back,

@@ -59,6 +59,9 @@ class PrefilterConfig:
     #: rate)) samples and each output is published block - 1 periods later, that
     #: latency added to the reported delays (0 = per sample, no added latency)
     block_s: float = 0.0
+    #: replay only: the pre-filter filters windows of this many seconds of the log
+    #: at once (the samples are known ahead; same outputs, no latency); 0 = off
+    replay_lookahead_s: float = 1.0
 
     def __post_init__(self) -> None:
         positive = ("window_s", "preset_step_hz", "min_preset_hz", "max_preset_hz",
@@ -81,6 +84,8 @@ class PrefilterConfig:
             raise ValueError(f"rate_window must be >= 4, got {self.rate_window!r}")
         if not 0.0 <= self.block_s <= 0.5:
             raise ValueError(f"block_s must be in [0, 0.5] s, got {self.block_s!r}")
+        if not 0.0 <= self.replay_lookahead_s <= 60.0:
+            raise ValueError(f"replay_lookahead_s must be in [0, 60] s, got {self.replay_lookahead_s!r}")
         if not self.rate_change_s >= 0:
             raise ValueError(f"rate_change_s must be >= 0, got {self.rate_change_s!r}")
         # upper bounds: beyond them the fit buffers or the bank design explode
