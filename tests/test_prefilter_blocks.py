@@ -122,3 +122,74 @@ def test_whole_segment_fit_is_bit_identical_to_per_sample():
     yb = [b.filter_info(x[i:i + 1]) for i in range(len(x))]
     assert np.array_equal(ya.bank, np.concatenate([r.bank for r in yb]))
     np.testing.assert_allclose(ya.y, np.concatenate([r.y for r in yb]), rtol=0, atol=1e-12)
+
+
+def _primed_run(samples, window):
+    """prime() ``window`` samples at a time, then observe them one by one."""
+    pre = PrefilterComponent(PrefilterConfig())
+    cache = SensorCache()
+    published = []
+    for k in range(0, len(samples), window):
+        chunk = samples[k:k + window]
+        pre.prime(chunk, cache)
+        for s in chunk:
+            pre.observe(s, cache)
+            cache.store(s)
+            published.append(cache.filtered_imu)
+    return pre, published
+
+
+@pytest.mark.parametrize("window", [1, 7, 50, 10_000])
+def test_primed_windows_equal_per_sample_outputs(flight, window):
+    samples, ref = flight
+    pre, out = _primed_run(samples, window)
+    assert "lookahead_broken" not in pre.counters
+    assert len(out) == len(ref)
+    for f, (r, _) in zip(out, ref):
+        assert (f is None) == (r is None)
+        if f is None:
+            continue
+        assert (f.time_s, f.accel_delay_s, f.gyro_delay_s, f.accel_bandwidth_hz) == \
+            (r.time_s, r.accel_delay_s, r.gyro_delay_s, r.accel_bandwidth_hz)
+        np.testing.assert_allclose(f.specific_force_m_s2, r.specific_force_m_s2, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(f.gyro_rad_s, r.gyro_rad_s, rtol=0, atol=1e-12)
+
+
+def test_broken_lookahead_promise_restarts_cleanly(flight):
+    samples, _ = flight
+    pre, cache = PrefilterComponent(PrefilterConfig()), SensorCache()
+    for s in samples[:300]:
+        pre.observe(s, cache)
+        cache.store(s)
+    pre.prime(samples[300:350], cache)
+    pre.observe(samples[300], cache)
+    cache.store(samples[300])
+    pre.observe(samples[320], cache)  # not the promised samples[301]
+    assert pre.counters["lookahead_broken"] == 1 and pre.counters["samples"] > 300
+    for s in samples[321:500]:  # carries on as a fresh pre-filter
+        pre.observe(s, cache)
+        cache.store(s)
+    assert cache.filtered_imu is not None and pre._last_info["mode"] == "adaptive"
+
+
+def test_replay_lookahead_gives_the_same_snapshots(flight):
+    """Through the whole core (EKF fuses the filtered accelerometer): the chain with
+    a 1 s look-ahead yields the same snapshots, batch for batch."""
+    from companion.chain import SampleChain
+
+    samples, _ = flight
+    runs = []
+    for lookahead in (0.0, 1.0):
+        chain = SampleChain(lookahead_s=lookahead)
+        snaps = [snap for s in samples for snap in chain.push(s)] + list(chain.flush())
+        runs.append(snaps)
+        assert (chain.lookahead is not None) == (lookahead > 0)
+    plain, ahead = runs
+    assert len(plain) == len(ahead) > 500
+    for a, b in zip(plain, ahead):
+        assert a.time_s == b.time_s
+        for k, v in a.values.items():
+            w = b.values[k]
+            assert (v is None) == (w is None), k
+            if v is not None:
+                assert w == pytest.approx(v, rel=1e-9, abs=1e-12), k
