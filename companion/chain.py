@@ -14,6 +14,7 @@ from typing import Callable, Iterator, List, Optional, Sequence
 from .core import Core, Snapshot
 from .inject import Injection, Injector
 from .pipeline import build_core
+from .prefilter.lookahead import ImuLookahead
 from .samples import AttitudeSample, GpsSample, Sample
 from .timebase import TimeAligner
 
@@ -26,12 +27,8 @@ class SampleChain:
 
     def __init__(self, config=None, injections: Sequence[Injection] = (),
                  on_reference: Optional[Callable[[AttitudeSample], None]] = None,
-                 core: Optional[Core] = None, lookahead_s: float = 0.0):
-        """``lookahead_s`` > 0 (replay only): the pre-filter filters windows of that
-        many seconds at once (prefilter/lookahead.py: same outputs); ``push`` and
-        ``flush`` then return lazy iterators that must be consumed."""
+                 core: Optional[Core] = None):
         from .config import load_config
-        from .prefilter.lookahead import ImuLookahead
 
         self.config = config or load_config()
         tb = self.config.timebase
@@ -40,12 +37,19 @@ class SampleChain:
                                    reboot_backstep_s=tb.reboot_backstep_s)
         self.injector = Injector(injections)
         self.core = core or build_core(self.config)
-        self.lookahead = ImuLookahead(self.core, lookahead_s) if lookahead_s > 0 else None
         self.on_reference = on_reference
         self._reference_source: Optional[str] = None
         self.samples_in = 0
         self.samples_lost = 0
         self.component_errors = 0
+        #: replay only (:meth:`look_ahead`): the pre-filter's look-ahead window
+        self.lookahead: Optional[ImuLookahead] = None
+
+    def look_ahead(self, window_s: float) -> None:
+        """Replay only: the pre-filter filters ``window_s`` of samples at once
+        (prefilter/lookahead.py: same outputs); ``push`` and ``flush`` then return
+        lazy iterators that must be consumed."""
+        self.lookahead = ImuLookahead(self.core, window_s) if window_s > 0 else None
 
     def push(self, sample: Sample) -> List[Snapshot]:
         """One decoded sample in; the snapshots it completes out."""

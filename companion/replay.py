@@ -52,8 +52,8 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     source, batches, decode_stats = open_input(path)
     writer_box = {}
     chain = SampleChain(config, injections,
-                        on_reference=lambda s: writer_box["w"].add_reference(s),
-                        lookahead_s=config.prefilter.replay_lookahead_s)
+                        on_reference=lambda s: writer_box["w"].add_reference(s))
+    chain.look_ahead(config.prefilter.replay_lookahead_s)  # pre-filter in windows
     writer = ReplayWriter(out_dir, chain.core.registry, chain.core.label_names)
     writer_box["w"] = writer
     trend = FlightHealthStats(chain.core)  # summary["health_trend"], read by fleet.json

@@ -180,7 +180,8 @@ def test_replay_lookahead_gives_the_same_snapshots(flight):
     samples, _ = flight
     runs = []
     for lookahead in (0.0, 1.0):
-        chain = SampleChain(lookahead_s=lookahead)
+        chain = SampleChain()
+        chain.look_ahead(lookahead)
         snaps = [snap for s in samples for snap in chain.push(s)] + list(chain.flush())
         runs.append(snaps)
         assert (chain.lookahead is not None) == (lookahead > 0)
