@@ -53,6 +53,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     writer_box = {}
     chain = SampleChain(config, injections,
                         on_reference=lambda s: writer_box["w"].add_reference(s))
+    chain.look_ahead(config.prefilter.replay_lookahead_s)  # pre-filter in windows
     writer = ReplayWriter(out_dir, chain.core.registry, chain.core.label_names)
     writer_box["w"] = writer
     trend = FlightHealthStats(chain.core)  # summary["health_trend"], read by fleet.json
