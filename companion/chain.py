@@ -34,7 +34,8 @@ class SampleChain:
         tb = self.config.timebase
         self.aligner = TimeAligner(reorder_window_s=tb.reorder_window_s,
                                    max_forward_jump_s=tb.max_forward_jump_s,
-                                   reboot_backstep_s=tb.reboot_backstep_s)
+                                   reboot_backstep_s=tb.reboot_backstep_s,
+                                   max_late_s=tb.max_late_s)
         self.injector = Injector(injections)
         self.core = core or build_core(self.config)
         self.on_reference = on_reference

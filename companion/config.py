@@ -64,8 +64,14 @@ class CoreConfig:
 class TimebaseConfig:
     """Section ``[timebase]``: reordering window, jump and reboot thresholds."""
 
-    #: samples are held this long (log time) so that reordered ones come out in order
-    reorder_window_s: float = 0.2
+    #: 0 (default): every sample is released on arrival, each stream in its own
+    #: order, late slow streams fused at their own time stamps; > 0: samples are
+    #: held this long so that all streams come out in one time order (adds that
+    #: much latency to every output)
+    reorder_window_s: float = 0.0
+    #: released on arrival: a sample older than the newest autopilot time received
+    #: by more than this is dropped as ``late`` (a stalled stream's backlog)
+    max_late_s: float = 0.5
     #: a forward jump of autopilot time larger than this is treated as a discontinuity
     max_forward_jump_s: float = 5.0
     #: autopilot time going back by more than this is a reboot
@@ -74,6 +80,8 @@ class TimebaseConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.reorder_window_s <= 10.0:
             raise ValueError("reorder_window_s: must be in [0, 10] s")
+        if not 0.0 <= self.max_late_s <= 10.0:
+            raise ValueError("max_late_s: must be in [0, 10] s")
         # below ~1 s an ordinary gap between samples of a slow stream looks like a jump
         if not 1.0 <= self.max_forward_jump_s <= 3600.0:
             raise ValueError("max_forward_jump_s: must be in [1, 3600] s")

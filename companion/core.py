@@ -222,14 +222,17 @@ class Core:
         if self.errors[key] == 1:
             log.exception("component %s failed in %s (further ones counted)", component.name, phase)
 
+    def _is_primary_imu(self, sample: Sample) -> bool:
+        return isinstance(sample, ImuSample) and sample.instance == self.cache.primary_imu_instance
+
     def _epoch_due(self, sample: Sample) -> bool:
         now = self._last_time_s  # never below _last_epoch_s: the clock only moves forward
         last = self._last_epoch_s
-        is_primary_imu = (isinstance(sample, ImuSample)
-                          and sample.instance == self.cache.primary_imu_instance)
-        if is_primary_imu:
+        if self._is_primary_imu(sample):
+            # An IMU epoch is at the IMU's own time: samples of other streams stamped
+            # ahead of it (released on arrival) must not move the output's time.
             min_gap = 1.0 / self.policy.max_rate_hz
-            return last is None or now - last >= min_gap * 0.999
+            return last is None or sample.time_s - last >= min_gap * 0.999
         imu = self.cache.imu
         imu_silent = imu is None or now - imu.time_s > self.policy.imu_silence_s
         if not imu_silent:
@@ -237,7 +240,7 @@ class Core:
         return last is None or now - last >= 1.0 / self.policy.min_rate_hz
 
     def _run_epoch(self, sample: Sample) -> Snapshot:
-        now = self._last_time_s
+        now = sample.time_s if self._is_primary_imu(sample) else self._last_time_s
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
         for component in self.components:

@@ -10,16 +10,25 @@ ordered stream:
    good one and counted (tlogs have garbage stamps next to corrupt frames).
 2. **Clock offset.** ``offset = autopilot_time - receive_time`` is tracked over the
    timed samples (its running maximum over a short window: the least-delayed
-   frames). Untimed samples get ``receive_time + offset``.
+   frames). Untimed samples get ``receive_time + offset`` (released on arrival:
+   at most the newest autopilot time received).
 3. **Clock discontinuities.** A timed sample whose offset disagrees with the
    current one by more than ``reboot_backstep_s`` (backwards) or
    ``max_forward_jump_s`` (forwards) opens a *candidate* clock. If the next
    ``CONFIRM`` timed samples agree with the candidate, it is a reboot (time went
    back: an epoch offset keeps output time monotonic) or a time jump (kept as a
    gap); otherwise the stray sample was an outlier and is dropped. Both counted.
-4. **Ordering.** Samples wait ``reorder_window_s`` (in output time) in a heap and
-   leave in time order; a sample older than what already left its stream, or an
-   exact duplicate, is dropped and counted.
+4. **Release.** With ``reorder_window_s = 0`` (the default) every sample leaves
+   on arrival, each stream in its own order: the primary IMU is never held back,
+   and a slower stream (GPS, AHRS, air data, mag) whose samples arrive older than
+   IMU data already released leaves as it is, with its own time stamp; the
+   consumers fuse it at that time (``docs/ekf.md`` "Late measurements"). Only a
+   sample older than what already left *its own* stream, or an exact duplicate,
+   is dropped and counted (real links are FIFO per stream:
+   ``benchmarks/bench_link_lateness.py``), and so is one more than ``max_late_s``
+   older than the newest autopilot time received (a stalled stream's backlog). With ``reorder_window_s > 0`` samples
+   instead wait that long (in output time) in a heap and leave in one global time
+   order, the old behaviour, at the cost of that much latency for every output.
 
 Pure: no clocks read, everything comes from the samples.
 """
@@ -42,11 +51,13 @@ LOG_BACKSTEP_S = 5.0
 
 
 class TimeAligner:
-    """Orders every stream's samples in one monotonic autopilot time (jitter, reordering, jumps, reboots)."""
+    """Puts every stream's samples on one monotonic autopilot time (jitter, duplicates, jumps, reboots)."""
 
-    def __init__(self, reorder_window_s: float = 0.2, max_forward_jump_s: float = 5.0,
-                 reboot_backstep_s: float = 1.0, max_log_jump_s: float = 3600.0):
+    def __init__(self, reorder_window_s: float = 0.0, max_forward_jump_s: float = 5.0,
+                 reboot_backstep_s: float = 1.0, max_log_jump_s: float = 3600.0,
+                 max_late_s: float = 0.5):
         self.reorder_window_s = reorder_window_s
+        self.max_late_s = max_late_s
         self.max_forward_jump_s = max_forward_jump_s
         self.reboot_backstep_s = reboot_backstep_s
         self.max_log_jump_s = max_log_jump_s
@@ -63,6 +74,8 @@ class TimeAligner:
         #: a possible new autopilot clock: (offset, held [(raw, log_time, sample)])
         self._candidate: Optional[Tuple[float, List[Tuple[float, float, Sample]]]] = None
         self._heap: List[Tuple[float, int, Sample]] = []
+        #: released on arrival (reorder_window_s = 0), handed out by the next _release
+        self._ready: List[Sample] = []
         self._seq = 0
         self._newest = -math.inf
         self._released: Dict[str, float] = {}
@@ -73,7 +86,8 @@ class TimeAligner:
     # -- public --------------------------------------------------------------
     def push(self, sample: Sample) -> List[Sample]:
         """Take one decoded sample (raw autopilot time, NaN if none); return the
-        samples now ready, in time order."""
+        samples now ready (on arrival: each stream in order; with a reorder window:
+        in global time order)."""
         log_time = self._sanitise_log_time(sample.log_time_s)
         raw = sample.time_s
         if math.isfinite(raw):
@@ -85,6 +99,11 @@ class TimeAligner:
                 # first frame after a gap); it cannot be placed, and would break ordering.
                 self.counters["time_outlier"] += 1
             else:
+                if self.reorder_window_s <= 0.0:
+                    # Released now: it cannot be newer than the newest autopilot time
+                    # received (a burst of frames shares one receive stamp, which would
+                    # put it up to the burst's length ahead of the data around it).
+                    time_s = min(time_s, self._newest)
                 self._enqueue(time_s, log_time, sample)
         else:
             self.counters["untimed_before_clock"] += 1
@@ -231,15 +250,34 @@ class TimeAligner:
     def _enqueue(self, time_s: float, log_time: float, sample: Sample) -> None:
         if time_s != sample.time_s or log_time != sample.log_time_s:
             sample = dataclasses.replace(sample, time_s=time_s, log_time_s=log_time)
-        self._seq += 1
-        heapq.heappush(self._heap, (time_s, self._seq, sample))
         if time_s > self._newest:
             self._newest = time_s
         key = stream_key(sample)
         if time_s > self._stream_newest.get(key, -math.inf):
             self._stream_newest[key] = time_s
+        if self.reorder_window_s > 0.0:
+            self._seq += 1
+            heapq.heappush(self._heap, (time_s, self._seq, sample))
+            return
+        # On arrival: only this stream's own order is kept (no wait for the others).
+        last = self._released.get(key)
+        if last is not None and time_s <= last:
+            self.counters["duplicate" if time_s == last else "late"] += 1
+            return
+        if time_s < self._newest - self.max_late_s:
+            # Far behind everything else (a radio flushing a stalled stream): too old to
+            # fuse, and its consumers have already timed the stream out.
+            self.counters["late"] += 1
+            return
+        self._released[key] = time_s
+        if time_s > self._last_out:
+            self._last_out = time_s
+        self._ready.append(sample)
 
     def _release(self, final: bool) -> List[Sample]:
+        if self._ready:
+            out, self._ready = self._ready, []
+            return out
         out: List[Sample] = []
         horizon = math.inf if final else self._newest - self.reorder_window_s
         heap = self._heap

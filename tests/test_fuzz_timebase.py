@@ -1,6 +1,6 @@
 """Property tests of the time base: random multi-stream input with jitter, gaps,
 reboots, clock jumps, duplicates, NaN and garbage stamps. The output is strictly
-ordered per stream, never goes back overall, has finite times, and every input
+ordered per stream, never goes back overall with a reorder window, has finite times, and every input
 sample is either released or counted as dropped."""
 
 from __future__ import annotations
@@ -75,12 +75,14 @@ def check(samples, aligner_kwargs=None):
     assert len(released) + dropped == len(samples), aligner.to_dict()
     assert aligner._heap == [] and aligner._candidate is None
     last_by_stream, last = {}, -math.inf
+    ordered = aligner.reorder_window_s > 0.0  # on arrival only each stream is ordered
     for s in released:
         assert math.isfinite(s.time_s) and math.isfinite(s.log_time_s), s
-        assert s.time_s >= last, "overall order"
+        assert s.time_s >= last or not ordered, "overall order"
         key = stream_key(s)
         assert s.time_s > last_by_stream.get(key, -math.inf), "per-stream strict order"
-        last_by_stream[key] = last = s.time_s
+        last_by_stream[key] = s.time_s
+        last = max(last, s.time_s)
     return aligner, released
 
 
@@ -88,6 +90,7 @@ def check(samples, aligner_kwargs=None):
 @given(events)
 def test_random_streams_come_out_ordered_finite_and_accounted(ev):
     check(stream_of(ev))
+    check(stream_of(ev), dict(reorder_window_s=0.2))  # the global order, as before
 
 
 @settings(max_examples=60, deadline=None)

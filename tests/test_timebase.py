@@ -2,7 +2,7 @@
 
 import math
 
-from companion.samples import AirDataSample, ImuSample
+from companion.samples import AirDataSample, GpsSample, ImuSample
 from companion.timebase import TimeAligner, align
 
 NAN = float("nan")
@@ -16,10 +16,35 @@ def hud(log_t):
     return AirDataSample(NAN, log_t, ias_m_s=20.0, source="VFR_HUD")
 
 
-def test_reordered_input_comes_out_in_time_order():
+def gps(t, log_t):
+    return GpsSample(t, log_t, 3, source="GPS_RAW_INT")
+
+
+def test_with_a_reorder_window_reordered_input_comes_out_in_time_order():
     samples = [imu(1.0, 101.0), imu(1.2, 101.2), imu(1.1, 101.25), imu(1.3, 101.3), imu(1.4, 101.4)]
-    out = align(samples)
+    out = align(samples, reorder_window_s=0.2)
     assert [s.time_s for s in out] == [1.0, 1.1, 1.2, 1.3, 1.4]
+
+
+def test_on_arrival_each_sample_leaves_at_once_and_a_late_stream_keeps_its_time():
+    aligner = TimeAligner()  # reorder_window_s = 0: release on arrival
+    out = []
+    for s in [imu(1.00, 101.00), imu(1.02, 101.02), imu(1.04, 101.04)]:
+        got = aligner.push(s)
+        assert [x.time_s for x in got] == [s.time_s]  # nothing waits for another stream
+        out += got
+    late_fix = gps(0.97, 101.045)  # stamped 70 ms before the newest IMU sample
+    assert [x.time_s for x in aligner.push(late_fix)] == [0.97]
+    assert aligner.push(imu(1.06, 101.06))[0].time_s == 1.06
+    assert aligner.flush() == [] and aligner.counters.get("late", 0) == 0
+
+
+def test_on_arrival_a_sample_older_than_its_own_stream_is_dropped_and_counted():
+    samples = [imu(1.0, 101.0), imu(1.2, 101.2), imu(1.1, 101.25), imu(1.3, 101.3)]
+    aligner = TimeAligner()
+    out = [x for s in samples for x in aligner.push(s)] + aligner.flush()
+    assert [s.time_s for s in out] == [1.0, 1.2, 1.3]
+    assert aligner.counters["late"] == 1
 
 
 def test_duplicates_are_dropped_and_counted():
@@ -34,11 +59,16 @@ def test_duplicates_are_dropped_and_counted():
 
 def test_untimed_messages_get_autopilot_time_from_the_receive_clock():
     # autopilot clock = receive clock - 100 s
-    out = align([imu(1.0, 101.0), imu(1.1, 101.1), hud(101.15), imu(1.2, 101.2)])
+    samples = [imu(1.0, 101.0), imu(1.1, 101.1), hud(101.15), imu(1.2, 101.2)]
+    out = align(samples, reorder_window_s=0.2)
     times = [s.time_s for s in out]
     assert times == sorted(times)
     hud_out = next(s for s in out if isinstance(s, AirDataSample))
     assert math.isclose(hud_out.time_s, 1.15, abs_tol=1e-9)
+    # released on arrival: never ahead of the newest autopilot time received (a burst
+    # of frames with one receive stamp would otherwise put it in the future)
+    hud_out = next(s for s in align(samples) if isinstance(s, AirDataSample))
+    assert math.isclose(hud_out.time_s, 1.1, abs_tol=1e-9)
 
 
 def test_reboot_keeps_time_monotonic_and_is_counted():

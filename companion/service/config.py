@@ -50,9 +50,9 @@ class ServiceConfig:
     stream_rate_hz: float = 10.0
     #: no message from the autopilot for this long = link lost (inputs stale)
     link_timeout_s: float = 2.0
-    #: time-base reorder window used live (replaces [timebase] reorder_window_s,
-    #: whose 0.2 s suits logs); it is the floor of input-to-output latency
-    reorder_window_s: float = 0.03
+    #: time-base reorder window used live (replaces [timebase] reorder_window_s);
+    #: 0 = release on arrival (no added latency); > 0 is the floor of latency
+    reorder_window_s: float = 0.0
     #: MAVLink 2 signing key file ("" = no signing); must be readable by the owner only
     signing_key_file: str = ""
     #: with a key: drop unsigned / wrongly signed incoming frames

@@ -12,6 +12,9 @@ Timing: a message's own time field is the simulated autopilot clock (boot time +
 time) of the step it samples; the sample steps carry scheduler jitter; the tlog
 timestamp is ``start_epoch + boot time + link latency`` (a base plus exponential
 jitter), so log time is always a little after the autopilot time, as on a real link.
+Each stream's link is FIFO (a frame never overtakes an earlier one of its stream: the
+real 10 Hz tlog has no reordered frame in any stream, ``bench_link_lateness.py``);
+streams still overtake one another, as a slow stream's stamp is older than its send.
 """
 
 from __future__ import annotations
@@ -44,7 +47,8 @@ def link_times(t_boot_s: np.ndarray, sc: Scenario, rng: np.random.Generator) -> 
     tel = sc.telemetry
     lat = tel.link_latency_s + rng.exponential(tel.link_jitter_s, t_boot_s.size) if tel.link_jitter_s > 0 \
         else np.full(t_boot_s.size, tel.link_latency_s)
-    return epoch_seconds(sc.sim.start_epoch) + t_boot_s + lat
+    # FIFO: a frame waits for the one before it (queueing), it does not overtake it
+    return np.maximum.accumulate(epoch_seconds(sc.sim.start_epoch) + t_boot_s + lat)
 
 
 HEARTBEAT_CONSTANTS = {
