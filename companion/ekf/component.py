@@ -91,7 +91,7 @@ class EkfComponent(Component):
         self._speed_history = deque()
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0,
-                         "out_of_order": 0, "long_gap_reinit": 0}
+                         "out_of_order": 0, "long_gap_reinit": 0, "gnss_late": 0}
         self.last_reinit: Optional[dict] = None
 
     # ------------------------------------------------------------------ core
@@ -151,6 +151,7 @@ class EkfComponent(Component):
             sigma = tuple(math.sqrt(v) for v in var)
         counters = dict(self.counters)
         counters.update(accel_updates=att.accel_updates, heading_updates=att.heading_updates,
+                        late_headings=att.late_headings,
                         stale_accel=att.stale_accel, gravity_updates=att.gravity_updates,
                         gravity_rejected=att.gravity_rejected)
         return {
@@ -328,6 +329,24 @@ class EkfComponent(Component):
             return math.atan2(vel[1] - we, vel[0] - wn), None
         return course, None
 
+    def _to_position_time(self, gps: GpsSample, ned, vel):
+        """The fix moved to the position EKF's state time with its velocity, as
+        ``gnss_delay_s`` does for the receiver's own lag (docs/ekf.md "Late
+        measurements"): forward when it arrived after newer IMU samples (released on
+        arrival), back by the IMU pre-integration not yet predicted when in order."""
+        if self._last_imu_s is None or not self.config.fuse_late_at_own_time:
+            return ned
+        late = (self._last_imu_s - self._pos_dt) - gps.time_s  # state time - fix time
+        if late == 0.0 or abs(late) > self.config.max_output_age_s:
+            return ned
+        if vel is None:
+            if not self.position.initialized:
+                return ned
+            vel = self.position.velocity_ned()
+        if late > 0.0:
+            self.counters["gnss_late"] += 1
+        return (ned[0] + vel[0] * late, ned[1] + vel[1] * late, ned[2] + (vel[2] or 0.0) * late)
+
     def _gnss_outage(self, t: Optional[float]) -> bool:
         if t is None or not self.position.initialized:
             return False
@@ -375,6 +394,7 @@ class EkfComponent(Component):
             self.counters["gnss_rejected"] += 1
             return
         self.counters["gnss_accepted"] += 1
+        ned = self._to_position_time(gps, ned, vel)
         cfg = self.config
         std_h = gps.h_acc_m if gps.h_acc_m is not None and gps.h_acc_m > 0 else cfg.gnss_r_pos_m
         std_v = gps.v_acc_m if gps.v_acc_m is not None and gps.v_acc_m > 0 else cfg.gnss_r_alt_m

@@ -190,6 +190,11 @@ class EkfConfig:
     max_delay_s: float = 1.0
     #: attitude is reported as unavailable when the IMU is older than this, s
     max_output_age_s: float = 0.5
+    #: a GNSS fix the filter's clock has passed (released on arrival, or waiting for
+    #: the next filter step) is fused as of its own time: the heading is moved to the
+    #: filter's time with the gyro increment, the position with the fix's velocity
+    #: (docs/ekf.md "Late measurements"); false = fused as if valid at the filter's time
+    fuse_late_at_own_time: bool = True
 
     def __post_init__(self) -> None:
         positive = ("att_q_angle_deg", "att_r_accel_mg", "att_r_heading_deg",

@@ -37,6 +37,7 @@ from .attitude import AttitudeEkf, Innovation
 from .config import EkfConfig
 from .dynamics import DynamicsDetector
 from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
+from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
 from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_normalize)
 
@@ -74,6 +75,8 @@ class DelayedAttitudeEstimator:
         self.ekf.heading_initialized = False
         self.detector.reset()
         self._buffer: Deque[_Entry] = deque()
+        #: q_raw at the steps the delayed clock passed: late measurements (late.py)
+        self._past = RawAttitudeHistory()
         self._headings: Deque[Tuple[float, float]] = deque()
         self._q_raw: Quat = (1.0, 0.0, 0.0, 0.0)
         self.delayed_time_s: Optional[float] = None
@@ -82,6 +85,7 @@ class DelayedAttitudeEstimator:
         self.accel_aiding = False
         self.accel_updates = 0
         self.heading_updates = 0
+        self.late_headings = 0
         self.stale_accel = 0
         self._pending_gyro_dt = [0.0, 0.0, 0.0]
         self._pending_dt = 0.0
@@ -194,7 +198,8 @@ class DelayedAttitudeEstimator:
         # advance the delayed estimator to t - τ with equally delayed gyro (eq. 8.1-8.2)
         target = time_s - delay
         while len(self._buffer) > 1 and self._buffer[1].time_s <= target + self.TIME_EPS:
-            self._buffer.popleft()
+            done = self._buffer.popleft()
+            self._past.add(done.time_s, done.q_raw)
             entry = self._buffer[0]
             self.ekf.predict(entry.gyro, entry.dt, entry.q_extra)
             self.delayed_time_s = entry.time_s
@@ -284,6 +289,7 @@ class DelayedAttitudeEstimator:
     def _start(self, time_s: float, gyro) -> None:
         self.detector.reset()
         self._buffer.clear()
+        self._past.clear()
         self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
         self.delayed_time_s = time_s
         self.time_s = time_s
@@ -423,8 +429,10 @@ class DelayedAttitudeEstimator:
         t = self.delayed_time_s
         while self._headings and self._headings[0][0] <= t + self.TIME_EPS:
             h_time, h, air = self._headings.popleft()
-            if t - h_time > 1.0:
+            if t - h_time > MAX_LATE_S:
                 continue  # far too old for this state (after a delay jump)
+            if t - h_time > self.TIME_EPS and self.config.fuse_late_at_own_time:
+                h, air = self._transport_heading(h_time, h, air)
             was_init = self.ekf.heading_initialized
             if air is not None and self.ekf.n >= 8:
                 self.ekf.update_air_velocity(air[:2], air[2], t)
@@ -432,3 +440,20 @@ class DelayedAttitudeEstimator:
                 self.ekf.update_heading(h, t)
             if was_init:
                 self.heading_updates += 1
+
+    def _transport_heading(self, h_time: float, h: float, air):
+        """A heading (or air-relative velocity) valid at ``h_time``, moved to the delayed
+        clock with the filter's own gyro increment since (``late.py``): the fix is fused
+        as of its own time, not of the step that happened to reach it."""
+        entry = self._buffer[0]
+        dpsi = heading_change(self._past, self.ekf, h_time, (entry.time_s, entry.q_raw))
+        if dpsi is None:
+            return h, air
+        self.late_headings += 1
+        if air is not None:
+            wind = self.ekf.wind_ne
+            wn, we = (wind[0], wind[1]) if wind is not None else (0.0, 0.0)
+            c, s = math.cos(dpsi), math.sin(dpsi)
+            an, ae = air[0] - wn, air[1] - we  # the air-relative part turns with ψ
+            air = (wn + c * an - s * ae, we + s * an + c * ae, air[2])
+        return h + dpsi, air
