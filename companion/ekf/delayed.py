@@ -285,6 +285,8 @@ class DelayedAttitudeEstimator:
         """A GNSS velocity (NED, v_D may be None) for the gravity aiding and the start."""
         if self._gravity is not None:
             self._gravity.add_velocity(time_s, vel_ned, sigma_v)
+            if self.config.fuse_late_at_own_time and self.ekf.initialized:
+                self._fuse_gnss_gravity()  # a late fix the IMU integral covers: now
 
     def _start(self, time_s: float, gyro) -> None:
         self.detector.reset()
@@ -347,7 +349,7 @@ class DelayedAttitudeEstimator:
 
     def heading(self, time_s: float, heading_rad: float, air=None) -> None:
         """A GNSS-velocity heading (eq. 18) valid at ``time_s``; fused once the
-        delayed clock reaches it. ``air = (v_N, v_E, V_h)``: fuse the velocity with
+        delayed clock reaches it, or at once (moved to the clock's time) if late. ``air = (v_N, v_E, V_h)``: fuse the velocity with
         the wind states instead (``AttitudeEkf.update_air_velocity``)."""
         if not self.ekf.initialized:
             return
@@ -356,6 +358,9 @@ class DelayedAttitudeEstimator:
         self._headings.append((time_s, heading_rad, air))
         if len(self._headings) > 64:
             self._headings.popleft()
+        if (self.config.fuse_late_at_own_time and self.delayed_time_s is not None
+                and time_s <= self.delayed_time_s + self.TIME_EPS):
+            self._fuse_headings()  # arrived after the delayed clock passed it: fuse now
 
     # --------------------------------------------------------------- outputs
     def attitude(self) -> Optional[Tuple[float, float, float]]:

@@ -10,6 +10,8 @@ sub-steps of at most ``substep_s`` (midpoint rule), so a 0.4 s gap between two
 sample and the epoch time the last rate is held (an epoch driven by GPS while the
 IMU is silent gets the attitude *now*, not at the last IMU sample). Each new AHRS
 sample resets the propagation, so the gyro's bias only acts over one AHRS period.
+An attitude that arrives after newer gyro samples (samples are released on arrival,
+issue 15) is carried through those samples at once, from its own time stamp.
 
 The AHRS counts as present for ``max_age_s`` after its last sample; after that it
 is gone (no stale values). Gyro gaps longer than ``max_step_s`` are not
@@ -24,7 +26,8 @@ sample: held/interpolated rates miss the rate change over the interval, about
 from __future__ import annotations
 
 import math
-from typing import Optional, Tuple
+from collections import deque
+from typing import Deque, Optional, Tuple
 
 from ..physics import wrap_2pi, wrap_pi
 from .signals import euler_rates
@@ -60,34 +63,52 @@ class AhrsTracker:
         self._state: Optional[list] = None  # [t, roll, pitch, yaw] propagated to the last gyro
         self._gyro: Optional[Tuple[float, Tuple[float, float, float]]] = None  # last (t, w)
         self._rate_change = 0.0  # |Δω| between the last two gyro samples, rad/s
+        #: gyro samples of the last max_age_s: an attitude older than some of them
+        self._recent: Deque[Tuple[float, Tuple[float, float, float]]] = deque()
 
     def on_attitude(self, t: float, roll: float, pitch: float, yaw: float) -> None:
         if not all(math.isfinite(v) for v in (t, roll, pitch, yaw)):
             return
         self._base = (t, roll, pitch, yaw)
         self._state = [t, roll, pitch, yaw]
+        if self.propagate:
+            # Released on arrival, the attitude may come after gyro samples newer than
+            # it (the link, issue 15): carry it through them as if it had come first.
+            prev = None
+            for g in self._recent:
+                if g[0] > t:
+                    self._advance(g[0], g[1], prev)
+                prev = g
 
-    def _rate_at(self, t: float, w1, t1: float):
-        """Body rate at ``t`` (between the previous gyro sample and (t1, w1))."""
-        g = self._gyro
+    def _rate_at(self, t: float, w1, t1: float, g=None):
+        """Body rate at ``t`` (between the previous gyro sample ``g`` and (t1, w1))."""
         if g is None or not g[0] < t1 or t1 - g[0] > self.max_step_s or t < g[0]:
             return w1
         a = (t - g[0]) / (t1 - g[0])
         return tuple(u + a * (v - u) for u, v in zip(g[1], w1))
 
+    def _advance(self, t: float, w, prev) -> None:
+        """Propagate the state to the gyro sample (t, w); ``prev`` = the one before it."""
+        s = self._state
+        dt = t - s[0]
+        if dt > self.max_step_s:  # a gap: hold the attitude until the next AHRS sample
+            s[0] = t
+        elif dt > 0.0:
+            w0 = self._rate_at(s[0], w, t, prev)
+            s[1], s[2], s[3] = _propagate(s[1:], w0, w, dt, self.substep_s)
+            s[0] = t
+
     def on_gyro(self, t: float, gyro) -> None:
         w = tuple(gyro)
         if not all(math.isfinite(v) for v in w) or not math.isfinite(t):
             return
-        s = self._state
-        if s is not None and self.propagate:
-            dt = t - s[0]
-            if dt > self.max_step_s:  # a gap: hold the attitude until the next AHRS sample
-                s[0] = t
-            elif dt > 0.0:
-                w0 = self._rate_at(s[0], w, t)
-                s[1], s[2], s[3] = _propagate(s[1:], w0, w, dt, self.substep_s)
-                s[0] = t
+        if self._state is not None and self.propagate:
+            self._advance(t, w, self._gyro)
+        recent = self._recent
+        if not recent or t > recent[-1][0]:
+            recent.append((t, w))
+            while recent[0][0] < t - self.max_age_s:
+                recent.popleft()
         g = self._gyro
         if g is not None and t > g[0]:
             self._rate_change = math.sqrt(sum((v - u) ** 2 for u, v in zip(g[1], w)))
