@@ -1,10 +1,13 @@
-"""Input-to-output latency and CPU of ``companion run`` at a 200 Hz IMU stream.
+"""Input-to-output latency and CPU of ``companion run`` at a 200 Hz (or ``--imu-hz``) IMU stream.
 
-    python3 benchmarks/bench_service_latency.py [--seconds 20] [--windows 0.03,0]
+    python3 benchmarks/bench_service_latency.py [--seconds 20] [--imu-hz 200,50] [--windows 0,0.03]
 
-A synthetic ArduPilot (HEARTBEAT 1 Hz, RAW_IMU 200 Hz, ATTITUDE 50 Hz, GPS_RAW_INT
-5 Hz, VFR_HUD and SCALED_PRESSURE 10 Hz; level flight at 15 m/s with sensor noise)
-streams over loopback UDP to the service running as its own process. Latency is
+A synthetic ArduPilot (HEARTBEAT 1 Hz, RAW_IMU at the IMU rate, ATTITUDE 50 Hz, GPS_RAW_INT
+5 Hz stamped ``GPS_LATE_S`` before it is sent — the fix time, as the real link's
+GPS_RAW_INT, ``bench_link_lateness.py`` — VFR_HUD and SCALED_PRESSURE 10 Hz; level
+flight at 15 m/s with sensor noise) streams over loopback UDP to the service running
+as its own process. ``--windows``: the service's ``[service] reorder_window_s``
+values to measure (0 = release on arrival, the default since issue 15). Latency is
 from sending the RAW_IMU sample whose time an output epoch carries to receiving
 our ATTITUDE with that ``time_boot_ms``. CPU is the service process's user+system
 time over the streaming period, in % of one core.
@@ -32,7 +35,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-IMU_HZ = 200.0
+#: GPS_RAW_INT carries its fix time, this much before it is sent (real link: p99 42 ms)
+GPS_LATE_S = 0.04
 
 
 def _free_port(kind=socket.SOCK_DGRAM):
@@ -65,7 +69,7 @@ def relay(port: int) -> int:
             conn.mav.attitude_send(int(m.time_usec // 1000), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def stream(port: int, seconds: float, target_pid: int):
+def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
     """Send the synthetic autopilot stream; returns (latencies_s, att_rate_hz, cpu_pct)."""
     from mavlink_bridge import dialect
 
@@ -100,6 +104,7 @@ def stream(port: int, seconds: float, target_pid: int):
                     att_times.append(msg.time_boot_ms)
 
     boot0 = 1000.0  # autopilot seconds since boot at the start
+    every = {hz: max(1, int(round(imu_hz / hz))) for hz in (50.0, 10.0, 5.0, 1.0)}
     # heartbeats so the service finds the vehicle
     for _ in range(3):
         send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
@@ -113,17 +118,17 @@ def stream(port: int, seconds: float, target_pid: int):
     while True:
         if timed_from is None:
             recent = lat[-50:]
-            if (len(recent) == 50 and max(recent) < 0.2) or i >= 60 * IMU_HZ:
+            if (len(recent) == 50 and max(recent) < 0.2) or i >= 60 * imu_hz:
                 timed_from = i
-                warmup_s = i / IMU_HZ
+                warmup_s = i / imu_hz
                 lat.clear()
                 att_times.clear()
                 cpu0 = _cpu_seconds(target_pid)
                 wall_t0 = time.perf_counter()
-        elif i >= timed_from + seconds * IMU_HZ:
+        elif i >= timed_from + seconds * imu_hz:
             break
-        t = boot0 + i / IMU_HZ
-        due = wall0 + i / IMU_HZ
+        t = boot0 + i / imu_hz
+        due = wall0 + i / imu_hz
         while True:
             poll()
             d = due - time.perf_counter()
@@ -137,18 +142,19 @@ def stream(port: int, seconds: float, target_pid: int):
                                 int(rng.gauss(0, 5)), int(rng.gauss(0, 5)),
                                 int(200 + rng.gauss(0, 3)), int(rng.gauss(0, 3)), int(400 + rng.gauss(0, 3))))
         t_ms = t_us // 1000
-        if i % 4 == 0:
+        if i % every[50.0] == 0:
             send(mav.attitude_encode(t_ms, rng.gauss(0, 0.01), rng.gauss(0, 0.01), math.pi / 2,
                                      0.0, 0.0, 0.0))
-        if i % 20 == 0:
+        if i % every[10.0] == 0:
             send(mav.vfr_hud_encode(15.0 + rng.gauss(0, 0.2), 15.0, 90, 50, 100.0 + rng.gauss(0, 0.1),
                                     rng.gauss(0, 0.1)))
             send(mav.scaled_pressure_encode(t_ms, 1000.0 + rng.gauss(0, 0.01), 1.4 + rng.gauss(0, 0.02),
                                             int(2000 + rng.gauss(0, 5))))
-        if i % 40 == 0:
-            lon = int((-79.9 + (15.0 * (t - boot0)) / 84_000.0) * 1e7)
-            send(mav.gps_raw_int_encode(t_us, 3, int(40.59e7), lon, 100_000, 80, 120, 1500, 9000, 12))
-        if i % 200 == 0:
+        if i % every[5.0] == 0 and t - GPS_LATE_S > boot0:
+            t_fix = t - GPS_LATE_S
+            lon = int((-79.9 + (15.0 * (t_fix - boot0)) / 84_000.0) * 1e7)
+            send(mav.gps_raw_int_encode(int(round(t_fix * 1e6)), 3, int(40.59e7), lon, 100_000, 80, 120, 1500, 9000, 12))
+        if i % every[1.0] == 0:
             send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
         i += 1
     wall = time.perf_counter() - wall_t0
@@ -176,7 +182,7 @@ def _summary(lat, rate, cpu, warmup_s):
             "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1)}
 
 
-def run_service(seconds: float, window: float) -> dict:
+def run_service(seconds: float, window: float, imu_hz: float) -> dict:
     port, zport = _free_port(), _free_port(socket.SOCK_STREAM)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"
@@ -187,7 +193,7 @@ def run_service(seconds: float, window: float) -> dict:
                                 cwd=REPO, env=_env(), stderr=subprocess.DEVNULL)
         try:
             _wait_tcp(zport, 30.0)
-            res = stream(port, seconds, proc.pid)
+            res = stream(port, seconds, proc.pid, imu_hz)
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=15)
@@ -196,12 +202,12 @@ def run_service(seconds: float, window: float) -> dict:
     return out
 
 
-def run_relay(seconds: float) -> dict:
+def run_relay(seconds: float, imu_hz: float) -> dict:
     port = _free_port()
     proc = subprocess.Popen([sys.executable, __file__, "--relay", str(port)], cwd=REPO, env=_env())
     try:
         time.sleep(2.0)
-        res = stream(port, seconds, proc.pid)
+        res = stream(port, seconds, proc.pid, imu_hz)
     finally:
         proc.kill()
         proc.wait(timeout=5)
@@ -222,23 +228,27 @@ def _wait_tcp(port, timeout_s):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--windows", default="0.03,0", help="reorder windows to measure, comma-separated")
+    ap.add_argument("--imu-hz", default="200", help="IMU rates to measure, comma-separated (e.g. 200,50)")
+    ap.add_argument("--windows", default="0,0.03", help="reorder windows to measure, comma-separated")
     ap.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.relay is not None:
         return relay(args.relay)
-    baseline = run_relay(args.seconds)
-    results = {"imu_rate_hz": IMU_HZ, "seconds": args.seconds, "cores": os.cpu_count(),
-               "load_average_1min": round(os.getloadavg()[0], 2),
-               "baseline_pymavlink_relay": baseline, "service": []}
-    for w in (float(x) for x in args.windows.split(",")):
-        r = run_service(args.seconds, w)
-        if r["latency_p50_ms"] and baseline["latency_p50_ms"]:
-            r["p50_vs_baseline"] = round(r["latency_p50_ms"] / baseline["latency_p50_ms"], 1)
-            r["cpu_vs_baseline"] = round(r["cpu_percent_of_one_core"]
-                                         / max(baseline["cpu_percent_of_one_core"], 0.1), 1)
-        results["service"].append(r)
-    print(json.dumps(results, indent=1))
+    runs = []
+    for imu_hz in (float(x) for x in args.imu_hz.split(",")):
+        baseline = run_relay(args.seconds, imu_hz)
+        results = {"imu_rate_hz": imu_hz, "seconds": args.seconds, "cores": os.cpu_count(),
+                   "load_average_1min": round(os.getloadavg()[0], 2),
+                   "baseline_pymavlink_relay": baseline, "service": []}
+        for w in (float(x) for x in args.windows.split(",")):
+            r = run_service(args.seconds, w, imu_hz)
+            if r["latency_p50_ms"] and baseline["latency_p50_ms"]:
+                r["p50_vs_baseline"] = round(r["latency_p50_ms"] / baseline["latency_p50_ms"], 1)
+                r["cpu_vs_baseline"] = round(r["cpu_percent_of_one_core"]
+                                             / max(baseline["cpu_percent_of_one_core"], 0.1), 1)
+            results["service"].append(r)
+        runs.append(results)
+    print(json.dumps(runs[0] if len(runs) == 1 else runs, indent=1))
     return 0
 
 
