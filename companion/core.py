@@ -92,10 +92,13 @@ class SensorCache:
             if sample.instance == 0:
                 self.gps = sample
         elif isinstance(sample, AirDataSample):
+            air = self.air
             for name in self.AIR_FIELDS:
                 value = getattr(sample, name)
-                if value is not None:
-                    self.air[name] = (sample.time_s, value, sample.source)
+                # several messages carry a field: the newest in time wins, not the last
+                # to arrive (streams are released on arrival, each late by its own link)
+                if value is not None and (name not in air or not sample.time_s < air[name][0]):
+                    air[name] = (sample.time_s, value, sample.source)
         elif isinstance(sample, MagSample):
             if sample.instance == 0:
                 self.mag = sample
@@ -201,9 +204,10 @@ class Core:
         self.errors: Dict[str, int] = {}
 
     def push(self, sample: Sample) -> Optional[Snapshot]:
-        """Feed one sample (in time order); returns a snapshot when an epoch is due."""
-        # The time base guarantees order; a late sample is kept for caching but
-        # never moves the epoch clock backwards.
+        """Feed one sample (each stream in its own time order; streams interleave as
+        they arrived); returns a snapshot when an epoch is due."""
+        # A sample older than others already seen (a late stream, released on arrival)
+        # is cached and observed but never moves the epoch clock backwards.
         if self._last_time_s is None or sample.time_s >= self._last_time_s:
             self._last_time_s = sample.time_s
         for component in self.components:
