@@ -76,16 +76,26 @@ class SensorCache:
         self.vehicle: Optional[VehicleSample] = None
         self.air: Dict[str, tuple] = {}  # field -> (time_s, value, source)
         self.primary_imu_instance: Optional[int] = None
+        self._primary_samples = 0
         #: (time_s, m/s): the true airspeed the frontend selected (source lock,
         #: IAS -> TAS); written by the frontend, read by the EKF's wind states
         self.true_airspeed: Optional[Tuple[float, float]] = None
 
     def store(self, sample: Sample) -> None:
         if isinstance(sample, ImuSample):
+            first = sample.instance not in self.imu_all
             self.imu_all[sample.instance] = sample
             if self.primary_imu_instance is None:
                 self.primary_imu_instance = sample.instance
+            elif (first and self.imu is not None and sample.time_s < self.imu.time_s
+                  and self._primary_samples == 1):
+                # The primary is the IMU whose first sample is the earliest in time, not
+                # the first to arrive (samples are released on arrival): the choice of a
+                # time-ordered stream, so it does not depend on the link's frame order.
+                self.primary_imu_instance = sample.instance
+                self._primary_samples = 0
             if sample.instance == self.primary_imu_instance:
+                self._primary_samples += 1
                 self.imu = sample
         elif isinstance(sample, GpsSample):
             self.gps_all[sample.instance] = sample
@@ -172,6 +182,10 @@ class Component:
         pass
 
 
+#: samples of one instant stamped in ms and in µs differ by less than this, s
+TIE_S = 1e-3
+
+
 @dataclass(frozen=True)
 class EpochPolicy:
     """When to emit a snapshot: on primary-IMU samples, at most ``max_rate_hz``;
@@ -198,6 +212,7 @@ class Core:
                     self.label_names.append(label)
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
         self._last_epoch_s: Optional[float] = None
+        self._last_epoch_other = False  # the last epoch came from a non-IMU sample
         self._last_time_s: Optional[float] = None
         self.epochs = 0
         #: "component.phase: Exception" -> count; reported in summary.json
@@ -236,7 +251,13 @@ class Core:
             # An IMU epoch is at the IMU's own time: samples of other streams stamped
             # ahead of it (released on arrival) must not move the output's time.
             min_gap = 1.0 / self.policy.max_rate_hz
-            return last is None or sample.time_s - last >= min_gap * 0.999
+            if last is None or sample.time_s - last >= min_gap * 0.999:
+                return True
+            # The same tick's IMU sample right after another stream of that tick made
+            # a (min-rate) epoch: samples leave on arrival, and a ms stamp and a µs stamp
+            # of one instant differ by float noise, so which came first is chance.
+            # (Only released on arrival can an IMU sample be older than the last epoch.)
+            return self._last_epoch_other and last - TIE_S < sample.time_s < last
         imu = self.cache.imu
         imu_silent = imu is None or now - imu.time_s > self.policy.imu_silence_s
         if not imu_silent:
@@ -244,7 +265,11 @@ class Core:
         return last is None or now - last >= 1.0 / self.policy.min_rate_hz
 
     def _run_epoch(self, sample: Sample) -> Snapshot:
-        now = sample.time_s if self._is_primary_imu(sample) else self._last_time_s
+        imu = self._is_primary_imu(sample)
+        now = sample.time_s if imu else self._last_time_s
+        if self._last_epoch_s is not None and now <= self._last_epoch_s:
+            now = self._last_epoch_s + 1e-6  # a tie (above): epochs strictly advance
+        self._last_epoch_other = not imu
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
         for component in self.components:

@@ -298,7 +298,7 @@ class TimeAligner:
 
 
 def align(samples: Iterable[Sample], **kwargs) -> List[Sample]:
-    """Batch helper: the whole ordered stream of ``samples``."""
+    """Batch helper: every sample ``samples`` releases, in release order."""
     aligner = TimeAligner(**kwargs)
     out: List[Sample] = []
     for sample in samples:
