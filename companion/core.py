@@ -76,26 +76,39 @@ class SensorCache:
         self.vehicle: Optional[VehicleSample] = None
         self.air: Dict[str, tuple] = {}  # field -> (time_s, value, source)
         self.primary_imu_instance: Optional[int] = None
+        self._primary_samples = 0
         #: (time_s, m/s): the true airspeed the frontend selected (source lock,
         #: IAS -> TAS); written by the frontend, read by the EKF's wind states
         self.true_airspeed: Optional[Tuple[float, float]] = None
 
     def store(self, sample: Sample) -> None:
         if isinstance(sample, ImuSample):
+            first = sample.instance not in self.imu_all
             self.imu_all[sample.instance] = sample
             if self.primary_imu_instance is None:
                 self.primary_imu_instance = sample.instance
+            elif (first and self.imu is not None and sample.time_s < self.imu.time_s
+                  and self._primary_samples == 1):
+                # The primary is the IMU whose first sample is the earliest in time, not
+                # the first to arrive (samples are released on arrival): the choice of a
+                # time-ordered stream, so it does not depend on the link's frame order.
+                self.primary_imu_instance = sample.instance
+                self._primary_samples = 0
             if sample.instance == self.primary_imu_instance:
+                self._primary_samples += 1
                 self.imu = sample
         elif isinstance(sample, GpsSample):
             self.gps_all[sample.instance] = sample
             if sample.instance == 0:
                 self.gps = sample
         elif isinstance(sample, AirDataSample):
+            air = self.air
             for name in self.AIR_FIELDS:
                 value = getattr(sample, name)
-                if value is not None:
-                    self.air[name] = (sample.time_s, value, sample.source)
+                # several messages carry a field: the newest in time wins, not the last
+                # to arrive (streams are released on arrival, each late by its own link)
+                if value is not None and (name not in air or not sample.time_s < air[name][0]):
+                    air[name] = (sample.time_s, value, sample.source)
         elif isinstance(sample, MagSample):
             if sample.instance == 0:
                 self.mag = sample
@@ -169,6 +182,10 @@ class Component:
         pass
 
 
+#: samples of one instant stamped in ms and in µs differ by less than this, s
+TIE_S = 1e-3
+
+
 @dataclass(frozen=True)
 class EpochPolicy:
     """When to emit a snapshot: on primary-IMU samples, at most ``max_rate_hz``;
@@ -195,15 +212,17 @@ class Core:
                     self.label_names.append(label)
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
         self._last_epoch_s: Optional[float] = None
+        self._last_epoch_other = False  # the last epoch came from a non-IMU sample
         self._last_time_s: Optional[float] = None
         self.epochs = 0
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
     def push(self, sample: Sample) -> Optional[Snapshot]:
-        """Feed one sample (in time order); returns a snapshot when an epoch is due."""
-        # The time base guarantees order; a late sample is kept for caching but
-        # never moves the epoch clock backwards.
+        """Feed one sample (each stream in its own time order; streams interleave as
+        they arrived); returns a snapshot when an epoch is due."""
+        # A sample older than others already seen (a late stream, released on arrival)
+        # is cached and observed but never moves the epoch clock backwards.
         if self._last_time_s is None or sample.time_s >= self._last_time_s:
             self._last_time_s = sample.time_s
         for component in self.components:
@@ -222,14 +241,23 @@ class Core:
         if self.errors[key] == 1:
             log.exception("component %s failed in %s (further ones counted)", component.name, phase)
 
+    def _is_primary_imu(self, sample: Sample) -> bool:
+        return isinstance(sample, ImuSample) and sample.instance == self.cache.primary_imu_instance
+
     def _epoch_due(self, sample: Sample) -> bool:
         now = self._last_time_s  # never below _last_epoch_s: the clock only moves forward
         last = self._last_epoch_s
-        is_primary_imu = (isinstance(sample, ImuSample)
-                          and sample.instance == self.cache.primary_imu_instance)
-        if is_primary_imu:
+        if self._is_primary_imu(sample):
+            # An IMU epoch is at the IMU's own time: samples of other streams stamped
+            # ahead of it (released on arrival) must not move the output's time.
             min_gap = 1.0 / self.policy.max_rate_hz
-            return last is None or now - last >= min_gap * 0.999
+            if last is None or sample.time_s - last >= min_gap * 0.999:
+                return True
+            # The same tick's IMU sample right after another stream of that tick made
+            # a (min-rate) epoch: samples leave on arrival, and a ms stamp and a µs stamp
+            # of one instant differ by float noise, so which came first is chance.
+            # (Only released on arrival can an IMU sample be older than the last epoch.)
+            return self._last_epoch_other and last - TIE_S < sample.time_s < last
         imu = self.cache.imu
         imu_silent = imu is None or now - imu.time_s > self.policy.imu_silence_s
         if not imu_silent:
@@ -237,7 +265,11 @@ class Core:
         return last is None or now - last >= 1.0 / self.policy.min_rate_hz
 
     def _run_epoch(self, sample: Sample) -> Snapshot:
-        now = self._last_time_s
+        imu = self._is_primary_imu(sample)
+        now = sample.time_s if imu else self._last_time_s
+        if self._last_epoch_s is not None and now <= self._last_epoch_s:
+            now = self._last_epoch_s + 1e-6  # a tie (above): epochs strictly advance
+        self._last_epoch_other = not imu
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
         for component in self.components:
