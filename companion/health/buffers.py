@@ -13,7 +13,7 @@ from typing import Deque, Optional, Tuple
 
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
 from .checkbase import finite3
-from .geo import RHO0, density, local_ne, pressure_altitude_m
+from .geo import RHO0, air_density_kg_m3, density, local_ne, pressure_altitude_m
 
 #: one GPS history entry: (t, n, e, alt, vn, ve, vd|None)
 GpsEntry = tuple
@@ -32,6 +32,10 @@ class SampleBuffers:
         self.mag: Optional[MagSample] = None
         self.origin: Optional[Tuple[float, float]] = None
         self._has_static = False
+        #: the latest density from a message with p and T (SCALED_PRESSURE): VFR_HUD
+        #: carries the IAS alone, and converting it at sea-level density made the
+        #: airspeed alternate by TAS − IAS (2.3 m/s at 900 m) between the two streams
+        self._rho: Optional[float] = None
         #: recent AHRS attitudes (t, (roll, pitch, yaw)): a window-mean check rotates
         #: with the attitude at the window's centre, not the latest one
         self.ahrs_hist: Deque[Tuple[float, Tuple[float, float, float]]] = deque(maxlen=100)
@@ -84,7 +88,10 @@ class SampleBuffers:
         return entry, prev
 
     def add_air(self, a: AirDataSample) -> None:
-        rho = density(a.static_pressure_pa, a.temperature_k)
+        rho_own = air_density_kg_m3(a.static_pressure_pa, a.temperature_k)
+        if rho_own is not None:
+            self._rho = rho_own
+        rho = self._rho if self._rho is not None else density(None, None)
         tas = None
         if a.tas_m_s is not None and math.isfinite(a.tas_m_s):
             tas = a.tas_m_s

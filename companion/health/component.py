@@ -95,9 +95,10 @@ class HealthMonitor(Component):
         self.checks = CrossChecks(CrossCheckSpecs(
             **{k: _with(getattr(d, k), rs) for k in ("gyro", "accel", "imu_pair", "airspeed",
                                                       "baro_alt", "baro_climb", "mag", "gps_vel", "mag_field",
-                                                      "accel_slow",
+                                                      "accel_slow", "mag_rotation",
                                                       "attitude")},
-            jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check),
+            jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check,
+            mag_rotation_check=c.mag_rotation_check),
             estimator_sensors)
         #: sources that are analytical estimates, not hardware (voting architecture C)
         self.estimate_sources = self.checks.estimate_sources

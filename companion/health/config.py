@@ -47,6 +47,9 @@ class HealthConfig:
     #: magnetic heading vs GPS-derived heading (needs a compass-deviation model to
     #: be reliable; off by default, see docs/health.md)
     mag_gps_heading_check: bool = False
+    #: compass field change vs the change the AHRS body rates explain
+    #: (``mag~ahrs_rotation``: a disturbance perpendicular to the Earth field)
+    mag_rotation_check: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.exit_k < self.enter_k <= self.hard_k:

@@ -48,6 +48,7 @@ from .checkbase import CheckStatus, CrossCheck, EpochInputs
 from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, LearnedWind,
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
+from .checks_mag import MagVsAhrsRotation
 from .checks_inertial import AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, ImuPairHalf
 from .models import COORDINATED, GRAVITY_REFERENCE, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
@@ -91,6 +92,11 @@ class CrossCheckSpecs:
     mag_field: ResidualSpec = ResidualSpec(sigma_floor=0.015, learn_offset=True, filter_tau_s=1.0,
                                            offset_tau_s=900.0, offset_from_first=True)
     mag_earth_field: bool = True
+    #: compass field change − the change the AHRS rates explain (checks_mag.py),
+    #: high-passed over mag_rotation_tau_s: a disturbance ⟂ the Earth field
+    mag_rotation: ResidualSpec = ResidualSpec(sigma_floor=0.015, filter_tau_s=1.0)
+    mag_rotation_tau_s: float = 5.0
+    mag_rotation_check: bool = True
     #: analytical estimators are quasi-static approximations (Kosacki & Tomczyk Table 1:
     #: 1.2-3.3 deg RMS roll/pitch, ~11 deg heading); σ never below 3 deg
     #: (their σ may follow manoeuvre-dependent errors faster: sigma_up_tau_s 20 s)
@@ -137,6 +143,8 @@ class CrossChecks:
             checks.append(AccelBiasVsGps(accel, s.accel_slow))
         if s.mag_earth_field:
             checks.append(MagVsEarthField(buf, s.mag_field))
+        if s.mag_rotation_check:
+            checks.append(MagVsAhrsRotation(buf, s.mag_rotation, s.mag_rotation_tau_s))
         checks += [self.gps_jump, GpsPosVsVel(buf, s.gps_vel)]
         self.checks = checks
         #: every single-status check by its name (``gps_jump``, ``baro~gps_alt`` …)
