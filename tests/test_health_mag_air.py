@@ -1,6 +1,7 @@
 """Issue 14 soft faults and the 2.5 Hz false alarm: the compass field against the AHRS
-rotation (``mag~ahrs_rotation``, a disturbance ⟂ the Earth field), and the airspeed
-of an IAS-only stream converted at the density of the last static pressure."""
+rotation (``mag~ahrs_rotation``, a disturbance ⟂ the Earth field), the 4 s mean of
+gyro − AHRS rates (a scale error in gentle turns), and the airspeed of an IAS-only
+stream converted at the density of the last static pressure."""
 
 import dataclasses
 import math
@@ -9,9 +10,11 @@ import pytest
 
 from companion.health import HealthConfig
 from companion.health.buffers import SampleBuffers
+from companion.health.checkbase import CheckStatus
+from companion.health.checks_inertial import GyroVsAhrsRateSlow
 from companion.health.checks_mag import rotate_field
 from companion.physics import RHO0, air_density_kg_m3
-from companion.samples import AirDataSample, MagSample
+from companion.samples import AirDataSample, ImuSample, MagSample
 
 from test_health_crosschecks import T_FAULT, first_after, flight, run
 
@@ -105,3 +108,29 @@ def test_jsbsim_flight_at_2_5_hz_has_no_airspeed_false_alarm(tmp_path):
     events, _, duration = bench_run(decode(tmp_path / "f.tlog"))
     assert duration > 230.0
     assert [f"{e.time_s:.1f} {e.sensor}: {e.reason}" for e in alarms(events)] == []
+
+
+# ------------------------------------------------------ gyro~ahrs_rate.slow
+def _gyro_scale(k):
+    def fault(s):
+        if not isinstance(s, ImuSample):
+            return s
+        return dataclasses.replace(s, gyro_rad_s=tuple(k * w for w in s.gyro_rad_s))
+    return fault
+
+
+def test_gyro_scale_in_gentle_turns_is_seen_by_the_4s_mean_and_isolated():
+    # ×1.2 in turns of at most 0.15 rad/s: (k − 1)ω ≤ 0.03 rad/s, 3σ of the 0.6 s check
+    _, _, alarms = run(flight(fault=_gyro_scale(1.2), duration=100.0))
+    first = first_after(alarms)
+    assert first is not None and first.sensor == "gyro", first
+    assert first.time_s - (100.0 + T_FAULT) <= 10.0
+    assert "gyro~ahrs_rate.slow" in first.reason
+    assert not [e for e in alarms if e.time_s < 100.0 + T_FAULT]
+
+
+def test_without_the_4s_mean_the_gentle_gyro_scale_error_is_missed(monkeypatch):
+    monkeypatch.setattr(GyroVsAhrsRateSlow, "evaluate",
+                        lambda self, now, epoch: CheckStatus(self.name, self.sources, False))
+    _, _, alarms = run(flight(fault=_gyro_scale(1.2), duration=100.0))
+    assert first_after(alarms) is None

@@ -23,6 +23,9 @@ class GyroVsAhrsRate(CrossCheck):
         super().__init__()
         self.buf = buffers
         self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
+        #: this epoch's residual (None when not computable), for GyroVsAhrsRateSlow
+        self.last_residual = None
+        self.last_time: Optional[float] = None
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         ahrs, new_ahrs = epoch.ahrs, epoch.new_ahrs
@@ -33,7 +36,31 @@ class GyroVsAhrsRate(CrossCheck):
                 res = tuple(a - b for a, b in zip(w, ahrs.rates_rad_s))
         if res is None and not new_ahrs and ahrs is not None:
             return self.hold(now)
+        self.last_residual, self.last_time = res, now
         st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)
+
+
+class GyroVsAhrsRateSlow(CrossCheck):
+    """The gyro − AHRS-rate residual low-passed over ≈4 s with a 0.004 rad/s floor:
+    a scale error shows only as (k − 1)·ω, 0.026 rad/s for k = 1.5 in a 15° turn at
+    50 m/s (ω = g tan φ / V, Kosacki & Tomczyk eq. 11), 2.6σ of the 0.6 s check's
+    0.01 rad/s floor. Averaging over 4 s lowers the clean spread to ≤ 0.004 rad/s in
+    the JSBSim flights (2.5-50 Hz) and ≤ 0.021 rad/s on the real 10 Hz log (learned
+    σ ≈ 0.009 there), so σ can be tighter without false alarms."""
+
+    name, sources, unit = "gyro~ahrs_rate.slow", ("gyro", "ahrs"), "rad/s"
+
+    def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec):
+        super().__init__()
+        self.fast = fast
+        self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        if self.fast.last_time != now:
+            return self.hold(now)
+        st = self.residual.update(now, self.fast.last_residual,
+                                  learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
 
 

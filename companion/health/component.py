@@ -95,7 +95,7 @@ class HealthMonitor(Component):
         self.checks = CrossChecks(CrossCheckSpecs(
             **{k: _with(getattr(d, k), rs) for k in ("gyro", "accel", "imu_pair", "airspeed",
                                                       "baro_alt", "baro_climb", "mag", "gps_vel", "mag_field",
-                                                      "accel_slow", "mag_rotation",
+                                                      "accel_slow", "mag_rotation", "gyro_slow",
                                                       "attitude")},
             jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check,
             mag_rotation_check=c.mag_rotation_check),

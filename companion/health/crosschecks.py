@@ -49,7 +49,8 @@ from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, L
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
 from .checks_mag import MagVsAhrsRotation
-from .checks_inertial import AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, ImuPairHalf
+from .checks_inertial import (AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, GyroVsAhrsRateSlow,
+                              ImuPairHalf)
 from .models import COORDINATED, GRAVITY_REFERENCE, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
 
@@ -71,6 +72,10 @@ class CrossCheckSpecs:
     #: warm-up, then only very slowly, so a bias step is not absorbed
     gyro: ResidualSpec = ResidualSpec(sigma_floor=0.01, learn_offset=True, filter_tau_s=0.6,
                                       offset_tau_s=900.0)
+    #: the same residual averaged over ~4 s (gyro scale error in gentle turns)
+    gyro_slow: ResidualSpec = ResidualSpec(sigma_floor=0.004, learn_offset=True, filter_tau_s=4.0,
+                                           offset_tau_s=900.0)
+    gyro_slow_check: bool = True
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     #: the same residual averaged over ~4 s (accelerometer bias)
     accel_slow: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=4.0)
@@ -130,8 +135,9 @@ class CrossChecks:
         self.wind = LearnedWind(s.wind_tau_s)
         self.gps_jump = GpsJump(s.jump_k, s.jump_min_m, s.jump_hold_s)
         accel = AccelVsGps(buf, s.accel)
+        gyro = GyroVsAhrsRate(buf, s.gyro)
         checks: List[CrossCheck] = [
-            GyroVsAhrsRate(buf, s.gyro), accel,
+            gyro, accel,
             ImuPairHalf(buf, "accel", s.imu_pair),
             ImuPairHalf(buf, "gyro", ResidualSpec(sigma_floor=0.01, learn_offset=True)),
             AirspeedVsGpsWind(buf, s.airspeed, self.wind, s.min_flight_speed_m_s),
@@ -139,6 +145,8 @@ class CrossChecks:
         if s.mag_gps_heading:
             checks.append(MagVsGpsHeading(buf, s.mag, self.wind, s.min_flight_speed_m_s,
                                           s.mag_max_roll_rad))
+        if s.gyro_slow_check:
+            checks.append(GyroVsAhrsRateSlow(gyro, s.gyro_slow))
         if s.accel_slow_check:
             checks.append(AccelBiasVsGps(accel, s.accel_slow))
         if s.mag_earth_field:
