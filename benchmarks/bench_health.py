@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import random
 import statistics
 import sys
@@ -191,8 +192,9 @@ def fault_cases(flights, cases, duration, rng):
                 events, t0, _ = run(mag_interference(samples, start))
             else:
                 events, t0, _ = run(samples, [f"{spec}@{start:.1f}"])
-            if t0 is None:
-                t0 = min(x.time_s for x in samples)
+            if t0 is None:  # a custom case (no --inject): the first finite sample time,
+                # as mag_interference counts it (a NaN first sample made every delay NaN)
+                t0 = min(x.time_s for x in samples if x.time_s is not None and math.isfinite(x.time_s))
             rows.append(score_case(events, sensor, t0 + start))
         delays = [r[1] for r in rows if r[1] is not None]
         per_case[spec] = {
