@@ -48,7 +48,9 @@ from .checkbase import CheckStatus, CrossCheck, EpochInputs
 from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, LearnedWind,
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
-from .checks_inertial import AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, ImuPairHalf
+from .checks_mag import MagVsAhrsRotation
+from .checks_inertial import (AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, GyroVsAhrsRateSlow,
+                              ImuPairHalf)
 from .models import COORDINATED, GRAVITY_REFERENCE, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
 
@@ -70,6 +72,10 @@ class CrossCheckSpecs:
     #: warm-up, then only very slowly, so a bias step is not absorbed
     gyro: ResidualSpec = ResidualSpec(sigma_floor=0.01, learn_offset=True, filter_tau_s=0.6,
                                       offset_tau_s=900.0)
+    #: the same residual averaged over ~4 s (gyro scale error in gentle turns)
+    gyro_slow: ResidualSpec = ResidualSpec(sigma_floor=0.004, learn_offset=True, filter_tau_s=4.0,
+                                           offset_tau_s=900.0)
+    gyro_slow_check: bool = True
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     #: the same residual averaged over ~4 s (accelerometer bias)
     accel_slow: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=4.0)
@@ -91,6 +97,11 @@ class CrossCheckSpecs:
     mag_field: ResidualSpec = ResidualSpec(sigma_floor=0.015, learn_offset=True, filter_tau_s=1.0,
                                            offset_tau_s=900.0, offset_from_first=True)
     mag_earth_field: bool = True
+    #: compass field change − the change the AHRS rates explain (checks_mag.py),
+    #: high-passed over mag_rotation_tau_s: a disturbance ⟂ the Earth field
+    mag_rotation: ResidualSpec = ResidualSpec(sigma_floor=0.015, filter_tau_s=1.0)
+    mag_rotation_tau_s: float = 5.0
+    mag_rotation_check: bool = True
     #: analytical estimators are quasi-static approximations (Kosacki & Tomczyk Table 1:
     #: 1.2-3.3 deg RMS roll/pitch, ~11 deg heading); σ never below 3 deg
     #: (their σ may follow manoeuvre-dependent errors faster: sigma_up_tau_s 20 s)
@@ -124,8 +135,9 @@ class CrossChecks:
         self.wind = LearnedWind(s.wind_tau_s)
         self.gps_jump = GpsJump(s.jump_k, s.jump_min_m, s.jump_hold_s)
         accel = AccelVsGps(buf, s.accel)
+        gyro = GyroVsAhrsRate(buf, s.gyro)
         checks: List[CrossCheck] = [
-            GyroVsAhrsRate(buf, s.gyro), accel,
+            gyro, accel,
             ImuPairHalf(buf, "accel", s.imu_pair),
             ImuPairHalf(buf, "gyro", ResidualSpec(sigma_floor=0.01, learn_offset=True)),
             AirspeedVsGpsWind(buf, s.airspeed, self.wind, s.min_flight_speed_m_s),
@@ -133,10 +145,14 @@ class CrossChecks:
         if s.mag_gps_heading:
             checks.append(MagVsGpsHeading(buf, s.mag, self.wind, s.min_flight_speed_m_s,
                                           s.mag_max_roll_rad))
+        if s.gyro_slow_check:
+            checks.append(GyroVsAhrsRateSlow(gyro, s.gyro_slow))
         if s.accel_slow_check:
             checks.append(AccelBiasVsGps(accel, s.accel_slow))
         if s.mag_earth_field:
             checks.append(MagVsEarthField(buf, s.mag_field))
+        if s.mag_rotation_check:
+            checks.append(MagVsAhrsRotation(buf, s.mag_rotation, s.mag_rotation_tau_s))
         checks += [self.gps_jump, GpsPosVsVel(buf, s.gps_vel)]
         self.checks = checks
         #: every single-status check by its name (``gps_jump``, ``baro~gps_alt`` …)
