@@ -32,6 +32,7 @@ from .geodesy import LocalTangentPlane
 from .gnss_validation import GnssValidator
 from .position import PositionEkf, gnss_velocity_ned
 from .rotations import TWO_PI, dcm_body_to_ned, wrap_pi
+from .wind_circle import CircleWind
 
 EKF_CHANNELS = (
     Channel("ekf_roll", "rad", "independent AHRS (dual-structure EKF) roll", "roll", "ekf_roll"),
@@ -89,6 +90,9 @@ class EkfComponent(Component):
         self._last_gnss_vel = None
         self._held_vyz = (0.0, 0.0)
         self._speed_history = deque()
+        #: wind from the ground velocity alone (att_wind_circle); σψ of its heading
+        self.circle_wind = CircleWind.from_config(config)
+        self._yaw_wind_sigma: Optional[float] = None
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0,
                          "out_of_order": 0, "long_gap_reinit": 0, "gnss_late": 0}
@@ -146,7 +150,9 @@ class EkfComponent(Component):
         if att.initialized:
             P = att.ekf.P
             var = [max(float(P[i, i]), 0.0) for i in range(3)]
-            if not self.config.att_wind_states:  # crab bias of eq. (18), see config
+            if self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
+                var[2] += self._yaw_wind_sigma ** 2
+            elif not self.config.att_wind_states:  # crab bias of eq. (18), see config
                 var[2] += math.radians(self.config.att_yaw_consider_sigma_deg) ** 2
             sigma = tuple(math.sqrt(v) for v in var)
         counters = dict(self.counters)
@@ -168,6 +174,8 @@ class EkfComponent(Component):
             "innovations": innovations,
             "counters": counters,
             "last_reinit": self.last_reinit,
+            "circle_wind": self.circle_wind.wind(),
+            "yaw_from_air_velocity": self._yaw_wind_sigma is not None,
         }
 
     # ------------------------------------------------------------------- IMU
@@ -275,7 +283,8 @@ class EkfComponent(Component):
         att = self.attitude.attitude() if self.attitude.initialized else None
         if (gv is not None and att is not None and self.attitude.ekf.heading_initialized
                 and t - gv[0] <= self.config.gnss_timeout_s):
-            if self.config.att_wind_states and math.hypot(gv[1][0], gv[1][1]) > 3.0:
+            if ((self.config.att_wind_states or self._yaw_wind_sigma is not None)
+                    and math.hypot(gv[1][0], gv[1][1]) > 3.0):
                 # keep the track-aligned ground velocity (no lateral part), as with
                 # eq. (18) as printed; rotating it with the now crab-free ψ gives a
                 # lateral term that measured worse (docs/ekf.md)
@@ -316,7 +325,7 @@ class EkfComponent(Component):
         course = math.atan2(vel[1], vel[0])  # eq. (18)
         wind = self.attitude.ekf.wind_ne
         if wind is None:
-            return course, None
+            return self._circle_heading(course, vel), None
         tas = cache.true_airspeed
         vd = vel[2] or 0.0
         if tas is not None and abs(t - tas[0]) <= 1.0 and self._usable["airspeed"]:
@@ -347,6 +356,19 @@ class EkfComponent(Component):
             self.counters["gnss_late"] += 1
         return (ned[0] + vel[0] * late, ned[1] + vel[1] * late, ned[2] + (vel[2] or 0.0) * late)
 
+    def _circle_heading(self, course: float, vel) -> float:
+        """ψ of the air-relative velocity with the circle-fit wind (§2.7,
+        :mod:`.wind_circle`) once it is released, else the course (eq. 18); keeps
+        the wind's share of σψ for the diagnostics (None while on the course)."""
+        self._yaw_wind_sigma = None
+        if not self.config.att_wind_circle:
+            return course
+        air = self.circle_wind.heading(vel[0], vel[1], self.config.heading_min_speed_m_s)
+        if air is None:
+            return course
+        self._yaw_wind_sigma = air[1]
+        return air[0]
+
     def _gnss_outage(self, t: Optional[float]) -> bool:
         if t is None or not self.position.initialized:
             return False
@@ -376,6 +398,8 @@ class EkfComponent(Component):
                          math.atan2(v3[1], v3[0]), math.hypot(v3[0], v3[1])))
             while gps.time_s - hist[0][0] > 1.0:
                 hist.popleft()
+            if self.config.att_wind_circle:
+                self.circle_wind.update(gps.time_s, v3[0], v3[1])
         if vel is not None:
             att.gnss_velocity(gps.time_s, vel, gps.speed_acc_m_s)
         if vel is not None and att.initialized:

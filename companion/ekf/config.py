@@ -54,6 +54,19 @@ class EkfConfig:
     att_p0_wind_m_s: float = 10.0
     #: the velocity may correct ψ and b_gz only once the wind's 1-σ is below this, m/s
     att_wind_release_m_s: float = 0.5
+    #: without wind states: learn the wind from the GNSS ground velocity alone (the
+    #: circle ‖v − w‖ = V_a over turns, companion/ekf/wind_circle.py, issue 13) and,
+    #: once both axes are known, take the heading of the air-relative velocity
+    #: ψ = atan2(v_E − w_E, v_N − w_N) (paper 000 §2.7) instead of the course (eq. 18,
+    #: off by the crab angle). Off = eq. (18) as printed.
+    att_wind_circle: bool = True
+    #: air-speed scatter about its slow mean (noise of the circle fit), m/s
+    att_wind_circle_r_m_s: float = 1.0
+    #: wind random walk, m/s/√s, and air-speed random walk, m/s/√s, of that fit
+    att_wind_circle_q_wind_m_s: float = 0.05
+    att_wind_circle_q_airspeed_m_s: float = 0.3
+    #: the fitted wind is used once the 1-σ of its worst-known axis is below this, m/s
+    att_wind_circle_release_m_s: float = 0.7
     #: aid roll/pitch (and yaw) with the GNSS velocity increment and the specific
     #: force integrated over the same interval (companion/ekf/gnss_gravity.py, issue
     #: 13): the gravity direction in any manoeuvre, no airspeed needed. Off = the
@@ -204,7 +217,8 @@ class EkfConfig:
                     "gnss_validation_threshold_m", "max_dt_s", "max_substep_s", "reset_gap_s", "gnss_r_vel_m_s",
                     "att_gnss_gravity_r_accel_m_s2", "att_gnss_gravity_r_vertical_m_s2",
                     "init_gnss_yaw_sigma_deg",
-                    "att_r_airspeed_m_s", "att_p0_wind_m_s", "att_wind_release_m_s")
+                    "att_r_airspeed_m_s", "att_p0_wind_m_s", "att_wind_release_m_s",
+                    "att_wind_circle_r_m_s", "att_wind_circle_release_m_s")
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
@@ -213,9 +227,12 @@ class EkfConfig:
         # noise terms beyond physical sense overflow the covariance algebra
         if self.att_q_wind_m_s < 0.0:
             raise ValueError("att_q_wind_m_s must be >= 0")
+        if self.att_wind_circle_q_wind_m_s < 0.0 or self.att_wind_circle_q_airspeed_m_s < 0.0:
+            raise ValueError("att_wind_circle_q_wind_m_s and _q_airspeed_m_s must be >= 0")
         for name, high in (("att_q_angle_deg", 100.0), ("att_q_bias_rad_s", 1.0),
                            ("att_r_airspeed_m_s", 100.0), ("att_q_wind_m_s", 10.0),
-                           ("att_p0_wind_m_s", 100.0),
+                           ("att_p0_wind_m_s", 100.0), ("att_wind_circle_r_m_s", 100.0),
+                           ("att_wind_circle_q_wind_m_s", 10.0), ("att_wind_circle_q_airspeed_m_s", 10.0),
                            ("att_r_accel_mg", 1e4), ("att_r_heading_deg", 180.0),
                            ("pos_q_pos_m", 1e3), ("pos_q_vel_m_s", 1e3), ("pos_q_accel_bias_g", 1.0),
                            ("gnss_r_pos_m", 1e4), ("gnss_r_alt_m", 1e4), ("gnss_r_vel_down_m_s", 1e3),

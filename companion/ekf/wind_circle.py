@@ -1,0 +1,128 @@
+"""Wind from the GNSS ground velocity alone (the wind triangle over turns, issue 13).
+
+Why: eq. (18) takes the GNSS course as the heading, ψ_GNSS = atan2(V_E, V_N), but
+the course is the direction of the *ground* velocity, v = V_a·[cos ψ, sin ψ] + w
+(air velocity plus wind, the triangle of Kosacki & Tomczyk eq. 15, sin/cos as
+corrected in :mod:`companion.estimators.wind`). It is off the heading by the crab
+angle asin(w_⊥/V_a): 5-11° on the real 15-20 m/s ALFA flights (crosswind 1-3 m/s),
+the largest single part of the EKF heading error there. Paper 000 §2.7 removes it
+with a learned wind ("heading from GPS": ψ = atan2(v_E − U_E, v_N − U_N)); here the
+wind must be learned without airspeed, magnetometer or the autopilot's heading (the
+EKF stays independent of the AHRS it stands in for).
+
+Model. With the air speed V_a and the wind w slowly varying, every ground velocity
+lies on a circle of radius V_a about w:
+
+    ‖v − w‖² = V_a²   ⇔   2 v·w + c = ‖v‖²,   c = V_a² − ‖w‖²          (1)
+
+linear in θ = (w_N, w_E, c) — the circle fit, heading-free. One straight leg gives
+one direction of v only (the cross-track wind and c are then confounded); a turn
+spans the circle and fixes all three. θ is a random walk (wind and airspeed drift),
+estimated by a three-state Kalman filter, one scalar update per GNSS fix. Noise: an
+air-speed change δV_a moves ‖v‖² by 2·V_a·δV_a ≈ 2‖v‖·δV_a, so (1) is divided by
+2‖v‖ (the row becomes [v_N, v_E, 1/2]/‖v‖, the measurement ‖v‖/2) and its noise
+is ``wind_circle_r_m_s``, the air-speed scatter about its slow mean (gusts, speed
+changes in climbs). c's random walk has density 2·V_a·``wind_circle_q_airspeed``.
+
+Output. The wind is *released* (used for ψ) once the larger 1-σ axis of its
+covariance is below ``wind_circle_release_m_s``: on a straight leg P grows along
+the unobservable cross-track axis and the wind is withheld until the next turn. The
+heading measurement is then ψ = atan2(v_E − w_E, v_N − w_N) (§2.7), and its error
+from the wind is σ_w/‖v − w‖ (a consider term for the reported yaw σ, the EKF's A.2
+10° heading noise is unchanged).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+import numpy as np
+
+
+class CircleWind:
+    """Kalman filter on θ = (w_N, w_E, V_a² − ‖w‖²) from GNSS ground velocities, eq. (1)."""
+
+    def __init__(self, r_m_s: float = 1.0, q_wind_m_s: float = 0.05,
+                 q_airspeed_m_s: float = 0.3, release_m_s: float = 0.7,
+                 min_speed_m_s: float = 5.0, gate_sigma: float = 4.0) -> None:
+        self.r = r_m_s * r_m_s
+        self.q_wind = q_wind_m_s * q_wind_m_s
+        self.q_airspeed = q_airspeed_m_s
+        self.release_m_s = release_m_s
+        self.min_speed_m_s = min_speed_m_s
+        self.gate_sigma = gate_sigma
+        self.updates = 0
+        self.rejected = 0
+        self.reset()
+
+    @classmethod
+    def from_config(cls, cfg) -> "CircleWind":
+        """The fit with the ``att_wind_circle_*`` settings of an :class:`EkfConfig`."""
+        return cls(cfg.att_wind_circle_r_m_s, cfg.att_wind_circle_q_wind_m_s,
+                   cfg.att_wind_circle_q_airspeed_m_s, cfg.att_wind_circle_release_m_s,
+                   max(cfg.heading_min_speed_m_s, 5.0))
+
+    def reset(self) -> None:
+        self.x = np.zeros(3)
+        # wind 10 m/s, c from an unknown air speed: effectively uninformative
+        self.P = np.diag([100.0, 100.0, 1e6])
+        self.time_s: Optional[float] = None
+        self._speed = 0.0
+
+    def update(self, time_s: float, vel_n: float, vel_e: float) -> None:
+        """One GNSS ground velocity (m/s, north/east) at ``time_s``."""
+        speed = math.hypot(vel_n, vel_e)
+        if not (math.isfinite(speed) and speed >= self.min_speed_m_s):
+            return
+        if self.time_s is not None:
+            dt = time_s - self.time_s
+            if dt < -1.0:
+                self.time_s = None  # the clock went back (reboot): the air has not changed
+                dt = 0.0
+            elif dt <= 0.0:
+                return
+            # c = V_a² − ‖w‖²: δc ≈ 2·V_a·δV_a, V_a taken as the last ground speed
+            qc = (2.0 * max(self._speed, self.min_speed_m_s) * self.q_airspeed) ** 2
+            self.P = self.P + np.diag([self.q_wind, self.q_wind, qc]) * min(dt, 10.0)
+        self.time_s = time_s
+        self._speed = speed
+        h = np.array([vel_n / speed, vel_e / speed, 0.5 / speed])  # eq. (1) / 2‖v‖
+        y = 0.5 * speed - float(h @ self.x)
+        ph = self.P @ h
+        s = float(h @ ph) + self.r
+        if self.updates > 20 and y * y > self.gate_sigma ** 2 * s:
+            self.rejected += 1  # a gust or a speed change far off the slow circle
+            return
+        k = ph / s
+        self.x = self.x + k * y
+        self.P = self.P - np.outer(k, ph)
+        self.P = 0.5 * (self.P + self.P.T)
+        self.updates += 1
+
+    @property
+    def sigma_m_s(self) -> float:
+        """1-σ of the wind along its worst-known axis."""
+        return math.sqrt(max(float(np.max(np.linalg.eigvalsh(self.P[:2, :2]))), 0.0))
+
+    @property
+    def released(self) -> bool:
+        return self.updates > 0 and self.sigma_m_s <= self.release_m_s
+
+    def wind(self) -> Optional[Tuple[float, float, float]]:
+        """(w_N, w_E, σ) once released, else None."""
+        if not self.released:
+            return None
+        return float(self.x[0]), float(self.x[1]), self.sigma_m_s
+
+    def heading(self, vel_n: float, vel_e: float, min_air_m_s: float = 3.0
+                ) -> Optional[Tuple[float, float]]:
+        """(ψ, σ_ψ from the wind) of the air-relative velocity (§2.7), or None."""
+        w = self.wind()
+        if w is None:
+            return None
+        an, ae = vel_n - w[0], vel_e - w[1]
+        air = math.hypot(an, ae)
+        if air < min_air_m_s:
+            return None
+        return math.atan2(ae, an), w[2] / air
