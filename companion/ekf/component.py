@@ -151,7 +151,8 @@ class EkfComponent(Component):
             P = att.ekf.P
             var = [max(float(P[i, i]), 0.0) for i in range(3)]
             if self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
-                var[2] += self._yaw_wind_sigma ** 2
+                var[2] += (self._yaw_wind_sigma ** 2
+                           + math.radians(self.config.att_yaw_air_consider_sigma_deg) ** 2)
             elif not self.config.att_wind_states:  # crab bias of eq. (18), see config
                 var[2] += math.radians(self.config.att_yaw_consider_sigma_deg) ** 2
             sigma = tuple(math.sqrt(v) for v in var)

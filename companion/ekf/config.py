@@ -98,6 +98,12 @@ class EkfConfig:
     #: shrinks below it); this 1-σ is added in quadrature to the *reported* yaw σ
     #: (``attitude_sigma_rad``; a consider term, the filter is unchanged), deg
     att_yaw_consider_sigma_deg: float = 5.0
+    #: with the heading from the air-relative velocity (att_wind_circle) the consider
+    #: term is the wind's share σ_w/‖v − w‖ plus this in quadrature: sideslip and the
+    #: wind's change within the fit's memory, which the circle model does not carry
+    #: (the wind-corrected course of the real ALFA flights is still 1-5° off their
+    #: recorded yaw with the wind fitted over the whole flight), deg
+    att_yaw_air_consider_sigma_deg: float = 3.0
     #: let the GNSS heading correct roll, pitch and the x/y gyro bias through the
     #: cross-covariance (plain EKF). Off by default: course over ground is heading
     #: plus crab angle (the thesis's own caveat under eq. 19), a bias that must not
@@ -229,6 +235,8 @@ class EkfConfig:
             raise ValueError("att_q_wind_m_s must be >= 0")
         if self.att_wind_circle_q_wind_m_s < 0.0 or self.att_wind_circle_q_airspeed_m_s < 0.0:
             raise ValueError("att_wind_circle_q_wind_m_s and _q_airspeed_m_s must be >= 0")
+        if not 0.0 <= self.att_yaw_air_consider_sigma_deg <= 90.0:
+            raise ValueError("att_yaw_air_consider_sigma_deg must be in [0, 90]")
         for name, high in (("att_q_angle_deg", 100.0), ("att_q_bias_rad_s", 1.0),
                            ("att_r_airspeed_m_s", 100.0), ("att_q_wind_m_s", 10.0),
                            ("att_p0_wind_m_s", 100.0), ("att_wind_circle_r_m_s", 100.0),
