@@ -58,8 +58,11 @@ class EstimatorsConfig:
     #: providers whose errors are not independent of a valid EKF's: never blended
     #: with it. roll_track_rate and pitch_accel read the GNSS-velocity derivative
     #: the EKF fuses itself (gravity aiding); roll_yaw_rate the same gyro, and it
-    #: shares §2.4's coordinated-turn model error
-    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate")
+    #: shares §2.4's coordinated-turn model error; heading_gps_course is the GNSS
+    #: velocity direction the EKF's heading measurement is built from (eq. 18 or,
+    #: with the circle-fit wind, §2.7), so its crab angle is all it adds
+    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate",
+                                                 "heading_gps_course")
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
@@ -126,6 +129,13 @@ class EstimatorsConfig:
 
     # --- §2.6 / §2.7 wind learning --------------------------------------------
     wind_tau_s: float = 30.0
+    #: without a TAS, learn the wind from the GPS velocity across the trusted AHRS
+    #: heading (n·v = n·U, wind.CrossTrackWind), so §2.7 works on logs without air data
+    wind_without_airspeed: bool = True
+    #: growth of the learned wind's σ while it is frozen, m/s per √s (0 = none); 0.2
+    #: makes heading_gps_wind's σ honest on the real logs after an AHRS loss (68 / 93 %
+    #: of errors within 1σ / 2σ; 0.1: 57 / 87 %, 0: 48 / 79 %)
+    wind_drift_m_s: float = 0.2
     wind_min_learn_s: float = 5.0
 
     # --- §2.5 / magnetic heading ----------------------------------------------
@@ -155,6 +165,8 @@ class EstimatorsConfig:
                 if name not in known:
                     raise ValueError(f"{quantity}_providers: unknown provider {name!r} "
                                      f"(known: {', '.join(known)})")
+        if not 0.0 <= self.wind_drift_m_s <= 10.0:
+            raise ValueError(f"wind_drift_m_s: expected 0-10 m/s per √s, got {self.wind_drift_m_s!r}")
         if self.pitch_accel_speed_rate not in ("gps_then_tas", "tas"):
             raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
         if self.blend_base not in ("order", "sigma"):

@@ -196,7 +196,7 @@ class VirtualSensorFrontend(Component):
         self.wind.update(x)
         x.wind_ne = self.wind.wind_ne if self.wind.ready else None
         for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
-            est.wind_sigma = self.wind.sigma_m_s
+            est.wind_sigma = self.wind.sigma_at(x.now)
         self._run(self.heading_estimators, x, results, diag)
         chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]), frame)
 

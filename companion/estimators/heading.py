@@ -3,7 +3,9 @@
 §2.7 (heading from GPS): "determined using the method described in the case 2.6,
 using the ground speed, the track angle and wind speed components" — i.e. eq. 15
 solved for the air velocity: V_air = v_GPS − U, Ψ_E = atan2(V_air,E, V_air,N). Needs
-no airspeed, magnetometer or gyro; its error is the wind error over the airspeed.
+no airspeed, magnetometer or gyro; its error is the wind error over the airspeed
+(the wind itself is learned with a TAS, or without one across the AHRS heading:
+:mod:`.wind`).
 
 Companions (clearly not Kosacki & Tomczyk):
 * ``heading_gps_course`` — the GPS course itself, used when no wind is known; it

@@ -4,6 +4,9 @@ Wind is learned while GPS, airspeed and a trusted (AHRS) heading are all good:
 U = v_GPS − V_h·(cosΨ, sinΨ), averaged with a first-order filter (time constant
 ``wind_tau_s``); it is frozen otherwise (paper: "calculated before malfunctions").
 V_h is the horizontal TAS, √(V_T² − (dH/dt)²) when the baro climb rate is known.
+Without a TAS (logs with no air data, issue 13) the wind is learned across the
+heading instead (:class:`CrossTrackWind`, ``wind_without_airspeed``), which needs a
+turn but no airspeed. Once frozen its σ grows as a random walk (``wind_drift_m_s``).
 
 Eq. 15 as printed reads GS_E = V_T cosΨ + U_E and GS_N = V_T sinΨ + U_N. With Ψ
 measured clockwise from north (Figure 2, 0–360° headings) the north component of the
@@ -26,6 +29,52 @@ from ..physics import wrap_2pi
 from .base import Estimator, rss
 
 
+class CrossTrackWind:
+    """Wind from GPS velocity and a trusted heading *without* airspeed (issue 13).
+
+    Eq. 15 (corrected) across the heading: with n = (−sinΨ, cosΨ) the air velocity
+    V·(cosΨ, sinΨ) drops out, n·v_GPS = n·U, one linear equation in U per epoch
+    whatever the airspeed. Exponentially weighted least squares (time constant
+    ``wind_tau_s``, weights ∝ dt so the result does not depend on the epoch rate);
+    both components are solvable once the headings in memory spread (the normal
+    matrix's smaller eigenvalue ≥ ``MIN_SPREAD`` of its trace: ≈ a 70° arc), i.e.
+    after a turn. σ: residual scatter over the smaller eigenvalue, with one
+    independent residual per second assumed."""
+
+    MIN_SPREAD = 0.1
+
+    def __init__(self, tau_s: float):
+        self.tau_s = tau_s
+        self.A = [[0.0, 0.0], [0.0, 0.0]]
+        self.b = [0.0, 0.0]
+        self.var = 1.0  # m²/s², residual scatter
+        self.wind_ne = None
+        self.sigma_m_s = None
+
+    def update(self, dt: float, heading: float, vel_ne) -> None:
+        lam = math.exp(-dt / self.tau_s)
+        nx, ny = -math.sin(heading), math.cos(heading)
+        z = nx * vel_ne[0] + ny * vel_ne[1]
+        A, b = self.A, self.b
+        for i, ni in enumerate((nx, ny)):
+            b[i] = lam * b[i] + ni * z * dt
+            for j, nj in enumerate((nx, ny)):
+                A[i][j] = lam * A[i][j] + ni * nj * dt
+        if self.wind_ne is not None:
+            r = z - (nx * self.wind_ne[0] + ny * self.wind_ne[1])
+            k = min(1.0, dt / self.tau_s)
+            self.var += k * (r * r - self.var)
+        tr = A[0][0] + A[1][1]
+        det = A[0][0] * A[1][1] - A[0][1] * A[1][0]
+        disc = math.sqrt(max(0.25 * tr * tr - det, 0.0))
+        min_eig = 0.5 * tr - disc
+        if tr <= 0.0 or min_eig < self.MIN_SPREAD * tr:
+            return  # one direction of flight: the along-heading wind is unknown
+        self.wind_ne = ((A[1][1] * b[0] - A[0][1] * b[1]) / det,
+                        (A[0][0] * b[1] - A[1][0] * b[0]) / det)
+        self.sigma_m_s = math.sqrt(self.var / min_eig)
+
+
 class WindLearner:
     """Wind (N, E) in m/s learned against GPS, with a scatter estimate."""
 
@@ -35,11 +84,24 @@ class WindLearner:
         self.learn_time_s = 0.0
         self.var = 4.0  # m²/s², scatter of the instantaneous wind about the mean
         self._last_t = None
+        self._cross = CrossTrackWind(config.wind_tau_s)
+        self._cross_sigma = None
+        #: when the wind was last learned (it is frozen since), s
+        self.learned_at_s = None
 
     def update(self, x) -> None:
         c = self.config
         dt = 0.0 if self._last_t is None else min(max(x.now - self._last_t, 0.0), 0.2)
         self._last_t = x.now
+        if (x.tas is None and c.wind_without_airspeed and x.gps_vel_ne is not None
+                and x.ahrs_heading is not None and dt > 0.0
+                and math.hypot(*x.gps_vel_ne) >= c.min_groundspeed_m_s):
+            self._cross.update(dt, x.ahrs_heading, x.gps_vel_ne)
+            if self._cross.wind_ne is not None:
+                self.wind_ne, self._cross_sigma = self._cross.wind_ne, self._cross.sigma_m_s
+                self.learn_time_s += dt
+                self.learned_at_s = x.now
+            return
         if (x.gps_vel_ne is None or x.tas is None or x.ahrs_heading is None
                 or x.tas < c.min_tas_m_s or dt <= 0.0):
             return  # frozen
@@ -58,6 +120,7 @@ class WindLearner:
             b = min(1.0, dt / 10.0)
             self.var += b * (0.5 * (dn * dn + de * de) - self.var)
         self.learn_time_s += dt
+        self.learned_at_s = x.now
 
     @property
     def ready(self) -> bool:
@@ -66,7 +129,16 @@ class WindLearner:
     @property
     def sigma_m_s(self) -> float:
         """Uncertainty of the mean wind: scatter over the filter's memory, floored."""
+        if self._cross_sigma is not None:
+            return max(0.3, self._cross_sigma)
         return max(0.3, math.sqrt(self.var) * 0.5)
+
+    def sigma_at(self, now: float) -> float:
+        """:attr:`sigma_m_s` grown for the time the wind has been frozen: a random
+        walk of ``wind_drift_m_s`` per √s (the air keeps moving after the AHRS or
+        the airspeed that taught it is gone)."""
+        age = 0.0 if self.learned_at_s is None else max(now - self.learned_at_s, 0.0)
+        return math.hypot(self.sigma_m_s, self.config.wind_drift_m_s * math.sqrt(age))
 
 
 def _ground_velocity(x):
