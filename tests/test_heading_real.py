@@ -4,9 +4,10 @@ benchmarks/bench_rates.py does.
 
 The GNSS course is off the recorded yaw by the crab angle there (6-9° RMS); the EKF's
 heading from the air-relative velocity with the circle-fit wind
-(companion/ekf/wind_circle.py) is not. Bounds: bench_rates.py --only real with the
-defaults (2026-12-17) gave virtual heading 3.94° / 3.77° (EKF 4.21° / 3.70°); with
-``[ekf] att_wind_circle = false`` (eq. 18 as printed) 6.76° / 7.84°.
+(companion/ekf/wind_circle.py) and §2.7 with the wind learned across the AHRS heading
+(estimators/wind.CrossTrackWind) are not. Bounds: bench_rates.py --only real with the
+defaults (2026-12-17) gave virtual heading 3.71° / 2.96° (EKF 4.21° / 3.70°); on main
+(course-aided EKF, no wind without airspeed) 6.76° / 7.84° (EKF 6.96° / 7.83°).
 """
 
 import csv
@@ -59,3 +60,5 @@ def test_heading_after_ahrs_loss_on_2_5_hz_flight(stem, tmp_path):
     bound = FLIGHTS[stem]
     assert course > 6.0  # the crab angle really is there on these flights
     assert virtual < bound and ekf < bound, (virtual, ekf, course)
+    # the blend is not worse than the EKF alone by more than the issue's 10 %
+    assert virtual < 1.1 * ekf, (virtual, ekf)
