@@ -105,6 +105,7 @@ class WindLearner:
         if (x.gps_vel_ne is None or x.tas is None or x.ahrs_heading is None
                 or x.tas < c.min_tas_m_s or dt <= 0.0):
             return  # frozen
+        self._cross_sigma = None  # a TAS again: the along-track scatter is the σ
         v_h = x.tas
         if x.climb_rate is not None and abs(x.climb_rate[0]) < x.tas:
             v_h = math.sqrt(x.tas * x.tas - x.climb_rate[0] ** 2)
