@@ -21,11 +21,11 @@ spans the circle and fixes all three. θ is a random walk (wind and airspeed dri
 estimated by a three-state Kalman filter, one scalar update per GNSS fix. Noise: an
 air-speed change δV_a moves ‖v‖² by 2·V_a·δV_a ≈ 2‖v‖·δV_a, so (1) is divided by
 2‖v‖ (the row becomes [v_N, v_E, 1/2]/‖v‖, the measurement ‖v‖/2) and its noise
-is ``wind_circle_r_m_s``, the air-speed scatter about its slow mean (gusts, speed
-changes in climbs). c's random walk has density 2·V_a·``wind_circle_q_airspeed``.
+is ``att_wind_circle_r_m_s``, the air-speed scatter about its slow mean (gusts, speed
+changes in climbs). c's random walk has density 2·V_a·``att_wind_circle_q_airspeed_m_s``.
 
 Output. The wind is *released* (used for ψ) once the larger 1-σ axis of its
-covariance is below ``wind_circle_release_m_s``: on a straight leg P grows along
+covariance is below ``att_wind_circle_release_m_s``: on a straight leg P grows along
 the unobservable cross-track axis and the wind is withheld until the next turn. The
 heading measurement is then ψ = atan2(v_E − w_E, v_N − w_N) (§2.7), and its error
 from the wind is σ_w/‖v − w‖ (a consider term for the reported yaw σ, the EKF's A.2
