@@ -115,3 +115,21 @@ def test_config_switch_and_validation():
         dataclasses.replace(EkfConfig(), att_wind_circle_release_m_s=0.0)
     with pytest.raises(ValueError):
         dataclasses.replace(EkfConfig(), att_wind_circle_q_wind_m_s=-1.0)
+
+
+def test_a_take_off_run_does_not_lock_the_fit_out():
+    """Ground speed rising 5 → 18 m/s on a runway is on no slow circle: those fixes
+    are skipped (ground-speed rate above MAX_SPEED_RATE) and the prior is set at the
+    first steady fix, so the turn afterwards still gives the wind. (Before: the
+    first, 5 m/s fix pinned c = V_a² near 25 m²/s² and the EKF heading of
+    test_ekf_attitude.test_gyro_bias_converges was 10.8° off.)"""
+    fit = CircleWind()
+    t = 0.0
+    for k in range(60):  # 15 s at 4 Hz, accelerating along the runway heading 0.4
+        t = k / 4.0
+        va = 5.0 + 13.0 * k / 59.0
+        fit.update(t, *ground_velocity(0.4, va, wind=(0.0, 0.0)))
+    for t2, psi, vn, ve in circle(seconds=60.0):
+        fit.update(t + 0.25 + t2, vn, ve)
+    wn, we, _ = fit.wind()
+    assert wn == pytest.approx(WIND[0], abs=0.4) and we == pytest.approx(WIND[1], abs=0.4)

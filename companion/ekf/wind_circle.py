@@ -35,6 +35,7 @@ from the wind is σ_w/‖v − w‖ (a consider term for the reported yaw σ, th
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Optional, Tuple
 
 import numpy as np
@@ -42,6 +43,13 @@ import numpy as np
 
 class CircleWind:
     """Kalman filter on θ = (w_N, w_E, V_a² − ‖w‖²) from GNSS ground velocities, eq. (1)."""
+
+    #: innovations beyond the gate for this long restart the fit, s
+    REFIT_S = 3.0
+    #: ground-speed change beyond which a fix is not on a slow circle, m/s²
+    MAX_SPEED_RATE = 1.5
+    #: 1-σ of the first fix's ground speed as the air speed (the prior on c), m/s
+    PRIOR_AIRSPEED_M_S = 10.0
 
     def __init__(self, r_m_s: float = 1.0, q_wind_m_s: float = 0.05,
                  q_airspeed_m_s: float = 0.3, release_m_s: float = 0.7,
@@ -52,8 +60,8 @@ class CircleWind:
         self.release_m_s = release_m_s
         self.min_speed_m_s = min_speed_m_s
         self.gate_sigma = gate_sigma
-        self.updates = 0
         self.rejected = 0
+        self.refits = 0
         self.reset()
 
     @classmethod
@@ -69,6 +77,9 @@ class CircleWind:
         self.P = np.diag([100.0, 100.0, 1e6])
         self.time_s: Optional[float] = None
         self._speed = 0.0
+        self.updates = 0
+        self._rejecting_since: Optional[float] = None
+        self._speeds = deque()
 
     def update(self, time_s: float, vel_n: float, vel_e: float) -> None:
         """One GNSS ground velocity (m/s, north/east) at ``time_s``."""
@@ -87,18 +98,53 @@ class CircleWind:
             self.P = self.P + np.diag([self.q_wind, self.q_wind, qc]) * min(dt, 10.0)
         self.time_s = time_s
         self._speed = speed
+        if self._speed_changing(time_s, speed):
+            return
+        if self.updates == 0:
+            # prior: no wind, air speed = this ground speed ± PRIOR_AIRSPEED_M_S. With
+            # c free instead, a straight leg is fitted by an unphysical circle (a
+            # 15 m/s along-track wind, c < 0) that one turn cannot undo
+            self.x = np.array([0.0, 0.0, speed * speed])
+            self.P[2, 2] = (2.0 * speed * self.PRIOR_AIRSPEED_M_S) ** 2
         h = np.array([vel_n / speed, vel_e / speed, 0.5 / speed])  # eq. (1) / 2‖v‖
         y = 0.5 * speed - float(h @ self.x)
         ph = self.P @ h
         s = float(h @ ph) + self.r
         if self.updates > 20 and y * y > self.gate_sigma ** 2 * s:
-            self.rejected += 1  # a gust or a speed change far off the slow circle
-            return
+            # a gust or a speed change far off the slow circle; rejected for longer
+            # than REFIT_S, the circle itself has moved (take-off run, a new air
+            # speed): start the fit again rather than reject forever
+            if self._rejecting_since is None:
+                self._rejecting_since = time_s
+            if time_s - self._rejecting_since < self.REFIT_S:
+                self.rejected += 1
+                return
+            self.refits += 1
+            self.reset()
+            self.time_s, self._speed = time_s, speed
+            y = 0.5 * speed
+            ph = self.P @ h
+            s = float(h @ ph) + self.r
+        self._rejecting_since = None
         k = ph / s
         self.x = self.x + k * y
         self.P = self.P - np.outer(k, ph)
         self.P = 0.5 * (self.P + self.P.T)
         self.updates += 1
+
+    def _speed_changing(self, time_s: float, speed: float) -> bool:
+        """True while the ground speed changes faster than ``MAX_SPEED_RATE`` over
+        the last second: a take-off run or a dive, not a slow circle. (With V_a and
+        w constant, d‖v‖/dt = w·(Ω × v_a)/‖v‖ ≤ Ω·‖w‖: 0.6 m/s² at 12°/s in 3 m/s
+        of wind, so the threshold leaves turns in wind alone.)"""
+        hist = self._speeds
+        hist.append((time_s, speed))
+        while len(hist) > 2 and time_s - hist[1][0] >= 1.0:
+            hist.popleft()
+        t0, v0 = hist[0]
+        if time_s - t0 < 0.5:
+            return True  # not known yet: wait (the first fix sets the prior below)
+        return abs(speed - v0) / (time_s - t0) > self.MAX_SPEED_RATE
 
     @property
     def sigma_m_s(self) -> float:
