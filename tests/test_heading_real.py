@@ -6,7 +6,7 @@ The GNSS course is off the recorded yaw by the crab angle there (6-9° RMS); the
 heading from the air-relative velocity with the circle-fit wind
 (companion/ekf/wind_circle.py) and §2.7 with the wind learned across the AHRS heading
 (estimators/wind.CrossTrackWind) are not. Bounds: bench_rates.py --only real with the
-defaults (2026-12-17) gave virtual heading 3.71° / 2.96° (EKF 4.21° / 3.70°); on main
+defaults (2026-12-17) gave virtual heading 3.73° / 2.96° (EKF 4.31° / 3.67°); on main
 (course-aided EKF, no wind without airspeed) 6.76° / 7.84° (EKF 6.96° / 7.83°).
 """
 
