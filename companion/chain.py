@@ -2,7 +2,8 @@
 
 decoded samples (raw autopilot time) → :class:`~companion.timebase.TimeAligner`
 → reference tap (the recorded attitude, before any injection) →
-:class:`~companion.inject.Injector` → :class:`~companion.core.Core` → snapshots.
+:class:`~companion.inject.Injector` → :class:`~companion.core.Core` → snapshots
+(slow path, returned) and fast outputs (every IMU epoch, to ``on_fast``).
 
 Still pure: the caller decodes MAVLink (``mavlink_bridge``) and owns all I/O.
 """
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 from typing import Callable, Iterator, List, Optional, Sequence
 
-from .core import Core, Snapshot
+from .core import Core, FastOutput, Snapshot
 from .inject import Injection, Injector
 from .pipeline import build_core
 from .prefilter.lookahead import ImuLookahead
@@ -27,7 +28,10 @@ class SampleChain:
 
     def __init__(self, config=None, injections: Sequence[Injection] = (),
                  on_reference: Optional[Callable[[AttitudeSample], None]] = None,
-                 core: Optional[Core] = None):
+                 core: Optional[Core] = None,
+                 on_fast: Optional[Callable[[FastOutput], None]] = None):
+        """``on_fast``: the fast path's sink (every epoch's virtual attitude, e.g. the
+        service's ATTITUDE); the slow path's snapshots are what :meth:`push` returns."""
         from .config import load_config
 
         self.config = config or load_config()
@@ -38,6 +42,8 @@ class SampleChain:
                                    max_late_s=tb.max_late_s)
         self.injector = Injector(injections)
         self.core = core or build_core(self.config)
+        if on_fast is not None:
+            self.core.on_fast = on_fast
         self.on_reference = on_reference
         self._reference_source: Optional[str] = None
         self.samples_in = 0
@@ -108,4 +114,5 @@ class SampleChain:
 
     def counters(self) -> dict:
         return {"timebase": self.aligner.to_dict(), "samples_in": self.samples_in,
-                "samples_dropped_by_injection": self.samples_lost, "epochs": self.core.epochs}
+                "samples_dropped_by_injection": self.samples_lost, "epochs": self.core.epochs,
+                "fast_epochs": self.core.fast_epochs}

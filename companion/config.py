@@ -44,20 +44,33 @@ def register_section(name: str, cls: type, order: float) -> type:
     return cls
 
 
+DEFAULT_SLOW_RATE_HZ = 10.0
+
+
 @dataclass(frozen=True)
 class CoreConfig:
-    """Section ``[core]``: the output-epoch rates."""
+    """Section ``[core]``: the output-epoch rates (fast path, slow path)."""
 
-    #: highest output-epoch rate; epochs follow the primary IMU up to this rate
+    #: highest fast-epoch rate; fast epochs (EKF, ATTITUDE) follow the primary IMU up to it
     output_max_rate_hz: float = 50.0
     #: epoch rate kept from other streams while the IMU is silent
     output_min_rate_hz: float = 10.0
+    #: slow-epoch rate: estimators, health, snapshots (CSV rows, Zenoh, NAMED_VALUE);
+    #: equal to output_max_rate_hz = every epoch slow (the single-rate core)
+    slow_rate_hz: float = 10.0  # DEFAULT_SLOW_RATE_HZ; follows a lower output_max_rate_hz
 
     def __post_init__(self) -> None:
         # 0 or negative rates divide by zero in the epoch clock (found by fuzzing)
         if not 0.0 < self.output_min_rate_hz <= self.output_max_rate_hz <= 10_000.0:
             raise ValueError("output_min_rate_hz, output_max_rate_hz: need "
                              "0 < output_min_rate_hz <= output_max_rate_hz <= 10000")
+        if self.slow_rate_hz == DEFAULT_SLOW_RATE_HZ > self.output_max_rate_hz:
+            # a config written before the two rates, with a cap below 10 Hz: keep it valid
+            object.__setattr__(self, "slow_rate_hz", self.output_max_rate_hz)
+        if not 0.0 < self.slow_rate_hz <= self.output_max_rate_hz:
+            raise ValueError(f"slow_rate_hz = {self.slow_rate_hz!r}: need 0 < slow_rate_hz <= "
+                             f"output_max_rate_hz ({self.output_max_rate_hz:g} Hz): the slow "
+                             "path runs on fast epochs")
 
 
 @dataclass(frozen=True)

@@ -1,19 +1,31 @@
-"""The pure estimation core: ordered samples in, one snapshot per output epoch out.
+"""The pure estimation core: ordered samples in; a fast attitude output per IMU
+epoch and a full snapshot per slow epoch out.
 
 No sockets, no files, no wall clock: time comes only from the samples. The live
 service and log replay drive this same class.
 
-Data flow for every sample (see ``docs/architecture.md``):
+Two rates, as autopilots split their loops (see ``docs/architecture.md``):
 
-1. ``Component.observe(sample, cache)`` for every component in order (the pre-filter
-   turns raw IMU into filtered IMU, the health validators see every sample …);
-   the sample then lands in the :class:`SensorCache`.
-2. When an output epoch is due, an :class:`EpochFrame` is built and every
-   component's ``epoch(frame)`` runs in order: pre-filter → EKF → analytical
-   estimators + frontend → health. Each writes its channels into ``frame.values``.
-   The frontend reads ``frame.health`` as left by the health monitor at the
-   previous epoch (one epoch of lag, by design: no circular dependency).
-3. The frame is frozen into a :class:`Snapshot`, which the sinks consume.
+1. ``Component.observe(sample, cache)`` for every component in order, for every
+   sample (the pre-filter turns raw IMU into filtered IMU and the EKF propagates and
+   fuses there; the health validators see every sample …); the sample then lands in
+   the :class:`SensorCache`.
+2. **Fast epoch** — each primary-IMU sample, at most ``max_rate_hz``: the components
+   that have a fast part run ``fast_epoch(frame)`` (EKF → the frontend's virtual
+   attitude, formed by :mod:`companion.estimators.output_predictor` between slow
+   epochs) and a :class:`FastOutput` goes to ``on_fast`` (the service's ATTITUDE).
+3. **Slow epoch** — every ``1/slow_rate_hz`` (10 Hz) of IMU time, and at
+   ``min_rate_hz`` from any stream while the IMU is silent: an :class:`EpochFrame`
+   is built and every component's ``epoch(frame)`` runs in order: pre-filter → EKF →
+   analytical estimators + frontend → health. Each writes its channels into
+   ``frame.values``. The frontend reads ``frame.health`` as left by the health
+   monitor at the previous slow epoch (one epoch of lag, by design: no circular
+   dependency). The frame is frozen into a :class:`Snapshot`, which the sinks
+   consume (CSV, Zenoh, NAMED_VALUE, events); its virtual attitude is also that
+   epoch's :class:`FastOutput`, so ``on_fast`` sees every epoch.
+
+With ``slow_rate_hz == max_rate_hz`` every epoch is slow: the single-rate core of
+before (``tests/test_core_rates.py`` checks the equivalence).
 """
 
 from __future__ import annotations
@@ -21,7 +33,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from .channels import Channel, ChannelRegistry
 from .health_types import SENSORS, HealthEvent, HealthState, SensorHealth
@@ -163,11 +175,29 @@ class Snapshot:
     diagnostics: Mapping[str, object]
 
 
+@dataclass(frozen=True)
+class FastOutput:
+    """The fast path's output at one epoch: the virtual attitude for ATTITUDE.
+
+    ``values``: ``roll``, ``pitch``, ``heading`` (and the EKF's ``ekf_*`` when fresh),
+    SI, ``None`` = not available; ``labels``: the ``*_source`` labels of the last
+    slow epoch (the selection is made there). ``slow``: this epoch also ran the slow
+    path (the values are that snapshot's)."""
+
+    time_s: float
+    log_time_s: float
+    values: Mapping[str, Optional[float]]
+    labels: Mapping[str, str]
+    slow: bool
+
+
 class Component:
     """Contract of a core component (pre-filter, EKF, estimators, health …).
 
     Subclasses declare ``channels`` and override what they need. ``observe`` sees
-    every sample before it is cached; ``epoch`` writes into the frame.
+    every sample before it is cached; ``epoch`` writes into the frame at slow
+    epochs; ``fast_epoch`` (only where a component has a fast part) writes the few
+    values of the fast path at the other IMU epochs.
     """
 
     name: str = "component"
@@ -181,6 +211,9 @@ class Component:
     def epoch(self, frame: EpochFrame) -> None:  # pragma: no cover - default
         pass
 
+    def fast_epoch(self, frame: EpochFrame) -> None:  # pragma: no cover - default
+        pass
+
 
 #: samples of one instant stamped in ms and in µs differ by less than this, s
 TIE_S = 1e-3
@@ -188,12 +221,43 @@ TIE_S = 1e-3
 
 @dataclass(frozen=True)
 class EpochPolicy:
-    """When to emit a snapshot: on primary-IMU samples, at most ``max_rate_hz``;
-    at ``min_rate_hz`` from any stream while the IMU is silent."""
+    """When epochs run: fast on primary-IMU samples, at most ``max_rate_hz``; slow
+    every ``1/slow_rate_hz`` of IMU time, and at ``min_rate_hz`` from any stream
+    while the IMU is silent."""
 
     max_rate_hz: float = 50.0
     min_rate_hz: float = 10.0
     imu_silence_s: float = 0.25
+    slow_rate_hz: float = 10.0
+
+
+class SlotClock:
+    """Epochs on a grid of ``period_s`` slots, each at the IMU sample nearest to its
+    slot (up to half an IMU interval early): a jittered 50 Hz IMU still gives an epoch
+    at every sample under a 50 Hz cap, a 10 Hz clock runs at every fifth one, over a
+    25 Hz IMU at 0.08/0.12 s alternately — the clock's rate on average, never two
+    epochs in one slot (a plain minimum gap of one period dropped about a third of
+    the samples of a jittered IMU at the cap rate)."""
+
+    __slots__ = ("period_s", "_due_s")
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+        self._due_s: Optional[float] = None
+
+    def due(self, now: float, imu_period_s: Optional[float]) -> bool:
+        """True when ``now`` (a primary-IMU sample time) takes the current slot."""
+        period, slot = self.period_s, self._due_s
+        early = 0.5 * min(imu_period_s or 0.0, period) + 0.001 * period
+        if slot is not None and now < slot - early:
+            return False
+        late = slot is None or now - slot >= period  # a gap: restart the grid
+        self._due_s = now + period if late else slot + period
+        return True
+
+
+#: what ``Core._epoch_due`` answers
+NO_EPOCH, FAST_EPOCH, SLOW_EPOCH = 0, 1, 2
 
 
 class Core:
@@ -211,10 +275,22 @@ class Core:
                 if label not in self.label_names:
                     self.label_names.append(label)
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
+        self._fast_components = [c for c in self.components
+                                 if type(c).fast_epoch is not Component.fast_epoch]
         self._last_epoch_s: Optional[float] = None
         self._last_epoch_other = False  # the last epoch came from a non-IMU sample
+        self._fast_clock = SlotClock(1.0 / policy.max_rate_hz)
+        self._slow_clock = SlotClock(1.0 / policy.slow_rate_hz)
+        self._last_imu_s: Optional[float] = None
+        self._imu_period_s: Optional[float] = None
+        self._labels: Mapping[str, str] = {}
         self._last_time_s: Optional[float] = None
+        #: slow epochs (= snapshots)
         self.epochs = 0
+        #: fast-only epochs (IMU epochs between slow ones)
+        self.fast_epochs = 0
+        #: the fast path's sink: called with every epoch's :class:`FastOutput`
+        self.on_fast: Optional[Callable[[FastOutput], None]] = None
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
@@ -231,8 +307,11 @@ class Core:
             except Exception as exc:  # noqa: BLE001 - input must never kill the core
                 self._component_failed(component, "observe", exc)
         self.cache.store(sample)
-        if self._epoch_due(sample):
+        due = self._epoch_due(sample)
+        if due == SLOW_EPOCH:
             return self._run_epoch(sample)
+        if due == FAST_EPOCH:
+            self._run_fast(sample)
         return None
 
     def _component_failed(self, component: Component, phase: str, exc: Exception) -> None:
@@ -244,32 +323,77 @@ class Core:
     def _is_primary_imu(self, sample: Sample) -> bool:
         return isinstance(sample, ImuSample) and sample.instance == self.cache.primary_imu_instance
 
-    def _epoch_due(self, sample: Sample) -> bool:
+    def _epoch_due(self, sample: Sample) -> int:
         now = self._last_time_s  # never below _last_epoch_s: the clock only moves forward
         last = self._last_epoch_s
         if self._is_primary_imu(sample):
             # An IMU epoch is at the IMU's own time: samples of other streams stamped
             # ahead of it (released on arrival) must not move the output's time.
-            min_gap = 1.0 / self.policy.max_rate_hz
-            if last is None or sample.time_s - last >= min_gap * 0.999:
-                return True
+            t = sample.time_s
+            self._track_imu_period(t)
             # The same tick's IMU sample right after another stream of that tick made
             # a (min-rate) epoch: samples leave on arrival, and a ms stamp and a µs stamp
             # of one instant differ by float noise, so which came first is chance.
             # (Only released on arrival can an IMU sample be older than the last epoch.)
-            return self._last_epoch_other and last - TIE_S < sample.time_s < last
+            tie = self._last_epoch_other and last is not None and last - TIE_S < t < last
+            if last is not None and t <= last and not tie:
+                return NO_EPOCH
+            if not self._fast_clock.due(t, self._imu_period_s):
+                return NO_EPOCH
+            if self._slow_clock.due(t, self._imu_period_s):
+                return SLOW_EPOCH
+            return FAST_EPOCH
         imu = self.cache.imu
         imu_silent = imu is None or now - imu.time_s > self.policy.imu_silence_s
         if not imu_silent:
-            return False
-        return last is None or now - last >= 1.0 / self.policy.min_rate_hz
+            return NO_EPOCH
+        if last is None or now - last >= 1.0 / self.policy.min_rate_hz:
+            return SLOW_EPOCH
+        return NO_EPOCH
 
-    def _run_epoch(self, sample: Sample) -> Snapshot:
+    def _track_imu_period(self, now: float) -> None:
+        """Smoothed primary-IMU interval, for the epoch clocks."""
+        last, self._last_imu_s = self._last_imu_s, now
+        if last is None or not 0.0 < now - last < 1.0:
+            return
+        p = self._imu_period_s
+        self._imu_period_s = now - last if p is None else p + 0.1 * (now - last - p)
+
+    def _epoch_time(self, sample: Sample) -> float:
         imu = self._is_primary_imu(sample)
         now = sample.time_s if imu else self._last_time_s
         if self._last_epoch_s is not None and now <= self._last_epoch_s:
             now = self._last_epoch_s + 1e-6  # a tie (above): epochs strictly advance
         self._last_epoch_other = not imu
+        return now
+
+    def _run_fast(self, sample: Sample) -> None:
+        """The fast path: EKF attitude and the virtual attitude, nothing else."""
+        now = self._epoch_time(sample)
+        frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
+                           cache=self.cache, health=self.health)
+        for component in self._fast_components:
+            try:
+                component.fast_epoch(frame)
+            except Exception as exc:  # noqa: BLE001 - the fast path must not stop the core
+                self._component_failed(component, "fast_epoch", exc)
+        self._last_epoch_s = now
+        self.fast_epochs += 1
+        if self.on_fast is not None:
+            values = {k: _finite_or_none(v) for k, v in frame.values.items()}
+            self._emit_fast(FastOutput(now, sample.log_time_s, values, self._labels, False))
+
+    def _emit_fast(self, out: FastOutput) -> None:
+        try:
+            self.on_fast(out)
+        except Exception as exc:  # noqa: BLE001 - a failing sink must not lose the snapshot
+            key = f"on_fast: {type(exc).__name__}"
+            self.errors[key] = self.errors.get(key, 0) + 1
+            if self.errors[key] == 1:
+                log.exception("the fast-output sink failed (further failures counted)")
+
+    def _run_epoch(self, sample: Sample) -> Snapshot:
+        now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
         for component in self.components:
@@ -284,9 +408,14 @@ class Core:
         self._last_epoch_s = now
         self.epochs += 1
         values = {ch.name: _finite_or_none(frame.values.get(ch.name)) for ch in self.registry}
-        return Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
-                        labels=dict(frame.labels), health=dict(self.health),
+        self._labels = labels = dict(frame.labels)
+        snap = Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
+                        labels=labels, health=dict(self.health),
                         events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
+        if self.on_fast is not None:
+            fast = {k: values[k] for k in FAST_CHANNELS if k in values}
+            self._emit_fast(FastOutput(now, sample.log_time_s, fast, labels, True))
+        return snap
 
 
 def _finite_or_none(value) -> Optional[float]:
@@ -299,5 +428,8 @@ def _finite_or_none(value) -> Optional[float]:
     return value if math.isfinite(value) else None
 
 
-__all__ = ["Component", "Core", "EpochFrame", "EpochPolicy", "FilteredImu", "HealthState",
-           "SensorCache", "Snapshot"]
+#: the channels a :class:`FastOutput` carries
+FAST_CHANNELS = ("roll", "pitch", "heading", "ekf_roll", "ekf_pitch", "ekf_yaw")
+
+__all__ = ["Component", "Core", "EpochFrame", "EpochPolicy", "FastOutput", "FilteredImu",
+           "HealthState", "SensorCache", "SlotClock", "Snapshot"]

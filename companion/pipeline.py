@@ -34,5 +34,6 @@ def build_components(config) -> List[Component]:
 def build_core(config=None) -> Core:
     config = config or load_config()
     policy = EpochPolicy(max_rate_hz=config.core.output_max_rate_hz,
-                         min_rate_hz=config.core.output_min_rate_hz)
+                         min_rate_hz=config.core.output_min_rate_hz,
+                         slow_rate_hz=config.core.slow_rate_hz)
     return Core(build_components(config), policy)

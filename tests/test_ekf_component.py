@@ -60,7 +60,10 @@ def test_channel_columns():
 
 def test_core_run_writes_channels_and_diagnostics(flight):
     core, snaps = _run_core(flight.samples)
-    assert len(snaps) > 1000
+    # 70 s at 25 Hz: every IMU sample is an epoch (fast or slow), snapshots come from
+    # the slow ones only ([core] slow_rate_hz = 10 Hz on average)
+    assert core.epochs + core.fast_epochs == len(flight.imu)
+    assert len(snaps) == core.epochs and 690 <= len(snaps) <= 710
     last = snaps[-1]
     truth_roll = flight.truth_at("roll", [last.time_s])[0]
     assert abs(last.values["ekf_roll"] - truth_roll) < 2 * math.pi / 180

@@ -117,7 +117,10 @@ def test_corrupt_inputs_replay_to_the_end_with_problems_counted(tmp_path):
     corrupt = tmp_path / "corrupt.tlog"
     corrupt.write_bytes(bytes(data))
     summary = replay_log(corrupt, tmp_path / "o")
-    assert summary["rows"] > 100
+    # to the end: 10 s of a 20 Hz IMU are 200 epochs (the bound was > 100 rows when
+    # every epoch was a row); rows now come at the 10 Hz slow rate: > half of 100
+    assert summary["pipeline"]["epochs"] + summary["pipeline"]["fast_epochs"] > 100
+    assert summary["rows"] > 50
     problems = (summary["bad_frames"] + sum(summary["decode"]["rejected"].values())
                 + sum(summary["pipeline"]["timebase"].values()))
     assert summary["decode"]["rejected"].get("ATTITUDE: non-finite field", 0) >= 1
@@ -156,8 +159,11 @@ def test_real_px4_ulog_replays(tmp_path):
     assert summary["input_kind"] == "ulg"
     assert summary["flight_duration_s"] == pytest.approx(69, abs=3)  # README: 69 s
     rows = read_rows(tmp_path / "px4")
-    # ~250 Hz sensor_combined, decimated to the 50 Hz output ceiling
-    assert 45 <= len(rows) / summary["flight_duration_s"] <= 51
+    # ~250 Hz sensor_combined: fast epochs at the 50 Hz output ceiling, CSV rows at
+    # the 10 Hz slow rate
+    epochs = summary["pipeline"]["epochs"] + summary["pipeline"]["fast_epochs"]
+    assert 45 <= epochs / summary["flight_duration_s"] <= 51
+    assert 9.5 <= len(rows) / summary["flight_duration_s"] <= 10.5
     refs = [float(r["ref_roll_deg"]) for r in rows if r["ref_roll_deg"]]
     assert len(refs) > 0.95 * len(rows)
     assert 10 < max(abs(v) for v in refs) < 35  # moved by hand, roll about +-22 deg

@@ -74,9 +74,11 @@ def test_timestamps_jitter_like_a_real_link(px4):
 def test_replays_through_the_pipeline(tmp_path):
     from companion import replay
 
-    # a short flight: the pipeline runs every epoch at 250 Hz
+    # a short flight: the pipeline runs every epoch of the 250 Hz IMU (fast epochs at
+    # the 50 Hz cap, CSV rows at the 10 Hz slow rate)
     res = simulate("px4_highrate", duration_s=3.0, seed=9, out_path=tmp_path / "short.tlog")
     summary = replay.replay_log(res.tlog_path, tmp_path / "replay")
     assert summary["bad_frames"] == 0 and summary["read_errors"] == 0
     assert summary["decode"]["decoded"]["HIGHRES_IMU"] >= 700
-    assert summary["rows"] > 100
+    assert summary["pipeline"]["epochs"] + summary["pipeline"]["fast_epochs"] > 140
+    assert summary["rows"] >= 0.9 * 10.0 * summary["flight_duration_s"]

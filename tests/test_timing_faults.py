@@ -112,7 +112,11 @@ def test_bursts_of_frames_received_together(flight):
     chain, snaps = run(samples)
     check_outputs(chain, snaps, len(samples))
     assert roll_ok_fraction(snaps) > 0.9
-    assert len(snaps) > 0.9 * sum(1 for s in samples if isinstance(s, ImuSample) and s.instance == 0)
+    # no epoch lost to the bursts: every IMU sample is one (fast or slow; a snapshot
+    # only at the slow ones since the core's two rates, [core] slow_rate_hz)
+    epochs = chain.core.epochs + chain.core.fast_epochs
+    assert epochs > 0.9 * sum(1 for s in samples if isinstance(s, ImuSample) and s.instance == 0)
+    assert len(snaps) == chain.core.epochs
 
 
 # -- a stream stalls, then floods ----------------------------------------------------

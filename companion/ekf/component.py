@@ -116,10 +116,7 @@ class EkfComponent(Component):
         values = frame.values
         outage = self._gnss_outage(att.time_s)
         if fresh:
-            roll, pitch, yaw = att.attitude()
-            values["ekf_roll"] = roll
-            values["ekf_pitch"] = pitch
-            values["ekf_yaw"] = (yaw % TWO_PI) if att.ekf.heading_initialized else None
+            self._write_attitude(values, att)
             values["ekf_accel_aiding"] = 1.0 if att.accel_aiding else 0.0
             bx, by, bz = att.bias
             values["ekf_gyro_bias_x"] = bx
@@ -133,6 +130,21 @@ class EkfComponent(Component):
                               ekf_vel_n=vn, ekf_vel_e=ve, ekf_vel_d=vd)
             values["ekf_gnss_outage"] = 1.0 if outage else 0.0
         frame.diagnostics["ekf"] = self.diagnostics(outage)
+
+    def fast_epoch(self, frame: EpochFrame) -> None:
+        """Fast path (core two rates): only the attitude, run at every IMU epoch
+        between slow epochs; the filter itself already ran in ``observe``."""
+        att = self.attitude
+        if (self.config.enabled and att.time_s is not None and att.initialized
+                and frame.time_s - att.time_s <= self.config.max_output_age_s):
+            self._write_attitude(frame.values, att)
+
+    @staticmethod
+    def _write_attitude(values, att) -> None:
+        roll, pitch, yaw = att.attitude()
+        values["ekf_roll"] = roll
+        values["ekf_pitch"] = pitch
+        values["ekf_yaw"] = (yaw % TWO_PI) if att.ekf.heading_initialized else None
 
     def diagnostics(self, outage: bool = False) -> dict:
         att = self.attitude

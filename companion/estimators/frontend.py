@@ -13,6 +13,12 @@ Writes the public virtual channels of :mod:`companion.channels` (``roll``,
 ``pitch``, ``heading``, ``track``, ``groundspeed`` and the ``*_source`` labels),
 one channel per estimator, and per-estimator uncertainty for the health monitor in
 ``frame.diagnostics["estimators"][name] = {"sigma_rad": …, "reason": …}``.
+
+All of that runs at the core's slow epochs (``[core] slow_rate_hz``); at the fast
+epochs in between, :meth:`VirtualSensorFrontend.fast_epoch` writes only the virtual
+roll/pitch/heading, formed by :mod:`.output_predictor` under the rule fixed at the
+last slow epoch (EKF or AHRS passed through, else the slow value carried forward by
+the gyro).
 """
 
 from __future__ import annotations
@@ -22,12 +28,14 @@ from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
+from ..samples import ImuSample
 from ..channels import VIRTUAL_CHANNELS, VIRTUAL_LABELS
 from .base import Estimate
 from .config import EstimatorsConfig
 from .gravity import PitchGravity, RollGravity
 from .heading import HeadingGpsCourse, HeadingGpsWind, HeadingMag
 from .inputs import InputBuilder
+from .output_predictor import OutputPredictor, provider_mode
 from .pitch_accel import PitchAccel
 from .pitch_fpa_aoa import PitchFpaAoa
 from .roll_mag_heading_rate import RollMagHeadingRate
@@ -85,6 +93,7 @@ class VirtualSensorFrontend(Component):
         self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
+        self.predictor = OutputPredictor()
 
     @property
     def orders(self):
@@ -108,6 +117,20 @@ class VirtualSensorFrontend(Component):
 
     def observe(self, sample, cache: SensorCache) -> None:
         self.inputs.observe(sample, cache)
+        if isinstance(sample, ImuSample) and cache.primary_imu_instance in (None, sample.instance):
+            try:
+                self.predictor.on_gyro(sample.time_s, sample.gyro_rad_s)
+            except (TypeError, ValueError):
+                pass  # bad input: counted by the input builder, never fatal
+
+    def fast_epoch(self, frame: EpochFrame) -> None:
+        """Fast path: the virtual roll/pitch/heading only (:mod:`.output_predictor`)."""
+        v, now = frame.values, frame.time_s
+        p = self.predictor
+        ahrs = (self.inputs.ahrs.current(now, use_gyro=p.ahrs_use_gyro)
+                if "ahrs" in p.modes else None)
+        v["roll"], v["pitch"], v["heading"] = p.predict(
+            now, (v.get("ekf_roll"), v.get("ekf_pitch"), v.get("ekf_yaw")), ahrs)
 
     # -------------------------------------------------------------------- epoch
     @staticmethod
@@ -227,12 +250,25 @@ class VirtualSensorFrontend(Component):
                                 current["roll"] == "ahrs",
                                 chosen["roll"].sigma if chosen["roll"] is not None else 0.1)
 
+        self._rebase_predictor(frame, x, ahrs, ekf)
         frame.diagnostics["estimators"] = diag
         frame.diagnostics["frontend"] = {
             q: {"source": current[q],
                 "sigma_rad": chosen[q].sigma if chosen[q] is not None else None}
             for q in QUANTITIES}
         frame.diagnostics["wind_ne_m_s"] = wind
+
+
+    def _rebase_predictor(self, frame: EpochFrame, x, ahrs, ekf) -> None:
+        """Hand this slow epoch's virtual attitude and rule per axis to the fast path."""
+        values, current = frame.values, self.selector.current
+        modes = []
+        for i, q in enumerate(("roll", "pitch", "heading")):
+            own = {name: est.value for name, est in (("ahrs", ahrs[i]), ("ekf", ekf[q]))
+                   if est is not None}
+            modes.append(provider_mode(current[q], values[q], own))
+        self.predictor.rebase(frame.time_s, (values["roll"], values["pitch"], values["heading"]),
+                              modes, x.gyro is not None, x.gyro is not None)
 
 
 def build_frontend(config) -> VirtualSensorFrontend:

@@ -17,6 +17,9 @@ Behaviour on the link (docs/service.md):
   ATTITUDE or values are published (never stale values), HEARTBEAT says STANDBY,
   Zenoh health says ``link.connected = false``. When data returns (or the time base
   sees the autopilot clock restart) the streams are requested again.
+* **Two rates.** ATTITUDE / ATTITUDE_QUATERNION go out from the core's fast path
+  (every primary-IMU epoch, ≤ ``attitude_rate_hz``); NAMED_VALUE, COMPANION_SNAPSHOT,
+  STATUSTEXT and Zenoh from its slow path's snapshots (``[core] slow_rate_hz``).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import math
 from collections import Counter
 from typing import Callable, Dict, List, Optional, Sequence
 
-from ..core import Snapshot
+from ..core import FastOutput, Snapshot
 from ..health_types import SENSORS, SensorHealth
 from ..chain import SampleChain
 from ..samples import ImuSample, Sample
@@ -63,7 +66,8 @@ class Engine:
             except Exception as exc:  # Zenoh trouble must not stop MAVLink output
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
-        self.chain = SampleChain(live_config(config), injections)
+        self._now = 0.0  # the caller's time of the input being processed (fast outputs)
+        self.chain = SampleChain(live_config(config), injections, on_fast=self._publish_fast)
         self.registry = self.chain.core.registry
         self.decoder = decoder if decoder is not None else Decoder()
         self.counters: Counter = Counter()
@@ -192,7 +196,7 @@ class Engine:
         its recovery delay, with no outputs meanwhile. The registry is unchanged.
         """
         self.counters["pipeline_restarts"] += 1
-        self.chain = SampleChain(self.chain.config, self._injections)
+        self.chain = SampleChain(self.chain.config, self._injections, on_fast=self._publish_fast)
         self._primary_imu = None
         self._rates = NAN3
         for lim in (self._lim_att, self._lim_named, self._lim_snap, self._lim_z):
@@ -217,6 +221,7 @@ class Engine:
                 if sample.instance == self._primary_imu:
                     self._rates = sample.gyro_rad_s
                     self._check_reboot(sample.time_s, now)
+            self._now = now
             for snap in self.chain.push(sample):
                 self._publish(snap, now)
 
@@ -287,10 +292,11 @@ class Engine:
     # -- outputs -------------------------------------------------------------
     def flush(self, now: float) -> None:
         """End of input (a log played out): publish what the time base still holds."""
+        self._now = now
         for snap in self.chain.flush():
             self._publish(snap, now)
 
-    def _sends_attitude(self, snap: Snapshot) -> bool:
+    def _sends_attitude(self, snap) -> bool:
         """``[service] attitude_output``: while the autopilot's AHRS feeds the virtual
         roll/pitch, "fallback" sends no ATTITUDE, so clients that merge every component
         of a system (MAVSDK's Telemetry) see only the autopilot's (docs/service.md)."""
@@ -307,14 +313,6 @@ class Engine:
         link = self.link if self.link is not None and self.link.ready else None
         rates = tuple(self._rates)
         if link is not None:
-            att = P.virtual_attitude(snap) if self._sends_attitude(snap) else None
-            if att is not None and self._lim_att.ready(snap.time_s):
-                roll, pitch, heading = att
-                link.send_attitude(t_ms, roll, pitch, math.nan if heading is None else heading, rates)
-                if heading is not None:
-                    from mavlink_bridge.link import euler_to_quaternion
-
-                    link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading), rates)
             if self._lim_named.ready(snap.time_s):
                 for name, value, as_int in P.named_values(self.registry, snap):
                     if as_int:
@@ -341,6 +339,24 @@ class Engine:
             self._zenoh_health(now, force=bool(snap.events))
         if self.on_snapshot is not None:
             self.on_snapshot(snap, now)
+
+    def _publish_fast(self, out: FastOutput) -> None:
+        """The fast path's output (every epoch): ATTITUDE + ATTITUDE_QUATERNION."""
+        link = self.link if self.link is not None and self.link.ready else None
+        if link is None:
+            return
+        att = P.virtual_attitude(out) if self._sends_attitude(out) else None
+        if att is None or not self._lim_att.ready(out.time_s):
+            return
+        roll, pitch, heading = att
+        t_ms = P.time_boot_ms(out.time_s)
+        rates = tuple(self._rates)
+        link.send_attitude(t_ms, roll, pitch, math.nan if heading is None else heading, rates)
+        if heading is not None:
+            from mavlink_bridge.link import euler_to_quaternion
+
+            link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading), rates)
+        self.counters["attitude_sent"] += 1
 
     def _zenoh_health(self, now: float, force: bool) -> None:
         if self.zenoh is None:
