@@ -186,7 +186,9 @@ def test_replay_lookahead_gives_the_same_snapshots(flight):
         runs.append(snaps)
         assert (chain.lookahead is not None) == (lookahead > 0)
     plain, ahead = runs
-    assert len(plain) == len(ahead) > 500
+    # snapshots at the slow rate (10 Hz, issue 15 two rates): 24 s of flight; the bound
+    # was > 500 when every IMU epoch was a snapshot
+    assert len(plain) == len(ahead) > 200
     for a, b in zip(plain, ahead):
         assert a.time_s == b.time_s
         for k, v in a.values.items():
