@@ -40,6 +40,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..physics import G0
 from .config import EkfConfig
+from .gnss_gravity import gravity_yaw_consider
 from .rotations import dcm_body_to_ned, propagate_euler, wrap_pi
 
 DEG = math.pi / 180.0
@@ -296,14 +297,17 @@ class AttitudeEkf:
         return np.array([[sum(c[r][i] * w_ned[r] for r in range(3))] for i in range(3)])
 
     def update_gnss_gravity(self, f_body: Sequence[float], w_ned: Sequence[float], cov_ned,
-                            time_s: float = 0.0, gate_nis: float = 0.0) -> Optional[Innovation]:
+                            time_s: float = 0.0, gate_nis: float = 0.0,
+                            dt: float = 0.0) -> Optional[Innovation]:
         """Measurement update with eq. (2) of :mod:`companion.ekf.gnss_gravity`:
         the mean specific force over a GNSS interval (body frame at the state's
         instant) against ``C_n^b(Θ)·w^n``, ``w^n = Δv/Δt - g^n`` (eq. 17 with the
         inertial acceleration kept, as in eq. 13). ``cov_ned``: 3×3 noise of w^n;
         the accelerometer's share (``att_gnss_gravity_r_accel_m_s2``) is added in
-        the body frame. Jacobian by central differences (three angles). Rejected
-        (None) when the NIS exceeds ``gate_nis`` (> 0)."""
+        the body frame, and the unestimated yaw error along ``∂h/∂ψ`` (Schmidt
+        consider term over the GNSS interval ``dt``, ``gnss_gravity.gravity_yaw_consider``).
+        Jacobian by central differences (three angles). Rejected (None) when the NIS
+        exceeds ``gate_nis`` (> 0)."""
         f = self._filter
         x = f.x
         h0 = self._gravity_h(x, w_ned)
@@ -315,6 +319,7 @@ class AttitudeEkf:
             H[:, j] = ((self._gravity_h(xp, w_ned) - self._gravity_h(xm, w_ned)) / 2e-6)[:, 0]
         c = np.array(dcm_body_to_ned(float(x[0, 0]), float(x[1, 0]), float(x[2, 0])))
         R = c.T @ np.asarray(cov_ned, float) @ c + np.eye(3) * self.config.att_gnss_gravity_r_accel_m_s2 ** 2
+        R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
         y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
         S = H @ f.P @ H.T + R
         SI = np.linalg.inv(S)

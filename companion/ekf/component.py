@@ -116,7 +116,8 @@ class EkfComponent(Component):
         values = frame.values
         outage = self._gnss_outage(att.time_s)
         if fresh:
-            roll, pitch, yaw = att.attitude()
+            # carried to the epoch from the last IMU sample (delayed.attitude_at)
+            roll, pitch, yaw = att.attitude_at(frame.time_s) if self.config.output_at_epoch else att.attitude()
             values["ekf_roll"] = roll
             values["ekf_pitch"] = pitch
             values["ekf_yaw"] = (yaw % TWO_PI) if att.ekf.heading_initialized else None
@@ -132,9 +133,9 @@ class EkfComponent(Component):
                 values.update(ekf_pos_n=pn, ekf_pos_e=pe, ekf_pos_d=pd,
                               ekf_vel_n=vn, ekf_vel_e=ve, ekf_vel_d=vd)
             values["ekf_gnss_outage"] = 1.0 if outage else 0.0
-        frame.diagnostics["ekf"] = self.diagnostics(outage)
+        frame.diagnostics["ekf"] = self.diagnostics(outage, frame.time_s if fresh else None)
 
-    def diagnostics(self, outage: bool = False) -> dict:
+    def diagnostics(self, outage: bool = False, epoch_s: Optional[float] = None) -> dict:
         att = self.attitude
         innovations = {name: inn.as_dict() for name, inn in att.last_innovations()}
         pos = self.position
@@ -146,6 +147,8 @@ class EkfComponent(Component):
         if att.initialized:
             P = att.ekf.P
             var = [max(float(P[i, i]), 0.0) for i in range(3)]
+            if epoch_s is not None and self.config.output_at_epoch:
+                var = [v + att.extrapolation_variance(epoch_s) for v in var]
             if not self.config.att_wind_states:  # crab bias of eq. (18), see config
                 var[2] += math.radians(self.config.att_yaw_consider_sigma_deg) ** 2
             sigma = tuple(math.sqrt(v) for v in var)

@@ -68,6 +68,14 @@ class EkfConfig:
     accel_aiding_with_gnss_gravity: bool = False
     #: its accelerometer share (bias, scale, integration noise), m/s², body frame
     att_gnss_gravity_r_accel_m_s2: float = 0.15
+    #: 1-σ of the yaw error the filter does not estimate (crab angle / course lag of
+    #: eq. 18), entered as a Schmidt consider term in that measurement's noise along
+    #: the direction a yaw error moves it (gnss_gravity.gravity_yaw_consider; in a
+    #: turn a yaw error otherwise becomes a pitch error ≈ δψ·tan φ); 0 = off, deg
+    att_gnss_gravity_yaw_consider_deg: float = 5.0
+    #: correlation time of that error (≈ one turn): the per-update variance is
+    #: σ²·T/Δt, the information N = T/Δt updates of one shared error carry, s
+    att_gnss_gravity_yaw_consider_time_s: float = 20.0
     #: GNSS velocity noise per axis when the fix reports no speed accuracy, m/s
     gnss_r_vel_m_s: float = 0.15
     #: where the receiver gives no vertical velocity (GPS_RAW_INT) Δv_D is taken as
@@ -188,6 +196,10 @@ class EkfConfig:
     reset_gap_s: float = 1.0
     #: accelerometer delays above this are clamped (ring-buffer length), s
     max_delay_s: float = 1.0
+    #: report the attitude at the epoch's time, carried from the last IMU sample
+    #: with the last bias-corrected rate (DelayedAttitudeEstimator.attitude_at);
+    #: off = the attitude of the last IMU sample, held (up to 0.4 s old at 2.5 Hz)
+    output_at_epoch: bool = True
     #: attitude is reported as unavailable when the IMU is older than this, s
     max_output_age_s: float = 0.5
     #: a GNSS fix the filter's clock has passed (released on arrival, or waiting for
@@ -213,6 +225,10 @@ class EkfConfig:
         # noise terms beyond physical sense overflow the covariance algebra
         if self.att_q_wind_m_s < 0.0:
             raise ValueError("att_q_wind_m_s must be >= 0")
+        if not 0.0 <= self.att_gnss_gravity_yaw_consider_deg <= 90.0:
+            raise ValueError("att_gnss_gravity_yaw_consider_deg must be in [0, 90]")
+        if not 0.0 <= self.att_gnss_gravity_yaw_consider_time_s <= 3600.0:
+            raise ValueError("att_gnss_gravity_yaw_consider_time_s must be in [0, 3600]")
         for name, high in (("att_q_angle_deg", 100.0), ("att_q_bias_rad_s", 1.0),
                            ("att_r_airspeed_m_s", 100.0), ("att_q_wind_m_s", 10.0),
                            ("att_p0_wind_m_s", 100.0),

@@ -93,6 +93,8 @@ class DelayedAttitudeEstimator:
         self._last_span = 0.0
         self._last_gyro = None
         self._last_f = None
+        self._last_dw: Optional[float] = None
+        self._last_h = 0.0
         self._accel_usable = True
         self.gravity_updates = 0
         self.gravity_rejected = 0
@@ -165,6 +167,8 @@ class DelayedAttitudeEstimator:
         # linear interpolation has RMS |Δω|·dt/√12 — process noise of this step,
         # negligible at high rates, dominant at 2.5 Hz (the σ must say so)
         dw2 = sum((gyro[i] - last[i]) ** 2 for i in range(3))
+        if dt > 0.0:
+            self._last_dw, self._last_h = math.sqrt(dw2), dt
         # (only for intervals that are sub-stepped: at faster rates the path is
         # sampled and A.2's white process noise covers it; a single large Δω there
         # is a glitch or noise, not an unknown path)
@@ -342,7 +346,7 @@ class DelayedAttitudeEstimator:
         for inc in increments:
             f_body = quat_rotate_inverse(q_del, inc.f_raw)
             if self.ekf.update_gnss_gravity(f_body, inc.w_ned, inc.cov_ned, self.delayed_time_s,
-                                            self.config.att_gnss_gravity_gate_nis) is None:
+                                            self.config.att_gnss_gravity_gate_nis, inc.dt) is None:
                 self.gravity_rejected += 1
             else:
                 self.gravity_updates += 1
@@ -374,6 +378,41 @@ class DelayedAttitudeEstimator:
         value = self._attitude_now()
         self._attitude_cache = (key, value)
         return value
+
+    def attitude_at(self, time_s: float) -> Optional[Tuple[float, float, float]]:
+        """The attitude carried from the last IMU sample to ``time_s`` (an output epoch
+        between IMU samples) with the last bias-corrected rate held: eq. (16)'s
+        propagation over the gap, ``q(t) = q(t_k) ⊗ exp(½(ω_k − b)·(t − t_k))``.
+
+        An epoch is also made by a GNSS fix or another stream: at 2.5 Hz IMU and
+        4 Hz GNSS most epochs lie 0.1-0.4 s after the last IMU sample, and holding
+        the attitude there is a roll error of ω·Δt (20°/s roll rate: 4-8°). Real
+        alfa_2hz flight, EKF vs the recorded attitude: 2.1° roll RMS on rows at an
+        IMU time, 4.4° on rows 0.3-0.4 s after one. A rate held constant is the
+        least-squares prediction when the rate's change is a zero-mean random walk
+        (the same model as the interpolation noise in :meth:`step`); its error
+        variance is :meth:`extrapolation_variance`. Never further back in time than
+        the last sample (then the last attitude)."""
+        value = self.attitude()
+        gap = time_s - self.time_s if value is not None and self.time_s is not None else 0.0
+        if gap <= 0.0 or self._last_gyro is None:
+            return value
+        b = self.ekf.bias
+        g = self._last_gyro
+        q_now = quat_from_euler(*value)
+        q = quat_mul(q_now, quat_from_rotvec((g[0] - b[0]) * gap, (g[1] - b[1]) * gap, (g[2] - b[2]) * gap))
+        return euler_from_quat(quat_normalize(q))
+
+    def extrapolation_variance(self, time_s: float) -> float:
+        """Angle variance (rad²) added by :meth:`attitude_at` at ``time_s``: the rate
+        changes by about the last sample-to-sample |Δω| per IMU interval h; a linear
+        change over the gap Δ then integrates to an angle error |Δω|·Δ²/(2h)."""
+        if self.time_s is None or self._last_dw is None or self._last_h <= 0.0:
+            return 0.0
+        gap = time_s - self.time_s
+        if gap <= 0.0:
+            return 0.0
+        return (self._last_dw * gap * gap / (2.0 * self._last_h)) ** 2
 
     def will_step(self, dt: float) -> bool:
         """True when the next ``step`` with this dt runs the (decimated) EKF."""

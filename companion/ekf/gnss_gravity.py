@@ -169,6 +169,40 @@ class GnssGravity:
         return tuple(c0[k] + a * (c1[k] - c0[k]) for k in range(3))
 
 
+def gravity_yaw_consider(h_yaw, dt: float, config) -> np.ndarray:
+    """Measurement-noise share of the unestimated yaw error in eq. (2), 3×3 (m/s²)².
+
+    Eq. (2) predicts ``h(Θ) = C_n^b(φ, θ, ψ)·w^n``. In a turn ``w^n`` has a horizontal
+    part (``g·tan φ`` in a coordinated turn), so ``h`` depends on ψ:
+    ``δh = h_ψ·δψ``, ``h_ψ = ∂h/∂ψ``. The filter's ψ comes from the GNSS course
+    (eq. 18), which differs from the heading by the crab angle and lags it in a
+    turn — an error ``P_ψψ`` does not contain (the reason for
+    ``att_yaw_consider_sigma_deg``). With the gain on ψ masked
+    (``att_gnss_gravity_aids_yaw = false``) the part of the innovation that δψ
+    explains is pushed into φ and θ: the tilt error in a turn is ``≈ −δψ·tan φ``,
+    mostly pitch (simulated sweep, 10 Hz: EKF pitch error in turns against
+    ``δψ·tan φ``: correlation −0.97, slope −0.75; 3.3° RMS in turns, 1.2° level).
+
+    Schmidt's consider update: δψ is a parameter of variance ``σ_c²`` that is not
+    estimated; it enters the innovation covariance, ``S = H P Hᵀ + R + h_ψ σ² h_ψᵀ``,
+    so the gain shrinks only along the direction of the measurement a yaw error
+    moves: nothing in level flight (``w^n ∥ g^n``, ``h_ψ = 0``), the cross-track
+    direction in a bank. δψ is not white: it stays for a turn. N updates sharing one
+    error ``e`` average to noise ``R/N + h_ψ σ_c² h_ψᵀ``; the same information from
+    N updates treated as independent needs, per update,
+    ``R + N·h_ψ σ_c² h_ψᵀ`` — so ``σ² = σ_c²·T_c/Δt`` with ``N = T_c/Δt`` updates
+    over the error's correlation time ``T_c`` (``att_gnss_gravity_yaw_consider_deg``
+    = 5° as the crab term, ``att_gnss_gravity_yaw_consider_time_s`` = 20 s ≈ one
+    turn; at 4 Hz σ = 45°). Measured (docs/ekf.md): σ per update 0/5/45/90° gave
+    simulated 10 Hz pitch 2.09/2.01/1.38/1.32°, real alfa_2hz median 2.36/2.26/2.14°
+    (0/5/45). ``att_gnss_gravity_yaw_consider_deg = 0`` is the previous filter.
+    """
+    sigma = math.radians(config.att_gnss_gravity_yaw_consider_deg)
+    n = max(config.att_gnss_gravity_yaw_consider_time_s / dt, 1.0) if dt > 0.0 else 1.0
+    h = np.asarray(h_yaw, float).reshape(3, 1)
+    return (sigma * sigma * n) * (h @ h.T)
+
+
 def triad(f_body: Sequence[float], w_ned: Sequence[float],
           v_ned: Sequence[float]) -> Optional[Tuple[float, float, float]]:
     """Attitude (roll, pitch, yaw) with ``C_n^b w^n ∥ f^b`` exactly (primary) and the
