@@ -15,11 +15,12 @@ from real_data import ALFA_2HZ_DIR, require
 from companion.testing.tlog import tlog_excerpt
 
 #: flight -> (roll, pitch) RMS bound over the whole flight, deg. Measured with the
-#: defaults (bench_rates.py "ekf_whole_flight", 2026-12-17): 3.81/2.74 and 4.14/2.21;
-#: before issue 13: 15.3/10.3 and 20.5/11.0 (after the AHRS loss)
+#: defaults (bench_rates.py "ekf_whole_flight", 2026-12-17): 3.01/2.80 and 3.01/2.42
+#: (attitude carried to the epoch, yaw consider term); before that 3.81/2.74 and
+#: 4.14/2.21; before issue 13: 15.3/10.3 and 20.5/11.0 (after the AHRS loss)
 FLIGHTS = {
-    "alfa_engine__2018-07-30-17-36-35": (5.0, 3.5),
-    "alfa_ailerons__2018-10-05-14-37-22_2": (5.5, 3.0),
+    "alfa_engine__2018-07-30-17-36-35": (3.6, 3.3),
+    "alfa_ailerons__2018-10-05-14-37-22_2": (3.6, 2.9),
 }
 
 
