@@ -58,8 +58,12 @@ class EstimatorsConfig:
     #: providers whose errors are not independent of a valid EKF's: never blended
     #: with it. roll_track_rate and pitch_accel read the GNSS-velocity derivative
     #: the EKF fuses itself (gravity aiding); roll_yaw_rate the same gyro, and it
-    #: shares §2.4's coordinated-turn model error
-    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate")
+    #: shares §2.4's coordinated-turn model error; roll_gravity/pitch_gravity level
+    #: the same specific force the EKF's gravity measurement uses; the EKF's yaw is
+    #: aided by the GNSS course itself (eq. 18), so heading_gps_course shares its
+    #: crab error (docs/estimators.md)
+    ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate",
+                                                 "roll_gravity", "pitch_gravity", "heading_gps_course")
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
