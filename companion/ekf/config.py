@@ -235,7 +235,11 @@ class EkfConfig:
                            ("att_r_accel_mg", 1e4), ("att_r_heading_deg", 180.0),
                            ("pos_q_pos_m", 1e3), ("pos_q_vel_m_s", 1e3), ("pos_q_accel_bias_g", 1.0),
                            ("gnss_r_pos_m", 1e4), ("gnss_r_alt_m", 1e4), ("gnss_r_vel_down_m_s", 1e3),
-                           ("perfect_measurement_r_m_s", 1e3)):
+                           ("perfect_measurement_r_m_s", 1e3),
+                           # GNSS-gravity noise: beyond these the 3×3 innovation
+                           # covariance is numerically singular (σ_v² ≫ 1/eps × R_accel)
+                           ("gnss_r_vel_m_s", 100.0), ("att_gnss_gravity_r_accel_m_s2", 1e3),
+                           ("att_gnss_gravity_r_vertical_m_s2", 1e3)):
             if getattr(self, name) > high:
                 raise ValueError(f"{name} must be <= {high:g}")
         if self.filter_rate_hz < 0.0 or not self.position_rate_hz > 0.0:
