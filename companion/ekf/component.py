@@ -120,7 +120,7 @@ class EkfComponent(Component):
         values = frame.values
         outage = self._gnss_outage(att.time_s)
         if fresh:
-            self._write_attitude(values, att)
+            self._write_attitude(values, att, frame.time_s)
             values["ekf_accel_aiding"] = 1.0 if att.accel_aiding else 0.0
             bx, by, bz = att.bias
             values["ekf_gyro_bias_x"] = bx
@@ -133,7 +133,7 @@ class EkfComponent(Component):
                 values.update(ekf_pos_n=pn, ekf_pos_e=pe, ekf_pos_d=pd,
                               ekf_vel_n=vn, ekf_vel_e=ve, ekf_vel_d=vd)
             values["ekf_gnss_outage"] = 1.0 if outage else 0.0
-        frame.diagnostics["ekf"] = self.diagnostics(outage)
+        frame.diagnostics["ekf"] = self.diagnostics(outage, frame.time_s if fresh else None)
 
     def fast_epoch(self, frame: EpochFrame) -> None:
         """Fast path (core two rates): only the attitude, run at every IMU epoch
@@ -141,16 +141,16 @@ class EkfComponent(Component):
         att = self.attitude
         if (self.config.enabled and att.time_s is not None and att.initialized
                 and frame.time_s - att.time_s <= self.config.max_output_age_s):
-            self._write_attitude(frame.values, att)
+            self._write_attitude(frame.values, att, frame.time_s)
 
-    @staticmethod
-    def _write_attitude(values, att) -> None:
-        roll, pitch, yaw = att.attitude()
+    def _write_attitude(self, values, att, epoch_s: float) -> None:
+        # carried to the epoch from the last IMU sample (delayed.attitude_at)
+        roll, pitch, yaw = att.attitude_at(epoch_s) if self.config.output_at_epoch else att.attitude()
         values["ekf_roll"] = roll
         values["ekf_pitch"] = pitch
         values["ekf_yaw"] = (yaw % TWO_PI) if att.ekf.heading_initialized else None
 
-    def diagnostics(self, outage: bool = False) -> dict:
+    def diagnostics(self, outage: bool = False, epoch_s: Optional[float] = None) -> dict:
         att = self.attitude
         innovations = {name: inn.as_dict() for name, inn in att.last_innovations()}
         pos = self.position
@@ -162,6 +162,8 @@ class EkfComponent(Component):
         if att.initialized:
             P = att.ekf.P
             var = [max(float(P[i, i]), 0.0) for i in range(3)]
+            if epoch_s is not None and self.config.output_at_epoch:
+                var = [v + att.extrapolation_variance(epoch_s) for v in var]
             if self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
                 var[2] += (self._yaw_wind_sigma ** 2
                            + math.radians(self.config.att_yaw_air_consider_sigma_deg) ** 2)

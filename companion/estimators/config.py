@@ -58,11 +58,12 @@ class EstimatorsConfig:
     #: providers whose errors are not independent of a valid EKF's: never blended
     #: with it. roll_track_rate and pitch_accel read the GNSS-velocity derivative
     #: the EKF fuses itself (gravity aiding); roll_yaw_rate the same gyro, and it
-    #: shares §2.4's coordinated-turn model error; heading_gps_course is the GNSS
-    #: velocity direction the EKF's heading measurement is built from (eq. 18 or,
-    #: with the circle-fit wind, §2.7), so its crab angle is all it adds
+    #: shares §2.4's coordinated-turn model error; roll_gravity/pitch_gravity level
+    #: the same specific force the EKF's gravity measurement uses; heading_gps_course
+    #: is the GNSS velocity direction the EKF's heading measurement is built from
+    #: (eq. 18 or, with the circle-fit wind, §2.7), so its crab angle is all it adds
     ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate",
-                                                 "heading_gps_course")
+                                                 "roll_gravity", "pitch_gravity", "heading_gps_course")
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
