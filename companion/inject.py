@@ -299,8 +299,10 @@ def _ahrs(fault: _Fault, s: AttitudeSample, dt: float):
         return dataclasses.replace(frozen, time_s=s.time_s, log_time_s=s.log_time_s)
     roll, pitch, yaw = fault.perturb("a", (s.roll_rad, s.pitch_rad, s.yaw_rad), dt)
     pitch = max(-math.pi / 2, min(math.pi / 2, pitch))
-    return dataclasses.replace(s, roll_rad=math.remainder(roll, 2 * math.pi), pitch_rad=pitch,
-                               yaw_rad=yaw % (2 * math.pi))
+    # an absurd drift (e.g. 1e308 rad/s) overflows to inf: math.remainder raises on
+    # it, so it becomes NaN, the bad value the validators count
+    roll = math.remainder(roll, 2 * math.pi) if math.isfinite(roll) else math.nan
+    return dataclasses.replace(s, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw % (2 * math.pi))
 
 
 _HANDLERS = {

@@ -81,3 +81,13 @@ def test_gps_jump_moves_position_north():
     out = injector.apply(s)
     assert (out.lat_rad - s.lat_rad) * 6378137.0 == pytest.approx(100.0)
     assert out.lon_rad == s.lon_rad
+
+
+def test_an_overflowing_ahrs_drift_gives_nan_not_an_exception():
+    # found by test_fuzz_inject: drift=1.7e308 rad/s overflows the roll to inf,
+    # and math.remainder(inf, 2π) raised out of the injector
+    injector = Injector([parse_injection("ahrs:drift=1.7e+308@0")])
+    injector.apply(AttitudeSample(0.0, 0.0, 0.1, 0.0, 1.0))
+    out = injector.apply(AttitudeSample(1.25, 1.25, 0.17, 0.02, 1.57))
+    assert math.isnan(out.roll_rad) and math.isnan(out.yaw_rad)
+    assert -math.pi / 2 <= out.pitch_rad <= math.pi / 2
