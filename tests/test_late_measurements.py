@@ -153,7 +153,9 @@ def test_whole_core_fuses_a_gps_fix_70ms_late_like_the_in_order_replay(real_in_o
         d_own = _diff_deg(own, ref, name)
         assert d_own < bound, (name, d_own)
     assert _diff_deg(own, ref, "ekf_yaw") < 0.2 * _diff_deg(naive, ref, "ekf_yaw")
-    assert _diff_deg(own, ref, "ekf_pitch") < 0.5 * _diff_deg(naive, ref, "ekf_pitch")
+    # pitch gains less since tilt13's yaw consider term keeps a yaw error out of the
+    # tilt (measured after that merge: own 0.13 deg, naive 0.25 deg; 0.38 before it)
+    assert _diff_deg(own, ref, "ekf_pitch") < 0.6 * _diff_deg(naive, ref, "ekf_pitch")
     last = max(ref)
     assert {s: v.state for s, v in own[last].health.items()} == \
         {s: v.state for s, v in ref[last].health.items()}
