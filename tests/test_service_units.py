@@ -134,6 +134,23 @@ def test_rate_limiter_keeps_the_rate_without_drift():
     assert sum(lim.ready(t) for t in jittered) == 100  # epochs at the rate all pass
 
 
+def test_rate_limiter_passes_a_link_jittered_stream_at_its_rate_and_caps_a_faster_one():
+    import random
+    rng = random.Random(5)
+    # 50 Hz epochs jittered by up to ±30 % of the period (a real link): the 10 %
+    # slack used before dropped 5 of these 1000
+    jittered = [i * 0.02 + rng.uniform(-0.006, 0.006) for i in range(1000)]
+    lim = P.RateLimiter(50.0)
+    assert sum(lim.ready(t) for t in jittered) == 1000
+    # a 200 Hz jittered stream limited to 50 Hz: one per slot, never more
+    lim = P.RateLimiter(50.0)
+    fast = sorted(i * 0.005 + rng.uniform(-0.0015, 0.0015) for i in range(2000))  # 10 s
+    passed = [t for t in fast if lim.ready(t)]
+    assert 499 <= len(passed) <= 501
+    per_second = [sum(1 for t in passed if k <= t < k + 1) for k in range(1, 9)]
+    assert all(49 <= n <= 51 for n in per_second), per_second
+
+
 def test_zenoh_json_has_schema_and_no_nan():
     from companion.service.zenoh_feed import dumps
     import json

@@ -210,6 +210,9 @@ class RateLimiter:
     def __init__(self, rate_hz: float):
         self.period = 1.0 / rate_hz
         self._next: Optional[float] = None
+        self._last: Optional[float] = None
+        #: smoothed interval between the caller's events (its own rate)
+        self._interval: Optional[float] = None
 
     def reset(self) -> None:
         self._next = None
@@ -217,10 +220,23 @@ class RateLimiter:
     def ready(self, now: float) -> bool:
         if self._next is not None and now < self._next - 2.0 * self.period:
             self._next = None  # the clock went back (a new autopilot boot): start over
-        # 10 % slack: epochs that jitter around the target period are not dropped
-        if self._next is None or now >= self._next - 0.1 * self.period:
+        self._track_interval(now)
+        # an event may come up to half of the caller's own interval early (at most
+        # half a period), like the core's slot clocks: a stream at the target rate
+        # whose epochs jitter (±30 % on a real link) keeps every epoch, a faster one
+        # is thinned to one per slot, and the slots advance by one period, so the
+        # rate never exceeds rate_hz
+        slack = 0.5 * min(self.period, self._interval or self.period)
+        if self._next is None or now >= self._next - slack:
             # schedule from the previous slot, but never fall more than a period behind
             base = now if self._next is None or now - self._next > self.period else self._next
             self._next = base + self.period
             return True
         return False
+
+    def _track_interval(self, now: float) -> None:
+        last, self._last = self._last, now
+        if last is None or not 0.0 < now - last < 10.0 * self.period:
+            return
+        gap = now - last
+        self._interval = gap if self._interval is None else self._interval + 0.1 * (gap - self._interval)
