@@ -64,6 +64,10 @@ class EstimatorsConfig:
     #: (eq. 18 or, with the circle-fit wind, §2.7), so its crab angle is all it adds
     ekf_correlated_providers: Tuple[str, ...] = ("roll_track_rate", "pitch_accel", "roll_yaw_rate",
                                                  "roll_gravity", "pitch_gravity", "heading_gps_course")
+    #: while a provider whose σ has been checked against the AHRS (sigma_calibrate,
+    #: sigma_cal_min_learn_s) is valid, leave the unchecked ones out of the blend: their
+    #: weight would rest on a model σ nobody verified (selector._checked)
+    blend_checked_only: bool = True
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True

@@ -89,7 +89,8 @@ class VirtualSensorFrontend(Component):
              "heading": c.heading_providers, "track": c.track_providers,
              "groundspeed": c.groundspeed_providers},
             sensors_of, c.switch_up_hold_s, c.vote_k, c.vote_hold_s, c.vote_readmit_s, c.blend,
-            c.blend_base, c.blend_ekf_quantities, c.ekf_correlated_providers)
+            c.blend_base, c.blend_ekf_quantities, c.ekf_correlated_providers,
+            c.blend_checked_only and c.sigma_calibrate)
         self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)

@@ -64,7 +64,8 @@ class ProviderSelector:
                  sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float,
                  vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
                  blend: bool = False, blend_base: str = "sigma",
-                 blend_systems: Sequence[str] = None, correlated: Sequence[str] = ()):
+                 blend_systems: Sequence[str] = None, correlated: Sequence[str] = (),
+                 blend_checked_only: bool = False):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -86,6 +87,8 @@ class ProviderSelector:
         self.blend_systems = None if blend_systems is None else tuple(blend_systems)
         #: providers left out of a blend while a system (the EKF) is valid
         self.correlated = frozenset(correlated)
+        #: blend only providers whose σ has been checked (``voters``) while one is valid
+        self.blend_checked_only = blend_checked_only
         #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
         self._disagree_since: Dict[str, float] = {}
         self._agree_since: Dict[str, float] = {}
@@ -123,7 +126,10 @@ class ProviderSelector:
         current = self.current[quantity]
         first = next((n for n in order if n in valid), None)
         if self.blend and first is not None and not self._passed_through(quantity, first):
-            chosen, estimate = self._blend(quantity, self._independent(valid), current)
+            members = self._independent(valid)
+            if self.blend_checked_only:
+                members = _checked(members, voters)
+            chosen, estimate = self._blend(quantity, members, current)
         else:
             chosen = self._by_order(quantity, valid, current, now)
             estimate = valid.get(chosen)
@@ -249,6 +255,20 @@ class ProviderSelector:
         if current in w and w[current] >= 0.5 * w[label]:
             label = current
         return label, Estimate(mean, 1.0 / math.sqrt(total))
+
+
+def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
+    """``valid`` without the providers whose σ has not been checked (``checked``: the
+    voters; None = all checked), unless none of them is checked.
+
+    The inverse-variance weight is only as good as the σ: a σ never compared with the
+    trusted AHRS (learned for less than ``sigma_cal_min_learn_s``, e.g. a wind solved
+    just before the loss) is the model's claim, optimistic on the real 2.5 Hz logs, and
+    must not outweigh a checked one — the rule voting already follows."""
+    if checked is None:
+        return valid
+    kept = {n: e for n, e in valid.items() if n in checked}
+    return kept or valid
 
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
