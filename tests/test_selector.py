@@ -138,3 +138,25 @@ def test_providers_sharing_the_ekf_information_are_not_blended_with_it():
     _, est = sel.choose("pitch", {"track": cands["track"], "yaw": cands["yaw"]}, _frame(0.1))
     w1, w2 = 1 / 0.01 ** 2, 1 / 0.02 ** 2  # without the EKF "track" is blended again
     assert est.value == pytest.approx((w1 * 0.12 + w2 * 0.11) / (w1 + w2))
+
+
+def test_unchecked_sigma_is_left_out_of_the_blend_while_a_checked_one_is_valid():
+    # "track" (σ 0.01) has not been checked against the AHRS yet (not among the
+    # voters): with blend_checked_only the checked EKF (σ 0.02) is the output alone,
+    # without it the unchecked σ takes 80 % of the weight
+    cands = {"ekf": Estimate(0.10, 0.02), "track": Estimate(0.15, 0.01)}
+    checked = {"ahrs", "ekf"}
+    on = ProviderSelector({"heading": ("ahrs", "track", "ekf", "yaw")}, SENSORS, 1.0, vote_k=3.0,
+                          blend=True, blend_checked_only=True)
+    off = ProviderSelector({"heading": ("ahrs", "track", "ekf", "yaw")}, SENSORS, 1.0, vote_k=3.0,
+                           blend=True, blend_checked_only=False)
+    name, est = on.choose("heading", cands, _frame(0.0), checked)
+    assert name == "ekf" and est.value == pytest.approx(0.10) and est.sigma == pytest.approx(0.02)
+    _, est = off.choose("heading", cands, _frame(0.0), checked)
+    assert est.value == pytest.approx(0.14)
+    # once checked it is blended again; with no checked provider valid, all are blended
+    _, est = on.choose("heading", cands, _frame(0.1), checked | {"track"})
+    assert est.value == pytest.approx(0.14)
+    _, est = on.choose("heading", {"track": cands["track"], "yaw": Estimate(0.17, 0.01)},
+                       _frame(0.2), checked)
+    assert est.value == pytest.approx(0.16)

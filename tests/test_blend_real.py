@@ -1,0 +1,76 @@
+"""The virtual heading against the best single provider on two real 2.5 Hz flights
+(alfa_2hz: no airspeed, baro or magnetometer) after ``ahrs:loss@30 %``, scored from the
+loss + 5 s against the recorded yaw, as benchmarks/bench_rates.py does (issue 13: "the
+virtual output never worse than the best single provider on the same rows by more
+than 10 %").
+
+``alfa_no_failure__2018-09-11``: the §2.7 wind is solved 1.6 s before the loss, so
+``heading_gps_wind``'s σ was never checked against the AHRS; blended by its model σ it
+took all the weight (2.31° vs the EKF's 0.77°, ratio 2.99). With
+``blend_checked_only`` (default) it stays out while the checked EKF is valid.
+``alfa_engine__2018-10-05``: both σ checked, the frozen wind 1-2 m/s off after the
+loss; still open (ratio 1.68, docs/estimators.md): bounded here as a regression only.
+"""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from real_data import ALFA_2HZ_DIR, require
+
+from companion.config import config_from_mapping
+
+
+def _heading_errors(stem, out_dir, config=None):
+    """(virtual, EKF) heading errors after the loss + 5 s, deg."""
+    from companion.replay import replay_log
+
+    log = require(ALFA_2HZ_DIR / f"{stem}.tlog")
+    duration = json.loads((ALFA_2HZ_DIR / f"{stem}.meta.json").read_text())["duration_s"]
+    loss = round(0.3 * duration, 1)
+    summary = replay_log(log, out_dir, injections=[f"ahrs:loss@{loss}"], config=config)
+    assert summary["component_errors"] == {}
+    with open(out_dir / "estimates.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def col(name):
+        return np.array([float(r[name]) if r.get(name) else math.nan for r in rows])
+
+    t = col("time_boot_s")
+    after = t - t[0] >= loss + 5.0
+    ref = col("ref_yaw_deg")[after]
+    wrap = lambda e: (e + 180.0) % 360.0 - 180.0  # noqa: E731
+    return wrap(col("heading_deg")[after] - ref), wrap(col("ekf_yaw_deg")[after] - ref)
+
+
+def _rms(e):
+    e = e[np.isfinite(e)]
+    return float(np.sqrt(np.mean(e * e)))
+
+
+def test_unchecked_wind_heading_does_not_outweigh_the_ekf(tmp_path):
+    virtual, ekf = _heading_errors("alfa_no_failure__2018-09-11-14-41-38", tmp_path / "on")
+    assert np.isfinite(virtual).mean() > 0.95 and np.isfinite(ekf).mean() > 0.95
+    # the EKF is the best single provider there (bench_rates: 0.77° vs ≥ 3.7°)
+    assert _rms(virtual) <= 1.1 * _rms(ekf), (_rms(virtual), _rms(ekf))
+    # the rule is what does it: without it the unchecked σ wins the blend
+    off = config_from_mapping({"estimators": {"blend_checked_only": False}})
+    virtual_off, ekf_off = _heading_errors("alfa_no_failure__2018-09-11-14-41-38",
+                                           tmp_path / "off", off)
+    assert _rms(virtual_off) > 1.5 * _rms(ekf_off), (_rms(virtual_off), _rms(ekf_off))
+
+
+def test_engine_2018_10_05_heading_regression_bound(tmp_path):
+    virtual, ekf = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path)
+    # bench_rates 2026-12-17: virtual 3.78°, EKF 2.23° (ratio 1.68, the open case)
+    assert _rms(virtual) < 4.2 and _rms(ekf) < 2.6, (_rms(virtual), _rms(ekf))
+    assert _rms(virtual) < 1.8 * _rms(ekf)
+
+
+@pytest.mark.xfail(strict=True, reason="open (issue 13): the frozen §2.7 wind outweighs the "
+                   "better EKF heading on this flight, ratio 1.68; docs/estimators.md")
+def test_engine_2018_10_05_heading_within_10_percent_of_the_ekf(tmp_path):
+    virtual, ekf = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path)
+    assert _rms(virtual) <= 1.1 * _rms(ekf)
