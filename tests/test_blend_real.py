@@ -8,8 +8,11 @@ than 10 %").
 ``heading_gps_wind``'s σ was never checked against the AHRS; blended by its model σ it
 took all the weight (2.31° vs the EKF's 0.77°, ratio 2.99). With
 ``blend_checked_only`` (default) it stays out while the checked EKF is valid.
-``alfa_engine__2018-10-05``: both σ checked, the frozen wind 1-2 m/s off after the
-loss; still open (ratio 1.68, docs/estimators.md): bounded here as a regression only.
+``alfa_engine__2018-10-05``: both σ checked and alike, the frozen wind 1-2 m/s off after
+the loss. Weighing the two GNSS-velocity headings by their winds' σ alone
+(``heading_blend_by_wind_sigma``: the rest of their error is common) brought it from 3.78°
+(ratio 1.68) to 2.73° (1.22); the 10 % target is still open there (docs/estimators.md):
+bounded here as a regression, the target kept as a strict xfail.
 """
 
 import csv
@@ -55,22 +58,28 @@ def test_unchecked_wind_heading_does_not_outweigh_the_ekf(tmp_path):
     assert np.isfinite(virtual).mean() > 0.95 and np.isfinite(ekf).mean() > 0.95
     # the EKF is the best single provider there (bench_rates: 0.77° vs ≥ 3.7°)
     assert _rms(virtual) <= 1.1 * _rms(ekf), (_rms(virtual), _rms(ekf))
-    # the rule is what does it: without it the unchecked σ wins the blend
-    off = config_from_mapping({"estimators": {"blend_checked_only": False}})
+    # the rules are what does it: without them the unchecked σ wins the blend (with the
+    # wind-σ weighing alone it is 0.89° vs 0.77°, 1.15)
+    off = config_from_mapping({"estimators": {"blend_checked_only": False,
+                                              "heading_blend_by_wind_sigma": False}})
     virtual_off, ekf_off = _heading_errors("alfa_no_failure__2018-09-11-14-41-38",
                                            tmp_path / "off", off)
     assert _rms(virtual_off) > 1.5 * _rms(ekf_off), (_rms(virtual_off), _rms(ekf_off))
 
 
 def test_engine_2018_10_05_heading_regression_bound(tmp_path):
-    virtual, ekf = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path)
-    # bench_rates 2026-12-17: virtual 3.78°, EKF 2.23° (ratio 1.68, the open case)
-    assert _rms(virtual) < 4.2 and _rms(ekf) < 2.6, (_rms(virtual), _rms(ekf))
-    assert _rms(virtual) < 1.8 * _rms(ekf)
+    virtual, ekf = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path / "on")
+    # bench_rates 2026-12-17: virtual 2.73°, EKF 2.23° (ratio 1.22; 3.78° / 1.68 with the
+    # plain inverse-variance blend, heading_gps_wind alone 6.0°)
+    assert _rms(virtual) < 3.2 and _rms(ekf) < 2.6, (_rms(virtual), _rms(ekf))
+    assert _rms(virtual) < 1.4 * _rms(ekf)
+    plain = config_from_mapping({"estimators": {"heading_blend_by_wind_sigma": False}})
+    virtual_plain, _ = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path / "plain", plain)
+    assert _rms(virtual_plain) > _rms(virtual) + 0.5, (_rms(virtual_plain), _rms(virtual))
 
 
 @pytest.mark.xfail(strict=True, reason="open (issue 13): the frozen §2.7 wind outweighs the "
-                   "better EKF heading on this flight, ratio 1.68; docs/estimators.md")
+                   "better EKF heading on this flight, ratio 1.22; docs/estimators.md")
 def test_engine_2018_10_05_heading_within_10_percent_of_the_ekf(tmp_path):
     virtual, ekf = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path)
     assert _rms(virtual) <= 1.1 * _rms(ekf)

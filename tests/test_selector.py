@@ -160,3 +160,24 @@ def test_unchecked_sigma_is_left_out_of_the_blend_while_a_checked_one_is_valid()
     _, est = on.choose("heading", {"track": cands["track"], "yaw": Estimate(0.17, 0.01)},
                        _frame(0.2), checked)
     assert est.value == pytest.approx(0.16)
+
+
+def test_headings_with_a_common_error_are_weighed_by_their_own_part():
+    # e_i = c + u_i: σ_ekf² = c² + u_ekf², σ_h² = c² + u_h² with c = 0.03, u_ekf = 0.01,
+    # u_h = 0.02. The total σ alike-ish (0.0316 / 0.0361) would weigh them 57 / 43 %;
+    # with the common part left out the EKF's own error is 4× smaller in variance: 80 %
+    sel = ProviderSelector({"heading": ("ahrs", "track", "ekf")}, SENSORS, 1.0, vote_k=3.0,
+                           blend=True)
+    c, u_e, u_h = 0.03, 0.01, 0.02
+    cands = {"ekf": Estimate(0.10, (c * c + u_e * u_e) ** 0.5),
+             "track": Estimate(0.15, (c * c + u_h * u_h) ** 0.5)}
+    _, est = sel.choose("heading", cands, _frame(0.0), None, {"ekf": u_e, "track": u_h})
+    assert est.value == pytest.approx(0.8 * 0.10 + 0.2 * 0.15)
+    # its σ keeps the common part: c² + 1/(1/u_e² + 1/u_h²)
+    assert est.sigma == pytest.approx((c * c + 1.0 / (1 / u_e ** 2 + 1 / u_h ** 2)) ** 0.5)
+    # a member without its own part given: the plain inverse-variance mean of the σ
+    sel2 = ProviderSelector({"heading": ("ahrs", "track", "ekf")}, SENSORS, 1.0, vote_k=3.0,
+                            blend=True)
+    _, est = sel2.choose("heading", cands, _frame(0.0), None, {"ekf": u_e})
+    w1, w2 = 1 / cands["ekf"].sigma ** 2, 1 / cands["track"].sigma ** 2
+    assert est.value == pytest.approx((w1 * 0.10 + w2 * 0.15) / (w1 + w2))

@@ -68,6 +68,10 @@ class EstimatorsConfig:
     #: sigma_cal_min_learn_s) is valid, leave the unchecked ones out of the blend: their
     #: weight would rest on a model σ nobody verified (selector._checked)
     blend_checked_only: bool = True
+    #: blend the EKF's heading from the circle-fit wind and heading_gps_wind by their
+    #: winds' σ alone: both are atan2(v_GPS − wind), the rest of their error is common
+    #: (selector._common_error_weights)
+    heading_blend_by_wind_sigma: bool = True
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True

@@ -156,7 +156,7 @@ class VirtualSensorFrontend(Component):
                               "reason": est.reason}
 
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
-                frame: EpochFrame) -> Optional[Estimate]:
+                frame: EpochFrame, own_sigma=None) -> Optional[Estimate]:
         model = candidates
         candidates = self._calibrated(quantity, candidates, frame.time_s)
         # every provider's (value, σ used, model σ) this epoch: what voting saw
@@ -168,13 +168,30 @@ class VirtualSensorFrontend(Component):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
             voters = {n for n in candidates
                       if n == "ahrs" or self.sigma_cal.learned(f"{quantity}:{n}")}
-        picked = self.selector.choose(quantity, candidates, frame, voters)
+        picked = self.selector.choose(quantity, candidates, frame, voters, own_sigma)
         if picked is None:
             return None
         label = f"{quantity}_source"
         if label in self.labels:
             frame.labels[label] = picked[0]
         return picked[1]
+
+    def _wind_sigmas(self, frame: EpochFrame, x) -> Optional[Dict[str, float]]:
+        """Each GNSS-velocity heading's own error, its wind's σ over the air speed (rad):
+        the EKF's with the circle-fit wind, §2.7's with the learned wind. The rest of
+        their error (GNSS velocity, sideslip, gusts) is common to both, so the blend
+        weighs them by these alone (``heading_blend_by_wind_sigma``, selector)."""
+        diag = frame.diagnostics.get("ekf") or {}
+        circle = diag.get("circle_wind")
+        if (not self.cfg.heading_blend_by_wind_sigma or not circle or x.gps_vel_ne is None
+                or not diag.get("yaw_from_air_velocity") or x.wind_ne is None):
+            return None
+        vn, ve = x.gps_vel_ne
+        air_ekf = math.hypot(vn - circle[0], ve - circle[1])
+        air_own = math.hypot(vn - x.wind_ne[0], ve - x.wind_ne[1])
+        if min(air_ekf, air_own) < self.cfg.min_tas_m_s:
+            return None
+        return {"ekf": circle[2] / air_ekf, "heading_gps_wind": self.wind.sigma_at(x.now) / air_own}
 
     def _calibrated(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
                     now: float) -> Dict[str, Optional[Estimate]]:
@@ -222,7 +239,8 @@ class VirtualSensorFrontend(Component):
         for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
             est.wind_sigma = self.wind.sigma_at(x.now)
         self._run(self.heading_estimators, x, results, diag)
-        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]), frame)
+        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]), frame,
+                                         self._wind_sigmas(frame, x))
 
         # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
         mag = results.get("heading_mag")

@@ -98,10 +98,13 @@ class ProviderSelector:
         self._out_origin: Dict[str, str] = {}
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
-               frame: EpochFrame, voters=None) -> Optional[Tuple[str, Estimate]]:
+               frame: EpochFrame, voters=None,
+               own_sigma: Optional[Mapping[str, float]] = None) -> Optional[Tuple[str, Estimate]]:
         """``(provider, estimate)`` chosen for ``quantity`` this epoch, or ``None``.
 
-        ``voters``: the providers whose σ can be trusted to vote (default: all)."""
+        ``voters``: the providers whose σ can be trusted to vote (default: all).
+        ``own_sigma``: per provider the part of its σ that is its own, the rest being
+        common to all providers listed (:func:`_common_error_mean`)."""
         now, order = frame.time_s, self.orders[quantity]
         # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
         # candidate and quantity
@@ -129,7 +132,7 @@ class ProviderSelector:
             members = self._independent(valid)
             if self.blend_checked_only:
                 members = _checked(members, voters)
-            chosen, estimate = self._blend(quantity, members, current)
+            chosen, estimate = self._blend(quantity, members, current, own_sigma)
         else:
             chosen = self._by_order(quantity, valid, current, now)
             estimate = valid.get(chosen)
@@ -224,7 +227,8 @@ class ProviderSelector:
     def _announce(frame: EpochFrame, message: str) -> None:
         frame.diagnostics.setdefault("frontend_switches", []).append(message)
 
-    def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str]):
+    def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
+               own_sigma: Optional[Mapping[str, float]] = None):
         """Inverse-variance mean of the providers that agree with the base provider
         (``blend_base``: "order" = the first valid one in the configured order,
         "sigma" = the one with the lowest σ).
@@ -243,7 +247,11 @@ class ProviderSelector:
         k = self.vote_k or 3.0
         members = [(n, e) for n, e in valid.items()
                    if e.sigma > 0.0 and (n == base_name or agree(base, e, k, angle))]
-        w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
+        common_var = 0.0
+        if len(members) > 1 and own_sigma and all(own_sigma.get(n, 0.0) > 0.0 for n, _ in members):
+            w, common_var = _common_error_weights(members, own_sigma)
+        else:
+            w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
         # deviations from the base value (wrapped), so 359° and 1° average to 0°
         dev = {n: wrap_pi(e.value - base.value) if angle else e.value - base.value
                for n, e in members}
@@ -254,7 +262,22 @@ class ProviderSelector:
         label = max(w, key=w.__getitem__)
         if current in w and w[current] >= 0.5 * w[label]:
             label = current
-        return label, Estimate(mean, 1.0 / math.sqrt(total))
+        return label, Estimate(mean, math.sqrt(common_var + 1.0 / total))
+
+
+def _common_error_weights(members, own_sigma: Mapping[str, float]):
+    """Weights and common variance when every member's error is e_i = c + u_i, with c
+    common to all of them and u_i its own (σ_i² = σ_c² + σ_ui²).
+
+    The minimum-variance mean of such estimates weights them by 1/σ_ui² alone (c cannot
+    be averaged out) and keeps σ_c² in its variance: var = σ_c² + 1/Σ(1/σ_ui²). σ_c² is
+    taken as the smallest σ_i² − σ_ui² among the members (≥ 0). Used for the two
+    headings built from the same GNSS velocity (EKF with the circle wind, §2.7): their
+    own parts are their wind errors, the sideslip, gusts and GNSS velocity error are
+    shared (after the AHRS loss on the real logs their errors correlate 0.2-0.87)."""
+    own = {n: max(min(own_sigma[n], e.sigma), 1e-9) for n, e in members}
+    common_var = max(min(e.sigma * e.sigma - own[n] * own[n] for n, e in members), 0.0)
+    return {n: 1.0 / (own[n] * own[n]) for n in own}, common_var
 
 
 def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
