@@ -26,6 +26,9 @@ as is while it is the first valid provider: the inverse-variance mean assumes
 independent errors, and the analytical roll/pitch models' errors are slow, shared
 (the coordinated-turn assumption of §2.3/§2.4) and partly the EKF's own GNSS
 information, so blending them into the EKF measured worse (docs/estimators.md).
+A provider whose σ has not been checked against the AHRS stays out of a blend while a
+checked one is valid (``blend_checked_only``); members whose errors share a common part
+are weighed by their own parts alone (``own_sigma``, :func:`_common_error_weights`).
 """
 
 from __future__ import annotations
