@@ -26,6 +26,9 @@ as is while it is the first valid provider: the inverse-variance mean assumes
 independent errors, and the analytical roll/pitch models' errors are slow, shared
 (the coordinated-turn assumption of §2.3/§2.4) and partly the EKF's own GNSS
 information, so blending them into the EKF measured worse (docs/estimators.md).
+A provider whose σ has not been checked against the AHRS stays out of a blend while a
+checked one is valid (``blend_checked_only``); members whose errors share a common part
+are weighed by their own parts alone (``own_sigma``, :func:`_common_error_weights`).
 """
 
 from __future__ import annotations
@@ -64,7 +67,8 @@ class ProviderSelector:
                  sensors_of: Mapping[str, Tuple[str, ...]], switch_up_hold_s: float,
                  vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
                  blend: bool = False, blend_base: str = "sigma",
-                 blend_systems: Sequence[str] = None, correlated: Sequence[str] = ()):
+                 blend_systems: Sequence[str] = None, correlated: Sequence[str] = (),
+                 blend_checked_only: bool = False):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -86,6 +90,8 @@ class ProviderSelector:
         self.blend_systems = None if blend_systems is None else tuple(blend_systems)
         #: providers left out of a blend while a system (the EKF) is valid
         self.correlated = frozenset(correlated)
+        #: blend only providers whose σ has been checked (``voters``) while one is valid
+        self.blend_checked_only = blend_checked_only
         #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
         self._disagree_since: Dict[str, float] = {}
         self._agree_since: Dict[str, float] = {}
@@ -95,10 +101,13 @@ class ProviderSelector:
         self._out_origin: Dict[str, str] = {}
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
-               frame: EpochFrame, voters=None) -> Optional[Tuple[str, Estimate]]:
+               frame: EpochFrame, voters=None,
+               own_sigma: Optional[Mapping[str, float]] = None) -> Optional[Tuple[str, Estimate]]:
         """``(provider, estimate)`` chosen for ``quantity`` this epoch, or ``None``.
 
-        ``voters``: the providers whose σ can be trusted to vote (default: all)."""
+        ``voters``: the providers whose σ can be trusted to vote (default: all).
+        ``own_sigma``: per provider the part of its σ that is its own, the rest being
+        common to all providers listed (:func:`_common_error_mean`)."""
         now, order = frame.time_s, self.orders[quantity]
         # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
         # candidate and quantity
@@ -123,7 +132,10 @@ class ProviderSelector:
         current = self.current[quantity]
         first = next((n for n in order if n in valid), None)
         if self.blend and first is not None and not self._passed_through(quantity, first):
-            chosen, estimate = self._blend(quantity, self._independent(valid), current)
+            members = self._independent(valid)
+            if self.blend_checked_only:
+                members = _checked(members, voters)
+            chosen, estimate = self._blend(quantity, members, current, own_sigma)
         else:
             chosen = self._by_order(quantity, valid, current, now)
             estimate = valid.get(chosen)
@@ -218,7 +230,8 @@ class ProviderSelector:
     def _announce(frame: EpochFrame, message: str) -> None:
         frame.diagnostics.setdefault("frontend_switches", []).append(message)
 
-    def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str]):
+    def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
+               own_sigma: Optional[Mapping[str, float]] = None):
         """Inverse-variance mean of the providers that agree with the base provider
         (``blend_base``: "order" = the first valid one in the configured order,
         "sigma" = the one with the lowest σ).
@@ -237,7 +250,11 @@ class ProviderSelector:
         k = self.vote_k or 3.0
         members = [(n, e) for n, e in valid.items()
                    if e.sigma > 0.0 and (n == base_name or agree(base, e, k, angle))]
-        w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
+        common_var = 0.0
+        if len(members) > 1 and own_sigma and all(own_sigma.get(n, 0.0) > 0.0 for n, _ in members):
+            w, common_var = _common_error_weights(members, own_sigma)
+        else:
+            w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
         # deviations from the base value (wrapped), so 359° and 1° average to 0°
         dev = {n: wrap_pi(e.value - base.value) if angle else e.value - base.value
                for n, e in members}
@@ -248,7 +265,36 @@ class ProviderSelector:
         label = max(w, key=w.__getitem__)
         if current in w and w[current] >= 0.5 * w[label]:
             label = current
-        return label, Estimate(mean, 1.0 / math.sqrt(total))
+        return label, Estimate(mean, math.sqrt(common_var + 1.0 / total))
+
+
+def _common_error_weights(members, own_sigma: Mapping[str, float]):
+    """Weights and common variance when every member's error is e_i = c + u_i, with c
+    common to all of them and u_i its own (σ_i² = σ_c² + σ_ui²).
+
+    The minimum-variance mean of such estimates weights them by 1/σ_ui² alone (c cannot
+    be averaged out) and keeps σ_c² in its variance: var = σ_c² + 1/Σ(1/σ_ui²). σ_c² is
+    taken as the smallest σ_i² − σ_ui² among the members (≥ 0). Used for the two
+    headings built from the same GNSS velocity (EKF with the circle wind, §2.7): their
+    own parts are their wind errors, the sideslip, gusts and GNSS velocity error are
+    shared (after the AHRS loss on the real logs their errors correlate 0.2-0.87)."""
+    own = {n: max(min(own_sigma[n], e.sigma), 1e-9) for n, e in members}
+    common_var = max(min(e.sigma * e.sigma - own[n] * own[n] for n, e in members), 0.0)
+    return {n: 1.0 / (own[n] * own[n]) for n in own}, common_var
+
+
+def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
+    """``valid`` without the providers whose σ has not been checked (``checked``: the
+    voters; None = all checked), unless none of them is checked.
+
+    The inverse-variance weight is only as good as the σ: a σ never compared with the
+    trusted AHRS (learned for less than ``sigma_cal_min_learn_s``, e.g. a wind solved
+    just before the loss) is the model's claim, optimistic on the real 2.5 Hz logs, and
+    must not outweigh a checked one — the rule voting already follows."""
+    if checked is None:
+        return valid
+    kept = {n: e for n, e in valid.items() if n in checked}
+    return kept or valid
 
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
