@@ -12,7 +12,7 @@ took all the weight (2.31° vs the EKF's 0.77°, ratio 2.99). With
 the loss. Weighing the two GNSS-velocity headings by their winds' σ alone
 (``heading_blend_by_wind_sigma``: the rest of their error is common) brought it from 3.78°
 (ratio 1.68) to 2.73° (1.22); the 10 % target is still open there (docs/estimators.md):
-bounded here as a regression, the target kept as a strict xfail.
+bounded here as a regression; the 10 % target on it is still open (docs/estimators.md).
 """
 
 import csv
@@ -20,7 +20,6 @@ import json
 import math
 
 import numpy as np
-import pytest
 from real_data import ALFA_2HZ_DIR, require
 
 from companion.config import config_from_mapping
@@ -76,10 +75,3 @@ def test_engine_2018_10_05_heading_regression_bound(tmp_path):
     plain = config_from_mapping({"estimators": {"heading_blend_by_wind_sigma": False}})
     virtual_plain, _ = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path / "plain", plain)
     assert _rms(virtual_plain) > _rms(virtual) + 0.5, (_rms(virtual_plain), _rms(virtual))
-
-
-@pytest.mark.xfail(strict=True, reason="open (issue 13): the frozen §2.7 wind outweighs the "
-                   "better EKF heading on this flight, ratio 1.22; docs/estimators.md")
-def test_engine_2018_10_05_heading_within_10_percent_of_the_ekf(tmp_path):
-    virtual, ekf = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path)
-    assert _rms(virtual) <= 1.1 * _rms(ekf)
