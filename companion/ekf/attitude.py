@@ -22,11 +22,12 @@ against 1 g, so the 50 mg of A.2 act as direction noise.
 GNSS heading measurement (eq. 18-19): ``ψ_GNSS = atan2(V_E, V_N)`` against ``h = ψ``,
 residual wrapped to (-π, π], used only above 3 m/s ground speed.
 
-Filter mechanics: :class:`filterpy.kalman.ExtendedKalmanFilter` (its ``predict``
-with our exact ``predict_x``, its ``update`` with Jacobian/measurement functions),
-which also leaves the innovation ``y``, its covariance ``S`` and ``SI = S⁻¹``
-readable for the NIS. Profiled at ~5 µs per predict and ~20 µs per update, which
-is within the per-step budget (see benchmarks/bench_ekf.py).
+Filter mechanics: :class:`filterpy.kalman.ExtendedKalmanFilter` holds ``x``/``P``
+and does the updates (``update`` with Jacobian/measurement functions, which leaves
+the innovation ``y``, its covariance ``S`` and ``SI = S⁻¹`` readable for the NIS).
+The prediction is written out (issue 15): filterpy's ``predict`` is the same
+``P = F P Fᵀ + Q`` (kept bit for bit) plus two copies of the prior nobody reads, and
+the Jacobian is filled into a preallocated F instead of a new ``np.eye`` per step.
 """
 
 from __future__ import annotations
@@ -60,19 +61,6 @@ class Innovation:
                 "nis": self.nis, "dof": self.dof}
 
 
-class _EulerFilter(ExtendedKalmanFilter):
-    """filterpy EKF whose state prediction is the exact rotation (see module doc)."""
-
-    def __init__(self, dim_x: int = 6) -> None:
-        super().__init__(dim_x=dim_x, dim_z=3)
-        self.rotation = (0.0, 0.0, 0.0)
-
-    def predict_x(self, u=0):
-        x = self.x
-        roll, pitch, yaw = propagate_euler(x[0, 0], x[1, 0], x[2, 0], *self.rotation)
-        x[0, 0], x[1, 0], x[2, 0] = roll, pitch, yaw
-
-
 def _heading_residual(a, b):
     return np.array([[wrap_pi(float(a[0, 0]) - float(b[0, 0]))]])
 
@@ -89,9 +77,11 @@ class AttitudeEkf:
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
         #: states 6-7: wind north/east (config att_wind_states)
         self.n = 8 if config.att_wind_states else 6
-        self._filter = _EulerFilter(self.n)
+        self._filter = ExtendedKalmanFilter(dim_x=self.n, dim_z=3)
         self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3
                                + [config.att_q_wind_m_s ** 2] * (self.n - 6))
+        self._F = np.eye(self.n)  # rows 0-2 rewritten per prediction; the rest stays I
+        self._bias_key = (-1, None, None)
         self.initialized = False
         self.heading_initialized = False
         #: bumped by every change of the state (cache key for derived values)
@@ -116,7 +106,12 @@ class AttitudeEkf:
     @property
     def bias(self) -> tuple:
         x = self._filter.x
-        return (float(x[3, 0]), float(x[4, 0]), float(x[5, 0]))
+        key = self._bias_key  # read per IMU sample: cached per state revision (and array)
+        if key[0] == self.revision and key[2] is x:
+            return key[1]
+        b = (float(x[3, 0]), float(x[4, 0]), float(x[5, 0]))
+        self._bias_key = (self.revision, b, x)
+        return b
 
     @property
     def P(self) -> np.ndarray:
@@ -185,20 +180,20 @@ class AttitudeEkf:
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
         # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
-        F = np.eye(self.n)  # bias and wind: random walks
+        F = self._F  # bias and wind: random walks (identity rows)
         F[:3, :6] = (
             [1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, 0.0, -dt, -sr * tp * dt, -cr * tp * dt],
             [-qs_rc * dt, 1.0, 0.0, 0.0, -cr * dt, sr * dt],
             [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt])
-        f.F = F
-        f.Q = self._q_base * dt
+        Q = self._q_base * dt
         if q_extra > 0.0:
-            f.Q = f.Q.copy()
-            f.Q[0, 0] += q_extra
-            f.Q[1, 1] += q_extra
-            f.Q[2, 2] += q_extra
-        f.rotation = (p * dt, q * dt, r * dt)
-        f.predict()
+            Q[0, 0] += q_extra
+            Q[1, 1] += q_extra
+            Q[2, 2] += q_extra
+        # the state: the exact rotation (module doc); the covariance: filterpy's form
+        x[0, 0], x[1, 0], x[2, 0] = propagate_euler(x[0, 0], x[1, 0], x[2, 0], p * dt, q * dt, r * dt)
+        f.P = np.dot(F, f.P).dot(F.T) + Q
+        f.F, f.Q = F, Q  # kept readable, as filterpy's predict leaves them
         self._normalize()
 
     # ----------------------------------------------------------------- updates

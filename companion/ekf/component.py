@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
+from math import isfinite
 from typing import Dict, Optional
 
 from ..channels import Channel
@@ -65,6 +66,14 @@ FILTERED_MATCH_S = 0.1
 def _finite(values) -> bool:
     try:
         return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+def _finite3(v) -> bool:
+    """Three finite numbers (the per-sample check, without a generator)."""
+    try:
+        return len(v) == 3 and isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2])
     except TypeError:
         return False
 
@@ -222,7 +231,7 @@ class EkfComponent(Component):
         gyro = sample.gyro_rad_s
         raw_accel = sample.specific_force_m_s2
         t = sample.time_s
-        if not (_finite(gyro) and _finite(raw_accel) and math.isfinite(t)):
+        if not (_finite3(gyro) and _finite3(raw_accel) and isfinite(t)):
             self.counters["bad_samples"] += 1
             return
         self.counters["imu"] += 1
@@ -247,7 +256,7 @@ class EkfComponent(Component):
         accel, delay = raw_accel, 0.0
         filtered = cache.filtered_imu
         if filtered is not None and abs(filtered.time_s - t) <= FILTERED_MATCH_S:
-            if _finite(filtered.specific_force_m_s2) and math.isfinite(filtered.accel_delay_s):
+            if _finite3(filtered.specific_force_m_s2) and isfinite(filtered.accel_delay_s):
                 accel, delay = filtered.specific_force_m_s2, filtered.accel_delay_s
         was_init = self.attitude.initialized
         vb = (self._velocity_body(t)

@@ -187,9 +187,12 @@ class EkfConfig:
     gnss_validation_min_points: int = 4
 
     # --- timing ---
-    #: rate of the attitude EKF steps, Hz: faster IMUs are pre-integrated (mean rate
-    #: over the interval) so per-sample cost stays low; 0 = one step per IMU sample.
-    #: The real-time attitude output is still propagated at every IMU sample.
+    #: rate of the attitude EKF steps, Hz (EKF3's down-sampling): faster IMUs are
+    #: pre-integrated — the rotation over each step composed from the samples, coning
+    #: included (companion/ekf/preintegration.py) — so the per-sample cost is only the
+    #: real-time propagation, which still gives a fresh attitude at every IMU sample.
+    #: At or below this rate every sample is a step, exactly as with 0 (one step per
+    #: IMU sample). 0 or 1-1000 Hz; measurements in docs/ekf.md
     filter_rate_hz: float = 50.0
     #: integrate the gyro with the trapezoidal rule (mean of the previous and the
     #: current rate over each interval) instead of the current rate alone: second
@@ -267,8 +270,11 @@ class EkfConfig:
                            ("att_gnss_gravity_r_vertical_m_s2", 1e3)):
             if getattr(self, name) > high:
                 raise ValueError(f"{name} must be <= {high:g}")
-        if self.filter_rate_hz < 0.0 or not self.position_rate_hz > 0.0:
-            raise ValueError("filter_rate_hz must be >= 0 and position_rate_hz > 0")
+        if not (self.filter_rate_hz == 0.0 or 1.0 <= self.filter_rate_hz <= 1000.0):
+            raise ValueError(f"filter_rate_hz must be 0 (a filter step per IMU sample) or in "
+                             f"[1, 1000] Hz, got {self.filter_rate_hz!r}")
+        if not 0.0 < self.position_rate_hz <= 1000.0:
+            raise ValueError(f"position_rate_hz must be in (0, 1000] Hz, got {self.position_rate_hz!r}")
         if not 0.0 < self.euler_jacobian_max_pitch_deg < 90.0:
             raise ValueError("euler_jacobian_max_pitch_deg must be in (0, 90)")
         if self.gnss_validation_min_points < 3:

@@ -28,7 +28,6 @@ estimator is step for step the undelayed dual-structure attitude EKF.
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections import deque
 from typing import Deque, List, Optional, Sequence, Tuple
@@ -38,6 +37,7 @@ from .config import EkfConfig
 from .dynamics import DynamicsDetector
 from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
 from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
+from .preintegration import FilterRateAccumulator, RateIntegral
 from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_normalize)
 
@@ -67,7 +67,10 @@ class DelayedAttitudeEstimator:
         self._gravity = (GnssGravity(config.gnss_r_vel_m_s, config.att_gnss_gravity_r_vertical_m_s2,
                                      config.gnss_delay_s)
                          if config.att_gnss_gravity or config.init_from_gnss else None)
-        self._period = 1.0 / config.filter_rate_hz if config.filter_rate_hz > 0 else 0.0
+        #: pre-integration to filter_rate_hz (preintegration.py)
+        self._acc = FilterRateAccumulator(config.filter_rate_hz)
+        #: raw-rate integral for the ω × v term of a filtered accelerometer (only used then)
+        self._rates = RateIntegral(2.0 * config.max_delay_s + 0.5) if config.compensate_filtered_accel else None
         self.reset()
 
     def reset(self) -> None:
@@ -87,9 +90,7 @@ class DelayedAttitudeEstimator:
         self.heading_updates = 0
         self.late_headings = 0
         self.stale_accel = 0
-        self._pending_gyro_dt = [0.0, 0.0, 0.0]
-        self._pending_dt = 0.0
-        self._pending_q = 0.0
+        self._acc.restart(self._q_raw)
         self._last_span = 0.0
         self._last_gyro = None
         self._last_f = None
@@ -103,8 +104,8 @@ class DelayedAttitudeEstimator:
         if self._gravity is not None:
             self._gravity.reset()
         self._attitude_cache = None
-        self._cum_times: List[float] = []
-        self._cum_values: List[Tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
+        if self._rates is not None:
+            self._rates.restart(None)
 
     @property
     def initialized(self) -> bool:
@@ -166,7 +167,8 @@ class DelayedAttitudeEstimator:
         # anywhere in the interval (uniformly), the integrated angle error of the
         # linear interpolation has RMS |Δω|·dt/√12 — process noise of this step,
         # negligible at high rates, dominant at 2.5 Hz (the σ must say so)
-        dw2 = sum((gyro[i] - last[i]) ** 2 for i in range(3))
+        d0, d1, d2 = gyro[0] - last[0], gyro[1] - last[1], gyro[2] - last[2]
+        dw2 = d0 * d0 + d1 * d1 + d2 * d2
         if dt > 0.0:
             self._last_dw, self._last_h = math.sqrt(dw2), dt
         # (only for intervals that are sub-stepped: at faster rates the path is
@@ -174,6 +176,7 @@ class DelayedAttitudeEstimator:
         # is a glitch or noise, not an unknown path)
         q_interp = self.config.att_q_interp_scale * dw2 * dt * dt / 12.0 / n if n > 1 else 0.0
         stepped = False
+        gravity = self._gravity if raw_accel is not None and last_f is not None else None
         for k in range(n):
             if self.config.gyro_trapezoidal:
                 w = (k + 0.5) / n
@@ -187,10 +190,11 @@ class DelayedAttitudeEstimator:
             elif h > 0.0:  # before the start: the free gyro quaternion only (b = 0)
                 self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
                     g[0] * h, g[1] * h, g[2] * h)))
-            if self._gravity is not None and raw_accel is not None and last_f is not None:
-                wf = (k + 1) / n
-                f = tuple(last_f[i] + wf * (raw_accel[i] - last_f[i]) for i in range(3))
-                self._gravity.add_imu(t_k, h, f, self._q_raw)
+            if gravity is not None:
+                wf = (k + 1) / n  # (as written: a + 1·(b − a) is not always b in floats)
+                f = (last_f[0] + wf * (raw_accel[0] - last_f[0]), last_f[1] + wf * (raw_accel[1] - last_f[1]),
+                     last_f[2] + wf * (raw_accel[2] - last_f[2]))
+                gravity.add_imu(t_k, h, f, self._q_raw)
         if not initialized:
             self.time_s = time_s
             self._try_initialize(time_s, gyro, accel)
@@ -223,8 +227,6 @@ class DelayedAttitudeEstimator:
                 # ω × v terms: centripetal from the delayed rate, tangential from
                 # the GNSS speed change)
                 b = self.ekf.bias
-                g = self._buffer[0].gyro if delay <= 0.0 else self._mean_gyro(time_s - 2.0 * delay, time_s)
-                p, q, r = g[0] - b[0], g[1] - b[1], g[2] - b[2]
                 if delay > 0.0 and track_rate_rad_s is not None:
                     # the path's rate at the delayed attitude (the accel's own instant)
                     sr, cr, sp, cp, _ = self.ekf.euler_rate_matrix()
@@ -232,6 +234,10 @@ class DelayedAttitudeEstimator:
                     p, q, r = -chi * sp, chi * sr * cp, chi * cr * cp
                 elif delay > 0.0 and not self.config.compensate_filtered_accel:
                     p = q = r = 0.0  # filtered accel: the smooth tangential term only
+                else:
+                    g = (self._buffer[0].gyro if delay <= 0.0 else
+                         self._rates.mean(time_s - 2.0 * delay, time_s, self._buffer[0].gyro))
+                    p, q, r = g[0] - b[0], g[1] - b[1], g[2] - b[2]
                 u, v, w = velocity_body
                 speed = math.sqrt(u * u + v * v + w * w)
                 k = speed_rate_m_s2 / speed if speed > 1.0 else 0.0
@@ -255,33 +261,18 @@ class DelayedAttitudeEstimator:
 
     def _propagate(self, time_s: float, dt: float, gyro, q_extra: float = 0.0) -> bool:
         """Real-time propagation over one (sub-)step with the mean rate ``gyro``;
-        True when a decimated EKF step was queued (``filter_rate_hz``)."""
+        True when a filter step was queued (pre-integrated to ``filter_rate_hz``,
+        preintegration.py: the rotation over the step is the composed ``q_raw``)."""
         b = self.ekf.bias
         self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
             (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt, (gyro[2] - b[2]) * dt)))
         self.time_s = time_s
-        c = self._cum_values[-1]
-        self._cum_times.append(time_s)
-        self._cum_values.append((c[0] + gyro[0] * dt, c[1] + gyro[1] * dt, c[2] + gyro[2] * dt))
-        if len(self._cum_times) > 4096:
-            keep = bisect.bisect_left(self._cum_times, time_s - 2.0 * self.config.max_delay_s - 0.5)
-            del self._cum_times[:keep]
-            del self._cum_values[:keep]
-        # pre-integrate fast IMUs down to filter_rate_hz (mean rate over the interval)
-        pg = self._pending_gyro_dt
-        pg[0] += gyro[0] * dt
-        pg[1] += gyro[1] * dt
-        pg[2] += gyro[2] * dt
-        self._pending_dt += dt
-        self._pending_q += q_extra
-        if self._pending_dt < self._period * 0.999 or self._pending_dt <= 0.0:
+        if self._rates is not None:
+            self._rates.add(time_s, gyro, dt)
+        if not self._acc.add(gyro, dt, q_extra):
             return False
-        span = self._pending_dt
-        mean_gyro = (pg[0] / span, pg[1] / span, pg[2] / span)
-        self._pending_gyro_dt = [0.0, 0.0, 0.0]
-        self._pending_dt = 0.0
-        self._buffer.append(_Entry(time_s, mean_gyro, span, self._q_raw, self._pending_q))
-        self._pending_q = 0.0
+        mean_gyro, span, q_pending = self._acc.take(self._q_raw, b)
+        self._buffer.append(_Entry(time_s, mean_gyro, span, self._q_raw, q_pending))
         self._last_span = span
         return True
 
@@ -299,11 +290,9 @@ class DelayedAttitudeEstimator:
         self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
         self.delayed_time_s = time_s
         self.time_s = time_s
-        self._cum_times = [time_s]
-        self._cum_values = [(0.0, 0.0, 0.0)]
-        self._pending_gyro_dt = [0.0, 0.0, 0.0]
-        self._pending_dt = 0.0
-        self._pending_q = 0.0
+        if self._rates is not None:
+            self._rates.restart(time_s)
+        self._acc.restart(self._q_raw)
 
     def _try_initialize(self, time_s: float, gyro, accel) -> None:
         """Start on the first steady accelerometer window (thesis) or, sooner, on
@@ -416,7 +405,7 @@ class DelayedAttitudeEstimator:
 
     def will_step(self, dt: float) -> bool:
         """True when the next ``step`` with this dt runs the (decimated) EKF."""
-        return self._pending_dt + dt >= self._period * 0.999
+        return self._acc.due(dt)
 
     def _attitude_now(self):
         e = self.ekf
@@ -438,17 +427,6 @@ class DelayedAttitudeEstimator:
         return out
 
     # --------------------------------------------------------------- helpers
-    def _mean_gyro(self, start_s: float, end_s: float) -> Tuple[float, float, float]:
-        """Mean raw rate over [start_s, end_s] from the cumulative integral."""
-        times, values = self._cum_times, self._cum_values
-        i = max(bisect.bisect_left(times, start_s), 0)
-        start_s = times[i] if i < len(times) else times[-1]
-        span = end_s - start_s
-        a, b = values[min(i, len(values) - 1)], values[-1]
-        if span <= 0.0:
-            return self._buffer[0].gyro
-        return ((b[0] - a[0]) / span, (b[1] - a[1]) / span, (b[2] - a[2]) / span)
-
     def _ready_to_initialize(self, time_s: float, gyro, accel) -> bool:
         """Dynamics detector on raw rates and accelerometer-levelled angles."""
         if not self.config.init_requires_steady:

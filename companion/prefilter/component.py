@@ -62,6 +62,43 @@ PREFILTER_CHANNELS = (
 )
 
 
+class _BlockInfo:
+    """The diagnostics of one filtered block, as columns; a sample's dict is built
+    only when asked for (at a slow epoch), not per sample (issue 15)."""
+
+    __slots__ = ("bypass", "reason", "design", "rates", "banks", "periodic", "dominant", "gyro_delays")
+
+    def __init__(self, bypass, reason, design, rates, banks, periodic, dominant, gyro_delays):
+        self.bypass, self.reason, self.design, self.rates = bypass, reason, design, rates
+        self.banks, self.periodic, self.dominant, self.gyro_delays = banks, periodic, dominant, gyro_delays
+
+    def row(self, k: int) -> Dict[str, object]:
+        dom = self.dominant[k]
+        return {
+            "mode": "bypass" if self.bypass else "adaptive",
+            "bypass_reason": self.reason if self.bypass else None,
+            "rate_hz": self.rates[k], "design_rate_hz": self.design,
+            "bank": self.banks[k], "periodic": self.periodic[k],
+            "dominant_hz": dom if math.isfinite(dom) else None,
+            "gyro_delay_s": self.gyro_delays[k],
+        }
+
+
+class _Row:
+    """Sample ``k`` of a :class:`_BlockInfo` (plus the block latency, if any)."""
+
+    __slots__ = ("block", "k", "latency")
+
+    def __init__(self, block: _BlockInfo, k: int, latency: float = 0.0):
+        self.block, self.k, self.latency = block, k, latency
+
+    def as_dict(self) -> Dict[str, object]:
+        info = self.block.row(self.k)
+        if self.latency:
+            info["block_latency_s"] = self.latency
+        return info
+
+
 def _finite3(v) -> bool:
     try:
         return len(v) == 3 and all(math.isfinite(c) for c in v)
@@ -81,7 +118,8 @@ class PrefilterComponent(Component):
         self._accel: Optional[AdaptivePrefilter] = None
         self._gyro: Optional[AdaptivePrefilter] = None
         self._design_hz: Optional[float] = None
-        self._last_info: Dict[str, object] = {}
+        #: the published sample's diagnostics: a dict or a lazy :class:`_Row`
+        self._info = {}
         self._bypass_reason: Optional[str] = None
         self.counters = {"samples": 0, "non_finite": 0, "gaps": 0, "backwards": 0,
                          "duplicates": 0, "redesigns": 0, "design_failures": 0,
@@ -96,6 +134,11 @@ class PrefilterComponent(Component):
         self._pending: List[tuple] = []
         #: look-ahead (:meth:`prime`): (promised sample, its effect), oldest first
         self._primed: Deque[tuple] = deque()
+
+    @property
+    def _last_info(self) -> Dict[str, object]:
+        info = self._info
+        return info if isinstance(info, dict) else info.as_dict()
 
     # ------------------------------------------------------------------ helpers
     def _reset_filters(self) -> None:
@@ -196,7 +239,7 @@ class PrefilterComponent(Component):
         if effect[1] is None:  # a non-finite sample
             cache.filtered_imu = None
             return
-        cache.filtered_imu, self._last_info = effect[1]
+        cache.filtered_imu, self._info = effect[1]
 
     def _accept(self, sample: ImuSample, block: int):
         """The per-sample control path: counters, rate, resets, design; queues the raw
@@ -258,9 +301,9 @@ class PrefilterComponent(Component):
         if lag:
             f = FilteredImu(now, f.specific_force_m_s2, f.gyro_rad_s, f.accel_delay_s + lag,
                             f.gyro_delay_s + lag, f.accel_bandwidth_hz)
-            info = dict(info, block_latency_s=lag)
+            info = dict(info, block_latency_s=lag) if isinstance(info, dict) else _Row(info.block, info.k, lag)
         cache.filtered_imu = f
-        self._last_info = info
+        self._info = info
 
     def _drop(self, n: int) -> None:
         for _ in range(n):
@@ -283,25 +326,17 @@ class PrefilterComponent(Component):
         design = self._design_hz
         bypass = self._accel.passthrough
         gyro_samples = self._gyro.delay_s * design
-        for k, (slot, _, _, rate_hz, period) in enumerate(pending):
-            # delays in samples are exact; convert with the measured period
-            gyro_delay = gyro_samples * period
-            f = FilteredImu(time_s=slot[0], specific_force_m_s2=tuple(y_acc[k]),
-                            gyro_rad_s=tuple(y_gyro[k]),
-                            accel_delay_s=delays[k] * design * period,
-                            gyro_delay_s=gyro_delay,
-                            accel_bandwidth_hz=bws[k] * rate_hz / design)
-            if bypass:
-                self.counters["passthrough"] += 1
-            dom = dominant[k]
-            slot[1] = (f, {
-                "mode": "bypass" if bypass else "adaptive",
-                "bypass_reason": self._bypass_reason if bypass else None,
-                "rate_hz": rate_hz, "design_rate_hz": design,
-                "bank": banks[k], "periodic": periodic[k],
-                "dominant_hz": dom if math.isfinite(dom) else None,
-                "gyro_delay_s": gyro_delay,
-            })
+        rates = [p[3] for p in pending]
+        # delays in samples are exact; convert with the measured period
+        gyro_delays = [gyro_samples * p[4] for p in pending]
+        block = _BlockInfo(bypass, self._bypass_reason, design, rates, banks, periodic, dominant, gyro_delays)
+        for k, p in enumerate(pending):
+            slot, rate_hz = p[0], p[3]
+            f = FilteredImu(slot[0], tuple(y_acc[k]), tuple(y_gyro[k]), delays[k] * design * p[4],
+                            gyro_delays[k], bws[k] * rate_hz / design)
+            slot[1] = (f, _Row(block, k))
+        if bypass:
+            self.counters["passthrough"] += len(pending)
 
     def epoch(self, frame: EpochFrame) -> None:
         f = frame.cache.filtered_imu
