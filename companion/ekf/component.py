@@ -272,10 +272,13 @@ class EkfComponent(Component):
             return
         # pre-integrate to position_rate_hz: mean specific force and corrected rate
         b = self.attitude.bias
-        acc = self._pos_acc
-        for i in range(3):
-            acc[i] += raw_accel[i] * dt
-            acc[3 + i] += (gyro[i] - b[i]) * dt
+        acc = self._pos_acc  # (unrolled: this runs at every IMU sample)
+        acc[0] += raw_accel[0] * dt
+        acc[1] += raw_accel[1] * dt
+        acc[2] += raw_accel[2] * dt
+        acc[3] += (gyro[0] - b[0]) * dt
+        acc[4] += (gyro[1] - b[1]) * dt
+        acc[5] += (gyro[2] - b[2]) * dt
         self._pos_dt += dt
         if self._pos_dt < 0.999 / self.config.position_rate_hz:
             return

@@ -177,6 +177,17 @@ class DelayedAttitudeEstimator:
         q_interp = self.config.att_q_interp_scale * dw2 * dt * dt / 12.0 / n if n > 1 else 0.0
         stepped = False
         gravity = self._gravity if raw_accel is not None and last_f is not None else None
+        if n == 1 and initialized and self.config.gyro_trapezoidal:
+            # the common case at IMU rates above 20 Hz, written out (the loop below
+            # with k = 0, n = 1: the same arithmetic)
+            g = (last[0] + 0.5 * (gyro[0] - last[0]), last[1] + 0.5 * (gyro[1] - last[1]),
+                 last[2] + 0.5 * (gyro[2] - last[2]))
+            stepped = self._propagate(time_s, dt, g, q_interp)
+            if gravity is not None:
+                gravity.add_imu(time_s, dt, (last_f[0] + 1.0 * (raw_accel[0] - last_f[0]),
+                                             last_f[1] + 1.0 * (raw_accel[1] - last_f[1]),
+                                             last_f[2] + 1.0 * (raw_accel[2] - last_f[2])), self._q_raw)
+            n = 0  # done
         for k in range(n):
             if self.config.gyro_trapezoidal:
                 w = (k + 0.5) / n
