@@ -75,6 +75,7 @@ class CircleWind:
         self.x = np.zeros(3)
         # wind 10 m/s, c from an unknown air speed: effectively uninformative
         self.P = np.diag([100.0, 100.0, 1e6])
+        self._sigma = None
         self.time_s: Optional[float] = None
         self._speed = 0.0
         self.updates = 0
@@ -106,6 +107,7 @@ class CircleWind:
             # 15 m/s along-track wind, c < 0) that one turn cannot undo
             self.x = np.array([0.0, 0.0, speed * speed])
             self.P[2, 2] = (2.0 * speed * self.PRIOR_AIRSPEED_M_S) ** 2
+            self._sigma = None
         h = np.array([vel_n / speed, vel_e / speed, 0.5 / speed])  # eq. (1) / 2‖v‖
         y = 0.5 * speed - float(h @ self.x)
         ph = self.P @ h
@@ -149,7 +151,12 @@ class CircleWind:
     @property
     def sigma_m_s(self) -> float:
         """1-σ of the wind along its worst-known axis."""
-        return math.sqrt(max(float(np.max(np.linalg.eigvalsh(self.P[:2, :2]))), 0.0))
+        cached = self._sigma  # asked for at every epoch; P is replaced (never edited) when it changes
+        if cached is not None and cached[0] is self.P:
+            return cached[1]
+        sigma = math.sqrt(max(float(np.max(np.linalg.eigvalsh(self.P[:2, :2]))), 0.0))
+        self._sigma = (self.P, sigma)
+        return sigma
 
     @property
     def released(self) -> bool:
