@@ -93,17 +93,28 @@ class SensorCache:
         #: IAS -> TAS); written by the frontend, read by the EKF's wind states
         self.true_airspeed: Optional[Tuple[float, float]] = None
 
+    @staticmethod
+    def takes_over(primary_last_s: Optional[float], primary_count: int, time_s: float) -> bool:
+        """A new IMU instance's first sample at ``time_s`` becomes the primary: the
+        primary is the IMU whose first sample is the earliest in time, not the first
+        to arrive (samples are released on arrival): the choice of a time-ordered
+        stream, so it does not depend on the link's frame order. (Also run ahead of
+        :meth:`store` by the replay look-ahead, ``PrefilterComponent.prime``.)"""
+        return primary_last_s is not None and time_s < primary_last_s and primary_count == 1
+
+    @property
+    def primary_imu_samples(self) -> int:
+        """Samples of the primary IMU stored since it became the primary."""
+        return self._primary_samples
+
     def store(self, sample: Sample) -> None:
         if isinstance(sample, ImuSample):
             first = sample.instance not in self.imu_all
             self.imu_all[sample.instance] = sample
             if self.primary_imu_instance is None:
                 self.primary_imu_instance = sample.instance
-            elif (first and self.imu is not None and sample.time_s < self.imu.time_s
-                  and self._primary_samples == 1):
-                # The primary is the IMU whose first sample is the earliest in time, not
-                # the first to arrive (samples are released on arrival): the choice of a
-                # time-ordered stream, so it does not depend on the link's frame order.
+            elif first and self.takes_over(self.imu.time_s if self.imu is not None else None,
+                                           self._primary_samples, sample.time_s):
                 self.primary_imu_instance = sample.instance
                 self._primary_samples = 0
             if sample.instance == self.primary_imu_instance:

@@ -196,3 +196,28 @@ def test_replay_lookahead_gives_the_same_snapshots(flight):
             assert (v is None) == (w is None), k
             if v is not None:
                 assert w == pytest.approx(v, rel=1e-9, abs=1e-12), k
+
+
+def test_lookahead_follows_the_primary_imu_rule_of_the_cache(flight):
+    """Two IMUs, the second to arrive stamped earlier (the real 10 Hz log: RAW_IMU
+    first, SCALED_IMU2 the primary, as the cache decides): the look-ahead promises the
+    samples the per-sample path observes, so it never breaks (it did, and restarted
+    the pre-filter at the start of every such log)."""
+    samples, ref = flight
+    other = [ImuSample(s.time_s + 0.004, s.log_time_s, s.specific_force_m_s2, s.gyro_rad_s, 1, "RAW_IMU")
+             for s in samples]
+    mixed = [x for pair in zip(other, samples) for x in pair]  # instance 1 arrives first
+    pre, out = _primed_run(mixed, 50)
+    assert "lookahead_broken" not in pre.counters
+    plain, cache = PrefilterComponent(PrefilterConfig()), SensorCache()
+    expect = []
+    for s in mixed:
+        plain.observe(s, cache)
+        cache.store(s)
+        expect.append(cache.filtered_imu)
+    assert cache.primary_imu_instance == 0
+    assert pre.counters["samples"] == plain.counters["samples"] == len(samples)
+    for f, r in zip(out, expect):
+        assert (f is None) == (r is None)
+        if f is not None:
+            assert (f.time_s, f.accel_delay_s) == (r.time_s, r.accel_delay_s)

@@ -210,14 +210,26 @@ class PrefilterComponent(Component):
         starts afresh (as after a restart). Not with ``block_s`` > 0 or disabled."""
         if not self.config.enabled or self.config.block_s > 0.0:
             return
+        # the cache's primary-IMU rule (SensorCache.store), run ahead: a sample is
+        # observed when the primary *before* storing it is None or its instance
         primary = cache.primary_imu_instance
+        seen = set(cache.imu_all)
+        last_s = cache.imu.time_s if cache.imu is not None else None
+        count = cache.primary_imu_samples
         for s in samples:
             if not isinstance(s, ImuSample):
                 continue
-            if primary is None:
-                primary = s.instance  # the cache's rule: the first IMU is primary
-            if s.instance == primary:
+            if primary is None or s.instance == primary:
                 self._primed.append((s, self._accept(s, 1 << 30)))
+            first = s.instance not in seen
+            seen.add(s.instance)
+            if primary is None:
+                primary = s.instance
+            elif first and cache.takes_over(last_s, count, s.time_s):
+                primary, count = s.instance, 0
+            if s.instance == primary:
+                count += 1
+                last_s = s.time_s
         self._flush()
 
     def _observe_primed(self, sample: ImuSample, cache: SensorCache) -> None:
