@@ -87,11 +87,17 @@ class AttitudeEkf:
         self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
-        #: states 6-7: wind north/east (config att_wind_states)
-        self.n = 8 if config.att_wind_states else 6
+        #: states 6-7: wind north/east (config att_wind_states); else state 6: the
+        #: course's bias against the heading (crab angle, att_course_bias_state)
+        self.i_crab = 6 if config.att_course_bias_state and not config.att_wind_states else None
+        self.n = 8 if config.att_wind_states else (7 if self.i_crab else 6)
         self._filter = _EulerFilter(self.n)
-        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3
-                               + [config.att_q_wind_m_s ** 2] * (self.n - 6))
+        self._extra_q = ([config.att_q_wind_m_s ** 2] * 2 if config.att_wind_states
+                         else [math.radians(config.att_course_bias_q_deg) ** 2] * (self.n - 6))
+        self._extra_p0 = ([config.att_p0_wind_m_s ** 2] * 2 if config.att_wind_states
+                          else [math.radians(config.att_course_bias_p0_deg) ** 2] * (self.n - 6))
+        self._crab_per_turn = config.att_course_bias_per_turn ** 2
+        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3 + self._extra_q)
         self.initialized = False
         self.heading_initialized = False
         #: bumped by every change of the state (cache key for derived values)
@@ -146,7 +152,7 @@ class AttitudeEkf:
         p_angle = (cfg.att_p0_angle_deg * DEG) ** 2
         p_bias = (cfg.att_p0_bias_deg_s * DEG) ** 2
         self._filter.P = np.diag([p_angle, p_angle, math.pi ** 2, p_bias, p_bias, p_bias]
-                                 + [cfg.att_p0_wind_m_s ** 2] * (self.n - 6))
+                                 + self._extra_p0)
         self.initialized = True
         self.heading_initialized = False
         self.revision += 1
@@ -192,6 +198,11 @@ class AttitudeEkf:
             [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt])
         f.F = F
         f.Q = self._q_base * dt
+        if self.i_crab is not None:
+            # the crab angle changes with the heading (asin(w_⊥/V) turns with ψ):
+            # variance σ_k² per radian turned (config att_course_bias_per_turn)
+            f.Q = f.Q.copy()
+            f.Q[self.i_crab, self.i_crab] += self._crab_per_turn * abs(qs_rc * sec) * dt
         if q_extra > 0.0:
             f.Q = f.Q.copy()
             f.Q[0, 0] += q_extra
@@ -231,14 +242,14 @@ class AttitudeEkf:
         self.last_accel = self._innovation(time_s)
         return self.last_accel
 
-    @staticmethod
-    def _heading_h(x):
-        return np.array([[x[2, 0]]])
+    def _heading_h(self, x):
+        return np.array([[x[2, 0] + (x[self.i_crab, 0] if self.i_crab else 0.0)]])
 
-    @staticmethod
-    def _heading_H(x):
+    def _heading_H(self, x):
         H = np.zeros((1, x.shape[0]))
         H[0, 2] = 1.0
+        if self.i_crab:
+            H[0, self.i_crab] = 1.0
         return H
 
     def heading_usable(self) -> bool:
@@ -253,15 +264,24 @@ class AttitudeEkf:
             return None
         f = self._filter
         if not self.heading_initialized:
-            f.x[2, 0] = wrap_pi(heading)
+            f.x[2, 0] = wrap_pi(heading - (f.x[self.i_crab, 0] if self.i_crab else 0.0))
             P = f.P
             P[2, :] = 0.0
             P[:, 2] = 0.0
             P[2, 2] = self._r_heading[0, 0]
+            if self.i_crab is not None:  # ψ = course − c: c's uncertainty is ψ's too
+                c = self.i_crab
+                P[2, 2] += P[c, c]
+                P[2, c] = P[c, 2] = -P[c, c]
             self.heading_initialized = True
             self.revision += 1
             return None
-        if self.config.heading_aids_tilt:
+        if self.i_crab is not None:
+            x = f.x
+            y = np.array([[wrap_pi(heading - float(self._heading_h(x)[0, 0]))]])
+            self._masked_update(self._heading_H(x), y, self._r_heading,
+                                None if self.config.heading_aids_tilt else (2, 5, self.i_crab))
+        elif self.config.heading_aids_tilt:
             f.update(np.array([[heading]]), self._heading_H, self._heading_h,
                      R=self._r_heading, residual=_heading_residual)
         else:
@@ -330,6 +350,8 @@ class AttitudeEkf:
         if not self.config.att_gnss_gravity_aids_yaw:
             K[2, :] = 0.0  # ψ and b_gz stay with the heading measurement (Joseph form)
             K[5, :] = 0.0
+            if self.i_crab is not None:
+                K[self.i_crab, :] = 0.0
         f.x = f.x + K @ y
         I_KH = np.eye(self.n) - K @ H
         f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T
@@ -346,7 +368,7 @@ class AttitudeEkf:
                                   + [[0.0]] * (self.n - 6), dtype=float)
         p_bias = (cfg.att_p0_bias_deg_s * DEG) ** 2
         self._filter.P = np.diag([sigma_tilt ** 2, sigma_tilt ** 2, sigma_yaw ** 2, p_bias, p_bias, p_bias]
-                                 + [cfg.att_p0_wind_m_s ** 2] * (self.n - 6))
+                                 + self._extra_p0)
         self.initialized = True
         self.heading_initialized = True
         self.revision += 1

@@ -89,6 +89,15 @@ class EkfConfig:
     #: correlation time of that error (≈ one turn): the per-update variance is
     #: σ²·T/Δt, the information N = T/Δt updates of one shared error carry, s
     att_gnss_gravity_yaw_consider_time_s: float = 20.0
+    #: the course's bias against the heading (crab angle, eq. 18) as state 6 of the
+    #: attitude filter: the heading measurement is ψ + c (without wind states)
+    att_course_bias_state: bool = True
+    #: its initial 1-σ, deg, its random walk, deg/√s, and its change per turn: the
+    #: crab asin(w_⊥/V) turns with ψ, variance σ_k² per radian of heading change
+    #: (σ_k ≈ |w|/V: rad per √rad)
+    att_course_bias_p0_deg: float = 5.0
+    att_course_bias_q_deg: float = 0.05
+    att_course_bias_per_turn: float = 0.1
     #: GNSS velocity noise per axis when the fix reports no speed accuracy, m/s
     gnss_r_vel_m_s: float = 0.15
     #: where the receiver gives no vertical velocity (GPS_RAW_INT) Δv_D is taken as
