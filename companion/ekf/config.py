@@ -175,6 +175,21 @@ class EkfConfig:
     #: timestamp; positions are moved forward by v_GNSS·delay (ArduPilot's
     #: GPS_DELAY_MS plays this role, typically 0.2 s); 0 = take fixes as current
     gnss_delay_s: float = 0.0
+    #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement
+    #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
+    #: the gyro-frame specific force, attitude-free); until it is known, and for the
+    #: positions, gnss_delay_s is used. Off: gnss_delay_s throughout
+    gnss_lag_estimate: bool = True
+    #: candidate lags gnss_lag_min_s … gnss_lag_max_s in steps of gnss_lag_step_s, s
+    #: (negative: the velocity's stamp is earlier than the IMU's for the same instant)
+    gnss_lag_min_s: float = -0.2
+    gnss_lag_max_s: float = 0.4
+    gnss_lag_step_s: float = 0.05
+    #: forgetting time of the alignment residuals, s
+    gnss_lag_memory_s: float = 60.0
+    #: the residual's spread over the candidates (normalised, χ²-like) needed before
+    #: the estimate is used: straight steady flight does not show the lag
+    gnss_lag_min_information: float = 9.0
     #: a GNSS outage starts this long after the last accepted fix, s
     gnss_timeout_s: float = 1.0
     #: "perfect measurement" v_y = v_z = 0 during outages: noise (m/s) and rate (Hz)

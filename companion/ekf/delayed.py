@@ -64,8 +64,7 @@ class DelayedAttitudeEstimator:
         self.config = config
         self.ekf = AttitudeEkf(config)
         self.detector = DynamicsDetector(config)
-        self._gravity = (GnssGravity(config.gnss_r_vel_m_s, config.att_gnss_gravity_r_vertical_m_s2,
-                                     config.gnss_delay_s)
+        self._gravity = (GnssGravity.from_config(config)
                          if config.att_gnss_gravity or config.init_from_gnss else None)
         self._period = 1.0 / config.filter_rate_hz if config.filter_rate_hz > 0 else 0.0
         self.reset()

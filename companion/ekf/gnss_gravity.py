@@ -49,6 +49,7 @@ from typing import Deque, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..physics import G0
+from .gnss_lag import GnssLagEstimator
 from .rotations import Quat, euler_from_quat
 
 
@@ -91,11 +92,26 @@ class GnssGravity:
     MIN_DT_S = 0.1
     MAX_DT_S = 1.5
 
-    def __init__(self, sigma_v_m_s: float, sigma_vertical_m_s2: float, lag_s: float = 0.0) -> None:
+    def __init__(self, sigma_v_m_s: float, sigma_vertical_m_s2: float, lag_s: float = 0.0,
+                 lag_estimator: Optional[GnssLagEstimator] = None) -> None:
         self.sigma_v = sigma_v_m_s
         self.sigma_vertical = sigma_vertical_m_s2
+        #: the configured latency (gnss_delay_s), used until the estimator has one
+        self.default_lag_s = lag_s
         self.lag_s = lag_s
+        self.lag_estimator = lag_estimator
         self.reset()
+
+    @classmethod
+    def from_config(cls, config) -> "GnssGravity":
+        est = None
+        if config.gnss_lag_estimate:
+            lo, step = config.gnss_lag_min_s, config.gnss_lag_step_s
+            n = int(round((config.gnss_lag_max_s - lo) / step))
+            est = GnssLagEstimator([lo + i * step for i in range(n + 1)],
+                                   config.gnss_lag_memory_s, config.gnss_lag_min_information)
+        return cls(config.gnss_r_vel_m_s, config.att_gnss_gravity_r_vertical_m_s2,
+                   config.gnss_delay_s, est)
 
     def reset(self) -> None:
         self._times: List[float] = []
@@ -103,6 +119,9 @@ class GnssGravity:
         self._last_rotated: Optional[Tuple[float, float, float]] = None
         self._pending: Deque[tuple] = deque()
         self._previous: Optional[tuple] = None
+        self.lag_s = self.default_lag_s
+        if self.lag_estimator is not None:
+            self.lag_estimator.reset()
 
     # ---------------------------------------------------------------- inputs
     def add_imu(self, time_s: float, dt: float, f_body: Sequence[float], q_raw: Quat) -> None:
@@ -125,8 +144,9 @@ class GnssGravity:
 
     def add_velocity(self, time_s: float, vel_ned: Sequence[Optional[float]],
                      sigma_v: Optional[float] = None) -> None:
-        """A GNSS velocity (v_D may be None), valid at ``time_s - lag_s``."""
-        t = time_s - self.lag_s
+        """A GNSS velocity (v_D may be None), valid at ``time_s - lag_s`` (the lag is
+        applied when the interval is formed: it may be estimated meanwhile)."""
+        t = time_s if self.lag_estimator is not None else time_s - self.lag_s
         if self._pending and t <= self._pending[-1][0]:
             return
         self._pending.append((t, tuple(vel_ned), sigma_v if sigma_v and sigma_v > 0 else self.sigma_v))
@@ -136,7 +156,9 @@ class GnssGravity:
     def increments(self, now_s: float) -> List[Increment]:
         """Intervals whose end the IMU integral now covers."""
         out = []
-        while self._pending and self._pending[0][0] <= now_s:
+        # a negative candidate lag needs the IMU integral past the fix's time
+        ahead = -min(float(self.lag_estimator.lags[0]), 0.0) if self.lag_estimator is not None else 0.0
+        while self._pending and self._pending[0][0] + ahead <= now_s:
             cur = self._pending.popleft()
             prev, self._previous = self._previous, cur
             if prev is None or not self._times or prev[0] < self._times[0]:
@@ -144,17 +166,28 @@ class GnssGravity:
             dt = cur[0] - prev[0]
             if not self.MIN_DT_S <= dt <= self.MAX_DT_S:
                 continue
-            f0, f1 = self._cum_at(prev[0]), self._cum_at(cur[0])
-            f_raw = tuple((f1[i] - f0[i]) / dt for i in range(3))
             v0, v1 = prev[1], cur[1]
             vertical = v0[2] is not None and v1[2] is not None
             dvd = (v1[2] - v0[2]) if vertical else 0.0
             w = ((v1[0] - v0[0]) / dt, (v1[1] - v0[1]) / dt, dvd / dt - G0)
             var_h = (prev[2] ** 2 + cur[2] ** 2) / (dt * dt)
             var_v = var_h if vertical else self.sigma_vertical ** 2
-            out.append(Increment(cur[0], dt, f_raw, w, np.diag([var_h, var_h, var_v]),
+            lag = 0.0
+            if self.lag_estimator is not None:
+                est = self.lag_estimator
+                if prev[0] - est.lags[-1] < self._times[0]:
+                    continue
+                est.update(np.array([self._mean_f(prev[0] - a, cur[0] - a, dt) for a in est.lags]),
+                           w, var_h, dt)
+                lag = self.lag_s = est.lag_s if est.lag_s is not None else self.default_lag_s
+            f_raw = self._mean_f(prev[0] - lag, cur[0] - lag, dt)
+            out.append(Increment(cur[0] - lag, dt, f_raw, w, np.diag([var_h, var_h, var_v]),
                                  (v1[0], v1[1], v1[2] if vertical else 0.0)))
         return out
+
+    def _mean_f(self, t0: float, t1: float, dt: float) -> Tuple[float, float, float]:
+        f0, f1 = self._cum_at(t0), self._cum_at(t1)
+        return tuple((f1[i] - f0[i]) / dt for i in range(3))
 
     def _cum_at(self, t: float) -> Tuple[float, float, float]:
         times, cum = self._times, self._cum
