@@ -72,10 +72,12 @@ class EkfConfig:
     #: 13): the gravity direction in any manoeuvre, no airspeed needed. Off = the
     #: thesis's accelerometer aiding only while the dynamics detector allows it.
     att_gnss_gravity: bool = True
-    #: let that measurement correct ψ and b_gz too (the horizontal acceleration in
-    #: a turn makes yaw observable, free of the crab angle). Off: measured worse on
-    #: the real 10 Hz log (EKF heading 6.3 → 7.0°, roll/pitch ±0.05°), docs/ekf.md
-    att_gnss_gravity_aids_yaw: bool = False
+    #: let that measurement correct ψ, b_gz and the course bias too (in a turn the
+    #: horizontal acceleration makes yaw observable, free of the crab angle). With the
+    #: course bias as a state (below) ψ's variance is honest, so the update splits a
+    #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
+    #: Off: ψ, b_gz only from the course (before issue 13's third pass)
+    att_gnss_gravity_aids_yaw: bool = True
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
     #: (< 1 s); off: the detector-gated accelerometer aids only without them
     accel_aiding_with_gnss_gravity: bool = False
@@ -179,7 +181,7 @@ class EkfConfig:
     #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
     #: the gyro-frame specific force, attitude-free); until it is known, and for the
     #: positions, gnss_delay_s is used. Off: gnss_delay_s throughout
-    gnss_lag_estimate: bool = True
+    gnss_lag_estimate: bool = False
     #: candidate lags gnss_lag_min_s … gnss_lag_max_s in steps of gnss_lag_step_s, s
     #: (negative: the velocity's stamp is earlier than the IMU's for the same instant)
     gnss_lag_min_s: float = -0.2

@@ -177,7 +177,7 @@ class GnssGravity:
                 est = self.lag_estimator
                 if prev[0] - est.lags[-1] < self._times[0]:
                     continue
-                est.update(np.array([self._mean_f(prev[0] - a, cur[0] - a, dt) for a in est.lags]),
+                est.update(cur[0], np.array([self._mean_f(prev[0] - a, cur[0] - a, dt) for a in est.lags]),
                            w, var_h, dt)
                 lag = self.lag_s = est.lag_s if est.lag_s is not None else self.default_lag_s
             f_raw = self._mean_f(prev[0] - lag, cur[0] - lag, dt)
