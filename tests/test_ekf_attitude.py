@@ -22,7 +22,7 @@ def _err_deg(run, flight, axis, mask):
 
 def test_euler_rate_jacobian_matches_finite_differences():
     """F = I + A·T of eq. (16) against numerical derivatives of the exact step."""
-    cfg = EkfConfig()
+    cfg = EkfConfig(att_course_bias_state=False)  # the six states of eq. (15)
     ekf = AttitudeEkf(cfg)
     ekf.initialize((0.0, 0.0, -9.81))
     x0 = np.array([0.3, -0.4, 1.0, 0.01, -0.02, 0.005])
