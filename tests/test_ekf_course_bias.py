@@ -22,6 +22,10 @@ from companion.ekf.gnss_lag import GnssLagEstimator
 from companion.sim import load_scenario, read_truth_csv, simulate, truth_at
 
 
+#: the option measured here (off by default: docs/ekf.md "Course bias")
+COURSE_BIAS = {"att_course_bias_state": True, "att_gnss_gravity_aids_yaw": True}
+
+
 @pytest.fixture(scope="module")
 def sweep_run(tmp_path_factory):
     """The JSBSim rate_sweep flight (moderate turbulence, 30° and 45° turns) at 50 Hz,
@@ -35,7 +39,7 @@ def sweep_run(tmp_path_factory):
         sc.sensors, vibration=dataclasses.replace(sc.sensors.vibration, low_active_below_rpm=0.0)))
     out = tmp_path_factory.mktemp("sweep") / "sweep.tlog"
     res = simulate(sc, duration_s=120.0, seed=7, out_path=out)
-    chain = SampleChain(config_from_mapping({"prefilter": {"enabled": False}}))
+    chain = SampleChain(config_from_mapping({"prefilter": {"enabled": False}, "ekf": COURSE_BIAS}))
     source, decoder = open_log(res.tlog_path), Decoder()
     rows = []
     for msg, log_time in source:
@@ -62,6 +66,7 @@ def _rms(x):
 
 
 def test_roll_and_pitch_within_one_degree_in_turbulent_turns(sweep_run):
+    """Fails with the defaults (the course taken as the heading): 1.00 / 1.38°."""
     t, err, _, bank, _ = sweep_run
     after = t >= 41.0  # the benchmark's window: AHRS loss at 36 s + 5 s
     turning = after & (np.abs(bank) > 25.0)

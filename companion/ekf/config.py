@@ -76,8 +76,10 @@ class EkfConfig:
     #: horizontal acceleration makes yaw observable, free of the crab angle). With the
     #: course bias as a state (below) ψ's variance is honest, so the update splits a
     #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
-    #: Off: ψ, b_gz only from the course (before issue 13's third pass)
-    att_gnss_gravity_aids_yaw: bool = True
+    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT timed by the time base,
+    #: ≈0.1-0.2 s late) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
+    #: simulated sweep meets ≤ 1° roll/pitch with it and the alfa_2hz median holds
+    att_gnss_gravity_aids_yaw: bool = False
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
     #: (< 1 s); off: the detector-gated accelerometer aids only without them
     accel_aiding_with_gnss_gravity: bool = False
@@ -92,8 +94,10 @@ class EkfConfig:
     #: σ²·T/Δt, the information N = T/Δt updates of one shared error carry, s
     att_gnss_gravity_yaw_consider_time_s: float = 20.0
     #: the course's bias against the heading (crab angle, eq. 18) as state 6 of the
-    #: attitude filter: the heading measurement is ψ + c (without wind states)
-    att_course_bias_state: bool = True
+    #: attitude filter: the heading measurement is ψ + c (without wind states). Use
+    #: with att_gnss_gravity_aids_yaw (alone, c is unobservable and drifts). Off by
+    #: default, see att_gnss_gravity_aids_yaw and docs/ekf.md "Course bias"
+    att_course_bias_state: bool = False
     #: its initial 1-σ, deg, its random walk, deg/√s, and its change per turn: the
     #: crab asin(w_⊥/V) turns with ψ, variance σ_k² per radian of heading change
     #: (σ_k ≈ |w|/V: rad per √rad)
