@@ -20,7 +20,14 @@ no attitude information and the dynamics detector (eq. 20) has already checked i
 against 1 g, so the 50 mg of A.2 act as direction noise.
 
 GNSS heading measurement (eq. 18-19): ``ψ_GNSS = atan2(V_E, V_N)`` against ``h = ψ``,
-residual wrapped to (-π, π], used only above 3 m/s ground speed.
+residual wrapped to (-π, π], used only above 3 m/s ground speed. With
+``att_course_bias_state`` (issue 13) the course's offset from the heading (the crab
+angle asin(w_⊥/V), which eq. 18 leaves out) is state 6, ``h = ψ + c``: in a turn the
+crab changes with the heading, so c's variance grows by σ_k² per radian turned
+(σ_k ≈ |w|/V, the largest dc/dψ), and the GNSS-gravity update, which sees ψ itself
+in a turn, tells ψ from c. Without it the change of the crab through a turn is read
+as a z-gyro bias (JSBSim 30° turn: b_gz 0.01 → 0.53 °/s), which a bank turns into
+pitch (θ̇ = q cos φ − r sin φ, eq. 16).
 
 Filter mechanics: :class:`filterpy.kalman.ExtendedKalmanFilter` (its ``predict``
 with our exact ``predict_x``, its ``update`` with Jacobian/measurement functions),
