@@ -32,7 +32,9 @@ the accelerometer's bias and integration noise, isotropic in the body frame
 (``gnss_gravity_r_accel_m_s2``). Differenced white velocity noise is anti-
 correlated between consecutive increments (blue): treating it as white is
 conservative for the slow attitude error (the sum of increments telescopes).
-A GNSS latency (``gnss_delay_s``) shifts the interval on the IMU clock.
+A GNSS latency (``gnss_delay_s``) shifts the interval on the IMU clock; with
+``gnss_lag_estimate`` it is estimated in flight (:mod:`.gnss_lag`, off by default:
+measured in docs/ekf.md "Course bias").
 
 Also the first attitude (``triad``): from (2) with the body x axis along the
 ground velocity (TRIAD, gravity primary), within a second of valid IMU + GNSS,
