@@ -144,3 +144,12 @@ def test_lag_estimate_on_the_simulated_receiver(tmp_path):
     ekf = next(c for c in chain.core.components if c.name == "ekf")
     lag = ekf.attitude._gravity.lag_estimator.lag_s
     assert lag is not None and 0.10 < lag < 0.17, lag
+
+
+@pytest.mark.parametrize("bad", [{"att_course_bias_p0_deg": 0.0}, {"att_course_bias_per_turn": -0.1},
+                                 {"gnss_lag_step_s": 0.0}, {"gnss_lag_min_s": 0.5, "gnss_lag_max_s": 0.1}])
+def test_bad_course_bias_and_lag_settings_are_refused(bad):
+    from companion.ekf import EkfConfig
+
+    with pytest.raises(ValueError):
+        EkfConfig(**bad)

@@ -297,6 +297,14 @@ class EkfConfig:
                            ("att_gnss_gravity_r_vertical_m_s2", 1e3)):
             if getattr(self, name) > high:
                 raise ValueError(f"{name} must be <= {high:g}")
+        if not (self.att_course_bias_p0_deg > 0.0 and self.att_course_bias_q_deg >= 0.0
+                and 0.0 <= self.att_course_bias_per_turn <= 1.0):
+            raise ValueError("att_course_bias_p0_deg must be > 0, _q_deg >= 0, _per_turn in [0, 1]")
+        if not (self.gnss_lag_step_s > 0.0 and self.gnss_lag_memory_s > 0.0
+                and -1.0 <= self.gnss_lag_min_s < self.gnss_lag_max_s <= 1.0
+                and (self.gnss_lag_max_s - self.gnss_lag_min_s) / self.gnss_lag_step_s <= 100):
+            raise ValueError("gnss_lag_*: need -1 <= min_s < max_s <= 1, step_s > 0 "
+                             "(at most 100 candidates), memory_s > 0")
         if self.filter_rate_hz < 0.0 or not self.position_rate_hz > 0.0:
             raise ValueError("filter_rate_hz must be >= 0 and position_rate_hz > 0")
         if not 0.0 < self.euler_jacobian_max_pitch_deg < 90.0:
