@@ -72,9 +72,13 @@ class EkfConfig:
     #: 13): the gravity direction in any manoeuvre, no airspeed needed. Off = the
     #: thesis's accelerometer aiding only while the dynamics detector allows it.
     att_gnss_gravity: bool = True
-    #: let that measurement correct ψ and b_gz too (the horizontal acceleration in
-    #: a turn makes yaw observable, free of the crab angle). Off: measured worse on
-    #: the real 10 Hz log (EKF heading 6.3 → 7.0°, roll/pitch ±0.05°), docs/ekf.md
+    #: let that measurement correct ψ, b_gz and the course bias too (in a turn the
+    #: horizontal acceleration makes yaw observable, free of the crab angle). With the
+    #: course bias as a state (below) ψ's variance is honest, so the update splits a
+    #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
+    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT timed by the time base,
+    #: ≈0.1-0.2 s late) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
+    #: simulated sweep meets ≤ 1° roll/pitch with it and the alfa_2hz median holds
     att_gnss_gravity_aids_yaw: bool = False
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
     #: (< 1 s); off: the detector-gated accelerometer aids only without them
@@ -89,6 +93,17 @@ class EkfConfig:
     #: correlation time of that error (≈ one turn): the per-update variance is
     #: σ²·T/Δt, the information N = T/Δt updates of one shared error carry, s
     att_gnss_gravity_yaw_consider_time_s: float = 20.0
+    #: the course's bias against the heading (crab angle, eq. 18) as state 6 of the
+    #: attitude filter: the heading measurement is ψ + c (without wind states). Use
+    #: with att_gnss_gravity_aids_yaw (alone, c is unobservable and drifts). Off by
+    #: default, see att_gnss_gravity_aids_yaw and docs/ekf.md "Course bias"
+    att_course_bias_state: bool = False
+    #: its initial 1-σ, deg, its random walk, deg/√s, and its change per turn: the
+    #: crab asin(w_⊥/V) turns with ψ, variance σ_k² per radian of heading change
+    #: (σ_k ≈ |w|/V: rad per √rad)
+    att_course_bias_p0_deg: float = 5.0
+    att_course_bias_q_deg: float = 0.05
+    att_course_bias_per_turn: float = 0.1
     #: GNSS velocity noise per axis when the fix reports no speed accuracy, m/s
     gnss_r_vel_m_s: float = 0.15
     #: where the receiver gives no vertical velocity (GPS_RAW_INT) Δv_D is taken as
@@ -166,6 +181,21 @@ class EkfConfig:
     #: timestamp; positions are moved forward by v_GNSS·delay (ArduPilot's
     #: GPS_DELAY_MS plays this role, typically 0.2 s); 0 = take fixes as current
     gnss_delay_s: float = 0.0
+    #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement
+    #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
+    #: the gyro-frame specific force, attitude-free); until it is known, and for the
+    #: positions, gnss_delay_s is used. Off: gnss_delay_s throughout
+    gnss_lag_estimate: bool = False
+    #: candidate lags gnss_lag_min_s … gnss_lag_max_s in steps of gnss_lag_step_s, s
+    #: (negative: the velocity's stamp is earlier than the IMU's for the same instant)
+    gnss_lag_min_s: float = -0.2
+    gnss_lag_max_s: float = 0.4
+    gnss_lag_step_s: float = 0.05
+    #: forgetting time of the alignment residuals, s
+    gnss_lag_memory_s: float = 60.0
+    #: the residual's spread over the candidates (normalised, χ²-like) needed before
+    #: the estimate is used: straight steady flight does not show the lag
+    gnss_lag_min_information: float = 9.0
     #: a GNSS outage starts this long after the last accepted fix, s
     gnss_timeout_s: float = 1.0
     #: "perfect measurement" v_y = v_z = 0 during outages: noise (m/s) and rate (Hz)
@@ -275,6 +305,14 @@ class EkfConfig:
                              f"[1, 1000] Hz, got {self.filter_rate_hz!r}")
         if not 0.0 < self.position_rate_hz <= 1000.0:
             raise ValueError(f"position_rate_hz must be in (0, 1000] Hz, got {self.position_rate_hz!r}")
+        if not (self.att_course_bias_p0_deg > 0.0 and self.att_course_bias_q_deg >= 0.0
+                and 0.0 <= self.att_course_bias_per_turn <= 1.0):
+            raise ValueError("att_course_bias_p0_deg must be > 0, _q_deg >= 0, _per_turn in [0, 1]")
+        if not (self.gnss_lag_step_s > 0.0 and self.gnss_lag_memory_s > 0.0
+                and -1.0 <= self.gnss_lag_min_s < self.gnss_lag_max_s <= 1.0
+                and (self.gnss_lag_max_s - self.gnss_lag_min_s) / self.gnss_lag_step_s <= 100):
+            raise ValueError("gnss_lag_*: need -1 <= min_s < max_s <= 1, step_s > 0 "
+                             "(at most 100 candidates), memory_s > 0")
         if not 0.0 < self.euler_jacobian_max_pitch_deg < 90.0:
             raise ValueError("euler_jacobian_max_pitch_deg must be in (0, 90)")
         if self.gnss_validation_min_points < 3:
