@@ -305,14 +305,23 @@ class EkfConfig:
                              f"[1, 1000] Hz, got {self.filter_rate_hz!r}")
         if not 0.0 < self.position_rate_hz <= 1000.0:
             raise ValueError(f"position_rate_hz must be in (0, 1000] Hz, got {self.position_rate_hz!r}")
-        if not (self.att_course_bias_p0_deg > 0.0 and self.att_course_bias_q_deg >= 0.0
-                and 0.0 <= self.att_course_bias_per_turn <= 1.0):
-            raise ValueError("att_course_bias_p0_deg must be > 0, _q_deg >= 0, _per_turn in [0, 1]")
-        if not (self.gnss_lag_step_s > 0.0 and self.gnss_lag_memory_s > 0.0
-                and -1.0 <= self.gnss_lag_min_s < self.gnss_lag_max_s <= 1.0
-                and (self.gnss_lag_max_s - self.gnss_lag_min_s) / self.gnss_lag_step_s <= 100):
-            raise ValueError("gnss_lag_*: need -1 <= min_s < max_s <= 1, step_s > 0 "
-                             "(at most 100 candidates), memory_s > 0")
+        if not self.att_course_bias_p0_deg > 0.0:
+            raise ValueError("att_course_bias_p0_deg must be > 0")
+        if not self.att_course_bias_q_deg >= 0.0:
+            raise ValueError("att_course_bias_q_deg must be >= 0")
+        if not 0.0 <= self.att_course_bias_per_turn <= 1.0:
+            raise ValueError("att_course_bias_per_turn must be in [0, 1]")
+        if not self.gnss_lag_step_s > 0.0:
+            raise ValueError("gnss_lag_step_s must be > 0")
+        if not self.gnss_lag_memory_s > 0.0:
+            raise ValueError("gnss_lag_memory_s must be > 0")
+        if not -1.0 <= self.gnss_lag_min_s <= 1.0:
+            raise ValueError("gnss_lag_min_s must be in [-1, 1] s")
+        if not self.gnss_lag_min_s < self.gnss_lag_max_s <= 1.0:
+            raise ValueError("gnss_lag_max_s must be in (gnss_lag_min_s, 1] s")
+        if (self.gnss_lag_max_s - self.gnss_lag_min_s) / self.gnss_lag_step_s > 100:
+            raise ValueError("gnss_lag_step_s: at most 100 candidate lags between "
+                             "gnss_lag_min_s and gnss_lag_max_s")
         if not 0.0 < self.euler_jacobian_max_pitch_deg < 90.0:
             raise ValueError("euler_jacobian_max_pitch_deg must be in (0, 90)")
         if self.gnss_validation_min_points < 3:

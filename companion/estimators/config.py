@@ -167,7 +167,7 @@ class EstimatorsConfig:
     def __post_init__(self) -> None:
         # windows and time constants divide or size buffers: they must be positive
         for key in (f.name for f in dataclasses.fields(self)):
-            if key.endswith(("_window_s", "_tau_s")) and not getattr(self, key) > 0.0:
+            if key.endswith(("_window_s", "_tau_s", "_memory_s")) and not getattr(self, key) > 0.0:
                 raise ValueError(f"{key}: expected a positive number of seconds, got {getattr(self, key)!r}")
         for quantity, known in PROVIDERS.items():
             for name in getattr(self, f"{quantity}_providers"):
