@@ -94,46 +94,58 @@ class SensorCache:
         self.true_airspeed: Optional[Tuple[float, float]] = None
 
     def store(self, sample: Sample) -> None:
-        if isinstance(sample, ImuSample):
-            first = sample.instance not in self.imu_all
-            self.imu_all[sample.instance] = sample
-            if self.primary_imu_instance is None:
-                self.primary_imu_instance = sample.instance
-            elif (first and self.imu is not None and sample.time_s < self.imu.time_s
-                  and self._primary_samples == 1):
-                # The primary is the IMU whose first sample is the earliest in time, not
-                # the first to arrive (samples are released on arrival): the choice of a
-                # time-ordered stream, so it does not depend on the link's frame order.
-                self.primary_imu_instance = sample.instance
-                self._primary_samples = 0
-            if sample.instance == self.primary_imu_instance:
-                self._primary_samples += 1
-                self.imu = sample
-        elif isinstance(sample, GpsSample):
-            self.gps_all[sample.instance] = sample
-            if sample.instance == 0:
-                self.gps = sample
-        elif isinstance(sample, AirDataSample):
-            air = self.air
-            for name in self.AIR_FIELDS:
-                value = getattr(sample, name)
-                # several messages carry a field: the newest in time wins, not the last
-                # to arrive (streams are released on arrival, each late by its own link)
-                if value is not None and (name not in air or not sample.time_s < air[name][0]):
-                    air[name] = (sample.time_s, value, sample.source)
-        elif isinstance(sample, MagSample):
-            if sample.instance == 0:
-                self.mag = sample
-        elif isinstance(sample, AttitudeSample):
-            self.ahrs_all[sample.source] = sample
-            if sample.source in ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"):
-                self.ahrs = sample
-        elif isinstance(sample, AeroAnglesSample):
-            self.aero = sample
-        elif isinstance(sample, WindSample):
-            self.wind = sample
-        elif isinstance(sample, VehicleSample):
-            self.vehicle = sample
+        store = _STORE.get(type(sample))
+        if store is None:  # a subclass of a sample type (or no sample): its base's
+            store = next((f for cls, f in _STORE.items() if isinstance(sample, cls)), _ignore)
+        store(self, sample)
+
+    def _store_imu(self, sample: ImuSample) -> None:
+        first = sample.instance not in self.imu_all
+        self.imu_all[sample.instance] = sample
+        if self.primary_imu_instance is None:
+            self.primary_imu_instance = sample.instance
+        elif (first and self.imu is not None and sample.time_s < self.imu.time_s
+              and self._primary_samples == 1):
+            # The primary is the IMU whose first sample is the earliest in time, not
+            # the first to arrive (samples are released on arrival): the choice of a
+            # time-ordered stream, so it does not depend on the link's frame order.
+            self.primary_imu_instance = sample.instance
+            self._primary_samples = 0
+        if sample.instance == self.primary_imu_instance:
+            self._primary_samples += 1
+            self.imu = sample
+
+    def _store_gps(self, sample: GpsSample) -> None:
+        self.gps_all[sample.instance] = sample
+        if sample.instance == 0:
+            self.gps = sample
+
+    def _store_air(self, sample: AirDataSample) -> None:
+        air = self.air
+        for name in self.AIR_FIELDS:
+            value = getattr(sample, name)
+            # several messages carry a field: the newest in time wins, not the last
+            # to arrive (streams are released on arrival, each late by its own link)
+            if value is not None and (name not in air or not sample.time_s < air[name][0]):
+                air[name] = (sample.time_s, value, sample.source)
+
+    def _store_mag(self, sample: MagSample) -> None:
+        if sample.instance == 0:
+            self.mag = sample
+
+    def _store_attitude(self, sample: AttitudeSample) -> None:
+        self.ahrs_all[sample.source] = sample
+        if sample.source in ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"):
+            self.ahrs = sample
+
+    def _store_aero(self, sample: AeroAnglesSample) -> None:
+        self.aero = sample
+
+    def _store_wind(self, sample: WindSample) -> None:
+        self.wind = sample
+
+    def _store_vehicle(self, sample: VehicleSample) -> None:
+        self.vehicle = sample
 
     @staticmethod
     def fresh(sample, now_s: float, max_age_s: float):
@@ -141,6 +153,17 @@ class SensorCache:
         if sample is None or now_s - sample.time_s > max_age_s:
             return None
         return sample
+
+
+def _ignore(cache: SensorCache, sample) -> None:
+    pass
+
+
+#: sample type -> how the cache keeps it (a dispatch table: this runs for every sample)
+_STORE = {ImuSample: SensorCache._store_imu, GpsSample: SensorCache._store_gps,
+          AirDataSample: SensorCache._store_air, MagSample: SensorCache._store_mag,
+          AttitudeSample: SensorCache._store_attitude, AeroAnglesSample: SensorCache._store_aero,
+          WindSample: SensorCache._store_wind, VehicleSample: SensorCache._store_vehicle}
 
 
 @dataclass
@@ -277,6 +300,9 @@ class Core:
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
         self._fast_components = [c for c in self.components
                                  if type(c).fast_epoch is not Component.fast_epoch]
+        #: the components with an ``observe`` of their own (the default does nothing)
+        self._observers = [c for c in self.components
+                           if type(c).observe is not Component.observe]
         self._last_epoch_s: Optional[float] = None
         self._last_epoch_other = False  # the last epoch came from a non-IMU sample
         self._fast_clock = SlotClock(1.0 / policy.max_rate_hz)
@@ -301,12 +327,13 @@ class Core:
         # is cached and observed but never moves the epoch clock backwards.
         if self._last_time_s is None or sample.time_s >= self._last_time_s:
             self._last_time_s = sample.time_s
-        for component in self.components:
+        cache = self.cache
+        for component in self._observers:
             try:
-                component.observe(sample, self.cache)
+                component.observe(sample, cache)
             except Exception as exc:  # noqa: BLE001 - input must never kill the core
                 self._component_failed(component, "observe", exc)
-        self.cache.store(sample)
+        cache.store(sample)
         due = self._epoch_due(sample)
         if due == SLOW_EPOCH:
             return self._run_epoch(sample)

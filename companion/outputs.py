@@ -183,6 +183,13 @@ class ReplayWriter:
         self.gps_scored = [(c, gps_reference_kind(c)) for c in ordered if gps_reference_kind(c)]
         for c, kind in self.gps_scored:
             self.scores[c.column] = Score(angle=kind == "track")
+        # what each row reads, resolved once (a row has ~100 cells)
+        self._virtual_cells = [(c.name, c.to_edge) for c in self.virtual_channels]
+        self._other_cells = [(c.name, c.to_edge) for c in self.other_channels]
+        self._ref_scores = [(c.name, self.scores[c.column], REF_AXES.index(c.reference))
+                            for c in self.channels if c.reference]
+        self._gps_scores = [(c.name, self.scores[c.column], 0 if kind == "track" else 1)
+                            for c, kind in self.gps_scored]
         self.rows = 0
         self.events = 0
         self.first_time: Optional[float] = None
@@ -223,32 +230,30 @@ class ReplayWriter:
             self._write_row(snap, self.reference.at(t), self.gps_reference.at(t))
 
     def _write_row(self, snap: Snapshot, ref, gps_ref=None) -> None:
-        values = snap.values
+        values, get = snap.values, snap.values.get
+        labels = snap.labels
         row: List[str] = [f"{snap.time_s:.6f}", f"{snap.log_time_s:.6f}"]
-        for channel in self.virtual_channels:
-            row.append(_fmt(channel.to_edge(values.get(channel.name))))
-        row.extend(snap.labels.get(name, "") for name in self.label_names)
-        for channel in self.other_channels:
-            row.append(_fmt(channel.to_edge(values.get(channel.name))))
-        ref_deg = [None, None, None] if ref is None else [math.degrees(ref[0]), math.degrees(ref[1]),
-                                                            math.degrees(ref[2]) % 360.0]
-        row.extend(_fmt(v) for v in ref_deg)
+        row += [_fmt(edge(get(name))) for name, edge in self._virtual_cells]
+        row += [labels.get(name, "") for name in self.label_names]
+        row += [_fmt(edge(get(name))) for name, edge in self._other_cells]
+        if ref is None:
+            row += ("", "", "")
+        else:
+            row += (_fmt(math.degrees(ref[0])), _fmt(math.degrees(ref[1])),
+                    _fmt(math.degrees(ref[2]) % 360.0))
         row.append("" if gps_ref is None else _fmt(math.degrees(gps_ref[0]) % 360.0))
         row.append("" if gps_ref is None else _fmt(gps_ref[1]))
-        row.extend(snap.health[s].state.value if s in snap.health else "" for s in SENSORS)
+        health = snap.health
+        row += [health[s].state.value if s in health else "" for s in SENSORS]
         self._csv.writerow(row)
         self.rows += 1
         if self.first_time is None:
             self.first_time = snap.time_s
         self.last_time = snap.time_s
-        for channel in self.channels:
-            if channel.reference:
-                axis = REF_AXES.index(channel.reference)
-                self.scores[channel.column].add(values.get(channel.name),
-                                                None if ref is None else ref[axis])
-        for channel, kind in self.gps_scored:
-            truth = None if gps_ref is None else gps_ref[0 if kind == "track" else 1]
-            self.scores[channel.column].add(values.get(channel.name), truth)
+        for name, score, axis in self._ref_scores:
+            score.add(get(name), None if ref is None else ref[axis])
+        for name, score, index in self._gps_scores:
+            score.add(get(name), None if gps_ref is None else gps_ref[index])
         if self.rows % 200 == 0:
             self._csv_file.flush()
 

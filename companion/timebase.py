@@ -191,7 +191,7 @@ class TimeAligner:
             # flushing its backlog, not a reboot (after a reboot a stream's time goes
             # back). Kept on the current clock; the release drops what is too late.
             self.counters["delayed_delivery"] += 1
-            self._enqueue(time_s, log_time, sample)
+            self._enqueue(time_s, log_time, sample, key)
             return
         if self._candidate is not None:
             cand_offset, held = self._candidate
@@ -213,7 +213,7 @@ class TimeAligner:
                 return
         if self._agrees(offset, raw):
             self._accept_offset(offset)
-            self._enqueue(raw + self._epoch_offset, log_time, sample)
+            self._enqueue(time_s, log_time, sample, key)
         else:
             self._candidate = (offset, [(raw, log_time, sample)])
 
@@ -226,9 +226,17 @@ class TimeAligner:
         return raw + self._epoch_offset - self._newest <= self.max_forward_jump_s
 
     def _accept_offset(self, offset: float) -> None:
-        self._recent_offsets.append(offset)
-        # Least-delayed frame = largest (autopilot - receive) offset in the window.
-        self._offset = max(self._recent_offsets)
+        recent = self._recent_offsets
+        # Least-delayed frame = largest (autopilot - receive) offset in the window:
+        # max(recent), kept running (this runs for every timed sample); it is
+        # recomputed only when the sample leaving the window holds the maximum
+        evicted = recent[0] if len(recent) == recent.maxlen else None
+        recent.append(offset)
+        current = self._offset
+        if current is None or len(recent) == 1 or evicted == current:
+            self._offset = max(recent)
+        elif offset > current:
+            self._offset = offset
 
     def _adopt_candidate(self, cand_offset: float, held: List[Tuple[float, float, Sample]]) -> None:
         old_offset = self._offset
@@ -247,12 +255,14 @@ class TimeAligner:
             self._enqueue(raw + self._epoch_offset, log_time, sample)
 
     # -- ordering ------------------------------------------------------------
-    def _enqueue(self, time_s: float, log_time: float, sample: Sample) -> None:
+    def _enqueue(self, time_s: float, log_time: float, sample: Sample,
+                 key: Optional[str] = None) -> None:
         if time_s != sample.time_s or log_time != sample.log_time_s:
             sample = dataclasses.replace(sample, time_s=time_s, log_time_s=log_time)
         if time_s > self._newest:
             self._newest = time_s
-        key = stream_key(sample)
+        if key is None:
+            key = stream_key(sample)
         if time_s > self._stream_newest.get(key, -math.inf):
             self._stream_newest[key] = time_s
         if self.reorder_window_s > 0.0:

@@ -106,6 +106,8 @@ def _within(value: float, low: float, high: float, what: str) -> float:
 
 def _vec(x: float, y: float, z: float, scale: float, limit: float, what: str):
     out = (x * scale, y * scale, z * scale)
+    if -limit <= out[0] <= limit and -limit <= out[1] <= limit and -limit <= out[2] <= limit:
+        return out  # (NaN fails every comparison: it takes the checks below)
     for v in out:
         _within(v, -limit, limit, what)
     return out
@@ -203,13 +205,14 @@ class Decoder:
             # padded with zeros, a DataFlash format we do not know, …).
             self._reject(mtype, f"undecodable ({type(exc).__name__})")
             return []
+        stats = self.stats
         if out is None:
-            self.stats.skipped[mtype] += 1
+            stats.skipped[mtype] += 1
             return []
-        if not isinstance(out, list):
+        if out.__class__ is not list:
             out = [out]
-        self.stats.used += 1
-        self.stats.decoded[mtype] += len(out)
+        stats.used += 1
+        stats.decoded[mtype] += len(out)
         return out
 
     def _reject(self, mtype: str, reason: str) -> None:

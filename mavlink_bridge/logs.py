@@ -52,7 +52,9 @@ class LogSource:
         # The streaming reader, not mavlink_connection's mmap one: that pre-scans the
         # whole file at open and raises on corrupt frames (found by tests/test_fuzz_logs.py).
         mavutil.set_dialect("ardupilotmega")
-        return mavutil.mavlogfile(str(self.path), robust_parsing=True)
+        conn = mavutil.mavlogfile(str(self.path), robust_parsing=True)
+        conn.post_message = _receive_time_only(conn)
+        return conn
 
     @property
     def bytes_read(self) -> int:
@@ -97,6 +99,25 @@ class LogSource:
             self._conn.close()
         except Exception:  # pragma: no cover - closing a file never matters
             pass
+
+
+def _receive_time_only(conn):
+    """A ``post_message`` for a tlog reader that does only what a log replay needs.
+
+    pymavlink's own stamps the receive time and then keeps a link state per system
+    (latest message of every type, copied per instance; sequence-loss counters;
+    flight mode), a third of the read time on these logs and never read here. This
+    keeps what ``mavlogfile.post_message`` does for the stream itself: the frame's
+    receive time in ``_timestamp``, its link id, and the last good time stamp that
+    ``pre_message`` uses to resynchronise after a corrupt frame."""
+    def post_message(msg) -> None:
+        msg._timestamp = conn._timestamp
+        conn.timestamp = msg._timestamp
+        conn._last_message = msg
+        if msg.get_type() != "BAD_DATA":
+            conn._last_timestamp = msg._timestamp
+        msg._link = conn._link
+    return post_message
 
 
 def open_log(path) -> LogSource:

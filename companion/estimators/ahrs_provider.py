@@ -30,23 +30,41 @@ from collections import deque
 from typing import Deque, Optional, Tuple
 
 from ..physics import wrap_2pi, wrap_pi
-from .signals import euler_rates
 
 AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
+#: gyro steps held before they are applied anyway (nothing read the attitude)
+MAX_PENDING = 64
+
+
+HALF_PI = 0.5 * math.pi
 
 
 def _propagate(att, w0, w1, dt: float, substep_s: float):
-    """Integrate eq. (1) over ``dt`` with the body rate going linearly from w0 to w1."""
+    """Integrate eq. (1) over ``dt`` with the body rate going linearly from w0 to w1.
+
+    Per sub-step (midpoint rule): the rate at the sub-step's midpoint, then
+    :func:`~.signals.euler_rates` written out (the same operations in the same order,
+    so the same numbers; this runs for every gyro sample)."""
     roll, pitch, yaw = att
     n = max(1, int(math.ceil(dt / substep_s)))
     h = dt / n
+    p0, q0, r0 = w0
+    dp, dq, dr = w1[0] - p0, w1[1] - q0, w1[2] - r0
+    sin, cos = math.sin, math.cos
     for k in range(n):
         a = (k + 0.5) / n  # midpoint of the sub-step
-        p, q, r = (u + a * (v - u) for u, v in zip(w0, w1))
-        droll, dpitch, dyaw = euler_rates(roll, pitch, p, q, r)
-        roll += droll * h
-        pitch = max(-math.pi / 2, min(math.pi / 2, pitch + dpitch * h))
-        yaw += dyaw * h
+        p, q, r = p0 + a * dp, q0 + a * dq, r0 + a * dr
+        sr, cr = sin(roll), cos(roll)
+        cp = cos(pitch)
+        if abs(cp) < 1e-3:
+            cp = math.copysign(1e-3, cp)
+        tp = sin(pitch) / cp
+        qr = q * sr + r * cr
+        roll += (p + qr * tp) * h
+        x = pitch + (q * cr - r * sr) * h
+        x = x if x < HALF_PI else HALF_PI  # = max(-π/2, min(π/2, x)), NaN included
+        pitch = x if x > -HALF_PI else -HALF_PI
+        yaw += (qr / cp) * h
     return wrap_pi(roll), pitch, wrap_2pi(yaw)
 
 
@@ -61,8 +79,14 @@ class AhrsTracker:
         self.substep_s = substep_s
         self._base: Optional[Tuple[float, float, float, float]] = None  # t, roll, pitch, yaw
         self._state: Optional[list] = None  # [t, roll, pitch, yaw] propagated to the last gyro
+        #: gyro steps (t, w, previous gyro sample) not yet applied to _state: the
+        #: propagation runs when the attitude is read (same steps, same order, same
+        #: numbers), so gyro samples followed by a new AHRS sample before any read
+        #: cost nothing (e.g. the output predictor while the EKF is passed through)
+        self._pending: list = []
         self._gyro: Optional[Tuple[float, Tuple[float, float, float]]] = None  # last (t, w)
-        self._rate_change = 0.0  # |Δω| between the last two gyro samples, rad/s
+        #: the last two gyro rates (|Δω| between them, for sigma)
+        self._rate_pair = None
         #: gyro samples of the last max_age_s: an attitude older than some of them
         self._recent: Deque[Tuple[float, Tuple[float, float, float]]] = deque()
 
@@ -71,6 +95,7 @@ class AhrsTracker:
             return
         self._base = (t, roll, pitch, yaw)
         self._state = [t, roll, pitch, yaw]
+        self._pending.clear()  # those steps would only have moved the replaced state
         if self.propagate:
             # Released on arrival, the attitude may come after gyro samples newer than
             # it (the link, issue 15): carry it through them as if it had come first.
@@ -98,21 +123,33 @@ class AhrsTracker:
             s[1], s[2], s[3] = _propagate(s[1:], w0, w, dt, self.substep_s)
             s[0] = t
 
+    def _catch_up(self) -> None:
+        """Apply the pending gyro steps to the state, in their order."""
+        pending = self._pending
+        for t, w, prev in pending:
+            self._advance(t, w, prev)
+        pending.clear()
+
     def on_gyro(self, t: float, gyro) -> None:
-        w = tuple(gyro)
-        if not all(math.isfinite(v) for v in w) or not math.isfinite(t):
+        w = gyro if type(gyro) is tuple else tuple(gyro)
+        if len(w) != 3:
+            raise ValueError("a gyro sample has three components")
+        isfinite = math.isfinite
+        if not (isfinite(w[0]) and isfinite(w[1]) and isfinite(w[2])) or not isfinite(t):
             return
         if self._state is not None and self.propagate:
-            self._advance(t, w, self._gyro)
+            self._pending.append((t, w, self._gyro))
+            if len(self._pending) >= MAX_PENDING:
+                self._catch_up()  # bounded memory when nothing reads the attitude
         recent = self._recent
         if not recent or t > recent[-1][0]:
             recent.append((t, w))
             while recent[0][0] < t - self.max_age_s:
                 recent.popleft()
         g = self._gyro
-        if g is not None and t > g[0]:
-            self._rate_change = math.sqrt(sum((v - u) ** 2 for u, v in zip(g[1], w)))
         if g is None or t > g[0]:
+            if g is not None:
+                self._rate_pair = (g[1], w)
             self._gyro = (t, w)
 
     def current(self, now: float, use_gyro: bool):
@@ -122,6 +159,8 @@ class AhrsTracker:
         s = self._state
         if not (use_gyro and self.propagate and s is not None):
             return self._base[1], self._base[2], self._base[3]
+        if self._pending:
+            self._catch_up()
         g = self._gyro
         ahead = now - s[0]
         if g is None or not 0.0 < ahead <= self.max_step_s or now - g[0] > self.max_step_s:
@@ -132,9 +171,17 @@ class AhrsTracker:
         """Seconds since the last AHRS sample (``None`` without one)."""
         return None if self._base is None else now - self._base[0]
 
+    @property
+    def rate_change(self) -> float:
+        """|Δω| between the last two gyro samples, rad/s (0 before two)."""
+        pair = self._rate_pair
+        if pair is None:
+            return 0.0
+        return math.sqrt(sum((v - u) ** 2 for u, v in zip(pair[0], pair[1])))
+
     def sigma(self, now: float, sigma_rad: float, use_gyro: bool) -> float:
         """1-σ of :meth:`current` (roll/pitch; heading: twice), see the module docstring."""
         age = self.age(now)
         if age is None or not (use_gyro and self.propagate):
             return sigma_rad
-        return math.hypot(sigma_rad, 0.5 * self._rate_change * max(age, 0.0))
+        return math.hypot(sigma_rad, 0.5 * self.rate_change * max(age, 0.0))

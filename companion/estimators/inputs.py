@@ -17,7 +17,7 @@ Without a real pre-filter output the raw IMU is low-passed (``imu_lowpass_tau_s`
 from __future__ import annotations
 
 import math
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 from ..core import EpochFrame, SensorCache
 from ..physics import RHO0, finite, pressure_altitude_m, tilt_compensated_heading
@@ -28,6 +28,14 @@ from .base import Inputs
 from .config import EstimatorsConfig
 from .mag_calibration import MagCalibrator
 from .signals import WindowDerivative
+
+
+_UNSEEN = object()
+
+
+def _finite3(v) -> bool:
+    x, y, z = v
+    return finite(x) and finite(y) and finite(z)
 
 
 class _SourceLock:
@@ -79,12 +87,14 @@ class InputBuilder:
         self._level_t = None
         self._imu_lp = None  # (t, f, w) low-passed raw IMU
         self._level_sigma = 0.0  # σ of the roll that levels the compass
-        self._mag_cals: Dict[str, MagCalibrator] = {}
-        self._mag_key: Optional[str] = None
+        self._mag_cals: Dict[Tuple[str, int], MagCalibrator] = {}  # (source, instance)
+        self._mag_key: Optional[Tuple[str, int]] = None
         self._mag_cal_used = False
         self.mag_cal: Optional[MagCalibrator] = None  # the calibration in use
         self._ahrs_trusted = False  # previous epoch's verdict, for learning in observe
         self.bad_samples = 0
+        #: sample type -> its observer (None: nothing to take)
+        self._observers: Dict[type, object] = {}
 
     @property
     def ahrs_trusted(self) -> bool:
@@ -94,23 +104,35 @@ class InputBuilder:
     # ------------------------------------------------------------------ observe
     def observe(self, sample, cache: SensorCache) -> None:
         """Take one sample (before the cache stores it); bad input is counted."""
+        handler = self._observers.get(type(sample), _UNSEEN)
+        if handler is _UNSEEN:
+            handler = self._observers[type(sample)] = self._observer_of(sample)
+        if handler is None:
+            return
         try:
-            if isinstance(sample, ImuSample):
-                if cache.primary_imu_instance in (None, sample.instance):
-                    self.ahrs.on_gyro(sample.time_s, sample.gyro_rad_s)
-                    self._lowpass_imu(sample)
-            elif isinstance(sample, AttitudeSample):
-                if sample.source in AHRS_SOURCES:
-                    self.ahrs.on_attitude(sample.time_s, sample.roll_rad, sample.pitch_rad,
-                                          sample.yaw_rad)
-            elif isinstance(sample, AirDataSample):
-                self._observe_air(sample, cache)
-            elif isinstance(sample, GpsSample):
-                self._observe_gps(sample)
-            elif isinstance(sample, MagSample):
-                self._observe_mag(sample)
+            handler(sample, cache)
         except (TypeError, ValueError, ZeroDivisionError, OverflowError):
             self.bad_samples += 1  # bad input is counted, never fatal
+
+    def _observer_of(self, sample):
+        """The handler of a sample type (a subclass of a sample class: its base's)."""
+        for cls, handler in ((ImuSample, self._observe_imu),
+                             (AttitudeSample, self._observe_attitude),
+                             (AirDataSample, self._observe_air), (GpsSample, self._observe_gps),
+                             (MagSample, self._observe_mag)):
+            if isinstance(sample, cls):
+                return handler
+        return None
+
+    def _observe_imu(self, s: ImuSample, cache: SensorCache) -> None:
+        primary = cache.primary_imu_instance
+        if primary is None or primary == s.instance:
+            self.ahrs.on_gyro(s.time_s, s.gyro_rad_s)
+            self._lowpass_imu(s)
+
+    def _observe_attitude(self, s: AttitudeSample, cache: SensorCache) -> None:
+        if s.source in AHRS_SOURCES:
+            self.ahrs.on_attitude(s.time_s, s.roll_rad, s.pitch_rad, s.yaw_rad)
 
     def _lowpass_imu(self, s: ImuSample) -> None:
         """First-order low-pass of the raw IMU (``imu_lowpass_tau_s``), used while
@@ -118,7 +140,7 @@ class InputBuilder:
         (warm-up; no filter design at 10 Hz): the estimators assume quasi-steady
         flight, and one raw sample carries all the vibration."""
         f, w = s.specific_force_m_s2, s.gyro_rad_s
-        if not all(finite(v) for v in f) or not all(finite(v) for v in w):
+        if not (_finite3(f) and _finite3(w)):
             return
         lp = self._imu_lp
         tau = self.cfg.imu_lowpass_tau_s
@@ -126,8 +148,12 @@ class InputBuilder:
             self._imu_lp = (s.time_s, tuple(f), tuple(w))
             return
         a = 1.0 - math.exp(-(s.time_s - lp[0]) / tau)
-        self._imu_lp = (s.time_s, tuple(p + a * (v - p) for p, v in zip(lp[1], f)),
-                        tuple(p + a * (v - p) for p, v in zip(lp[2], w)))
+        pf, pw = lp[1], lp[2]
+        self._imu_lp = (s.time_s,
+                        (pf[0] + a * (f[0] - pf[0]), pf[1] + a * (f[1] - pf[1]),
+                         pf[2] + a * (f[2] - pf[2])),
+                        (pw[0] + a * (w[0] - pw[0]), pw[1] + a * (w[1] - pw[1]),
+                         pw[2] + a * (w[2] - pw[2])))
 
     def _observe_air(self, s: AirDataSample, cache: SensorCache) -> None:
         t = s.time_s
@@ -173,7 +199,7 @@ class InputBuilder:
             if ok is not False:
                 self.d_alt.add(t, alt)
 
-    def _observe_gps(self, s: GpsSample) -> None:
+    def _observe_gps(self, s: GpsSample, cache: SensorCache) -> None:
         if s.instance != 0 or not s.has_fix:
             return
         speed, course = s.ground_speed_m_s, s.course_rad
@@ -205,21 +231,21 @@ class InputBuilder:
         else:
             self.d_course.reset()  # course is meaningless when (nearly) stopped
 
-    def _observe_mag(self, s: MagSample) -> None:
+    def _observe_mag(self, s: MagSample, cache: SensorCache) -> None:
         """Calibrate every compass stream against the trusted AHRS, use one.
 
         The stream used is the one whose calibrated model fits best (lowest
         residual), switching only for a clearly better one; without calibration,
         the first stream seen. A heading derivative never mixes two compasses.
         """
-        key = f"{s.source}:{s.instance}"
+        key = (s.source, s.instance)
         cal = None
         if self.cfg.mag_calibrate:
             cal = self._mag_cals.get(key)
             if cal is None:
                 cal = self._mag_cals[key] = MagCalibrator(self.cfg.mag_cal_memory_s,
                                                           self.cfg.mag_cal_min_learn_s)
-            if self._ahrs_trusted:
+            if self._ahrs_trusted and cal.wants(s.time_s):  # (it learns at ≤ 10 Hz)
                 att = self.ahrs.current(s.time_s, use_gyro=True)
                 if att is not None:
                     cal.update(s.time_s, s.field_gauss, *att)

@@ -62,6 +62,11 @@ class MagCalibrator:
             return tuple(field)
         return field[0] - self.x[3], field[1] - self.x[4], field[2] - self.x[5]
 
+    def wants(self, t: float) -> bool:
+        """False when :meth:`update` at ``t`` would skip the sample (within the
+        ``max_rate_hz`` interval of the last one): the caller need not get an attitude."""
+        return self._last_t is None or not t - self._last_t < self.min_dt
+
     def update(self, t: float, field, roll: float, pitch: float, yaw: float) -> None:
         if self._last_t is not None:
             dt = t - self._last_t
