@@ -448,6 +448,8 @@ class Core:
 def _finite_or_none(value) -> Optional[float]:
     if value is None:
         return None
+    if value.__class__ is float:  # the common case, first (every channel of every epoch)
+        return value if math.isfinite(value) else None
     try:
         value = float(value)
     except (TypeError, ValueError):
