@@ -9,13 +9,16 @@ publishes its sensors in ``diagnostics["estimators"]`` overrides that map.
 from __future__ import annotations
 
 import math
-from typing import Dict, Mapping, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
-from .checkbase import CheckStatus, EpochInputs, VectorResidual, fold
+from .checkbase import CheckStatus, EpochInputs, fold
 from .geo import wrap_pi
 from .models import (COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS,
                      GRAVITY_ESTIMATORS, GRAVITY_REFERENCE)
-from .residuals import ResidualSpec
+from .residuals import LearnedResidual, ResidualSpec
+
+_isfinite = math.isfinite
+_hypot = math.hypot
 
 #: the sensors the companion EKF fuses (its attitude residuals depend on all of
 #: them), and the gravity-reference model its roll/pitch correction rests on
@@ -29,76 +32,107 @@ def axis_of(estimator: str) -> str:
 
 
 class AttitudeVote:
-    """All ``ahrs~ekf``, ``ahrs~<estimator>``, ``ekf~<estimator>`` residuals."""
+    """All ``ahrs~ekf``, ``ahrs~<estimator>``, ``ekf~<estimator>`` residuals.
+
+    An estimator gives one axis, so each of its pairs has one residual, created
+    the first time both sides have a finite value on it (a residual only ever fed
+    ``None`` has the state of a new one and a status ``fold`` skips: creating it
+    later changes no verdict); only ``ahrs~ekf`` has three. Of the ~57 per-axis
+    residuals of a 3-axis vector per pair, ~20 ever exist (issue 15: the vote was
+    the monitor's largest epoch cost)."""
 
     def __init__(self, spec: ResidualSpec, estimator_sensors: Mapping[str, Tuple[str, ...]]):
         self.spec = spec
         self.estimator_sensors = dict(estimator_sensors)
-        self.residuals: Dict[str, VectorResidual] = {}
+        #: "a~b" -> its residual per axis (None until the axis first has a value)
+        self.residuals: Dict[str, List[Optional[LearnedResidual]]] = {}
         self.sources_of: Dict[str, Tuple[str, ...]] = {}
         self._merged_cache: Dict[Tuple[Tuple[str, ...], Tuple[str, ...]], Tuple[str, ...]] = {}
+        #: sorted source names -> their (a, b, "a~b") pairs (the set rarely changes)
+        self._pairs_of: Dict[Tuple[str, ...], Tuple[Tuple[str, str, str], ...]] = {}
+        #: estimator -> (its axis index, its model pseudo-sources)
+        self._axis_own = {name: (AXES.index(axis_of(name)),
+                                 (name, COORDINATED) if name in COORDINATED_ESTIMATORS else
+                                 (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else
+                                 (name,))
+                          for name in self.estimator_sensors}
 
     def evaluate(self, now: float, epoch: EpochInputs) -> Dict[str, CheckStatus]:
         ahrs, values, diagnostics = epoch.ahrs, epoch.values, epoch.diagnostics
-        est_diag = diagnostics.get("estimators") if isinstance(diagnostics, Mapping) else None
-        sources: Dict[str, Tuple[Tuple[str, ...], Dict[str, Tuple[float, float]]]] = {}
+        is_map = isinstance(diagnostics, Mapping)
+        est_diag = diagnostics.get("estimators") if is_map else None
+        # name -> (sources, (value or None per axis), (σ per axis))
+        sources: Dict[str, tuple] = {}
         if ahrs is not None:
-            sources["ahrs"] = (("ahrs",), {"roll": (ahrs.roll_rad, 0.0), "pitch": (ahrs.pitch_rad, 0.0),
-                                          "yaw": (ahrs.yaw_rad, 0.0)})
-        ekf = {}
-        ekf_diag = diagnostics.get("ekf") if isinstance(diagnostics, Mapping) else None
-        for axis in AXES:
-            v = values.get(f"ekf_{axis}")
-            if v is not None and math.isfinite(v):
-                ekf[axis] = (v, ekf_sigma(ekf_diag, axis))
-        if ekf:
-            sources["ekf"] = (EKF_SOURCES, ekf)
+            sources["ahrs"] = (("ahrs",), (ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad),
+                               (0.0, 0.0, 0.0))
+        ekf_v = [values.get("ekf_roll"), values.get("ekf_pitch"), values.get("ekf_yaw")]
+        ekf_s = [0.0, 0.0, 0.0]
+        any_ekf = False
+        ekf_diag = diagnostics.get("ekf") if is_map else None
+        for i in range(3):
+            v = ekf_v[i]
+            if v is not None and _isfinite(v):
+                ekf_s[i] = ekf_sigma(ekf_diag, AXES[i])
+                any_ekf = True
+            else:
+                ekf_v[i] = None
+        if any_ekf:
+            sources["ekf"] = (EKF_SOURCES, ekf_v, ekf_s)
+        fixed_wing, coordinated_now = epoch.fixed_wing, epoch.coordinated
+        axis_own = self._axis_own
         for name, sensors in self.estimator_sensors.items():
             v = values.get(name)
-            if v is None or not math.isfinite(v):
+            if v is None or not _isfinite(v):
                 continue
             # an estimate whose model does not hold now is no evidence (issue 14)
-            if name in FIXED_WING_ESTIMATORS and not epoch.fixed_wing:
+            if not fixed_wing and name in FIXED_WING_ESTIMATORS:
                 continue
-            coordinated = name in COORDINATED_ESTIMATORS
-            if coordinated and not epoch.coordinated:
+            if not coordinated_now and name in COORDINATED_ESTIMATORS:
                 continue
             sig, published = estimator_info(est_diag, name)
-            own = (name, COORDINATED) if coordinated else \
-                (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else (name,)
-            sources[name] = (self._merged(own, tuple(published or sensors)),
-                             {axis_of(name): (v, sig)})
+            i, own = axis_own[name]
+            vals = [None, None, None]
+            sigs = [0.0, 0.0, 0.0]
+            vals[i], sigs[i] = v, sig
+            sources[name] = (self._merged(own, tuple(published) if published else sensors),
+                             vals, sigs)
         out: Dict[str, CheckStatus] = {}
-        names = sorted(sources)
-        pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
-                 if a in ("ahrs", "ekf") or b in ("ahrs", "ekf")]
-        seen = set()
+        names = tuple(sorted(sources))
+        pairs = self._pairs_of.get(names)
+        if pairs is None:
+            pairs = self._pairs_of[names] = tuple(
+                (a, b, f"{a}~{b}") for i, a in enumerate(names) for b in names[i + 1:]
+                if a in ("ahrs", "ekf") or b in ("ahrs", "ekf"))
+        residuals, sources_of, spec = self.residuals, self.sources_of, self.spec
         sus = epoch.suspicious
-        for a, b in pairs:
-            key = f"{a}~{b}"
-            seen.add(key)
-            src_a, axes_a = sources[a]
-            src_b, axes_b = sources[b]
+        for a, b, key in pairs:
+            src_a, va, sa = sources[a]
+            src_b, vb, sb = sources[b]
             src = self._merged(src_a, src_b)
-            self.sources_of[key] = src
-            vr = self.residuals.get(key)
-            if vr is None:
-                vr = self.residuals[key] = VectorResidual(key, AXES, self.spec)
-            res, sig = [], []
-            for axis in AXES:
-                va, vb = axes_a.get(axis), axes_b.get(axis)
-                if va is None or vb is None:
-                    res.append(None)
-                    sig.append(0.0)
-                else:
-                    res.append(wrap_pi(va[0] - vb[0]))
-                    sig.append(math.hypot(va[1], vb[1]))
-            st = vr.update(now, res, sig, learn=sus.isdisjoint(src))
-            out[key] = fold(key, src, st, "rad")
-        for key, vr in self.residuals.items():  # sources that vanished this epoch
-            if key not in seen:
-                st = vr.update(now, None)
-                out[key] = fold(key, self.sources_of.get(key, ()), st, "rad")
+            sources_of[key] = src
+            parts = residuals.get(key)
+            if parts is None:
+                parts = residuals[key] = [None, None, None]
+            learn = sus.isdisjoint(src)
+            statuses = []
+            for i in range(3):
+                x, y, part = va[i], vb[i], parts[i]
+                if x is not None and y is not None:
+                    r = wrap_pi(x - y)
+                    if part is None:
+                        if not _isfinite(r):
+                            continue  # never fed a value: nothing to judge yet
+                        part = parts[i] = LearnedResidual(f"{key}.{AXES[i]}", spec)
+                    statuses.append(part.update(now, r, _hypot(sa[i], sb[i]), learn))
+                elif part is not None:
+                    statuses.append(part.update(now, None, 0.0, learn))
+            out[key] = fold(key, src, statuses, "rad")
+        if len(out) < len(residuals):
+            for key, parts in residuals.items():  # sources that vanished this epoch
+                if key not in out:
+                    statuses = [p.update(now, None) for p in parts if p is not None]
+                    out[key] = fold(key, sources_of.get(key, ()), statuses, "rad")
         return out
 
     def _merged(self, a: Tuple[str, ...], b: Tuple[str, ...]) -> Tuple[str, ...]:

@@ -96,7 +96,10 @@ class LearnedResidual:
         self._time_first: Optional[float] = None
         self.active = False
         self._warmed = False
-        self.status = ResidualStatus(self.name, None, None, None, False, False, False)
+        #: the two statuses of an update without a value (shared: never mutated)
+        self._idle = (ResidualStatus(self.name, None, None, None, False, False, False),
+                      ResidualStatus(self.name, None, None, None, True, False, False))
+        self.status = self._idle[0]
 
     def update(self, time_s: float, residual: Optional[float], sigma_reported: float = 0.0,
                learn: bool = True) -> ResidualStatus:
@@ -112,9 +115,8 @@ class LearnedResidual:
                 self.active = False
                 self._filtered = None
                 self._time_first = None
-            self.status = ResidualStatus(self.name, None, None, None, self.active, False,
-                                         False)
-            return self.status
+            self.status = st = self._idle[self.active]
+            return st
         wrap = s.wrap_angle
         if last is None or time_s - last > s.max_gap_s or time_s < last:
             # a gap restarts the filter but keeps what was learned (offset, σ): after

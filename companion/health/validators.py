@@ -27,12 +27,16 @@ NON_FINITE / OUT_OF_RANGE finding needs ``bad_run`` consecutive bad samples.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left as _bisect_left, insort as _insort
 from collections import deque
 from dataclasses import dataclass
 from statistics import median
-from typing import Deque, Optional, Sequence, Tuple
+from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
 _SQRT6 = math.sqrt(6.0)
+_NAN = math.nan
+_isfinite = math.isfinite
+_sqrt = math.sqrt
 
 NO_DATA = "no_data"
 TIMEOUT = "timeout"
@@ -109,14 +113,26 @@ class ValidatorResult:
 
 
 class SignalValidator:
-    """Validates one (vector) signal from one stream."""
+    """Validates one (vector) signal from one stream.
+
+    ``put`` only appends the sample to a pending list; the samples are processed
+    in arrival order, each with its own time, the first time anything is asked
+    (``check`` at the next epoch, or any counter/property): the same sequential
+    maths as processing each on arrival, so every verdict names the same sample
+    times, but one tight loop per epoch instead of several calls per sample
+    (issue 15: the validators were a third of the health monitor's cost).
+    """
+
+    #: pending samples processed at once when nobody asks for this long
+    MAX_PENDING = 512
 
     def __init__(self, name: str, spec: ValidatorSpec = ValidatorSpec()):
         self.name = name
         self.spec = spec
-        self.samples = 0
-        self.errors = 0
-        self.late = 0
+        self._samples = 0
+        self._errors = 0
+        self._late = 0
+        self._pending: List[tuple] = []
         self._time_last: Optional[float] = None
         self._time_first_good: Optional[float] = None
         self._intervals: Deque[float] = deque(maxlen=41)
@@ -132,11 +148,18 @@ class SignalValidator:
         self._density = 0
         self._recent: Deque[tuple] = deque(maxlen=3)
         self._d2: Deque[float] = deque(maxlen=spec.noise_window)
+        #: the finite values of ``_d2`` kept sorted (running median without a sort
+        #: per sample) and how many NaNs ``_d2`` holds (then: sorted() as before)
+        self._d2_sorted: List[float] = []
+        self._d2_nan = 0
         self._ms: Optional[float] = None  # squared noise statistic
         self._baseline_ms: Optional[float] = None
         self._time_good_last: Optional[float] = None
         #: timeout_s() memo, cleared whenever _intervals changes (asked every epoch)
         self._timeout: Optional[float] = None
+        #: per value count: (indices with a low bound, ... with a high bound,
+        #: one scalar low or None, one scalar high or None)
+        self._range_of: Dict[int, tuple] = {}
 
     # -- input -------------------------------------------------------------------
     def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True,
@@ -146,111 +169,203 @@ class SignalValidator:
         ``stuck_gate=False`` says a repeat is expected now (a GPS at rest).
         ``range_values``: the values as sent, when ``values`` is a derived form
         (the AHRS's unwrapped yaw, whose noise is judged but whose range is not)."""
-        self.samples += 1
-        if self._time_last is not None:
-            dt = time_s - self._time_last
-            if dt < 0.0:
-                # late or out-of-order (the time base makes reboots monotonic):
-                # counted, never moves this signal's clock back
-                self.late += 1
-                return
-            if 0.0 < dt < 10.0:
-                self._intervals.append(dt)
-                self._timeout = None
-            elif dt >= 10.0:
-                self._reset_stats()  # long gap: the statistics start again
-        self._time_last = time_s
-        vals = tuple(float(v) if v is not None else math.nan for v in values)
-        bad = self._classify(vals if range_values is None else
-                             tuple(float(v) if v is not None else math.nan for v in range_values))
-        if bad is not None:
-            self.errors += 1
-            self._bad_run += 1
-            self._last_bad_flag = bad
-            self._density = min(self._density + 1, self.spec.errdensity_window)
-            return
-        self._bad_run = 0
-        if self._density > 0:
-            self._density -= 1
-        if self._time_first_good is None:
-            self._time_first_good = time_s
-        self._update_stuck(time_s, vals, stuck_gate)
-        self._update_noise(time_s, vals)
-        self._time_good_last = time_s
+        pending = self._pending
+        pending.append((time_s, values, stuck_gate, range_values))
+        if len(pending) >= self.MAX_PENDING:
+            self._flush()
+
+    @property
+    def samples(self) -> int:
+        self._flush()
+        return self._samples
+
+    @property
+    def errors(self) -> int:
+        self._flush()
+        return self._errors
+
+    @property
+    def late(self) -> int:
+        self._flush()
+        return self._late
+
+    def _ranges(self, n: int) -> tuple:
+        """Range tests for an ``n``-component value (see ``_classify``)."""
+        r = self._range_of.get(n)
+        if r is None:
+            s = self.spec
+            lows = tuple((i, lo) for i, lo in enumerate(_bounds(s.low, n)) if lo is not None) \
+                if s.low is not None else ()
+            highs = tuple((i, hi) for i, hi in enumerate(_bounds(s.high, n)) if hi is not None) \
+                if s.high is not None else ()
+            lo1 = s.low if s.low is not None and not isinstance(s.low, tuple) else None
+            hi1 = s.high if s.high is not None and not isinstance(s.high, tuple) else None
+            r = self._range_of[n] = (lows, highs, lo1, hi1)
+        return r
 
     def _classify(self, vals) -> Optional[str]:
+        """NON_FINITE, OUT_OF_RANGE or None for one sample's (float) values."""
+        for v in vals:
+            if not _isfinite(v):
+                return NON_FINITE
         s = self.spec
-        if not all(math.isfinite(v) for v in vals):
-            return NON_FINITE
-        if s.low is not None and any(v < lo for v, lo in zip(vals, _bounds(s.low, vals))
-                                     if lo is not None):
-            return OUT_OF_RANGE
-        if s.high is not None and any(v > hi for v, hi in zip(vals, _bounds(s.high, vals))
-                                      if hi is not None):
-            return OUT_OF_RANGE
+        lows, highs, lo1, hi1 = self._ranges(len(vals))
+        if vals:
+            # one scalar bound for every component: min/max (the values are finite)
+            if lo1 is not None:
+                if min(vals) < lo1:
+                    return OUT_OF_RANGE
+            else:
+                for i, lo in lows:
+                    if vals[i] < lo:
+                        return OUT_OF_RANGE
+            if hi1 is not None:
+                if max(vals) > hi1:
+                    return OUT_OF_RANGE
+            else:
+                for i, hi in highs:
+                    if vals[i] > hi:
+                        return OUT_OF_RANGE
         if s.norm_low is not None or s.norm_high is not None:
-            norm = math.sqrt(sum(v * v for v in vals))
+            norm = _sqrt(sum([v * v for v in vals]))
             if (s.norm_low is not None and norm < s.norm_low) or \
                     (s.norm_high is not None and norm > s.norm_high):
                 return OUT_OF_RANGE
         return None
 
+    def _flush(self) -> None:
+        """Process the pending samples in order (what ``put`` did per sample before:
+        intervals, classification, error density, stuck runs, noise statistic)."""
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        s = self.spec
+        eps, min_abs = s.stuck_eps, s.stuck_min_abs
+        noise_on = _isfinite(s.noise_ratio)
+        floor, ratio, warmup, tau_b = s.noise_floor, s.noise_ratio, s.noise_warmup_s, s.baseline_tau_s
+        dens_max = s.errdensity_window
+        intervals, runs, recent, win = self._intervals, self._runs, self._recent, self._d2
+        win_max = win.maxlen
+        win_min = max(5, win_max // 2)
+        srt = self._d2_sorted
+        classify = self._classify
+        time_last, tfg, tgl = self._time_last, self._time_first_good, self._time_good_last
+        value, repeats, repeat_since = self._value, self._repeats, self._repeat_since
+        bad_run, last_bad, density = self._bad_run, self._last_bad_flag, self._density
+        ms, baseline, d2_nan = self._ms, self._baseline_ms, self._d2_nan
+        errors, late = self._errors, self._late
+        self._samples += len(pending)
+        new_interval = False
+        for t, values, gate, rv in pending:
+            if time_last is not None:
+                dt = t - time_last
+                if dt < 0.0:
+                    # late or out-of-order (the time base makes reboots monotonic):
+                    # counted, never moves this signal's clock back
+                    late += 1
+                    continue
+                if 0.0 < dt < 10.0:
+                    intervals.append(dt)
+                    new_interval = True
+                elif dt >= 10.0:
+                    # long gap: the statistics start again
+                    intervals.clear()
+                    new_interval = True
+                    value, repeats, repeat_since = None, 0, None
+                    recent.clear()
+                    win.clear()
+                    srt.clear()
+                    d2_nan = 0
+                    ms = tfg = tgl = None
+            time_last = t
+            vals = tuple([float(v) if v is not None else _NAN for v in values])
+            bad = classify(vals if rv is None else
+                           tuple([float(v) if v is not None else _NAN for v in rv]))
+            if bad is not None:
+                errors += 1
+                bad_run += 1
+                last_bad = bad
+                density = min(density + 1, dens_max)
+                continue
+            bad_run = 0
+            if density > 0:
+                density -= 1
+            if tfg is None:
+                tfg = t
+            # -- stuck: runs of identical values
+            prev = value
+            value = vals
+            same = bool(vals) and prev is not None and len(prev) == len(vals)
+            if same:
+                for a, b in zip(prev, vals):
+                    if not abs(a - b) <= eps:
+                        same = False
+                        break
+            if same and gate and max([abs(v) for v in vals]) >= min_abs:
+                if repeats == 0:
+                    repeat_since = tgl
+                repeats += 1
+            else:
+                if repeats and repeat_since is not None and tgl is not None:
+                    runs.append(tgl - repeat_since)
+                repeats = 0
+                repeat_since = None
+            # -- noise: running median of the summed |second difference| (a
+            # high-pass that removes constant rates, so turns and climbs barely
+            # register); learned baseline (EWMA, frozen while flagged)
+            if vals and noise_on:
+                recent.append(vals)
+                if len(recent) == 3:
+                    a3, b3, c3 = recent
+                    d2 = sum([abs(x - 2.0 * y + z) for x, y, z in zip(a3, b3, c3)]) / _SQRT6
+                    if len(win) == win_max:
+                        old = win[0]
+                        if old != old:
+                            d2_nan -= 1
+                        else:
+                            del srt[_bisect_left(srt, old)]
+                    win.append(d2)
+                    if d2 != d2:
+                        d2_nan += 1
+                    else:
+                        _insort(srt, d2)
+                    n = len(win)
+                    if n >= win_min:
+                        ordered = srt if not d2_nan else sorted(win)
+                        i = n // 2
+                        stat = ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
+                        ms = stat * stat
+                        dt = 0.0 if tgl is None else min(max(t - tgl, 1e-3), 1.0)
+                        flagged = False
+                        if baseline is not None and tgl is not None and tgl - tfg >= warmup:
+                            rms = _sqrt(ms)
+                            flagged = rms > floor and rms > ratio * _sqrt(baseline)
+                        if not flagged:
+                            if baseline is None:
+                                baseline = ms
+                            else:
+                                baseline += dt / (tau_b + dt) * (ms - baseline)
+            tgl = t
+        if new_interval:
+            self._timeout = None
+        self._time_last, self._time_first_good, self._time_good_last = time_last, tfg, tgl
+        self._value, self._repeats, self._repeat_since = value, repeats, repeat_since
+        self._bad_run, self._last_bad_flag, self._density = bad_run, last_bad, density
+        self._ms, self._baseline_ms, self._d2_nan = ms, baseline, d2_nan
+        self._errors, self._late = errors, late
+
     @property
     def repeats(self) -> int:
+        self._flush()
         return self._repeats
-
-    def _update_stuck(self, time_s: float, vals, gate: bool = True) -> None:
-        s = self.spec
-        prev = self._value
-        self._value = vals
-        same = bool(vals) and prev is not None and len(prev) == len(vals) and \
-            all(abs(a - b) <= s.stuck_eps for a, b in zip(prev, vals))
-        if same and gate and max(abs(v) for v in vals) >= s.stuck_min_abs:
-            if self._repeats == 0:
-                self._repeat_since = self._time_good_last
-            self._repeats += 1
-        else:
-            if self._repeats and self._repeat_since is not None and self._time_good_last is not None:
-                self._runs.append(self._time_good_last - self._repeat_since)
-            self._repeats = 0
-            self._repeat_since = None
 
     def stuck_hold_s(self) -> float:
         """Hold time that makes a run of identical values "stuck": ``stuck_min_s``,
         or ``stuck_run_factor`` × the longest recent run that ended by itself."""
+        self._flush()
         longest = max(self._runs) if self._runs else 0.0
         return max(self.spec.stuck_min_s, self.spec.stuck_run_factor * longest)
-
-    def _update_noise(self, time_s: float, vals) -> None:
-        """Noise statistic: median over ``noise_window`` samples of the summed
-        |second difference| (a high-pass that removes constant rates, so turns and
-        climbs barely register), learned baseline (EWMA, frozen while flagged)."""
-        s = self.spec
-        if not vals or not math.isfinite(s.noise_ratio):
-            return
-        hist = self._recent
-        hist.append(vals)
-        if len(hist) < 3:
-            return
-        a, b, c = hist[-3], hist[-2], hist[-1]
-        d2 = sum(abs(x - 2.0 * y + z) for x, y, z in zip(a, b, c)) / _SQRT6
-        win = self._d2
-        win.append(d2)
-        n = len(win)
-        if n < max(5, win.maxlen // 2):
-            return
-        # statistics.median, inlined (runs on every sample of every stream)
-        ordered = sorted(win)
-        i = n // 2
-        stat = ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
-        self._ms = stat * stat
-        dt = 0.0 if self._time_good_last is None else min(max(time_s - self._time_good_last, 1e-3), 1.0)
-        if not self._noise_flag():
-            a_b = dt / (s.baseline_tau_s + dt)
-            if self._baseline_ms is None:
-                self._baseline_ms = self._ms
-            else:
-                self._baseline_ms += a_b * (self._ms - self._baseline_ms)
 
     def _noise_flag(self) -> bool:
         s = self.spec
@@ -259,20 +374,8 @@ class SignalValidator:
             return False
         if self._time_good_last - self._time_first_good < s.noise_warmup_s:
             return False
-        rms = math.sqrt(self._ms)
-        return rms > s.noise_floor and rms > s.noise_ratio * math.sqrt(self._baseline_ms)
-
-    def _reset_stats(self) -> None:
-        self._intervals.clear()
-        self._timeout = None
-        self._value = None
-        self._repeats = 0
-        self._repeat_since = None
-        self._recent.clear()
-        self._d2.clear()
-        self._ms = None
-        self._time_first_good = None
-        self._time_good_last = None
+        rms = _sqrt(self._ms)
+        return rms > s.noise_floor and rms > s.noise_ratio * _sqrt(self._baseline_ms)
 
     # -- output ------------------------------------------------------------------
     def timeout_s(self) -> float:
@@ -281,16 +384,18 @@ class SignalValidator:
         and ``quantile_factor`` × the 90th percentile of their recent intervals
         (a 1 Hz stream with 1.3 s gaps must not time out at 1.0 s; issue 14), never
         above ``cap_timeout_s``."""
+        self._flush()
         if self._timeout is None:
             s = self.spec
-            if len(self._intervals) < 3:
+            n = len(self._intervals)
+            if n < 3:
                 # the stream's rate is not known yet: lenient (a 1 Hz stream's
                 # first gaps reach 1.3 s)
                 self._timeout = min(2.0 * s.max_timeout_s, s.cap_timeout_s)
             else:
                 ordered = sorted(self._intervals)
-                med = median(ordered)
-                p90 = ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))]
+                med = _median_sorted(ordered)
+                p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
                 self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90),
                                     s.cap_timeout_s)
@@ -298,44 +403,60 @@ class SignalValidator:
 
     def median_interval_s(self) -> Optional[float]:
         """Median sample interval of this stream (None before 3 intervals)."""
+        self._flush()
         return median(self._intervals) if len(self._intervals) >= 3 else None
 
     @property
     def has_data(self) -> bool:
-        return self._time_last is not None
+        return self._time_last is not None or bool(self._pending)
 
     @property
     def last_time_s(self) -> Optional[float]:
+        self._flush()
         return self._time_last
 
     def check(self, now_s: float) -> ValidatorResult:
         """Confidence and flags at ``now_s``."""
+        self._flush()
         s = self.spec
         if self._time_last is None:
             return ValidatorResult(0.0, (NO_DATA,))
         flags = []
-        if now_s - self._time_last > self.timeout_s():
+        hard = False
+        if now_s - self._time_last > (self._timeout if self._timeout is not None
+                                      else self.timeout_s()):
             flags.append(TIMEOUT)
+            hard = True
         if self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
                 self._time_good_last - self._repeat_since >= self.stuck_hold_s():
             flags.append(STALE)
+            hard = True
         if self._bad_run >= s.bad_run and self._last_bad_flag:
             flags.append(self._last_bad_flag)
+            hard = hard or self._last_bad_flag in HARD_FLAGS
         if self._density >= s.errdensity_window // 2:
             flags.append(HIGH_ERRDENSITY)
-        if self._noise_flag():
+        noisy = self._noise_flag()
+        if noisy:
             flags.append(HIGH_NOISE)
-        if any(f in HARD_FLAGS for f in flags):
+        if hard:
             confidence = 0.0
         else:
             confidence = 1.0 - self._density / s.errdensity_window
-            if HIGH_NOISE in flags:
+            if noisy:
                 confidence *= 0.5
-        rms = math.sqrt(self._ms) if self._ms is not None else None
-        base = math.sqrt(self._baseline_ms) if self._baseline_ms is not None else None
+        rms = _sqrt(self._ms) if self._ms is not None else None
+        base = _sqrt(self._baseline_ms) if self._baseline_ms is not None else None
         return ValidatorResult(max(0.0, min(1.0, confidence)), tuple(flags), rms, base)
 
 
-def _bounds(bound, vals):
-    """One bound per component (a scalar applies to all)."""
-    return bound if isinstance(bound, tuple) else (bound,) * len(vals)
+def _median_sorted(ordered: Sequence[float]) -> float:
+    """``statistics.median`` of an already sorted sequence."""
+    n = len(ordered)
+    i = n // 2
+    return ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
+
+
+def _bounds(bound, n: int):
+    """One bound per component of an ``n``-component value (a scalar applies to all)."""
+    return bound if isinstance(bound, tuple) else (bound,) * n
