@@ -14,7 +14,8 @@ from typing import Dict, List, Mapping, Optional, Tuple
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
 from ..health_types import SENSORS, HealthEvent, HealthState, SensorHealth
-from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample
+from ..samples import (AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample,
+                       VehicleSample)
 from . import bitmask
 from .config import HealthConfig
 from .crosschecks import CheckStatus, CrossChecks, CrossCheckSpecs
@@ -39,6 +40,9 @@ HEALTH_CHANNELS = (
 )
 
 _AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
+_isfinite = math.isfinite
+#: states that leave a sensor's learning running (anything else is suspicious)
+_CALM = (HealthState.OK, HealthState.UNKNOWN, HealthState.ABSENT)
 #: a baro constant since its first sample while the vehicle moved this long is a
 #: placeholder field, not a barometer
 BARO_PLACEHOLDER_MOVING_S = 2.0
@@ -122,78 +126,128 @@ class HealthMonitor(Component):
         self._baro_last_t: Optional[float] = None
         self.transitions = 0
         self.last_checks: Dict[str, CheckStatus] = {}
+        self._enabled = c.enabled
+        #: IMU stream -> its (imu, accel, gyro) validators
+        self._imu_validators: Dict[str, Tuple[SignalValidator, ...]] = {}
+        self._base_handlers = ((ImuSample, self._on_imu), (MagSample, self._on_mag),
+                               (GpsSample, self._on_gps), (AirDataSample, self._on_air),
+                               (AttitudeSample, self._on_ahrs), (VehicleSample, self._on_vehicle))
+        self._handlers: Dict[type, object] = dict(self._base_handlers)
+        #: the previous epoch's verdict per sensor (reused while unchanged) and the
+        #: masks of each combination of states seen
+        self._last_health: Dict[str, SensorHealth] = {}
+        self._masks_of: Dict[tuple, Dict[str, int]] = {}
 
     # ---------------------------------------------------------------- samples
-    def _put(self, sensor: str, stream: str, t: float, values, gate: bool = True,
-             range_values=None) -> None:
-        if t is None or not math.isfinite(t):
-            return
+    def _validator(self, sensor: str, stream: str) -> SignalValidator:
         streams = self.validators[sensor]
         v = streams.get(stream)
         if v is None:
             v = streams[stream] = SignalValidator(f"{sensor}:{stream}", self.specs[sensor])
-        v.put(t, values, stuck_gate=gate, range_values=range_values)
+        return v
+
+    def _put(self, sensor: str, stream: str, t: float, values, gate: bool = True,
+             range_values=None) -> None:
+        if t is None or not _isfinite(t):
+            return
+        self._validator(sensor, stream).put(t, values, gate, range_values)
 
     def observe(self, sample: Sample, cache: SensorCache) -> None:
-        if not self.config.enabled:
+        if not self._enabled:
             return
         t = sample.time_s
-        if self._first_sample_t is None and t is not None and math.isfinite(t):
+        if self._first_sample_t is None and t is not None and _isfinite(t):
             self._first_sample_t = t
-        primary = cache.primary_imu_instance
-        if isinstance(sample, ImuSample):
-            if primary is None or sample.instance == primary:
-                key = sample.source or "imu"
-                moving = self._moving(t)
-                self._put("imu", key, t, ())
-                self._put("accel", key, t, sample.specific_force_m_s2, gate=moving)
-                self._put("gyro", key, t, sample.gyro_rad_s, gate=moving)
-        elif isinstance(sample, MagSample):
-            if self._mag_instance is None:
-                self._mag_instance = sample.instance  # first seen is primary (like the IMU)
-            if sample.instance == self._mag_instance:
-                if _placeholder(sample.field_gauss) and not self.validators["mag"]:
-                    self._mag_placeholders += 1  # no magnetometer fitted: not data
-                else:
-                    self._put("mag", sample.source or "mag", t, sample.field_gauss,
-                              gate=self._moving(t))
-        elif isinstance(sample, GpsSample):
-            if sample.instance == 0 and sample.has_fix and sample.lat_rad is not None \
-                    and sample.lon_rad is not None:
-                if self._gps_origin is None and math.isfinite(sample.lat_rad) and math.isfinite(sample.lon_rad):
-                    self._gps_origin = (sample.lat_rad, sample.lon_rad)
-                if self._gps_origin is not None:
-                    try:
-                        n, e = local_ne(sample.lat_rad, sample.lon_rad, self._gps_origin)
-                    except (ValueError, OverflowError):
-                        n = e = math.nan
-                    # only the fields this receiver sends (a missing course is no fault)
-                    values = (n, e) + ((sample.alt_msl_m,) if sample.alt_msl_m is not None else ()) \
-                        + tuple(sample.vel_ne_m_s or ())
-                    speed = sample.ground_speed_m_s
-                    moving = speed is not None and math.isfinite(speed) and speed > 3.0
-                    self._put("gps", sample.source or "gps", t, values, gate=moving)
-        elif isinstance(sample, AirDataSample):
-            key = sample.source or "air"
-            speed = _airspeed_of(sample)
-            if speed is not None:
-                self._put("airspeed", key, t, (speed,))
-            h = pressure_altitude_m(sample.static_pressure_pa) if sample.static_pressure_pa is not None \
-                else sample.baro_alt_m
-            if sample.static_pressure_pa is not None or sample.baro_alt_m is not None:
-                moving = self._moving(t)
-                if self._baro_varies(key, h, t, moving):
-                    self._put("baro", key, t, (h,), gate=moving)
-        elif isinstance(sample, AttitudeSample):
-            if sample.source in _AHRS_SOURCES or not sample.source:
-                self._put("ahrs", sample.source or "ahrs", t,
-                          (sample.roll_rad, sample.pitch_rad, self._unwrap(sample.yaw_rad)),
-                          range_values=(sample.roll_rad, sample.pitch_rad, sample.yaw_rad))
-        self.checks.observe(sample, primary, self._mag_instance)
+        # one dict look-up by type instead of an isinstance chain here and another
+        # in the cross-checks (every sample of every stream comes through)
+        handler = self._handlers.get(type(sample))
+        if handler is None:
+            handler = self._handler_for(type(sample))
+        handler(sample, t, cache.primary_imu_instance)
+
+    def _handler_for(self, cls: type):
+        """The sample handler of a type not seen before (a subclass, or a type the
+        monitor does not judge), remembered."""
+        for base, handler in self._base_handlers:
+            if issubclass(cls, base):
+                break
+        else:
+            handler = self._on_other
+        self._handlers[cls] = handler
+        return handler
+
+    def _on_imu(self, sample: ImuSample, t: float, primary: Optional[int]) -> None:
+        if (primary is None or sample.instance == primary) and t is not None and _isfinite(t):
+            key = sample.source or "imu"
+            trio = self._imu_validators.get(key)
+            if trio is None:
+                trio = self._imu_validators[key] = (self._validator("imu", key),
+                                                    self._validator("accel", key),
+                                                    self._validator("gyro", key))
+            moving = self._moving(t)
+            trio[0].put(t, ())
+            trio[1].put(t, sample.specific_force_m_s2, moving)
+            trio[2].put(t, sample.gyro_rad_s, moving)
+        self.checks.buffers.add_imu(sample, primary)
+
+    def _on_mag(self, sample: MagSample, t: float, primary: Optional[int]) -> None:
+        if self._mag_instance is None:
+            self._mag_instance = sample.instance  # first seen is primary (like the IMU)
+        if sample.instance == self._mag_instance:
+            if _placeholder(sample.field_gauss) and not self.validators["mag"]:
+                self._mag_placeholders += 1  # no magnetometer fitted: not data
+            else:
+                self._put("mag", sample.source or "mag", t, sample.field_gauss,
+                          gate=self._moving(t))
+        self.checks.buffers.add_mag(sample, self._mag_instance)
+
+    def _on_gps(self, sample: GpsSample, t: float, primary: Optional[int]) -> None:
+        if sample.instance == 0 and sample.has_fix and sample.lat_rad is not None \
+                and sample.lon_rad is not None:
+            if self._gps_origin is None and _isfinite(sample.lat_rad) and _isfinite(sample.lon_rad):
+                self._gps_origin = (sample.lat_rad, sample.lon_rad)
+            if self._gps_origin is not None:
+                try:
+                    n, e = local_ne(sample.lat_rad, sample.lon_rad, self._gps_origin)
+                except (ValueError, OverflowError):
+                    n = e = math.nan
+                # only the fields this receiver sends (a missing course is no fault)
+                values = (n, e) + ((sample.alt_msl_m,) if sample.alt_msl_m is not None else ()) \
+                    + tuple(sample.vel_ne_m_s or ())
+                speed = sample.ground_speed_m_s
+                moving = speed is not None and _isfinite(speed) and speed > 3.0
+                self._put("gps", sample.source or "gps", t, values, gate=moving)
+        self.checks.observe_gps(sample)
         innov = self.checks.innovation
-        if innov is not None and innov is not self._innov_seen and isinstance(sample, GpsSample):
+        if innov is not None and innov is not self._innov_seen:
             self._innov_seen = innov
             self.innovation.put(t, innov)
+
+    def _on_air(self, sample: AirDataSample, t: float, primary: Optional[int]) -> None:
+        key = sample.source or "air"
+        speed = _airspeed_of(sample)
+        if speed is not None:
+            self._put("airspeed", key, t, (speed,))
+        h = pressure_altitude_m(sample.static_pressure_pa) if sample.static_pressure_pa is not None \
+            else sample.baro_alt_m
+        if sample.static_pressure_pa is not None or sample.baro_alt_m is not None:
+            moving = self._moving(t)
+            if self._baro_varies(key, h, t, moving):
+                self._put("baro", key, t, (h,), gate=moving)
+        self.checks.buffers.add_air(sample)
+
+    def _on_ahrs(self, sample: AttitudeSample, t: float, primary: Optional[int]) -> None:
+        if sample.source in _AHRS_SOURCES or not sample.source:
+            self._put("ahrs", sample.source or "ahrs", t,
+                      (sample.roll_rad, sample.pitch_rad, self._unwrap(sample.yaw_rad)),
+                      range_values=(sample.roll_rad, sample.pitch_rad, sample.yaw_rad))
+        self.checks.buffers.add_ahrs(sample)
+
+    def _on_vehicle(self, sample: VehicleSample, t: float, primary: Optional[int]) -> None:
+        self.checks.vehicle.observe(sample)
+
+    def _on_other(self, sample: Sample, t: float, primary: Optional[int]) -> None:
+        """A sample the monitor does not judge (wind, aero angles …)."""
 
     def _baro_varies(self, stream: str, h, t: float, moving: bool) -> bool:
         """False while a baro stream still repeats its very first value (not data
@@ -245,13 +299,14 @@ class HealthMonitor(Component):
         if not self.config.enabled:
             return
         now = frame.time_s
+        machines = self.machines
         findings: Dict[str, List[Finding]] = {s: [] for s in SENSORS}
         confidence: Dict[str, float] = {}
         has_data: Dict[str, bool] = {}
         for sensor in SENSORS:
             has_data[sensor], confidence[sensor] = self._validate(sensor, now, findings[sensor])
-        res = self.innovation.check(now)
-        if HIGH_NOISE in res.flags and has_data["gps"]:
+        if HIGH_NOISE in self.innovation.flags_at(now)[0] and has_data["gps"]:
+            res = self.innovation.check(now)
             findings["gps"].append(Finding(HIGH_NOISE, False,
                                            f"GPS position noise {res.noise_rms:.1f} m RMS vs "
                                            f"{res.noise_baseline:.1f} m normal"))
@@ -262,60 +317,71 @@ class HealthMonitor(Component):
                     if not any(x.flag == TIMEOUT for x in findings[part]):
                         findings[part].append(Finding(TIMEOUT, True, "IMU stream lost"))
 
-        suspicious = {s for s in SENSORS if findings[s] or self.machines[s].state not in
-                      (HealthState.OK, HealthState.UNKNOWN, HealthState.ABSENT)}
+        suspicious = {s for s in SENSORS if findings[s] or machines[s].state not in _CALM}
         checks = self.checks.evaluate(now, frame.cache, frame.values, frame.diagnostics, suspicious)
         self.last_checks = checks
         verdict = self._isolate(checks, findings)
 
         # evidence: a sensor with cross-checks recovers only while one of them runs
-        for name, st in checks.items():
-            if st.available:
-                self._ever_checked.update(st.sources)
         checked_now = set()
         for st in checks.values():
             if st.available:
-                checked_now.update(_normalise(st.sources))
+                checked_now.update(st.sources)
+        self._ever_checked |= checked_now
+        if "accel" in checked_now or "gyro" in checked_now:
+            checked_now.add("imu")  # implied by its parts (``_normalise``)
         health: Dict[str, SensorHealth] = {}
+        last_health = self._last_health
         for sensor in SENSORS:
-            m = self.machines[sensor]
+            m = machines[sensor]
+            data = has_data[sensor]
             evidence = sensor in checked_now or sensor not in self._ever_checked or \
                 not self._failed_by_residual.get(sensor, False)
-            change = m.step(now, has_data[sensor], findings[sensor], evidence)
-            if change is None and not has_data[sensor] and self._first_sample_t is not None \
+            change = m.step(now, data, findings[sensor], evidence)
+            if change is None and not data and self._first_sample_t is not None \
                     and now - self._first_sample_t >= self.config.absent_after_s:
                 change = m.mark_absent(self._absent_reason(sensor, now))
-            if change is not None and change[0] is HealthState.FAILED:
-                self._failed_by_residual[sensor] = all(f.flag == "inconsistent" or f.flag in
-                                                       ("high_noise", "high_error_density")
-                                                       for f in findings[sensor])
             if change is not None:
                 state, reason = change
+                if state is HealthState.FAILED:
+                    self._failed_by_residual[sensor] = all(
+                        f.flag == "inconsistent" or f.flag in ("high_noise", "high_error_density")
+                        for f in findings[sensor])
                 self.transitions += 1
                 extra = {"flags": list(m.flags)}
                 if m.flaps:
                     extra["flaps"] = m.flaps
                 frame.events.append(HealthEvent(now, sensor, state.value, reason, extra))
-            conf = min(confidence[sensor], m.probability) if has_data[sensor] else 0.0
-            health[sensor] = SensorHealth(sensor, m.state, round(conf, 4), m.flags, m.reason)
+            conf = round(min(confidence[sensor], m.probability), 4) if data else 0.0
+            h = last_health.get(sensor)
+            # the verdict is immutable: the previous one is reused while it holds
+            if h is None or h.state is not m.state or h.confidence != conf or \
+                    h.flags != m.flags or h.reason != m.reason:
+                h = last_health[sensor] = SensorHealth(sensor, m.state, conf, m.flags, m.reason)
+            health[sensor] = h
         frame.diagnostics["health"] = health
         if not self._link_reported:
             self._report_low_rate(now, frame)
+        checks_ = self.checks
+        coordinated = checks_.coordinated
         frame.diagnostics["health_models"] = {
-            "fixed_wing": self.checks.vehicle.fixed_wing, "mav_type": self.checks.vehicle.mav_type,
-            "coordinated": self.checks.coordinated.holds,
-            "lateral_m_s2": self.checks.coordinated.lateral_m_s2,
-            "coordinated_breaks": self.checks.coordinated.breaks}
+            "fixed_wing": checks_.vehicle.fixed_wing, "mav_type": checks_.vehicle.mav_type,
+            "coordinated": coordinated.holds, "lateral_m_s2": coordinated.lateral_m_s2,
+            "coordinated_breaks": coordinated.breaks}
         # the verdict objects themselves (never mutated; ``.as_dict()`` for JSON):
         # turning ~30 of them into dicts every epoch was unread work (bench_replay
         # ratio 0.151 -> 0.159, within run-to-run noise of about that size)
         frame.diagnostics["health_checks"] = checks
         frame.diagnostics["health_isolation"] = verdict
-        frame.diagnostics["health_wind_ne_m_s"] = tuple(self.checks.wind_ne) if self.checks.wind_ne else None
-        masks = bitmask.encode(health)
-        frame.values.update(masks)
+        frame.diagnostics["health_wind_ne_m_s"] = tuple(checks_.wind_ne) if checks_.wind_ne else None
+        states = tuple(h.state for h in health.values())
+        masks = self._masks_of.get(states)
+        if masks is None:
+            masks = self._masks_of[states] = bitmask.encode(health)
+        values = frame.values
+        values.update(masks)
         confs = [h.confidence for s, h in health.items() if has_data[s]]
-        frame.values["health_confidence_min"] = min(confs) if confs else None
+        values["health_confidence_min"] = min(confs) if confs else None
 
     def _report_low_rate(self, now: float, frame: EpochFrame) -> None:
         """Once per run: the streams so slow that a lost one cannot be seen within
@@ -348,37 +414,40 @@ class HealthMonitor(Component):
 
     def _validate(self, sensor: str, now: float, out: List[Finding]) -> Tuple[bool, float]:
         streams = self.validators[sensor]
-        results = {k: v.check(now) for k, v in streams.items() if v.has_data}
+        if not streams:
+            return False, 0.0
+        results = [(k, v, v.flags_at(now)) for k, v in streams.items() if v.has_data]
         if not results:
             return False, 0.0
-        timed_out = [k for k, r in results.items() if TIMEOUT in r.flags]
-        if len(timed_out) == len(results):
-            last = max(streams[k].last_time_s for k in results)
+        timed_out = sum(1 for r in results if TIMEOUT in r[2][0])
+        if timed_out == len(results):
+            last = max(r[1].last_time_s for r in results)
             out.append(Finding(TIMEOUT, True, f"no {sensor} data for {now - last:.2f} s"))
             return True, 0.0
         conf = 1.0
-        for key, r in results.items():
-            if key in timed_out:
+        for key, v, (flags, c) in results:
+            if timed_out and TIMEOUT in flags:
                 continue
-            conf = min(conf, r.confidence)
-            for flag in r.flags:
-                if flag == TIMEOUT:
-                    continue
-                out.append(Finding(flag, flag in HARD_FLAGS, _describe(sensor, key, flag, r,
-                                                                       streams[key])))
+            conf = min(conf, c)
+            if flags:
+                r = v.check(now)  # the noise figures, to describe the flag
+                for flag in flags:
+                    if flag == TIMEOUT:
+                        continue
+                    out.append(Finding(flag, flag in HARD_FLAGS, _describe(sensor, key, flag, r, v)))
         return True, conf
 
     def _isolate(self, checks: Dict[str, CheckStatus], findings: Dict[str, List[Finding]]) -> dict:
         """Turn active residuals into findings for the sensor they isolate."""
+        active = [n for n, st in checks.items() if st.active]
+        if not active:
+            return {"sensor": None, "reason": "all cross-checks consistent", "active": []}
         residual_sources = {n: _normalise(st.sources) for n, st in checks.items()}
         absent = {s for s, m in self.machines.items() if m.state is HealthState.ABSENT}
         if absent:  # a sensor the vehicle does not have cannot be the culprit
             residual_sources = {n: tuple(x for x in src if x not in absent)
                                 for n, src in residual_sources.items()}
-        active = [n for n, st in checks.items() if st.active]
         available = [n for n, st in checks.items() if st.available]
-        if not active:
-            return {"sensor": None, "reason": "all cross-checks consistent", "active": []}
         indirect = {n for n, src in residual_sources.items() if self.estimate_sources & set(src)}
         # prior knowledge for a second pass: residuals touching an already-doubted
         # sensor stay its own
@@ -429,7 +498,8 @@ def _with(spec: ResidualSpec, overrides: dict) -> ResidualSpec:
 
 def _placeholder(field) -> bool:
     """All-zero magnetometer fields: what RAW_IMU sends without a magnetometer."""
-    return field is not None and len(field) == 3 and all(v == 0.0 for v in field)
+    return field is not None and len(field) == 3 and field[0] == 0.0 and field[1] == 0.0 \
+        and field[2] == 0.0
 
 
 def _airspeed_of(a: AirDataSample) -> Optional[float]:

@@ -185,21 +185,24 @@ class CrossChecks:
     # ------------------------------------------------------------------ samples
     def observe(self, sample: Sample, primary_imu: Optional[int],
                 mag_instance: Optional[int] = 0) -> None:
-        buf = self.buffers
         if isinstance(sample, ImuSample):
-            buf.add_imu(sample, primary_imu)
+            self.buffers.add_imu(sample, primary_imu)
         elif isinstance(sample, GpsSample):
-            added = buf.add_gps(sample)
-            if added is not None:
-                self.gps_jump.on_fix(*added)
+            self.observe_gps(sample)
         elif isinstance(sample, AirDataSample):
-            buf.add_air(sample)
+            self.buffers.add_air(sample)
         elif isinstance(sample, MagSample):
-            buf.add_mag(sample, mag_instance)
+            self.buffers.add_mag(sample, mag_instance)
         elif isinstance(sample, AttitudeSample):
-            buf.add_ahrs(sample)
+            self.buffers.add_ahrs(sample)
         elif isinstance(sample, VehicleSample):
             self.vehicle.observe(sample)
+
+    def observe_gps(self, sample: GpsSample) -> None:
+        """A GPS sample (``observe`` for a caller that already knows the type)."""
+        added = self.buffers.add_gps(sample)
+        if added is not None:
+            self.gps_jump.on_fix(*added)
 
     # ------------------------------------------------------------------ epoch
     def evaluate(self, now: float, cache, values: Mapping[str, Optional[float]],

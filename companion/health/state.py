@@ -84,11 +84,14 @@ class SensorStateMachine:
         t = self.timing
         dt = 0.0 if self._time_last is None else min(max(now_s - self._time_last, 0.0), 1.0)
         self._time_last = now_s
-        self.flags = tuple(dict.fromkeys(f.flag for f in findings))
-        hard = [f for f in findings if f.hard]
-        soft = [f for f in findings if not f.hard]
-        target_p = 0.0 if findings else 1.0
-        tau = t.fall_tau_s if findings else t.rise_tau_s
+        if findings:
+            self.flags = tuple(dict.fromkeys(f.flag for f in findings))
+            hard = [f for f in findings if f.hard]
+            soft = [f for f in findings if not f.hard]
+            target_p, tau = 0.0, t.fall_tau_s
+        else:  # the usual epoch: nothing to sort
+            self.flags = hard = soft = ()
+            target_p, tau = 1.0, t.rise_tau_s
         self.probability += (dt / (tau + dt)) * (target_p - self.probability) if dt else 0.0
 
         if not findings:

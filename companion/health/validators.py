@@ -242,6 +242,7 @@ class SignalValidator:
         self._pending = []
         s = self.spec
         eps, min_abs = s.stuck_eps, s.stuck_min_abs
+        exact = eps == 0.0
         noise_on = _isfinite(s.noise_ratio)
         floor, ratio, warmup, tau_b = s.noise_floor, s.noise_ratio, s.noise_warmup_s, s.baseline_tau_s
         dens_max = s.errdensity_window
@@ -250,6 +251,10 @@ class SignalValidator:
         win_min = max(5, win_max // 2)
         srt = self._d2_sorted
         classify = self._classify
+        lo1 = s.low if s.low is not None and not isinstance(s.low, tuple) else None
+        hi1 = s.high if s.high is not None and not isinstance(s.high, tuple) else None
+        simple = not isinstance(s.low, tuple) and not isinstance(s.high, tuple) and \
+            s.norm_low is None and s.norm_high is None
         time_last, tfg, tgl = self._time_last, self._time_first_good, self._time_good_last
         value, repeats, repeat_since = self._value, self._repeats, self._repeat_since
         bad_run, last_bad, density = self._bad_run, self._last_bad_flag, self._density
@@ -279,9 +284,23 @@ class SignalValidator:
                     d2_nan = 0
                     ms = tfg = tgl = None
             time_last = t
-            vals = tuple([float(v) if v is not None else _NAN for v in values])
-            bad = classify(vals if rv is None else
-                           tuple([float(v) if v is not None else _NAN for v in rv]))
+            try:
+                vals = tuple(map(float, values))
+            except TypeError:  # a None component: the field came without a value
+                vals = _floats(values)
+            cv = vals if rv is None else _floats(rv)
+            if simple:  # classify() for one scalar bound (or none) and no norm
+                bad = None
+                for v in cv:
+                    if not _isfinite(v):
+                        bad = NON_FINITE
+                        break
+                else:
+                    if cv and ((lo1 is not None and min(cv) < lo1) or
+                               (hi1 is not None and max(cv) > hi1)):
+                        bad = OUT_OF_RANGE
+            else:
+                bad = classify(cv)
             if bad is not None:
                 errors += 1
                 bad_run += 1
@@ -296,12 +315,16 @@ class SignalValidator:
             # -- stuck: runs of identical values
             prev = value
             value = vals
-            same = bool(vals) and prev is not None and len(prev) == len(vals)
-            if same:
-                for a, b in zip(prev, vals):
-                    if not abs(a - b) <= eps:
-                        same = False
-                        break
+            if exact and rv is None:
+                # finite values (classified above): a == b is |a - b| <= 0
+                same = bool(vals) and prev == vals
+            else:
+                same = bool(vals) and prev is not None and len(prev) == len(vals)
+                if same:
+                    for a, b in zip(prev, vals):
+                        if not abs(a - b) <= eps:
+                            same = False
+                            break
             if same and gate and max([abs(v) for v in vals]) >= min_abs:
                 if repeats == 0:
                     repeat_since = tgl
@@ -318,7 +341,14 @@ class SignalValidator:
                 recent.append(vals)
                 if len(recent) == 3:
                     a3, b3, c3 = recent
-                    d2 = sum([abs(x - 2.0 * y + z) for x, y, z in zip(a3, b3, c3)]) / _SQRT6
+                    if len(vals) == 1 and len(a3) == 1 and len(b3) == 1:
+                        d2 = abs(a3[0] - 2.0 * b3[0] + c3[0]) / _SQRT6
+                    elif len(vals) == 3 and len(a3) == 3 and len(b3) == 3:
+                        # sum() of three, in its order (0 + x == x exactly)
+                        d2 = (abs(a3[0] - 2.0 * b3[0] + c3[0]) + abs(a3[1] - 2.0 * b3[1] + c3[1])
+                              + abs(a3[2] - 2.0 * b3[2] + c3[2])) / _SQRT6
+                    else:
+                        d2 = sum([abs(x - 2.0 * y + z) for x, y, z in zip(a3, b3, c3)]) / _SQRT6
                     if len(win) == win_max:
                         old = win[0]
                         if old != old:
@@ -336,7 +366,11 @@ class SignalValidator:
                         i = n // 2
                         stat = ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
                         ms = stat * stat
-                        dt = 0.0 if tgl is None else min(max(t - tgl, 1e-3), 1.0)
+                        if tgl is None:
+                            dt = 0.0
+                        else:  # min(max(t - tgl, 1e-3), 1.0)
+                            dt = t - tgl
+                            dt = 1e-3 if dt < 1e-3 else (1.0 if dt > 1.0 else dt)
                         flagged = False
                         if baseline is not None and tgl is not None and tgl - tfg >= warmup:
                             rms = _sqrt(ms)
@@ -417,10 +451,21 @@ class SignalValidator:
 
     def check(self, now_s: float) -> ValidatorResult:
         """Confidence and flags at ``now_s``."""
+        flags, confidence = self.flags_at(now_s)
+        if self._time_last is None:
+            return ValidatorResult(confidence, flags)
+        rms = _sqrt(self._ms) if self._ms is not None else None
+        base = _sqrt(self._baseline_ms) if self._baseline_ms is not None else None
+        return ValidatorResult(confidence, flags, rms, base)
+
+    def flags_at(self, now_s: float) -> Tuple[Tuple[str, ...], float]:
+        """``(flags, confidence)`` of :meth:`check` without the noise figures (the
+        monitor asks every stream every epoch, and needs the figures only to
+        describe a flag)."""
         self._flush()
         s = self.spec
         if self._time_last is None:
-            return ValidatorResult(0.0, (NO_DATA,))
+            return (NO_DATA,), 0.0
         flags = []
         hard = False
         if now_s - self._time_last > (self._timeout if self._timeout is not None
@@ -445,9 +490,12 @@ class SignalValidator:
             confidence = 1.0 - self._density / s.errdensity_window
             if noisy:
                 confidence *= 0.5
-        rms = _sqrt(self._ms) if self._ms is not None else None
-        base = _sqrt(self._baseline_ms) if self._baseline_ms is not None else None
-        return ValidatorResult(max(0.0, min(1.0, confidence)), tuple(flags), rms, base)
+        return tuple(flags), max(0.0, min(1.0, confidence))
+
+
+def _floats(values) -> Tuple[float, ...]:
+    """The components as floats, ``None`` as NaN."""
+    return tuple([float(v) if v is not None else _NAN for v in values])
 
 
 def _median_sorted(ordered: Sequence[float]) -> float:
