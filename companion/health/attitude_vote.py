@@ -24,6 +24,8 @@ _hypot = math.hypot
 #: them), and the gravity-reference model its roll/pitch correction rests on
 EKF_SOURCES = ("ekf", GRAVITY_REFERENCE, "gyro", "accel", "mag", "gps")
 AXES = ("roll", "pitch", "yaw")
+#: the per-axis keys an EKF may publish its attitude σ under, in the order tried
+_SIGMA_KEYS = {a: (f"{a}_sigma", f"sigma_{a}", f"{a}_std") for a in AXES}
 
 
 def axis_of(estimator: str) -> str:
@@ -50,12 +52,15 @@ class AttitudeVote:
         self._merged_cache: Dict[Tuple[Tuple[str, ...], Tuple[str, ...]], Tuple[str, ...]] = {}
         #: sorted source names -> their (a, b, "a~b") pairs (the set rarely changes)
         self._pairs_of: Dict[Tuple[str, ...], Tuple[Tuple[str, str, str], ...]] = {}
-        #: estimator -> (its axis index, its model pseudo-sources)
-        self._axis_own = {name: (AXES.index(axis_of(name)),
-                                 (name, COORDINATED) if name in COORDINATED_ESTIMATORS else
-                                 (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else
-                                 (name,))
-                          for name in self.estimator_sensors}
+        #: "a~b" -> (sources of a, of b, merged): the merge is redone only when a
+        #: side's sources change (an estimator that publishes its own)
+        self._pair_sources: Dict[str, tuple] = {}
+        #: estimator -> (its axis index, its model pseudo-sources, those + its sensors)
+        self._axis_own = {}
+        for name, sensors in self.estimator_sensors.items():
+            own = (name, COORDINATED) if name in COORDINATED_ESTIMATORS else \
+                (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else (name,)
+            self._axis_own[name] = (AXES.index(axis_of(name)), own, self._merged(own, sensors))
 
     def evaluate(self, now: float, epoch: EpochInputs) -> Dict[str, CheckStatus]:
         ahrs, values, diagnostics = epoch.ahrs, epoch.values, epoch.diagnostics
@@ -91,32 +96,34 @@ class AttitudeVote:
             if not coordinated_now and name in COORDINATED_ESTIMATORS:
                 continue
             sig, published = estimator_info(est_diag, name)
-            i, own = axis_own[name]
+            i, own, merged = axis_own[name]
             vals = [None, None, None]
             sigs = [0.0, 0.0, 0.0]
             vals[i], sigs[i] = v, sig
-            sources[name] = (self._merged(own, tuple(published) if published else sensors),
+            sources[name] = (self._merged(own, tuple(published)) if published else merged,
                              vals, sigs)
         out: Dict[str, CheckStatus] = {}
         names = tuple(sorted(sources))
         pairs = self._pairs_of.get(names)
         if pairs is None:
-            pairs = self._pairs_of[names] = tuple(
-                (a, b, f"{a}~{b}") for i, a in enumerate(names) for b in names[i + 1:]
-                if a in ("ahrs", "ekf") or b in ("ahrs", "ekf"))
+            pairs = self._pairs_of[names] = self._pairs(names)
         residuals, sources_of, spec = self.residuals, self.sources_of, self.spec
+        pair_sources = self._pair_sources
         sus = epoch.suspicious
-        for a, b, key in pairs:
+        for a, b, key, axes in pairs:
             src_a, va, sa = sources[a]
             src_b, vb, sb = sources[b]
-            src = self._merged(src_a, src_b)
+            ps = pair_sources.get(key)
+            if ps is None or ps[0] is not src_a or ps[1] is not src_b:
+                ps = pair_sources[key] = (src_a, src_b, self._merged(src_a, src_b))
+            src = ps[2]
             sources_of[key] = src
             parts = residuals.get(key)
             if parts is None:
                 parts = residuals[key] = [None, None, None]
             learn = sus.isdisjoint(src)
             statuses = []
-            for i in range(3):
+            for i in axes:  # the other axes never have a value on both sides
                 x, y, part = va[i], vb[i], parts[i]
                 if x is not None and y is not None:
                     r = wrap_pi(x - y)
@@ -135,6 +142,17 @@ class AttitudeVote:
                     out[key] = fold(key, sources_of.get(key, ()), statuses, "rad")
         return out
 
+    def _pairs(self, names: Tuple[str, ...]) -> Tuple[tuple, ...]:
+        """``(a, b, "a~b", axes)`` of every pair with the AHRS or the EKF in it;
+        ``axes``: the estimator's own axis (an estimator gives one), or all three."""
+        out = []
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                if a in ("ahrs", "ekf") or b in ("ahrs", "ekf"):
+                    est = [self._axis_own[x][0] for x in (a, b) if x in self._axis_own]
+                    out.append((a, b, f"{a}~{b}", tuple(est) if est else (0, 1, 2)))
+        return tuple(out)
+
     def _merged(self, a: Tuple[str, ...], b: Tuple[str, ...]) -> Tuple[str, ...]:
         """``a + b`` without repeats, in order; memoised (the same few source tuples
         recur every epoch)."""
@@ -149,7 +167,7 @@ def ekf_sigma(diag, axis: str) -> float:
     """1-σ of the EKF attitude from its diagnostics, when it publishes one."""
     if not isinstance(diag, Mapping):
         return 0.0
-    for key in (f"{axis}_sigma", f"sigma_{axis}", f"{axis}_std"):
+    for key in _SIGMA_KEYS.get(axis) or (f"{axis}_sigma", f"sigma_{axis}", f"{axis}_std"):
         v = diag.get(key)
         if isinstance(v, (int, float)) and math.isfinite(v):
             return float(v)

@@ -23,10 +23,10 @@ it flap. Nothing is judged before ``warmup_s`` of data (σ must be learned first
 from __future__ import annotations
 
 import math
-
-from ..physics import wrap_pi
 from dataclasses import dataclass
 from typing import Optional
+
+from ..physics import TWO_PI
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,9 @@ class ResidualSpec:
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
+_remainder = math.remainder
+_PI = math.pi
+_TWO_PI = TWO_PI
 
 
 @dataclass(slots=True)
@@ -86,6 +89,14 @@ class LearnedResidual:
     def __init__(self, name: str, spec: ResidualSpec = ResidualSpec()):
         self.name = name
         self.spec = spec
+        s = spec
+        #: the spec's constants in the order ``update`` unpacks them (σ floor with
+        #: the 1e-9 guard folded in; the settling time once warmed; the warm-up
+        #: offset time constant)
+        self._k = (s.max_gap_s, s.wrap_angle, s.filter_tau_s, s.offset_from_first, s.warmup_s,
+                   min(s.warmup_s, 3.0 * s.filter_tau_s + 0.5), s.learn_gate, s.sigma_up_tau_s,
+                   s.sigma_tau_s, max(s.sigma_floor, 1e-9), s.learn_offset, s.offset_gate,
+                   s.offset_tau_s, min(s.offset_tau_s, 2.0), s.exit_k, s.enter_k, s.hard_k)
         self.reset()
 
     def reset(self) -> None:
@@ -105,79 +116,88 @@ class LearnedResidual:
                learn: bool = True) -> ResidualStatus:
         """Feed one residual (``None`` = not computable now). ``learn=False`` freezes
         the learned offset and σ (an involved sensor is already under suspicion)."""
-        # Called ~70 times per epoch: spec fields and state live in locals (the same
-        # float operations in the same order as the straightforward version).
-        s = self.spec
+        # Called ~45 times per epoch: spec fields (one tuple, see __init__) and state
+        # live in locals, wrap_pi is inlined (the same float operations in the same
+        # order as the straightforward version).
+        (max_gap, wrap, tau_f, off_first, warmup, settle_warm, learn_gate, up_tau, down_tau,
+         floor, learn_off, off_gate, off_tau, off_tau_warm, exit_k, enter_k, hard_k) = self._k
         last = self._time_last
         if residual is None or not _isfinite(residual):
             # not available: the finding keeps its last verdict until the gap is long
-            if last is not None and time_s - last > s.max_gap_s:
+            if last is not None and time_s - last > max_gap:
                 self.active = False
                 self._filtered = None
                 self._time_first = None
             self.status = st = self._idle[self.active]
             return st
-        wrap = s.wrap_angle
-        if last is None or time_s - last > s.max_gap_s or time_s < last:
+        if last is None or time_s - last > max_gap or time_s < last:
             # a gap restarts the filter but keeps what was learned (offset, σ): after
             # the first warm-up only a short settling time, so a fault that starts
             # during a gap (a turn, say) is not learned away as a new "normal"
             self._filtered = None
             self._time_first = time_s
-        dt = 0.0 if last is None else min(max(time_s - last, 0.0), 1.0)
+        if last is None:
+            dt = 0.0
+        else:  # min(max(time_s - last, 0.0), 1.0)
+            dt = time_s - last
+            dt = 0.0 if dt < 0.0 else (1.0 if dt > 1.0 else dt)
         self._time_last = time_s
         filtered = self._filtered
         if filtered is None:
             filtered = residual
+        elif wrap:
+            step = _remainder(residual - filtered, _TWO_PI)  # wrap_pi
+            if step <= -_PI:
+                step += _TWO_PI
+            filtered = _remainder(filtered + dt / (tau_f + dt) * step, _TWO_PI)
+            if filtered <= -_PI:
+                filtered += _TWO_PI
         else:
-            step = residual - filtered
-            if wrap:
-                step = wrap_pi(step)
-            filtered += dt / (s.filter_tau_s + dt) * step
-            if wrap:
-                filtered = wrap_pi(filtered)
+            filtered += dt / (tau_f + dt) * (residual - filtered)
         self._filtered = filtered
-        if s.offset_from_first and self._var is None:
+        if off_first and self._var is None:
             self._offset = filtered
         offset = self._offset
         dev = filtered - offset
         if wrap:
-            dev = wrap_pi(dev)
-        warmup = s.warmup_s
+            dev = _remainder(dev, _TWO_PI)
+            if dev <= -_PI:
+                dev += _TWO_PI
         warmed = self._warmed
-        settle = warmup if not warmed else min(warmup, 3.0 * s.filter_tau_s + 0.5)
         first = self._time_first
-        ready = first is not None and time_s - first >= settle
+        ready = first is not None and time_s - first >= (settle_warm if warmed else warmup)
         if ready:
             self._warmed = warmed = True
         warming = not warmed
         var = self._var
         if var is None:
             var = dev * dev
-        sigma = max(_sqrt(var), sigma_reported, s.sigma_floor, 1e-9)
+        sigma = max(_sqrt(var), sigma_reported, floor)
         z = dev / sigma
-        az = abs(z)
+        az = -z if z < 0.0 else z
         # learning: fast during warm-up, then slow, and never on a suspicious residual
-        if learn and (warming or az < s.learn_gate):
+        if learn and (warming or az < learn_gate):
             if warming:
                 tau_v = 5.0
             else:
-                tau_v = s.sigma_up_tau_s if dev * dev > var else s.sigma_tau_s
+                tau_v = up_tau if dev * dev > var else down_tau
             var += dt / (tau_v + dt) * (dev * dev - var)
         self._var = var
-        if s.learn_offset and learn and (warming or az < s.offset_gate):
-            tau_o = s.offset_tau_s if not warming else min(s.offset_tau_s, 2.0)
+        if learn_off and learn and (warming or az < off_gate):
+            tau_o = off_tau_warm if warming else off_tau
             offset += dt / (tau_o + dt) * dev
             if wrap:
-                offset = wrap_pi(offset)
+                offset = _remainder(offset, _TWO_PI)
+                if offset <= -_PI:
+                    offset += _TWO_PI
             self._offset = offset
         if not ready:
             active = False
         elif self.active:
-            active = az >= s.exit_k
+            active = az >= exit_k
         else:
-            active = az > s.enter_k
+            active = az > enter_k
         self.active = active
-        hard = ready and az > s.hard_k
-        self.status = ResidualStatus(self.name, dev, sigma, z, active, hard, ready)
-        return self.status
+        self.status = st = ResidualStatus(self.name, dev, sigma, z, active, ready and az > hard_k,
+                                          ready)
+        return st
