@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Dict, List, Mapping, Optional, Tuple
 
-from .checkbase import CheckStatus, EpochInputs, fold
+from .checkbase import CheckStatus, EpochInputs, fold, fold_one
 from .geo import wrap_pi
 from .models import (COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS,
                      GRAVITY_ESTIMATORS, GRAVITY_REFERENCE)
@@ -134,7 +134,8 @@ class AttitudeVote:
                     statuses.append(part.update(now, r, _hypot(sa[i], sb[i]), learn))
                 elif part is not None:
                     statuses.append(part.update(now, None, 0.0, learn))
-            out[key] = fold(key, src, statuses, "rad")
+            out[key] = fold_one(key, src, statuses[0], "rad") if len(statuses) == 1 else \
+                fold(key, src, statuses, "rad")
         if len(out) < len(residuals):
             for key, parts in residuals.items():  # sources that vanished this epoch
                 if key not in out:

@@ -61,8 +61,8 @@ class SampleBuffers:
             return
         # only a physically possible field (|B| 0.05-2 G, as the validator's range):
         # a single corrupted frame must not reach the field checks
-        if finite3(sample.field_gauss) and \
-                0.05 <= math.sqrt(sum(v * v for v in sample.field_gauss)) <= 2.0:
+        b = sample.field_gauss
+        if finite3(b) and 0.05 <= math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]) <= 2.0:
             self.mag = sample
 
     def add_gps(self, g: GpsSample) -> Optional[Tuple[GpsEntry, Optional[GpsEntry]]]:

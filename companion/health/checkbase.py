@@ -15,6 +15,8 @@ from typing import Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from .residuals import LearnedResidual, ResidualSpec, ResidualStatus
 
+_isfinite = math.isfinite
+
 #: a check evaluated on new samples only repeats its last verdict this long
 HOLD_S = 1.5
 
@@ -89,7 +91,7 @@ class VectorResidual:
 def fold(name: str, sources: Tuple[str, ...], statuses: Iterable[ResidualStatus],
          unit: str) -> CheckStatus:
     """Fold per-axis statuses into one verdict named after the worst axis."""
-    # one pass (runs ~25 times per epoch); ``worst`` is the first of the largest |z|,
+    # one pass (runs ~40 times per epoch); ``worst`` is the first of the largest |z|,
     # as max() would pick
     worst = None
     worst_key = 0.0
@@ -108,6 +110,14 @@ def fold(name: str, sources: Tuple[str, ...], statuses: Iterable[ResidualStatus]
         return CheckStatus(name, sources, False)
     return CheckStatus(name, sources, ready, active, hard, worst.z, worst.residual, worst.sigma,
                        unit, worst.name)
+
+
+def fold_one(name: str, sources: Tuple[str, ...], s: ResidualStatus, unit: str) -> CheckStatus:
+    """:func:`fold` of a single status (a scalar residual), without the loop."""
+    if s.residual is None and not s.active:
+        return CheckStatus(name, sources, False)
+    return CheckStatus(name, sources, s.ready, s.active, s.hard, s.z, s.residual, s.sigma,
+                       unit, s.name)
 
 
 class CrossCheck:
@@ -132,7 +142,10 @@ class CrossCheck:
 
     def verdict(self, now: float, statuses: Iterable[ResidualStatus]) -> CheckStatus:
         """Fold ``statuses`` into this check's verdict and keep it."""
-        return self.keep(fold(self.name, self.sources, statuses, self.unit), now)
+        status = fold_one(self.name, self.sources, statuses[0], self.unit) \
+            if type(statuses) is list and len(statuses) == 1 else \
+            fold(self.name, self.sources, statuses, self.unit)
+        return self.keep(status, now)
 
     def hold(self, now: float) -> CheckStatus:
         """No new input this epoch: repeat the verdict of the last evaluation while
@@ -170,7 +183,11 @@ def window(hist, t0: float, t1: float):
 
 def finite3(v) -> bool:
     """A 3-vector with every component present and finite."""
-    return v is not None and len(v) == 3 and all(x is not None and math.isfinite(x) for x in v)
+    if v is None or len(v) != 3:
+        return False
+    a, b, c = v
+    return a is not None and b is not None and c is not None and \
+        _isfinite(a) and _isfinite(b) and _isfinite(c)
 
 
 def slope(t, y) -> float:

@@ -275,11 +275,13 @@ class HealthMonitor(Component):
         than 0.05 rad/s, or a GPS fix younger than 2 s with more than 1 m/s
         horizontal or 0.5 m/s vertical speed. Without GPS only rotation counts."""
         buf = self.checks.buffers
-        if buf.gyro_hist:
-            w = buf.gyro_hist[-1][1]
+        hist = buf.gyro_hist
+        if hist:
+            w = hist[-1][1]
             if w[0] * w[0] + w[1] * w[1] + w[2] * w[2] > 0.05 ** 2:
                 return True
-        g = buf.latest_gps()
+        gps = buf.gps_hist
+        g = gps[-1] if gps else None
         if g is None or t - g[0] > 2.0 or g[4] is None:
             return False
         return math.hypot(g[4], g[5]) > 1.0 or (g[6] is not None and abs(g[6]) > 0.5)

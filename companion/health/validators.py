@@ -136,6 +136,8 @@ class SignalValidator:
         self._time_last: Optional[float] = None
         self._time_first_good: Optional[float] = None
         self._intervals: Deque[float] = deque(maxlen=41)
+        #: the same intervals kept sorted (the timeout's median and 90th percentile)
+        self._intervals_sorted: List[float] = []
         self._value: Optional[Tuple[float, ...]] = None
         self._repeats = 0
         self._repeat_since: Optional[float] = None
@@ -247,6 +249,7 @@ class SignalValidator:
         floor, ratio, warmup, tau_b = s.noise_floor, s.noise_ratio, s.noise_warmup_s, s.baseline_tau_s
         dens_max = s.errdensity_window
         intervals, runs, recent, win = self._intervals, self._runs, self._recent, self._d2
+        isrt, i_max = self._intervals_sorted, intervals.maxlen
         win_max = win.maxlen
         win_min = max(5, win_max // 2)
         srt = self._d2_sorted
@@ -271,11 +274,15 @@ class SignalValidator:
                     late += 1
                     continue
                 if 0.0 < dt < 10.0:
+                    if len(intervals) == i_max:
+                        del isrt[_bisect_left(isrt, intervals[0])]
                     intervals.append(dt)
+                    _insort(isrt, dt)
                     new_interval = True
                 elif dt >= 10.0:
                     # long gap: the statistics start again
                     intervals.clear()
+                    isrt.clear()
                     new_interval = True
                     value, repeats, repeat_since = None, 0, None
                     recent.clear()
@@ -427,7 +434,7 @@ class SignalValidator:
                 # first gaps reach 1.3 s)
                 self._timeout = min(2.0 * s.max_timeout_s, s.cap_timeout_s)
             else:
-                ordered = sorted(self._intervals)
+                ordered = self._intervals_sorted  # == sorted(self._intervals)
                 med = _median_sorted(ordered)
                 p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
