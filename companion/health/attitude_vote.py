@@ -64,7 +64,7 @@ class AttitudeVote:
 
     def evaluate(self, now: float, epoch: EpochInputs) -> Dict[str, CheckStatus]:
         ahrs, values, diagnostics = epoch.ahrs, epoch.values, epoch.diagnostics
-        is_map = isinstance(diagnostics, Mapping)
+        is_map = _is_mapping(diagnostics)
         est_diag = diagnostics.get("estimators") if is_map else None
         # name -> (sources, (value or None per axis), (σ per axis))
         sources: Dict[str, tuple] = {}
@@ -72,18 +72,17 @@ class AttitudeVote:
             sources["ahrs"] = (("ahrs",), (ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad),
                                (0.0, 0.0, 0.0))
         ekf_v = [values.get("ekf_roll"), values.get("ekf_pitch"), values.get("ekf_yaw")]
-        ekf_s = [0.0, 0.0, 0.0]
         any_ekf = False
-        ekf_diag = diagnostics.get("ekf") if is_map else None
         for i in range(3):
             v = ekf_v[i]
             if v is not None and _isfinite(v):
-                ekf_s[i] = ekf_sigma(ekf_diag, AXES[i])
                 any_ekf = True
             else:
                 ekf_v[i] = None
         if any_ekf:
-            sources["ekf"] = (EKF_SOURCES, ekf_v, ekf_s)
+            ekf_s = ekf_sigmas(diagnostics.get("ekf") if is_map else None)
+            sources["ekf"] = (EKF_SOURCES, ekf_v,
+                              tuple(ekf_s[i] if ekf_v[i] is not None else 0.0 for i in range(3)))
         fixed_wing, coordinated_now = epoch.fixed_wing, epoch.coordinated
         axis_own = self._axis_own
         for name, sensors in self.estimator_sensors.items():
@@ -166,41 +165,55 @@ class AttitudeVote:
 
 def ekf_sigma(diag, axis: str) -> float:
     """1-σ of the EKF attitude from its diagnostics, when it publishes one."""
-    if not isinstance(diag, Mapping):
-        return 0.0
-    for key in _SIGMA_KEYS.get(axis) or (f"{axis}_sigma", f"sigma_{axis}", f"{axis}_std"):
-        v = diag.get(key)
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
+    return ekf_sigmas(diag)[AXES.index(axis)]
+
+
+def ekf_sigmas(diag) -> Tuple[float, float, float]:
+    """:func:`ekf_sigma` of every axis (roll, pitch, yaw), the layout looked at once."""
+    if not _is_mapping(diag):
+        return 0.0, 0.0, 0.0
     sig = diag.get("attitude_sigma_rad") or diag.get("attitude_sigma") or diag.get("sigma")
-    if isinstance(sig, Mapping):
-        v = sig.get(axis)
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
-    if isinstance(sig, (list, tuple)) and len(sig) == 3:
-        v = sig[AXES.index(axis)]
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
-    return 0.0
+    sig_map = _is_mapping(sig)
+    sig_seq = not sig_map and isinstance(sig, (list, tuple)) and len(sig) == 3
+    out = []
+    for i, axis in enumerate(AXES):
+        for key in _SIGMA_KEYS[axis]:
+            v = diag.get(key)
+            if _finite_number(v):
+                out.append(float(v))
+                break
+        else:
+            v = sig.get(axis) if sig_map else sig[i] if sig_seq else None
+            out.append(float(v) if _finite_number(v) else 0.0)
+    return tuple(out)
 
 
 def estimator_info(diag, name: str):
     """(sigma, sensors) an estimator published, tolerant of the layout."""
-    if not isinstance(diag, Mapping):
+    if not _is_mapping(diag):
         return 0.0, None
     entry = diag.get(name)
-    if entry is None and isinstance(diag.get("estimates"), Mapping):
+    if entry is None and _is_mapping(diag.get("estimates")):
         entry = diag["estimates"].get(name)
     sigma, sensors = 0.0, None
-    if isinstance(entry, Mapping):
-        v = entry.get("sigma_rad", entry.get("sigma"))
-        if isinstance(v, (int, float)) and math.isfinite(v):
+    if _is_mapping(entry):
+        v = entry["sigma_rad"] if "sigma_rad" in entry else entry.get("sigma")
+        if _finite_number(v):
             sigma = float(v)
         s = entry.get("sensors")
         if isinstance(s, (list, tuple)):
             sensors = tuple(str(x) for x in s)
     elif isinstance(entry, (list, tuple)) and len(entry) == 2:
         v = entry[1]
-        if isinstance(v, (int, float)) and math.isfinite(v):
+        if _finite_number(v):
             sigma = float(v)
     return sigma, sensors
+
+
+def _is_mapping(x) -> bool:
+    # a plain dict without the ABC machinery (asked a dozen times per epoch)
+    return type(x) is dict or isinstance(x, Mapping)
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and _isfinite(v)
