@@ -162,6 +162,17 @@ class SignalValidator:
         #: per value count: (indices with a low bound, ... with a high bound,
         #: one scalar low or None, one scalar high or None)
         self._range_of: Dict[int, tuple] = {}
+        s = spec
+        lo_tuple, hi_tuple = isinstance(s.low, tuple), isinstance(s.high, tuple)
+        #: the spec as _flush unpacks it (once per epoch per stream)
+        self._consts = (
+            s.stuck_eps, s.stuck_min_abs, s.stuck_eps == 0.0, _isfinite(s.noise_ratio),
+            s.noise_floor, s.noise_ratio, s.noise_warmup_s, s.baseline_tau_s,
+            s.errdensity_window, self._d2.maxlen, max(5, self._d2.maxlen // 2),
+            self._intervals.maxlen, s.low if s.low is not None and not lo_tuple else None,
+            s.high if s.high is not None and not hi_tuple else None,
+            # classify() reduces to a finiteness test and one min/max per bound
+            not lo_tuple and not hi_tuple and s.norm_low is None and s.norm_high is None)
 
     # -- input -------------------------------------------------------------------
     def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True,
@@ -242,22 +253,11 @@ class SignalValidator:
         if not pending:
             return
         self._pending = []
-        s = self.spec
-        eps, min_abs = s.stuck_eps, s.stuck_min_abs
-        exact = eps == 0.0
-        noise_on = _isfinite(s.noise_ratio)
-        floor, ratio, warmup, tau_b = s.noise_floor, s.noise_ratio, s.noise_warmup_s, s.baseline_tau_s
-        dens_max = s.errdensity_window
-        intervals, runs, recent, win = self._intervals, self._runs, self._recent, self._d2
-        isrt, i_max = self._intervals_sorted, intervals.maxlen
-        win_max = win.maxlen
-        win_min = max(5, win_max // 2)
-        srt = self._d2_sorted
+        (eps, min_abs, exact, noise_on, floor, ratio, warmup, tau_b, dens_max, win_max, win_min,
+         i_max, lo1, hi1, simple) = self._consts
+        intervals, isrt, runs = self._intervals, self._intervals_sorted, self._runs
+        recent, win, srt = self._recent, self._d2, self._d2_sorted
         classify = self._classify
-        lo1 = s.low if s.low is not None and not isinstance(s.low, tuple) else None
-        hi1 = s.high if s.high is not None and not isinstance(s.high, tuple) else None
-        simple = not isinstance(s.low, tuple) and not isinstance(s.high, tuple) and \
-            s.norm_low is None and s.norm_high is None
         time_last, tfg, tgl = self._time_last, self._time_first_good, self._time_good_last
         value, repeats, repeat_since = self._value, self._repeats, self._repeat_since
         bad_run, last_bad, density = self._bad_run, self._last_bad_flag, self._density
@@ -469,34 +469,37 @@ class SignalValidator:
         """``(flags, confidence)`` of :meth:`check` without the noise figures (the
         monitor asks every stream every epoch, and needs the figures only to
         describe a flag)."""
-        self._flush()
+        if self._pending:
+            self._flush()
         s = self.spec
-        if self._time_last is None:
+        last = self._time_last
+        if last is None:
             return (NO_DATA,), 0.0
-        flags = []
-        hard = False
-        if now_s - self._time_last > (self._timeout if self._timeout is not None
-                                      else self.timeout_s()):
-            flags.append(TIMEOUT)
-            hard = True
-        if self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
-                self._time_good_last - self._repeat_since >= self.stuck_hold_s():
-            flags.append(STALE)
-            hard = True
-        if self._bad_run >= s.bad_run and self._last_bad_flag:
-            flags.append(self._last_bad_flag)
-            hard = hard or self._last_bad_flag in HARD_FLAGS
-        if self._density >= s.errdensity_window // 2:
-            flags.append(HIGH_ERRDENSITY)
+        timeout = self._timeout
+        timed_out = now_s - last > (timeout if timeout is not None else self.timeout_s())
+        stale = self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
+            self._time_good_last - self._repeat_since >= self.stuck_hold_s()
+        bad = self._last_bad_flag if self._bad_run >= s.bad_run else None
+        dense = self._density >= s.errdensity_window // 2
         noisy = self._noise_flag()
+        confidence = 1.0 - self._density / s.errdensity_window
+        if not (timed_out or stale or bad or dense or noisy):
+            return (), max(0.0, min(1.0, confidence))  # the usual case
+        flags = []
+        if timed_out:
+            flags.append(TIMEOUT)
+        if stale:
+            flags.append(STALE)
+        if bad:
+            flags.append(bad)
+        if dense:
+            flags.append(HIGH_ERRDENSITY)
         if noisy:
             flags.append(HIGH_NOISE)
-        if hard:
+        if timed_out or stale or (bad and bad in HARD_FLAGS):
             confidence = 0.0
-        else:
-            confidence = 1.0 - self._density / s.errdensity_window
-            if noisy:
-                confidence *= 0.5
+        elif noisy:
+            confidence *= 0.5
         return tuple(flags), max(0.0, min(1.0, confidence))
 
 
