@@ -183,3 +183,16 @@ def test_timeout_follows_the_last_41_intervals():
                            spec.cap_timeout_s)
             assert v.timeout_s() == expected
     assert v.timeout_s() == pytest.approx(0.4)  # 41 intervals of 0.1 s: 4 x median
+
+
+def test_a_malformed_value_is_a_bad_sample_not_a_lost_batch():
+    v = SignalValidator("x", ValidatorSpec(low=-10.0, high=10.0))
+    for k in range(10):
+        v.put(k * 0.1, (1.0 + 0.01 * k, 2.0, 3.0))
+    v.put(1.0, ("not a number", 2.0, 3.0))
+    v.put(1.1, None)
+    assert "non_finite" in v.check(1.1).flags  # two bad samples in a row: a hard finding
+    for k in range(12, 20):
+        v.put(k * 0.1, (1.0 + 0.01 * k, 2.0, 3.0))
+    assert v.check(1.9).flags == ()  # good again, nothing of the batch lost
+    assert v.samples == 20 and v.errors == 2 and v.last_time_s == pytest.approx(1.9)

@@ -225,7 +225,7 @@ class SignalValidator:
             time_last = t
             try:
                 vals = tuple(map(float, values))
-            except TypeError:  # a None component: the field came without a value
+            except (TypeError, ValueError):  # a None component: the field came without a value
                 vals = _floats(values)
             cv = vals if rv is None else _floats(rv)
             if simple:  # classify() for one scalar bound (or none) and no norm
@@ -436,8 +436,21 @@ class SignalValidator:
 
 
 def _floats(values) -> Tuple[float, ...]:
-    """The components as floats, ``None`` as NaN."""
-    return tuple([float(v) if v is not None else _NAN for v in values])
+    """The components as floats; ``None`` or anything that is not a number is NaN (a
+    bad sample, counted: the loop runs at the epoch and must not stop half-way)."""
+    try:
+        return tuple([_float_or_nan(v) for v in values])
+    except TypeError:  # not even a sequence
+        return (_NAN,)
+
+
+def _float_or_nan(v) -> float:
+    if v is None:
+        return _NAN
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return _NAN
 
 
 def _median_sorted(ordered: Sequence[float]) -> float:
