@@ -9,18 +9,23 @@ publishes its sensors in ``diagnostics["estimators"]`` overrides that map.
 from __future__ import annotations
 
 import math
-from typing import Dict, Mapping, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
-from .checkbase import CheckStatus, EpochInputs, VectorResidual, fold
+from .checkbase import CheckStatus, EpochInputs, fold, fold_one
 from .geo import wrap_pi
 from .models import (COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS,
                      GRAVITY_ESTIMATORS, GRAVITY_REFERENCE)
-from .residuals import ResidualSpec
+from .residuals import LearnedResidual, ResidualSpec
+
+_isfinite = math.isfinite
+_hypot = math.hypot
 
 #: the sensors the companion EKF fuses (its attitude residuals depend on all of
 #: them), and the gravity-reference model its roll/pitch correction rests on
 EKF_SOURCES = ("ekf", GRAVITY_REFERENCE, "gyro", "accel", "mag", "gps")
 AXES = ("roll", "pitch", "yaw")
+#: the per-axis keys an EKF may publish its attitude σ under, in the order tried
+_SIGMA_KEYS = {a: (f"{a}_sigma", f"sigma_{a}", f"{a}_std") for a in AXES}
 
 
 def axis_of(estimator: str) -> str:
@@ -29,77 +34,124 @@ def axis_of(estimator: str) -> str:
 
 
 class AttitudeVote:
-    """All ``ahrs~ekf``, ``ahrs~<estimator>``, ``ekf~<estimator>`` residuals."""
+    """All ``ahrs~ekf``, ``ahrs~<estimator>``, ``ekf~<estimator>`` residuals.
+
+    An estimator gives one axis, so each of its pairs has one residual, created
+    the first time both sides have a finite value on it (a residual only ever fed
+    ``None`` has the state of a new one and a status ``fold`` skips: creating it
+    later changes no verdict); only ``ahrs~ekf`` has three. Of the ~57 per-axis
+    residuals of a 3-axis vector per pair, ~20 ever exist (issue 15: the vote was
+    the monitor's largest epoch cost)."""
 
     def __init__(self, spec: ResidualSpec, estimator_sensors: Mapping[str, Tuple[str, ...]]):
         self.spec = spec
         self.estimator_sensors = dict(estimator_sensors)
-        self.residuals: Dict[str, VectorResidual] = {}
+        #: "a~b" -> its residual per axis (None until the axis first has a value)
+        self.residuals: Dict[str, List[Optional[LearnedResidual]]] = {}
         self.sources_of: Dict[str, Tuple[str, ...]] = {}
         self._merged_cache: Dict[Tuple[Tuple[str, ...], Tuple[str, ...]], Tuple[str, ...]] = {}
+        #: sorted source names -> their (a, b, "a~b") pairs (the set rarely changes)
+        self._pairs_of: Dict[Tuple[str, ...], Tuple[Tuple[str, str, str], ...]] = {}
+        #: "a~b" -> (sources of a, of b, merged): the merge is redone only when a
+        #: side's sources change (an estimator that publishes its own)
+        self._pair_sources: Dict[str, tuple] = {}
+        #: estimator -> (its axis index, its model pseudo-sources, those + its sensors)
+        self._axis_own = {}
+        for name, sensors in self.estimator_sensors.items():
+            own = (name, COORDINATED) if name in COORDINATED_ESTIMATORS else \
+                (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else (name,)
+            self._axis_own[name] = (AXES.index(axis_of(name)), own, self._merged(own, sensors))
 
     def evaluate(self, now: float, epoch: EpochInputs) -> Dict[str, CheckStatus]:
         ahrs, values, diagnostics = epoch.ahrs, epoch.values, epoch.diagnostics
-        est_diag = diagnostics.get("estimators") if isinstance(diagnostics, Mapping) else None
-        sources: Dict[str, Tuple[Tuple[str, ...], Dict[str, Tuple[float, float]]]] = {}
+        is_map = _is_mapping(diagnostics)
+        est_diag = diagnostics.get("estimators") if is_map else None
+        # name -> (sources, (value or None per axis), (σ per axis))
+        sources: Dict[str, tuple] = {}
         if ahrs is not None:
-            sources["ahrs"] = (("ahrs",), {"roll": (ahrs.roll_rad, 0.0), "pitch": (ahrs.pitch_rad, 0.0),
-                                          "yaw": (ahrs.yaw_rad, 0.0)})
-        ekf = {}
-        ekf_diag = diagnostics.get("ekf") if isinstance(diagnostics, Mapping) else None
-        for axis in AXES:
-            v = values.get(f"ekf_{axis}")
-            if v is not None and math.isfinite(v):
-                ekf[axis] = (v, ekf_sigma(ekf_diag, axis))
-        if ekf:
-            sources["ekf"] = (EKF_SOURCES, ekf)
+            sources["ahrs"] = (("ahrs",), (ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad),
+                               (0.0, 0.0, 0.0))
+        ekf_v = [values.get("ekf_roll"), values.get("ekf_pitch"), values.get("ekf_yaw")]
+        any_ekf = False
+        for i in range(3):
+            v = ekf_v[i]
+            if v is not None and _isfinite(v):
+                any_ekf = True
+            else:
+                ekf_v[i] = None
+        if any_ekf:
+            ekf_s = ekf_sigmas(diagnostics.get("ekf") if is_map else None)
+            sources["ekf"] = (EKF_SOURCES, ekf_v,
+                              tuple(ekf_s[i] if ekf_v[i] is not None else 0.0 for i in range(3)))
+        fixed_wing, coordinated_now = epoch.fixed_wing, epoch.coordinated
+        axis_own = self._axis_own
         for name, sensors in self.estimator_sensors.items():
             v = values.get(name)
-            if v is None or not math.isfinite(v):
+            if v is None or not _isfinite(v):
                 continue
             # an estimate whose model does not hold now is no evidence (issue 14)
-            if name in FIXED_WING_ESTIMATORS and not epoch.fixed_wing:
+            if not fixed_wing and name in FIXED_WING_ESTIMATORS:
                 continue
-            coordinated = name in COORDINATED_ESTIMATORS
-            if coordinated and not epoch.coordinated:
+            if not coordinated_now and name in COORDINATED_ESTIMATORS:
                 continue
             sig, published = estimator_info(est_diag, name)
-            own = (name, COORDINATED) if coordinated else \
-                (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else (name,)
-            sources[name] = (self._merged(own, tuple(published or sensors)),
-                             {axis_of(name): (v, sig)})
+            i, own, merged = axis_own[name]
+            vals = [None, None, None]
+            sigs = [0.0, 0.0, 0.0]
+            vals[i], sigs[i] = v, sig
+            sources[name] = (self._merged(own, tuple(published)) if published else merged,
+                             vals, sigs)
         out: Dict[str, CheckStatus] = {}
-        names = sorted(sources)
-        pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
-                 if a in ("ahrs", "ekf") or b in ("ahrs", "ekf")]
-        seen = set()
+        names = tuple(sorted(sources))
+        pairs = self._pairs_of.get(names)
+        if pairs is None:
+            pairs = self._pairs_of[names] = self._pairs(names)
+        residuals, sources_of, spec = self.residuals, self.sources_of, self.spec
+        pair_sources = self._pair_sources
         sus = epoch.suspicious
-        for a, b in pairs:
-            key = f"{a}~{b}"
-            seen.add(key)
-            src_a, axes_a = sources[a]
-            src_b, axes_b = sources[b]
-            src = self._merged(src_a, src_b)
-            self.sources_of[key] = src
-            vr = self.residuals.get(key)
-            if vr is None:
-                vr = self.residuals[key] = VectorResidual(key, AXES, self.spec)
-            res, sig = [], []
-            for axis in AXES:
-                va, vb = axes_a.get(axis), axes_b.get(axis)
-                if va is None or vb is None:
-                    res.append(None)
-                    sig.append(0.0)
-                else:
-                    res.append(wrap_pi(va[0] - vb[0]))
-                    sig.append(math.hypot(va[1], vb[1]))
-            st = vr.update(now, res, sig, learn=sus.isdisjoint(src))
-            out[key] = fold(key, src, st, "rad")
-        for key, vr in self.residuals.items():  # sources that vanished this epoch
-            if key not in seen:
-                st = vr.update(now, None)
-                out[key] = fold(key, self.sources_of.get(key, ()), st, "rad")
+        for a, b, key, axes in pairs:
+            src_a, va, sa = sources[a]
+            src_b, vb, sb = sources[b]
+            ps = pair_sources.get(key)
+            if ps is None or ps[0] is not src_a or ps[1] is not src_b:
+                ps = pair_sources[key] = (src_a, src_b, self._merged(src_a, src_b))
+            src = ps[2]
+            sources_of[key] = src
+            parts = residuals.get(key)
+            if parts is None:
+                parts = residuals[key] = [None, None, None]
+            learn = sus.isdisjoint(src)
+            statuses = []
+            for i in axes:  # the other axes never have a value on both sides
+                x, y, part = va[i], vb[i], parts[i]
+                if x is not None and y is not None:
+                    r = wrap_pi(x - y)
+                    if part is None:
+                        if not _isfinite(r):
+                            continue  # never fed a value: nothing to judge yet
+                        part = parts[i] = LearnedResidual(f"{key}.{AXES[i]}", spec)
+                    statuses.append(part.update(now, r, _hypot(sa[i], sb[i]), learn))
+                elif part is not None:
+                    statuses.append(part.update(now, None, 0.0, learn))
+            out[key] = fold_one(key, src, statuses[0], "rad") if len(statuses) == 1 else \
+                fold(key, src, statuses, "rad")
+        if len(out) < len(residuals):
+            for key, parts in residuals.items():  # sources that vanished this epoch
+                if key not in out:
+                    statuses = [p.update(now, None) for p in parts if p is not None]
+                    out[key] = fold(key, sources_of.get(key, ()), statuses, "rad")
         return out
+
+    def _pairs(self, names: Tuple[str, ...]) -> Tuple[tuple, ...]:
+        """``(a, b, "a~b", axes)`` of every pair with the AHRS or the EKF in it;
+        ``axes``: the estimator's own axis (an estimator gives one), or all three."""
+        out = []
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                if a in ("ahrs", "ekf") or b in ("ahrs", "ekf"):
+                    est = [self._axis_own[x][0] for x in (a, b) if x in self._axis_own]
+                    out.append((a, b, f"{a}~{b}", tuple(est) if est else (0, 1, 2)))
+        return tuple(out)
 
     def _merged(self, a: Tuple[str, ...], b: Tuple[str, ...]) -> Tuple[str, ...]:
         """``a + b`` without repeats, in order; memoised (the same few source tuples
@@ -113,41 +165,55 @@ class AttitudeVote:
 
 def ekf_sigma(diag, axis: str) -> float:
     """1-σ of the EKF attitude from its diagnostics, when it publishes one."""
-    if not isinstance(diag, Mapping):
-        return 0.0
-    for key in (f"{axis}_sigma", f"sigma_{axis}", f"{axis}_std"):
-        v = diag.get(key)
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
+    return ekf_sigmas(diag)[AXES.index(axis)]
+
+
+def ekf_sigmas(diag) -> Tuple[float, float, float]:
+    """:func:`ekf_sigma` of every axis (roll, pitch, yaw), the layout looked at once."""
+    if not _is_mapping(diag):
+        return 0.0, 0.0, 0.0
     sig = diag.get("attitude_sigma_rad") or diag.get("attitude_sigma") or diag.get("sigma")
-    if isinstance(sig, Mapping):
-        v = sig.get(axis)
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
-    if isinstance(sig, (list, tuple)) and len(sig) == 3:
-        v = sig[AXES.index(axis)]
-        if isinstance(v, (int, float)) and math.isfinite(v):
-            return float(v)
-    return 0.0
+    sig_map = _is_mapping(sig)
+    sig_seq = not sig_map and isinstance(sig, (list, tuple)) and len(sig) == 3
+    out = []
+    for i, axis in enumerate(AXES):
+        for key in _SIGMA_KEYS[axis]:
+            v = diag.get(key)
+            if _finite_number(v):
+                out.append(float(v))
+                break
+        else:
+            v = sig.get(axis) if sig_map else sig[i] if sig_seq else None
+            out.append(float(v) if _finite_number(v) else 0.0)
+    return tuple(out)
 
 
 def estimator_info(diag, name: str):
     """(sigma, sensors) an estimator published, tolerant of the layout."""
-    if not isinstance(diag, Mapping):
+    if not _is_mapping(diag):
         return 0.0, None
     entry = diag.get(name)
-    if entry is None and isinstance(diag.get("estimates"), Mapping):
+    if entry is None and _is_mapping(diag.get("estimates")):
         entry = diag["estimates"].get(name)
     sigma, sensors = 0.0, None
-    if isinstance(entry, Mapping):
-        v = entry.get("sigma_rad", entry.get("sigma"))
-        if isinstance(v, (int, float)) and math.isfinite(v):
+    if _is_mapping(entry):
+        v = entry["sigma_rad"] if "sigma_rad" in entry else entry.get("sigma")
+        if _finite_number(v):
             sigma = float(v)
         s = entry.get("sensors")
         if isinstance(s, (list, tuple)):
             sensors = tuple(str(x) for x in s)
     elif isinstance(entry, (list, tuple)) and len(entry) == 2:
         v = entry[1]
-        if isinstance(v, (int, float)) and math.isfinite(v):
+        if _finite_number(v):
             sigma = float(v)
     return sigma, sensors
+
+
+def _is_mapping(x) -> bool:
+    # a plain dict without the ABC machinery (asked a dozen times per epoch)
+    return type(x) is dict or isinstance(x, Mapping)
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and _isfinite(v)

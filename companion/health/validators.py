@@ -27,99 +27,49 @@ NON_FINITE / OUT_OF_RANGE finding needs ``bad_run`` consecutive bad samples.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left as _bisect_left, insort as _insort
 from collections import deque
-from dataclasses import dataclass
 from statistics import median
-from typing import Deque, Optional, Sequence, Tuple
+from typing import Deque, Dict, List, Optional, Sequence, Tuple
+
+# the flag names, the spec and the result live in validator_spec.py; re-exported
+# here, where every caller has always imported them from
+from .validator_spec import (HARD_FLAGS, HIGH_ERRDENSITY, HIGH_NOISE, NO_DATA,  # noqa: F401
+                             NON_FINITE, OUT_OF_RANGE, SOFT_FLAGS, STALE, TIMEOUT,
+                             ValidatorResult, ValidatorSpec)
 
 _SQRT6 = math.sqrt(6.0)
-
-NO_DATA = "no_data"
-TIMEOUT = "timeout"
-STALE = "stuck"
-NON_FINITE = "non_finite"
-OUT_OF_RANGE = "out_of_range"
-HIGH_NOISE = "high_noise"
-HIGH_ERRDENSITY = "high_error_density"
-
-#: flags that fail a sensor at once (hard failures); the rest need persistence
-HARD_FLAGS = frozenset({TIMEOUT, STALE, NON_FINITE, OUT_OF_RANGE})
-SOFT_FLAGS = frozenset({HIGH_NOISE, HIGH_ERRDENSITY})
-
-
-@dataclass(frozen=True)
-class ValidatorSpec:
-    """How one signal is judged. Units are those of the signal's values."""
-
-    #: timeout = clamp(timeout_factor · median sample interval, min, max)
-    timeout_factor: float = 4.0
-    min_timeout_s: float = 0.3
-    max_timeout_s: float = 1.2
-    #: slow streams: the timeout is at least interval_factor × the median interval
-    #: and quantile_factor × the 90th percentile interval, up to cap_timeout_s
-    interval_factor: float = 2.0
-    quantile_factor: float = 1.5
-    cap_timeout_s: float = 5.0
-    #: stuck: this many consecutive repeats (identical to the previous sample) ...
-    stuck_repeats: int = 3
-    #: ... held at least this long (and stuck_run_factor × the longest recent run
-    #: of repeats that ended by itself: sample-and-hold streams)
-    stuck_min_s: float = 0.3
-    stuck_run_factor: float = 3.0
-    #: two samples are "identical" when every component differs by <= this
-    stuck_eps: float = 0.0
-    #: a repeat only counts while max |value| >= this (a resting zero is not stuck)
-    stuck_min_abs: float = 0.0
-    #: physical range: one bound for every component, or a tuple of per-component
-    #: bounds (None = unbounded)
-    low: Optional[object] = None
-    high: Optional[object] = None
-    #: range of the vector norm (None = unchecked)
-    norm_low: Optional[float] = None
-    norm_high: Optional[float] = None
-    #: noise: flagged when RMS(high-passed) > noise_ratio · baseline and > noise_floor
-    noise_ratio: float = 4.0
-    noise_floor: float = 0.0
-    #: samples in the running median of the high-passed signal
-    noise_window: int = 25
-    baseline_tau_s: float = 60.0
-    #: signal time before the noise baseline is trusted
-    noise_warmup_s: float = 15.0
-    errdensity_window: int = 20
-    #: consecutive bad samples before NON_FINITE / OUT_OF_RANGE becomes a hard finding
-    bad_run: int = 2
-
-
-@dataclass(frozen=True)
-class ValidatorResult:
-    """Confidence and flags of one signal at one time."""
-
-    confidence: float
-    flags: Tuple[str, ...]
-    noise_rms: Optional[float] = None
-    noise_baseline: Optional[float] = None
-
-    @property
-    def hard(self) -> Tuple[str, ...]:
-        return tuple(f for f in self.flags if f in HARD_FLAGS)
-
-    @property
-    def soft(self) -> Tuple[str, ...]:
-        return tuple(f for f in self.flags if f in SOFT_FLAGS)
+_NAN = math.nan
+_isfinite = math.isfinite
+_sqrt = math.sqrt
 
 
 class SignalValidator:
-    """Validates one (vector) signal from one stream."""
+    """Validates one (vector) signal from one stream.
+
+    ``put`` only appends the sample to a pending list; the samples are processed
+    in arrival order, each with its own time, the first time anything is asked
+    (``check`` at the next epoch, or any counter/property): the same sequential
+    maths as processing each on arrival, so every verdict names the same sample
+    times, but one tight loop per epoch instead of several calls per sample
+    (issue 15: the validators were a third of the health monitor's cost).
+    """
+
+    #: pending samples processed at once when nobody asks for this long
+    MAX_PENDING = 512
 
     def __init__(self, name: str, spec: ValidatorSpec = ValidatorSpec()):
         self.name = name
         self.spec = spec
-        self.samples = 0
-        self.errors = 0
-        self.late = 0
+        self._samples = 0
+        self._errors = 0
+        self._late = 0
+        self._pending: List[tuple] = []
         self._time_last: Optional[float] = None
         self._time_first_good: Optional[float] = None
         self._intervals: Deque[float] = deque(maxlen=41)
+        #: the same intervals kept sorted (the timeout's median and 90th percentile)
+        self._intervals_sorted: List[float] = []
         self._value: Optional[Tuple[float, ...]] = None
         self._repeats = 0
         self._repeat_since: Optional[float] = None
@@ -132,11 +82,29 @@ class SignalValidator:
         self._density = 0
         self._recent: Deque[tuple] = deque(maxlen=3)
         self._d2: Deque[float] = deque(maxlen=spec.noise_window)
+        #: the finite values of ``_d2`` kept sorted (running median without a sort
+        #: per sample) and how many NaNs ``_d2`` holds (then: sorted() as before)
+        self._d2_sorted: List[float] = []
+        self._d2_nan = 0
         self._ms: Optional[float] = None  # squared noise statistic
         self._baseline_ms: Optional[float] = None
         self._time_good_last: Optional[float] = None
         #: timeout_s() memo, cleared whenever _intervals changes (asked every epoch)
         self._timeout: Optional[float] = None
+        #: per value count: (indices with a low bound, ... with a high bound,
+        #: one scalar low or None, one scalar high or None)
+        self._range_of: Dict[int, tuple] = {}
+        s = spec
+        lo_tuple, hi_tuple = isinstance(s.low, tuple), isinstance(s.high, tuple)
+        #: the spec as _flush unpacks it (once per epoch per stream)
+        self._consts = (
+            s.stuck_eps, s.stuck_min_abs, s.stuck_eps == 0.0, _isfinite(s.noise_ratio),
+            s.noise_floor, s.noise_ratio, s.noise_warmup_s, s.baseline_tau_s,
+            s.errdensity_window, self._d2.maxlen, max(5, self._d2.maxlen // 2),
+            self._intervals.maxlen, s.low if s.low is not None and not lo_tuple else None,
+            s.high if s.high is not None and not hi_tuple else None,
+            # classify() reduces to a finiteness test and one min/max per bound
+            not lo_tuple and not hi_tuple and s.norm_low is None and s.norm_high is None)
 
     # -- input -------------------------------------------------------------------
     def put(self, time_s: float, values: Sequence[Optional[float]], stuck_gate: bool = True,
@@ -146,111 +114,231 @@ class SignalValidator:
         ``stuck_gate=False`` says a repeat is expected now (a GPS at rest).
         ``range_values``: the values as sent, when ``values`` is a derived form
         (the AHRS's unwrapped yaw, whose noise is judged but whose range is not)."""
-        self.samples += 1
-        if self._time_last is not None:
-            dt = time_s - self._time_last
-            if dt < 0.0:
-                # late or out-of-order (the time base makes reboots monotonic):
-                # counted, never moves this signal's clock back
-                self.late += 1
-                return
-            if 0.0 < dt < 10.0:
-                self._intervals.append(dt)
-                self._timeout = None
-            elif dt >= 10.0:
-                self._reset_stats()  # long gap: the statistics start again
-        self._time_last = time_s
-        vals = tuple(float(v) if v is not None else math.nan for v in values)
-        bad = self._classify(vals if range_values is None else
-                             tuple(float(v) if v is not None else math.nan for v in range_values))
-        if bad is not None:
-            self.errors += 1
-            self._bad_run += 1
-            self._last_bad_flag = bad
-            self._density = min(self._density + 1, self.spec.errdensity_window)
-            return
-        self._bad_run = 0
-        if self._density > 0:
-            self._density -= 1
-        if self._time_first_good is None:
-            self._time_first_good = time_s
-        self._update_stuck(time_s, vals, stuck_gate)
-        self._update_noise(time_s, vals)
-        self._time_good_last = time_s
+        pending = self._pending
+        pending.append((time_s, values, stuck_gate, range_values))
+        if len(pending) >= self.MAX_PENDING:
+            self._flush()
+
+    @property
+    def samples(self) -> int:
+        self._flush()
+        return self._samples
+
+    @property
+    def errors(self) -> int:
+        self._flush()
+        return self._errors
+
+    @property
+    def late(self) -> int:
+        self._flush()
+        return self._late
+
+    def _ranges(self, n: int) -> tuple:
+        """Range tests for an ``n``-component value (see ``_classify``)."""
+        r = self._range_of.get(n)
+        if r is None:
+            s = self.spec
+            lows = tuple((i, lo) for i, lo in enumerate(_bounds(s.low, n)) if lo is not None) \
+                if s.low is not None else ()
+            highs = tuple((i, hi) for i, hi in enumerate(_bounds(s.high, n)) if hi is not None) \
+                if s.high is not None else ()
+            lo1 = s.low if s.low is not None and not isinstance(s.low, tuple) else None
+            hi1 = s.high if s.high is not None and not isinstance(s.high, tuple) else None
+            r = self._range_of[n] = (lows, highs, lo1, hi1)
+        return r
 
     def _classify(self, vals) -> Optional[str]:
+        """NON_FINITE, OUT_OF_RANGE or None for one sample's (float) values."""
+        for v in vals:
+            if not _isfinite(v):
+                return NON_FINITE
         s = self.spec
-        if not all(math.isfinite(v) for v in vals):
-            return NON_FINITE
-        if s.low is not None and any(v < lo for v, lo in zip(vals, _bounds(s.low, vals))
-                                     if lo is not None):
-            return OUT_OF_RANGE
-        if s.high is not None and any(v > hi for v, hi in zip(vals, _bounds(s.high, vals))
-                                      if hi is not None):
-            return OUT_OF_RANGE
+        lows, highs, lo1, hi1 = self._ranges(len(vals))
+        if vals:
+            # one scalar bound for every component: min/max (the values are finite)
+            if lo1 is not None:
+                if min(vals) < lo1:
+                    return OUT_OF_RANGE
+            else:
+                for i, lo in lows:
+                    if vals[i] < lo:
+                        return OUT_OF_RANGE
+            if hi1 is not None:
+                if max(vals) > hi1:
+                    return OUT_OF_RANGE
+            else:
+                for i, hi in highs:
+                    if vals[i] > hi:
+                        return OUT_OF_RANGE
         if s.norm_low is not None or s.norm_high is not None:
-            norm = math.sqrt(sum(v * v for v in vals))
+            norm = _sqrt(sum([v * v for v in vals]))
             if (s.norm_low is not None and norm < s.norm_low) or \
                     (s.norm_high is not None and norm > s.norm_high):
                 return OUT_OF_RANGE
         return None
 
+    def _flush(self) -> None:
+        """Process the pending samples in order (what ``put`` did per sample before:
+        intervals, classification, error density, stuck runs, noise statistic)."""
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        (eps, min_abs, exact, noise_on, floor, ratio, warmup, tau_b, dens_max, win_max, win_min,
+         i_max, lo1, hi1, simple) = self._consts
+        intervals, isrt, runs = self._intervals, self._intervals_sorted, self._runs
+        recent, win, srt = self._recent, self._d2, self._d2_sorted
+        classify = self._classify
+        time_last, tfg, tgl = self._time_last, self._time_first_good, self._time_good_last
+        value, repeats, repeat_since = self._value, self._repeats, self._repeat_since
+        bad_run, last_bad, density = self._bad_run, self._last_bad_flag, self._density
+        ms, baseline, d2_nan = self._ms, self._baseline_ms, self._d2_nan
+        errors, late = self._errors, self._late
+        self._samples += len(pending)
+        new_interval = False
+        for t, values, gate, rv in pending:
+            if time_last is not None:
+                dt = t - time_last
+                if dt < 0.0:
+                    # late or out-of-order (the time base makes reboots monotonic):
+                    # counted, never moves this signal's clock back
+                    late += 1
+                    continue
+                if 0.0 < dt < 10.0:
+                    if len(intervals) == i_max:
+                        del isrt[_bisect_left(isrt, intervals[0])]
+                    intervals.append(dt)
+                    _insort(isrt, dt)
+                    new_interval = True
+                elif dt >= 10.0:
+                    # long gap: the statistics start again
+                    intervals.clear()
+                    isrt.clear()
+                    new_interval = True
+                    value, repeats, repeat_since = None, 0, None
+                    recent.clear()
+                    win.clear()
+                    srt.clear()
+                    d2_nan = 0
+                    ms = tfg = tgl = None
+            time_last = t
+            try:
+                vals = tuple(map(float, values))
+            except (TypeError, ValueError):  # a None component: the field came without a value
+                vals = _floats(values)
+            cv = vals if rv is None else _floats(rv)
+            if simple:  # classify() for one scalar bound (or none) and no norm
+                bad = None
+                for v in cv:
+                    if not _isfinite(v):
+                        bad = NON_FINITE
+                        break
+                else:
+                    if cv and ((lo1 is not None and min(cv) < lo1) or
+                               (hi1 is not None and max(cv) > hi1)):
+                        bad = OUT_OF_RANGE
+            else:
+                bad = classify(cv)
+            if bad is not None:
+                errors += 1
+                bad_run += 1
+                last_bad = bad
+                density = min(density + 1, dens_max)
+                continue
+            bad_run = 0
+            if density > 0:
+                density -= 1
+            if tfg is None:
+                tfg = t
+            # -- stuck: runs of identical values
+            prev = value
+            value = vals
+            if exact and rv is None:
+                # finite values (classified above): a == b is |a - b| <= 0
+                same = bool(vals) and prev == vals
+            else:
+                same = bool(vals) and prev is not None and len(prev) == len(vals)
+                if same:
+                    for a, b in zip(prev, vals):
+                        if not abs(a - b) <= eps:
+                            same = False
+                            break
+            if same and gate and max([abs(v) for v in vals]) >= min_abs:
+                if repeats == 0:
+                    repeat_since = tgl
+                repeats += 1
+            else:
+                if repeats and repeat_since is not None and tgl is not None:
+                    runs.append(tgl - repeat_since)
+                repeats = 0
+                repeat_since = None
+            # -- noise: running median of the summed |second difference| (a
+            # high-pass that removes constant rates, so turns and climbs barely
+            # register); learned baseline (EWMA, frozen while flagged)
+            if vals and noise_on:
+                recent.append(vals)
+                if len(recent) == 3:
+                    a3, b3, c3 = recent
+                    if len(vals) == 1 and len(a3) == 1 and len(b3) == 1:
+                        d2 = abs(a3[0] - 2.0 * b3[0] + c3[0]) / _SQRT6
+                    elif len(vals) == 3 and len(a3) == 3 and len(b3) == 3:
+                        # sum() of three, in its order (0 + x == x exactly)
+                        d2 = (abs(a3[0] - 2.0 * b3[0] + c3[0]) + abs(a3[1] - 2.0 * b3[1] + c3[1])
+                              + abs(a3[2] - 2.0 * b3[2] + c3[2])) / _SQRT6
+                    else:
+                        d2 = sum([abs(x - 2.0 * y + z) for x, y, z in zip(a3, b3, c3)]) / _SQRT6
+                    if len(win) == win_max:
+                        old = win[0]
+                        if old != old:
+                            d2_nan -= 1
+                        else:
+                            del srt[_bisect_left(srt, old)]
+                    win.append(d2)
+                    if d2 != d2:
+                        d2_nan += 1
+                    else:
+                        _insort(srt, d2)
+                    n = len(win)
+                    if n >= win_min:
+                        ordered = srt if not d2_nan else sorted(win)
+                        i = n // 2
+                        stat = ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
+                        ms = stat * stat
+                        if tgl is None:
+                            dt = 0.0
+                        else:  # min(max(t - tgl, 1e-3), 1.0)
+                            dt = t - tgl
+                            dt = 1e-3 if dt < 1e-3 else (1.0 if dt > 1.0 else dt)
+                        flagged = False
+                        if baseline is not None and tgl is not None and tgl - tfg >= warmup:
+                            rms = _sqrt(ms)
+                            flagged = rms > floor and rms > ratio * _sqrt(baseline)
+                        if not flagged:
+                            if baseline is None:
+                                baseline = ms
+                            else:
+                                baseline += dt / (tau_b + dt) * (ms - baseline)
+            tgl = t
+        if new_interval:
+            self._timeout = None
+        self._time_last, self._time_first_good, self._time_good_last = time_last, tfg, tgl
+        self._value, self._repeats, self._repeat_since = value, repeats, repeat_since
+        self._bad_run, self._last_bad_flag, self._density = bad_run, last_bad, density
+        self._ms, self._baseline_ms, self._d2_nan = ms, baseline, d2_nan
+        self._errors, self._late = errors, late
+
     @property
     def repeats(self) -> int:
+        self._flush()
         return self._repeats
-
-    def _update_stuck(self, time_s: float, vals, gate: bool = True) -> None:
-        s = self.spec
-        prev = self._value
-        self._value = vals
-        same = bool(vals) and prev is not None and len(prev) == len(vals) and \
-            all(abs(a - b) <= s.stuck_eps for a, b in zip(prev, vals))
-        if same and gate and max(abs(v) for v in vals) >= s.stuck_min_abs:
-            if self._repeats == 0:
-                self._repeat_since = self._time_good_last
-            self._repeats += 1
-        else:
-            if self._repeats and self._repeat_since is not None and self._time_good_last is not None:
-                self._runs.append(self._time_good_last - self._repeat_since)
-            self._repeats = 0
-            self._repeat_since = None
 
     def stuck_hold_s(self) -> float:
         """Hold time that makes a run of identical values "stuck": ``stuck_min_s``,
         or ``stuck_run_factor`` × the longest recent run that ended by itself."""
+        self._flush()
         longest = max(self._runs) if self._runs else 0.0
         return max(self.spec.stuck_min_s, self.spec.stuck_run_factor * longest)
-
-    def _update_noise(self, time_s: float, vals) -> None:
-        """Noise statistic: median over ``noise_window`` samples of the summed
-        |second difference| (a high-pass that removes constant rates, so turns and
-        climbs barely register), learned baseline (EWMA, frozen while flagged)."""
-        s = self.spec
-        if not vals or not math.isfinite(s.noise_ratio):
-            return
-        hist = self._recent
-        hist.append(vals)
-        if len(hist) < 3:
-            return
-        a, b, c = hist[-3], hist[-2], hist[-1]
-        d2 = sum(abs(x - 2.0 * y + z) for x, y, z in zip(a, b, c)) / _SQRT6
-        win = self._d2
-        win.append(d2)
-        n = len(win)
-        if n < max(5, win.maxlen // 2):
-            return
-        # statistics.median, inlined (runs on every sample of every stream)
-        ordered = sorted(win)
-        i = n // 2
-        stat = ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
-        self._ms = stat * stat
-        dt = 0.0 if self._time_good_last is None else min(max(time_s - self._time_good_last, 1e-3), 1.0)
-        if not self._noise_flag():
-            a_b = dt / (s.baseline_tau_s + dt)
-            if self._baseline_ms is None:
-                self._baseline_ms = self._ms
-            else:
-                self._baseline_ms += a_b * (self._ms - self._baseline_ms)
 
     def _noise_flag(self) -> bool:
         s = self.spec
@@ -259,20 +347,8 @@ class SignalValidator:
             return False
         if self._time_good_last - self._time_first_good < s.noise_warmup_s:
             return False
-        rms = math.sqrt(self._ms)
-        return rms > s.noise_floor and rms > s.noise_ratio * math.sqrt(self._baseline_ms)
-
-    def _reset_stats(self) -> None:
-        self._intervals.clear()
-        self._timeout = None
-        self._value = None
-        self._repeats = 0
-        self._repeat_since = None
-        self._recent.clear()
-        self._d2.clear()
-        self._ms = None
-        self._time_first_good = None
-        self._time_good_last = None
+        rms = _sqrt(self._ms)
+        return rms > s.noise_floor and rms > s.noise_ratio * _sqrt(self._baseline_ms)
 
     # -- output ------------------------------------------------------------------
     def timeout_s(self) -> float:
@@ -281,16 +357,18 @@ class SignalValidator:
         and ``quantile_factor`` × the 90th percentile of their recent intervals
         (a 1 Hz stream with 1.3 s gaps must not time out at 1.0 s; issue 14), never
         above ``cap_timeout_s``."""
+        self._flush()
         if self._timeout is None:
             s = self.spec
-            if len(self._intervals) < 3:
+            n = len(self._intervals)
+            if n < 3:
                 # the stream's rate is not known yet: lenient (a 1 Hz stream's
                 # first gaps reach 1.3 s)
                 self._timeout = min(2.0 * s.max_timeout_s, s.cap_timeout_s)
             else:
-                ordered = sorted(self._intervals)
-                med = median(ordered)
-                p90 = ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))]
+                ordered = self._intervals_sorted  # == sorted(self._intervals)
+                med = _median_sorted(ordered)
+                p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
                 self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90),
                                     s.cap_timeout_s)
@@ -298,44 +376,90 @@ class SignalValidator:
 
     def median_interval_s(self) -> Optional[float]:
         """Median sample interval of this stream (None before 3 intervals)."""
+        self._flush()
         return median(self._intervals) if len(self._intervals) >= 3 else None
 
     @property
     def has_data(self) -> bool:
-        return self._time_last is not None
+        return self._time_last is not None or bool(self._pending)
 
     @property
     def last_time_s(self) -> Optional[float]:
+        self._flush()
         return self._time_last
 
     def check(self, now_s: float) -> ValidatorResult:
         """Confidence and flags at ``now_s``."""
-        s = self.spec
+        flags, confidence = self.flags_at(now_s)
         if self._time_last is None:
-            return ValidatorResult(0.0, (NO_DATA,))
+            return ValidatorResult(confidence, flags)
+        rms = _sqrt(self._ms) if self._ms is not None else None
+        base = _sqrt(self._baseline_ms) if self._baseline_ms is not None else None
+        return ValidatorResult(confidence, flags, rms, base)
+
+    def flags_at(self, now_s: float) -> Tuple[Tuple[str, ...], float]:
+        """``(flags, confidence)`` of :meth:`check` without the noise figures (the
+        monitor asks every stream every epoch, and needs the figures only to
+        describe a flag)."""
+        if self._pending:
+            self._flush()
+        s = self.spec
+        last = self._time_last
+        if last is None:
+            return (NO_DATA,), 0.0
+        timeout = self._timeout
+        timed_out = now_s - last > (timeout if timeout is not None else self.timeout_s())
+        stale = self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
+            self._time_good_last - self._repeat_since >= self.stuck_hold_s()
+        bad = self._last_bad_flag if self._bad_run >= s.bad_run else None
+        dense = self._density >= s.errdensity_window // 2
+        noisy = self._noise_flag()
+        confidence = 1.0 - self._density / s.errdensity_window
+        if not (timed_out or stale or bad or dense or noisy):
+            return (), max(0.0, min(1.0, confidence))  # the usual case
         flags = []
-        if now_s - self._time_last > self.timeout_s():
+        if timed_out:
             flags.append(TIMEOUT)
-        if self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
-                self._time_good_last - self._repeat_since >= self.stuck_hold_s():
+        if stale:
             flags.append(STALE)
-        if self._bad_run >= s.bad_run and self._last_bad_flag:
-            flags.append(self._last_bad_flag)
-        if self._density >= s.errdensity_window // 2:
+        if bad:
+            flags.append(bad)
+        if dense:
             flags.append(HIGH_ERRDENSITY)
-        if self._noise_flag():
+        if noisy:
             flags.append(HIGH_NOISE)
-        if any(f in HARD_FLAGS for f in flags):
+        if timed_out or stale or (bad and bad in HARD_FLAGS):
             confidence = 0.0
-        else:
-            confidence = 1.0 - self._density / s.errdensity_window
-            if HIGH_NOISE in flags:
-                confidence *= 0.5
-        rms = math.sqrt(self._ms) if self._ms is not None else None
-        base = math.sqrt(self._baseline_ms) if self._baseline_ms is not None else None
-        return ValidatorResult(max(0.0, min(1.0, confidence)), tuple(flags), rms, base)
+        elif noisy:
+            confidence *= 0.5
+        return tuple(flags), max(0.0, min(1.0, confidence))
 
 
-def _bounds(bound, vals):
-    """One bound per component (a scalar applies to all)."""
-    return bound if isinstance(bound, tuple) else (bound,) * len(vals)
+def _floats(values) -> Tuple[float, ...]:
+    """The components as floats; ``None`` or anything that is not a number is NaN (a
+    bad sample, counted: the loop runs at the epoch and must not stop half-way)."""
+    try:
+        return tuple([_float_or_nan(v) for v in values])
+    except TypeError:  # not even a sequence
+        return (_NAN,)
+
+
+def _float_or_nan(v) -> float:
+    if v is None:
+        return _NAN
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return _NAN
+
+
+def _median_sorted(ordered: Sequence[float]) -> float:
+    """``statistics.median`` of an already sorted sequence."""
+    n = len(ordered)
+    i = n // 2
+    return ordered[i] if n % 2 == 1 else (ordered[i - 1] + ordered[i]) / 2
+
+
+def _bounds(bound, n: int):
+    """One bound per component of an ``n``-component value (a scalar applies to all)."""
+    return bound if isinstance(bound, tuple) else (bound,) * n
