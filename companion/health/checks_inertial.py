@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from typing import Optional
 
 import numpy as np
@@ -13,9 +15,59 @@ from .geo import G, body_from_ned
 from .residuals import ResidualSpec
 
 
+def _nearest_with_previous(hist, t: float):
+    """(entry closest to ``t``, the entry just before it or None) of a time-ordered
+    deque of (time, value), searched from the newest end."""
+    best = older = None
+    best_d = 0.0
+    for item in reversed(hist):
+        d = abs(item[0] - t)
+        if best is None or d < best_d:
+            best, best_d = item, d
+        else:  # times fall from here on: this is the entry just before ``best``
+            older = item
+            break
+    return best, older
+
+
+class SkewSigma:
+    """The part of a rate residual that time misalignment explains, low-passed as
+    the residual is.
+
+    Two rate streams sampled at the "same" stamp differ by ω(t) − ω(t − τ), τ the
+    unknown relative latency (stamp skew, the autopilot's rate filter): for a
+    linear ω over the sample interval T that is |ω̇|·|τ|, with ω̇ known only as
+    the chord Δω/T of consecutive gyro samples. We take |τ| ≤ Δt = max(measured
+    stamp skew, T/2): a stream sampled every T cannot place an event closer than
+    that. So σ_skew = |Δω|/T · Δt per axis — at 50 Hz a few mrad/s, at 2.5 Hz half
+    the rate change between samples (issue 14: a 2.5 Hz pitch-up, IMU 0.37 rad/s
+    against ATTITUDE's 0.23 at the same stamp, 0.38 rad/s of change in 0.41 s, true
+    latency 0.02 s). The residual check sees r̄ = LPF(r), so the bound it is
+    judged against is the same low-pass of σ_skew: a one-sample spike keeps its
+    allowance exactly as long as the filter remembers it. A bias or drift, constant
+    between samples, adds nothing to Δω and is judged against the floor as before."""
+
+    def __init__(self, tau_s: float, max_gap_s: float):
+        self.tau_s, self.max_gap_s = tau_s, max_gap_s
+        self.value: Optional[list] = None
+        self.time_s: Optional[float] = None
+
+    def update(self, t: float, raw: Optional[tuple]) -> tuple:
+        if raw is None:
+            return ()
+        if self.value is None or self.time_s is None or not 0.0 <= t - self.time_s <= self.max_gap_s:
+            self.value = list(raw)
+        else:
+            k = (t - self.time_s) / (self.tau_s + t - self.time_s)
+            self.value = [v + k * (x - v) for v, x in zip(self.value, raw)]
+        self.time_s = t
+        return tuple(self.value)
+
+
 class GyroVsAhrsRate(CrossCheck):
     """IMU gyro − the AHRS's body rates (ATTITUDE rollspeed…), per axis; the learned
-    offset is the raw vs bias-corrected gyro difference."""
+    offset is the raw vs bias-corrected gyro difference; σ includes the rate change
+    over the stamp misalignment (:class:`SkewSigma`)."""
 
     name, sources, unit = "gyro~ahrs_rate", ("gyro", "ahrs"), "rad/s"
 
@@ -23,22 +75,39 @@ class GyroVsAhrsRate(CrossCheck):
         super().__init__()
         self.buf = buffers
         self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
-        #: this epoch's residual (None when not computable), for GyroVsAhrsRateSlow
+        self.skew = SkewSigma(spec.filter_tau_s, spec.max_gap_s)
+        #: this epoch's residual and raw σ_skew (None when not computable), for
+        #: GyroVsAhrsRateSlow
         self.last_residual = None
+        self.last_skew = None
+        self.last_ahrs_rate = None
         self.last_time: Optional[float] = None
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         ahrs, new_ahrs = epoch.ahrs, epoch.new_ahrs
-        res = None
+        res = skew = None
         if new_ahrs and ahrs.rates_rad_s is not None and self.buf.gyro_hist:
-            t, w = nearest(self.buf.gyro_hist, ahrs.time_s)
+            (t, w), older = _nearest_with_previous(self.buf.gyro_hist, ahrs.time_s)
             if abs(t - ahrs.time_s) <= 0.06 and finite3(ahrs.rates_rad_s):
                 res = tuple(a - b for a, b in zip(w, ahrs.rates_rad_s))
+                skew = _skew_bound(t, w, older, abs(t - ahrs.time_s))
         if res is None and not new_ahrs and ahrs is not None:
             return self.hold(now)
-        self.last_residual, self.last_time = res, now
-        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        self.last_residual, self.last_skew, self.last_time = res, skew, now
+        self.last_ahrs_rate = ahrs.rates_rad_s if res is not None else None
+        st = self.residual.update(now, res, self.skew.update(now, skew),
+                                  learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
+
+
+def _skew_bound(t: float, w, older, stamp_skew: float) -> tuple:
+    """Raw σ_skew per axis: |Δω|/T · max(stamp skew, T/2), Δω and T the change and
+    interval to the previous gyro sample (:class:`SkewSigma`)."""
+    if older is None or not 0.0 < t - older[0] <= 2.0:
+        return (0.0, 0.0, 0.0)
+    interval = t - older[0]
+    k = max(stamp_skew, 0.5 * interval) / interval
+    return tuple(abs(a - b) * k for a, b in zip(w, older[1]))
 
 
 class GyroVsAhrsRateSlow(CrossCheck):
@@ -47,7 +116,8 @@ class GyroVsAhrsRateSlow(CrossCheck):
     50 m/s (ω = g tan φ / V, Kosacki & Tomczyk eq. 11), 2.6σ of the 0.6 s check's
     0.01 rad/s floor. Averaging over 4 s lowers the clean spread to ≤ 0.004 rad/s in
     the JSBSim flights (2.5-50 Hz) and ≤ 0.021 rad/s on the real 10 Hz log (learned
-    σ ≈ 0.009 there), so σ can be tighter without false alarms."""
+    σ ≈ 0.009 there), so σ can be tighter without false alarms. σ_skew is the fast
+    check's, low-passed with this check's own time constant."""
 
     name, sources, unit = "gyro~ahrs_rate.slow", ("gyro", "ahrs"), "rad/s"
 
@@ -55,13 +125,84 @@ class GyroVsAhrsRateSlow(CrossCheck):
         super().__init__()
         self.fast = fast
         self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
+        self.skew = SkewSigma(spec.filter_tau_s, spec.max_gap_s)
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         if self.fast.last_time != now:
             return self.hold(now)
         st = self.residual.update(now, self.fast.last_residual,
+                                  self.skew.update(now, self.fast.last_skew),
                                   learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
+
+
+class GyroScaleVsAhrsRate(CrossCheck):
+    """The gyro's scale against the AHRS rates from small rate excursions: per axis
+    the least-squares slope of the residual r = ω_gyro − ω_AHRS on ω_AHRS over the
+    last ``window_s`` (≥ ``min_samples`` samples), judged against its own standard
+    error.
+
+    A scale error k gives r = (k − 1)·ω + b + n: the slope is k − 1, the intercept
+    takes the bias b (and a bias or drift does not move the slope). The mean-rate
+    checks see (k − 1)·ω̄, which is ≈ 0 in level flight, so a scale fault that
+    starts there was invisible until the next turn (issue 14: 14–18 s); turbulence
+    moves the rates by 0.003–0.016 rad/s RMS in level flight (JSBSim, 4 s windows),
+    enough for the slope: SE = s_e / (√N · std ω) ≈ 0.0045 / (√40 · 0.015) ≈ 0.05 at
+    10 Hz against k − 1 = 0.5. Errors in the regressor: the AHRS rate noise σ_a
+    enters r with −1 and biases the slope by −σ_a² / var(ω_AHRS). s_e ≥ σ_a (r holds
+    n_a), so the slope is only formed while std(ω_AHRS) ≥ ``min_excitation`` · s_e:
+    the bias is then ≤ 1/min_excitation² (0.11 for 3) — below excitation the scale
+    is not observable and the check says nothing. σ = max(SE, learned, floor)."""
+
+    name, sources, unit = "gyro~ahrs_rate.scale", ("gyro", "ahrs"), "1"
+
+    def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec, window_s: float = 4.0,
+                 min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0):
+        super().__init__()
+        self.fast = fast
+        self.window_s, self.min_samples, self.max_span_s = window_s, min_samples, max_span_s
+        self.min_excitation = min_excitation
+        self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
+        self.hist: deque = deque()
+
+    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
+        fast = self.fast
+        if fast.last_time != now:
+            return self.hold(now)
+        h = self.hist
+        if fast.last_residual is not None:
+            h.append((now, fast.last_ahrs_rate, fast.last_residual))
+        while h and (now - h[0][0] > self.max_span_s or
+                     (len(h) > self.min_samples and now - h[0][0] > self.window_s)):
+            h.popleft()
+        slopes, errors = [None] * 3, [0.0] * 3
+        if len(h) >= self.min_samples and fast.last_residual is not None:
+            x = np.array([e[1] for e in h])
+            r = np.array([e[2] for e in h])
+            for i in range(3):
+                fit = _slope_and_error(x[:, i], r[:, i], self.min_excitation)
+                if fit is not None:
+                    slopes[i], errors[i] = fit
+        st = self.residual.update(now, slopes, errors,
+                                  learn=epoch.suspicious.isdisjoint(self.sources))
+        return self.verdict(now, st)
+
+
+def _slope_and_error(x: np.ndarray, y: np.ndarray, min_excitation: float):
+    """(slope, its standard error) of y on x with an intercept, or None when x does
+    not vary by ``min_excitation`` × the fit's residual spread."""
+    n = x.size
+    dx = x - x.mean()
+    sxx = float(dx @ dx)
+    if sxx <= 0.0:
+        return None
+    dy = y - y.mean()
+    b = float(dx @ dy) / sxx
+    e = dy - b * dx
+    s_e = math.sqrt(float(e @ e) / (n - 2))
+    if math.sqrt(sxx / n) < min_excitation * s_e:
+        return None
+    return b, s_e / math.sqrt(sxx)
 
 
 class AccelVsGps(CrossCheck):

@@ -49,8 +49,8 @@ from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, L
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
 from .checks_mag import MagVsAhrsRotation
-from .checks_inertial import (AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate, GyroVsAhrsRateSlow,
-                              ImuPairHalf)
+from .checks_inertial import (AccelBiasVsGps, AccelVsGps, GyroScaleVsAhrsRate, GyroVsAhrsRate,
+                              GyroVsAhrsRateSlow, ImuPairHalf)
 from .models import COORDINATED, GRAVITY_REFERENCE, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
 
@@ -76,6 +76,10 @@ class CrossCheckSpecs:
     gyro_slow: ResidualSpec = ResidualSpec(sigma_floor=0.004, learn_offset=True, filter_tau_s=4.0,
                                            offset_tau_s=900.0)
     gyro_slow_check: bool = True
+    #: the slope of the same residual on the AHRS rate (gyro scale, checks_inertial.py)
+    gyro_scale: ResidualSpec = ResidualSpec(sigma_floor=0.08, learn_offset=True, filter_tau_s=0.5,
+                                            offset_tau_s=900.0, warmup_s=5.0)
+    gyro_scale_check: bool = True
     accel: ResidualSpec = ResidualSpec(sigma_floor=0.8, filter_tau_s=1.0)
     #: the same residual averaged over ~4 s (accelerometer bias)
     accel_slow: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=4.0)
@@ -147,6 +151,8 @@ class CrossChecks:
                                           s.mag_max_roll_rad))
         if s.gyro_slow_check:
             checks.append(GyroVsAhrsRateSlow(gyro, s.gyro_slow))
+        if s.gyro_scale_check:
+            checks.append(GyroScaleVsAhrsRate(gyro, s.gyro_scale))
         if s.accel_slow_check:
             checks.append(AccelBiasVsGps(accel, s.accel_slow))
         if s.mag_earth_field:

@@ -1,0 +1,96 @@
+"""Issue 14, gyro vs AHRS rates: the gyro scale from small rate excursions
+(``gyro~ahrs_rate.scale``: a scale fault that starts in level flight) and the rate
+change over the stamp misalignment in σ (a 2.5 Hz sharp pitch-up is not a gyro
+fault)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from benchmarks.bench_health import alarms, decode, run as bench_run
+from companion.health.checks_inertial import SkewSigma, _skew_bound, _slope_and_error
+from companion.sim.runner import simulate
+from companion.sim.scenario import load_scenario
+
+
+def _jsbsim(tmp_path, rate_hz, seed, duration):
+    sc = load_scenario("pattern")
+    sc = dataclasses.replace(sc, telemetry=dataclasses.replace(
+        sc.telemetry, imu_hz=rate_hz, attitude_hz=min(rate_hz, 10.0)))
+    path = tmp_path / f"f{seed}.tlog"
+    simulate(sc, duration_s=duration, seed=seed, out_path=path)
+    return decode(path)
+
+
+# ------------------------------------------------------ slope and its error
+def test_slope_of_the_residual_on_the_rate_is_the_scale_error_and_needs_excitation():
+    rng = np.random.default_rng(1)
+    omega = 0.015 * np.sin(np.linspace(0.0, 6.0, 40)) + rng.normal(0, 0.004, 40)
+    r = 0.5 * omega + 0.02 + rng.normal(0, 0.0045, 40)  # k = 1.5, a bias, noise
+    slope, se = _slope_and_error(omega, r, 3.0)
+    assert slope == pytest.approx(0.5, abs=3 * se)
+    assert 0.01 < se < 0.1
+    # the same noise around a rate that hardly moves: not observable, no verdict
+    flat = rng.normal(0, 0.001, 40)
+    assert _slope_and_error(flat, 0.5 * flat + rng.normal(0, 0.0045, 40), 3.0) is None
+
+
+def test_skew_sigma_is_half_the_rate_change_at_low_rate_and_follows_the_filter():
+    # 2.5 Hz: the pitch rate rose 0.38 rad/s in 0.41 s; the stamps match exactly, so
+    # the allowance is |Δω|/T · T/2 = 0.19 rad/s, decaying with the residual filter
+    older = (247.2, (0.0, -0.01, 0.02))
+    raw = _skew_bound(247.61, (0.0, 0.368, 0.02), older, 0.0)
+    assert raw == pytest.approx((0.0, 0.189, 0.0), abs=1e-9)
+    s = SkewSigma(tau_s=0.6, max_gap_s=2.0)
+    assert s.update(247.61, raw)[1] == pytest.approx(0.189)
+    later = s.update(248.01, (0.0, 0.0, 0.0))[1]
+    assert later == pytest.approx(0.189 * 0.6 / 1.0)
+    # 50 Hz: a rate change of 0.02 rad/s between samples allows only 0.01 rad/s
+    assert _skew_bound(1.02, (0.0, 0.02, 0.0), (1.0, (0.0, 0.0, 0.0)), 0.004)[1] == \
+        pytest.approx(0.01)
+
+
+# ------------------------------------------------------ JSBSim flights
+@pytest.fixture(scope="module")
+def flight_10hz(tmp_path_factory):
+    # the bench_health --quick flight (pattern, 10 Hz, seed 700, 180 s)
+    return _jsbsim(tmp_path_factory.mktemp("g10"), 10.0, 700, 180.0)
+
+
+def test_gyro_scale_fault_starting_in_level_flight_is_seen_before_the_next_turn(flight_10hz):
+    # on main 17.8 s: the fault starts wings-level at 63.6 s and (k − 1)·ω̄ ≈ 0 until
+    # the turn at ≈ 81 s; the slope on the turbulence-driven rates sees it
+    events, t0, _ = bench_run(flight_10hz, ["gyro:scale=1.5@63.6"])
+    after = [e for e in alarms(events) if e.time_s >= t0 + 63.6]
+    assert after and after[0].sensor == "gyro", after[:1]
+    assert after[0].time_s - (t0 + 63.6) <= 10.0
+    assert "gyro~ahrs_rate.scale" in after[0].reason
+    assert not [e for e in alarms(events) if e.time_s < t0 + 63.6]
+
+
+def test_clean_10hz_flight_keeps_the_scale_check_quiet(flight_10hz):
+    from companion.chain import SampleChain
+    from companion.config import load_config
+
+    chain = SampleChain(load_config())
+    zs, events = [], []
+    for sample in flight_10hz:
+        for snap in chain.push(sample):
+            events.extend(snap.events)
+            st = snap.diagnostics.get("health_checks", {}).get("gyro~ahrs_rate.scale")
+            if st is not None and st.z is not None:
+                zs.append(abs(st.z))
+    assert alarms(events) == []
+    assert len(zs) > 300  # it runs (in level flight as in turns), not only exists
+    assert max(zs) < 4.0
+
+
+def test_2_5hz_sharp_pitch_up_is_not_a_gyro_fault(tmp_path):
+    # bench_health clean flight seed 711 at 2.5 Hz: at t = 247.61 s RAW_IMU's pitch
+    # rate read 0.37 rad/s and ATTITUDE's 0.23 rad/s with the same stamp (the AHRS
+    # is 0.02 s late in a 7 rad/s² transient); main made the gyro suspect at 248.8 s
+    samples = _jsbsim(tmp_path, 2.5, 711, 240.0)
+    events, _, duration = bench_run(samples)
+    assert duration > 230.0
+    assert [f"{e.time_s:.1f} {e.sensor}: {e.reason}" for e in alarms(events)] == []
