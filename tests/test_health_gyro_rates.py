@@ -86,11 +86,25 @@ def test_clean_10hz_flight_keeps_the_scale_check_quiet(flight_10hz):
     assert max(zs) < 4.0
 
 
-def test_2_5hz_sharp_pitch_up_is_not_a_gyro_fault(tmp_path):
-    # bench_health clean flight seed 711 at 2.5 Hz: at t = 247.61 s RAW_IMU's pitch
-    # rate read 0.37 rad/s and ATTITUDE's 0.23 rad/s with the same stamp (the AHRS
-    # is 0.02 s late in a 7 rad/s² transient); main made the gyro suspect at 248.8 s
-    samples = _jsbsim(tmp_path, 2.5, 711, 240.0)
-    events, _, duration = bench_run(samples)
+@pytest.fixture(scope="module")
+def flight_2_5hz(tmp_path_factory):
+    # the bench_health clean flight seed 711 at 2.5 Hz (IMU and ATTITUDE), 240 s
+    return _jsbsim(tmp_path_factory.mktemp("g2"), 2.5, 711, 240.0)
+
+
+def test_2_5hz_sharp_pitch_up_is_not_a_gyro_fault(flight_2_5hz):
+    # at t = 247.61 s RAW_IMU's pitch rate read 0.37 rad/s and ATTITUDE's 0.23 rad/s
+    # with the same stamp (the AHRS is 0.02 s late in a 7 rad/s² transient); main made
+    # the gyro suspect at 248.8 s
+    events, _, duration = bench_run(flight_2_5hz)
     assert duration > 230.0
     assert [f"{e.time_s:.1f} {e.sensor}: {e.reason}" for e in alarms(events)] == []
+
+
+def test_2_5hz_gyro_bias_is_still_seen_with_the_skew_allowance(flight_2_5hz):
+    # the allowance is large only while the rate changes; a 0.05 rad/s bias that
+    # starts in the same flight is still named within 10 s
+    events, t0, _ = bench_run(flight_2_5hz, ["gyro:bias=0.05@150"])
+    after = [e for e in alarms(events) if e.time_s >= t0 + 150.0]
+    assert after and after[0].sensor == "gyro", after[:1]
+    assert after[0].time_s - (t0 + 150.0) <= 10.0
