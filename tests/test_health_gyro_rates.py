@@ -28,12 +28,20 @@ def test_slope_of_the_residual_on_the_rate_is_the_scale_error_and_needs_excitati
     rng = np.random.default_rng(1)
     omega = 0.015 * np.sin(np.linspace(0.0, 6.0, 40)) + rng.normal(0, 0.004, 40)
     r = 0.5 * omega + 0.02 + rng.normal(0, 0.0045, 40)  # k = 1.5, a bias, noise
-    slope, se = _slope_and_error(omega, r, 3.0)
+    w = np.ones(40)
+    slope, se = _slope_and_error(omega, r, w, 3.0)
     assert slope == pytest.approx(0.5, abs=3 * se)
     assert 0.01 < se < 0.1
     # the same noise around a rate that hardly moves: not observable, no verdict
     flat = rng.normal(0, 0.001, 40)
-    assert _slope_and_error(flat, 0.5 * flat + rng.normal(0, 0.0045, 40), 3.0) is None
+    assert _slope_and_error(flat, 0.5 * flat + rng.normal(0, 0.0045, 40), w, 3.0) is None
+    # one sample in a sharp rate change (r = τ·ω̇ with a large ω) tilts the plain fit;
+    # weighted by its skew allowance it does not
+    x2, r2 = np.append(omega, 0.25), np.append(r - 0.5 * omega, 0.08)  # no scale error
+    plain, _ = _slope_and_error(x2, r2, np.ones(41), 3.0)
+    w2 = 1.0 / (0.005 ** 2 + np.append(np.zeros(40), 0.1) ** 2)
+    weighted, se2 = _slope_and_error(x2, r2, w2, 3.0)
+    assert plain > 0.2 and abs(weighted) < 3 * se2
 
 
 def test_skew_sigma_is_half_the_rate_change_at_low_rate_and_follows_the_filter():

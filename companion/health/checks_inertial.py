@@ -81,6 +81,7 @@ class GyroVsAhrsRate(CrossCheck):
         self.last_residual = None
         self.last_skew = None
         self.last_ahrs_rate = None
+        self.last_ahrs_time: Optional[float] = None
         self.last_time: Optional[float] = None
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
@@ -95,6 +96,7 @@ class GyroVsAhrsRate(CrossCheck):
             return self.hold(now)
         self.last_residual, self.last_skew, self.last_time = res, skew, now
         self.last_ahrs_rate = ahrs.rates_rad_s if res is not None else None
+        self.last_ahrs_time = ahrs.time_s if res is not None else None
         st = self.residual.update(now, res, self.skew.update(now, skew),
                                   learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
@@ -138,30 +140,39 @@ class GyroVsAhrsRateSlow(CrossCheck):
 
 class GyroScaleVsAhrsRate(CrossCheck):
     """The gyro's scale against the AHRS rates from small rate excursions: per axis
-    the least-squares slope of the residual r = ω_gyro − ω_AHRS on ω_AHRS over the
-    last ``window_s`` (≥ ``min_samples`` samples), judged against its own standard
-    error.
+    the weighted least-squares slope of the residual r = ω_gyro − ω_AHRS on ω_AHRS
+    over the last ``window_s`` (≥ ``min_samples`` samples), judged against its own
+    standard error.
 
     A scale error k gives r = (k − 1)·ω + b + n: the slope is k − 1, the intercept
-    takes the bias b (and a bias or drift does not move the slope). The mean-rate
-    checks see (k − 1)·ω̄, which is ≈ 0 in level flight, so a scale fault that
-    starts there was invisible until the next turn (issue 14: 14–18 s); turbulence
-    moves the rates by 0.003–0.016 rad/s RMS in level flight (JSBSim, 4 s windows),
-    enough for the slope: SE = s_e / (√N · std ω) ≈ 0.0045 / (√40 · 0.015) ≈ 0.05 at
-    10 Hz against k − 1 = 0.5. Errors in the regressor: the AHRS rate noise σ_a
-    enters r with −1 and biases the slope by −σ_a² / var(ω_AHRS). s_e ≥ σ_a (r holds
-    n_a), so the slope is only formed while std(ω_AHRS) ≥ ``min_excitation`` · s_e:
-    the bias is then ≤ 1/min_excitation² (0.11 for 3) — below excitation the scale
-    is not observable and the check says nothing. σ = max(SE, learned, floor)."""
+    takes the bias b (a bias or drift does not move the slope). The mean-rate checks
+    see (k − 1)·ω̄, which is ≈ 0 in level flight, so a scale fault that starts there
+    was invisible until the next turn (issue 14: 14–18 s); turbulence moves the
+    rates by 0.003–0.016 rad/s RMS in level flight (JSBSim, 4 s windows), enough for
+    the slope: SE ≈ s_e / (√N · std ω) ≈ 0.0045 / (√40 · 0.015) ≈ 0.05 at 10 Hz
+    against k − 1 = 0.5. Two effects would bias the slope in clean flight:
+
+    * time misalignment: at a sharp roll-in one sample carries r ≈ τ·ω̇ together
+      with a large ω and alone tilts the fit (slope 0.5 on a clean JSBSim roll-in).
+      Each sample is weighted by 1 / (σ_0² + σ_skew²), σ_skew the fast check's
+      allowance |Δω|/T · max(skew, T/2) (:class:`SkewSigma`), σ_0 = ``noise_floor``;
+    * the AHRS rate noise σ_a enters r with −1 and biases the slope by
+      −σ_a² / var(ω). s_e ≥ σ_a (r holds n_a), so the slope is only formed while
+      the (weighted) spread of ω is ≥ ``min_excitation`` · s_e: the bias is then
+      ≤ 1/min_excitation² (0.11 for 3) — below that the scale is not observable
+      and the check says nothing.
+
+    σ = max(SE, learned, floor)."""
 
     name, sources, unit = "gyro~ahrs_rate.scale", ("gyro", "ahrs"), "1"
 
     def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec, window_s: float = 4.0,
-                 min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0):
+                 min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0,
+                 noise_floor: float = 0.005):
         super().__init__()
         self.fast = fast
         self.window_s, self.min_samples, self.max_span_s = window_s, min_samples, max_span_s
-        self.min_excitation = min_excitation
+        self.min_excitation, self.noise_floor = min_excitation, noise_floor
         self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
         self.hist: deque = deque()
 
@@ -171,7 +182,7 @@ class GyroScaleVsAhrsRate(CrossCheck):
             return self.hold(now)
         h = self.hist
         if fast.last_residual is not None:
-            h.append((now, fast.last_ahrs_rate, fast.last_residual))
+            h.append((now, fast.last_ahrs_rate, fast.last_residual, fast.last_skew))
         while h and (now - h[0][0] > self.max_span_s or
                      (len(h) > self.min_samples and now - h[0][0] > self.window_s)):
             h.popleft()
@@ -179,8 +190,9 @@ class GyroScaleVsAhrsRate(CrossCheck):
         if len(h) >= self.min_samples and fast.last_residual is not None:
             x = np.array([e[1] for e in h])
             r = np.array([e[2] for e in h])
+            w = 1.0 / (self.noise_floor ** 2 + np.array([e[3] for e in h]) ** 2)
             for i in range(3):
-                fit = _slope_and_error(x[:, i], r[:, i], self.min_excitation)
+                fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
                 if fit is not None:
                     slopes[i], errors[i] = fit
         st = self.residual.update(now, slopes, errors,
@@ -188,21 +200,23 @@ class GyroScaleVsAhrsRate(CrossCheck):
         return self.verdict(now, st)
 
 
-def _slope_and_error(x: np.ndarray, y: np.ndarray, min_excitation: float):
-    """(slope, its standard error) of y on x with an intercept, or None when x does
-    not vary by ``min_excitation`` × the fit's residual spread."""
+def _slope_and_error(x: np.ndarray, y: np.ndarray, w: np.ndarray, min_excitation: float):
+    """(slope, its standard error) of the weighted fit y = s·x + b, or None when x
+    does not vary by ``min_excitation`` × the fit's residual spread (both weighted)."""
     n = x.size
-    dx = x - x.mean()
-    sxx = float(dx @ dx)
+    sw = float(w.sum())
+    dx = x - float(w @ x) / sw
+    sxx = float(w @ (dx * dx))
     if sxx <= 0.0:
         return None
-    dy = y - y.mean()
-    b = float(dx @ dy) / sxx
+    dy = y - float(w @ y) / sw
+    b = float(w @ (dx * dy)) / sxx
     e = dy - b * dx
-    s_e = math.sqrt(float(e @ e) / (n - 2))
-    if math.sqrt(sxx / n) < min_excitation * s_e:
+    see = float(w @ (e * e)) / (n - 2)  # weighted residual variance (unit weight)
+    # weighted spread of x vs of the residual: Σw·dx²/Σw ≥ k² · Σw·e²/Σw · n/(n − 2)
+    if sxx < min_excitation ** 2 * see * n:
         return None
-    return b, s_e / math.sqrt(sxx)
+    return b, math.sqrt(see / sxx)
 
 
 class AccelVsGps(CrossCheck):
