@@ -116,3 +116,21 @@ def test_2_5hz_gyro_bias_is_still_seen_with_the_skew_allowance(flight_2_5hz):
     after = [e for e in alarms(events) if e.time_s >= t0 + 150.0]
     assert after and after[0].sensor == "gyro", after[:1]
     assert after[0].time_s - (t0 + 150.0) <= 10.0
+
+
+def test_gyro_scale_check_follows_the_health_config():
+    """[health] gyro_scale_check switches the check off; enter_k reaches it."""
+    from companion.config import config_from_mapping
+    from companion.health.component import HealthMonitor
+
+    def names(cfg):
+        monitor = HealthMonitor(config_from_mapping(cfg).health)
+        return monitor, {type(c).__name__ for c in monitor.checks.checks}
+
+    monitor, on = names({})
+    assert "GyroScaleVsAhrsRate" in on
+    assert monitor.checks.specs.gyro_scale.warmup_s == 5.0
+    _, off = names({"health": {"gyro_scale_check": False}})
+    assert "GyroScaleVsAhrsRate" not in off
+    monitor, _ = names({"health": {"enter_k": 6.0}})
+    assert monitor.checks.specs.gyro_scale.enter_k == 6.0

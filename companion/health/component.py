@@ -95,7 +95,10 @@ class HealthMonitor(SampleIntake, Component):
                                                       "accel_slow", "mag_rotation", "gyro_slow",
                                                       "attitude")},
             jump_k=c.jump_k, jump_min_m=c.jump_min_m, mag_gps_heading=c.mag_gps_heading_check,
-            mag_rotation_check=c.mag_rotation_check),
+            mag_rotation_check=c.mag_rotation_check,
+            # the scale check keeps its own 5 s warm-up; the thresholds follow the config
+            gyro_scale=_with(d.gyro_scale, {k: rs[k] for k in ("enter_k", "exit_k", "hard_k")}),
+            gyro_scale_check=c.gyro_scale_check),
             estimator_sensors)
         #: sources that are analytical estimates, not hardware (voting architecture C)
         self.estimate_sources = self.checks.estimate_sources

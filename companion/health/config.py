@@ -50,6 +50,9 @@ class HealthConfig:
     #: compass field change vs the change the AHRS body rates explain
     #: (``mag~ahrs_rotation``: a disturbance perpendicular to the Earth field)
     mag_rotation_check: bool = True
+    #: slope of the gyro − AHRS rate residual on the AHRS rate (``gyro~ahrs_rate.scale``:
+    #: a gyro scale error, seen in turbulence before the next turn)
+    gyro_scale_check: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.exit_k < self.enter_k <= self.hard_k:
