@@ -57,7 +57,10 @@ class GpsSample:
     ``vel_ned_m_s`` only when the source carries all three components (GPS_RAW_INT
     does not: it has ground speed and course; GLOBAL_POSITION_INT does). Instance
     100 is the autopilot's own navigation solution (GLOBAL_POSITION_INT), not a
-    receiver.
+    receiver. ``time_from_arrival``: the message carried no usable autopilot time
+    (GPS_RAW_INT with UNIX ``time_usec``), so the time base times the fix at its
+    arrival — later than the fix's instant by the receiver's, autopilot's and link's
+    latency (``[ekf] gnss_arrival_delay_s``).
     """
 
     time_s: float
@@ -75,6 +78,7 @@ class GpsSample:
     satellites: Optional[int] = None
     instance: int = 0
     source: str = ""
+    time_from_arrival: bool = False
 
     @property
     def has_fix(self) -> bool:

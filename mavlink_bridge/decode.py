@@ -9,7 +9,8 @@ actually send them (common.xml, ArduPilot GCS_Common.cpp, PX4 mavlink streams):
 * SCALED_IMU / SCALED_IMU2 / SCALED_IMU3 — mG, mrad/s, mGauss; ``time_boot_ms``.
 * HIGHRES_IMU (PX4) — m/s², rad/s, gauss, hPa, °C; ``time_usec``; ``id`` = instance.
 * GPS_RAW_INT / GPS2_RAW — degE7, mm, cm/s, cdeg; ``time_usec`` is boot time unless
-  it looks like UNIX time (then the sample is timed by the time base instead).
+  it looks like UNIX time (then the sample is timed by the time base at its arrival,
+  and says so: ``GpsSample.time_from_arrival``).
 * GLOBAL_POSITION_INT — the autopilot's navigation solution: degE7, mm, cm/s NED.
 * VFR_HUD — airspeed and groundspeed m/s, alt m, climb m/s; untimed.
 * SCALED_PRESSURE/2/3 — press_abs and press_diff in hPa, temperature c°C.
@@ -266,12 +267,13 @@ class Decoder:
 
     # -- GNSS ----------------------------------------------------------------
     def _gps_raw(self, msg, mtype, log_time_s):
-        time_s = msg.time_usec * 1e-6 if msg.time_usec < UNIX_TIME_USEC else NAN
+        arrival = not msg.time_usec < UNIX_TIME_USEC
+        time_s = NAN if arrival else msg.time_usec * 1e-6
         instance = 1 if mtype == "GPS2_RAW" else 0
         fix = int(msg.fix_type)
         if fix < 2 or (msg.lat == 0 and msg.lon == 0):
             return GpsSample(time_s, log_time_s, fix, instance=instance, source=mtype,
-                             satellites=msg.satellites_visible)
+                             satellites=msg.satellites_visible, time_from_arrival=arrival)
         lat = _within(msg.lat * 1e-7, -90.0, 90.0, "latitude") * DEG
         lon = _within(msg.lon * 1e-7, -180.0, 180.0, "longitude") * DEG
         alt = _within(msg.alt * 1e-3, MIN_ALT_M, MAX_ALT_M, "altitude")
@@ -289,7 +291,7 @@ class Decoder:
             h_acc_m=h_acc * 1e-3 if h_acc else None, v_acc_m=v_acc * 1e-3 if v_acc else None,
             speed_acc_m_s=vel_acc * 1e-3 if vel_acc else None,
             satellites=None if msg.satellites_visible == 255 else msg.satellites_visible,
-            instance=instance, source=mtype)
+            instance=instance, source=mtype, time_from_arrival=arrival)
 
     def _global_position(self, msg, mtype, log_time_s):
         if msg.lat == 0 and msg.lon == 0:

@@ -18,6 +18,7 @@ The magnetometer is not used by this estimator (the thesis's AHRS has none).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import deque
@@ -30,6 +31,7 @@ from ..samples import GpsSample, ImuSample, Sample
 from .config import EkfConfig
 from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
+from .gnss_nav_lag import NavVelocityLag
 from .gnss_validation import GnssValidator
 from .position import PositionEkf, gnss_velocity_ned
 from .rotations import TWO_PI, dcm_body_to_ned, wrap_pi
@@ -101,10 +103,13 @@ class EkfComponent(Component):
         self._speed_history = deque()
         #: wind from the ground velocity alone (att_wind_circle); σψ of its heading
         self.circle_wind = CircleWind.from_config(config)
+        #: the receiver fixes' lateness against GLOBAL_POSITION_INT (gnss_nav_lag)
+        self.nav_lag = NavVelocityLag.from_config(config) if config.gnss_nav_lag else None
         self._yaw_wind_sigma: Optional[float] = None
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0,
-                         "out_of_order": 0, "long_gap_reinit": 0, "gnss_late": 0}
+                         "out_of_order": 0, "long_gap_reinit": 0, "gnss_late": 0,
+                         "gnss_arrival_timed": 0}
         self.last_reinit: Optional[dict] = None
 
     # ------------------------------------------------------------------ core
@@ -117,6 +122,10 @@ class EkfComponent(Component):
                 self._on_imu(sample, cache)
         elif isinstance(sample, GpsSample) and sample.instance == 0:
             self._on_gps(sample, cache)
+        elif isinstance(sample, GpsSample) and sample.instance == 100 and self.nav_lag is not None:
+            vel = sample.vel_ne_m_s  # the autopilot's navigation velocity: timing only
+            if vel is not None:
+                self.nav_lag.add_nav(sample.time_s, vel[0], vel[1])
 
     def epoch(self, frame: EpochFrame) -> None:
         for sensor in self._usable:
@@ -200,6 +209,7 @@ class EkfComponent(Component):
             "last_reinit": self.last_reinit,
             "circle_wind": self.circle_wind.wind(),
             "yaw_from_air_velocity": self._yaw_wind_sigma is not None,
+            "gnss_fix_lag_s": None if self.nav_lag is None else self.nav_lag.lag_s,
         }
 
     # ------------------------------------------------------------------- IMU
@@ -396,6 +406,20 @@ class EkfComponent(Component):
         self._yaw_wind_sigma = air[1]
         return air[0]
 
+    def _fix_lateness(self, gps: GpsSample) -> float:
+        """How much earlier than its stamp the fix is valid (docs/ekf.md "GNSS time
+        stamps"): measured against the navigation velocity (:mod:`.gnss_nav_lag`)
+        once known, else ``gnss_arrival_delay_s`` for a fix timed at its arrival."""
+        vel = gps.vel_ne_m_s
+        if self.nav_lag is not None and vel is not None and math.isfinite(gps.time_s):
+            self.nav_lag.add_fix(gps.time_s, vel[0], vel[1])
+            if self.nav_lag.lag_s is not None:
+                return self.nav_lag.lag_s
+        if gps.time_from_arrival:
+            self.counters["gnss_arrival_timed"] += 1
+            return self.config.gnss_arrival_delay_s
+        return 0.0
+
     def _gnss_outage(self, t: Optional[float]) -> bool:
         if t is None or not self.position.initialized:
             return False
@@ -405,6 +429,9 @@ class EkfComponent(Component):
     def _on_gps(self, gps: GpsSample, cache: SensorCache) -> None:
         if not self._usable["gps"] or not gps.has_fix:
             return
+        lag = self._fix_lateness(gps)
+        if lag > 0.0:  # valid that much earlier: fused as a late fix from here on
+            gps = dataclasses.replace(gps, time_s=gps.time_s - lag)
         if gps.lat_rad is None or gps.lon_rad is None or gps.alt_msl_m is None:
             return
         if not _finite((gps.lat_rad, gps.lon_rad, gps.alt_msl_m, gps.time_s)):

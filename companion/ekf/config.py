@@ -181,6 +181,20 @@ class EkfConfig:
     #: timestamp; positions are moved forward by v_GNSS·delay (ArduPilot's
     #: GPS_DELAY_MS plays this role, typically 0.2 s); 0 = take fixes as current
     gnss_delay_s: float = 0.0
+    #: how much earlier than its arrival a fix timed at arrival is valid (GPS_RAW_INT
+    #: with UNIX time_usec: GpsSample.time_from_arrival): its time is moved back by
+    #: this before it is fused, as a late measurement (docs/ekf.md "Late
+    #: measurements"). Fixes with the autopilot's own time stamp keep theirs. Measured:
+    #: the real 10 Hz tlog's arrival-timed GPS_RAW_INT velocity trails the autopilot's
+    #: time-stamped GLOBAL_POSITION_INT velocity by 0.18 s (bench_link_lateness.py), s
+    gnss_arrival_delay_s: float = 0.0
+    #: measure how late the receiver's fixes (GPS_RAW_INT) are stamped against the
+    #: autopilot's time-stamped navigation velocity (GLOBAL_POSITION_INT), and fuse
+    #: each fix at its stamp minus that (companion/ekf/gnss_nav_lag.py; memory and
+    #: acceptance: gnss_lag_memory_s, gnss_lag_min_information); candidates 0 …
+    #: gnss_nav_lag_max_s in 20 ms steps
+    gnss_nav_lag: bool = False
+    gnss_nav_lag_max_s: float = 0.4
     #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement
     #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
     #: the gyro-frame specific force, attitude-free); until it is known, and for the
@@ -311,6 +325,11 @@ class EkfConfig:
             raise ValueError("att_course_bias_q_deg must be >= 0")
         if not 0.0 <= self.att_course_bias_per_turn <= 1.0:
             raise ValueError("att_course_bias_per_turn must be in [0, 1]")
+        if not 0.0 <= self.gnss_arrival_delay_s <= 0.5:
+            raise ValueError("gnss_arrival_delay_s must be in [0, 0.5] s (the late-fusion "
+                             "reach is 1 s)")
+        if not 0.04 <= self.gnss_nav_lag_max_s <= 0.5:
+            raise ValueError("gnss_nav_lag_max_s must be in [0.04, 0.5] s")
         if not self.gnss_lag_step_s > 0.0:
             raise ValueError("gnss_lag_step_s must be > 0")
         if not self.gnss_lag_memory_s > 0.0:

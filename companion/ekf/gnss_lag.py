@@ -93,11 +93,17 @@ class GnssLagEstimator:
             self.lag_s = self._parabolic_minimum(self._cost)
 
     def _parabolic_minimum(self, cost: np.ndarray) -> float:
-        i = int(np.argmin(cost))
-        if 0 < i < cost.size - 1:
-            c0, c1, c2 = cost[i - 1], cost[i], cost[i + 1]
-            den = c0 - 2.0 * c1 + c2
-            if den > 0.0:
-                step = self.lags[i + 1] - self.lags[i]
-                return float(self.lags[i] + 0.5 * step * (c0 - c2) / den)
-        return float(self.lags[i])
+        return parabolic_minimum(self.lags, cost)
+
+
+def parabolic_minimum(lags: np.ndarray, cost: np.ndarray) -> float:
+    """The minimum of ``cost`` over the grid ``lags``, refined by a parabola through
+    its neighbours (the grid's edge value when it sits at an edge)."""
+    i = int(np.argmin(cost))
+    if 0 < i < cost.size - 1:
+        c0, c1, c2 = cost[i - 1], cost[i], cost[i + 1]
+        den = c0 - 2.0 * c1 + c2
+        if den > 0.0:
+            step = lags[i + 1] - lags[i]
+            return float(lags[i] + 0.5 * step * (c0 - c2) / den)
+    return float(lags[i])

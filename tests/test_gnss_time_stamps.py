@@ -1,0 +1,145 @@
+"""What a GNSS fix's time stamp means (issue 13, docs/ekf.md "GNSS time stamps").
+
+* The decoder says when GPS_RAW_INT carried no usable autopilot time (UNIX
+  ``time_usec``): the fix is then timed at its arrival (``time_from_arrival``).
+* Such a fix is fused ``gnss_arrival_delay_s`` earlier than its stamp; a fix with the
+  autopilot's own stamp is not (synthetic turns with exact truth, EKF alone).
+* The receiver's lateness measured against the autopilot's navigation velocity
+  (GLOBAL_POSITION_INT): a known shift recovered; identical streams give 0; straight
+  flight gives no estimate; the real 10 Hz tlog and an alfa_2hz flight as measured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+from real_data import ALFA_2HZ_DIR, ALFA_TLOG, require
+
+from companion.ekf import EkfConfig
+from companion.ekf.gnss_nav_lag import NavVelocityLag
+from companion.ekf.synthetic import Segment, SensorErrors, angle_error, run_component, simulate_flight
+from companion.replay import open_input
+from companion.samples import GpsSample
+from companion.timebase import TimeAligner
+from mavlink_bridge.decode import Decoder
+
+STAMP_LATE_S = 0.2
+
+
+def _gps_raw(time_usec):
+    link = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    msg = mav2.MAVLink_gps_raw_int_message(time_usec, 3, 473977420, 85455940, 500000, 100, 100,
+                                           1800, 9000, 12)
+    return mav2.MAVLink(None).parse_buffer(msg.pack(link))[0]  # real bytes, parsed back
+
+
+def test_decoder_says_when_a_gps_fix_has_no_autopilot_time():
+    decoder = Decoder()
+    boot = decoder.decode(_gps_raw(917_028_000), 1000.0)[0]
+    unix = decoder.decode(_gps_raw(1_531_943_810_933_502), 1000.0)[0]
+    assert boot.time_s == pytest.approx(917.028) and not boot.time_from_arrival
+    assert math.isnan(unix.time_s) and unix.time_from_arrival
+    # and the time base keeps the flag when it times the fix
+    tb = TimeAligner()
+    imu_like = dataclasses.replace(boot, instance=100, time_from_arrival=False)  # a timed stream
+    tb.push(imu_like)
+    out = tb.push(dataclasses.replace(unix, log_time_s=1000.1))
+    assert out and out[-1].time_from_arrival and math.isfinite(out[-1].time_s)
+
+
+@pytest.fixture(scope="module")
+def turning_flight():
+    return simulate_flight([Segment(10.0, speed_m_s=0.0), Segment(20.0, speed_m_s=20.0),
+                            Segment(20.0, turn_rate_deg_s=12.0, speed_m_s=20.0),
+                            Segment(10.0, speed_m_s=20.0)],
+                           imu_rate_hz=50.0, errors=SensorErrors(gyro_bias_rad_s=(0.01, 0.0, 0.005)),
+                           seed=4)
+
+
+def _stamped_late(samples, arrival: bool):
+    """Every GPS fix stamped STAMP_LATE_S after its instant (and delivered in time
+    order at that stamp), marked as timed at arrival or not."""
+    out = [dataclasses.replace(s, time_s=s.time_s + STAMP_LATE_S, log_time_s=s.log_time_s + STAMP_LATE_S,
+                               time_from_arrival=arrival) if isinstance(s, GpsSample) else s
+           for s in samples]
+    return sorted(out, key=lambda s: s.time_s)
+
+
+def _rms_deg(a, b):
+    d = np.degrees(angle_error(a, b))
+    return float(np.sqrt(np.nanmean(d ** 2)))
+
+
+def test_arrival_timed_fix_gets_the_arrival_delay_autopilot_timed_does_not(turning_flight):
+    fl = turning_flight
+    cfg = EkfConfig(gnss_arrival_delay_s=STAMP_LATE_S)
+    in_order = run_component(fl.samples)
+    arrival = run_component(_stamped_late(fl.samples, arrival=True), config=cfg)
+    arrival_ignored = run_component(_stamped_late(fl.samples, arrival=True))
+    autopilot = run_component(_stamped_late(fl.samples, arrival=False), config=cfg)
+    autopilot_plain = run_component(_stamped_late(fl.samples, arrival=False))
+    assert arrival.component.diagnostics()["counters"]["gnss_arrival_timed"] >= 250
+    assert autopilot.component.diagnostics()["counters"]["gnss_arrival_timed"] == 0
+    # an autopilot-stamped fix keeps its stamp: the delay changes nothing at all
+    assert np.array_equal(autopilot.yaw, autopilot_plain.yaw, equal_nan=True)
+    assert np.array_equal(autopilot.pos, autopilot_plain.pos, equal_nan=True)
+    # the arrival-timed one is fused at its instant: as the in-order run, not as the late one
+    m = arrival.t > 15.0
+    yaw_fixed = _rms_deg(arrival.yaw[m], in_order.yaw[m])
+    yaw_late = _rms_deg(arrival_ignored.yaw[m], in_order.yaw[m])
+    assert yaw_fixed < 0.1 and yaw_fixed < 0.2 * yaw_late, (yaw_fixed, yaw_late)
+    dpos = np.sqrt(np.nanmean(np.sum((arrival.pos[m] - in_order.pos[m]) ** 2, axis=1)))
+    dpos_late = np.sqrt(np.nanmean(np.sum((arrival_ignored.pos[m] - in_order.pos[m]) ** 2, axis=1)))
+    assert dpos < 0.5 * dpos_late, (dpos, dpos_late)
+
+
+def _turning_velocity(t):
+    return 20.0 * np.cos(0.2 * t), 20.0 * np.sin(0.2 * t)
+
+
+def _feed(est, shift_s, turning=True, seconds=60.0):
+    for i in range(int(seconds * 4)):  # navigation velocity 4 Hz, its own instants
+        t = 0.25 * i
+        vn, ve = _turning_velocity(t) if turning else (20.0, 0.0)
+        est.add_nav(t, vn, ve)
+        tf = 0.2 * i + 0.05  # fixes at 5 Hz, stamped shift_s after their instant
+        vn, ve = _turning_velocity(tf) if turning else (20.0, 0.0)
+        est.add_fix(tf + shift_s, vn, ve)
+
+
+def test_nav_lag_recovers_a_known_shift_and_nothing_else():
+    make = lambda: NavVelocityLag.from_config(EkfConfig(gnss_nav_lag=True))  # noqa: E731
+    shifted, same, straight = make(), make(), make()
+    _feed(shifted, 0.15)
+    _feed(same, 0.0)
+    _feed(straight, 0.15, turning=False)
+    assert shifted.lag_s == pytest.approx(0.15, abs=0.01)
+    assert same.lag_s == pytest.approx(0.0, abs=0.005)
+    assert straight.lag_s is None  # every lag fits: no information
+
+
+def _nav_lag_of(path):
+    est = NavVelocityLag.from_config(EkfConfig(gnss_nav_lag=True))
+    source, batches, _ = open_input(path)
+    tb = TimeAligner()
+    try:
+        for batch in batches:
+            for s in batch:
+                for o in tb.push(s):
+                    if isinstance(o, GpsSample) and o.has_fix and o.vel_ne_m_s is not None:
+                        (est.add_nav if o.instance == 100 else est.add_fix)(o.time_s, *o.vel_ne_m_s)
+    finally:
+        source.close()
+    return est.lag_s
+
+
+def test_nav_lag_on_real_logs():
+    # ArduPilot stamps GPS_RAW_INT when the receiver's message reaches it: ≈ 0.16-0.18 s
+    # behind its navigation velocity; the alfa_2hz GPS is that navigation velocity
+    assert _nav_lag_of(require(ALFA_TLOG)) == pytest.approx(0.17, abs=0.04)
+    flight = sorted(require(ALFA_2HZ_DIR).glob("*.tlog"))[0]
+    assert _nav_lag_of(flight) == pytest.approx(0.0, abs=0.01)
