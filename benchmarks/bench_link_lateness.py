@@ -19,7 +19,11 @@ are the companion's ROS receive times for the first; the rebuilt 2.5 Hz ones wer
 written in time order, so their figures describe the autopilot's stamping only).
 Simulated: a ``pattern`` flight at 50 and 200 Hz through ``companion.sim``'s link
 model (``[telemetry] link_latency_s`` + exponential ``link_jitter_s``, FIFO per
-stream). Prints one JSON object (percentiles in ms).
+stream). Per log also ``gnss_fix_lag_vs_nav_s``: how much later GPS_RAW_INT's
+stamps are than the instants its velocity describes, measured against the
+autopilot's time-stamped GLOBAL_POSITION_INT velocity after the time base
+(``companion/ekf/gnss_nav_lag.py``, ``[ekf] gnss_nav_lag``). Prints one JSON object
+(percentiles in ms).
 """
 
 from __future__ import annotations
@@ -89,6 +93,30 @@ def measure(path: Path) -> dict:
     return out
 
 
+def gnss_fix_lag_vs_nav(path: Path):
+    """GPS_RAW_INT's lateness against GLOBAL_POSITION_INT, as the EKF would measure it."""
+    from companion.ekf import EkfConfig
+    from companion.ekf.gnss_nav_lag import NavVelocityLag
+    from companion.samples import GpsSample
+    from companion.timebase import TimeAligner
+
+    est = NavVelocityLag.from_config(EkfConfig(gnss_nav_lag=True))
+    source, batches, _ = open_input(path)
+    aligner = TimeAligner()
+    try:
+        for samples in batches:
+            for s in samples:
+                for o in aligner.push(s):
+                    if isinstance(o, GpsSample) and o.has_fix and o.vel_ne_m_s is not None:
+                        if o.instance == 100:
+                            est.add_nav(o.time_s, *o.vel_ne_m_s)
+                        elif o.instance == 0:
+                            est.add_fix(o.time_s, *o.vel_ne_m_s)
+    finally:
+        source.close()
+    return None if est.lag_s is None else round(est.lag_s, 3)
+
+
 def simulated(seconds: float, imu_hz: float, tmp: Path) -> dict:
     import dataclasses
 
@@ -100,7 +128,8 @@ def simulated(seconds: float, imu_hz: float, tmp: Path) -> dict:
     res = simulate(sc, duration_s=seconds, seed=3, out_path=tmp / f"sim_{int(imu_hz)}.tlog")
     tel = sc.telemetry
     return {"link_latency_s": tel.link_latency_s, "link_jitter_s": tel.link_jitter_s,
-            "sample_jitter_s": tel.sample_jitter_s, "streams": measure(res.tlog_path)}
+            "sample_jitter_s": tel.sample_jitter_s, "streams": measure(res.tlog_path),
+            "gnss_fix_lag_vs_nav_s": gnss_fix_lag_vs_nav(res.tlog_path)}
 
 
 def main() -> int:
@@ -115,6 +144,7 @@ def main() -> int:
     logs = sorted(REAL_DIR.glob("*.tlog")) + sorted((REAL_DIR / "alfa_2hz").glob("*.tlog"))
     for p in logs:
         result["real"][p.name] = measure(p)
+        result["real"][p.name]["gnss_fix_lag_vs_nav_s"] = gnss_fix_lag_vs_nav(p)
     if not args.no_sim:
         with tempfile.TemporaryDirectory() as tmp:
             for hz in (50.0, 200.0):

@@ -143,3 +143,12 @@ def test_nav_lag_on_real_logs():
     assert _nav_lag_of(require(ALFA_TLOG)) == pytest.approx(0.17, abs=0.04)
     flight = sorted(require(ALFA_2HZ_DIR).glob("*.tlog"))[0]
     assert _nav_lag_of(flight) == pytest.approx(0.0, abs=0.01)
+
+
+def test_nav_lag_finds_the_simulated_receivers_latency(tmp_path):
+    """JSBSim receiver: each fix describes the state 0.15 s before its stamp
+    (``[sensors.gps] latency_s``); GLOBAL_POSITION_INT is the true state at its time."""
+    from companion.sim import load_scenario, simulate
+
+    res = simulate(load_scenario("rate_sweep"), duration_s=60.0, seed=7, out_path=tmp_path / "f.tlog")
+    assert _nav_lag_of(res.tlog_path) == pytest.approx(0.15, abs=0.01)

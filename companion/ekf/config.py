@@ -76,8 +76,8 @@ class EkfConfig:
     #: horizontal acceleration makes yaw observable, free of the crab angle). With the
     #: course bias as a state (below) ψ's variance is honest, so the update splits a
     #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
-    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT timed by the time base,
-    #: ≈0.1-0.2 s late) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
+    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT stamped on reaching the
+    #: autopilot, 0.16 s late; see gnss_nav_lag) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
     #: simulated sweep meets ≤ 1° roll/pitch with it and the alfa_2hz median holds
     att_gnss_gravity_aids_yaw: bool = False
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
@@ -184,9 +184,10 @@ class EkfConfig:
     #: how much earlier than its arrival a fix timed at arrival is valid (GPS_RAW_INT
     #: with UNIX time_usec: GpsSample.time_from_arrival): its time is moved back by
     #: this before it is fused, as a late measurement (docs/ekf.md "Late
-    #: measurements"). Fixes with the autopilot's own time stamp keep theirs. Measured:
-    #: the real 10 Hz tlog's arrival-timed GPS_RAW_INT velocity trails the autopilot's
-    #: time-stamped GLOBAL_POSITION_INT velocity by 0.18 s (bench_link_lateness.py), s
+    #: measurements"). Fixes with the autopilot's own time stamp keep theirs. No log at
+    #: hand is timed at arrival (all carry boot time), so 0 = not assumed; a receiver
+    #: fix stamped by the autopilot is already 0.15-0.18 s late (gnss_nav_lag), one
+    #: timed at arrival at least that, s
     gnss_arrival_delay_s: float = 0.0
     #: measure how late the receiver's fixes (GPS_RAW_INT) are stamped against the
     #: autopilot's time-stamped navigation velocity (GLOBAL_POSITION_INT), and fuse

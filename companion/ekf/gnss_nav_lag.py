@@ -7,8 +7,9 @@ earlier (0.1-0.2 s; ArduPilot's own EKF removes it with GPS_DELAY_MS / EK3_GPS_D
 A log rebuilt from the navigation solution (the ``alfa_2hz`` flights: MAVROS
 ``local_position/velocity``) has no such lag, and a fix timed at its arrival
 (UNIX ``time_usec``) has more. One configured ``gnss_delay_s`` cannot fit them all:
-measured with the yaw-aiding filter, 0.18 s halves the 10 Hz tlog's heading error
-and costs the alfa_2hz flights 0.4° roll (docs/ekf.md "GNSS time stamps").
+with the yaw-aiding filter (option B of docs/ekf.md "Course bias"), every fix fused
+0.18 s before its stamp brings the 10 Hz tlog's EKF heading from 10.3 to 4.1° and
+costs the alfa_2hz flights 0.46° median roll (docs/ekf.md "GNSS time stamps").
 
 GLOBAL_POSITION_INT carries the autopilot's fused velocity with its ``time_boot_ms``;
 that solution is latency-compensated (its EKF fuses the fix at the fix's instant and
@@ -21,11 +22,14 @@ with ``v_nav`` interpolated linearly between its samples and λ the forgetting o
 ``memory_s``. ``L`` is the parabolic minimum of J on a grid; it is used once the grid's
 spread, normalised by the residual variance at the minimum, (mean J − min J) /
 (min J / n), exceeds ``min_information`` (χ²-like: in straight, steady flight every
-lag fits equally). Only the timing is taken from the autopilot, never its attitude;
-the estimate is bounded by the grid.
+lag fits equally). The variance has a floor at the cm/s quantisation, so identical
+streams give a finite margin and L = 0. Only the timing is taken from the autopilot,
+never its attitude; the estimate is bounded by the grid. A fix is scored once the
+navigation velocity covers its instant (the two streams arrive interleaved).
 
-Measured (``benchmarks/bench_link_lateness.py``): the real 10 Hz tlog 0.18 s, the ten
-alfa_2hz flights 0.00 s, JSBSim (receiver latency 0.15 s) see docs/ekf.md.
+Measured (``benchmarks/bench_link_lateness.py``): the real 10 Hz tlog 0.16 s
+(converged 3 s into the log), the ten alfa_2hz flights 0.00 s, JSBSim 0.15 s (its
+receiver's ``latency_s``).
 """
 
 from __future__ import annotations
