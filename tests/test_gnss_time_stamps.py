@@ -4,7 +4,8 @@
   ``time_usec``): the fix is then timed at its arrival (``time_from_arrival``).
 * Such a fix is fused ``gnss_arrival_delay_s`` earlier than its stamp; a fix with the
   autopilot's own stamp is not (synthetic turns with exact truth, EKF alone).
-* The receiver's lateness measured against the autopilot's navigation velocity
+* The receiver's lateness measured against the autopilot's navigation velocity, and the
+  EKF re-timing its fixes by it (synthetic turns);
   (GLOBAL_POSITION_INT): a known shift recovered; identical streams give 0; straight
   flight gives no estimate; the real 10 Hz tlog and an alfa_2hz flight as measured.
 """
@@ -95,6 +96,27 @@ def test_arrival_timed_fix_gets_the_arrival_delay_autopilot_timed_does_not(turni
     dpos = np.sqrt(np.nanmean(np.sum((arrival.pos[m] - in_order.pos[m]) ** 2, axis=1)))
     dpos_late = np.sqrt(np.nanmean(np.sum((arrival_ignored.pos[m] - in_order.pos[m]) ** 2, axis=1)))
     assert dpos < 0.5 * dpos_late, (dpos, dpos_late)
+
+
+def test_ekf_retimes_receiver_fixes_by_the_measured_lateness(turning_flight):
+    """Autopilot-stamped fixes 0.2 s after their instant, plus the navigation velocity
+    (exact, 4 Hz, its own time): with gnss_nav_lag the EKF finds the 0.2 s and fuses
+    the fixes as the in-order run does."""
+    fl = turning_flight
+    nav = [GpsSample(t, t, 3, 0.0, 0.0, 0.0, (float(fl.truth_at("vel_n", [t])[0]),
+                                                float(fl.truth_at("vel_e", [t])[0]), 0.0),
+                     instance=100, source="GLOBAL_POSITION_INT")
+           for t in np.arange(0.0, fl.samples[-1].time_s, 0.25)]
+    stamped = sorted(_stamped_late(fl.samples, arrival=False) + nav, key=lambda s: s.time_s)
+    in_order = run_component(fl.samples)
+    fixed = run_component(stamped, config=EkfConfig(gnss_nav_lag=True))
+    late = run_component(stamped)
+    assert fixed.component.diagnostics()["gnss_fix_lag_s"] == pytest.approx(STAMP_LATE_S, abs=0.01)
+    assert late.component.diagnostics()["gnss_fix_lag_s"] is None
+    m = fixed.t > 15.0
+    yaw_fixed = _rms_deg(fixed.yaw[m], in_order.yaw[m])
+    yaw_late = _rms_deg(late.yaw[m], in_order.yaw[m])
+    assert yaw_fixed < 0.3 * yaw_late, (yaw_fixed, yaw_late)
 
 
 def _turning_velocity(t):
