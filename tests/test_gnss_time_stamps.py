@@ -4,10 +4,10 @@
   ``time_usec``): the fix is then timed at its arrival (``time_from_arrival``).
 * Such a fix is fused ``gnss_arrival_delay_s`` earlier than its stamp; a fix with the
   autopilot's own stamp is not (synthetic turns with exact truth, EKF alone).
-* The receiver's lateness measured against the autopilot's navigation velocity, and the
-  EKF re-timing its fixes by it (synthetic turns);
+* The receiver's lateness measured against the autopilot's navigation velocity
   (GLOBAL_POSITION_INT): a known shift recovered; identical streams give 0; straight
-  flight gives no estimate; the real 10 Hz tlog and an alfa_2hz flight as measured.
+  flight gives no estimate; the real 10 Hz tlog, an alfa_2hz flight and JSBSim as
+  measured; the EKF re-times its fixes by it (synthetic turns).
 """
 
 from __future__ import annotations
