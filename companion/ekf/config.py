@@ -76,8 +76,8 @@ class EkfConfig:
     #: horizontal acceleration makes yaw observable, free of the crab angle). With the
     #: course bias as a state (below) ψ's variance is honest, so the update splits a
     #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
-    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT timed by the time base,
-    #: ≈0.1-0.2 s late) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
+    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT stamped on reaching the
+    #: autopilot, 0.16 s late; see gnss_nav_lag) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
     #: simulated sweep meets ≤ 1° roll/pitch with it and the alfa_2hz median holds
     att_gnss_gravity_aids_yaw: bool = False
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
@@ -181,6 +181,21 @@ class EkfConfig:
     #: timestamp; positions are moved forward by v_GNSS·delay (ArduPilot's
     #: GPS_DELAY_MS plays this role, typically 0.2 s); 0 = take fixes as current
     gnss_delay_s: float = 0.0
+    #: how much earlier than its arrival a fix timed at arrival is valid (GPS_RAW_INT
+    #: with UNIX time_usec: GpsSample.time_from_arrival): its time is moved back by
+    #: this before it is fused, as a late measurement (docs/ekf.md "Late
+    #: measurements"). Fixes with the autopilot's own time stamp keep theirs. No log at
+    #: hand is timed at arrival (all carry boot time), so 0 = not assumed; a receiver
+    #: fix stamped by the autopilot is already 0.15-0.18 s late (gnss_nav_lag), one
+    #: timed at arrival at least that, s
+    gnss_arrival_delay_s: float = 0.0
+    #: measure how late the receiver's fixes (GPS_RAW_INT) are stamped against the
+    #: autopilot's time-stamped navigation velocity (GLOBAL_POSITION_INT), and fuse
+    #: each fix at its stamp minus that (companion/ekf/gnss_nav_lag.py; memory and
+    #: acceptance: gnss_lag_memory_s, gnss_lag_min_information); candidates 0 …
+    #: gnss_nav_lag_max_s in 20 ms steps
+    gnss_nav_lag: bool = False
+    gnss_nav_lag_max_s: float = 0.4
     #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement
     #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
     #: the gyro-frame specific force, attitude-free); until it is known, and for the
@@ -311,6 +326,11 @@ class EkfConfig:
             raise ValueError("att_course_bias_q_deg must be >= 0")
         if not 0.0 <= self.att_course_bias_per_turn <= 1.0:
             raise ValueError("att_course_bias_per_turn must be in [0, 1]")
+        if not 0.0 <= self.gnss_arrival_delay_s <= 0.5:
+            raise ValueError("gnss_arrival_delay_s must be in [0, 0.5] s (the late-fusion "
+                             "reach is 1 s)")
+        if not 0.04 <= self.gnss_nav_lag_max_s <= 0.5:
+            raise ValueError("gnss_nav_lag_max_s must be in [0.04, 0.5] s")
         if not self.gnss_lag_step_s > 0.0:
             raise ValueError("gnss_lag_step_s must be > 0")
         if not self.gnss_lag_memory_s > 0.0:
