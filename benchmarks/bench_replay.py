@@ -7,7 +7,8 @@ Prints JSON: for each log, messages/s of a bare ``recv_msg`` loop, messages/s an
 realtime factor of ``replay_log`` (decode, time base, every component, CSV), and
 their ratio (target >= 0.5: the pipeline costs no more than parsing does). Each
 figure is the best of ``--repeat`` runs, so a busy neighbour process does not
-decide it.
+decide it. The same ratio in CPU time of this process (``time.process_time``) is
+printed too: on a shared machine it moves much less than the wall-clock one.
 """
 
 from __future__ import annotations
@@ -31,26 +32,29 @@ from benchmarks.real_data import alfa_tlog  # noqa: E402
 DEFAULT_LOG = alfa_tlog()
 
 
-def bare_read(path: Path) -> tuple[int, float]:
-    start = time.perf_counter()
+def bare_read(path: Path) -> tuple[int, float, float]:
+    start, cpu = time.perf_counter(), time.process_time()
     conn = mavutil.mavlink_connection(str(path), robust_parsing=True, dialect="ardupilotmega")
     n = 0
     while conn.recv_msg() is not None:
         n += 1
-    return n, time.perf_counter() - start
+    return n, time.perf_counter() - start, time.process_time() - cpu
 
 
-def pipeline(path: Path) -> tuple[dict, float]:
+def pipeline(path: Path) -> tuple[dict, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         summary = replay_log(path, Path(tmp))
-        return summary, time.perf_counter() - start
+        return summary, time.perf_counter() - start, time.process_time() - cpu
 
 
 def measure(path: Path, repeat: int) -> dict:
-    bare = min((bare_read(path) for _ in range(repeat)), key=lambda r: r[1])
-    full = min((pipeline(path) for _ in range(repeat)), key=lambda r: r[1])
-    summary, wall = full
+    bares = [bare_read(path) for _ in range(repeat)]
+    fulls = [pipeline(path) for _ in range(repeat)]
+    bare = min(bares, key=lambda r: r[1])
+    summary, wall, _ = min(fulls, key=lambda r: r[1])
+    bare_cpu = min(r[2] for r in bares)
+    pipe_cpu = min(r[2] for r in fulls)
     bare_rate = bare[0] / bare[1]
     pipe_rate = summary["messages_read"] / wall
     return {
@@ -60,6 +64,9 @@ def measure(path: Path, repeat: int) -> dict:
         "pipeline_msgs_per_s": round(pipe_rate),
         "pipeline_realtime_factor": round(summary["flight_duration_s"] / wall, 1),
         "throughput_ratio_vs_bare_read": round(pipe_rate / bare_rate, 3),
+        "bare_read_cpu_s": round(bare_cpu, 3),
+        "pipeline_cpu_s": round(pipe_cpu, 3),
+        "cpu_ratio_vs_bare_read": round(bare_cpu / pipe_cpu * summary["messages_read"] / bare[0], 3),
         "target_ratio": 0.5,
         "epochs": summary["rows"],
     }
