@@ -182,7 +182,9 @@ class EkfComponent(Component):
             var = [max(float(P[i, i]), 0.0) for i in range(3)]
             if epoch_s is not None and self.config.output_at_epoch:
                 var = [v + att.extrapolation_variance(epoch_s) for v in var]
-            if self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
+            if att.ekf.i_crab is not None:
+                pass  # the heading's bias (crab, or the circle wind's error) is state c: in P
+            elif self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
                 var[2] += (self._yaw_wind_sigma ** 2
                            + math.radians(self.config.att_yaw_air_consider_sigma_deg) ** 2)
             elif not self.config.att_wind_states:  # crab bias of eq. (18), see config
