@@ -135,7 +135,9 @@ def test_lag_estimate_on_the_simulated_receiver(tmp_path):
 
     res = simulate(load_scenario("rate_sweep"), duration_s=80.0, seed=7, out_path=tmp_path / "f.tlog")
     chain = SampleChain(config_from_mapping({"prefilter": {"enabled": False},
-                                             "ekf": {"gnss_lag_estimate": True}}))
+                                             # the fixes at their stamps: with gnss_nav_lag they
+                                             # are re-timed already and the residual lag is ≈ 0
+                                             "ekf": {"gnss_lag_estimate": True, "gnss_nav_lag": False}}))
     source, decoder = open_log(res.tlog_path), Decoder()
     for msg, log_time in source:
         for sample in decoder.decode(msg, log_time):

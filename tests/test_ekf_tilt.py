@@ -43,9 +43,13 @@ def test_yaw_error_does_not_become_a_pitch_error_in_a_turn():
     (the measurement is exact, the tilt starts right: every degree is the leak);
     with it, over one correlation time (80 updates at 4 Hz = 20 s) of an error
     larger than the 5° it is sized for, less than half of that leaks
-    (gnss_gravity.gravity_yaw_consider; measured 2.9° → 1.1°)."""
-    roll_off, pitch_off = _fuse_with_yaw_error(EkfConfig(att_gnss_gravity_yaw_consider_deg=0.0))
-    roll_on, pitch_on = _fuse_with_yaw_error(EkfConfig())
+    (gnss_gravity.gravity_yaw_consider; measured 2.9° → 1.1°). The term guards the
+    filter whose ψ the update may not correct (``att_gnss_gravity_aids_yaw`` off, no
+    course-bias state), sized at 5°: set explicitly, whatever the defaults. With ψ
+    aided the innovation is split between tilt and ψ by P instead (docs/ekf.md)."""
+    masked = dict(att_gnss_gravity_aids_yaw=False, att_course_bias_state=False)
+    roll_off, pitch_off = _fuse_with_yaw_error(EkfConfig(att_gnss_gravity_yaw_consider_deg=0.0, **masked))
+    roll_on, pitch_on = _fuse_with_yaw_error(EkfConfig(att_gnss_gravity_yaw_consider_deg=5.0, **masked))
     assert abs(pitch_off) > 2.0  # the leak is real: 8° of yaw at 40° of bank (2.9°)
     assert abs(pitch_on) < 0.5 * abs(pitch_off), (pitch_on, pitch_off)
     assert abs(roll_on) < 0.5

@@ -110,7 +110,7 @@ def test_ekf_retimes_receiver_fixes_by_the_measured_lateness(turning_flight):
     stamped = sorted(_stamped_late(fl.samples, arrival=False) + nav, key=lambda s: s.time_s)
     in_order = run_component(fl.samples)
     fixed = run_component(stamped, config=EkfConfig(gnss_nav_lag=True))
-    late = run_component(stamped)
+    late = run_component(stamped, config=EkfConfig(gnss_nav_lag=False))  # the stamps as they are
     assert fixed.component.diagnostics()["gnss_fix_lag_s"] == pytest.approx(STAMP_LATE_S, abs=0.01)
     assert late.component.diagnostics()["gnss_fix_lag_s"] is None
     m = fixed.t > 15.0
