@@ -155,3 +155,23 @@ def test_bad_course_bias_and_lag_settings_are_refused(bad):
 
     with pytest.raises(ValueError):
         EkfConfig(**bad)
+
+
+def test_reported_yaw_sigma_adds_no_crab_consider_term_when_the_crab_is_a_state():
+    """The unestimated-crab consider term (att_yaw_consider_sigma_deg) is added to the
+    reported yaw σ only while the crab is not a state; with att_course_bias_state its
+    variance is in P already (docs/ekf.md "Can examples/ekf-course-bias.toml be the
+    default?")."""
+    from companion.ekf import EkfConfig
+    from companion.ekf.synthetic import Segment, run_component, simulate_flight
+
+    fl = simulate_flight([Segment(10.0, speed_m_s=0.0), Segment(15.0, speed_m_s=20.0),
+                          Segment(15.0, turn_rate_deg_s=12.0, speed_m_s=20.0)], imu_rate_hz=50.0, seed=4)
+    consider = math.radians(EkfConfig().att_yaw_consider_sigma_deg)
+    for crab in (False, True):
+        cfg = EkfConfig(att_course_bias_state=crab, att_gnss_gravity_aids_yaw=crab, att_wind_circle=False)
+        comp = run_component(fl.samples, config=cfg).component
+        assert comp.attitude.ekf.heading_initialized
+        p_yaw = float(comp.attitude.ekf.P[2, 2])
+        s_yaw = comp.diagnostics()["attitude_sigma_rad"][2]
+        assert s_yaw ** 2 == pytest.approx(p_yaw + (0.0 if crab else consider ** 2), rel=1e-9), crab
