@@ -56,6 +56,8 @@ class Inputs:
     gps_speed: Optional[float] = None
     gps_course: Optional[float] = None
     gps_vel_ne: Optional[Tuple[float, float]] = None
+    #: how old the GPS fix behind gps_* is at ``now`` (s, ≥ 0): the fix is held between updates
+    gps_age_s: float = 0.0
     course_rate: Optional[Tuple[float, float]] = None
     #: horizontal inertial acceleration from GPS velocity (a_N, a_E, standard error)
     gps_accel_ne: Optional[Tuple[float, float, float]] = None

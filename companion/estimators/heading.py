@@ -24,6 +24,7 @@ import math
 from ..channels import Channel
 from ..physics import tilt_compensated_heading, wrap_2pi, wrap_pi
 from .base import Estimator, rss
+from .signals import euler_rates
 
 
 class HeadingGpsWind(Estimator):
@@ -48,7 +49,20 @@ class HeadingGpsWind(Estimator):
         va = math.hypot(an, ae)
         if va < c.min_tas_m_s:
             return self.missing("air speed (GPS - wind) below minimum")
-        return wrap_2pi(math.atan2(ae, an)), rss(self.wind_sigma / va, 0.03, c.model_sigma_rad)
+        return (wrap_2pi(math.atan2(ae, an) + heading_change_since_fix(x)),
+                rss(self.wind_sigma / va, 0.03, c.model_sigma_rad))
+
+
+def heading_change_since_fix(x) -> float:
+    """ψ̇·age: how far the heading turned since the held GPS fix (rad), ψ̇ from the
+    gyro by Kosacki & Tomczyk eq. (1); 0 without gyro or roll/pitch.
+
+    The GPS velocity is held between fixes (up to 1/f_GPS old, plus gaps), so a
+    heading built from it is the heading *at the fix*: in a 20 °/s turn 0.2 s old
+    means 4° behind the EKF's heading at the epoch it is blended with (issue 13)."""
+    if x.gyro is None or x.roll is None or x.pitch is None or x.gps_age_s <= 0.0:
+        return 0.0
+    return euler_rates(x.roll, x.pitch, *x.gyro)[2] * x.gps_age_s
 
 
 class HeadingGpsCourse(Estimator):
@@ -67,7 +81,8 @@ class HeadingGpsCourse(Estimator):
             return self.missing("no GPS course")
         if x.gps_speed < self.config.min_groundspeed_m_s:
             return self.missing("ground speed below minimum")
-        return wrap_2pi(x.gps_course), math.atan(self.typical_wind_m_s / x.gps_speed)
+        return (wrap_2pi(x.gps_course + heading_change_since_fix(x)),
+                math.atan(self.typical_wind_m_s / x.gps_speed))
 
 
 class HeadingMag(Estimator):

@@ -356,6 +356,7 @@ class InputBuilder:
         c, now, gps = self.cfg, x.now, self._gps
         if gps is None or now - gps.time_s > c.gps_max_age_s:
             return
+        x.gps_age_s = max(now - gps.time_s, 0.0)
         v = gps.vel_ned_m_s
         if v is not None and finite(v[0]) and finite(v[1]):
             x.gps_vel_ne = (v[0], v[1])
