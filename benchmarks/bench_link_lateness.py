@@ -96,25 +96,17 @@ def measure(path: Path) -> dict:
 def gnss_fix_lag_vs_nav(path: Path):
     """GPS_RAW_INT's lateness against GLOBAL_POSITION_INT, as the EKF would measure it."""
     from companion.ekf import EkfConfig
-    from companion.ekf.gnss_nav_lag import NavVelocityLag
-    from companion.samples import GpsSample
+    from companion.ekf.gnss_nav_lag import nav_lag_of
     from companion.timebase import TimeAligner
 
-    est = NavVelocityLag.from_config(EkfConfig(gnss_nav_lag=True))
     source, batches, _ = open_input(path)
     aligner = TimeAligner()
     try:
-        for samples in batches:
-            for s in samples:
-                for o in aligner.push(s):
-                    if isinstance(o, GpsSample) and o.has_fix and o.vel_ne_m_s is not None:
-                        if o.instance == 100:
-                            est.add_nav(o.time_s, *o.vel_ne_m_s)
-                        elif o.instance == 0:
-                            est.add_fix(o.time_s, *o.vel_ne_m_s)
+        aligned = (o for samples in batches for s in samples for o in aligner.push(s))
+        lag = nav_lag_of(aligned, EkfConfig(gnss_nav_lag=True))
     finally:
         source.close()
-    return None if est.lag_s is None else round(est.lag_s, 3)
+    return None if lag is None else round(lag, 3)
 
 
 def simulated(seconds: float, imu_hz: float, tmp: Path) -> dict:

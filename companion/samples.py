@@ -50,6 +50,10 @@ class MagSample:
     source: str = ""
 
 
+#: ``GpsSample.instance`` of the autopilot's own navigation solution (GLOBAL_POSITION_INT)
+NAV_SOLUTION_INSTANCE = 100
+
+
 @dataclass(frozen=True, slots=True)
 class GpsSample:
     """GNSS fix. ``course_rad`` is the track over ground in [0, 2π).

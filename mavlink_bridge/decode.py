@@ -37,6 +37,7 @@ from companion.samples import (
     AeroAnglesSample,
     AirDataSample,
     AttitudeSample,
+    NAV_SOLUTION_INSTANCE,
     GpsSample,
     ImuSample,
     MagSample,
@@ -304,7 +305,7 @@ class Decoder:
         course = _wrap_2pi(math.atan2(vel[1], vel[0]))
         return GpsSample(msg.time_boot_ms * 1e-3, log_time_s, 3, lat_rad=lat, lon_rad=lon,
                          alt_msl_m=alt, vel_ned_m_s=vel, ground_speed_m_s=speed,
-                         course_rad=course, instance=100, source=mtype)
+                         course_rad=course, instance=NAV_SOLUTION_INSTANCE, source=mtype)
 
     # -- air data ------------------------------------------------------------
     def _vfr_hud(self, msg, mtype, log_time_s):

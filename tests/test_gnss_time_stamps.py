@@ -21,10 +21,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from real_data import ALFA_2HZ_DIR, ALFA_TLOG, require
 
 from companion.ekf import EkfConfig
-from companion.ekf.gnss_nav_lag import NavVelocityLag
+from companion.ekf.gnss_nav_lag import NavVelocityLag, nav_lag_of
 from companion.ekf.synthetic import Segment, SensorErrors, angle_error, run_component, simulate_flight
 from companion.replay import open_input
-from companion.samples import GpsSample
+from companion.samples import NAV_SOLUTION_INSTANCE, GpsSample
 from companion.timebase import TimeAligner
 from mavlink_bridge.decode import Decoder
 
@@ -105,7 +105,7 @@ def test_ekf_retimes_receiver_fixes_by_the_measured_lateness(turning_flight):
     fl = turning_flight
     nav = [GpsSample(t, t, 3, 0.0, 0.0, 0.0, (float(fl.truth_at("vel_n", [t])[0]),
                                                 float(fl.truth_at("vel_e", [t])[0]), 0.0),
-                     instance=100, source="GLOBAL_POSITION_INT")
+                     instance=NAV_SOLUTION_INSTANCE, source="GLOBAL_POSITION_INT")
            for t in np.arange(0.0, fl.samples[-1].time_s, 0.25)]
     stamped = sorted(_stamped_late(fl.samples, arrival=False) + nav, key=lambda s: s.time_s)
     in_order = run_component(fl.samples)
@@ -145,18 +145,13 @@ def test_nav_lag_recovers_a_known_shift_and_nothing_else():
 
 
 def _nav_lag_of(path):
-    est = NavVelocityLag.from_config(EkfConfig(gnss_nav_lag=True))
     source, batches, _ = open_input(path)
     tb = TimeAligner()
     try:
-        for batch in batches:
-            for s in batch:
-                for o in tb.push(s):
-                    if isinstance(o, GpsSample) and o.has_fix and o.vel_ne_m_s is not None:
-                        (est.add_nav if o.instance == 100 else est.add_fix)(o.time_s, *o.vel_ne_m_s)
+        return nav_lag_of((o for batch in batches for s in batch for o in tb.push(s)),
+                          EkfConfig(gnss_nav_lag=True))
     finally:
         source.close()
-    return est.lag_s
 
 
 def test_nav_lag_on_real_logs():

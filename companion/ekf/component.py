@@ -27,7 +27,7 @@ from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
-from ..samples import GpsSample, ImuSample, Sample
+from ..samples import NAV_SOLUTION_INSTANCE, GpsSample, ImuSample, Sample
 from .config import EkfConfig
 from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
@@ -122,7 +122,7 @@ class EkfComponent(Component):
                 self._on_imu(sample, cache)
         elif isinstance(sample, GpsSample) and sample.instance == 0:
             self._on_gps(sample, cache)
-        elif isinstance(sample, GpsSample) and sample.instance == 100 and self.nav_lag is not None:
+        elif isinstance(sample, GpsSample) and sample.instance == NAV_SOLUTION_INSTANCE and self.nav_lag is not None:
             vel = sample.vel_ne_m_s  # the autopilot's navigation velocity: timing only
             if vel is not None:
                 self.nav_lag.add_nav(sample.time_s, vel[0], vel[1])

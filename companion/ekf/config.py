@@ -76,9 +76,10 @@ class EkfConfig:
     #: horizontal acceleration makes yaw observable, free of the crab angle). With the
     #: course bias as a state (below) ψ's variance is honest, so the update splits a
     #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
-    #: Off by default: on the real 10 Hz tlog (GPS_RAW_INT stamped on reaching the
-    #: autopilot, 0.16 s late; see gnss_nav_lag) the EKF heading gets worse (virtual 4.5 → 7.3°), though the
-    #: simulated sweep meets ≤ 1° roll/pitch with it and the alfa_2hz median holds
+    #: Off by default: alone it makes the real 10 Hz tlog's heading worse (GPS_RAW_INT
+    #: stamped 0.16 s late; virtual 4.5 → 7.3°); with gnss_nav_lag and the crab state
+    #: (examples/ekf-course-bias.toml) the simulated sweep meets ≤ 1° roll/pitch, but
+    #: see README for why that is not the default either
     att_gnss_gravity_aids_yaw: bool = False
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
     #: (< 1 s); off: the detector-gated accelerometer aids only without them

@@ -36,10 +36,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Deque, Optional, Sequence, Tuple
+from typing import Deque, Iterable, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..samples import NAV_SOLUTION_INSTANCE, GpsSample
 from .gnss_lag import parabolic_minimum
 
 #: the grid of candidate lags, 0 … gnss_nav_lag_max_s, s
@@ -94,6 +95,16 @@ class NavVelocityLag:
             while self._pending and self._pending[0][0] < time_s - 2.0:
                 self._pending.popleft()  # no navigation velocity comes for these
 
+    def add_sample(self, sample) -> None:
+        """A time-aligned ``GpsSample``: the navigation solution or the primary receiver."""
+        vel = sample.vel_ne_m_s
+        if not sample.has_fix or vel is None:
+            return
+        if sample.instance == NAV_SOLUTION_INSTANCE:
+            self.add_nav(sample.time_s, vel[0], vel[1])
+        elif sample.instance == 0:
+            self.add_fix(sample.time_s, vel[0], vel[1])
+
     def _score(self, t: float, vn: float, ve: float) -> None:
         targets = t - self.lags
         if targets.min() < self._nav[0][0] or targets.max() > self._nav[-1][0]:
@@ -109,3 +120,13 @@ class NavVelocityLag:
         self.information = float((self._cost.mean() - self._cost.min()) / (floor / self._n))
         if self.information >= self.min_information:
             self.lag_s = parabolic_minimum(self.lags, self._cost)
+
+
+def nav_lag_of(samples: Iterable, config) -> Optional[float]:
+    """The receiver's lateness over a whole stream of time-aligned samples (those that
+    are not GNSS fixes are skipped); None while straight flight leaves it unknown."""
+    est = NavVelocityLag.from_config(config)
+    for sample in samples:
+        if isinstance(sample, GpsSample):
+            est.add_sample(sample)
+    return est.lag_s
