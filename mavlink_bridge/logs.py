@@ -18,6 +18,8 @@ from typing import Iterator, Optional, Tuple
 
 from pymavlink import mavutil
 
+from . import dialect
+
 log = logging.getLogger(__name__)
 
 LOG_SUFFIXES = (".tlog", ".bin", ".BIN", ".log")
@@ -51,7 +53,11 @@ class LogSource:
             return mavutil.mavlink_connection(str(self.path), zero_time_base=True)
         # The streaming reader, not mavlink_connection's mmap one: that pre-scans the
         # whole file at open and raises on corrupt frames (found by tests/test_fuzz_logs.py).
-        mavutil.set_dialect("ardupilotmega")
+        # Always the project's MAVLink 2 dialect (it parses v1 frames too): with
+        # "ardupilotmega" the parser was v1 or v2 depending on what the process had read
+        # or sent before (pymavlink switches globally on the first v2 frame), so a corrupt
+        # log's frame counts differed between a fresh Dask worker and a used one.
+        dialect.use()
         conn = mavutil.mavlogfile(str(self.path), robust_parsing=True)
         conn.post_message = _receive_time_only(conn)
         return conn
