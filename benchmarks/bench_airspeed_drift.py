@@ -23,7 +23,9 @@ drift flight, r 10 s after the onset:
   clean maximum of √(2 ln Λ) against its value 5 / 10 / 15 s after the onset.
 
 Usage: ``python3 benchmarks/bench_airspeed_drift.py [--rates 2.5 10 50] [--flights 2]
-[--onset 100] [--no-real]`` (2 shared cores: about 1 min per replayed flight).
+[--onset 100] [--no-real]`` (2 shared cores: about 30 s per flight at 10 Hz, its
+simulation and both replays; the defaults took 129 s, ``--rates 10 --flights 15``
+412 s).
 """
 
 from __future__ import annotations
