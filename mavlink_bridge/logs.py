@@ -19,6 +19,7 @@ from typing import Iterator, Optional, Tuple
 from pymavlink import mavutil
 
 from . import dialect
+from .tlog_frames import FastTlogReader
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +39,7 @@ class LogSource:
         self.read_errors = 0
         #: why the file could not be opened at all (then it reads as empty), else None
         self.open_error: Optional[str] = None
+        self._reader: Optional[FastTlogReader] = None
         try:
             self._conn = self._open()
         except Exception as exc:  # noqa: BLE001 - DFReader raises bare Exception on a corrupt FMT
@@ -68,6 +70,8 @@ class LogSource:
         conn = self._conn
         if self.kind == "bin":
             return int(getattr(conn, "offset", 0))
+        if self._reader is not None:
+            return self._reader.bytes_read
         handle = getattr(conn, "filehandle", None) or getattr(conn, "f", None)
         try:
             return handle.tell() if handle is not None else 0
@@ -78,25 +82,41 @@ class LogSource:
         conn = self._conn
         if conn is None:
             return
-        while True:
-            try:
-                msg = conn.recv_msg() if self.kind == "tlog" else conn.recv_msg()
-            except Exception as exc:  # noqa: BLE001 - third-party parser on untrusted bytes
-                # pymavlink can raise on a frame cut off at the end of the file or on
-                # garbage it half-recognises; count it and carry on from there.
-                self.read_errors += 1
-                if self.read_errors == 1:
-                    log.warning("%s: read error %s (further ones counted)", self.path, exc)
-                if self.read_errors > 10_000:
-                    log.error("%s: too many read errors, stopping", self.path)
-                    return
-                continue
-            if msg is None:
-                return
+        if self.kind == "tlog":
+            # the clean records by the fast reader, anything else by pymavlink (issue 15)
+            messages = self._reader = FastTlogReader(conn, dialect.mavlink, conn.post_message,
+                                                     self._read_error)
+        else:
+            messages = self._recv_all(conn)
+        for msg in messages:
             self.messages_read += 1
             stamp = getattr(msg, "_timestamp", None)
             log_time = float(stamp) if stamp is not None and math.isfinite(stamp) else float("nan")
             yield msg, log_time
+
+    def _recv_all(self, conn) -> Iterator[object]:
+        while True:
+            try:
+                msg = conn.recv_msg()
+            except Exception as exc:  # noqa: BLE001 - third-party parser on untrusted bytes
+                if self._read_error(exc):
+                    continue
+                return
+            if msg is None:
+                return
+            yield msg
+
+    def _read_error(self, exc: Exception) -> bool:
+        """Count a read error; False once there are too many to go on."""
+        # pymavlink can raise on a frame cut off at the end of the file or on
+        # garbage it half-recognises; count it and carry on from there.
+        self.read_errors += 1
+        if self.read_errors == 1:
+            log.warning("%s: read error %s (further ones counted)", self.path, exc)
+        if self.read_errors > 10_000:
+            log.error("%s: too many read errors, stopping", self.path)
+            return False
+        return True
 
     def close(self) -> None:
         if self._conn is None:
