@@ -14,6 +14,7 @@ Two rates, as autopilots split their loops (see ``docs/architecture.md``):
    that have a fast part run ``fast_epoch(frame)`` (EKF → the frontend's virtual
    attitude, formed by :mod:`companion.estimators.output_predictor` between slow
    epochs) and a :class:`FastOutput` goes to ``on_fast`` (the service's ATTITUDE).
+   Without an ``on_fast`` sink (a replay) only the epoch clock runs.
 3. **Slow epoch** — every ``1/slow_rate_hz`` (10 Hz) of IMU time, and at
    ``min_rate_hz`` from any stream while the IMU is silent: an :class:`EpochFrame`
    is built and every component's ``epoch(frame)`` runs in order: pre-filter → EKF →
@@ -349,7 +350,10 @@ class Core:
         if due == SLOW_EPOCH:
             return self._run_epoch(sample)
         if due == FAST_EPOCH:
-            self._run_fast(sample)
+            if self.on_fast is None:
+                self._skip_fast(sample)
+            else:
+                self._run_fast(sample)
         return None
 
     def _component_failed(self, component: Component, phase: str, exc: Exception) -> None:
@@ -420,6 +424,14 @@ class Core:
         if self.on_fast is not None:
             values = {k: _finite_or_none(v) for k, v in frame.values.items()}
             self._emit_fast(FastOutput(now, sample.log_time_s, values, self._labels, False))
+
+    def _skip_fast(self, sample: Sample) -> None:
+        """A fast epoch nobody reads (no ``on_fast`` sink: a replay writes the slow
+        path only): its clock advances, its values are not computed (issue 15; the
+        components' fast parts hold no state the slow path reads — the AHRS tracker
+        catches up lazily, the EKF's attitude is read, not stepped, there)."""
+        self._last_epoch_s = self._epoch_time(sample)
+        self.fast_epochs += 1
 
     def _emit_fast(self, out: FastOutput) -> None:
         try:
