@@ -119,6 +119,8 @@ class LogSource:
         return True
 
     def close(self) -> None:
+        if self._reader is not None:
+            self._reader.close()
         if self._conn is None:
             return
         try:

@@ -23,6 +23,7 @@ and calls the class constructor: about 20 µs a message here, half the cost of a
 
 from __future__ import annotations
 
+import mmap
 import struct
 from typing import Callable, Dict, Iterator, Optional, Tuple
 
@@ -82,9 +83,11 @@ class FastTlogReader:
         self.pymavlink_messages = 0
         #: why pymavlink took over, per reason
         self.handovers: Dict[str, int] = {}
-        conn.f.seek(0)
-        self._data = conn.f.read()
-        conn.f.seek(0)
+        # mapped, not read: a log of hours costs no memory of its size
+        try:
+            self._data = mmap.mmap(conn.f.fileno(), 0, access=mmap.ACCESS_READ)
+        except (ValueError, OSError):  # an empty file cannot be mapped
+            self._data = b""
         #: file offset of the next record while this reader reads (None: pymavlink does)
         self._pos: Optional[int] = 0
 
@@ -92,6 +95,12 @@ class FastTlogReader:
     def bytes_read(self) -> int:
         """How far into the file the reading is (for a progress bar)."""
         return self._pos if self._pos is not None else self.conn.f.tell()
+
+    def close(self) -> None:
+        """Release the file mapping (also done at the end of the file)."""
+        data, self._data = self._data, b""
+        if isinstance(data, mmap.mmap):
+            data.close()
 
     def _plan(self, msg_id: int) -> Optional[_Plan]:
         plan = self._plans.get(msg_id, False)
@@ -109,6 +118,7 @@ class FastTlogReader:
                 yield msg
             pos, ahead = self._stop
             if pos is None:
+                self.close()
                 return
             # pymavlink goes on from where it would stand after the last good record
             # (parse buffer empty, expecting the header length of that record's version)
@@ -125,10 +135,10 @@ class FastTlogReader:
                 except Exception as exc:  # noqa: BLE001 - third-party parser on untrusted bytes
                     if self.on_error(exc):
                         continue
-                    self._data = b""
+                    self.close()
                     return
                 if msg is None:
-                    self._data = b""
+                    self.close()
                     return
                 self.pymavlink_messages += 1
                 yield msg
