@@ -25,7 +25,7 @@ from collections import deque
 from pathlib import Path
 from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
-from .channels import VIRTUAL_CHANNELS, ChannelRegistry
+from .channels import UNIT_SUFFIX, VIRTUAL_CHANNELS, ChannelRegistry
 from .core import Snapshot
 from .health_types import SENSORS, HealthEvent
 from .physics import wrap_pi
@@ -43,6 +43,37 @@ def _fmt(value: Optional[float]) -> str:
     if value is None:
         return ""
     return f"{value:.6g}" if abs(value) < 1e5 else f"{value:.3f}"
+
+
+#: ``Channel.to_edge``'s wrapping of an angle: none, into [0, 360), into [-180, 180)
+_NO_WRAP, _WRAP_360, _WRAP_180 = 0, 1, 2
+
+
+def _edge_cell(channel) -> tuple:
+    """(name, factor, wrap) of a CSV cell: ``Channel.to_edge`` resolved once per column
+    (``test_outputs_cells.py`` checks the cells against it)."""
+    wrap = _WRAP_360 if channel.unit == "rad_2pi" else _WRAP_180 if channel.unit == "rad" \
+        else _NO_WRAP
+    return channel.name, UNIT_SUFFIX[channel.unit][1], wrap
+
+
+def _edge_cells(get, cells) -> List[str]:
+    """``_fmt(channel.to_edge(get(name)))`` of every cell, the same float operations
+    in one loop (a row has ~100 cells, most of them empty)."""
+    out = []
+    append, isfinite = out.append, math.isfinite
+    for name, factor, wrap in cells:
+        value = get(name)
+        if value is None or not isfinite(value):
+            append("")
+            continue
+        v = value * factor
+        if wrap == _WRAP_360:
+            v %= 360.0
+        elif wrap == _WRAP_180:
+            v = (v + 180.0) % 360.0 - 180.0
+        append(f"{v:.6g}" if abs(v) < 1e5 else f"{v:.3f}")
+    return out
 
 
 class ReferenceTrack:
@@ -184,8 +215,8 @@ class ReplayWriter:
         for c, kind in self.gps_scored:
             self.scores[c.column] = Score(angle=kind == "track")
         # what each row reads, resolved once (a row has ~100 cells)
-        self._virtual_cells = [(c.name, c.to_edge) for c in self.virtual_channels]
-        self._other_cells = [(c.name, c.to_edge) for c in self.other_channels]
+        self._virtual_cells = [_edge_cell(c) for c in self.virtual_channels]
+        self._other_cells = [_edge_cell(c) for c in self.other_channels]
         self._ref_scores = [(c.name, self.scores[c.column], REF_AXES.index(c.reference))
                             for c in self.channels if c.reference]
         self._gps_scores = [(c.name, self.scores[c.column], 0 if kind == "track" else 1)
@@ -233,9 +264,9 @@ class ReplayWriter:
         values, get = snap.values, snap.values.get
         labels = snap.labels
         row: List[str] = [f"{snap.time_s:.6f}", f"{snap.log_time_s:.6f}"]
-        row += [_fmt(edge(get(name))) for name, edge in self._virtual_cells]
+        row += _edge_cells(get, self._virtual_cells)
         row += [labels.get(name, "") for name in self.label_names]
-        row += [_fmt(edge(get(name))) for name, edge in self._other_cells]
+        row += _edge_cells(get, self._other_cells)
         if ref is None:
             row += ("", "", "")
         else:
