@@ -4,7 +4,7 @@
 pymavlink reads a tlog record by record through two ``read`` calls, a growing
 parse buffer and a generic ``decode`` that re-derives each message type's layout
 and calls the class constructor: about 20 µs a message here, half the cost of a
-10 Hz replay's input. This module reads the file once and walks its records:
+10 Hz replay's input. This module maps the file and walks its records:
 
 * a record is taken only when pymavlink would parse it the same way as a clean
   frame: a MAVLink 1 or 2 marker right after the 8-byte time stamp, no signature,
@@ -32,7 +32,6 @@ _V2_HEADER = struct.Struct("<BBBBBBHB")  # after the marker: len, flags, seq, id
 _V1_HEADER = struct.Struct("<BBBBB")
 _V1, _V2 = 0xFE, 0xFD
 _HEADER_V1, _HEADER_V2 = 6, 10
-_SIGNED = 0x01
 
 
 class _Plan:
@@ -106,7 +105,11 @@ class FastTlogReader:
         plan = self._plans.get(msg_id, False)
         if plan is False:
             cls = self._mod.mavlink_map.get(msg_id)
-            plan = self._plans[msg_id] = _Plan(cls) if cls is not None else None
+            try:
+                plan = _Plan(cls) if cls is not None else None
+            except Exception:  # noqa: BLE001 - a type this reader cannot lay out: pymavlink's
+                plan = None
+            self._plans[msg_id] = plan
         return plan
 
     def __iter__(self) -> Iterator:
@@ -191,7 +194,7 @@ class FastTlogReader:
                 self._handover("frame shorter than the parser's read-ahead")
                 break
             if plan is None:
-                self._handover("unknown message id")
+                self._handover("unknown message id (or a type left to pymavlink)")
                 break
             if crc_of(data[start + 1:end - 2] + plan.extra) != (data[end - 2] | (data[end - 1] << 8)):
                 self._handover("CRC mismatch")
@@ -226,6 +229,7 @@ class FastTlogReader:
 
     def _handover(self, why: str) -> None:
         self.handovers[why] = self.handovers.get(why, 0) + 1
+
 
 def _base_attrs(cls) -> dict:
     """What ``MAVLink_message.__init__`` and the type's ``__init__`` set besides the
