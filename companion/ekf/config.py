@@ -275,6 +275,12 @@ class EkfConfig:
     #: filter's time with the gyro increment, the position with the fix's velocity
     #: (docs/ekf.md "Late measurements"); false = fused as if valid at the filter's time
     fuse_late_at_own_time: bool = True
+    #: fusion horizon H: the attitude filter's clock runs at least this far behind the
+    #: newest IMU sample (the output is carried to it by the gyro, thesis Fig. 8.1), so a
+    #: GNSS fix up to H late — stamped at arrival at the autopilot and moved back by
+    #: gnss_nav_lag, or held up by the link — is fused in order, not transported
+    #: (fusion_horizon.py); 0 = the clock follows the accelerometer delay alone, s
+    att_fusion_horizon_s: float = 0.0
 
     def __post_init__(self) -> None:
         positive = ("att_q_angle_deg", "att_r_accel_mg", "att_r_heading_deg",
@@ -349,6 +355,9 @@ class EkfConfig:
             raise ValueError("gnss_validation_min_points must be >= 3 (quadratic fit)")
         if self.max_delay_s < 0.0:
             raise ValueError("max_delay_s must be >= 0")
+        if not 0.0 <= self.att_fusion_horizon_s <= 0.5:
+            raise ValueError("att_fusion_horizon_s must be in [0, 0.5] s (the late-fusion "
+                             "reach is 1 s)")
 
 
 register_section("ekf", EkfConfig, order=50)

@@ -9,7 +9,9 @@ present attitude. Following Fig. 8.1:
    ``ω(t - τ) = ω(t)·e^{-τs}`` (eq. 8.1), from a ring buffer, and the delayed
    accelerometer. Its clock never runs backwards: when τ shrinks it waits.
    GNSS headings are queued and fused when the delayed clock reaches their time,
-   so every measurement meets the state of its own instant.
+   so every measurement meets the state of its own instant; with a fusion horizon
+   H (``att_fusion_horizon_s``, fusion_horizon.py) the clock runs max(τ, H) behind
+   and the GNSS gravity and accelerometer wait for it too.
 2. The delayed attitude and gyro bias are fed forward to a *real-time* attitude
    propagation driven by the bias-compensated current gyro. Instead of
    re-integrating the buffer every step (O(τ·rate)), a free-running quaternion
@@ -35,23 +37,13 @@ from typing import Deque, List, Optional, Sequence, Tuple
 from .attitude import AttitudeEkf, Innovation
 from .config import EkfConfig
 from .dynamics import DynamicsDetector
+from .fusion_horizon import ACCEL, GRAVITY, HorizonQueue
 from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
+from .kinematics import compensation_rates, remove_kinematic_acceleration
 from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
-from .preintegration import FilterRateAccumulator, RateIntegral
+from .preintegration import FilterRateAccumulator, FilterStep, RateIntegral
 from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_normalize)
-
-
-class _Entry:
-    __slots__ = ("time_s", "gyro", "dt", "q_raw", "q_extra")
-
-    def __init__(self, time_s: float, gyro: Tuple[float, float, float], dt: float, q_raw: Quat,
-                 q_extra: float = 0.0):
-        self.time_s = time_s
-        self.gyro = gyro
-        self.dt = dt
-        self.q_raw = q_raw
-        self.q_extra = q_extra
 
 
 class DelayedAttitudeEstimator:
@@ -70,15 +62,19 @@ class DelayedAttitudeEstimator:
         self._acc = FilterRateAccumulator(config.filter_rate_hz)
         #: raw-rate integral for the ω × v term of a filtered accelerometer (only used then)
         self._rates = RateIntegral(2.0 * config.max_delay_s + 0.5) if config.compensate_filtered_accel else None
+        #: the delayed clock runs at least this far behind the IMU (fusion_horizon.py)
+        self._horizon_s = config.att_fusion_horizon_s
+        self._queue = HorizonQueue()
         self.reset()
 
     def reset(self) -> None:
         self.ekf.initialized = False
         self.ekf.heading_initialized = False
         self.detector.reset()
-        self._buffer: Deque[_Entry] = deque()
+        self._buffer: Deque[FilterStep] = deque()
         #: q_raw at the steps the delayed clock passed: late measurements (late.py)
         self._past = RawAttitudeHistory()
+        self._queue.clear()
         self._headings: Deque[Tuple[float, float]] = deque()
         self._q_raw: Quat = (1.0, 0.0, 0.0, 0.0)
         self.delayed_time_s: Optional[float] = None
@@ -128,20 +124,9 @@ class DelayedAttitudeEstimator:
         was valid at ``time_s - accel_delay_s`` (the pre-filter output), or None;
         ``raw_accel`` the current, unfiltered one (for the GNSS-gravity integral;
         defaults to ``accel`` when the delay is 0);
-        ``velocity_body`` (m/s, body) and ``speed_rate_m_s2`` (dV/dt along the
-        velocity) drive the optional kinematic compensation
-        (``EkfConfig.centripetal_compensation``). With a delay τ > 0 the ω of the
-        ω × v term is the mean rate over [t-2τ, t]: centred on t-τ like the
-        linear-phase pre-filter's output and of comparable bandwidth, so the
-        compensation does not add back the high-frequency content (turbulence)
-        that the pre-filter removed from the accelerometer. ``track_rate_rad_s``
-        (dχ/dt of the GNSS ground track): when given with a delayed (pre-filtered)
-        accelerometer, the rate in ω × v is the path's, ω_path = χ̇·(body
-        components of NED down), instead of the gyro's. In a coordinated turn the
-        two agree; in turbulence the body oscillates about a nearly straight path
-        (v̇_b = -ω × v_b cancels the gyro's ω × v_b), so the gyro term adds a
-        gust-sized error (simulated moderate turbulence, 250 Hz: EKF roll 90° RMS,
-        diverged) while the track rate does not: issue 13, docs/prefilter.md.
+        ``velocity_body`` (m/s, body), ``speed_rate_m_s2`` (dV/dt along the velocity) and
+        ``track_rate_rad_s`` (dχ/dt of the GNSS ground track) drive the optional kinematic
+        compensation (``EkfConfig.centripetal_compensation``, kinematics.py).
         """
         gyro = (float(gyro[0]), float(gyro[1]), float(gyro[2]))
         delay = min(max(accel_delay_s, 0.0), self.config.max_delay_s)
@@ -213,8 +198,9 @@ class DelayedAttitudeEstimator:
             self._fuse_gnss_gravity()
             return
         span = self._last_span
-        # advance the delayed estimator to t - τ with equally delayed gyro (eq. 8.1-8.2)
-        target = time_s - delay
+        # advance the delayed estimator to t - max(τ, H) with equally delayed gyro
+        # (eq. 8.1-8.2; H = att_fusion_horizon_s, fusion_horizon.py)
+        target = time_s - max(delay, self._horizon_s)
         while len(self._buffer) > 1 and self._buffer[1].time_s <= target + self.TIME_EPS:
             done = self._buffer.popleft()
             self._past.add(done.time_s, done.q_raw)
@@ -223,51 +209,53 @@ class DelayedAttitudeEstimator:
             self.delayed_time_s = entry.time_s
             self._feed_detector_gyro(entry)
             self._fuse_headings()
+            self._fuse_due()
         # delayed accelerometer measurement (eq. 8.3), gated by the detector
-        self.accel_aiding = False
+        self.accel_aiding = self.accel_aiding and self._horizon_s > 0.0  # else: per step
         if accel is not None:
             accel_time = time_s - delay
             if accel_time < self.delayed_time_s - max(span, self.TIME_EPS) * 1.5:
                 self.stale_accel += 1  # the delay shrank: sample older than the state
                 self._fuse_gnss_gravity()
                 return
-            fx, fy, fz = accel
             if velocity_body is not None and self.config.centripetal_compensation:
-                # gravity direction = f - a, a = ω × v + V̇·v/‖v‖ (eq. 13's a^b and
-                # ω × v terms: centripetal from the delayed rate, tangential from
-                # the GNSS speed change)
-                b = self.ekf.bias
-                if delay > 0.0 and track_rate_rad_s is not None:
-                    # the path's rate at the delayed attitude (the accel's own instant)
-                    sr, cr, sp, cp, _ = self.ekf.euler_rate_matrix()
-                    chi = track_rate_rad_s
-                    p, q, r = -chi * sp, chi * sr * cp, chi * cr * cp
-                elif delay > 0.0 and not self.config.compensate_filtered_accel:
-                    p = q = r = 0.0  # filtered accel: the smooth tangential term only
-                else:
-                    g = (self._buffer[0].gyro if delay <= 0.0 else
-                         self._rates.mean(time_s - 2.0 * delay, time_s, self._buffer[0].gyro))
-                    p, q, r = g[0] - b[0], g[1] - b[1], g[2] - b[2]
-                u, v, w = velocity_body
-                speed = math.sqrt(u * u + v * v + w * w)
-                k = speed_rate_m_s2 / speed if speed > 1.0 else 0.0
-                fx -= q * w - r * v + k * u
-                fy -= r * u - p * w + k * v
-                fz -= p * v - q * u + k * w
-                accel = (fx, fy, fz)
-            self.detector.update_accel(self.delayed_time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
-            steady = self.detector.evaluate(self.delayed_time_s)
-            if (steady and accel_usable and not self.config.accel_aiding_with_gnss_gravity
-                    and self._gravity_fresh()):
-                # the GNSS-gravity measurement carries this information (and more):
-                # the accelerometer aids through it; eq. (17) would count it twice
-                self.accel_aiding = True
-                steady = False
-            if steady and accel_usable:
-                if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
-                    self.accel_updates += 1
-                    self.accel_aiding = True
+                rates = compensation_rates(
+                    self.ekf, delay, track_rate_rad_s,
+                    lambda: self._rates.mean(time_s - 2.0 * delay, time_s, self._buffer[0].gyro),
+                    self._buffer[0].gyro, self.config.compensate_filtered_accel)
+                accel = remove_kinematic_acceleration(accel, rates, velocity_body, speed_rate_m_s2)
+            if self._horizon_s > 0.0:
+                self._queue.push(accel_time, ACCEL, (accel, accel_usable))
+            else:
+                self._fuse_accel(accel, accel_usable)
         self._fuse_gnss_gravity()
+
+    def _fuse_accel(self, accel, usable: bool) -> None:
+        """Eq. (17) at the delayed clock, when the dynamics detector (eq. 20-22) passes."""
+        fx, fy, fz = accel
+        self.detector.update_accel(self.delayed_time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
+        steady = self.detector.evaluate(self.delayed_time_s)
+        if (steady and usable and not self.config.accel_aiding_with_gnss_gravity
+                and self._gravity_fresh()):
+            # the GNSS-gravity measurement carries this information (and more):
+            # the accelerometer aids through it; eq. (17) would count it twice
+            self.accel_aiding = True
+            steady = False
+        if steady and usable:
+            if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
+                self.accel_updates += 1
+                self.accel_aiding = True
+
+    def _fuse_due(self) -> None:
+        """The held measurements the delayed clock has reached (fusion_horizon.py)."""
+        if not self._queue:
+            return
+        for kind, payload in self._queue.pop_due(self.delayed_time_s + self.TIME_EPS):
+            if kind == ACCEL:
+                self.accel_aiding = False
+                self._fuse_accel(*payload)
+            else:
+                self._fuse_increment(payload)
 
     def _propagate(self, time_s: float, dt: float, gyro, q_extra: float = 0.0) -> bool:
         """Real-time propagation over one (sub-)step with the mean rate ``gyro``;
@@ -282,7 +270,7 @@ class DelayedAttitudeEstimator:
         if not self._acc.add(gyro, dt, q_extra):
             return False
         mean_gyro, span, q_pending = self._acc.take(self._q_raw, b)
-        self._buffer.append(_Entry(time_s, mean_gyro, span, self._q_raw, q_pending))
+        self._buffer.append(FilterStep(time_s, mean_gyro, span, self._q_raw, q_pending))
         self._last_span = span
         return True
 
@@ -297,7 +285,8 @@ class DelayedAttitudeEstimator:
         self.detector.reset()
         self._buffer.clear()
         self._past.clear()
-        self._buffer.append(_Entry(time_s, gyro, 0.0, self._q_raw))
+        self._queue.clear()
+        self._buffer.append(FilterStep(time_s, gyro, 0.0, self._q_raw))
         self.delayed_time_s = time_s
         self.time_s = time_s
         if self._rates is not None:
@@ -334,21 +323,31 @@ class DelayedAttitudeEstimator:
         return last is not None and self.delayed_time_s - last.time_s < 1.0
 
     def _fuse_gnss_gravity(self) -> None:
-        """Fuse the GNSS intervals the IMU integral now covers (eq. 2 of gnss_gravity)."""
+        """Fuse the GNSS intervals the IMU integral now covers (eq. 2 of gnss_gravity);
+        with a fusion horizon, once the delayed clock reaches each one's time."""
         if self._gravity is None:
             return
         increments = self._gravity.increments(self.time_s)
-        if not (increments and self.config.att_gnss_gravity and self._accel_usable
+        if self._horizon_s > 0.0:
+            for inc in increments:
+                self._queue.push(inc.time_s, GRAVITY, inc)
+            if self.ekf.initialized and self._buffer:
+                self._fuse_due()
+            return
+        for inc in increments:
+            self._fuse_increment(inc)
+
+    def _fuse_increment(self, inc) -> None:
+        if not (self.config.att_gnss_gravity and self._accel_usable
                 and self.ekf.initialized and self._buffer):
             return
-        q_del = self._buffer[0].q_raw
-        for inc in increments:
-            f_body = quat_rotate_inverse(q_del, inc.f_raw)
-            if self.ekf.update_gnss_gravity(f_body, inc.w_ned, inc.cov_ned, self.delayed_time_s,
-                                            self.config.att_gnss_gravity_gate_nis, inc.dt) is None:
-                self.gravity_rejected += 1
-            else:
-                self.gravity_updates += 1
+        # eq. (2) holds at any instant whose q_raw is known: the delayed clock's
+        f_body = quat_rotate_inverse(self._buffer[0].q_raw, inc.f_raw)
+        if self.ekf.update_gnss_gravity(f_body, inc.w_ned, inc.cov_ned, self.delayed_time_s,
+                                        self.config.att_gnss_gravity_gate_nis, inc.dt) is None:
+            self.gravity_rejected += 1
+        else:
+            self.gravity_updates += 1
 
     def heading(self, time_s: float, heading_rad: float, air=None) -> None:
         """A GNSS-velocity heading (eq. 18) valid at ``time_s``; fused once the
@@ -383,11 +382,9 @@ class DelayedAttitudeEstimator:
         between IMU samples) with the last bias-corrected rate held: eq. (16)'s
         propagation over the gap, ``q(t) = q(t_k) ⊗ exp(½(ω_k − b)·(t − t_k))``.
 
-        An epoch is also made by a GNSS fix or another stream: at 2.5 Hz IMU and
-        4 Hz GNSS most epochs lie 0.1-0.4 s after the last IMU sample, and holding
-        the attitude there is a roll error of ω·Δt (20°/s roll rate: 4-8°). Real
-        alfa_2hz flight, EKF vs the recorded attitude: 2.1° roll RMS on rows at an
-        IMU time, 4.4° on rows 0.3-0.4 s after one. A rate held constant is the
+        At 2.5 Hz IMU and 4 Hz GNSS most epochs lie 0.1-0.4 s after the last IMU
+        sample; holding the attitude there is a roll error of ω·Δt (real alfa_2hz
+        flight: 2.1° roll RMS at IMU times, 4.4° 0.3-0.4 s after). A rate held constant is the
         least-squares prediction when the rate's change is a zero-mean random walk
         (the same model as the interpolation noise in :meth:`step`); its error
         variance is :meth:`extrapolation_variance`. Never further back in time than
@@ -451,7 +448,7 @@ class DelayedAttitudeEstimator:
         self.detector.update_accel(time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
         return self.detector.evaluate(time_s)
 
-    def _feed_detector_gyro(self, entry: _Entry) -> None:
+    def _feed_detector_gyro(self, entry: FilterStep) -> None:
         b = self.ekf.bias
         p, q, r = entry.gyro[0] - b[0], entry.gyro[1] - b[1], entry.gyro[2] - b[2]
         gyro_norm = math.sqrt(p * p + q * q + r * r)  # eq. (21)

@@ -136,3 +136,18 @@ class RateIntegral:
         if span <= 0.0:
             return default
         return ((b[0] - a[0]) / span, (b[1] - a[1]) / span, (b[2] - a[2]) / span)
+
+
+class FilterStep:
+    """One attitude-filter step in the delayed estimator's buffer: its end time, mean
+    rate, span, the free-running quaternion there and the pre-integration's extra Q."""
+
+    __slots__ = ("time_s", "gyro", "dt", "q_raw", "q_extra")
+
+    def __init__(self, time_s: float, gyro: Tuple[float, float, float], dt: float, q_raw: Quat,
+                 q_extra: float = 0.0):
+        self.time_s = time_s
+        self.gyro = gyro
+        self.dt = dt
+        self.q_raw = q_raw
+        self.q_extra = q_extra

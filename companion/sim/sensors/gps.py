@@ -1,7 +1,14 @@
 """GNSS receiver: fixes at 5-10 Hz, each describing the state ``latency_s`` before it
 is reported; position error = slowly wandering (Gauss-Markov) + white; velocity
 error white; course and ground speed computed from the *measured* velocity
-(course = atan2(vE, vN), as a receiver does). Scheduled outages report no fix."""
+(course = atan2(vE, vN), as a receiver does). Scheduled outages report no fix.
+
+``speed_acc_m_s`` is the velocity error's own 1σ (``vel_noise_m_s``): the EKF sizes the
+GNSS-gravity noise and so the tilt covariance by it (``ekf/gnss_gravity.py``). It was
+2 × that, which made the EKF's roll σ twice its error on every simulated flight; the
+real logs at hand carry no ``vel_acc`` (MAVLink 1 frames; the rebuilt alfa_2hz has 0),
+so the EKF's ``gnss_r_vel_m_s`` applies there (issue 13, docs/ekf.md "σ on the
+simulated flights")."""
 
 from __future__ import annotations
 
@@ -51,6 +58,6 @@ def simulate_gps(trace, p: GpsSection, rng: np.random.Generator,
         "ground_speed": ground_speed, "course_rad": course,
         "h_acc_m": np.full(n, math.hypot(p.pos_drift_m, p.pos_noise_m) * 1.5),
         "v_acc_m": np.full(n, math.hypot(p.pos_drift_m, p.pos_noise_m) * 1.5 * p.alt_noise_factor),
-        "speed_acc_m_s": np.full(n, p.vel_noise_m_s * 2.0),
+        "speed_acc_m_s": np.full(n, p.vel_noise_m_s),
         "hdop": np.full(n, p.hdop),
     }
