@@ -6,8 +6,10 @@ took that change for a z-gyro bias (b_gz 0.01 → 0.53 °/s in a 30° turn on th
 JSBSim `rate_sweep` flight) and b_gz turns into pitch in a bank (θ̇ = q cos φ − r sin φ).
 With the course bias as a state (heading measurement ψ + c, c changing with the
 heading turned) and the GNSS-gravity update correcting ψ, the flight below measured
-EKF roll / pitch 0.60 / 0.62° at 50 Hz (main: 1.00 / 1.38°). Also: the GNSS latency
-estimator (`gnss_lag.py`) on synthetic data with a known lag, and on the same flight
+EKF roll / pitch 0.60 / 0.62° at 50 Hz (main: 1.00 / 1.38°); 0.57 / 0.55° (pitch in
+turns 0.93 → 0.67°) since the simulated receiver reports its real velocity noise as
+speed accuracy (it reported twice that, and the tilt σ was pessimistic). Also: the
+GNSS latency estimator (`gnss_lag.py`) on synthetic data with a known lag, and on the same flight
 (receiver latency 0.15 s, IMU driver low-pass ≈ 10 ms)."""
 
 import dataclasses
@@ -73,19 +75,22 @@ def test_roll_and_pitch_within_one_degree_in_turbulent_turns(sweep_run):
     assert turning.sum() > 200  # both turns are in the window
     assert _rms(err["roll"][after]) < 1.0, _rms(err["roll"][after])
     assert _rms(err["pitch"][after]) < 1.0, _rms(err["pitch"][after])  # main: 1.38°
-    assert _rms(err["pitch"][turning]) < 1.5, _rms(err["pitch"][turning])  # main: 1.9°
+    assert _rms(err["pitch"][turning]) < 1.0, _rms(err["pitch"][turning])  # main: 1.9°, then 0.93°
 
 
 def test_roll_pitch_sigma_is_calibrated_on_the_flight(sweep_run):
     """Share of errors within 1σ / 2σ in a band around 0.68 / 0.95 (main: pitch 0.41 /
-    0.89 pooled over the rates, overconfident)."""
+    0.89 pooled over the rates, overconfident). With the simulated receiver reporting
+    twice its velocity noise: roll 0.86 / 1.0, pitch 0.885 / 1.0 (pessimistic; 0.99
+    with gnss_nav_lag too); since it reports its noise: roll 0.71 / 0.98, pitch
+    0.66 / 1.0."""
     t, err, sigma, _, _ = sweep_run
     ok = t > 10.0
     for axis in ("roll", "pitch"):
         z = np.abs(err[axis][ok]) / sigma[axis][ok]
         one, two = float(np.mean(z <= 1.0)), float(np.mean(z <= 2.0))
-        assert 0.5 < one < 0.97, (axis, one, two)
-        assert two > 0.9, (axis, one, two)
+        assert 0.55 < one < 0.85, (axis, one, two)
+        assert two > 0.93, (axis, one, two)
 
 
 def _lag_run(true_lag, manoeuvre, seconds=60.0, fix_hz=5.0, noise=0.0, seed=1):
