@@ -2,7 +2,8 @@
 
 * |specific force| = 1 g in level unaccelerated flight (truth and the logged IMU);
 * a steady coordinated turn has bank = atan(V psi_dot / g) within 1 deg;
-* ground velocity = air velocity + wind (truth exactly; GPS within its noise);
+* ground velocity = air velocity + wind (truth exactly; GPS within its noise, which
+  it reports as its speed accuracy);
 * GPS course = atan2(vE, vN);
 * the accelerometer's vibration spectrum peaks at the scheduled frequency, both the
   engine order at 250 Hz and the low-frequency vibration during an RPM reduction
@@ -122,6 +123,10 @@ def test_ground_velocity_is_air_velocity_plus_wind(turns):
     sigma = res.scenario.sensors.gps.vel_noise_m_s
     assert np.sqrt(np.mean(diff ** 2)) < 1.5 * sigma + 0.01
     assert np.max(np.abs(diff)) < 5 * sigma + 0.02
+    # and reports that error as its speed accuracy (the EKF sizes the GNSS-gravity
+    # noise by it; it reported twice the error before: docs/ekf.md)
+    reported = np.median([m.vel_acc for m in gps]) / 1000.0
+    assert 0.8 < np.sqrt(np.mean(diff ** 2)) / reported < 1.25, (np.sqrt(np.mean(diff ** 2)), reported)
 
 
 def test_gps_course_is_atan2_of_velocity(turns):
