@@ -14,13 +14,18 @@ the position filter's velocity in the kinematic compensation, which takes fixes 
 arrival). EKF3 keeps a fusion time horizon for the same reason.
 
 Without it (H = 0, the default) a late fix is *transported* to the filter's time with
-the gyro increment (``late.py``): exact up to the process noise over the interval,
-which is enough while every state is well observed. With the course bias as a state
-and ψ aided by the GNSS gravity (``att_course_bias_state``,
-``att_gnss_gravity_aids_yaw``), ψ and the course bias c are told apart only in turns:
-the small differences of the transported path then move ψ along that weakly
-observed direction and stay (synthetic 70 ms late turn: yaw 0.16° RMS from the
-in-order run, docs/ekf.md "Fusion horizon").
+the gyro increment (``late.py``): exact up to the process noise over the interval.
+The result still differs from the in-order run because the fix reached the filter
+later and the updates of one instant come in another order (heading before GNSS
+gravity instead of after). With the course bias as a state and ψ aided by the GNSS
+gravity (``att_course_bias_state``, ``att_gnss_gravity_aids_yaw``) ψ and the course
+bias c are told apart only in turns, so such differences stay on that weakly observed
+direction: synthetic 70 ms late turn, yaw 0.135° RMS from the in-order run
+transported, 0.134° fused at its own time by a clock that lags only in the late run,
+0 with the same horizon in both (docs/ekf.md "σ on the simulated flights, late fixes
+with the course bias, and the default"). The cost of a horizon: the clock stops only
+at IMU samples, so at 2.5 Hz it lags a whole sample and corrections reach the output
+that much later (alfa_2hz median roll 2.59 → 2.81° at H = 0.25 s).
 """
 
 from __future__ import annotations
