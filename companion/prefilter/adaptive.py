@@ -110,6 +110,7 @@ class AdaptivePrefilter:
     def reset(self) -> None:
         """Forget everything (the next sample starts a fresh, steady-state stream)."""
         self._hist: Optional[np.ndarray] = None  # (2L, C) doubled ring of past inputs
+        self._y1: Optional[np.ndarray] = None  # (C, K) every bank's output, compiled path
         if self.adaptive and not self.passthrough:
             self._fit.reset()
         k = 0 if (self.passthrough or not self.adaptive) else self._const
@@ -191,6 +192,54 @@ class AdaptivePrefilter:
             start = stop + 1
         out.y = out.y.reshape(shape)
         return out
+
+    def filter_one(self, x):
+        """One finite sample (C values) through the compiled per-sample path (the live
+        service's, :mod:`.kernels`): the outputs of ``filter_info`` on that one sample
+        (the sine fit and its decisions the same IEEE operations, the FIR summed in tap
+        order), as Python values: (y list, delay_s, bandwidth_hz, bank, dominant_hz,
+        periodic). Samples the kernels do not cover (the first one, a drift-guard
+        restart of the fit, a fit still filling its window) take ``filter_info``."""
+        fit = self._fit if self.adaptive and not self.passthrough else None
+        if self.passthrough or self._hist is None or (fit is not None and not fit.steady()):
+            o = self.filter_info(np.asarray(x, dtype=float).reshape(1, self.channels))
+            return (o.y[0].tolist(), float(o.delay_s[0]), float(o.bandwidth_hz[0]), int(o.bank[0]),
+                    float(o.dominant_hz[0]), bool(o.periodic[0]))
+        from .kernels import fir_step
+
+        xa = np.array(x, dtype=float)
+        if self._y1 is None:
+            self._y1 = np.empty((self.channels, self._taps_rev.shape[1]))
+        Y = self._y1
+        self._pos = fir_step(self._hist, self._pos, xa, self._taps_rev, Y)
+        if fit is None:
+            return (Y[:, 0].tolist(), self.constant_delay_s, self.constant_bandwidth_hz,
+                    self._const, math.nan, False)
+        t, loose, held, dom = fit.step_decision(
+            xa, self._amp_floor2, float(self._dof), self._f_crit * 2.0, self._f_hold * 2.0,
+            self._bank_of_preset, self.presets_hz, self._const)
+        c, o, w = self._schedule1(t, loose, held)
+        y_c = Y[:, c].tolist()
+        if w != 1.0:
+            y_o = Y[:, o].tolist()
+            y_c = [w * a + (1.0 - w) * b for a, b in zip(y_c, y_o)]
+        delay = (w * self._delay_list[c] + (1.0 - w) * self._delay_list[o]) / self.fs
+        bw = self._bw_list[c] if w >= 0.5 else self._bw_list[o]
+        variable = c != self._const
+        return y_c, delay, bw, c, (float(dom) if variable else math.nan), variable
+
+    def _schedule1(self, t: int, loose: int, held: bool):
+        """:meth:`_schedule` for one sample with Python scalars: (cur, old, weight)."""
+        cur, old, pos = self._cur, self._old, self._fade_pos
+        if t == self._const and cur != self._const and held:
+            t = max(cur, loose)
+        if pos >= self._n_fade and t != cur:
+            old, cur, pos = cur, t, 0
+        if pos < self._n_fade:
+            pos += 1
+        self._cur, self._old, self._fade_pos = cur, old, pos
+        self._weight = pos / self._n_fade
+        return cur, old, self._weight
 
     # ------------------------------------------------------------------ core
     def _run(self, X: np.ndarray, out: PrefilterOutput, at: int) -> None:

@@ -330,6 +330,9 @@ class PrefilterComponent(Component):
             return
         if "blocks" in self.counters:
             self.counters["blocks"] += 1
+        if len(pending) == 1 and self.config.compiled:
+            self._flush_one(pending[0])
+            return
         info = self._accel.filter_info(np.array([p[1] for p in pending], dtype=float))
         y_gyro = self._gyro.filter(np.array([p[2] for p in pending], dtype=float)).tolist()
         y_acc = info.y.tolist()
@@ -349,6 +352,21 @@ class PrefilterComponent(Component):
             slot[1] = (f, _Row(block, k))
         if bypass:
             self.counters["passthrough"] += len(pending)
+
+    def _flush_one(self, p: tuple) -> None:
+        """``_flush`` of a single sample (the live per-sample path) through the compiled
+        kernels (:meth:`AdaptivePrefilter.filter_one`): the same slot contents."""
+        slot, accel, gyro, rate_hz, period_s = p
+        y_acc, delay, bw, bank, dominant, periodic = self._accel.filter_one(accel)
+        y_gyro = self._gyro.filter_one(gyro)[0]
+        design = self._design_hz
+        gyro_delay = self._gyro.delay_s * design * period_s
+        block = _BlockInfo(self._accel.passthrough, self._bypass_reason, design, [rate_hz], [bank],
+                           [periodic], [dominant], [gyro_delay])
+        slot[1] = (FilteredImu(slot[0], tuple(y_acc), tuple(y_gyro), delay * design * period_s,
+                               gyro_delay, bw * rate_hz / design), _Row(block, 0))
+        if self._accel.passthrough:
+            self.counters["passthrough"] += 1
 
     def epoch(self, frame: EpochFrame) -> None:
         f = frame.cache.filtered_imu

@@ -59,6 +59,10 @@ class PrefilterConfig:
     #: rate)) samples and each output is published block - 1 periods later, that
     #: latency added to the reported delays (0 = per sample, no added latency)
     block_s: float = 0.0
+    #: one sample at a time (live, block = 1) through the compiled kernels
+    #: (prefilter/kernels.py, numba); false = the numpy path (same outputs, the FIR
+    #: to rounding; ~10x the CPU per sample)
+    compiled: bool = True
     #: replay only: the pre-filter filters windows of this many seconds of the log
     #: at once (the samples are known ahead; same outputs, no latency); 0 = off
     replay_lookahead_s: float = 1.0

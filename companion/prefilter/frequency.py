@@ -99,6 +99,7 @@ class SlidingSineFit:
         self._gi = np.ascontiguousarray(np.broadcast_to(
             Gi.transpose(1, 2, 0)[:, :, None, None, :], (self._q, self._q, 1, self.C, P)))
         self._tc2 = float(np.sum(tc * tc))
+        self._gi4 = None  # G⁻¹ as (q, q, C, P) for the compiled step
         self.reset()
 
     def reset(self) -> None:
@@ -140,6 +141,30 @@ class SlidingSineFit:
             self._rpos = (self._rpos + 1) % (N - 1)
         self.k = k + 1
         return self._finish(W, k - a, k, 1)
+
+    def steady(self) -> bool:
+        """The next single sample falls inside a running segment (the ``_update_one``
+        case, which :meth:`step_decision` compiles)."""
+        return self._ref is not None and self.k % self.R != 0 and self.k >= self.N
+
+    def step_decision(self, x: np.ndarray, floor2, dof: float, f_enter: float, f_hold: float,
+                      bank_of_preset, presets, const: int):
+        """One sample (C,) through the compiled :func:`.kernels.sine_fit_step` (only when
+        :meth:`steady`): the same fit as :meth:`update` and the bank decision of
+        ``AdaptivePrefilter._targets1`` taken on it, as (target, loose, held, dominant_hz)."""
+        from .kernels import sine_fit_step
+
+        if self._gi4 is None:
+            self._gi4 = np.ascontiguousarray(self._gi[:, :, 0])
+        xr = x - self._ref
+        k = self.k
+        self._qpos, self._rpos, t, loose, held, dom = sine_fit_step(
+            xr, k, self.R, self.N, self._Q, self._qpos, self._raw, self._rpos, self._mult,
+            self._phase_conj, self._gi4, self._col_dc, self._col_sq, self._col_tr, self.detrend,
+            self._tc2, floor2, k >= self.N - 1, dof, f_enter, f_hold, bank_of_preset, presets,
+            const)
+        self.k = k + 1
+        return t, loose, held, dom
 
     def update(self, x: np.ndarray) -> FitResult:
         """Feed ``x`` of shape (n, C); fits of the windows ending at each new sample."""

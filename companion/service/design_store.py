@@ -63,4 +63,7 @@ def install(path: Optional[Path] = None) -> DirectoryStore:
 
     store = DirectoryStore(path or default_cache_dir())
     use_design_store(store)
+    # the compiled pre-filter kernels (numba, imported on first use) cache their machine
+    # code beside the designs: a restart loads it instead of compiling (~1-2 s)
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(store.path.parent / "numba"))
     return store
