@@ -329,6 +329,10 @@ class Core:
         self.fast_epochs = 0
         #: the fast path's sink: called with every epoch's :class:`FastOutput`
         self.on_fast: Optional[Callable[[FastOutput], None]] = None
+        #: the live service (issue 15): at a slow epoch the fast path runs and is
+        #: emitted first, then the slow path (whose FastOutput is not emitted), so the
+        #: slow path's cost never delays the ATTITUDE; snapshots are unchanged
+        self.fast_first = False
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
@@ -348,6 +352,10 @@ class Core:
         cache.store(sample)
         due = self._epoch_due(sample)
         if due == SLOW_EPOCH:
+            if self.fast_first and self.on_fast is not None:
+                now = self._epoch_time(sample)
+                self._run_fast(sample, now, counted=False)
+                return self._run_epoch(sample, now, emit_fast=False)
             return self._run_epoch(sample)
         if due == FAST_EPOCH:
             if self.on_fast is None:
@@ -409,9 +417,10 @@ class Core:
         self._last_epoch_other = not imu
         return now
 
-    def _run_fast(self, sample: Sample) -> None:
+    def _run_fast(self, sample: Sample, now: Optional[float] = None, counted: bool = True) -> None:
         """The fast path: EKF attitude and the virtual attitude, nothing else."""
-        now = self._epoch_time(sample)
+        if now is None:
+            now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=self.health)
         for component in self._fast_components:
@@ -420,7 +429,7 @@ class Core:
             except Exception as exc:  # noqa: BLE001 - the fast path must not stop the core
                 self._component_failed(component, "fast_epoch", exc)
         self._last_epoch_s = now
-        self.fast_epochs += 1
+        self.fast_epochs += counted
         if self.on_fast is not None:
             values = {k: _finite_or_none(v) for k, v in frame.values.items()}
             self._emit_fast(FastOutput(now, sample.log_time_s, values, self._labels, False))
@@ -442,8 +451,9 @@ class Core:
             if self.errors[key] == 1:
                 log.exception("the fast-output sink failed (further failures counted)")
 
-    def _run_epoch(self, sample: Sample) -> Snapshot:
-        now = self._epoch_time(sample)
+    def _run_epoch(self, sample: Sample, now: Optional[float] = None, emit_fast: bool = True) -> Snapshot:
+        if now is None:
+            now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
         for component in self.components:
@@ -462,7 +472,7 @@ class Core:
         snap = Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
                         labels=labels, health=dict(self.health),
                         events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
-        if self.on_fast is not None:
+        if self.on_fast is not None and emit_fast:
             fast = {k: values[k] for k in FAST_CHANNELS if k in values}
             self._emit_fast(FastOutput(now, sample.log_time_s, fast, labels, True))
         return snap

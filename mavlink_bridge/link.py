@@ -24,12 +24,13 @@ from __future__ import annotations
 import logging
 import math
 import os
+import select
 import socket
 import stat
 import struct
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
@@ -137,6 +138,10 @@ class MavLink:
         self.conns = [self._open(u) for u in (url, *outputs)]
         self.conn = self.conns[0]
         self.mav = self.conn.mav
+        #: frames of a datagram not handed out yet (``_recv_datagram``)
+        self._backlog: deque = deque()
+        self._datagrams = (isinstance(self.conn, mavutil.mavudp) and self.conn.udp_server
+                           and signing_key is None)
 
     def _open(self, url: str):
         device, baud = split_serial(url)
@@ -171,7 +176,12 @@ class MavLink:
     def recv(self, timeout_s: float):
         """The next message, or ``None`` after ``timeout_s``. Never raises on bad input."""
         try:
-            msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
+            if self._backlog:
+                msg = self._backlog.popleft()
+            elif self._datagrams:
+                msg = self._recv_datagram(timeout_s)
+            else:
+                msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
         except (OSError, mavlink.MAVError, ValueError, TypeError, IndexError, KeyError) as exc:
             self.counters["recv_errors"] += 1
             if self.counters["recv_errors"] == 1:
@@ -182,6 +192,31 @@ class MavLink:
             reason = str(getattr(msg, "reason", ""))
             self.counters["bad_signature" if "signature" in reason.lower() else "bad_data"] += 1
         return msg
+
+    def _recv_datagram(self, timeout_s: float):
+        """``udpin`` without signing (issue 15): wait for one datagram and parse its
+        frames, without pymavlink's per-message bookkeeping (``mavfile.post_message``:
+        per-system copies of every message, loss statistics; the service reads none of
+        them) and without the failed non-blocking read before every wait that
+        ``recv_match`` makes. Peers are recorded as pymavlink does, so that replies go to
+        every peer that sent to us; a datagram's further frames wait in the backlog."""
+        conn = self.conn
+        port = conn.port
+        if not select.select((port,), (), (), timeout_s)[0]:
+            return None
+        try:
+            data, addr = port.recvfrom(65535)
+        except (BlockingIOError, ConnectionRefusedError):  # (an ICMP error from a gone peer)
+            return None
+        if addr not in conn.clients:
+            conn.clients.add(addr)
+        conn.clients_last_alive[addr] = time.time()
+        msgs = conn.mav.parse_buffer(data)
+        if not msgs:
+            return None
+        if len(msgs) > 1:
+            self._backlog.extend(msgs[1:])
+        return msgs[0]
 
     def signing_counters(self) -> dict:
         s = self.mav.signing

@@ -67,7 +67,7 @@ class Engine:
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
         self._now = 0.0  # the caller's time of the input being processed (fast outputs)
-        self.chain = SampleChain(live_config(config), injections, on_fast=self._publish_fast)
+        self.chain = self._new_chain(live_config(config), injections)
         self.registry = self.chain.core.registry
         self.decoder = decoder if decoder is not None else Decoder()
         self.counters: Counter = Counter()
@@ -97,6 +97,9 @@ class Engine:
         self._lim_z = P.RateLimiter(config.zenoh.rate_hz)
         self._lim_zh = P.RateLimiter(config.zenoh.health_rate_hz)
         self._last_mask: Optional[tuple] = None
+        self._no_health = {s: SensorHealth(s) for s in SENSORS}  # before the first snapshot
+        self._health_src: Optional[tuple] = None  # (health dict, link_ok) _health_key is of
+        self._health_key: Optional[tuple] = None
         self.snapshots = 0
         #: HEARTBEAT sent by the caller's keep-alive thread instead of tick()
         self.external_heartbeat = False
@@ -196,11 +199,17 @@ class Engine:
         its recovery delay, with no outputs meanwhile. The registry is unchanged.
         """
         self.counters["pipeline_restarts"] += 1
-        self.chain = SampleChain(self.chain.config, self._injections, on_fast=self._publish_fast)
+        self.chain = self._new_chain(self.chain.config, self._injections)
         self._primary_imu = None
         self._rates = NAN3
         for lim in (self._lim_att, self._lim_named, self._lim_snap, self._lim_z):
             lim.reset()
+
+    def _new_chain(self, config, injections) -> SampleChain:
+        chain = SampleChain(config, injections, on_fast=self._publish_fast)
+        # ATTITUDE before a slow epoch's work, not after it (its latency, issue 15)
+        chain.core.fast_first = True
+        return chain
 
     def _on_ack(self, msg) -> None:
         from mavlink_bridge.link import mavlink
@@ -361,8 +370,17 @@ class Engine:
     def _zenoh_health(self, now: float, force: bool) -> None:
         if self.zenoh is None:
             return
-        health = self.health if self.health is not None else {s: SensorHealth(s) for s in SENSORS}
-        key = (P.health_bitmask(health), self.link_ok, tuple(h.state for h in health.values()))
+        health = self.health
+        if health is None:
+            health = self._no_health
+        # tick() calls this on every pass of the main loop; the verdicts only change
+        # with a snapshot (a new dict) or the link state, so the key is kept until then
+        src = self._health_src
+        if src is None or src[0] is not health or src[1] != self.link_ok:
+            self._health_src = (health, self.link_ok)
+            self._health_key = (P.health_bitmask(health), self.link_ok,
+                                tuple(h.state for h in health.values()))
+        key = self._health_key
         changed = key != self._last_mask
         if force or changed or self._lim_zh.ready(now):
             self._last_mask = key
