@@ -98,3 +98,21 @@ def test_component_compiled_equals_numpy_through_redesign_nan_and_gap():
             (a.time_s, a.accel_delay_s, a.gyro_delay_s, a.accel_bandwidth_hz)
         filtered += ia["mode"] == "adaptive"
     assert filtered > 1000
+
+
+def test_warm_up_compiles_the_signatures_the_filter_uses():
+    """The service's start-up warm-up must compile exactly what filter_one calls, or the
+    first live sample would still wait for a compilation."""
+    from companion.prefilter import kernels
+
+    kernels.warm_up()
+    before = (list(kernels.fir_step.signatures), list(kernels.sine_fit_step.signatures))
+    x = _signal(50.0, seconds=3.0)
+    acc = AdaptivePrefilter(50.0, PrefilterConfig(), channels=3, min_amplitude=0.05)
+    gyro = AdaptivePrefilter(50.0, PrefilterConfig(), channels=3, adaptive=False)
+    for row in x:
+        acc.filter_one(row.tolist())
+        gyro.filter_one(row.tolist())
+    assert acc._fit.k > acc._fit.N  # the compiled fit step ran
+    after = (list(kernels.fir_step.signatures), list(kernels.sine_fit_step.signatures))
+    assert after == before and len(before[0]) == len(before[1]) == 1

@@ -138,3 +138,17 @@ def sine_fit_step(xr, k, R, N, Q, qpos, raw, rpos, mult, phase_conj, gi, col_dc,
     else:
         dom = np.nan
     return qpos, rpos, t, loose, held, dom
+
+
+def warm_up() -> None:
+    """Compile (first start) or load from the cache (every later one) both kernels
+    for the argument types the pre-filter passes, on tiny arrays: the service calls
+    this from a thread at start, so that the first filtered IMU sample does not wait
+    for it (loading takes ~0.5 s, compiling ~2-4 s here)."""
+    C, L, K, N, M, q, P = 3, 2, 2, 2, 5, 4, 2
+    fir_step(np.zeros((2 * L, C)), 0, np.zeros(C), np.zeros((L, K)), np.zeros((C, K)))
+    sine_fit_step(np.zeros(C), N, 4 * N, N, np.zeros((N, C, M), dtype=np.complex128), 0,
+                  np.zeros((N - 1, C)), 0, np.zeros((5 * N, M), dtype=np.complex128),
+                  np.zeros((5 * N, M), dtype=np.complex128), np.zeros((q, q, C, P)), P, P + 1,
+                  P + 2, True, 1.0, np.zeros(C), True, 1.0, 1.0, 1.0, np.zeros(P, dtype=np.int64),
+                  np.zeros(P), 0)
