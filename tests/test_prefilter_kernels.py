@@ -7,6 +7,8 @@ decision, delay and dominant frequency is equal); the FIR sums the taps in order
 BLAS may not, so the filtered values agree to rounding. Checked across vibration onsets
 and bank switches at 50 and 200 Hz, on the gyro's constant path, and through the
 component (``[prefilter] compiled = false`` vs true) across a re-design, a NaN and a gap.
+Until the kernels are loaded (:mod:`companion.prefilter.compiled`) ``filter_one`` takes
+the numpy path, so the service never waits for a compiler.
 """
 
 import math
@@ -15,10 +17,16 @@ import numpy as np
 import pytest
 
 from companion.core import SensorCache
-from companion.prefilter import PrefilterConfig
+from companion.prefilter import PrefilterConfig, compiled
 from companion.prefilter.adaptive import AdaptivePrefilter
 from companion.prefilter.component import PrefilterComponent
 from test_prefilter_blocks import _flight
+
+
+@pytest.fixture(autouse=True, scope="module")
+def kernels_loaded():
+    compiled.load()  # what the service does in a thread at start
+    assert compiled.ready()
 
 
 def _signal(fs, seconds=14.0, seed=1):
@@ -116,3 +124,20 @@ def test_warm_up_compiles_the_signatures_the_filter_uses():
     assert acc._fit.k > acc._fit.N  # the compiled fit step ran
     after = (list(kernels.fir_step.signatures), list(kernels.sine_fit_step.signatures))
     assert after == before and len(before[0]) == len(before[1]) == 1
+
+
+def test_numpy_path_until_the_kernels_are_loaded(monkeypatch):
+    import threading
+
+    from companion.prefilter import kernels
+
+    calls = []
+    monkeypatch.setattr(compiled, "_ready", threading.Event())  # "not loaded yet"
+    monkeypatch.setattr(kernels, "fir_step", lambda *a: calls.append(a))
+    x = _signal(50.0, seconds=2.0)
+    ref = AdaptivePrefilter(50.0, PrefilterConfig(), channels=3, min_amplitude=0.05)
+    fast = AdaptivePrefilter(50.0, PrefilterConfig(), channels=3, min_amplitude=0.05)
+    for row in x:
+        o = ref.filter_info(row[None])
+        assert fast.filter_one(row.tolist())[0] == o.y[0].tolist()  # the same numpy path
+    assert not calls

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import stats
 
+from . import compiled
 from .config import PrefilterConfig
 from .design import FilterBank, design_bank
 from .frequency import SlidingSineFit, preset_frequencies
@@ -199,9 +200,11 @@ class AdaptivePrefilter:
         (the sine fit and its decisions the same IEEE operations, the FIR summed in tap
         order), as Python values: (y list, delay_s, bandwidth_hz, bank, dominant_hz,
         periodic). Samples the kernels do not cover (the first one, a drift-guard
-        restart of the fit, a fit still filling its window) take ``filter_info``."""
+        restart of the fit, a fit still filling its window) and every sample until the
+        kernels are loaded (:mod:`.compiled`) take ``filter_info``."""
         fit = self._fit if self.adaptive and not self.passthrough else None
-        if self.passthrough or self._hist is None or (fit is not None and not fit.steady()):
+        if (self.passthrough or self._hist is None or not compiled.ready()
+                or (fit is not None and not fit.steady())):
             o = self.filter_info(np.asarray(x, dtype=float).reshape(1, self.channels))
             return (o.y[0].tolist(), float(o.delay_s[0]), float(o.bandwidth_hz[0]), int(o.bank[0]),
                     float(o.dominant_hz[0]), bool(o.periodic[0]))

@@ -117,7 +117,9 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     if config.prefilter.enabled and config.prefilter.compiled:
         # the compiled pre-filter kernels load (or, the first time, compile) while the
         # link opens and the autopilot is found, not at the first filtered IMU sample
-        threading.Thread(target=_warm_kernels, daemon=True, name="kernel-warm-up").start()
+        from ..prefilter import compiled
+
+        compiled.load_in_background()
     link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
     if link is None:
         return 0
@@ -175,17 +177,6 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         engine.close()
         link.close()
     return 0
-
-
-def _warm_kernels() -> None:
-    try:
-        from ..prefilter.kernels import warm_up
-
-        t0 = time.monotonic()
-        warm_up()
-        log.debug("pre-filter kernels ready in %.2f s", time.monotonic() - t0)
-    except Exception as exc:  # noqa: BLE001 - the first sample would compile them instead
-        log.warning("pre-filter kernels: warm-up failed (%s); compiling on first use", exc)
 
 
 def _receive(link, inbox, stop: StopFlag, engine) -> None:
