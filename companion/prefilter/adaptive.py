@@ -208,8 +208,7 @@ class AdaptivePrefilter:
             o = self.filter_info(np.asarray(x, dtype=float).reshape(1, self.channels))
             return (o.y[0].tolist(), float(o.delay_s[0]), float(o.bandwidth_hz[0]), int(o.bank[0]),
                     float(o.dominant_hz[0]), bool(o.periodic[0]))
-        from .kernels import fir_step
-
+        fir_step = compiled.kernels.fir_step
         xa = np.array(x, dtype=float)
         if self._y1 is None:
             self._y1 = np.empty((self.channels, self._taps_rev.shape[1]))

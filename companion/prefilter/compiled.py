@@ -18,6 +18,8 @@ import time
 log = logging.getLogger(__name__)
 
 _ready = threading.Event()
+#: the :mod:`.kernels` module once loaded (numba is imported with it)
+kernels = None
 _lock = threading.Lock()
 _thread = None
 
@@ -31,10 +33,12 @@ def load() -> None:
     with _lock:
         if _ready.is_set():
             return
-        from .kernels import warm_up
+        global kernels
+        from . import kernels as k
 
         t0 = time.monotonic()
-        warm_up()
+        k.warm_up()
+        kernels = k
         _ready.set()
         log.debug("pre-filter kernels ready in %.2f s", time.monotonic() - t0)
 

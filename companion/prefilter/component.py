@@ -101,7 +101,8 @@ class _Row:
 
 def _finite3(v) -> bool:
     try:
-        return len(v) == 3 and all(math.isfinite(c) for c in v)
+        isfinite = math.isfinite
+        return len(v) == 3 and isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2])
     except TypeError:  # None, or something that is not three numbers
         return False
 

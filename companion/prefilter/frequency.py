@@ -152,8 +152,9 @@ class SlidingSineFit:
         """One sample (C,) through the compiled :func:`.kernels.sine_fit_step` (only when
         :meth:`steady`): the same fit as :meth:`update` and the bank decision of
         ``AdaptivePrefilter._targets1`` taken on it, as (target, loose, held, dominant_hz)."""
-        from .kernels import sine_fit_step
+        from . import compiled
 
+        sine_fit_step = compiled.kernels.sine_fit_step
         if self._gi4 is None:
             self._gi4 = np.ascontiguousarray(self._gi[:, :, 0])
         xr = x - self._ref
