@@ -10,7 +10,8 @@ as its own process. ``--windows``: the service's ``[service] reorder_window_s``
 values to measure (0 = release on arrival, the default since issue 15). Latency is
 from sending the RAW_IMU sample whose time an output epoch carries to receiving
 our ATTITUDE with that ``time_boot_ms``. CPU is the service process's user+system
-time over the streaming period, in % of one core.
+time over the streaming period, in % of one core (also split: its main thread — the
+pipeline loop — and its other threads: receiver, keep-alive, Zenoh).
 
 Baseline, measured in the same run: a bare pymavlink relay process that answers
 every RAW_IMU with an ATTITUDE at once (the cost of the I/O path alone). Prints one
@@ -46,7 +47,19 @@ def _free_port(kind=socket.SOCK_DGRAM):
 
 
 def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return _cpu_seconds_of(Path(f"/proc/{pid}/stat"))
+
+
+def _main_thread_cpu_seconds(pid: int) -> float:
+    """CPU time of the process's main thread (its task id is the pid)."""
+    try:
+        return _cpu_seconds_of(Path(f"/proc/{pid}/task/{pid}/stat"))
+    except OSError:
+        return math.nan
+
+
+def _cpu_seconds_of(stat: Path) -> float:
+    fields = stat.read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
@@ -124,6 +137,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
                 lat.clear()
                 att_times.clear()
                 cpu0 = _cpu_seconds(target_pid)
+                main0 = _main_thread_cpu_seconds(target_pid)
                 wall_t0 = time.perf_counter()
         elif i >= timed_from + seconds * imu_hz:
             break
@@ -159,6 +173,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
         i += 1
     wall = time.perf_counter() - wall_t0
     cpu = _cpu_seconds(target_pid) - cpu0
+    main_cpu = _main_thread_cpu_seconds(target_pid) - main0
     end = time.perf_counter() + 0.5
     while time.perf_counter() < end:
         poll()
@@ -166,7 +181,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
     sock.close()
     span = (max(att_times) - min(att_times)) / 1000.0 if len(att_times) > 1 else 0.0
     rate = (len(set(att_times)) - 1) / span if span > 0 else 0.0
-    return lat, rate, 100.0 * cpu / wall, warmup_s
+    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall
 
 
 def _pct(values, q):
@@ -176,10 +191,14 @@ def _pct(values, q):
     return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
 
 
-def _summary(lat, rate, cpu, warmup_s):
+def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan):
     return {"warmup_s": round(warmup_s, 1), "samples": len(lat), "latency_p50_ms": round(1e3 * _pct(lat, 50), 2) if lat else None,
             "latency_p99_ms": round(1e3 * _pct(lat, 99), 2) if lat else None,
-            "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1)}
+            "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1),
+            # the process's main thread (the service's pipeline loop) and the rest
+            # (its receiver, keep-alive and Zenoh threads); the relay has one thread
+            "cpu_percent_main_thread": round(main_cpu, 1),
+            "cpu_percent_other_threads": round(cpu - main_cpu, 1)}
 
 
 def run_service(seconds: float, window: float, imu_hz: float) -> dict:
