@@ -312,6 +312,8 @@ class Core:
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
         self._fast_components = [c for c in self.components
                                  if type(c).fast_epoch is not Component.fast_epoch]
+        names = {ch.name for ch in self.registry}
+        self._fast_keys = tuple(k for k in FAST_CHANNELS if k in names)
         #: the components with an ``observe`` of their own (the default does nothing)
         self._observers = [c for c in self.components
                            if type(c).observe is not Component.observe]
@@ -329,10 +331,13 @@ class Core:
         self.fast_epochs = 0
         #: the fast path's sink: called with every epoch's :class:`FastOutput`
         self.on_fast: Optional[Callable[[FastOutput], None]] = None
-        #: the live service (issue 15): at a slow epoch the fast path runs and is
-        #: emitted first, then the slow path (whose FastOutput is not emitted), so the
-        #: slow path's cost never delays the ATTITUDE; snapshots are unchanged
+        #: the live service (issue 15): a slow epoch's FastOutput leaves as soon as the
+        #: last component with a fast part (the frontend) has run its epoch, before the
+        #: ones after it (health), whose cost is then not in the ATTITUDE's latency;
+        #: the same values (those components do not write them), snapshots unchanged
         self.fast_first = False
+        fast = [i for i, c in enumerate(self.components) if c in self._fast_components]
+        self._last_fast_index = fast[-1] if fast else -1
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
@@ -352,10 +357,6 @@ class Core:
         cache.store(sample)
         due = self._epoch_due(sample)
         if due == SLOW_EPOCH:
-            if self.fast_first and self.on_fast is not None:
-                now = self._epoch_time(sample)
-                self._run_fast(sample, now, counted=False)
-                return self._run_epoch(sample, now, emit_fast=False)
             return self._run_epoch(sample)
         if due == FAST_EPOCH:
             if self.on_fast is None:
@@ -417,10 +418,9 @@ class Core:
         self._last_epoch_other = not imu
         return now
 
-    def _run_fast(self, sample: Sample, now: Optional[float] = None, counted: bool = True) -> None:
+    def _run_fast(self, sample: Sample) -> None:
         """The fast path: EKF attitude and the virtual attitude, nothing else."""
-        if now is None:
-            now = self._epoch_time(sample)
+        now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=self.health)
         for component in self._fast_components:
@@ -429,7 +429,7 @@ class Core:
             except Exception as exc:  # noqa: BLE001 - the fast path must not stop the core
                 self._component_failed(component, "fast_epoch", exc)
         self._last_epoch_s = now
-        self.fast_epochs += counted
+        self.fast_epochs += 1
         if self.on_fast is not None:
             values = {k: _finite_or_none(v) for k, v in frame.values.items()}
             self._emit_fast(FastOutput(now, sample.log_time_s, values, self._labels, False))
@@ -451,16 +451,18 @@ class Core:
             if self.errors[key] == 1:
                 log.exception("the fast-output sink failed (further failures counted)")
 
-    def _run_epoch(self, sample: Sample, now: Optional[float] = None, emit_fast: bool = True) -> Snapshot:
-        if now is None:
-            now = self._epoch_time(sample)
+    def _run_epoch(self, sample: Sample) -> Snapshot:
+        now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
-        for component in self.components:
+        early = self._last_fast_index if self.fast_first and self.on_fast is not None else -2
+        for i, component in enumerate(self.components):
             try:
                 component.epoch(frame)
             except Exception as exc:  # noqa: BLE001 - one bad estimator must not stop the rest
                 self._component_failed(component, "epoch", exc)
+            if i == early:
+                self._emit_slow_fast(now, sample, frame.values, dict(frame.labels))
         # A health component publishes its verdicts through frame.diagnostics.
         verdicts = frame.diagnostics.get("health")
         if isinstance(verdicts, Mapping):
@@ -472,10 +474,14 @@ class Core:
         snap = Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
                         labels=labels, health=dict(self.health),
                         events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
-        if self.on_fast is not None and emit_fast:
-            fast = {k: values[k] for k in FAST_CHANNELS if k in values}
-            self._emit_fast(FastOutput(now, sample.log_time_s, fast, labels, True))
+        if self.on_fast is not None and early < -1:
+            self._emit_slow_fast(now, sample, values, labels)
         return snap
+
+    def _emit_slow_fast(self, now: float, sample: Sample, values: Mapping, labels) -> None:
+        """A slow epoch's FastOutput: its FAST_CHANNELS that are registry channels."""
+        fast = {k: _finite_or_none(values.get(k)) for k in self._fast_keys}
+        self._emit_fast(FastOutput(now, sample.log_time_s, fast, labels, True))
 
 
 def _finite_or_none(value) -> Optional[float]:

@@ -1,9 +1,9 @@
-"""``Core.fast_first`` (the live service, issue 15): at a slow epoch the fast path's
-output leaves before the slow path runs, so the slow path's cost is not in the
-ATTITUDE's latency. The snapshots must be exactly those of the default order (the
-fast path only reads state the slow path would have read), one output per epoch.
-A real JSBSim flight at 50 Hz with the AHRS lost part-way (the virtual attitude then
-comes from the EKF and the estimators, through the output predictor)."""
+"""``Core.fast_first`` (the live service, issue 15): a slow epoch's FastOutput (the
+ATTITUDE) leaves as soon as the components that write it have run their epoch, before
+the health monitor's, so the health monitor's cost is not in its latency. Every
+FastOutput and every snapshot must be exactly those of the default order. A real
+JSBSim flight at 50 Hz with the AHRS lost part-way (the virtual attitude then comes
+from the EKF and the estimators), and the real 10 Hz log (every epoch slow)."""
 
 from __future__ import annotations
 
@@ -14,51 +14,57 @@ from companion.sim import simulate
 from test_core_rates import _samples
 
 
-def _run(samples, fast_first):
-    chain = SampleChain(config_from_mapping({}), parse_injections(["ahrs:loss@12"]))
+def _run(samples, fast_first, inject="ahrs:loss@12"):
+    chain = SampleChain(config_from_mapping({}), parse_injections([inject]))
+    core = chain.core
     order, fast, snaps = [], [], []
+    health = next(c for c in core.components if c.name == "health")
+    health_epoch = health.epoch
+
+    def logged_epoch(frame):
+        order.append(("health", frame.time_s))
+        health_epoch(frame)
+
+    health.epoch = logged_epoch
 
     def on_fast(out):
         fast.append(out)
         order.append(("fast", out.time_s))
 
-    chain.core.on_fast = on_fast
-    chain.core.fast_first = fast_first
+    core.on_fast = on_fast
+    core.fast_first = fast_first
     for sample in samples:
-        for snap in chain.push(sample):
-            snaps.append(snap)
-            order.append(("snap", snap.time_s))
+        snaps.extend(chain.push(sample))
     return chain, snaps, fast, order
 
 
-def test_fast_first_keeps_snapshots_and_emits_before_the_slow_path(tmp_path):
-    flight = simulate("turns_calm", duration_s=25.0, seed=7, out_path=tmp_path / "f.tlog")
-    samples = _samples(flight.tlog_path)
-    ref_chain, ref_snaps, ref_fast, _ = _run(samples, False)
-    chain, snaps, fast, order = _run(samples, True)
-    assert len(snaps) == len(ref_snaps) > 200
+def _check(samples, inject):
+    ref_chain, ref_snaps, ref_fast, ref_order = _run(samples, False, inject)
+    chain, snaps, fast, order = _run(samples, True, inject)
+    assert len(snaps) == len(ref_snaps) > 100
     for a, b in zip(ref_snaps, snaps):
         assert (a.time_s, a.values, a.labels, a.health, a.events) == \
             (b.time_s, b.values, b.labels, b.health, b.events)
-    # one output per epoch, at the same times, in both orders
-    assert [f.time_s for f in fast] == [f.time_s for f in ref_fast]
-    assert chain.core.epochs == ref_chain.core.epochs
-    assert chain.core.fast_epochs == ref_chain.core.fast_epochs
-    # each slow epoch's output is the fast path's, and it left before the snapshot
-    slow_times = {s.time_s for s in snaps}
-    assert not any(f.slow for f in fast)
-    at = {t: i for i, t in enumerate(order) if t[0] == "fast"}
-    for i, (kind, t) in enumerate(order):
-        if kind == "snap" and ("fast", t) in at:
-            assert at[("fast", t)] < i
-    early = [f for f in fast if f.time_s in slow_times]
-    assert len(early) >= 0.9 * len(snaps)
-    # between slow epochs nothing changes; at slow epochs the fast path's attitude is
-    # the output predictor's, within a slow period's propagation of the slow value
-    ref_at = {f.time_s: f for f in ref_fast}
-    for f in fast:
-        r = ref_at[f.time_s]
-        if f.time_s not in slow_times:
-            assert f.values == r.values
-        elif f.values.get("roll") is not None and r.values.get("roll") is not None:
-            assert abs(f.values["roll"] - r.values["roll"]) < 0.05
+    assert [(f.time_s, f.values, f.slow) for f in fast] == \
+        [(f.time_s, f.values, f.slow) for f in ref_fast]
+    assert (chain.core.epochs, chain.core.fast_epochs) == (ref_chain.core.epochs,
+                                                           ref_chain.core.fast_epochs)
+    # the slow epochs' outputs: after the health epoch by default, before it here
+    slow = {f.time_s for f in fast if f.slow}
+    assert len(slow) == len(snaps)
+    for seq, first in ((ref_order, "health"), (order, "fast")):
+        pos = {event: i for i, event in enumerate(seq)}
+        for t in slow:
+            assert pos[(first, t)] < pos[("health" if first == "fast" else "fast", t)]
+
+
+def test_fast_first_on_a_simulated_50_hz_flight(tmp_path):
+    flight = simulate("turns_calm", duration_s=25.0, seed=7, out_path=tmp_path / "f.tlog")
+    _check(_samples(flight.tlog_path), "ahrs:loss@12")
+
+
+def test_fast_first_on_the_real_10_hz_log():
+    from real_data import ALFA_TLOG, require
+
+    samples = _samples(require(ALFA_TLOG))
+    _check(samples[:6000], "ahrs:loss@60")
