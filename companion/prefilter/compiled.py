@@ -40,7 +40,7 @@ def load() -> None:
         k.warm_up()
         kernels = k
         _ready.set()
-        log.debug("pre-filter kernels ready in %.2f s", time.monotonic() - t0)
+        log.info("pre-filter: compiled kernels ready in %.2f s", time.monotonic() - t0)
 
 
 def load_in_background() -> None:
