@@ -312,8 +312,7 @@ class Core:
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
         self._fast_components = [c for c in self.components
                                  if type(c).fast_epoch is not Component.fast_epoch]
-        names = {ch.name for ch in self.registry}
-        self._fast_keys = tuple(k for k in FAST_CHANNELS if k in names)
+        self._fast_keys = tuple(k for k in FAST_CHANNELS if k in {c.name for c in self.registry})
         #: the components with an ``observe`` of their own (the default does nothing)
         self._observers = [c for c in self.components
                            if type(c).observe is not Component.observe]
@@ -331,13 +330,11 @@ class Core:
         self.fast_epochs = 0
         #: the fast path's sink: called with every epoch's :class:`FastOutput`
         self.on_fast: Optional[Callable[[FastOutput], None]] = None
-        #: the live service (issue 15): a slow epoch's FastOutput leaves as soon as the
-        #: last component with a fast part (the frontend) has run its epoch, before the
-        #: ones after it (health), whose cost is then not in the ATTITUDE's latency;
-        #: the same values (those components do not write them), snapshots unchanged
+        #: the service (issue 15): a slow epoch's FastOutput leaves once the last fast part
+        #: (frontend) ran its epoch, before health's; the same values and snapshots
         self.fast_first = False
-        fast = [i for i, c in enumerate(self.components) if c in self._fast_components]
-        self._last_fast_index = fast[-1] if fast else -1
+        self._last_fast_index = max((i for i, c in enumerate(self.components)
+                                     if c in self._fast_components), default=-1)
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
