@@ -312,6 +312,7 @@ class Core:
         self.health: Dict[str, SensorHealth] = {s: SensorHealth(s) for s in SENSORS}
         self._fast_components = [c for c in self.components
                                  if type(c).fast_epoch is not Component.fast_epoch]
+        self._fast_keys = tuple(k for k in FAST_CHANNELS if k in {c.name for c in self.registry})
         #: the components with an ``observe`` of their own (the default does nothing)
         self._observers = [c for c in self.components
                            if type(c).observe is not Component.observe]
@@ -329,6 +330,11 @@ class Core:
         self.fast_epochs = 0
         #: the fast path's sink: called with every epoch's :class:`FastOutput`
         self.on_fast: Optional[Callable[[FastOutput], None]] = None
+        #: the service (issue 15): a slow epoch's FastOutput leaves once the last fast part
+        #: (frontend) ran its epoch, before health's; the same values and snapshots
+        self.fast_first = False
+        self._last_fast_index = max((i for i, c in enumerate(self.components)
+                                     if c in self._fast_components), default=-1)
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
@@ -446,11 +452,14 @@ class Core:
         now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
-        for component in self.components:
+        early = self._last_fast_index if self.fast_first and self.on_fast is not None else -2
+        for i, component in enumerate(self.components):
             try:
                 component.epoch(frame)
             except Exception as exc:  # noqa: BLE001 - one bad estimator must not stop the rest
                 self._component_failed(component, "epoch", exc)
+            if i == early:
+                self._emit_slow_fast(now, sample, frame.values, dict(frame.labels))
         # A health component publishes its verdicts through frame.diagnostics.
         verdicts = frame.diagnostics.get("health")
         if isinstance(verdicts, Mapping):
@@ -462,10 +471,14 @@ class Core:
         snap = Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
                         labels=labels, health=dict(self.health),
                         events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
-        if self.on_fast is not None:
-            fast = {k: values[k] for k in FAST_CHANNELS if k in values}
-            self._emit_fast(FastOutput(now, sample.log_time_s, fast, labels, True))
+        if self.on_fast is not None and early < -1:
+            self._emit_slow_fast(now, sample, values, labels)
         return snap
+
+    def _emit_slow_fast(self, now: float, sample: Sample, values: Mapping, labels) -> None:
+        """A slow epoch's FastOutput: its FAST_CHANNELS that are registry channels."""
+        fast = {k: _finite_or_none(values.get(k)) for k in self._fast_keys}
+        self._emit_fast(FastOutput(now, sample.log_time_s, fast, labels, True))
 
 
 def _finite_or_none(value) -> Optional[float]:

@@ -114,6 +114,12 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         stop.install()
     notifier = Notifier()
     design_store.install()  # a restart reuses the pre-filter designs (seconds at 200 Hz)
+    if config.prefilter.enabled and config.prefilter.compiled:
+        # the compiled pre-filter kernels load (or, the first time, compile) while the
+        # link opens and the autopilot is found, not at the first filtered IMU sample
+        from ..prefilter import compiled
+
+        compiled.load_in_background()
     link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
     if link is None:
         return 0
