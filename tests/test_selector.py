@@ -181,3 +181,50 @@ def test_headings_with_a_common_error_are_weighed_by_their_own_part():
     _, est = sel2.choose("heading", cands, _frame(0.0), None, {"ekf": u_e})
     w1, w2 = 1 / cands["ekf"].sigma ** 2, 1 / cands["track"].sigma ** 2
     assert est.value == pytest.approx((w1 * 0.10 + w2 * 0.15) / (w1 + w2))
+
+
+def test_common_error_group_with_an_independent_member_is_the_gls_mean():
+    # two headings sharing a common error c (own parts u_e, u_h) and a compass heading
+    # independent of both: the blend must be the generalised least-squares mean for
+    # Σ = c²·11ᵀ + diag(u²) on the pair, σ_m² on the compass (checked against numpy)
+    import numpy as np
+
+    sel = ProviderSelector({"heading": ("ahrs", "track", "ekf", "yaw")}, SENSORS, 1.0,
+                           vote_k=3.0, blend=True)
+    c, u_e, u_h, s_m = 0.03, 0.01, 0.02, 0.04
+    values = np.array([0.10, 0.15, 0.12])
+    cands = {"ekf": Estimate(values[0], (c * c + u_e * u_e) ** 0.5),
+             "track": Estimate(values[1], (c * c + u_h * u_h) ** 0.5),
+             "yaw": Estimate(values[2], s_m)}
+    _, est = sel.choose("heading", cands, _frame(0.0), None, {"ekf": u_e, "track": u_h})
+    cov = np.diag([u_e ** 2, u_h ** 2, s_m ** 2])
+    cov[:2, :2] += c * c
+    w = np.linalg.solve(cov, np.ones(3))
+    assert est.value == pytest.approx(float(w @ values / w.sum()))
+    assert est.sigma == pytest.approx(float(1.0 / np.sqrt(w.sum())))
+    # the compass gets more weight than the plain inverse-variance mean would give it:
+    # the pair's common error cannot be averaged out within the pair
+    plain = np.array([1 / e.sigma ** 2 for e in cands.values()])
+    assert w[2] / w.sum() > plain[2] / plain.sum()
+
+
+def test_own_sigma_check_raises_both_own_parts_when_their_difference_is_too_large():
+    from companion.estimators.sigma_scale import OwnSigmaCheck
+
+    check = OwnSigmaCheck(memory_s=30.0)
+    # honest: differences ~ N(0, 0.01² + 0.02²) keep the factor near 1
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    sd = (0.01 ** 2 + 0.02 ** 2) ** 0.5
+    for i in range(3000):
+        k = check.update(0.1 * i, float(rng.normal(0.0, sd)), 0.01, 0.02)
+    assert 1.0 <= k < 1.15
+    # a wind gone wrong: the two headings differ by 3× what the own σ claim
+    for i in range(3000, 4000):
+        k = check.update(0.1 * i, float(rng.normal(0.0, 3.0 * sd)), 0.01, 0.02)
+    assert 2.6 < k < 3.4
+    # never below 1 (a consistent pair does not shrink the model σ), off with memory 0
+    assert OwnSigmaCheck(30.0).update(0.0, 0.0, 0.01, 0.02) == 1.0
+    off = OwnSigmaCheck(0.0)
+    assert off.update(0.0, 1.0, 0.01, 0.02) == 1.0 and off.update(1.0, 1.0, 0.01, 0.02) == 1.0

@@ -72,6 +72,10 @@ class EstimatorsConfig:
     #: winds' σ alone: both are atan2(v_GPS − wind), the rest of their error is common
     #: (selector._common_error_weights)
     heading_blend_by_wind_sigma: bool = True
+    #: check those two own σ against the two headings' difference (no AHRS needed,
+    #: so it keeps working after the loss), forgetting over this memory, s; raises both
+    #: own σ by √E[z²] (sigma_scale.OwnSigmaCheck); 0 = off
+    heading_own_sigma_check_s: float = 30.0
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True
@@ -176,6 +180,9 @@ class EstimatorsConfig:
                                      f"(known: {', '.join(known)})")
         if not 0.0 <= self.wind_drift_m_s <= 10.0:
             raise ValueError(f"wind_drift_m_s: expected 0-10 m/s per √s, got {self.wind_drift_m_s!r}")
+        if not 0.0 <= self.heading_own_sigma_check_s <= 3600.0:
+            raise ValueError("heading_own_sigma_check_s: expected 0 (off) to 3600 s, "
+                             f"got {self.heading_own_sigma_check_s!r}")
         if self.pitch_accel_speed_rate not in ("gps_then_tas", "tas"):
             raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
         if self.blend_base not in ("order", "sigma"):

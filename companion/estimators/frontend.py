@@ -42,7 +42,7 @@ from .roll_mag_heading_rate import RollMagHeadingRate
 from .roll_track_rate import RollTrackRate
 from .roll_yaw_rate import RollYawRate
 from .selector import LINEAR_QUANTITIES, ProviderSelector
-from .sigma_scale import SigmaCalibrator
+from .sigma_scale import OwnSigmaCheck, SigmaCalibrator
 from .wind import GroundspeedWind, TrackWind, WindLearner
 
 QUANTITIES = ("roll", "pitch", "heading", "track", "groundspeed")
@@ -94,6 +94,7 @@ class VirtualSensorFrontend(Component):
         self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
+        self.own_sigma_check = OwnSigmaCheck(c.heading_own_sigma_check_s)
         self.predictor = OutputPredictor()
 
     @property
@@ -176,11 +177,13 @@ class VirtualSensorFrontend(Component):
             frame.labels[label] = picked[0]
         return picked[1]
 
-    def _wind_sigmas(self, frame: EpochFrame, x) -> Optional[Dict[str, float]]:
+    def _wind_sigmas(self, frame: EpochFrame, x, ekf: Optional[Estimate],
+                     own: Optional[Estimate]) -> Optional[Dict[str, float]]:
         """Each GNSS-velocity heading's own error, its wind's σ over the air speed (rad):
-        the EKF's with the circle-fit wind, §2.7's with the learned wind. The rest of
-        their error (GNSS velocity, sideslip, gusts) is common to both, so the blend
-        weighs them by these alone (``heading_blend_by_wind_sigma``, selector)."""
+        the EKF's with the circle-fit wind, §2.7's with the learned wind (``own``). The
+        rest of their error (GNSS velocity, sideslip, gusts) is common to both, so the
+        blend weighs them by these alone (``heading_blend_by_wind_sigma``, selector),
+        raised by what their difference shows (``heading_own_sigma_check_s``)."""
         diag = frame.diagnostics.get("ekf") or {}
         circle = diag.get("circle_wind")
         if (not self.cfg.heading_blend_by_wind_sigma or not circle or x.gps_vel_ne is None
@@ -191,7 +194,11 @@ class VirtualSensorFrontend(Component):
         air_own = math.hypot(vn - x.wind_ne[0], ve - x.wind_ne[1])
         if min(air_ekf, air_own) < self.cfg.min_tas_m_s:
             return None
-        return {"ekf": circle[2] / air_ekf, "heading_gps_wind": self.wind.sigma_at(x.now) / air_own}
+        sigmas = {"ekf": circle[2] / air_ekf, "heading_gps_wind": self.wind.sigma_at(x.now) / air_own}
+        if ekf is not None and own is not None:
+            k = self.own_sigma_check.update(x.now, ekf.value - own.value, *sigmas.values())
+            sigmas = {n: k * s for n, s in sigmas.items()}
+        return sigmas
 
     def _calibrated(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
                     now: float) -> Dict[str, Optional[Estimate]]:
@@ -240,7 +247,8 @@ class VirtualSensorFrontend(Component):
             est.wind_sigma = self.wind.sigma_at(x.now)
         self._run(self.heading_estimators, x, results, diag)
         chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]), frame,
-                                         self._wind_sigmas(frame, x))
+                                         self._wind_sigmas(frame, x, ekf["heading"],
+                                                           results.get("heading_gps_wind")))
 
         # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
         mag = results.get("heading_mag")

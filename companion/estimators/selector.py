@@ -107,7 +107,7 @@ class ProviderSelector:
 
         ``voters``: the providers whose σ can be trusted to vote (default: all).
         ``own_sigma``: per provider the part of its σ that is its own, the rest being
-        common to all providers listed (:func:`_common_error_mean`)."""
+        common to all providers listed (:func:`_common_error_weights`)."""
         now, order = frame.time_s, self.orders[quantity]
         # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
         # candidate and quantity
@@ -250,11 +250,7 @@ class ProviderSelector:
         k = self.vote_k or 3.0
         members = [(n, e) for n, e in valid.items()
                    if e.sigma > 0.0 and (n == base_name or agree(base, e, k, angle))]
-        common_var = 0.0
-        if len(members) > 1 and own_sigma and all(own_sigma.get(n, 0.0) > 0.0 for n, _ in members):
-            w, common_var = _common_error_weights(members, own_sigma)
-        else:
-            w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
+        w = _common_error_weights(members, own_sigma or {})
         # deviations from the base value (wrapped), so 359° and 1° average to 0°
         dev = {n: wrap_pi(e.value - base.value) if angle else e.value - base.value
                for n, e in members}
@@ -265,22 +261,36 @@ class ProviderSelector:
         label = max(w, key=w.__getitem__)
         if current in w and w[current] >= 0.5 * w[label]:
             label = current
-        return label, Estimate(mean, math.sqrt(common_var + 1.0 / total))
+        return label, Estimate(mean, math.sqrt(1.0 / total))
 
 
-def _common_error_weights(members, own_sigma: Mapping[str, float]):
-    """Weights and common variance when every member's error is e_i = c + u_i, with c
-    common to all of them and u_i its own (σ_i² = σ_c² + σ_ui²).
+def _common_error_weights(members, own_sigma: Mapping[str, float]) -> Dict[str, float]:
+    """Minimum-variance weights w_i (Σw = 1/variance of the mean) when the members
+    listed in ``own_sigma`` share a common error: e_i = c + u_i (σ_i² = σ_c² + σ_ui²),
+    the others independent.
 
-    The minimum-variance mean of such estimates weights them by 1/σ_ui² alone (c cannot
-    be averaged out) and keeps σ_c² in its variance: var = σ_c² + 1/Σ(1/σ_ui²). σ_c² is
-    taken as the smallest σ_i² − σ_ui² among the members (≥ 0). Used for the two
-    headings built from the same GNSS velocity (EKF with the circle wind, §2.7): their
-    own parts are their wind errors, the sideslip, gusts and GNSS velocity error are
-    shared (after the AHRS loss on the real logs their errors correlate 0.2-0.87)."""
-    own = {n: max(min(own_sigma[n], e.sigma), 1e-9) for n, e in members}
-    common_var = max(min(e.sigma * e.sigma - own[n] * own[n] for n, e in members), 0.0)
-    return {n: 1.0 / (own[n] * own[n]) for n in own}, common_var
+    The group's best mean weighs its members by 1/σ_ui² alone (c cannot be averaged
+    out) and has the variance V_g = σ_c² + 1/Σ(1/σ_ui²); it then enters the mean with
+    the independent members like one estimate of variance V_g (the generalised
+    least-squares mean for that covariance: Σ = σ_c²·11ᵀ + diag(σ_ui²) on the group,
+    diagonal elsewhere; derived, ``test_selector``). σ_c² is taken as the smallest
+    σ_i² − σ_ui² in the group (≥ 0). The group: the two headings built from the same
+    GNSS velocity (EKF with the circle wind, §2.7), whose own parts are their wind
+    errors; the sideslip, gusts and GNSS velocity error are shared (after the AHRS loss
+    on the real logs their errors correlate 0.2-0.87); a compass heading, if valid, is
+    independent of both. With fewer than two group members: the plain
+    inverse-variance weights."""
+    group = [(n, e) for n, e in members if own_sigma.get(n, 0.0) > 0.0]
+    w = {n: 1.0 / (e.sigma * e.sigma) for n, e in members}
+    if len(group) < 2:
+        return w
+    own = {n: max(min(own_sigma[n], e.sigma), 1e-9) for n, e in group}
+    common_var = max(min(e.sigma * e.sigma - own[n] * own[n] for n, e in group), 0.0)
+    inner = {n: 1.0 / (own[n] * own[n]) for n in own}
+    total = sum(inner.values())
+    group_var = common_var + 1.0 / total
+    w.update({n: inner[n] / (total * group_var) for n in inner})
+    return w
 
 
 def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:

@@ -70,3 +70,41 @@ class SigmaCalibrator:
         if scale is None or scale.weight < self.min_learn_s:
             return 1.0
         return min(max(math.sqrt(scale.mean_z2), self.min_scale), self.max_scale)
+
+
+class OwnSigmaCheck:
+    """Checks the own σ of two estimates that share a common error against their difference.
+
+    With e_i = c + u_i the difference d = e_1 − e_2 = u_1 − u_2 holds no common part and
+    no truth: if the own σ are honest, E[d²] = σu1² + σu2². The running mean of
+    z² = d²/(σu1² + σu2²) (forgetting ``memory_s``) gives the factor √E[z²] by which both
+    own σ are too small; it is only ever raised (≥ 1): the own σ are the wind fits'
+    model claims, which miss a wind that changed since it was fitted. Unlike
+    :class:`SigmaCalibrator` it needs no AHRS, so it keeps checking after the loss —
+    it cannot tell which of the two is wrong, but an own σ raised to the total σ
+    (clipped there by the blend) leaves the common-error model and falls back to the
+    calibrated total σ, which can."""
+
+    __slots__ = ("memory_s", "mean_z2", "last_t")
+
+    def __init__(self, memory_s: float):
+        self.memory_s = memory_s
+        self.mean_z2 = 1.0
+        self.last_t = None
+
+    def update(self, t: float, diff: float, own_1: float, own_2: float) -> float:
+        """Feed one difference (rad, wrapped here); returns the factor (≥ 1)."""
+        var = own_1 * own_1 + own_2 * own_2
+        if self.memory_s <= 0.0 or not (var > 0.0 and math.isfinite(diff)):
+            return self.factor
+        dt = 0.1 if self.last_t is None else min(max(t - self.last_t, 0.0), 1.0)
+        self.last_t = t
+        if dt > 0.0:
+            z2 = wrap_pi(diff) ** 2 / var
+            self.mean_z2 += (1.0 - math.exp(-dt / self.memory_s)) * (min(z2, 1e4) - self.mean_z2)
+        return self.factor
+
+    @property
+    def factor(self) -> float:
+        """√E[z²], at least 1."""
+        return max(1.0, math.sqrt(self.mean_z2))
