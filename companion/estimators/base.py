@@ -62,6 +62,8 @@ class Inputs:
     #: horizontal inertial acceleration from GPS velocity (a_N, a_E, standard error)
     gps_accel_ne: Optional[Tuple[float, float, float]] = None
     mag_field: Optional[Tuple[float, float, float]] = None
+    #: how old the compass sample behind mag_field is at ``now`` (s, ≥ 0)
+    mag_age_s: float = 0.0
     mag_heading_rate: Optional[Tuple[float, float]] = None
     #: declination of the in-flight compass calibration (None until it is ready)
     mag_declination: Optional[float] = None

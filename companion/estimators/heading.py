@@ -53,16 +53,18 @@ class HeadingGpsWind(Estimator):
                 rss(self.wind_sigma / va, 0.03, c.model_sigma_rad))
 
 
-def heading_change_since_fix(x) -> float:
+def heading_change_since_fix(x, age_s: float = None) -> float:
     """ψ̇·age: how far the heading turned since the held GPS fix (rad), ψ̇ from the
-    gyro by Kosacki & Tomczyk eq. (1); 0 without gyro or roll/pitch.
+    gyro by Kosacki & Tomczyk eq. (1); 0 without gyro or roll/pitch. ``age_s``:
+    another held sample's age (the compass's), default the GPS fix's.
 
     The GPS velocity is held between fixes (up to 1/f_GPS old, plus gaps), so a
     heading built from it is the heading *at the fix*: in a 20 °/s turn 0.2 s old
     means 4° behind the EKF's heading at the epoch it is blended with (issue 13)."""
-    if x.gyro is None or x.roll is None or x.pitch is None or x.gps_age_s <= 0.0:
+    age = x.gps_age_s if age_s is None else age_s
+    if x.gyro is None or x.roll is None or x.pitch is None or age <= 0.0:
         return 0.0
-    return euler_rates(x.roll, x.pitch, *x.gyro)[2] * x.gps_age_s
+    return euler_rates(x.roll, x.pitch, *x.gyro)[2] * age
 
 
 class HeadingGpsCourse(Estimator):
@@ -125,11 +127,17 @@ class HeadingMag(Estimator):
             self._s += a * (math.sin(d) - self._s)
             self._c += a * (math.cos(d) - self._c)
             self.learn_time_s += dt
+        # the compass sample is held between updates (2.5 Hz with the IMU on the
+        # alfa-like logs): carried to the epoch like the GPS headings
+        carry = heading_change_since_fix(x, x.mag_age_s)
+        # a levelling error dΦ moves a tilt-compensated heading by up to tan(I)·dΦ
+        # (I the inclination): nothing while the AHRS levels it, the virtual roll's σ after
+        level = x.tan_inclination * x.level_sigma
         if x.mag_declination is not None:
             # calibrated compass: the learned Earth field's azimuth is the declination;
             # the calibration's residual says how well the compass fits its model
             sigma = x.mag_heading_sigma if x.mag_heading_sigma is not None else 0.05
-            return wrap_2pi(psi_m + x.mag_declination), rss(sigma, c.model_sigma_rad)
+            return wrap_2pi(psi_m + x.mag_declination + carry), rss(sigma, level, c.model_sigma_rad)
         if x.mag_calibrating:
             return self.missing("compass calibration still learning")
         off = self.offset_rad
@@ -138,4 +146,4 @@ class HeadingMag(Estimator):
         # spread of the learned offset (1 − R ≈ σ²/2 for a wrapped normal)
         resultant = min(1.0, math.hypot(self._s, self._c))
         spread = math.sqrt(max(2.0 * (1.0 - resultant), 0.0))
-        return wrap_2pi(psi_m + off), rss(spread, 0.03, c.model_sigma_rad)
+        return wrap_2pi(psi_m + off + carry), rss(spread, 0.03, level, c.model_sigma_rad)

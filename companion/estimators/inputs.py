@@ -379,7 +379,7 @@ class InputBuilder:
         c, now, mag = self.cfg, x.now, self._mag
         if mag is not None and now - mag[0] <= c.mag_max_age_s \
                 and all(finite(v) for v in mag[1]):
-            x.mag_field = mag[1]
+            x.mag_field, x.mag_age_s = mag[1], max(now - mag[0], 0.0)
             cal = self.mag_cal
             if cal is not None and cal.ready:
                 x.mag_declination = cal.declination_rad
