@@ -131,7 +131,8 @@ class HeadingMag(Estimator):
         # alfa-like logs): carried to the epoch like the GPS headings
         carry = heading_change_since_fix(x, x.mag_age_s)
         # a levelling error dΦ moves a tilt-compensated heading by up to tan(I)·dΦ
-        # (I the inclination): nothing while the AHRS levels it, the virtual roll's σ after
+        # (I the inclination), dΦ the σ of the roll that levelled it (the AHRS's, else
+        # the virtual roll's)
         level = x.tan_inclination * x.level_sigma
         if x.mag_declination is not None:
             # calibrated compass: the learned Earth field's azimuth is the declination;
