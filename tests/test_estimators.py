@@ -354,25 +354,6 @@ def test_mag_calibrator_learns_hard_iron_and_declination():
     assert heading == pytest.approx(D(77), abs=D(0.5))
 
 
-def test_mag_calibrator_residual_is_what_it_saw_not_a_prior():
-    # a compass that fits its model to 0.004 gauss per axis: after the calibration is
-    # ready its residual must say so (the former 1 gauss² prior, forgotten over 20 s,
-    # still held √residual at ~0.2 gauss after 40 s: a 60° "σ" on a 0.2 gauss field)
-    from companion.estimators.mag_calibration import MagCalibrator, _dcm
-    rng = np.random.default_rng(5)
-    m_ned = np.array([0.18, 0.03, 0.43])
-    cal = MagCalibrator(min_learn_s=20.0)
-    for i in range(400):
-        t = i * 0.1
-        roll, pitch, yaw = D(30) * math.sin(0.3 * t), D(10) * math.sin(0.2 * t), D(6) * t
-        field = np.array(_dcm(roll, pitch, yaw)).T @ m_ned + rng.normal(0, 0.004, 3)
-        cal.update(t, tuple(field), roll, pitch, yaw)
-    assert cal.ready
-    # the innovations of the converged fit are the noise (plus a little early
-    # convergence), never the prior's 1 gauss
-    assert 0.003 < math.sqrt(cal.residual_ms) < 0.01
-
-
 def test_heading_mag_sigma_carries_the_levelling_error_and_the_sample_age():
     mag = HeadingMag(CFG)
     field = (0.2, 0.0, 0.4)  # nose north, tan(inclination) = 2

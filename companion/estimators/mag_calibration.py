@@ -42,11 +42,8 @@ class MagCalibrator:
         self.learn_time_s = 0.0
         self._last_t: Optional[float] = None
         #: running mean square of the model residual (gauss²): how well this
-        #: compass fits a fixed Earth field + hard iron — used to pick a compass.
-        #: The mean of what was seen (no prior: a prior of 1 gauss², 4× the Earth
-        #: field's own square, held the compass heading σ at 19° for the first minute)
+        #: compass fits a fixed Earth field + hard iron — used to pick a compass
         self.residual_ms = 1.0
-        self._residual_norm = 0.0
 
     @property
     def ready(self) -> bool:
@@ -100,9 +97,7 @@ class MagCalibrator:
             k = [v / s for v in ph]
             innov = field[axis] - (h0 * x[0] + h1 * x[1] + h2 * x[2] + x[b])
             if dt > 0.0:
-                a = min(1.0, dt / 20.0)
-                self._residual_norm += a * (1.0 - self._residual_norm)
-                self.residual_ms += a / self._residual_norm * (innov * innov - self.residual_ms)
+                self.residual_ms += min(1.0, dt / 20.0) * (innov * innov - self.residual_ms)
             for i in range(6):
                 x[i] += k[i] * innov
             for i in range(6):
