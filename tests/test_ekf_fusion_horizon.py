@@ -17,20 +17,11 @@ from test_late_measurements import deliver_late
 
 from companion.ekf import EkfConfig
 from companion.ekf.fusion_horizon import ACCEL, GRAVITY, HorizonQueue
-from companion.ekf.synthetic import Segment, SensorErrors, angle_error, run_component, simulate_flight
+from companion.ekf.synthetic import angle_error, run_component
 from companion.samples import GpsSample
 
 COURSE_BIAS = dict(att_course_bias_state=True, att_gnss_gravity_aids_yaw=True,
                    att_gnss_gravity_yaw_consider_deg=2.5)
-
-
-@pytest.fixture(scope="module")
-def turning_flight():
-    return simulate_flight([Segment(10.0, speed_m_s=0.0), Segment(20.0, speed_m_s=20.0),
-                            Segment(20.0, turn_rate_deg_s=12.0, speed_m_s=20.0),
-                            Segment(10.0, speed_m_s=20.0)],
-                           imu_rate_hz=50.0, errors=SensorErrors(gyro_bias_rad_s=(0.01, 0.0, 0.005)),
-                           seed=4)
 
 
 def _late_after(samples, t0, late_s):

@@ -22,7 +22,7 @@ from real_data import ALFA_2HZ_DIR, ALFA_TLOG, require
 
 from companion.ekf import EkfConfig
 from companion.ekf.gnss_nav_lag import NavVelocityLag, nav_lag_of
-from companion.ekf.synthetic import Segment, SensorErrors, angle_error, run_component, simulate_flight
+from companion.ekf.synthetic import angle_error, run_component
 from companion.replay import open_input
 from companion.samples import NAV_SOLUTION_INSTANCE, GpsSample
 from companion.timebase import TimeAligner
@@ -50,15 +50,6 @@ def test_decoder_says_when_a_gps_fix_has_no_autopilot_time():
     tb.push(imu_like)
     out = tb.push(dataclasses.replace(unix, log_time_s=1000.1))
     assert out and out[-1].time_from_arrival and math.isfinite(out[-1].time_s)
-
-
-@pytest.fixture(scope="module")
-def turning_flight():
-    return simulate_flight([Segment(10.0, speed_m_s=0.0), Segment(20.0, speed_m_s=20.0),
-                            Segment(20.0, turn_rate_deg_s=12.0, speed_m_s=20.0),
-                            Segment(10.0, speed_m_s=20.0)],
-                           imu_rate_hz=50.0, errors=SensorErrors(gyro_bias_rad_s=(0.01, 0.0, 0.005)),
-                           seed=4)
 
 
 def _stamped_late(samples, arrival: bool):

@@ -25,7 +25,7 @@ from companion.chain import SampleChain
 from companion.config import load_config
 from companion.ekf import EkfConfig
 from companion.estimators.ahrs_provider import AhrsTracker
-from companion.ekf.synthetic import Segment, SensorErrors, angle_error, run_component, simulate_flight
+from companion.ekf.synthetic import angle_error, run_component
 from companion.replay import open_input
 from companion.samples import AirDataSample, AttitudeSample, GpsSample, ImuSample
 from companion.timebase import TimeAligner
@@ -57,15 +57,6 @@ def samples_primary(samples, _cache={}):
 
 
 # -- EKF level ---------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def turning_flight():
-    return simulate_flight([Segment(10.0, speed_m_s=0.0), Segment(20.0, speed_m_s=20.0),
-                            Segment(20.0, turn_rate_deg_s=12.0, speed_m_s=20.0),
-                            Segment(10.0, speed_m_s=20.0)],
-                           imu_rate_hz=50.0, errors=SensorErrors(gyro_bias_rad_s=(0.01, 0.0, 0.005)),
-                           seed=4)
-
 
 def _rms_deg(a, b):
     d = np.degrees(angle_error(a, b))
