@@ -366,3 +366,26 @@ def test_heading_mag_sigma_carries_the_levelling_error_and_the_sample_age():
     # a sample 0.3 s old in a 20 °/s level turn: carried to the epoch by ψ̇·age
     value, _ = mag.estimate(Inputs(now=0.2, mag_age_s=0.3, gyro=(0.0, 0.0, D(20)), **base))
     assert wrap_pi(value) == pytest.approx(D(6.0), abs=1e-9)
+
+
+def test_gravity_roll_sigma_covers_the_bank_of_a_coordinated_turn():
+    """In a coordinated 15° turn the specific force lies along body z: the gravity roll
+    reads wings level, so its σ must hold the bank the turn rate implies (eq. 13)."""
+    from companion.estimators.gravity import RollGravity, turn_bank
+    bank, speed = math.radians(15.0), 50.0
+    course_rate = G * math.tan(bank) / speed  # 0.053 rad/s: under the 0.06 rad/s rate gate
+    f_body = (0.0, 0.0, -G / math.cos(bank))  # |f| - g = 0.35 m/s²: under the 0.4 gate
+    gyro = (0.0, course_rate * math.sin(bank), course_rate * math.cos(bank))
+    turning = Inputs(now=1.0, specific_force=f_body, gyro=gyro, gps_speed=speed,
+                     course_rate=(course_rate, 0.001))
+    roll, sigma = RollGravity(CFG).estimate(turning)
+    assert abs(roll) < 1e-9  # reads wings level, 15° off
+    assert turn_bank(turning) == pytest.approx(bank, rel=1e-9)
+    assert sigma >= bank
+    straight = Inputs(now=1.0, specific_force=(0.0, 0.0, -G), gyro=(0.0, 0.0, 0.0), gps_speed=speed,
+                      course_rate=(0.0, 0.001))
+    _, sigma_straight = RollGravity(CFG).estimate(straight)
+    assert sigma_straight < math.radians(5.0)
+    # without GNSS the gyro's turn rate and the airspeed give the same bank
+    no_gps = Inputs(now=1.0, specific_force=f_body, gyro=gyro, tas=speed)
+    assert turn_bank(no_gps) == pytest.approx(bank, rel=1e-9)

@@ -40,6 +40,23 @@ def _gravity_sigma(x, c) -> float:
     return rss(c.accel_noise_m_s2 / x.g, c.gravity_max_accel_dev_m_s2 / x.g, c.model_sigma_rad)
 
 
+def turn_bank(x) -> float:
+    """The bank a coordinated turn at this epoch's turn rate needs, atan(V·χ̇/g)
+    (Kosacki & Tomczyk §2.4, eq. 13): its centripetal acceleration lies along the body z
+    axis with gravity, so the gravity roll reads wings level by this much. The rate
+    gate alone lets it through: at 50 m/s, 0.06 rad/s is a 17° turn (a JSBSim
+    pattern flight: EKF 16°, roll_gravity 0.4° in a 15° turn). V·χ̇ from GNSS speed and
+    course rate; without them the gyro's turn rate √(q² + r²) with TAS or GNSS speed."""
+    speed = x.gps_speed
+    if speed is not None and x.course_rate is not None and math.isfinite(x.course_rate[0]):
+        return math.atan(abs(speed * x.course_rate[0]) / x.g)
+    speed = x.tas if x.tas is not None else speed
+    if speed is None or x.gyro is None:
+        return 0.0
+    _, q, r = x.gyro
+    return math.atan(speed * math.sqrt(q * q + r * r) / x.g)
+
+
 class RollGravity(Estimator):
     """Roll from the gravity direction in steady unaccelerated flight (accelerometer levelling)."""
 
@@ -55,7 +72,7 @@ class RollGravity(Estimator):
         if why:
             return self.missing(why)
         fx, fy, fz = x.specific_force
-        sigma = _gravity_sigma(x, self.config)
+        sigma = rss(_gravity_sigma(x, self.config), turn_bank(x))
         return math.atan2(-fy, -fz), sigma
 
 
