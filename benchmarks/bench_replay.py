@@ -5,7 +5,8 @@ file, measured in the same run (issue 2's first figure).
 
 Prints JSON: for each log, messages/s of a bare ``recv_msg`` loop, messages/s and
 realtime factor of ``replay_log`` (decode, time base, every component, CSV), and
-their ratio (target >= 0.5: the pipeline costs no more than parsing does). Each
+their ratio (issue 2's target >= 0.5: the pipeline costs no more than parsing does;
+issue 15's: >= 0.25 on a 50 Hz simulated flight, >= 0.3 on the real 10 Hz log). Each
 figure is the best of ``--repeat`` runs, so a busy neighbour process does not
 decide it. The same ratio in CPU time of this process (``time.process_time``) is
 printed too: on a shared machine it moves much less than the wall-clock one.
@@ -67,7 +68,8 @@ def measure(path: Path, repeat: int) -> dict:
         "bare_read_cpu_s": round(bare_cpu, 3),
         "pipeline_cpu_s": round(pipe_cpu, 3),
         "cpu_ratio_vs_bare_read": round(bare_cpu / pipe_cpu * summary["messages_read"] / bare[0], 3),
-        "target_ratio": 0.5,
+        "target_ratio": 0.5,  # issue 2's; issue 15 asks for the figures below
+        "issue_15_targets": {"simulated_50hz_flight": 0.25, "real_10hz_log": 0.3},
         "epochs": summary["rows"],
     }
 

@@ -40,7 +40,9 @@ TWO_PI = 2.0 * math.pi
 
 
 def _fmt(value: Optional[float]) -> str:
-    if value is None:
+    # an empty cell is "not available": a NaN from the log (a DataFlash GPS course of
+    # NaN, found by test_fuzz_logs) must not reach the CSV as "nan"
+    if value is None or not math.isfinite(value):
         return ""
     return f"{value:.6g}" if abs(value) < 1e5 else f"{value:.3f}"
 
