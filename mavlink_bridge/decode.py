@@ -400,7 +400,8 @@ class Decoder:
         lat = _within(msg.Lat, -90.0, 90.0, "latitude") * DEG
         lon = _within(msg.Lng, -180.0, 180.0, "longitude") * DEG
         speed = _within(msg.Spd, 0.0, MAX_SPEED_M_S, "ground speed")
-        course = _wrap_2pi(msg.GCrs * DEG)
+        # a float field: NaN rejects the record (counted), as every other field does
+        course = _wrap_2pi(_within(msg.GCrs, -1e4, 1e4, "course") * DEG)
         vz = getattr(msg, "VZ", None)
         vel = None
         if vz is not None and math.isfinite(vz):

@@ -164,3 +164,15 @@ def test_dataflash_gps_with_absurd_vertical_speed_is_rejected():
     decoder = Decoder()
     assert decoder.decode(msg, 0.0) == []
     assert any(k.startswith("GPS: vertical speed out of range") for k in decoder.stats.rejected)
+
+
+def test_dataflash_gps_with_nan_course_is_rejected():
+    # found by tests/test_fuzz_logs.py: a NaN GCrs float reached the GPS reference
+    # (estimates.csv ref_track_deg = nan) and the NED velocity built from it
+    from types import SimpleNamespace
+
+    msg = SimpleNamespace(TimeUS=1_000_000, I=0, Status=3, Lat=40.6, Lng=-79.9, Alt=300.0,
+                          Spd=20.0, GCrs=float("nan"), VZ=0.5, NSats=10, get_type=lambda: "GPS")
+    decoder = Decoder()
+    assert decoder.decode(msg, 0.0) == []
+    assert any(k.startswith("GPS: non-finite course") for k in decoder.stats.rejected)
