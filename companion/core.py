@@ -334,7 +334,7 @@ class Core:
         #: (frontend) ran its epoch, before health's; the same values and snapshots
         self.fast_first = False
         self._last_fast_index = max((i for i, c in enumerate(self.components)
-                                     if c in self._fast_components), default=-1)
+                                     if c in self._fast_components), default=None)
         #: "component.phase: Exception" -> count; reported in summary.json
         self.errors: Dict[str, int] = {}
 
@@ -452,7 +452,7 @@ class Core:
         now = self._epoch_time(sample)
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
-        early = self._last_fast_index if self.fast_first and self.on_fast is not None else -2
+        early = self._last_fast_index if self.fast_first and self.on_fast is not None else None
         for i, component in enumerate(self.components):
             try:
                 component.epoch(frame)
@@ -471,7 +471,7 @@ class Core:
         snap = Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
                         labels=labels, health=dict(self.health),
                         events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
-        if self.on_fast is not None and early < -1:
+        if self.on_fast is not None and early is None:
             self._emit_slow_fast(now, sample, values, labels)
         return snap
 
