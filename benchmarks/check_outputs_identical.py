@@ -16,7 +16,10 @@ through the same interpreter):
   (so the simulated ``.truth.csv`` scoring runs too).
 
 Each case leaves ``estimates.csv``, ``events.jsonl`` and ``summary.json`` (and the
-simulated ``.tlog``/``.truth.csv``) under ``DIR/<case>/``. ``compare`` checks every
+simulated ``.tlog``/``.truth.csv``) under ``DIR/<case>/``. With ``--config
+FILE`` every replay runs with that configuration (e.g.
+``examples/ekf-course-bias.toml``, to check a refactor under other keys too).
+``compare`` checks every
 file byte for byte, except ``summary.json``, which is compared as JSON with the
 timing fields (``wall_time_s``, ``realtime_factor`` and any key ending in
 ``_wall_s``/``_per_s``) removed and the record folder's own path blanked (key
@@ -52,23 +55,25 @@ def _companion(*args: str) -> None:
                    check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
 
 
-def record(out: Path) -> None:
-    """Run every case of the module docstring into ``out``."""
+def record(out: Path, config: Path | None = None) -> None:
+    """Run every case of the module docstring into ``out`` (replays with ``config``)."""
     real = real_data_dir()
     alfa = sorted(real.glob("alfa_carbonZ_*.tlog"))[0]
     ulg = sorted(real.glob("*.ulg"))[0]
     out = out.resolve()
+    extra = ("--config", str(config.resolve())) if config else ()
     out.mkdir(parents=True, exist_ok=True)
-    _companion("replay", str(alfa), "--out", str(out / "real"), "--no-progress")
-    _companion("replay", str(alfa), "--out", str(out / "real_injected"), "--no-progress",
+    _companion("replay", str(alfa), "--out", str(out / "real"), "--no-progress", *extra)
+    _companion("replay", str(alfa), "--out", str(out / "real_injected"), "--no-progress", *extra,
                "--inject", "ahrs:loss@60", "--inject", "gps:loss@90:120")
-    _companion("replay", str(ulg), "--out", str(out / "px4_ulg"), "--no-progress")
+    _companion("replay", str(ulg), "--out", str(out / "px4_ulg"), "--no-progress", *extra)
     for scenario, seed in SIM_CASES:
         flight = out / f"sim_{scenario}" / "flight.tlog"
         flight.parent.mkdir(parents=True, exist_ok=True)
         _companion("simulate", "--scenario", scenario, "--duration", "120", "--seed", str(seed),
                    "--out", str(flight))
-        _companion("replay", str(flight), "--out", str(flight.parent / "replay"), "--no-progress")
+        _companion("replay", str(flight), "--out", str(flight.parent / "replay"), "--no-progress",
+                   *extra)
 
 
 def _strip_timing(value):
@@ -115,19 +120,23 @@ def compare(a_dir: Path, b_dir: Path) -> bool:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("record").add_argument("dir", type=Path)
+    r = sub.add_parser("record")
+    r.add_argument("dir", type=Path)
+    r.add_argument("--config", type=Path, help="TOML configuration for every replay")
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
-    sub.add_parser("check").add_argument("baseline", type=Path)
+    k = sub.add_parser("check")
+    k.add_argument("baseline", type=Path)
+    k.add_argument("--config", type=Path, help="TOML configuration for every replay")
     args = p.parse_args(argv)
     if args.cmd == "record":
-        record(args.dir)
+        record(args.dir, args.config)
         return 0
     if args.cmd == "compare":
         return 0 if compare(args.a, args.b) else 1
     with tempfile.TemporaryDirectory(prefix="identical-") as tmp:
-        record(Path(tmp))
+        record(Path(tmp), args.config)
         return 0 if compare(args.baseline, Path(tmp)) else 1
 
 
