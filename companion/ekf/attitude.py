@@ -72,6 +72,16 @@ def _heading_residual(a, b):
     return np.array([[wrap_pi(float(a[0, 0]) - float(b[0, 0]))]])
 
 
+def _gravity_h3(roll: float, pitch: float, yaw: float, w_ned) -> tuple:
+    """``C_n^b(Θ)·w^n`` of eq. (2) (gnss_gravity) as three floats (each summed from
+    0.0 as ``sum()`` did: the same doubles, signed zeros included)."""
+    c = dcm_body_to_ned(roll, pitch, yaw)
+    w0, w1, w2 = w_ned
+    return (0.0 + c[0][0] * w0 + c[1][0] * w1 + c[2][0] * w2,
+            0.0 + c[0][1] * w0 + c[1][1] * w1 + c[2][1] * w2,
+            0.0 + c[0][2] * w0 + c[1][2] * w1 + c[2][2] * w2)
+
+
 class AttitudeEkf:
     """Euler-angle + gyro-bias EKF (eq. 15-19); time comes from the caller's dt."""
 
@@ -131,7 +141,11 @@ class AttitudeEkf:
         return self._filter.P
 
     def state(self) -> tuple:
-        return tuple(float(v) for v in self._filter.x[:, 0])
+        return tuple(self._filter.x[:, 0].tolist())
+
+    def angles(self) -> tuple:
+        """(φ, θ, ψ) as floats, read in one call."""
+        return tuple(self._filter.x[:3, 0].tolist())
 
     def copy_state_from(self, other: "AttitudeEkf") -> None:
         self._filter.x = other._filter.x.copy()
@@ -162,7 +176,9 @@ class AttitudeEkf:
     # ------------------------------------------------------------- prediction
     def euler_rate_matrix(self):
         """E(φ, θ) of eq. (16) with cos θ floored (see module doc)."""
-        roll, pitch = self.roll, self.pitch
+        return self._euler_rate_terms(self.roll, self.pitch)
+
+    def _euler_rate_terms(self, roll: float, pitch: float):
         sr, cr = math.sin(roll), math.cos(roll)
         cp = math.cos(pitch)
         if abs(cp) < self._cos_floor:
@@ -173,10 +189,10 @@ class AttitudeEkf:
 
     def heading_rate(self, gyro: Sequence[float]) -> float:
         """ψ̇ of eq. (22) from bias-corrected gyro rates."""
-        x = self._filter.x
-        q = gyro[1] - x[4, 0]
-        r = gyro[2] - x[5, 0]
-        sr, cr, _, cp, _ = self.euler_rate_matrix()
+        roll, pitch, _, _, by, bz = self._filter.x[:6, 0].tolist()
+        q = gyro[1] - by
+        r = gyro[2] - bz
+        sr, cr, _, cp, _ = self._euler_rate_terms(roll, pitch)
         return (q * sr + r * cr) / cp
 
     def predict(self, gyro: Sequence[float], dt: float, q_extra: float = 0.0) -> None:
@@ -185,10 +201,12 @@ class AttitudeEkf:
         low-rate samples, see DelayedAttitudeEstimator.step)."""
         f = self._filter
         x = f.x
-        p = gyro[0] - x[3, 0]
-        q = gyro[1] - x[4, 0]
-        r = gyro[2] - x[5, 0]
-        sr, cr, sp, cp, tp = self.euler_rate_matrix()
+        # the state as floats in one call (the same doubles as x[i, 0], read faster)
+        roll, pitch, yaw, bx, by, bz = x[:6, 0].tolist()
+        p = gyro[0] - bx
+        q = gyro[1] - by
+        r = gyro[2] - bz
+        sr, cr, sp, cp, tp = self._euler_rate_terms(roll, pitch)
         qs_rc = q * sr + r * cr
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
@@ -208,10 +226,15 @@ class AttitudeEkf:
             Q[1, 1] += q_extra
             Q[2, 2] += q_extra
         # the state: the exact rotation (module doc); the covariance: filterpy's form
-        x[0, 0], x[1, 0], x[2, 0] = propagate_euler(x[0, 0], x[1, 0], x[2, 0], p * dt, q * dt, r * dt)
+        roll, pitch, yaw = propagate_euler(roll, pitch, yaw, p * dt, q * dt, r * dt)
         f.P = np.dot(F, f.P).dot(F.T) + Q
         f.F, f.Q = F, Q  # kept readable, as filterpy's predict leaves them
-        self._normalize()
+        # _normalize on the floats: |pitch| ≤ π/2 after the quaternion (asin), so only
+        # the wraps of φ and ψ remain
+        self.revision += 1
+        x[0, 0] = wrap_pi(roll)
+        x[1, 0] = pitch
+        x[2, 0] = wrap_pi(yaw)
 
     # ----------------------------------------------------------------- updates
     @staticmethod
@@ -313,10 +336,6 @@ class AttitudeEkf:
         f.S = np.array([[S]])
         f.SI = np.array([[1.0 / S]])
 
-    def _gravity_h(self, x, w_ned) -> np.ndarray:
-        c = dcm_body_to_ned(float(x[0, 0]), float(x[1, 0]), float(x[2, 0]))
-        return np.array([[sum(c[r][i] * w_ned[r] for r in range(3))] for i in range(3)])
-
     def update_gnss_gravity(self, f_body: Sequence[float], w_ned: Sequence[float], cov_ned,
                             time_s: float = 0.0, gate_nis: float = 0.0,
                             dt: float = 0.0) -> Optional[Innovation]:
@@ -331,14 +350,15 @@ class AttitudeEkf:
         exceeds ``gate_nis`` (> 0)."""
         f = self._filter
         x = f.x
-        h0 = self._gravity_h(x, w_ned)
+        angles = x[:3, 0].tolist()
+        h0 = np.array([[v] for v in _gravity_h3(*angles, w_ned)])
         H = np.zeros((3, self.n))
-        for j in range(3):
-            xp, xm = x.copy(), x.copy()
-            xp[j, 0] += 1e-6
-            xm[j, 0] -= 1e-6
-            H[:, j] = ((self._gravity_h(xp, w_ned) - self._gravity_h(xm, w_ned)) / 2e-6)[:, 0]
-        c = np.array(dcm_body_to_ned(float(x[0, 0]), float(x[1, 0]), float(x[2, 0])))
+        for j in range(3):  # on floats: the same arithmetic as on copies of x
+            ap, am = list(angles), list(angles)
+            ap[j] += 1e-6
+            am[j] -= 1e-6
+            H[:, j] = [(hp - hm) / 2e-6 for hp, hm in zip(_gravity_h3(*ap, w_ned), _gravity_h3(*am, w_ned))]
+        c = np.array(dcm_body_to_ned(*angles))
         R = c.T @ np.asarray(cov_ned, float) @ c + np.eye(3) * self.config.att_gnss_gravity_r_accel_m_s2 ** 2
         R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
         y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0

@@ -328,9 +328,9 @@ class EkfComponent(Component):
                 # eq. (18) as printed; rotating it with the now crab-free ψ gives a
                 # lateral term that measured worse (docs/ekf.md)
                 att = (att[0], att[1], math.atan2(gv[1][1], gv[1][0]))
-            c = dcm_body_to_ned(*att)
-            vn = gv[1]
-            return tuple(c[0][i] * vn[0] + c[1][i] * vn[1] + c[2][i] * vn[2] for i in range(3))
+            (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm_body_to_ned(*att)
+            n, e, d = gv[1]
+            return (c00 * n + c10 * e + c20 * d, c01 * n + c11 * e + c21 * d, c02 * n + c12 * e + c22 * d)
         if self.position.initialized:
             return self.position.velocity_body
         return None

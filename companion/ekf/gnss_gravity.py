@@ -157,6 +157,8 @@ class GnssGravity:
 
     def increments(self, now_s: float) -> List[Increment]:
         """Intervals whose end the IMU integral now covers."""
+        if not self._pending or (self.lag_estimator is None and self._pending[0][0] > now_s):
+            return []  # the common case, asked at every IMU sample
         out = []
         # a negative candidate lag needs the IMU integral past the fix's time
         ahead = -min(float(self.lag_estimator.lags[0]), 0.0) if self.lag_estimator is not None else 0.0

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Optional, Tuple
 
 from ..channels import Channel
@@ -28,13 +29,9 @@ class Estimate(tuple):
     def __new__(cls, value: float, sigma: float):
         return tuple.__new__(cls, (value, sigma))
 
-    @property
-    def value(self) -> float:
-        return self[0]
-
-    @property
-    def sigma(self) -> float:
-        return self[1]
+    # C-level getters: read ~400 times per slow epoch by the selection
+    value = property(itemgetter(0), doc="The estimate.")
+    sigma = property(itemgetter(1), doc="Its 1-σ uncertainty.")
 
 
 @dataclass

@@ -96,6 +96,7 @@ class VirtualSensorFrontend(Component):
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.own_sigma_check = OwnSigmaCheck(c.heading_own_sigma_check_s)
         self.predictor = OutputPredictor()
+        self._sigma_keys: Dict[str, Dict[str, str]] = {}  # quantity -> provider -> "q:provider"
 
     @property
     def orders(self):
@@ -167,8 +168,9 @@ class VirtualSensorFrontend(Component):
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
+            keys, learned = self._sigma_keys.setdefault(quantity, {}), self.sigma_cal.learned
             voters = {n for n in candidates
-                      if n == "ahrs" or self.sigma_cal.learned(f"{quantity}:{n}")}
+                      if n == "ahrs" or learned(keys.get(n) or keys.setdefault(n, f"{quantity}:{n}"))}
         picked = self.selector.choose(quantity, candidates, frame, voters, own_sigma)
         if picked is None:
             return None
@@ -206,16 +208,18 @@ class VirtualSensorFrontend(Component):
         if not self.cfg.sigma_calibrate or quantity not in ("roll", "pitch", "heading"):
             return candidates
         ref = candidates.get("ahrs") if self.inputs.ahrs_trusted else None
+        angle = quantity not in LINEAR_QUANTITIES
+        keys = self._sigma_keys.setdefault(quantity, {})
+        cal = self.sigma_cal
         out = {}
         for name, est in candidates.items():
             if est is None or name == "ahrs":
                 out[name] = est
                 continue
-            key = f"{quantity}:{name}"
-            if ref is not None:
-                self.sigma_cal.learn(now, key, est.value, est.sigma, ref.value,
-                                     quantity not in LINEAR_QUANTITIES)
-            out[name] = Estimate(est.value, est.sigma * self.sigma_cal.factor(key))
+            key = keys.get(name) or keys.setdefault(name, f"{quantity}:{name}")
+            value, sigma = est
+            out[name] = Estimate(value, sigma * cal.learn_factor(
+                now, key, value, sigma, None if ref is None else ref[0], angle))
         return out
 
     def epoch(self, frame: EpochFrame) -> None:

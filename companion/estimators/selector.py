@@ -54,10 +54,10 @@ NON_VOTERS = ("roll_mag_heading_rate", "heading_mag")
 
 def agree(a: Estimate, b: Estimate, k: float, angle: bool = True) -> bool:
     """|a − b| ≤ k·√(σa² + σb²): the two estimates are consistent at k σ."""
-    d = a.value - b.value
+    d = a[0] - b[0]  # (value, sigma): indexed, this runs ~50 times per epoch
     if angle:
         d = wrap_pi(d)
-    return abs(d) <= k * math.hypot(a.sigma, b.sigma)
+    return abs(d) <= k * math.hypot(a[1], b[1])
 
 
 class ProviderSelector:
@@ -99,6 +99,7 @@ class ProviderSelector:
         self.vote_count = 0
         #: "quantity:provider" -> the quantity whose vote dropped it (systems)
         self._out_origin: Dict[str, str] = {}
+        self._key_cache: Dict[str, Dict[str, str]] = {}
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
                frame: EpochFrame, voters=None,
@@ -115,12 +116,11 @@ class ProviderSelector:
             self._usable_frame, self._usable = frame, {}
         usable = self._usable
         valid = {}
+        keys = self._keys(quantity)
         for name in order:
             est = candidates.get(name)
-            key = f"{quantity}:{name}"
-            if est is not None and all(
-                    usable[s] if s in usable else usable.setdefault(s, frame.usable(s))
-                    for s in self.sensors_of[name]):
+            key = keys[name]
+            if est is not None and self._sensors_usable(name, usable, frame):
                 valid[name] = est
                 self._valid_since.setdefault(key, now)
             else:
@@ -146,6 +146,23 @@ class ProviderSelector:
         if chosen is None:
             return None
         return chosen, estimate
+
+    def _keys(self, quantity: str) -> Dict[str, str]:
+        """``{provider: "quantity:provider"}`` (the state keys), built once per quantity."""
+        keys = self._key_cache.get(quantity)
+        if keys is None:
+            keys = self._key_cache[quantity] = {n: f"{quantity}:{n}" for n in self.orders[quantity]}
+        return keys
+
+    def _sensors_usable(self, name: str, usable: Dict[str, bool], frame: EpochFrame) -> bool:
+        """Every sensor ``name`` needs is usable (verdicts memoised in ``usable``)."""
+        for s in self.sensors_of[name]:
+            ok = usable.get(s)
+            if ok is None:
+                ok = usable[s] = frame.usable(s)
+            if not ok:
+                return False
+        return True
 
     def _independent(self, valid: Mapping[str, Estimate]) -> Mapping[str, Estimate]:
         """``valid`` without the providers that share a valid system's information
@@ -182,8 +199,9 @@ class ProviderSelector:
         angle = quantity not in LINEAR_QUANTITIES
         voters = [n for n in valid if n not in NON_VOTERS and (allowed is None or n in allowed)]
         dropped = False  # at most one provider voted out per quantity and epoch
+        keys = self._keys(quantity)
         for name in self.orders[quantity]:
-            key = f"{quantity}:{name}"
+            key = keys[name]
             if name not in valid:
                 self._disagree_since.pop(key, None)
                 self._agree_since.pop(key, None)
@@ -310,7 +328,8 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
                  angle: bool) -> List[str]:
     """The pair (or more) of agreeing providers ``name`` disagrees with, else []."""
-    dis = [n for n in others if not agree(valid[name], valid[n], k, angle)]
+    own = valid[name]
+    dis = [n for n in others if not agree(own, valid[n], k, angle)]
     for i, a in enumerate(dis):
         for b in dis[i + 1:]:
             if agree(valid[a], valid[b], k, angle):

@@ -15,7 +15,7 @@ compass and §2.2 calibrations, learned against the same reference.
 from __future__ import annotations
 
 import math
-from typing import Dict
+from typing import Dict, Optional
 
 from ..physics import wrap_pi
 
@@ -59,6 +59,16 @@ class SigmaCalibrator:
             scale = self.scales[key] = SigmaScale()
         scale.update(t, value - reference, sigma, self.memory_s, angle)
 
+    def learn_factor(self, t: float, key: str, value: float, sigma: float,
+                     reference: Optional[float], angle: bool = True) -> float:
+        """:meth:`learn` (unless ``reference`` is None), then :meth:`factor`: one lookup."""
+        scale = self.scales.get(key)
+        if reference is not None:
+            if scale is None:
+                scale = self.scales[key] = SigmaScale()
+            scale.update(t, value - reference, sigma, self.memory_s, angle)
+        return self._factor(scale)
+
     def learned(self, key: str) -> bool:
         """True once ``key`` has been checked against the AHRS for ``min_learn_s``."""
         scale = self.scales.get(key)
@@ -66,7 +76,9 @@ class SigmaCalibrator:
 
     def factor(self, key: str) -> float:
         """The σ multiplier for ``key`` (1 while not learned long enough)."""
-        scale = self.scales.get(key)
+        return self._factor(self.scales.get(key))
+
+    def _factor(self, scale: Optional[SigmaScale]) -> float:
         if scale is None or scale.weight < self.min_learn_s:
             return 1.0
         return min(max(math.sqrt(scale.mean_z2), self.min_scale), self.max_scale)
