@@ -176,7 +176,8 @@ class AttitudeEkf:
     # ------------------------------------------------------------- prediction
     def euler_rate_matrix(self):
         """E(φ, θ) of eq. (16) with cos θ floored (see module doc)."""
-        return self._euler_rate_terms(self.roll, self.pitch)
+        roll, pitch = self._filter.x[:2, 0].tolist()
+        return self._euler_rate_terms(roll, pitch)
 
     def _euler_rate_terms(self, roll: float, pitch: float):
         sr, cr = math.sin(roll), math.cos(roll)

@@ -163,8 +163,8 @@ class VirtualSensorFrontend(Component):
         candidates = self._calibrated(quantity, candidates, frame.time_s)
         # every provider's (value, σ used, model σ) this epoch: what voting saw
         frame.diagnostics.setdefault("frontend_providers", {})[quantity] = {
-            name: (candidates[name].value, candidates[name].sigma, model[name].sigma)
-            for name in self.selector.orders[quantity] if candidates.get(name) is not None}
+            name: (c[0], c[1], model[name][1])  # (value, σ used, model σ)
+            for name in self.selector.orders[quantity] if (c := candidates.get(name)) is not None}
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
