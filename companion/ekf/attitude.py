@@ -73,13 +73,12 @@ def _heading_residual(a, b):
 
 
 def _gravity_h3(roll: float, pitch: float, yaw: float, w_ned) -> tuple:
-    """``C_n^b(Θ)·w^n`` of eq. (2) (gnss_gravity) as three floats (each summed from
-    0.0 as ``sum()`` did: the same doubles, signed zeros included)."""
-    c = dcm_body_to_ned(roll, pitch, yaw)
+    """``C_n^b(Θ)·w^n`` of eq. (2) (gnss_gravity) as three floats (``sum()`` kept: the
+    same doubles as before on every Python, whose float ``sum`` may compensate)."""
+    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm_body_to_ned(roll, pitch, yaw)
     w0, w1, w2 = w_ned
-    return (0.0 + c[0][0] * w0 + c[1][0] * w1 + c[2][0] * w2,
-            0.0 + c[0][1] * w0 + c[1][1] * w1 + c[2][1] * w2,
-            0.0 + c[0][2] * w0 + c[1][2] * w1 + c[2][2] * w2)
+    return (sum((c00 * w0, c10 * w1, c20 * w2)), sum((c01 * w0, c11 * w1, c21 * w2)),
+            sum((c02 * w0, c12 * w1, c22 * w2)))
 
 
 class AttitudeEkf:

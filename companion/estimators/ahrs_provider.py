@@ -91,7 +91,8 @@ class AhrsTracker:
         self._recent: Deque[Tuple[float, Tuple[float, float, float]]] = deque()
 
     def on_attitude(self, t: float, roll: float, pitch: float, yaw: float) -> None:
-        if not all(math.isfinite(v) for v in (t, roll, pitch, yaw)):
+        isfinite = math.isfinite
+        if not (isfinite(t) and isfinite(roll) and isfinite(pitch) and isfinite(yaw)):
             return
         self._base = (t, roll, pitch, yaw)
         self._state = [t, roll, pitch, yaw]
@@ -99,10 +100,15 @@ class AhrsTracker:
         if self.propagate:
             # Released on arrival, the attitude may come after gyro samples newer than
             # it (the link, issue 15): carry it through them as if it had come first.
-            prev = None
-            for g in self._recent:
-                if g[0] > t:
-                    self._advance(g[0], g[1], prev)
+            # (_recent's times increase: those samples are its tail, found from the end)
+            recent = self._recent
+            n = i = len(recent)
+            while i > 0 and recent[i - 1][0] > t:
+                i -= 1
+            prev = recent[i - 1] if i > 0 else None
+            for j in range(i, n):
+                g = recent[j]
+                self._advance(g[0], g[1], prev)
                 prev = g
 
     def _rate_at(self, t: float, w1, t1: float, g=None):

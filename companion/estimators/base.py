@@ -34,6 +34,10 @@ class Estimate(tuple):
     sigma = property(itemgetter(1), doc="Its 1-σ uncertainty.")
 
 
+#: ``Estimate(v, s)`` without the Python-level ``__new__`` frame (hot paths)
+_new_estimate = tuple.__new__
+
+
 @dataclass
 class Inputs:
     """Everything the estimators may read at one epoch (``None`` = not available).
@@ -116,7 +120,7 @@ class Estimator:
             self.reason = "non-finite result"
             return None
         self.reason = ""
-        return Estimate(value, sigma)
+        return _new_estimate(Estimate, (value, sigma))
 
     def compute(self, x: Inputs) -> Optional[Tuple[float, float]]:  # pragma: no cover
         raise NotImplementedError
@@ -143,4 +147,4 @@ def turn_model_sigma(x: Inputs, phi: float) -> float:
 
 def rss(*terms: float) -> float:
     """Root sum of squares of independent 1-σ terms."""
-    return math.sqrt(sum(t * t for t in terms))
+    return math.sqrt(sum([t * t for t in terms]))

@@ -154,7 +154,7 @@ class VirtualSensorFrontend(Component):
         for est in estimators:
             result = est.estimate(x)
             out[est.name] = result
-            diag[est.name] = {"sigma_rad": result.sigma if result else None,
+            diag[est.name] = {"sigma_rad": result[1] if result else None,
                               "reason": est.reason}
 
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
