@@ -116,7 +116,8 @@ class AhrsTracker:
         if g is None or not g[0] < t1 or t1 - g[0] > self.max_step_s or t < g[0]:
             return w1
         a = (t - g[0]) / (t1 - g[0])
-        return tuple(u + a * (v - u) for u, v in zip(g[1], w1))
+        u = g[1]
+        return (u[0] + a * (w1[0] - u[0]), u[1] + a * (w1[1] - u[1]), u[2] + a * (w1[2] - u[2]))
 
     def _advance(self, t: float, w, prev) -> None:
         """Propagate the state to the gyro sample (t, w); ``prev`` = the one before it."""
