@@ -37,7 +37,7 @@ import math
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ..core import EpochFrame
-from ..physics import wrap_2pi, wrap_pi
+from ..physics import TWO_PI, wrap_2pi, wrap_pi
 from .base import Estimate
 
 #: quantities that are not angles (differences are not wrapped)
@@ -100,6 +100,7 @@ class ProviderSelector:
         #: "quantity:provider" -> the quantity whose vote dropped it (systems)
         self._out_origin: Dict[str, str] = {}
         self._key_cache: Dict[str, Dict[str, str]] = {}
+        self._rank: Dict[str, Dict[str, int]] = {}  # quantity -> provider -> place in its order
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
                frame: EpochFrame, voters=None,
@@ -180,7 +181,9 @@ class ProviderSelector:
     def _by_order(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
                   now: float) -> Optional[str]:
         order = self.orders[quantity]
-        rank = {name: i for i, name in enumerate(order)}
+        rank = self._rank.get(quantity)
+        if rank is None:
+            rank = self._rank[quantity] = {name: i for i, name in enumerate(order)}
         for name in order:
             if name not in valid:
                 continue
@@ -328,8 +331,17 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
                  angle: bool) -> List[str]:
     """The pair (or more) of agreeing providers ``name`` disagrees with, else []."""
-    own = valid[name]
-    dis = [n for n in others if not agree(own, valid[n], k, angle)]
+    v0, s0 = valid[name]
+    dis = []
+    for n in others:  # agree(valid[name], valid[n], k, angle), written out (~40 per epoch)
+        v, s = valid[n]
+        d = v0 - v
+        if angle:  # wrap_pi
+            d = math.remainder(d, TWO_PI)
+            if d <= -math.pi:
+                d += TWO_PI
+        if not abs(d) <= k * math.hypot(s0, s):
+            dis.append(n)
     for i, a in enumerate(dis):
         for b in dis[i + 1:]:
             if agree(valid[a], valid[b], k, angle):
