@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Optional, Tuple
 
 from ..channels import Channel
@@ -28,13 +29,13 @@ class Estimate(tuple):
     def __new__(cls, value: float, sigma: float):
         return tuple.__new__(cls, (value, sigma))
 
-    @property
-    def value(self) -> float:
-        return self[0]
+    # C-level getters: read ~400 times per slow epoch by the selection
+    value = property(itemgetter(0), doc="The estimate.")
+    sigma = property(itemgetter(1), doc="Its 1-σ uncertainty.")
 
-    @property
-    def sigma(self) -> float:
-        return self[1]
+
+#: ``Estimate(v, s)`` without the Python-level ``__new__`` frame (hot paths)
+_new_estimate = tuple.__new__
 
 
 @dataclass
@@ -119,7 +120,7 @@ class Estimator:
             self.reason = "non-finite result"
             return None
         self.reason = ""
-        return Estimate(value, sigma)
+        return _new_estimate(Estimate, (value, sigma))
 
     def compute(self, x: Inputs) -> Optional[Tuple[float, float]]:  # pragma: no cover
         raise NotImplementedError
@@ -146,4 +147,4 @@ def turn_model_sigma(x: Inputs, phi: float) -> float:
 
 def rss(*terms: float) -> float:
     """Root sum of squares of independent 1-σ terms."""
-    return math.sqrt(sum(t * t for t in terms))
+    return math.sqrt(sum([t * t for t in terms]))

@@ -37,7 +37,7 @@ import math
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ..core import EpochFrame
-from ..physics import wrap_2pi, wrap_pi
+from ..physics import TWO_PI, wrap_2pi, wrap_pi
 from .base import Estimate
 
 #: quantities that are not angles (differences are not wrapped)
@@ -54,10 +54,10 @@ NON_VOTERS = ("roll_mag_heading_rate", "heading_mag")
 
 def agree(a: Estimate, b: Estimate, k: float, angle: bool = True) -> bool:
     """|a − b| ≤ k·√(σa² + σb²): the two estimates are consistent at k σ."""
-    d = a.value - b.value
+    d = a[0] - b[0]  # (value, sigma): indexed, this runs ~50 times per epoch
     if angle:
         d = wrap_pi(d)
-    return abs(d) <= k * math.hypot(a.sigma, b.sigma)
+    return abs(d) <= k * math.hypot(a[1], b[1])
 
 
 class ProviderSelector:
@@ -99,6 +99,8 @@ class ProviderSelector:
         self.vote_count = 0
         #: "quantity:provider" -> the quantity whose vote dropped it (systems)
         self._out_origin: Dict[str, str] = {}
+        self._key_cache: Dict[str, Dict[str, str]] = {}
+        self._rank: Dict[str, Dict[str, int]] = {}  # quantity -> provider -> place in its order
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
                frame: EpochFrame, voters=None,
@@ -115,12 +117,11 @@ class ProviderSelector:
             self._usable_frame, self._usable = frame, {}
         usable = self._usable
         valid = {}
+        keys = self._keys(quantity)
         for name in order:
             est = candidates.get(name)
-            key = f"{quantity}:{name}"
-            if est is not None and all(
-                    usable[s] if s in usable else usable.setdefault(s, frame.usable(s))
-                    for s in self.sensors_of[name]):
+            key = keys[name]
+            if est is not None and self._sensors_usable(name, usable, frame):
                 valid[name] = est
                 self._valid_since.setdefault(key, now)
             else:
@@ -147,6 +148,23 @@ class ProviderSelector:
             return None
         return chosen, estimate
 
+    def _keys(self, quantity: str) -> Dict[str, str]:
+        """``{provider: "quantity:provider"}`` (the state keys), built once per quantity."""
+        keys = self._key_cache.get(quantity)
+        if keys is None:
+            keys = self._key_cache[quantity] = {n: f"{quantity}:{n}" for n in self.orders[quantity]}
+        return keys
+
+    def _sensors_usable(self, name: str, usable: Dict[str, bool], frame: EpochFrame) -> bool:
+        """Every sensor ``name`` needs is usable (verdicts memoised in ``usable``)."""
+        for s in self.sensors_of[name]:
+            ok = usable.get(s)
+            if ok is None:
+                ok = usable[s] = frame.usable(s)
+            if not ok:
+                return False
+        return True
+
     def _independent(self, valid: Mapping[str, Estimate]) -> Mapping[str, Estimate]:
         """``valid`` without the providers that share a valid system's information
         (``correlated``): the inverse-variance mean assumes independent errors."""
@@ -163,7 +181,9 @@ class ProviderSelector:
     def _by_order(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
                   now: float) -> Optional[str]:
         order = self.orders[quantity]
-        rank = {name: i for i, name in enumerate(order)}
+        rank = self._rank.get(quantity)
+        if rank is None:
+            rank = self._rank[quantity] = {name: i for i, name in enumerate(order)}
         for name in order:
             if name not in valid:
                 continue
@@ -182,8 +202,9 @@ class ProviderSelector:
         angle = quantity not in LINEAR_QUANTITIES
         voters = [n for n in valid if n not in NON_VOTERS and (allowed is None or n in allowed)]
         dropped = False  # at most one provider voted out per quantity and epoch
+        keys = self._keys(quantity)
         for name in self.orders[quantity]:
-            key = f"{quantity}:{name}"
+            key = keys[name]
             if name not in valid:
                 self._disagree_since.pop(key, None)
                 self._agree_since.pop(key, None)
@@ -310,7 +331,17 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
                  angle: bool) -> List[str]:
     """The pair (or more) of agreeing providers ``name`` disagrees with, else []."""
-    dis = [n for n in others if not agree(valid[name], valid[n], k, angle)]
+    v0, s0 = valid[name]
+    dis = []
+    for n in others:  # agree(valid[name], valid[n], k, angle), written out (~40 per epoch)
+        v, s = valid[n]
+        d = v0 - v
+        if angle:  # wrap_pi
+            d = math.remainder(d, TWO_PI)
+            if d <= -math.pi:
+                d += TWO_PI
+        if not abs(d) <= k * math.hypot(s0, s):
+            dis.append(n)
     for i, a in enumerate(dis):
         for b in dis[i + 1:]:
             if agree(valid[a], valid[b], k, angle):
