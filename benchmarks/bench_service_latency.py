@@ -11,7 +11,9 @@ values to measure (0 = release on arrival, the default since issue 15). Latency 
 from sending the RAW_IMU sample whose time an output epoch carries to receiving
 our ATTITUDE with that ``time_boot_ms``. CPU is the service process's user+system
 time over the streaming period, in % of one core (also split: its main thread — the
-pipeline loop — and its other threads: receiver, keep-alive, Zenoh).
+pipeline loop — and its other threads: keep-alive, Zenoh, the receiver on links other
+than ``udpin``), with ``wakeups_per_s`` (voluntary context switches of all threads).
+``--profile DIR``: a cProfile of the service's main loop over the timed period.
 
 Baseline, measured in the same run: a bare pymavlink relay process that answers
 every RAW_IMU with an ATTITUDE at once (the cost of the I/O path alone). Prints one
@@ -58,6 +60,19 @@ def _main_thread_cpu_seconds(pid: int) -> float:
         return math.nan
 
 
+def _wakeups(pid: int) -> int:
+    """Voluntary context switches of all the process's threads (each one a wait that ended)."""
+    n = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            for line in (task / "status").read_text().splitlines():
+                if line.startswith("voluntary_ctxt_switches"):
+                    n += int(line.split()[1])
+        except OSError:  # a thread that just ended
+            pass
+    return n
+
+
 def _cpu_seconds_of(stat: Path) -> float:
     fields = stat.read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -82,8 +97,9 @@ def relay(port: int) -> int:
             conn.mav.attitude_send(int(m.time_usec // 1000), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
-    """Send the synthetic autopilot stream; returns (latencies_s, att_rate_hz, cpu_pct)."""
+def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on_timed=None):
+    """Send the synthetic autopilot stream; returns (latencies_s, att_rate_hz, cpu_pct).
+    ``on_timed()`` is called when the timed period starts (after the warm-up)."""
     from mavlink_bridge import dialect
 
     m = dialect.mavlink
@@ -136,7 +152,10 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
                 warmup_s = i / imu_hz
                 lat.clear()
                 att_times.clear()
+                if on_timed is not None:
+                    on_timed()
                 cpu0 = _cpu_seconds(target_pid)
+                wake0 = _wakeups(target_pid)
                 main0 = _main_thread_cpu_seconds(target_pid)
                 wall_t0 = time.perf_counter()
         elif i >= timed_from + seconds * imu_hz:
@@ -174,6 +193,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
     wall = time.perf_counter() - wall_t0
     cpu = _cpu_seconds(target_pid) - cpu0
     main_cpu = _main_thread_cpu_seconds(target_pid) - main0
+    wakeups = (_wakeups(target_pid) - wake0) / wall
     end = time.perf_counter() + 0.5
     while time.perf_counter() < end:
         poll()
@@ -181,7 +201,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
     sock.close()
     span = (max(att_times) - min(att_times)) / 1000.0 if len(att_times) > 1 else 0.0
     rate = (len(set(att_times)) - 1) / span if span > 0 else 0.0
-    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall
+    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall, wakeups
 
 
 def _pct(values, q):
@@ -191,28 +211,37 @@ def _pct(values, q):
     return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
 
 
-def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan):
+def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan, wakeups=math.nan):
     return {"warmup_s": round(warmup_s, 1), "samples": len(lat), "latency_p50_ms": round(1e3 * _pct(lat, 50), 2) if lat else None,
             "latency_p99_ms": round(1e3 * _pct(lat, 99), 2) if lat else None,
             "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1),
             # the process's main thread (the service's pipeline loop) and the rest
             # (its receiver, keep-alive and Zenoh threads); the relay has one thread
             "cpu_percent_main_thread": round(main_cpu, 1),
-            "cpu_percent_other_threads": round(cpu - main_cpu, 1)}
+            "cpu_percent_other_threads": round(cpu - main_cpu, 1),
+            # voluntary context switches per second, all threads: each wake-up of a
+            # sleeping thread costs cold caches (issue 15: the live/replay cost gap)
+            "wakeups_per_s": round(wakeups)}
 
 
-def run_service(seconds: float, window: float, imu_hz: float) -> dict:
+def run_service(seconds: float, window: float, imu_hz: float, profile_dir=None) -> dict:
     port, zport = _free_port(), _free_port(socket.SOCK_STREAM)
+    env, on_timed = _env(), None
+    if profile_dir is not None:
+        # cProfile of the service's main loop over the timed period (runtime.py)
+        env["COMPANION_PROFILE"] = str(Path(profile_dir) / f"service_{imu_hz:g}hz_w{window:g}.pstats")
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"
         cfg.write_text(f"[service]\nreorder_window_s = {window}\nattitude_output = \"always\"\n"
                        f"[zenoh]\nlisten = \"tcp/127.0.0.1:{zport}\"\n")
         proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "--log-level", "WARNING",
                                  "run", "--mavlink", f"udpin:127.0.0.1:{port}", "--config", str(cfg)],
-                                cwd=REPO, env=_env(), stderr=subprocess.DEVNULL)
+                                cwd=REPO, env=env, stderr=subprocess.DEVNULL)
+        if profile_dir is not None:
+            on_timed = lambda: proc.send_signal(signal.SIGUSR1)  # noqa: E731
         try:
             _wait_tcp(zport, 30.0)
-            res = stream(port, seconds, proc.pid, imu_hz)
+            res = stream(port, seconds, proc.pid, imu_hz, on_timed)
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=15)
@@ -249,6 +278,10 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--imu-hz", default="200", help="IMU rates to measure, comma-separated (e.g. 200,50)")
     ap.add_argument("--windows", default="0,0.03", help="reorder windows to measure, comma-separated")
+    ap.add_argument("--profile", metavar="DIR", default=None,
+                    help="write a cProfile of the service's main loop over the timed period to "
+                         "DIR/service_<imu>hz_w<window>.pstats (profiling adds its own cost: "
+                         "do not read CPU figures from such a run)")
     ap.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.relay is not None:
@@ -260,7 +293,7 @@ def main() -> int:
                    "load_average_1min": round(os.getloadavg()[0], 2),
                    "baseline_pymavlink_relay": baseline, "service": []}
         for w in (float(x) for x in args.windows.split(",")):
-            r = run_service(args.seconds, w, imu_hz)
+            r = run_service(args.seconds, w, imu_hz, args.profile)
             if r["latency_p50_ms"] and baseline["latency_p50_ms"]:
                 r["p50_vs_baseline"] = round(r["latency_p50_ms"] / baseline["latency_p50_ms"], 1)
                 r["cpu_vs_baseline"] = round(r["cpu_percent_of_one_core"]

@@ -72,6 +72,44 @@ ARDUPILOT_STREAMS = {
 }
 
 
+#: MAVLink 2 header (magic, len, incompat, compat, seq, sysid, compid, msgid low 16, high 8)
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def _fast_layout(name: str):
+    cls = mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{name}")]
+    return cls.id, cls.crc_extra, cls.unpacker
+
+
+#: what we send most (every fast epoch, every NAMED_VALUE): packed from the payload
+#: struct without a message object (``MavLink._send_fields``); the rest via pymavlink
+FAST_FRAMES = {name: _fast_layout(name) for name in
+               ("ATTITUDE", "ATTITUDE_QUATERNION", "NAMED_VALUE_FLOAT", "NAMED_VALUE_INT")}
+
+
+def v2_frame(mav, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+    """An unsigned MAVLink 2 frame from ``mav``'s sequence and ids, byte for byte as
+    pymavlink's ``MAVLink_message.pack`` builds it (trailing zero bytes of the payload
+    cut, at least one kept; CRC-16/MCRF4XX over header, payload and CRC_EXTRA) — about
+    a third of its cost, which creates a header object, a byte array and a CRC object
+    per frame. Tested against pymavlink's bytes (tests/test_link_fast_frames.py)."""
+    body = payload.rstrip(b"\0") or payload[:1]
+    header = _V2_HEADER.pack(253, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                             msg_id & 0xFFFF, msg_id >> 16)
+    crc = mavlink.x25crc(header[1:] + body)
+    crc.accumulate(bytes((crc_extra,)))
+    return header + body + _CRC.pack(crc.crc)
+
+
+_SENT_KEY = {name: f"sent_{name}" for name in FAST_FRAMES}
+
+
+def _swap_last_two(encode):
+    """``encode(t, name, value)`` called with the wire order ``(t, value, name)``."""
+    return lambda t, value, name: encode(t, name, value)
+
+
 class ForbiddenMessage(RuntimeError):
     """Something tried to send a message the service must never send."""
 
@@ -183,9 +221,7 @@ class MavLink:
             else:
                 msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
         except (OSError, mavlink.MAVError, ValueError, TypeError, IndexError, KeyError) as exc:
-            self.counters["recv_errors"] += 1
-            if self.counters["recv_errors"] == 1:
-                log.warning("receive error on %s: %s (further ones counted)", self.url, exc)
+            self._recv_error(exc)
             time.sleep(min(timeout_s, 0.05))
             return None
         if msg is not None and msg.get_type() == "BAD_DATA":
@@ -200,23 +236,78 @@ class MavLink:
         them) and without the failed non-blocking read before every wait that
         ``recv_match`` makes. Peers are recorded as pymavlink does, so that replies go to
         every peer that sent to us; a datagram's further frames wait in the backlog."""
-        conn = self.conn
-        port = conn.port
-        if not select.select((port,), (), (), timeout_s)[0]:
+        if not self.wait_readable(timeout_s):
             return None
         try:
-            data, addr = port.recvfrom(65535)
+            data, addr = self.conn.port.recvfrom(65535)
         except (BlockingIOError, ConnectionRefusedError):  # (an ICMP error from a gone peer)
             return None
-        if addr not in conn.clients:
-            conn.clients.add(addr)
-        conn.clients_last_alive[addr] = time.time()
-        msgs = conn.mav.parse_buffer(data)
+        msgs = self._parse_datagram(data, addr)
         if not msgs:
             return None
         if len(msgs) > 1:
             self._backlog.extend(msgs[1:])
         return msgs[0]
+
+    @property
+    def pollable(self) -> bool:
+        """A ``udpin`` link without signing: the caller may wait on it and read every
+        waiting datagram itself (:meth:`read_datagrams`) instead of one :meth:`recv` per
+        frame (the service's main loop does, without a receiver thread: issue 15)."""
+        return bool(self._datagrams)
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        """True once a datagram waits (or at once if frames of one are held back)."""
+        if self._backlog:
+            return True
+        try:
+            return bool(select.select((self.conn.port,), (), (), timeout_s)[0])
+        except (OSError, ValueError):  # closed under us (shutdown)
+            return False
+
+    def read_datagrams(self, out: list, clock=time.monotonic) -> int:
+        """Append ``(message, receive time)`` for every frame already waiting (never
+        blocks: the socket is non-blocking), each datagram stamped with ``clock()`` as
+        it is read; returns the number of frames added. Never raises on bad input."""
+        n = len(out)
+        while self._backlog:  # (left by recv(), which is not mixed with this)
+            out.append((self._backlog.popleft(), clock()))
+        port = self.conn.port
+        while True:
+            try:
+                data, addr = port.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:  # an ICMP error from a gone peer
+                continue
+            except OSError as exc:
+                self._recv_error(exc)
+                break
+            t_rx = clock()
+            for msg in self._parse_datagram(data, addr):
+                out.append((msg, t_rx))
+        for i in range(n, len(out)):
+            if out[i][0].get_type() == "BAD_DATA":
+                self.counters["bad_data"] += 1
+        return len(out) - n
+
+    def _parse_datagram(self, data: bytes, addr) -> list:
+        """The frames of one datagram; its sender becomes a peer (replies go to it)."""
+        conn = self.conn
+        if addr not in conn.clients:
+            conn.clients.add(addr)
+        conn.clients_last_alive[addr] = time.time()
+        try:
+            msgs = conn.mav.parse_buffer(data) or []
+        except (mavlink.MAVError, ValueError, TypeError, IndexError, KeyError, struct.error) as exc:
+            self._recv_error(exc)
+            return []
+        return msgs
+
+    def _recv_error(self, exc) -> None:
+        self.counters["recv_errors"] += 1
+        if self.counters["recv_errors"] == 1:
+            log.warning("receive error on %s: %s (further ones counted)", self.url, exc)
 
     def signing_counters(self) -> dict:
         s = self.mav.signing
@@ -246,6 +337,36 @@ class MavLink:
             self.counters[f"sent_{mtype}"] += 1
         return sent
 
+    def _send_fields(self, mtype: str, encode, *fields) -> bool:
+        """Send one of FAST_FRAMES from its payload fields (wire order); ``encode`` is
+        pymavlink's ``*_encode`` for the same fields, used when signing (pymavlink signs)."""
+        if mtype not in ALLOWED_OUTGOING:  # (the same guard as _send's)
+            raise ForbiddenMessage(f"refusing to send {mtype}: the service never commands the vehicle")
+        if self.signing:
+            return self._send(encode(*fields))
+        if not self.ready:
+            self.counters["not_sent_no_identity"] += 1
+            return False
+        msg_id, crc_extra, packer = FAST_FRAMES[mtype]
+        sent = False
+        with self._send_lock:  # heartbeats come from the keep-alive thread
+            for conn in self.conns:  # packed per link: each has its own sequence
+                mav = conn.mav
+                try:
+                    buf = v2_frame(mav, msg_id, crc_extra, packer.pack(*fields))
+                    conn.write(buf)
+                except (OSError, ValueError, TypeError, OverflowError, struct.error) as exc:
+                    self._send_error(exc)
+                    continue
+                # what pymavlink's MAVLink.send does after writing
+                mav.seq = (mav.seq + 1) % 256
+                mav.total_packets_sent += 1
+                mav.total_bytes_sent += len(buf)
+                sent = True
+        if sent:
+            self.counters[_SENT_KEY[mtype]] += 1
+        return sent
+
     def _send_error(self, exc) -> None:
         self.counters["send_errors"] += 1
         if self.counters["send_errors"] == 1:
@@ -268,20 +389,26 @@ class MavLink:
 
     def send_attitude(self, time_boot_ms: int, roll: float, pitch: float, yaw: float,
                       rates: Sequence[float]) -> bool:
-        return self._send(self.mav.attitude_encode(time_boot_ms, roll, pitch, yaw, *rates))
+        return self._send_fields("ATTITUDE", self.mav.attitude_encode, time_boot_ms, roll, pitch,
+                                 yaw, *rates)
 
     def send_attitude_quaternion(self, time_boot_ms: int, q: Sequence[float],
                                  rates: Sequence[float]) -> bool:
-        return self._send(self.mav.attitude_quaternion_encode(time_boot_ms, q[0], q[1], q[2], q[3],
-                                                              *rates))
+        # wire order ends with repr_offset_q[4], zero (pymavlink's default)
+        return self._send_fields("ATTITUDE_QUATERNION", self._encode_attitude_quaternion,
+                                 time_boot_ms, q[0], q[1], q[2], q[3], *rates, 0.0, 0.0, 0.0, 0.0)
+
+    def _encode_attitude_quaternion(self, t, q1, q2, q3, q4, p, q, r, *repr_offset_q):
+        return self.mav.attitude_quaternion_encode(t, q1, q2, q3, q4, p, q, r, list(repr_offset_q))
 
     def send_named_float(self, time_boot_ms: int, name: str, value: float) -> bool:
-        return self._send(self.mav.named_value_float_encode(time_boot_ms, name.encode("ascii"),
-                                                            float(value)))
+        # wire order: time_boot_ms, value, name
+        return self._send_fields("NAMED_VALUE_FLOAT", _swap_last_two(self.mav.named_value_float_encode),
+                                 time_boot_ms, float(value), name.encode("ascii"))
 
     def send_named_int(self, time_boot_ms: int, name: str, value: int) -> bool:
-        return self._send(self.mav.named_value_int_encode(time_boot_ms, name.encode("ascii"),
-                                                          int(value)))
+        return self._send_fields("NAMED_VALUE_INT", _swap_last_two(self.mav.named_value_int_encode),
+                                 time_boot_ms, int(value), name.encode("ascii"))
 
     def send_statustext(self, severity: int, text: str) -> bool:
         return self._send(self.mav.statustext_encode(int(severity), text[:50].encode("ascii", "replace")))

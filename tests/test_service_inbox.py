@@ -4,7 +4,7 @@ import queue
 from collections import Counter
 from types import SimpleNamespace
 
-from companion.service.runtime import StopFlag, _receive
+from companion.service.runtime import StopFlag, ThreadedInput
 
 
 class BurstLink:
@@ -24,8 +24,9 @@ class BurstLink:
 def test_full_inbox_drops_the_oldest_frames_and_counts_them():
     stop = StopFlag()
     engine = SimpleNamespace(counters=Counter())
-    inbox = queue.Queue(maxsize=5)
-    _receive(BurstLink(12, stop), inbox, stop, engine)
+    source = ThreadedInput(BurstLink(12, stop), engine, stop, size=5)
+    source.run()
+    inbox = source.inbox
     kept = [inbox.get_nowait()[0] for _ in range(inbox.qsize())]
     assert kept == [7, 8, 9, 10, 11]  # the newest survive, in order
     assert engine.counters["inbox_dropped_oldest"] == 7

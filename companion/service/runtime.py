@@ -1,8 +1,10 @@
 """``companion run``: the long-running service process.
 
-One thread does everything MAVLink (receive with a short timeout, then the periodic
-work), so there are no locks on the estimation path; Zenoh answers status queries
-on its own threads from references the main loop swaps atomically.
+The main thread runs the pipeline: it reads a ``udpin`` link's socket itself
+(:class:`PolledInput`), any other link through a receiver thread's inbox
+(:class:`ThreadedInput`), then does the periodic work; a keep-alive thread sends
+HEARTBEAT and the watchdog. There are no locks on the estimation path; Zenoh answers
+status queries on its own threads from references the main loop swaps atomically.
 
 systemd: ``READY=1`` once the link is open, ``WATCHDOG=1`` at half of
 ``WatchdogSec`` (from ``WATCHDOG_USEC``), ``STATUS=`` lines, ``STOPPING=1`` on
@@ -18,6 +20,7 @@ import queue
 import signal
 import threading
 import time
+from collections import deque
 from typing import Optional, Sequence
 
 from . import design_store
@@ -33,6 +36,10 @@ OPEN_RETRY_S = 2.0
 INBOX_SIZE = 5_000
 #: a main loop making no progress for this long stops the watchdog (systemd restarts us)
 STALL_LIMIT_S = 30.0
+#: wake-up period of the keep-alive thread (HEARTBEAT, watchdog, standby reads)
+KEEPALIVE_PERIOD_S = 0.05
+#: a polled link not read by the main loop for this long is drained by the keep-alive thread
+STANDBY_S = 0.05
 
 
 class Notifier:
@@ -132,32 +139,26 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
              config.service.component_id, len(engine.registry),
              "".join(f"; also publishing to {u}" for u in mavlink_out))
     engine.external_heartbeat = True
-    inbox: "queue.Queue" = queue.Queue(maxsize=INBOX_SIZE)
     progress = {"t": time.monotonic()}
-    threads = [threading.Thread(target=_receive, args=(link, inbox, stop, engine), daemon=True,
-                                name="mavlink-rx"),
-               threading.Thread(target=_keepalive, args=(engine, notifier, stop, progress),
+    source = PolledInput(link, engine) if link.pollable else ThreadedInput(link, engine, stop)
+    threads = [threading.Thread(target=_keepalive, args=(engine, notifier, stop, progress, source),
                                 daemon=True, name="keepalive")]
+    if isinstance(source, ThreadedInput):
+        threads.append(threading.Thread(target=source.run, daemon=True, name="mavlink-rx"))
     for t in threads:
         t.start()
     notifier.notify("READY=1")
     notifier.notify(f"STATUS=listening on {mavlink_url}")
     last_status = ""
+    profiler = _MainLoopProfiler.from_env()
     try:
         while not stop:
-            batch = []
-            try:
-                batch.append(inbox.get(timeout=RECV_TIMEOUT_S))
-                while len(batch) < 500:
-                    batch.append(inbox.get_nowait())
-            except queue.Empty:
-                pass
-            for msg, t_rx in batch:
+            for msg, t_rx in source.take(RECV_TIMEOUT_S):
                 engine.on_message(msg, t_rx)
                 progress["t"] = time.monotonic()
             now = time.monotonic()
             progress["t"] = now
-            depth = inbox.qsize()
+            depth = source.depth()
             engine.counters["inbox_depth"] = depth  # the backlog, reported in status
             if depth > engine.counters.get("inbox_depth_max", 0):
                 engine.counters["inbox_depth_max"] = depth
@@ -168,6 +169,8 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
                 last_status = status
     finally:
         stop.event.set()
+        if profiler is not None:
+            profiler.dump()
         for t in threads:
             t.join(timeout=2.0)
         notifier.notify("STOPPING=1")
@@ -179,36 +182,141 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     return 0
 
 
-def _receive(link, inbox, stop: StopFlag, engine) -> None:
-    """Receiver thread: read the link into the inbox with each frame's arrival time,
-    so a slow pipeline step (a filter design, a GC pause) loses nothing."""
-    while not stop:
-        msg = link.recv(0.05)
-        if msg is None:
-            continue
-        item = (msg, time.monotonic())
-        while True:
-            try:
-                inbox.put_nowait(item)
-                break
-            except queue.Full:
+class ThreadedInput:
+    """Any link: a receiver thread reads it frame by frame into a bounded inbox with
+    each frame's arrival time, so a slow pipeline step (a filter design, a GC pause)
+    loses nothing; beyond INBOX_SIZE the oldest frames are dropped and counted."""
+
+    def __init__(self, link, engine, stop: StopFlag, size: int = INBOX_SIZE) -> None:
+        self.link, self.engine, self.stop = link, engine, stop
+        self.inbox: "queue.Queue" = queue.Queue(maxsize=size)
+
+    def run(self) -> None:
+        """The receiver thread."""
+        inbox = self.inbox
+        while not self.stop:
+            msg = self.link.recv(0.05)
+            if msg is None:
+                continue
+            item = (msg, time.monotonic())
+            while True:
                 try:
-                    inbox.get_nowait()  # drop the oldest frame, keep the newest
-                    engine.counters["inbox_dropped_oldest"] += 1
-                except queue.Empty:
-                    pass
+                    inbox.put_nowait(item)
+                    break
+                except queue.Full:
+                    try:
+                        inbox.get_nowait()  # drop the oldest frame, keep the newest
+                        self.engine.counters["inbox_dropped_oldest"] += 1
+                    except queue.Empty:
+                        pass
+
+    def take(self, timeout_s: float) -> list:
+        """The main loop's next batch: the first frame within ``timeout_s``, then all queued (≤ 500)."""
+        batch = []
+        try:
+            batch.append(self.inbox.get(timeout=timeout_s))
+            while len(batch) < 500:
+                batch.append(self.inbox.get_nowait())
+        except queue.Empty:
+            pass
+        return batch
+
+    def depth(self) -> int:
+        return self.inbox.qsize()
+
+    def standby(self, now: float) -> None:
+        """(the receiver thread reads all along)"""
 
 
-def _keepalive(engine, notifier: Notifier, stop: StopFlag, progress: dict) -> None:
+class PolledInput:
+    """A ``udpin`` link (``MavLink.pollable``): the main loop waits on the socket and
+    reads every waiting datagram itself, with no receiver thread (issue 15: a thread
+    woken per datagram and a queue hand-off per frame cost more CPU than the frames'
+    decoding). While the main loop is busy (a pipeline step of more than STANDBY_S:
+    a filter design, a GC pause) the keep-alive thread drains the socket into an inbox
+    with the frames' arrival times (to STANDBY_S), so the kernel buffer never overflows and
+    no frame is lost; the main loop takes the inbox first, then the socket, so frames stay
+    in arrival order. Beyond INBOX_SIZE the oldest frames are dropped and counted."""
+
+    def __init__(self, link, engine, size: int = INBOX_SIZE) -> None:
+        self.link, self.engine, self.size = link, engine, size
+        self.inbox: deque = deque()
+        self._lock = threading.Lock()
+        self._last_poll = time.monotonic()
+
+    def take(self, timeout_s: float) -> list:
+        """The main loop's next batch: every frame waiting, after at most ``timeout_s``."""
+        if not self.inbox:
+            self.link.wait_readable(timeout_s)
+        with self._lock:
+            self._last_poll = time.monotonic()
+            batch = list(self.inbox)
+            self.inbox.clear()
+            self.link.read_datagrams(batch)
+        return batch
+
+    def depth(self) -> int:
+        return len(self.inbox)
+
+    def standby(self, now: float) -> None:
+        """Keep-alive thread: drain the socket while the main loop has not read it for STANDBY_S."""
+        if now - self._last_poll < STANDBY_S or not self._lock.acquire(blocking=False):
+            return
+        try:
+            if time.monotonic() - self._last_poll < STANDBY_S:
+                return
+            inbox = self.inbox
+            self.link.read_datagrams(inbox)
+            over = len(inbox) - self.size
+            if over > 0:  # keep the newest frames
+                for _ in range(over):
+                    inbox.popleft()
+                self.engine.counters["inbox_dropped_oldest"] += over
+        finally:
+            self._lock.release()
+
+
+def _keepalive(engine, notifier: Notifier, stop: StopFlag, progress: dict, source) -> None:
     """HEARTBEAT and the systemd watchdog from their own thread: a pipeline step that
     takes seconds must not silence us on the link or get us killed; a main loop
-    stuck for STALL_LIMIT_S stops the watchdog, and systemd restarts the service."""
+    stuck for STALL_LIMIT_S stops the watchdog, and systemd restarts the service.
+    It also keeps a polled link's socket drained while the main loop is busy."""
     while not stop:
         now = time.monotonic()
         engine.heartbeat(now)
         if now - progress["t"] < STALL_LIMIT_S:
             notifier.watchdog(now)
-        stop.event.wait(0.05)
+        source.standby(now)
+        stop.event.wait(KEEPALIVE_PERIOD_S)
+
+
+class _MainLoopProfiler:
+    """``COMPANION_PROFILE=FILE``: cProfile of the main loop (the pipeline thread), from
+    the first SIGUSR1 (a benchmark sends it when its timed period starts, so the
+    warm-up's filter designs stay out) to the end; the stats go to FILE (pstats)."""
+
+    def __init__(self, path: str) -> None:
+        import cProfile
+
+        self.path = path
+        self.prof = cProfile.Profile()
+        self.started = False
+        signal.signal(signal.SIGUSR1, self._start)
+
+    @classmethod
+    def from_env(cls) -> Optional["_MainLoopProfiler"]:
+        path = os.environ.get("COMPANION_PROFILE")
+        return cls(path) if path and threading.current_thread() is threading.main_thread() else None
+
+    def _start(self, _signum, _frame) -> None:
+        if not self.started:  # signal handlers run in the main thread: the loop's
+            self.started = True
+            self.prof.enable()
+
+    def dump(self) -> None:
+        if self.started:
+            self.prof.disable()
+            self.prof.dump_stats(self.path)
 
 
 def status_line(engine: Engine) -> str:
