@@ -100,3 +100,26 @@ def test_a_real_rate_change_redesigns_once_after_it_lasted():
                                 gyro_rad_s=(0.0, 0.0, 0.0)))
     assert pre.counters["redesigns"] == 2
     assert pre.rate.rate_hz == pytest.approx(100.0, rel=1e-6)
+
+
+def test_fit_helpers_are_numpys_polyfit_and_median_bit_for_bit():
+    """The rate fit's lean least squares and median (issue 15) return exactly
+    np.polyfit's and np.median's values, so no design or output moves."""
+    from companion.prefilter.rate import _line_fit, _median
+
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        n = int(rng.integers(3, 70))
+        k = np.cumsum(np.where(rng.random(n) < 0.05, 2.0, 1.0))
+        k -= k[-1]
+        t = k * 0.005 * (1 + rng.normal(0, 0.01)) + rng.normal(0, 5e-4, n)
+        if rng.random() < 0.2:
+            t = np.round(t, 3)  # quantised stamps: ties in the median
+        slope, icpt = np.polyfit(k, t, 1)
+        assert _line_fit(k, t) == (slope, icpt)
+        resid = t - (slope * k + icpt)
+        assert _median(resid) == np.median(resid)
+        dev = np.abs(resid - np.median(resid))
+        assert _median(dev) == np.median(dev)
+    with_nan = np.array([0.1, np.nan, -0.2, 0.3])
+    assert np.isnan(_median(with_nan)) and np.isnan(np.median(with_nan))

@@ -107,11 +107,12 @@ class RateEstimator:
         keep = np.ones(len(t), dtype=bool)
         slope = None
         for _ in range(2):  # least squares, then without the outliers (late deliveries)
-            if keep.sum() < 3 or np.ptp(k[keep]) <= 0:
+            kk = k[keep]
+            if len(kk) < 3 or kk.max() - kk.min() <= 0:  # (np.ptp, without its dispatch)
                 return None
-            slope, icpt = np.polyfit(k[keep], t[keep], 1)
+            slope, icpt = _line_fit(kk, t[keep])
             resid = t - (slope * k + icpt)
-            mad = float(np.median(np.abs(resid - np.median(resid))))
+            mad = float(_median(np.abs(resid - _median(resid))))
             keep = np.abs(resid) <= max(4.0 * 1.4826 * mad, 1e-9)
         return float(slope) if slope > 0 else None
 
@@ -123,3 +124,35 @@ class RateEstimator:
     @property
     def rate_hz(self) -> Optional[float]:
         return 1.0 / self._period if self._confirmed and self._period else None
+
+
+# The two helpers below compute exactly what ``np.polyfit(x, y, 1)`` and ``np.median``
+# compute, the same operations in the same order (bit for bit: test_prefilter_rate.py),
+# without their argument checks and dispatch: the fit runs every 16 IMU samples, and
+# those wrappers were most of its cost (issue 15, the live path's ~12 µs per sample).
+
+
+def _line_fit(x: np.ndarray, y: np.ndarray):
+    """(slope, intercept) of ``np.polyfit(x, y, 1)``: least squares on the column-scaled
+    Vandermonde matrix [x, 1] (LAPACK gelsd through ``lstsq``), rcond = len(x)·eps."""
+    lhs = np.empty((len(x), 2))
+    lhs[:, 0] = x
+    lhs[:, 1] = 1.0
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    c = np.linalg.lstsq(lhs, y, len(x) * _EPS)[0] / scale
+    return c[0], c[1]
+
+
+def _median(a: np.ndarray):
+    """``np.median`` of a 1-D array: the middle element, or the mean of the two middle
+    ones, of the sorted values; NaN if any value is NaN (sorted last)."""
+    s = np.sort(a)
+    n = len(s)
+    if s[n - 1] != s[n - 1]:
+        return s[n - 1]
+    m = n // 2
+    return s[m] if n % 2 else (s[m - 1] + s[m]) / 2
+
+
+_EPS = np.finfo(float).eps
