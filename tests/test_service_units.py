@@ -161,6 +161,11 @@ def test_zenoh_json_has_schema_and_no_nan():
     assert att["schema"] == P.SCHEMA_VERSION and att["sysid"] == 7 and att["roll_rad"] == 0.2
     text = dumps({"a": math.nan, "b": [math.inf, 1.0]})
     assert json.loads(text) == {"a": None, "b": [None, 1.0]}
+    # numpy scalars and float subclasses are cleaned too; keys become strings
+    import numpy as np
+
+    text = dumps({3: np.float64(math.nan), "c": (np.float64(2.5), -math.inf), "d": {"e": True, "f": None}})
+    assert text == '{"3":null,"c":[2.5,null],"d":{"e":true,"f":null}}'
     est = P.estimates_json(7, snap)
     assert set(est["values"]) == {c.name for c in reg}
 

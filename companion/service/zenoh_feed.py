@@ -53,11 +53,21 @@ def dumps(payload) -> str:
     return json.dumps(_clean(payload), separators=(",", ":"), sort_keys=True)
 
 
+#: types _clean returns as they are (checked by exact type first: the payloads are
+#: mostly flat dicts of floats, strings and ints, built 10+ times a second)
+_AS_IS = frozenset({str, int, bool, type(None)})
+
+
 def _clean(value):
+    t = type(value)
+    if t is float:
+        return value if math.isfinite(value) else None
+    if t in _AS_IS:
+        return value
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
+        return {(k if type(k) is str else str(k)): _clean(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_clean(v) for v in value]
     return value
