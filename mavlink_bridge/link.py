@@ -28,6 +28,7 @@ import select
 import socket
 import stat
 import struct
+import sys
 import threading
 import time
 from collections import Counter, deque
@@ -180,6 +181,8 @@ class MavLink:
         self._backlog: deque = deque()
         self._datagrams = (isinstance(self.conn, mavutil.mavudp) and self.conn.udp_server
                            and signing_key is None)
+        #: the kernel stamps each datagram's arrival (read_datagrams)
+        self.kernel_stamps = bool(self._datagrams) and _enable_arrival_stamps(self.conn.port)
 
     def _open(self, url: str):
         device, baud = split_serial(url)
@@ -267,15 +270,25 @@ class MavLink:
 
     def read_datagrams(self, out: list, clock=time.monotonic) -> int:
         """Append ``(message, receive time)`` for every frame already waiting (never
-        blocks: the socket is non-blocking), each datagram stamped with ``clock()`` as
-        it is read; returns the number of frames added. Never raises on bad input."""
+        blocks: the socket is non-blocking); returns the number of frames added. Never
+        raises on bad input. The receive time is ``clock()`` at the datagram's arrival:
+        the kernel's stamp (``SO_TIMESTAMPNS``, on the real-time clock, moved onto
+        ``clock`` by their difference now), so a datagram read late — after a long
+        pipeline step — keeps its arrival time; without kernel stamps (or a stamp that
+        makes no sense, e.g. across a step of the real-time clock) the time it is read."""
         n = len(out)
         while self._backlog:  # (left by recv(), which is not mixed with this)
             out.append((self._backlog.popleft(), clock()))
         port = self.conn.port
+        stamps = self.kernel_stamps
+        now = clock()
+        to_clock = now - time.time()
         while True:
             try:
-                data, addr = port.recvfrom(65535)
+                if stamps:
+                    data, anc, _flags, addr = port.recvmsg(65535, _STAMP_SPACE)
+                else:
+                    data, addr = port.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 break
             except ConnectionRefusedError:  # an ICMP error from a gone peer
@@ -283,7 +296,7 @@ class MavLink:
             except OSError as exc:
                 self._recv_error(exc)
                 break
-            t_rx = clock()
+            t_rx = _arrival(anc, to_clock, now) if stamps else clock()
             for msg in self._parse_datagram(data, addr):
                 out.append((msg, t_rx))
         for i in range(n, len(out)):
@@ -465,6 +478,36 @@ def data_stream_requests(imu_rate_hz: float, other_rate_hz: float):
     """[(MAV_DATA_STREAM id, rate Hz)] of ArduPilot's REQUEST_DATA_STREAM fallback."""
     return [(stream_id, max(1, int(round(imu_rate_hz if kind == "imu" else other_rate_hz))))
             for stream_id, kind in ARDUPILOT_STREAMS.items()]
+
+
+#: Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; asm-generic, x86 and ARM alike), which the
+#: socket module does not name
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_TIMESPEC = struct.Struct("@qq")
+_STAMP_SPACE = socket.CMSG_SPACE(_TIMESPEC.size) if hasattr(socket, "CMSG_SPACE") else 0
+#: a kernel stamp older than this (a step of the real-time clock) is not used
+MAX_STAMP_AGE_S = 30.0
+
+
+def _enable_arrival_stamps(sock) -> bool:
+    """Ask the kernel to stamp every datagram's arrival (Linux); False where it cannot."""
+    if not sys.platform.startswith("linux") or not _STAMP_SPACE:
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        return True
+    except OSError:
+        return False
+
+
+def _arrival(anc, to_clock: float, now: float) -> float:
+    """A datagram's arrival on the caller's clock from its SCM_TIMESTAMPNS, else ``now``."""
+    for level, kind, raw in anc:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= _TIMESPEC.size:
+            sec, nsec = _TIMESPEC.unpack_from(raw)
+            t = sec + 1e-9 * nsec + to_clock
+            return t if now - MAX_STAMP_AGE_S <= t <= now else now
+    return now
 
 
 def _require_pyserial(url: str) -> None:

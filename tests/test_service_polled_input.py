@@ -87,3 +87,22 @@ def test_busy_main_loop_keepalive_drains_the_socket_and_order_is_kept():
     finally:
         link.close()
         peer.close()
+
+
+def test_a_datagram_read_late_keeps_its_arrival_time():
+    """A frame that waited in the socket while the pipeline was busy is stamped with
+    its arrival (the kernel's SO_TIMESTAMPNS), not with the time it was read."""
+    link, peer, dest = _setup()
+    source = PolledInput(link, SimpleNamespace(counters=Counter()))
+    try:
+        assert link.kernel_stamps  # Linux
+        sent = time.monotonic()
+        peer.sendto(_imu(0), dest)
+        time.sleep(0.3)  # "busy"
+        read = time.monotonic()
+        (msg, t_rx), = source.take(0.5)
+        assert msg.get_type() == "RAW_IMU"
+        assert sent - 0.002 <= t_rx <= sent + 0.1 < read
+    finally:
+        link.close()
+        peer.close()
