@@ -40,6 +40,8 @@ sys.path.insert(0, str(REPO))
 
 #: GPS_RAW_INT carries its fix time, this much before it is sent (real link: p99 42 ms)
 GPS_LATE_S = 0.04
+#: autopilot seconds since boot at the start of the stream
+BOOT0_S = 1000.0
 
 
 def _free_port(kind=socket.SOCK_DGRAM):
@@ -132,8 +134,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
                         lat.append(time.perf_counter() - t_send)
                     att_times.append(msg.time_boot_ms)
 
-    boot0 = 1000.0  # autopilot seconds since boot at the start
-    every = {hz: max(1, int(round(imu_hz / hz))) for hz in (50.0, 10.0, 5.0, 1.0)}
+    boot0 = BOOT0_S
     # heartbeats so the service finds the vehicle
     for _ in range(3):
         send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
@@ -168,27 +169,10 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
             if d <= 0:
                 break
             time.sleep(min(d, 0.002))
-        t_us = int(round(t * 1e6))
-        sent_at[t_us // 1000] = time.perf_counter()
-        send(mav.raw_imu_encode(t_us, int(rng.gauss(0, 20)), int(rng.gauss(0, 20)),
-                                int(-1000 + rng.gauss(0, 20)), int(rng.gauss(0, 5)),
-                                int(rng.gauss(0, 5)), int(rng.gauss(0, 5)),
-                                int(200 + rng.gauss(0, 3)), int(rng.gauss(0, 3)), int(400 + rng.gauss(0, 3))))
-        t_ms = t_us // 1000
-        if i % every[50.0] == 0:
-            send(mav.attitude_encode(t_ms, rng.gauss(0, 0.01), rng.gauss(0, 0.01), math.pi / 2,
-                                     0.0, 0.0, 0.0))
-        if i % every[10.0] == 0:
-            send(mav.vfr_hud_encode(15.0 + rng.gauss(0, 0.2), 15.0, 90, 50, 100.0 + rng.gauss(0, 0.1),
-                                    rng.gauss(0, 0.1)))
-            send(mav.scaled_pressure_encode(t_ms, 1000.0 + rng.gauss(0, 0.01), 1.4 + rng.gauss(0, 0.02),
-                                            int(2000 + rng.gauss(0, 5))))
-        if i % every[5.0] == 0 and t - GPS_LATE_S > boot0:
-            t_fix = t - GPS_LATE_S
-            lon = int((-79.9 + (15.0 * (t_fix - boot0)) / 84_000.0) * 1e7)
-            send(mav.gps_raw_int_encode(int(round(t_fix * 1e6)), 3, int(40.59e7), lon, 100_000, 80, 120, 1500, 9000, 12))
-        if i % every[1.0] == 0:
-            send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
+        msgs = synthetic_tick(mav, rng, i, imu_hz, boot0)
+        sent_at[int(round(t * 1e6)) // 1000] = time.perf_counter()
+        for msg in msgs:
+            send(msg)
         i += 1
     wall = time.perf_counter() - wall_t0
     cpu = _cpu_seconds(target_pid) - cpu0
@@ -202,6 +186,40 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
     span = (max(att_times) - min(att_times)) / 1000.0 if len(att_times) > 1 else 0.0
     rate = (len(set(att_times)) - 1) / span if span > 0 else 0.0
     return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall, wakeups
+
+
+def synthetic_tick(mav, rng, i: int, imu_hz: float, boot0: float = None):
+    """The synthetic autopilot's frames of IMU tick ``i`` (message objects, in sending
+    order): RAW_IMU, then ATTITUDE at 50 Hz, VFR_HUD + SCALED_PRESSURE at 10 Hz,
+    GPS_RAW_INT at 5 Hz (stamped GPS_LATE_S early), HEARTBEAT at 1 Hz."""
+    from mavlink_bridge import dialect
+
+    m = dialect.mavlink
+    boot0 = BOOT0_S if boot0 is None else boot0
+    every = {hz: max(1, int(round(imu_hz / hz))) for hz in (50.0, 10.0, 5.0, 1.0)}
+    t = boot0 + i / imu_hz
+    t_us = int(round(t * 1e6))
+    out = [mav.raw_imu_encode(t_us, int(rng.gauss(0, 20)), int(rng.gauss(0, 20)),
+                              int(-1000 + rng.gauss(0, 20)), int(rng.gauss(0, 5)),
+                              int(rng.gauss(0, 5)), int(rng.gauss(0, 5)),
+                              int(200 + rng.gauss(0, 3)), int(rng.gauss(0, 3)), int(400 + rng.gauss(0, 3)))]
+    t_ms = t_us // 1000
+    if i % every[50.0] == 0:
+        out.append(mav.attitude_encode(t_ms, rng.gauss(0, 0.01), rng.gauss(0, 0.01), math.pi / 2,
+                                       0.0, 0.0, 0.0))
+    if i % every[10.0] == 0:
+        out.append(mav.vfr_hud_encode(15.0 + rng.gauss(0, 0.2), 15.0, 90, 50, 100.0 + rng.gauss(0, 0.1),
+                                      rng.gauss(0, 0.1)))
+        out.append(mav.scaled_pressure_encode(t_ms, 1000.0 + rng.gauss(0, 0.01), 1.4 + rng.gauss(0, 0.02),
+                                              int(2000 + rng.gauss(0, 5))))
+    if i % every[5.0] == 0 and t - GPS_LATE_S > boot0:
+        t_fix = t - GPS_LATE_S
+        lon = int((-79.9 + (15.0 * (t_fix - boot0)) / 84_000.0) * 1e7)
+        out.append(mav.gps_raw_int_encode(int(round(t_fix * 1e6)), 3, int(40.59e7), lon, 100_000, 80, 120,
+                                          1500, 9000, 12))
+    if i % every[1.0] == 0:
+        out.append(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
+    return out
 
 
 def _pct(values, q):
