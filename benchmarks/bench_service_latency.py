@@ -11,7 +11,9 @@ values to measure (0 = release on arrival, the default since issue 15). Latency 
 from sending the RAW_IMU sample whose time an output epoch carries to receiving
 our ATTITUDE with that ``time_boot_ms``. CPU is the service process's user+system
 time over the streaming period, in % of one core (also split: its main thread — the
-pipeline loop — and its other threads: receiver, keep-alive, Zenoh).
+pipeline loop — and its other threads: keep-alive, Zenoh, the receiver on links other
+than ``udpin``), with ``wakeups_per_s`` (voluntary context switches of all threads).
+``--profile DIR``: a cProfile of the service's main loop over the timed period.
 
 Baseline, measured in the same run: a bare pymavlink relay process that answers
 every RAW_IMU with an ATTITUDE at once (the cost of the I/O path alone). Prints one
@@ -38,6 +40,8 @@ sys.path.insert(0, str(REPO))
 
 #: GPS_RAW_INT carries its fix time, this much before it is sent (real link: p99 42 ms)
 GPS_LATE_S = 0.04
+#: autopilot seconds since boot at the start of the stream
+BOOT0_S = 1000.0
 
 
 def _free_port(kind=socket.SOCK_DGRAM):
@@ -56,6 +60,19 @@ def _main_thread_cpu_seconds(pid: int) -> float:
         return _cpu_seconds_of(Path(f"/proc/{pid}/task/{pid}/stat"))
     except OSError:
         return math.nan
+
+
+def _wakeups(pid: int) -> int:
+    """Voluntary context switches of all the process's threads (each one a wait that ended)."""
+    n = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            for line in (task / "status").read_text().splitlines():
+                if line.startswith("voluntary_ctxt_switches"):
+                    n += int(line.split()[1])
+        except OSError:  # a thread that just ended
+            pass
+    return n
 
 
 def _cpu_seconds_of(stat: Path) -> float:
@@ -82,8 +99,9 @@ def relay(port: int) -> int:
             conn.mav.attitude_send(int(m.time_usec // 1000), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
-    """Send the synthetic autopilot stream; returns (latencies_s, att_rate_hz, cpu_pct)."""
+def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on_timed=None):
+    """Send the synthetic autopilot stream; returns (latencies_s, att_rate_hz, cpu_pct).
+    ``on_timed()`` is called when the timed period starts (after the warm-up)."""
     from mavlink_bridge import dialect
 
     m = dialect.mavlink
@@ -116,8 +134,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
                         lat.append(time.perf_counter() - t_send)
                     att_times.append(msg.time_boot_ms)
 
-    boot0 = 1000.0  # autopilot seconds since boot at the start
-    every = {hz: max(1, int(round(imu_hz / hz))) for hz in (50.0, 10.0, 5.0, 1.0)}
+    boot0 = BOOT0_S
     # heartbeats so the service finds the vehicle
     for _ in range(3):
         send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
@@ -136,7 +153,10 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
                 warmup_s = i / imu_hz
                 lat.clear()
                 att_times.clear()
+                if on_timed is not None:
+                    on_timed()
                 cpu0 = _cpu_seconds(target_pid)
+                wake0 = _wakeups(target_pid)
                 main0 = _main_thread_cpu_seconds(target_pid)
                 wall_t0 = time.perf_counter()
         elif i >= timed_from + seconds * imu_hz:
@@ -149,31 +169,15 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
             if d <= 0:
                 break
             time.sleep(min(d, 0.002))
-        t_us = int(round(t * 1e6))
-        sent_at[t_us // 1000] = time.perf_counter()
-        send(mav.raw_imu_encode(t_us, int(rng.gauss(0, 20)), int(rng.gauss(0, 20)),
-                                int(-1000 + rng.gauss(0, 20)), int(rng.gauss(0, 5)),
-                                int(rng.gauss(0, 5)), int(rng.gauss(0, 5)),
-                                int(200 + rng.gauss(0, 3)), int(rng.gauss(0, 3)), int(400 + rng.gauss(0, 3))))
-        t_ms = t_us // 1000
-        if i % every[50.0] == 0:
-            send(mav.attitude_encode(t_ms, rng.gauss(0, 0.01), rng.gauss(0, 0.01), math.pi / 2,
-                                     0.0, 0.0, 0.0))
-        if i % every[10.0] == 0:
-            send(mav.vfr_hud_encode(15.0 + rng.gauss(0, 0.2), 15.0, 90, 50, 100.0 + rng.gauss(0, 0.1),
-                                    rng.gauss(0, 0.1)))
-            send(mav.scaled_pressure_encode(t_ms, 1000.0 + rng.gauss(0, 0.01), 1.4 + rng.gauss(0, 0.02),
-                                            int(2000 + rng.gauss(0, 5))))
-        if i % every[5.0] == 0 and t - GPS_LATE_S > boot0:
-            t_fix = t - GPS_LATE_S
-            lon = int((-79.9 + (15.0 * (t_fix - boot0)) / 84_000.0) * 1e7)
-            send(mav.gps_raw_int_encode(int(round(t_fix * 1e6)), 3, int(40.59e7), lon, 100_000, 80, 120, 1500, 9000, 12))
-        if i % every[1.0] == 0:
-            send(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
+        msgs = synthetic_tick(mav, rng, i, imu_hz, boot0)
+        sent_at[int(round(t * 1e6)) // 1000] = time.perf_counter()
+        for msg in msgs:
+            send(msg)
         i += 1
     wall = time.perf_counter() - wall_t0
     cpu = _cpu_seconds(target_pid) - cpu0
     main_cpu = _main_thread_cpu_seconds(target_pid) - main0
+    wakeups = (_wakeups(target_pid) - wake0) / wall
     end = time.perf_counter() + 0.5
     while time.perf_counter() < end:
         poll()
@@ -181,7 +185,41 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0):
     sock.close()
     span = (max(att_times) - min(att_times)) / 1000.0 if len(att_times) > 1 else 0.0
     rate = (len(set(att_times)) - 1) / span if span > 0 else 0.0
-    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall
+    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall, wakeups
+
+
+def synthetic_tick(mav, rng, i: int, imu_hz: float, boot0: float = None):
+    """The synthetic autopilot's frames of IMU tick ``i`` (message objects, in sending
+    order): RAW_IMU, then ATTITUDE at 50 Hz, VFR_HUD + SCALED_PRESSURE at 10 Hz,
+    GPS_RAW_INT at 5 Hz (stamped GPS_LATE_S early), HEARTBEAT at 1 Hz."""
+    from mavlink_bridge import dialect
+
+    m = dialect.mavlink
+    boot0 = BOOT0_S if boot0 is None else boot0
+    every = {hz: max(1, int(round(imu_hz / hz))) for hz in (50.0, 10.0, 5.0, 1.0)}
+    t = boot0 + i / imu_hz
+    t_us = int(round(t * 1e6))
+    out = [mav.raw_imu_encode(t_us, int(rng.gauss(0, 20)), int(rng.gauss(0, 20)),
+                              int(-1000 + rng.gauss(0, 20)), int(rng.gauss(0, 5)),
+                              int(rng.gauss(0, 5)), int(rng.gauss(0, 5)),
+                              int(200 + rng.gauss(0, 3)), int(rng.gauss(0, 3)), int(400 + rng.gauss(0, 3)))]
+    t_ms = t_us // 1000
+    if i % every[50.0] == 0:
+        out.append(mav.attitude_encode(t_ms, rng.gauss(0, 0.01), rng.gauss(0, 0.01), math.pi / 2,
+                                       0.0, 0.0, 0.0))
+    if i % every[10.0] == 0:
+        out.append(mav.vfr_hud_encode(15.0 + rng.gauss(0, 0.2), 15.0, 90, 50, 100.0 + rng.gauss(0, 0.1),
+                                      rng.gauss(0, 0.1)))
+        out.append(mav.scaled_pressure_encode(t_ms, 1000.0 + rng.gauss(0, 0.01), 1.4 + rng.gauss(0, 0.02),
+                                              int(2000 + rng.gauss(0, 5))))
+    if i % every[5.0] == 0 and t - GPS_LATE_S > boot0:
+        t_fix = t - GPS_LATE_S
+        lon = int((-79.9 + (15.0 * (t_fix - boot0)) / 84_000.0) * 1e7)
+        out.append(mav.gps_raw_int_encode(int(round(t_fix * 1e6)), 3, int(40.59e7), lon, 100_000, 80, 120,
+                                          1500, 9000, 12))
+    if i % every[1.0] == 0:
+        out.append(mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4))
+    return out
 
 
 def _pct(values, q):
@@ -191,28 +229,37 @@ def _pct(values, q):
     return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
 
 
-def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan):
+def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan, wakeups=math.nan):
     return {"warmup_s": round(warmup_s, 1), "samples": len(lat), "latency_p50_ms": round(1e3 * _pct(lat, 50), 2) if lat else None,
             "latency_p99_ms": round(1e3 * _pct(lat, 99), 2) if lat else None,
             "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1),
             # the process's main thread (the service's pipeline loop) and the rest
             # (its receiver, keep-alive and Zenoh threads); the relay has one thread
             "cpu_percent_main_thread": round(main_cpu, 1),
-            "cpu_percent_other_threads": round(cpu - main_cpu, 1)}
+            "cpu_percent_other_threads": round(cpu - main_cpu, 1),
+            # voluntary context switches per second, all threads: each wake-up of a
+            # sleeping thread costs cold caches (issue 15: the live/replay cost gap)
+            "wakeups_per_s": round(wakeups)}
 
 
-def run_service(seconds: float, window: float, imu_hz: float) -> dict:
+def run_service(seconds: float, window: float, imu_hz: float, profile_dir=None) -> dict:
     port, zport = _free_port(), _free_port(socket.SOCK_STREAM)
+    env, on_timed = _env(), None
+    if profile_dir is not None:
+        # cProfile of the service's main loop over the timed period (runtime.py)
+        env["COMPANION_PROFILE"] = str(Path(profile_dir) / f"service_{imu_hz:g}hz_w{window:g}.pstats")
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"
         cfg.write_text(f"[service]\nreorder_window_s = {window}\nattitude_output = \"always\"\n"
                        f"[zenoh]\nlisten = \"tcp/127.0.0.1:{zport}\"\n")
         proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "--log-level", "WARNING",
                                  "run", "--mavlink", f"udpin:127.0.0.1:{port}", "--config", str(cfg)],
-                                cwd=REPO, env=_env(), stderr=subprocess.DEVNULL)
+                                cwd=REPO, env=env, stderr=subprocess.DEVNULL)
+        if profile_dir is not None:
+            on_timed = lambda: proc.send_signal(signal.SIGUSR1)  # noqa: E731
         try:
             _wait_tcp(zport, 30.0)
-            res = stream(port, seconds, proc.pid, imu_hz)
+            res = stream(port, seconds, proc.pid, imu_hz, on_timed)
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=15)
@@ -249,6 +296,10 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--imu-hz", default="200", help="IMU rates to measure, comma-separated (e.g. 200,50)")
     ap.add_argument("--windows", default="0,0.03", help="reorder windows to measure, comma-separated")
+    ap.add_argument("--profile", metavar="DIR", default=None,
+                    help="write a cProfile of the service's main loop over the timed period to "
+                         "DIR/service_<imu>hz_w<window>.pstats (profiling adds its own cost: "
+                         "do not read CPU figures from such a run)")
     ap.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.relay is not None:
@@ -260,7 +311,7 @@ def main() -> int:
                    "load_average_1min": round(os.getloadavg()[0], 2),
                    "baseline_pymavlink_relay": baseline, "service": []}
         for w in (float(x) for x in args.windows.split(",")):
-            r = run_service(args.seconds, w, imu_hz)
+            r = run_service(args.seconds, w, imu_hz, args.profile)
             if r["latency_p50_ms"] and baseline["latency_p50_ms"]:
                 r["p50_vs_baseline"] = round(r["latency_p50_ms"] / baseline["latency_p50_ms"], 1)
                 r["cpu_vs_baseline"] = round(r["cpu_percent_of_one_core"]
