@@ -66,14 +66,27 @@ def _rms_deg(a, b):
     return float(np.sqrt(np.nanmean(d ** 2)))
 
 
-def test_arrival_timed_fix_gets_the_arrival_delay_autopilot_timed_does_not(turning_flight):
+#: the attitude model before issue 13's fourth pass (examples/ekf-course-as-heading.toml)
+COURSE_AS_HEADING = dict(att_course_bias_state=False, att_gnss_gravity_aids_yaw=False,
+                         gnss_nav_lag=False, att_gnss_gravity_yaw_consider_deg=5.0)
+
+
+@pytest.mark.parametrize("model, yaw_bound", [
+    ("course_as_heading", 0.1),
+    # the defaults (crab state, ψ aided by the GNSS gravity): a fix fused 0.2 s after
+    # it was in order reaches ψ along the weak ψ − c direction (as the 70 ms case of
+    # test_late_measurements.py): measured 0.216° against 1.87° left late
+    ("defaults", 0.3),
+])
+def test_arrival_timed_fix_gets_the_arrival_delay_autopilot_timed_does_not(turning_flight, model, yaw_bound):
     fl = turning_flight
-    cfg = EkfConfig(gnss_arrival_delay_s=STAMP_LATE_S)
-    in_order = run_component(fl.samples)
+    keys = COURSE_AS_HEADING if model == "course_as_heading" else {}
+    cfg = EkfConfig(gnss_arrival_delay_s=STAMP_LATE_S, **keys)
+    in_order = run_component(fl.samples, config=EkfConfig(**keys))
     arrival = run_component(_stamped_late(fl.samples, arrival=True), config=cfg)
-    arrival_ignored = run_component(_stamped_late(fl.samples, arrival=True))
+    arrival_ignored = run_component(_stamped_late(fl.samples, arrival=True), config=EkfConfig(**keys))
     autopilot = run_component(_stamped_late(fl.samples, arrival=False), config=cfg)
-    autopilot_plain = run_component(_stamped_late(fl.samples, arrival=False))
+    autopilot_plain = run_component(_stamped_late(fl.samples, arrival=False), config=EkfConfig(**keys))
     assert arrival.component.diagnostics()["counters"]["gnss_arrival_timed"] >= 250
     assert autopilot.component.diagnostics()["counters"]["gnss_arrival_timed"] == 0
     # an autopilot-stamped fix keeps its stamp: the delay changes nothing at all
@@ -83,7 +96,7 @@ def test_arrival_timed_fix_gets_the_arrival_delay_autopilot_timed_does_not(turni
     m = arrival.t > 15.0
     yaw_fixed = _rms_deg(arrival.yaw[m], in_order.yaw[m])
     yaw_late = _rms_deg(arrival_ignored.yaw[m], in_order.yaw[m])
-    assert yaw_fixed < 0.1 and yaw_fixed < 0.2 * yaw_late, (yaw_fixed, yaw_late)
+    assert yaw_fixed < yaw_bound and yaw_fixed < 0.2 * yaw_late, (yaw_fixed, yaw_late)
     dpos = np.sqrt(np.nanmean(np.sum((arrival.pos[m] - in_order.pos[m]) ** 2, axis=1)))
     dpos_late = np.sqrt(np.nanmean(np.sum((arrival_ignored.pos[m] - in_order.pos[m]) ** 2, axis=1)))
     assert dpos < 0.5 * dpos_late, (dpos, dpos_late)

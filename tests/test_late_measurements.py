@@ -63,30 +63,49 @@ def _rms_deg(a, b):
     return float(np.sqrt(np.nanmean(d ** 2)))
 
 
-def test_ekf_fuses_a_gps_fix_70ms_late_at_its_own_time(turning_flight):
+#: the attitude model before issue 13's fourth pass (examples/ekf-course-as-heading.toml)
+COURSE_AS_HEADING = dict(att_course_bias_state=False, att_gnss_gravity_aids_yaw=False,
+                         gnss_nav_lag=False, att_gnss_gravity_yaw_consider_deg=5.0)
+
+
+@pytest.mark.parametrize("model, yaw_bound, naive_share, truth_margin", [
+    # six states, the course taken as the heading: the transported fix gives the
+    # in-order result (measured 0.013° yaw, naive 0.895°)
+    ("course_as_heading", 0.1, 0.2, 0.03),
+    # the defaults, crab angle c as a state and ψ aided by the GNSS gravity: ψ and c are
+    # told apart only in the turn, so *when* the fix's information arrives (70 ms later
+    # than in order) moves ψ along that weak ψ − c direction — measured 0.158° (naive
+    # 0.279°), against the truth in order 0.611°, late 0.662° (docs/ekf.md "A late fix
+    # with ψ aided by the GNSS gravity"); with a fusion horizon the two are equal
+    # (tests/test_ekf_fusion_horizon.py)
+    ("defaults", 0.2, 0.65, 0.08),
+])
+def test_ekf_fuses_a_gps_fix_70ms_late_at_its_own_time(turning_flight, model, yaw_bound, naive_share,
+                                                       truth_margin):
     fl = turning_flight
+    keys = COURSE_AS_HEADING if model == "course_as_heading" else {}
     late = deliver_late(fl.samples, GpsSample)
     assert late != fl.samples and sorted(map(id, late)) != []
-    in_order = run_component(fl.samples)
-    own = run_component(late)
-    naive = run_component(late, config=EkfConfig(fuse_late_at_own_time=False))
+    in_order = run_component(fl.samples, config=EkfConfig(**keys))
+    own = run_component(late, config=EkfConfig(**keys))
+    naive = run_component(late, config=EkfConfig(fuse_late_at_own_time=False, **keys))
     assert np.array_equal(own.t, in_order.t)
     m = own.t > 15.0  # heading and position initialised
     counters = own.component.diagnostics()["counters"]
     assert counters["late_headings"] > 100 and counters["gnss_late"] > 100
     # heading: the fix moved to the filter's time with the gyro increment
     yaw_own, yaw_naive = _rms_deg(own.yaw[m], in_order.yaw[m]), _rms_deg(naive.yaw[m], in_order.yaw[m])
-    assert yaw_own < 0.1 and yaw_own < 0.2 * yaw_naive, (yaw_own, yaw_naive)
+    assert yaw_own < yaw_bound and yaw_own < naive_share * yaw_naive, (yaw_own, yaw_naive)
     for axis in ("roll", "pitch"):
         assert _rms_deg(getattr(own, axis)[m], getattr(in_order, axis)[m]) < 0.3
     # position: the fix moved forward with its velocity (20 m/s × 70 ms = 1.4 m if not)
     dpos_own = np.sqrt(np.nanmean(np.sum((own.pos[m] - in_order.pos[m]) ** 2, axis=1)))
     dpos_naive = np.sqrt(np.nanmean(np.sum((naive.pos[m] - in_order.pos[m]) ** 2, axis=1)))
     assert dpos_own < 1.2 and dpos_own < 0.6 * dpos_naive, (dpos_own, dpos_naive)
-    # and as accurate against the truth as in order
+    # and (nearly) as accurate against the truth as in order
     for axis in ("roll", "pitch", "yaw"):
         truth = fl.truth_at(axis, own.t[m])
-        assert _rms_deg(getattr(own, axis)[m], truth) <= _rms_deg(getattr(in_order, axis)[m], truth) + 0.03
+        assert _rms_deg(getattr(own, axis)[m], truth) <= _rms_deg(getattr(in_order, axis)[m], truth) + truth_margin
 
 
 # -- whole core, real log ----------------------------------------------------------

@@ -76,11 +76,11 @@ class EkfConfig:
     #: horizontal acceleration makes yaw observable, free of the crab angle). With the
     #: course bias as a state (below) ψ's variance is honest, so the update splits a
     #: turn's innovation between tilt and ψ by it (docs/ekf.md "Course bias", issue 13).
-    #: Off by default: alone it makes the real 10 Hz tlog's heading worse (GPS_RAW_INT
-    #: stamped 0.16 s late; virtual 4.5 → 7.3°); with gnss_nav_lag and the crab state
-    #: (examples/ekf-course-bias.toml) the simulated sweep meets ≤ 1° roll/pitch, but
-    #: see README for why that is not the default either
-    att_gnss_gravity_aids_yaw: bool = False
+    #: On by default since issue 13's fourth pass, with the crab state and gnss_nav_lag
+    #: (alone it makes the real 10 Hz tlog's heading worse: GPS_RAW_INT stamped 0.16 s
+    #: late, virtual 4.5 → 7.3°); off with the other three keys = the six-state filter
+    #: taking the course for the heading (examples/ekf-course-as-heading.toml)
+    att_gnss_gravity_aids_yaw: bool = True
     #: keep the eq. (17) accelerometer update while GNSS-gravity updates are fresh
     #: (< 1 s); off: the detector-gated accelerometer aids only without them
     accel_aiding_with_gnss_gravity: bool = False
@@ -89,16 +89,18 @@ class EkfConfig:
     #: 1-σ of the yaw error the filter does not estimate (crab angle / course lag of
     #: eq. 18), entered as a Schmidt consider term in that measurement's noise along
     #: the direction a yaw error moves it (gnss_gravity.gravity_yaw_consider; in a
-    #: turn a yaw error otherwise becomes a pitch error ≈ δψ·tan φ); 0 = off, deg
-    att_gnss_gravity_yaw_consider_deg: float = 5.0
+    #: turn a yaw error otherwise becomes a pitch error ≈ δψ·tan φ); 0 = off, deg.
+    #: 2.5 with the crab state (c carries most of that error; 5: heading over 1.1 of the
+    #: best provider on 5 of 13 real logs, docs/ekf.md); 5 was the default without it
+    att_gnss_gravity_yaw_consider_deg: float = 2.5
     #: correlation time of that error (≈ one turn): the per-update variance is
     #: σ²·T/Δt, the information N = T/Δt updates of one shared error carry, s
     att_gnss_gravity_yaw_consider_time_s: float = 20.0
     #: the course's bias against the heading (crab angle, eq. 18) as state 6 of the
     #: attitude filter: the heading measurement is ψ + c (without wind states). Use
-    #: with att_gnss_gravity_aids_yaw (alone, c is unobservable and drifts). Off by
-    #: default, see att_gnss_gravity_aids_yaw and docs/ekf.md "Course bias"
-    att_course_bias_state: bool = False
+    #: with att_gnss_gravity_aids_yaw (alone, c is unobservable and drifts). On by
+    #: default (docs/ekf.md "Course bias" and "The course-bias keys as the default")
+    att_course_bias_state: bool = True
     #: its initial 1-σ, deg, its random walk, deg/√s, and its change per turn: the
     #: crab asin(w_⊥/V) turns with ψ, variance σ_k² per radian of heading change
     #: (σ_k ≈ |w|/V: rad per √rad)
@@ -194,8 +196,9 @@ class EkfConfig:
     #: autopilot's time-stamped navigation velocity (GLOBAL_POSITION_INT), and fuse
     #: each fix at its stamp minus that (companion/ekf/gnss_nav_lag.py; memory and
     #: acceptance: gnss_lag_memory_s, gnss_lag_min_information); candidates 0 …
-    #: gnss_nav_lag_max_s in 20 ms steps
-    gnss_nav_lag: bool = False
+    #: gnss_nav_lag_max_s in 20 ms steps. Without GLOBAL_POSITION_INT (or while its
+    #: estimate is not accepted) the fixes keep their stamps
+    gnss_nav_lag: bool = True
     gnss_nav_lag_max_s: float = 0.4
     #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement
     #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
