@@ -55,15 +55,18 @@ def _rms(e):
 def test_unchecked_wind_heading_does_not_outweigh_the_ekf(tmp_path):
     virtual, ekf = _heading_errors("alfa_no_failure__2018-09-11-14-41-38", tmp_path / "on")
     assert np.isfinite(virtual).mean() > 0.95 and np.isfinite(ekf).mean() > 0.95
-    # the EKF is the best single provider there (bench_rates: 0.77° vs ≥ 3.7°)
+    # the EKF is the best single provider there (bench_rates: 0.77° vs ≥ 3.7° with the
+    # course taken as the heading; 1.50° with the course-bias defaults, issue 13 fourth pass)
     assert _rms(virtual) <= 1.1 * _rms(ekf), (_rms(virtual), _rms(ekf))
-    # the rules are what does it: without them the unchecked σ wins the blend (with the
-    # wind-σ weighing alone it is 0.89° vs 0.77°, 1.15)
+    # the rules are what does it: without them the unchecked σ wins the blend and the
+    # flight misses issue 13's 10 % (course as heading: 2.31° vs 0.77°, 2.99; with the
+    # wind-σ weighing alone 0.89° vs 0.77°, 1.15; course-bias defaults 1.71° vs 1.50°,
+    # 1.14 — the EKF's own heading is worse there, so the unchecked σ costs less)
     off = config_from_mapping({"estimators": {"blend_checked_only": False,
                                               "heading_blend_by_wind_sigma": False}})
     virtual_off, ekf_off = _heading_errors("alfa_no_failure__2018-09-11-14-41-38",
                                            tmp_path / "off", off)
-    assert _rms(virtual_off) > 1.5 * _rms(ekf_off), (_rms(virtual_off), _rms(ekf_off))
+    assert _rms(virtual_off) > 1.1 * _rms(ekf_off), (_rms(virtual_off), _rms(ekf_off))
 
 
 def test_engine_2018_10_05_heading_regression_bound(tmp_path):

@@ -157,15 +157,18 @@ def test_whole_core_fuses_a_gps_fix_70ms_late_like_the_in_order_replay(real_in_o
     assert len(own) == len(ref) and set(own) == set(ref)  # the same IMU epochs
     ekf = next(c for c in chain_late.core.components if c.name == "ekf")
     assert ekf.counters["gnss_late"] > 300 and ekf.attitude.late_headings > 300
-    # (measured: 0.24, 0.13, 0.13 deg; fused as if valid on arrival: 0.22, 0.38, 1.42)
+    # (measured: 0.24, 0.13, 0.13 deg; fused as if valid on arrival: 0.22, 0.38, 1.42;
+    # course-bias defaults 0.20, 0.10, 0.16 deg, naive 0.21, 0.16, 1.20)
     for name, bound in (("ekf_roll", 0.35), ("ekf_pitch", 0.2), ("ekf_yaw", 0.2),
                         ("roll", 0.05), ("pitch", 0.05)):
         d_own = _diff_deg(own, ref, name)
         assert d_own < bound, (name, d_own)
     assert _diff_deg(own, ref, "ekf_yaw") < 0.2 * _diff_deg(naive, ref, "ekf_yaw")
     # pitch gains less since tilt13's yaw consider term keeps a yaw error out of the
-    # tilt (measured after that merge: own 0.13 deg, naive 0.25 deg; 0.38 before it)
-    assert _diff_deg(own, ref, "ekf_pitch") < 0.6 * _diff_deg(naive, ref, "ekf_pitch")
+    # tilt (measured after that merge: own 0.13 deg, naive 0.25 deg; 0.38 before it;
+    # with the course-bias defaults of issue 13's fourth pass own 0.10, naive 0.16 deg:
+    # both closer, the crab state takes up part of what naive fusion gets wrong)
+    assert _diff_deg(own, ref, "ekf_pitch") < 0.7 * _diff_deg(naive, ref, "ekf_pitch")
     last = max(ref)
     assert {s: v.state for s, v in own[last].health.items()} == \
         {s: v.state for s, v in ref[last].health.items()}
