@@ -63,8 +63,13 @@ def test_wind_states_learn_the_wind_and_remove_the_crab_angle():
 
 
 def test_eq18_as_printed_carries_the_crab_angle():
-    errors, crab, ekf = fly(EkfConfig(), use_air=False)
-    assert ekf.wind_ne is None and ekf.n == 6  # default: the thesis's six states
+    """The thesis's six states (the defaults before issue 13's fourth pass; the crab
+    state of the defaults now needs the GNSS-gravity update, which this harness does
+    not feed, to be told from ψ: tests/test_ekf_course_bias.py)."""
+    printed = EkfConfig(att_course_bias_state=False, att_gnss_gravity_aids_yaw=False,
+                        gnss_nav_lag=False, att_gnss_gravity_yaw_consider_deg=5.0)
+    errors, crab, ekf = fly(printed, use_air=False)
+    assert ekf.wind_ne is None and ekf.n == 6  # the thesis's six states
     assert rms(errors) > 2.5  # follows the (smoothed) track, crab and all
 
 
