@@ -48,6 +48,9 @@ CONFIRM = 3
 REBOOT_GAP_S = 1.0
 #: receive time may step back this much (reordered frames) before it is garbage
 LOG_BACKSTEP_S = 5.0
+#: receive time with no newer autopilot time than this is a gap of the link: an
+#: untimed sample after it is not clamped back to the newest time from before it
+LINK_GAP_S = 1.0
 
 
 class TimeAligner:
@@ -78,6 +81,8 @@ class TimeAligner:
         self._ready: List[Sample] = []
         self._seq = 0
         self._newest = -math.inf
+        #: receive time of the sample that set ``_newest``
+        self._newest_log = -math.inf
         self._released: Dict[str, float] = {}
         #: newest output time enqueued per stream (delayed deliveries, duplicates)
         self._stream_newest: Dict[str, float] = {}
@@ -103,7 +108,11 @@ class TimeAligner:
                     # Released now: it cannot be newer than the newest autopilot time
                     # received (a burst of frames shares one receive stamp, which would
                     # put it up to the burst's length ahead of the data around it).
-                    time_s = min(time_s, self._newest)
+                    # After a gap of the link the receive time says how far the
+                    # clock moved: clamped to the time before the gap, the first
+                    # untimed GPS fix after a 2 s dropout read as a 40 m jump.
+                    elapsed = log_time - self._newest_log
+                    time_s = min(time_s, self._newest + (elapsed if elapsed > LINK_GAP_S else 0.0))
                 self._enqueue(time_s, log_time, sample)
         else:
             self.counters["untimed_before_clock"] += 1
@@ -243,8 +252,11 @@ class TimeAligner:
         self._candidate = None
         self._recent_offsets.clear()
         first_raw = held[0][0]
-        if cand_offset < old_offset:
+        if cand_offset < old_offset - self.reboot_backstep_s:
             # Autopilot reboot: its clock restarted. Continue after what came before.
+            # (Not any smaller offset: after a dropout of more than max_forward_jump_s
+            # the offset is the same, a frame's delay a few ms apart, and that "reboot"
+            # moved all later output time back by the dropout.)
             self.counters["autopilot_reboot"] += 1
             last = max(self._newest, self._last_out)
             self._epoch_offset = (last + REBOOT_GAP_S) - first_raw
@@ -261,6 +273,7 @@ class TimeAligner:
             sample = dataclasses.replace(sample, time_s=time_s, log_time_s=log_time)
         if time_s > self._newest:
             self._newest = time_s
+            self._newest_log = log_time
         if key is None:
             key = stream_key(sample)
         if time_s > self._stream_newest.get(key, -math.inf):

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import Counter
+from collections import Counter, deque
 from typing import Callable, Dict, List, Optional
 
 from companion.physics import G0
@@ -66,6 +66,11 @@ MAX_SPEED_M_S = 400.0
 MAX_ALT_M = 50_000.0
 MIN_ALT_M = -1_000.0
 MAX_WIND_Z_M_S = 50.0
+#: a frame identical to one of the last DUPLICATE_DEPTH of its type (same ids,
+#: sequence number, payload and CRC) received within this long is the same frame
+#: again: a ground station logging the vehicle over two links writes each twice
+DUPLICATE_WINDOW_S = 0.5
+DUPLICATE_DEPTH = 4
 
 
 class DecodeStats:
@@ -79,13 +84,14 @@ class DecodeStats:
         self.skipped = Counter()  # message type -> nothing to say (no fix yet, a GCS heartbeat)
         self.used = 0  # messages that produced at least one sample
         self.bad_frames = 0
+        self.duplicate_frames = 0  # the same frame again (a GCS recording two links)
 
     def to_dict(self) -> dict:
         return {"messages": self.messages, "bad_frames": self.bad_frames,
                 "decoded": dict(sorted(self.decoded.items())),
                 "rejected": dict(sorted(self.rejected.items())),
                 "skipped": dict(sorted(self.skipped.items())), "used": self.used,
-                "ignored_types": len(self.ignored)}
+                "ignored_types": len(self.ignored), "duplicate_frames": self.duplicate_frames}
 
 
 class RejectedValue(ValueError):
@@ -150,6 +156,8 @@ class Decoder:
         self.stats = DecodeStats()
         self.autopilot: Optional[int] = None  # MAV_AUTOPILOT of the vehicle
         self.system_id: Optional[int] = None
+        #: message type -> its last frames' bytes and receive times (duplicates)
+        self._recent_frames: Dict[str, deque] = {}
         self._handlers: Dict[str, Callable] = {
             "RAW_IMU": self._raw_imu,
             "SCALED_IMU": self._scaled_imu,
@@ -197,6 +205,10 @@ class Decoder:
         if handler is None:
             self.stats.ignored[mtype] += 1
             return []
+        buf = getattr(msg, "_msgbuf", None)  # MAVLink only (a DataFlash record has none)
+        if buf is not None and self._repeated(mtype, buf, log_time_s):
+            self.stats.duplicate_frames += 1
+            return []
         try:
             out = handler(msg, mtype, log_time_s)
         except RejectedValue as exc:
@@ -216,6 +228,20 @@ class Decoder:
         stats.used += 1
         stats.decoded[mtype] += len(out)
         return out
+
+    def _repeated(self, mtype: str, buf, log_time_s: float) -> bool:
+        """``buf`` is a frame of ``mtype`` seen moments ago. The time stamp of an
+        untimed message (VFR_HUD, AHRS2, WIND) comes from its receive time, so only
+        here, where the sequence number is known, can its copy be told from a new
+        message (issue 13/14: a duplicated VFR_HUD looked like a stuck baro)."""
+        recent = self._recent_frames.get(mtype)
+        if recent is None:
+            recent = self._recent_frames[mtype] = deque(maxlen=DUPLICATE_DEPTH)
+        for old, t in recent:
+            if old == buf and abs(log_time_s - t) <= DUPLICATE_WINDOW_S:
+                return True
+        recent.append((bytes(buf), log_time_s))
+        return False
 
     def _reject(self, mtype: str, reason: str) -> None:
         key = f"{mtype}: {reason}"

@@ -181,6 +181,12 @@ class HealthMonitor(SampleIntake, Component):
         frame.diagnostics["health"] = health
         if not self._link_reported:
             self._report_low_rate(now, frame)
+        while self.link_gaps:
+            start, end = self.link_gaps.pop(0)
+            frame.events.append(HealthEvent(now, "link", "dropout", (
+                f"no telemetry at all for {end - start:.2f} s (from t={start:.2f} s): a dropout "
+                "of the link, not a sensor failure; each stream's silence is counted without it"),
+                {"start_s": start, "end_s": end}))
         checks_ = self.checks
         coordinated = checks_.coordinated
         frame.diagnostics["health_models"] = {
@@ -240,7 +246,7 @@ class HealthMonitor(SampleIntake, Component):
             return False, 0.0
         timed_out = sum(1 for r in results if TIMEOUT in r[2][0])
         if timed_out == len(results):
-            last = max(r[1].last_time_s for r in results)
+            last = max(r[1].silent_since_s() for r in results)
             out.append(Finding(TIMEOUT, True, f"no {sensor} data for {now - last:.2f} s"))
             return True, 0.0
         conf = 1.0

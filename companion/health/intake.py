@@ -34,6 +34,10 @@ class SampleIntake:
         self._yaw_last: Optional[float] = None
         self._innov_seen: Optional[tuple] = None
         self._first_sample_t: Optional[float] = None
+        #: the newest sample time seen (the receiver's "now" when a sample arrives)
+        self._newest_t = -math.inf
+        #: gaps of the whole link (start, end) not yet reported as an event
+        self.link_gaps: list = []
         #: all-zero magnetometer fields seen (a placeholder: no magnetometer)
         self._mag_placeholders = 0
         #: baro streams -> first value, until the value first changes (a field that
@@ -61,20 +65,42 @@ class SampleIntake:
              range_values=None) -> None:
         if t is None or not _isfinite(t):
             return
-        self._validator(sensor, stream).put(t, values, gate, range_values)
+        v = self._validator(sensor, stream)
+        v.put(t, values, gate, range_values)
+        v.heard(self._newest_t)  # a late sample: the stream is late, not silent
 
     def observe(self, sample: Sample, cache: SensorCache) -> None:
         if not self._enabled:
             return
         t = sample.time_s
-        if self._first_sample_t is None and t is not None and _isfinite(t):
-            self._first_sample_t = t
+        if t is not None and t > self._newest_t:  # (NaN compares False)
+            if self._first_sample_t is None:
+                self._first_sample_t = t
+            elif t - self._newest_t > self.config.min_timeout_s:
+                self._link_gap(self._newest_t, t)
+            self._newest_t = t
         # one dict look-up by type instead of an isinstance chain here and another
         # in the cross-checks (every sample of every stream comes through)
         handler = self._handlers.get(type(sample))
         if handler is None:
             handler = self._handler_for(type(sample))
         handler(sample, t, cache.primary_imu_instance)
+
+    def _link_gap(self, start: float, end: float) -> None:
+        """Nothing at all arrived between ``start`` and ``end``. Longer than the
+        shortest timeout of the streams with data, it is a dropout of the whole link
+        (or of the autopilot), which no single sensor caused: every stream's silence
+        is credited with the gap (its silence before and after still counts), and
+        the gap is reported once as a link event (issue 14: a 2 s dropout of all
+        telemetry failed every sensor)."""
+        streams = [v for per in self.validators.values() for v in per.values() if v.has_data]
+        if not streams or end - start <= min(v.timeout_s() for v in streams):
+            return
+        for v in streams + [self.innovation]:
+            since = v.silent_since_s()
+            if since is not None:
+                v.heard(since + (end - start))
+        self.link_gaps.append((start, end))
 
     def _handler_for(self, cls: type):
         """The sample handler of a type not seen before (a subclass, or a type the

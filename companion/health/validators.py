@@ -91,6 +91,9 @@ class SignalValidator:
         self._time_good_last: Optional[float] = None
         #: timeout_s() memo, cleared whenever _intervals changes (asked every epoch)
         self._timeout: Optional[float] = None
+        #: the latest time the stream was heard from (:meth:`heard`): a sample
+        #: arriving late still shows the stream alive when it arrives
+        self._heard: float = -math.inf
         #: per value count: (indices with a low bound, ... with a high bound,
         #: one scalar low or None, one scalar high or None)
         self._range_of: Dict[int, tuple] = {}
@@ -118,6 +121,15 @@ class SignalValidator:
         pending.append((time_s, values, stuck_gate, range_values))
         if len(pending) >= self.MAX_PENDING:
             self._flush()
+
+    def heard(self, arrival_s: float) -> None:
+        """The stream was alive at ``arrival_s`` (the receiver's newest autopilot
+        time when a sample arrived, or the end of a gap of the whole link). Silence
+        is counted from the later of this and the last sample's own time: a GPS that
+        arrives 300 ms behind the IMU is late, not silent, and after a dropout of
+        all telemetry no stream has been silent on its own (issue 14)."""
+        if arrival_s > self._heard:
+            self._heard = arrival_s
 
     @property
     def samples(self) -> int:
@@ -388,6 +400,13 @@ class SignalValidator:
         self._flush()
         return self._time_last
 
+    def silent_since_s(self) -> Optional[float]:
+        """Since when the stream has said nothing: its last sample's time or, if
+        later, when it was last :meth:`heard` from."""
+        self._flush()
+        last = self._time_last
+        return None if last is None else max(last, self._heard)
+
     def check(self, now_s: float) -> ValidatorResult:
         """Confidence and flags at ``now_s``."""
         flags, confidence = self.flags_at(now_s)
@@ -408,7 +427,9 @@ class SignalValidator:
         if last is None:
             return (NO_DATA,), 0.0
         timeout = self._timeout
-        timed_out = now_s - last > (timeout if timeout is not None else self.timeout_s())
+        heard = self._heard
+        timed_out = now_s - (last if last > heard else heard) > \
+            (timeout if timeout is not None else self.timeout_s())
         stale = self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
             self._time_good_last - self._repeat_since >= self.stuck_hold_s()
         bad = self._last_bad_flag if self._bad_run >= s.bad_run else None
