@@ -4,7 +4,9 @@ From every real log at hand (``../shared/data/real``: the 10 Hz ArduPlane tlog a
 the ten ``alfa_2hz`` flights) this derives at run time, with a fixed seed
 (``companion.testing.perturb``; nothing is written outside a temporary folder):
 
-* timing: receive-time jitter ±20 / ±150 ms, GPS streams 100-300 ms late, every
+* timing: receive-time jitter ±20 / ±150 ms (records in file order), the same
+  ±150 ms with the frames re-sorted by it (frames of one stream overtake each
+  other), GPS streams 100-300 ms late, every
   frame twice (a GCS recording two links), dropouts of all telemetry (2, 5, 10 s),
   30 s without GPS;
 * rates (10 Hz log only): IMUs thinned to 4 or 2 Hz, GPS and ATTITUDE/AHRS2/AHRS3
@@ -68,6 +70,7 @@ VARIANTS = {
     "clean": (ALL, lambda f, r: f, ()),
     "jitter_20ms": (ALL, lambda f, r: P.jitter(f, r, 0.02), ()),
     "jitter_150ms": (ALL, lambda f, r: P.jitter(f, r, 0.15), ()),
+    "reordered_150ms": (ALL, lambda f, r: P.jitter(f, r, 0.15, reorder=True), ()),
     "gps_late_100_300ms": (ALL, lambda f, r: P.streams_late(f, r, GPS, 0.1, 0.3), ()),
     "duplicated_frames": (ALL, lambda f, r: P.duplicated(f, r), ()),
     "dropouts_2_5_10s": (ALL, lambda f, r: P.dropouts(f, [(0.25, 2.0), (0.5, 5.0), (0.75, 10.0)]), ()),

@@ -94,6 +94,9 @@ class SignalValidator:
         #: the latest time the stream was heard from (:meth:`heard`): a sample
         #: arriving late still shows the stream alive when it arrives
         self._heard: float = -math.inf
+        #: intervals between arrivals (when :meth:`heard` moved on): for a stream
+        #: that arrives late by a varying amount, its silences are arrival gaps
+        self._arrival_gaps: Deque[float] = deque(maxlen=41)
         #: per value count: (indices with a low bound, ... with a high bound,
         #: one scalar low or None, one scalar high or None)
         self._range_of: Dict[int, tuple] = {}
@@ -128,8 +131,17 @@ class SignalValidator:
         is counted from the later of this and the last sample's own time: a GPS that
         arrives 300 ms behind the IMU is late, not silent, and after a dropout of
         all telemetry no stream has been silent on its own (issue 14)."""
-        if arrival_s > self._heard:
+        heard = self._heard
+        if arrival_s > heard:
+            if heard > -math.inf and arrival_s - heard < 10.0:
+                self._arrival_gaps.append(arrival_s - heard)
+                self._timeout = None
             self._heard = arrival_s
+
+    def credit(self, since_s: float, seconds: float) -> None:
+        """A gap of the whole link of ``seconds``: the silence since ``since_s``
+        is counted without it (not an arrival: no arrival gap is recorded)."""
+        self._heard = max(self._heard, since_s) + seconds
 
     @property
     def samples(self) -> int:
@@ -382,8 +394,16 @@ class SignalValidator:
                 med = _median_sorted(ordered)
                 p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
-                self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90),
-                                    s.cap_timeout_s)
+                timeout = max(base, s.interval_factor * med, s.quantile_factor * p90)
+                gaps = self._arrival_gaps
+                if len(gaps) >= 3:
+                    # silence is counted from arrivals (heard): it follows their gaps
+                    # too, up to 1.2 x the longest of the last 41 (a GPS arriving
+                    # 0.1-0.3 s late on a link whose own gaps reach 0.42 s)
+                    ordered = sorted(gaps)
+                    timeout = max(timeout, s.quantile_factor * ordered[int(0.9 * (len(ordered) - 1))],
+                                  1.2 * ordered[-1])
+                self._timeout = min(timeout, s.cap_timeout_s)
         return self._timeout
 
     def median_interval_s(self) -> Optional[float]:

@@ -98,19 +98,25 @@ def span(frames: Sequence[Frame]) -> tuple:
 
 
 # -------------------------------------------------------------------- timing
-def jitter(frames, rng: random.Random, amplitude_s: float) -> List[Frame]:
-    """Receive times ± ``amplitude_s`` (uniform), frames re-sorted by the new time."""
-    return _by_time([dataclasses.replace(f, t=f.t + rng.uniform(-amplitude_s, amplitude_s))
-                     for f in frames])
+def jitter(frames, rng: random.Random, amplitude_s: float, reorder: bool = False) -> List[Frame]:
+    """Receive times ± ``amplitude_s`` (uniform). The records stay in file order (a
+    logger whose stamps jitter, as the ROS receive times of the ALFA log), unless
+    ``reorder``: then the frames are re-sorted by the new time, so frames of one
+    stream also overtake each other (a link over several paths)."""
+    out = [dataclasses.replace(f, t=f.t + rng.uniform(-amplitude_s, amplitude_s)) for f in frames]
+    return _by_time(out) if reorder else out
 
 
-def streams_late(frames, rng: random.Random, kinds=GPS_TYPES, lo_s=0.1, hi_s=0.3) -> List[Frame]:
-    """Every frame of ``kinds`` arrives ``lo_s``-``hi_s`` late (each its own delay; a
-    stream stays FIFO when the delays keep it so, as on a real link)."""
+def streams_late(frames, rng: random.Random, kinds=GPS_TYPES, lo_s=0.1, hi_s=0.3,
+                 jitter_s=0.02) -> List[Frame]:
+    """Each stream of ``kinds`` arrives late by its own delay, drawn once in
+    [``lo_s``, ``hi_s``] (a GPS on a slower path than the IMU), plus up to
+    ``jitter_s`` per frame; a stream stays FIFO, as on a real link."""
+    delay = {k: rng.uniform(lo_s, hi_s) for k in kinds}
     out, last = [], {}
     for f in frames:
-        if f.kind in kinds:
-            t = max(f.t + rng.uniform(lo_s, hi_s), last.get(f.kind, -math.inf))
+        if f.kind in delay:
+            t = max(f.t + delay[f.kind] + rng.uniform(0.0, jitter_s), last.get(f.kind, -math.inf))
             last[f.kind] = t
             f = dataclasses.replace(f, t=t)
         out.append(f)

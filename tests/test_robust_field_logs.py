@@ -1,0 +1,135 @@
+"""Real logs perturbed as the field delivers them (issues 13/14, benchmarks/bench_robust.py):
+each test derives a variant of a real log at run time (companion.testing.perturb),
+replays it through the real decoder and sample chain, and checks what the fix
+behind it promises. Before the fixes: a 2-10 s dropout of all telemetry failed
+every sensor and (over 5 s) counted an autopilot reboot that moved all later output
+time back; GPS arriving 100-300 ms late timed the GPS out; a tlog with every frame
+twice failed the baro (VFR_HUD "stuck")."""
+
+import random
+
+import pytest
+
+from companion.chain import SampleChain
+from companion.config import load_config
+from companion.samples import GpsSample, ImuSample
+from companion.testing import perturb as P
+from mavlink_bridge.decode import Decoder
+from mavlink_bridge.logs import open_log
+from real_data import ALFA_2HZ_DIR, ALFA_TLOG, require
+
+SHORT_2HZ = ALFA_2HZ_DIR / "alfa_no_failure__2018-09-11-14-41-38.tlog"
+
+
+def replay(path):
+    """(chain, snapshots, decoder) of a tlog through the project's decoder and chain."""
+    decoder, chain, snaps = Decoder(), SampleChain(load_config()), []
+    source = open_log(path)
+    try:
+        for msg, log_time in source:
+            for sample in decoder.decode(msg, log_time):
+                snaps.extend(chain.push(sample))
+    finally:
+        source.close()
+    snaps.extend(chain.flush())
+    return chain, snaps, decoder
+
+
+def events(snaps, state=None, sensor=None):
+    return [e for s in snaps for e in s.events
+            if (state is None or e.state == state) and (sensor is None or e.sensor == sensor)]
+
+
+def variant(tmp_path, src, transform, name="variant"):
+    return P.write_tlog(transform(P.read_frames(require(src))), tmp_path / f"{name}.tlog")
+
+
+@pytest.mark.parametrize("src", [SHORT_2HZ, ALFA_TLOG], ids=["alfa_2hz", "alfa_10hz"])
+def test_dropouts_of_all_telemetry_are_a_link_event_not_sensor_failures(tmp_path, src):
+    windows = [(0.25, 2.0), (0.5, 6.0)]
+    path = variant(tmp_path, src, lambda f: P.dropouts(f, windows))
+    chain, snaps, _ = replay(path)
+    assert events(snaps, "failed") == [] and events(snaps, "suspect") == []
+    gaps = events(snaps, "dropout", "link")
+    assert len(gaps) == 2, [e.reason for e in gaps]
+    assert [round(e.extra["end_s"] - e.extra["start_s"]) for e in gaps] == [2, 6]
+    tb = chain.aligner.to_dict()
+    assert "autopilot_reboot" not in tb  # the 6 s gap was counted as one
+    # ... so output time is still the autopilot's own (the false reboot moved it back)
+    last_imu = max(s.time_s for s in _decoded(path) if isinstance(s, ImuSample))
+    assert abs(snaps[-1].time_s - last_imu) < 0.5
+    # the virtual attitude is there again right after each gap
+    for e in gaps:
+        after = [s for s in snaps if e.extra["end_s"] + 1.0 < s.time_s < e.extra["end_s"] + 3.0]
+        assert after and all(s.values.get("roll") is not None for s in after)
+
+
+def test_a_stream_lost_at_a_dropout_still_times_out(tmp_path):
+    # the dropout credits each stream's silence with the gap, not with forever: GPS
+    # that never comes back after the 2 s gap is failed after its own timeout
+    def cut(frames):
+        frames = P.dropouts(frames, [(0.3, 2.0)])
+        t0, t1 = P.span(frames)
+        return [f for f in frames if not (f.kind in P.GPS_TYPES and f.t > t0 + 0.3 * (t1 - t0))]
+
+    chain, snaps, _ = replay(variant(tmp_path, ALFA_TLOG, cut))
+    gap = events(snaps, "dropout", "link")
+    gps = events(snaps, "failed", "gps")
+    assert len(gap) == 1 and gps, events(snaps, "failed")
+    assert "no gps data" in gps[0].reason
+    assert 0.0 < gps[0].time_s - gap[0].extra["end_s"] < 1.5
+
+
+@pytest.mark.parametrize("late_s", [0.1, 0.3])
+def test_gps_arriving_late_is_late_not_silent(tmp_path, late_s):
+    # silence was counted from the fix's own time: 0.3 s late + the link's own
+    # 0.42 s gaps > the 5 Hz GPS's 0.6 s timeout
+    rng = random.Random(5)
+    path = variant(tmp_path, ALFA_TLOG, lambda f: P.streams_late(f, rng, P.GPS_TYPES, late_s, late_s))
+    chain, snaps, _ = replay(path)
+    assert events(snaps, "failed") == [] and events(snaps, "suspect") == []  # was: 5 x gps failed
+    assert all(s.health["gps"].state.value == "ok" for s in snaps[len(snaps) // 10:])
+
+
+def test_every_frame_twice_gives_the_clean_replay(tmp_path):
+    rng = random.Random(7)
+    path = variant(tmp_path, ALFA_TLOG, lambda f: P.duplicated(f, rng))
+    chain, snaps, decoder = replay(path)
+    _, clean, clean_decoder = replay(require(ALFA_TLOG))
+    assert events(snaps, "failed") == []  # was: baro (VFR_HUD) stuck
+    stats = decoder.stats.to_dict()
+    assert stats["duplicate_frames"] == clean_decoder.stats.used + sum(
+        clean_decoder.stats.skipped.values()) + sum(clean_decoder.stats.rejected.values())
+    assert stats["decoded"] == clean_decoder.stats.to_dict()["decoded"]
+    assert len(snaps) == len(clean)
+    for a, b in zip(snaps, clean):
+        assert a.time_s == b.time_s and a.values == b.values
+
+
+def test_untimed_gps_after_a_dropout_keeps_its_receive_time(tmp_path):
+    # GPS_RAW_INT (ArduPilot: time_usec is UTC, so untimed) arriving first after a
+    # 2 s gap was clamped to the newest time from before the gap: a 40 m "jump"
+    path = variant(tmp_path, SHORT_2HZ, lambda f: P.dropouts(f, [(0.5, 2.0)]))
+    chain, snaps, _ = replay(path)
+    fixes = [s for s in _aligned(path) if isinstance(s, GpsSample) and s.source == "GPS_RAW_INT"]
+    steps = [(b.time_s - a.time_s, b.log_time_s - a.log_time_s) for a, b in zip(fixes, fixes[1:])]
+    gap = max(steps, key=lambda st: st[1])
+    assert gap[1] > 2.0 and abs(gap[0] - gap[1]) < 0.3
+    assert events(snaps, "failed", "gps") == []
+
+
+def _decoded(path):
+    decoder, out = Decoder(), []
+    source = open_log(path)
+    for msg, log_time in source:
+        out.extend(decoder.decode(msg, log_time))
+    source.close()
+    return out
+
+
+def _aligned(path):
+    chain = SampleChain(load_config())
+    out = []
+    for s in _decoded(path):
+        out.extend(chain.aligner.push(s))
+    return out + chain.aligner.flush()
