@@ -133,3 +133,15 @@ def _aligned(path):
     for s in _decoded(path):
         out.extend(chain.aligner.push(s))
     return out + chain.aligner.flush()
+
+
+def test_ahrs_at_1hz_does_not_fail_it_through_the_compass_rotation_check(tmp_path):
+    # the 10 Hz log at GCS stream rates: IMUs 4 Hz, GPS and ATTITUDE/AHRS2/AHRS3 1 Hz.
+    # mag~ahrs_rotation held each 1 Hz AHRS rate for up to 0.5 s in roll-ins and
+    # failed the AHRS (5.2σ); with the rates interpolated it is not failed
+    rates = dict({k: 4.0 for k in P.IMU_TYPES}, **{k: 1.0 for k in P.GPS_TYPES + ("ATTITUDE", "AHRS2", "AHRS3")})
+    chain, snaps, _ = replay(variant(tmp_path, ALFA_TLOG, lambda f: P.thinned(f, rates)))
+    assert events(snaps, "failed") == []
+    ran = [s for s in snaps if s.diagnostics["health_checks"].get("mag~ahrs_rotation")
+           and s.diagnostics["health_checks"]["mag~ahrs_rotation"].available]
+    assert len(ran) > 0.5 * len(snaps)  # the check still runs at 1 Hz AHRS

@@ -73,42 +73,84 @@ class MagVsAhrsRotation(CrossCheck):
         self._pred: Optional[Vec] = None
         self._pred_t: Optional[float] = None
         self._last_mag_t: Optional[float] = None
+        #: compass samples (time, field) waiting for an AHRS rate at or after them
+        self._pending: Deque[Tuple[float, Vec]] = deque()
+
+    def _rate_at(self, t: float) -> Vec:
+        """The AHRS rate at ``t``, linear between the samples either side of it
+        (the nearest one outside the samples held)."""
+        rates = self._rates
+        after = next((i for i, (ti, _) in enumerate(rates) if ti >= t), None)
+        if after is None:
+            return rates[-1][1]
+        if after == 0:
+            return rates[0][1]
+        (ta, wa), (tb, wb) = rates[after - 1], rates[after]
+        f = (t - ta) / (tb - ta) if tb > ta else 1.0
+        return (wa[0] + f * (wb[0] - wa[0]), wa[1] + f * (wb[1] - wa[1]), wa[2] + f * (wb[2] - wa[2]))
 
     def _mean_rate(self, t0: float, t1: float) -> Optional[Vec]:
-        """Mean AHRS rate over [t0, t1]; the nearest sample when none falls inside
-        (a 2.5 Hz ATTITUDE stream against a faster compass)."""
-        inside = [w for t, w in self._rates if t0 <= t <= t1]
-        if not inside:
-            best = min(self._rates, key=lambda tw: abs(tw[0] - 0.5 * (t0 + t1)), default=None)
-            if best is None or abs(best[0] - t1) > self.max_gap_s:
-                return None
-            inside = [best[1]]
-        n = len(inside)
-        return tuple(sum(w[i] for w in inside) / n for i in range(3))
+        """Mean AHRS rate over [t0, t1]: the trapezoid of the rates interpolated
+        linearly between AHRS samples (issue 13/14: a 1 Hz ATTITUDE stream held for
+        up to 0.5 s in a roll-in failed the AHRS by 5σ on the real 10 Hz log thinned
+        to 1 Hz; the nearest sample was what a 2.5 Hz stream got before). None when
+        no AHRS sample lies within ``max_gap_s`` of the interval."""
+        rates = self._rates
+        if not rates or rates[-1][0] < t1 - self.max_gap_s or \
+                min(abs(t - 0.5 * (t0 + t1)) for t, _ in rates) > self.max_gap_s:
+            return None
+        pts = [(t0, self._rate_at(t0))] + [(t, w) for t, w in rates if t0 < t < t1] + \
+            [(t1, self._rate_at(t1))]
+        span = t1 - t0
+        acc = [0.0, 0.0, 0.0]
+        for (ta, wa), (tb, wb) in zip(pts, pts[1:]):
+            h = 0.5 * (tb - ta) / span
+            for i in range(3):
+                acc[i] += h * (wa[i] + wb[i])
+        return tuple(acc)
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         ahrs = epoch.ahrs
         if epoch.new_ahrs and ahrs.rates_rad_s is not None and finite3(ahrs.rates_rad_s):
-            self._rates.append((ahrs.time_s, tuple(ahrs.rates_rad_s)))
+            self._rates.append((ahrs.time_s, tuple(map(float, ahrs.rates_rad_s))))
         m = self.buf.mag
-        if m is None or m.time_s == self._last_mag_t:
+        if m is not None and m.time_s != self._last_mag_t:
+            self._last_mag_t = m.time_s
+            if now - m.time_s <= 0.5:
+                self._pending.append((m.time_s, tuple(map(float, m.field_gauss))))
+        # a compass sample is judged once an AHRS rate at or after it is there, so
+        # the rate over its interval is interpolated, not held (a delay of at most
+        # one AHRS interval); one whose rates never come restarts the prediction
+        statuses = None
+        pending = self._pending
+        while pending:
+            t, b = pending[0]
+            covered = bool(self._rates) and self._rates[-1][0] >= t
+            if not covered and now - t <= self.max_gap_s:
+                break
+            pending.popleft()
+            res = self._step(t, b) if covered else self._restart(t, b)
+            statuses = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+        if statuses is None:
             return self.hold(now)
-        self._last_mag_t = m.time_s
-        b = tuple(m.field_gauss)
-        res = None
+        return self.verdict(now, statuses)
+
+    def _restart(self, t: float, b: Vec) -> None:
+        self._pred, self._pred_t = b, t  # nothing to compare with yet
+        return None
+
+    def _step(self, t: float, b: Vec) -> Optional[Vec]:
+        """Carry the prediction to the compass sample at ``t``; the residual."""
         prev_t = self._pred_t
         rate = None
-        if prev_t is not None and 0.0 < m.time_s - prev_t <= self.max_gap_s and \
-                now - m.time_s <= 0.5:
-            rate = self._mean_rate(prev_t, m.time_s)
+        if prev_t is not None and 0.0 < t - prev_t <= self.max_gap_s:
+            rate = self._mean_rate(prev_t, t)
         if rate is None or self._pred is None:
-            self._pred = b  # (re)start: nothing to compare with yet
-        else:
-            dt = m.time_s - prev_t
-            p = rotate_field(self._pred, rate, dt)
-            res = (b[0] - p[0], b[1] - p[1], b[2] - p[2])
-            k = dt / (self.tau_s + dt)
-            self._pred = (p[0] + k * res[0], p[1] + k * res[1], p[2] + k * res[2])
-        self._pred_t = m.time_s
-        st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
-        return self.verdict(now, st)
+            return self._restart(t, b)
+        dt = t - prev_t
+        p = rotate_field(self._pred, rate, dt)
+        res = (b[0] - p[0], b[1] - p[1], b[2] - p[2])
+        k = dt / (self.tau_s + dt)
+        self._pred = (p[0] + k * res[0], p[1] + k * res[1], p[2] + k * res[2])
+        self._pred_t = t
+        return res
