@@ -99,7 +99,7 @@ class SampleIntake:
         for v in streams + [self.innovation]:
             since = v.silent_since_s()
             if since is not None:
-                v.credit(since, end - start)
+                v.arrivals.credit(since, end - start)
         self.link_gaps.append((start, end))
 
     def _handler_for(self, cls: type):

@@ -34,6 +34,7 @@ from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
 # the flag names, the spec and the result live in validator_spec.py; re-exported
 # here, where every caller has always imported them from
+from .arrivals import ArrivalClock
 from .validator_spec import (HARD_FLAGS, HIGH_ERRDENSITY, HIGH_NOISE, NO_DATA,  # noqa: F401
                              NON_FINITE, OUT_OF_RANGE, SOFT_FLAGS, STALE, TIMEOUT,
                              ValidatorResult, ValidatorSpec)
@@ -91,12 +92,8 @@ class SignalValidator:
         self._time_good_last: Optional[float] = None
         #: timeout_s() memo, cleared whenever _intervals changes (asked every epoch)
         self._timeout: Optional[float] = None
-        #: the latest time the stream was heard from (:meth:`heard`): a sample
-        #: arriving late still shows the stream alive when it arrives
-        self._heard: float = -math.inf
-        #: intervals between arrivals (when :meth:`heard` moved on): for a stream
-        #: that arrives late by a varying amount, its silences are arrival gaps
-        self._arrival_gaps: Deque[float] = deque(maxlen=41)
+        #: when the stream was last heard from (arrivals.py): silence is counted from it
+        self.arrivals = ArrivalClock()
         #: per value count: (indices with a low bound, ... with a high bound,
         #: one scalar low or None, one scalar high or None)
         self._range_of: Dict[int, tuple] = {}
@@ -126,22 +123,12 @@ class SignalValidator:
             self._flush()
 
     def heard(self, arrival_s: float) -> None:
-        """The stream was alive at ``arrival_s`` (the receiver's newest autopilot
-        time when a sample arrived, or the end of a gap of the whole link). Silence
-        is counted from the later of this and the last sample's own time: a GPS that
-        arrives 300 ms behind the IMU is late, not silent, and after a dropout of
-        all telemetry no stream has been silent on its own (issue 14)."""
-        heard = self._heard
-        if arrival_s > heard:
-            if heard > -math.inf and arrival_s - heard < 10.0:
-                self._arrival_gaps.append(arrival_s - heard)
-                self._timeout = None
-            self._heard = arrival_s
-
-    def credit(self, since_s: float, seconds: float) -> None:
-        """A gap of the whole link of ``seconds``: the silence since ``since_s``
-        is counted without it (not an arrival: no arrival gap is recorded)."""
-        self._heard = max(self._heard, since_s) + seconds
+        """The stream was alive at ``arrival_s`` (the receiver's newest autopilot time
+        when a sample arrived): silence is counted from the later of this and the
+        last sample's own time, so a GPS 300 ms behind the IMU is late, not silent."""
+        self.arrivals.heard(arrival_s)
+        if self.arrivals.changed:
+            self._timeout = None
 
     @property
     def samples(self) -> int:
@@ -394,16 +381,9 @@ class SignalValidator:
                 med = _median_sorted(ordered)
                 p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
-                timeout = max(base, s.interval_factor * med, s.quantile_factor * p90)
-                gaps = self._arrival_gaps
-                if len(gaps) >= 3:
-                    # silence is counted from arrivals (heard): it follows their gaps
-                    # too, up to 1.2 x the longest of the last 41 (a GPS arriving
-                    # 0.1-0.3 s late on a link whose own gaps reach 0.42 s)
-                    ordered = sorted(gaps)
-                    timeout = max(timeout, s.quantile_factor * ordered[int(0.9 * (len(ordered) - 1))],
-                                  1.2 * ordered[-1])
-                self._timeout = min(timeout, s.cap_timeout_s)
+                self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90,
+                                        self.arrivals.timeout_floor(s.quantile_factor)),
+                                    s.cap_timeout_s)
         return self._timeout
 
     def median_interval_s(self) -> Optional[float]:
@@ -425,7 +405,7 @@ class SignalValidator:
         later, when it was last :meth:`heard` from."""
         self._flush()
         last = self._time_last
-        return None if last is None else max(last, self._heard)
+        return None if last is None else max(last, self.arrivals.heard_s)
 
     def check(self, now_s: float) -> ValidatorResult:
         """Confidence and flags at ``now_s``."""
@@ -447,7 +427,7 @@ class SignalValidator:
         if last is None:
             return (NO_DATA,), 0.0
         timeout = self._timeout
-        heard = self._heard
+        heard = self.arrivals.heard_s
         timed_out = now_s - (last if last > heard else heard) > \
             (timeout if timeout is not None else self.timeout_s())
         stale = self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
