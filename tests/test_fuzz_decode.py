@@ -16,7 +16,7 @@ from test_fuzz_frames import (
 
 def accounted(stats) -> int:
     return (stats.bad_frames + sum(stats.ignored.values()) + sum(stats.rejected.values())
-            + sum(stats.skipped.values()) + stats.used)
+            + sum(stats.skipped.values()) + stats.used + stats.duplicate_frames)
 
 
 @st.composite
