@@ -148,3 +148,19 @@ def test_ahrs_at_1hz_does_not_fail_it_through_the_compass_rotation_check(tmp_pat
     ran = [s for s in snaps if s.diagnostics["health_checks"].get("mag~ahrs_rotation")
            and s.diagnostics["health_checks"]["mag~ahrs_rotation"].available]
     assert len(ran) > 0.5 * len(snaps)  # the check still runs at 1 Hz AHRS
+
+
+def test_copter_at_rest_built_from_the_real_log_raises_no_alarm(tmp_path):
+    # the real log's messages re-packed as a multicopter on the ground: HEARTBEAT
+    # type 2, every stream at 1-3 Hz with jittered gaps, the IMU held level with the
+    # real IMU's noise, pressure and position constant (a quantised sensor at rest)
+    rng = random.Random(3)
+    path = variant(tmp_path, ALFA_TLOG, lambda f: P.copter_at_rest(f, rng, duration_s=200.0))
+    chain, snaps, _ = replay(path)
+    assert snaps[-1].time_s - snaps[0].time_s > 180
+    assert events(snaps, "failed") == [] and events(snaps, "suspect") == []
+    link = events(snaps, "low_rate", "link")
+    assert len(link) == 1  # the slow link, reported once as such
+    assert snaps[-1].diagnostics["health_models"]["mav_type"] == 2
+    assert snaps[-1].health["baro"].state.value == "ok"  # constant at rest is not stuck
+    assert sum(s.values.get("roll") is not None for s in snaps) > 0.9 * len(snaps)

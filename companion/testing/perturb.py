@@ -29,6 +29,8 @@ from typing import Callable, Dict, Iterable, List, Sequence
 GPS_TYPES = ("GPS_RAW_INT", "GPS2_RAW", "GLOBAL_POSITION_INT")
 IMU_TYPES = ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
 MAV_TYPE_FIXED_WING, MAV_TYPE_QUADROTOR = 1, 2
+#: RMS noise of an IMU at rest in RAW_IMU units (mG, mrad/s)
+REST_NOISE = {"acc": 8.0, "gyro": 3.0}
 
 
 @dataclasses.dataclass
@@ -188,8 +190,8 @@ def copter_at_rest(frames, rng: random.Random, duration_s: float = 300.0,
     """A multicopter on the ground, built from a real log's frames: HEARTBEAT type 2
     at 1 Hz, RAW_IMU, ATTITUDE, GPS_RAW_INT, GLOBAL_POSITION_INT, SCALED_PRESSURE and
     VFR_HUD each at 1-3 Hz with jittered gaps of ``gaps_s``. The IMU is held level
-    with the real IMU's noise (each real sample minus its 1 s moving mean, in
-    order), the position, pressure and heading constant as a quantised sensor at
+    with the real IMU's noise sequence (each real sample minus its 1 s moving
+    mean, in order, scaled to ``REST_NOISE``), the position, pressure and heading constant as a quantised sensor at
     rest reads them; the messages are re-packed real ones (same ids, versions)."""
     by_kind: Dict[str, List[Frame]] = {}
     for f in frames:
@@ -212,8 +214,14 @@ def copter_at_rest(frames, rng: random.Random, duration_s: float = 300.0,
             i += 1
 
     imu = by_kind.get("RAW_IMU", [])
-    noise = {name: _noise([getattr(f.msg, name) for f in imu])
-             for name in ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro")} if imu else {}
+    # the real residuals in flight are mostly motion and engine vibration (gyro
+    # 0.15 rad/s RMS on the 10 Hz log), not what a parked vehicle reads: their
+    # sequence is kept, scaled to a MEMS IMU's noise at rest (8 mG, 3 mrad/s RMS)
+    noise = {}
+    for name in ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"):
+        seq = _noise([getattr(f.msg, name) for f in imu]) if imu else [0.0]
+        rms = math.sqrt(sum(v * v for v in seq) / len(seq)) or 1.0
+        noise[name] = [v * REST_NOISE[name[1:]] / rms for v in seq]
     mag0 = [getattr(imu[0].msg, a) for a in ("xmag", "ymag", "zmag")] if imu else [0, 0, 0]
     level = {"xacc": 0.0, "yacc": 0.0, "zacc": -1000.0, "xgyro": 0.0, "ygyro": 0.0, "zgyro": 0.0}
 
