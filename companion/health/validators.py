@@ -34,6 +34,7 @@ from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
 # the flag names, the spec and the result live in validator_spec.py; re-exported
 # here, where every caller has always imported them from
+from .arrivals import ArrivalClock
 from .validator_spec import (HARD_FLAGS, HIGH_ERRDENSITY, HIGH_NOISE, NO_DATA,  # noqa: F401
                              NON_FINITE, OUT_OF_RANGE, SOFT_FLAGS, STALE, TIMEOUT,
                              ValidatorResult, ValidatorSpec)
@@ -91,6 +92,8 @@ class SignalValidator:
         self._time_good_last: Optional[float] = None
         #: timeout_s() memo, cleared whenever _intervals changes (asked every epoch)
         self._timeout: Optional[float] = None
+        #: when the stream was last heard from (arrivals.py): silence is counted from it
+        self.arrivals = ArrivalClock()
         #: per value count: (indices with a low bound, ... with a high bound,
         #: one scalar low or None, one scalar high or None)
         self._range_of: Dict[int, tuple] = {}
@@ -118,6 +121,14 @@ class SignalValidator:
         pending.append((time_s, values, stuck_gate, range_values))
         if len(pending) >= self.MAX_PENDING:
             self._flush()
+
+    def heard(self, arrival_s: float) -> None:
+        """The stream was alive at ``arrival_s`` (the receiver's newest autopilot time
+        when a sample arrived): silence is counted from the later of this and the
+        last sample's own time, so a GPS 300 ms behind the IMU is late, not silent."""
+        self.arrivals.heard(arrival_s)
+        if self.arrivals.changed:
+            self._timeout = None
 
     @property
     def samples(self) -> int:
@@ -370,7 +381,8 @@ class SignalValidator:
                 med = _median_sorted(ordered)
                 p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
-                self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90),
+                self._timeout = min(max(base, s.interval_factor * med, s.quantile_factor * p90,
+                                        self.arrivals.timeout_floor(s.quantile_factor)),
                                     s.cap_timeout_s)
         return self._timeout
 
@@ -387,6 +399,13 @@ class SignalValidator:
     def last_time_s(self) -> Optional[float]:
         self._flush()
         return self._time_last
+
+    def silent_since_s(self) -> Optional[float]:
+        """Since when the stream has said nothing: its last sample's time or, if
+        later, when it was last :meth:`heard` from."""
+        self._flush()
+        last = self._time_last
+        return None if last is None else max(last, self.arrivals.heard_s)
 
     def check(self, now_s: float) -> ValidatorResult:
         """Confidence and flags at ``now_s``."""
@@ -408,7 +427,9 @@ class SignalValidator:
         if last is None:
             return (NO_DATA,), 0.0
         timeout = self._timeout
-        timed_out = now_s - last > (timeout if timeout is not None else self.timeout_s())
+        heard = self.arrivals.heard_s
+        timed_out = now_s - (last if last > heard else heard) > \
+            (timeout if timeout is not None else self.timeout_s())
         stale = self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
             self._time_good_last - self._repeat_since >= self.stuck_hold_s()
         bad = self._last_bad_flag if self._bad_run >= s.bad_run else None
