@@ -10,13 +10,13 @@ Still pure: the caller decodes MAVLink (``mavlink_bridge``) and owns all I/O.
 
 from __future__ import annotations
 
-from typing import Callable, Iterator, List, Optional, Sequence
+from typing import Callable, Iterable, Iterator, List, Optional, Sequence
 
 from .core import Core, FastOutput, Snapshot
 from .inject import Injection, Injector
 from .pipeline import build_core
 from .prefilter.lookahead import ImuLookahead
-from .samples import AttitudeSample, GpsSample, Sample
+from .samples import AttitudeSample, GpsSample, ImuSample, Sample
 from .timebase import TimeAligner
 
 #: the recorded attitude used as reference, in order of preference
@@ -65,6 +65,33 @@ class SampleChain:
             return self._ahead(self.aligner.push(sample))
         return self._process(self.aligner.push(sample))
 
+    def feed(self, samples: Iterable[Sample]) -> Iterator[Snapshot]:
+        """:meth:`push` of every sample in turn, as one lazy iterator: what a replay
+        drives. The same snapshots, each yielded at the same point of the input as
+        ``push`` yields it, without a call chain and a generator per sample (issue 15)."""
+        ahead = self.lookahead
+        if ahead is None:
+            for sample in samples:
+                yield from self.push(sample)
+            return
+        aligner_push, admit, hold = self.aligner.push, self._admit, ahead.hold
+        for sample in samples:
+            self.samples_in += 1
+            ready = aligner_push(sample)
+            if not ready:
+                continue
+            if len(ready) == 1:
+                seen = admit(ready[0])
+                if seen is None:
+                    continue
+                admitted = [seen]
+            else:
+                admitted = [seen for seen in map(admit, ready) if seen is not None]
+                if not admitted:
+                    continue
+            if hold(admitted):
+                yield from ahead.flush()
+
     def flush(self) -> List[Snapshot]:
         """Release the samples the time base still holds (end of a log)."""
         if self.lookahead is not None:
@@ -95,10 +122,14 @@ class SampleChain:
 
     def _admit(self, sample: Sample) -> Optional[Sample]:
         """Reference tap, then injection: the sample the core gets (None = dropped)."""
-        if isinstance(sample, AttitudeSample):
-            self._tap_reference(sample)
-        elif isinstance(sample, GpsSample) and self.on_reference is not None:
-            self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
+        cls = sample.__class__
+        if cls is not ImuSample:  # (the most frequent sample, neither of these)
+            if isinstance(sample, AttitudeSample):
+                self._tap_reference(sample)
+            elif isinstance(sample, GpsSample) and self.on_reference is not None:
+                self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
+        if not self.injector.faults:
+            return sample
         seen = self.injector.apply(sample)
         if seen is None:
             self.samples_lost += 1

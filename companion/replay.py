@@ -58,28 +58,25 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     writer_box["w"] = writer
     trend = FlightHealthStats(chain.core)  # summary["health_trend"], read by fleet.json
     bar = _progress_bar(source.size_bytes, progress, path.name)
-    last_pos = 0
     switches = 0
+    samples = (s for batch in batches for s in batch) if bar is None else \
+        _with_progress(batches, source, bar)
+    add_snapshot, add_trend = writer.add_snapshot, trend.add
     try:
-        for n, samples in enumerate(batches):
-            for sample in samples:
-                for snap in chain.push(sample):
-                    writer.add_snapshot(snap)
-                    trend.add(snap)
-                    switches += _log_switches(snap)
-            if bar is not None and n % 500 == 0:
-                pos = getattr(source, "bytes_read", 0)
-                bar.update(max(pos - last_pos, 0))
-                last_pos = pos
+        for snap in chain.feed(samples):
+            add_snapshot(snap)
+            add_trend(snap)
+            if snap.diagnostics.get("frontend_switches"):
+                switches += _log_switches(snap)
         for snap in chain.flush():
-            writer.add_snapshot(snap)
-            trend.add(snap)
+            add_snapshot(snap)
+            add_trend(snap)
             switches += _log_switches(snap)
     finally:
         writer.close()
         source.close()
         if bar is not None:
-            bar.update(max(source.size_bytes - last_pos, 0))
+            bar.update(max(source.size_bytes - bar.n, 0))
             bar.close()
     wall = time.perf_counter() - wall_start
     duration = 0.0
@@ -138,6 +135,17 @@ def open_input(path: Path):
     source = open_log(path)
     decoder = Decoder()
     return source, (decoder.decode(m, t) for m, t in source), decoder.stats.to_dict
+
+
+def _with_progress(batches, source, bar):
+    """The samples of ``batches``, moving the progress bar every 500 batches."""
+    last_pos = 0
+    for n, batch in enumerate(batches):
+        yield from batch
+        if n % 500 == 0:
+            pos = getattr(source, "bytes_read", 0)
+            bar.update(max(pos - last_pos, 0))
+            last_pos = pos
 
 
 def _log_switches(snap) -> int:

@@ -41,7 +41,9 @@ import math
 from collections import Counter, deque
 from typing import Deque, Dict, Iterable, List, Optional, Tuple
 
-from .samples import Sample, stream_key
+from .samples import Sample
+
+_isfinite = math.isfinite
 
 CONFIRM = 3
 #: gap inserted between the last pre-reboot sample and the first one after it
@@ -88,9 +90,19 @@ class TimeAligner:
         """Take one decoded sample (raw autopilot time, NaN if none); return the
         samples now ready (on arrival: each stream in order; with a reorder window:
         in global time order)."""
-        log_time = self._sanitise_log_time(sample.log_time_s)
+        log_time, last = sample.log_time_s, self._last_log
+        step = log_time - last if last is not None else math.nan
+        if 0.0 <= step <= self.max_forward_jump_s and step <= self.max_log_jump_s \
+                and self._log_before_jump is None:
+            # the usual receive time (a normal step forward): _sanitise_log_time's
+            # outcome without its call (this runs for every sample)
+            self._log_candidate = None
+            if step > 0.0:
+                self._last_log = log_time
+        else:
+            log_time = self._sanitise_log_time(log_time)
         raw = sample.time_s
-        if math.isfinite(raw):
+        if _isfinite(raw):
             self._timed(raw, log_time, sample)
         elif self._offset is not None:
             time_s = log_time + self._offset + self._epoch_offset
@@ -178,14 +190,22 @@ class TimeAligner:
             self._accept_offset(offset)
             self._enqueue(raw + self._epoch_offset, log_time, sample)
             return
-        key = stream_key(sample)
+        key = _stream_id(sample)
         stream_newest = self._stream_newest.get(key)
         time_s = raw + self._epoch_offset
         if stream_newest is not None and time_s == stream_newest:
             # An exact repeat: drop it here, before it can touch the clock estimates.
             self.counters["duplicate"] += 1
             return
-        if (offset - self._offset < -self.reboot_backstep_s and stream_newest is not None
+        delta = offset - self._offset
+        if self._candidate is None and -self.reboot_backstep_s <= delta <= self.max_forward_jump_s \
+                and time_s - self._newest <= self.max_forward_jump_s:
+            # the usual case: no candidate clock, and this sample agrees with the
+            # current one (_agrees, inline: this runs for every timed sample)
+            self._accept_offset(offset)
+            self._enqueue(time_s, log_time, sample, key)
+            return
+        if (delta < -self.reboot_backstep_s and stream_newest is not None
                 and stream_newest < time_s <= self._newest + self.max_forward_jump_s):
             # Received late but newer than this stream's last sample: a buffered link
             # flushing its backlog, not a reboot (after a reboot a stream's time goes
@@ -262,9 +282,10 @@ class TimeAligner:
         if time_s > self._newest:
             self._newest = time_s
         if key is None:
-            key = stream_key(sample)
-        if time_s > self._stream_newest.get(key, -math.inf):
-            self._stream_newest[key] = time_s
+            key = _stream_id(sample)
+        stream_newest = self._stream_newest
+        if time_s > stream_newest.get(key, -math.inf):
+            stream_newest[key] = time_s
         if self.reorder_window_s > 0.0:
             self._seq += 1
             heapq.heappush(self._heap, (time_s, self._seq, sample))
@@ -293,7 +314,7 @@ class TimeAligner:
         heap = self._heap
         while heap and heap[0][0] <= horizon:
             time_s, _, sample = heapq.heappop(heap)
-            key = stream_key(sample)
+            key = _stream_id(sample)
             last = self._released.get(key)
             if last is not None and time_s <= last:
                 self.counters["duplicate" if time_s == last else "late"] += 1
@@ -305,6 +326,12 @@ class TimeAligner:
             self._last_out = time_s
             out.append(sample)
         return out
+
+
+def _stream_id(sample: Sample) -> tuple:
+    """The stream of :func:`~companion.samples.stream_key` (type, message, instance)
+    as a tuple: no string is formatted per sample."""
+    return sample.__class__, sample.source, getattr(sample, "instance", 0)
 
 
 def align(samples: Iterable[Sample], **kwargs) -> List[Sample]:

@@ -39,12 +39,17 @@ class ImuLookahead:
         """Hold one batch of samples (those the time base released together); at the
         end of a window, push the held batches into the core, yielding each batch's
         snapshots once the core has taken the whole batch (lazy: consume it)."""
+        if self.hold(batch):
+            yield from self.flush()
+
+    def hold(self, batch: List[Sample]) -> bool:
+        """Hold one batch (not empty); True when the window is complete and
+        :meth:`flush` is due (what :meth:`push` does, without a generator per batch)."""
         held = self._held
         held.append(batch)
         self._count += len(batch)
         # (a non-finite or out-of-order time never ends a window early: the count does)
-        if batch[-1].time_s - held[0][0].time_s >= self.window_s or self._count >= MAX_HELD:
-            yield from self.flush()
+        return batch[-1].time_s - held[0][0].time_s >= self.window_s or self._count >= MAX_HELD
 
     def flush(self) -> Iterator[Snapshot]:
         """Release everything held (end of a window, or of the log)."""
@@ -57,5 +62,10 @@ class ImuLookahead:
             prefilter.prime(window, self.core.cache)
         push = self.core.push
         for batch in held:
+            if len(batch) == 1:  # the common case: one sample released at a time
+                snap = push(batch[0])
+                if snap is not None:
+                    yield snap
+                continue
             snaps = [snap for snap in map(push, batch) if snap is not None]
             yield from snaps
