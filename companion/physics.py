@@ -27,15 +27,20 @@ R_AIR = 287.053  # J/(kg K), specific gas constant of dry air
 ISA_EXPONENT = 0.190263  # R·L/g of the troposphere pressure-altitude law
 
 
+_isfinite, _remainder, _PI = math.isfinite, math.remainder, math.pi
+
+
 def finite(x) -> bool:
     """True for a real, finite number (not None, not NaN/inf)."""
-    return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
+    if x.__class__ is float:  # the common case first: a third of the time (issue 15)
+        return _isfinite(x)
+    return x is not None and isinstance(x, (int, float)) and _isfinite(x)
 
 
 def wrap_pi(angle: float) -> float:
     """Angle in (-π, π] (IEEE remainder: exact, so small angles come back unchanged)."""
-    a = math.remainder(angle, TWO_PI)
-    return a + TWO_PI if a <= -math.pi else a
+    a = _remainder(angle, TWO_PI)
+    return a + TWO_PI if a <= -_PI else a
 
 
 def wrap_2pi(angle: float) -> float:

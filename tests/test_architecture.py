@@ -15,7 +15,7 @@ LAYERS = {
     "companion.samples": 0, "companion.channels": 0, "companion.health_types": 0,
     "companion.physics": 0,
     # 1: the pure core and its inputs' plumbing
-    "companion.core": 1, "companion.timebase": 1, "companion.inject": 1, "companion.config": 1,
+    "companion.core": 1, "companion.sensor_cache": 1, "companion.timebase": 1, "companion.inject": 1, "companion.config": 1,
     # 2: components
     "companion.prefilter": 2, "companion.ekf": 2, "companion.estimators": 2, "companion.health": 2,
     # 3: assembly of the core

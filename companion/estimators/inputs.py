@@ -31,10 +31,13 @@ from .signals import WindowDerivative
 
 
 _UNSEEN = object()
+_isfinite = math.isfinite
 
 
 def _finite3(v) -> bool:
     x, y, z = v
+    if x.__class__ is float and y.__class__ is float and z.__class__ is float:
+        return _isfinite(x) and _isfinite(y) and _isfinite(z)  # finite(), without 3 calls
     return finite(x) and finite(y) and finite(z)
 
 
@@ -249,18 +252,19 @@ class InputBuilder:
                 att = self.ahrs.current(s.time_s, use_gyro=True)
                 if att is not None:
                     cal.update(s.time_s, s.field_gauss, *att)
+        ready = cal is not None and cal.ready  # (fixed from here on: no update below)
         if self._mag_key is None:
             self._mag_key = key
-        elif key != self._mag_key and cal is not None and cal.ready:
+        elif key != self._mag_key and ready:
             cur = self._mag_cals.get(self._mag_key)
             if cur is None or not cur.ready or cal.residual_ms < 0.5 * cur.residual_ms:
                 self._mag_key = key
                 self.d_mag.reset()
         if key != self._mag_key:
             return
-        if cal is not None and cal.ready and not self._mag_cal_used:
+        if ready and not self._mag_cal_used:
             self.d_mag.reset()  # do not differentiate across the calibration step
-        self._mag_cal_used = cal is not None and cal.ready
+        self._mag_cal_used = ready
         self.mag_cal = cal
         field = cal.correct(s.field_gauss) if cal is not None else tuple(s.field_gauss)
         self._mag = (s.time_s, field)
@@ -339,9 +343,9 @@ class InputBuilder:
             f, w = fi.specific_force_m_s2, fi.gyro_rad_s
         elif self._imu_lp is not None and now - self._imu_lp[0] <= c.imu_max_age_s:
             f, w = self._imu_lp[1], self._imu_lp[2]
-        if f is not None and frame.usable("accel") and all(finite(v) for v in f):
+        if f is not None and frame.usable("accel") and _finite3(f):
             x.specific_force = tuple(f)
-        if w is not None and frame.usable("gyro") and all(finite(v) for v in w):
+        if w is not None and frame.usable("gyro") and _finite3(w):
             x.gyro = tuple(w)
 
     def _air_inputs(self, x: Inputs, usable) -> None:
@@ -377,8 +381,7 @@ class InputBuilder:
 
     def _mag_inputs(self, x: Inputs) -> None:
         c, now, mag = self.cfg, x.now, self._mag
-        if mag is not None and now - mag[0] <= c.mag_max_age_s \
-                and all(finite(v) for v in mag[1]):
+        if mag is not None and now - mag[0] <= c.mag_max_age_s and _finite3(mag[1]):
             x.mag_field, x.mag_age_s = mag[1], max(now - mag[0], 0.0)
             cal = self.mag_cal
             if cal is not None and cal.ready:

@@ -22,6 +22,8 @@ from typing import Optional, Tuple
 
 from ..physics import finite, fit_line, fit_parabola, wrap_pi
 
+_isfinite = math.isfinite
+
 
 class WindowDerivative:
     """Derivative of a sampled signal by a local polynomial fit over ``window_s``.
@@ -62,11 +64,13 @@ class WindowDerivative:
         self._fit = None
 
     def add(self, t: float, y: float) -> None:
-        if not (finite(t) and finite(y)):
+        if not ((t.__class__ is float and y.__class__ is float and _isfinite(t) and _isfinite(y))
+                or (finite(t) and finite(y))):  # (the float case without two calls)
             self.rejected += 1
             return
-        if self._t:
-            last_t = self._t[-1]
+        ts = self._t
+        if ts:
+            last_t = ts[-1]
             if t <= last_t:
                 if t < last_t - self.max_gap_s:
                     self.reset()  # time jumped back: a reset, start again
@@ -83,12 +87,13 @@ class WindowDerivative:
             self._last_raw = y
         else:
             value = y
-        self._t.append(t)
-        self._y.append(value)
+        ys = self._y
+        ts.append(t)
+        ys.append(value)
         cutoff = t - self.window_s
-        while self._t[0] < cutoff - 1e-9:
-            self._t.popleft()
-            self._y.popleft()
+        while ts[0] < cutoff - 1e-9:
+            ts.popleft()
+            ys.popleft()
         self._fit = None
 
     @property
