@@ -16,11 +16,13 @@ from .core import Core, FastOutput, Snapshot
 from .inject import Injection, Injector
 from .pipeline import build_core
 from .prefilter.lookahead import ImuLookahead
-from .samples import AttitudeSample, GpsSample, ImuSample, Sample
+from .samples import AttitudeSample, GpsSample, Sample
 from .timebase import TimeAligner
 
 #: the recorded attitude used as reference, in order of preference
 REFERENCE_SOURCES = ("ATTITUDE", "ATT", "ATTITUDE_QUATERNION")
+#: the samples the reference tap takes (``_admit``)
+_TAPPED = (AttitudeSample, GpsSample)
 
 
 class SampleChain:
@@ -75,15 +77,18 @@ class SampleChain:
                 yield from self.push(sample)
             return
         aligner_push, admit, hold = self.aligner.push, self._admit, ahead.hold
+        injecting = bool(self.injector.faults)
         for sample in samples:
             self.samples_in += 1
             ready = aligner_push(sample)
             if not ready:
                 continue
             if len(ready) == 1:
-                seen = admit(ready[0])
-                if seen is None:
-                    continue
+                seen = ready[0]
+                if injecting or isinstance(seen, _TAPPED):  # (else _admit returns it as is)
+                    seen = admit(seen)
+                    if seen is None:
+                        continue
                 admitted = [seen]
             else:
                 admitted = [seen for seen in map(admit, ready) if seen is not None]
@@ -122,12 +127,10 @@ class SampleChain:
 
     def _admit(self, sample: Sample) -> Optional[Sample]:
         """Reference tap, then injection: the sample the core gets (None = dropped)."""
-        cls = sample.__class__
-        if cls is not ImuSample:  # (the most frequent sample, neither of these)
-            if isinstance(sample, AttitudeSample):
-                self._tap_reference(sample)
-            elif isinstance(sample, GpsSample) and self.on_reference is not None:
-                self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
+        if isinstance(sample, AttitudeSample):
+            self._tap_reference(sample)
+        elif isinstance(sample, GpsSample) and self.on_reference is not None:
+            self.on_reference(sample)  # recorded GPS: the track/ground-speed reference
         if not self.injector.faults:
             return sample
         seen = self.injector.apply(sample)
