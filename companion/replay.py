@@ -132,8 +132,8 @@ def open_input(path: Path):
     from mavlink_bridge.decode import Decoder
     from mavlink_bridge.logs import open_log
 
-    source = open_log(path)
     decoder = Decoder()
+    source = open_log(path, only=decoder.message_types)  # the others are only counted
     return source, (decoder.decode(m, t) for m, t in source), decoder.stats.to_dict
 
 

@@ -185,6 +185,11 @@ class Decoder:
             "ATT": self._df_att,
         }
 
+    @property
+    def message_types(self) -> frozenset:
+        """The message types this decoder reads (any other is counted as ignored)."""
+        return frozenset(self._handlers)
+
     # -- entry point ---------------------------------------------------------
     def decode(self, msg, log_time_s: float) -> List[Sample]:
         """Samples from one message; [] for unknown, bad or rejected ones."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import math
 from pathlib import Path
-from typing import Iterator, Optional, Tuple
+from typing import Collection, Iterator, Optional, Tuple
 
 from pymavlink import mavutil
 
@@ -29,8 +29,11 @@ LOG_SUFFIXES = (".tlog", ".bin", ".BIN", ".log")
 class LogSource:
     """Iterates the messages of one log file with their receive time."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, only: Optional[Collection[str]] = None):
+        """``only``: the message types the reader needs (a .tlog's others come out as
+        :class:`~.tlog_frames.SkippedMessage`, type and receive time only); None = all."""
         self.path = Path(path)
+        self.only = only
         if not self.path.exists():
             raise FileNotFoundError(f"{self.path}: no such log")
         self.size_bytes = self.path.stat().st_size
@@ -85,7 +88,7 @@ class LogSource:
         if self.kind == "tlog":
             # the clean records by the fast reader, anything else by pymavlink (issue 15)
             messages = self._reader = FastTlogReader(conn, dialect.mavlink, conn.post_message,
-                                                     self._read_error)
+                                                     self._read_error, self.only)
         else:
             messages = self._recv_all(conn)
         for msg in messages:
@@ -148,8 +151,8 @@ def _receive_time_only(conn):
     return post_message
 
 
-def open_log(path) -> LogSource:
-    return LogSource(Path(path))
+def open_log(path, only: Optional[Collection[str]] = None) -> LogSource:
+    return LogSource(Path(path), only)
 
 
 def is_log_file(path: Path) -> bool:

@@ -15,6 +15,10 @@ and calls the class constructor: about 20 µs a message here, half the cost of a
 * the message is a genuine pymavlink message object, with the attributes
   pymavlink's ``decode`` and ``post_message`` (the replay's, ``logs.py``) give it
   (``tests/test_tlog_frames.py`` compares them on the real and simulated logs);
+* with ``only`` (a set of message type names), a clean record of any other type is
+  checked the same way but comes out as a :class:`SkippedMessage` (its type name and
+  receive time, no fields): what a reader that decodes a few types needs, at a third of
+  the cost (the real 10 Hz log is two thirds messages the decoder ignores);
 * at the first record that is anything else (a corrupt or truncated frame, a
   signed one …) it hands the rest of the file to pymavlink, positioned where
   pymavlink itself would be, so robust parsing, BAD_DATA and the resynchronisation
@@ -25,7 +29,7 @@ from __future__ import annotations
 
 import mmap
 import struct
-from typing import Callable, Dict, Iterator, Optional, Tuple
+from typing import Callable, Collection, Dict, Iterator, Optional, Tuple
 
 _TS = struct.Struct(">Q")
 _V2_HEADER = struct.Struct("<BBBBBBHB")  # after the marker: len, flags, seq, ids, msgid
@@ -38,9 +42,9 @@ class _Plan:
     """How one message type is decoded (what pymavlink's ``decode`` works out anew
     for every message): its class, payload struct and field order."""
 
-    __slots__ = ("cls", "unpack", "size", "extra", "names", "base")
+    __slots__ = ("cls", "name", "skip", "unpack", "size", "extra", "names", "base")
 
-    def __init__(self, cls):
+    def __init__(self, cls, only: Optional[frozenset] = None):
         self.cls = cls
         self.unpack = cls.unpacker.unpack
         self.size = cls.unpacker.size
@@ -53,6 +57,9 @@ class _Plan:
             if simple else None
         #: the private attributes every message of the type starts with
         self.base = _base_attrs(cls)
+        self.name = self.base.get("_type", cls.msgname)  # what get_type() answers
+        #: a type the reader was not asked for: a SkippedMessage, not a message object
+        self.skip = only is not None and self.name not in only
 
 
 class FastTlogReader:
@@ -64,8 +71,10 @@ class FastTlogReader:
     on, False: stop)."""
 
     def __init__(self, conn, mavlink_module, post_message: Callable,
-                 on_error: Callable[[Exception], bool]):
+                 on_error: Callable[[Exception], bool], only: Optional[Collection[str]] = None):
+        """``only``: the message types to build (see the module doc); None = all."""
         self.conn = conn
+        self.only = None if only is None else frozenset(only)
         self.post_message = post_message
         self.on_error = on_error
         self._mod = mavlink_module
@@ -106,7 +115,7 @@ class FastTlogReader:
         if plan is False:
             cls = self._mod.mavlink_map.get(msg_id)
             try:
-                plan = _Plan(cls) if cls is not None else None
+                plan = _Plan(cls, self.only) if cls is not None else None
             except Exception:  # noqa: BLE001 - a type this reader cannot lay out: pymavlink's
                 plan = None
             self._plans[msg_id] = plan
@@ -201,7 +210,9 @@ class FastTlogReader:
                 break
             (tusec,) = unpack_ts(data, pos)
             frame = data[start:end]
-            if plan.names is None:
+            if plan.skip:
+                msg = SkippedMessage(plan.name)
+            elif plan.names is None:
                 msg = _build_generic(plan, frame, hlen, mlen, msg_id, incompat, compat, seq,
                                      sysid, compid, header_cls)
             else:  # no arrays, no strings: the fields straight from the payload
@@ -229,6 +240,22 @@ class FastTlogReader:
 
     def _handover(self, why: str) -> None:
         self.handovers[why] = self.handovers.get(why, 0) + 1
+
+
+class SkippedMessage:
+    """A clean record of a type :class:`FastTlogReader` was not asked to build: its
+    type name and (set by ``post_message``) its receive time and link."""
+
+    __slots__ = ("_type", "_timestamp", "_link")
+
+    def __init__(self, msg_type: str):
+        self._type = msg_type
+
+    def get_type(self) -> str:
+        return self._type
+
+    def __repr__(self) -> str:
+        return f"SkippedMessage({self._type})"
 
 
 def _base_attrs(cls) -> dict:

@@ -89,3 +89,34 @@ def test_corrupt_tlog_reads_as_pymavlink_reads_it(data):
         path = Path(tmp) / "fuzzed.tlog"
         path.write_bytes(data)
         _same_as_pymavlink(path)
+
+
+def test_only_the_asked_types_are_built_the_rest_keep_type_and_time():
+    """``open_log(path, only=...)`` (the replay's: the decoder's types): the same records
+    in the same order with the same receive times; the asked types as pymavlink reads
+    them, every other clean record a SkippedMessage naming its type; and the replay's
+    decoder gives the same samples and counters from either."""
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.tlog_frames import SkippedMessage
+
+    path = require(ALFA_TLOG)
+    full, part = open_log(path), open_log(path, only=Decoder().message_types)
+    got_full, got_part = list(full), list(part)
+    full.close()
+    part.close()
+    assert len(got_full) == len(got_part) == part.messages_read
+    wanted = Decoder().message_types
+    skipped = 0
+    for (a, ta), (b, tb) in zip(got_full, got_part):
+        assert a.get_type() == b.get_type()
+        assert ta == tb or (ta != ta and tb != tb)
+        if isinstance(b, SkippedMessage):
+            skipped += 1
+            assert b.get_type() not in wanted
+        else:
+            assert _state(a) == _state(b)
+    assert skipped > 0.5 * len(got_part)  # the real log: mostly types the decoder ignores
+    decoders = Decoder(), Decoder()
+    samples = [[s for m, t in got for s in d.decode(m, t)] for d, got in zip(decoders, (got_full, got_part))]
+    assert samples[0] == samples[1] and len(samples[0]) > 9000
+    assert decoders[0].stats.to_dict() == decoders[1].stats.to_dict()
