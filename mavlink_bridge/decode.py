@@ -68,6 +68,11 @@ MIN_ALT_M = -1_000.0
 MAX_WIND_Z_M_S = 50.0
 
 
+#: instance of each numbered message (a table, not a dict literal per message)
+_SCALED_IMU_INSTANCE = {"SCALED_IMU": 0, "SCALED_IMU2": 1, "SCALED_IMU3": 2}
+_SCALED_PRESSURE_INSTANCE = {"SCALED_PRESSURE": 0, "SCALED_PRESSURE2": 1, "SCALED_PRESSURE3": 2}
+
+
 class DecodeStats:
     """Counters of what the decoder saw and rejected (go into summary.json)."""
 
@@ -245,7 +250,7 @@ class Decoder:
         return self._imu_from_milli(msg, msg.time_usec * 1e-6, log_time_s, instance, mtype)
 
     def _scaled_imu(self, msg, mtype, log_time_s):
-        instance = {"SCALED_IMU": 0, "SCALED_IMU2": 1, "SCALED_IMU3": 2}[mtype]
+        instance = _SCALED_IMU_INSTANCE[mtype]
         return self._imu_from_milli(msg, msg.time_boot_ms * 1e-3, log_time_s, instance, mtype)
 
     def _highres_imu(self, msg, mtype, log_time_s):
@@ -321,7 +326,7 @@ class Decoder:
                              climb_rate_m_s=climb, source=mtype)
 
     def _scaled_pressure(self, msg, mtype, log_time_s):
-        instance = {"SCALED_PRESSURE": 0, "SCALED_PRESSURE2": 1, "SCALED_PRESSURE3": 2}[mtype]
+        instance = _SCALED_PRESSURE_INSTANCE[mtype]
         static = _within(msg.press_abs * 100.0, 100.0, 120_000.0, "static pressure")
         diff = _within(msg.press_diff * 100.0, -10_000.0, 100_000.0, "diff pressure")
         temp = _within(msg.temperature * 0.01 + 273.15, 150.0, 400.0, "temperature")
