@@ -82,9 +82,9 @@ class FastTlogReader:
         self._header = mavlink_module.MAVLink_header
         mcrf4xx = getattr(mavlink_module, "mcrf4xx", None)
         x25 = mavlink_module.x25crc
-        #: CRC-16/MCRF4XX of a byte string: fastcrc's function, as pymavlink's x25crc uses it
-        self._crc = (lambda b: mcrf4xx(b, 0xFFFF)) if mcrf4xx is not None else \
-            (lambda b: x25(b).crc)
+        #: CRC-16/MCRF4XX of a byte string: fastcrc's function (its initial value is
+        #: pymavlink's 0xFFFF), as pymavlink's x25crc uses it
+        self._crc = mcrf4xx if mcrf4xx is not None else (lambda b: x25(b).crc)
         #: records read here, and by pymavlink (anything not clean, and what follows
         #: until pymavlink stands at a record boundary again)
         self.fast_messages = 0
@@ -126,8 +126,7 @@ class FastTlogReader:
         mav = conn.mav
         pos, ahead = 0, mav.expected_length  # what pymavlink's parser reads first
         while True:
-            for msg in self._fast(pos, ahead):
-                yield msg
+            yield from self._fast(pos, ahead)
             pos, ahead = self._stop
             if pos is None:
                 self.close()
