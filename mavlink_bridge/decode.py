@@ -73,6 +73,11 @@ DUPLICATE_WINDOW_S = 0.5
 DUPLICATE_DEPTH = 4
 
 
+#: instance of each numbered message (a table, not a dict literal per message)
+_SCALED_IMU_INSTANCE = {"SCALED_IMU": 0, "SCALED_IMU2": 1, "SCALED_IMU3": 2}
+_SCALED_PRESSURE_INSTANCE = {"SCALED_PRESSURE": 0, "SCALED_PRESSURE2": 1, "SCALED_PRESSURE3": 2}
+
+
 class DecodeStats:
     """Counters of what the decoder saw and rejected (go into summary.json)."""
 
@@ -193,6 +198,11 @@ class Decoder:
             "ATT": self._df_att,
         }
 
+    @property
+    def message_types(self) -> frozenset:
+        """The message types this decoder reads (any other is counted as ignored)."""
+        return frozenset(self._handlers)
+
     # -- entry point ---------------------------------------------------------
     def decode(self, msg, log_time_s: float) -> List[Sample]:
         """Samples from one message; [] for unknown, bad or rejected ones."""
@@ -266,7 +276,7 @@ class Decoder:
         return self._imu_from_milli(msg, msg.time_usec * 1e-6, log_time_s, instance, mtype)
 
     def _scaled_imu(self, msg, mtype, log_time_s):
-        instance = {"SCALED_IMU": 0, "SCALED_IMU2": 1, "SCALED_IMU3": 2}[mtype]
+        instance = _SCALED_IMU_INSTANCE[mtype]
         return self._imu_from_milli(msg, msg.time_boot_ms * 1e-3, log_time_s, instance, mtype)
 
     def _highres_imu(self, msg, mtype, log_time_s):
@@ -342,7 +352,7 @@ class Decoder:
                              climb_rate_m_s=climb, source=mtype)
 
     def _scaled_pressure(self, msg, mtype, log_time_s):
-        instance = {"SCALED_PRESSURE": 0, "SCALED_PRESSURE2": 1, "SCALED_PRESSURE3": 2}[mtype]
+        instance = _SCALED_PRESSURE_INSTANCE[mtype]
         static = _within(msg.press_abs * 100.0, 100.0, 120_000.0, "static pressure")
         diff = _within(msg.press_diff * 100.0, -10_000.0, 100_000.0, "diff pressure")
         temp = _within(msg.temperature * 0.01 + 273.15, 150.0, 400.0, "temperature")
