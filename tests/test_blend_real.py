@@ -78,3 +78,75 @@ def test_engine_2018_10_05_heading_regression_bound(tmp_path):
     plain = config_from_mapping({"estimators": {"heading_blend_by_wind_sigma": False}})
     virtual_plain, _ = _heading_errors("alfa_engine__2018-10-05-15-55-10", tmp_path / "plain", plain)
     assert _rms(virtual_plain) > _rms(virtual) + 0.5, (_rms(virtual_plain), _rms(virtual))
+
+
+def _reblend(candidates, own):
+    """The selector's blend rule re-applied to one epoch's recorded candidates
+    (``frontend_providers``: value, σ used, model σ) and own σ (``frontend_own_sigma``)."""
+    from companion.estimators.base import Estimate
+    from companion.estimators.config import EstimatorsConfig
+    from companion.estimators.selector import _common_error_weights, agree
+    from companion.physics import wrap_pi
+
+    correlated = set(EstimatorsConfig().ekf_correlated_providers)
+    valid = {n: Estimate(v, s) for n, (v, s, _) in candidates.items() if n != "ahrs"}
+    if "ekf" in valid:
+        valid = {n: e for n, e in valid.items() if n not in correlated}
+    base_name = min((e.sigma, n) for n, e in valid.items())[1]
+    base = valid[base_name]
+    members = [(n, e) for n, e in valid.items() if n == base_name or agree(base, e, 3.0)]
+    w = _common_error_weights(members, own or {})
+    return base.value + sum(w[n] * wrap_pi(e.value - base.value) for n, e in members) / sum(w.values())
+
+
+def test_engine_2018_07_18_heading_blend_is_reproduced_from_its_diagnostics():
+    """The per-epoch diagnostics hold all the heading blend weighed: the candidates'
+    σ and the two GNSS-velocity headings' own σ reproduce the virtual heading after the
+    loss (how docs/estimators.md's "tried, not adopted" blends were measured offline).
+    This flight is the heading case still over issue 13's 10 % with the course-bias
+    defaults (bench_rates: virtual 3.25° vs the EKF's 2.88°, 1.129)."""
+    from companion.chain import SampleChain
+    from companion.inject import parse_injections
+    from companion.physics import wrap_pi
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    stem = "alfa_engine__2018-07-18-16-22-01"
+    log = require(ALFA_2HZ_DIR / f"{stem}.tlog")
+    loss = round(0.3 * json.loads((ALFA_2HZ_DIR / f"{stem}.meta.json").read_text())["duration_s"], 1)
+    chain = SampleChain(None, parse_injections([f"ahrs:loss@{loss}"]))
+    source, decoder = open_log(log), Decoder()
+    snaps = []
+    try:
+        for msg, log_time in source:
+            for sample in decoder.decode(msg, log_time):
+                snaps.extend(chain.push(sample))
+    finally:
+        source.close()
+    snaps.extend(chain.flush())
+    t0 = snaps[0].time_s
+    diffs, own_rows, ekf_own_below = [], 0, 0
+    for snap in snaps:
+        if snap.time_s - t0 < loss + 5.0 or snap.values.get("heading") is None:
+            continue
+        own = (snap.diagnostics.get("frontend_own_sigma") or {}).get("heading")
+        candidates = snap.diagnostics["frontend_providers"]["heading"]
+        if own:
+            own_rows += 1
+            ekf_own_below += own["ekf"] < own["heading_gps_wind"]
+        diffs.append(abs(wrap_pi(_reblend(candidates, own) - snap.values["heading"])))
+    diffs = np.degrees(diffs)
+    assert len(diffs) > 200 and own_rows > 0.9 * len(diffs), (len(diffs), own_rows)
+    assert np.mean(diffs < 1e-6) > 0.99, np.percentile(diffs, [50, 99, 100])
+    # the EKF's circle-wind part is the smaller own σ on most rows (measured: median
+    # 1.7° vs §2.7's 5.4°), so §2.7 keeps ~10-20 % of the weight
+    assert ekf_own_below > 0.8 * own_rows, (ekf_own_below, own_rows)
+
+
+def test_engine_2018_07_18_heading_regression_bound(tmp_path):
+    virtual, ekf = _heading_errors("alfa_engine__2018-07-18-16-22-01", tmp_path / "on")
+    # bench_rates 2026-12-17 (course-bias defaults): virtual 3.25°, EKF 2.88° (1.129, over
+    # issue 13's 1.1: still open, docs/estimators.md "The EKF heading's own σ with the crab
+    # state"); bounded here as a regression
+    assert _rms(virtual) < 3.5 and _rms(ekf) < 3.1, (_rms(virtual), _rms(ekf))
+    assert _rms(virtual) < 1.16 * _rms(ekf), (_rms(virtual), _rms(ekf))

@@ -12,7 +12,10 @@ roll → heading (magnetometer tilt-compensated with them) → wind learning →
 Writes the public virtual channels of :mod:`companion.channels` (``roll``,
 ``pitch``, ``heading``, ``track``, ``groundspeed`` and the ``*_source`` labels),
 one channel per estimator, and per-estimator uncertainty for the health monitor in
-``frame.diagnostics["estimators"][name] = {"sigma_rad": …, "reason": …}``.
+``frame.diagnostics["estimators"][name] = {"sigma_rad": …, "reason": …}``; what each
+quantity's choice saw in ``frame.diagnostics["frontend_providers"]`` (value, σ used,
+model σ) and, while the heading blend weighs the GNSS-velocity headings by their own
+parts, those own σ in ``frame.diagnostics["frontend_own_sigma"]["heading"]`` (rad).
 
 All of that runs at the core's slow epochs (``[core] slow_rate_hz``); at the fast
 epochs in between, :meth:`VirtualSensorFrontend.fast_epoch` writes only the virtual
@@ -250,9 +253,11 @@ class VirtualSensorFrontend(Component):
         for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
             est.wind_sigma = self.wind.sigma_at(x.now)
         self._run(self.heading_estimators, x, results, diag)
-        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]), frame,
-                                         self._wind_sigmas(frame, x, ekf["heading"],
-                                                           results.get("heading_gps_wind")))
+        own = self._wind_sigmas(frame, x, ekf["heading"], results.get("heading_gps_wind"))
+        if own is not None:  # with frontend_providers: what the blend weighed, epoch by epoch
+            frame.diagnostics["frontend_own_sigma"] = {"heading": own}
+        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]),
+                                         frame, own)
 
         # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
         mag = results.get("heading_mag")
