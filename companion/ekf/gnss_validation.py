@@ -13,6 +13,7 @@ itself instead of locking out a receiver whose position really moved.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Deque, Optional, Tuple
 
@@ -46,7 +47,10 @@ class GnssValidator:
         t = data[:, 0] - time_s
         if t[-1] - t[0] < 0.5 * self.window_s:
             return None
-        vander = np.stack([np.ones_like(t), t, t * t], axis=1)
+        vander = np.empty((t.size, 3))  # [1, t, t²], filled in place
+        vander[:, 0] = 1.0
+        vander[:, 1] = t
+        np.multiply(t, t, out=vander[:, 2])
         coeffs, *_ = np.linalg.lstsq(vander, data[:, 1:], rcond=None)
         return coeffs[0]  # value of the fit at t = time_s
 
@@ -54,7 +58,8 @@ class GnssValidator:
         """True if the fix is accepted (and then remembered)."""
         predicted = self.predict(time_s)
         if predicted is not None:
-            deviation = float(np.linalg.norm(np.asarray(ned) - predicted))  # eq. (27)
+            d = np.subtract(ned, predicted)
+            deviation = math.sqrt(d.dot(d))  # eq. (27), np.linalg.norm's own arithmetic
             self.last_deviation_m = deviation
             if deviation > self.threshold_m:  # eq. (28)
                 self.rejected += 1

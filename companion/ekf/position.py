@@ -24,6 +24,7 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..physics import G0
@@ -33,12 +34,32 @@ from .rotations import dcm_body_to_ned
 
 
 class _PosVelFilter(ExtendedKalmanFilter):
+    """filterpy's EKF with a linear measurement; ``predict_to``/``update_linear`` are its
+    ``predict``/``update`` with the same arithmetic, in the same order (so the same
+    floats), minus the per-call copies nothing reads (``x_prior``, ``P_prior``,
+    ``x_post``, ``P_post``, ``z``) and the Jacobian callbacks: they run at every fix."""
+
     def __init__(self) -> None:
         super().__init__(dim_x=9, dim_z=3)
-        self.next_x = None
 
-    def predict_x(self, u=0):
-        self.x = self.next_x
+    def predict_to(self, next_x: np.ndarray) -> None:
+        """``ExtendedKalmanFilter.predict`` with ``x`` already propagated."""
+        self.x = next_x
+        F = self.F
+        self.P = np.dot(F, self.P).dot(F.T) + self.Q
+
+    def update_linear(self, z: np.ndarray, H: np.ndarray, rows: slice, R: np.ndarray) -> None:
+        """``ExtendedKalmanFilter.update`` (Joseph form) for ``h(x) = x[rows]`` = ``H x``."""
+        P = self.P
+        PHT = np.dot(P, H.T)
+        self.S = np.dot(H, PHT) + R
+        self.SI = scipy.linalg.inv(self.S)
+        self.K = K = PHT.dot(self.SI)
+        self.y = np.subtract(z, self.x[rows])
+        self.x = self.x + np.dot(K, self.y)
+        I_KH = self._I - np.dot(K, H)
+        self.P = np.dot(I_KH, P).dot(I_KH.T) + np.dot(K, R).dot(K.T)
+        self._log_likelihood = self._likelihood = self._mahalanobis = None
 
 
 class PositionEkf:
@@ -62,18 +83,21 @@ class PositionEkf:
         self._H_perfect[0, 4] = 1.0
         self._H_perfect[1, 5] = 1.0
         self._dcm = dcm_body_to_ned(0.0, 0.0, 0.0)
+        self._R_pos_key: Optional[tuple] = None  # (σ_h, σ_v) of the cached R below
+        self._R_pos = np.eye(3)
+        self._Q_dt: Optional[float] = None  # dt of the cached Q = Q_base·dt
 
     @property
     def position(self) -> tuple:
-        return tuple(float(v) for v in self._filter.x[0:3, 0])
+        return tuple(self._filter.x[0:3, 0].tolist())
 
     @property
     def velocity_body(self) -> tuple:
-        return tuple(float(v) for v in self._filter.x[3:6, 0])
+        return tuple(self._filter.x[3:6, 0].tolist())
 
     @property
     def accel_bias(self) -> tuple:
-        return tuple(float(v) for v in self._filter.x[6:9, 0])
+        return tuple(self._filter.x[6:9, 0].tolist())
 
     @property
     def P(self) -> np.ndarray:
@@ -99,20 +123,22 @@ class PositionEkf:
                 gyro_corrected: Sequence[float], dt: float) -> None:
         """Time update (eq. 24) with ``f^b``, Θ and ω - b_g as control."""
         f = self._filter
-        x = f.x
+        # Python floats carry the same IEEE doubles as numpy's scalars, op for op
+        px, py, pz, u, v, w, bx, by, bz = f.x[:, 0].tolist()
         c = dcm_body_to_ned(*attitude)
         self._dcm = c
-        u, v, w = x[3, 0], x[4, 0], x[5, 0]
         p, q, r = gyro_corrected
         # ACF = ω × v^b (eq. 26)
         acf = (q * w - r * v, r * u - p * w, p * v - q * u)
         # gravity in body axes: C_n^b [0, 0, g]^T = g·(third row of C_b^n)
-        gb = (c[2][0] * G0, c[2][1] * G0, c[2][2] * G0)
-        dv = [(specific_force[i] - x[6 + i, 0]) + gb[i] - acf[i] for i in range(3)]
-        nx = x.copy()
-        for i in range(3):
-            nx[i, 0] += dt * (c[i][0] * u + c[i][1] * v + c[i][2] * w)
-            nx[3 + i, 0] += dt * dv[i]
+        c0, c1, c2 = c
+        dvx = (specific_force[0] - bx) + c2[0] * G0 - acf[0]
+        dvy = (specific_force[1] - by) + c2[1] * G0 - acf[1]
+        dvz = (specific_force[2] - bz) + c2[2] * G0 - acf[2]
+        nx = np.array((px + dt * (c0[0] * u + c0[1] * v + c0[2] * w),
+                       py + dt * (c1[0] * u + c1[1] * v + c1[2] * w),
+                       pz + dt * (c2[0] * u + c2[1] * v + c2[2] * w),
+                       u + dt * dvx, v + dt * dvy, w + dt * dvz, bx, by, bz)).reshape(9, 1)
         F = self._F
         F[0:3, 3:6] = c
         F[0:3, 3:6] *= dt
@@ -120,17 +146,19 @@ class PositionEkf:
         F[3:6, 3:6] = ((1.0, r * dt, -q * dt), (-r * dt, 1.0, p * dt), (q * dt, -p * dt, 1.0))
         F[3, 6] = F[4, 7] = F[5, 8] = -dt
         f.F = F
-        f.Q = self._q_base * dt
-        f.next_x = nx
-        f.predict()
+        if dt != self._Q_dt:  # the pre-integration span is nearly always the same
+            f.Q = self._q_base * dt
+            self._Q_dt = dt
+        f.predict_to(nx)
 
     def update_position(self, ned: Sequence[float], std_h_m: float, std_v_m: float,
                         time_s: float = 0.0) -> Innovation:
         """GNSS position measurement (eq. 25)."""
-        R = np.diag([std_h_m ** 2, std_h_m ** 2, std_v_m ** 2])
+        if self._R_pos_key != (std_h_m, std_v_m):  # the receiver's accuracies change seldom
+            self._R_pos = np.diag([std_h_m ** 2, std_h_m ** 2, std_v_m ** 2])
+            self._R_pos_key = (std_h_m, std_v_m)
         z = np.array([[ned[0]], [ned[1]], [ned[2]]])
-        H = self._H_pos
-        self._filter.update(z, lambda _x: H, lambda x: x[0:3], R=R)
+        self._filter.update_linear(z, self._H_pos, slice(0, 3), self._R_pos)
         self.last_position = self._innovation(time_s)
         return self.last_position
 
@@ -139,19 +167,16 @@ class PositionEkf:
         """Body-down velocity from GNSS velocity: ``(C_n^b v^n)_z`` (eq. 25)."""
         c = self._dcm
         v_down_body = c[0][2] * vel_ned[0] + c[1][2] * vel_ned[1] + c[2][2] * vel_ned[2]
-        H = self._H_vd
-        self._filter.update(np.array([[v_down_body]]), lambda _x: H, lambda x: x[5:6],
-                            R=np.array([[std_m_s ** 2]]))
+        self._filter.update_linear(np.array([[v_down_body]]), self._H_vd, slice(5, 6),
+                                   np.array([[std_m_s ** 2]]))
         self.last_velocity = self._innovation(time_s)
         return self.last_velocity
 
     def update_perfect(self, std_m_s: float, time_s: float = 0.0,
                        target: Sequence[float] = (0.0, 0.0)) -> Innovation:
         """"Perfect measurement" v_y^b = v_z^b = target (thesis: 0) during outages."""
-        H = self._H_perfect
         z = np.array([[target[0]], [target[1]]])
-        self._filter.update(z, lambda _x: H, lambda x: x[4:6],
-                            R=np.eye(2) * std_m_s ** 2)
+        self._filter.update_linear(z, self._H_perfect, slice(4, 6), np.eye(2) * std_m_s ** 2)
         self.last_perfect = self._innovation(time_s)
         return self.last_perfect
 
