@@ -42,6 +42,7 @@ import numpy as np
 
 from ..samples import NAV_SOLUTION_INSTANCE, GpsSample
 from .gnss_lag import parabolic_minimum
+from .row_deque import RowDeque
 
 #: the grid of candidate lags, 0 … gnss_nav_lag_max_s, s
 NAV_LAG_STEP_S = 0.02
@@ -54,9 +55,12 @@ class NavVelocityLag:
 
     def __init__(self, lags: Sequence[float], memory_s: float, min_information: float) -> None:
         self.lags = np.asarray(lags, float)
+        # fl(t − L) is monotone in L: the targets' extremes are t − these, exactly
+        self._lag_min = float(self.lags.min())
+        self._lag_max = float(self.lags.max())
         self.memory_s = memory_s
         self.min_information = min_information
-        self._nav: Deque[Tuple[float, float, float]] = deque()
+        self._nav = RowDeque(3)  # rows (t, v_N, v_E)
         self._pending: Deque[Tuple[float, float, float]] = deque()
         self._cost = np.zeros(self.lags.size)
         self._n = 0.0
@@ -74,15 +78,15 @@ class NavVelocityLag:
         """One navigation-solution velocity (GLOBAL_POSITION_INT), its own time."""
         if not (math.isfinite(time_s) and math.isfinite(vn) and math.isfinite(ve)):
             return
-        if self._nav and time_s <= self._nav[-1][0]:
-            if time_s < self._nav[-1][0] - 1.0:  # clock restarted: start over
+        if self._nav and time_s <= self._nav.last():
+            if time_s < self._nav.last() - 1.0:  # clock restarted: start over
                 self._nav.clear()
                 self._pending.clear()
             else:
                 return
         self._nav.append((time_s, vn, ve))
-        keep = time_s - float(self.lags.max()) - 2.0
-        while len(self._nav) > 2 and self._nav[1][0] < keep:
+        keep = time_s - self._lag_max - 2.0
+        while len(self._nav) > 2 and self._nav.second() < keep:
             self._nav.popleft()
         while self._pending and self._pending[0][0] <= time_s:
             self._score(*self._pending.popleft())
@@ -106,18 +110,19 @@ class NavVelocityLag:
             self.add_fix(sample.time_s, vel[0], vel[1])
 
     def _score(self, t: float, vn: float, ve: float) -> None:
-        targets = t - self.lags
-        if targets.min() < self._nav[0][0] or targets.max() > self._nav[-1][0]:
+        if t - self._lag_max < self._nav.first() or t - self._lag_min > self._nav.last():
             return
-        nav = np.array(self._nav)
+        targets = t - self.lags
+        nav = self._nav.array
         en = vn - np.interp(targets, nav[:, 0], nav[:, 1])
         ee = ve - np.interp(targets, nav[:, 0], nav[:, 2])
         decay = 1.0 if self._last_t is None else math.exp(-max(t - self._last_t, 0.0) / self.memory_s)
         self._last_t = t
         self._cost = decay * self._cost + en * en + ee * ee
         self._n = decay * self._n + 1.0
-        floor = max(float(self._cost.min()), RESIDUAL_FLOOR * self._n)
-        self.information = float((self._cost.mean() - self._cost.min()) / (floor / self._n))
+        cost_min = float(self._cost.min())
+        floor = max(cost_min, RESIDUAL_FLOOR * self._n)
+        self.information = float((self._cost.mean() - cost_min) / (floor / self._n))
         if self.information >= self.min_information:
             self.lag_s = parabolic_minimum(self.lags, self._cost)
 

@@ -14,12 +14,12 @@ itself instead of locking out a receiver whose position really moved.
 from __future__ import annotations
 
 import math
-from collections import deque
-from typing import Deque, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
 from .config import EkfConfig
+from .row_deque import RowDeque
 
 
 class GnssValidator:
@@ -29,7 +29,7 @@ class GnssValidator:
         self.window_s = config.gnss_validation_window_s
         self.threshold_m = config.gnss_validation_threshold_m
         self.min_points = config.gnss_validation_min_points
-        self._history: Deque[Tuple[float, float, float, float]] = deque()
+        self._history = RowDeque(4)  # rows (t, north, east, down)
         self.rejected = 0
         self.accepted = 0
         self.last_deviation_m: Optional[float] = None
@@ -43,7 +43,7 @@ class GnssValidator:
         self._prune(time_s)
         if len(self._history) < self.min_points:
             return None
-        data = np.asarray(self._history)
+        data = self._history.array
         t = data[:, 0] - time_s
         if t[-1] - t[0] < 0.5 * self.window_s:
             return None
@@ -66,14 +66,14 @@ class GnssValidator:
                 return False
         else:
             self.last_deviation_m = None
-        if self._history and time_s <= self._history[-1][0]:
+        if self._history and time_s <= self._history.last():
             return True  # duplicate time: accept, but do not distort the fit
         self._history.append((time_s, ned[0], ned[1], ned[2]))
         self.accepted += 1
         return True
 
     def _prune(self, time_s: float) -> None:
-        while self._history and time_s - self._history[0][0] > self.window_s:
+        while self._history and time_s - self._history.first() > self.window_s:
             self._history.popleft()
-        while self._history and self._history[-1][0] > time_s:
+        while self._history and self._history.last() > time_s:
             self._history.pop()  # time went back (reset): drop the future
