@@ -62,6 +62,7 @@ class CircleWind:
         self.gate_sigma = gate_sigma
         self.rejected = 0
         self.refits = 0
+        self._q_diag = np.zeros((3, 3))  # diag(q_wind, q_wind, q_c), refilled per fix
         self.reset()
 
     @classmethod
@@ -96,7 +97,10 @@ class CircleWind:
                 return
             # c = V_a² − ‖w‖²: δc ≈ 2·V_a·δV_a, V_a taken as the last ground speed
             qc = (2.0 * max(self._speed, self.min_speed_m_s) * self.q_airspeed) ** 2
-            self.P = self.P + np.diag([self.q_wind, self.q_wind, qc]) * min(dt, 10.0)
+            qd = self._q_diag
+            qd[0, 0] = qd[1, 1] = self.q_wind
+            qd[2, 2] = qc
+            self.P = self.P + qd * min(dt, 10.0)
         self.time_s = time_s
         self._speed = speed
         if self._speed_changing(time_s, speed):
@@ -130,7 +134,7 @@ class CircleWind:
         self._rejecting_since = None
         k = ph / s
         self.x = self.x + k * y
-        self.P = self.P - np.outer(k, ph)
+        self.P = self.P - k[:, None] * ph[None, :]  # np.outer's own product
         self.P = 0.5 * (self.P + self.P.T)
         self.updates += 1
 
