@@ -184,7 +184,7 @@ class PositionEkf:
         f = self._filter
         y = f.y
         nis = float((y.T @ f.SI @ y)[0, 0])
-        return Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, y.shape[0])
+        return Innovation(time_s, tuple(y[:, 0].tolist()), nis, y.shape[0])
 
 
 def gnss_velocity_ned(gps) -> Optional[tuple]:
