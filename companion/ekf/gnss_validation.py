@@ -13,12 +13,13 @@ itself instead of locking out a receiver whose position really moved.
 
 from __future__ import annotations
 
-from collections import deque
-from typing import Deque, Optional, Tuple
+import math
+from typing import Optional, Tuple
 
 import numpy as np
 
 from .config import EkfConfig
+from .row_deque import RowDeque
 
 
 class GnssValidator:
@@ -28,7 +29,7 @@ class GnssValidator:
         self.window_s = config.gnss_validation_window_s
         self.threshold_m = config.gnss_validation_threshold_m
         self.min_points = config.gnss_validation_min_points
-        self._history: Deque[Tuple[float, float, float, float]] = deque()
+        self._history = RowDeque(4)  # rows (t, north, east, down)
         self.rejected = 0
         self.accepted = 0
         self.last_deviation_m: Optional[float] = None
@@ -42,11 +43,14 @@ class GnssValidator:
         self._prune(time_s)
         if len(self._history) < self.min_points:
             return None
-        data = np.asarray(self._history)
+        data = self._history.array
         t = data[:, 0] - time_s
         if t[-1] - t[0] < 0.5 * self.window_s:
             return None
-        vander = np.stack([np.ones_like(t), t, t * t], axis=1)
+        vander = np.empty((t.size, 3))  # [1, t, t²], filled in place
+        vander[:, 0] = 1.0
+        vander[:, 1] = t
+        np.multiply(t, t, out=vander[:, 2])
         coeffs, *_ = np.linalg.lstsq(vander, data[:, 1:], rcond=None)
         return coeffs[0]  # value of the fit at t = time_s
 
@@ -54,21 +58,22 @@ class GnssValidator:
         """True if the fix is accepted (and then remembered)."""
         predicted = self.predict(time_s)
         if predicted is not None:
-            deviation = float(np.linalg.norm(np.asarray(ned) - predicted))  # eq. (27)
+            d = np.subtract(ned, predicted)
+            deviation = math.sqrt(d.dot(d))  # eq. (27), np.linalg.norm's own arithmetic
             self.last_deviation_m = deviation
             if deviation > self.threshold_m:  # eq. (28)
                 self.rejected += 1
                 return False
         else:
             self.last_deviation_m = None
-        if self._history and time_s <= self._history[-1][0]:
+        if self._history and time_s <= self._history.last():
             return True  # duplicate time: accept, but do not distort the fit
         self._history.append((time_s, ned[0], ned[1], ned[2]))
         self.accepted += 1
         return True
 
     def _prune(self, time_s: float) -> None:
-        while self._history and time_s - self._history[0][0] > self.window_s:
+        while self._history and time_s - self._history.first() > self.window_s:
             self._history.popleft()
-        while self._history and self._history[-1][0] > time_s:
+        while self._history and self._history.last() > time_s:
             self._history.pop()  # time went back (reset): drop the future
