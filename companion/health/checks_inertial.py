@@ -174,23 +174,27 @@ class GyroScaleVsAhrsRate(CrossCheck):
         self.window_s, self.min_samples, self.max_span_s = window_s, min_samples, max_span_s
         self.min_excitation, self.noise_floor = min_excitation, noise_floor
         self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
+        #: the times of the window's samples; their AHRS rate, residual and σ_skew
+        #: rows in ``rows`` (arrays kept between epochs, not rebuilt from tuples)
         self.hist: deque = deque()
+        self.rows = RowWindow(3)
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         fast = self.fast
         if fast.last_time != now:
             return self.hold(now)
-        h = self.hist
+        h, rows = self.hist, self.rows
         if fast.last_residual is not None:
-            h.append((now, fast.last_ahrs_rate, fast.last_residual, fast.last_skew))
-        while h and (now - h[0][0] > self.max_span_s or
-                     (len(h) > self.min_samples and now - h[0][0] > self.window_s)):
+            h.append(now)
+            rows.append((fast.last_ahrs_rate, fast.last_residual, fast.last_skew))
+        while h and (now - h[0] > self.max_span_s or
+                     (len(h) > self.min_samples and now - h[0] > self.window_s)):
             h.popleft()
+            rows.popleft()
         slopes, errors = [None] * 3, [0.0] * 3
         if len(h) >= self.min_samples and fast.last_residual is not None:
-            x = np.array([e[1] for e in h])
-            r = np.array([e[2] for e in h])
-            w = 1.0 / (self.noise_floor ** 2 + np.array([e[3] for e in h]) ** 2)
+            x, r, skew = rows.views()
+            w = 1.0 / (self.noise_floor ** 2 + skew ** 2)
             for i in range(3):
                 fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
                 if fit is not None:
@@ -248,32 +252,102 @@ class AccelVsGps(CrossCheck):
         centred = None
         gps_hist = self.buf.gps_hist
         res = None
-        hist = [h for h in gps_hist if h[4] is not None and gps_hist[-1][0] - h[0] <= 1.0]
-        if ahrs is not None and len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.6:
-            t = np.array([h[0] for h in hist])
+        # the history's times rise strictly (add_gps): the recent entries are a
+        # tail, read from the newest end
+        if not gps_hist or ahrs is None:
+            return None, None
+        t_last = gps_hist[-1][0]
+        hist = []
+        for h in reversed(gps_hist):
+            if t_last - h[0] > 1.0:
+                break
+            if h[4] is not None:
+                hist.append(h)
+        hist.reverse()
+        if len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.6:
+            t = [h[0] for h in hist]
             a_n = slope(t, [h[4] for h in hist])
             a_e = slope(t, [h[5] for h in hist])
             f = window(self.buf.accel_hist, t[0], t[-1])
             # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
             # has no vertical velocity), a_d = −d²h/dt²
-            alt = [(h[0], h[3]) for h in gps_hist
-                   if h[3] is not None and gps_hist[-1][0] - h[0] <= 2.0]
+            alt_t, alt_h = [], []
+            for h in reversed(gps_hist):
+                if t_last - h[0] > 2.0:
+                    break
+                if h[3] is not None:
+                    alt_t.append(h[0])
+                    alt_h.append(h[3])
             a_d = 0.0
-            if len(alt) >= 6:
-                a_d = -2.0 * quadratic_coefficient([x[0] for x in alt], [x[1] for x in alt])
+            if len(alt_t) >= 6:
+                alt_t.reverse()
+                alt_h.reverse()
+                a_d = -2.0 * quadratic_coefficient(alt_t, alt_h)
             if len(f) >= 3:
-                f_mean = np.mean(np.array(f), axis=0)
+                f_mean = _mean3(f)
                 a_ned = (a_n, a_e, a_d - G)
                 exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, a_ned)
-                res = tuple(float(f_mean[i] - exp[i]) for i in range(3))
+                res = (f_mean[0] - exp[0], f_mean[1] - exp[1], f_mean[2] - exp[2])
                 # the latest attitude lags the window means by half a window: in a
                 # 45° turn that rotates ~1 m/s² into the residual (clean JSBSim
                 # flights); the slow check uses the attitude at the window's centre
                 mid = nearest(self.buf.ahrs_hist, 0.5 * (t[0] + t[-1]))
                 if mid is not None and abs(mid[0] - 0.5 * (t[0] + t[-1])) <= 0.3:
                     exp_c = body_from_ned(*mid[1], a_ned)
-                    centred = tuple(float(f_mean[i] - exp_c[i]) for i in range(3))
+                    centred = (f_mean[0] - exp_c[0], f_mean[1] - exp_c[1], f_mean[2] - exp_c[2])
         return res, centred
+
+
+def _mean3(rows) -> tuple:
+    """Per-component mean of 3-vectors: the rows summed in order, then divided by
+    their count (what ``np.mean(np.array(rows), axis=0)`` does, bit for bit)."""
+    x = y = z = 0.0
+    for a, b, c in rows:
+        x += a
+        y += b
+        z += c
+    n = len(rows)
+    return x / n, y / n, z / n
+
+
+class RowWindow:
+    """A FIFO of rows, each ``k`` 3-vectors, kept in ``k`` preallocated ``(n, 3)``
+    float arrays so that the window's arrays are views, not rebuilt every epoch.
+    Rows are appended at the end and dropped from the start (a deque of rows)."""
+
+    def __init__(self, k: int, capacity: int = 128):
+        self._bufs = [np.empty((capacity, 3)) for _ in range(k)]
+        self._head = self._tail = 0
+
+    def __len__(self) -> int:
+        return self._tail - self._head
+
+    def append(self, row) -> None:
+        bufs = self._bufs
+        if self._tail == len(bufs[0]):
+            n = self._tail - self._head
+            cap = len(bufs[0]) if 2 * n <= len(bufs[0]) else 2 * len(bufs[0])
+            self._bufs = bufs = [_moved(b, self._head, self._tail, cap) for b in bufs]
+            self._head, self._tail = 0, n
+        i = self._tail
+        for b, v in zip(bufs, row):
+            b[i] = v
+        self._tail = i + 1
+
+    def popleft(self) -> None:
+        if self._tail > self._head:
+            self._head += 1
+
+    def views(self) -> list:
+        """The window's rows: one ``(n, 3)`` array view per row part."""
+        h, t = self._head, self._tail
+        return [b[h:t] for b in self._bufs]
+
+
+def _moved(buf: np.ndarray, head: int, tail: int, capacity: int) -> np.ndarray:
+    out = buf if capacity == len(buf) else np.empty((capacity, 3))
+    out[:tail - head] = buf[head:tail]
+    return out
 
 
 class AccelBiasVsGps(CrossCheck):
