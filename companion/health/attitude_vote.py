@@ -11,14 +11,17 @@ from __future__ import annotations
 import math
 from typing import Dict, List, Mapping, Optional, Tuple
 
-from .checkbase import CheckStatus, EpochInputs, fold, fold_one
-from .geo import wrap_pi
+from .checkbase import CheckStatus, EpochInputs, fold
+from ..physics import TWO_PI
 from .models import (COORDINATED, COORDINATED_ESTIMATORS, FIXED_WING_ESTIMATORS,
                      GRAVITY_ESTIMATORS, GRAVITY_REFERENCE)
 from .residuals import LearnedResidual, ResidualSpec
 
 _isfinite = math.isfinite
 _hypot = math.hypot
+_remainder = math.remainder
+_PI = math.pi
+_TWO_PI = TWO_PI
 
 #: the sensors the companion EKF fuses (its attitude residuals depend on all of
 #: them), and the gravity-reference model its roll/pitch correction rests on
@@ -94,7 +97,14 @@ class AttitudeVote:
                 continue
             if not coordinated_now and name in COORDINATED_ESTIMATORS:
                 continue
-            sig, published = estimator_info(est_diag, name)
+            entry = est_diag.get(name) if type(est_diag) is dict else None
+            if type(entry) is dict and "sensors" not in entry:
+                # the frontend's layout, estimator_info's first branch without calls
+                sig = entry["sigma_rad"] if "sigma_rad" in entry else entry.get("sigma")
+                sig = float(sig) if isinstance(sig, (int, float)) and _isfinite(sig) else 0.0
+                published = None
+            else:
+                sig, published = estimator_info(est_diag, name)
             i, own, merged = axis_own[name]
             vals = [None, None, None]
             sigs = [0.0, 0.0, 0.0]
@@ -120,12 +130,14 @@ class AttitudeVote:
             parts = residuals.get(key)
             if parts is None:
                 parts = residuals[key] = [None, None, None]
-            learn = sus.isdisjoint(src)
+            learn = not sus or sus.isdisjoint(src)
             statuses = []
             for i in axes:  # the other axes never have a value on both sides
                 x, y, part = va[i], vb[i], parts[i]
                 if x is not None and y is not None:
-                    r = wrap_pi(x - y)
+                    r = _remainder(x - y, _TWO_PI)  # wrap_pi, inlined
+                    if r <= -_PI:
+                        r += _TWO_PI
                     if part is None:
                         if not _isfinite(r):
                             continue  # never fed a value: nothing to judge yet
@@ -133,8 +145,13 @@ class AttitudeVote:
                     statuses.append(part.update(now, r, _hypot(sa[i], sb[i]), learn))
                 elif part is not None:
                     statuses.append(part.update(now, None, 0.0, learn))
-            out[key] = fold_one(key, src, statuses[0], "rad") if len(statuses) == 1 else \
-                fold(key, src, statuses, "rad")
+            if len(statuses) == 1:  # fold_one, inlined (most pairs have one axis)
+                st = statuses[0]
+                out[key] = CheckStatus(key, src, False) if st.residual is None and not st.active \
+                    else CheckStatus(key, src, st.ready, st.active, st.hard, st.z, st.residual,
+                                     st.sigma, "rad", st.name)
+            else:
+                out[key] = fold(key, src, statuses, "rad")
         if len(out) < len(residuals):
             for key, parts in residuals.items():  # sources that vanished this epoch
                 if key not in out:
