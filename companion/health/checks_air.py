@@ -110,8 +110,23 @@ class BaroVsGpsClimb(CrossCheck):
             return self.hold(now)
         g = self.buf.gps_hist[-1]
         res = None
-        bwin = [x for x in self.buf.baro_hist if g[0] - 2.0 <= x[0] <= g[0]]
-        gwin = [x for x in self.buf.gps_hist if g[0] - 2.0 <= x[0] and x[3] is not None]
+        # both histories' times rise strictly (add_air, add_gps): the windows are
+        # tails, read from the newest end
+        t0, t1 = g[0] - 2.0, g[0]
+        bwin = []
+        for x in reversed(self.buf.baro_hist):
+            if x[0] < t0:
+                break
+            if x[0] <= t1:
+                bwin.append(x)
+        bwin.reverse()
+        gwin = []
+        for x in reversed(self.buf.gps_hist):
+            if x[0] < t0:
+                break
+            if x[3] is not None:
+                gwin.append(x)
+        gwin.reverse()
         if len(bwin) >= 4 and len(gwin) >= 4 and bwin[-1][0] - bwin[0][0] >= 1.2 and \
                 gwin[-1][0] - gwin[0][0] >= 1.2:
             climb_b = slope([x[0] for x in bwin], [x[1] for x in bwin])

@@ -76,7 +76,14 @@ class GpsPosVsVel(CrossCheck):
         if not epoch.gps_new:
             return self.hold(now)
         hist = self.buf.gps_hist
-        win = [h for h in hist if h[4] is not None and hist[-1][0] - h[0] <= 2.0]
+        t_last = hist[-1][0]
+        win = []
+        for h in reversed(hist):  # times rise strictly (add_gps): a tail
+            if t_last - h[0] > 2.0:
+                break
+            if h[4] is not None:
+                win.append(h)
+        win.reverse()
         res = None
         if len(win) >= 4 and win[-1][0] - win[0][0] >= 1.0:
             span = win[-1][0] - win[0][0]

@@ -94,6 +94,8 @@ class SignalValidator:
         self._timeout: Optional[float] = None
         #: when the stream was last heard from (arrivals.py): silence is counted from it
         self.arrivals = ArrivalClock()
+        #: the shortest timeout_s() can ever return (below it, no need to ask)
+        self._timeout_floor = min(spec.min_timeout_s, spec.max_timeout_s, spec.cap_timeout_s)
         #: per value count: (indices with a low bound, ... with a high bound,
         #: one scalar low or None, one scalar high or None)
         self._range_of: Dict[int, tuple] = {}
@@ -426,15 +428,18 @@ class SignalValidator:
         last = self._time_last
         if last is None:
             return (NO_DATA,), 0.0
-        timeout = self._timeout
         heard = self.arrivals.heard_s
-        timed_out = now_s - (last if last > heard else heard) > \
-            (timeout if timeout is not None else self.timeout_s())
+        silence = now_s - (last if last > heard else heard)
+        if silence <= self._timeout_floor:
+            timed_out = False  # no timeout is shorter: not worth computing it now
+        else:
+            timeout = self._timeout
+            timed_out = silence > (timeout if timeout is not None else self.timeout_s())
         stale = self._repeats >= s.stuck_repeats and self._repeat_since is not None and \
             self._time_good_last - self._repeat_since >= self.stuck_hold_s()
         bad = self._last_bad_flag if self._bad_run >= s.bad_run else None
         dense = self._density >= s.errdensity_window // 2
-        noisy = self._noise_flag()
+        noisy = self._ms is not None and self._baseline_ms is not None and self._noise_flag()
         confidence = 1.0 - self._density / s.errdensity_window
         if not (timed_out or stale or bad or dense or noisy):
             return (), max(0.0, min(1.0, confidence))  # the usual case
