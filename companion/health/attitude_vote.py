@@ -64,6 +64,10 @@ class AttitudeVote:
             own = (name, COORDINATED) if name in COORDINATED_ESTIMATORS else \
                 (name, GRAVITY_REFERENCE) if name in GRAVITY_ESTIMATORS else (name,)
             self._axis_own[name] = (AXES.index(axis_of(name)), own, self._merged(own, sensors))
+        #: (name, axis index, merged sources, fixed-wing model, coordinated model) per
+        #: estimator, in the map's order (the epoch loop reads these, not the sets)
+        self._voters = tuple((name, *self._axis_own[name][::2], name in FIXED_WING_ESTIMATORS,
+                              name in COORDINATED_ESTIMATORS) for name in self.estimator_sensors)
 
     def evaluate(self, now: float, epoch: EpochInputs) -> Dict[str, CheckStatus]:
         ahrs, values, diagnostics = epoch.ahrs, epoch.values, epoch.diagnostics
@@ -88,16 +92,17 @@ class AttitudeVote:
                               tuple(ekf_s[i] if ekf_v[i] is not None else 0.0 for i in range(3)))
         fixed_wing, coordinated_now = epoch.fixed_wing, epoch.coordinated
         axis_own = self._axis_own
-        for name, sensors in self.estimator_sensors.items():
+        est_dict = type(est_diag) is dict
+        for name, i, merged, fw_model, coord_model in self._voters:
             v = values.get(name)
             if v is None or not _isfinite(v):
                 continue
             # an estimate whose model does not hold now is no evidence (issue 14)
-            if not fixed_wing and name in FIXED_WING_ESTIMATORS:
+            if fw_model and not fixed_wing:
                 continue
-            if not coordinated_now and name in COORDINATED_ESTIMATORS:
+            if coord_model and not coordinated_now:
                 continue
-            entry = est_diag.get(name) if type(est_diag) is dict else None
+            entry = est_diag.get(name) if est_dict else None
             if type(entry) is dict and "sensors" not in entry:
                 # the frontend's layout, estimator_info's first branch without calls
                 sig = entry["sigma_rad"] if "sigma_rad" in entry else entry.get("sigma")
@@ -105,12 +110,11 @@ class AttitudeVote:
                 published = None
             else:
                 sig, published = estimator_info(est_diag, name)
-            i, own, merged = axis_own[name]
             vals = [None, None, None]
             sigs = [0.0, 0.0, 0.0]
             vals[i], sigs[i] = v, sig
-            sources[name] = (self._merged(own, tuple(published)) if published else merged,
-                             vals, sigs)
+            sources[name] = (self._merged(axis_own[name][1], tuple(published)) if published
+                             else merged, vals, sigs)
         out: Dict[str, CheckStatus] = {}
         names = tuple(sorted(sources))
         pairs = self._pairs_of.get(names)
@@ -119,7 +123,7 @@ class AttitudeVote:
         residuals, sources_of, spec = self.residuals, self.sources_of, self.spec
         pair_sources = self._pair_sources
         sus = epoch.suspicious
-        for a, b, key, axes in pairs:
+        for a, b, key, axes, one in pairs:
             src_a, va, sa = sources[a]
             src_b, vb, sb = sources[b]
             ps = pair_sources.get(key)
@@ -131,27 +135,40 @@ class AttitudeVote:
             if parts is None:
                 parts = residuals[key] = [None, None, None]
             learn = not sus or sus.isdisjoint(src)
-            statuses = []
-            for i in axes:  # the other axes never have a value on both sides
-                x, y, part = va[i], vb[i], parts[i]
-                if x is not None and y is not None:
-                    r = _remainder(x - y, _TWO_PI)  # wrap_pi, inlined
-                    if r <= -_PI:
-                        r += _TWO_PI
-                    if part is None:
-                        if not _isfinite(r):
-                            continue  # never fed a value: nothing to judge yet
-                        part = parts[i] = LearnedResidual(f"{key}.{AXES[i]}", spec)
-                    statuses.append(part.update(now, r, _hypot(sa[i], sb[i]), learn))
-                elif part is not None:
-                    statuses.append(part.update(now, None, 0.0, learn))
-            if len(statuses) == 1:  # fold_one, inlined (most pairs have one axis)
-                st = statuses[0]
-                out[key] = CheckStatus(key, src, False) if st.residual is None and not st.active \
-                    else CheckStatus(key, src, st.ready, st.active, st.hard, st.z, st.residual,
-                                     st.sigma, "rad", st.name)
-            else:
+            if one < 0:  # all three axes (ahrs~ekf)
+                statuses = []
+                for i in axes:
+                    x, y, part = va[i], vb[i], parts[i]
+                    if x is not None and y is not None:
+                        r = _remainder(x - y, _TWO_PI)  # wrap_pi, inlined
+                        if r <= -_PI:
+                            r += _TWO_PI
+                        if part is None:
+                            if not _isfinite(r):
+                                continue  # never fed a value: nothing to judge yet
+                            part = parts[i] = LearnedResidual(f"{key}.{AXES[i]}", spec)
+                        statuses.append(part.update(now, r, _hypot(sa[i], sb[i]), learn))
+                    elif part is not None:
+                        statuses.append(part.update(now, None, 0.0, learn))
                 out[key] = fold(key, src, statuses, "rad")
+                continue
+            # one axis (an estimator's): the same steps without the list, fold_one inlined
+            x, y, part = va[one], vb[one], parts[one]
+            st = None
+            if x is not None and y is not None:
+                r = _remainder(x - y, _TWO_PI)
+                if r <= -_PI:
+                    r += _TWO_PI
+                if part is None and _isfinite(r):
+                    part = parts[one] = LearnedResidual(f"{key}.{AXES[one]}", spec)
+                if part is not None:
+                    st = part.update(now, r, _hypot(sa[one], sb[one]), learn)
+            elif part is not None:
+                st = part.update(now, None, 0.0, learn)
+            out[key] = CheckStatus(key, src, False) if st is None or \
+                (st.residual is None and not st.active) else \
+                CheckStatus(key, src, st.ready, st.active, st.hard, st.z, st.residual, st.sigma,
+                            "rad", st.name)
         if len(out) < len(residuals):
             for key, parts in residuals.items():  # sources that vanished this epoch
                 if key not in out:
@@ -160,14 +177,16 @@ class AttitudeVote:
         return out
 
     def _pairs(self, names: Tuple[str, ...]) -> Tuple[tuple, ...]:
-        """``(a, b, "a~b", axes)`` of every pair with the AHRS or the EKF in it;
-        ``axes``: the estimator's own axis (an estimator gives one), or all three."""
+        """``(a, b, "a~b", axes, one)`` of every pair with the AHRS or the EKF in it;
+        ``axes``: the estimator's own axis (an estimator gives one), or all three;
+        ``one``: that single axis, or -1."""
         out = []
         for i, a in enumerate(names):
             for b in names[i + 1:]:
                 if a in ("ahrs", "ekf") or b in ("ahrs", "ekf"):
                     est = [self._axis_own[x][0] for x in (a, b) if x in self._axis_own]
-                    out.append((a, b, f"{a}~{b}", tuple(est) if est else (0, 1, 2)))
+                    axes = tuple(est) if est else (0, 1, 2)
+                    out.append((a, b, f"{a}~{b}", axes, axes[0] if len(axes) == 1 else -1))
         return tuple(out)
 
     def _merged(self, a: Tuple[str, ...], b: Tuple[str, ...]) -> Tuple[str, ...]:
