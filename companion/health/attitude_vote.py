@@ -29,6 +29,7 @@ EKF_SOURCES = ("ekf", GRAVITY_REFERENCE, "gyro", "accel", "mag", "gps")
 AXES = ("roll", "pitch", "yaw")
 #: the per-axis keys an EKF may publish its attitude σ under, in the order tried
 _SIGMA_KEYS = {a: (f"{a}_sigma", f"sigma_{a}", f"{a}_std") for a in AXES}
+_PER_AXIS_KEYS = frozenset(k for keys in _SIGMA_KEYS.values() for k in keys)
 
 
 def axis_of(estimator: str) -> str:
@@ -209,6 +210,10 @@ def ekf_sigmas(diag) -> Tuple[float, float, float]:
     if not _is_mapping(diag):
         return 0.0, 0.0, 0.0
     sig = diag.get("attitude_sigma_rad") or diag.get("attitude_sigma") or diag.get("sigma")
+    if type(sig) is tuple and len(sig) == 3 and type(diag) is dict and \
+            _PER_AXIS_KEYS.isdisjoint(diag):
+        # the companion EKF's layout: one (roll, pitch, yaw) tuple, no per-axis keys
+        return tuple([float(v) if _finite_number(v) else 0.0 for v in sig])
     sig_map = _is_mapping(sig)
     sig_seq = not sig_map and isinstance(sig, (list, tuple)) and len(sig) == 3
     out = []

@@ -241,7 +241,16 @@ class HealthMonitor(SampleIntake, Component):
         streams = self.validators[sensor]
         if not streams:
             return False, 0.0
-        results = [(k, v, v.flags_at(now)) for k, v in streams.items() if v.has_data]
+        if len(streams) == 1:  # the usual case: one stream, and no flag on it
+            for key, v in streams.items():
+                if not v.has_data:
+                    return False, 0.0
+                res = v.flags_at(now)
+                if not res[0]:
+                    return True, min(1.0, res[1])
+                results = [(key, v, res)]
+        else:
+            results = [(k, v, v.flags_at(now)) for k, v in streams.items() if v.has_data]
         if not results:
             return False, 0.0
         timed_out = sum(1 for r in results if TIMEOUT in r[2][0])
