@@ -15,6 +15,7 @@ from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSa
 from .checkbase import finite3
 from .geo import RHO0, air_density_kg_m3, density, local_ne, pressure_altitude_m
 
+_isfinite = math.isfinite
 #: one GPS history entry: (t, n, e, alt, vn, ve, vd|None)
 GpsEntry = tuple
 
@@ -49,10 +50,19 @@ class SampleBuffers:
 
     def add_imu(self, sample: ImuSample, primary_imu: Optional[int]) -> None:
         if primary_imu is None or sample.instance == primary_imu:
-            if finite3(sample.gyro_rad_s):
-                self.gyro_hist.append((sample.time_s, sample.gyro_rad_s))
-            if finite3(sample.specific_force_m_s2):
-                self.accel_hist.append((sample.time_s, sample.specific_force_m_s2))
+            # finite3, inlined (every primary IMU sample, two vectors)
+            w = sample.gyro_rad_s
+            if w is not None and len(w) == 3:
+                a, b, c = w
+                if a is not None and b is not None and c is not None and \
+                        _isfinite(a) and _isfinite(b) and _isfinite(c):
+                    self.gyro_hist.append((sample.time_s, w))
+            f = sample.specific_force_m_s2
+            if f is not None and len(f) == 3:
+                a, b, c = f
+                if a is not None and b is not None and c is not None and \
+                        _isfinite(a) and _isfinite(b) and _isfinite(c):
+                    self.accel_hist.append((sample.time_s, f))
         elif sample.instance == 1 or self.imu1 is None or sample.instance == self.imu1.instance:
             self.imu1 = sample
 
