@@ -266,8 +266,11 @@ class AccelVsGps(CrossCheck):
         hist.reverse()
         if len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.6:
             t = [h[0] for h in hist]
-            a_n = slope(t, [h[4] for h in hist])
-            a_e = slope(t, [h[5] for h in hist])
+            # slope() over numpy scalars, as before: a Python whose sum() of exact
+            # floats compensates (3.12+) would otherwise round differently
+            t_np = np.array(t)
+            a_n = slope(t_np, [h[4] for h in hist])
+            a_e = slope(t_np, [h[5] for h in hist])
             f = window(self.buf.accel_hist, t[0], t[-1])
             # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
             # has no vertical velocity), a_d = −d²h/dt²
