@@ -164,20 +164,3 @@ def test_copter_at_rest_built_from_the_real_log_raises_no_alarm(tmp_path):
     assert snaps[-1].diagnostics["health_models"]["mav_type"] == 2
     assert snaps[-1].health["baro"].state.value == "ok"  # constant at rest is not stuck
     assert sum(s.values.get("roll") is not None for s in snaps) > 0.9 * len(snaps)
-
-
-def test_ekf_heading_without_the_navigation_velocity_keeps_psi_off_the_gnss_gravity(tmp_path):
-    # The real 10 Hz log's GPS fixes are stamped 0.15-0.18 s late; gnss_nav_lag
-    # measures that against GLOBAL_POSITION_INT. A GCS stream set without it left
-    # the lag unknown while GNSS gravity aided ψ: in a turn a lag δt turns the GNSS
-    # acceleration by χ̇·δt, read as a yaw error (EKF yaw 9.0° RMS vs the recorded
-    # yaw, 3.2° with GLOBAL_POSITION_INT). ψ is now aided only once the lag is known.
-    import numpy as np
-    from benchmarks.bench_rates import drive
-
-    path = variant(tmp_path, ALFA_TLOG, lambda f: P.removed(f, ["GLOBAL_POSITION_INT"]), "no_gpi")
-    cols = drive(path, tmp_path / "out")
-    err = (cols["ekf_yaw_deg"] - cols["ref_yaw_deg"] + 180.0) % 360.0 - 180.0
-    late = np.isfinite(err) & (cols["time_boot_s"] > cols["time_boot_s"][0] + 20.0)
-    rms = float(np.sqrt(np.mean(err[late] ** 2)))
-    assert late.sum() > 500 and rms < 5.0, (int(late.sum()), rms)

@@ -94,8 +94,6 @@ class AttitudeEkf:
         #: states 6-7: wind north/east (config att_wind_states); else state 6: the
         #: course's bias against the heading (crab angle, att_course_bias_state)
         self.i_crab = 6 if config.att_course_bias_state and not config.att_wind_states else None
-        #: cleared by the component while the GNSS velocity's lag is unknown (issue 13)
-        self.gravity_aids_yaw = config.att_gnss_gravity_aids_yaw
         self.n = 8 if config.att_wind_states else (7 if self.i_crab else 6)
         self._filter = ExtendedKalmanFilter(dim_x=self.n, dim_z=3)
         self._extra_q = ([config.att_q_wind_m_s ** 2] * 2 if config.att_wind_states
@@ -370,7 +368,7 @@ class AttitudeEkf:
         if gate_nis > 0.0 and nis > gate_nis:
             return None
         K = f.P @ H.T @ SI
-        if not self.gravity_aids_yaw:
+        if not self.config.att_gnss_gravity_aids_yaw:
             K[2, :] = 0.0  # ψ and b_gz stay with the heading measurement (Joseph form)
             K[5, :] = 0.0
             if self.i_crab is not None:

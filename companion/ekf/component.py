@@ -415,9 +415,6 @@ class EkfComponent(Component):
         vel = gps.vel_ne_m_s
         if self.nav_lag is not None and vel is not None and math.isfinite(gps.time_s):
             self.nav_lag.add_fix(gps.time_s, vel[0], vel[1])
-            # a lag δt turns the turn's GNSS acceleration by χ̇·δt: ψ is aided only once δt is known
-            self.attitude.ekf.gravity_aids_yaw = (self.nav_lag.lag_s is not None
-                                                  and self.config.att_gnss_gravity_aids_yaw)
             if self.nav_lag.lag_s is not None:
                 return self.nav_lag.lag_s
         if gps.time_from_arrival:
