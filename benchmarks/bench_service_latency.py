@@ -247,6 +247,7 @@ def run_service(seconds: float, window: float, imu_hz: float, profile_dir=None) 
     env, on_timed = _env(), None
     if profile_dir is not None:
         # cProfile of the service's main loop over the timed period (runtime.py)
+        Path(profile_dir).mkdir(parents=True, exist_ok=True)
         env["COMPANION_PROFILE"] = str(Path(profile_dir) / f"service_{imu_hz:g}hz_w{window:g}.pstats")
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"

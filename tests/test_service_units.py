@@ -375,3 +375,33 @@ def test_zenoh_config_from_file_and_localhost_default():
     assert conf.get_json("mode") == '"peer"'
     assert conf.get_json("scouting/multicast/enabled") == "false"
     assert "tcp/127.0.0.1:17999" in conf.get_json("listen/endpoints")
+
+
+def test_main_loop_profile_to_an_unwritable_file_is_logged_not_raised(tmp_path, caplog, monkeypatch):
+    # dump() runs in the service's shutdown path: an exception there skipped the
+    # engine's close and the process hung on its threads (found with
+    # bench_service_latency --profile DIR for a DIR that did not exist)
+    import signal
+
+    from companion.service import runtime
+
+    previous = signal.getsignal(signal.SIGUSR1)
+    monkeypatch.setenv("COMPANION_PROFILE", str(tmp_path / "missing" / "main.pstats"))
+    try:
+        profiler = runtime._MainLoopProfiler.from_env()
+        profiler._start(signal.SIGUSR1, None)
+        sum(range(1000))
+        with caplog.at_level("ERROR", logger="companion.service"):
+            profiler.dump()
+    finally:
+        signal.signal(signal.SIGUSR1, previous)
+    assert not (tmp_path / "missing").exists()
+    assert any("cannot write" in r.getMessage() for r in caplog.records)
+    # and a writable one gets the stats
+    good = runtime._MainLoopProfiler(str(tmp_path / "main.pstats"))
+    try:
+        good._start(signal.SIGUSR1, None)
+        good.dump()
+    finally:
+        signal.signal(signal.SIGUSR1, previous)
+    assert (tmp_path / "main.pstats").stat().st_size > 0

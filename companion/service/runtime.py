@@ -314,9 +314,15 @@ class _MainLoopProfiler:
             self.prof.enable()
 
     def dump(self) -> None:
+        """Write the stats; an unwritable FILE is logged, never raised: dump runs in
+        the shutdown path, and an exception there skipped the engine's close (the
+        process hung on its threads)."""
         if self.started:
             self.prof.disable()
-            self.prof.dump_stats(self.path)
+            try:
+                self.prof.dump_stats(self.path)
+            except OSError as exc:
+                log.error("COMPANION_PROFILE: cannot write %s: %s", self.path, exc)
 
 
 def status_line(engine: Engine) -> str:
