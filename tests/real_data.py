@@ -41,3 +41,21 @@ def needs(*paths: Path):
             return test(*args, **kwargs)
         return wrapper
     return decorate
+
+
+def replay_tlog(path: Path, chain):
+    """(snapshots, decoder) of a tlog pushed message by message through ``chain``
+    (a :class:`companion.chain.SampleChain`) with the project's decoder, as the
+    service does; the chain is flushed at the end."""
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    decoder, snaps, source = Decoder(), [], open_log(path)
+    try:
+        for msg, log_time in source:
+            for sample in decoder.decode(msg, log_time):
+                snaps.extend(chain.push(sample))
+    finally:
+        source.close()
+    snaps.extend(chain.flush())
+    return snaps, decoder

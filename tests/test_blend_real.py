@@ -108,22 +108,12 @@ def test_engine_2018_07_18_heading_blend_is_reproduced_from_its_diagnostics():
     from companion.chain import SampleChain
     from companion.inject import parse_injections
     from companion.physics import wrap_pi
-    from mavlink_bridge.decode import Decoder
-    from mavlink_bridge.logs import open_log
+    from real_data import replay_tlog
 
     stem = "alfa_engine__2018-07-18-16-22-01"
     log = require(ALFA_2HZ_DIR / f"{stem}.tlog")
     loss = round(0.3 * json.loads((ALFA_2HZ_DIR / f"{stem}.meta.json").read_text())["duration_s"], 1)
-    chain = SampleChain(None, parse_injections([f"ahrs:loss@{loss}"]))
-    source, decoder = open_log(log), Decoder()
-    snaps = []
-    try:
-        for msg, log_time in source:
-            for sample in decoder.decode(msg, log_time):
-                snaps.extend(chain.push(sample))
-    finally:
-        source.close()
-    snaps.extend(chain.flush())
+    snaps, _ = replay_tlog(log, SampleChain(None, parse_injections([f"ahrs:loss@{loss}"])))
     t0 = snaps[0].time_s
     diffs, own_rows, ekf_own_below = [], 0, 0
     for snap in snaps:

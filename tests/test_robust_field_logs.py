@@ -16,22 +16,15 @@ from companion.samples import GpsSample, ImuSample
 from companion.testing import perturb as P
 from mavlink_bridge.decode import Decoder
 from mavlink_bridge.logs import open_log
-from real_data import ALFA_2HZ_DIR, ALFA_TLOG, require
+from real_data import ALFA_2HZ_DIR, ALFA_TLOG, replay_tlog, require
 
 SHORT_2HZ = ALFA_2HZ_DIR / "alfa_no_failure__2018-09-11-14-41-38.tlog"
 
 
 def replay(path):
     """(chain, snapshots, decoder) of a tlog through the project's decoder and chain."""
-    decoder, chain, snaps = Decoder(), SampleChain(load_config()), []
-    source = open_log(path)
-    try:
-        for msg, log_time in source:
-            for sample in decoder.decode(msg, log_time):
-                snaps.extend(chain.push(sample))
-    finally:
-        source.close()
-    snaps.extend(chain.flush())
+    chain = SampleChain(load_config())
+    snaps, decoder = replay_tlog(path, chain)
     return chain, snaps, decoder
 
 
