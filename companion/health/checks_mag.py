@@ -130,7 +130,9 @@ class MagVsAhrsRotation(CrossCheck):
                 break
             pending.popleft()
             res = self._step(t, b) if covered else self._restart(t, b)
-            statuses = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))
+            # at the sample's own time: a batch released at one epoch (a 1 Hz AHRS, a
+            # 10 Hz compass) would otherwise reach the filter with dt = 0 after its first
+            statuses = self.residual.update(t, res, learn=epoch.suspicious.isdisjoint(self.sources))
         if statuses is None:
             return self.hold(now)
         return self.verdict(now, statuses)
