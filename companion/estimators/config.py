@@ -81,6 +81,13 @@ class EstimatorsConfig:
     sigma_calibrate: bool = True
     sigma_cal_memory_s: float = 60.0
     sigma_cal_min_learn_s: float = 10.0
+    #: quantities blended by the generalised least-squares mean with each provider
+    #: pair's error correlation learned against the trusted AHRS (same memory, frozen
+    #: at the loss; estimators/error_correlation.py): a provider whose errors follow a
+    #: better one's gets less weight, none once ρ ≥ σ_better/σ_it. Not heading: before
+    #: the loss the EKF's yaw is still converging from the GNSS course, a correlation
+    #: that does not hold after it (docs/estimators.md); () = off
+    blend_correlation_quantities: Tuple[str, ...] = ("roll", "pitch")
 
     # --- freshness ------------------------------------------------------------
     #: the autopilot's attitude counts as present for this long after a sample
@@ -187,10 +194,11 @@ class EstimatorsConfig:
             raise ValueError("pitch_accel_speed_rate: expected 'gps_then_tas' or 'tas'")
         if self.blend_base not in ("order", "sigma"):
             raise ValueError("blend_base: expected 'order' or 'sigma'")
-        for name in self.blend_ekf_quantities:
-            if name not in ("roll", "pitch", "heading"):
-                raise ValueError(f"blend_ekf_quantities: unknown quantity {name!r} "
-                                 "(known: roll, pitch, heading)")
+        for key in ("blend_ekf_quantities", "blend_correlation_quantities"):
+            for name in getattr(self, key):
+                if name not in ("roll", "pitch", "heading"):
+                    raise ValueError(f"{key}: unknown quantity {name!r} "
+                                     "(known: roll, pitch, heading)")
         if self.roll_yaw_rate_speed not in ("tas_then_gps", "gps"):
             raise ValueError("roll_yaw_rate_speed: expected 'tas_then_gps' or 'gps'")
         for key in ("derivative_order", "rate_order", "mag_rate_order", "gps_accel_order"):

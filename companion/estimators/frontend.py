@@ -45,6 +45,7 @@ from .roll_mag_heading_rate import RollMagHeadingRate
 from .roll_track_rate import RollTrackRate
 from .roll_yaw_rate import RollYawRate
 from .selector import LINEAR_QUANTITIES, ProviderSelector
+from .error_correlation import ErrorCorrelation
 from .sigma_scale import OwnSigmaCheck, SigmaCalibrator
 from .wind import GroundspeedWind, TrackWind, WindLearner
 
@@ -98,6 +99,7 @@ class VirtualSensorFrontend(Component):
         self.wind = WindLearner(c)
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.own_sigma_check = OwnSigmaCheck(c.heading_own_sigma_check_s)
+        self.error_corr = ErrorCorrelation(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.predictor = OutputPredictor()
         self._sigma_keys: Dict[str, Dict[str, str]] = {}  # quantity -> provider -> "q:provider"
 
@@ -174,7 +176,10 @@ class VirtualSensorFrontend(Component):
             keys, learned = self._sigma_keys.setdefault(quantity, {}), self.sigma_cal.learned
             voters = {n for n in candidates
                       if n == "ahrs" or learned(keys.get(n) or keys.setdefault(n, f"{quantity}:{n}"))}
-        picked = self.selector.choose(quantity, candidates, frame, voters, own_sigma)
+        corr = None
+        if voters is not None and quantity in self.cfg.blend_correlation_quantities:
+            corr = lambda names: self.error_corr.matrix(quantity, names)  # noqa: E731
+        picked = self.selector.choose(quantity, candidates, frame, voters, own_sigma, corr)
         if picked is None:
             return None
         label = f"{quantity}_source"
@@ -214,6 +219,11 @@ class VirtualSensorFrontend(Component):
         angle = quantity not in LINEAR_QUANTITIES
         keys = self._sigma_keys.setdefault(quantity, {})
         cal = self.sigma_cal
+        if ref is not None and quantity in self.cfg.blend_correlation_quantities:
+            order = self.selector.orders[quantity]
+            self.error_corr.learn(now, quantity, {n: candidates[n] for n in order
+                                                  if candidates.get(n) is not None and n != "ahrs"},
+                                  ref[0], angle)
         out = {}
         for name, est in candidates.items():
             if est is None or name == "ahrs":

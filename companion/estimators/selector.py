@@ -36,6 +36,8 @@ from __future__ import annotations
 import math
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
+import numpy as np
+
 from ..core import EpochFrame
 from ..physics import TWO_PI, wrap_2pi, wrap_pi
 from .base import Estimate
@@ -104,12 +106,16 @@ class ProviderSelector:
 
     def choose(self, quantity: str, candidates: Mapping[str, Optional[Estimate]],
                frame: EpochFrame, voters=None,
-               own_sigma: Optional[Mapping[str, float]] = None) -> Optional[Tuple[str, Estimate]]:
+               own_sigma: Optional[Mapping[str, float]] = None,
+               correlation=None) -> Optional[Tuple[str, Estimate]]:
         """``(provider, estimate)`` chosen for ``quantity`` this epoch, or ``None``.
 
         ``voters``: the providers whose σ can be trusted to vote (default: all).
         ``own_sigma``: per provider the part of its σ that is its own, the rest being
-        common to all providers listed (:func:`_common_error_weights`)."""
+        common to all providers listed (:func:`_common_error_weights`).
+        ``correlation``: a callable ``names -> {(a, b): ρ} or None``, the learned
+        correlation of the providers' errors (:mod:`.error_correlation`), weighed in
+        by :func:`_correlated_weights`."""
         now, order = frame.time_s, self.orders[quantity]
         # verdicts are fixed for the epoch: ask frame.usable once per sensor, not per
         # candidate and quantity
@@ -136,7 +142,7 @@ class ProviderSelector:
             members = self._independent(valid)
             if self.blend_checked_only:
                 members = _checked(members, voters)
-            chosen, estimate = self._blend(quantity, members, current, own_sigma)
+            chosen, estimate = self._blend(quantity, members, current, own_sigma, correlation)
         else:
             chosen = self._by_order(quantity, valid, current, now)
             estimate = valid.get(chosen)
@@ -252,7 +258,7 @@ class ProviderSelector:
         frame.diagnostics.setdefault("frontend_switches", []).append(message)
 
     def _blend(self, quantity: str, valid: Mapping[str, Estimate], current: Optional[str],
-               own_sigma: Optional[Mapping[str, float]] = None):
+               own_sigma: Optional[Mapping[str, float]] = None, correlation=None):
         """Inverse-variance mean of the providers that agree with the base provider
         (``blend_base``: "order" = the first valid one in the configured order,
         "sigma" = the one with the lowest σ).
@@ -271,7 +277,9 @@ class ProviderSelector:
         k = self.vote_k or 3.0
         members = [(n, e) for n, e in valid.items()
                    if e.sigma > 0.0 and (n == base_name or agree(base, e, k, angle))]
-        w = _common_error_weights(members, own_sigma or {})
+        rho = correlation([n for n, _ in members]) if correlation is not None and len(members) > 1 else None
+        w = (_correlated_weights(members, own_sigma or {}, rho) if rho
+             else _common_error_weights(members, own_sigma or {}))
         # deviations from the base value (wrapped), so 359° and 1° average to 0°
         dev = {n: wrap_pi(e.value - base.value) if angle else e.value - base.value
                for n, e in members}
@@ -312,6 +320,52 @@ def _common_error_weights(members, own_sigma: Mapping[str, float]) -> Dict[str, 
     group_var = common_var + 1.0 / total
     w.update({n: inner[n] / (total * group_var) for n in inner})
     return w
+
+
+def _model_covariance(members, own_sigma: Mapping[str, float]):
+    """The covariance :func:`_common_error_weights` assumes, as a numpy matrix."""
+    n = len(members)
+    cov = np.zeros((n, n))
+    for i, (_, e) in enumerate(members):
+        cov[i, i] = e.sigma * e.sigma
+    group = [i for i, (name, _) in enumerate(members) if own_sigma.get(name, 0.0) > 0.0]
+    if len(group) >= 2:
+        own = {i: max(min(own_sigma[members[i][0]], members[i][1].sigma), 1e-9) for i in group}
+        common = max(min(members[i][1].sigma ** 2 - own[i] ** 2 for i in group), 0.0)
+        for i in group:
+            for j in group:
+                cov[i, j] = common + (own[i] ** 2 if i == j else 0.0)
+    return cov
+
+
+def _correlated_weights(members, own_sigma: Mapping[str, float],
+                        rho: Mapping[Tuple[str, str], float]) -> Dict[str, float]:
+    """GLS weights w = Σ⁻¹1 (Σw = 1/variance of the mean) for the model covariance of
+    :func:`_common_error_weights` with each pair's covariance raised to at least the
+    learned ρ_ab·√(Σ_aa Σ_bb) (:mod:`.error_correlation`).
+
+    A negative weight means the member only adds its error to the others' (two
+    members: ρ ≥ σ_1/σ_2); it is left out and the rest solved again (the mean stays a
+    convex combination, as the blend's). With one member left: its inverse variance."""
+    cov = _model_covariance(members, own_sigma)
+    d = np.sqrt(np.diag(cov))
+    for i, (a, _) in enumerate(members):
+        for j, (b, _) in enumerate(members):
+            if i != j:
+                cov[i, j] = max(cov[i, j], rho.get((a, b), 0.0) * d[i] * d[j])
+    keep = list(range(len(members)))
+    while True:
+        sub = cov[np.ix_(keep, keep)]
+        try:
+            w = np.linalg.solve(sub, np.ones(len(keep)))
+        except np.linalg.LinAlgError:
+            return _common_error_weights(members, own_sigma)
+        if len(keep) == 1 or w.min() > 0.0:
+            break
+        del keep[int(np.argmin(w))]
+    if not np.all(np.isfinite(w)) or w.sum() <= 0.0:
+        return _common_error_weights(members, own_sigma)
+    return {members[i][0]: float(wi) for i, wi in zip(keep, w)}
 
 
 def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:

@@ -1,0 +1,157 @@
+"""The blend with the providers' error correlation learned against the AHRS
+(estimators/error_correlation.py, selector._correlated_weights), on its own and on the
+real 10 Hz log (issue 13: "the virtual output never worse than the best single provider
+on the same rows by more than 10 %")."""
+
+import math
+
+import numpy as np
+import pytest
+from real_data import ALFA_TLOG, require
+
+from companion.core import EpochFrame, SensorCache
+from companion.estimators.base import Estimate
+from companion.estimators.error_correlation import ErrorCorrelation
+from companion.estimators.selector import ProviderSelector
+
+SENSORS = {"ahrs": ("ahrs",), "ekf": ("imu",), "fpa": ("baro",), "acc": ("gps",)}
+
+
+def _frame(t):
+    return EpochFrame(time_s=t, log_time_s=t, cache=SensorCache(), health={})
+
+
+def _selector():
+    return ProviderSelector({"pitch": ("ahrs", "ekf", "fpa", "acc")}, SENSORS, 1.0,
+                            vote_k=3.0, blend=True)
+
+
+def test_without_a_learned_correlation_the_blend_is_the_inverse_variance_mean():
+    cands = {"ekf": Estimate(0.010, 0.01), "fpa": Estimate(0.030, 0.03)}
+    _, plain = _selector().choose("pitch", cands, _frame(0.0))
+    _, none = _selector().choose("pitch", cands, _frame(0.0), correlation=lambda names: None)
+    w1, w2 = 1 / 0.01 ** 2, 1 / 0.03 ** 2
+    assert plain.value == pytest.approx((w1 * 0.010 + w2 * 0.030) / (w1 + w2))
+    assert none == plain
+
+
+def test_a_provider_correlated_beyond_the_sigma_ratio_gets_no_weight():
+    # GLS, two members: w_2 ∝ σ1² − ρ σ1 σ2 ≤ 0 once ρ ≥ σ1/σ2 (here 1/3)
+    cands = {"ekf": Estimate(0.010, 0.01), "fpa": Estimate(0.030, 0.03)}
+    rho = {("ekf", "fpa"): 0.4, ("fpa", "ekf"): 0.4}
+    name, est = _selector().choose("pitch", cands, _frame(0.0), correlation=lambda names: rho)
+    assert name == "ekf" and est.value == pytest.approx(0.010) and est.sigma == pytest.approx(0.01)
+    # below the ratio it keeps a smaller weight than the independent blend gives it
+    rho = {("ekf", "fpa"): 0.2, ("fpa", "ekf"): 0.2}
+    _, est = _selector().choose("pitch", cands, _frame(0.0), correlation=lambda names: rho)
+    cov = np.array([[1e-4, 0.2 * 3e-4], [0.2 * 3e-4, 9e-4]])
+    w = np.linalg.solve(cov, np.ones(2))
+    assert est.value == pytest.approx(float(w @ [0.010, 0.030] / w.sum()))
+    assert est.sigma == pytest.approx(float(w.sum() ** -0.5))
+    assert w[1] / w.sum() < 0.1  # independent: 1/9 / (1 + 1/9) = 0.1
+
+
+def test_three_members_are_the_gls_mean_with_the_learned_covariance():
+    cands = {"ekf": Estimate(0.010, 0.010), "fpa": Estimate(0.020, 0.020),
+             "acc": Estimate(0.000, 0.015)}
+    rho = {("ekf", "acc"): 0.3, ("acc", "ekf"): 0.3}
+    _, est = _selector().choose("pitch", cands, _frame(0.0), correlation=lambda names: rho)
+    s = np.array([0.010, 0.020, 0.015])
+    cov = np.diag(s ** 2)
+    cov[0, 2] = cov[2, 0] = 0.3 * s[0] * s[2]
+    w = np.linalg.solve(cov, np.ones(3))
+    assert (w > 0).all()
+    assert est.value == pytest.approx(float(w @ [0.010, 0.020, 0.000] / w.sum()))
+
+
+def _learn(corr, rng, n, sigma_a, sigmas, rho_12):
+    """Feed n epochs at 10 Hz: providers 1, 2 correlated by rho_12, 3 independent, all
+    measured against a reference with its own error of σ sigma_a."""
+    s1, s2, s3 = sigmas
+    for k in range(n):
+        a = rng.normal(0.0, sigma_a)
+        z1, z3 = rng.normal(size=2)
+        z2 = rho_12 * z1 + math.sqrt(1 - rho_12 ** 2) * rng.normal()
+        truth = 0.05
+        corr.learn(0.1 * k, "pitch", {"ekf": (truth + s1 * z1, s1), "fpa": (truth + s2 * z2, s2),
+                                      "acc": (truth + s3 * z3, s3)}, truth + a)
+
+
+def test_learned_correlation_is_the_providers_own_without_the_reference_error():
+    rng = np.random.default_rng(3)
+    corr = ErrorCorrelation(memory_s=60.0, min_learn_s=10.0)
+    assert corr.rho("pitch", "ekf", "fpa") == 0.0  # nothing learned yet
+    # the reference's own error (as large as the best provider's) is common to every
+    # difference; measured naively it correlates even independent providers
+    _learn(corr, rng, 3000, 0.01, (0.01, 0.03, 0.02), 0.5)
+    naive = corr.pairs[("pitch", "ekf", "fpa")].rho()
+    assert naive > 0.55
+    assert corr.reference_variance("pitch") == pytest.approx(0.01 ** 2, rel=0.35)
+    assert corr.rho("pitch", "ekf", "fpa") == pytest.approx(0.5, abs=0.12)
+    assert corr.rho("pitch", "ekf", "acc") < 0.12
+    assert corr.rho("pitch", "acc", "fpa") == corr.rho("pitch", "fpa", "acc")
+    m = corr.matrix("pitch", ["ekf", "fpa"])
+    assert m[("ekf", "fpa")] == m[("fpa", "ekf")] == corr.rho("pitch", "ekf", "fpa")
+
+
+def test_a_short_lived_pair_does_not_set_the_reference_error():
+    # a provider valid only over a few seconds (like §2.x gravity in steady phases):
+    # its covariance is of other flight conditions and is left out of the σ_A² estimate
+    rng = np.random.default_rng(5)
+    corr = ErrorCorrelation(memory_s=60.0, min_learn_s=10.0)
+    _learn(corr, rng, 600, 0.01, (0.01, 0.03, 0.02), 0.5)
+    for k in range(150):  # 15 s of a fourth provider strongly anti-correlated with "ekf"
+        e = rng.normal(0.0, 0.01)
+        corr.learn(60.0 + 0.1 * k, "pitch", {"ekf": (e, 0.01), "grav": (-e, 0.01)}, 0.0)
+    assert corr.pairs[("pitch", "ekf", "grav")].common_variance() < 0.0
+    assert corr.reference_variance("pitch") > 0.5 * 0.01 ** 2
+
+
+def _imu_span_s(path):
+    """Last minus first IMU sample time of a log (s)."""
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    from companion.samples import ImuSample
+
+    decoder, source, times = Decoder(), open_log(path), []
+    try:
+        for msg, log_time in source:
+            times += [s.time_s for s in decoder.decode(msg, log_time) if isinstance(s, ImuSample)]
+    finally:
+        source.close()
+    return max(times) - min(times)
+
+
+def test_ten_hz_log_pitch_is_not_worse_than_the_ekf(tmp_path):
+    """The real 10 Hz log after ``ahrs:loss@30 %``: ``pitch_fpa_aoa`` (4.5° RMS) follows the
+    EKF's error (ρ 0.3 learned before the loss, 0.29 after) and kept 11.5 % weight in the
+    independent blend, 1.15° against the EKF's 0.99° (1.156). With the learned correlation
+    (bench_rates: 1.02°, 1.022) within the issue's 10 %; without it (``()``) the old figure."""
+    import csv
+
+    from companion.config import config_from_mapping
+    from companion.replay import replay_log
+
+    log = require(ALFA_TLOG)
+
+    loss = round(0.3 * _imu_span_s(log), 1)  # as bench_rates does
+
+    def errors(out, config=None):
+        replay_log(log, out, injections=[f"ahrs:loss@{loss}"], config=config)
+        with open(out / "estimates.csv", newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        col = lambda n: np.array([float(r[n]) if r.get(n) else math.nan for r in rows])  # noqa: E731
+        t = col("time_boot_s")
+        after = t - t[0] >= loss + 5.0
+        ref = col("ref_pitch_deg")[after]
+        v, e = col("pitch_deg")[after] - ref, col("ekf_pitch_deg")[after] - ref
+        ok = np.isfinite(v) & np.isfinite(e)
+        return math.sqrt(np.mean(v[ok] ** 2)), math.sqrt(np.mean(e[ok] ** 2))
+
+    virtual, ekf = errors(tmp_path / "on")
+    assert virtual <= 1.05 * ekf, (virtual, ekf)
+    off = config_from_mapping({"estimators": {"blend_correlation_quantities": []}})
+    virtual_off, ekf_off = errors(tmp_path / "off", off)
+    assert ekf_off == pytest.approx(ekf, abs=1e-6)
+    assert virtual_off > 1.1 * ekf_off  # the case the correlation removes
