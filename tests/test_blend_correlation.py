@@ -155,3 +155,22 @@ def test_ten_hz_log_pitch_is_not_worse_than_the_ekf(tmp_path):
     virtual_off, ekf_off = errors(tmp_path / "off", off)
     assert ekf_off == pytest.approx(ekf, abs=1e-6)
     assert virtual_off > 1.1 * ekf_off  # the case the correlation removes
+
+
+def test_the_two_member_form_is_the_gls_solve_also_for_a_common_error_group():
+    from companion.estimators.selector import _correlated_weights, _model_covariance
+
+    members = [("ekf", Estimate(0.10, 0.05)), ("fpa", Estimate(0.12, 0.04))]
+    own = {"ekf": 0.02, "fpa": 0.03}
+    for r in (0.0, 0.3, 0.6, 0.9):
+        w = _correlated_weights(members, own, {("ekf", "fpa"): r, ("fpa", "ekf"): r})
+        cov = _model_covariance(members, own)
+        d = np.sqrt(np.diag(cov))
+        cov[0, 1] = cov[1, 0] = max(cov[0, 1], r * d[0] * d[1])
+        ref = np.linalg.solve(cov, np.ones(2))
+        if ref.min() > 0.0:
+            assert [w["ekf"], w["fpa"]] == pytest.approx(list(ref))
+        else:  # the one with the negative weight is left out
+            keep = int(np.argmax(ref))
+            assert list(w) == [members[keep][0]]
+            assert w[members[keep][0]] == pytest.approx(1.0 / cov[keep, keep])

@@ -347,6 +347,8 @@ def _correlated_weights(members, own_sigma: Mapping[str, float],
     A negative weight means the member only adds its error to the others' (two
     members: ρ ≥ σ_1/σ_2); it is left out and the rest solved again (the mean stays a
     convex combination, as the blend's). With one member left: its inverse variance."""
+    if len(members) == 2:
+        return _correlated_pair_weights(members, own_sigma, rho)
     cov = _model_covariance(members, own_sigma)
     d = np.sqrt(np.diag(cov))
     for i, (a, _) in enumerate(members):
@@ -366,6 +368,27 @@ def _correlated_weights(members, own_sigma: Mapping[str, float],
     if not np.all(np.isfinite(w)) or w.sum() <= 0.0:
         return _common_error_weights(members, own_sigma)
     return {members[i][0]: float(wi) for i, wi in zip(keep, w)}
+
+
+def _correlated_pair_weights(members, own_sigma: Mapping[str, float],
+                             rho: Mapping[Tuple[str, str], float]) -> Dict[str, float]:
+    """:func:`_correlated_weights` for two members, written out (the common case, every
+    slow epoch: Σ⁻¹1 of a 2×2 matrix without numpy)."""
+    (n1, e1), (n2, e2) = members
+    a, b, c = e1.sigma * e1.sigma, e2.sigma * e2.sigma, 0.0
+    if own_sigma.get(n1, 0.0) > 0.0 and own_sigma.get(n2, 0.0) > 0.0:  # one common-error group
+        u1 = max(min(own_sigma[n1], e1.sigma), 1e-9) ** 2
+        u2 = max(min(own_sigma[n2], e2.sigma), 1e-9) ** 2
+        c = max(min(a - u1, b - u2), 0.0)
+        a, b = c + u1, c + u2
+    c = max(c, rho.get((n1, n2), 0.0) * math.sqrt(a * b))
+    det = a * b - c * c
+    if det <= 0.0:
+        return _common_error_weights(members, own_sigma)
+    w1, w2 = (b - c) / det, (a - c) / det
+    if min(w1, w2) > 0.0:
+        return {n1: w1, n2: w2}
+    return {n2: 1.0 / b} if w1 <= w2 else {n1: 1.0 / a}
 
 
 def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
