@@ -23,7 +23,9 @@ Two rates, as autopilots split their loops (see ``docs/architecture.md``):
    monitor at the previous slow epoch (one epoch of lag, by design: no circular
    dependency). The frame is frozen into a :class:`Snapshot`, which the sinks
    consume (CSV, Zenoh, NAMED_VALUE, events); its virtual attitude is also that
-   epoch's :class:`FastOutput`, so ``on_fast`` sees every epoch.
+   epoch's :class:`FastOutput`, so ``on_fast`` sees every epoch. The live service
+   sets ``fast_before_slow``: a slow epoch's FastOutput is then the fast path's,
+   sent before the slow epoch runs (its latency is a fast epoch's).
 
 With ``slow_rate_hz == max_rate_hz`` every epoch is slow: the single-rate core of
 before (``tests/test_core_rates.py`` checks the equivalence).
@@ -83,7 +85,8 @@ class FastOutput:
     ``values``: ``roll``, ``pitch``, ``heading`` (and the EKF's ``ekf_*`` when fresh),
     SI, ``None`` = not available; ``labels``: the ``*_source`` labels of the last
     slow epoch (the selection is made there). ``slow``: this epoch also ran the slow
-    path (the values are that snapshot's)."""
+    path (the values are that snapshot's, or with ``Core.fast_before_slow`` the fast
+    path's computed before it, and the labels those of the slow epoch before)."""
 
     time_s: float
     log_time_s: float
@@ -157,6 +160,9 @@ class SlotClock:
         return True
 
 
+#: ``Core.fast_before_slow`` needs an IMU at least this many times the slow rate
+FAST_AHEAD_MIN_RATIO = 2.0
+
 #: what ``Core._epoch_due`` answers
 NO_EPOCH, FAST_EPOCH, SLOW_EPOCH = 0, 1, 2
 
@@ -196,9 +202,17 @@ class Core:
         self.fast_epochs = 0
         #: the fast path's sink: called with every epoch's :class:`FastOutput`
         self.on_fast: Optional[Callable[[FastOutput], None]] = None
-        #: the service (issue 15): a slow epoch's FastOutput leaves once the last fast part
-        #: (frontend) ran its epoch, before health's; the same values and snapshots
+        #: a slow epoch's FastOutput leaves once the last fast part (frontend) ran its
+        #: epoch, before health's; the same values and snapshots (issue 15)
         self.fast_first = False
+        #: the live service (issue 15): a slow epoch's FastOutput is the fast path's,
+        #: computed and sent before any of the slow epoch's work (its latency is that
+        #: of a fast epoch), while the IMU runs at least FAST_AHEAD_MIN_RATIO × the
+        #: slow rate (slower, every epoch is slow and the fast path's value would be
+        #: the last epoch's carried forward: the slow epoch's own goes out, as with
+        #: ``fast_first``). The snapshots are unchanged. Takes precedence over ``fast_first``.
+        self.fast_before_slow = False
+        self.fast_ahead_min_ratio = FAST_AHEAD_MIN_RATIO
         self._last_fast_index = max((i for i, c in enumerate(self.components)
                                      if c in self._fast_components), default=None)
         #: "component.phase: Exception" -> count; reported in summary.json
@@ -225,13 +239,24 @@ class Core:
             store(cache, sample)
         due = self._epoch_due(sample)
         if due == SLOW_EPOCH:
-            return self._run_epoch(sample)
+            now = self._epoch_time(sample)
+            if self.on_fast is not None and self.fast_before_slow_active():
+                # the ATTITUDE first, from the fast path (the slow epoch's work after it)
+                self._emit_fast(FastOutput(now, sample.log_time_s, self._fast_values(now, sample),
+                                           self._labels, True))
+            return self._run_epoch(sample, now)
         if due == FAST_EPOCH:
             if self.on_fast is None:
                 self._skip_fast(sample)
             else:
                 self._run_fast(sample)
         return None
+
+    def fast_before_slow_active(self) -> bool:
+        """``fast_before_slow`` and the IMU fast enough for it (see ``__init__``)."""
+        period = self._imu_period_s
+        return (self.fast_before_slow and period is not None
+                and period * self.fast_ahead_min_ratio * self.policy.slow_rate_hz <= 1.0)
 
     def _component_failed(self, component: Component, phase: str, exc: Exception) -> None:
         key = f"{component.name}.{phase}: {type(exc).__name__}"
@@ -289,6 +314,16 @@ class Core:
     def _run_fast(self, sample: Sample) -> None:
         """The fast path: EKF attitude and the virtual attitude, nothing else."""
         now = self._epoch_time(sample)
+        values = self._fast_values(now, sample)
+        self._last_epoch_s = now
+        self.fast_epochs += 1
+        if self.on_fast is not None:
+            self._emit_fast(FastOutput(now, sample.log_time_s, values, self._labels, False))
+
+    def _fast_values(self, now: float, sample: Sample) -> Dict[str, Optional[float]]:
+        """The fast components' ``fast_epoch`` at ``now``: reads of the filters' state
+        (nothing the slow path reads is changed, so running it before a slow epoch leaves
+        that epoch's values as they were)."""
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=self.health)
         for component in self._fast_components:
@@ -296,11 +331,7 @@ class Core:
                 component.fast_epoch(frame)
             except Exception as exc:  # noqa: BLE001 - the fast path must not stop the core
                 self._component_failed(component, "fast_epoch", exc)
-        self._last_epoch_s = now
-        self.fast_epochs += 1
-        if self.on_fast is not None:
-            values = {k: _finite_or_none(v) for k, v in frame.values.items()}
-            self._emit_fast(FastOutput(now, sample.log_time_s, values, self._labels, False))
+        return {k: _finite_or_none(v) for k, v in frame.values.items()}
 
     def _skip_fast(self, sample: Sample) -> None:
         """A fast epoch nobody reads (no ``on_fast`` sink: a replay writes the slow
@@ -319,11 +350,11 @@ class Core:
             if self.errors[key] == 1:
                 log.exception("the fast-output sink failed (further failures counted)")
 
-    def _run_epoch(self, sample: Sample) -> Snapshot:
-        now = self._epoch_time(sample)
+    def _run_epoch(self, sample: Sample, now: float) -> Snapshot:
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
-        early = self._last_fast_index if self.fast_first and self.on_fast is not None else None
+        emit = self.on_fast is not None and not self.fast_before_slow_active()
+        early = self._last_fast_index if emit and self.fast_first else None
         for i, component in enumerate(self.components):
             try:
                 component.epoch(frame)
@@ -342,7 +373,7 @@ class Core:
         snap = Snapshot(time_s=now, log_time_s=sample.log_time_s, values=values,
                         labels=labels, health=dict(self.health),
                         events=tuple(frame.events), diagnostics=dict(frame.diagnostics))
-        if self.on_fast is not None and early is None:
+        if emit and early is None:
             self._emit_slow_fast(now, sample, values, labels)
         return snap
 

@@ -18,8 +18,9 @@ Behaviour on the link (docs/service.md):
   Zenoh health says ``link.connected = false``. When data returns (or the time base
   sees the autopilot clock restart) the streams are requested again.
 * **Two rates.** ATTITUDE / ATTITUDE_QUATERNION go out from the core's fast path
-  (every primary-IMU epoch, ≤ ``attitude_rate_hz``); NAMED_VALUE, COMPANION_SNAPSHOT,
-  STATUSTEXT and Zenoh from its slow path's snapshots (``[core] slow_rate_hz``).
+  (every primary-IMU epoch, ≤ ``attitude_rate_hz``; at a slow epoch before its work,
+  ``Core.fast_before_slow``); NAMED_VALUE, COMPANION_SNAPSHOT, STATUSTEXT and Zenoh
+  from its slow path's snapshots (``[core] slow_rate_hz``).
 """
 
 from __future__ import annotations
@@ -207,7 +208,10 @@ class Engine:
 
     def _new_chain(self, config, injections) -> SampleChain:
         chain = SampleChain(config, injections, on_fast=self._publish_fast)
-        # ATTITUDE before a slow epoch's work, not after it (its latency, issue 15)
+        # a slow epoch's ATTITUDE is the fast path's, sent before the slow epoch's work
+        # (its latency, issue 15); with an IMU too slow for that, the slow epoch's own,
+        # sent before the health monitor's work
+        chain.core.fast_before_slow = True
         chain.core.fast_first = True
         return chain
 
