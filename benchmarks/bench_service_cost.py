@@ -17,7 +17,9 @@ link does. The paced/back-to-back ratio is what running in real time costs the s
 code (issue 15: caches and branch predictors are cold after every sleep on a shared
 machine); the rest of the gap to ``bench_service_latency.py``'s service figure is the
 receive side (socket reads, parsing). Frames are parsed before the clock starts. The
-first 5 s (filter designs, warm-up) are not timed. Prints one JSON object.
+first 5 s (filter designs, warm-up) are not timed. ``--latency``: the IMU-to-ATTITUDE
+latency modelled from the engine's own CPU time (``attitude_latency``), robust to the
+machine's other load. Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import random
 import socket
@@ -107,11 +110,59 @@ def run(mode: str, paced: bool, msgs, config) -> float:
             sink.close()
 
 
+def attitude_latency(msgs, config, before_slow: bool) -> dict:
+    """IMU-to-ATTITUDE latency of the engine on an idle core, modelled from its own CPU
+    time (``time.thread_time``: what the pipeline costs, not what the machine's other
+    load adds): the frames go to the engine back to back (mavlink mode), each costing
+    the thread CPU time it took; a frame is taken at its arrival time or when the
+    previous one is done, whichever is later (one core, FIFO); an IMU sample's latency
+    is its wait plus the CPU time from its ``on_message`` to its ATTITUDE's send.
+    ``before_slow``: ``Core.fast_before_slow`` (the service's), else main's order before
+    issue 15's last pass (``fast_first``: a slow epoch's ATTITUDE after the frontend's
+    epoch). Socket and scheduler delays are not in it (``bench_service_latency.py``)."""
+    engine, link, sink = _engine("mavlink", config)
+    engine.chain.core.fast_before_slow = before_slow
+    sent = {}
+    send_attitude = link.send_attitude
+
+    def timed_send(t_ms, *args):
+        sent[t_ms] = time.thread_time()
+        return send_attitude(t_ms, *args)
+
+    link.send_attitude = timed_send
+    lat, free_at, clock = [], -math.inf, time.thread_time
+    try:
+        timed = [k for k, (_, t) in enumerate(msgs) if t >= WARMUP_S][0]
+        for msg, t in msgs[:timed]:
+            engine.on_message(msg, t)
+        for msg, t in msgs[timed:]:
+            start = max(t, free_at)
+            c0 = clock()
+            engine.on_message(msg, t)
+            engine.tick(t)
+            c1 = clock()
+            if msg.get_type() == "RAW_IMU":
+                at = sent.pop(msg.time_usec // 1000, None)
+                if at is not None:
+                    lat.append(start - t + at - c0)
+            free_at = start + (c1 - c0)
+    finally:
+        engine.close()
+        link.close()
+        sink.close()
+    lat.sort()
+    pick = lambda q: round(1e3 * lat[min(len(lat) - 1, int(round(q * (len(lat) - 1))))], 3)  # noqa: E731
+    return {"samples": len(lat), "p50_ms": pick(0.5), "p99_ms": pick(0.99), "max_ms": pick(1.0)}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--imu-hz", default="200,50")
     ap.add_argument("--seconds", type=float, default=30.0, help="timed flight seconds per run")
-    ap.add_argument("--modes", default=",".join(MODES))
+    ap.add_argument("--modes", default=",".join(MODES), help="comma-separated; '' = none")
+    ap.add_argument("--latency", action="store_true",
+                    help="also the IMU-to-ATTITUDE latency modelled from the engine's CPU time, "
+                         "with a slow epoch's ATTITUDE before its work and after the frontend's")
     args = ap.parse_args()
     from companion.config import load_config
     from companion.prefilter import compiled
@@ -126,11 +177,15 @@ def main() -> int:
     for imu_hz in (float(x) for x in args.imu_hz.split(",")):
         msgs = frames(imu_hz, WARMUP_S + args.seconds)
         row = {"imu_rate_hz": imu_hz, "seconds": args.seconds}
-        for mode in args.modes.split(","):
+        for mode in filter(None, args.modes.split(",")):
             fast = run(mode, False, msgs, config)
             paced = run(mode, True, msgs, config)
             row[mode] = {"back_to_back_pct": round(fast, 2), "paced_pct": round(paced, 2),
                          "paced_vs_back_to_back": round(paced / fast, 2) if fast > 0 else None}
+        if args.latency:
+            row["attitude_latency_cpu_model"] = {
+                mode: attitude_latency(msgs, config, before)
+                for mode, before in (("fast_first", False), ("fast_before_slow", True))}
         out["rates"].append(row)
     print(json.dumps(out, indent=1))
     return 0

@@ -9,7 +9,9 @@ flight at 15 m/s with sensor noise) streams over loopback UDP to the service run
 as its own process. ``--windows``: the service's ``[service] reorder_window_s``
 values to measure (0 = release on arrival, the default since issue 15). Latency is
 from sending the RAW_IMU sample whose time an output epoch carries to receiving
-our ATTITUDE with that ``time_boot_ms``. CPU is the service process's user+system
+our ATTITUDE with that ``time_boot_ms`` (``latency_*``: when this loop read it, up to
+2 ms late as it sleeps between polls; ``latency_kernel_*``: the kernel's arrival stamp
+of that datagram, ``SO_TIMESTAMPNS``, the service's and the link's share alone). CPU is the service process's user+system
 time over the streaming period, in % of one core (also split: its main thread — the
 pipeline loop — and its other threads: keep-alive, Zenoh, the receiver on links other
 than ``udpin``), with ``wakeups_per_s`` (voluntary context switches of all threads).
@@ -37,6 +39,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from mavlink_bridge.link import _STAMP_SPACE, _arrival, _enable_arrival_stamps  # noqa: E402
 
 #: GPS_RAW_INT carries its fix time, this much before it is sent (real link: p99 42 ms)
 GPS_LATE_S = 0.04
@@ -109,6 +113,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
     sock.bind(("127.0.0.1", 0))
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
     sock.setblocking(False)
+    stamps = _enable_arrival_stamps(sock)
     mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
     rx = m.MAVLink(None)
     rng = random.Random(1)
@@ -119,19 +124,27 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
 
     sent_at = {}
     lat = []
+    lat_kernel = []  # from the datagram's arrival as the kernel stamped it
     att_times = []
 
     def poll():
+        now = time.perf_counter()
+        to_clock = now - time.time()
         while True:
             try:
-                data, _ = sock.recvfrom(65535)
+                if stamps:
+                    data, anc, _flags, _addr = sock.recvmsg(65535, _STAMP_SPACE)
+                else:
+                    data, anc = sock.recvfrom(65535)[0], ()
             except BlockingIOError:
                 return
+            t_rx = _arrival(anc, to_clock, now) if stamps else math.nan
             for msg in rx.parse_buffer(data) or []:
                 if msg.get_type() == "ATTITUDE" and msg.get_srcComponent() == 191:
                     t_send = sent_at.get(msg.time_boot_ms)
                     if t_send is not None:
                         lat.append(time.perf_counter() - t_send)
+                        lat_kernel.append(t_rx - t_send)
                     att_times.append(msg.time_boot_ms)
 
     boot0 = BOOT0_S
@@ -152,6 +165,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
                 timed_from = i
                 warmup_s = i / imu_hz
                 lat.clear()
+                lat_kernel.clear()
                 att_times.clear()
                 if on_timed is not None:
                     on_timed()
@@ -185,7 +199,7 @@ def stream(port: int, seconds: float, target_pid: int, imu_hz: float = 200.0, on
     sock.close()
     span = (max(att_times) - min(att_times)) / 1000.0 if len(att_times) > 1 else 0.0
     rate = (len(set(att_times)) - 1) / span if span > 0 else 0.0
-    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall, wakeups
+    return lat, rate, 100.0 * cpu / wall, warmup_s, 100.0 * main_cpu / wall, wakeups, lat_kernel
 
 
 def synthetic_tick(mav, rng, i: int, imu_hz: float, boot0: float = None):
@@ -229,9 +243,14 @@ def _pct(values, q):
     return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
 
 
-def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan, wakeups=math.nan):
+def _summary(lat, rate, cpu, warmup_s, main_cpu=math.nan, wakeups=math.nan, lat_kernel=()):
+    kernel = [x for x in lat_kernel if math.isfinite(x)]
     return {"warmup_s": round(warmup_s, 1), "samples": len(lat), "latency_p50_ms": round(1e3 * _pct(lat, 50), 2) if lat else None,
             "latency_p99_ms": round(1e3 * _pct(lat, 99), 2) if lat else None,
+            # the same latency to the kernel's arrival stamp of our ATTITUDE datagram, not
+            # to when this loop (which sleeps up to 2 ms between polls) read it
+            "latency_kernel_p50_ms": round(1e3 * _pct(kernel, 50), 2) if kernel else None,
+            "latency_kernel_p99_ms": round(1e3 * _pct(kernel, 99), 2) if kernel else None,
             "attitude_rate_hz": round(rate, 1), "cpu_percent_of_one_core": round(cpu, 1),
             # the process's main thread (the service's pipeline loop) and the rest
             # (its receiver, keep-alive and Zenoh threads); the relay has one thread
