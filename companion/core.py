@@ -205,12 +205,13 @@ class Core:
         #: a slow epoch's FastOutput leaves once the last fast part (frontend) ran its
         #: epoch, before health's; the same values and snapshots (issue 15)
         self.fast_first = False
-        #: the live service (issue 15): a slow epoch's FastOutput is the fast path's,
-        #: computed and sent before any of the slow epoch's work (its latency is that
-        #: of a fast epoch), while the IMU runs at least FAST_AHEAD_MIN_RATIO × the
-        #: slow rate (slower, every epoch is slow and the fast path's value would be
-        #: the last epoch's carried forward: the slow epoch's own goes out, as with
-        #: ``fast_first``). The snapshots are unchanged. Takes precedence over ``fast_first``.
+        #: the live service (issue 15): a slow epoch at a primary-IMU sample sends the
+        #: fast path's FastOutput, computed before any of the slow epoch's work (its
+        #: latency is that of a fast epoch), while the IMU runs at least
+        #: FAST_AHEAD_MIN_RATIO × the slow rate (slower, every epoch is slow and the fast
+        #: path's value would be the last epoch's carried forward) — otherwise, and at
+        #: epochs from other streams while the IMU is silent, the slow epoch's own goes
+        #: out (after the frontend's epoch with ``fast_first``). Snapshots unchanged.
         self.fast_before_slow = False
         self.fast_ahead_min_ratio = FAST_AHEAD_MIN_RATIO
         self._last_fast_index = max((i for i, c in enumerate(self.components)
@@ -239,12 +240,14 @@ class Core:
             store(cache, sample)
         due = self._epoch_due(sample)
         if due == SLOW_EPOCH:
+            ahead = (self.on_fast is not None and self.fast_before_slow_active()
+                     and self._is_primary_imu(sample))
             now = self._epoch_time(sample)
-            if self.on_fast is not None and self.fast_before_slow_active():
+            if ahead:
                 # the ATTITUDE first, from the fast path (the slow epoch's work after it)
                 self._emit_fast(FastOutput(now, sample.log_time_s, self._fast_values(now, sample),
                                            self._labels, True))
-            return self._run_epoch(sample, now)
+            return self._run_epoch(sample, now, ahead)
         if due == FAST_EPOCH:
             if self.on_fast is None:
                 self._skip_fast(sample)
@@ -350,10 +353,11 @@ class Core:
             if self.errors[key] == 1:
                 log.exception("the fast-output sink failed (further failures counted)")
 
-    def _run_epoch(self, sample: Sample, now: float) -> Snapshot:
+    def _run_epoch(self, sample: Sample, now: float, emitted: bool = False) -> Snapshot:
+        """A slow epoch; ``emitted``: its FastOutput already left (``fast_before_slow``)."""
         frame = EpochFrame(time_s=now, log_time_s=sample.log_time_s,
                            cache=self.cache, health=dict(self.health))
-        emit = self.on_fast is not None and not self.fast_before_slow_active()
+        emit = self.on_fast is not None and not emitted
         early = self._last_fast_index if emit and self.fast_first else None
         for i, component in enumerate(self.components):
             try:
