@@ -9,7 +9,8 @@ with that epoch's IMU sample; its values are the fast path's at that sample (tho
 a chain driven alike in process with ``Core.fast_before_slow``), not the slow epoch's,
 and the snapshots are exactly those of a replay (no fast-path sink at all). With an IMU
 slower than twice the slow rate (the real 10 Hz log) every epoch is slow and the slow
-epoch's own values go out, after the frontend's epoch, before the health monitor's.
+epoch's own values go out, after the frontend's epoch, before the health monitor's; so
+they do at the epochs the other streams make while the IMU is silent.
 """
 
 from __future__ import annotations
@@ -212,3 +213,31 @@ def test_real_10_hz_log_sends_the_slow_epoch_values_before_health():
     sent = [(engine.attitudes.get(int(round(s.time_s * 1e6)) // 1000), s) for s in snaps
             if s.values.get("roll") is not None and s.values.get("pitch") is not None]
     assert len(sent) > 200 and all(att is not None and _close(att, s.values) for att, s in sent)
+
+
+def test_epochs_while_the_imu_is_silent_send_their_own_values(flight):
+    # the IMU lost for 3 s: slow epochs then come from the other streams at the minimum
+    # rate; they answer no IMU sample, so their ATTITUDE is the slow epoch's own
+    from mavlink_bridge import dialect
+    from mavlink_bridge.decode import Decoder
+
+    decoder, rx = Decoder(), dialect.mavlink.MAVLink(None)
+    samples = [s for t, buf in flight
+               for msg in rx.parse_buffer(buf) or [] for s in decoder.decode(msg, t)]
+    chain = SampleChain(_config(), parse_injections(["ahrs:loss@12", "imu:loss@16:19"]))
+    core = chain.core
+    fast, snaps = [], []
+    core.on_fast = fast.append
+    core.fast_first = core.fast_before_slow = True
+    for sample in samples:
+        snaps.extend(chain.push(sample))
+    t0 = chain.injector.log_start_s()
+    silent = [s for s in snaps if t0 + 16.3 < s.time_s < t0 + 18.9]  # IMU silent > 0.25 s
+    assert len(silent) >= 20  # ~10 Hz over the 3 s
+    at = {f.time_s: f for f in fast}
+    for snap in silent:
+        out = at[snap.time_s]
+        assert out.slow and out.labels == snap.labels
+        assert out.values == {k: snap.values.get(k) for k in out.values}
+    # and around them, the IMU's slow epochs went out ahead as before
+    assert core.fast_before_slow_active()
