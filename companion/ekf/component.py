@@ -33,6 +33,7 @@ from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
 from .gnss_nav_lag import NavVelocityLag
 from .gnss_validation import GnssValidator
+from .output_age import OutputAgeLimit
 from .position import PositionEkf, gnss_velocity_ned
 from .rotations import TWO_PI, dcm_body_to_ned, wrap_pi
 from .wind_circle import CircleWind
@@ -90,6 +91,7 @@ class EkfComponent(Component):
         self.attitude = DelayedAttitudeEstimator(config)
         self.position = PositionEkf(config)
         self.validator = GnssValidator(config)
+        self.output_age = OutputAgeLimit.from_config(config)  # follows the IMU interval
         self._ltp: Optional[LocalTangentPlane] = None
         self._usable: Dict[str, bool] = {"accel": True, "gyro": True, "gps": True,
                                          "airspeed": True}
@@ -134,7 +136,7 @@ class EkfComponent(Component):
             return
         att = self.attitude
         fresh = (att.time_s is not None and att.initialized
-                 and frame.time_s - att.time_s <= self.config.max_output_age_s)
+                 and frame.time_s - att.time_s <= self.output_age.limit_s)
         values = frame.values
         outage = self._gnss_outage(att.time_s)
         if fresh:
@@ -158,7 +160,7 @@ class EkfComponent(Component):
         between slow epochs; the filter itself already ran in ``observe``."""
         att = self.attitude
         if (self.config.enabled and att.time_s is not None and att.initialized
-                and frame.time_s - att.time_s <= self.config.max_output_age_s):
+                and frame.time_s - att.time_s <= self.output_age.limit_s):
             self._write_attitude(frame.values, att, frame.time_s)
 
     def _write_attitude(self, values, att, epoch_s: float) -> None:
@@ -260,6 +262,7 @@ class EkfComponent(Component):
                 self.counters["out_of_order"] += 1  # duplicate or slightly late: skip
                 return
         self._last_imu_s = t
+        self.output_age.on_imu(t)
         if not self._usable["gyro"]:
             if self.attitude.initialized:
                 self._reset()

@@ -273,6 +273,10 @@ class EkfConfig:
     output_at_epoch: bool = True
     #: attitude is reported as unavailable when the IMU is older than this, s
     max_output_age_s: float = 0.5
+    #: … or this many measured IMU intervals (median of the last 15), whichever is
+    #: longer, up to max_dt_s: at a 2 Hz IMU 0.5 s is the interval itself
+    #: (output_age.py); 0 = the fixed limit alone
+    max_output_age_intervals: float = 1.5
     #: a GNSS fix the filter's clock has passed (released on arrival, or waiting for
     #: the next filter step) is fused as of its own time: the heading is moved to the
     #: filter's time with the gyro increment, the position with the fix's velocity
@@ -305,6 +309,8 @@ class EkfConfig:
             raise ValueError("att_q_wind_m_s must be >= 0")
         if self.att_wind_circle_q_wind_m_s < 0.0 or self.att_wind_circle_q_airspeed_m_s < 0.0:
             raise ValueError("att_wind_circle_q_wind_m_s and _q_airspeed_m_s must be >= 0")
+        if not 0.0 <= self.max_output_age_intervals <= 10.0:
+            raise ValueError("max_output_age_intervals must be in [0, 10]")
         if not 0.0 <= self.att_yaw_air_consider_sigma_deg <= 90.0:
             raise ValueError("att_yaw_air_consider_sigma_deg must be in [0, 90]")
         if not 0.0 <= self.att_gnss_gravity_yaw_consider_deg <= 90.0:

@@ -66,6 +66,11 @@ class Inputs:
     #: how old the compass sample behind mag_field is at ``now`` (s, ≥ 0)
     mag_age_s: float = 0.0
     mag_heading_rate: Optional[Tuple[float, float]] = None
+    #: how far behind ``now`` the rates above belong (s, ≥ 0: WindowDerivative.eval_time)
+    course_rate_lag_s: float = 0.0
+    mag_heading_rate_lag_s: float = 0.0
+    #: how old the gyro sample behind ``gyro`` is at ``now`` (s, ≥ 0)
+    gyro_age_s: float = 0.0
     #: declination of the in-flight compass calibration (None until it is ready)
     mag_declination: Optional[float] = None
     #: compass heading σ implied by the calibration's residual (None: uncalibrated)
@@ -143,6 +148,20 @@ def turn_model_sigma(x: Inputs, phi: float) -> float:
     if x.specific_force is None:
         return 0.0
     return abs(x.specific_force[1]) * math.cos(phi) / x.g
+
+
+def lag_sigma(x: Inputs, lag_s: float, max_roll_rate: float) -> float:
+    """1-σ error of a roll whose input is ``lag_s`` old (a rate regressed over a
+    window, a held sample), rad: the roll moved by ``p·lag`` since (with
+    Φ = atan(ψ̇·V/g), dΦ/dt = p in a coordinated roll-in, so a turn rate lagging by
+    δt gives the roll of δt ago — at 1-2 Hz inputs δt is 0.5-1 s: 20-40° at the
+    0.7 rad/s the estimators accept, derived here). Without a usable gyro p is
+    only known to be below the accepted ``max_roll_rate``."""
+    if lag_s <= 0.0:
+        return 0.0
+    if x.gyro is None:
+        return max_roll_rate * lag_s
+    return abs(x.gyro[0]) * (lag_s + x.gyro_age_s)
 
 
 def rss(*terms: float) -> float:

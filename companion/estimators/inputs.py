@@ -340,13 +340,14 @@ class InputBuilder:
         # (warm-up, or no design at a 10 Hz rate): our own low-pass is better then
         if fi is not None and (fi.accel_delay_s > 0.0 or self._imu_lp is None) \
                 and now - fi.time_s <= c.imu_max_age_s + fi.accel_delay_s:
-            f, w = fi.specific_force_m_s2, fi.gyro_rad_s
+            f, w, t = fi.specific_force_m_s2, fi.gyro_rad_s, fi.time_s
         elif self._imu_lp is not None and now - self._imu_lp[0] <= c.imu_max_age_s:
-            f, w = self._imu_lp[1], self._imu_lp[2]
+            f, w, t = self._imu_lp[1], self._imu_lp[2], self._imu_lp[0]
         if f is not None and frame.usable("accel") and _finite3(f):
             x.specific_force = tuple(f)
         if w is not None and frame.usable("gyro") and _finite3(w):
             x.gyro = tuple(w)
+            x.gyro_age_s = max(now - t, 0.0)
 
     def _air_inputs(self, x: Inputs, usable) -> None:
         c, now = self.cfg, x.now
@@ -375,6 +376,8 @@ class InputBuilder:
             x.gps_vel_ne = (x.gps_speed * math.cos(x.gps_course),
                             x.gps_speed * math.sin(x.gps_course))
         x.course_rate = self.d_course.rate(now, c.gps_max_age_s)
+        if x.course_rate is not None:
+            x.course_rate_lag_s = max(now - self.d_course.eval_time, 0.0)
         an, ae = self.d_vn.rate(now, c.gps_max_age_s), self.d_ve.rate(now, c.gps_max_age_s)
         if an is not None and ae is not None:
             x.gps_accel_ne = (an[0], ae[0], math.hypot(an[1], ae[1]))
@@ -391,6 +394,8 @@ class InputBuilder:
                     x.mag_heading_sigma = math.sqrt(cal.residual_ms) / horizontal
             x.mag_calibrating = cal is not None and not cal.ready
         x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
+        if x.mag_heading_rate is not None:
+            x.mag_heading_rate_lag_s = max(now - self.d_mag.eval_time, 0.0)
 
 
 def _air(cache: SensorCache, name: str):

@@ -100,6 +100,17 @@ class WindowDerivative:
     def last_time(self) -> Optional[float]:
         return self._t[-1] if self._t else None
 
+    @property
+    def eval_time(self) -> Optional[float]:
+        """The time the derivative of :meth:`rate` belongs to: the window's centroid
+        (order 1: a line's slope is the derivative there) or the newest sample (order
+        2). ``now − eval_time`` is the rate's lag, which costs ``ψ̈·lag`` while the
+        rate changes (at 2 Hz over 1.5 s: ≈ 0.75 s + the newest sample's age)."""
+        ts = self._t
+        if not ts:
+            return None
+        return sum(ts) / len(ts) if self.order == 1 else ts[-1]
+
     def rate(self, now: float, max_age_s: float = 1.0) -> Optional[Tuple[float, float]]:
         """(derivative, standard error), or ``None`` if the window is too thin/old."""
         if not self._t or now - self._t[-1] > max_age_s:
