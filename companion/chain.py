@@ -41,7 +41,8 @@ class SampleChain:
         self.aligner = TimeAligner(reorder_window_s=tb.reorder_window_s,
                                    max_forward_jump_s=tb.max_forward_jump_s,
                                    reboot_backstep_s=tb.reboot_backstep_s,
-                                   max_late_s=tb.max_late_s)
+                                   max_late_s=tb.max_late_s,
+                                   adaptive_reorder_window_s=tb.adaptive_reorder_window_s)
         self.injector = Injector(injections)
         self.core = core or build_core(self.config)
         if on_fast is not None:

@@ -85,6 +85,12 @@ class TimebaseConfig:
     #: released on arrival: a sample older than the newest autopilot time received
     #: by more than this is dropped as ``late`` (a stalled stream's backlog)
     max_late_s: float = 0.5
+    #: with reorder_window_s = 0: once a stream's samples overtake each other (a
+    #: link that is not FIFO per stream, counted ``reorder_adopted``) the time base
+    #: takes this reorder window from then on, instead of losing every sample older
+    #: than its stream's newest; FIFO streams (every real log and link measured) never
+    #: wait. The live service sets 0 (service.engine.live_config: no added latency)
+    adaptive_reorder_window_s: float = 0.3
     #: a forward jump of autopilot time larger than this is treated as a discontinuity
     max_forward_jump_s: float = 5.0
     #: autopilot time going back by more than this is a reboot
@@ -95,6 +101,8 @@ class TimebaseConfig:
             raise ValueError("reorder_window_s: must be in [0, 10] s")
         if not 0.0 <= self.max_late_s <= 10.0:
             raise ValueError("max_late_s: must be in [0, 10] s")
+        if not 0.0 <= self.adaptive_reorder_window_s <= 10.0:
+            raise ValueError("adaptive_reorder_window_s: must be in [0, 10] s")
         # below ~1 s an ordinary gap between samples of a slow stream looks like a jump
         if not 1.0 <= self.max_forward_jump_s <= 3600.0:
             raise ValueError("max_forward_jump_s: must be in [1, 3600] s")

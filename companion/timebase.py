@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
+import logging
 import math
 from collections import Counter, deque
 from typing import Deque, Dict, Iterable, List, Optional, Tuple
@@ -44,6 +45,7 @@ from typing import Deque, Dict, Iterable, List, Optional, Tuple
 from .samples import Sample
 
 _isfinite = math.isfinite
+_log = logging.getLogger(__name__)
 
 CONFIRM = 3
 #: gap inserted between the last pre-reboot sample and the first one after it
@@ -60,8 +62,10 @@ class TimeAligner:
 
     def __init__(self, reorder_window_s: float = 0.0, max_forward_jump_s: float = 5.0,
                  reboot_backstep_s: float = 1.0, max_log_jump_s: float = 3600.0,
-                 max_late_s: float = 0.5):
+                 max_late_s: float = 0.5, adaptive_reorder_window_s: float = 0.0):
         self.reorder_window_s = reorder_window_s
+        #: the reorder window taken once a stream overtakes itself (see _enqueue)
+        self.adaptive_reorder_window_s = adaptive_reorder_window_s
         self.max_late_s = max_late_s
         self.max_forward_jump_s = max_forward_jump_s
         self.reboot_backstep_s = reboot_backstep_s
@@ -307,6 +311,8 @@ class TimeAligner:
         last = self._released.get(key)
         if last is not None and time_s <= last:
             self.counters["duplicate" if time_s == last else "late"] += 1
+            if time_s < last and self.adaptive_reorder_window_s > 0.0:
+                self._start_reordering()
             return
         if time_s < self._newest - self.max_late_s:
             # Far behind everything else (a radio flushing a stalled stream): too old to
@@ -317,6 +323,20 @@ class TimeAligner:
         if time_s > self._last_out:
             self._last_out = time_s
         self._ready.append(sample)
+
+    def _start_reordering(self) -> None:
+        """A stream overtook itself: the link is not FIFO per stream (real links are:
+        ``bench_link_lateness.py``), and on arrival every sample older than its
+        stream's newest is lost — 65 % of the IMU of the 10 Hz log with frames
+        re-sorted by ±150 ms. From here on the samples wait
+        ``adaptive_reorder_window_s`` and leave in one time order (the
+        ``reorder_window_s`` path). Holding only the disordered stream measured
+        worse: an IMU held behind the other streams reads as a late IMU (health
+        'failed', EKF gaps). Counted ``reorder_adopted``; the live service keeps 0."""
+        self.reorder_window_s = self.adaptive_reorder_window_s
+        self.counters["reorder_adopted"] += 1
+        _log.info("time base: a stream arrived out of its own order; from %.3f s on, "
+                  "samples are re-sorted over %.2f s", self._newest, self.reorder_window_s)
 
     def _release(self, final: bool) -> List[Sample]:
         if self._ready:

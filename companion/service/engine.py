@@ -46,7 +46,8 @@ NAN3 = (math.nan, math.nan, math.nan)
 
 def live_config(config):
     """The config with the live reorder window in place of the replay one."""
-    tb = dataclasses.replace(config.timebase, reorder_window_s=config.service.reorder_window_s)
+    tb = dataclasses.replace(config.timebase, reorder_window_s=config.service.reorder_window_s,
+                             adaptive_reorder_window_s=0.0)  # live: never held (issue 15)
     return dataclasses.replace(config, timebase=tb)
 
 
