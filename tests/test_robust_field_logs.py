@@ -157,3 +157,68 @@ def test_copter_at_rest_built_from_the_real_log_raises_no_alarm(tmp_path):
     assert snaps[-1].diagnostics["health_models"]["mav_type"] == 2
     assert snaps[-1].health["baro"].state.value == "ok"  # constant at rest is not stuck
     assert sum(s.values.get("roll") is not None for s in snaps) > 0.9 * len(snaps)
+
+
+def _recorded_attitude(path):
+    """(t, roll, pitch) of the *original* log's ATTITUDE (the reference a thinned
+    or re-sorted variant is scored against), rad."""
+    rows = sorted((f.msg.time_boot_ms * 1e-3, f.msg.roll, f.msg.pitch)
+                  for f in P.read_frames(path) if f.kind == "ATTITUDE")
+    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows]
+
+
+def _roll_rms_after_loss_deg(path, ref, key="roll"):
+    """Virtual (or ``key``) roll RMS against ``ref`` from the AHRS loss at 30 % of
+    the IMU span + 5 s, as bench_robust scores it, and the share of rows with a value."""
+    import math
+
+    import numpy as np
+
+    from companion.inject import parse_injections
+
+    imu = [s.time_s for s in _decoded(path) if isinstance(s, ImuSample)]
+    loss = round(0.3 * (max(imu) - min(imu)), 1)
+    chain = SampleChain(load_config(), parse_injections([f"ahrs:loss@{loss}"]))
+    snaps, _ = replay_tlog(path, chain)
+    t0 = snaps[0].time_s
+    rows = [s for s in snaps if s.time_s - t0 >= loss + 5.0 and ref[0][0] <= s.time_s <= ref[0][-1]]
+    have = [s for s in rows if s.values.get(key) is not None]
+    err = [math.remainder(s.values[key] - float(np.interp(s.time_s, ref[0], ref[1])), 2 * math.pi)
+           for s in have]
+    return math.degrees(math.sqrt(sum(e * e for e in err) / len(err))), len(have) / len(rows)
+
+
+def test_imu_2hz_with_1hz_gps_and_attitude_keeps_the_ekf_roll(tmp_path):
+    # the 10 Hz log at 2 Hz IMU, 1 Hz GPS/ATTITUDE, AHRS lost at 30 %: the EKF cell was
+    # empty at every epoch 0.5-0.6 s after an IMU sample ([ekf] max_output_age_s was
+    # the interval itself) and §2.5's roll from a 2 Hz compass heading rate (26-45°
+    # off, σ 1-4°) took the output: virtual roll 14.07° RMS with the EKF alone at
+    # 3.9°. Now the age limit follows the IMU interval and §2.5's σ carries its lag
+    # and its rate beyond the gyro's turn rate: 4.04°
+    rates = dict({k: 2.0 for k in P.IMU_TYPES}, **{k: 1.0 for k in P.GPS_TYPES + ("ATTITUDE", "AHRS2", "AHRS3")})
+    path = variant(tmp_path, ALFA_TLOG, lambda f: P.thinned(f, rates))
+    ref = _recorded_attitude(require(ALFA_TLOG))
+    virtual, share = _roll_rms_after_loss_deg(path, ref)
+    ekf, ekf_share = _roll_rms_after_loss_deg(path, ref, "ekf_roll")
+    assert share > 0.99 and ekf_share > 0.99  # was 0.96 / 0.88
+    assert virtual < 5.5 and virtual < 1.2 * ekf, (virtual, ekf)
+
+
+def test_frames_resorted_within_their_stream_are_reordered_not_dropped(tmp_path):
+    # frames re-sorted by ±150 ms receive-time jitter (a link that is not FIFO per
+    # stream): released on arrival, every sample older than its stream's newest was
+    # dropped, 1718 of the 10 Hz log's 2648 IMU samples ('late'): virtual roll 1.59°
+    # after the AHRS loss against 1.12° clean. The time base now adopts its 0.3 s
+    # reorder window at the first disorder
+    rng = random.Random(11)
+    path = variant(tmp_path, ALFA_TLOG, lambda f: P.jitter(f, rng, 0.15, reorder=True))
+    tb = SampleChain(load_config())
+    for s in _decoded(path):
+        tb.aligner.push(s)
+    tb.aligner.flush()
+    counters = tb.aligner.to_dict()
+    assert counters.get("reorder_adopted") == 1 and counters.get("late", 0) < 60, counters
+    ref = _recorded_attitude(require(ALFA_TLOG))
+    resorted, share = _roll_rms_after_loss_deg(path, ref)
+    clean, _ = _roll_rms_after_loss_deg(require(ALFA_TLOG), ref)
+    assert share > 0.99 and resorted < clean + 0.2, (resorted, clean)
