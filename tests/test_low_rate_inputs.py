@@ -13,7 +13,6 @@ from companion.ekf.output_age import OutputAgeLimit
 from companion.estimators.base import Inputs, lag_sigma
 from companion.estimators.config import EstimatorsConfig
 from companion.estimators.roll_mag_heading_rate import RollMagHeadingRate
-from companion.estimators.roll_track_rate import RollTrackRate
 from companion.estimators.signals import WindowDerivative
 from companion.samples import ImuSample
 from companion.service.engine import live_config
@@ -94,17 +93,6 @@ def test_mag_heading_rate_roll_sigma_grows_with_lag_and_rate_beyond_the_gyro():
     phi_bad, sigma_bad = est.compute(x)
     assert phi_bad < math.radians(-75.0)
     assert sigma_bad > 0.5 * abs(phi_bad - math.atan(-psi_dot * 20.0 / G))
-
-
-def test_track_rate_roll_sigma_carries_the_course_rate_lag():
-    est = RollTrackRate(EstimatorsConfig())
-    x, psi_dot = _turn(math.radians(30.0))
-    x.course_rate = (psi_dot, 0.002)
-    x.gyro = (0.3,) + x.gyro[1:]
-    _, fresh = est.compute(x)
-    x.course_rate_lag_s = 1.0  # a 1 Hz GPS fix held for a second
-    _, held = est.compute(x)
-    assert held >= 0.3 and held > 3 * fresh
 
 
 def _imu(t, log_t):

@@ -66,8 +66,8 @@ class Inputs:
     #: how old the compass sample behind mag_field is at ``now`` (s, ≥ 0)
     mag_age_s: float = 0.0
     mag_heading_rate: Optional[Tuple[float, float]] = None
-    #: how far behind ``now`` the rates above belong (s, ≥ 0: WindowDerivative.eval_time)
-    course_rate_lag_s: float = 0.0
+    #: how far behind ``now`` the compass heading rate belongs (s, ≥ 0:
+    #: WindowDerivative.eval_time)
     mag_heading_rate_lag_s: float = 0.0
     #: how old the gyro sample behind ``gyro`` is at ``now`` (s, ≥ 0)
     gyro_age_s: float = 0.0

@@ -376,8 +376,6 @@ class InputBuilder:
             x.gps_vel_ne = (x.gps_speed * math.cos(x.gps_course),
                             x.gps_speed * math.sin(x.gps_course))
         x.course_rate = self.d_course.rate(now, c.gps_max_age_s)
-        if x.course_rate is not None:
-            x.course_rate_lag_s = max(now - self.d_course.eval_time, 0.0)
         an, ae = self.d_vn.rate(now, c.gps_max_age_s), self.d_ve.rate(now, c.gps_max_age_s)
         if an is not None and ae is not None:
             x.gps_accel_ne = (an[0], ae[0], math.hypot(an[1], ae[1]))

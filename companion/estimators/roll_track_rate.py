@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 from ..channels import Channel
-from .base import Estimator, lag_sigma, rss, turn_model_sigma
+from .base import Estimator, rss, turn_model_sigma
 
 
 class RollTrackRate(Estimator):
@@ -51,5 +51,4 @@ class RollTrackRate(Estimator):
                 if cos_crab > 0.5:
                     k /= cos_crab
         phi = math.atan(rate * k)  # eq. 13
-        return phi, rss(math.cos(phi) ** 2 * k * rate_se, c.model_sigma_rad, turn_model_sigma(x, phi),
-                        lag_sigma(x, x.course_rate_lag_s, c.max_roll_rate_rad_s))
+        return phi, rss(math.cos(phi) ** 2 * k * rate_se, c.model_sigma_rad, turn_model_sigma(x, phi))

@@ -64,5 +64,5 @@ class RollYawRate(Estimator):
             phi = math.atan(k * (q * math.sin(phi) + r * math.cos(phi)))  # eq. 11 + eq. 1
         # dΦ = cos²Φ · (V/g) dψ̇, with dψ̇ ≈ gyro noise / cosΘ
         sigma = rss(math.cos(phi) ** 2 * k * c.gyro_noise_rad_s, c.model_sigma_rad,
-                    turn_model_sigma(x, phi), abs(p) * x.gyro_age_s)  # a held gyro: lag_sigma
+                    turn_model_sigma(x, phi))
         return phi, sigma
