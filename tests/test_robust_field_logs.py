@@ -131,13 +131,18 @@ def _aligned(path):
     return out + chain.aligner.flush()
 
 
-def test_ahrs_at_1hz_does_not_fail_it_through_the_compass_rotation_check(tmp_path):
-    # the 10 Hz log at GCS stream rates: IMUs 4 Hz, GPS and ATTITUDE/AHRS2/AHRS3 1 Hz.
+@pytest.mark.parametrize("imu_hz", [4.0, 2.0])
+def test_ahrs_at_1hz_does_not_fail_it_through_the_compass_rotation_check(tmp_path, imu_hz):
+    # the 10 Hz log at GCS stream rates: IMUs 4 (2) Hz, GPS and ATTITUDE/AHRS2/AHRS3 1 Hz.
     # mag~ahrs_rotation held each 1 Hz AHRS rate for up to 0.5 s in roll-ins and
-    # failed the AHRS (5.2σ); with the rates interpolated it is not failed
-    rates = dict({k: 4.0 for k in P.IMU_TYPES}, **{k: 1.0 for k in P.GPS_TYPES + ("ATTITUDE", "AHRS2", "AHRS3")})
+    # failed the AHRS (5.2σ); with the rates interpolated it was still 'suspect' twice
+    # at 4 Hz and 'failed' at 2 Hz (4.7-5.3σ): the interpolation's own error, Δω
+    # between AHRS samples, is now the check's reported σ (checks_mag.py ``_step``)
+    rates = dict({k: imu_hz for k in P.IMU_TYPES},
+                 **{k: 1.0 for k in P.GPS_TYPES + ("ATTITUDE", "AHRS2", "AHRS3")})
     chain, snaps, _ = replay(variant(tmp_path, ALFA_TLOG, lambda f: P.thinned(f, rates)))
     assert events(snaps, "failed") == []
+    assert events(snaps, "suspect", "ahrs") == []
     ran = [s for s in snaps if s.diagnostics["health_checks"].get("mag~ahrs_rotation")
            and s.diagnostics["health_checks"]["mag~ahrs_rotation"].available]
     assert len(ran) > 0.5 * len(snaps)  # the check still runs at 1 Hz AHRS

@@ -72,6 +72,8 @@ class MagVsAhrsRotation(CrossCheck):
         self._rates: Deque[Tuple[float, Vec]] = deque(maxlen=50)
         self._pred: Optional[Vec] = None
         self._pred_t: Optional[float] = None
+        #: σ of the prediction's error from interpolated rates (see ``_step``)
+        self._pred_sigma = 0.0
         self._last_mag_t: Optional[float] = None
         #: compass samples (time, field) waiting for an AHRS rate at or after them
         self._pending: Deque[Tuple[float, Vec]] = deque()
@@ -89,25 +91,33 @@ class MagVsAhrsRotation(CrossCheck):
         f = (t - ta) / (tb - ta) if tb > ta else 1.0
         return (wa[0] + f * (wb[0] - wa[0]), wa[1] + f * (wb[1] - wa[1]), wa[2] + f * (wb[2] - wa[2]))
 
-    def _mean_rate(self, t0: float, t1: float) -> Optional[Vec]:
+    def _mean_rate(self, t0: float, t1: float) -> Optional[Tuple[Vec, float]]:
         """Mean AHRS rate over [t0, t1]: the trapezoid of the rates interpolated
         linearly between AHRS samples (issue 13/14: a 1 Hz ATTITUDE stream held for
         up to 0.5 s in a roll-in failed the AHRS by 5σ on the real 10 Hz log thinned
-        to 1 Hz; the nearest sample was what a 2.5 Hz stream got before). None when
-        no AHRS sample lies within ``max_gap_s`` of the interval."""
+        to 1 Hz; the nearest sample was what a 2.5 Hz stream got before). With it,
+        the largest rate change |ω_b − ω_a| across the AHRS intervals it spans: what
+        the interpolation cannot know. None when no AHRS sample lies within
+        ``max_gap_s`` of the interval."""
         rates = self._rates
         if not rates or rates[-1][0] < t1 - self.max_gap_s or \
                 min(abs(t - 0.5 * (t0 + t1)) for t, _ in rates) > self.max_gap_s:
             return None
-        pts = [(t0, self._rate_at(t0))] + [(t, w) for t, w in rates if t0 < t < t1] + \
-            [(t1, self._rate_at(t1))]
+        inside = [(t, w) for t, w in rates if t0 < t < t1]
+        pts = [(t0, self._rate_at(t0))] + inside + [(t1, self._rate_at(t1))]
         span = t1 - t0
         acc = [0.0, 0.0, 0.0]
         for (ta, wa), (tb, wb) in zip(pts, pts[1:]):
             h = 0.5 * (tb - ta) / span
             for i in range(3):
                 acc[i] += h * (wa[i] + wb[i])
-        return tuple(acc)
+        # the AHRS samples bracketing the interval and those inside it
+        held = [w for _, w in inside]
+        before = [w for t, w in rates if t <= t0]
+        after = [w for t, w in rates if t >= t1]
+        chain = before[-1:] + held + after[:1]
+        change = max((math.dist(a, b) for a, b in zip(chain, chain[1:])), default=0.0)
+        return tuple(acc), change
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         ahrs = epoch.ahrs
@@ -129,30 +139,47 @@ class MagVsAhrsRotation(CrossCheck):
             if not covered and now - t <= self.max_gap_s:
                 break
             pending.popleft()
-            res = self._step(t, b) if covered else self._restart(t, b)
+            res, sigma = self._step(t, b) if covered else self._restart(t, b)
             # at the sample's own time: a batch released at one epoch (a 1 Hz AHRS, a
             # 10 Hz compass) would otherwise reach the filter with dt = 0 after its first
-            statuses = self.residual.update(t, res, learn=epoch.suspicious.isdisjoint(self.sources))
+            statuses = self.residual.update(t, res, (sigma, sigma, sigma),
+                                            learn=epoch.suspicious.isdisjoint(self.sources))
         if statuses is None:
             return self.hold(now)
         return self.verdict(now, statuses)
 
-    def _restart(self, t: float, b: Vec) -> None:
+    def _restart(self, t: float, b: Vec) -> Tuple[None, float]:
         self._pred, self._pred_t = b, t  # nothing to compare with yet
-        return None
+        self._pred_sigma = 0.0
+        return None, 0.0
 
-    def _step(self, t: float, b: Vec) -> Optional[Vec]:
-        """Carry the prediction to the compass sample at ``t``; the residual."""
+    def _step(self, t: float, b: Vec) -> Tuple[Optional[Vec], float]:
+        """Carry the prediction to the compass sample at ``t``; the residual and the
+        σ its interpolated rate costs.
+
+        Between AHRS samples the rate is interpolated linearly; how it really moved
+        in between is unknown, by up to the change Δω between them (a roll-in that
+        starts anywhere inside a 1 s ATTITUDE interval). A mean-rate error δω over
+        dt turns the field by |B|·|δω|·dt (eq. 1), taken as |B|·(|Δω|/2)·dt. The
+        error is the same over every compass sample of one AHRS interval, so it adds
+        up in the prediction (linearly, not in quadrature) and decays only with the
+        complementary gain k: σ_pred ← (1 − k)(σ_pred + |B|·(|Δω|/2)·dt), reported
+        as each axis's σ. ≈ 0 for an AHRS at the compass's rate or faster; large in a
+        roll-in with a 1 Hz ATTITUDE (the real 10 Hz log thinned to IMU 2 Hz /
+        ATTITUDE 1 Hz failed the AHRS at 4.7σ without it)."""
         prev_t = self._pred_t
-        rate = None
+        mean = None
         if prev_t is not None and 0.0 < t - prev_t <= self.max_gap_s:
-            rate = self._mean_rate(prev_t, t)
-        if rate is None or self._pred is None:
+            mean = self._mean_rate(prev_t, t)
+        if mean is None or self._pred is None:
             return self._restart(t, b)
+        rate, change = mean
         dt = t - prev_t
         p = rotate_field(self._pred, rate, dt)
         res = (b[0] - p[0], b[1] - p[1], b[2] - p[2])
         k = dt / (self.tau_s + dt)
         self._pred = (p[0] + k * res[0], p[1] + k * res[1], p[2] + k * res[2])
         self._pred_t = t
-        return res
+        sigma = self._pred_sigma + math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) * 0.5 * change * dt
+        self._pred_sigma = (1.0 - k) * sigma
+        return res, sigma
