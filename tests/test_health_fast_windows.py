@@ -20,7 +20,8 @@ from collections import deque
 import numpy as np
 
 from companion.health.attitude_vote import ekf_sigmas
-from companion.health.checks_inertial import RowWindow, _mean3, _slope_and_error
+from companion.health.checks_gyro_scale import _slope_and_error
+from companion.health.checks_inertial import RowWindow, _mean3
 from companion.health.validators import TIMEOUT, SignalValidator, ValidatorSpec
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from benchmarks.bench_health import alarms, decode, run as bench_run
-from companion.health.checks_inertial import SkewSigma, _skew_bound, _slope_and_error
+from companion.health.checks_gyro_scale import _slope_and_error
+from companion.health.checks_inertial import SkewSigma, _skew_bound
 from companion.sim.runner import simulate
 from companion.sim.scenario import load_scenario
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-from collections import deque
 from typing import Optional
 
 import numpy as np
@@ -136,91 +134,6 @@ class GyroVsAhrsRateSlow(CrossCheck):
                                   self.skew.update(now, self.fast.last_skew),
                                   learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
-
-
-class GyroScaleVsAhrsRate(CrossCheck):
-    """The gyro's scale against the AHRS rates from small rate excursions: per axis
-    the weighted least-squares slope of the residual r = ω_gyro − ω_AHRS on ω_AHRS
-    over the last ``window_s`` (≥ ``min_samples`` samples), judged against its own
-    standard error.
-
-    A scale error k gives r = (k − 1)·ω + b + n: the slope is k − 1, the intercept
-    takes the bias b (a bias or drift does not move the slope). The mean-rate checks
-    see (k − 1)·ω̄, which is ≈ 0 in level flight, so a scale fault that starts there
-    was invisible until the next turn (issue 14: 14–18 s); turbulence moves the
-    rates by 0.003–0.016 rad/s RMS in level flight (JSBSim, 4 s windows), enough for
-    the slope: SE ≈ s_e / (√N · std ω) ≈ 0.0045 / (√40 · 0.015) ≈ 0.05 at 10 Hz
-    against k − 1 = 0.5. Two effects would bias the slope in clean flight:
-
-    * time misalignment: at a sharp roll-in one sample carries r ≈ τ·ω̇ together
-      with a large ω and alone tilts the fit (slope 0.5 on a clean JSBSim roll-in).
-      Each sample is weighted by 1 / (σ_0² + σ_skew²), σ_skew the fast check's
-      allowance |Δω|/T · max(skew, T/2) (:class:`SkewSigma`), σ_0 = ``noise_floor``;
-    * the AHRS rate noise σ_a enters r with −1 and biases the slope by
-      −σ_a² / var(ω). s_e ≥ σ_a (r holds n_a), so the slope is only formed while
-      the (weighted) spread of ω is ≥ ``min_excitation`` · s_e: the bias is then
-      ≤ 1/min_excitation² (0.11 for 3) — below that the scale is not observable
-      and the check says nothing.
-
-    σ = max(SE, learned, floor)."""
-
-    name, sources, unit = "gyro~ahrs_rate.scale", ("gyro", "ahrs"), "1"
-
-    def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec, window_s: float = 4.0,
-                 min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0,
-                 noise_floor: float = 0.005):
-        super().__init__()
-        self.fast = fast
-        self.window_s, self.min_samples, self.max_span_s = window_s, min_samples, max_span_s
-        self.min_excitation, self.noise_floor = min_excitation, noise_floor
-        self.residual = VectorResidual(self.name, ("p", "q", "r"), spec)
-        #: the times of the window's samples; their AHRS rate, residual and σ_skew
-        #: rows in ``rows`` (arrays kept between epochs, not rebuilt from tuples)
-        self.hist: deque = deque()
-        self.rows = RowWindow(3)
-
-    def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
-        fast = self.fast
-        if fast.last_time != now:
-            return self.hold(now)
-        h, rows = self.hist, self.rows
-        if fast.last_residual is not None:
-            h.append(now)
-            rows.append((fast.last_ahrs_rate, fast.last_residual, fast.last_skew))
-        while h and (now - h[0] > self.max_span_s or
-                     (len(h) > self.min_samples and now - h[0] > self.window_s)):
-            h.popleft()
-            rows.popleft()
-        slopes, errors = [None] * 3, [0.0] * 3
-        if len(h) >= self.min_samples and fast.last_residual is not None:
-            x, r, skew = rows.views()
-            w = 1.0 / (self.noise_floor ** 2 + skew ** 2)
-            for i in range(3):
-                fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
-                if fit is not None:
-                    slopes[i], errors[i] = fit
-        st = self.residual.update(now, slopes, errors,
-                                  learn=epoch.suspicious.isdisjoint(self.sources))
-        return self.verdict(now, st)
-
-
-def _slope_and_error(x: np.ndarray, y: np.ndarray, w: np.ndarray, min_excitation: float):
-    """(slope, its standard error) of the weighted fit y = s·x + b, or None when x
-    does not vary by ``min_excitation`` × the fit's residual spread (both weighted)."""
-    n = x.size
-    sw = float(w.sum())
-    dx = x - float(w @ x) / sw
-    sxx = float(w @ (dx * dx))
-    if sxx <= 0.0:
-        return None
-    dy = y - float(w @ y) / sw
-    b = float(w @ (dx * dy)) / sxx
-    e = dy - b * dx
-    see = float(w @ (e * e)) / (n - 2)  # weighted residual variance (unit weight)
-    # weighted spread of x vs of the residual: Σw·dx²/Σw ≥ k² · Σw·e²/Σw · n/(n − 2)
-    if sxx < min_excitation ** 2 * see * n:
-        return None
-    return b, math.sqrt(see / sxx)
 
 
 class AccelVsGps(CrossCheck):

@@ -49,7 +49,8 @@ from .checks_air import (AirspeedVsGpsWind, BaroVsGpsAltitude, BaroVsGpsClimb, L
                          MagVsEarthField, MagVsGpsHeading)
 from .checks_gps import GpsJump, GpsPosVsVel
 from .checks_mag import MagVsAhrsRotation
-from .checks_inertial import (AccelBiasVsGps, AccelVsGps, GyroScaleVsAhrsRate, GyroVsAhrsRate,
+from .checks_gyro_scale import GyroScaleVsAhrsRate
+from .checks_inertial import (AccelBiasVsGps, AccelVsGps, GyroVsAhrsRate,
                               GyroVsAhrsRateSlow, ImuPairHalf)
 from .models import COORDINATED, GRAVITY_REFERENCE, CoordinatedFlight, VehicleKind
 from .residuals import ResidualSpec
