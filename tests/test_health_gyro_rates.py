@@ -135,3 +135,46 @@ def test_gyro_scale_check_follows_the_health_config():
     assert "GyroScaleVsAhrsRate" not in off
     monitor, _ = names({"health": {"enter_k": 6.0}})
     assert monitor.checks.specs.gyro_scale.enter_k == 6.0
+
+
+# ------------------------------------------------------ calm air (issue 14, soft18)
+def test_instrumental_slope_is_not_attenuated_by_the_ahrs_rate_noise():
+    """Least squares of r on a noisy AHRS rate is biased by −σ_a²/var ω; with the
+    neighbouring samples as instrument the slope is the scale error."""
+    from companion.health.checks_gyro_scale import _iv_slope_and_error, _pooled
+
+    rng = np.random.default_rng(3)
+    n = 400
+    true = np.convolve(rng.normal(0, 0.004, n + 20), np.ones(20) / np.sqrt(20), "valid")[:n]
+    x = true + rng.normal(0, 0.002, n)              # AHRS rate: truth + white noise
+    r = 1.5 * true + rng.normal(0, 0.002, n) - x    # gyro − AHRS with k = 1.5
+    w = np.ones(n - 2)
+    ls = np.polyfit(x, r, 1)[0]
+    s, se = _iv_slope_and_error(x[1:-1], 0.5 * (x[:-2] + x[2:]), r[1:-1], w, 0.7)
+    assert ls < 0.5 - 6 * se  # the attenuated least-squares slope
+    assert s == pytest.approx(0.5, abs=3 * se)
+    # a rate that is only noise: the neighbours do not predict it, no verdict
+    flat = rng.normal(0, 0.002, n)
+    assert _iv_slope_and_error(flat[1:-1], 0.5 * (flat[:-2] + flat[2:]), 0.5 * flat[1:-1], w,
+                               0.7) is None
+    # the pooled slope: inverse-variance mean, needs two axes
+    assert _pooled([0.4, 0.6, None], [0.1, 0.1, 0.0]) == pytest.approx((0.5, 0.1 / np.sqrt(2)))
+    assert _pooled([0.4, None, None], [0.1, 0.0, 0.0]) == (None, 0.0)
+
+
+@pytest.fixture(scope="module")
+def flight_10hz_240(tmp_path_factory):
+    # the bench_health full-run flight (pattern, 10 Hz, seed 700, 240 s)
+    return _jsbsim(tmp_path_factory.mktemp("g10l"), 10.0, 700, 240.0)
+
+
+def test_gyro_scale_fault_in_calm_air_is_seen_within_8_s(flight_10hz_240):
+    # bench_health's full run, gyro:scale=1.5 at 116.9 s: main 10.21 s. Over 8 s
+    # after the onset the rates move by 0.003–0.012 rad/s RMS, below the least-squares
+    # excitation gate; the instrumental slope reads 0.4–0.5 there
+    events, t0, _ = bench_run(flight_10hz_240, ["gyro:scale=1.5@116.9"])
+    after = [e for e in alarms(events) if e.time_s >= t0 + 116.9]
+    assert not [e for e in alarms(events) if e.time_s < t0 + 116.9]
+    assert after and after[0].sensor == "gyro", after[:1]
+    assert "gyro~ahrs_rate.scale" in after[0].reason
+    assert after[0].time_s - (t0 + 116.9) <= 8.0
