@@ -42,7 +42,12 @@ class GyroScaleVsAhrsRate(CrossCheck):
       and the symmetric pair cancels a lag term τ·ω̇ to first order. It needs
       neighbours within ``iv_max_interval_s`` (0.25 s: at 2.5 Hz the rate decorrelates
       between samples and the estimate was slower than none, measured) and a first-stage
-      correlation ≥ ``iv_min_correlation``, otherwise the axis says nothing.
+      correlation ≥ ``iv_min_correlation``, otherwise the axis says nothing. Where
+      the instrument can be formed, least squares is used only if the instrument is
+      also strong: in a steady turn in calm air ω_AHRS varies by its own noise alone,
+      r = n_g − n_a regressed on ω + n_a has slope −1 with a tiny residual spread, the
+      excitation gate passes, and `main` failed the gyro at 12σ (120 s ``turns_calm``
+      flight at 50 Hz, ``check_outputs_identical.py``).
 
     σ = max(SE, learned, floor), SE low-passed with the residual's own filter (the
     slope is: a window with few, noisy samples keeps its large SE as long as the
@@ -86,13 +91,17 @@ class GyroScaleVsAhrsRate(CrossCheck):
             gaps = np.diff(t)
             # interior samples whose two neighbours are close enough for the instrument
             near = (gaps[:-1] <= self.iv_max_interval_s) & (gaps[1:] <= self.iv_max_interval_s)
+            with_iv = int(near.sum()) >= self.min_samples - 2
             for i in range(3):
                 fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
-                if fit is None and int(near.sum()) >= self.min_samples - 2:
+                if with_iv:
                     xi = x[:, i]
-                    fit = _iv_slope_and_error(xi[1:-1][near], 0.5 * (xi[:-2] + xi[2:])[near],
-                                              r[1:-1, i][near], w[1:-1, i][near],
-                                              self.iv_min_correlation)
+                    iv = _iv_slope_and_error(xi[1:-1][near], 0.5 * (xi[:-2] + xi[2:])[near],
+                                             r[1:-1, i][near], w[1:-1, i][near],
+                                             self.iv_min_correlation)
+                    # a rate the neighbours do not predict is AHRS noise: least squares
+                    # would read −1 there (a steady calm turn), so it needs the instrument too
+                    fit = fit if fit is not None and iv is not None else iv
                 if fit is not None:
                     slopes[i], errors[i] = fit
             slopes[3], errors[3] = _pooled(slopes[:3], errors[:3])
