@@ -47,7 +47,8 @@ class GyroScaleVsAhrsRate(CrossCheck):
       also strong: in a steady turn in calm air ω_AHRS varies by its own noise alone,
       r = n_g − n_a regressed on ω + n_a has slope −1 with a tiny residual spread, the
       excitation gate passes, and `main` failed the gyro at 12σ (120 s ``turns_calm``
-      flight at 50 Hz, ``check_outputs_identical.py``).
+      flight at 50 Hz, ``check_outputs_identical.py``; at 2.5 Hz too, so this check
+      uses neighbours up to ``iv_gate_max_interval_s`` = 1 s apart).
 
     σ = max(SE, learned, floor), SE low-passed with the residual's own filter (the
     slope is: a window with few, noisy samples keeps its large SE as long as the
@@ -58,12 +59,13 @@ class GyroScaleVsAhrsRate(CrossCheck):
     def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec, window_s: float = 4.0,
                  min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0,
                  noise_floor: float = 0.005, iv_max_interval_s: float = 0.25,
-                 iv_min_correlation: float = 0.7):
+                 iv_min_correlation: float = 0.7, iv_gate_max_interval_s: float = 1.0):
         super().__init__()
         self.fast = fast
         self.window_s, self.min_samples, self.max_span_s = window_s, min_samples, max_span_s
         self.min_excitation, self.noise_floor = min_excitation, noise_floor
         self.iv_max_interval_s, self.iv_min_correlation = iv_max_interval_s, iv_min_correlation
+        self.iv_gate_max_interval_s = iv_gate_max_interval_s
         self.residual = VectorResidual(self.name, ("p", "q", "r", "pqr"), spec)
         self.errors = HeldLowPass(4, spec.filter_tau_s, spec.max_gap_s)
         #: the times of the window's samples; their AHRS rate, residual and σ_skew
@@ -88,20 +90,22 @@ class GyroScaleVsAhrsRate(CrossCheck):
             x, r, skew = rows.views()
             w = 1.0 / (self.noise_floor ** 2 + skew ** 2)
             t = np.fromiter(h, float, len(h))
-            gaps = np.diff(t)
-            # interior samples whose two neighbours are close enough for the instrument
-            near = (gaps[:-1] <= self.iv_max_interval_s) & (gaps[1:] <= self.iv_max_interval_s)
+            gaps = np.maximum(np.diff(t)[:-1], np.diff(t)[1:])
+            # interior samples whose two neighbours are close enough for the instrument:
+            # to vouch for least squares (``iv_gate_max_interval_s``), to replace it
+            gate = gaps <= self.iv_gate_max_interval_s
+            near = gaps <= self.iv_max_interval_s
+            gated = int(gate.sum()) >= self.min_samples - 2
             with_iv = int(near.sum()) >= self.min_samples - 2
             for i in range(3):
                 fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
-                if with_iv:
-                    xi = x[:, i]
-                    iv = _iv_slope_and_error(xi[1:-1][near], 0.5 * (xi[:-2] + xi[2:])[near],
-                                             r[1:-1, i][near], w[1:-1, i][near],
-                                             self.iv_min_correlation)
+                if gated and fit is not None:
                     # a rate the neighbours do not predict is AHRS noise: least squares
-                    # would read −1 there (a steady calm turn), so it needs the instrument too
-                    fit = fit if fit is not None and iv is not None else iv
+                    # reads −1 there (a steady calm turn), so it needs the instrument too
+                    fit = fit if _instrument(x[:, i], r[:, i], w[:, i], gate,
+                                             self.iv_min_correlation) else None
+                elif with_iv:
+                    fit = _instrument(x[:, i], r[:, i], w[:, i], near, self.iv_min_correlation)
                 if fit is not None:
                     slopes[i], errors[i] = fit
             slopes[3], errors[3] = _pooled(slopes[:3], errors[:3])
@@ -177,6 +181,14 @@ def _iv_slope_and_error(x: np.ndarray, z: np.ndarray, y: np.ndarray, w: np.ndarr
     e = dy - b * dx
     see = float(w @ (e * e)) / (n - 2)
     return b, math.sqrt(see * szz) / szx
+
+
+def _instrument(x: np.ndarray, r: np.ndarray, w: np.ndarray, use: np.ndarray,
+                min_correlation: float):
+    """:func:`_iv_slope_and_error` on the interior samples ``use`` of a window, the
+    mean of each one's two neighbours as instrument."""
+    return _iv_slope_and_error(x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], r[1:-1][use],
+                               w[1:-1][use], min_correlation)
 
 
 def _pooled(slopes, errors):
