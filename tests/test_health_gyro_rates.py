@@ -180,13 +180,17 @@ def test_gyro_scale_fault_in_calm_air_is_seen_within_8_s(flight_10hz_240):
     assert after[0].time_s - (t0 + 116.9) <= 8.0
 
 
-def test_steady_calm_turn_is_not_a_gyro_scale_fault(tmp_path):
+@pytest.mark.parametrize("rate_hz, seed", [(50.0, 11), (2.5, 12)])
+def test_steady_calm_turn_is_not_a_gyro_scale_fault(tmp_path, rate_hz, seed):
     # the ``turns_calm`` JSBSim flight of check_outputs_identical.py (50 Hz IMU, seed
     # 11, 120 s): in the steady turn the AHRS yaw rate varies only by its own noise;
-    # least squares read slope −0.96 and main failed the gyro at 140.4 s (12.1σ)
+    # least squares read slope −0.96 and main failed the gyro at 140.4 s (12.1σ).
+    # At 2.5 Hz (seed 12) main failed it at 159.9 s the same way (roll axis)
     sc = load_scenario("turns_calm")
+    sc = dataclasses.replace(sc, telemetry=dataclasses.replace(
+        sc.telemetry, imu_hz=rate_hz, attitude_hz=min(rate_hz, 10.0)))
     path = tmp_path / "turns_calm.tlog"
-    simulate(sc, duration_s=120.0, seed=11, out_path=path)
+    simulate(sc, duration_s=120.0, seed=seed, out_path=path)
     events, _, duration = bench_run(decode(path))
     assert duration > 110.0
     assert [f"{e.time_s:.1f} {e.sensor}: {e.reason}" for e in alarms(events)] == []
