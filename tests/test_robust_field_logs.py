@@ -148,6 +148,18 @@ def test_ahrs_at_1hz_does_not_fail_it_through_the_compass_rotation_check(tmp_pat
     assert len(ran) > 0.5 * len(snaps)  # the check still runs at 1 Hz AHRS
 
 
+def test_the_rate_interpolation_sigma_keeps_the_compass_rotation_check_sharp():
+    # the unthinned 10 Hz log (compass 10 Hz, ATTITUDE 2.5 Hz) with a 20 µT compass
+    # bias: the check's max |z| was 7.25 before its interpolation σ, 0.75 with a first
+    # version that added that σ linearly over every compass sample (review18)
+    from companion.inject import parse_injections
+
+    snaps, _ = replay_tlog(require(ALFA_TLOG), SampleChain(None, parse_injections(["mag:bias=20@60"])))
+    zs = [abs(c.z) for s in snaps for c in [s.diagnostics["health_checks"].get("mag~ahrs_rotation")]
+          if c is not None and c.available and c.z is not None]
+    assert max(zs) >= 5.0, max(zs)
+
+
 def test_copter_at_rest_built_from_the_real_log_raises_no_alarm(tmp_path):
     # the real log's messages re-packed as a multicopter on the ground: HEARTBEAT
     # type 2, every stream at 1-3 Hz with jittered gaps, the IMU held level with the

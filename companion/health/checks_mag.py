@@ -37,6 +37,19 @@ from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual, fin
 from .residuals import ResidualSpec
 
 Vec = Tuple[float, float, float]
+_SQRT3 = math.sqrt(3.0)
+
+
+def rate_kink(a: Tuple[float, Vec], b: Tuple[float, Vec], c: Tuple[float, Vec]) -> float:
+    """|Δω_bc − Δω_ab·h_bc/h_ab| of three AHRS samples (time, rate): how far the rate
+    at ``c`` left the line through ``a`` and ``b``. For a smooth rate it is ≈ h²|ω̈|,
+    so the error of linear interpolation over b-c is at most about a kink/8."""
+    (ta, wa), (tb, wb), (tc, wc) = a, b, c
+    h_ab, h_bc = tb - ta, tc - tb
+    if h_ab <= 0.0 or h_bc <= 0.0:
+        return 0.0
+    f = h_bc / h_ab
+    return math.sqrt(sum((wc[i] - wb[i] - f * (wb[i] - wa[i])) ** 2 for i in range(3)))
 
 
 def rotate_field(b: Vec, rate: Vec, dt: float) -> Vec:
@@ -72,8 +85,11 @@ class MagVsAhrsRotation(CrossCheck):
         self._rates: Deque[Tuple[float, Vec]] = deque(maxlen=50)
         self._pred: Optional[Vec] = None
         self._pred_t: Optional[float] = None
-        #: σ of the prediction's error from interpolated rates (see ``_step``)
-        self._pred_sigma = 0.0
+        #: the prediction's error from interpolated rates (see ``_step``): the part of
+        #: the current AHRS interval (added linearly) and the variance of earlier ones
+        self._pred_lin = 0.0
+        self._pred_var = 0.0
+        self._pred_interval: Optional[float] = None
         self._last_mag_t: Optional[float] = None
         #: compass samples (time, field) waiting for an AHRS rate at or after them
         self._pending: Deque[Tuple[float, Vec]] = deque()
@@ -96,9 +112,9 @@ class MagVsAhrsRotation(CrossCheck):
         linearly between AHRS samples (issue 13/14: a 1 Hz ATTITUDE stream held for
         up to 0.5 s in a roll-in failed the AHRS by 5σ on the real 10 Hz log thinned
         to 1 Hz; the nearest sample was what a 2.5 Hz stream got before). With it,
-        the largest rate change |ω_b − ω_a| across the AHRS intervals it spans: what
-        the interpolation cannot know. None when no AHRS sample lies within
-        ``max_gap_s`` of the interval."""
+        the largest kink of the AHRS rates over the intervals it spans (see
+        :func:`rate_kink`): what the interpolation cannot know. None when no AHRS
+        sample lies within ``max_gap_s`` of the interval."""
         rates = self._rates
         if not rates or rates[-1][0] < t1 - self.max_gap_s or \
                 min(abs(t - 0.5 * (t0 + t1)) for t, _ in rates) > self.max_gap_s:
@@ -111,13 +127,12 @@ class MagVsAhrsRotation(CrossCheck):
             h = 0.5 * (tb - ta) / span
             for i in range(3):
                 acc[i] += h * (wa[i] + wb[i])
-        # the AHRS samples bracketing the interval and those inside it
-        held = [w for _, w in inside]
-        before = [w for t, w in rates if t <= t0]
-        after = [w for t, w in rates if t >= t1]
-        chain = before[-1:] + held + after[:1]
-        change = max((math.dist(a, b) for a, b in zip(chain, chain[1:])), default=0.0)
-        return tuple(acc), change
+        # the AHRS samples bracketing the interval, those inside it and one before
+        chain = [x for x in rates if x[0] <= t0][-2:] + inside + \
+            [x for x in rates if x[0] >= t1][:1]
+        kink = max((rate_kink(a, b, c) for a, b, c in zip(chain, chain[1:], chain[2:])),
+                   default=0.0)
+        return tuple(acc), kink
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         ahrs = epoch.ahrs
@@ -150,7 +165,8 @@ class MagVsAhrsRotation(CrossCheck):
 
     def _restart(self, t: float, b: Vec) -> Tuple[None, float]:
         self._pred, self._pred_t = b, t  # nothing to compare with yet
-        self._pred_sigma = 0.0
+        self._pred_lin = self._pred_var = 0.0
+        self._pred_interval = None
         return None, 0.0
 
     def _step(self, t: float, b: Vec) -> Tuple[Optional[Vec], float]:
@@ -158,28 +174,41 @@ class MagVsAhrsRotation(CrossCheck):
         σ its interpolated rate costs.
 
         Between AHRS samples the rate is interpolated linearly; how it really moved
-        in between is unknown, by up to the change Δω between them (a roll-in that
-        starts anywhere inside a 1 s ATTITUDE interval). A mean-rate error δω over
-        dt turns the field by |B|·|δω|·dt (eq. 1), taken as |B|·(|Δω|/2)·dt. The
-        error is the same over every compass sample of one AHRS interval, so it adds
-        up in the prediction (linearly, not in quadrature) and decays only with the
-        complementary gain k: σ_pred ← (1 − k)(σ_pred + |B|·(|Δω|/2)·dt), reported
-        as each axis's σ. ≈ 0 for an AHRS at the compass's rate or faster; large in a
-        roll-in with a 1 Hz ATTITUDE (the real 10 Hz log thinned to IMU 2 Hz /
-        ATTITUDE 1 Hz failed the AHRS at 4.7σ without it)."""
+        in between is unknown. The error of that interpolation is bounded by about
+        h²|ω̈|/8, with h²|ω̈| read from the rates' kink (:func:`rate_kink`); it is
+        taken as the 1σ of the mean-rate error, δω = kink/(4√3) (≈ kink/8 × 1.15).
+        A mean-rate error δω over dt turns the field by |B|·δω·dt (eq. 1). Over the
+        compass samples of one AHRS interval it is the same error, so it adds up
+        linearly in the prediction; those of different AHRS intervals are
+        independent and add in quadrature; both decay with the complementary gain
+        k. The result is each axis's reported σ: ≈ 0 for an AHRS at the compass's
+        rate, large in a roll-in with a 1 Hz ATTITUDE (the real 10 Hz log thinned to
+        IMU 2 Hz / ATTITUDE 1 Hz failed the AHRS at 4.7σ without it). Measured on
+        that log unthinned (10 Hz compass, 2.5 Hz ATTITUDE; review18): the check's
+        max |z| with `mag:bias=20@60` 7.25 without this σ, 6.14 with it, 0.75 with a
+        first version that added |B|·|Δω|/2·dt linearly over every sample, 5.26
+        with |Δω|/(2√3) in quadrature across intervals (which kept one 'suspect' at
+        IMU 4 Hz / ATTITUDE 1 Hz with half this kink factor)."""
         prev_t = self._pred_t
         mean = None
         if prev_t is not None and 0.0 < t - prev_t <= self.max_gap_s:
             mean = self._mean_rate(prev_t, t)
         if mean is None or self._pred is None:
             return self._restart(t, b)
-        rate, change = mean
+        rate, kink = mean
         dt = t - prev_t
         p = rotate_field(self._pred, rate, dt)
         res = (b[0] - p[0], b[1] - p[1], b[2] - p[2])
         k = dt / (self.tau_s + dt)
         self._pred = (p[0] + k * res[0], p[1] + k * res[1], p[2] + k * res[2])
         self._pred_t = t
-        sigma = self._pred_sigma + math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) * 0.5 * change * dt
-        self._pred_sigma = (1.0 - k) * sigma
+        closing = next((ti for ti, _ in self._rates if ti >= t), None)  # this AHRS interval's end
+        if closing != self._pred_interval:
+            self._pred_var += self._pred_lin * self._pred_lin
+            self._pred_lin, self._pred_interval = 0.0, closing
+        norm_b = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+        self._pred_lin += norm_b * kink * dt / (4.0 * _SQRT3)
+        sigma = math.sqrt(self._pred_var + self._pred_lin * self._pred_lin)
+        self._pred_lin *= 1.0 - k
+        self._pred_var *= (1.0 - k) * (1.0 - k)
         return res, sigma
