@@ -214,6 +214,7 @@ class Core:
         #: out (after the frontend's epoch with ``fast_first``). Snapshots unchanged.
         self.fast_before_slow = False
         self.fast_ahead_min_ratio = FAST_AHEAD_MIN_RATIO
+        self._fast_ahead_on = False
         self._last_fast_index = max((i for i, c in enumerate(self.components)
                                      if c in self._fast_components), default=None)
         #: "component.phase: Exception" -> count; reported in summary.json
@@ -256,10 +257,16 @@ class Core:
         return None
 
     def fast_before_slow_active(self) -> bool:
-        """``fast_before_slow`` and the IMU fast enough for it (see ``__init__``)."""
+        """``fast_before_slow`` and the IMU fast enough for it (see ``__init__``), with
+        hysteresis: a 20 Hz IMU stamped in ms sits right at the default limit, and its
+        smoothed period crossed it on every other sample (review18), flipping which
+        value a slow epoch's ATTITUDE carries. On at ≤ 1.02× the limit, off above 1.1×."""
         period = self._imu_period_s
-        return (self.fast_before_slow and period is not None
-                and period * self.fast_ahead_min_ratio * self.policy.slow_rate_hz <= 1.0)
+        if not self.fast_before_slow or period is None:
+            return False
+        load = period * self.fast_ahead_min_ratio * self.policy.slow_rate_hz
+        self._fast_ahead_on = load <= (1.1 if self._fast_ahead_on else 1.02)
+        return self._fast_ahead_on
 
     def _component_failed(self, component: Component, phase: str, exc: Exception) -> None:
         key = f"{component.name}.{phase}: {type(exc).__name__}"

@@ -107,6 +107,26 @@ def test_a_short_lived_pair_does_not_set_the_reference_error():
     assert corr.reference_variance("pitch") > 0.5 * 0.01 ** 2
 
 
+def test_a_pair_whose_provider_stopped_does_not_hold_the_reference_error():
+    # a provider present for the first 40 s only (weight ≥ half the longest pair's, so
+    # "the same stretch"): its pair's weight never decays, and its anti-correlated
+    # covariance held σ_A² at 0 for the rest of the flight (review18)
+    rng = np.random.default_rng(7)
+    corr = ErrorCorrelation(memory_s=60.0, min_learn_s=10.0)
+    truth, sa, (s1, s2, s3) = 0.05, 0.01, (0.01, 0.03, 0.02)
+    for k in range(3400):
+        a = rng.normal(0.0, sa)
+        z1, z3 = rng.normal(size=2)
+        z2 = 0.5 * z1 + math.sqrt(1 - 0.25) * rng.normal()
+        est = {"ekf": (truth + s1 * z1, s1), "fpa": (truth + s2 * z2, s2),
+               "acc": (truth + s3 * z3, s3)}
+        if k < 400:
+            est["grav"] = (truth - s1 * z1 - a, 0.01)
+        corr.learn(0.1 * k, "pitch", est, truth + a)
+    assert corr.reference_variance("pitch") == pytest.approx(sa ** 2, rel=0.5)
+    assert corr.rho("pitch", "acc", "ekf") < 0.15
+
+
 def _imu_span_s(path):
     """Last minus first IMU sample time of a log (s)."""
     from mavlink_bridge.decode import Decoder

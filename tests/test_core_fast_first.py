@@ -68,3 +68,27 @@ def test_fast_first_on_the_real_10_hz_log():
 
     samples = _samples(require(ALFA_TLOG))
     _check(samples[:6000], "ahrs:loss@60")
+
+
+def test_fast_before_slow_does_not_flip_at_a_20_hz_imu_stamped_in_ms():
+    # a 20 Hz IMU sits at the default limit (2 × the 10 Hz slow rate): its smoothed
+    # period, from ms-rounded, jittered stamps, crossed it on every other sample and
+    # the slow epochs' ATTITUDE alternated between the fast path's value and the slow
+    # epoch's own (review18); with hysteresis it settles once
+    import random
+
+    from companion.samples import ImuSample
+
+    chain = SampleChain(config_from_mapping({}))
+    core = chain.core
+    core.on_fast = lambda out: None
+    core.fast_before_slow = True
+    rng = random.Random(3)
+    states = []
+    for i in range(2000):
+        t = round(100.0 + 0.05 * i + rng.uniform(-0.0005, 0.0005), 3)
+        chain.push(ImuSample(t, t, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0)))
+        states.append(core.fast_before_slow_active())
+    flips = sum(a != b for a, b in zip(states, states[1:]))
+    assert flips <= 1, flips
+    assert states[-1]  # at 20 Hz it is on (README: "≥ 20 Hz")

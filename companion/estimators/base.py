@@ -154,9 +154,12 @@ def lag_sigma(x: Inputs, lag_s: float, max_roll_rate: float) -> float:
     """1-σ error of a roll whose input is ``lag_s`` old (a rate regressed over a
     window, a held sample), rad: the roll moved by ``p·lag`` since (with
     Φ = atan(ψ̇·V/g), dΦ/dt = p in a coordinated roll-in, so a turn rate lagging by
-    δt gives the roll of δt ago — at 1-2 Hz inputs δt is 0.5-1 s: 20-40° at the
-    0.7 rad/s the estimators accept, derived here). Without a usable gyro p is
-    only known to be below the accepted ``max_roll_rate``."""
+    δt gives the roll of δt ago — §2.5's line fit lags by half its 1.5 s window at
+    any compass rate, and a 1-2 Hz sample is held up to 0.5-1 s more: 20-40° at the
+    0.7 rad/s the estimators accept). The gyro sample's own age is added to the lag
+    as a margin, not derived: an old p misstates the rate (by ṗ·age), it does not
+    lengthen the lag; it only makes σ larger, where the inputs are sparse. Without
+    a usable gyro p is only known to be below the accepted ``max_roll_rate``."""
     if lag_s <= 0.0:
         return 0.0
     if x.gyro is None:

@@ -116,10 +116,12 @@ class ErrorCorrelation:
         if len(errors) > 1:
             pairs = [p for k, p in self.pairs.items() if k[0] == quantity]
             longest = max(p.weight for p in pairs)
-            # pairs over the same stretch: a provider valid in a few steady phases only
-            # (§2.x gravity) holds a covariance of other flight conditions
+            # pairs over the same stretch, and still learning now: a provider valid in
+            # a few steady phases only (§2.x gravity) holds a covariance of other flight
+            # conditions, and a pair whose provider stopped would hold its old one for
+            # the rest of the flight (its weight never decays; review18)
             same = [p.common_variance() for p in pairs
-                    if p.weight >= max(self.min_learn_s, 0.5 * longest)]
+                    if p.last_t == t and p.weight >= max(self.min_learn_s, 0.5 * longest)]
             if same:
                 self._ref_var[quantity] = max(min(same), 0.0)
 
