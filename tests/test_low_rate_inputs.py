@@ -121,3 +121,18 @@ def test_the_live_service_never_adopts_a_reorder_window():
     cfg = load_config()
     assert cfg.timebase.adaptive_reorder_window_s == 0.3
     assert live_config(cfg).timebase.adaptive_reorder_window_s == 0.0
+
+
+def test_a_fixed_output_age_above_max_dt_is_kept():
+    # the interval-based extension is capped by max_dt_s, the configured limit is not
+    # (it dropped to max_dt_s after the first IMU interval; review18)
+    from companion.ekf.output_age import OutputAgeLimit
+
+    age = OutputAgeLimit(fixed_s=1.5, intervals=1.5, ceiling_s=1.0)
+    for i in range(20):
+        age.on_imu(0.1 * i)
+    assert age.limit_s == 1.5
+    slow = OutputAgeLimit(fixed_s=0.5, intervals=1.5, ceiling_s=1.0)
+    for i in range(20):
+        slow.on_imu(0.9 * i)
+    assert slow.limit_s == 1.0  # 1.35 s by interval, capped by max_dt_s

@@ -9,7 +9,7 @@ the slot clock's) the EKF cell was empty and a worse provider took the output
 interval up to ``max_dt_s`` in full, so an attitude ``k`` measured IMU
 intervals old is what the next IMU sample will start from, not a stale value.
 
-    limit = min(max_dt_s, max(max_output_age_s, k · median(last intervals)))
+    limit = max(max_output_age_s, min(max_dt_s, k · median(last intervals)))
 
 ``k`` = ``max_output_age_intervals`` (1.5: the next sample is late by half an
 interval before the cell empties). At 3.3 Hz and faster the fixed limit is the
@@ -53,10 +53,7 @@ class OutputAgeLimit:
         gaps = sorted(self._gaps)
         n = len(gaps)
         median = gaps[n // 2] if n % 2 else 0.5 * (gaps[n // 2 - 1] + gaps[n // 2])
-        limit = max(self.fixed_s, self.intervals * median)
-        self.limit_s = min(limit, self.ceiling_s) if math.isfinite(limit) else self.fixed_s
-
-    def reset(self) -> None:
-        self._gaps.clear()
-        self._last_t = None
-        self.limit_s = self.fixed_s
+        by_interval = min(self.intervals * median, self.ceiling_s)
+        # the configured fixed limit always holds (also one above max_dt_s); only the
+        # interval-based extension is capped by max_dt_s
+        self.limit_s = max(self.fixed_s, by_interval) if math.isfinite(by_interval) else self.fixed_s
