@@ -96,13 +96,23 @@ class BaroVsGpsAltitude(CrossCheck):
 
 
 class BaroVsGpsClimb(CrossCheck):
-    """Baro climb rate − GPS climb rate, least-squares slopes over 2 s windows."""
+    """Baro climb rate − GPS climb rate, least-squares slopes over ``window_s`` (3 s).
+
+    GPS_RAW_INT has no vertical velocity, so the GPS climb is the slope of the GPS
+    altitude too (the Doppler mean where a fix has v_D). A baro drift v shows as a
+    step of v in this residual while ``baro~gps_alt`` must wait for the ramp to reach
+    5 × its 1.5 m floor (7.5 s at 1 m/s); judged on the 3 s slope low-passed over
+    2 s with a 0.15 m/s floor (``CrossCheckSpecs.baro_climb``, docs/health.md §7.0e).
+    """
 
     name, sources, unit = "baro~gps_climb", ("baro", "gps"), "m/s"
 
-    def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
+    def __init__(self, buffers: SampleBuffers, spec: ResidualSpec, window_s: float = 3.0):
         super().__init__()
         self.buf = buffers
+        self.window_s = window_s
+        #: both slopes need samples over most of the window (1.2 s of 2 s before)
+        self.min_span_s = 0.6 * window_s
         self.residual = LearnedResidual(self.name, spec)
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
@@ -112,7 +122,7 @@ class BaroVsGpsClimb(CrossCheck):
         res = None
         # both histories' times rise strictly (add_air, add_gps): the windows are
         # tails, read from the newest end
-        t0, t1 = g[0] - 2.0, g[0]
+        t0, t1 = g[0] - self.window_s, g[0]
         bwin = []
         for x in reversed(self.buf.baro_hist):
             if x[0] < t0:
@@ -127,8 +137,9 @@ class BaroVsGpsClimb(CrossCheck):
             if x[3] is not None:
                 gwin.append(x)
         gwin.reverse()
-        if len(bwin) >= 4 and len(gwin) >= 4 and bwin[-1][0] - bwin[0][0] >= 1.2 and \
-                gwin[-1][0] - gwin[0][0] >= 1.2:
+        span = self.min_span_s
+        if len(bwin) >= 4 and len(gwin) >= 4 and bwin[-1][0] - bwin[0][0] >= span and \
+                gwin[-1][0] - gwin[0][0] >= span:
             climb_b = slope([x[0] for x in bwin], [x[1] for x in bwin])
             if g[6] is not None:
                 climb_g = -float(np.mean([x[6] for x in gwin if x[6] is not None]))

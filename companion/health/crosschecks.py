@@ -21,7 +21,7 @@ imu0~imu1              primary − second IMU, accel and gyro (accel|gyro, imu1_
 airspeed~gps_wind      TAS·cosθ − |v_gps − w|, wind w learned while consistent
                        (airspeed, gps, ahrs)
 baro~gps_alt           baro altitude − GPS altitude, learned datum offset (baro, gps)
-baro~gps_climb         dH_baro/dt − GPS climb rate over 2 s windows (baro, gps)
+baro~gps_climb         dH_baro/dt − GPS climb rate over 3 s windows (baro, gps)
 mag~gps_heading        tilt-compensated magnetic heading − air-relative GPS course
                        atan2(v_E − w_E, v_N − w_N) (Kosacki & Tomczyk §2.7), learned
                        declination offset (mag, gps, ahrs)
@@ -93,7 +93,13 @@ class CrossCheckSpecs:
     #: changes), so the datum offset is re-learned within about a minute
     baro_alt: ResidualSpec = ResidualSpec(sigma_floor=1.5, learn_offset=True, filter_tau_s=1.0,
                                           offset_tau_s=40.0)
-    baro_climb: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=0.5)
+    #: baro vs GPS climb over 3 s windows, low-passed over 2 s: clean |r̄| ≤ 0.43 m/s
+    #: (≤ 2.9 × the 0.15 m/s floor) on the real 10 Hz log and the JSBSim flights at
+    #: 2.5/10/50 Hz, a 1 m/s baro drift is 6.7σ (2 s windows, 0.5 s, 0.3 m/s: 3.3σ).
+    #: σ decays over 60 s (300 s kept the take-off's σ, ~0.21 m/s, for minutes);
+    #: it still rises over 300 s only, so a drift cannot grow its own σ
+    baro_climb: ResidualSpec = ResidualSpec(sigma_floor=0.15, filter_tau_s=2.0, sigma_tau_s=60.0)
+    baro_climb_window_s: float = 3.0
     mag: ResidualSpec = ResidualSpec(sigma_floor=math.radians(4.0), learn_offset=True,
                                      wrap_angle=True, filter_tau_s=1.0)
     gps_vel: ResidualSpec = ResidualSpec(sigma_floor=0.3, filter_tau_s=1.0)
@@ -146,7 +152,8 @@ class CrossChecks:
             ImuPairHalf(buf, "accel", s.imu_pair),
             ImuPairHalf(buf, "gyro", ResidualSpec(sigma_floor=0.01, learn_offset=True)),
             AirspeedVsGpsWind(buf, s.airspeed, self.wind, s.min_flight_speed_m_s),
-            BaroVsGpsAltitude(buf, s.baro_alt), BaroVsGpsClimb(buf, s.baro_climb)]
+            BaroVsGpsAltitude(buf, s.baro_alt), BaroVsGpsClimb(buf, s.baro_climb,
+                                                                    s.baro_climb_window_s)]
         if s.mag_gps_heading:
             checks.append(MagVsGpsHeading(buf, s.mag, self.wind, s.min_flight_speed_m_s,
                                           s.mag_max_roll_rad))
