@@ -2,27 +2,15 @@
 over 2 s, 0.15 m/s floor) sees a 1 m/s baro drift before ``baro~gps_alt``'s ramp
 reaches 7.5 m, on real JSBSim flights, and stays quiet on clean ones."""
 
-import dataclasses
-
 import pytest
 
-from benchmarks.bench_health import alarms, decode, run as bench_run
+from benchmarks.bench_health import alarms, run as bench_run
 from companion.chain import SampleChain
 from companion.config import load_config
 from companion.health.buffers import SampleBuffers
 from companion.health.checks_air import BaroVsGpsClimb
 from companion.health.residuals import ResidualSpec
-from companion.sim.runner import simulate
-from companion.sim.scenario import load_scenario
-
-
-def _jsbsim(tmp_path, rate_hz, seed, duration=240.0):
-    sc = load_scenario("pattern")
-    sc = dataclasses.replace(sc, telemetry=dataclasses.replace(
-        sc.telemetry, imu_hz=rate_hz, attitude_hz=min(rate_hz, 10.0)))
-    path = tmp_path / f"f{seed}.tlog"
-    simulate(sc, duration_s=duration, seed=seed, out_path=path)
-    return decode(path)
+from bench_flights import pattern_flight_samples
 
 
 def test_climb_residual_is_the_slope_difference_over_the_window():
@@ -50,7 +38,7 @@ def test_climb_residual_is_the_slope_difference_over_the_window():
 @pytest.fixture(scope="module")
 def flight_10hz(tmp_path_factory):
     # the bench_health full-run flight (pattern, 10 Hz, seed 700, 240 s)
-    return _jsbsim(tmp_path_factory.mktemp("b10"), 10.0, 700)
+    return pattern_flight_samples(tmp_path_factory.mktemp("b10"), 10.0, 700)
 
 
 def test_baro_drift_is_seen_by_the_climb_check_before_the_altitude_ramp(flight_10hz):
@@ -71,7 +59,7 @@ def test_clean_flight_keeps_the_climb_check_quiet_and_judging(tmp_path, rate_hz)
     # check must have been judging most of the flight, not silent
     chain = SampleChain(load_config())
     zs, snaps, events = [], 0, []
-    for sample in _jsbsim(tmp_path, rate_hz, 700):
+    for sample in pattern_flight_samples(tmp_path, rate_hz, 700):
         for snap in chain.push(sample):
             events.extend(snap.events)
             snaps += 1

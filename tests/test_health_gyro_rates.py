@@ -13,15 +13,7 @@ from companion.health.checks_gyro_scale import _slope_and_error
 from companion.health.checks_inertial import SkewSigma, _skew_bound
 from companion.sim.runner import simulate
 from companion.sim.scenario import load_scenario
-
-
-def _jsbsim(tmp_path, rate_hz, seed, duration):
-    sc = load_scenario("pattern")
-    sc = dataclasses.replace(sc, telemetry=dataclasses.replace(
-        sc.telemetry, imu_hz=rate_hz, attitude_hz=min(rate_hz, 10.0)))
-    path = tmp_path / f"f{seed}.tlog"
-    simulate(sc, duration_s=duration, seed=seed, out_path=path)
-    return decode(path)
+from bench_flights import pattern_flight_samples
 
 
 # ------------------------------------------------------ slope and its error
@@ -64,7 +56,7 @@ def test_skew_sigma_is_half_the_rate_change_at_low_rate_and_follows_the_filter()
 @pytest.fixture(scope="module")
 def flight_10hz(tmp_path_factory):
     # the bench_health --quick flight (pattern, 10 Hz, seed 700, 180 s)
-    return _jsbsim(tmp_path_factory.mktemp("g10"), 10.0, 700, 180.0)
+    return pattern_flight_samples(tmp_path_factory.mktemp("g10"), 10.0, 700, 180.0)
 
 
 def test_gyro_scale_fault_starting_in_level_flight_is_seen_before_the_next_turn(flight_10hz):
@@ -98,7 +90,7 @@ def test_clean_10hz_flight_keeps_the_scale_check_quiet(flight_10hz):
 @pytest.fixture(scope="module")
 def flight_2_5hz(tmp_path_factory):
     # the bench_health clean flight seed 711 at 2.5 Hz (IMU and ATTITUDE), 240 s
-    return _jsbsim(tmp_path_factory.mktemp("g2"), 2.5, 711, 240.0)
+    return pattern_flight_samples(tmp_path_factory.mktemp("g2"), 2.5, 711, 240.0)
 
 
 def test_2_5hz_sharp_pitch_up_is_not_a_gyro_fault(flight_2_5hz):
@@ -165,7 +157,7 @@ def test_instrumental_slope_is_not_attenuated_by_the_ahrs_rate_noise():
 @pytest.fixture(scope="module")
 def flight_10hz_240(tmp_path_factory):
     # the bench_health full-run flight (pattern, 10 Hz, seed 700, 240 s)
-    return _jsbsim(tmp_path_factory.mktemp("g10l"), 10.0, 700, 240.0)
+    return pattern_flight_samples(tmp_path_factory.mktemp("g10l"), 10.0, 700, 240.0)
 
 
 def test_gyro_scale_fault_in_calm_air_is_seen_within_8_s(flight_10hz_240):
