@@ -84,10 +84,13 @@ class EstimatorsConfig:
     #: quantities blended by the generalised least-squares mean with each provider
     #: pair's error correlation learned against the trusted AHRS (same memory, frozen
     #: at the loss; estimators/error_correlation.py): a provider whose errors follow a
-    #: better one's gets less weight, none once ρ ≥ σ_better/σ_it. Not heading: before
-    #: the loss the EKF's yaw is still converging from the GNSS course, a correlation
-    #: that does not hold after it (docs/estimators.md); () = off
-    blend_correlation_quantities: Tuple[str, ...] = ("roll", "pitch")
+    #: better one's gets less weight, none once ρ ≥ σ_better/σ_it. In heading the
+    #: EKF's pairs learn only once its yaw is converged (built from the air velocity,
+    #: ``heading_correlation_after_convergence``): before, it is still converging from
+    #: the GNSS course, a correlation that does not hold after the loss
+    #: (docs/estimators.md); () = off
+    blend_correlation_quantities: Tuple[str, ...] = ("roll", "pitch", "heading")
+    heading_correlation_after_convergence: bool = True
 
     # --- freshness ------------------------------------------------------------
     #: the autopilot's attitude counts as present for this long after a sample

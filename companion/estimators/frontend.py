@@ -102,6 +102,7 @@ class VirtualSensorFrontend(Component):
         self.error_corr = ErrorCorrelation(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.predictor = OutputPredictor()
         self._sigma_keys: Dict[str, Dict[str, str]] = {}  # quantity -> provider -> "q:provider"
+        self._ekf_yaw_converged = False  # its yaw built from the air velocity (this epoch)
 
     @property
     def orders(self):
@@ -221,8 +222,12 @@ class VirtualSensorFrontend(Component):
         cal = self.sigma_cal
         if ref is not None and quantity in self.cfg.blend_correlation_quantities:
             order = self.selector.orders[quantity]
+            # the EKF's yaw still converging from the GNSS course correlates with the
+            # course-made headings in a way that does not last past the loss
+            skip = ("ekf",) if quantity == "heading" and not self._ekf_yaw_converged else ()
             self.error_corr.learn(now, quantity, {n: candidates[n] for n in order
-                                                  if candidates.get(n) is not None and n != "ahrs"},
+                                                  if candidates.get(n) is not None
+                                                  and n != "ahrs" and n not in skip},
                                   ref[0], angle)
         out = {}
         for name, est in candidates.items():
@@ -263,6 +268,8 @@ class VirtualSensorFrontend(Component):
         for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
             est.wind_sigma = self.wind.sigma_at(x.now)
         self._run(self.heading_estimators, x, results, diag)
+        self._ekf_yaw_converged = (not self.cfg.heading_correlation_after_convergence
+                                   or bool((frame.diagnostics.get("ekf") or {}).get("yaw_from_air_velocity")))
         own = self._wind_sigmas(frame, x, ekf["heading"], results.get("heading_gps_wind"))
         if own is not None:  # with frontend_providers: what the blend weighed, epoch by epoch
             frame.diagnostics["frontend_own_sigma"] = {"heading": own}
