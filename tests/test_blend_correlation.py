@@ -143,38 +143,89 @@ def _imu_span_s(path):
     return max(times) - min(times)
 
 
+def _after_loss_rms(log, out, loss, quantity, ekf_column, config=None):
+    """(virtual, EKF) RMS of ``quantity`` against the recorded attitude from the loss + 5 s
+    (deg), the real log replayed with ``ahrs:loss@loss``, as bench_rates scores it."""
+    import csv
+
+    from companion.replay import replay_log
+
+    replay_log(log, out, injections=[f"ahrs:loss@{loss}"], config=config)
+    with open(out / "estimates.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    col = lambda n: np.array([float(r[n]) if r.get(n) else math.nan for r in rows])  # noqa: E731
+    t = col("time_boot_s")
+    after = t - t[0] >= loss + 5.0
+    ref = col(f"ref_{'yaw' if quantity == 'heading' else quantity}_deg")[after]
+    wrap = lambda d: (d + 180.0) % 360.0 - 180.0  # noqa: E731
+    v, e = wrap(col(f"{quantity}_deg")[after] - ref), wrap(col(ekf_column)[after] - ref)
+    ok = np.isfinite(v) & np.isfinite(e)
+    return math.sqrt(np.mean(v[ok] ** 2)), math.sqrt(np.mean(e[ok] ** 2))
+
+
 def test_ten_hz_log_pitch_is_not_worse_than_the_ekf(tmp_path):
     """The real 10 Hz log after ``ahrs:loss@30 %``: ``pitch_fpa_aoa`` (4.5° RMS) follows the
     EKF's error (ρ 0.3 learned before the loss, 0.29 after) and kept 11.5 % weight in the
     independent blend, 1.15° against the EKF's 0.99° (1.156). With the learned correlation
     (bench_rates: 1.02°, 1.022) within the issue's 10 %; without it (``()``) the old figure."""
-    import csv
-
     from companion.config import config_from_mapping
-    from companion.replay import replay_log
 
     log = require(ALFA_TLOG)
-
     loss = round(0.3 * _imu_span_s(log), 1)  # as bench_rates does
-
-    def errors(out, config=None):
-        replay_log(log, out, injections=[f"ahrs:loss@{loss}"], config=config)
-        with open(out / "estimates.csv", newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-        col = lambda n: np.array([float(r[n]) if r.get(n) else math.nan for r in rows])  # noqa: E731
-        t = col("time_boot_s")
-        after = t - t[0] >= loss + 5.0
-        ref = col("ref_pitch_deg")[after]
-        v, e = col("pitch_deg")[after] - ref, col("ekf_pitch_deg")[after] - ref
-        ok = np.isfinite(v) & np.isfinite(e)
-        return math.sqrt(np.mean(v[ok] ** 2)), math.sqrt(np.mean(e[ok] ** 2))
-
-    virtual, ekf = errors(tmp_path / "on")
+    virtual, ekf = _after_loss_rms(log, tmp_path / "on", loss, "pitch", "ekf_pitch_deg")
     assert virtual <= 1.05 * ekf, (virtual, ekf)
     off = config_from_mapping({"estimators": {"blend_correlation_quantities": []}})
-    virtual_off, ekf_off = errors(tmp_path / "off", off)
+    virtual_off, ekf_off = _after_loss_rms(log, tmp_path / "off", loss, "pitch", "ekf_pitch_deg", off)
     assert ekf_off == pytest.approx(ekf, abs=1e-6)
     assert virtual_off > 1.1 * ekf_off  # the case the correlation removes
+
+
+def test_ten_hz_log_heading_learns_the_correlation_after_the_ekf_converged(tmp_path):
+    """Heading on the real 10 Hz log (EKF, §2.7, compass): with the correlation learned,
+    the EKF's pairs only once its yaw is built from the air velocity, the virtual heading
+    after the loss is the EKF's (bench_rates 3.07° / 3.07°, 1.000); without the heading
+    correlation (main before heading19) 3.16° (1.029)."""
+    from companion.config import config_from_mapping
+
+    log = require(ALFA_TLOG)
+    loss = round(0.3 * _imu_span_s(log), 1)
+    virtual, ekf = _after_loss_rms(log, tmp_path / "on", loss, "heading", "ekf_yaw_deg")
+    assert virtual <= 1.01 * ekf, (virtual, ekf)
+    off = config_from_mapping({"estimators": {"blend_correlation_quantities": ["roll", "pitch"]}})
+    virtual_off, ekf_off = _after_loss_rms(log, tmp_path / "off", loss, "heading", "ekf_yaw_deg", off)
+    assert ekf_off == pytest.approx(ekf, abs=1e-6)
+    assert virtual_off > 1.02 * ekf_off
+
+
+def test_the_ekf_heading_pairs_wait_for_its_yaw_to_converge():
+    """While the EKF's yaw is not built from the air velocity its heading pairs are not
+    learned (``heading_correlation_after_convergence``); the others are, and the EKF's
+    once converged (or with the switch off)."""
+    from companion.config import config_from_mapping
+    from companion.estimators.frontend import VirtualSensorFrontend
+
+    def learned(converged, switch=True):
+        cfg = config_from_mapping({"estimators": {
+            "heading_correlation_after_convergence": switch}}).estimators
+        fe = VirtualSensorFrontend(cfg)
+        fe.inputs._ahrs_trusted = True  # the state an epoch with a trusted AHRS leaves
+        fe._ekf_yaw_converged = converged
+        rng = np.random.default_rng(3)
+        for i in range(300):
+            c = rng.normal(0.0, 0.05)  # an error the EKF and §2.7 share
+            fe._calibrated("heading", {"ahrs": Estimate(1.0, 0.02),
+                                       "ekf": Estimate(1.0 + c + rng.normal(0, 0.01), 0.05),
+                                       "heading_gps_wind": Estimate(1.0 + c + rng.normal(0, 0.01), 0.05),
+                                       "heading_mag": Estimate(1.0 + rng.normal(0, 0.05), 0.05)},
+                           0.1 * i)
+        return fe.error_corr
+
+    before = learned(False)
+    assert {k[1:] for k in before.pairs if k[0] == "heading"} == {("heading_gps_wind", "heading_mag")}
+    assert before.rho("heading", "ekf", "heading_gps_wind") == 0.0
+    for corr in (learned(True), learned(False, switch=False)):
+        assert corr.rho("heading", "ekf", "heading_gps_wind") > 0.8  # the shared error
+        assert corr.rho("heading", "ekf", "heading_mag") < 0.3
 
 
 def test_the_two_member_form_is_the_gls_solve_also_for_a_common_error_group():

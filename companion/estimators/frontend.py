@@ -224,7 +224,8 @@ class VirtualSensorFrontend(Component):
             order = self.selector.orders[quantity]
             # the EKF's yaw still converging from the GNSS course correlates with the
             # course-made headings in a way that does not last past the loss
-            skip = ("ekf",) if quantity == "heading" and not self._ekf_yaw_converged else ()
+            skip = ("ekf",) if (quantity == "heading" and not self._ekf_yaw_converged
+                                and self.cfg.heading_correlation_after_convergence) else ()
             self.error_corr.learn(now, quantity, {n: candidates[n] for n in order
                                                   if candidates.get(n) is not None
                                                   and n != "ahrs" and n not in skip},
@@ -268,8 +269,7 @@ class VirtualSensorFrontend(Component):
         for est in (self.heading_gps_wind, self.track_wind, self.groundspeed_wind):
             est.wind_sigma = self.wind.sigma_at(x.now)
         self._run(self.heading_estimators, x, results, diag)
-        self._ekf_yaw_converged = (not self.cfg.heading_correlation_after_convergence
-                                   or bool((frame.diagnostics.get("ekf") or {}).get("yaw_from_air_velocity")))
+        self._ekf_yaw_converged = bool((frame.diagnostics.get("ekf") or {}).get("yaw_from_air_velocity"))
         own = self._wind_sigmas(frame, x, ekf["heading"], results.get("heading_gps_wind"))
         if own is not None:  # with frontend_providers: what the blend weighed, epoch by epoch
             frame.diagnostics["frontend_own_sigma"] = {"heading": own}
