@@ -64,6 +64,29 @@ def test_three_members_are_the_gls_mean_with_the_learned_covariance():
     assert est.value == pytest.approx(float(w @ [0.010, 0.020, 0.000] / w.sum()))
 
 
+def test_negative_weights_leave_the_minimum_variance_subset_not_a_greedy_one():
+    """w ≥ 0: the weights are the smallest-variance convex mean. Dropping the most
+    negative member and solving again ended here with the second member alone (variance
+    1.5 σ_a²) where the first alone, or with a share of the others, is ≈ σ_a²."""
+    from companion.estimators.selector import _correlated_weights
+
+    s = np.array([0.010, 0.0122, 0.0373])
+    names = ("a", "b", "c")
+    members = [(n, Estimate(0.0, si)) for n, si in zip(names, s)]
+    pairs = {("a", "b"): 0.74, ("a", "c"): 0.43, ("b", "c"): 0.92}
+    rho = {**pairs, **{(b, a): r for (a, b), r in pairs.items()}}
+    w = _correlated_weights(members, {}, rho)
+    cov = np.diag(s ** 2)
+    for (a, b), r in pairs.items():
+        i, j = names.index(a), names.index(b)
+        cov[i, j] = cov[j, i] = r * s[i] * s[j]
+    grid = np.linspace(0.0, 1.0, 201)  # the simplex, brute force
+    best = min(float(x @ cov @ x) for u in grid for v in grid[grid <= 1.0 - u + 1e-12]
+               for x in [np.array([u, v, 1.0 - u - v])])
+    assert all(wi > 0.0 for wi in w.values())
+    assert 1.0 / sum(w.values()) == pytest.approx(best, rel=0.01)
+
+
 def _learn(corr, rng, n, sigma_a, sigmas, rho_12):
     """Feed n epochs at 10 Hz: providers 1, 2 correlated by rho_12, 3 independent, all
     measured against a reference with its own error of σ sigma_a."""

@@ -34,6 +34,7 @@ are weighed by their own parts alone (``own_sigma``, :func:`_common_error_weight
 from __future__ import annotations
 
 import math
+from itertools import combinations
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -345,8 +346,13 @@ def _correlated_weights(members, own_sigma: Mapping[str, float],
     learned ρ_ab·√(Σ_aa Σ_bb) (:mod:`.error_correlation`).
 
     A negative weight means the member only adds its error to the others' (two
-    members: ρ ≥ σ_1/σ_2); it is left out and the rest solved again (the mean stays a
-    convex combination, as the blend's). With one member left: its inverse variance."""
+    members: ρ ≥ σ_1/σ_2). The mean stays a convex combination, as the blend's: the
+    weights are the minimum-variance ones under w ≥ 0, i.e. the GLS solve of the subset
+    of members whose weights all come out positive with the smallest variance 1/Σw
+    (every subset is tried: at most a handful of members). Dropping the most negative
+    member and solving again is not that optimum: with three members correlated with
+    each other it dropped the best one (the 5 Hz decimation of the 10 Hz log, heading).
+    With one member left: its inverse variance."""
     if len(members) == 2:
         return _correlated_pair_weights(members, own_sigma, rho)
     cov = _model_covariance(members, own_sigma)
@@ -355,19 +361,19 @@ def _correlated_weights(members, own_sigma: Mapping[str, float],
         for j, (b, _) in enumerate(members):
             if i != j:
                 cov[i, j] = max(cov[i, j], rho.get((a, b), 0.0) * d[i] * d[j])
-    keep = list(range(len(members)))
-    while True:
-        sub = cov[np.ix_(keep, keep)]
-        try:
-            w = np.linalg.solve(sub, np.ones(len(keep)))
-        except np.linalg.LinAlgError:
-            return _common_error_weights(members, own_sigma)
-        if len(keep) == 1 or w.min() > 0.0:
-            break
-        del keep[int(np.argmin(w))]
-    if not np.all(np.isfinite(w)) or w.sum() <= 0.0:
+    best = None
+    n = len(members)
+    for size in range(n, 0, -1):
+        for keep in combinations(range(n), size):
+            try:
+                w = np.linalg.solve(cov[np.ix_(keep, keep)], np.ones(size))
+            except np.linalg.LinAlgError:
+                continue
+            if np.all(np.isfinite(w)) and w.min() > 0.0 and (best is None or w.sum() > best[1].sum()):
+                best = (keep, w)  # the largest Σw = the smallest variance of the mean
+    if best is None:
         return _common_error_weights(members, own_sigma)
-    return {members[i][0]: float(wi) for i, wi in zip(keep, w)}
+    return {members[i][0]: float(wi) for i, wi in zip(*best)}
 
 
 def _correlated_pair_weights(members, own_sigma: Mapping[str, float],
