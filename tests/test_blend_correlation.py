@@ -204,18 +204,18 @@ def test_ten_hz_log_pitch_is_not_worse_than_the_ekf(tmp_path):
 
 
 def test_ten_hz_log_heading_learns_the_correlation_after_the_ekf_converged(tmp_path):
-    """Heading on the real 10 Hz log (EKF, §2.7, compass): with the correlation learned,
-    the EKF's pairs only once its yaw is built from the air velocity, the virtual heading
-    after the loss is the EKF's (bench_rates 3.07° / 3.07°, 1.000); without the heading
-    correlation (main before heading19) 3.16° (1.029)."""
+    """Heading on the real 10 Hz log (EKF, §2.7, compass) with "heading" in
+    ``blend_correlation_quantities`` (not the default, docs/estimators.md), the EKF's pairs
+    learned only once its yaw is built from the air velocity: the virtual heading after the
+    loss is the EKF's (bench_rates 3.07° / 3.07°, 1.000); without (the default) 3.16° (1.029)."""
     from companion.config import config_from_mapping
 
     log = require(ALFA_TLOG)
     loss = round(0.3 * _imu_span_s(log), 1)
-    virtual, ekf = _after_loss_rms(log, tmp_path / "on", loss, "heading", "ekf_yaw_deg")
+    on = config_from_mapping({"estimators": {"blend_correlation_quantities": ["roll", "pitch", "heading"]}})
+    virtual, ekf = _after_loss_rms(log, tmp_path / "on", loss, "heading", "ekf_yaw_deg", on)
     assert virtual <= 1.01 * ekf, (virtual, ekf)
-    off = config_from_mapping({"estimators": {"blend_correlation_quantities": ["roll", "pitch"]}})
-    virtual_off, ekf_off = _after_loss_rms(log, tmp_path / "off", loss, "heading", "ekf_yaw_deg", off)
+    virtual_off, ekf_off = _after_loss_rms(log, tmp_path / "off", loss, "heading", "ekf_yaw_deg")
     assert ekf_off == pytest.approx(ekf, abs=1e-6)
     assert virtual_off > 1.02 * ekf_off
 
@@ -229,6 +229,7 @@ def test_the_ekf_heading_pairs_wait_for_its_yaw_to_converge():
 
     def learned(converged, switch=True):
         cfg = config_from_mapping({"estimators": {
+            "blend_correlation_quantities": ["roll", "pitch", "heading"],
             "heading_correlation_after_convergence": switch}}).estimators
         fe = VirtualSensorFrontend(cfg)
         fe.inputs._ahrs_trusted = True  # the state an epoch with a trusted AHRS leaves

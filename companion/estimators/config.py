@@ -84,12 +84,14 @@ class EstimatorsConfig:
     #: quantities blended by the generalised least-squares mean with each provider
     #: pair's error correlation learned against the trusted AHRS (same memory, frozen
     #: at the loss; estimators/error_correlation.py): a provider whose errors follow a
-    #: better one's gets less weight, none once ρ ≥ σ_better/σ_it. In heading the
-    #: EKF's pairs learn only once its yaw is converged (built from the air velocity,
-    #: ``heading_correlation_after_convergence``): before, it is still converging from
-    #: the GNSS course, a correlation that does not hold after the loss
-    #: (docs/estimators.md); () = off
-    blend_correlation_quantities: Tuple[str, ...] = ("roll", "pitch", "heading")
+    #: better one's gets less weight, none once ρ ≥ σ_better/σ_it; () = off. Heading
+    #: is not in the default: with it the 10 Hz log family gets better (heading ratio
+    #: 1.03-1.04 → 0.98-1.0) but bench_robust's no-GLOBAL_POSITION_INT case worse
+    #: (9.0 → 10.4°; docs/estimators.md, branch heading19). If listed, the EKF's heading
+    #: pairs learn only once its yaw is converged (built from the air velocity,
+    #: ``heading_correlation_after_convergence``): before, it still converges from the
+    #: GNSS course, a correlation that does not hold after the loss
+    blend_correlation_quantities: Tuple[str, ...] = ("roll", "pitch")
     heading_correlation_after_convergence: bool = True
 
     # --- freshness ------------------------------------------------------------
