@@ -64,6 +64,29 @@ def test_three_members_are_the_gls_mean_with_the_learned_covariance():
     assert est.value == pytest.approx(float(w @ [0.010, 0.020, 0.000] / w.sum()))
 
 
+def test_negative_weights_leave_the_minimum_variance_subset_not_a_greedy_one():
+    """w ≥ 0: the weights are the smallest-variance convex mean. Dropping the most
+    negative member and solving again ended here with the second member alone (variance
+    1.5 σ_a²) where the first alone, or with a share of the others, is ≈ σ_a²."""
+    from companion.estimators.selector import _correlated_weights
+
+    s = np.array([0.010, 0.0122, 0.0373])
+    names = ("a", "b", "c")
+    members = [(n, Estimate(0.0, si)) for n, si in zip(names, s)]
+    pairs = {("a", "b"): 0.74, ("a", "c"): 0.43, ("b", "c"): 0.92}
+    rho = {**pairs, **{(b, a): r for (a, b), r in pairs.items()}}
+    w = _correlated_weights(members, {}, rho)
+    cov = np.diag(s ** 2)
+    for (a, b), r in pairs.items():
+        i, j = names.index(a), names.index(b)
+        cov[i, j] = cov[j, i] = r * s[i] * s[j]
+    grid = np.linspace(0.0, 1.0, 201)  # the simplex, brute force
+    best = min(float(x @ cov @ x) for u in grid for v in grid[grid <= 1.0 - u + 1e-12]
+               for x in [np.array([u, v, 1.0 - u - v])])
+    assert all(wi > 0.0 for wi in w.values())
+    assert 1.0 / sum(w.values()) == pytest.approx(best, rel=0.01)
+
+
 def _learn(corr, rng, n, sigma_a, sigmas, rho_12):
     """Feed n epochs at 10 Hz: providers 1, 2 correlated by rho_12, 3 independent, all
     measured against a reference with its own error of σ sigma_a."""
@@ -143,38 +166,90 @@ def _imu_span_s(path):
     return max(times) - min(times)
 
 
+def _after_loss_rms(log, out, loss, quantity, ekf_column, config=None):
+    """(virtual, EKF) RMS of ``quantity`` against the recorded attitude from the loss + 5 s
+    (deg), the real log replayed with ``ahrs:loss@loss``, as bench_rates scores it."""
+    import csv
+
+    from companion.replay import replay_log
+
+    replay_log(log, out, injections=[f"ahrs:loss@{loss}"], config=config)
+    with open(out / "estimates.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    col = lambda n: np.array([float(r[n]) if r.get(n) else math.nan for r in rows])  # noqa: E731
+    t = col("time_boot_s")
+    after = t - t[0] >= loss + 5.0
+    ref = col(f"ref_{'yaw' if quantity == 'heading' else quantity}_deg")[after]
+    wrap = lambda d: (d + 180.0) % 360.0 - 180.0  # noqa: E731
+    v, e = wrap(col(f"{quantity}_deg")[after] - ref), wrap(col(ekf_column)[after] - ref)
+    ok = np.isfinite(v) & np.isfinite(e)
+    return math.sqrt(np.mean(v[ok] ** 2)), math.sqrt(np.mean(e[ok] ** 2))
+
+
 def test_ten_hz_log_pitch_is_not_worse_than_the_ekf(tmp_path):
     """The real 10 Hz log after ``ahrs:loss@30 %``: ``pitch_fpa_aoa`` (4.5° RMS) follows the
     EKF's error (ρ 0.3 learned before the loss, 0.29 after) and kept 11.5 % weight in the
     independent blend, 1.15° against the EKF's 0.99° (1.156). With the learned correlation
     (bench_rates: 1.02°, 1.022) within the issue's 10 %; without it (``()``) the old figure."""
-    import csv
-
     from companion.config import config_from_mapping
-    from companion.replay import replay_log
 
     log = require(ALFA_TLOG)
-
     loss = round(0.3 * _imu_span_s(log), 1)  # as bench_rates does
-
-    def errors(out, config=None):
-        replay_log(log, out, injections=[f"ahrs:loss@{loss}"], config=config)
-        with open(out / "estimates.csv", newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-        col = lambda n: np.array([float(r[n]) if r.get(n) else math.nan for r in rows])  # noqa: E731
-        t = col("time_boot_s")
-        after = t - t[0] >= loss + 5.0
-        ref = col("ref_pitch_deg")[after]
-        v, e = col("pitch_deg")[after] - ref, col("ekf_pitch_deg")[after] - ref
-        ok = np.isfinite(v) & np.isfinite(e)
-        return math.sqrt(np.mean(v[ok] ** 2)), math.sqrt(np.mean(e[ok] ** 2))
-
-    virtual, ekf = errors(tmp_path / "on")
+    virtual, ekf = _after_loss_rms(log, tmp_path / "on", loss, "pitch", "ekf_pitch_deg")
     assert virtual <= 1.05 * ekf, (virtual, ekf)
     off = config_from_mapping({"estimators": {"blend_correlation_quantities": []}})
-    virtual_off, ekf_off = errors(tmp_path / "off", off)
+    virtual_off, ekf_off = _after_loss_rms(log, tmp_path / "off", loss, "pitch", "ekf_pitch_deg", off)
     assert ekf_off == pytest.approx(ekf, abs=1e-6)
     assert virtual_off > 1.1 * ekf_off  # the case the correlation removes
+
+
+def test_ten_hz_log_heading_learns_the_correlation_after_the_ekf_converged(tmp_path):
+    """Heading on the real 10 Hz log (EKF, §2.7, compass) with "heading" in
+    ``blend_correlation_quantities`` (not the default, docs/estimators.md), the EKF's pairs
+    learned only once its yaw is built from the air velocity: the virtual heading after the
+    loss is the EKF's (bench_rates 3.07° / 3.07°, 1.000); without (the default) 3.16° (1.029)."""
+    from companion.config import config_from_mapping
+
+    log = require(ALFA_TLOG)
+    loss = round(0.3 * _imu_span_s(log), 1)
+    on = config_from_mapping({"estimators": {"blend_correlation_quantities": ["roll", "pitch", "heading"]}})
+    virtual, ekf = _after_loss_rms(log, tmp_path / "on", loss, "heading", "ekf_yaw_deg", on)
+    assert virtual <= 1.01 * ekf, (virtual, ekf)
+    virtual_off, ekf_off = _after_loss_rms(log, tmp_path / "off", loss, "heading", "ekf_yaw_deg")
+    assert ekf_off == pytest.approx(ekf, abs=1e-6)
+    assert virtual_off > 1.02 * ekf_off
+
+
+def test_the_ekf_heading_pairs_wait_for_its_yaw_to_converge():
+    """While the EKF's yaw is not built from the air velocity its heading pairs are not
+    learned (``heading_correlation_after_convergence``); the others are, and the EKF's
+    once converged (or with the switch off)."""
+    from companion.config import config_from_mapping
+    from companion.estimators.frontend import VirtualSensorFrontend
+
+    def learned(converged, switch=True):
+        cfg = config_from_mapping({"estimators": {
+            "blend_correlation_quantities": ["roll", "pitch", "heading"],
+            "heading_correlation_after_convergence": switch}}).estimators
+        fe = VirtualSensorFrontend(cfg)
+        fe.inputs._ahrs_trusted = True  # the state an epoch with a trusted AHRS leaves
+        fe._ekf_yaw_converged = converged
+        rng = np.random.default_rng(3)
+        for i in range(300):
+            c = rng.normal(0.0, 0.05)  # an error the EKF and §2.7 share
+            fe._calibrated("heading", {"ahrs": Estimate(1.0, 0.02),
+                                       "ekf": Estimate(1.0 + c + rng.normal(0, 0.01), 0.05),
+                                       "heading_gps_wind": Estimate(1.0 + c + rng.normal(0, 0.01), 0.05),
+                                       "heading_mag": Estimate(1.0 + rng.normal(0, 0.05), 0.05)},
+                           0.1 * i)
+        return fe.error_corr
+
+    before = learned(False)
+    assert {k[1:] for k in before.pairs if k[0] == "heading"} == {("heading_gps_wind", "heading_mag")}
+    assert before.rho("heading", "ekf", "heading_gps_wind") == 0.0
+    for corr in (learned(True), learned(False, switch=False)):
+        assert corr.rho("heading", "ekf", "heading_gps_wind") > 0.8  # the shared error
+        assert corr.rho("heading", "ekf", "heading_mag") < 0.3
 
 
 def test_the_two_member_form_is_the_gls_solve_also_for_a_common_error_group():
