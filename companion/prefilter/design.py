@@ -110,10 +110,20 @@ def kaiser_lowpass_matrix(numtaps: int, betas, cutoffs_hz, fs: float) -> np.ndar
     it against firwin itself.
     """
     m = np.arange(numtaps) - (numtaps - 1) / 2.0
-    win = np.array([np.kaiser(numtaps, b) for b in betas])  # (B, n), eq. (9)
+    win = _kaiser_windows(numtaps, tuple(betas))  # (B, n), eq. (9)
     sinc = np.sinc(2.0 * np.asarray(cutoffs_hz)[:, None] / fs * m[None, :])  # (C, n)
     taps = (win[:, None, :] * sinc[None, :, :]).reshape(-1, numtaps)
     return taps / taps.sum(axis=1, keepdims=True)
+
+
+@lru_cache(maxsize=512)
+def _kaiser_windows(numtaps: int, betas: Tuple[float, ...]) -> np.ndarray:
+    """``np.kaiser(numtaps, b)`` for each ``b``, read-only: a bank's search asks for the
+    same lengths again and again (50 Hz: 798 windows, 154 distinct; ``np.i0`` was half
+    of the design's time, issue 15), and the same call gives the same bits."""
+    win = np.array([np.kaiser(numtaps, b) for b in betas])
+    win.flags.writeable = False
+    return win
 
 
 @dataclass(frozen=True)
@@ -193,22 +203,29 @@ def design_filter(fs: float, spec: FilterSpec, *, levels=(0, 1, 2, 3), margin_db
     if not 0.0 < spec.pass_hz < spec.stop_hz < nyq:
         raise ValueError(f"need 0 < pass {spec.pass_hz} < stop {spec.stop_hz} < Nyquist {nyq}")
     limit = max(2, int(max_delay_s * fs))
+    memo = {}
+
+    def candidates(delay):  # the searches below visit some delays twice (50 Hz: 80 → 55)
+        if delay not in memo:
+            memo[delay] = _candidates(delay, spec, fs, levels, margin_db)
+        return memo[delay]
+
     lo, hi = 0, 4  # exponential then binary search; feasibility ~monotone in delay
-    while not _candidates(hi, spec, fs, levels, margin_db):
+    while not candidates(hi):
         lo = hi
         if hi >= limit:
             raise ValueError(f"no filter for {spec} within {max_delay_s} s at {fs} Hz")
         hi = min(2 * hi, limit)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if _candidates(mid, spec, fs, levels, margin_db):
+        if candidates(mid):
             hi = mid
         else:
             lo = mid
     # feasibility is only roughly monotone: also look a few delays below for holes
     f_bw = np.linspace(0.0, nyq, 1025)
     for delay in list(range(max(1, hi - 3), hi + 1)) + list(range(hi + 1, hi + 40)):
-        found = _candidates(delay, spec, fs, levels, margin_db)
+        found = candidates(delay)
         if not found:
             continue
         amp = np.abs(_amplitude(np.array([c[0] for c in found]), f_bw, fs))
