@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -c constraints.txt -e '.[all,test]'
+	@# the 2.3 MB generated dialect: compiled once here, not by every process that imports it
+	@# (an editable install compiles nothing; with PYTHONDONTWRITEBYTECODE set, each did: ~0.35 s)
+	$(BIN)/python -m compileall -q mavlink_bridge/dialect
 	touch $(STAMP)
 
 venv: $(STAMP)
