@@ -10,6 +10,9 @@ issue 15's: >= 0.25 on a 50 Hz simulated flight, >= 0.3 on the real 10 Hz log). 
 figure is the best of ``--repeat`` runs, so a busy neighbour process does not
 decide it. The same ratio in CPU time of this process (``time.process_time``) is
 printed too: on a shared machine it moves much less than the wall-clock one.
+``first_run_cpu_s`` is the first replay's CPU: it alone pays the one-off costs a
+``companion replay`` process pays (the lazy imports of the tlog reader and its
+generated dialect, the pre-filter's bank design), which the best-of figures leave out.
 """
 
 from __future__ import annotations
@@ -67,6 +70,7 @@ def measure(path: Path, repeat: int) -> dict:
         "throughput_ratio_vs_bare_read": round(pipe_rate / bare_rate, 3),
         "bare_read_cpu_s": round(bare_cpu, 3),
         "pipeline_cpu_s": round(pipe_cpu, 3),
+        "first_run_cpu_s": round(fulls[0][2], 3),
         "cpu_ratio_vs_bare_read": round(bare_cpu / pipe_cpu * summary["messages_read"] / bare[0], 3),
         "target_ratio": 0.5,  # issue 2's; issue 15 asks for the figures below
         "issue_15_targets": {"simulated_50hz_flight": 0.25, "real_10hz_log": 0.3},
