@@ -37,7 +37,6 @@ from typing import Tuple
 
 import numpy as np
 import pywt
-from scipy import signal
 
 _SYM4 = np.asarray(pywt.Wavelet("sym4").dec_lo, dtype=float)
 _SYM4 = _SYM4 / _SYM4.sum()  # unit DC gain (PyWavelets normalises to sqrt(2))
@@ -159,6 +158,10 @@ def _check(taps_rows: np.ndarray, spec: FilterSpec, fs: float, step_hz: float):
 
 def _bandwidth(taps: np.ndarray, fs: float) -> float:
     """-3 dB frequency: first frequency where the amplitude falls below 1/sqrt(2)."""
+    # imported here: only a bank design needs scipy.signal (0.1 s of CPU per process,
+    # spent for nothing by every replay of an IMU below min_rate_hz, issue 15)
+    from scipy import signal
+
     f = np.linspace(0.0, fs / 2.0, 4097)
     w, h = signal.freqz(taps, worN=f, fs=fs)
     below = np.flatnonzero(np.abs(h) < 1.0 / math.sqrt(2.0))
