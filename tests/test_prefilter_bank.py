@@ -114,3 +114,30 @@ def test_bank_exists_at_odd_rates(fs):
     assert np.all(np.diff(bank.bandwidths_hz) > 0) and np.all(np.diff(bank.stop_edges_hz) > 0)
     assert bank.delays_s.max() <= 0.39
     assert bank.filters[-1].stop_hz <= 0.4 * fs + 1e-12
+
+
+@pytest.mark.parametrize("fs,delay,level", [(50.0, 12, 0), (50.0, 16, 1), (200.0, 24, 1), (200.0, 45, 2)])
+def test_check_rejecting_on_a_coarse_grid_first_keeps_every_decision(fs, delay, level):
+    """``_check`` looks at every 8th stop-band frequency before the whole grid; its
+    mask must be that of the whole grid on every row (the candidates of one search
+    step, feasible and not, plus a deep-attenuation spec)."""
+    from companion.prefilter.design import (_BETAS, FilterSpec, _amplitude, _check, _grid)
+
+    wave = wavelet_lowpass(level)
+    numtaps = 2 * (delay - (len(wave) - 1) // 2) + 1
+    decided = []
+    for spec in (FilterSpec(0.2, 2.5), FilterSpec(0.2, 6.0), FilterSpec(0.2, 6.0, deep_db=25.0)):
+        kt = kaiser_lowpass_matrix(numtaps, _BETAS, np.linspace(spec.pass_hz, spec.stop_hz, 19), fs)
+        rows = np.array([np.convolve(k, wave) for k in kt])
+        step = fs / (8.0 * (2 * delay + 1))
+        got = _check(rows, spec, fs, step)
+        f_pass, f_stop = _grid(0.0, spec.pass_hz, spec.pass_hz / 16.0), _grid(spec.stop_hz, fs / 2, step)
+        amp_p, amp_s = _amplitude(rows, f_pass, fs), np.abs(_amplitude(rows, f_stop, fs))
+        want = np.all((amp_p >= 10 ** (-1 / 20)) & (amp_p <= 10 ** (1 / 20)), axis=1)
+        want &= np.all(amp_s <= 10 ** (-15 / 20), axis=1)
+        if spec.deep_db:
+            want &= np.all(amp_s[:, f_stop >= 2.0 * spec.stop_hz] <= 10 ** (-25 / 20), axis=1)
+        assert len(f_stop) > 64  # the coarse pass runs
+        np.testing.assert_array_equal(got, want)
+        decided += want.tolist()
+    assert any(decided) and not all(decided)  # feasible and infeasible rows (not vacuous)

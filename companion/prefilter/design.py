@@ -145,10 +145,28 @@ def _check(taps_rows: np.ndarray, spec: FilterSpec, fs: float, step_hz: float):
     f_pass = _grid(0.0, spec.pass_hz, spec.pass_hz / 16.0)
     f_stop = _grid(spec.stop_hz, nyq, step_hz)
     amp_p = _amplitude(taps_rows, f_pass, fs)
-    amp_s = np.abs(_amplitude(taps_rows, f_stop, fs))
     lo, hi = 10.0 ** (-spec.pass_ripple_db / 20.0), 10.0 ** (spec.pass_ripple_db / 20.0)
     ok = np.all((amp_p >= lo) & (amp_p <= hi), axis=1)
-    ok &= np.all(amp_s <= 10.0 ** (-spec.stop_db / 20.0), axis=1)
+    rows = np.flatnonzero(ok)
+    if len(f_stop) > 8 * _COARSE and len(rows) > 1:
+        # most candidates fail the stop band at some frequency: every _COARSE-th grid
+        # point rejects them first, and only the rest take the whole grid (the long
+        # stop-band grid was most of a 200 Hz design's time, issue 15)
+        rows = rows[_stop_ok(taps_rows[rows], spec, f_stop[::_COARSE], fs)]
+    ok[:] = False
+    if len(rows):
+        ok[rows] = _stop_ok(taps_rows[rows], spec, f_stop, fs)
+    return ok
+
+
+#: the stop band is first checked at every _COARSE-th point of its grid
+_COARSE = 8
+
+
+def _stop_ok(taps_rows: np.ndarray, spec: FilterSpec, f_stop: np.ndarray, fs: float):
+    """Rows attenuating >= ``stop_db`` (and ``deep_db`` far out) at every ``f_stop``."""
+    amp_s = np.abs(_amplitude(taps_rows, f_stop, fs))
+    ok = np.all(amp_s <= 10.0 ** (-spec.stop_db / 20.0), axis=1)
     if spec.deep_db > 0.0:
         deep = f_stop >= spec.deep_factor * spec.stop_hz
         if np.any(deep):
