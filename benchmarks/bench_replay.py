@@ -13,11 +13,18 @@ printed too: on a shared machine it moves much less than the wall-clock one.
 ``first_run_cpu_s`` is the first replay's CPU: it alone pays the one-off costs a
 ``companion replay`` process pays (the lazy imports of the tlog reader and its
 generated dialect, the pre-filter's bank design), which the best-of figures leave out.
+
+``--overhead`` also replays each log with the EKF, the estimators' frontend and the
+health monitor turned into no-ops (``outside_components_cpu_s``: reading, decoding,
+time base, dispatch, pre-filter, snapshots, CSV; issue 15) and with the pre-filter a
+no-op too (``ingest_dispatch_cpu_s``), best of ``--repeat`` each, as in issue 15's
+"with all four components turned into no-ops" figure.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -52,6 +59,41 @@ def pipeline(path: Path) -> tuple[dict, float, float]:
         return summary, time.perf_counter() - start, time.process_time() - cpu
 
 
+@contextlib.contextmanager
+def components_off(prefilter: bool):
+    """The components' per-sample and per-epoch methods as no-ops, restored after."""
+    from companion.ekf.component import EkfComponent
+    from companion.estimators.frontend import VirtualSensorFrontend
+    from companion.health.component import HealthMonitor
+    from companion.prefilter.component import PrefilterComponent
+
+    classes = (EkfComponent, VirtualSensorFrontend, HealthMonitor) + \
+        ((PrefilterComponent,) if prefilter else ())
+    # (an inherited method, e.g. the health monitor's observe, is shadowed, then unshadowed)
+    saved = [(cls, name, vars(cls).get(name)) for cls in classes
+             for name in ("observe", "epoch", "fast_epoch", "prime") if hasattr(cls, name)]
+    for cls, name, _ in saved:
+        setattr(cls, name, lambda self, *args, **kwargs: None)
+    try:
+        yield
+    finally:
+        for cls, name, method in saved:
+            if method is None:
+                delattr(cls, name)
+            else:
+                setattr(cls, name, method)
+
+
+def overhead(path: Path, repeat: int, bare_cpu: float) -> dict:
+    """Best-of-``repeat`` CPU of the replay without the components' work."""
+    out = {}
+    for key, prefilter in (("outside_components_cpu_s", False), ("ingest_dispatch_cpu_s", True)):
+        with components_off(prefilter):
+            out[key] = round(min(pipeline(path)[2] for _ in range(repeat)), 3)
+        out[key.replace("_cpu_s", "_cpu_ratio_vs_bare_read")] = round(bare_cpu / out[key], 3)
+    return out
+
+
 def measure(path: Path, repeat: int) -> dict:
     bares = [bare_read(path) for _ in range(repeat)]
     fulls = [pipeline(path) for _ in range(repeat)]
@@ -82,9 +124,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("logs", nargs="*", type=Path)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--overhead", action="store_true",
+                        help="also replay without the EKF, frontend and health (and pre-filter) work")
     args = parser.parse_args()
     logs = args.logs or [DEFAULT_LOG]
     results = [measure(p, args.repeat) for p in logs]
+    if args.overhead:
+        for p, r in zip(logs, results):
+            r.update(overhead(p, args.repeat, r["bare_read_cpu_s"]))
     print(json.dumps({"benchmark": "replay_throughput", "results": results}, indent=2))
     return 0
 
