@@ -37,7 +37,6 @@ from typing import Tuple
 
 import numpy as np
 import pywt
-from scipy import signal
 
 _SYM4 = np.asarray(pywt.Wavelet("sym4").dec_lo, dtype=float)
 _SYM4 = _SYM4 / _SYM4.sum()  # unit DC gain (PyWavelets normalises to sqrt(2))
@@ -110,10 +109,20 @@ def kaiser_lowpass_matrix(numtaps: int, betas, cutoffs_hz, fs: float) -> np.ndar
     it against firwin itself.
     """
     m = np.arange(numtaps) - (numtaps - 1) / 2.0
-    win = np.array([np.kaiser(numtaps, b) for b in betas])  # (B, n), eq. (9)
+    win = _kaiser_windows(numtaps, tuple(betas))  # (B, n), eq. (9)
     sinc = np.sinc(2.0 * np.asarray(cutoffs_hz)[:, None] / fs * m[None, :])  # (C, n)
     taps = (win[:, None, :] * sinc[None, :, :]).reshape(-1, numtaps)
     return taps / taps.sum(axis=1, keepdims=True)
+
+
+@lru_cache(maxsize=512)
+def _kaiser_windows(numtaps: int, betas: Tuple[float, ...]) -> np.ndarray:
+    """``np.kaiser(numtaps, b)`` for each ``b``, read-only: a bank's search asks for the
+    same lengths again and again (50 Hz: 798 windows, 154 distinct; ``np.i0`` was half
+    of the design's time, issue 15), and the same call gives the same bits."""
+    win = np.array([np.kaiser(numtaps, b) for b in betas])
+    win.flags.writeable = False
+    return win
 
 
 @dataclass(frozen=True)
@@ -136,10 +145,28 @@ def _check(taps_rows: np.ndarray, spec: FilterSpec, fs: float, step_hz: float):
     f_pass = _grid(0.0, spec.pass_hz, spec.pass_hz / 16.0)
     f_stop = _grid(spec.stop_hz, nyq, step_hz)
     amp_p = _amplitude(taps_rows, f_pass, fs)
-    amp_s = np.abs(_amplitude(taps_rows, f_stop, fs))
     lo, hi = 10.0 ** (-spec.pass_ripple_db / 20.0), 10.0 ** (spec.pass_ripple_db / 20.0)
     ok = np.all((amp_p >= lo) & (amp_p <= hi), axis=1)
-    ok &= np.all(amp_s <= 10.0 ** (-spec.stop_db / 20.0), axis=1)
+    rows = np.flatnonzero(ok)
+    if len(f_stop) > 8 * _COARSE and len(rows) > 1:
+        # most candidates fail the stop band at some frequency: every _COARSE-th grid
+        # point rejects them first, and only the rest take the whole grid (the long
+        # stop-band grid was most of a 200 Hz design's time, issue 15)
+        rows = rows[_stop_ok(taps_rows[rows], spec, f_stop[::_COARSE], fs)]
+    ok[:] = False
+    if len(rows):
+        ok[rows] = _stop_ok(taps_rows[rows], spec, f_stop, fs)
+    return ok
+
+
+#: the stop band is first checked at every _COARSE-th point of its grid
+_COARSE = 8
+
+
+def _stop_ok(taps_rows: np.ndarray, spec: FilterSpec, f_stop: np.ndarray, fs: float):
+    """Rows attenuating >= ``stop_db`` (and ``deep_db`` far out) at every ``f_stop``."""
+    amp_s = np.abs(_amplitude(taps_rows, f_stop, fs))
+    ok = np.all(amp_s <= 10.0 ** (-spec.stop_db / 20.0), axis=1)
     if spec.deep_db > 0.0:
         deep = f_stop >= spec.deep_factor * spec.stop_hz
         if np.any(deep):
@@ -149,6 +176,10 @@ def _check(taps_rows: np.ndarray, spec: FilterSpec, fs: float, step_hz: float):
 
 def _bandwidth(taps: np.ndarray, fs: float) -> float:
     """-3 dB frequency: first frequency where the amplitude falls below 1/sqrt(2)."""
+    # imported here: only a bank design needs scipy.signal (0.1 s of CPU per process,
+    # spent for nothing by every replay of an IMU below min_rate_hz, issue 15)
+    from scipy import signal
+
     f = np.linspace(0.0, fs / 2.0, 4097)
     w, h = signal.freqz(taps, worN=f, fs=fs)
     below = np.flatnonzero(np.abs(h) < 1.0 / math.sqrt(2.0))
@@ -193,22 +224,29 @@ def design_filter(fs: float, spec: FilterSpec, *, levels=(0, 1, 2, 3), margin_db
     if not 0.0 < spec.pass_hz < spec.stop_hz < nyq:
         raise ValueError(f"need 0 < pass {spec.pass_hz} < stop {spec.stop_hz} < Nyquist {nyq}")
     limit = max(2, int(max_delay_s * fs))
+    memo = {}
+
+    def candidates(delay):  # the searches below visit some delays twice (50 Hz: 80 → 55)
+        if delay not in memo:
+            memo[delay] = _candidates(delay, spec, fs, levels, margin_db)
+        return memo[delay]
+
     lo, hi = 0, 4  # exponential then binary search; feasibility ~monotone in delay
-    while not _candidates(hi, spec, fs, levels, margin_db):
+    while not candidates(hi):
         lo = hi
         if hi >= limit:
             raise ValueError(f"no filter for {spec} within {max_delay_s} s at {fs} Hz")
         hi = min(2 * hi, limit)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if _candidates(mid, spec, fs, levels, margin_db):
+        if candidates(mid):
             hi = mid
         else:
             lo = mid
     # feasibility is only roughly monotone: also look a few delays below for holes
     f_bw = np.linspace(0.0, nyq, 1025)
     for delay in list(range(max(1, hi - 3), hi + 1)) + list(range(hi + 1, hi + 40)):
-        found = _candidates(delay, spec, fs, levels, margin_db)
+        found = candidates(delay)
         if not found:
             continue
         amp = np.abs(_amplitude(np.array([c[0] for c in found]), f_bw, fs))
