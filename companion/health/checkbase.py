@@ -201,6 +201,30 @@ def slope(t, y) -> float:
     return float(sum((a - mt) * (b - my) for a, b in zip(t, y)) / sxx)
 
 
+def slope_in_order(t, y) -> float:
+    """:func:`slope` with every sum taken in order on plain floats: bit for bit what
+    :func:`slope` gives on numpy scalars on any Python (whose ``sum()`` of exact
+    floats compensates from 3.12), without numpy scalar arithmetic (issue 15)."""
+    n = len(t)
+    acc = 0.0
+    for a in t:
+        acc += a
+    mt = acc / n
+    acc = 0.0
+    for b in y:
+        acc += b
+    my = acc / n
+    sxx = 0.0
+    for a in t:
+        sxx += (a - mt) ** 2  # libm pow, as numpy's scalar power (not a * a)
+    if sxx <= 0.0:
+        return 0.0
+    sxy = 0.0
+    for a, b in zip(t, y):
+        sxy += (a - mt) * (b - my)
+    return sxy / sxx
+
+
 def quadratic_coefficient(t, y) -> float:
     """Leading coefficient of the least-squares parabola through ``(t, y)``: what
     ``np.polyfit(t, y, 2)[0]`` gives (rounding aside) at a tenth of the cost. The

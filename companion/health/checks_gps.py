@@ -14,6 +14,57 @@ from .residuals import ResidualSpec
 _trapezoid = getattr(np, "trapezoid", None) or getattr(np, "trapz")
 
 
+def trapezoid_means(win, span: float) -> Tuple[float, float]:
+    """Mean north and east Doppler velocity over ``win`` (GPS history entries):
+    ``np.trapezoid(v, t) / span`` bit for bit, without ~20 numpy calls per fix on a
+    few entries (issue 15): the same products ``dt·(v[i+1] + v[i]) / 2`` summed as
+    numpy sums them (:func:`numpy_sum`)."""
+    if len(win) > 129 or any(type(h[4]) is not float or type(h[5]) is not float
+                             for h in win):  # beyond the replicated summation: numpy
+        t = np.array([h[0] for h in win])
+        return (float(_trapezoid(np.array([h[4] for h in win]), t) / span),
+                float(_trapezoid(np.array([h[5] for h in win]), t) / span))
+    tn, ten = [], []
+    prev = win[0]
+    for h in win[1:]:
+        d = h[0] - prev[0]
+        tn.append(d * (h[4] + prev[4]) / 2.0)
+        ten.append(d * (h[5] + prev[5]) / 2.0)
+        prev = h
+    return numpy_sum(tn) / span, numpy_sum(ten) / span
+
+
+def numpy_sum(x) -> float:
+    """``np.sum`` of a list of at most 128 floats, in numpy's order: pairwise
+    summation's leaf (below 8 terms one running sum; else eight interleaved
+    partial sums, added in pairs, then the remainder in order), added to the
+    reduction's identity +0.0 (so an all −0.0 sum is +0.0, as numpy's)."""
+    n = len(x)
+    if n < 8:
+        r = -0.0
+        for v in x:
+            r += v
+        return 0.0 + r
+    r0, r1, r2, r3, r4, r5, r6, r7 = x[:8]
+    i = 8
+    end = n - n % 8
+    while i < end:
+        r0 += x[i]
+        r1 += x[i + 1]
+        r2 += x[i + 2]
+        r3 += x[i + 3]
+        r4 += x[i + 4]
+        r5 += x[i + 5]
+        r6 += x[i + 6]
+        r7 += x[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += x[i]
+        i += 1
+    return 0.0 + res
+
+
 class GpsJump(CrossCheck):
     """GPS position − previous fix + trapezoid Doppler velocity·dt; an innovation
     above max(jump_k·σ, jump_min_m) holds a hard finding for ``hold_s``."""
@@ -87,11 +138,7 @@ class GpsPosVsVel(CrossCheck):
         res = None
         if len(win) >= 4 and win[-1][0] - win[0][0] >= 1.0:
             span = win[-1][0] - win[0][0]
-            t = np.array([h[0] for h in win])
-            vn = np.array([h[4] for h in win])
-            ve = np.array([h[5] for h in win])
-            mean_vn = float(_trapezoid(vn, t) / span)
-            mean_ve = float(_trapezoid(ve, t) / span)
+            mean_vn, mean_ve = trapezoid_means(win, span)
             res = ((win[-1][1] - win[0][1]) / span - mean_vn,
                    (win[-1][2] - win[0][2]) / span - mean_ve)
         st = self.residual.update(now, res, learn=epoch.suspicious.isdisjoint(self.sources))

@@ -8,7 +8,7 @@ import numpy as np
 
 from .buffers import SampleBuffers
 from .checkbase import (CheckStatus, CrossCheck, EpochInputs, VectorResidual, finite3,
-                        nearest, quadratic_coefficient, slope, window)
+                        nearest, quadratic_coefficient, slope_in_order, window)
 from .geo import G, body_from_ned
 from .residuals import ResidualSpec
 
@@ -179,11 +179,10 @@ class AccelVsGps(CrossCheck):
         hist.reverse()
         if len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.6:
             t = [h[0] for h in hist]
-            # slope() over numpy scalars, as before: a Python whose sum() of exact
-            # floats compensates (3.12+) would otherwise round differently
-            t_np = np.array(t)
-            a_n = slope(t_np, [h[4] for h in hist])
-            a_e = slope(t_np, [h[5] for h in hist])
+            # the sums in order, as slope() over numpy scalars did before (a Python
+            # whose sum() of exact floats compensates, 3.12+, would round differently)
+            a_n = slope_in_order(t, [h[4] for h in hist])
+            a_e = slope_in_order(t, [h[5] for h in hist])
             f = window(self.buf.accel_hist, t[0], t[-1])
             # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
             # has no vertical velocity), a_d = −d²h/dt²

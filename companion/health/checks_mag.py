@@ -29,6 +29,7 @@ therefore does not reach this check, and the AHRS rates are themselves checked b
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from collections import deque
 from typing import Deque, Optional, Tuple
 
@@ -83,6 +84,11 @@ class MagVsAhrsRotation(CrossCheck):
         self.max_gap_s = max_gap_s
         self.residual = VectorResidual(self.name, ("x", "y", "z"), spec)
         self._rates: Deque[Tuple[float, Vec]] = deque(maxlen=50)
+        #: the times of ``_rates`` (searched by bisection while they rise, see
+        #: ``_ordered``) and how many rates were appended / when one went back in time
+        self._times: Deque[float] = deque(maxlen=50)
+        self._appended = 0
+        self._inversion = -10 ** 9
         self._pred: Optional[Vec] = None
         self._pred_t: Optional[float] = None
         #: the prediction's error from interpolated rates (see ``_step``): the part of
@@ -94,11 +100,23 @@ class MagVsAhrsRotation(CrossCheck):
         #: compass samples (time, field) waiting for an AHRS rate at or after them
         self._pending: Deque[Tuple[float, Vec]] = deque()
 
+    def _ordered(self) -> bool:
+        """Whether the held rates' times rise (then every search below bisects; an
+        AHRS sample older than the one before it falls back to the linear scans)."""
+        return self._inversion <= self._appended - self._rates.maxlen
+
+    def _first_at_or_after(self, t: float) -> Optional[int]:
+        """Index of the first held rate with time >= ``t`` (None: none is)."""
+        if self._ordered():
+            i = bisect_left(self._times, t)
+            return i if i < len(self._times) else None
+        return next((i for i, (ti, _) in enumerate(self._rates) if ti >= t), None)
+
     def _rate_at(self, t: float) -> Vec:
         """The AHRS rate at ``t``, linear between the samples either side of it
         (the nearest one outside the samples held)."""
         rates = self._rates
-        after = next((i for i, (ti, _) in enumerate(rates) if ti >= t), None)
+        after = self._first_at_or_after(t)
         if after is None:
             return rates[-1][1]
         if after == 0:
@@ -116,10 +134,28 @@ class MagVsAhrsRotation(CrossCheck):
         :func:`rate_kink`): what the interpolation cannot know. None when no AHRS
         sample lies within ``max_gap_s`` of the interval."""
         rates = self._rates
-        if not rates or rates[-1][0] < t1 - self.max_gap_s or \
-                min(abs(t - 0.5 * (t0 + t1)) for t, _ in rates) > self.max_gap_s:
+        if not rates or rates[-1][0] < t1 - self.max_gap_s:
             return None
-        inside = [(t, w) for t, w in rates if t0 < t < t1]
+        mid = 0.5 * (t0 + t1)
+        if self._ordered():
+            # rising times: the nearest to ``mid`` is one of its two neighbours, the
+            # samples inside (t0, t1) one slice, those at or before t0 a prefix
+            times = self._times
+            i = bisect_left(times, mid)
+            near = min(abs(times[j] - mid) for j in (i - 1, i) if 0 <= j < len(times))
+            if near > self.max_gap_s:
+                return None
+            lo, hi = bisect_right(times, t0), bisect_left(times, t1)
+            held = list(rates)
+            inside = held[lo:hi]
+            before = held[max(lo - 2, 0):lo]
+            after = held[bisect_left(times, t1):][:1]
+        else:
+            if min(abs(t - mid) for t, _ in rates) > self.max_gap_s:
+                return None
+            inside = [(t, w) for t, w in rates if t0 < t < t1]
+            before = [x for x in rates if x[0] <= t0][-2:]
+            after = [x for x in rates if x[0] >= t1][:1]
         pts = [(t0, self._rate_at(t0))] + inside + [(t1, self._rate_at(t1))]
         span = t1 - t0
         acc = [0.0, 0.0, 0.0]
@@ -128,8 +164,7 @@ class MagVsAhrsRotation(CrossCheck):
             for i in range(3):
                 acc[i] += h * (wa[i] + wb[i])
         # the AHRS samples bracketing the interval, those inside it and one before
-        chain = [x for x in rates if x[0] <= t0][-2:] + inside + \
-            [x for x in rates if x[0] >= t1][:1]
+        chain = before + inside + after
         kink = max((rate_kink(a, b, c) for a, b, c in zip(chain, chain[1:], chain[2:])),
                    default=0.0)
         return tuple(acc), kink
@@ -137,7 +172,11 @@ class MagVsAhrsRotation(CrossCheck):
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         ahrs = epoch.ahrs
         if epoch.new_ahrs and ahrs.rates_rad_s is not None and finite3(ahrs.rates_rad_s):
+            if self._times and ahrs.time_s < self._times[-1]:
+                self._inversion = self._appended
             self._rates.append((ahrs.time_s, tuple(map(float, ahrs.rates_rad_s))))
+            self._times.append(ahrs.time_s)
+            self._appended += 1
         m = self.buf.mag
         if m is not None and m.time_s != self._last_mag_t:
             self._last_mag_t = m.time_s
@@ -202,7 +241,8 @@ class MagVsAhrsRotation(CrossCheck):
         k = dt / (self.tau_s + dt)
         self._pred = (p[0] + k * res[0], p[1] + k * res[1], p[2] + k * res[2])
         self._pred_t = t
-        closing = next((ti for ti, _ in self._rates if ti >= t), None)  # this AHRS interval's end
+        after = self._first_at_or_after(t)  # this AHRS interval's end
+        closing = self._rates[after][0] if after is not None else None
         if closing != self._pred_interval:
             self._pred_var += self._pred_lin * self._pred_lin
             self._pred_lin, self._pred_interval = 0.0, closing
