@@ -195,10 +195,12 @@ def slope(t, y) -> float:
     n = len(t)
     mt = sum(t) / n
     my = sum(y) / n
-    sxx = sum((a - mt) ** 2 for a in t)
+    # the deviations once, summed from lists (sum() as before, without generators)
+    dev = [a - mt for a in t]
+    sxx = sum([d ** 2 for d in dev])
     if sxx <= 0.0:
         return 0.0
-    return float(sum((a - mt) * (b - my) for a, b in zip(t, y)) / sxx)
+    return float(sum([d * (b - my) for d, b in zip(dev, y)]) / sxx)
 
 
 def slope_in_order(t, y) -> float:

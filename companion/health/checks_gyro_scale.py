@@ -12,6 +12,8 @@ from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
 from .checks_inertial import GyroVsAhrsRate, RowWindow
 from .residuals import ResidualSpec
 
+_add_reduce = np.add.reduce
+
 
 class GyroScaleVsAhrsRate(CrossCheck):
     """The gyro's scale against the AHRS rates from small rate excursions: per axis
@@ -90,13 +92,14 @@ class GyroScaleVsAhrsRate(CrossCheck):
             x, r, skew = rows.views()
             w = 1.0 / (self.noise_floor ** 2 + skew ** 2)
             t = np.fromiter(h, float, len(h))
-            gaps = np.maximum(np.diff(t)[:-1], np.diff(t)[1:])
+            d = t[1:] - t[:-1]  # np.diff(t), once (its Python wrapper cost more)
+            gaps = np.maximum(d[:-1], d[1:])
             # interior samples whose two neighbours are close enough for the instrument:
             # to vouch for least squares (``iv_gate_max_interval_s``), to replace it
             gate = gaps <= self.iv_gate_max_interval_s
             near = gaps <= self.iv_max_interval_s
-            gated = int(gate.sum()) >= self.min_samples - 2
-            with_iv = int(near.sum()) >= self.min_samples - 2
+            gated = np.count_nonzero(gate) >= self.min_samples - 2
+            with_iv = np.count_nonzero(near) >= self.min_samples - 2
             for i in range(3):
                 fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
                 if gated and fit is not None:
@@ -145,7 +148,7 @@ def _slope_and_error(x: np.ndarray, y: np.ndarray, w: np.ndarray, min_excitation
     """(slope, its standard error) of the weighted fit y = s·x + b, or None when x
     does not vary by ``min_excitation`` × the fit's residual spread (both weighted)."""
     n = x.size
-    sw = float(w.sum())
+    sw = float(_add_reduce(w))  # w.sum() without its Python wrapper
     dx = x - float(w @ x) / sw
     sxx = float(w @ (dx * dx))
     if sxx <= 0.0:
@@ -168,7 +171,7 @@ def _iv_slope_and_error(x: np.ndarray, z: np.ndarray, y: np.ndarray, w: np.ndarr
     share does not bias s, unlike least squares. None when the weighted correlation of
     z and x is below ``min_correlation`` (a weak instrument: s has heavy tails)."""
     n = x.size
-    sw = float(w.sum())
+    sw = float(_add_reduce(w))
     dx = x - float(w @ x) / sw
     dz = z - float(w @ z) / sw
     szx = float(w @ (dz * dx))

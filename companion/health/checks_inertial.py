@@ -8,7 +8,7 @@ import numpy as np
 
 from .buffers import SampleBuffers
 from .checkbase import (CheckStatus, CrossCheck, EpochInputs, VectorResidual, finite3,
-                        nearest, quadratic_coefficient, slope_in_order, window)
+                        nearest, quadratic_coefficient, slope_in_order)
 from .geo import G, body_from_ned
 from .residuals import ResidualSpec
 
@@ -183,7 +183,7 @@ class AccelVsGps(CrossCheck):
             # whose sum() of exact floats compensates, 3.12+, would round differently)
             a_n = slope_in_order(t, [h[4] for h in hist])
             a_e = slope_in_order(t, [h[5] for h in hist])
-            f = window(self.buf.accel_hist, t[0], t[-1])
+            f_mean, f_n = _window_mean3(self.buf.accel_hist, t[0], t[-1])
             # vertical acceleration: curvature of GPS altitude over 2 s (GPS_RAW_INT
             # has no vertical velocity), a_d = −d²h/dt²
             alt_t, alt_h = [], []
@@ -198,8 +198,7 @@ class AccelVsGps(CrossCheck):
                 alt_t.reverse()
                 alt_h.reverse()
                 a_d = -2.0 * quadratic_coefficient(alt_t, alt_h)
-            if len(f) >= 3:
-                f_mean = _mean3(f)
+            if f_n >= 3:
                 a_ned = (a_n, a_e, a_d - G)
                 exp = body_from_ned(ahrs.roll_rad, ahrs.pitch_rad, ahrs.yaw_rad, a_ned)
                 res = (f_mean[0] - exp[0], f_mean[1] - exp[1], f_mean[2] - exp[2])
@@ -223,6 +222,25 @@ def _mean3(rows) -> tuple:
         z += c
     n = len(rows)
     return x / n, y / n, z / n
+
+
+def _window_mean3(hist, t0: float, t1: float):
+    """(``_mean3(window(hist, t0, t1))``, the window's length) in one pass over the
+    deque (the same rows in the same order, newest first; no list of them)."""
+    x = y = z = 0.0
+    n = 0
+    for ts, v in reversed(hist):
+        if ts < t0:
+            break
+        if ts <= t1:
+            a, b, c = v
+            x += a
+            y += b
+            z += c
+            n += 1
+    if n == 0:
+        return None, 0
+    return (x / n, y / n, z / n), n
 
 
 class RowWindow:

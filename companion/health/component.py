@@ -39,6 +39,8 @@ HEALTH_CHANNELS = (
 
 #: states that leave a sensor's learning running (anything else is suspicious)
 _CALM = (HealthState.OK, HealthState.UNKNOWN, HealthState.ABSENT)
+#: states in which a sensor's clean time needs evidence (``SensorStateMachine.step``)
+_RETESTED = (HealthState.FAILED, HealthState.RECOVERING)
 #: seconds of data before the stream rates are judged for the low-rate report
 LOW_RATE_AFTER_S = 20.0
 #: physical limits of the AHRS angles (a little margin for rounding at the edges)
@@ -154,8 +156,9 @@ class HealthMonitor(SampleIntake, Component):
         for sensor in SENSORS:
             m = machines[sensor]
             data = has_data[sensor]
-            evidence = sensor in checked_now or sensor not in self._ever_checked or \
-                not self._failed_by_residual.get(sensor, False)
+            # (read by the state machine in FAILED / RECOVERING only)
+            evidence = m.state not in _RETESTED or sensor in checked_now or \
+                sensor not in self._ever_checked or not self._failed_by_residual.get(sensor, False)
             change = m.step(now, data, findings[sensor], evidence)
             if change is None and not data and self._first_sample_t is not None \
                     and now - self._first_sample_t >= self.config.absent_after_s:

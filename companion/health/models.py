@@ -29,7 +29,6 @@ from __future__ import annotations
 from typing import Optional
 
 from .buffers import SampleBuffers
-from .checkbase import window
 
 #: pseudo-source of every residual through a coordinated-flight estimator
 COORDINATED = "coordinated_flight"
@@ -85,10 +84,18 @@ class CoordinatedFlight:
         self.lateral_m_s2: Optional[float] = None
 
     def update(self, now: float) -> bool:
-        f = window(self.buf.accel_hist, now - self.window_s, now)
-        if len(f) < 2:
+        # the lateral components of ``window(accel_hist, now - window_s, now)``, in
+        # its order (newest first), without the list of vectors
+        t0 = now - self.window_s
+        ys = []
+        for ts, x in reversed(self.buf.accel_hist):
+            if ts < t0:
+                break
+            if ts <= now:
+                ys.append(x[1])
+        if len(ys) < 2:
             return self.holds
-        fy = sum(x[1] for x in f) / len(f)
+        fy = sum(ys) / len(ys)
         self.lateral_m_s2 = fy
         if self.holds and abs(fy) > self.enter:
             self.holds = False

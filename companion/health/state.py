@@ -82,8 +82,26 @@ class SensorStateMachine:
         a steep turn): the absence of findings then proves nothing, so a failed
         or recovering sensor does not count clean time."""
         t = self.timing
-        dt = 0.0 if self._time_last is None else min(max(now_s - self._time_last, 0.0), 1.0)
+        last = self._time_last
         self._time_last = now_s
+        if not findings and self.state is HealthState.OK:
+            # the usual epoch (8 sensors × every epoch): what the general path below
+            # does for a healthy sensor with nothing found, without its branches
+            self.flags = ()
+            if last is not None:
+                dt = now_s - last  # min(max(dt, 0.0), 1.0), NaN passing through
+                dt = 0.0 if dt < 0.0 else (1.0 if dt > 1.0 else dt)
+                if dt:
+                    self.probability += (dt / (t.rise_tau_s + dt)) * (1.0 - self.probability)
+                else:
+                    self.probability += 0.0
+            else:
+                self.probability += 0.0
+            self._soft_since = None
+            if self._clean_since is None:
+                self._clean_since = now_s
+            return None
+        dt = 0.0 if last is None else min(max(now_s - last, 0.0), 1.0)
         if findings:
             self.flags = tuple(dict.fromkeys(f.flag for f in findings))
             hard = [f for f in findings if f.hard]

@@ -69,8 +69,6 @@ class SignalValidator:
         self._time_last: Optional[float] = None
         self._time_first_good: Optional[float] = None
         self._intervals: Deque[float] = deque(maxlen=41)
-        #: the same intervals kept sorted (the timeout's median and 90th percentile)
-        self._intervals_sorted: List[float] = []
         self._value: Optional[Tuple[float, ...]] = None
         self._repeats = 0
         self._repeat_since: Optional[float] = None
@@ -200,7 +198,7 @@ class SignalValidator:
         self._pending = []
         (eps, min_abs, exact, noise_on, floor, ratio, warmup, tau_b, dens_max, win_max, win_min,
          i_max, lo1, hi1, simple) = self._consts
-        intervals, isrt, runs = self._intervals, self._intervals_sorted, self._runs
+        intervals, runs = self._intervals, self._runs
         recent, win, srt = self._recent, self._d2, self._d2_sorted
         classify = self._classify
         time_last, tfg, tgl = self._time_last, self._time_first_good, self._time_good_last
@@ -219,15 +217,11 @@ class SignalValidator:
                     late += 1
                     continue
                 if 0.0 < dt < 10.0:
-                    if len(intervals) == i_max:
-                        del isrt[_bisect_left(isrt, intervals[0])]
-                    intervals.append(dt)
-                    _insort(isrt, dt)
+                    intervals.append(dt)  # (sorted only when the timeout is asked)
                     new_interval = True
                 elif dt >= 10.0:
                     # long gap: the statistics start again
                     intervals.clear()
-                    isrt.clear()
                     new_interval = True
                     value, repeats, repeat_since = None, 0, None
                     recent.clear()
@@ -379,7 +373,9 @@ class SignalValidator:
                 # first gaps reach 1.3 s)
                 self._timeout = min(2.0 * s.max_timeout_s, s.cap_timeout_s)
             else:
-                ordered = self._intervals_sorted  # == sorted(self._intervals)
+                # sorted here, not per sample: a 50 Hz stream's timeout is asked only
+                # after 0.3 s of silence (``_timeout_floor``), i.e. almost never
+                ordered = sorted(self._intervals)
                 med = _median_sorted(ordered)
                 p90 = ordered[min(n - 1, int(0.9 * n))]
                 base = min(max(s.timeout_factor * med, s.min_timeout_s), s.max_timeout_s)
