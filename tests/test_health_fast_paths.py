@@ -153,3 +153,25 @@ def test_window_helpers_on_an_empty_or_partial_deque():
         assert n == len(rows) and (mean is None) == (not rows)
         if rows:
             assert mean == _mean3(rows)
+
+
+def test_instrument_vouch_decides_as_the_full_instrument():
+    """The gyro scale check's vouching instrument (correlation test only) gives a fit
+    exactly where the full instrumental-variable fit does."""
+    from companion.health.checks_gyro_scale import _instrument, _instrument_is_strong
+
+    rng = np.random.default_rng(4)
+    outcomes = set()
+    for k in range(3000):
+        n = int(rng.integers(12, 100))
+        x = rng.normal(0.0, 0.05, (n, 3))
+        if k % 2:  # a correlated rate (the instrument is strong) half of the time
+            x = np.cumsum(x, axis=0) * rng.uniform(0.01, 1.0)
+        r = 0.3 * x + rng.normal(0.0, 0.01, (n, 3))
+        w = 1.0 / (0.005 ** 2 + rng.normal(0.0, 0.01, (n, 3)) ** 2)
+        use = rng.random(n - 2) < 0.85
+        i, corr = k % 3, (0.0, 0.5, 0.7, 0.95)[k % 4]
+        strong = _instrument(x[:, i], r[:, i], w[:, i], use, corr) is not None
+        assert _instrument_is_strong(x[:, i], w[:, i], use, corr) is strong
+        outcomes.add(strong)
+    assert outcomes == {True, False}

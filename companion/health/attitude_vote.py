@@ -124,14 +124,16 @@ class AttitudeVote:
         residuals, sources_of, spec = self.residuals, self.sources_of, self.spec
         pair_sources = self._pair_sources
         sus = epoch.suspicious
+        # module names as locals: ~20 pairs per epoch read them (issue 15)
+        remainder, two_pi, pi, hypot, finite = _remainder, _TWO_PI, _PI, _hypot, _isfinite
         for a, b, key, axes, one in pairs:
             src_a, va, sa = sources[a]
             src_b, vb, sb = sources[b]
             ps = pair_sources.get(key)
             if ps is None or ps[0] is not src_a or ps[1] is not src_b:
                 ps = pair_sources[key] = (src_a, src_b, self._merged(src_a, src_b))
+                sources_of[key] = ps[2]  # (what it held every epoch: it changes only here)
             src = ps[2]
-            sources_of[key] = src
             parts = residuals.get(key)
             if parts is None:
                 parts = residuals[key] = [None, None, None]
@@ -157,13 +159,13 @@ class AttitudeVote:
             x, y, part = va[one], vb[one], parts[one]
             st = None
             if x is not None and y is not None:
-                r = _remainder(x - y, _TWO_PI)
-                if r <= -_PI:
-                    r += _TWO_PI
-                if part is None and _isfinite(r):
+                r = remainder(x - y, two_pi)
+                if r <= -pi:
+                    r += two_pi
+                if part is None and finite(r):
                     part = parts[one] = LearnedResidual(f"{key}.{AXES[one]}", spec)
                 if part is not None:
-                    st = part.update(now, r, _hypot(sa[one], sb[one]), learn)
+                    st = part.update(now, r, hypot(sa[one], sb[one]), learn)
             elif part is not None:
                 st = part.update(now, None, 0.0, learn)
             out[key] = CheckStatus(key, src, False) if st is None or \

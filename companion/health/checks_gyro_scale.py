@@ -105,8 +105,8 @@ class GyroScaleVsAhrsRate(CrossCheck):
                 if gated and fit is not None:
                     # a rate the neighbours do not predict is AHRS noise: least squares
                     # reads −1 there (a steady calm turn), so it needs the instrument too
-                    fit = fit if _instrument(x[:, i], r[:, i], w[:, i], gate,
-                                             self.iv_min_correlation) else None
+                    fit = fit if _instrument_is_strong(x[:, i], w[:, i], gate,
+                                                       self.iv_min_correlation) else None
                 elif with_iv:
                     fit = _instrument(x[:, i], r[:, i], w[:, i], near, self.iv_min_correlation)
                 if fit is not None:
@@ -192,6 +192,21 @@ def _instrument(x: np.ndarray, r: np.ndarray, w: np.ndarray, use: np.ndarray,
     mean of each one's two neighbours as instrument."""
     return _iv_slope_and_error(x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], r[1:-1][use],
                                w[1:-1][use], min_correlation)
+
+
+def _instrument_is_strong(x: np.ndarray, w: np.ndarray, use: np.ndarray,
+                          min_correlation: float) -> bool:
+    """Whether :func:`_instrument` would give a fit (its correlation test alone, with
+    the same operations): where the instrument only vouches for least squares, its
+    slope and error are not needed (issue 15)."""
+    xi, zi, wi = x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], w[1:-1][use]
+    sw = float(_add_reduce(wi))
+    dx = xi - float(wi @ xi) / sw
+    dz = zi - float(wi @ zi) / sw
+    szx = float(wi @ (dz * dx))
+    szz = float(wi @ (dz * dz))
+    sxx = float(wi @ (dx * dx))
+    return not (szx <= 0.0 or szx * szx < min_correlation ** 2 * szz * sxx)
 
 
 def _pooled(slopes, errors):

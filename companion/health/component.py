@@ -252,11 +252,18 @@ class HealthMonitor(SampleIntake, Component):
                 if not res[0]:
                     return True, min(1.0, res[1])
                 results = [(key, v, res)]
-        else:
-            results = [(k, v, v.flags_at(now)) for k, v in streams.items() if v.has_data]
-        if not results:
-            return False, 0.0
-        timed_out = sum(1 for r in results if TIMEOUT in r[2][0])
+                timed_out = 1 if TIMEOUT in res[0] else 0
+        else:  # several streams (a dead first one, VFR_HUD beside SCALED_PRESSURE …)
+            results = []
+            timed_out = 0
+            for k, v in streams.items():
+                if v.has_data:
+                    res = v.flags_at(now)
+                    if TIMEOUT in res[0]:
+                        timed_out += 1
+                    results.append((k, v, res))
+            if not results:
+                return False, 0.0
         if timed_out == len(results):
             last = max(r[1].silent_since_s() for r in results)
             out.append(Finding(TIMEOUT, True, f"no {sensor} data for {now - last:.2f} s"))
