@@ -195,10 +195,36 @@ def slope(t, y) -> float:
     n = len(t)
     mt = sum(t) / n
     my = sum(y) / n
-    sxx = sum((a - mt) ** 2 for a in t)
+    # the deviations once, summed from lists (sum() as before, without generators)
+    dev = [a - mt for a in t]
+    sxx = sum([d ** 2 for d in dev])
     if sxx <= 0.0:
         return 0.0
-    return float(sum((a - mt) * (b - my) for a, b in zip(t, y)) / sxx)
+    return float(sum([d * (b - my) for d, b in zip(dev, y)]) / sxx)
+
+
+def slope_in_order(t, y) -> float:
+    """:func:`slope` with every sum taken in order on plain floats: bit for bit what
+    :func:`slope` gives on numpy scalars on any Python (whose ``sum()`` of exact
+    floats compensates from 3.12), without numpy scalar arithmetic (issue 15)."""
+    n = len(t)
+    acc = 0.0
+    for a in t:
+        acc += a
+    mt = acc / n
+    acc = 0.0
+    for b in y:
+        acc += b
+    my = acc / n
+    sxx = 0.0
+    for a in t:
+        sxx += (a - mt) ** 2  # libm pow, as numpy's scalar power (not a * a)
+    if sxx <= 0.0:
+        return 0.0
+    sxy = 0.0
+    for a, b in zip(t, y):
+        sxy += (a - mt) * (b - my)
+    return sxy / sxx
 
 
 def quadratic_coefficient(t, y) -> float:

@@ -12,6 +12,8 @@ from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
 from .checks_inertial import GyroVsAhrsRate, RowWindow
 from .residuals import ResidualSpec
 
+_add_reduce = np.add.reduce
+
 
 class GyroScaleVsAhrsRate(CrossCheck):
     """The gyro's scale against the AHRS rates from small rate excursions: per axis
@@ -90,20 +92,21 @@ class GyroScaleVsAhrsRate(CrossCheck):
             x, r, skew = rows.views()
             w = 1.0 / (self.noise_floor ** 2 + skew ** 2)
             t = np.fromiter(h, float, len(h))
-            gaps = np.maximum(np.diff(t)[:-1], np.diff(t)[1:])
+            d = t[1:] - t[:-1]  # np.diff(t), once (its Python wrapper cost more)
+            gaps = np.maximum(d[:-1], d[1:])
             # interior samples whose two neighbours are close enough for the instrument:
             # to vouch for least squares (``iv_gate_max_interval_s``), to replace it
             gate = gaps <= self.iv_gate_max_interval_s
             near = gaps <= self.iv_max_interval_s
-            gated = int(gate.sum()) >= self.min_samples - 2
-            with_iv = int(near.sum()) >= self.min_samples - 2
+            gated = np.count_nonzero(gate) >= self.min_samples - 2
+            with_iv = np.count_nonzero(near) >= self.min_samples - 2
             for i in range(3):
                 fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
                 if gated and fit is not None:
                     # a rate the neighbours do not predict is AHRS noise: least squares
                     # reads −1 there (a steady calm turn), so it needs the instrument too
-                    fit = fit if _instrument(x[:, i], r[:, i], w[:, i], gate,
-                                             self.iv_min_correlation) else None
+                    fit = fit if _instrument_is_strong(x[:, i], w[:, i], gate,
+                                                       self.iv_min_correlation) else None
                 elif with_iv:
                     fit = _instrument(x[:, i], r[:, i], w[:, i], near, self.iv_min_correlation)
                 if fit is not None:
@@ -145,7 +148,7 @@ def _slope_and_error(x: np.ndarray, y: np.ndarray, w: np.ndarray, min_excitation
     """(slope, its standard error) of the weighted fit y = s·x + b, or None when x
     does not vary by ``min_excitation`` × the fit's residual spread (both weighted)."""
     n = x.size
-    sw = float(w.sum())
+    sw = float(_add_reduce(w))  # w.sum() without its Python wrapper
     dx = x - float(w @ x) / sw
     sxx = float(w @ (dx * dx))
     if sxx <= 0.0:
@@ -168,7 +171,7 @@ def _iv_slope_and_error(x: np.ndarray, z: np.ndarray, y: np.ndarray, w: np.ndarr
     share does not bias s, unlike least squares. None when the weighted correlation of
     z and x is below ``min_correlation`` (a weak instrument: s has heavy tails)."""
     n = x.size
-    sw = float(w.sum())
+    sw = float(_add_reduce(w))
     dx = x - float(w @ x) / sw
     dz = z - float(w @ z) / sw
     szx = float(w @ (dz * dx))
@@ -189,6 +192,21 @@ def _instrument(x: np.ndarray, r: np.ndarray, w: np.ndarray, use: np.ndarray,
     mean of each one's two neighbours as instrument."""
     return _iv_slope_and_error(x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], r[1:-1][use],
                                w[1:-1][use], min_correlation)
+
+
+def _instrument_is_strong(x: np.ndarray, w: np.ndarray, use: np.ndarray,
+                          min_correlation: float) -> bool:
+    """Whether :func:`_instrument` would give a fit (its correlation test alone, with
+    the same operations): where the instrument only vouches for least squares, its
+    slope and error are not needed (issue 15)."""
+    xi, zi, wi = x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], w[1:-1][use]
+    sw = float(_add_reduce(wi))
+    dx = xi - float(wi @ xi) / sw
+    dz = zi - float(wi @ zi) / sw
+    szx = float(wi @ (dz * dx))
+    szz = float(wi @ (dz * dz))
+    sxx = float(wi @ (dx * dx))
+    return not (szx <= 0.0 or szx * szx < min_correlation ** 2 * szz * sxx)
 
 
 def _pooled(slopes, errors):

@@ -39,6 +39,8 @@ HEALTH_CHANNELS = (
 
 #: states that leave a sensor's learning running (anything else is suspicious)
 _CALM = (HealthState.OK, HealthState.UNKNOWN, HealthState.ABSENT)
+#: states in which a sensor's clean time needs evidence (``SensorStateMachine.step``)
+_RETESTED = (HealthState.FAILED, HealthState.RECOVERING)
 #: seconds of data before the stream rates are judged for the low-rate report
 LOW_RATE_AFTER_S = 20.0
 #: physical limits of the AHRS angles (a little margin for rounding at the edges)
@@ -154,8 +156,9 @@ class HealthMonitor(SampleIntake, Component):
         for sensor in SENSORS:
             m = machines[sensor]
             data = has_data[sensor]
-            evidence = sensor in checked_now or sensor not in self._ever_checked or \
-                not self._failed_by_residual.get(sensor, False)
+            # (read by the state machine in FAILED / RECOVERING only)
+            evidence = m.state not in _RETESTED or sensor in checked_now or \
+                sensor not in self._ever_checked or not self._failed_by_residual.get(sensor, False)
             change = m.step(now, data, findings[sensor], evidence)
             if change is None and not data and self._first_sample_t is not None \
                     and now - self._first_sample_t >= self.config.absent_after_s:
@@ -249,11 +252,18 @@ class HealthMonitor(SampleIntake, Component):
                 if not res[0]:
                     return True, min(1.0, res[1])
                 results = [(key, v, res)]
-        else:
-            results = [(k, v, v.flags_at(now)) for k, v in streams.items() if v.has_data]
-        if not results:
-            return False, 0.0
-        timed_out = sum(1 for r in results if TIMEOUT in r[2][0])
+                timed_out = 1 if TIMEOUT in res[0] else 0
+        else:  # several streams (a dead first one, VFR_HUD beside SCALED_PRESSURE …)
+            results = []
+            timed_out = 0
+            for k, v in streams.items():
+                if v.has_data:
+                    res = v.flags_at(now)
+                    if TIMEOUT in res[0]:
+                        timed_out += 1
+                    results.append((k, v, res))
+            if not results:
+                return False, 0.0
         if timed_out == len(results):
             last = max(r[1].silent_since_s() for r in results)
             out.append(Finding(TIMEOUT, True, f"no {sensor} data for {now - last:.2f} s"))
