@@ -39,7 +39,9 @@ from __future__ import annotations
 import math
 from typing import Dict, Mapping, Optional, Tuple
 
-from ..physics import wrap_pi
+from ..physics import TWO_PI
+
+_exp, _remainder, _PI = math.exp, math.remainder, math.pi
 
 
 class _PairMoments:
@@ -57,12 +59,21 @@ class _PairMoments:
     def update(self, t: float, e_i: float, e_j: float, s_i: float, s_j: float,
                memory_s: float) -> None:
         """One epoch: the two differences to the reference (rad) and model σ (rad)."""
-        dt = 0.1 if self.last_t is None else min(max(t - self.last_t, 0.0), 1.0)
+        last = self.last_t
+        if last is None:
+            dt = 0.1
+        else:  # min(max(t − last, 0), 1), written out (NaN passes as there)
+            dt = t - last
+            if dt < 0.0:
+                dt = 0.0
+            elif dt > 1.0:
+                dt = 1.0
         self.last_t = t
         if dt <= 0.0:
             return
-        a = 1.0 - math.exp(-dt / memory_s)
-        if self.weight == 0.0:
+        a = 1.0 - _exp(-dt / memory_s)
+        weight = self.weight
+        if weight == 0.0:
             a = 1.0  # the first epoch is the whole mean so far
         z_i, z_j = e_i / s_i, e_j / s_j
         self.ij += a * (z_i * z_j - self.ij)
@@ -71,7 +82,8 @@ class _PairMoments:
         self.w_ij += a * (1.0 / (s_i * s_j) - self.w_ij)
         self.w_ii += a * (1.0 / (s_i * s_i) - self.w_ii)
         self.w_jj += a * (1.0 / (s_j * s_j) - self.w_jj)
-        self.weight = min(self.weight + dt, memory_s)
+        weight += dt
+        self.weight = memory_s if memory_s < weight else weight  # min(weight + dt, memory_s)
 
     def common_variance(self) -> float:
         """E[d_i d_j] in rad² (normalised moment over its weight)."""
@@ -94,34 +106,44 @@ class ErrorCorrelation:
         self.memory_s, self.min_learn_s, self.max_rho = memory_s, min_learn_s, max_rho
         self.pairs: Dict[Tuple[str, str, str], _PairMoments] = {}
         self._ref_var: Dict[str, float] = {}  # quantity -> σ_A² estimate, rad²
+        #: quantity -> its pairs of ``pairs``, in the same (insertion) order
+        self._of_quantity: Dict[str, list] = {}
 
     def learn(self, t: float, quantity: str, estimates: Mapping[str, Tuple[float, float]],
               reference: float, angle: bool = True) -> None:
         """Feed every pair of the providers in ``estimates`` (name -> (value, model σ),
         rad) one epoch, against the AHRS value ``reference``."""
         errors = []
+        isfinite = math.isfinite
         for name in sorted(estimates):
             value, sigma = estimates[name]
             e = value - reference
-            e = wrap_pi(e) if angle else e
-            if sigma > 0.0 and math.isfinite(e) and math.isfinite(sigma):
+            if angle:  # wrap_pi, written out
+                e = _remainder(e, TWO_PI)
+                if e <= -_PI:
+                    e += TWO_PI
+            if sigma > 0.0 and isfinite(e) and isfinite(sigma):
                 errors.append((name, e, sigma))
+        pairs = self._of_quantity.get(quantity)
+        if pairs is None:
+            pairs = self._of_quantity[quantity] = []
+        memory_s, all_pairs = self.memory_s, self.pairs
         for i, (a, ea, sa) in enumerate(errors):
             for b, eb, sb in errors[i + 1:]:
                 key = (quantity, a, b)
-                pair = self.pairs.get(key)
+                pair = all_pairs.get(key)
                 if pair is None:
-                    pair = self.pairs[key] = _PairMoments()
-                pair.update(t, ea, eb, sa, sb, self.memory_s)
+                    pair = all_pairs[key] = _PairMoments()
+                    pairs.append(pair)
+                pair.update(t, ea, eb, sa, sb, memory_s)
         if len(errors) > 1:
-            pairs = [p for k, p in self.pairs.items() if k[0] == quantity]
-            longest = max(p.weight for p in pairs)
+            longest = max([p.weight for p in pairs])
             # pairs over the same stretch, and still learning now: a provider valid in
             # a few steady phases only (§2.x gravity) holds a covariance of other flight
             # conditions, and a pair whose provider stopped would hold its old one for
             # the rest of the flight (its weight never decays; review18)
-            same = [p.common_variance() for p in pairs
-                    if p.last_t == t and p.weight >= max(self.min_learn_s, 0.5 * longest)]
+            least = max(self.min_learn_s, 0.5 * longest)
+            same = [p.common_variance() for p in pairs if p.last_t == t and p.weight >= least]
             if same:
                 self._ref_var[quantity] = max(min(same), 0.0)
 

@@ -63,6 +63,18 @@ _PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",), "ekf": ("imu", "accel",
 _EKF_CHANNELS = {"roll": "ekf_roll", "pitch": "ekf_pitch", "heading": "ekf_yaw"}
 
 
+class _StateKeys(dict):
+    """provider -> ``"quantity:provider"``, each built once, on first use."""
+
+    def __init__(self, quantity: str):
+        super().__init__()
+        self.quantity = quantity
+
+    def __missing__(self, name: str) -> str:
+        key = self[name] = f"{self.quantity}:{name}"
+        return key
+
+
 class VirtualSensorFrontend(Component):
     """Pipeline component: every analytical estimator each epoch, one chosen provider per quantity."""
 
@@ -101,7 +113,7 @@ class VirtualSensorFrontend(Component):
         self.own_sigma_check = OwnSigmaCheck(c.heading_own_sigma_check_s)
         self.error_corr = ErrorCorrelation(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.predictor = OutputPredictor()
-        self._sigma_keys: Dict[str, Dict[str, str]] = {}  # quantity -> provider -> "q:provider"
+        self._sigma_keys: Dict[str, _StateKeys] = {}  # quantity -> provider -> "q:provider"
         self._ekf_yaw_converged = False  # its yaw built from the air velocity (this epoch)
 
     @property
@@ -156,6 +168,13 @@ class VirtualSensorFrontend(Component):
             out[quantity] = Estimate(value, s) if value is not None and math.isfinite(value) else None
         return out
 
+    def _keys_of(self, quantity: str) -> "_StateKeys":
+        """``{provider: "quantity:provider"}``, the σ-scale state keys (filled on demand)."""
+        keys = self._sigma_keys.get(quantity)
+        if keys is None:
+            keys = self._sigma_keys[quantity] = _StateKeys(quantity)
+        return keys
+
     def _run(self, estimators, x, out: Dict[str, Optional[Estimate]], diag: dict) -> None:
         for est in estimators:
             result = est.estimate(x)
@@ -174,9 +193,8 @@ class VirtualSensorFrontend(Component):
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
-            keys, learned = self._sigma_keys.setdefault(quantity, {}), self.sigma_cal.learned
-            voters = {n for n in candidates
-                      if n == "ahrs" or learned(keys.get(n) or keys.setdefault(n, f"{quantity}:{n}"))}
+            keys, learned = self._keys_of(quantity), self.sigma_cal.learned
+            voters = {n for n in candidates if n == "ahrs" or learned(keys[n])}
         corr = None
         if voters is not None and quantity in self.cfg.blend_correlation_quantities:
             corr = lambda names: self.error_corr.matrix(quantity, names)  # noqa: E731
@@ -218,7 +236,7 @@ class VirtualSensorFrontend(Component):
             return candidates
         ref = candidates.get("ahrs") if self.inputs.ahrs_trusted else None
         angle = quantity not in LINEAR_QUANTITIES
-        keys = self._sigma_keys.setdefault(quantity, {})
+        keys = self._keys_of(quantity)
         cal = self.sigma_cal
         if ref is not None and quantity in self.cfg.blend_correlation_quantities:
             order = self.selector.orders[quantity]
@@ -230,16 +248,7 @@ class VirtualSensorFrontend(Component):
                                                   if candidates.get(n) is not None
                                                   and n != "ahrs" and n not in skip},
                                   ref[0], angle)
-        out = {}
-        for name, est in candidates.items():
-            if est is None or name == "ahrs":
-                out[name] = est
-                continue
-            key = keys.get(name) or keys.setdefault(name, f"{quantity}:{name}")
-            value, sigma = est
-            out[name] = Estimate(value, sigma * cal.learn_factor(
-                now, key, value, sigma, None if ref is None else ref[0], angle))
-        return out
+        return cal.scaled(now, candidates, keys, None if ref is None else ref[0], angle)
 
     def epoch(self, frame: EpochFrame) -> None:
         x = self.inputs.build(frame)

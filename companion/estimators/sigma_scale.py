@@ -17,7 +17,10 @@ from __future__ import annotations
 import math
 from typing import Dict, Optional
 
-from ..physics import wrap_pi
+from ..physics import TWO_PI, wrap_pi
+from .base import Estimate, _new_estimate
+
+_exp, _remainder, _sqrt, _PI = math.exp, math.remainder, math.sqrt, math.pi
 
 
 class SigmaScale:
@@ -37,8 +40,12 @@ class SigmaScale:
         self.last_t = t
         if dt <= 0.0:
             return
-        z = (wrap_pi(err) if angle else err) / sigma
-        a = 1.0 - math.exp(-dt / memory_s)
+        if angle:  # wrap_pi, written out (every provider, every slow epoch)
+            err = _remainder(err, TWO_PI)
+            if err <= -_PI:
+                err += TWO_PI
+        z = err / sigma
+        a = 1.0 - _exp(-dt / memory_s)
         self.mean_z2 += a * (min(z * z, 1e4) - self.mean_z2)  # one outlier counts ≤ 100σ
         self.weight = min(self.weight + dt, memory_s)
 
@@ -68,6 +75,31 @@ class SigmaCalibrator:
                 scale = self.scales[key] = SigmaScale()
             scale.update(t, value - reference, sigma, self.memory_s, angle)
         return self._factor(scale)
+
+    def scaled(self, t: float, candidates, keys, reference: Optional[float],
+               angle: bool = True, unscaled: str = "ahrs") -> dict:
+        """:meth:`learn_factor` for every candidate (name -> Estimate or None), in one
+        pass: the candidates with σ scaled, ``unscaled`` and the None ones as they are.
+        ``keys``: name -> state key (``"quantity:name"``)."""
+        out = {}
+        scales, memory_s, min_learn_s = self.scales, self.memory_s, self.min_learn_s
+        for name, est in candidates.items():
+            if est is None or name == unscaled:
+                out[name] = est
+                continue
+            key = keys[name]
+            value, sigma = est
+            scale = scales.get(key)
+            if reference is not None:
+                if scale is None:
+                    scale = scales[key] = SigmaScale()
+                scale.update(t, value - reference, sigma, memory_s, angle)
+            if scale is None or scale.weight < min_learn_s:  # _factor, written out
+                factor = 1.0
+            else:
+                factor = min(max(_sqrt(scale.mean_z2), self.min_scale), self.max_scale)
+            out[name] = _new_estimate(Estimate, (value, sigma * factor))
+        return out
 
     def learned(self, key: str) -> bool:
         """True once ``key`` has been checked against the AHRS for ``min_learn_s``."""

@@ -16,7 +16,7 @@ standardize the angle" is :func:`companion.physics.wrap_pi`).
 from __future__ import annotations
 
 import math
-from collections import deque
+from array import array
 
 from typing import Optional, Tuple
 
@@ -51,15 +51,18 @@ class WindowDerivative:
         self.min_samples = max(min_samples, order + 2)
         self.max_gap_s = float(max_gap_s)
         self.angle = angle
-        self._t: deque = deque()
-        self._y: deque = deque()
+        # flat float arrays, not deques: numpy takes them through the buffer protocol
+        # (a 100-sample window: ~1 µs instead of ~7 µs per np.array), the loop fits
+        # iterate them as floats; the same values either way, so the same fits
+        self._t = array("d")
+        self._y = array("d")
         self._last_raw: Optional[float] = None
         self._fit = None
         self.rejected = 0  # non-finite or out-of-order samples (counted, not fatal)
 
     def reset(self) -> None:
-        self._t.clear()
-        self._y.clear()
+        del self._t[:]
+        del self._y[:]
         self._last_raw = None
         self._fit = None
 
@@ -90,10 +93,13 @@ class WindowDerivative:
         ys = self._y
         ts.append(t)
         ys.append(value)
-        cutoff = t - self.window_s
-        while ts[0] < cutoff - 1e-9:
-            ts.popleft()
-            ys.popleft()
+        cutoff = t - self.window_s - 1e-9
+        if ts[0] < cutoff:
+            k = 1
+            while ts[k] < cutoff:  # (the newest sample is t > cutoff: k stays in range)
+                k += 1
+            del ts[:k]
+            del ys[:k]
         self._fit = None
 
     @property
