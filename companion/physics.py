@@ -141,33 +141,34 @@ def _fit_line_np(ts, ys, n, t_ref, y_ref):
 def fit_parabola(ts: Sequence[float], ys: Sequence[float]) -> Optional[Tuple[float, float]]:
     """Least-squares parabola through ``(ts, ys)``: ``(slope at the newest sample,
     its standard error)`` or None when the normal equations are singular."""
-    t_ref, y_ref = ts[-1], ys[-1]
+    return parabola_slope(parabola_basis(ts), ys)
+
+
+def parabola_basis(ts: Sequence[float]):
+    """The part of :func:`fit_parabola` that depends on the times alone (the sums of
+    tᵏ, the cofactors of the normal equations), reusable for every signal sampled at
+    the same times: ``parabola_slope(parabola_basis(ts), ys) == fit_parabola(ts, ys)``
+    (the same operations in the same order). None when the equations are singular."""
+    t_ref = ts[-1]
     n = len(ts)
     if n >= _NUMPY_MIN_N:
         # the sums of the loop below, vectorised (see _fit_line_np)
         t = np.array(ts) - t_ref
-        y = np.array(ys) - y_ref
         t2 = t * t
-        sums = (float(t.sum()), float(t2.sum()), float((t2 * t).sum()),
-                float((t2 * t2).sum()), float(y.sum()), float(t @ y), float(t2 @ y))
-        return _solve_parabola(ts, ys, n, *sums, t_ref, y_ref, (t, y))
-    s1 = s2 = s3 = s4 = 0.0
-    b0 = b1 = b2 = 0.0
-    for t, y in zip(ts, ys):
-        t -= t_ref
-        y -= y_ref
-        t2 = t * t
-        s1 += t
-        s2 += t2
-        s3 += t2 * t
-        s4 += t2 * t2
-        b0 += y
-        b1 += t * y
-        b2 += t2 * y
-    return _solve_parabola(ts, ys, n, s1, s2, s3, s4, b0, b1, b2, t_ref, y_ref)
-
-
-def _solve_parabola(ts, ys, n, s1, s2, s3, s4, b0, b1, b2, t_ref, y_ref, arrays=None):
+        s1, s2, s3, s4 = (float(t.sum()), float(t2.sum()), float((t2 * t).sum()),
+                          float((t2 * t2).sum()))
+        rel = (t, t2)
+    else:
+        s1 = s2 = s3 = s4 = 0.0
+        rel = []
+        for t in ts:
+            t -= t_ref
+            t2 = t * t
+            s1 += t
+            s2 += t2
+            s3 += t2 * t
+            s4 += t2 * t2
+            rel.append((t, t2))
     # Normal equations [[n,s1,s2],[s1,s2,s3],[s2,s3,s4]] c = b; derivative at
     # t_ref is c1. Inverse by cofactors (symmetric 3×3).
     a, b, c, d, e, f = float(n), s1, s2, s2, s3, s4  # [[a,b,c],[b,d,e],[c,e,f]]
@@ -180,18 +181,35 @@ def _solve_parabola(ts, ys, n, s1, s2, s3, s4, b0, b1, b2, t_ref, y_ref, arrays=
     c11 = a * f - c * c
     c12 = b * c - a * e
     c22 = a * d - b * b
-    inv = 1.0 / det
+    return n, rel, c00, c01, c02, c11, c12, c22, 1.0 / det
+
+
+def parabola_slope(basis, ys: Sequence[float]) -> Optional[Tuple[float, float]]:
+    """:func:`fit_parabola` of ``ys`` on the times of ``basis`` (:func:`parabola_basis`)."""
+    if basis is None:
+        return None
+    n, rel, c00, c01, c02, c11, c12, c22, inv = basis
+    y_ref = ys[-1]
+    if n >= _NUMPY_MIN_N:
+        t, t2 = rel
+        y = np.array(ys) - y_ref
+        b0, b1, b2 = float(y.sum()), float(t @ y), float(t2 @ y)
+    else:
+        b0 = b1 = b2 = 0.0
+        for (t, t2), y in zip(rel, ys):
+            y -= y_ref
+            b0 += y
+            b1 += t * y
+            b2 += t2 * y
     k0 = (c00 * b0 + c01 * b1 + c02 * b2) * inv
     k1 = (c01 * b0 + c11 * b1 + c12 * b2) * inv
     k2 = (c02 * b0 + c12 * b1 + c22 * b2) * inv
-    if arrays is not None:
-        t, y = arrays
+    if n >= _NUMPY_MIN_N:
         r = y - k0 - k1 * t - k2 * t * t
         sse = float(r @ r)
     else:
         sse = 0.0
-        for t, y in zip(ts, ys):
-            t -= t_ref
+        for (t, _), y in zip(rel, ys):
             r = (y - y_ref) - k0 - k1 * t - k2 * t * t
             sse += r * r
     var = sse / max(n - 3, 1)

@@ -31,7 +31,6 @@ from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
-from ..samples import ImuSample
 from ..channels import VIRTUAL_CHANNELS, VIRTUAL_LABELS
 from .base import Estimate
 from .config import EstimatorsConfig
@@ -113,6 +112,8 @@ class VirtualSensorFrontend(Component):
         self.own_sigma_check = OwnSigmaCheck(c.heading_own_sigma_check_s)
         self.error_corr = ErrorCorrelation(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.predictor = OutputPredictor()
+        self.inputs.gyro_listener = self.predictor.on_gyro
+        self.observe = self.inputs.observe  # (the method below, without its frame)
         self._sigma_keys: Dict[str, _StateKeys] = {}  # quantity -> provider -> "q:provider"
         self._ekf_yaw_converged = False  # its yaw built from the air velocity (this epoch)
 
@@ -137,12 +138,10 @@ class VirtualSensorFrontend(Component):
         return self.inputs.bad_samples
 
     def observe(self, sample, cache: SensorCache) -> None:
+        """Every sample: the input builder's (the primary gyro also reaches the output
+        predictor through it). Bound as an instance attribute in ``__init__``: one
+        call less per sample."""
         self.inputs.observe(sample, cache)
-        if isinstance(sample, ImuSample) and cache.primary_imu_instance in (None, sample.instance):
-            try:
-                self.predictor.on_gyro(sample.time_s, sample.gyro_rad_s)
-            except (TypeError, ValueError):
-                pass  # bad input: counted by the input builder, never fatal
 
     def fast_epoch(self, frame: EpochFrame) -> None:
         """Fast path: the virtual roll/pitch/heading only (:mod:`.output_predictor`)."""

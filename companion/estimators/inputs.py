@@ -27,7 +27,7 @@ from .ahrs_provider import AHRS_SOURCES, AhrsTracker
 from .base import Inputs
 from .config import EstimatorsConfig
 from .mag_calibration import MagCalibrator
-from .signals import WindowDerivative
+from .signals import SharedTimes, WindowDerivative
 
 
 _UNSEEN = object()
@@ -73,12 +73,15 @@ class InputBuilder:
     def __init__(self, config: EstimatorsConfig):
         self.cfg = c = config
         self.ahrs = AhrsTracker(c.ahrs_max_age_s, c.ahrs_gyro_propagation)
-        self.d_tas = WindowDerivative(c.derivative_window_s, c.derivative_order)
-        self.d_alt = WindowDerivative(c.derivative_window_s, c.derivative_order)
-        self.d_course = WindowDerivative(c.rate_window_s, c.rate_order, angle=True)
+        # one air-data message feeds TAS and altitude, one fix course and velocity:
+        # their windows hold the same times, their fits share the time part
+        air, gnss = SharedTimes(), SharedTimes()
+        self.d_tas = WindowDerivative(c.derivative_window_s, c.derivative_order, shared=air)
+        self.d_alt = WindowDerivative(c.derivative_window_s, c.derivative_order, shared=air)
+        self.d_course = WindowDerivative(c.rate_window_s, c.rate_order, angle=True, shared=gnss)
         self.d_mag = WindowDerivative(c.mag_rate_window_s, c.mag_rate_order, angle=True)
-        self.d_vn = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
-        self.d_ve = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order)
+        self.d_vn = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order, shared=gnss)
+        self.d_ve = WindowDerivative(c.gps_accel_window_s, c.gps_accel_order, shared=gnss)
         self._tas_lock, self._alt_lock, self._gps_lock = _SourceLock(), _SourceLock(), _SourceLock()
         self._tas = None  # (t, tas, ias)
         self._ias_report = None  # (t, ias) last IAS reported by the autopilot
@@ -98,6 +101,9 @@ class InputBuilder:
         self.bad_samples = 0
         #: sample type -> its observer (None: nothing to take)
         self._observers: Dict[type, object] = {}
+        #: called with (t, gyro) of every primary-IMU sample after the AHRS tracker
+        #: (the frontend's output predictor)
+        self.gyro_listener = None
 
     @property
     def ahrs_trusted(self) -> bool:
@@ -131,6 +137,11 @@ class InputBuilder:
         primary = cache.primary_imu_instance
         if primary is None or primary == s.instance:
             self.ahrs.on_gyro(s.time_s, s.gyro_rad_s)
+            if self.gyro_listener is not None:
+                try:  # (a gyro the AHRS tracker took; its own errors are not counted)
+                    self.gyro_listener(s.time_s, s.gyro_rad_s)
+                except (TypeError, ValueError):
+                    pass
             self._lowpass_imu(s)
 
     def _observe_attitude(self, s: AttitudeSample, cache: SensorCache) -> None:
@@ -159,43 +170,49 @@ class InputBuilder:
                          pw[2] + a * (w[2] - pw[2])))
 
     def _observe_air(self, s: AirDataSample, cache: SensorCache) -> None:
+        # (v.__class__ is float and _isfinite(v)) or finite(v) is finite(v): the float
+        # case without a call (~10 tests per air sample, 50 Hz)
         t = s.time_s
-        if not finite(t):
+        if not ((t.__class__ is float and _isfinite(t)) or finite(t)):
             return
         ias, priority = s.ias_m_s, 0
-        dp = s.diff_pressure_pa
-        if finite(ias) and ias > self.cfg.min_tas_m_s:
+        ias_ok = (ias.__class__ is float and _isfinite(ias)) or finite(ias)
+        if ias_ok and ias > self.cfg.min_tas_m_s:
             # remember the latest reported IAS to calibrate the pitot pressure below
             self._ias_report = (t, ias)
-        if not finite(ias) and finite(dp):
-            # IAS from the pitot differential pressure (10 Hz in ArduPilot's
-            # SCALED_PRESSURE): k·√Δp, k learned against a reported IAS (VFR_HUD,
-            # which carries the autopilot's airspeed calibration), else √(2/ρ0).
-            root = math.sqrt(max(dp, 0.0))
-            rep = self._ias_report
-            if rep is not None and t - rep[0] < 0.5 and root > 1.0:
-                self._pitot_k += 0.02 * (rep[1] / root - self._pitot_k)
-            ias, priority = self._pitot_k * root, 1
+        if not ias_ok:
+            dp = s.diff_pressure_pa
+            if (dp.__class__ is float and _isfinite(dp)) or finite(dp):
+                # IAS from the pitot differential pressure (10 Hz in ArduPilot's
+                # SCALED_PRESSURE): k·√Δp, k learned against a reported IAS (VFR_HUD,
+                # which carries the autopilot's airspeed calibration), else √(2/ρ0).
+                root = math.sqrt(max(dp, 0.0))
+                rep = self._ias_report
+                if rep is not None and t - rep[0] < 0.5 and root > 1.0:
+                    self._pitot_k += 0.02 * (rep[1] / root - self._pitot_k)
+                ias, priority = self._pitot_k * root, 1
+                ias_ok = finite(ias)
         tas = s.tas_m_s
-        if finite(tas):
+        if (tas.__class__ is float and _isfinite(tas)) or finite(tas):
             priority = 2
-        elif finite(ias):
+        elif ias_ok:
             rho = density_kg_m3(_air(cache, "static_pressure_pa"), _air(cache, "temperature_k"))
             tas = ias * math.sqrt(RHO0 / rho) if rho else ias
-        if finite(tas) and tas >= 0.0:
+        if ((tas.__class__ is float and _isfinite(tas)) or finite(tas)) and tas >= 0.0:
             ok = self._tas_lock.accept(s.source, t, priority)
             if ok is None:
                 self.d_tas.reset()
             if ok is not False:
-                self._tas = (t, tas, ias if finite(ias) else None)
+                self._tas = (t, tas, ias if ias_ok else None)
                 cache.true_airspeed = (t, tas)
                 self.d_tas.add(t, tas)
         # altitude: a static pressure (true baro) is preferred over a reported altitude
-        if finite(s.static_pressure_pa):
-            alt, priority = pressure_altitude_m(s.static_pressure_pa), 1
+        p = s.static_pressure_pa
+        if (p.__class__ is float and _isfinite(p)) or finite(p):
+            alt, priority = pressure_altitude_m(p), 1
         else:
             alt, priority = s.baro_alt_m, 0
-        if finite(alt):
+        if (alt.__class__ is float and _isfinite(alt)) or finite(alt):
             ok = self._alt_lock.accept(s.source, t, priority)
             if ok is None:
                 self.d_alt.reset()

@@ -46,6 +46,7 @@ class OutputPredictor:
         self._use_gyro = False
         #: the AHRS tracker's gyro setting at the last slow epoch ("ahrs" axes)
         self.ahrs_use_gyro = False
+        self.on_gyro = self._track.on_gyro  # (the method below, one call less per sample)
 
     def on_gyro(self, t: float, gyro) -> None:
         """Every primary-IMU gyro sample (body rates, rad/s)."""

@@ -20,9 +20,29 @@ from array import array
 
 from typing import Optional, Tuple
 
-from ..physics import finite, fit_line, fit_parabola, wrap_pi
+from ..physics import finite, fit_line, fit_parabola, parabola_basis, parabola_slope, wrap_pi
 
 _isfinite = math.isfinite
+
+
+class SharedTimes:
+    """The time-only part of a parabola fit (:func:`~companion.physics.parabola_basis`),
+    shared by the windows of signals sampled at the same times (TAS and baro altitude
+    from one air-data message; GNSS course and velocity): computed once per window
+    content, reused while another window holds the same times (compared as floats)."""
+
+    __slots__ = ("ts", "basis")
+
+    def __init__(self):
+        self.ts = None
+        self.basis = None
+
+    def basis_of(self, ts: array):
+        """The basis of the times ``ts`` (an ``array("d")``)."""
+        if self.ts is None or self.ts != ts:
+            self.ts = array("d", ts)
+            self.basis = parabola_basis(ts)
+        return self.basis
 
 
 class WindowDerivative:
@@ -34,16 +54,20 @@ class WindowDerivative:
     (no lag, about 4× noisier). Both use the real sample timestamps, so jitter and
     irregular rates are handled (a Savitzky-Golay filter on non-uniform time).
 
+    ``shared``: a :class:`SharedTimes` of the windows sampled at the same times (order
+    2), whose fits then share their time part (the same results).
+
     ``angle=True`` unwraps the samples (dΨ/dt across 359°→0°). A gap longer than
     ``max_gap_s`` or time going backwards resets the window (a long gap is a reset).
     :meth:`rate` returns ``(derivative, standard_error)`` or ``None``.
     """
 
     __slots__ = ("window_s", "order", "min_samples", "max_gap_s", "angle", "_t", "_y",
-                 "_last_raw", "_fit", "rejected")
+                 "_last_raw", "_fit", "rejected", "shared")
 
     def __init__(self, window_s: float = 1.0, order: int = 1, min_samples: int = 4,
-                 max_gap_s: float = 1.5, angle: bool = False):
+                 max_gap_s: float = 1.5, angle: bool = False,
+                 shared: Optional[SharedTimes] = None):
         if order not in (1, 2):
             raise ValueError("order must be 1 or 2")
         self.window_s = float(window_s)
@@ -59,6 +83,8 @@ class WindowDerivative:
         self._last_raw: Optional[float] = None
         self._fit = None
         self.rejected = 0  # non-finite or out-of-order samples (counted, not fatal)
+        #: order 2: the parabola's time part, shared with windows of the same times
+        self.shared = shared
 
     def reset(self) -> None:
         del self._t[:]
@@ -125,8 +151,12 @@ class WindowDerivative:
         if n < self.min_samples or self._t[-1] - self._t[0] < 0.5 * self.window_s:
             return None
         if self._fit is None:
-            fit = fit_line if self.order == 1 else fit_parabola
-            self._fit = fit(self._t, self._y)
+            if self.order == 1:
+                self._fit = fit_line(self._t, self._y)
+            elif self.shared is not None:  # = fit_parabola(self._t, self._y)
+                self._fit = parabola_slope(self.shared.basis_of(self._t), self._y)
+            else:
+                self._fit = fit_parabola(self._t, self._y)
         return self._fit
 
 
