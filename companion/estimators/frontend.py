@@ -192,8 +192,7 @@ class VirtualSensorFrontend(Component):
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
-            keys, learned = self._keys_of(quantity), self.sigma_cal.learned
-            voters = {n for n in candidates if n == "ahrs" or learned(keys[n])}
+            voters = self.sigma_cal.checked(candidates, self._keys_of(quantity))
         corr = None
         if voters is not None and quantity in self.cfg.blend_correlation_quantities:
             corr = lambda names: self.error_corr.matrix(quantity, names)  # noqa: E731

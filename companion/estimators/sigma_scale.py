@@ -101,6 +101,12 @@ class SigmaCalibrator:
             out[name] = _new_estimate(Estimate, (value, sigma * factor))
         return out
 
+    def checked(self, names, keys, always: str = "ahrs") -> set:
+        """The ``names`` whose scale is :meth:`learned` (and ``always``), in one pass."""
+        scales, least = self.scales, self.min_learn_s
+        return {n for n in names
+                if n == always or ((s := scales.get(keys[n])) is not None and s.weight >= least)}
+
     def learned(self, key: str) -> bool:
         """True once ``key`` has been checked against the AHRS for ``min_learn_s``."""
         scale = self.scales.get(key)
