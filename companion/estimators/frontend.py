@@ -233,11 +233,14 @@ class VirtualSensorFrontend(Component):
         if not self.cfg.sigma_calibrate or quantity not in ("roll", "pitch", "heading"):
             return candidates
         ref = candidates.get("ahrs") if self.inputs.ahrs_trusted else None
+        order = self.selector.orders[quantity]
+        # only this quantity's providers: the others (the epoch's earlier results,
+        # handed along) are never chosen from here, their scales never read
+        candidates = {n: candidates.get(n) for n in order}
         angle = quantity not in LINEAR_QUANTITIES
         keys = self._keys_of(quantity)
         cal = self.sigma_cal
         if ref is not None and quantity in self.cfg.blend_correlation_quantities:
-            order = self.selector.orders[quantity]
             # the EKF's yaw still converging from the GNSS course correlates with the
             # course-made headings in a way that does not last past the loss
             skip = ("ekf",) if (quantity == "heading" and not self._ekf_yaw_converged
