@@ -31,7 +31,6 @@ from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
-from ..samples import ImuSample
 from ..channels import VIRTUAL_CHANNELS, VIRTUAL_LABELS
 from .base import Estimate
 from .config import EstimatorsConfig
@@ -61,6 +60,18 @@ WIND_CHANNELS = (
 _PROVIDER_SENSORS = {"ahrs": ("ahrs",), "gps": ("gps",), "ekf": ("imu", "accel", "gyro")}
 #: ekf provider: channel written by companion.ekf earlier in the same epoch
 _EKF_CHANNELS = {"roll": "ekf_roll", "pitch": "ekf_pitch", "heading": "ekf_yaw"}
+
+
+class _StateKeys(dict):
+    """provider -> ``"quantity:provider"``, each built once, on first use."""
+
+    def __init__(self, quantity: str):
+        super().__init__()
+        self.quantity = quantity
+
+    def __missing__(self, name: str) -> str:
+        key = self[name] = f"{self.quantity}:{name}"
+        return key
 
 
 class VirtualSensorFrontend(Component):
@@ -101,7 +112,9 @@ class VirtualSensorFrontend(Component):
         self.own_sigma_check = OwnSigmaCheck(c.heading_own_sigma_check_s)
         self.error_corr = ErrorCorrelation(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)
         self.predictor = OutputPredictor()
-        self._sigma_keys: Dict[str, Dict[str, str]] = {}  # quantity -> provider -> "q:provider"
+        self.inputs.gyro_listener = self.predictor.on_gyro
+        self.observe = self.inputs.observe  # (the method below, without its frame)
+        self._sigma_keys: Dict[str, _StateKeys] = {}  # quantity -> provider -> "q:provider"
         self._ekf_yaw_converged = False  # its yaw built from the air velocity (this epoch)
 
     @property
@@ -125,12 +138,10 @@ class VirtualSensorFrontend(Component):
         return self.inputs.bad_samples
 
     def observe(self, sample, cache: SensorCache) -> None:
+        """Every sample: the input builder's (the primary gyro also reaches the output
+        predictor through it). Bound as an instance attribute in ``__init__``: one
+        call less per sample."""
         self.inputs.observe(sample, cache)
-        if isinstance(sample, ImuSample) and cache.primary_imu_instance in (None, sample.instance):
-            try:
-                self.predictor.on_gyro(sample.time_s, sample.gyro_rad_s)
-            except (TypeError, ValueError):
-                pass  # bad input: counted by the input builder, never fatal
 
     def fast_epoch(self, frame: EpochFrame) -> None:
         """Fast path: the virtual roll/pitch/heading only (:mod:`.output_predictor`)."""
@@ -156,6 +167,13 @@ class VirtualSensorFrontend(Component):
             out[quantity] = Estimate(value, s) if value is not None and math.isfinite(value) else None
         return out
 
+    def _keys_of(self, quantity: str) -> "_StateKeys":
+        """``{provider: "quantity:provider"}``, the σ-scale state keys (filled on demand)."""
+        keys = self._sigma_keys.get(quantity)
+        if keys is None:
+            keys = self._sigma_keys[quantity] = _StateKeys(quantity)
+        return keys
+
     def _run(self, estimators, x, out: Dict[str, Optional[Estimate]], diag: dict) -> None:
         for est in estimators:
             result = est.estimate(x)
@@ -174,9 +192,7 @@ class VirtualSensorFrontend(Component):
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
-            keys, learned = self._sigma_keys.setdefault(quantity, {}), self.sigma_cal.learned
-            voters = {n for n in candidates
-                      if n == "ahrs" or learned(keys.get(n) or keys.setdefault(n, f"{quantity}:{n}"))}
+            voters = self.sigma_cal.checked(candidates, self._keys_of(quantity))
         corr = None
         if voters is not None and quantity in self.cfg.blend_correlation_quantities:
             corr = lambda names: self.error_corr.matrix(quantity, names)  # noqa: E731
@@ -217,11 +233,14 @@ class VirtualSensorFrontend(Component):
         if not self.cfg.sigma_calibrate or quantity not in ("roll", "pitch", "heading"):
             return candidates
         ref = candidates.get("ahrs") if self.inputs.ahrs_trusted else None
+        order = self.selector.orders[quantity]
+        # only this quantity's providers: the others (the epoch's earlier results,
+        # handed along) are never chosen from here, their scales never read
+        candidates = {n: candidates.get(n) for n in order}
         angle = quantity not in LINEAR_QUANTITIES
-        keys = self._sigma_keys.setdefault(quantity, {})
+        keys = self._keys_of(quantity)
         cal = self.sigma_cal
         if ref is not None and quantity in self.cfg.blend_correlation_quantities:
-            order = self.selector.orders[quantity]
             # the EKF's yaw still converging from the GNSS course correlates with the
             # course-made headings in a way that does not last past the loss
             skip = ("ekf",) if (quantity == "heading" and not self._ekf_yaw_converged
@@ -230,16 +249,7 @@ class VirtualSensorFrontend(Component):
                                                   if candidates.get(n) is not None
                                                   and n != "ahrs" and n not in skip},
                                   ref[0], angle)
-        out = {}
-        for name, est in candidates.items():
-            if est is None or name == "ahrs":
-                out[name] = est
-                continue
-            key = keys.get(name) or keys.setdefault(name, f"{quantity}:{name}")
-            value, sigma = est
-            out[name] = Estimate(value, sigma * cal.learn_factor(
-                now, key, value, sigma, None if ref is None else ref[0], angle))
-        return out
+        return cal.scaled(now, candidates, keys, None if ref is None else ref[0], angle)
 
     def epoch(self, frame: EpochFrame) -> None:
         x = self.inputs.build(frame)
