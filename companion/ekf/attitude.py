@@ -89,6 +89,7 @@ class AttitudeEkf:
         self._q_angle = (config.att_q_angle_deg * DEG) ** 2
         self._q_bias = config.att_q_bias_rad_s ** 2
         self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
+        self._r_gravity_accel = np.eye(3) * config.att_gnss_gravity_r_accel_m_s2 ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
         #: states 6-7: wind north/east (config att_wind_states); else state 6: the
@@ -103,6 +104,9 @@ class AttitudeEkf:
         self._crab_per_turn = config.att_course_bias_per_turn ** 2
         self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3 + self._extra_q)
         self._F = np.eye(self.n)  # rows 0-2 rewritten per prediction; the rest stays I
+        self._Q = np.zeros((self.n, self.n))  # Q = Q_base·T (+ extras), refilled per prediction
+        self._I = np.eye(self.n)
+        self._masks = {}  # gain masks of _masked_update, per state tuple
         self._bias_key = (-1, None, None)
         self.initialized = False
         self.heading_initialized = False
@@ -211,12 +215,22 @@ class AttitudeEkf:
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
         # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
+        # (element by element: the constant 0/1 entries of rows 0-2 stay from np.eye;
+        # one nested-sequence assignment costs more than the twelve scalar ones)
         F = self._F  # bias and wind: random walks (identity rows)
-        F[:3, :6] = (
-            [1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, 0.0, -dt, -sr * tp * dt, -cr * tp * dt],
-            [-qs_rc * dt, 1.0, 0.0, 0.0, -cr * dt, sr * dt],
-            [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt])
-        Q = self._q_base * dt  # a new array: safe to add to
+        F[0, 0] = 1.0 + qc_rs * tp * dt
+        F[0, 1] = qs_rc * sec * sec * dt
+        F[0, 3] = -dt
+        F[0, 4] = -sr * tp * dt
+        F[0, 5] = -cr * tp * dt
+        F[1, 0] = -qs_rc * dt
+        F[1, 4] = -cr * dt
+        F[1, 5] = sr * dt
+        F[2, 0] = qc_rs * sec * dt
+        F[2, 1] = qs_rc * sp * sec * sec * dt
+        F[2, 4] = -sr * sec * dt
+        F[2, 5] = -cr * sec * dt
+        Q = np.multiply(self._q_base, dt, out=self._Q)  # refilled: safe to add to
         if self.i_crab is not None:
             # the crab angle changes with the heading (asin(w_⊥/V) turns with ψ):
             # variance σ_k² per radian turned (config att_course_bias_per_turn)
@@ -227,7 +241,9 @@ class AttitudeEkf:
             Q[2, 2] += q_extra
         # the state: the exact rotation (module doc); the covariance: filterpy's form
         roll, pitch, yaw = propagate_euler(roll, pitch, yaw, p * dt, q * dt, r * dt)
-        f.P = np.dot(F, f.P).dot(F.T) + Q
+        P = np.dot(F, f.P).dot(F.T)
+        P += Q  # (in place: the same sums as ``+ Q``, one array fewer)
+        f.P = P
         f.F, f.Q = F, Q  # kept readable, as filterpy's predict leaves them
         # _normalize on the floats: |pitch| ≤ π/2 after the quaternion (asin), so only
         # the wraps of φ and ψ remain
@@ -235,6 +251,7 @@ class AttitudeEkf:
         x[0, 0] = wrap_pi(roll)
         x[1, 0] = pitch
         x[2, 0] = wrap_pi(yaw)
+        self._bias_key = (self.revision, (bx, by, bz), x)  # the bias is not predicted
 
     # ----------------------------------------------------------------- updates
     @staticmethod
@@ -359,7 +376,7 @@ class AttitudeEkf:
             am[j] -= 1e-6
             H[:, j] = [(hp - hm) / 2e-6 for hp, hm in zip(_gravity_h3(*ap, w_ned), _gravity_h3(*am, w_ned))]
         c = np.array(dcm_body_to_ned(*angles))
-        R = c.T @ np.asarray(cov_ned, float) @ c + np.eye(3) * self.config.att_gnss_gravity_r_accel_m_s2 ** 2
+        R = c.T @ np.asarray(cov_ned, float) @ c + self._r_gravity_accel
         R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
         y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
         S = H @ f.P @ H.T + R
@@ -374,7 +391,7 @@ class AttitudeEkf:
             if self.i_crab is not None:
                 K[self.i_crab, :] = 0.0
         f.x = f.x + K @ y
-        I_KH = np.eye(self.n) - K @ H
+        I_KH = self._I - K @ H
         f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
@@ -457,14 +474,17 @@ class AttitudeEkf:
         f = self._filter
         P = f.P
         S = H @ P @ H.T + R
-        SI = np.linalg.inv(S)
+        # a 1×1 S: LAPACK's inverse is the correctly rounded 1/S, as this division
+        SI = 1.0 / S if S.shape[0] == 1 else np.linalg.inv(S)
         K = P @ H.T @ SI
         if states is not None:
-            mask = np.zeros((self.n, 1))
-            mask[list(states), 0] = 1.0
+            mask = self._masks.get(states)
+            if mask is None:
+                mask = self._masks[states] = np.zeros((self.n, 1))
+                mask[list(states), 0] = 1.0
             K = K * mask
         f.x = f.x + K @ y
-        I_KH = np.eye(self.n) - K @ H
+        I_KH = self._I - K @ H
         f.P = I_KH @ P @ I_KH.T + K @ R @ K.T
         f.y, f.S, f.SI = y, S, SI
         self._normalize()

@@ -46,7 +46,9 @@ class _PosVelFilter(ExtendedKalmanFilter):
         """``ExtendedKalmanFilter.predict`` with ``x`` already propagated."""
         self.x = next_x
         F = self.F
-        self.P = np.dot(F, self.P).dot(F.T) + self.Q
+        P = np.dot(F, self.P).dot(F.T)
+        P += self.Q  # (in place: the same sums as ``+ Q``)
+        self.P = P
 
     def update_linear(self, z: np.ndarray, H: np.ndarray, rows: slice, R: np.ndarray) -> None:
         """``ExtendedKalmanFilter.update`` (Joseph form) for ``h(x) = x[rows]`` = ``H x``."""
@@ -139,14 +141,19 @@ class PositionEkf:
                        py + dt * (c1[0] * u + c1[1] * v + c1[2] * w),
                        pz + dt * (c2[0] * u + c2[1] * v + c2[2] * w),
                        u + dt * dvx, v + dt * dvy, w + dt * dvz, bx, by, bz)).reshape(9, 1)
+        # (element by element, the unit diagonal from np.eye: cheaper than the
+        # nested-sequence assignments, the same products)
         F = self._F
-        F[0:3, 3:6] = c
-        F[0:3, 3:6] *= dt
+        F[0, 3], F[0, 4], F[0, 5] = c0[0] * dt, c0[1] * dt, c0[2] * dt
+        F[1, 3], F[1, 4], F[1, 5] = c1[0] * dt, c1[1] * dt, c1[2] * dt
+        F[2, 3], F[2, 4], F[2, 5] = c2[0] * dt, c2[1] * dt, c2[2] * dt
         # ∂(-ω × v)/∂v = -[ω×]
-        F[3:6, 3:6] = ((1.0, r * dt, -q * dt), (-r * dt, 1.0, p * dt), (q * dt, -p * dt, 1.0))
-        F[3, 6] = F[4, 7] = F[5, 8] = -dt
+        F[3, 4], F[3, 5] = r * dt, -q * dt
+        F[4, 3], F[4, 5] = -r * dt, p * dt
+        F[5, 3], F[5, 4] = q * dt, -p * dt
         f.F = F
         if dt != self._Q_dt:  # the pre-integration span is nearly always the same
+            F[3, 6] = F[4, 7] = F[5, 8] = -dt
             f.Q = self._q_base * dt
             self._Q_dt = dt
         f.predict_to(nx)
