@@ -28,7 +28,7 @@ class OutputAgeLimit:
 
     WINDOW = 15
 
-    __slots__ = ("fixed_s", "intervals", "ceiling_s", "_gaps", "_last_t", "limit_s")
+    __slots__ = ("fixed_s", "intervals", "ceiling_s", "_gaps", "_last_t", "limit_s", "_long")
 
     def __init__(self, fixed_s: float, intervals: float, ceiling_s: float) -> None:
         self.fixed_s = float(fixed_s)
@@ -37,6 +37,8 @@ class OutputAgeLimit:
         self._gaps: deque = deque(maxlen=self.WINDOW)
         self._last_t = None
         self.limit_s = self.fixed_s
+        #: gaps in the window with intervals·gap > fixed_s (none: the limit is fixed_s)
+        self._long = 0
 
     @classmethod
     def from_config(cls, config) -> "OutputAgeLimit":
@@ -47,10 +49,22 @@ class OutputAgeLimit:
         last, self._last_t = self._last_t, t
         if last is None or not (0.0 < t - last <= self.ceiling_s):
             return  # first sample, out of order, or a gap the filter re-initialises on
-        self._gaps.append(t - last)
+        gap = t - last
+        gaps = self._gaps
+        if len(gaps) == self.WINDOW and self.intervals * gaps[0] > self.fixed_s:
+            self._long -= 1  # leaves the window with this append
+        gaps.append(gap)
+        long_gap = self.intervals * gap > self.fixed_s
+        if long_gap:
+            self._long += 1
         if self.intervals <= 0.0:
             return
-        gaps = sorted(self._gaps)
+        if not self._long:
+            # every gap ≤ fixed_s/intervals, so is the median: the fixed limit holds
+            # (the common case above 3.3 Hz, without sorting the window per sample)
+            self.limit_s = self.fixed_s
+            return
+        gaps = sorted(gaps)
         n = len(gaps)
         median = gaps[n // 2] if n % 2 else 0.5 * (gaps[n // 2 - 1] + gaps[n // 2])
         by_interval = min(self.intervals * median, self.ceiling_s)
