@@ -49,7 +49,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ..physics import G0
 from .config import EkfConfig
 from .gnss_gravity import gravity_yaw_consider
-from .rotations import dcm_body_to_ned, propagate_euler, wrap_pi
+from .gravity_jacobian import gravity_h_jacobian
+from .rotations import propagate_euler, wrap_pi
 
 DEG = math.pi / 180.0
 
@@ -70,15 +71,6 @@ class Innovation:
 
 def _heading_residual(a, b):
     return np.array([[wrap_pi(float(a[0, 0]) - float(b[0, 0]))]])
-
-
-def _gravity_h3(roll: float, pitch: float, yaw: float, w_ned) -> tuple:
-    """``C_n^b(Θ)·w^n`` of eq. (2) (gnss_gravity) as three floats (``sum()`` kept: the
-    same doubles as before on every Python, whose float ``sum`` may compensate)."""
-    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm_body_to_ned(roll, pitch, yaw)
-    w0, w1, w2 = w_ned
-    return (sum((c00 * w0, c10 * w1, c20 * w2)), sum((c01 * w0, c11 * w1, c21 * w2)),
-            sum((c02 * w0, c12 * w1, c22 * w2)))
 
 
 class AttitudeEkf:
@@ -107,6 +99,7 @@ class AttitudeEkf:
         self._Q = np.zeros((self.n, self.n))  # Q = Q_base·T (+ extras), refilled per prediction
         self._I = np.eye(self.n)
         self._masks = {}  # gain masks of _masked_update, per state tuple
+        self._H_heading = None
         self._bias_key = (-1, None, None)
         self.initialized = False
         self.heading_initialized = False
@@ -319,8 +312,10 @@ class AttitudeEkf:
             return None
         if self.i_crab is not None:
             x = f.x
-            y = np.array([[wrap_pi(heading - float(self._heading_h(x)[0, 0]))]])
-            self._masked_update(self._heading_H(x), y, self._r_heading,
+            y = np.array([[wrap_pi(heading - float(x[2, 0] + x[self.i_crab, 0]))]])  # _heading_h
+            if self._H_heading is None:
+                self._H_heading = self._heading_H(x)  # constant: read only
+            self._masked_update(self._H_heading, y, self._r_heading,
                                 None if self.config.heading_aids_tilt else (2, 5, self.i_crab))
         elif self.config.heading_aids_tilt:
             f.update(np.array([[heading]]), self._heading_H, self._heading_h,
@@ -367,15 +362,11 @@ class AttitudeEkf:
         exceeds ``gate_nis`` (> 0)."""
         f = self._filter
         x = f.x
-        angles = x[:3, 0].tolist()
-        h0 = np.array([[v] for v in _gravity_h3(*angles, w_ned)])
+        dcm, h, (hr, hp, hy) = gravity_h_jacobian(*x[:3, 0].tolist(), w_ned)
+        h0 = np.array(((h[0],), (h[1],), (h[2],)))
         H = np.zeros((3, self.n))
-        for j in range(3):  # on floats: the same arithmetic as on copies of x
-            ap, am = list(angles), list(angles)
-            ap[j] += 1e-6
-            am[j] -= 1e-6
-            H[:, j] = [(hp - hm) / 2e-6 for hp, hm in zip(_gravity_h3(*ap, w_ned), _gravity_h3(*am, w_ned))]
-        c = np.array(dcm_body_to_ned(*angles))
+        H[:, :3] = ((hr[0], hp[0], hy[0]), (hr[1], hp[1], hy[1]), (hr[2], hp[2], hy[2]))
+        c = np.array(dcm)
         R = c.T @ np.asarray(cov_ned, float) @ c + self._r_gravity_accel
         R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
         y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
@@ -395,7 +386,7 @@ class AttitudeEkf:
         f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
-        self.last_gravity = Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, 3)
+        self.last_gravity = Innovation(time_s, tuple(y[:, 0].tolist()), nis, 3)
         return self.last_gravity
 
     def set_attitude(self, roll: float, pitch: float, yaw: float, sigma_tilt: float,

@@ -43,7 +43,7 @@ from .kinematics import compensation_rates, remove_kinematic_acceleration
 from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
 from .preintegration import FilterRateAccumulator, FilterStep, RateIntegral
 from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
-                        quat_from_rotvec, quat_mul, quat_normalize)
+                        quat_from_rotvec, quat_mul, quat_mul_rotvec, quat_normalize)
 
 
 class DelayedAttitudeEstimator:
@@ -262,8 +262,8 @@ class DelayedAttitudeEstimator:
         True when a filter step was queued (pre-integrated to ``filter_rate_hz``,
         preintegration.py: the rotation over the step is the composed ``q_raw``)."""
         b = self.ekf.bias
-        self._q_raw = quat_normalize(quat_mul(self._q_raw, quat_from_rotvec(
-            (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt, (gyro[2] - b[2]) * dt)))
+        self._q_raw = quat_mul_rotvec(self._q_raw, (gyro[0] - b[0]) * dt, (gyro[1] - b[1]) * dt,
+                                      (gyro[2] - b[2]) * dt)
         self.time_s = time_s
         if self._rates is not None:
             self._rates.add(time_s, gyro, dt)

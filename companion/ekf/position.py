@@ -55,7 +55,10 @@ class _PosVelFilter(ExtendedKalmanFilter):
         P = self.P
         PHT = np.dot(P, H.T)
         self.S = np.dot(H, PHT) + R
-        self.SI = scipy.linalg.inv(self.S)
+        S = self.S
+        if not np.isfinite(S).all():  # scipy's own check, without its input validation
+            raise ValueError("array must not contain infs or NaNs")
+        self.SI = scipy.linalg.inv(S, check_finite=False)
         self.K = K = PHT.dot(self.SI)
         self.y = np.subtract(z, self.x[rows])
         self.x = self.x + np.dot(K, self.y)

@@ -14,7 +14,7 @@ from ..physics import TWO_PI, wrap_pi
 
 # TWO_PI and wrap_pi are re-exported: attitude.py and component.py import them from here
 __all__ = ["TWO_PI", "wrap_pi", "quat_mul", "quat_conj", "quat_normalize", "quat_from_rotvec", "quat_from_euler",
-           "euler_from_quat", "dcm_body_to_ned", "propagate_euler"]
+           "euler_from_quat", "dcm_body_to_ned", "propagate_euler", "quat_mul_rotvec"]
 
 Quat = Tuple[float, float, float, float]
 
@@ -46,6 +46,25 @@ def quat_from_rotvec(rx: float, ry: float, rz: float) -> Quat:
         return quat_normalize((1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz))
     s = math.sin(0.5 * angle) / angle
     return (math.cos(0.5 * angle), rx * s, ry * s, rz * s)
+
+
+def quat_mul_rotvec(q: Quat, rx: float, ry: float, rz: float) -> Quat:
+    """``quat_normalize(quat_mul(q, quat_from_rotvec(rx, ry, rz)))`` in one call, with
+    the same arithmetic (the gyro propagation of every IMU sample)."""
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if angle < 1e-12:
+        return quat_normalize(quat_mul(q, quat_from_rotvec(rx, ry, rz)))
+    s = math.sin(0.5 * angle) / angle
+    bw, bx, by, bz = math.cos(0.5 * angle), rx * s, ry * s, rz * s
+    aw, ax, ay, az = q
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0.0:
+        return (1.0, 0.0, 0.0, 0.0)
+    return (w / n, x / n, y / n, z / n)
 
 
 def quat_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
