@@ -94,9 +94,9 @@ class AttitudeEkf:
         self._extra_p0 = ([config.att_p0_wind_m_s ** 2] * 2 if config.att_wind_states
                           else [math.radians(config.att_course_bias_p0_deg) ** 2] * (self.n - 6))
         self._crab_per_turn = config.att_course_bias_per_turn ** 2
-        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3 + self._extra_q)
+        self._extra_diag = tuple(enumerate(self._extra_q, 6))  # (index, q) of states 6-7
         self._F = np.eye(self.n)  # rows 0-2 rewritten per prediction; the rest stays I
-        self._Q = np.zeros((self.n, self.n))  # Q = Q_base·T (+ extras), refilled per prediction
+        self._Q = np.zeros((self.n, self.n))  # Q = diag(q)·T (+ extras), refilled per prediction
         self._I = np.eye(self.n)
         self._masks = {}  # gain masks of _masked_update, per state tuple
         self._H_heading = None
@@ -223,15 +223,19 @@ class AttitudeEkf:
         F[2, 1] = qs_rc * sp * sec * sec * dt
         F[2, 4] = -sr * sec * dt
         F[2, 5] = -cr * sec * dt
-        Q = np.multiply(self._q_base, dt, out=self._Q)  # refilled: safe to add to
+        # Q = Q_base·T (+ extras) on its diagonal, element by element (its zeros stay)
+        Q = self._Q
+        q_angle = self._q_angle * dt
+        if q_extra > 0.0:
+            q_angle += q_extra
+        Q[0, 0] = Q[1, 1] = Q[2, 2] = q_angle
+        Q[3, 3] = Q[4, 4] = Q[5, 5] = self._q_bias * dt
+        for i, q_i in self._extra_diag:
+            Q[i, i] = q_i * dt
         if self.i_crab is not None:
             # the crab angle changes with the heading (asin(w_⊥/V) turns with ψ):
             # variance σ_k² per radian turned (config att_course_bias_per_turn)
             Q[self.i_crab, self.i_crab] += self._crab_per_turn * abs(qs_rc * sec) * dt
-        if q_extra > 0.0:
-            Q[0, 0] += q_extra
-            Q[1, 1] += q_extra
-            Q[2, 2] += q_extra
         # the state: the exact rotation (module doc); the covariance: filterpy's form
         roll, pitch, yaw = propagate_euler(roll, pitch, yaw, p * dt, q * dt, r * dt)
         P = np.dot(F, f.P).dot(F.T)
@@ -485,7 +489,7 @@ class AttitudeEkf:
         f = self._filter
         y = f.y
         nis = float((y.T @ f.SI @ y)[0, 0])
-        return Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, y.shape[0])
+        return Innovation(time_s, tuple(y[:, 0].tolist()), nis, y.shape[0])
 
     def _normalize(self) -> None:
         """Keep φ, ψ in (-π, π] and θ in [-π/2, π/2] (an update can push θ past
