@@ -208,21 +208,13 @@ class AttitudeEkf:
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
         # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
-        # (element by element: the constant 0/1 entries of rows 0-2 stay from np.eye;
-        # one nested-sequence assignment costs more than the twelve scalar ones)
+        # (element by element, cheaper than one nested sequence; the 0/1 entries stay)
         F = self._F  # bias and wind: random walks (identity rows)
-        F[0, 0] = 1.0 + qc_rs * tp * dt
-        F[0, 1] = qs_rc * sec * sec * dt
-        F[0, 3] = -dt
-        F[0, 4] = -sr * tp * dt
-        F[0, 5] = -cr * tp * dt
-        F[1, 0] = -qs_rc * dt
-        F[1, 4] = -cr * dt
-        F[1, 5] = sr * dt
-        F[2, 0] = qc_rs * sec * dt
-        F[2, 1] = qs_rc * sp * sec * sec * dt
-        F[2, 4] = -sr * sec * dt
-        F[2, 5] = -cr * sec * dt
+        F[0, 0], F[0, 1], F[0, 3], F[0, 4], F[0, 5] = (
+            1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, -dt, -sr * tp * dt, -cr * tp * dt)
+        F[1, 0], F[1, 4], F[1, 5] = -qs_rc * dt, -cr * dt, sr * dt
+        F[2, 0], F[2, 1], F[2, 4], F[2, 5] = (
+            qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, -sr * sec * dt, -cr * sec * dt)
         # Q = Q_base·T (+ extras) on its diagonal, element by element (its zeros stay)
         Q = self._Q
         q_angle = self._q_angle * dt
@@ -317,8 +309,7 @@ class AttitudeEkf:
         if self.i_crab is not None:
             x = f.x
             y = np.array([[wrap_pi(heading - float(x[2, 0] + x[self.i_crab, 0]))]])  # _heading_h
-            if self._H_heading is None:
-                self._H_heading = self._heading_H(x)  # constant: read only
+            self._H_heading = self._heading_H(x) if self._H_heading is None else self._H_heading
             self._masked_update(self._H_heading, y, self._r_heading,
                                 None if self.config.heading_aids_tilt else (2, 5, self.i_crab))
         elif self.config.heading_aids_tilt:
@@ -417,7 +408,7 @@ class AttitudeEkf:
     @staticmethod
     def _wind_sigma(P) -> float:
         """1-σ of the wind along its worst-known axis."""
-        return math.sqrt(max(float(np.max(np.linalg.eigvalsh(P[6:8, 6:8]))), 0.0))
+        return math.sqrt(max(float(np.linalg.eigvalsh(P[6:8, 6:8]).max()), 0.0))
 
     def update_air_velocity(self, vel_ne: Sequence[float], airspeed_h: float,
                             time_s: float = 0.0) -> Optional[Innovation]:

@@ -158,7 +158,7 @@ class CircleWind:
         cached = self._sigma  # asked for at every epoch; P is replaced (never edited) when it changes
         if cached is not None and cached[0] is self.P:
             return cached[1]
-        sigma = math.sqrt(max(float(np.max(np.linalg.eigvalsh(self.P[:2, :2]))), 0.0))
+        sigma = math.sqrt(max(float(np.linalg.eigvalsh(self.P[:2, :2]).max()), 0.0))
         self._sigma = (self.P, sigma)
         return sigma
 
