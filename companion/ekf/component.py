@@ -122,12 +122,13 @@ class EkfComponent(Component):
             primary = cache.primary_imu_instance
             if primary is None or sample.instance == primary:
                 self._on_imu(sample, cache)
-        elif isinstance(sample, GpsSample) and sample.instance == 0:
-            self._on_gps(sample, cache)
-        elif isinstance(sample, GpsSample) and sample.instance == NAV_SOLUTION_INSTANCE and self.nav_lag is not None:
-            vel = sample.vel_ne_m_s  # the autopilot's navigation velocity: timing only
-            if vel is not None:
-                self.nav_lag.add_nav(sample.time_s, vel[0], vel[1])
+        elif isinstance(sample, GpsSample):
+            if sample.instance == 0:
+                self._on_gps(sample, cache)
+            elif sample.instance == NAV_SOLUTION_INSTANCE and self.nav_lag is not None:
+                vel = sample.vel_ne_m_s  # the autopilot's navigation velocity: timing only
+                if vel is not None:
+                    self.nav_lag.add_nav(sample.time_s, vel[0], vel[1])
 
     def epoch(self, frame: EpochFrame) -> None:
         for sensor in self._usable:
