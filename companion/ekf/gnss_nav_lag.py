@@ -120,9 +120,12 @@ class NavVelocityLag:
         self._last_t = t
         self._cost = decay * self._cost + en * en + ee * ee
         self._n = decay * self._n + 1.0
-        cost_min = float(self._cost.min())
+        # (the ufunc reductions ndarray.min/mean call, without their Python wrappers:
+        # the same doubles; mean = sum / count as numpy divides it)
+        cost = self._cost
+        cost_min = float(np.minimum.reduce(cost))
         floor = max(cost_min, RESIDUAL_FLOOR * self._n)
-        self.information = float((self._cost.mean() - cost_min) / (floor / self._n))
+        self.information = float((np.add.reduce(cost) / cost.size - cost_min) / (floor / self._n))
         if self.information >= self.min_information:
             self.lag_s = parabolic_minimum(self.lags, self._cost)
 

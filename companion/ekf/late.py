@@ -74,6 +74,7 @@ def heading_change(history: RawAttitudeHistory, ekf, time_s: float,
     q_then = history.at(time_s, now)
     if q_then is None:
         return None
-    q_t = quat_from_euler(ekf.roll, ekf.pitch, ekf.yaw)
+    roll, pitch, yaw = ekf.angles()  # (the same floats as the three properties, one read)
+    q_t = quat_from_euler(roll, pitch, yaw)
     q_m = quat_mul(q_t, quat_mul(quat_conj(now[1]), q_then))
-    return wrap_pi(ekf.yaw - euler_from_quat(q_m)[2])
+    return wrap_pi(yaw - euler_from_quat(q_m)[2])
