@@ -49,7 +49,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ..physics import G0
 from .config import EkfConfig
 from .gnss_gravity import gravity_yaw_consider
-from .rotations import dcm_body_to_ned, propagate_euler, wrap_pi
+from .gravity_jacobian import gravity_h_jacobian
+from .rotations import propagate_euler, wrap_pi
 
 DEG = math.pi / 180.0
 
@@ -72,15 +73,6 @@ def _heading_residual(a, b):
     return np.array([[wrap_pi(float(a[0, 0]) - float(b[0, 0]))]])
 
 
-def _gravity_h3(roll: float, pitch: float, yaw: float, w_ned) -> tuple:
-    """``C_n^b(Θ)·w^n`` of eq. (2) (gnss_gravity) as three floats (``sum()`` kept: the
-    same doubles as before on every Python, whose float ``sum`` may compensate)."""
-    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm_body_to_ned(roll, pitch, yaw)
-    w0, w1, w2 = w_ned
-    return (sum((c00 * w0, c10 * w1, c20 * w2)), sum((c01 * w0, c11 * w1, c21 * w2)),
-            sum((c02 * w0, c12 * w1, c22 * w2)))
-
-
 class AttitudeEkf:
     """Euler-angle + gyro-bias EKF (eq. 15-19); time comes from the caller's dt."""
 
@@ -89,6 +81,7 @@ class AttitudeEkf:
         self._q_angle = (config.att_q_angle_deg * DEG) ** 2
         self._q_bias = config.att_q_bias_rad_s ** 2
         self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
+        self._r_gravity_accel = np.eye(3) * config.att_gnss_gravity_r_accel_m_s2 ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
         #: states 6-7: wind north/east (config att_wind_states); else state 6: the
@@ -101,8 +94,12 @@ class AttitudeEkf:
         self._extra_p0 = ([config.att_p0_wind_m_s ** 2] * 2 if config.att_wind_states
                           else [math.radians(config.att_course_bias_p0_deg) ** 2] * (self.n - 6))
         self._crab_per_turn = config.att_course_bias_per_turn ** 2
-        self._q_base = np.diag([self._q_angle] * 3 + [self._q_bias] * 3 + self._extra_q)
+        self._extra_diag = tuple(enumerate(self._extra_q, 6))  # (index, q) of states 6-7
         self._F = np.eye(self.n)  # rows 0-2 rewritten per prediction; the rest stays I
+        self._Q = np.zeros((self.n, self.n))  # Q = diag(q)·T (+ extras), refilled per prediction
+        self._I = np.eye(self.n)
+        self._masks = {}  # gain masks of _masked_update, per state tuple
+        self._H_heading = None
         self._bias_key = (-1, None, None)
         self.initialized = False
         self.heading_initialized = False
@@ -211,23 +208,31 @@ class AttitudeEkf:
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
         # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
+        # (element by element, cheaper than one nested sequence; the 0/1 entries stay)
         F = self._F  # bias and wind: random walks (identity rows)
-        F[:3, :6] = (
-            [1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, 0.0, -dt, -sr * tp * dt, -cr * tp * dt],
-            [-qs_rc * dt, 1.0, 0.0, 0.0, -cr * dt, sr * dt],
-            [qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, 1.0, 0.0, -sr * sec * dt, -cr * sec * dt])
-        Q = self._q_base * dt  # a new array: safe to add to
+        F[0, 0], F[0, 1], F[0, 3], F[0, 4], F[0, 5] = (
+            1.0 + qc_rs * tp * dt, qs_rc * sec * sec * dt, -dt, -sr * tp * dt, -cr * tp * dt)
+        F[1, 0], F[1, 4], F[1, 5] = -qs_rc * dt, -cr * dt, sr * dt
+        F[2, 0], F[2, 1], F[2, 4], F[2, 5] = (
+            qc_rs * sec * dt, qs_rc * sp * sec * sec * dt, -sr * sec * dt, -cr * sec * dt)
+        # Q = Q_base·T (+ extras) on its diagonal, element by element (its zeros stay)
+        Q = self._Q
+        q_angle = self._q_angle * dt
+        if q_extra > 0.0:
+            q_angle += q_extra
+        Q[0, 0] = Q[1, 1] = Q[2, 2] = q_angle
+        Q[3, 3] = Q[4, 4] = Q[5, 5] = self._q_bias * dt
+        for i, q_i in self._extra_diag:
+            Q[i, i] = q_i * dt
         if self.i_crab is not None:
             # the crab angle changes with the heading (asin(w_⊥/V) turns with ψ):
             # variance σ_k² per radian turned (config att_course_bias_per_turn)
             Q[self.i_crab, self.i_crab] += self._crab_per_turn * abs(qs_rc * sec) * dt
-        if q_extra > 0.0:
-            Q[0, 0] += q_extra
-            Q[1, 1] += q_extra
-            Q[2, 2] += q_extra
         # the state: the exact rotation (module doc); the covariance: filterpy's form
         roll, pitch, yaw = propagate_euler(roll, pitch, yaw, p * dt, q * dt, r * dt)
-        f.P = np.dot(F, f.P).dot(F.T) + Q
+        P = np.dot(F, f.P).dot(F.T)
+        P += Q  # (in place: the same sums as ``+ Q``, one array fewer)
+        f.P = P
         f.F, f.Q = F, Q  # kept readable, as filterpy's predict leaves them
         # _normalize on the floats: |pitch| ≤ π/2 after the quaternion (asin), so only
         # the wraps of φ and ψ remain
@@ -235,6 +240,7 @@ class AttitudeEkf:
         x[0, 0] = wrap_pi(roll)
         x[1, 0] = pitch
         x[2, 0] = wrap_pi(yaw)
+        self._bias_key = (self.revision, (bx, by, bz), x)  # the bias is not predicted
 
     # ----------------------------------------------------------------- updates
     @staticmethod
@@ -302,8 +308,9 @@ class AttitudeEkf:
             return None
         if self.i_crab is not None:
             x = f.x
-            y = np.array([[wrap_pi(heading - float(self._heading_h(x)[0, 0]))]])
-            self._masked_update(self._heading_H(x), y, self._r_heading,
+            y = np.array([[wrap_pi(heading - float(x[2, 0] + x[self.i_crab, 0]))]])  # _heading_h
+            self._H_heading = self._heading_H(x) if self._H_heading is None else self._H_heading
+            self._masked_update(self._H_heading, y, self._r_heading,
                                 None if self.config.heading_aids_tilt else (2, 5, self.i_crab))
         elif self.config.heading_aids_tilt:
             f.update(np.array([[heading]]), self._heading_H, self._heading_h,
@@ -350,16 +357,12 @@ class AttitudeEkf:
         exceeds ``gate_nis`` (> 0)."""
         f = self._filter
         x = f.x
-        angles = x[:3, 0].tolist()
-        h0 = np.array([[v] for v in _gravity_h3(*angles, w_ned)])
+        dcm, h, (hr, hp, hy) = gravity_h_jacobian(*x[:3, 0].tolist(), w_ned)
+        h0 = np.array(((h[0],), (h[1],), (h[2],)))
         H = np.zeros((3, self.n))
-        for j in range(3):  # on floats: the same arithmetic as on copies of x
-            ap, am = list(angles), list(angles)
-            ap[j] += 1e-6
-            am[j] -= 1e-6
-            H[:, j] = [(hp - hm) / 2e-6 for hp, hm in zip(_gravity_h3(*ap, w_ned), _gravity_h3(*am, w_ned))]
-        c = np.array(dcm_body_to_ned(*angles))
-        R = c.T @ np.asarray(cov_ned, float) @ c + np.eye(3) * self.config.att_gnss_gravity_r_accel_m_s2 ** 2
+        H[:, :3] = ((hr[0], hp[0], hy[0]), (hr[1], hp[1], hy[1]), (hr[2], hp[2], hy[2]))
+        c = np.array(dcm)
+        R = c.T @ np.asarray(cov_ned, float) @ c + self._r_gravity_accel
         R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
         y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
         S = H @ f.P @ H.T + R
@@ -374,11 +377,11 @@ class AttitudeEkf:
             if self.i_crab is not None:
                 K[self.i_crab, :] = 0.0
         f.x = f.x + K @ y
-        I_KH = np.eye(self.n) - K @ H
+        I_KH = self._I - K @ H
         f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
-        self.last_gravity = Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, 3)
+        self.last_gravity = Innovation(time_s, tuple(y[:, 0].tolist()), nis, 3)
         return self.last_gravity
 
     def set_attitude(self, roll: float, pitch: float, yaw: float, sigma_tilt: float,
@@ -405,7 +408,7 @@ class AttitudeEkf:
     @staticmethod
     def _wind_sigma(P) -> float:
         """1-σ of the wind along its worst-known axis."""
-        return math.sqrt(max(float(np.max(np.linalg.eigvalsh(P[6:8, 6:8]))), 0.0))
+        return math.sqrt(max(float(np.linalg.eigvalsh(P[6:8, 6:8]).max()), 0.0))
 
     def update_air_velocity(self, vel_ne: Sequence[float], airspeed_h: float,
                             time_s: float = 0.0) -> Optional[Innovation]:
@@ -457,14 +460,17 @@ class AttitudeEkf:
         f = self._filter
         P = f.P
         S = H @ P @ H.T + R
-        SI = np.linalg.inv(S)
+        # a 1×1 S: LAPACK's inverse is the correctly rounded 1/S, as this division
+        SI = 1.0 / S if S.shape[0] == 1 else np.linalg.inv(S)
         K = P @ H.T @ SI
         if states is not None:
-            mask = np.zeros((self.n, 1))
-            mask[list(states), 0] = 1.0
+            mask = self._masks.get(states)
+            if mask is None:
+                mask = self._masks[states] = np.zeros((self.n, 1))
+                mask[list(states), 0] = 1.0
             K = K * mask
         f.x = f.x + K @ y
-        I_KH = np.eye(self.n) - K @ H
+        I_KH = self._I - K @ H
         f.P = I_KH @ P @ I_KH.T + K @ R @ K.T
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
@@ -474,7 +480,7 @@ class AttitudeEkf:
         f = self._filter
         y = f.y
         nis = float((y.T @ f.SI @ y)[0, 0])
-        return Innovation(time_s, tuple(float(v) for v in y[:, 0]), nis, y.shape[0])
+        return Innovation(time_s, tuple(y[:, 0].tolist()), nis, y.shape[0])
 
     def _normalize(self) -> None:
         """Keep φ, ψ in (-π, π] and θ in [-π/2, π/2] (an update can push θ past
