@@ -171,13 +171,8 @@ def _iv_slope_and_error(x: np.ndarray, z: np.ndarray, y: np.ndarray, w: np.ndarr
     share does not bias s, unlike least squares. None when the weighted correlation of
     z and x is below ``min_correlation`` (a weak instrument: s has heavy tails)."""
     n = x.size
-    sw = float(_add_reduce(w))
-    dx = x - float(w @ x) / sw
-    dz = z - float(w @ z) / sw
-    szx = float(w @ (dz * dx))
-    szz = float(w @ (dz * dz))
-    sxx = float(w @ (dx * dx))
-    if szx <= 0.0 or szx * szx < min_correlation ** 2 * szz * sxx:
+    sw, dx, dz, szx, szz, sxx = _instrument_moments(x, z, w)
+    if not _strong(szx, szz, sxx, min_correlation):
         return None
     dy = y - float(w @ y) / sw
     b = float(w @ (dz * dy)) / szx
@@ -199,13 +194,22 @@ def _instrument_is_strong(x: np.ndarray, w: np.ndarray, use: np.ndarray,
     """Whether :func:`_instrument` would give a fit (its correlation test alone, with
     the same operations): where the instrument only vouches for least squares, its
     slope and error are not needed (issue 15)."""
-    xi, zi, wi = x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], w[1:-1][use]
-    sw = float(_add_reduce(wi))
-    dx = xi - float(wi @ xi) / sw
-    dz = zi - float(wi @ zi) / sw
-    szx = float(wi @ (dz * dx))
-    szz = float(wi @ (dz * dz))
-    sxx = float(wi @ (dx * dx))
+    _, _, _, szx, szz, sxx = _instrument_moments(x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use],
+                                                 w[1:-1][use])
+    return _strong(szx, szz, sxx, min_correlation)
+
+
+def _instrument_moments(x: np.ndarray, z: np.ndarray, w: np.ndarray):
+    """(Σw, x̃, z̃, Σw·z̃·x̃, Σw·z̃², Σw·x̃²): the weighted deviations from the means and
+    the moments both the instrumental slope and its strength test read."""
+    sw = float(_add_reduce(w))
+    dx = x - float(w @ x) / sw
+    dz = z - float(w @ z) / sw
+    return sw, dx, dz, float(w @ (dz * dx)), float(w @ (dz * dz)), float(w @ (dx * dx))
+
+
+def _strong(szx: float, szz: float, sxx: float, min_correlation: float) -> bool:
+    """The instrument's weighted correlation with x is positive and ≥ ``min_correlation``."""
     return not (szx <= 0.0 or szx * szx < min_correlation ** 2 * szz * sxx)
 
 
