@@ -64,10 +64,13 @@ def components_off(prefilter: bool):
     """The components' per-sample and per-epoch methods as no-ops, restored after."""
     from companion.ekf.component import EkfComponent
     from companion.estimators.frontend import VirtualSensorFrontend
+    from companion.estimators.inputs import InputBuilder
     from companion.health.component import HealthMonitor
     from companion.prefilter.component import PrefilterComponent
 
-    classes = (EkfComponent, VirtualSensorFrontend, HealthMonitor) + \
+    # the frontend binds its observe to its InputBuilder's on each instance, so the
+    # builder's own method is the one to silence
+    classes = (EkfComponent, VirtualSensorFrontend, InputBuilder, HealthMonitor) + \
         ((PrefilterComponent,) if prefilter else ())
     # (an inherited method, e.g. the health monitor's observe, is shadowed, then unshadowed)
     saved = [(cls, name, vars(cls).get(name)) for cls in classes

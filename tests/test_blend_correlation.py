@@ -87,6 +87,23 @@ def test_negative_weights_leave_the_minimum_variance_subset_not_a_greedy_one():
     assert 1.0 / sum(w.values()) == pytest.approx(best, rel=0.01)
 
 
+def test_all_positive_weights_are_the_whole_sets_gls_solve():
+    """Where Σ⁻¹1 has no negative entry it is the constrained optimum too: the whole set,
+    weights = the GLS solve (no subset search: with ten members it would be 1023 solves)."""
+    from companion.estimators.selector import _correlated_weights
+
+    s = np.linspace(0.01, 0.02, 10)
+    names = tuple(f"p{i}" for i in range(10))
+    members = [(n, Estimate(0.0, si)) for n, si in zip(names, s)]
+    rho = {(a, b): 0.05 for a in names for b in names if a != b}
+    w = _correlated_weights(members, {}, rho)
+    cov = 0.05 * np.outer(s, s)
+    np.fill_diagonal(cov, s ** 2)
+    gls = np.linalg.solve(cov, np.ones(10))
+    assert gls.min() > 0.0 and set(w) == set(names)
+    assert [w[n] for n in names] == pytest.approx(list(gls), rel=1e-12)
+
+
 def _learn(corr, rng, n, sigma_a, sigmas, rho_12):
     """Feed n epochs at 10 Hz: providers 1, 2 correlated by rho_12, 3 independent, all
     measured against a reference with its own error of σ sigma_a."""

@@ -5,7 +5,7 @@ central differences (±1e-6 rad). Why a module: the update runs at every GNSS fi
 the seven direction cosine matrices (the state and ±step in each angle) share most
 of their sines and cosines; each is computed once here, with the same expressions as
 :func:`.rotations.dcm_body_to_ned`, so H, h and C are the same doubles as seven
-calls of it (``tests/test_ekf_gravity_jacobian.py`` compares the two).
+calls of it (``tests/test_ekf_fast_forms.py`` compares the two).
 """
 
 from __future__ import annotations

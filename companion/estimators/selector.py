@@ -349,7 +349,8 @@ def _correlated_weights(members, own_sigma: Mapping[str, float],
     members: ρ ≥ σ_1/σ_2). The mean stays a convex combination, as the blend's: the
     weights are the minimum-variance ones under w ≥ 0, i.e. the GLS solve of the subset
     of members whose weights all come out positive with the smallest variance 1/Σw
-    (every subset is tried: at most a handful of members). Dropping the most negative
+    (every subset is tried, at most a handful of members — none when the whole set's
+    weights are all positive, as greedy dropping did). Dropping the most negative
     member and solving again is not that optimum: with three members correlated with
     each other it dropped the best one (the 5 Hz decimation of the 10 Hz log, heading).
     With one member left: its inverse variance."""
@@ -371,6 +372,8 @@ def _correlated_weights(members, own_sigma: Mapping[str, float],
                 continue
             if np.all(np.isfinite(w)) and w.min() > 0.0 and (best is None or w.sum() > best[1].sum()):
                 best = (keep, w)  # the largest Σw = the smallest variance of the mean
+        if best is not None and size == n:
+            break  # every weight positive: the unconstrained optimum is the constrained one
     if best is None:
         return _common_error_weights(members, own_sigma)
     return {members[i][0]: float(wi) for i, wi in zip(*best)}

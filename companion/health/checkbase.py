@@ -204,18 +204,16 @@ def slope(t, y) -> float:
 
 
 def slope_in_order(t, y) -> float:
-    """:func:`slope` with every sum taken in order on plain floats: bit for bit what
-    :func:`slope` gives on numpy scalars on any Python (whose ``sum()`` of exact
-    floats compensates from 3.12), without numpy scalar arithmetic (issue 15)."""
+    """:func:`slope` of numpy-scalar times ``t`` and plain-float values ``y``, without
+    numpy scalar arithmetic (issue 15), bit for bit on any Python: the sums over ``t``
+    (numpy scalars, which ``sum()`` adds in order) are taken in order here, the mean of
+    ``y`` by the builtin ``sum()`` as before (compensated from Python 3.12 on)."""
     n = len(t)
     acc = 0.0
     for a in t:
         acc += a
     mt = acc / n
-    acc = 0.0
-    for b in y:
-        acc += b
-    my = acc / n
+    my = sum(y) / n
     sxx = 0.0
     for a in t:
         sxx += (a - mt) ** 2  # libm pow, as numpy's scalar power (not a * a)

@@ -152,7 +152,9 @@ def _check(taps_rows: np.ndarray, spec: FilterSpec, fs: float, step_hz: float):
         # most candidates fail the stop band at some frequency: every _COARSE-th grid
         # point rejects them first, and only the rest take the whole grid (the long
         # stop-band grid was most of a 200 Hz design's time, issue 15)
-        rows = rows[_stop_ok(taps_rows[rows], spec, f_stop[::_COARSE], fs)]
+        # (with a 1e-9 margin: a subset's product may round its last bit otherwise than
+        # the whole grid's, and the coarse pass must never reject what the full one keeps)
+        rows = rows[_stop_ok(taps_rows[rows], spec, f_stop[::_COARSE], fs, margin=1e-9)]
     ok[:] = False
     if len(rows):
         ok[rows] = _stop_ok(taps_rows[rows], spec, f_stop, fs)
@@ -163,14 +165,17 @@ def _check(taps_rows: np.ndarray, spec: FilterSpec, fs: float, step_hz: float):
 _COARSE = 8
 
 
-def _stop_ok(taps_rows: np.ndarray, spec: FilterSpec, f_stop: np.ndarray, fs: float):
-    """Rows attenuating >= ``stop_db`` (and ``deep_db`` far out) at every ``f_stop``."""
+def _stop_ok(taps_rows: np.ndarray, spec: FilterSpec, f_stop: np.ndarray, fs: float,
+             margin: float = 0.0):
+    """Rows attenuating >= ``stop_db`` (and ``deep_db`` far out) at every ``f_stop``
+    (amplitude limits widened by the relative ``margin``)."""
     amp_s = np.abs(_amplitude(taps_rows, f_stop, fs))
-    ok = np.all(amp_s <= 10.0 ** (-spec.stop_db / 20.0), axis=1)
+    ok = np.all(amp_s <= 10.0 ** (-spec.stop_db / 20.0) * (1.0 + margin), axis=1)
     if spec.deep_db > 0.0:
         deep = f_stop >= spec.deep_factor * spec.stop_hz
         if np.any(deep):
-            ok &= np.all(amp_s[:, deep] <= 10.0 ** (-spec.deep_db / 20.0), axis=1)
+            ok &= np.all(amp_s[:, deep] <= 10.0 ** (-spec.deep_db / 20.0) * (1.0 + margin),
+                         axis=1)
     return ok
 
 
