@@ -30,17 +30,33 @@ SUBCOMMANDS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: Optional[str] = None) -> argparse.ArgumentParser:
+    """The parser; with ``only`` (a subcommand) the other subcommands are listed but their
+    modules not imported (issue 15: ``simulate``'s imports scipy.signal, seconds of a
+    restarted ``run``)."""
     parser = argparse.ArgumentParser(prog="companion", description=DESCRIPTION)
     parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module_name, help_text) in SUBCOMMANDS.items():
-        module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.add_arguments(p)
-        p.set_defaults(_module=module)
+        if only is None or name == only:
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            p.set_defaults(_module=module)
     return parser
+
+
+def _subcommand(argv: List[str]) -> Optional[str]:
+    """The first argument naming a subcommand (None: none, e.g. ``--help``); the value of
+    ``--log-level`` (the only global option with one) is skipped."""
+    it = iter(argv)
+    for arg in it:
+        if arg == "--log-level":
+            next(it, None)
+        elif arg in SUBCOMMANDS:
+            return arg
+    return None
 
 
 def setup_logging(level: str) -> None:
@@ -50,8 +66,11 @@ def setup_logging(level: str) -> None:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    only = _subcommand(argv)
+    args = build_parser(only).parse_args(argv)
+    if not hasattr(args, "_module"):  # the guess was not the subcommand parsed: all of them
+        args = build_parser().parse_args(argv)
     setup_logging(args.log_level)
     try:
         return int(args._module.main(args) or 0)

@@ -10,11 +10,20 @@ Stable entry point::
 See ``docs/prefilter.md``.
 """
 
-from .adaptive import AdaptivePrefilter, PrefilterOutput
-from .config import PrefilterConfig
-from .design import BankConfig, BankFilter, FilterBank, design_bank, wavelet_lowpass
-from .frequency import SlidingSineFit, direct_sse, preset_frequencies
+import importlib
 
-__all__ = ["AdaptivePrefilter", "BankConfig", "BankFilter", "FilterBank", "PrefilterConfig",
-           "PrefilterOutput", "SlidingSineFit", "design_bank", "direct_sse",
-           "preset_frequencies", "wavelet_lowpass"]
+#: public name -> module; loaded on first use (PEP 562, as :mod:`companion.ekf`) so that
+#: reading the config (``companion.prefilter.config``) does not import scipy.stats
+_LAZY = {"AdaptivePrefilter": ".adaptive", "PrefilterOutput": ".adaptive",
+         "PrefilterConfig": ".config", "BankConfig": ".design", "BankFilter": ".design",
+         "FilterBank": ".design", "design_bank": ".design", "wavelet_lowpass": ".design",
+         "SlidingSineFit": ".frequency", "direct_sse": ".frequency",
+         "preset_frequencies": ".frequency"}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

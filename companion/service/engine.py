@@ -9,7 +9,9 @@ Behaviour on the link (docs/service.md):
 
 * **Identity.** The first autopilot HEARTBEAT (``[service] target_system`` or any)
   fixes the vehicle: its system id becomes ours unless ``system_id`` is set, its
-  ``autopilot`` field tells ArduPilot from PX4. Nothing is sent before that.
+  ``autopilot`` field tells ArduPilot from PX4. Nothing is sent before that; the
+  frames that arrived before it (≤ ``EARLY_HOLD_S``, e.g. while a restarted service was
+  still importing) are held and, once the vehicle is known, its own are run in order.
 * **Streams.** MAV_CMD_SET_MESSAGE_INTERVAL for every message the pipeline reads;
   if the autopilot refuses or does not answer within ``ACK_TIMEOUT_S`` and it is
   ArduPilot, REQUEST_DATA_STREAM as a fallback. Whatever arrives is used.
@@ -28,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections import Counter
+from collections import Counter, deque
 from typing import Callable, Dict, List, Optional, Sequence
 
 from ..core import FastOutput, Snapshot
@@ -43,6 +45,15 @@ ACK_TIMEOUT_S = 2.0
 #: primary-IMU autopilot time going back by more than this is a reboot
 REBOOT_BACKSTEP_S = 1.0
 NAN3 = (math.nan, math.nan, math.nan)
+#: frames held while no autopilot HEARTBEAT has fixed the vehicle: their age limit (an
+#: autopilot sends HEARTBEAT at 1 Hz, so a start-up misses ≤ ~1 s of its data) and count
+#: (2 s of a 200 Hz IMU link with its other streams)
+EARLY_HOLD_S = 2.0
+EARLY_HOLD_MAX = 2_000
+#: an input processed this long after it arrived (held before the HEARTBEAT, or queued
+#: behind a long pipeline step) updates the state but publishes no ATTITUDE, NAMED_VALUE,
+#: snapshot or Zenoh values: never stale values (health events still go out)
+STALE_OUTPUT_S = 0.5
 
 
 def live_config(config):
@@ -69,6 +80,9 @@ class Engine:
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
         self._now = 0.0  # the caller's time of the input being processed (fast outputs)
+        #: the caller's current time as it hands over a batch of inputs (the live runtime
+        #: sets it; None: no staleness check, e.g. the real-time log playback)
+        self.clock_now: Optional[float] = None
         self.chain = self._new_chain(live_config(config), injections)
         self.registry = self.chain.core.registry
         self.decoder = decoder if decoder is not None else Decoder()
@@ -87,6 +101,8 @@ class Engine:
         self._intervals_refused = 0
         self._last_raw_imu_s: Optional[float] = None
         self._injections = tuple(injections)
+        #: (frame, arrival time) before the vehicle is known (issue 15: restart time)
+        self._early: deque = deque(maxlen=EARLY_HOLD_MAX)
         # outputs
         self.latest: Optional[Snapshot] = None
         self.health: Optional[Dict[str, SensorHealth]] = None
@@ -127,10 +143,15 @@ class Engine:
 
             if is_autopilot_heartbeat(msg):
                 self._on_autopilot_heartbeat(msg, now)
-        if self.target_component is None or src_sys != self.target_system \
-                or src_comp != self.target_component:
+        if self.target_component is None:
+            self._early.append((msg, now))
+            return
+        if src_sys != self.target_system or src_comp != self.target_component:
             self.counters["ignored_other_source"] += 1
             return
+        self._on_vehicle_frame(msg, mtype, now)
+
+    def _on_vehicle_frame(self, msg, mtype: str, now: float) -> None:
         self._on_link_data(now)
         if mtype == "COMMAND_ACK":
             self._on_ack(msg)
@@ -154,8 +175,23 @@ class Engine:
                 self.set_identity(src_sys)
             self._on_link_data(now)
             self.request_streams(now)
+            self._run_early_frames(now)
         elif msg.autopilot != self.autopilot:
             self.autopilot = msg.autopilot
+
+    def _run_early_frames(self, now: float) -> None:
+        """The vehicle's frames held before its first HEARTBEAT, in arrival order (at
+        most EARLY_HOLD_S old): a restarted service starts from data that was waiting."""
+        early, self._early = self._early, deque(maxlen=EARLY_HOLD_MAX)
+        for msg, t_rx in early:
+            if msg.get_srcSystem() != self.target_system \
+                    or msg.get_srcComponent() != self.target_component:
+                self.counters["ignored_other_source"] += 1
+            elif now - t_rx > EARLY_HOLD_S:
+                self.counters["early_frames_expired"] += 1
+            else:
+                self.counters["early_frames_used"] += 1
+                self._on_vehicle_frame(msg, msg.get_type(), t_rx)
 
     def attach_vehicle(self, system_id: int, component_id: int, autopilot: Optional[int]) -> None:
         """Fix the vehicle without a HEARTBEAT (MAVSDK found it for us)."""
@@ -264,7 +300,9 @@ class Engine:
         self.counters["interval_requests"] += sent
         self._intervals_sent = sent
         self._intervals_acked = self._intervals_refused = 0
-        self._ack_deadline = now + ACK_TIMEOUT_S
+        # from when they left (an input read late, e.g. held before the HEARTBEAT, is older)
+        sent_at = now if self.clock_now is None else max(now, self.clock_now)
+        self._ack_deadline = sent_at + ACK_TIMEOUT_S
 
     def _check_acks(self, now: float) -> None:
         from mavlink_bridge.link import MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -324,16 +362,17 @@ class Engine:
         self.health = dict(snap.health)
         self.snapshots += 1
         t_ms = P.time_boot_ms(snap.time_s)
+        fresh = not self._stale(now)
         link = self.link if self.link is not None and self.link.ready else None
         rates = tuple(self._rates)
         if link is not None:
-            if self._lim_named.ready(snap.time_s):
+            if fresh and self._lim_named.ready(snap.time_s):
                 for name, value, as_int in P.named_values(self.registry, snap):
                     if as_int:
                         link.send_named_int(t_ms, name, int(value))
                     else:
                         link.send_named_float(t_ms, name, value)
-            if self._lim_snap.ready(snap.time_s):
+            if fresh and self._lim_snap.ready(snap.time_s):
                 for page in P.snapshot_pages(self.registry, snap):
                     link.send_snapshot(page)
             for event in snap.events:
@@ -345,7 +384,7 @@ class Engine:
             sysid = self.sysid or 0
             for event in snap.events:
                 self.zenoh.put("events", P.event_json(sysid, event))
-            if self._lim_z.ready(snap.time_s):
+            if fresh and self._lim_z.ready(snap.time_s):
                 att_json = P.attitude_json(sysid, snap, rates)
                 if att_json is not None:
                     self.zenoh.put("attitude", att_json)
@@ -360,7 +399,7 @@ class Engine:
         if link is None:
             return
         att = P.virtual_attitude(out) if self._sends_attitude(out) else None
-        if att is None or not self._lim_att.ready(out.time_s):
+        if att is None or self._stale(self._now) or not self._lim_att.ready(out.time_s):
             return
         roll, pitch, heading = att
         t_ms = P.time_boot_ms(out.time_s)
@@ -371,6 +410,14 @@ class Engine:
 
             link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading), rates)
         self.counters["attitude_sent"] += 1
+
+    def _stale(self, arrived: float) -> bool:
+        """The input that arrived at ``arrived`` is older than STALE_OUTPUT_S (counted)."""
+        clock = self.clock_now
+        if clock is None or clock - arrived <= STALE_OUTPUT_S:
+            return False
+        self.counters["stale_outputs_skipped"] += 1
+        return True
 
     def _zenoh_health(self, now: float, force: bool) -> None:
         if self.zenoh is None:

@@ -24,7 +24,10 @@ from collections import deque
 from typing import Optional, Sequence
 
 from . import design_store
-from .engine import Engine, zenoh_factory_from_config
+
+# .engine (the pipeline: scipy, filterpy — most of the start-up's CPU) is imported by
+# run_service once the link is open, so that the autopilot's frames wait in the socket
+# meanwhile (the engine holds those before its HEARTBEAT): issue 15, restart time
 
 log = logging.getLogger("companion.service")
 
@@ -40,6 +43,10 @@ STALL_LIMIT_S = 30.0
 KEEPALIVE_PERIOD_S = 0.05
 #: a polled link not read by the main loop for this long is drained by the keep-alive thread
 STANDBY_S = 0.05
+#: the compiled pre-filter kernels load after the first output (their import and machine
+#: code load, ~0.4 s of CPU, would hold the GIL against the start-up), or this long after
+#: the link opened if no output comes (no autopilot yet)
+KERNELS_DEFER_S = 5.0
 
 
 class Notifier:
@@ -121,15 +128,11 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         stop.install()
     notifier = Notifier()
     design_store.install()  # a restart reuses the pre-filter designs (seconds at 200 Hz)
-    if config.prefilter.enabled and config.prefilter.compiled:
-        # the compiled pre-filter kernels load (or, the first time, compile) while the
-        # link opens and the autopilot is found, not at the first filtered IMU sample
-        from ..prefilter import compiled
-
-        compiled.load_in_background()
     link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
     if link is None:
         return 0
+    from .engine import Engine, zenoh_factory_from_config
+
     engine_box = {}
     factory = zenoh_factory_from_config(config, zenoh_config_file,
                                         lambda: engine_box["e"].status(time.monotonic()))
@@ -151,13 +154,18 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     notifier.notify(f"STATUS=listening on {mavlink_url}")
     last_status = ""
     profiler = _MainLoopProfiler.from_env()
+    kernels = _DeferredKernels(config, time.monotonic())
     try:
         while not stop:
-            for msg, t_rx in source.take(RECV_TIMEOUT_S):
+            batch = source.take(RECV_TIMEOUT_S)
+            engine.clock_now = time.monotonic()  # what is older publishes nothing (stale)
+            for msg, t_rx in batch:
                 engine.on_message(msg, t_rx)
                 progress["t"] = time.monotonic()
             now = time.monotonic()
             progress["t"] = now
+            if kernels.pending:
+                kernels.poll(engine, now)
             depth = source.depth()
             engine.counters["inbox_depth"] = depth  # the backlog, reported in status
             if depth > engine.counters.get("inbox_depth_max", 0):
@@ -180,6 +188,22 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         engine.close()
         link.close()
     return 0
+
+
+class _DeferredKernels:
+    """Starts the compiled pre-filter kernels' background load (the numpy path runs until
+    they are ready, same outputs) after the first output, not during the start-up."""
+
+    def __init__(self, config, now: float) -> None:
+        self.pending = config.prefilter.enabled and config.prefilter.compiled
+        self._deadline = now + KERNELS_DEFER_S
+
+    def poll(self, engine, now: float) -> None:
+        if engine.snapshots or engine.counters["attitude_sent"] or now >= self._deadline:
+            from ..prefilter import compiled
+
+            compiled.load_in_background()
+            self.pending = False
 
 
 class ThreadedInput:
@@ -325,7 +349,7 @@ class _MainLoopProfiler:
                 log.error("COMPANION_PROFILE: cannot write %s: %s", self.path, exc)
 
 
-def status_line(engine: Engine) -> str:
+def status_line(engine) -> str:
     if engine.target_system is None:
         return "waiting for an autopilot HEARTBEAT"
     if not engine.link_ok:
