@@ -32,6 +32,7 @@ import sys
 import threading
 import time
 from collections import Counter, deque
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
@@ -104,6 +105,9 @@ def v2_frame(mav, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
 
 
 _SENT_KEY = {name: f"sent_{name}" for name in FAST_FRAMES}
+#: most bytes of frames joined into one write by ``MavLink.batch`` (one UDP datagram
+#: under a 1500-byte Ethernet MTU: IPv4 + UDP headers take 28)
+BATCH_BYTES = 1400
 
 
 def _swap_last_two(encode):
@@ -171,7 +175,10 @@ class MavLink:
         self.component_id = component_id
         self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
         self.counters: Counter = Counter()
-        self._send_lock = threading.Lock()
+        # heartbeats come from the keep-alive thread; re-entrant for batch()
+        self._send_lock = threading.RLock()
+        #: per connection, the frames of the open batch() (None: none open)
+        self._pending: Optional[list] = None
         self.signing = signing_key is not None
         self._signing = (signing_key, signing_require, signing_link_id)
         self.conns = [self._open(u) for u in (url, *outputs)]
@@ -339,6 +346,8 @@ class MavLink:
             return False
         sent = False
         with self._send_lock:  # heartbeats come from the keep-alive thread
+            if self._pending is not None:
+                self._flush()  # what the batch holds leaves first: frames in sequence order
             for conn in self.conns:  # packed per link: each has its own sequence
                 try:
                     conn.mav.send(msg)
@@ -363,11 +372,15 @@ class MavLink:
         msg_id, crc_extra, packer = FAST_FRAMES[mtype]
         sent = False
         with self._send_lock:  # heartbeats come from the keep-alive thread
-            for conn in self.conns:  # packed per link: each has its own sequence
+            pending = self._pending
+            for i, conn in enumerate(self.conns):  # packed per link: each has its own sequence
                 mav = conn.mav
                 try:
                     buf = v2_frame(mav, msg_id, crc_extra, packer.pack(*fields))
-                    conn.write(buf)
+                    if pending is None:
+                        conn.write(buf)
+                    else:
+                        pending[i].append(buf)
                 except (OSError, ValueError, TypeError, OverflowError, struct.error) as exc:
                     self._send_error(exc)
                     continue
@@ -379,6 +392,44 @@ class MavLink:
         if sent:
             self.counters[_SENT_KEY[mtype]] += 1
         return sent
+
+    @contextmanager
+    def batch(self):
+        """The FAST_FRAMES sent inside leave together: joined into writes of up to
+        BATCH_BYTES per connection (on UDP one datagram for an ATTITUDE pair or ~40
+        NAMED_VALUEs instead of one each: issue 15, a syscall per frame; MAVLink
+        receivers parse every frame of a datagram). Other frames flush it first, so
+        the frames leave in sequence order; the send lock is held throughout. A frame is
+        counted as sent when queued; a failed write is counted in ``send_errors``."""
+        with self._send_lock:
+            if self._pending is not None:  # nested: the outer batch writes
+                yield
+                return
+            self._pending = [[] for _ in self.conns]
+            try:
+                yield
+            finally:
+                self._flush()
+                self._pending = None
+
+    def _flush(self) -> None:
+        for conn, frames in zip(self.conns, self._pending):
+            chunk, size = [], 0
+            for buf in frames:
+                if size + len(buf) > BATCH_BYTES and chunk:
+                    self._write(conn, b"".join(chunk))
+                    chunk, size = [], 0
+                chunk.append(buf)
+                size += len(buf)
+            if chunk:
+                self._write(conn, b"".join(chunk))
+            frames.clear()
+
+    def _write(self, conn, data: bytes) -> None:
+        try:
+            conn.write(data)
+        except (OSError, ValueError) as exc:
+            self._send_error(exc)
 
     def _send_error(self, exc) -> None:
         self.counters["send_errors"] += 1

@@ -287,6 +287,11 @@ class _RecordingLink:
     def set_system_id(self, sysid):
         self.system_id = sysid
 
+    def batch(self):
+        import contextlib
+
+        return contextlib.nullcontext()
+
     def __getattr__(self, name):
         if name.startswith(("send_", "request_")):
             return lambda *a, **k: self.calls.append((name, a)) or 1

@@ -366,12 +366,13 @@ class Engine:
         link = self.link if self.link is not None and self.link.ready else None
         rates = tuple(self._rates)
         if link is not None:
-            if fresh and self._lim_named.ready(snap.time_s):
-                for name, value, as_int in P.named_values(self.registry, snap):
-                    if as_int:
-                        link.send_named_int(t_ms, name, int(value))
-                    else:
-                        link.send_named_float(t_ms, name, value)
+            with link.batch():  # one write for the NAMED_VALUE set (issue 15)
+                if fresh and self._lim_named.ready(snap.time_s):
+                    for name, value, as_int in P.named_values(self.registry, snap):
+                        if as_int:
+                            link.send_named_int(t_ms, name, int(value))
+                        else:
+                            link.send_named_float(t_ms, name, value)
             if fresh and self._lim_snap.ready(snap.time_s):
                 for page in P.snapshot_pages(self.registry, snap):
                     link.send_snapshot(page)
@@ -404,11 +405,13 @@ class Engine:
         roll, pitch, heading = att
         t_ms = P.time_boot_ms(out.time_s)
         rates = tuple(self._rates)
-        link.send_attitude(t_ms, roll, pitch, math.nan if heading is None else heading, rates)
-        if heading is not None:
-            from mavlink_bridge.link import euler_to_quaternion
+        with link.batch():  # the pair in one write (issue 15)
+            link.send_attitude(t_ms, roll, pitch, math.nan if heading is None else heading, rates)
+            if heading is not None:
+                from mavlink_bridge.link import euler_to_quaternion
 
-            link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading), rates)
+                link.send_attitude_quaternion(t_ms, euler_to_quaternion(roll, pitch, heading),
+                                              rates)
         self.counters["attitude_sent"] += 1
 
     def _stale(self, arrived: float) -> bool:
