@@ -190,6 +190,18 @@ class MavLink:
                            and signing_key is None)
         #: the kernel stamps each datagram's arrival (read_datagrams)
         self.kernel_stamps = bool(self._datagrams) and _enable_arrival_stamps(self.conn.port)
+        #: message ids worth parsing on a polled link (None: all); see only_messages()
+        self._wanted_ids: Optional[frozenset] = None
+
+    def only_messages(self, types: Iterable[str]) -> None:
+        """Parse only these message types (and HEARTBEAT, COMMAND_ACK) on a polled link:
+        a datagram holding one whole frame of another type is dropped from its header
+        without being parsed (issue 15: an ArduPilot link's SYS_STATUS, MEMINFO, … are
+        most of its frames and the pipeline reads none), counted in ``skipped_unused``."""
+        names = {*types, "HEARTBEAT", "COMMAND_ACK"}
+        self._wanted_ids = frozenset(
+            getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names
+            if hasattr(mavlink, f"MAVLINK_MSG_ID_{n}"))
 
     def _open(self, url: str):
         device, baud = split_serial(url)
@@ -317,6 +329,12 @@ class MavLink:
         if addr not in conn.clients:
             conn.clients.add(addr)
         conn.clients_last_alive[addr] = time.time()
+        wanted = self._wanted_ids
+        if wanted is not None:
+            msg_id = _single_frame_id(data)
+            if msg_id is not None and msg_id not in wanted:
+                self.counters["skipped_unused"] += 1
+                return []
         try:
             msgs = conn.mav.parse_buffer(data) or []
         except (mavlink.MAVError, ValueError, TypeError, IndexError, KeyError, struct.error) as exc:
@@ -538,6 +556,18 @@ _TIMESPEC = struct.Struct("@qq")
 _STAMP_SPACE = socket.CMSG_SPACE(_TIMESPEC.size) if hasattr(socket, "CMSG_SPACE") else 0
 #: a kernel stamp older than this (a step of the real-time clock) is not used
 MAX_STAMP_AGE_S = 30.0
+
+
+def _single_frame_id(data: bytes) -> Optional[int]:
+    """The message id of a datagram that is exactly one MAVLink frame (by its header's
+    length; v2 signed or not, v1), else None (several frames, garbage: parse it all)."""
+    n = len(data)
+    if n >= 12 and data[0] == 0xFD:
+        if n == 12 + data[1] + (13 if data[2] & 0x01 else 0):
+            return data[7] | data[8] << 8 | data[9] << 16
+    elif n >= 8 and data[0] == 0xFE and n == 8 + data[1]:
+        return data[5]
+    return None
 
 
 def _enable_arrival_stamps(sock) -> bool:

@@ -88,3 +88,40 @@ def test_a_pymavlink_frame_inside_a_batch_flushes_it_first():
     finally:
         link.close()
         peer.close()
+
+
+def test_a_polled_link_drops_frames_of_unread_streams_unparsed():
+    from companion.service.engine import Engine
+    from companion.config import load_config
+
+    port = free_ports()[0]
+    link = MavLink(f"udpin:127.0.0.1:{port}")
+    link.only_messages(Engine(load_config()).decoder.message_types)
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    try:
+        v1, v2 = True, False
+        unused = [(mav.meminfo_encode(100, 200), v2), (mav.sys_status_encode(*[0] * 13), v2),
+                  (mav.meminfo_encode(100, 200), v1)]
+        used = [(mav.raw_imu_encode(1000, 1, 2, 3, 4, 5, 6, 7, 8, 9), v2),
+                (mav.raw_imu_encode(2000, 1, 2, 3, 4, 5, 6, 7, 8, 9), v1),
+                (mav.heartbeat_encode(1, 3, 0, 0, 4), v2)]
+        for m, as_v1 in unused + used:
+            frame = bytes(m.pack(mav, force_mavlink1=as_v1))
+            assert frame[0] == (0xFE if as_v1 else 0xFD)
+            peer.sendto(frame, ("127.0.0.1", port))
+        # two frames in one datagram (an unused one first) are both parsed, as before
+        pair = bytes(mav.meminfo_encode(1, 2).pack(mav)) + bytes(
+            mav.raw_imu_encode(3000, 1, 2, 3, 4, 5, 6, 7, 8, 9).pack(mav))
+        peer.sendto(pair, ("127.0.0.1", port))
+        assert link.wait_readable(2.0)
+        time.sleep(0.05)
+        batch = []
+        link.read_datagrams(batch)
+        types = [m.get_type() for m, _ in batch]
+        assert types == ["RAW_IMU", "RAW_IMU", "HEARTBEAT", "MEMINFO", "RAW_IMU"]
+        assert [m.time_usec for m, _ in batch if m.get_type() == "RAW_IMU"] == [1000, 2000, 3000]
+        assert link.counters["skipped_unused"] == 3
+    finally:
+        link.close()
+        peer.close()

@@ -143,6 +143,8 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
              "".join(f"; also publishing to {u}" for u in mavlink_out))
     engine.external_heartbeat = True
     progress = {"t": time.monotonic()}
+    if link.pollable:  # frames of streams the pipeline does not read are not parsed
+        link.only_messages(engine.decoder.message_types)
     source = PolledInput(link, engine) if link.pollable else ThreadedInput(link, engine, stop)
     threads = [threading.Thread(target=_keepalive, args=(engine, notifier, stop, progress, source),
                                 daemon=True, name="keepalive")]
