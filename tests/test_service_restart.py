@@ -7,8 +7,7 @@
 * An input processed more than STALE_OUTPUT_S after it arrived publishes no ATTITUDE
   (never stale values); the next fresh one does.
 * ``companion run`` reads its config and opens its link without the simulator's,
-  scipy.stats' or the filter design's imports; the compiled pre-filter kernels load
-  after the first output, not during the start-up.
+  scipy.stats' or the filter design's imports.
 
 The real 10 Hz ArduPlane log's frames over a real ``udpin`` link on UDP loopback.
 """
@@ -21,11 +20,8 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from companion.config import load_config
 from companion.service import engine as engine_module
-from companion.service import runtime
 from mavlink_bridge import dialect
 from real_data import ALFA_TLOG, require
 
@@ -224,24 +220,3 @@ def test_every_subcommand_still_parses_its_own_options():
         assert subparsers(parser)[name].format_help() == full[name].format_help()
     args = build_parser("replay").parse_args(["replay", "x.tlog", "--out", "o"])
     assert args._module.__name__ == "companion.replay_cli" and args.out == "o"
-
-
-def test_compiled_kernels_load_after_the_first_output_not_before(monkeypatch):
-    from companion.prefilter import compiled
-    from companion.service.engine import Engine
-
-    calls = []
-    monkeypatch.setattr(compiled, "load_in_background", lambda: calls.append(time.monotonic()))
-    cfg = load_config()
-    if not (cfg.prefilter.enabled and cfg.prefilter.compiled):
-        pytest.fail("the default config runs the compiled pre-filter: this test needs it")
-    engine = Engine(cfg)
-    kernels = runtime._DeferredKernels(cfg, now=100.0)
-    kernels.poll(engine, 101.0)
-    assert kernels.pending and not calls  # no output yet, before the deadline
-    engine.counters["attitude_sent"] += 1  # the first ATTITUDE went out
-    kernels.poll(engine, 101.1)
-    assert not kernels.pending and len(calls) == 1
-    quiet = runtime._DeferredKernels(cfg, now=100.0)  # no output ever (no autopilot)
-    quiet.poll(Engine(cfg), 100.0 + runtime.KERNELS_DEFER_S)
-    assert not quiet.pending and len(calls) == 2

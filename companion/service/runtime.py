@@ -43,10 +43,6 @@ STALL_LIMIT_S = 30.0
 KEEPALIVE_PERIOD_S = 0.05
 #: a polled link not read by the main loop for this long is drained by the keep-alive thread
 STANDBY_S = 0.05
-#: the compiled pre-filter kernels load after the first output (their import and machine
-#: code load, ~0.4 s of CPU, would hold the GIL against the start-up), or this long after
-#: the link opened if no output comes (no autopilot yet)
-KERNELS_DEFER_S = 5.0
 
 
 class Notifier:
@@ -128,6 +124,14 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         stop.install()
     notifier = Notifier()
     design_store.install()  # a restart reuses the pre-filter designs (seconds at 200 Hz)
+    if config.prefilter.enabled and config.prefilter.compiled:
+        # the compiled pre-filter kernels load (or, the first time, compile) during the
+        # start-up, not at the first filtered IMU sample. Not deferred to after the first
+        # output (tried, issue 15): numba's cache load holds the GIL for ~0.1-0.2 s at a
+        # time, which then came out as an ATTITUDE latency spike
+        from ..prefilter import compiled
+
+        compiled.load_in_background()
     link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
     if link is None:
         return 0
@@ -156,7 +160,6 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     notifier.notify(f"STATUS=listening on {mavlink_url}")
     last_status = ""
     profiler = _MainLoopProfiler.from_env()
-    kernels = _DeferredKernels(config, time.monotonic())
     try:
         while not stop:
             batch = source.take(RECV_TIMEOUT_S)
@@ -166,8 +169,6 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
                 progress["t"] = time.monotonic()
             now = time.monotonic()
             progress["t"] = now
-            if kernels.pending:
-                kernels.poll(engine, now)
             depth = source.depth()
             engine.counters["inbox_depth"] = depth  # the backlog, reported in status
             if depth > engine.counters.get("inbox_depth_max", 0):
@@ -190,22 +191,6 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         engine.close()
         link.close()
     return 0
-
-
-class _DeferredKernels:
-    """Starts the compiled pre-filter kernels' background load (the numpy path runs until
-    they are ready, same outputs) after the first output, not during the start-up."""
-
-    def __init__(self, config, now: float) -> None:
-        self.pending = config.prefilter.enabled and config.prefilter.compiled
-        self._deadline = now + KERNELS_DEFER_S
-
-    def poll(self, engine, now: float) -> None:
-        if engine.snapshots or engine.counters["attitude_sent"] or now >= self._deadline:
-            from ..prefilter import compiled
-
-            compiled.load_in_background()
-            self.pending = False
 
 
 class ThreadedInput:
