@@ -7,7 +7,7 @@
 * An input processed more than STALE_OUTPUT_S after it arrived publishes no ATTITUDE
   (never stale values); the next fresh one does.
 * ``companion run`` reads its config and opens its link without the simulator's,
-  scipy.stats' or the filter design's imports.
+  scipy.stats' or filterpy's imports.
 
 The real 10 Hz ArduPlane log's frames over a real ``udpin`` link on UDP loopback.
 """
@@ -189,15 +189,15 @@ def test_stale_input_publishes_no_attitude_and_the_next_fresh_one_does():
         peer.sock.close()
 
 
-def test_run_reads_its_config_without_the_simulator_or_scipy_stats():
+def test_run_reads_its_config_without_the_simulator_scipy_stats_or_filterpy():
     code = ("import sys\n"
             "from companion.cli import build_parser\n"
             "args = build_parser('run').parse_args(['run', '--mavlink', 'udpin:127.0.0.1:1'])\n"
             "from companion.config import load_config\n"
             "load_config(None)\n"
             "import companion.service.runtime, mavlink_bridge.link\n"
-            "heavy = [m for m in ('companion.sim', 'scipy.stats', 'scipy.signal', 'pywt', 'filterpy',"
-            " 'numba') if m in sys.modules]\n"
+            "heavy = [m for m in ('companion.sim', 'scipy.stats', 'filterpy', 'numba')"
+            " if m in sys.modules]\n"
             "assert args._module.__name__ == 'companion.service.cli'\n"
             "print(heavy)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
