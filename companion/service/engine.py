@@ -45,14 +45,12 @@ ACK_TIMEOUT_S = 2.0
 #: primary-IMU autopilot time going back by more than this is a reboot
 REBOOT_BACKSTEP_S = 1.0
 NAN3 = (math.nan, math.nan, math.nan)
-#: frames held while no autopilot HEARTBEAT has fixed the vehicle: their age limit (an
-#: autopilot sends HEARTBEAT at 1 Hz, so a start-up misses ≤ ~1 s of its data) and count
-#: (2 s of a 200 Hz IMU link with its other streams)
+#: frames held until an autopilot HEARTBEAT fixes the vehicle (sent at 1 Hz: ≤ ~1 s of
+#: data): age limit and count (2 s of a 200 Hz IMU link with its other streams)
 EARLY_HOLD_S = 2.0
 EARLY_HOLD_MAX = 2_000
-#: an input processed this long after it arrived (held before the HEARTBEAT, or queued
-#: behind a long pipeline step) updates the state but publishes no ATTITUDE, NAMED_VALUE,
-#: snapshot or Zenoh values: never stale values (health events still go out)
+#: an input processed this long after it arrived (held, or queued behind a long step)
+#: updates the state but publishes no values, never stale ones (health events still go)
 STALE_OUTPUT_S = 0.5
 
 
@@ -80,8 +78,7 @@ class Engine:
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
         self._now = 0.0  # the caller's time of the input being processed (fast outputs)
-        #: the caller's current time as it hands over a batch of inputs (the live runtime
-        #: sets it; None: no staleness check, e.g. the real-time log playback)
+        #: the live runtime's time at handing over a batch (None: no staleness check)
         self.clock_now: Optional[float] = None
         self.chain = self._new_chain(live_config(config), injections)
         self.registry = self.chain.core.registry
@@ -416,11 +413,10 @@ class Engine:
 
     def _stale(self, arrived: float) -> bool:
         """The input that arrived at ``arrived`` is older than STALE_OUTPUT_S (counted)."""
-        clock = self.clock_now
-        if clock is None or clock - arrived <= STALE_OUTPUT_S:
-            return False
-        self.counters["stale_outputs_skipped"] += 1
-        return True
+        stale = self.clock_now is not None and self.clock_now - arrived > STALE_OUTPUT_S
+        if stale:
+            self.counters["stale_outputs_skipped"] += 1
+        return stale
 
     def _zenoh_health(self, now: float, force: bool) -> None:
         if self.zenoh is None:
