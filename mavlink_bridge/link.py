@@ -32,6 +32,7 @@ import sys
 import threading
 import time
 from collections import Counter, deque
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
@@ -104,6 +105,9 @@ def v2_frame(mav, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
 
 
 _SENT_KEY = {name: f"sent_{name}" for name in FAST_FRAMES}
+#: most bytes of frames joined into one write by ``MavLink.batch`` (one UDP datagram
+#: under a 1500-byte Ethernet MTU: IPv4 + UDP headers take 28)
+BATCH_BYTES = 1400
 
 
 def _swap_last_two(encode):
@@ -171,7 +175,10 @@ class MavLink:
         self.component_id = component_id
         self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
         self.counters: Counter = Counter()
-        self._send_lock = threading.Lock()
+        # heartbeats come from the keep-alive thread; re-entrant for batch()
+        self._send_lock = threading.RLock()
+        #: per connection, the frames of the open batch() (None: none open)
+        self._pending: Optional[list] = None
         self.signing = signing_key is not None
         self._signing = (signing_key, signing_require, signing_link_id)
         self.conns = [self._open(u) for u in (url, *outputs)]
@@ -183,6 +190,18 @@ class MavLink:
                            and signing_key is None)
         #: the kernel stamps each datagram's arrival (read_datagrams)
         self.kernel_stamps = bool(self._datagrams) and _enable_arrival_stamps(self.conn.port)
+        #: message ids worth parsing on a polled link (None: all); see only_messages()
+        self._wanted_ids: Optional[frozenset] = None
+
+    def only_messages(self, types: Iterable[str]) -> None:
+        """Parse only these message types (and HEARTBEAT, COMMAND_ACK) on a polled link:
+        a datagram holding one whole frame of another type is dropped from its header
+        without being parsed (issue 15: an ArduPilot link's SYS_STATUS, MEMINFO, … are
+        most of its frames and the pipeline reads none), counted in ``skipped_unused``."""
+        names = {*types, "HEARTBEAT", "COMMAND_ACK"}
+        self._wanted_ids = frozenset(
+            getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names
+            if hasattr(mavlink, f"MAVLINK_MSG_ID_{n}"))
 
     def _open(self, url: str):
         device, baud = split_serial(url)
@@ -310,6 +329,12 @@ class MavLink:
         if addr not in conn.clients:
             conn.clients.add(addr)
         conn.clients_last_alive[addr] = time.time()
+        wanted = self._wanted_ids
+        if wanted is not None:
+            msg_id = _single_frame_id(data)
+            if msg_id is not None and msg_id not in wanted:
+                self.counters["skipped_unused"] += 1
+                return []
         try:
             msgs = conn.mav.parse_buffer(data) or []
         except (mavlink.MAVError, ValueError, TypeError, IndexError, KeyError, struct.error) as exc:
@@ -339,6 +364,8 @@ class MavLink:
             return False
         sent = False
         with self._send_lock:  # heartbeats come from the keep-alive thread
+            if self._pending is not None:
+                self._flush()  # what the batch holds leaves first: frames in sequence order
             for conn in self.conns:  # packed per link: each has its own sequence
                 try:
                     conn.mav.send(msg)
@@ -363,11 +390,15 @@ class MavLink:
         msg_id, crc_extra, packer = FAST_FRAMES[mtype]
         sent = False
         with self._send_lock:  # heartbeats come from the keep-alive thread
-            for conn in self.conns:  # packed per link: each has its own sequence
+            pending = self._pending
+            for i, conn in enumerate(self.conns):  # packed per link: each has its own sequence
                 mav = conn.mav
                 try:
                     buf = v2_frame(mav, msg_id, crc_extra, packer.pack(*fields))
-                    conn.write(buf)
+                    if pending is None:
+                        conn.write(buf)
+                    else:
+                        pending[i].append(buf)
                 except (OSError, ValueError, TypeError, OverflowError, struct.error) as exc:
                     self._send_error(exc)
                     continue
@@ -379,6 +410,44 @@ class MavLink:
         if sent:
             self.counters[_SENT_KEY[mtype]] += 1
         return sent
+
+    @contextmanager
+    def batch(self):
+        """The FAST_FRAMES sent inside leave together: joined into writes of up to
+        BATCH_BYTES per connection (on UDP one datagram for an ATTITUDE pair or ~40
+        NAMED_VALUEs instead of one each: issue 15, a syscall per frame; MAVLink
+        receivers parse every frame of a datagram). Other frames flush it first, so
+        the frames leave in sequence order; the send lock is held throughout. A frame is
+        counted as sent when queued; a failed write is counted in ``send_errors``."""
+        with self._send_lock:
+            if self._pending is not None:  # nested: the outer batch writes
+                yield
+                return
+            self._pending = [[] for _ in self.conns]
+            try:
+                yield
+            finally:
+                self._flush()
+                self._pending = None
+
+    def _flush(self) -> None:
+        for conn, frames in zip(self.conns, self._pending):
+            chunk, size = [], 0
+            for buf in frames:
+                if size + len(buf) > BATCH_BYTES and chunk:
+                    self._write(conn, b"".join(chunk))
+                    chunk, size = [], 0
+                chunk.append(buf)
+                size += len(buf)
+            if chunk:
+                self._write(conn, b"".join(chunk))
+            frames.clear()
+
+    def _write(self, conn, data: bytes) -> None:
+        try:
+            conn.write(data)
+        except (OSError, ValueError) as exc:
+            self._send_error(exc)
 
     def _send_error(self, exc) -> None:
         self.counters["send_errors"] += 1
@@ -487,6 +556,18 @@ _TIMESPEC = struct.Struct("@qq")
 _STAMP_SPACE = socket.CMSG_SPACE(_TIMESPEC.size) if hasattr(socket, "CMSG_SPACE") else 0
 #: a kernel stamp older than this (a step of the real-time clock) is not used
 MAX_STAMP_AGE_S = 30.0
+
+
+def _single_frame_id(data: bytes) -> Optional[int]:
+    """The message id of a datagram that is exactly one MAVLink frame (by its header's
+    length; v2 signed or not, v1), else None (several frames, garbage: parse it all)."""
+    n = len(data)
+    if n >= 12 and data[0] == 0xFD:
+        if n == 12 + data[1] + (13 if data[2] & 0x01 else 0):
+            return data[7] | data[8] << 8 | data[9] << 16
+    elif n >= 8 and data[0] == 0xFE and n == 8 + data[1]:
+        return data[5]
+    return None
 
 
 def _enable_arrival_stamps(sock) -> bool:

@@ -24,7 +24,10 @@ from collections import deque
 from typing import Optional, Sequence
 
 from . import design_store
-from .engine import Engine, zenoh_factory_from_config
+
+# .engine (the pipeline: scipy, filterpy — most of the start-up's CPU) is imported by
+# run_service once the link is open, so that the autopilot's frames wait in the socket
+# meanwhile (the engine holds those before its HEARTBEAT): issue 15, restart time
 
 log = logging.getLogger("companion.service")
 
@@ -122,14 +125,18 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     notifier = Notifier()
     design_store.install()  # a restart reuses the pre-filter designs (seconds at 200 Hz)
     if config.prefilter.enabled and config.prefilter.compiled:
-        # the compiled pre-filter kernels load (or, the first time, compile) while the
-        # link opens and the autopilot is found, not at the first filtered IMU sample
+        # the compiled pre-filter kernels load (or, the first time, compile) during the
+        # start-up, not at the first filtered IMU sample. Not deferred to after the first
+        # output (tried, issue 15): numba's cache load holds the GIL for ~0.1-0.2 s at a
+        # time, which then came out as an ATTITUDE latency spike
         from ..prefilter import compiled
 
         compiled.load_in_background()
     link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
     if link is None:
         return 0
+    from .engine import Engine, zenoh_factory_from_config
+
     engine_box = {}
     factory = zenoh_factory_from_config(config, zenoh_config_file,
                                         lambda: engine_box["e"].status(time.monotonic()))
@@ -140,6 +147,8 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
              "".join(f"; also publishing to {u}" for u in mavlink_out))
     engine.external_heartbeat = True
     progress = {"t": time.monotonic()}
+    if link.pollable:  # frames of streams the pipeline does not read are not parsed
+        link.only_messages(engine.decoder.message_types)
     source = PolledInput(link, engine) if link.pollable else ThreadedInput(link, engine, stop)
     threads = [threading.Thread(target=_keepalive, args=(engine, notifier, stop, progress, source),
                                 daemon=True, name="keepalive")]
@@ -153,7 +162,9 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     profiler = _MainLoopProfiler.from_env()
     try:
         while not stop:
-            for msg, t_rx in source.take(RECV_TIMEOUT_S):
+            batch = source.take(RECV_TIMEOUT_S)
+            engine.clock_now = time.monotonic()  # what is older publishes nothing (stale)
+            for msg, t_rx in batch:
                 engine.on_message(msg, t_rx)
                 progress["t"] = time.monotonic()
             now = time.monotonic()
@@ -325,7 +336,7 @@ class _MainLoopProfiler:
                 log.error("COMPANION_PROFILE: cannot write %s: %s", self.path, exc)
 
 
-def status_line(engine: Engine) -> str:
+def status_line(engine) -> str:
     if engine.target_system is None:
         return "waiting for an autopilot HEARTBEAT"
     if not engine.link_ok:
