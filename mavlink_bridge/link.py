@@ -23,20 +23,22 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import select
-import socket
-import stat
 import struct
-import sys
 import threading
 import time
 from collections import Counter, deque
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
 from . import dialect
+# split out of this module (its size); the names stay importable from here
+from .connection_url import _require_pyserial, split_serial  # noqa: F401
+from .datagrams import (MAX_STAMP_AGE_S, _arrival, _enable_arrival_stamps,  # noqa: F401
+                        _enlarge_udp_buffer, _single_frame_id, _STAMP_SPACE)
+from .signing_key import SigningKeyError, load_signing_key  # noqa: F401
+from .streams import (ARDUPILOT_STREAMS, IMU_MESSAGES, OTHER_MESSAGES,  # noqa: F401
+                      data_stream_requests, stream_requests)
 
 log = logging.getLogger(__name__)
 
@@ -56,23 +58,6 @@ ALLOWED_OUTGOING = frozenset({
 })
 #: the only commands we send: telemetry-rate requests, never vehicle control
 ALLOWED_COMMANDS = frozenset({mavlink.MAV_CMD_SET_MESSAGE_INTERVAL})
-
-#: message id -> which rate (imu or other) the pipeline wants it at
-IMU_MESSAGES = ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "HIGHRES_IMU")
-OTHER_MESSAGES = ("ATTITUDE", "ATTITUDE_QUATERNION", "GPS_RAW_INT", "GLOBAL_POSITION_INT",
-                  "VFR_HUD", "SCALED_PRESSURE", "SCALED_PRESSURE2")
-ARDUPILOT_MESSAGES = ("AHRS2", "WIND", "AOA_SSA")
-PX4_MESSAGES = ("WIND_COV",)
-#: ArduPilot stream groups covering the messages above (REQUEST_DATA_STREAM fallback)
-ARDUPILOT_STREAMS = {
-    mavlink.MAV_DATA_STREAM_RAW_SENSORS: "imu",  # RAW_IMU, SCALED_IMU2, SCALED_PRESSURE
-    mavlink.MAV_DATA_STREAM_EXTRA1: "other",  # ATTITUDE
-    mavlink.MAV_DATA_STREAM_EXTRA2: "other",  # VFR_HUD
-    mavlink.MAV_DATA_STREAM_EXTRA3: "other",  # AHRS2, WIND
-    mavlink.MAV_DATA_STREAM_POSITION: "other",  # GLOBAL_POSITION_INT
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "other",  # GPS_RAW_INT
-}
-
 
 #: MAVLink 2 header (magic, len, incompat, compat, seq, sysid, compid, msgid low 16, high 8)
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
@@ -117,51 +102,6 @@ def _swap_last_two(encode):
 
 class ForbiddenMessage(RuntimeError):
     """Something tried to send a message the service must never send."""
-
-
-class SigningKeyError(ValueError):
-    """The signing key file is missing, unreadable, badly formed or too open."""
-
-
-def load_signing_key(path) -> bytes:
-    """The 32-byte secret from ``path`` (64 hex chars, or 32 raw bytes).
-
-    Refuses a file that group or others may read or write: a signing key anyone
-    on the companion can read protects nothing.
-    """
-    path = Path(path)
-    try:
-        st = path.stat()
-        data = path.read_bytes()
-    except OSError as exc:
-        raise SigningKeyError(f"signing key {path}: cannot read ({exc.strerror})") from exc
-    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise SigningKeyError(f"signing key {path}: mode {stat.S_IMODE(st.st_mode):04o} lets "
-                              f"others read it; chmod 600 it")
-    if hasattr(os, "geteuid") and st.st_uid != os.geteuid():
-        raise SigningKeyError(f"signing key {path}: owned by uid {st.st_uid}, not by the "
-                              f"service user (uid {os.geteuid()})")
-    text = data.strip()
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text.decode("ascii"))
-        except (UnicodeDecodeError, ValueError):
-            pass
-    if len(data) == 32:
-        return data
-    raise SigningKeyError(f"signing key {path}: expected 64 hex characters or 32 raw bytes, "
-                          f"got {len(data)} bytes")
-
-
-def split_serial(url: str):
-    """``/dev/ttyAMA0,921600`` -> (device, baud); other URLs -> (url, None)."""
-    if "," in url and not url.split(":", 1)[0] in ("udp", "udpin", "udpout", "tcp", "tcpin", "udpbcast"):
-        device, baud = url.rsplit(",", 1)
-        try:
-            return device, int(baud)
-        except ValueError:
-            raise ValueError(f"--mavlink {url!r}: baud rate {baud!r} is not a number") from None
-    return url, None
 
 
 class MavLink:
@@ -526,90 +466,6 @@ class MavLink:
                 conn.close()
             except Exception:  # pragma: no cover - closing never matters
                 pass
-
-
-def stream_requests(autopilot: Optional[int], imu_rate_hz: float, other_rate_hz: float):
-    """[(name, message id, interval µs)] the pipeline asks for: one list for every
-    source (pymavlink and MAVSDK send the same MAV_CMD_SET_MESSAGE_INTERVAL set)."""
-    names = list(IMU_MESSAGES) + list(OTHER_MESSAGES)
-    if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-        names += ARDUPILOT_MESSAGES
-    elif autopilot == MAV_AUTOPILOT_PX4:
-        names += PX4_MESSAGES
-    out = []
-    for name in names:
-        rate = imu_rate_hz if name in IMU_MESSAGES else other_rate_hz
-        out.append((name, getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), int(round(1e6 / rate))))
-    return out
-
-
-def data_stream_requests(imu_rate_hz: float, other_rate_hz: float):
-    """[(MAV_DATA_STREAM id, rate Hz)] of ArduPilot's REQUEST_DATA_STREAM fallback."""
-    return [(stream_id, max(1, int(round(imu_rate_hz if kind == "imu" else other_rate_hz))))
-            for stream_id, kind in ARDUPILOT_STREAMS.items()]
-
-
-#: Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; asm-generic, x86 and ARM alike), which the
-#: socket module does not name
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
-_TIMESPEC = struct.Struct("@qq")
-_STAMP_SPACE = socket.CMSG_SPACE(_TIMESPEC.size) if hasattr(socket, "CMSG_SPACE") else 0
-#: a kernel stamp older than this (a step of the real-time clock) is not used
-MAX_STAMP_AGE_S = 30.0
-
-
-def _single_frame_id(data: bytes) -> Optional[int]:
-    """The message id of a datagram that is exactly one MAVLink frame (by its header's
-    length; v2 signed or not, v1), else None (several frames, garbage: parse it all)."""
-    n = len(data)
-    if n >= 12 and data[0] == 0xFD:
-        if n == 12 + data[1] + (13 if data[2] & 0x01 else 0):
-            return data[7] | data[8] << 8 | data[9] << 16
-    elif n >= 8 and data[0] == 0xFE and n == 8 + data[1]:
-        return data[5]
-    return None
-
-
-def _enable_arrival_stamps(sock) -> bool:
-    """Ask the kernel to stamp every datagram's arrival (Linux); False where it cannot."""
-    if not sys.platform.startswith("linux") or not _STAMP_SPACE:
-        return False
-    try:
-        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
-        return True
-    except OSError:
-        return False
-
-
-def _arrival(anc, to_clock: float, now: float) -> float:
-    """A datagram's arrival on the caller's clock from its SCM_TIMESTAMPNS, else ``now``."""
-    for level, kind, raw in anc:
-        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= _TIMESPEC.size:
-            sec, nsec = _TIMESPEC.unpack_from(raw)
-            t = sec + 1e-9 * nsec + to_clock
-            return t if now - MAX_STAMP_AGE_S <= t <= now else now
-    return now
-
-
-def _require_pyserial(url: str) -> None:
-    """A serial URL without pyserial: say so instead of pymavlink's bare ImportError."""
-    try:
-        import serial  # noqa: F401  (pymavlink opens serial ports with it)
-    except ImportError:
-        raise ValueError(f"{url}: serial links need pyserial (pip install pyserial; it is a "
-                         f"dependency of companion-ar, so the install is incomplete)") from None
-
-
-def _enlarge_udp_buffer(conn, size: int = 1 << 20) -> None:
-    """Bigger UDP receive buffer: ~1 kB of kernel memory per datagram means the
-    default (~200 kB) overflows after a fraction of a second of scheduling stall at a
-    few hundred messages/s. The kernel caps it at net.core.rmem_max."""
-    port = getattr(conn, "port", None)
-    if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
-        try:
-            port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
-        except OSError:
-            pass
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float):
