@@ -15,6 +15,7 @@ The real 10 Hz ArduPlane log's frames over a real ``udpin`` link on UDP loopback
 from __future__ import annotations
 
 import dataclasses
+import logging
 import socket
 import subprocess
 import sys
@@ -22,6 +23,7 @@ import time
 
 from companion.config import load_config
 from companion.service import engine as engine_module
+from companion.service.runtime import status_line
 from mavlink_bridge import dialect
 from real_data import ALFA_TLOG, require
 
@@ -166,7 +168,10 @@ def test_held_frames_older_than_the_hold_limit_are_dropped_and_counted(monkeypat
         peer.sock.close()
 
 
-def test_stale_input_publishes_no_attitude_and_the_next_fresh_one_does():
+def test_stale_input_publishes_no_attitude_and_the_next_fresh_one_does(caplog):
+    """... and the pause is logged once when it starts and when it ends, and shown in
+    the status line (a service that cannot keep up must not look healthy)."""
+    caplog.set_level(logging.INFO, logger="companion.service")
     frames = _frames(require(ALFA_TLOG), 5.0, 6.0)
     hb = next(i for i, (_, _, m) in enumerate(frames) if _is_vehicle_heartbeat(m))
     half = hb + (len(frames) - hb) // 2
@@ -180,13 +185,75 @@ def test_stale_input_publishes_no_attitude_and_the_next_fresh_one_does():
         assert engine.counters["attitude_sent"] == 0
         assert engine.counters["stale_outputs_skipped"] > 0
         assert not [m for m in peer.received() if m.get_type() in ("ATTITUDE", "NAMED_VALUE_FLOAT")]
+        assert engine.freshness.paused and "outputs paused" in status_line(engine)
+        paused = [r for r in caplog.records if "outputs paused" in r.getMessage()]
+        assert len(paused) == 1 and paused[0].levelname == "WARNING"  # once, not per output
         peer.send(frames[half:])
         _feed(engine, link)
         assert engine.counters["attitude_sent"] > 0
         assert [m for m in peer.received() if m.get_type() == "ATTITUDE"]
+        assert not engine.freshness.paused and status_line(engine).endswith(": running")
+        assert engine.counters["output_pauses"] == 1
+        assert any("outputs resumed" in r.getMessage() for r in caplog.records)
     finally:
         link.close()
         peer.sock.close()
+
+
+def _local_engine():
+    cfg = load_config()
+    cfg = dataclasses.replace(cfg, service=dataclasses.replace(cfg.service, request_streams=False))
+    from companion.service.engine import Engine
+    from mavlink_bridge.link import MavLink
+
+    link = MavLink("udpin:127.0.0.1:0")
+    return Engine(cfg, link=link), link
+
+
+def _parsed(encoded, mav):
+    return mavlink.MAVLink(None).parse_buffer(bytes(encoded.pack(mav)))[0]
+
+
+def test_a_held_frame_decodes_as_it_would_live_for_a_px4_autopilot():
+    """PX4's RAW_IMU is unscaled: rejected live, and so when it was held before the
+    HEARTBEAT that says the autopilot is PX4."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    imu = _parsed(mav.raw_imu_encode(1_000_000, 10, 20, 1000, 1, 2, 3, 0, 0, 0), mav)
+    hb = _parsed(mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                      0, 0, 4), mav)
+    for held in (True, False):
+        engine, link = _local_engine()
+        try:
+            t = time.monotonic()
+            engine.clock_now = t
+            order = [(imu, t - 0.1), (hb, t)] if held else [(hb, t), (imu, t + 0.1)]
+            for msg, t_rx in order:
+                engine.on_message(msg, t_rx)
+            stats = engine.decoder.stats
+            assert "RAW_IMU" not in stats.decoded, held
+            assert sum(n for k, n in stats.rejected.items() if k.startswith("RAW_IMU")) == 1
+        finally:
+            link.close()
+
+
+def test_a_held_command_ack_does_not_answer_the_new_stream_requests():
+    """An ack held from before the HEARTBEAT answers the previous process's requests."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    ack = _parsed(mav.command_ack_encode(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                         mavlink.MAV_RESULT_UNSUPPORTED), mav)
+    hb = _parsed(mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING,
+                                      mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4), mav)
+    engine, link = _local_engine()
+    try:
+        t = time.monotonic()
+        engine.clock_now = t
+        engine.on_message(ack, t - 0.1)
+        engine.on_message(hb, t)
+        assert engine.target_system == 1
+        assert engine._intervals_refused == 0 and engine._intervals_acked == 0
+        assert engine.counters["early_frames_expired"] == 1
+    finally:
+        link.close()
 
 
 def test_run_reads_its_config_without_the_simulator_scipy_stats_or_filterpy():

@@ -38,6 +38,7 @@ from ..health_types import SENSORS, SensorHealth
 from ..chain import SampleChain
 from ..samples import ImuSample, Sample
 from . import payloads as P
+from .freshness import OutputFreshness
 
 log = logging.getLogger("companion.service")
 
@@ -49,8 +50,7 @@ NAN3 = (math.nan, math.nan, math.nan)
 #: data): age limit and count (2 s of a 200 Hz IMU link with its other streams)
 EARLY_HOLD_S = 2.0
 EARLY_HOLD_MAX = 2_000
-#: an input processed this long after it arrived (held, or queued behind a long step)
-#: updates the state but publishes no values, never stale ones (health events still go)
+#: an input processed later than this after arrival publishes nothing (.freshness)
 STALE_OUTPUT_S = 0.5
 
 
@@ -100,6 +100,7 @@ class Engine:
         self._injections = tuple(injections)
         #: (frame, arrival time) before the vehicle is known (issue 15: restart time)
         self._early: deque = deque(maxlen=EARLY_HOLD_MAX)
+        self.freshness = OutputFreshness(STALE_OUTPUT_S, self.counters)
         # outputs
         self.latest: Optional[Snapshot] = None
         self.health: Optional[Dict[str, SensorHealth]] = None
@@ -170,6 +171,8 @@ class Engine:
                      src_sys, src_comp, autopilot_family(msg.autopilot), msg.autopilot, msg.type)
             if self.sysid is None:
                 self.set_identity(src_sys)
+            # held frames decode as they would live (the decoder reads the HEARTBEAT later)
+            self.decoder.autopilot, self.decoder.system_id = msg.autopilot, src_sys
             self._on_link_data(now)
             self.request_streams(now)
             self._run_early_frames(now)
@@ -184,8 +187,8 @@ class Engine:
             if msg.get_srcSystem() != self.target_system \
                     or msg.get_srcComponent() != self.target_component:
                 self.counters["ignored_other_source"] += 1
-            elif now - t_rx > EARLY_HOLD_S:
-                self.counters["early_frames_expired"] += 1
+            elif now - t_rx > EARLY_HOLD_S or msg.get_type() == "COMMAND_ACK":
+                self.counters["early_frames_expired"] += 1  # (an ack held: to old requests)
             else:
                 self.counters["early_frames_used"] += 1
                 self._on_vehicle_frame(msg, msg.get_type(), t_rx)
@@ -412,11 +415,8 @@ class Engine:
         self.counters["attitude_sent"] += 1
 
     def _stale(self, arrived: float) -> bool:
-        """The input that arrived at ``arrived`` is older than STALE_OUTPUT_S (counted)."""
-        stale = self.clock_now is not None and self.clock_now - arrived > STALE_OUTPUT_S
-        if stale:
-            self.counters["stale_outputs_skipped"] += 1
-        return stale
+        """The input that arrived at ``arrived`` is too old to publish from (counted)."""
+        return self.freshness.stale(self.clock_now, arrived)
 
     def _zenoh_health(self, now: float, force: bool) -> None:
         if self.zenoh is None:

@@ -163,8 +163,9 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     try:
         while not stop:
             batch = source.take(RECV_TIMEOUT_S)
-            engine.clock_now = time.monotonic()  # what is older publishes nothing (stale)
             for msg, t_rx in batch:
+                # per message: one queued behind a long step is judged when it runs
+                engine.clock_now = time.monotonic()  # what is older publishes nothing (stale)
                 engine.on_message(msg, t_rx)
                 progress["t"] = time.monotonic()
             now = time.monotonic()
@@ -341,6 +342,8 @@ def status_line(engine) -> str:
         return "waiting for an autopilot HEARTBEAT"
     if not engine.link_ok:
         return f"autopilot {engine.target_system}: link lost, inputs stale"
+    if engine.freshness.paused:
+        return f"autopilot {engine.target_system}: running, outputs paused (inputs late)"
     return f"autopilot {engine.target_system}: running"
 
 
