@@ -34,11 +34,12 @@ from typing import Iterable, Optional, Sequence
 from . import dialect
 # split out of this module (its size); the names stay importable from here
 from .connection_url import _require_pyserial, split_serial  # noqa: F401
-from .datagrams import (MAX_STAMP_AGE_S, _arrival, _enable_arrival_stamps,  # noqa: F401
-                        _enlarge_udp_buffer, _single_frame_id, _STAMP_SPACE)
+from .datagrams import (MAX_STAMP_AGE_S, SO_TIMESTAMPNS, _arrival,  # noqa: F401
+                        _enable_arrival_stamps, _enlarge_udp_buffer, _single_frame_id,
+                        _STAMP_SPACE, _TIMESPEC)
 from .signing_key import SigningKeyError, load_signing_key  # noqa: F401
-from .streams import (ARDUPILOT_STREAMS, IMU_MESSAGES, OTHER_MESSAGES,  # noqa: F401
-                      data_stream_requests, stream_requests)
+from .streams import (ARDUPILOT_MESSAGES, ARDUPILOT_STREAMS, IMU_MESSAGES,  # noqa: F401
+                      OTHER_MESSAGES, PX4_MESSAGES, data_stream_requests, stream_requests)
 
 log = logging.getLogger(__name__)
 
