@@ -106,13 +106,21 @@ def _feed(engine, link, clock_now=None) -> int:
     return len(batch)
 
 
-def test_frames_before_the_first_heartbeat_are_run_once_the_vehicle_is_known():
+def _started_between_heartbeats():
+    """4 s of the log from just after a vehicle HEARTBEAT (a service starting then waits
+    ~1 s for the next): the frames, the next HEARTBEAT's index, the vehicle's frames
+    before it."""
     frames = _frames(require(ALFA_TLOG), 5.0, 4.0)
     first = next(i for i, (_, _, m) in enumerate(frames) if _is_vehicle_heartbeat(m))
     hb = next(i for i, (_, _, m) in enumerate(frames) if i > first and _is_vehicle_heartbeat(m))
-    frames = frames[first + 1:]  # the service starts after a HEARTBEAT: ~1 s to the next
+    frames = frames[first + 1:]
     hb -= first + 1
     early = [f for f in frames[:hb] if (f[2].get_srcSystem(), f[2].get_srcComponent()) == VEHICLE]
+    return frames, hb, early
+
+
+def test_frames_before_the_first_heartbeat_are_run_once_the_vehicle_is_known():
+    frames, hb, early = _started_between_heartbeats()
     # (the log has frames of other components too: those are not the vehicle's)
     assert len(early) > 20  # a second of a 10 Hz log's streams
     engine, link, dest = _engine()
@@ -145,12 +153,7 @@ def test_frames_before_the_first_heartbeat_are_run_once_the_vehicle_is_known():
 
 
 def test_held_frames_older_than_the_hold_limit_are_dropped_and_counted(monkeypatch):
-    frames = _frames(require(ALFA_TLOG), 5.0, 4.0)
-    first = next(i for i, (_, _, m) in enumerate(frames) if _is_vehicle_heartbeat(m))
-    hb = next(i for i, (_, _, m) in enumerate(frames) if i > first and _is_vehicle_heartbeat(m))
-    frames = frames[first + 1:]  # the service starts after a HEARTBEAT: ~1 s to the next
-    hb -= first + 1
-    early = [f for f in frames[:hb] if (f[2].get_srcSystem(), f[2].get_srcComponent()) == VEHICLE]
+    frames, hb, early = _started_between_heartbeats()
     monkeypatch.setattr(engine_module, "EARLY_HOLD_S", 0.05)
     engine, link, dest = _engine()
     peer = _Peer(dest)

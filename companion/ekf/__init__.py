@@ -12,7 +12,7 @@ Modules, one job each:
 * :mod:`.synthetic` — synthetic flights with known truth (tests, benchmarks)
 """
 
-import importlib
+from ..lazy_names import lazy_getattr
 
 #: public name -> module; loaded on first use (PEP 562) so that reading the config
 #: (``companion.ekf.config``) does not import filterpy and scipy.stats
@@ -23,8 +23,4 @@ _LAZY = {"AttitudeEkf": ".attitude", "EKF_CHANNELS": ".component", "EkfComponent
 
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)

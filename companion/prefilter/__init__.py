@@ -10,7 +10,7 @@ Stable entry point::
 See ``docs/prefilter.md``.
 """
 
-import importlib
+from ..lazy_names import lazy_getattr
 
 #: public name -> module; loaded on first use (PEP 562, as :mod:`companion.ekf`) so that
 #: reading the config (``companion.prefilter.config``) does not import scipy.stats
@@ -22,8 +22,4 @@ _LAZY = {"AdaptivePrefilter": ".adaptive", "PrefilterOutput": ".adaptive",
 
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
