@@ -5,7 +5,10 @@
     python benchmarks/check_outputs_identical.py check BASELINE_DIR # record to a temp dir, compare
 
 ``record`` runs, with the ``companion`` of the checkout it lives in (``python -m``
-through the same interpreter):
+through the same interpreter, from that checkout's folder, so ``PYTHONPATH`` does not
+choose the code: to record a base revision, run the script of an extracted copy of
+it, e.g. ``git archive BASE | tar -x -C /tmp/base && cd /tmp/base && python
+benchmarks/check_outputs_identical.py record /tmp/base_out``):
 
 * ``companion replay`` of the real 10 Hz log (``alfa_carbonZ_*.tlog``), once plain
   and once with ``ahrs:loss@60 gps:loss@90:120`` injected (health and provider
