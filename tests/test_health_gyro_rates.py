@@ -53,6 +53,15 @@ def test_skew_sigma_is_half_the_rate_change_at_low_rate_and_follows_the_filter()
 
 
 # ------------------------------------------------------ JSBSim flights
+def _alarms_around(samples, fault: str, onset_s: float):
+    """(alarms before the onset, alarms from it on, the onset in log time) of a replay
+    with ``fault`` injected at ``onset_s`` after the log's start."""
+    events, t0, _ = bench_run(samples, [fault])
+    onset = t0 + onset_s
+    return ([e for e in alarms(events) if e.time_s < onset],
+            [e for e in alarms(events) if e.time_s >= onset], onset)
+
+
 @pytest.fixture(scope="module")
 def flight_10hz(tmp_path_factory):
     # the bench_health --quick flight (pattern, 10 Hz, seed 700, 180 s)
@@ -62,12 +71,11 @@ def flight_10hz(tmp_path_factory):
 def test_gyro_scale_fault_starting_in_level_flight_is_seen_before_the_next_turn(flight_10hz):
     # on main 17.8 s: the fault starts wings-level at 63.6 s and (k − 1)·ω̄ ≈ 0 until
     # the turn at ≈ 81 s; the slope on the turbulence-driven rates sees it
-    events, t0, _ = bench_run(flight_10hz, ["gyro:scale=1.5@63.6"])
-    after = [e for e in alarms(events) if e.time_s >= t0 + 63.6]
+    before, after, onset = _alarms_around(flight_10hz, "gyro:scale=1.5@63.6", 63.6)
     assert after and after[0].sensor == "gyro", after[:1]
-    assert after[0].time_s - (t0 + 63.6) <= 10.0
+    assert after[0].time_s - onset <= 10.0
     assert "gyro~ahrs_rate.scale" in after[0].reason
-    assert not [e for e in alarms(events) if e.time_s < t0 + 63.6]
+    assert not before
 
 
 def test_clean_10hz_flight_keeps_the_scale_check_quiet(flight_10hz):
@@ -105,10 +113,9 @@ def test_2_5hz_sharp_pitch_up_is_not_a_gyro_fault(flight_2_5hz):
 def test_2_5hz_gyro_bias_is_still_seen_with_the_skew_allowance(flight_2_5hz):
     # the allowance is large only while the rate changes; a 0.05 rad/s bias that
     # starts in the same flight is still named within 10 s
-    events, t0, _ = bench_run(flight_2_5hz, ["gyro:bias=0.05@150"])
-    after = [e for e in alarms(events) if e.time_s >= t0 + 150.0]
+    _, after, onset = _alarms_around(flight_2_5hz, "gyro:bias=0.05@150", 150.0)
     assert after and after[0].sensor == "gyro", after[:1]
-    assert after[0].time_s - (t0 + 150.0) <= 10.0
+    assert after[0].time_s - onset <= 10.0
 
 
 def test_gyro_scale_check_follows_the_health_config():
@@ -164,12 +171,11 @@ def test_gyro_scale_fault_in_calm_air_is_seen_within_8_s(flight_10hz_240):
     # bench_health's full run, gyro:scale=1.5 at 116.9 s: main 10.21 s. Over 8 s
     # after the onset the rates move by 0.003–0.012 rad/s RMS, below the least-squares
     # excitation gate; the instrumental slope reads 0.4–0.5 there
-    events, t0, _ = bench_run(flight_10hz_240, ["gyro:scale=1.5@116.9"])
-    after = [e for e in alarms(events) if e.time_s >= t0 + 116.9]
-    assert not [e for e in alarms(events) if e.time_s < t0 + 116.9]
+    before, after, onset = _alarms_around(flight_10hz_240, "gyro:scale=1.5@116.9", 116.9)
+    assert not before
     assert after and after[0].sensor == "gyro", after[:1]
     assert "gyro~ahrs_rate.scale" in after[0].reason
-    assert after[0].time_s - (t0 + 116.9) <= 8.0
+    assert after[0].time_s - onset <= 8.0
 
 
 @pytest.mark.parametrize("rate_hz, seed", [(50.0, 11), (2.5, 12)])
