@@ -39,9 +39,9 @@ from __future__ import annotations
 import math
 from typing import Dict, Mapping, Optional, Tuple
 
-from ..physics import TWO_PI
+from ..physics import wrap_pi
 
-_exp, _remainder, _PI = math.exp, math.remainder, math.pi
+_exp = math.exp
 
 
 class _PairMoments:
@@ -118,10 +118,8 @@ class ErrorCorrelation:
         for name in sorted(estimates):
             value, sigma = estimates[name]
             e = value - reference
-            if angle:  # wrap_pi, written out
-                e = _remainder(e, TWO_PI)
-                if e <= -_PI:
-                    e += TWO_PI
+            if angle:
+                e = wrap_pi(e)
             if sigma > 0.0 and isfinite(e) and isfinite(sigma):
                 errors.append((name, e, sigma))
         pairs = self._of_quantity.get(quantity)

@@ -17,10 +17,10 @@ from __future__ import annotations
 import math
 from typing import Dict, Optional
 
-from ..physics import TWO_PI, wrap_pi
+from ..physics import wrap_pi
 from .base import Estimate, _new_estimate
 
-_exp, _remainder, _sqrt, _PI = math.exp, math.remainder, math.sqrt, math.pi
+_exp = math.exp
 
 
 class SigmaScale:
@@ -40,11 +40,7 @@ class SigmaScale:
         self.last_t = t
         if dt <= 0.0:
             return
-        if angle:  # wrap_pi, written out (every provider, every slow epoch)
-            err = _remainder(err, TWO_PI)
-            if err <= -_PI:
-                err += TWO_PI
-        z = err / sigma
+        z = (wrap_pi(err) if angle else err) / sigma
         a = 1.0 - _exp(-dt / memory_s)
         self.mean_z2 += a * (min(z * z, 1e4) - self.mean_z2)  # one outlier counts ≤ 100σ
         self.weight = min(self.weight + dt, memory_s)
@@ -82,7 +78,7 @@ class SigmaCalibrator:
         pass: the candidates with σ scaled, ``unscaled`` and the None ones as they are.
         ``keys``: name -> state key (``"quantity:name"``)."""
         out = {}
-        scales, memory_s, min_learn_s = self.scales, self.memory_s, self.min_learn_s
+        scales, memory_s = self.scales, self.memory_s
         for name, est in candidates.items():
             if est is None or name == unscaled:
                 out[name] = est
@@ -94,11 +90,7 @@ class SigmaCalibrator:
                 if scale is None:
                     scale = scales[key] = SigmaScale()
                 scale.update(t, value - reference, sigma, memory_s, angle)
-            if scale is None or scale.weight < min_learn_s:  # _factor, written out
-                factor = 1.0
-            else:
-                factor = min(max(_sqrt(scale.mean_z2), self.min_scale), self.max_scale)
-            out[name] = _new_estimate(Estimate, (value, sigma * factor))
+            out[name] = _new_estimate(Estimate, (value, sigma * self._factor(scale)))
         return out
 
     def checked(self, names, keys, always: str = "ahrs") -> set:
