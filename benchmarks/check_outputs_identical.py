@@ -29,6 +29,16 @@ timing fields (``wall_time_s``, ``realtime_factor`` and any key ending in
 order still counts). It prints one line per file and exits 1 on any
 difference.
 
+``--rtol R`` (``compare`` and ``check``) is the tolerance-based identity of issue 15's
+compiled and reassociated forms: ``estimates.csv``, ``events.jsonl`` and
+``summary.json`` are then compared field by field; every text field (sources, flags,
+health states, event kinds) and the row/event count must still be identical, and a
+number may differ from the baseline's by ``R·|baseline|`` or by one unit of the last
+digit printed (a 1e-16 difference can flip a rounded digit). The line per file gives
+the number of numeric fields that differed and the largest difference. A decision
+flipped by such a difference (a gate, a switch) shows as a text or count difference
+and fails the check. Simulated ``.tlog``/``.truth.csv`` files stay byte for byte.
+
 Real logs are looked up in ``$COMPANION_REAL_DATA`` or ``../shared/data/real``
 beside the repository (as the tests do). A full ``record`` takes a few minutes on
 this machine.
@@ -100,8 +110,75 @@ def _same(a: Path, b: Path, a_root: Path, b_root: Path) -> bool:
     return a.read_bytes() == b.read_bytes()
 
 
-def compare(a_dir: Path, b_dir: Path) -> bool:
-    """Print one line per output file; True when all are identical."""
+class _Tolerance:
+    """Field-by-field comparison with a relative tolerance (``--rtol``)."""
+
+    def __init__(self, rtol: float):
+        self.rtol = rtol
+        self.numbers_differing = 0
+        self.max_abs_diff = 0.0
+
+    @staticmethod
+    def _last_digit(text: str) -> float:
+        mantissa = text.lower().split("e")[0]
+        decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+        exponent = int(text.lower().split("e")[1]) if "e" in text.lower() else 0
+        return 10.0 ** (exponent - decimals)
+
+    def numbers(self, a_text: str, b_text: str) -> bool:
+        try:
+            a, b = float(a_text), float(b_text)
+        except ValueError:
+            return a_text == b_text
+        if a == b or (a != a and b != b):
+            return True
+        diff = abs(a - b)
+        self.numbers_differing += 1
+        self.max_abs_diff = max(self.max_abs_diff, diff)
+        unit = max(self._last_digit(a_text), self._last_digit(b_text))
+        return diff <= max(self.rtol * abs(a), unit * 1.000001)
+
+    def values(self, a, b) -> bool:
+        """JSON values: same structure and text, numbers within the tolerance."""
+        if isinstance(a, bool) or isinstance(b, bool) or a is None or b is None:
+            return a == b
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+            return self.numbers(repr(a), repr(b))
+        if isinstance(a, dict) and isinstance(b, dict):
+            return list(a) == list(b) and all(self.values(a[k], b[k]) for k in a)
+        if isinstance(a, list) and isinstance(b, list):
+            return len(a) == len(b) and all(self.values(x, y) for x, y in zip(a, b))
+        return a == b
+
+    def csv(self, a: Path, b: Path) -> bool:
+        a_rows = a.read_text().splitlines()
+        b_rows = b.read_text().splitlines()
+        if len(a_rows) != len(b_rows) or a_rows[:1] != b_rows[:1]:
+            return False
+        for a_row, b_row in zip(a_rows[1:], b_rows[1:]):
+            if a_row == b_row:
+                continue
+            a_fields, b_fields = a_row.split(","), b_row.split(",")
+            if len(a_fields) != len(b_fields):
+                return False
+            if not all(self.numbers(x, y) for x, y in zip(a_fields, b_fields)):
+                return False
+        return True
+
+    def same(self, a: Path, b: Path, a_root: Path, b_root: Path) -> bool:
+        if a.name == "summary.json":
+            return self.values(json.loads(_summary(a, a_root)), json.loads(_summary(b, b_root)))
+        if a.name == "events.jsonl":
+            a_lines, b_lines = a.read_text().splitlines(), b.read_text().splitlines()
+            return len(a_lines) == len(b_lines) and all(
+                self.values(json.loads(x), json.loads(y)) for x, y in zip(a_lines, b_lines))
+        if a.name == "estimates.csv":
+            return self.csv(a, b)
+        return a.read_bytes() == b.read_bytes()
+
+
+def compare(a_dir: Path, b_dir: Path, rtol: float | None = None) -> bool:
+    """Print one line per output file; True when all are identical (within ``rtol``)."""
     names = sorted({p.relative_to(a_dir) for p in a_dir.rglob("*") if p.is_file()}
                    | {p.relative_to(b_dir) for p in b_dir.rglob("*") if p.is_file()})
     names = [n for n in names if n.name in FILES or n.suffix in (".tlog", ".csv")]
@@ -113,10 +190,14 @@ def compare(a_dir: Path, b_dir: Path) -> bool:
             ok = False
         elif _same(a, b, a_dir, b_dir):
             print(f"identical {name}")
+        elif rtol is not None and (tolerance := _Tolerance(rtol)).same(a, b, a_dir, b_dir):
+            print(f"within    {name} (rtol {rtol:g}: {tolerance.numbers_differing} numbers "
+                  f"differ, largest by {tolerance.max_abs_diff:.3g})")
         else:
             print(f"DIFFERENT {name}")
             ok = False
-    print("ALL IDENTICAL" if ok else "OUTPUTS DIFFER")
+    print(("ALL IDENTICAL" if rtol is None else f"ALL IDENTICAL WITHIN RTOL {rtol:g}")
+          if ok else "OUTPUTS DIFFER")
     return ok
 
 
@@ -129,18 +210,20 @@ def main(argv=None) -> int:
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
+    c.add_argument("--rtol", type=float, help="tolerance-based identity (module docstring)")
     k = sub.add_parser("check")
     k.add_argument("baseline", type=Path)
     k.add_argument("--config", type=Path, help="TOML configuration for every replay")
+    k.add_argument("--rtol", type=float, help="tolerance-based identity (module docstring)")
     args = p.parse_args(argv)
     if args.cmd == "record":
         record(args.dir, args.config)
         return 0
     if args.cmd == "compare":
-        return 0 if compare(args.a, args.b) else 1
+        return 0 if compare(args.a, args.b, args.rtol) else 1
     with tempfile.TemporaryDirectory(prefix="identical-") as tmp:
         record(Path(tmp), args.config)
-        return 0 if compare(args.baseline, Path(tmp)) else 1
+        return 0 if compare(args.baseline, Path(tmp), args.rtol) else 1
 
 
 if __name__ == "__main__":
