@@ -253,7 +253,7 @@ def test_a_held_command_ack_does_not_answer_the_new_stream_requests():
         engine.on_message(ack, t - 0.1)
         engine.on_message(hb, t)
         assert engine.target_system == 1
-        assert engine._intervals_refused == 0 and engine._intervals_acked == 0
+        assert engine._acks.refused == 0 and engine._acks.accepted == 0
         assert engine.counters["early_frames_expired"] == 1
     finally:
         link.close()

@@ -338,6 +338,30 @@ def test_engine_identity_streams_and_ardupilot_fallback():
     assert ("send_heartbeat", (P.MAV_STATE_BOOT,)) in link.calls  # no output yet: BOOT
 
 
+def test_ack_verdict_waits_for_queued_input():
+    """review19b finding 5: acks still queued behind a long batch are read before the
+    timeout's verdict, so an accepting ArduPilot gets no needless REQUEST_DATA_STREAM."""
+    from mavlink_bridge import dialect
+
+    m = dialect.mavlink
+    mav = m.MAVLink(None)
+    engine, link = _engine()
+    hb = _msg(mav, mav.heartbeat_encode(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4), (7, 1))
+    engine.on_message(hb, 0.0)
+    engine.tick(2.5, backlog=True)  # past the timeout, but input is still queued
+    assert "request_data_streams" not in [c[0] for c in link.calls]
+    ok = _msg(mav, mav.command_ack_encode(m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_RESULT_ACCEPTED), (7, 1))
+    engine.on_message(ok, 2.6)  # the recording link reports one request sent
+    engine.tick(2.7)
+    assert "request_data_streams" not in [c[0] for c in link.calls]  # accepted: no fallback
+    engine2, link2 = _engine()
+    engine2.on_message(hb, 0.0)
+    engine2.tick(3.0, backlog=True)
+    assert "request_data_streams" not in [c[0] for c in link2.calls]
+    engine2.tick(4.1, backlog=True)  # a backlog that never clears: judged one timeout later
+    assert "request_data_streams" in [c[0] for c in link2.calls]
+
+
 def test_engine_px4_accepted_and_target_filter():
     from mavlink_bridge import dialect
 

@@ -13,7 +13,7 @@ Behaviour on the link (docs/service.md):
   frames that arrived before it (≤ ``EARLY_HOLD_S``, e.g. while a restarted service was
   still importing) are held and, once the vehicle is known, its own are run in order.
 * **Streams.** MAV_CMD_SET_MESSAGE_INTERVAL for every message the pipeline reads;
-  if the autopilot refuses or does not answer within ``ACK_TIMEOUT_S`` and it is
+  if the autopilot refuses or does not answer within ``ACK_TIMEOUT_S`` (:mod:`.interval_acks`) and it is
   ArduPilot, REQUEST_DATA_STREAM as a fallback. Whatever arrives is used.
 * **Link loss / reboot.** No message for ``link_timeout_s``: inputs are stale — no
   ATTITUDE or values are published (never stale values), HEARTBEAT says STANDBY,
@@ -39,10 +39,10 @@ from ..chain import SampleChain
 from ..samples import ImuSample, Sample
 from . import payloads as P
 from .freshness import OutputFreshness
+from .interval_acks import IntervalAcks
 
 log = logging.getLogger("companion.service")
 
-ACK_TIMEOUT_S = 2.0
 #: primary-IMU autopilot time going back by more than this is a reboot
 REBOOT_BACKSTEP_S = 1.0
 NAN3 = (math.nan, math.nan, math.nan)
@@ -92,10 +92,7 @@ class Engine:
         # link state
         self.last_rx: Optional[float] = None
         self.link_ok = False
-        self._ack_deadline: Optional[float] = None
-        self._intervals_sent = 0
-        self._intervals_acked = 0
-        self._intervals_refused = 0
+        self._acks = IntervalAcks()
         self._last_raw_imu_s: Optional[float] = None
         self._injections = tuple(injections)
         #: (frame, arrival time) before the vehicle is known (issue 15: restart time)
@@ -255,12 +252,7 @@ class Engine:
     def _on_ack(self, msg) -> None:
         from mavlink_bridge.link import mavlink
 
-        if msg.command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return
-        if msg.result == mavlink.MAV_RESULT_ACCEPTED:
-            self._intervals_acked += 1
-        else:
-            self._intervals_refused += 1
+        self._acks.on_ack(msg, mavlink)
 
     # -- input: samples ------------------------------------------------------
     def on_samples(self, samples: Sequence[Sample], now: float) -> None:
@@ -298,22 +290,13 @@ class Engine:
                                                    self.autopilot, self.svc.imu_rate_hz,
                                                    self.svc.stream_rate_hz)
         self.counters["interval_requests"] += sent
-        self._intervals_sent = sent
-        self._intervals_acked = self._intervals_refused = 0
         # from when they left (an input read late, e.g. held before the HEARTBEAT, is older)
-        sent_at = now if self.clock_now is None else max(now, self.clock_now)
-        self._ack_deadline = sent_at + ACK_TIMEOUT_S
+        self._acks.sent_round(sent, now if self.clock_now is None else max(now, self.clock_now))
 
-    def _check_acks(self, now: float) -> None:
+    def _check_acks(self, now: float, backlog: bool) -> None:
         from mavlink_bridge.link import MAV_AUTOPILOT_ARDUPILOTMEGA
 
-        if self._ack_deadline is None or now < self._ack_deadline:
-            return
-        self._ack_deadline = None
-        log.info("SET_MESSAGE_INTERVAL: %d accepted, %d refused, %d unanswered",
-                 self._intervals_acked, self._intervals_refused,
-                 max(0, self._intervals_sent - self._intervals_acked - self._intervals_refused))
-        if self._intervals_acked and not self._intervals_refused:
+        if not self._acks.needs_fallback(now, backlog):
             return
         if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and self.link is not None:
             self.counters["data_stream_requests"] += self.link.request_data_streams(
@@ -336,7 +319,7 @@ class Engine:
             log.warning("no data from the autopilot for %.1f s: inputs stale, outputs paused",
                         now - self.last_rx)
             self._zenoh_health(now, force=True)
-        self._check_acks(now)
+        self._check_acks(now, backlog)
         if not self.external_heartbeat:
             self.heartbeat(now)
         self._zenoh_health(now, force=False)
