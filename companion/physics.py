@@ -86,6 +86,28 @@ def tilt_compensated_heading(field_body: Tuple[float, float, float], roll: float
     return wrap_2pi(math.atan2(-hy, hx))
 
 
+def tilt_compensated_headings(samples, roll: float, pitch: float):
+    """``[(t, heading)]`` of ``(t, field_body)`` samples levelled with one roll/pitch:
+    :func:`tilt_compensated_heading` of each (the same operations, so the same numbers),
+    the trigonometry once for the batch (the compass samples between two epochs share
+    their levelling attitude). Samples whose levelled field has no horizontal part are
+    left out (where the single form returns None)."""
+    sr, cr = math.sin(roll), math.cos(roll)
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    atan2, fmod = math.atan2, math.fmod
+    out = []
+    for t, (mx, my, mz) in samples:
+        hx = mx * cp + (my * sr + mz * cr) * sp
+        hy = my * cr - mz * sr
+        if hx * hx + hy * hy < 1e-12:
+            continue
+        a = fmod(atan2(-hy, hx), TWO_PI)  # wrap_2pi, written out
+        if a < 0.0:
+            a += TWO_PI
+        out.append((t, 0.0 if a >= TWO_PI else a))
+    return out
+
+
 # --- windowed least squares -------------------------------------------------------
 #: windows at least this long are fitted with numpy (below, the loop is cheaper)
 _NUMPY_MIN_N = 40

@@ -20,7 +20,7 @@ import math
 from typing import Dict, Optional, Tuple
 
 from ..core import EpochFrame, SensorCache
-from ..physics import RHO0, finite, pressure_altitude_m, tilt_compensated_heading
+from ..physics import RHO0, finite, pressure_altitude_m, tilt_compensated_headings
 from ..physics import air_density_kg_m3 as density_kg_m3
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
 from .ahrs_provider import AHRS_SOURCES, AhrsTracker
@@ -31,6 +31,8 @@ from .signals import SharedTimes, WindowDerivative
 
 
 _UNSEEN = object()
+#: compass samples held before they are levelled anyway (no epoch read them)
+MAX_MAG_PENDING = 64
 _isfinite = math.isfinite
 
 
@@ -88,6 +90,10 @@ class InputBuilder:
         self._pitot_k = math.sqrt(2.0 / RHO0)  # IAS = k·√Δp
         self._gps: Optional[GpsSample] = None
         self._mag = None  # (t, calibrated field) of the compass in use
+        #: (t, calibrated field) of the compass in use since the last flush: levelled and
+        #: differentiated as one batch when d_mag is read or the levelling attitude
+        #: changes (all of them share that attitude, fixed between two epochs)
+        self._mag_pending: list = []
         self._prev = {"roll": None, "pitch": None}
         self._level_att = (None, None)
         self._level_t = None
@@ -276,10 +282,12 @@ class InputBuilder:
             cur = self._mag_cals.get(self._mag_key)
             if cur is None or not cur.ready or cal.residual_ms < 0.5 * cur.residual_ms:
                 self._mag_key = key
+                self._flush_mag()
                 self.d_mag.reset()
         if key != self._mag_key:
             return
         if ready and not self._mag_cal_used:
+            self._flush_mag()
             self.d_mag.reset()  # do not differentiate across the calibration step
         self._mag_cal_used = ready
         self.mag_cal = cal
@@ -288,14 +296,35 @@ class InputBuilder:
         roll, pitch = self._level_att
         if roll is None or pitch is None:
             return
-        psi = tilt_compensated_heading(field, roll, pitch)
-        if psi is not None:
-            self.d_mag.add(s.time_s, psi)
+        pending = self._mag_pending
+        pending.append(self._mag)
+        if len(pending) >= MAX_MAG_PENDING:
+            self._flush_mag()  # bounded memory when no epoch comes
+
+    def _flush_mag(self) -> None:
+        """The pending compass samples' tilt-compensated headings into ``d_mag``, levelled
+        with the attitude they were taken under (:func:`tilt_compensated_headings`)."""
+        pending = self._mag_pending
+        if not pending:
+            return
+        roll, pitch = self._level_att
+        try:
+            headings = tilt_compensated_headings(pending, roll, pitch)
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+            headings = []  # one at a time: each bad sample counted, as on arrival
+            for t, field in pending:
+                try:
+                    headings += tilt_compensated_headings(((t, field),), roll, pitch)
+                except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+                    self.bad_samples += 1
+        pending.clear()
+        self.d_mag.extend(headings)
 
     # -------------------------------------------------------- after each epoch
     def after_epoch(self, now: float, roll, pitch, from_ahrs: bool, level_sigma: float) -> None:
         """The epoch's virtual roll/pitch: next epoch's chain inputs and the compass level."""
         self._prev["roll"], self._prev["pitch"] = roll, pitch
+        self._flush_mag()  # (levelled with the attitude they came under)
         self._update_level_attitude(now, roll, pitch, from_ahrs)
         self._level_sigma = level_sigma
 
@@ -408,6 +437,7 @@ class InputBuilder:
                 if horizontal > 1e-3:
                     x.mag_heading_sigma = math.sqrt(cal.residual_ms) / horizontal
             x.mag_calibrating = cal is not None and not cal.ready
+        self._flush_mag()
         x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
         if x.mag_heading_rate is not None:
             x.mag_heading_rate_lag_s = max(now - self.d_mag.eval_time, 0.0)

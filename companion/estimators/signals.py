@@ -128,6 +128,46 @@ class WindowDerivative:
             del ys[:k]
         self._fit = None
 
+    def extend(self, pairs) -> None:
+        """:meth:`add` of each ``(t, y)`` in turn (the same windows, resets, unwrapping
+        and counts), the window trimmed once at the end: trimming drops only the oldest
+        samples and the next add reads only the newest, so once gives the same window."""
+        ts, ys = self._t, self._y
+        added = False
+        for t, y in pairs:
+            if not ((t.__class__ is float and y.__class__ is float and _isfinite(t)
+                     and _isfinite(y)) or (finite(t) and finite(y))):
+                self.rejected += 1
+                continue
+            if ts:
+                last_t = ts[-1]
+                if t <= last_t:
+                    if t < last_t - self.max_gap_s:
+                        self.reset()
+                    else:
+                        self.rejected += 1
+                        continue
+                elif t - last_t > self.max_gap_s:
+                    self.reset()
+            if self.angle:
+                value = y if self._last_raw is None or not ys else ys[-1] + wrap_pi(y - self._last_raw)
+                self._last_raw = y
+            else:
+                value = y
+            ts.append(t)
+            ys.append(value)
+            added = True
+        if not added:
+            return
+        cutoff = ts[-1] - self.window_s - 1e-9
+        if ts[0] < cutoff:
+            k = 1
+            while ts[k] < cutoff:
+                k += 1
+            del ts[:k]
+            del ys[:k]
+        self._fit = None
+
     @property
     def last_time(self) -> Optional[float]:
         return self._t[-1] if self._t else None

@@ -1,0 +1,142 @@
+"""Issue 15 (front20): the frontend's per-sample paths replaced by per-epoch batches give
+the numbers of the per-sample code.
+
+* compass headings levelled and differentiated as one batch at the epoch
+  (``InputBuilder._flush_mag``: :func:`~companion.physics.tilt_compensated_headings`
+  + :meth:`~companion.estimators.signals.WindowDerivative.extend`) = each sample
+  levelled (:func:`~companion.physics.tilt_compensated_heading`) and added on arrival;
+* the vote's pairwise agreement computed once per pair (``selector._agreement``) =
+  :func:`~companion.estimators.selector.agree` of each ordered pair.
+"""
+
+import math
+import random
+
+import pytest
+
+from companion.estimators import inputs as inputs_module
+from companion.estimators.base import Estimate
+from companion.estimators.selector import _agreement, _outvoted_by, agree
+from companion.estimators.signals import WindowDerivative
+from companion.estimators.synthetic import Noise, circuit, kinematic_flight, run_pipeline
+from companion.physics import tilt_compensated_heading, tilt_compensated_headings
+
+
+def _fields(rng, n):
+    out = []
+    for i in range(n):
+        if i % 17 == 5:
+            out.append((0.0, 0.0, 0.0))  # no horizontal part: left out / None
+        elif i % 23 == 7:
+            out.append((float("nan"), 0.1, 0.2))
+        else:
+            out.append(tuple(rng.uniform(-0.6, 0.6) for _ in range(3)))
+    return out
+
+
+def test_batch_headings_are_the_single_headings():
+    rng = random.Random(1)
+    for _ in range(50):
+        roll, pitch = rng.uniform(-1.2, 1.2), rng.uniform(-0.6, 0.6)
+        samples = [(0.02 * i, f) for i, f in enumerate(_fields(rng, 40))]
+        single = [(t, h) for t, f in samples
+                  if (h := tilt_compensated_heading(f, roll, pitch)) is not None]
+        batch = tilt_compensated_headings(samples, roll, pitch)
+        assert len(batch) == len(single) and len(batch) < len(samples)
+        for (t1, h1), (t2, h2) in zip(batch, single):
+            assert t1 == t2
+            assert h1 == h2 or (math.isnan(h1) and math.isnan(h2))
+
+
+def _window_state(w: WindowDerivative):
+    return (list(w._t), list(w._y), w._last_raw, w.rejected, w.rate(w._t[-1] if w._t else 0.0))
+
+
+@pytest.mark.parametrize("angle", [True, False])
+def test_window_extend_is_add_in_turn(angle):
+    rng = random.Random(2 if angle else 3)
+    a = WindowDerivative(1.5, 1, angle=angle)
+    b = WindowDerivative(1.5, 1, angle=angle)
+    t, checked = 0.0, 0
+    for _ in range(400):
+        batch = []
+        for _ in range(rng.randint(0, 8)):
+            r = rng.random()
+            if r < 0.01:
+                t += 2.0  # a gap: reset
+            elif r < 0.02:
+                t -= 3.0  # time jumped back: reset
+            elif r < 0.06:
+                pass  # duplicate time: rejected
+            else:
+                t += rng.uniform(0.005, 0.05)
+            y = float("nan") if rng.random() < 0.03 else rng.uniform(0.0, 2.0 * math.pi)
+            batch.append((t, y))
+        for ti, yi in batch:
+            a.add(ti, yi)
+        b.extend(batch)
+        sa, sb = _window_state(a), _window_state(b)
+        assert sa == sb
+        checked += sa[4] is not None
+    assert checked > 100  # the fits themselves were compared, not only empty windows
+
+
+def _former_on_arrival(self):
+    """The former per-sample code: each compass sample levelled and added on arrival
+    (with ``MAX_MAG_PENDING = 1`` the pending list holds just that sample)."""
+    roll, pitch = self._level_att
+    for t, field in self._mag_pending:
+        psi = tilt_compensated_heading(field, roll, pitch)
+        if psi is not None:
+            self.d_mag.add(t, psi)
+    self._mag_pending.clear()
+
+
+def _run(samples, monkeypatch, former):
+    with monkeypatch.context() as m:
+        if former:
+            m.setattr(inputs_module, "MAX_MAG_PENDING", 1)
+            m.setattr(inputs_module.InputBuilder, "_flush_mag", _former_on_arrival)
+        return run_pipeline(samples, drop=[("ahrs", 50.0)])
+
+
+def test_mag_batch_gives_the_per_sample_outputs(monkeypatch):
+    """A 50 Hz compass over a whole flight, AHRS lost mid-way (the compass is then
+    levelled with the analytical, low-passed attitude): every output of every epoch as
+    with each sample levelled and differentiated on arrival (the former code)."""
+    flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
+                              noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.003,
+                                          gps_vel_m_s=0.1, tas_m_s=0.2), seed=4)
+    core_a, per_sample = _run(flight.samples, monkeypatch, former=True)
+    core_b, batched = _run(flight.samples, monkeypatch, former=False)
+    assert len(per_sample) == len(batched) > 1000
+    rates = 0
+    for sa, sb in zip(per_sample, batched):
+        assert sa.time_s == sb.time_s
+        assert sa.labels == sb.labels
+        for key, va in sa.values.items():
+            vb = sb.values[key]
+            assert va == vb or (va != va and vb != vb), (sa.time_s, key, va, vb)
+        rates += sa.values.get("roll_mag_heading_rate") is not None
+    assert rates > 100  # §2.5's compass-rate roll (d_mag's reader) ran on both paths
+    fa, fb = core_a.components[0], core_b.components[0]
+    assert fa.inputs.bad_samples == fb.inputs.bad_samples
+    assert fa.inputs.d_mag.rejected == fb.inputs.d_mag.rejected
+
+
+def test_vote_agreement_table_is_agree_of_each_pair():
+    rng = random.Random(5)
+    for angle in (True, False):
+        for _ in range(300):
+            names = [f"p{i}" for i in range(rng.randint(1, 7))]
+            valid = {n: Estimate(rng.choice([math.pi, -math.pi, 0.0]) + rng.gauss(0.0, 0.3),
+                                 abs(rng.gauss(0.0, 0.1)))
+                     for n in names}
+            table = _agreement(valid, 3.0, angle)
+            for a in names:
+                for b in names:
+                    if a != b:
+                        assert table[a][b] == agree(valid[a], valid[b], 3.0, angle)
+                others = [n for n in names if n != a]
+                assert _outvoted_by(a, others, valid, 3.0, angle, table) == \
+                    _outvoted_by(a, others, valid, 3.0, angle)
