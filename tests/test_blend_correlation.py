@@ -258,7 +258,7 @@ def test_the_ekf_heading_pairs_wait_for_its_yaw_to_converge():
                                        "ekf": Estimate(1.0 + c + rng.normal(0, 0.01), 0.05),
                                        "heading_gps_wind": Estimate(1.0 + c + rng.normal(0, 0.01), 0.05),
                                        "heading_mag": Estimate(1.0 + rng.normal(0, 0.05), 0.05)},
-                           0.1 * i)
+                           0.1 * i, Estimate(1.0, 0.02))
         return fe.error_corr
 
     before = learned(False)

@@ -140,3 +140,27 @@ def test_vote_agreement_table_is_agree_of_each_pair():
                 others = [n for n in names if n != a]
                 assert _outvoted_by(a, others, valid, 3.0, angle, table) == \
                     _outvoted_by(a, others, valid, 3.0, angle)
+
+
+def test_scaled_checked_is_scaled_then_checked():
+    """The σ scales and the checked names of a quantity in one pass = ``scaled`` then
+    ``checked`` (the former two passes), on two calibrators fed the same epochs."""
+    from companion.estimators.sigma_scale import SigmaCalibrator
+
+    rng = random.Random(6)
+    one, two = SigmaCalibrator(20.0, 3.0), SigmaCalibrator(20.0, 3.0)
+    names = ("ahrs", "ekf", "a", "b", "c")
+    keys = {n: f"roll:{n}" for n in names}
+    learned = 0
+    for i in range(600):
+        t = 0.1 * i + (0.3 if i % 97 == 0 else 0.0)
+        cands = {n: (None if rng.random() < 0.2 else Estimate(rng.gauss(0.0, 0.1), rng.uniform(0.0, 0.05)))
+                 for n in names}
+        ref = None if i > 400 or rng.random() < 0.1 else rng.gauss(0.0, 0.02)
+        expected = one.scaled(t, cands, keys, ref, True)
+        expected_checked = one.checked(cands, keys)
+        got, got_checked = two.scaled_checked(t, cands, keys, ref, True)
+        assert list(got.items()) == list(expected.items())
+        assert got_checked == expected_checked
+        learned += len(got_checked) > 1
+    assert learned > 300  # names checked after learning, and the scales frozen after 400

@@ -182,17 +182,20 @@ class VirtualSensorFrontend(Component):
                               "reason": est.reason}
 
     def _choose(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
-                frame: EpochFrame, own_sigma=None) -> Optional[Estimate]:
+                frame: EpochFrame, own_sigma=None, ahrs: Optional[Estimate] = None
+                ) -> Optional[Estimate]:
+        """The provider chosen for ``quantity``; ``candidates``: this quantity's providers
+        (its order's names, :meth:`_candidates`), σ calibrated here against ``ahrs``
+        (the AHRS's estimate of the quantity, a provider or not)."""
         model = candidates
-        candidates = self._calibrated(quantity, candidates, frame.time_s)
-        # every provider's (value, σ used, model σ) this epoch: what voting saw
-        frame.diagnostics.setdefault("frontend_providers", {})[quantity] = {
-            name: (c[0], c[1], model[name][1])  # (value, σ used, model σ)
-            for name in self.selector.orders[quantity] if (c := candidates.get(name)) is not None}
         voters = None
         if self.cfg.sigma_calibrate and quantity in ("roll", "pitch", "heading"):
             # only a σ checked against the AHRS may vote (model σ are optimistic)
-            voters = self.sigma_cal.checked(candidates, self._keys_of(quantity))
+            candidates, voters = self._calibrated(quantity, candidates, frame.time_s, ahrs)
+        # every provider's (value, σ used, model σ) this epoch: what voting saw
+        frame.diagnostics.setdefault("frontend_providers", {})[quantity] = {
+            name: (c[0], c[1], model[name][1])  # (value, σ used, model σ)
+            for name, c in candidates.items() if c is not None}
         corr = None
         if voters is not None and quantity in self.cfg.blend_correlation_quantities:
             corr = lambda names: self.error_corr.matrix(quantity, names)  # noqa: E731
@@ -203,6 +206,13 @@ class VirtualSensorFrontend(Component):
         if label in self.labels:
             frame.labels[label] = picked[0]
         return picked[1]
+
+    def _candidates(self, quantity: str, results: Dict[str, Optional[Estimate]],
+                    **own: Optional[Estimate]) -> Dict[str, Optional[Estimate]]:
+        """``{provider: estimate or None}`` over ``quantity``'s configured order: the
+        epoch's estimator ``results``, ``own`` for the other providers (ahrs, ekf, gps).
+        Only these are read from here on (selection, σ scales, diagnostics)."""
+        return {n: own[n] if n in own else results.get(n) for n in self.selector.orders[quantity]}
 
     def _wind_sigmas(self, frame: EpochFrame, x, ekf: Optional[Estimate],
                      own: Optional[Estimate]) -> Optional[Dict[str, float]]:
@@ -227,29 +237,23 @@ class VirtualSensorFrontend(Component):
             sigmas = {n: k * s for n, s in sigmas.items()}
         return sigmas
 
-    def _calibrated(self, quantity: str, candidates: Dict[str, Optional[Estimate]],
-                    now: float) -> Dict[str, Optional[Estimate]]:
-        """Candidates with σ scaled by what each showed against the trusted AHRS."""
-        if not self.cfg.sigma_calibrate or quantity not in ("roll", "pitch", "heading"):
-            return candidates
-        ref = candidates.get("ahrs") if self.inputs.ahrs_trusted else None
-        order = self.selector.orders[quantity]
-        # only this quantity's providers: the others (the epoch's earlier results,
-        # handed along) are never chosen from here, their scales never read
-        candidates = {n: candidates.get(n) for n in order}
+    def _calibrated(self, quantity: str, candidates: Dict[str, Optional[Estimate]], now: float,
+                    ahrs: Optional[Estimate]):
+        """``(candidates with σ scaled by what each showed against the trusted AHRS, the
+        names whose σ has been checked)``: roll, pitch and heading with ``sigma_calibrate``."""
+        ref = ahrs if self.inputs.ahrs_trusted else None
         angle = quantity not in LINEAR_QUANTITIES
-        keys = self._keys_of(quantity)
-        cal = self.sigma_cal
         if ref is not None and quantity in self.cfg.blend_correlation_quantities:
             # the EKF's yaw still converging from the GNSS course correlates with the
             # course-made headings in a way that does not last past the loss
             skip = ("ekf",) if (quantity == "heading" and not self._ekf_yaw_converged
                                 and self.cfg.heading_correlation_after_convergence) else ()
-            self.error_corr.learn(now, quantity, {n: candidates[n] for n in order
-                                                  if candidates.get(n) is not None
-                                                  and n != "ahrs" and n not in skip},
+            self.error_corr.learn(now, quantity, {n: c for n, c in candidates.items()
+                                                  if c is not None and n != "ahrs"
+                                                  and n not in skip},
                                   ref[0], angle)
-        return cal.scaled(now, candidates, keys, None if ref is None else ref[0], angle)
+        return self.sigma_cal.scaled_checked(now, candidates, self._keys_of(quantity),
+                                             None if ref is None else ref[0], angle)
 
     def epoch(self, frame: EpochFrame) -> None:
         x = self.inputs.build(frame)
@@ -265,12 +269,16 @@ class VirtualSensorFrontend(Component):
         self._run([self.pitch_fpa_aoa], x, results, diag)
         x.alpha = self.pitch_fpa_aoa.alpha
         self._run(self.pitch_estimators[1:], x, results, diag)
-        chosen["pitch"] = self._choose("pitch", dict(results, ahrs=ahrs[1], ekf=ekf["pitch"]), frame)
+        chosen["pitch"] = self._choose(
+            "pitch", self._candidates("pitch", results, ahrs=ahrs[1], ekf=ekf["pitch"]), frame,
+            ahrs=ahrs[1])
         if chosen["pitch"] is not None:
             x.pitch = chosen["pitch"].value
 
         self._run(self.roll_estimators, x, results, diag)
-        chosen["roll"] = self._choose("roll", dict(results, ahrs=ahrs[0], ekf=ekf["roll"]), frame)
+        chosen["roll"] = self._choose(
+            "roll", self._candidates("roll", results, ahrs=ahrs[0], ekf=ekf["roll"]), frame,
+            ahrs=ahrs[0])
         if chosen["roll"] is not None:
             x.roll = chosen["roll"].value
 
@@ -283,8 +291,9 @@ class VirtualSensorFrontend(Component):
         own = self._wind_sigmas(frame, x, ekf["heading"], results.get("heading_gps_wind"))
         if own is not None:  # with frontend_providers: what the blend weighed, epoch by epoch
             frame.diagnostics["frontend_own_sigma"] = {"heading": own}
-        chosen["heading"] = self._choose("heading", dict(results, ahrs=ahrs[2], ekf=ekf["heading"]),
-                                         frame, own)
+        chosen["heading"] = self._choose(
+            "heading", self._candidates("heading", results, ahrs=ahrs[2], ekf=ekf["heading"]),
+            frame, own, ahrs[2])
 
         # §2.6 must not lean on the GPS it replaces: heading from AHRS or magnetometer
         mag = results.get("heading_mag")
@@ -297,8 +306,10 @@ class VirtualSensorFrontend(Component):
         if x.gps_course is not None and x.gps_speed is not None:
             gps_track = Estimate(x.gps_course, 0.01)
             gps_speed = Estimate(x.gps_speed, 0.3)
-        chosen["track"] = self._choose("track", dict(results, gps=gps_track), frame)
-        chosen["groundspeed"] = self._choose("groundspeed", dict(results, gps=gps_speed), frame)
+        chosen["track"] = self._choose(
+            "track", self._candidates("track", results, gps=gps_track), frame)
+        chosen["groundspeed"] = self._choose(
+            "groundspeed", self._candidates("groundspeed", results, gps=gps_speed), frame)
 
         for est in self.estimators:
             r = results.get(est.name)

@@ -93,6 +93,32 @@ class SigmaCalibrator:
             out[name] = _new_estimate(Estimate, (value, sigma * self._factor(scale)))
         return out
 
+    def scaled_checked(self, t: float, candidates, keys, reference: Optional[float],
+                       angle: bool = True, unscaled: str = "ahrs"):
+        """``(scaled(...), checked(candidates, keys, unscaled))`` in one pass (each scale
+        is read for :meth:`checked` right after its one update, as the two calls read it)."""
+        out, checked = {}, set()
+        scales, memory_s, least = self.scales, self.memory_s, self.min_learn_s
+        for name, est in candidates.items():
+            if name == unscaled:
+                out[name] = est
+                checked.add(name)
+                continue
+            key = keys[name]
+            scale = scales.get(key)
+            if est is None:
+                out[name] = None
+            else:
+                value, sigma = est
+                if reference is not None:
+                    if scale is None:
+                        scale = scales[key] = SigmaScale()
+                    scale.update(t, value - reference, sigma, memory_s, angle)
+                out[name] = _new_estimate(Estimate, (value, sigma * self._factor(scale)))
+            if scale is not None and scale.weight >= least:
+                checked.add(name)
+        return out, checked
+
     def checked(self, names, keys, always: str = "ahrs") -> set:
         """The ``names`` whose scale is :meth:`learned` (and ``always``), in one pass."""
         scales, least = self.scales, self.min_learn_s
