@@ -5,8 +5,8 @@ the numbers of the per-sample code.
   (``InputBuilder._flush_mag``: :func:`~companion.physics.tilt_compensated_headings`
   + :meth:`~companion.estimators.signals.WindowDerivative.extend`) = each sample
   levelled (:func:`~companion.physics.tilt_compensated_heading`) and added on arrival;
-* the vote's pairwise agreement computed once per pair (``selector._agreement``) =
-  :func:`~companion.estimators.selector.agree` of each ordered pair.
+* a quantity's σ scales and checked names in one pass
+  (``SigmaCalibrator.scaled_checked``) = ``scaled`` then ``checked``.
 """
 
 import math
@@ -16,7 +16,6 @@ import pytest
 
 from companion.estimators import inputs as inputs_module
 from companion.estimators.base import Estimate
-from companion.estimators.selector import _agreement, _outvoted_by, agree
 from companion.estimators.signals import WindowDerivative
 from companion.estimators.synthetic import Noise, circuit, kinematic_flight, run_pipeline
 from companion.physics import tilt_compensated_heading, tilt_compensated_headings
@@ -122,24 +121,6 @@ def test_mag_batch_gives_the_per_sample_outputs(monkeypatch):
     fa, fb = core_a.components[0], core_b.components[0]
     assert fa.inputs.bad_samples == fb.inputs.bad_samples
     assert fa.inputs.d_mag.rejected == fb.inputs.d_mag.rejected
-
-
-def test_vote_agreement_table_is_agree_of_each_pair():
-    rng = random.Random(5)
-    for angle in (True, False):
-        for _ in range(300):
-            names = [f"p{i}" for i in range(rng.randint(1, 7))]
-            valid = {n: Estimate(rng.choice([math.pi, -math.pi, 0.0]) + rng.gauss(0.0, 0.3),
-                                 abs(rng.gauss(0.0, 0.1)))
-                     for n in names}
-            table = _agreement(valid, 3.0, angle)
-            for a in names:
-                for b in names:
-                    if a != b:
-                        assert table[a][b] == agree(valid[a], valid[b], 3.0, angle)
-                others = [n for n in names if n != a]
-                assert _outvoted_by(a, others, valid, 3.0, angle, table) == \
-                    _outvoted_by(a, others, valid, 3.0, angle)
 
 
 def test_scaled_checked_is_scaled_then_checked():

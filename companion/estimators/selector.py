@@ -210,7 +210,6 @@ class ProviderSelector:
         voters = [n for n in valid if n not in NON_VOTERS and (allowed is None or n in allowed)]
         dropped = False  # at most one provider voted out per quantity and epoch
         keys = self._keys(quantity)
-        table = _agreement(valid, k, angle)  # every pair's agreement, once
         for name in self.orders[quantity]:
             key = keys[name]
             if name not in valid:
@@ -218,7 +217,7 @@ class ProviderSelector:
                 self._agree_since.pop(key, None)
                 continue  # absent: neither voted out further nor readmitted
             others = [n for n in voters if n != name]
-            against = _outvoted_by(name, others, valid, k, angle, table)
+            against = _outvoted_by(name, others, valid, k, angle)
             if name not in out:
                 if against:
                     since = self._disagree_since.setdefault(key, now)
@@ -229,8 +228,7 @@ class ProviderSelector:
                     self._disagree_since.pop(key, None)
             else:
                 # back once it agrees with most of the others for vote_readmit_s
-                row = table[name]
-                agreeing = sum(1 for n in others if row[n])
+                agreeing = sum(1 for n in others if agree(valid[name], valid[n], k, angle))
                 origin = self._out_origin.get(key, quantity)
                 # a system dropped by another quantity's vote waits for that one
                 cleared = origin == quantity or name not in self.voted_out.get(origin, ())
@@ -416,41 +414,9 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
     return kept or valid
 
 
-def _agreement(valid: Mapping[str, Estimate], k: float, angle: bool) -> Dict[str, Dict[str, bool]]:
-    """``{a: {b: agree(valid[a], valid[b], k, angle)}}`` for every pair a ≠ b, each pair
-    computed once: agreement is symmetric (|wrap_pi(−d)| = |wrap_pi(d)|, IEEE remainder
-    being exact; hypot(a, b) = hypot(b, a)), so the vote's n·(n−1) ordered tests and its
-    pair checks read one n·(n−1)/2 table (the same booleans, ``test_frontend_batch_equivalence``)."""
-    names = list(valid)
-    table: Dict[str, Dict[str, bool]] = {n: {} for n in names}
-    remainder, hypot, pi = math.remainder, math.hypot, math.pi
-    for i, a in enumerate(names):
-        v0, s0 = valid[a]
-        row = table[a]
-        for b in names[i + 1:]:
-            v, s = valid[b]
-            d = v0 - v
-            if angle:  # wrap_pi
-                d = remainder(d, TWO_PI)
-                if d <= -pi:
-                    d += TWO_PI
-            row[b] = table[b][a] = abs(d) <= k * hypot(s0, s)
-    return table
-
-
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
-                 angle: bool, table: Optional[Dict[str, Dict[str, bool]]] = None) -> List[str]:
-    """The pair (or more) of agreeing providers ``name`` disagrees with, else [].
-    ``table``: :func:`_agreement` of ``valid``, read instead of testing each pair."""
-    if table is not None:
-        row = table[name]
-        dis = [n for n in others if not row[n]]
-        for i, a in enumerate(dis):
-            row_a = table[a]
-            for b in dis[i + 1:]:
-                if row_a[b]:
-                    return [a, b]
-        return []
+                 angle: bool) -> List[str]:
+    """The pair (or more) of agreeing providers ``name`` disagrees with, else []."""
     v0, s0 = valid[name]
     dis = []
     for n in others:  # agree(valid[name], valid[n], k, angle), written out (~40 per epoch)
