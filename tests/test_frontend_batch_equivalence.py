@@ -145,3 +145,56 @@ def test_scaled_checked_is_scaled_then_checked():
         assert got_checked == expected_checked
         learned += len(got_checked) > 1
     assert learned > 300  # names checked after learning, and the scales frozen after 400
+
+
+def test_all_agree_only_when_every_pair_agrees():
+    """``selector._all_agree`` (the vote's shortcut) is True only where every pair test
+    agrees, near the threshold and across ±π included, and True on most agreeing sets."""
+    from companion.estimators.selector import _all_agree, agree
+
+    rng = random.Random(7)
+    hits = pairs_agreeing = 0
+    for angle in (True, False):
+        for i in range(4000):
+            base = rng.choice([math.pi, -math.pi, 0.0, 1.0]) if angle else rng.uniform(0.0, 40.0)
+            sigmas = [rng.uniform(0.005, 0.05) for _ in range(rng.randint(1, 7))]
+            spread = rng.choice([0.5, 2.0, 4.0, 4.2426, 4.25]) * min(sigmas)  # k√2σ = 4.2426σ
+            valid = {f"p{j}": Estimate(base + rng.uniform(0.0, spread), s)
+                     for j, s in enumerate(sigmas)}
+            if i % 500 == 3:
+                valid["p0"] = Estimate(float("nan"), 0.01)
+            every = all(agree(valid[a], valid[b], 3.0, angle)
+                        for a in valid for b in valid if a != b)
+            pairs_agreeing += every
+            if _all_agree(valid, 3.0, angle):
+                hits += 1
+                assert every, valid
+    assert hits > 0.5 * pairs_agreeing
+
+
+def test_vote_shortcut_gives_the_pair_tests_outputs(monkeypatch):
+    """A flight with the AHRS lost (votes, blends, switches): every output, label and
+    switch announcement as with every pair tested (the shortcut off)."""
+    from companion.estimators import selector as selector_module
+
+    flight = kinematic_flight(circuit(), imu_rate_hz=25.0, wind_ne=(3.0, -4.0),
+                              noise=Noise(accel_m_s2=0.2, gyro_rad_s=0.01, mag_gauss=0.01,
+                                          gps_vel_m_s=0.3, tas_m_s=0.5, baro_m=0.5), seed=8)
+    runs = []
+    for shortcut in (False, True):
+        with monkeypatch.context() as m:
+            if not shortcut:
+                m.setattr(selector_module, "_all_agree", lambda valid, k, angle: False)
+            core, snaps = run_pipeline(flight.samples, drop=[("ahrs", 40.0), ("gps", 120.0)])
+        runs.append((core, snaps))
+    (core_a, a), (core_b, b) = runs
+    assert len(a) == len(b) > 1000
+    for sa, sb in zip(a, b):
+        assert sa.labels == sb.labels
+        assert sa.diagnostics.get("frontend_switches") == sb.diagnostics.get("frontend_switches")
+        for key, va in sa.values.items():
+            vb = sb.values[key]
+            assert va == vb or (va != va and vb != vb), (sa.time_s, key, va, vb)
+    sel_a, sel_b = core_a.components[0].selector, core_b.components[0].selector
+    assert sel_a.vote_count == sel_b.vote_count and sel_a.switch_count == sel_b.switch_count
+    assert sel_a.switch_count > 2  # the loss switched providers: the vote had work to do

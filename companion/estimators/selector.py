@@ -210,14 +210,19 @@ class ProviderSelector:
         voters = [n for n in valid if n not in NON_VOTERS and (allowed is None or n in allowed)]
         dropped = False  # at most one provider voted out per quantity and epoch
         keys = self._keys(quantity)
+        # most epochs every pair agrees (~95 % on the real logs): no pair need be tested
+        agreed = _all_agree(valid, k, angle)
         for name in self.orders[quantity]:
             key = keys[name]
             if name not in valid:
                 self._disagree_since.pop(key, None)
                 self._agree_since.pop(key, None)
                 continue  # absent: neither voted out further nor readmitted
+            if agreed and name not in out:
+                self._disagree_since.pop(key, None)  # (not outvoted: the branch below)
+                continue
             others = [n for n in voters if n != name]
-            against = _outvoted_by(name, others, valid, k, angle)
+            against = [] if agreed else _outvoted_by(name, others, valid, k, angle)
             if name not in out:
                 if against:
                     since = self._disagree_since.setdefault(key, now)
@@ -228,7 +233,8 @@ class ProviderSelector:
                     self._disagree_since.pop(key, None)
             else:
                 # back once it agrees with most of the others for vote_readmit_s
-                agreeing = sum(1 for n in others if agree(valid[name], valid[n], k, angle))
+                agreeing = len(others) if agreed else sum(
+                    1 for n in others if agree(valid[name], valid[n], k, angle))
                 origin = self._out_origin.get(key, quantity)
                 # a system dropped by another quantity's vote waits for that one
                 cleared = origin == quantity or name not in self.voted_out.get(origin, ())
@@ -412,6 +418,40 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
         return valid
     kept = {n: e for n, e in valid.items() if n in checked}
     return kept or valid
+
+
+def _all_agree(valid: Mapping[str, Estimate], k: float, angle: bool) -> bool:
+    """True only if every pair of ``valid`` :func:`agree` s (False: test them one by one).
+
+    With e_i = wrap_pi(v_i − v_0) spread over [lo, hi], every |wrap_pi(v_i − v_j)| is at
+    most hi − lo (below π), and every k·√(σi² + σj²) at least k·√2·σ_min: spread below
+    the latter, with a margin far above the rounding of those operations (~1e-15 rad;
+    √2 taken as 1.414213, and 1e-9 off), decides every pair as the pair test does
+    (``test_frontend_batch_equivalence``). A non-finite value or σ returns False."""
+    it = iter(valid.values())
+    first = next(it, None)
+    if first is None:
+        return True
+    v0, s_min = first
+    lo = hi = 0.0
+    check = s_min
+    remainder, pi = math.remainder, math.pi
+    for v, s in it:
+        d = v - v0
+        if angle:  # wrap_pi
+            d = remainder(d, TWO_PI)
+            if d <= -pi:
+                d += TWO_PI
+        if d < lo:
+            lo = d
+        elif d > hi:
+            hi = d
+        if s < s_min:
+            s_min = s
+        check += d + s  # (NaN and inf stay in the sum)
+    spread = hi - lo
+    return (math.isfinite(check) and spread < 3.0
+            and spread <= k * s_min * 1.414213 - 1e-9)
 
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
