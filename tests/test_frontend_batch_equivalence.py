@@ -198,3 +198,39 @@ def test_vote_shortcut_gives_the_pair_tests_outputs(monkeypatch):
     sel_a, sel_b = core_a.components[0].selector, core_b.components[0].selector
     assert sel_a.vote_count == sel_b.vote_count and sel_a.switch_count == sel_b.switch_count
     assert sel_a.switch_count > 2  # the loss switched providers: the vote had work to do
+
+
+def _former_fpa_learn(self, phi_vec, alpha_meas, dt):
+    """PitchFpaAoa._learn before front20 (generic sums over n), verbatim."""
+    lam = math.exp(-dt / self.config.fpa_aoa_memory_s)
+    P, th = self.P, self.theta
+    n = self.n_params
+    Pphi = [sum(P[i][j] * phi_vec[j] for j in range(n)) for i in range(n)]
+    denom = self.R_ALPHA + sum(phi_vec[i] * Pphi[i] for i in range(n))
+    K = [v / denom for v in Pphi]
+    err = alpha_meas - sum(phi_vec[i] * th[i] for i in range(n))
+    for i in range(n):
+        th[i] += K[i] * err
+    for i in range(n):
+        for j in range(n):
+            P[i][j] = (P[i][j] - K[i] * Pphi[j]) / lam
+    a = min(1.0, dt / 10.0)
+    self.resid_var += a * (err * err - self.resid_var)
+    self.learn_time_s += dt
+
+
+@pytest.mark.parametrize("offset", [True, False])
+def test_fpa_aoa_learning_written_out_is_the_generic_sums(offset):
+    from companion.estimators import EstimatorsConfig
+    from companion.estimators.pitch_fpa_aoa import PitchFpaAoa
+
+    cfg = EstimatorsConfig(fpa_aoa_offset=offset)
+    a, b = PitchFpaAoa(cfg), PitchFpaAoa(cfg)
+    rng = random.Random(9)
+    for _ in range(2000):
+        x = rng.uniform(0.0, 0.02)
+        phi = [1.0, x] if offset else [x]
+        alpha, dt = rng.gauss(0.05, 0.02), rng.uniform(0.0, 0.2)
+        _former_fpa_learn(a, list(phi), alpha, dt)
+        b._learn(list(phi), alpha, dt)
+        assert (a.theta, a.P, a.resid_var, a.learn_time_s) == (b.theta, b.P, b.resid_var, b.learn_time_s)

@@ -73,10 +73,17 @@ class PitchFpaAoa(Estimator):
         lam = math.exp(-dt / self.config.fpa_aoa_memory_s)
         P, th = self.P, self.theta
         n = self.n_params
-        Pphi = [sum(P[i][j] * phi_vec[j] for j in range(n)) for i in range(n)]
-        denom = self.R_ALPHA + sum(phi_vec[i] * Pphi[i] for i in range(n))
+        if n == 2:  # the sums below written out (0 + a + b is a + b: the same numbers)
+            (p00, p01), (p10, p11) = P
+            f0, f1 = phi_vec
+            Pphi = [p00 * f0 + p01 * f1, p10 * f0 + p11 * f1]
+            denom = self.R_ALPHA + (f0 * Pphi[0] + f1 * Pphi[1])
+            err = alpha_meas - (f0 * th[0] + f1 * th[1])
+        else:
+            Pphi = [sum(P[i][j] * phi_vec[j] for j in range(n)) for i in range(n)]
+            denom = self.R_ALPHA + sum(phi_vec[i] * Pphi[i] for i in range(n))
+            err = alpha_meas - sum(phi_vec[i] * th[i] for i in range(n))
         K = [v / denom for v in Pphi]
-        err = alpha_meas - sum(phi_vec[i] * th[i] for i in range(n))
         for i in range(n):
             th[i] += K[i] * err
         for i in range(n):
