@@ -158,7 +158,8 @@ def test_all_agree_only_when_every_pair_agrees():
         for i in range(4000):
             base = rng.choice([math.pi, -math.pi, 0.0, 1.0]) if angle else rng.uniform(0.0, 40.0)
             sigmas = [rng.uniform(0.005, 0.05) for _ in range(rng.randint(1, 7))]
-            spread = rng.choice([0.5, 2.0, 4.0, 4.2426, 4.25]) * min(sigmas)  # k√2σ = 4.2426σ
+            # near the bounds: k√2σ = 4.2426σ (pair, equal σ), kσ·(1/√2)·2 the intervals'
+            spread = rng.choice([0.5, 2.0, 4.0, 4.2426, 4.25, 6.0, 10.0]) * min(sigmas)
             valid = {f"p{j}": Estimate(base + rng.uniform(0.0, spread), s)
                      for j, s in enumerate(sigmas)}
             if i % 500 == 3:

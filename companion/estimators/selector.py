@@ -423,18 +423,25 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
 def _all_agree(valid: Mapping[str, Estimate], k: float, angle: bool) -> bool:
     """True only if every pair of ``valid`` :func:`agree` s (False: test them one by one).
 
-    With e_i = wrap_pi(v_i − v_0) spread over [lo, hi], every |wrap_pi(v_i − v_j)| is at
-    most hi − lo (below π), and every k·√(σi² + σj²) at least k·√2·σ_min: spread below
-    the latter, with a margin far above the rounding of those operations (~1e-15 rad;
-    √2 taken as 1.414213, and 1e-9 off), decides every pair as the pair test does
+    Two providers: their pair test. More: with e_i = wrap_pi(v_i − v_0) and
+    r_i = k·σ_i/√2, if the intervals [e_i − r_i, e_i + r_i] share a point c, every
+    |e_i − e_j| ≤ |e_i − c| + |c − e_j| ≤ k·(σ_i + σ_j)/√2 ≤ k·√(σi² + σj²), and
+    |wrap_pi(v_i − v_j)| = |e_i − e_j| while the e_i span less than π: every pair agrees.
+    1/√2 is taken as 0.7071067 and the overlap must exceed 1e-9, margins far above the
+    rounding of these operations (~1e-15), so the shortcut decides as the pair tests do
     (``test_frontend_batch_equivalence``). A non-finite value or σ returns False."""
+    n = len(valid)
+    if n < 3:
+        if n < 2:
+            return True
+        a, b = valid.values()
+        return agree(a, b, k, angle)
     it = iter(valid.values())
-    first = next(it, None)
-    if first is None:
-        return True
-    v0, s_min = first
-    lo = hi = 0.0
-    check = s_min
+    v0, s0 = next(it)
+    r = k * s0 * 0.7071067
+    lo, hi = -r, r  # the intersection so far
+    e_min = e_max = 0.0
+    check = r
     remainder, pi = math.remainder, math.pi
     for v, s in it:
         d = v - v0
@@ -442,16 +449,17 @@ def _all_agree(valid: Mapping[str, Estimate], k: float, angle: bool) -> bool:
             d = remainder(d, TWO_PI)
             if d <= -pi:
                 d += TWO_PI
-        if d < lo:
-            lo = d
-        elif d > hi:
-            hi = d
-        if s < s_min:
-            s_min = s
-        check += d + s  # (NaN and inf stay in the sum)
-    spread = hi - lo
-    return (math.isfinite(check) and spread < 3.0
-            and spread <= k * s_min * 1.414213 - 1e-9)
+        r = k * s * 0.7071067
+        if d - r > lo:
+            lo = d - r
+        if d + r < hi:
+            hi = d + r
+        if d < e_min:
+            e_min = d
+        elif d > e_max:
+            e_max = d
+        check += d + r  # (NaN and inf stay in the sum)
+    return math.isfinite(check) and e_max - e_min < 3.0 and lo <= hi - 1e-9
 
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
