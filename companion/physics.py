@@ -174,12 +174,15 @@ def parabola_basis(ts: Sequence[float]):
     t_ref = ts[-1]
     n = len(ts)
     if n >= _NUMPY_MIN_N:
-        # the sums of the loop below, vectorised (see _fit_line_np)
+        # the sums of the loop below, vectorised: the rows 1, t, t² (V) and their Gram
+        # matrix V·Vᵀ in one product (sums in BLAS order: rounding-level differences)
         t = np.array(ts) - t_ref
-        t2 = t * t
-        s1, s2, s3, s4 = (float(t.sum()), float(t2.sum()), float((t2 * t).sum()),
-                          float((t2 * t2).sum()))
-        rel = (t, t2)
+        v = np.empty((3, n))
+        v[0] = 1.0
+        v[1] = t
+        np.multiply(t, t, out=v[2])
+        (_, s1, s2), (_, _, s3), (_, _, s4) = (v @ v.T).tolist()
+        rel = v
     else:
         s1 = s2 = s3 = s4 = 0.0
         rel = []
@@ -213,9 +216,8 @@ def parabola_slope(basis, ys: Sequence[float]) -> Optional[Tuple[float, float]]:
     n, rel, c00, c01, c02, c11, c12, c22, inv = basis
     y_ref = ys[-1]
     if n >= _NUMPY_MIN_N:
-        t, t2 = rel
         y = np.array(ys) - y_ref
-        b0, b1, b2 = float(y.sum()), float(t @ y), float(t2 @ y)
+        b0, b1, b2 = (rel @ y).tolist()  # Vy: the three sums in one product
     else:
         b0 = b1 = b2 = 0.0
         for (t, t2), y in zip(rel, ys):
@@ -227,7 +229,7 @@ def parabola_slope(basis, ys: Sequence[float]) -> Optional[Tuple[float, float]]:
     k1 = (c01 * b0 + c11 * b1 + c12 * b2) * inv
     k2 = (c02 * b0 + c12 * b1 + c22 * b2) * inv
     if n >= _NUMPY_MIN_N:
-        r = y - k0 - k1 * t - k2 * t * t
+        r = y - np.array((k0, k1, k2)) @ rel  # y − (k0 + k1·t + k2·t²)
         sse = float(r @ r)
     else:
         sse = 0.0

@@ -4,7 +4,9 @@ the code they replaced (the former code kept here verbatim as the reference).
 * the derivative windows in ``array("d")`` instead of deques, numpy reading them by
   buffer: the same windows, resets, unwrapping and fits;
 * :func:`~companion.physics.fit_parabola` split into a time part and a value part, the
-  time part shared by windows of the same times (:class:`~.signals.SharedTimes`);
+  time part shared by windows of the same times (:class:`~.signals.SharedTimes`); since
+  front20 (issue 15's tolerance identity) its numpy form (``_NUMPY_MIN_N`` samples and
+  more) takes its sums as matrix products, equal within 1e-10 (the loop form exactly);
 * the σ scales of a quantity learned in one pass (``SigmaCalibrator.scaled``) = one
   ``learn_factor`` per provider;
 * the error correlation's per-quantity pair lists = filtering every pair by quantity.
@@ -197,6 +199,16 @@ def _stream(rng, n, rate_hz, angle=False):
     return out
 
 
+def _assert_same_fit(got, expected, parabola_n):
+    """The former fit's numbers; a parabola of ``_NUMPY_MIN_N`` samples or more within
+    1e-10 (front20: its sums as one Gram/matrix product, BLAS order; ~1e-12 seen),
+    else exactly."""
+    if expected is None or not parabola_n or parabola_n < _NUMPY_MIN_N:
+        assert got == expected
+    else:
+        assert got == pytest.approx(expected, rel=1e-10, abs=1e-15)
+
+
 @pytest.mark.parametrize("order,angle,rate_hz", [(1, True, 50.0), (2, False, 54.0),
                                                  (2, True, 9.0), (1, False, 4.0), (2, False, 2.5)])
 def test_array_window_equals_the_former_deque_window(order, angle, rate_hz):
@@ -207,7 +219,7 @@ def test_array_window_equals_the_former_deque_window(order, angle, rate_hz):
         new.add(t, y)
         old.add(t, y)
         if i % 3 == 0:
-            assert new.rate(t + 0.01) == old.rate(t + 0.01)
+            _assert_same_fit(new.rate(t + 0.01), old.rate(t + 0.01), order == 2 and len(old._t))
             assert new.eval_time == old.eval_time and new.last_time == old.last_time
             checked += old.rate(t + 0.01) is not None
         if i % 500 == 499:
@@ -223,7 +235,7 @@ def test_split_parabola_fit_equals_the_former_fit(n):
     for _ in range(20):
         ts = list(np.cumsum(rng.uniform(0.01, 0.03, n)) + 1e4)
         ys = list(rng.normal(0.0, 1.0, n) + 0.5 * np.asarray(ts))
-        assert fit_parabola(ts, ys) == _former_fit_parabola(ts, ys)
+        _assert_same_fit(fit_parabola(ts, ys), _former_fit_parabola(ts, ys), n)
     assert fit_parabola([1.0] * n, list(range(n))) is _former_fit_parabola([1.0] * n, list(range(n))) is None
 
 
