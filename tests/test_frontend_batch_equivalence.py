@@ -235,3 +235,73 @@ def test_fpa_aoa_learning_written_out_is_the_generic_sums(offset):
         _former_fpa_learn(a, list(phi), alpha, dt)
         b._learn(list(phi), alpha, dt)
         assert (a.theta, a.P, a.resid_var, a.learn_time_s) == (b.theta, b.P, b.resid_var, b.learn_time_s)
+
+
+class _FormerPair:
+    """error_correlation._PairMoments.update before front20, verbatim."""
+
+    def __init__(self):
+        self.ij = self.ii = self.jj = 0.0
+        self.w_ij = self.w_ii = self.w_jj = 0.0
+        self.weight = 0.0
+        self.last_t = None
+
+    def update(self, t, e_i, e_j, s_i, s_j, memory_s):
+        last = self.last_t
+        if last is None:
+            dt = 0.1
+        else:
+            dt = t - last
+            if dt < 0.0:
+                dt = 0.0
+            elif dt > 1.0:
+                dt = 1.0
+        self.last_t = t
+        if dt <= 0.0:
+            return
+        a = 1.0 - math.exp(-dt / memory_s)
+        weight = self.weight
+        if weight == 0.0:
+            a = 1.0
+        z_i, z_j = e_i / s_i, e_j / s_j
+        self.ij += a * (z_i * z_j - self.ij)
+        self.ii += a * (z_i * z_i - self.ii)
+        self.jj += a * (z_j * z_j - self.jj)
+        self.w_ij += a * (1.0 / (s_i * s_j) - self.w_ij)
+        self.w_ii += a * (1.0 / (s_i * s_i) - self.w_ii)
+        self.w_jj += a * (1.0 / (s_j * s_j) - self.w_jj)
+        weight += dt
+        self.weight = memory_s if memory_s < weight else weight
+
+
+def test_correlation_learning_from_per_provider_products_is_the_pair_update():
+    """``ErrorCorrelation.learn`` forming z, z², 1/σ² once per provider and one exp per
+    interval = each pair updated from its two errors and σ (the former update)."""
+    from companion.estimators.error_correlation import ErrorCorrelation
+    from companion.physics import wrap_pi
+
+    rng = random.Random(10)
+    corr = ErrorCorrelation(20.0, 3.0)
+    former = {}
+    names = ("ekf", "a", "b", "c", "d")
+    for i in range(1500):
+        t = 0.1 * i + (rng.choice([0.0, 0.05, -0.2, 2.0]) if i % 50 == 7 else 0.0)
+        ref = rng.gauss(0.0, 0.05)
+        est = {n: Estimate(ref + rng.gauss(0.0, 0.03), rng.uniform(0.005, 0.05))
+               for n in names if rng.random() < 0.85}
+        if i % 97 == 11:
+            est["a"] = Estimate(float("nan"), 0.01)  # left out, as before
+        corr.learn(t, "roll", est, ref, True)
+        errors = []
+        for name in sorted(est):
+            value, sigma = est[name]
+            e = wrap_pi(value - ref)
+            if sigma > 0.0 and math.isfinite(e) and math.isfinite(sigma):
+                errors.append((name, e, sigma))
+        for j, (a, ea, sa) in enumerate(errors):
+            for b, eb, sb in errors[j + 1:]:
+                former.setdefault(("roll", a, b), _FormerPair()).update(t, ea, eb, sa, sb, 20.0)
+    assert set(corr.pairs) == set(former) and len(former) == 10
+    fields = ("ij", "ii", "jj", "w_ij", "w_ii", "w_jj", "weight", "last_t")
+    for key, pair in corr.pairs.items():
+        assert [getattr(pair, f) for f in fields] == [getattr(former[key], f) for f in fields]

@@ -59,6 +59,15 @@ class _PairMoments:
     def update(self, t: float, e_i: float, e_j: float, s_i: float, s_j: float,
                memory_s: float) -> None:
         """One epoch: the two differences to the reference (rad) and model σ (rad)."""
+        z_i, z_j = e_i / s_i, e_j / s_j
+        self.step(t, z_i * z_j, z_i * z_i, z_j * z_j, 1.0 / (s_i * s_j), 1.0 / (s_i * s_i),
+                  1.0 / (s_j * s_j), memory_s)
+
+    def step(self, t: float, zij: float, zii: float, zjj: float, wij: float, wii: float,
+             wjj: float, memory_s: float, forget: Optional[dict] = None) -> None:
+        """:meth:`update` from its products (z_i·z_j, z_i², z_j², 1/(σ_i σ_j), 1/σ_i²,
+        1/σ_j²), which :meth:`ErrorCorrelation.learn` forms once per provider where it
+        can; ``forget``: interval -> 1 − exp(−dt/memory_s) already computed this epoch."""
         last = self.last_t
         if last is None:
             dt = 0.1
@@ -71,17 +80,20 @@ class _PairMoments:
         self.last_t = t
         if dt <= 0.0:
             return
-        a = 1.0 - _exp(-dt / memory_s)
+        a = None if forget is None else forget.get(dt)
+        if a is None:
+            a = 1.0 - _exp(-dt / memory_s)
+            if forget is not None:
+                forget[dt] = a
         weight = self.weight
         if weight == 0.0:
             a = 1.0  # the first epoch is the whole mean so far
-        z_i, z_j = e_i / s_i, e_j / s_j
-        self.ij += a * (z_i * z_j - self.ij)
-        self.ii += a * (z_i * z_i - self.ii)
-        self.jj += a * (z_j * z_j - self.jj)
-        self.w_ij += a * (1.0 / (s_i * s_j) - self.w_ij)
-        self.w_ii += a * (1.0 / (s_i * s_i) - self.w_ii)
-        self.w_jj += a * (1.0 / (s_j * s_j) - self.w_jj)
+        self.ij += a * (zij - self.ij)
+        self.ii += a * (zii - self.ii)
+        self.jj += a * (zjj - self.jj)
+        self.w_ij += a * (wij - self.w_ij)
+        self.w_ii += a * (wii - self.w_ii)
+        self.w_jj += a * (wjj - self.w_jj)
         weight += dt
         self.weight = memory_s if memory_s < weight else weight  # min(weight + dt, memory_s)
 
@@ -121,19 +133,21 @@ class ErrorCorrelation:
             if angle:
                 e = wrap_pi(e)
             if sigma > 0.0 and isfinite(e) and isfinite(sigma):
-                errors.append((name, e, sigma))
+                z = e / sigma  # (each provider's z, z² and 1/σ² formed once, not per pair)
+                errors.append((name, sigma, z, z * z, 1.0 / (sigma * sigma)))
         pairs = self._of_quantity.get(quantity)
         if pairs is None:
             pairs = self._of_quantity[quantity] = []
         memory_s, all_pairs = self.memory_s, self.pairs
-        for i, (a, ea, sa) in enumerate(errors):
-            for b, eb, sb in errors[i + 1:]:
+        forget: dict = {}  # the pairs' intervals are mostly one: one exp each
+        for i, (a, sa, za, zza, wa) in enumerate(errors):
+            for b, sb, zb, zzb, wb in errors[i + 1:]:
                 key = (quantity, a, b)
                 pair = all_pairs.get(key)
                 if pair is None:
                     pair = all_pairs[key] = _PairMoments()
                     pairs.append(pair)
-                pair.update(t, ea, eb, sa, sb, memory_s)
+                pair.step(t, za * zb, zza, zzb, 1.0 / (sa * sb), wa, wb, memory_s, forget)
         if len(errors) > 1:
             longest = max([p.weight for p in pairs])
             # pairs over the same stretch, and still learning now: a provider valid in
