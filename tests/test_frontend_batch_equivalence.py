@@ -305,3 +305,20 @@ def test_correlation_learning_from_per_provider_products_is_the_pair_update():
     fields = ("ij", "ii", "jj", "w_ij", "w_ii", "w_jj", "weight", "last_t")
     for key, pair in corr.pairs.items():
         assert [getattr(pair, f) for f in fields] == [getattr(former[key], f) for f in fields]
+
+
+def test_a_malformed_compass_sample_in_a_batch_is_counted_once():
+    """A field that cannot be levelled is counted as a bad sample (as on arrival), the
+    good samples of its batch are still differentiated, the epochs go on."""
+    from companion.samples import MagSample
+
+    flight = kinematic_flight(circuit(), imu_rate_hz=25.0, seed=11)
+    samples = [s for s in flight.samples if s.time_s < 30.0]
+    bad_at = next(i for i, s in enumerate(samples) if isinstance(s, MagSample) and s.time_s > 20.0)
+    good = samples[bad_at]
+    samples.insert(bad_at, MagSample(good.time_s - 1e-4, good.log_time_s - 1e-4, ("x", 0.1, 0.2),
+                                     source=good.source, instance=good.instance))
+    core, snaps = run_pipeline(samples)
+    frontend = core.components[0]
+    assert frontend.bad_samples == 1
+    assert snaps[-1].time_s > 29.0 and snaps[-1].values["roll_mag_heading_rate"] is not None

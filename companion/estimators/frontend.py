@@ -134,7 +134,9 @@ class VirtualSensorFrontend(Component):
 
     @property
     def bad_samples(self) -> int:
-        """Samples whose decoding into inputs failed (counted, never fatal)."""
+        """Samples whose decoding into inputs failed (counted, never fatal; the compass
+        samples still pending since the last epoch are levelled first, as on arrival)."""
+        self.inputs._flush_mag()
         return self.inputs.bad_samples
 
     def observe(self, sample, cache: SensorCache) -> None:
