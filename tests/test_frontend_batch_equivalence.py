@@ -1,12 +1,16 @@
-"""Issue 15 (front20): the frontend's per-sample paths replaced by per-epoch batches give
-the numbers of the per-sample code.
+"""Issue 15 (front20): the frontend's cheaper forms give the numbers and decisions of the
+forms they replaced (the former code, where it is gone, kept here as the reference).
 
 * compass headings levelled and differentiated as one batch at the epoch
   (``InputBuilder._flush_mag``: :func:`~companion.physics.tilt_compensated_headings`
   + :meth:`~companion.estimators.signals.WindowDerivative.extend`) = each sample
   levelled (:func:`~companion.physics.tilt_compensated_heading`) and added on arrival;
 * a quantity's σ scales and checked names in one pass
-  (``SigmaCalibrator.scaled_checked``) = ``scaled`` then ``checked``.
+  (``SigmaCalibrator.scaled_checked``) = ``scaled`` then ``checked``;
+* the vote's shortcut (``selector._all_agree``) = every pair tested;
+* §2.2's two-parameter RLS written out = the generic sums;
+* the error correlation from per-provider products (``_PairMoments.step``) = the
+  per-pair update.
 """
 
 import math
