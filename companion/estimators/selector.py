@@ -210,14 +210,19 @@ class ProviderSelector:
         voters = [n for n in valid if n not in NON_VOTERS and (allowed is None or n in allowed)]
         dropped = False  # at most one provider voted out per quantity and epoch
         keys = self._keys(quantity)
+        # most epochs every pair agrees (~95 % on the real logs): no pair need be tested
+        agreed = _all_agree(valid, k, angle)
         for name in self.orders[quantity]:
             key = keys[name]
             if name not in valid:
                 self._disagree_since.pop(key, None)
                 self._agree_since.pop(key, None)
                 continue  # absent: neither voted out further nor readmitted
+            if agreed and name not in out:
+                self._disagree_since.pop(key, None)  # (not outvoted: the branch below)
+                continue
             others = [n for n in voters if n != name]
-            against = _outvoted_by(name, others, valid, k, angle)
+            against = [] if agreed else _outvoted_by(name, others, valid, k, angle)
             if name not in out:
                 if against:
                     since = self._disagree_since.setdefault(key, now)
@@ -228,7 +233,8 @@ class ProviderSelector:
                     self._disagree_since.pop(key, None)
             else:
                 # back once it agrees with most of the others for vote_readmit_s
-                agreeing = sum(1 for n in others if agree(valid[name], valid[n], k, angle))
+                agreeing = len(others) if agreed else sum(
+                    1 for n in others if agree(valid[name], valid[n], k, angle))
                 origin = self._out_origin.get(key, quantity)
                 # a system dropped by another quantity's vote waits for that one
                 cleared = origin == quantity or name not in self.voted_out.get(origin, ())
@@ -412,6 +418,48 @@ def _checked(valid: Mapping[str, Estimate], checked) -> Mapping[str, Estimate]:
         return valid
     kept = {n: e for n, e in valid.items() if n in checked}
     return kept or valid
+
+
+def _all_agree(valid: Mapping[str, Estimate], k: float, angle: bool) -> bool:
+    """True only if every pair of ``valid`` :func:`agree` s (False: test them one by one).
+
+    Two providers: their pair test. More: with e_i = wrap_pi(v_i − v_0) and
+    r_i = k·σ_i/√2, if the intervals [e_i − r_i, e_i + r_i] share a point c, every
+    |e_i − e_j| ≤ |e_i − c| + |c − e_j| ≤ k·(σ_i + σ_j)/√2 ≤ k·√(σi² + σj²), and
+    |wrap_pi(v_i − v_j)| = |e_i − e_j| while the e_i span less than π: every pair agrees.
+    1/√2 is taken as 0.7071067 and the overlap must exceed 1e-9, margins far above the
+    rounding of these operations (~1e-15), so the shortcut decides as the pair tests do
+    (``test_frontend_batch_equivalence``). A non-finite value or σ returns False."""
+    n = len(valid)
+    if n < 3:
+        if n < 2:
+            return True
+        a, b = valid.values()
+        return agree(a, b, k, angle)
+    it = iter(valid.values())
+    v0, s0 = next(it)
+    r = k * s0 * 0.7071067
+    lo, hi = -r, r  # the intersection so far
+    e_min = e_max = 0.0
+    check = r
+    remainder, pi = math.remainder, math.pi
+    for v, s in it:
+        d = v - v0
+        if angle:  # wrap_pi
+            d = remainder(d, TWO_PI)
+            if d <= -pi:
+                d += TWO_PI
+        r = k * s * 0.7071067
+        if d - r > lo:
+            lo = d - r
+        if d + r < hi:
+            hi = d + r
+        if d < e_min:
+            e_min = d
+        elif d > e_max:
+            e_max = d
+        check += d + r  # (NaN and inf stay in the sum)
+    return math.isfinite(check) and e_max - e_min < 3.0 and lo <= hi - 1e-9
 
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
