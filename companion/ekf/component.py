@@ -27,11 +27,11 @@ from typing import Dict, Optional
 
 from ..channels import Channel
 from ..core import Component, EpochFrame, SensorCache
-from ..samples import NAV_SOLUTION_INSTANCE, GpsSample, ImuSample, Sample
+from ..samples import NAV_SOLUTION_INSTANCE, AttitudeSample, GpsSample, ImuSample, Sample
 from .config import EkfConfig
 from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
-from .gnss_nav_lag import NavVelocityLag
+from .fix_lateness import FixLateness
 from .gnss_validation import GnssValidator
 from .output_age import OutputAgeLimit
 from .position import PositionEkf, gnss_velocity_ned
@@ -105,8 +105,8 @@ class EkfComponent(Component):
         self._speed_history = deque()
         #: wind from the ground velocity alone (att_wind_circle); σψ of its heading
         self.circle_wind = CircleWind.from_config(config)
-        #: the receiver fixes' lateness against GLOBAL_POSITION_INT (gnss_nav_lag)
-        self.nav_lag = NavVelocityLag.from_config(config) if config.gnss_nav_lag else None
+        #: the receiver fixes' lateness: against GLOBAL_POSITION_INT, else the AHRS
+        self.fix_lag = FixLateness(config)
         self._yaw_wind_sigma: Optional[float] = None
         self.counters = {"imu": 0, "resets": 0, "bad_samples": 0, "gnss_accepted": 0,
                          "gnss_rejected": 0, "perfect_updates": 0, "gyro_unusable": 0,
@@ -125,14 +125,15 @@ class EkfComponent(Component):
         elif isinstance(sample, GpsSample):
             if sample.instance == 0:
                 self._on_gps(sample, cache)
-            elif sample.instance == NAV_SOLUTION_INSTANCE and self.nav_lag is not None:
-                vel = sample.vel_ne_m_s  # the autopilot's navigation velocity: timing only
-                if vel is not None:
-                    self.nav_lag.add_nav(sample.time_s, vel[0], vel[1])
+            elif sample.instance == NAV_SOLUTION_INSTANCE:
+                self.fix_lag.add_nav(sample)  # the autopilot's navigation velocity: timing only
+        elif isinstance(sample, AttitudeSample):
+            self.fix_lag.add_attitude(sample)
 
     def epoch(self, frame: EpochFrame) -> None:
         for sensor in self._usable:
             self._usable[sensor] = frame.usable(sensor)
+        self.fix_lag.set_ahrs_usable(frame.usable("ahrs"))
         if not self.config.enabled:
             return
         att = self.attitude
@@ -214,7 +215,7 @@ class EkfComponent(Component):
             "last_reinit": self.last_reinit,
             "circle_wind": self.circle_wind.wind(),
             "yaw_from_air_velocity": self._yaw_wind_sigma is not None,
-            "gnss_fix_lag_s": None if self.nav_lag is None else self.nav_lag.lag_s,
+            "gnss_fix_lag_s": self.fix_lag.lag_s,
         }
 
     # ------------------------------------------------------------------- IMU
@@ -264,6 +265,7 @@ class EkfComponent(Component):
                 return
         self._last_imu_s = t
         self.output_age.on_imu(t)
+        self.fix_lag.add_imu(t, raw_accel)
         if not self._usable["gyro"]:
             if self.attitude.initialized:
                 self._reset()
@@ -414,13 +416,12 @@ class EkfComponent(Component):
 
     def _fix_lateness(self, gps: GpsSample) -> float:
         """How much earlier than its stamp the fix is valid (docs/ekf.md "GNSS time
-        stamps"): measured against the navigation velocity (:mod:`.gnss_nav_lag`)
-        once known, else ``gnss_arrival_delay_s`` for a fix timed at its arrival."""
-        vel = gps.vel_ne_m_s
-        if self.nav_lag is not None and vel is not None and math.isfinite(gps.time_s):
-            self.nav_lag.add_fix(gps.time_s, vel[0], vel[1])
-            if self.nav_lag.lag_s is not None:
-                return self.nav_lag.lag_s
+        stamps"): measured (:mod:`.fix_lateness`) once known, else
+        ``gnss_arrival_delay_s`` for a fix timed at its arrival."""
+        if math.isfinite(gps.time_s):
+            lag = self.fix_lag.add_fix(gps)
+            if lag is not None:
+                return lag
         if gps.time_from_arrival:
             self.counters["gnss_arrival_timed"] += 1
             return self.config.gnss_arrival_delay_s

@@ -1,0 +1,222 @@
+"""How late the receiver's fixes are stamped, from the AHRS while it is there (issue 13).
+
+:mod:`.gnss_nav_lag` measures a fix's lateness against the autopilot's navigation
+velocity (GLOBAL_POSITION_INT). A log or link without that message still has the
+autopilot's attitude (ATTITUDE) until the AHRS is lost — the case the virtual
+attitude exists for. With a known attitude the specific force gives the inertial
+acceleration in the navigation frame (the navigation equation, eq. 1 of
+:mod:`.gnss_gravity`; g^n has no horizontal part), so over a GNSS interval
+[t₁, t₂] of a fix pair stamped late by ``L``
+
+    (v_h(t₂) − v_h(t₁))/Δt = [∫_{t₁−L}^{t₂−L} C_b^n(t) f^b(t) dt]_h / Δt + noise     (1)
+
+(C_b^n from the AHRS interpolated at the IMU times, the integral trapezoidal over
+the IMU samples). For every candidate ``L`` on a grid 0 … ``gnss_nav_lag_max_s``
+the residual of (1) is summed over all pairs, with one horizontal rotation R(δψ)
+fitted to all of them — the AHRS heading may be biased by degrees (a compass-less
+AHRS, the alfa_2hz ``rudder`` flight: 7°), and in a turn a heading bias δψ and a
+lag look alike (both turn the acceleration), except that the lag's effect χ̇·L
+changes sign with the turn direction while δψ does not; the fitted rotation keeps
+a biased heading from posing as a lag. The rotation that minimises the weighted
+residual is 2-D Wahba's problem, closed form:
+
+    J(L) = S_ww + S_ff(L) − 2·√(A(L)² + B(L)²),                                  (2)
+    A = Σ k·w·f,   B = Σ k·(w_E f_N − w_N f_E),   S_ww = Σ k‖w‖²,   S_ff = Σ k‖f‖²
+
+with w the GNSS acceleration of the pair, f(L) the mean rotated specific force,
+k = 1/σ_w² (the two fixes' speed accuracy over Δt) and exponential forgetting over
+``gnss_lag_memory_s``. The lag is the parabolic minimum of J, accepted only when it
+fits significantly better than no lag at all:
+
+    (J(0) − J_min) / (J_min / n) ≥ gnss_ahrs_lag_min_information                 (3)
+
+(χ²-like: J_min/n the residual variance per pair; n the forgotten pair count).
+Otherwise — a lag-free receiver, straight flight, turns of one direction only with a
+biased AHRS heading — the fixes keep their stamps (``lag_s`` None). The estimate
+stops with the AHRS: it freezes when ATTITUDE stops arriving or the health monitor
+declares the AHRS failed (``ahrs_usable``), so it cannot follow the virtual
+attitude it serves.
+
+Measured (docs/ekf.md "GNSS lag without GLOBAL_POSITION_INT"): the real 10 Hz tlog
+0.10 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
+GLOBAL_POSITION_INT, which is itself 0.02-0.06 s ahead of the IMU-integrated
+velocity), the ten alfa_2hz flights 0 (not accepted: their best fit is at or below
+0), JSBSim's receiver (``latency_s`` 0.15 s) 0.14 s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Deque, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .gnss_lag import parabolic_minimum
+from .gnss_nav_lag import NAV_LAG_STEP_S
+from .row_deque import RowDeque
+
+#: an IMU or attitude gap longer than this inside an interval: the pair is not used, s
+MAX_GAP_S = 1.0
+#: GNSS intervals outside this are not used (a missed fix doubles Δt: fine), s
+MIN_DT_S, MAX_DT_S = 0.05, 1.5
+#: the residual variance's floor per pair (χ² units): a noise-free flight stays finite
+RESIDUAL_FLOOR = 1e-6
+
+
+class AhrsFixLag:
+    """The receiver fixes' lateness against the AHRS-rotated specific force, eq. (1-3)."""
+
+    def __init__(self, lags: Sequence[float], memory_s: float, min_information: float,
+                 sigma_v_m_s: float) -> None:
+        self.lags = np.asarray(lags, float)
+        self._lag_max = float(self.lags.max())
+        self.memory_s = memory_s
+        self.min_information = min_information
+        self.sigma_v = sigma_v_m_s
+        #: False while the health monitor holds the AHRS failed: no attitude is taken
+        self.ahrs_usable = True
+        self._att = RowDeque(4)   # (t, roll, pitch, yaw unwrapped)
+        self._imu = RowDeque(4)   # (t, f_x, f_y, f_z) body
+        self._fixes: Deque[Tuple[float, float, float, float]] = deque()  # (t, v_N, v_E, σ_v)
+        self._previous: Optional[Tuple[float, float, float, float]] = None
+        n = self.lags.size
+        self._a = np.zeros(n)
+        self._b = np.zeros(n)
+        self._sff = np.zeros(n)
+        self._sww = 0.0
+        self._n = 0.0
+        self._last_t: Optional[float] = None
+        self.pairs = 0
+        self.lag_s: Optional[float] = None
+        self.information = 0.0
+
+    @classmethod
+    def from_config(cls, config) -> "AhrsFixLag":
+        n = int(round(config.gnss_nav_lag_max_s / NAV_LAG_STEP_S))
+        return cls([i * NAV_LAG_STEP_S for i in range(n + 1)], config.gnss_lag_memory_s,
+                   config.gnss_ahrs_lag_min_information, config.gnss_r_vel_m_s)
+
+    # ---------------------------------------------------------------- inputs
+    def add_attitude(self, time_s: float, roll: float, pitch: float, yaw: float) -> None:
+        """The autopilot's attitude (ATTITUDE), its own time; ignored while it is failed."""
+        if not (self.ahrs_usable and math.isfinite(time_s) and math.isfinite(roll)
+                and math.isfinite(pitch) and math.isfinite(yaw)):
+            return
+        att = self._att
+        if att and time_s <= att.last():
+            if time_s < att.last() - MAX_GAP_S:  # clock restarted: start over
+                att.clear()
+                self._imu.clear()
+            else:
+                return
+        if att:  # unwrap the heading against the previous sample (linear interpolation)
+            prev = att.last(3)
+            yaw = prev + math.remainder(yaw - prev, 2.0 * math.pi)
+        att.append((time_s, roll, pitch, yaw))
+        self._trim(att, time_s)
+        self._drain()
+
+    def add_imu(self, time_s: float, f_body: Sequence[float]) -> None:
+        """One primary IMU sample's specific force, body FRD."""
+        imu = self._imu
+        if imu and time_s <= imu.last():
+            if time_s < imu.last() - MAX_GAP_S:
+                imu.clear()
+            else:
+                return
+        imu.append((time_s, f_body[0], f_body[1], f_body[2]))
+        self._trim(imu, time_s)
+
+    def add_fix(self, time_s: float, vn: float, ve: float, sigma_v: Optional[float]) -> None:
+        """A receiver velocity with its stamp; its pair is scored once the AHRS and
+        the IMU cover it."""
+        if not (math.isfinite(time_s) and math.isfinite(vn) and math.isfinite(ve)):
+            return
+        if self._fixes and time_s <= self._fixes[-1][0]:
+            return
+        s = sigma_v if sigma_v is not None and sigma_v > 0.0 else self.sigma_v
+        self._fixes.append((time_s, vn, ve, s))
+        while self._fixes and self._fixes[0][0] < time_s - 2.0 * MAX_DT_S:
+            self._fixes.popleft()  # no AHRS comes for these (lost): frozen
+        self._drain()
+
+    def _trim(self, rows: RowDeque, time_s: float) -> None:
+        keep = time_s - self._lag_max - 2.0 * MAX_DT_S - MAX_GAP_S
+        while len(rows) > 2 and rows.second() < keep:
+            rows.popleft()
+
+    def _drain(self) -> None:
+        att, imu, fixes = self._att, self._imu, self._fixes
+        while fixes and att and imu and fixes[0][0] <= min(att.last(), imu.last()):
+            cur = fixes.popleft()
+            prev, self._previous = self._previous, cur
+            if prev is not None and MIN_DT_S <= cur[0] - prev[0] <= MAX_DT_S:
+                self._score(prev, cur)
+
+    # --------------------------------------------------------------- eq. (1-3)
+    def _score(self, prev, cur) -> None:
+        t0, t1 = prev[0] - self._lag_max, cur[0]
+        imu, att = self._imu.array, self._att.array
+        if imu[0, 0] > t0 or att[0, 0] > t0:
+            return
+        lo = max(int(np.searchsorted(imu[:, 0], t0, side="right")) - 1, 0)
+        hi = int(np.searchsorted(imu[:, 0], t1, side="left")) + 1
+        rows = imu[lo:hi]
+        ti = rows[:, 0]
+        a_lo = max(int(np.searchsorted(att[:, 0], t0, side="right")) - 1, 0)
+        ta = att[a_lo:, 0]
+        if (ti.size < 2 or np.max(np.diff(ti)) > MAX_GAP_S or ta.size < 2
+                or np.max(np.diff(ta[ta <= t1 + MAX_GAP_S])) > MAX_GAP_S):
+            return
+        f_ned = _rotate_horizontal(rows[:, 1:4], np.interp(ti, att[:, 0], att[:, 1]),
+                                   np.interp(ti, att[:, 0], att[:, 2]),
+                                   np.interp(ti, att[:, 0], att[:, 3]))
+        cum = np.zeros((ti.size, 2))
+        np.cumsum(0.5 * (f_ned[1:] + f_ned[:-1]) * np.diff(ti)[:, None], axis=0, out=cum[1:])
+        dt = cur[0] - prev[0]
+        ends = np.concatenate((prev[0] - self.lags, cur[0] - self.lags))
+        big = np.column_stack((np.interp(ends, ti, cum[:, 0]), np.interp(ends, ti, cum[:, 1])))
+        n = self.lags.size
+        f = (big[n:] - big[:n]) / dt                          # lags × 2
+        w = ((cur[1] - prev[1]) / dt, (cur[2] - prev[2]) / dt)
+        k = dt * dt / (prev[3] ** 2 + cur[3] ** 2)
+        decay = 1.0 if self._last_t is None else math.exp(-max(cur[0] - self._last_t, 0.0) / self.memory_s)
+        self._last_t = cur[0]
+        self._a = decay * self._a + k * (w[0] * f[:, 0] + w[1] * f[:, 1])
+        self._b = decay * self._b + k * (w[1] * f[:, 0] - w[0] * f[:, 1])
+        self._sff = decay * self._sff + k * np.einsum("ij,ij->i", f, f)
+        self._sww = decay * self._sww + k * (w[0] * w[0] + w[1] * w[1])
+        self._n = decay * self._n + 1.0
+        self.pairs += 1
+        self._decide()
+
+    def cost(self) -> np.ndarray:
+        """J(L) of eq. (2) over the grid (the rotation fitted per candidate)."""
+        return self._sww + self._sff - 2.0 * np.hypot(self._a, self._b)
+
+    def heading_offset_rad(self) -> float:
+        """The fitted rotation δψ at the best candidate (the AHRS heading's bias
+        against the GNSS acceleration, diagnostics)."""
+        i = int(np.argmin(self.cost()))
+        return math.atan2(self._b[i], self._a[i])
+
+    def _decide(self) -> None:
+        cost = self.cost()
+        i = int(np.argmin(cost))
+        floor = max(float(cost[i]), RESIDUAL_FLOOR * self._n)
+        self.information = float((cost[0] - cost[i]) / (floor / self._n))
+        accepted = i > 0 and self.information >= self.min_information
+        self.lag_s = parabolic_minimum(self.lags, cost) if accepted else None
+
+
+def _rotate_horizontal(f_body: np.ndarray, roll: np.ndarray, pitch: np.ndarray,
+                       yaw: np.ndarray) -> np.ndarray:
+    """The north and east rows of C_b^n (thesis eq. 14) times f^b, for every sample."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    fx, fy, fz = f_body[:, 0], f_body[:, 1], f_body[:, 2]
+    north = cp * cy * fx + (-cr * sy + sr * sp * cy) * fy + (sr * sy + cr * sp * cy) * fz
+    east = cp * sy * fx + (cr * cy + sr * sp * sy) * fy + (-sr * cy + cr * sp * sy) * fz
+    return np.column_stack((north, east))
