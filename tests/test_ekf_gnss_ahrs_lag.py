@@ -1,0 +1,142 @@
+"""The receiver fixes' lateness measured against the AHRS when no GLOBAL_POSITION_INT
+arrives (issue 13, companion/ekf/gnss_ahrs_lag.py): a known lag recovered on a
+synthetic flight and on the JSBSim receiver, nothing on lag-free flights, and the real
+10 Hz log without GLOBAL_POSITION_INT (fixes 0.10 s late against its IMU) with its
+heading after the AHRS loss."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from companion.chain import SampleChain
+from companion.config import config_from_mapping
+from companion.ekf import EkfConfig
+from companion.ekf.gnss_ahrs_lag import AhrsFixLag
+from companion.samples import NAV_SOLUTION_INSTANCE, GpsSample
+from companion.sim import load_scenario, simulate
+
+G = 9.80665
+
+
+def _turn_rate(t, manoeuvre):
+    """Turn reversals (±0.3 rad/s over a 15 s period): a steady turn alone would not
+    tell a lag from the fitted heading rotation."""
+    return manoeuvre * 0.3 * np.sin(2.0 * math.pi * t / 15.0)
+
+
+def _synthetic(true_lag, manoeuvre=1.0, yaw_bias_deg=0.0, seconds=90.0, imu_hz=50.0,
+               att_hz=10.0, fix_hz=5.0, noise=0.05, att_until=None, seed=2):
+    """A coordinated flight at 20 m/s: exact AHRS attitude (heading biased by
+    ``yaw_bias_deg``), specific force f^b = C_n^b (a^n − g^n), fixes stamped
+    ``true_lag`` after the instant their velocity describes."""
+    rng = np.random.default_rng(seed)
+    speed, dt = 20.0, 0.002
+    t = np.arange(0.0, seconds + 1.0, dt)
+    rate = _turn_rate(t, manoeuvre)
+    chi = np.cumsum(rate) * dt
+    roll = np.arctan2(speed * rate, G)
+    vn, ve = speed * np.cos(chi), speed * np.sin(chi)
+    an, ae = -speed * rate * np.sin(chi), speed * rate * np.cos(chi)
+    est = AhrsFixLag.from_config(EkfConfig())
+    events = []
+    for k in range(0, t.size, int(round(1.0 / (imu_hz * dt)))):
+        c, s, cr, sr = math.cos(chi[k]), math.sin(chi[k]), math.cos(roll[k]), math.sin(roll[k])
+        a_n = np.array([an[k], ae[k], -G])                    # a^n − g^n, NED
+        level = np.array([c * a_n[0] + s * a_n[1], -s * a_n[0] + c * a_n[1], a_n[2]])
+        f_b = (level[0], cr * level[1] + sr * level[2], -sr * level[1] + cr * level[2])
+        events.append((t[k], 0, f_b))
+    for k in range(0, t.size, int(round(1.0 / (att_hz * dt)))):
+        if att_until is None or t[k] <= att_until:
+            events.append((t[k], 1, (roll[k], 0.0, (chi[k] + math.radians(yaw_bias_deg)) % (2 * math.pi))))
+    for k in range(int(round(1.0 / (fix_hz * dt))), t.size, int(round(1.0 / (fix_hz * dt)))):
+        stamp = t[k] + true_lag
+        if stamp <= seconds:
+            events.append((stamp, 2, (vn[k] + rng.normal(0.0, noise), ve[k] + rng.normal(0.0, noise))))
+    for time_s, kind, data in sorted(events, key=lambda e: (e[0], e[1])):
+        if kind == 0:
+            est.add_imu(time_s, data)
+        elif kind == 1:
+            est.add_attitude(time_s, *data)
+        else:
+            est.add_fix(time_s, data[0], data[1], noise)
+    return est
+
+
+@pytest.mark.parametrize("true_lag", [0.1, 0.15, 0.3])
+def test_a_known_fix_lag_is_recovered(true_lag):
+    est = _synthetic(true_lag)
+    assert est.lag_s is not None and abs(est.lag_s - true_lag) < 0.015, (true_lag, est.lag_s)
+    assert est.information > 25.0
+
+
+def test_a_biased_ahrs_heading_is_fitted_not_taken_for_a_lag():
+    """A 6° AHRS heading bias turns the rotated specific force like a lag would in a
+    turn; the fitted rotation takes it (the lag stays right, the offset is reported)."""
+    est = _synthetic(0.15, yaw_bias_deg=6.0)
+    assert est.lag_s is not None and abs(est.lag_s - 0.15) < 0.015, est.lag_s
+    assert abs(math.degrees(est.heading_offset_rad()) + 6.0) < 0.5
+
+
+@pytest.mark.parametrize("case", [dict(true_lag=0.0), dict(true_lag=0.0, yaw_bias_deg=6.0),
+                                  dict(true_lag=0.15, manoeuvre=0.0)])
+def test_no_lag_is_accepted_on_lag_free_or_straight_flight(case):
+    est = _synthetic(**case)
+    assert est.pairs > 300
+    assert est.lag_s is None and est.information < 25.0, (est.lag_s, est.information)
+
+
+def test_the_estimate_freezes_when_the_ahrs_stops():
+    est = _synthetic(0.15, att_until=60.0)
+    frozen = _synthetic(0.15, seconds=60.0)
+    assert est.pairs == pytest.approx(frozen.pairs, abs=2)
+    assert est.lag_s == pytest.approx(frozen.lag_s, abs=1e-3)
+
+
+def test_a_failed_ahrs_is_not_a_reference():
+    est = AhrsFixLag.from_config(EkfConfig())
+    est.ahrs_usable = False
+    for i in range(200):
+        t = 0.1 * i
+        est.add_imu(t, (0.0, 0.0, -G))
+        est.add_attitude(t, 0.0, 0.0, 0.0)
+        est.add_fix(t, 20.0, 0.0, None)
+    assert est.pairs == 0 and est.lag_s is None
+
+
+def test_bad_threshold_is_refused():
+    with pytest.raises(ValueError):
+        EkfConfig(gnss_ahrs_lag_min_information=0.0)
+
+
+def _sim_chain_without_nav(tmp_path, latency_s):
+    """JSBSim rate_sweep (80 s, ATTITUDE present), its GLOBAL_POSITION_INT dropped,
+    through the whole pipeline with the defaults; the EKF's lateness estimators."""
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    sc = load_scenario("rate_sweep")
+    sc = dataclasses.replace(sc, sensors=dataclasses.replace(
+        sc.sensors, gps=dataclasses.replace(sc.sensors.gps, latency_s=latency_s)))
+    res = simulate(sc, duration_s=80.0, seed=7, out_path=tmp_path / "f.tlog")
+    chain = SampleChain(config_from_mapping({"prefilter": {"enabled": False}}))
+    source, decoder = open_log(res.tlog_path), Decoder()
+    for msg, log_time in source:
+        for sample in decoder.decode(msg, log_time):
+            if not (isinstance(sample, GpsSample) and sample.instance == NAV_SOLUTION_INSTANCE):
+                chain.push(sample)
+    source.close()
+    return next(c for c in chain.core.components if c.name == "ekf").fix_lag
+
+
+def test_the_simulated_receivers_lag_is_found_without_global_position_int(tmp_path):
+    """JSBSim GPS latency 0.15 s; the IMU's driver low-pass delays the IMU by ≈ 10 ms."""
+    lag = _sim_chain_without_nav(tmp_path, 0.15)
+    assert lag.nav is not None and lag.nav.lag_s is None  # nothing to measure against
+    assert lag.ahrs is not None and lag.lag_s is not None and 0.11 < lag.lag_s < 0.17, lag.lag_s
+
+
+def test_a_lag_free_simulated_receiver_gets_no_lag(tmp_path):
+    lag = _sim_chain_without_nav(tmp_path, 0.0)
+    assert lag.ahrs is not None and lag.ahrs.pairs > 200 and lag.lag_s is None, lag.ahrs.information
