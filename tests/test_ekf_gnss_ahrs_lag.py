@@ -140,3 +140,48 @@ def test_the_simulated_receivers_lag_is_found_without_global_position_int(tmp_pa
 def test_a_lag_free_simulated_receiver_gets_no_lag(tmp_path):
     lag = _sim_chain_without_nav(tmp_path, 0.0)
     assert lag.ahrs is not None and lag.ahrs.pairs > 200 and lag.lag_s is None, lag.ahrs.information
+
+
+def _heading_rms_after_loss_deg(path, reference):
+    """Virtual heading RMS against the recorded ATTITUDE yaw from the AHRS loss at 30 %
+    of the IMU span + 5 s (as bench_robust scores it), and the EKF's lateness estimator."""
+    from companion.config import load_config
+    from companion.inject import parse_injections
+    from companion.samples import ImuSample
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+    from real_data import replay_tlog
+
+    source, decoder, imu = open_log(path), Decoder(), []
+    for msg, log_time in source:
+        imu += [s.time_s for s in decoder.decode(msg, log_time) if isinstance(s, ImuSample)]
+    source.close()
+    loss = round(0.3 * (max(imu) - min(imu)), 1)
+    chain = SampleChain(load_config(), parse_injections([f"ahrs:loss@{loss}"]))
+    snaps, _ = replay_tlog(path, chain)
+    t_ref, yaw_ref = reference
+    rows = [s for s in snaps if s.time_s - snaps[0].time_s >= loss + 5.0 and t_ref[0] <= s.time_s <= t_ref[-1]]
+    err = [math.remainder(s.values["heading"] - float(np.interp(s.time_s, t_ref, yaw_ref)), 2 * math.pi)
+           for s in rows if s.values.get("heading") is not None]
+    assert len(err) > 0.95 * len(rows)
+    ekf = next(c for c in chain.core.components if c.name == "ekf")
+    return math.degrees(math.sqrt(sum(e * e for e in err) / len(err))), ekf.fix_lag
+
+
+def test_real_10hz_log_without_global_position_int(tmp_path):
+    """The real 10 Hz tlog's GPS_RAW_INT is 0.16 s late against GLOBAL_POSITION_INT; with
+    that message removed the fixes were fused at their stamps and the virtual heading
+    after the AHRS loss was 9.02° RMS (bench_robust, before gnss_ahrs_lag). Measured
+    against the AHRS the fixes are 0.10 s late relative to the IMU (frozen at the loss,
+    40 s in); fused with that, 5.32°."""
+    from companion.testing import perturb as P
+    from real_data import ALFA_TLOG, require
+
+    frames = P.read_frames(require(ALFA_TLOG))
+    att = sorted((f.msg.time_boot_ms * 1e-3, f.msg.yaw) for f in frames if f.kind == "ATTITUDE")
+    t_ref, yaw_ref = np.array(att).T
+    path = P.write_tlog(P.removed(frames, ["GLOBAL_POSITION_INT"]), tmp_path / "no_gpi.tlog")
+    heading, lag = _heading_rms_after_loss_deg(path, (t_ref, np.unwrap(yaw_ref)))
+    assert lag.nav is not None and lag.nav.lag_s is None
+    assert lag.ahrs is not None and 0.08 < lag.lag_s < 0.13, lag.lag_s
+    assert heading < 6.0, heading
