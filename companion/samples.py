@@ -52,6 +52,8 @@ class MagSample:
 
 #: ``GpsSample.instance`` of the autopilot's own navigation solution (GLOBAL_POSITION_INT)
 NAV_SOLUTION_INSTANCE = 100
+#: ``AttitudeSample.source`` of the autopilot's primary attitude (AHRS2/AHRS3 are others)
+PRIMARY_AHRS_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT")
 
 
 @dataclass(frozen=True, slots=True)

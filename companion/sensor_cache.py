@@ -17,6 +17,7 @@ from .samples import (
     GpsSample,
     ImuSample,
     MagSample,
+    PRIMARY_AHRS_SOURCES,
     Sample,
     VehicleSample,
     WindSample,
@@ -117,7 +118,7 @@ class SensorCache:
 
     def _store_attitude(self, sample: AttitudeSample) -> None:
         self.ahrs_all[sample.source] = sample
-        if sample.source in ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"):
+        if sample.source in PRIMARY_AHRS_SOURCES:
             self.ahrs = sample
 
     def _store_aero(self, sample: AeroAnglesSample) -> None:

@@ -196,8 +196,8 @@ class EkfConfig:
     #: autopilot's time-stamped navigation velocity (GLOBAL_POSITION_INT), and fuse
     #: each fix at its stamp minus that (companion/ekf/gnss_nav_lag.py; memory and
     #: acceptance: gnss_lag_memory_s, gnss_lag_min_information); candidates 0 …
-    #: gnss_nav_lag_max_s in 20 ms steps. Without GLOBAL_POSITION_INT (or while its
-    #: estimate is not accepted) the fixes keep their stamps
+    #: gnss_nav_lag_max_s in 20 ms steps. Without GLOBAL_POSITION_INT see gnss_ahrs_lag;
+    #: while no estimate is accepted the fixes keep their stamps
     gnss_nav_lag: bool = True
     gnss_nav_lag_max_s: float = 0.4
     #: without GLOBAL_POSITION_INT (none seen, or gnss_nav_lag off) measure the same

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-from ..samples import AttitudeSample, GpsSample
+from ..samples import PRIMARY_AHRS_SOURCES, AttitudeSample, GpsSample
 from .gnss_ahrs_lag import AhrsFixLag
 from .gnss_nav_lag import NavVelocityLag
 
@@ -36,7 +36,8 @@ class FixLateness:
             self.nav.add_nav(sample.time_s, vel[0], vel[1])
 
     def add_attitude(self, sample: AttitudeSample) -> None:
-        if self.ahrs is not None:
+        """The autopilot's primary attitude (not AHRS2/AHRS3: other estimators)."""
+        if self.ahrs is not None and sample.source in PRIMARY_AHRS_SOURCES:
             self.ahrs.add_attitude(sample.time_s, sample.roll_rad, sample.pitch_rad, sample.yaw_rad)
 
     def add_imu(self, time_s: float, f_body) -> None:

@@ -40,8 +40,8 @@ attitude it serves.
 Measured (docs/ekf.md "GNSS lag without GLOBAL_POSITION_INT"): the real 10 Hz tlog
 0.10 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
 GLOBAL_POSITION_INT, which is itself 0.02-0.06 s ahead of the IMU-integrated
-velocity), the ten alfa_2hz flights 0 (not accepted: their best fit is at or below
-0), JSBSim's receiver (``latency_s`` 0.15 s) 0.14 s.
+velocity), the ten alfa_2hz flights none accepted (their best fit is at or below
+0), JSBSim's receiver (``latency_s`` 0.15 s, GLOBAL_POSITION_INT removed) 0.147 s.
 """
 
 from __future__ import annotations
