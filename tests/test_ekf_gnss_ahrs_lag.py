@@ -185,3 +185,19 @@ def test_real_10hz_log_without_global_position_int(tmp_path):
     assert lag.nav is not None and lag.nav.lag_s is None
     assert lag.ahrs is not None and 0.08 < lag.lag_s < 0.13, lag.lag_s
     assert heading < 6.0, heading
+
+
+def test_only_the_primary_attitude_and_no_navigation_solution_feed_it():
+    """AHRS2/AHRS3 are other estimators (not the reference); the first
+    GLOBAL_POSITION_INT switches the AHRS estimate off (gnss_nav_lag measures)."""
+    from companion.ekf.fix_lateness import FixLateness
+    from companion.samples import AttitudeSample
+
+    lateness = FixLateness(EkfConfig())
+    lateness.add_imu(0.0, (0.0, 0.0, -G))
+    lateness.add_attitude(AttitudeSample(0.0, 0.0, 0.1, 0.0, 0.0, source="AHRS2"))
+    assert len(lateness.ahrs._att) == 0
+    lateness.add_attitude(AttitudeSample(0.1, 0.1, 0.1, 0.0, 0.0, source="ATTITUDE"))
+    assert len(lateness.ahrs._att) == 1
+    lateness.add_nav(GpsSample(0.2, 0.2, 3, vel_ned_m_s=(20.0, 0.0, 0.0), instance=NAV_SOLUTION_INSTANCE))
+    assert lateness.ahrs is None
