@@ -201,3 +201,22 @@ def test_only_the_primary_attitude_and_no_navigation_solution_feed_it():
     assert len(lateness.ahrs._att) == 1
     lateness.add_nav(GpsSample(0.2, 0.2, 3, vel_ned_m_s=(20.0, 0.0, 0.0), instance=NAV_SOLUTION_INSTANCE))
     assert lateness.ahrs is None
+
+
+def test_bad_input_and_a_clock_restart_do_not_stall_it():
+    """NaN attitude/fixes are skipped; after the clock goes back (a reboot) the new
+    fixes are scored again, not held behind the old ones."""
+    est = AhrsFixLag.from_config(EkfConfig())
+    est.add_attitude(math.nan, 0.0, 0.0, 0.0)
+    est.add_fix(1.0, math.nan, 0.0, None)
+    for base in (100.0, 5.0):  # the second run after the clock went back
+        for i in range(60):
+            t = base + 0.1 * i
+            est.add_imu(t, (0.0, 0.0, -G))
+            est.add_attitude(t, 0.0, 0.0, 0.0)
+            if i % 2 == 0:
+                est.add_fix(t + 0.05, 20.0, 0.0, None)
+        if base == 100.0:
+            est.add_fix(200.0, 20.0, 0.0, None)  # not covered yet: waits for the AHRS
+            before = est.pairs
+    assert before > 10 and est.pairs > before + 10

@@ -134,7 +134,9 @@ class AhrsFixLag:
         if not (math.isfinite(time_s) and math.isfinite(vn) and math.isfinite(ve)):
             return
         if self._fixes and time_s <= self._fixes[-1][0]:
-            return
+            if time_s >= self._fixes[-1][0] - MAX_GAP_S:
+                return  # repeated or slightly out of order
+            self._fixes.clear()  # the clock restarted
         s = sigma_v if sigma_v is not None and sigma_v > 0.0 else self.sigma_v
         self._fixes.append((time_s, vn, ve, s))
         while self._fixes and self._fixes[0][0] < time_s - 2.0 * MAX_DT_S:
