@@ -173,7 +173,7 @@ def test_real_10hz_log_without_global_position_int(tmp_path):
     that message removed the fixes were fused at their stamps and the virtual heading
     after the AHRS loss was 9.02° RMS (bench_robust, before gnss_ahrs_lag). Measured
     against the AHRS the fixes are 0.10 s late relative to the IMU (frozen at the loss,
-    40 s in); fused with that, 5.32°."""
+    40 s in); fused with that, 5.34°."""
     from companion.testing import perturb as P
     from real_data import ALFA_TLOG, require
 

@@ -205,7 +205,7 @@ class EkfConfig:
     #: aligns the GNSS acceleration with the AHRS-rotated specific force, accepted only
     #: when it fits better than no lag by gnss_ahrs_lag_min_information (χ²-like), and
     #: frozen at the AHRS loss (companion/ekf/gnss_ahrs_lag.py; candidates as
-    #: gnss_nav_lag's, memory gnss_lag_memory_s)
+    #: gnss_nav_lag's; every pair kept: the lag is the receiver's constant)
     gnss_ahrs_lag: bool = True
     gnss_ahrs_lag_min_information: float = 25.0
     #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement

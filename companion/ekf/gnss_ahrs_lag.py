@@ -24,13 +24,15 @@ residual is 2-D Wahba's problem, closed form:
     A = Σ k·w·f,   B = Σ k·(w_E f_N − w_N f_E),   S_ww = Σ k‖w‖²,   S_ff = Σ k‖f‖²
 
 with w the GNSS acceleration of the pair, f(L) the mean rotated specific force,
-k = 1/σ_w² (the two fixes' speed accuracy over Δt) and exponential forgetting over
-``gnss_lag_memory_s``. The lag is the parabolic minimum of J, accepted only when it
-fits significantly better than no lag at all:
+k = 1/σ_w² (the two fixes' speed accuracy over Δt), summed over every pair while the
+AHRS is there, without forgetting: the lag is a constant of the receiver, and with a
+memory the information of the turns would fade in a long straight leg before the
+loss. The lag is the parabolic minimum of J, accepted only when it fits
+significantly better than no lag at all:
 
     (J(0) − J_min) / (J_min / n) ≥ gnss_ahrs_lag_min_information                 (3)
 
-(χ²-like: J_min/n the residual variance per pair; n the forgotten pair count).
+(χ²-like: J_min/n the residual variance per pair; n the number of pairs).
 Otherwise — a lag-free receiver, straight flight, turns of one direction only with a
 biased AHRS heading — the fixes keep their stamps (``lag_s`` None). The estimate
 stops with the AHRS: it freezes when ATTITUDE stops arriving or the health monitor
@@ -41,7 +43,7 @@ Measured (docs/ekf.md "GNSS lag without GLOBAL_POSITION_INT"): the real 10 Hz tl
 0.10 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
 GLOBAL_POSITION_INT, which is itself 0.02-0.06 s ahead of the IMU-integrated
 velocity), the ten alfa_2hz flights none accepted (their best fit is at or below
-0), JSBSim's receiver (``latency_s`` 0.15 s, GLOBAL_POSITION_INT removed) 0.147 s.
+0), JSBSim's receiver (``latency_s`` 0.15 s, GLOBAL_POSITION_INT removed) 0.150 s.
 """
 
 from __future__ import annotations
@@ -67,11 +69,9 @@ RESIDUAL_FLOOR = 1e-6
 class AhrsFixLag:
     """The receiver fixes' lateness against the AHRS-rotated specific force, eq. (1-3)."""
 
-    def __init__(self, lags: Sequence[float], memory_s: float, min_information: float,
-                 sigma_v_m_s: float) -> None:
+    def __init__(self, lags: Sequence[float], min_information: float, sigma_v_m_s: float) -> None:
         self.lags = np.asarray(lags, float)
         self._lag_max = float(self.lags.max())
-        self.memory_s = memory_s
         self.min_information = min_information
         self.sigma_v = sigma_v_m_s
         #: False while the health monitor holds the AHRS failed: no attitude is taken
@@ -85,8 +85,6 @@ class AhrsFixLag:
         self._b = np.zeros(n)
         self._sff = np.zeros(n)
         self._sww = 0.0
-        self._n = 0.0
-        self._last_t: Optional[float] = None
         self.pairs = 0
         self.lag_s: Optional[float] = None
         self.information = 0.0
@@ -94,7 +92,7 @@ class AhrsFixLag:
     @classmethod
     def from_config(cls, config) -> "AhrsFixLag":
         n = int(round(config.gnss_nav_lag_max_s / NAV_LAG_STEP_S))
-        return cls([i * NAV_LAG_STEP_S for i in range(n + 1)], config.gnss_lag_memory_s,
+        return cls([i * NAV_LAG_STEP_S for i in range(n + 1)],
                    config.gnss_ahrs_lag_min_information, config.gnss_r_vel_m_s)
 
     # ---------------------------------------------------------------- inputs
@@ -183,13 +181,10 @@ class AhrsFixLag:
         f = (big[n:] - big[:n]) / dt                          # lags × 2
         w = ((cur[1] - prev[1]) / dt, (cur[2] - prev[2]) / dt)
         k = dt * dt / (prev[3] ** 2 + cur[3] ** 2)
-        decay = 1.0 if self._last_t is None else math.exp(-max(cur[0] - self._last_t, 0.0) / self.memory_s)
-        self._last_t = cur[0]
-        self._a = decay * self._a + k * (w[0] * f[:, 0] + w[1] * f[:, 1])
-        self._b = decay * self._b + k * (w[1] * f[:, 0] - w[0] * f[:, 1])
-        self._sff = decay * self._sff + k * np.einsum("ij,ij->i", f, f)
-        self._sww = decay * self._sww + k * (w[0] * w[0] + w[1] * w[1])
-        self._n = decay * self._n + 1.0
+        self._a += k * (w[0] * f[:, 0] + w[1] * f[:, 1])
+        self._b += k * (w[1] * f[:, 0] - w[0] * f[:, 1])
+        self._sff += k * np.einsum("ij,ij->i", f, f)
+        self._sww += k * (w[0] * w[0] + w[1] * w[1])
         self.pairs += 1
         self._decide()
 
@@ -206,8 +201,8 @@ class AhrsFixLag:
     def _decide(self) -> None:
         cost = self.cost()
         i = int(np.argmin(cost))
-        floor = max(float(cost[i]), RESIDUAL_FLOOR * self._n)
-        self.information = float((cost[0] - cost[i]) / (floor / self._n))
+        floor = max(float(cost[i]), RESIDUAL_FLOOR * self.pairs)
+        self.information = float((cost[0] - cost[i]) / (floor / self.pairs))
         accepted = i > 0 and self.information >= self.min_information
         self.lag_s = parabolic_minimum(self.lags, cost) if accepted else None
 
