@@ -31,10 +31,12 @@ difference.
 
 ``--rtol R`` (``compare`` and ``check``) is the tolerance-based identity of issue 15's
 compiled and reassociated forms: ``estimates.csv``, ``events.jsonl`` and
-``summary.json`` are then compared field by field; every text field (sources, flags,
-health states, event kinds) and the row/event count must still be identical, and a
-number may differ from the baseline's by ``R·|baseline|`` or by one unit of the last
-digit printed (a 1e-16 difference can flip a rounded digit). The line per file gives
+``summary.json`` are then compared field by field; every text field (sources, health
+states, event kinds), every integer (flags, masks, counts), every non-finite value and
+the row/event count must still be identical. A decimal number in the CSV may differ from
+the baseline's by ``R·|baseline|`` or by one unit of the last digit printed (a 1e-16
+difference can flip a rounded digit); a float in the JSON files by ``R·|baseline|``
+only, with the same type (an event one epoch later is a difference). The line per file gives
 the number of numeric fields that differed and the largest difference. A decision
 flipped by such a difference (a gate, a switch) shows as a text or count difference
 and fails the check. Simulated ``.tlog``/``.truth.csv`` files stay byte for byte.
@@ -48,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -125,28 +128,41 @@ class _Tolerance:
         exponent = int(text.lower().split("e")[1]) if "e" in text.lower() else 0
         return 10.0 ** (exponent - decimals)
 
-    def numbers(self, a_text: str, b_text: str) -> bool:
-        try:
-            a, b = float(a_text), float(b_text)
-        except ValueError:
-            return a_text == b_text
+    def _close(self, a: float, b: float, unit: float) -> bool:
         if a == b or (a != a and b != b):
             return True
+        if not (math.isfinite(a) and math.isfinite(b)):
+            return False  # inf against anything else, NaN against a number
         diff = abs(a - b)
         self.numbers_differing += 1
         self.max_abs_diff = max(self.max_abs_diff, diff)
-        unit = max(self._last_digit(a_text), self._last_digit(b_text))
         return diff <= max(self.rtol * abs(a), unit * 1.000001)
 
+    def field(self, a_text: str, b_text: str) -> bool:
+        """A CSV field: text and integers (flags, masks, counts) exactly; a decimal
+        number within rtol or one unit of the last digit printed."""
+        if a_text == b_text:
+            return True
+        if not all("." in t or "e" in t.lower() for t in (a_text, b_text)):
+            return False
+        try:
+            a, b = float(a_text), float(b_text)
+        except ValueError:
+            return False
+        unit = max(self._last_digit(a_text), self._last_digit(b_text))
+        return self._close(a, b, unit)
+
     def values(self, a, b) -> bool:
-        """JSON values: same structure and text, numbers within the tolerance."""
-        if isinstance(a, bool) or isinstance(b, bool) or a is None or b is None:
-            return a == b
-        if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-            return self.numbers(repr(a), repr(b))
-        if isinstance(a, dict) and isinstance(b, dict):
+        """JSON values: same structure, types and text; ints (counts) exactly, floats
+        within rtol only (no printed-digit allowance: an event time one epoch later or a
+        rounded figure that moved is a difference)."""
+        if type(a) is not type(b):
+            return False
+        if isinstance(a, float):
+            return self._close(a, b, 0.0)
+        if isinstance(a, dict):
             return list(a) == list(b) and all(self.values(a[k], b[k]) for k in a)
-        if isinstance(a, list) and isinstance(b, list):
+        if isinstance(a, list):
             return len(a) == len(b) and all(self.values(x, y) for x, y in zip(a, b))
         return a == b
 
@@ -161,7 +177,7 @@ class _Tolerance:
             a_fields, b_fields = a_row.split(","), b_row.split(",")
             if len(a_fields) != len(b_fields):
                 return False
-            if not all(self.numbers(x, y) for x, y in zip(a_fields, b_fields)):
+            if not all(self.field(x, y) for x, y in zip(a_fields, b_fields)):
                 return False
         return True
 

@@ -55,3 +55,27 @@ def test_a_changed_source_or_a_missing_event_fails(tmp_path):
     assert not compare(_base(tmp_path), events, rtol=1e-9)
     rows = _case(tmp_path / "d", BASE_ROWS[:1], BASE_EVENTS, BASE_SUMMARY)
     assert not compare(_base(tmp_path), rows, rtol=1e-9)
+
+
+def test_flipped_flags_counts_event_times_and_infinities_fail(tmp_path):
+    """review20a: integers, JSON floats beyond rtol, non-finite values and types."""
+    base = _case(tmp_path / "a", ["0.1,12.3456,0", "0.2,inf,1"],
+                 [{"t": 917.07, "sigma": 0.5, "count": 3, "ok": True}], BASE_SUMMARY)
+    mutations = {
+        "flag": (["0.1,12.3456,1", "0.2,inf,1"], None),
+        "inf": (["0.1,12.3456,0", "0.2,0.7,1"], None),
+        "-inf": (["0.1,12.3456,0", "0.2,-inf,1"], None),
+        "event_time": (None, {"t": 917.08}),
+        "sigma": (None, {"sigma": 0.6}),
+        "count": (None, {"count": 4}),
+        "bool_as_int": (None, {"ok": 1}),
+    }
+    for name, (rows, event_change) in mutations.items():
+        event = {"t": 917.07, "sigma": 0.5, "count": 3, "ok": True, **(event_change or {})}
+        other = _case(tmp_path / name, rows or ["0.1,12.3456,0", "0.2,inf,1"], [event],
+                      BASE_SUMMARY)
+        assert not compare(base, other, rtol=1e-9), name
+    same = _case(tmp_path / "same", ["0.1,12.3457,0", "0.2,inf,1"],
+                 [{"t": 917.07 * (1 + 1e-13), "sigma": 0.5, "count": 3, "ok": True}],
+                 BASE_SUMMARY)
+    assert compare(base, same, rtol=1e-9)
