@@ -360,6 +360,12 @@ def test_ack_verdict_waits_for_queued_input():
     assert "request_data_streams" not in [c[0] for c in link2.calls]
     engine2.tick(4.1, backlog=True)  # a backlog that never clears: judged one timeout later
     assert "request_data_streams" in [c[0] for c in link2.calls]
+    engine3, link3 = _engine()
+    engine3.on_message(hb, 0.0)
+    denied = _msg(mav, mav.command_ack_encode(m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_RESULT_DENIED), (7, 1))
+    engine3.on_message(denied, 0.5)
+    engine3.tick(2.1, backlog=True)  # a refusal decides it: no waiting for the backlog
+    assert "request_data_streams" in [c[0] for c in link3.calls]
 
 
 def test_engine_px4_accepted_and_target_filter():

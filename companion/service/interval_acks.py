@@ -32,12 +32,12 @@ class IntervalAcks:
 
     def needs_fallback(self, now: float, backlog: bool) -> bool:
         """Once per round, after the timeout: True when any request was refused or none
-        was accepted. While input is still queued (``backlog``) the answers may be in
-        it, so the verdict waits up to one more timeout for it to be read."""
+        was accepted. While input is still queued (``backlog``) and nothing was refused,
+        the answers may be in it, so the verdict waits up to one more timeout for it."""
         if self.deadline is None or now < self.deadline:
             return False
-        if backlog and now < self.deadline + ACK_TIMEOUT_S:
-            return False
+        if backlog and not self.refused and now < self.deadline + ACK_TIMEOUT_S:
+            return False  # (a refusal already decides it)
         self.deadline = None
         log.info("SET_MESSAGE_INTERVAL: %d accepted, %d refused, %d unanswered", self.accepted,
                  self.refused, max(0, self.sent - self.accepted - self.refused))
