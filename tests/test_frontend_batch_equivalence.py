@@ -2,7 +2,7 @@
 forms they replaced (the former code, where it is gone, kept here as the reference).
 
 * compass headings levelled and differentiated as one batch at the epoch
-  (``InputBuilder._flush_mag``: :func:`~companion.physics.tilt_compensated_headings`
+  (``InputBuilder.level_pending_compass``: :func:`~companion.physics.tilt_compensated_headings`
   + :meth:`~companion.estimators.signals.WindowDerivative.extend`) = each sample
   levelled (:func:`~companion.physics.tilt_compensated_heading`) and added on arrival;
 * a quantity's σ scales and checked names in one pass
@@ -99,14 +99,24 @@ def _run(samples, monkeypatch, former):
     with monkeypatch.context() as m:
         if former:
             m.setattr(inputs_module, "MAX_MAG_PENDING", 1)
-            m.setattr(inputs_module.InputBuilder, "_flush_mag", _former_on_arrival)
+            m.setattr(inputs_module.InputBuilder, "level_pending_compass", _former_on_arrival)
         return run_pipeline(samples, drop=[("ahrs", 50.0)])
 
 
-def test_mag_batch_gives_the_per_sample_outputs(monkeypatch):
+@pytest.mark.parametrize("mag_unusable", [False, True])
+def test_mag_batch_gives_the_per_sample_outputs(monkeypatch, mag_unusable):
     """A 50 Hz compass over a whole flight, AHRS lost mid-way (the compass is then
     levelled with the analytical, low-passed attitude): every output of every epoch as
-    with each sample levelled and differentiated on arrival (the former code)."""
+    with each sample levelled and differentiated on arrival (the former code).
+    ``mag_unusable``: the compass is not ``frame.usable`` for 40-60 s, so no epoch reads
+    the heading rate and only ``after_epoch`` levels the pending samples before the
+    levelling attitude moves on (review20a F2)."""
+    if mag_unusable:
+        from companion import core as core_module
+
+        usable = core_module.EpochFrame.usable
+        monkeypatch.setattr(core_module.EpochFrame, "usable", lambda self, sensor: (
+            False if sensor == "mag" and 40.0 < self.time_s < 60.0 else usable(self, sensor)))
     flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
                               noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.003,
                                           gps_vel_m_s=0.1, tas_m_s=0.2), seed=4)

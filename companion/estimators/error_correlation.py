@@ -58,7 +58,9 @@ class _PairMoments:
 
     def update(self, t: float, e_i: float, e_j: float, s_i: float, s_j: float,
                memory_s: float) -> None:
-        """One epoch: the two differences to the reference (rad) and model σ (rad)."""
+        """One epoch: the two differences to the reference (rad) and model σ (rad).
+        (:meth:`ErrorCorrelation.learn` calls :meth:`step` with the per-provider terms
+        formed once; this per-pair form is what the tests compare it with.)"""
         z_i, z_j = e_i / s_i, e_j / s_j
         self.step(t, z_i * z_j, z_i * z_i, z_j * z_j, 1.0 / (s_i * s_j), 1.0 / (s_i * s_i),
                   1.0 / (s_j * s_j), memory_s)
@@ -132,7 +134,7 @@ class ErrorCorrelation:
             e = value - reference
             if angle:
                 e = wrap_pi(e)
-            if sigma > 0.0 and isfinite(e) and isfinite(sigma):
+            if sigma > 0.0 and isfinite(e) and isfinite(sigma) and sigma * sigma > 0.0:
                 z = e / sigma  # (each provider's z, z² and 1/σ² formed once, not per pair)
                 errors.append((name, sigma, z, z * z, 1.0 / (sigma * sigma)))
         pairs = self._of_quantity.get(quantity)

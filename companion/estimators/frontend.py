@@ -135,8 +135,9 @@ class VirtualSensorFrontend(Component):
     @property
     def bad_samples(self) -> int:
         """Samples whose decoding into inputs failed (counted, never fatal; the compass
-        samples still pending since the last epoch are levelled first, as on arrival)."""
-        self.inputs._flush_mag()
+        samples still pending since the last epoch are levelled first, as on arrival; so
+        read it from the core's thread only)."""
+        self.inputs.level_pending_compass()
         return self.inputs.bad_samples
 
     def observe(self, sample, cache: SensorCache) -> None:

@@ -7,8 +7,10 @@ gyro-propagated hardware AHRS (:mod:`.ahrs_provider`). :meth:`InputBuilder.build
 turns that state into the epoch's :class:`~.base.Inputs`, leaving a field ``None``
 when its signal is absent, stale, or its sensor is not ``frame.usable``.
 
-Magnetometer headings for dΨ_M/dt (§2.5) are levelled at each magnetometer sample
-with the previous epoch's virtual roll/pitch (low-passed when analytical), which
+Magnetometer headings for dΨ_M/dt (§2.5) are levelled with the previous epoch's
+virtual roll/pitch (queued and levelled in one batch when read, when the levelling
+attitude is about to change or before the heading window resets: the same numbers as
+sample by sample, since that attitude is fixed between epochs) (low-passed when analytical), which
 the frontend hands back through :meth:`InputBuilder.after_epoch`. Every compass
 stream is calibrated against the trusted AHRS and the best-fitting one is used.
 Without a real pre-filter output the raw IMU is low-passed (``imu_lowpass_tau_s``).
@@ -282,12 +284,12 @@ class InputBuilder:
             cur = self._mag_cals.get(self._mag_key)
             if cur is None or not cur.ready or cal.residual_ms < 0.5 * cur.residual_ms:
                 self._mag_key = key
-                self._flush_mag()
+                self.level_pending_compass()
                 self.d_mag.reset()
         if key != self._mag_key:
             return
         if ready and not self._mag_cal_used:
-            self._flush_mag()
+            self.level_pending_compass()
             self.d_mag.reset()  # do not differentiate across the calibration step
         self._mag_cal_used = ready
         self.mag_cal = cal
@@ -299,9 +301,9 @@ class InputBuilder:
         pending = self._mag_pending
         pending.append(self._mag)
         if len(pending) >= MAX_MAG_PENDING:
-            self._flush_mag()  # bounded memory when no epoch comes
+            self.level_pending_compass()  # bounded memory when no epoch comes
 
-    def _flush_mag(self) -> None:
+    def level_pending_compass(self) -> None:
         """The pending compass samples' tilt-compensated headings into ``d_mag``, levelled
         with the attitude they were taken under (:func:`tilt_compensated_headings`)."""
         pending = self._mag_pending
@@ -324,7 +326,7 @@ class InputBuilder:
     def after_epoch(self, now: float, roll, pitch, from_ahrs: bool, level_sigma: float) -> None:
         """The epoch's virtual roll/pitch: next epoch's chain inputs and the compass level."""
         self._prev["roll"], self._prev["pitch"] = roll, pitch
-        self._flush_mag()  # (levelled with the attitude they came under)
+        self.level_pending_compass()  # (levelled with the attitude they came under)
         self._update_level_attitude(now, roll, pitch, from_ahrs)
         self._level_sigma = level_sigma
 
@@ -437,7 +439,7 @@ class InputBuilder:
                 if horizontal > 1e-3:
                     x.mag_heading_sigma = math.sqrt(cal.residual_ms) / horizontal
             x.mag_calibrating = cal is not None and not cal.ready
-        self._flush_mag()
+        self.level_pending_compass()
         x.mag_heading_rate = self.d_mag.rate(now, c.mag_max_age_s)
         if x.mag_heading_rate is not None:
             x.mag_heading_rate_lag_s = max(now - self.d_mag.eval_time, 0.0)

@@ -76,7 +76,9 @@ class SigmaCalibrator:
                angle: bool = True, unscaled: str = "ahrs") -> dict:
         """:meth:`learn_factor` for every candidate (name -> Estimate or None), in one
         pass: the candidates with σ scaled, ``unscaled`` and the None ones as they are.
-        ``keys``: name -> state key (``"quantity:name"``)."""
+        ``keys``: name -> state key (``"quantity:name"``). The frontend calls
+        :meth:`scaled_checked` (both in one pass); this and :meth:`checked` are the
+        separate forms its equivalence tests compare with."""
         out = {}
         scales, memory_s = self.scales, self.memory_s
         for name, est in candidates.items():
@@ -120,7 +122,8 @@ class SigmaCalibrator:
         return out, checked
 
     def checked(self, names, keys, always: str = "ahrs") -> set:
-        """The ``names`` whose scale is :meth:`learned` (and ``always``), in one pass."""
+        """The ``names`` whose scale is :meth:`learned` (and ``always``), in one pass
+        (the frontend uses :meth:`scaled_checked`; see :meth:`scaled`)."""
         scales, least = self.scales, self.min_learn_s
         return {n for n in names
                 if n == always or ((s := scales.get(keys[n])) is not None and s.weight >= least)}
