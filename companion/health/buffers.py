@@ -14,8 +14,11 @@ from typing import Deque, Optional, Tuple
 from ..samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample
 from .checkbase import finite3
 from .geo import RHO0, air_density_kg_m3, density, local_ne, pressure_altitude_m
+from .timed_ring import TimedRing
 
 _isfinite = math.isfinite
+#: ``add_air`` without a pressure altitude from its caller
+_UNSET = object()
 #: one GPS history entry: (t, n, e, alt, vn, ve, vd|None)
 GpsEntry = tuple
 
@@ -28,7 +31,8 @@ class SampleBuffers:
         self.accel_hist: Deque[Tuple[float, Tuple[float, float, float]]] = deque(maxlen=400)
         self.imu1: Optional[ImuSample] = None
         self.gps_hist: Deque[GpsEntry] = deque(maxlen=60)
-        self.baro_hist: Deque[Tuple[float, float]] = deque(maxlen=200)
+        #: (t, pressure altitude) pairs, also as arrays (``TimedRing.window``)
+        self.baro_hist = TimedRing(200)
         self.tas: Optional[Tuple[float, float]] = None  # (t, m/s)
         self.mag: Optional[MagSample] = None
         self.origin: Optional[Tuple[float, float]] = None
@@ -97,7 +101,9 @@ class SampleBuffers:
         self.gps_hist.append(entry)
         return entry, prev
 
-    def add_air(self, a: AirDataSample) -> None:
+    def add_air(self, a: AirDataSample, static_altitude_m: object = _UNSET) -> None:
+        """An air-data sample; ``static_altitude_m``: its pressure altitude when the
+        caller has it already (``pressure_altitude_m`` of its static pressure)."""
         rho_own = air_density_kg_m3(a.static_pressure_pa, a.temperature_k)
         if rho_own is not None:
             self._rho = rho_own
@@ -111,7 +117,8 @@ class SampleBuffers:
             tas = a.ias_m_s * math.sqrt(RHO0 / rho)  # EAS -> TAS
         if tas is not None:
             self.tas = (a.time_s, tas)
-        h = pressure_altitude_m(a.static_pressure_pa)
+        h = pressure_altitude_m(a.static_pressure_pa) if static_altitude_m is _UNSET \
+            else static_altitude_m
         if h is None and a.static_pressure_pa is None and a.baro_alt_m is not None and \
                 math.isfinite(a.baro_alt_m) and not self._has_static:
             h = a.baro_alt_m

@@ -12,6 +12,7 @@ from .buffers import SampleBuffers
 from .checkbase import CheckStatus, CrossCheck, EpochInputs, slope
 from .geo import tilt_compensated_heading, wrap_pi
 from .residuals import LearnedResidual, ResidualSpec
+from .timed_ring import slope as array_slope
 
 
 class LearnedWind:
@@ -123,13 +124,7 @@ class BaroVsGpsClimb(CrossCheck):
         # both histories' times rise strictly (add_air, add_gps): the windows are
         # tails, read from the newest end
         t0, t1 = g[0] - self.window_s, g[0]
-        bwin = []
-        for x in reversed(self.buf.baro_hist):
-            if x[0] < t0:
-                break
-            if x[0] <= t1:
-                bwin.append(x)
-        bwin.reverse()
+        bt, bh = self.buf.baro_hist.window(t0, t1)
         gwin = []
         for x in reversed(self.buf.gps_hist):
             if x[0] < t0:
@@ -138,9 +133,9 @@ class BaroVsGpsClimb(CrossCheck):
                 gwin.append(x)
         gwin.reverse()
         span = self.min_span_s
-        if len(bwin) >= 4 and len(gwin) >= 4 and bwin[-1][0] - bwin[0][0] >= span and \
+        if len(bt) >= 4 and len(gwin) >= 4 and bt[-1] - bt[0] >= span and \
                 gwin[-1][0] - gwin[0][0] >= span:
-            climb_b = slope([x[0] for x in bwin], [x[1] for x in bwin])
+            climb_b = array_slope(bt, bh)
             if g[6] is not None:
                 climb_g = -float(np.mean([x[6] for x in gwin if x[6] is not None]))
             else:

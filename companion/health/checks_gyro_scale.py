@@ -11,6 +11,7 @@ import numpy as np
 from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
 from .checks_inertial import GyroVsAhrsRate, RowWindow
 from .residuals import ResidualSpec
+from .scale_fits import window_fits
 
 _add_reduce = np.add.reduce
 
@@ -100,17 +101,14 @@ class GyroScaleVsAhrsRate(CrossCheck):
             near = gaps <= self.iv_max_interval_s
             gated = np.count_nonzero(gate) >= self.min_samples - 2
             with_iv = np.count_nonzero(near) >= self.min_samples - 2
+            # the three axes in one array computation (scale_fits.py); per axis: a
+            # rate the neighbours do not predict is AHRS noise, least squares reads −1
+            # there (a steady calm turn), so it needs the instrument too
+            fits = window_fits(x, r, w, gate if gated else None, near if with_iv else None,
+                               self.min_excitation, self.iv_min_correlation)
             for i in range(3):
-                fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
-                if gated and fit is not None:
-                    # a rate the neighbours do not predict is AHRS noise: least squares
-                    # reads −1 there (a steady calm turn), so it needs the instrument too
-                    fit = fit if _instrument_is_strong(x[:, i], w[:, i], gate,
-                                                       self.iv_min_correlation) else None
-                elif with_iv:
-                    fit = _instrument(x[:, i], r[:, i], w[:, i], near, self.iv_min_correlation)
-                if fit is not None:
-                    slopes[i], errors[i] = fit
+                if fits[i] is not None:
+                    slopes[i], errors[i] = fits[i]
             slopes[3], errors[3] = _pooled(slopes[:3], errors[:3])
         st = self.residual.update(now, slopes, self.errors.update(now, slopes, errors),
                                   learn=epoch.suspicious.isdisjoint(self.sources))

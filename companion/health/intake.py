@@ -165,13 +165,14 @@ class SampleIntake:
         speed = _airspeed_of(sample)
         if speed is not None:
             self._put("airspeed", key, t, (speed,))
-        h = pressure_altitude_m(sample.static_pressure_pa) if sample.static_pressure_pa is not None \
-            else sample.baro_alt_m
-        if sample.static_pressure_pa is not None or sample.baro_alt_m is not None:
+        p = sample.static_pressure_pa
+        h_static = pressure_altitude_m(p) if p is not None else None
+        h = h_static if p is not None else sample.baro_alt_m
+        if p is not None or sample.baro_alt_m is not None:
             moving = self._moving(t)
             if self._baro_varies(key, h, t, moving):
                 self._put("baro", key, t, (h,), gate=moving)
-        self.checks.buffers.add_air(sample)
+        self.checks.buffers.add_air(sample, h_static)  # (the altitude computed once)
 
     def _on_ahrs(self, sample: AttitudeSample, t: float, primary: Optional[int]) -> None:
         if sample.source in _AHRS_SOURCES or not sample.source:
