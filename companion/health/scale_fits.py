@@ -21,6 +21,10 @@ import numpy as np
 
 _add_reduce = np.add.reduce
 _sqrt = math.sqrt
+#: Σw·x̃² at or below this fraction of Σw·x̄² is a rate that did not vary (x̃ is then
+#: rounding, ~1e-32 of it): the instrument's correlation with it is rounding too, and
+#: decided the strength test by its last bits (round 20); such an axis says nothing
+FLAT_SPREAD = 1e-20
 
 
 def _dev(x: np.ndarray, w: np.ndarray, sw: np.ndarray) -> np.ndarray:
@@ -41,11 +45,12 @@ def window_fits(x: np.ndarray, r: np.ndarray, w: np.ndarray, gate: Optional[np.n
     x, r, w = x.T.copy(), r.T.copy(), w.T.copy()
     n = x.shape[1]
     sw = _add_reduce(w, 1)
-    dx, dy = _dev(x, w, sw), _dev(r, w, sw)
+    mx = _add_reduce(w * x, 1) / sw
+    dx, dy = x - mx[:, None], _dev(r, w, sw)
     wdx = w * dx
     sxx = _add_reduce(wdx * dx, 1)
     out: List[Optional[Tuple[float, float]]] = [None, None, None]
-    positive = sxx > 0.0
+    positive = sxx > FLAT_SPREAD * sw * mx * mx
     if positive.all():
         b = _add_reduce(wdx * dy, 1) / sxx
         e = dy - b[:, None] * dx
@@ -55,7 +60,7 @@ def window_fits(x: np.ndarray, r: np.ndarray, w: np.ndarray, gate: Optional[np.n
         for i in range(3):
             if ok[i]:
                 out[i] = (bl[i], _sqrt(sel[i] / sxl[i]))
-    elif positive.any():  # an axis without spread: the axes one by one (rare)
+    elif positive.any():  # an axis whose rate did not vary: the axes one by one (rare)
         from .checks_gyro_scale import _slope_and_error
         out = [_slope_and_error(x[i], r[i], w[i], min_excitation) for i in range(3)]
     missing = [f is None for f in out]
@@ -63,8 +68,8 @@ def window_fits(x: np.ndarray, r: np.ndarray, w: np.ndarray, gate: Optional[np.n
         strong = _strong(*_instrument_rows(x, w, gate)[3:], min_correlation)
         out = [f if f is not None and strong[i] else None for i, f in enumerate(out)]
     if near is not None and any(missing):
-        wi, dx, dz, szx, szz, sxx_i = _instrument_rows(x, w, near)
-        strong = _strong(szx, szz, sxx_i, min_correlation)
+        wi, dx, dz, szx, szz, sxx_i, level = _instrument_rows(x, w, near)
+        strong = _strong(szx, szz, sxx_i, level, min_correlation)
         if any(s and m for s, m in zip(strong, missing)):
             ri = r[:, 1:-1] if near.all() else r[:, 1:-1].take(near.nonzero()[0], 1)
             dy = _dev(ri, wi, _add_reduce(wi, 1))
@@ -81,19 +86,23 @@ def window_fits(x: np.ndarray, r: np.ndarray, w: np.ndarray, gate: Optional[np.n
 
 def _instrument_rows(x: np.ndarray, w: np.ndarray, use: np.ndarray):
     """The interior samples ``use`` of a window (axes as rows) with the mean of each
-    one's two neighbours as instrument z: (w, x̃, z̃, Σw·z̃x̃, Σw·z̃², Σw·x̃²) of them."""
+    one's two neighbours as instrument z: (w, x̃, z̃, Σw·z̃x̃, Σw·z̃², Σw·x̃², Σw·x̄²)
+    of them."""
     xi, zi, wi = x[:, 1:-1], 0.5 * (x[:, :-2] + x[:, 2:]), w[:, 1:-1]
     if not use.all():  # (a 2-D boolean index costs ~3 µs, take ~1)
         idx = use.nonzero()[0]
         xi, zi, wi = xi.take(idx, 1), zi.take(idx, 1), wi.take(idx, 1)
     sw = _add_reduce(wi, 1)
-    dx, dz = _dev(xi, wi, sw), _dev(zi, wi, sw)
+    mx = _add_reduce(wi * xi, 1) / sw
+    dx, dz = xi - mx[:, None], _dev(zi, wi, sw)
     wdz = wi * dz
     return (wi, dx, dz, _add_reduce(wdz * dx, 1), _add_reduce(wdz * dz, 1),
-            _add_reduce(wi * dx * dx, 1))
+            _add_reduce(wi * dx * dx, 1), sw * mx * mx)
 
 
-def _strong(szx: np.ndarray, szz: np.ndarray, sxx: np.ndarray, min_correlation: float) -> list:
-    """Per axis: the instrument's weighted correlation with x is positive and ≥
-    ``min_correlation`` (``checks_gyro_scale._strong``)."""
-    return (~((szx <= 0.0) | (szx * szx < min_correlation ** 2 * szz * sxx))).tolist()
+def _strong(szx: np.ndarray, szz: np.ndarray, sxx: np.ndarray, level: np.ndarray,
+            min_correlation: float) -> list:
+    """Per axis: x varies and the instrument's weighted correlation with it is positive
+    and ≥ ``min_correlation`` (``checks_gyro_scale._strong``)."""
+    return (~((sxx <= FLAT_SPREAD * level) | (szx <= 0.0) |
+              (szx * szx < min_correlation ** 2 * szz * sxx))).tolist()
