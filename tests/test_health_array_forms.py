@@ -159,3 +159,23 @@ def test_baro_window_slope_equals_the_list_slope_on_the_real_log():
     finally:
         source.close()
     assert windows > 500
+
+
+def test_a_dormant_residual_is_unchanged_by_an_update_without_a_value():
+    # the vote skips the update of a vanished pair whose residuals are all dormant
+    from companion.health.residuals import LearnedResidual, ResidualSpec
+
+    r = LearnedResidual("ahrs~roll_gravity.roll", ResidualSpec(warmup_s=1.0))
+    assert r.dormant  # new: never fed
+    states = []
+    for i in range(60):
+        t = 0.1 * i
+        r.update(t, 0.01 * (i % 7) if i < 30 else None)
+        states.append(r.dormant)
+        if r.dormant:
+            before = dict(vars(r))
+            assert r.update(t + 0.05, None) is r._idle[0]
+            assert vars(r) == before
+    # fed: not dormant; without values: still not while the filter is remembered
+    # (2 s), dormant once the gap restarted it
+    assert not any(states[:50]) and all(states[51:])

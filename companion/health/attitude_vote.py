@@ -59,6 +59,9 @@ class AttitudeVote:
         #: "a~b" -> (sources of a, of b, merged): the merge is redone only when a
         #: side's sources change (an estimator that publishes its own)
         self._pair_sources: Dict[str, tuple] = {}
+        #: "a~b" -> the "unavailable" verdict of a vanished pair whose residuals are
+        #: all dormant (reused: verdicts are never mutated)
+        self._dormant: Dict[str, CheckStatus] = {}
         #: estimator -> (its axis index, its model pseudo-sources, those + its sensors)
         self._axis_own = {}
         for name, sensors in self.estimator_sensors.items():
@@ -173,10 +176,20 @@ class AttitudeVote:
                 CheckStatus(key, src, st.ready, st.active, st.hard, st.z, st.residual, st.sigma,
                             "rad", st.name)
         if len(out) < len(residuals):
+            dormant = self._dormant
             for key, parts in residuals.items():  # sources that vanished this epoch
                 if key not in out:
+                    src = sources_of.get(key, ())
+                    if all(p is None or p.dormant for p in parts):
+                        # an update without a value changes nothing on a dormant
+                        # residual, and the fold of idle statuses is "unavailable"
+                        st = dormant.get(key)
+                        if st is None or st.sources is not src:
+                            st = dormant[key] = CheckStatus(key, src, False)
+                        out[key] = st
+                        continue
                     statuses = [p.update(now, None) for p in parts if p is not None]
-                    out[key] = fold(key, sources_of.get(key, ()), statuses, "rad")
+                    out[key] = fold(key, src, statuses, "rad")
         return out
 
     def _pairs(self, names: Tuple[str, ...]) -> Tuple[tuple, ...]:

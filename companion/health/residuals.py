@@ -112,6 +112,13 @@ class LearnedResidual:
                       ResidualStatus(self.name, None, None, None, True, False, False))
         self.status = self._idle[0]
 
+    @property
+    def dormant(self) -> bool:
+        """An update without a value would change nothing: its last status was idle
+        and inactive, and its filter is already forgotten (a gap restarted it)."""
+        return self.status is self._idle[0] and self._filtered is None and \
+            self._time_first is None
+
     def update(self, time_s: float, residual: Optional[float], sigma_reported: float = 0.0,
                learn: bool = True) -> ResidualStatus:
         """Feed one residual (``None`` = not computable now). ``learn=False`` freezes

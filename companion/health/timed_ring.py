@@ -14,6 +14,8 @@ from typing import Iterator, Tuple
 
 import numpy as np
 
+_add_reduce = np.add.reduce
+
 
 class TimedRing:
     """The last ``maxlen`` ``(t, x)`` pairs, oldest first, kept in two float arrays
@@ -71,8 +73,9 @@ class TimedRing:
 def slope(t: np.ndarray, y: np.ndarray) -> float:
     """Least-squares slope dy/dt of two arrays (``checkbase.slope``'s closed form;
     numpy's sums, pairwise, not Python's sequential ones: equal to rounding)."""
-    dt = t - t.mean()
+    n = t.size
+    dt = t - _add_reduce(t) / n  # t.mean(), without its Python wrapper (~3 µs)
     sxx = float(dt @ dt)
     if sxx <= 0.0:
         return 0.0
-    return float(dt @ (y - y.mean())) / sxx
+    return float(dt @ (y - _add_reduce(y) / n)) / sxx
