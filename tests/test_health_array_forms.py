@@ -1,18 +1,12 @@
-"""Issue 15 (round 20): array forms that replaced per-item paths in the health
-monitor give the per-item results to rounding, on recorded inputs.
+"""Issue 15 (round 20): forms that replaced per-item paths in the health monitor
+give the per-item results, on recorded inputs.
 
-* ``scale_fits.window_fits`` (the gyro-scale check's three axes in one array
-  computation) against the per-axis ``_slope_and_error`` / ``_instrument_is_strong``
-  / ``_instrument`` on every window the check fits in a replay of the real 10 Hz
-  log, and on constructed windows for the branches that log does not reach;
 * ``TimedRing`` (the baro history) behaves as the ``deque(maxlen=200)`` it replaced,
-  and its window slope equals ``checkbase.slope`` over the same samples.
-
-Tolerance: the array forms sum in another order (row sums, numpy's pairwise
-sums), so values agree to a relative 1e-9 (measured: ≤ 5e-14 on the real log,
-≤ 4e-12 on the 50 Hz sim flight, where slopes near zero lose relative digits), a
-slope also to 1e-9 of its standard error (an axis with a constant rate has a
-slope of rounding noise); which axes have a fit must be the same.
+  and its window slope (numpy's pairwise sums) equals ``checkbase.slope`` (Python's
+  sequential sums) over the same samples of the real 10 Hz log to a relative 1e-9
+  (the sums' order differs: equal to rounding, not bit for bit);
+* a dormant ``LearnedResidual`` (the attitude vote skips its update when a pair
+  vanished) is left exactly as it was by an update without a value.
 """
 
 from __future__ import annotations
@@ -22,93 +16,15 @@ from collections import deque
 import numpy as np
 import pytest
 
-import companion.health.checks_gyro_scale as gs
 from companion.health.buffers import SampleBuffers
 from companion.health.checkbase import slope
-from companion.health.scale_fits import window_fits
+from companion.health.residuals import LearnedResidual, ResidualSpec
 from companion.health.timed_ring import TimedRing, slope as array_slope
-from companion.replay import open_input, replay_log
+from companion.replay import open_input
 from companion.samples import AirDataSample
 from tests.real_data import ALFA_TLOG, needs
 
 RTOL = 1e-9
-
-
-def _per_axis(x, r, w, gate, near, min_excitation, min_correlation):
-    """What ``GyroScaleVsAhrsRate.evaluate`` decided axis by axis before (round 19)."""
-    out = []
-    for i in range(3):
-        fit = gs._slope_and_error(x[:, i], r[:, i], w[:, i], min_excitation)
-        if gate is not None and fit is not None:
-            fit = fit if gs._instrument_is_strong(x[:, i], w[:, i], gate, min_correlation) \
-                else None
-        elif near is not None:
-            fit = gs._instrument(x[:, i], r[:, i], w[:, i], near, min_correlation)
-        out.append(fit)
-    return out
-
-
-def _assert_same(array_form, per_axis):
-    assert [f is None for f in array_form] == [f is None for f in per_axis]
-    for a, b in zip(array_form, per_axis):
-        if a is not None:
-            # the slope to RTOL of itself or of its standard error (an axis whose
-            # rate barely varies has a slope of rounding noise and a huge error)
-            assert a[0] == pytest.approx(b[0], rel=RTOL, abs=RTOL * b[1])
-            assert a[1] == pytest.approx(b[1], rel=RTOL)
-
-
-@needs(ALFA_TLOG)
-def test_gyro_scale_array_fits_equal_the_per_axis_fits_on_the_real_log(tmp_path, monkeypatch):
-    seen = {"windows": 0, "fits": 0}
-
-    def checked(x, r, w, gate, near, k, c):
-        out = window_fits(x, r, w, gate, near, k, c)
-        ref = _per_axis(x, r, w, gate, near, k, c)
-        _assert_same(out, ref)
-        seen["windows"] += 1
-        seen["fits"] += sum(f is not None for f in out)
-        return out
-
-    monkeypatch.setattr(gs, "window_fits", checked)
-    replay_log(ALFA_TLOG, tmp_path / "out")
-    # a window per AHRS sample once 12 are held; the instrumental branch (calm air,
-    # 50 Hz) is not reached on this log: the constructed windows below cover it
-    assert seen["windows"] > 250 and seen["fits"] > 100
-
-
-def test_gyro_scale_array_fits_on_constructed_windows():
-    rng = np.random.default_rng(20)
-    cases = instrumental = 0
-    for n in (12, 13, 40, 97):
-        for trial in range(60):
-            x = rng.normal(0.0, 10.0 ** rng.uniform(-3, -0.5), (n, 3))
-            if trial % 2 == 1:  # a smooth rate of the residual noise's size: least
-                # squares fails its excitation test, the neighbours' instrument holds
-                phase = np.arange(n)[:, None] * rng.uniform(0.05, 0.3) + rng.uniform(0, 6, 3)
-                x = 0.004 * np.sin(phase) + rng.normal(0.0, 2e-4, (n, 3))
-            if trial % 5 == 0:
-                x[:, 1] = 0.2  # an axis with no spread at all
-            r = rng.uniform(-0.6, 0.6) * x + rng.normal(0.0, 10.0 ** rng.uniform(-4, -2), (n, 3))
-            if trial % 2 == 1:
-                r = 0.5 * x + rng.normal(0.0, 0.004, (n, 3))
-            if trial % 3 == 0:  # a rate the neighbours do not predict (AHRS noise)
-                r = -x + rng.normal(0.0, 1e-4, (n, 3))
-            w = 1.0 / (0.005 ** 2 + rng.uniform(0.0, 0.01, (n, 3)) ** 2)
-            mask = rng.random(n - 2) < rng.choice([1.0, 0.8, 0.3])
-            for gate, near in ((None, None), (mask, None), (mask, mask), (np.ones(n - 2, bool),
-                                                                           mask & (rng.random(n - 2) < 0.7))):
-                for k in (0.0, 3.0):
-                    # the check passes a mask only with >= min_samples - 2 = 10 rows
-                    if any(m is not None and np.count_nonzero(m) < 10 for m in (gate, near)):
-                        continue
-                    ref = _per_axis(x, r, w, gate, near, k, 0.7)
-                    _assert_same(window_fits(x, r, w, gate, near, k, 0.7), ref)
-                    cases += 1
-                    instrumental += near is not None and any(
-                        f is not None and gs._slope_and_error(x[:, i], r[:, i], w[:, i], k) is None
-                        for i, f in enumerate(ref))
-    assert cases > 1000 and instrumental > 50
 
 
 def test_timed_ring_is_the_deque_it_replaced():
@@ -163,8 +79,6 @@ def test_baro_window_slope_equals_the_list_slope_on_the_real_log():
 
 def test_a_dormant_residual_is_unchanged_by_an_update_without_a_value():
     # the vote skips the update of a vanished pair whose residuals are all dormant
-    from companion.health.residuals import LearnedResidual, ResidualSpec
-
     r = LearnedResidual("ahrs~roll_gravity.roll", ResidualSpec(warmup_s=1.0))
     assert r.dormant  # new: never fed
     states = []

@@ -11,7 +11,6 @@ import numpy as np
 from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
 from .checks_inertial import GyroVsAhrsRate, RowWindow
 from .residuals import ResidualSpec
-from .scale_fits import FLAT_SPREAD, window_fits
 
 _add_reduce = np.add.reduce
 
@@ -101,14 +100,17 @@ class GyroScaleVsAhrsRate(CrossCheck):
             near = gaps <= self.iv_max_interval_s
             gated = np.count_nonzero(gate) >= self.min_samples - 2
             with_iv = np.count_nonzero(near) >= self.min_samples - 2
-            # the three axes in one array computation (scale_fits.py); per axis: a
-            # rate the neighbours do not predict is AHRS noise, least squares reads −1
-            # there (a steady calm turn), so it needs the instrument too
-            fits = window_fits(x, r, w, gate if gated else None, near if with_iv else None,
-                               self.min_excitation, self.iv_min_correlation)
             for i in range(3):
-                if fits[i] is not None:
-                    slopes[i], errors[i] = fits[i]
+                fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
+                if gated and fit is not None:
+                    # a rate the neighbours do not predict is AHRS noise: least squares
+                    # reads −1 there (a steady calm turn), so it needs the instrument too
+                    fit = fit if _instrument_is_strong(x[:, i], w[:, i], gate,
+                                                       self.iv_min_correlation) else None
+                elif with_iv:
+                    fit = _instrument(x[:, i], r[:, i], w[:, i], near, self.iv_min_correlation)
+                if fit is not None:
+                    slopes[i], errors[i] = fit
             slopes[3], errors[3] = _pooled(slopes[:3], errors[:3])
         st = self.residual.update(now, slopes, self.errors.update(now, slopes, errors),
                                   learn=epoch.suspicious.isdisjoint(self.sources))
@@ -147,10 +149,9 @@ def _slope_and_error(x: np.ndarray, y: np.ndarray, w: np.ndarray, min_excitation
     does not vary by ``min_excitation`` × the fit's residual spread (both weighted)."""
     n = x.size
     sw = float(_add_reduce(w))  # w.sum() without its Python wrapper
-    mx = float(w @ x) / sw
-    dx = x - mx
+    dx = x - float(w @ x) / sw
     sxx = float(w @ (dx * dx))
-    if sxx <= FLAT_SPREAD * sw * mx * mx:  # (a constant x: rounding is all its spread)
+    if sxx <= 0.0:
         return None
     dy = y - float(w @ y) / sw
     b = float(w @ (dx * dy)) / sxx
@@ -170,8 +171,8 @@ def _iv_slope_and_error(x: np.ndarray, z: np.ndarray, y: np.ndarray, w: np.ndarr
     share does not bias s, unlike least squares. None when the weighted correlation of
     z and x is below ``min_correlation`` (a weak instrument: s has heavy tails)."""
     n = x.size
-    sw, dx, dz, szx, szz, sxx, level = _instrument_moments(x, z, w)
-    if not _strong(szx, szz, sxx, min_correlation, level):
+    sw, dx, dz, szx, szz, sxx = _instrument_moments(x, z, w)
+    if not _strong(szx, szz, sxx, min_correlation):
         return None
     dy = y - float(w @ y) / sw
     b = float(w @ (dz * dy)) / szx
@@ -193,29 +194,23 @@ def _instrument_is_strong(x: np.ndarray, w: np.ndarray, use: np.ndarray,
     """Whether :func:`_instrument` would give a fit (its correlation test alone, with
     the same operations): where the instrument only vouches for least squares, its
     slope and error are not needed (issue 15)."""
-    _, _, _, szx, szz, sxx, level = _instrument_moments(
-        x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use], w[1:-1][use])
-    return _strong(szx, szz, sxx, min_correlation, level)
+    _, _, _, szx, szz, sxx = _instrument_moments(x[1:-1][use], 0.5 * (x[:-2] + x[2:])[use],
+                                                 w[1:-1][use])
+    return _strong(szx, szz, sxx, min_correlation)
 
 
 def _instrument_moments(x: np.ndarray, z: np.ndarray, w: np.ndarray):
-    """(Σw, x̃, z̃, Σw·z̃·x̃, Σw·z̃², Σw·x̃², Σw·x̄²): the weighted deviations from the
-    means and the moments both the instrumental slope and its strength test read."""
+    """(Σw, x̃, z̃, Σw·z̃·x̃, Σw·z̃², Σw·x̃²): the weighted deviations from the means and
+    the moments both the instrumental slope and its strength test read."""
     sw = float(_add_reduce(w))
-    mx = float(w @ x) / sw
-    dx = x - mx
+    dx = x - float(w @ x) / sw
     dz = z - float(w @ z) / sw
-    return (sw, dx, dz, float(w @ (dz * dx)), float(w @ (dz * dz)), float(w @ (dx * dx)),
-            sw * mx * mx)
+    return sw, dx, dz, float(w @ (dz * dx)), float(w @ (dz * dz)), float(w @ (dx * dx))
 
 
-def _strong(szx: float, szz: float, sxx: float, min_correlation: float,
-            level: float = 0.0) -> bool:
-    """The instrument's weighted correlation with x is positive and ≥ ``min_correlation``
-    and x varies at all (``level`` = Σw·x̄²: a constant rate, whose deviations are
-    rounding, decided the test by its last bits; round 20)."""
-    return not (sxx <= FLAT_SPREAD * level or szx <= 0.0 or
-                szx * szx < min_correlation ** 2 * szz * sxx)
+def _strong(szx: float, szz: float, sxx: float, min_correlation: float) -> bool:
+    """The instrument's weighted correlation with x is positive and ≥ ``min_correlation``."""
+    return not (szx <= 0.0 or szx * szx < min_correlation ** 2 * szz * sxx)
 
 
 def _pooled(slopes, errors):
