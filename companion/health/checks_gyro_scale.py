@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
 from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
-from .checks_inertial import GyroVsAhrsRate, RowWindow
+from .checks_inertial import GyroVsAhrsRate
 from .residuals import ResidualSpec
+from .scale_moments import WindowMoments
 
 _add_reduce = np.add.reduce
 
@@ -70,48 +70,31 @@ class GyroScaleVsAhrsRate(CrossCheck):
         self.iv_gate_max_interval_s = iv_gate_max_interval_s
         self.residual = VectorResidual(self.name, ("p", "q", "r", "pqr"), spec)
         self.errors = HeldLowPass(4, spec.filter_tau_s, spec.max_gap_s)
-        #: the times of the window's samples; their AHRS rate, residual and σ_skew
-        #: rows in ``rows`` (arrays kept between epochs, not rebuilt from tuples)
-        self.hist: deque = deque()
-        self.rows = RowWindow(3)
+        #: the window's samples and the running sums of their fits (scale_moments.py)
+        self.window = WindowMoments(iv_gate_max_interval_s, iv_max_interval_s)
 
     def evaluate(self, now: float, epoch: EpochInputs) -> CheckStatus:
         fast = self.fast
         if fast.last_time != now:
             return self.hold(now)
-        h, rows = self.hist, self.rows
+        win = self.window
+        rows = win.rows
         if fast.last_residual is not None:
-            h.append(now)
-            rows.append((fast.last_ahrs_rate, fast.last_residual, fast.last_skew))
-        while h and (now - h[0] > self.max_span_s or
-                     (len(h) > self.min_samples and now - h[0] > self.window_s)):
-            h.popleft()
-            rows.popleft()
+            floor2 = self.noise_floor ** 2
+            win.append(now, fast.last_ahrs_rate, fast.last_residual,
+                       [1.0 / (floor2 + s * s) for s in fast.last_skew])
+        while rows and (now - rows[0][0] > self.max_span_s or
+                        (len(rows) > self.min_samples and now - rows[0][0] > self.window_s)):
+            win.popleft()
         slopes, errors = [None] * 4, [0.0] * 4
-        if len(h) >= self.min_samples and fast.last_residual is not None:
-            x, r, skew = rows.views()
-            w = 1.0 / (self.noise_floor ** 2 + skew ** 2)
-            t = np.fromiter(h, float, len(h))
-            d = t[1:] - t[:-1]  # np.diff(t), once (its Python wrapper cost more)
-            gaps = np.maximum(d[:-1], d[1:])
-            # interior samples whose two neighbours are close enough for the instrument:
-            # to vouch for least squares (``iv_gate_max_interval_s``), to replace it
-            gate = gaps <= self.iv_gate_max_interval_s
-            near = gaps <= self.iv_max_interval_s
-            gated = np.count_nonzero(gate) >= self.min_samples - 2
-            with_iv = np.count_nonzero(near) >= self.min_samples - 2
-            for i in range(3):
-                fit = _slope_and_error(x[:, i], r[:, i], w[:, i], self.min_excitation)
-                if gated and fit is not None:
-                    # a rate the neighbours do not predict is AHRS noise: least squares
-                    # reads −1 there (a steady calm turn), so it needs the instrument too
-                    fit = fit if _instrument_is_strong(x[:, i], w[:, i], gate,
-                                                       self.iv_min_correlation) else None
-                elif with_iv:
-                    fit = _instrument(x[:, i], r[:, i], w[:, i], near, self.iv_min_correlation)
+        if len(rows) >= self.min_samples and fast.last_residual is not None:
+            # per axis: a rate the neighbours do not predict is AHRS noise: least
+            # squares reads −1 there (a steady calm turn), so it needs the instrument too
+            for i, fit in enumerate(win.fits(self.min_samples, self.min_excitation,
+                                             self.iv_min_correlation)):
                 if fit is not None:
                     slopes[i], errors[i] = fit
-            slopes[3], errors[3] = _pooled(slopes[:3], errors[:3])
+        slopes[3], errors[3] = _pooled(slopes[:3], errors[:3])
         st = self.residual.update(now, slopes, self.errors.update(now, slopes, errors),
                                   learn=epoch.suspicious.isdisjoint(self.sources))
         return self.verdict(now, st)
