@@ -163,67 +163,56 @@ class WindowMoments:
         k2, c2 = min_excitation ** 2, min_correlation ** 2
         out: List[Fit] = []
         for a in range(3):
-            fit = _least_squares(self.ls[a], n, k2, self._cx[a])
+            c = self._cx[a]
+            fit = _least_squares(self.ls[a], n, k2, c)
             if gated and fit is not None:
-                if not _strong(self.gate[a], c2, self._cx[a]):
+                if not _strong(self.gate[a], c2, c):
                     fit = None
             elif with_iv:
-                fit = _instrumental(self.near[a], self.n_near, c2, self._cx[a])
+                fit = _instrumental(self.near[a], self.n_near, c2, c)
             out.append(fit)
         return out
 
 
-def _centred(s0: float, s1: float, s2: float, s11: float) -> float:
-    """Σw·(u − ū)(v − v̄) from Σw, Σwu, Σwv, Σwuv."""
-    return s11 - s1 * s2 / s0
-
-
-def _flat(sxx: float, s0: float, sx: float, sxx_raw: float, c: float) -> bool:
-    """The centred Σw·x̃² is rounding: at most FLAT_SPREAD of Σw·x² (x unshifted)."""
-    level = sxx_raw + 2.0 * c * sx + c * c * s0  # Σw·(x' + c)²
-    return sxx <= FLAT_SPREAD * level
-
+# Centred moments from the sums: Σw·(u − ū)(v − v̄) = Σwuv − Σwu·Σwv / Σw, written
+# out in each function (called per axis per epoch); "flat": the centred Σw·x̃² is at
+# most FLAT_SPREAD of Σw·x² (x unshifted: Σw·(x' + c)² = Σwx'² + 2c·Σwx' + c²·Σw).
 
 def _least_squares(s, n: int, k2: float, c: float) -> Fit:
     s0, sx, sy, sxx_raw, sxy_raw, syy_raw = s
     if s0 <= 0.0:
         return None
-    sxx = _centred(s0, sx, sx, sxx_raw)
-    if sxx <= 0.0 or _flat(sxx, s0, sx, sxx_raw, c):
+    sxx = sxx_raw - sx * sx / s0
+    if sxx <= 0.0 or sxx <= FLAT_SPREAD * (sxx_raw + 2.0 * c * sx + c * c * s0):
         return None
-    sxy = _centred(s0, sx, sy, sxy_raw)
+    sxy = sxy_raw - sx * sy / s0
     b = sxy / sxx
-    see = max(_centred(s0, sy, sy, syy_raw) - b * sxy, 0.0) / (n - 2)
+    see = max(syy_raw - sy * sy / s0 - b * sxy, 0.0) / (n - 2)
     if sxx < k2 * see * n:
         return None
     return b, _sqrt(see / sxx)
 
 
-def _moments(s):
-    """Centred (Σw·z̃x̃, Σw·z̃², Σw·x̃²) of interior sums, and whether x is flat."""
-    s0, sx, sz, sxx_raw, szx_raw, szz_raw = s[:6]
-    return (_centred(s0, sz, sx, szx_raw), _centred(s0, sz, sz, szz_raw),
-            _centred(s0, sx, sx, sxx_raw))
-
-
 def _strong(s, c2: float, c: float) -> bool:
-    if s[0] <= 0.0:
+    """The instrument's weighted correlation with a varying x is positive and ≥ √c2."""
+    s0, sx, sz, sxx_raw, szx_raw, szz_raw = s[:6]
+    if s0 <= 0.0:
         return False
-    szx, szz, sxx = _moments(s)
-    if sxx <= 0.0 or _flat(sxx, s[0], s[1], s[3], c):
+    sxx = sxx_raw - sx * sx / s0
+    if sxx <= 0.0 or sxx <= FLAT_SPREAD * (sxx_raw + 2.0 * c * sx + c * c * s0):
         return False
-    return not (szx <= 0.0 or szx * szx < c2 * szz * sxx)
+    szx = szx_raw - sz * sx / s0
+    return not (szx <= 0.0 or szx * szx < c2 * (szz_raw - sz * sz / s0) * sxx)
 
 
 def _instrumental(s, m: int, c2: float, c: float) -> Fit:
     if not _strong(s, c2, c):
         return None
-    s0, sx, sz = s[0], s[1], s[2]
-    szx, szz, sxx = _moments(s)
-    sy, szy_raw, syy_raw, sxy_raw = s[6], s[7], s[8], s[9]
-    szy = _centred(s0, sz, sy, szy_raw)
-    sxy = _centred(s0, sx, sy, sxy_raw)
-    syy = _centred(s0, sy, sy, syy_raw)
-    b = szy / szx
-    see = max(syy - 2.0 * b * sxy + b * b * sxx, 0.0) / (m - 2)
+    s0, sx, sz, sxx_raw, szx_raw, szz_raw, sy, szy_raw, syy_raw, sxy_raw = s
+    sxx = sxx_raw - sx * sx / s0
+    szx = szx_raw - sz * sx / s0
+    szz = szz_raw - sz * sz / s0
+    b = (szy_raw - sz * sy / s0) / szx
+    see = max((syy_raw - sy * sy / s0) - 2.0 * b * (sxy_raw - sx * sy / s0) + b * b * sxx,
+              0.0) / (m - 2)
     return b, _sqrt(see * szz) / szx
