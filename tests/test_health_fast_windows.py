@@ -1,9 +1,6 @@
 """Issue 15: the health monitor's cheaper window arithmetic gives the plain results
 bit for bit.
 
-* the gyro-scale check's window kept in preallocated arrays (``RowWindow``) holds
-  exactly the arrays ``np.array`` of the same rows would, and the slope fit on it
-  returns the same floats;
 * ``_mean3`` (the accel~gps window mean in Python) equals ``np.mean(axis=0)``;
 * ``ekf_sigmas``' direct read of the EKF's (roll, pitch, yaw) tuple equals the
   general look-up (per-axis keys first, then the tuple);
@@ -15,46 +12,12 @@ from __future__ import annotations
 
 import math
 import random
-from collections import deque
 
 import numpy as np
 
 from companion.health.attitude_vote import ekf_sigmas
-from companion.health.checks_gyro_scale import _slope_and_error
-from companion.health.checks_inertial import RowWindow, _mean3
+from companion.health.checks_inertial import _mean3
 from companion.health.validators import TIMEOUT, SignalValidator, ValidatorSpec
-
-
-def _row(rng: random.Random):
-    return tuple(tuple(rng.gauss(0.0, 0.3) for _ in range(3)) for _ in range(3))
-
-
-def test_row_window_matches_arrays_built_from_the_rows():
-    rng = random.Random(5)
-    win, rows = RowWindow(3, capacity=8), deque()
-    for step in range(600):
-        if rows and rng.random() < 0.45:
-            win.popleft()
-            rows.popleft()
-        else:
-            r = _row(rng)
-            win.append(r)
-            rows.append(r)
-        assert len(win) == len(rows)
-        if len(rows) < 3:
-            continue
-        views = win.views()
-        for k in range(3):
-            plain = np.array([r[k] for r in rows])
-            assert views[k].shape == plain.shape and views[k].strides == plain.strides
-            assert np.array_equal(views[k], plain)
-        x, r, s = views
-        w = 1.0 / (0.005 ** 2 + s ** 2)
-        px, pr = np.array([q[0] for q in rows]), np.array([q[1] for q in rows])
-        pw = 1.0 / (0.005 ** 2 + np.array([q[2] for q in rows]) ** 2)
-        for i in range(3):
-            assert _slope_and_error(x[:, i], r[:, i], w[:, i], 0.0) == \
-                _slope_and_error(px[:, i], pr[:, i], pw[:, i], 0.0)
 
 
 def test_mean3_is_numpy_mean_bit_for_bit():

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import Optional
 
-import numpy as np
-
 from .buffers import SampleBuffers
 from .checkbase import (CheckStatus, CrossCheck, EpochInputs, VectorResidual, finite3,
                         nearest, quadratic_coefficient, slope_in_order)
@@ -241,46 +239,6 @@ def _window_mean3(hist, t0: float, t1: float):
     if n == 0:
         return None, 0
     return (x / n, y / n, z / n), n
-
-
-class RowWindow:
-    """A FIFO of rows, each ``k`` 3-vectors, kept in ``k`` preallocated ``(n, 3)``
-    float arrays so that the window's arrays are views, not rebuilt every epoch.
-    Rows are appended at the end and dropped from the start (a deque of rows)."""
-
-    def __init__(self, k: int, capacity: int = 128):
-        self._bufs = [np.empty((capacity, 3)) for _ in range(k)]
-        self._head = self._tail = 0
-
-    def __len__(self) -> int:
-        return self._tail - self._head
-
-    def append(self, row) -> None:
-        bufs = self._bufs
-        if self._tail == len(bufs[0]):
-            n = self._tail - self._head
-            cap = len(bufs[0]) if 2 * n <= len(bufs[0]) else 2 * len(bufs[0])
-            self._bufs = bufs = [_moved(b, self._head, self._tail, cap) for b in bufs]
-            self._head, self._tail = 0, n
-        i = self._tail
-        for b, v in zip(bufs, row):
-            b[i] = v
-        self._tail = i + 1
-
-    def popleft(self) -> None:
-        if self._tail > self._head:
-            self._head += 1
-
-    def views(self) -> list:
-        """The window's rows: one ``(n, 3)`` array view per row part."""
-        h, t = self._head, self._tail
-        return [b[h:t] for b in self._bufs]
-
-
-def _moved(buf: np.ndarray, head: int, tail: int, capacity: int) -> np.ndarray:
-    out = buf if capacity == len(buf) else np.empty((capacity, 3))
-    out[:tail - head] = buf[head:tail]
-    return out
 
 
 class AccelBiasVsGps(CrossCheck):
