@@ -50,7 +50,9 @@ from ..physics import G0
 from .config import EkfConfig
 from .gnss_gravity import gravity_yaw_consider
 from .gravity_jacobian import gravity_h_jacobian
-from .rotations import propagate_euler, wrap_pi
+from .kalman_forms import inverse, joseph_update, largest_eigenvalue_2x2
+from .rotations import euler_from_quat, quat_from_rotvec, quat_mul, wrap_pi
+from .state_trig import StateTrig
 
 DEG = math.pi / 180.0
 
@@ -84,6 +86,7 @@ class AttitudeEkf:
         self._r_gravity_accel = np.eye(3) * config.att_gnss_gravity_r_accel_m_s2 ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
+        self._trig = StateTrig(self._cos_floor)
         #: states 6-7: wind north/east (config att_wind_states); else state 6: the
         #: course's bias against the heading (crab angle, att_course_bias_state)
         self.i_crab = 6 if config.att_course_bias_state and not config.att_wind_states else None
@@ -172,8 +175,11 @@ class AttitudeEkf:
     # ------------------------------------------------------------- prediction
     def euler_rate_matrix(self):
         """E(φ, θ) of eq. (16) with cos θ floored (see module doc)."""
-        roll, pitch = self._filter.x[:2, 0].tolist()
-        return self._euler_rate_terms(roll, pitch)
+        return self._trig.terms(self._filter.x[:2, 0].tolist())
+
+    def quat(self) -> tuple:
+        """q(Θ) of the state (``rotations.quat_from_euler``; state_trig.py)."""
+        return self._trig.quat(self._filter.x[:3, 0].tolist())
 
     def _euler_rate_terms(self, roll: float, pitch: float):
         sr, cr = math.sin(roll), math.cos(roll)
@@ -186,10 +192,10 @@ class AttitudeEkf:
 
     def heading_rate(self, gyro: Sequence[float]) -> float:
         """ψ̇ of eq. (22) from bias-corrected gyro rates."""
-        roll, pitch, _, _, by, bz = self._filter.x[:6, 0].tolist()
-        q = gyro[1] - by
-        r = gyro[2] - bz
-        sr, cr, _, cp, _ = self._euler_rate_terms(roll, pitch)
+        state = self._filter.x[:6, 0].tolist()
+        q = gyro[1] - state[4]
+        r = gyro[2] - state[5]
+        sr, cr, _, cp, _ = self._trig.terms(state)
         return (q * sr + r * cr) / cp
 
     def predict(self, gyro: Sequence[float], dt: float, q_extra: float = 0.0) -> None:
@@ -199,11 +205,12 @@ class AttitudeEkf:
         f = self._filter
         x = f.x
         # the state as floats in one call (the same doubles as x[i, 0], read faster)
-        roll, pitch, yaw, bx, by, bz = x[:6, 0].tolist()
+        state = x[:6, 0].tolist()
+        roll, pitch, yaw, bx, by, bz = state
         p = gyro[0] - bx
         q = gyro[1] - by
         r = gyro[2] - bz
-        sr, cr, sp, cp, tp = self._euler_rate_terms(roll, pitch)
+        sr, cr, sp, cp, tp = self._trig.terms(state)  # (once per state: state_trig.py)
         qs_rc = q * sr + r * cr
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
@@ -229,7 +236,9 @@ class AttitudeEkf:
             # variance σ_k² per radian turned (config att_course_bias_per_turn)
             Q[self.i_crab, self.i_crab] += self._crab_per_turn * abs(qs_rc * sec) * dt
         # the state: the exact rotation (module doc); the covariance: filterpy's form
-        roll, pitch, yaw = propagate_euler(roll, pitch, yaw, p * dt, q * dt, r * dt)
+        # (propagate_euler from the state's cached q(Θ); the new q seeds the cache)
+        q_new = quat_mul(self._trig.quat(state), quat_from_rotvec(p * dt, q * dt, r * dt))
+        roll, pitch, yaw = euler_from_quat(q_new)
         P = np.dot(F, f.P).dot(F.T)
         P += Q  # (in place: the same sums as ``+ Q``, one array fewer)
         f.P = P
@@ -237,9 +246,10 @@ class AttitudeEkf:
         # _normalize on the floats: |pitch| ≤ π/2 after the quaternion (asin), so only
         # the wraps of φ and ψ remain
         self.revision += 1
-        x[0, 0] = wrap_pi(roll)
+        x[0, 0] = roll = wrap_pi(roll)
         x[1, 0] = pitch
-        x[2, 0] = wrap_pi(yaw)
+        x[2, 0] = yaw = wrap_pi(yaw)
+        self._trig.seed([roll, pitch, yaw], q_new)  # ±q(Θ) to rounding (tolerance identity)
         self._bias_key = (self.revision, (bx, by, bz), x)  # the bias is not predicted
 
     # ----------------------------------------------------------------- updates
@@ -328,20 +338,12 @@ class AttitudeEkf:
         which filterpy's ``update`` uses but cannot be told to mask the gain, so
         this one update is written out (it is scalar: no matrix inverse)."""
         f = self._filter
-        P = f.P
-        r = self._r_heading[0, 0]
-        S = P[2, 2] + r
-        y = wrap_pi(heading - f.x[2, 0])
-        K = np.zeros((self.n, 1))
-        K[2, 0] = P[2, 2] / S
-        K[5, 0] = P[5, 2] / S
-        f.x = f.x + K * y
-        I_KH = np.eye(self.n)
-        I_KH[:, 2] -= K[:, 0]
-        f.P = I_KH @ P @ I_KH.T + (K * r) @ K.T
-        f.y = np.array([[y]])
-        f.S = np.array([[S]])
-        f.SI = np.array([[1.0 / S]])
+        B = f.P[:, 2:3]  # P Hᵀ with H = e_ψ
+        S = B[2:3] + self._r_heading
+        SI = 1.0 / S
+        y = np.array([[wrap_pi(heading - f.x[2, 0])]])
+        f.x, f.P = joseph_update(f.x, f.P, B, S, SI, y, self._gain_mask((2, 5)))
+        f.y, f.S, f.SI = y, S, SI
 
     def update_gnss_gravity(self, f_body: Sequence[float], w_ned: Sequence[float], cov_ned,
                             time_s: float = 0.0, gate_nis: float = 0.0,
@@ -365,20 +367,16 @@ class AttitudeEkf:
         R = c.T @ np.asarray(cov_ned, float) @ c + self._r_gravity_accel
         R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
         y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
-        S = H @ f.P @ H.T + R
+        B = f.P @ H.T
+        S = H @ B + R
         SI = np.linalg.inv(S)
         nis = float((y.T @ SI @ y)[0, 0])
         if gate_nis > 0.0 and nis > gate_nis:
             return None
-        K = f.P @ H.T @ SI
-        if not self.config.att_gnss_gravity_aids_yaw:
-            K[2, :] = 0.0  # ψ and b_gz stay with the heading measurement (Joseph form)
-            K[5, :] = 0.0
-            if self.i_crab is not None:
-                K[self.i_crab, :] = 0.0
-        f.x = f.x + K @ y
-        I_KH = self._I - K @ H
-        f.P = I_KH @ f.P @ I_KH.T + K @ R @ K.T
+        # ψ and b_gz (and c) stay with the heading measurement unless aids_yaw (Joseph form)
+        mask = None if self.config.att_gnss_gravity_aids_yaw else self._gain_mask(
+            tuple(i for i in range(self.n) if i not in (2, 5, self.i_crab)))
+        f.x, f.P = joseph_update(f.x, f.P, B, S, SI, y, mask)  # (kalman_forms.py)
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
         self.last_gravity = Innovation(time_s, tuple(y[:, 0].tolist()), nis, 3)
@@ -408,7 +406,7 @@ class AttitudeEkf:
     @staticmethod
     def _wind_sigma(P) -> float:
         """1-σ of the wind along its worst-known axis."""
-        return math.sqrt(max(float(np.linalg.eigvalsh(P[6:8, 6:8]).max()), 0.0))
+        return math.sqrt(max(largest_eigenvalue_2x2(P, 6), 0.0))
 
     def update_air_velocity(self, vel_ne: Sequence[float], airspeed_h: float,
                             time_s: float = 0.0) -> Optional[Innovation]:
@@ -458,22 +456,21 @@ class AttitudeEkf:
         """Linearised update whose gain is zero outside ``states`` (None = all),
         Joseph form (valid for a suboptimal gain)."""
         f = self._filter
-        P = f.P
-        S = H @ P @ H.T + R
-        # a 1×1 S: LAPACK's inverse is the correctly rounded 1/S, as this division
-        SI = 1.0 / S if S.shape[0] == 1 else np.linalg.inv(S)
-        K = P @ H.T @ SI
-        if states is not None:
-            mask = self._masks.get(states)
-            if mask is None:
-                mask = self._masks[states] = np.zeros((self.n, 1))
-                mask[list(states), 0] = 1.0
-            K = K * mask
-        f.x = f.x + K @ y
-        I_KH = self._I - K @ H
-        f.P = I_KH @ P @ I_KH.T + K @ R @ K.T
+        B = f.P @ H.T
+        S = H @ B + R
+        SI = inverse(S)  # a 1×1 S: LAPACK's inverse is the correctly rounded 1/S, as 1/S
+        mask = None if states is None else self._gain_mask(states)
+        f.x, f.P = joseph_update(f.x, f.P, B, S, SI, y, mask)  # (kalman_forms.py)
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
+
+    def _gain_mask(self, states) -> np.ndarray:
+        """n×1 of 1 at ``states``, 0 elsewhere (cached per tuple)."""
+        mask = self._masks.get(states)
+        if mask is None:
+            mask = self._masks[states] = np.zeros((self.n, 1))
+            mask[list(states), 0] = 1.0
+        return mask
 
     # ----------------------------------------------------------------- helpers
     def _innovation(self, time_s: float) -> Innovation:

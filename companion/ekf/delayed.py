@@ -415,11 +415,10 @@ class DelayedAttitudeEstimator:
         return self._acc.due(dt)
 
     def _attitude_now(self):
-        roll, pitch, yaw = self.ekf.angles()
-        q_del = quat_from_euler(roll, pitch, yaw)
         q_then = self._buffer[0].q_raw
         if q_then is self._q_raw:
-            return (roll, pitch, yaw)
+            return self.ekf.angles()
+        q_del = self.ekf.quat()  # q(Θ) of the delayed state (cached: state_trig.py)
         q_now = quat_mul(q_del, quat_mul(quat_conj(q_then), self._q_raw))
         return euler_from_quat(q_now)
 

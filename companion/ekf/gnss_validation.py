@@ -51,7 +51,10 @@ class GnssValidator:
         vander[:, 0] = 1.0
         vander[:, 1] = t
         np.multiply(t, t, out=vander[:, 2])
-        coeffs, *_ = np.linalg.lstsq(vander, data[:, 1:], rcond=None)
+        # the normal equations (3×3; t spans ≤ window_s around 0, well conditioned):
+        # lstsq's solution to rounding, in three numpy calls instead of its ~15
+        vt = vander.T
+        coeffs = np.linalg.solve(vt @ vander, vt @ data[:, 1:])
         return coeffs[0]  # value of the fit at t = time_s
 
     def check(self, time_s: float, ned: Tuple[float, float, float]) -> bool:

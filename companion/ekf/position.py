@@ -24,12 +24,12 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
-import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..physics import G0
 from .attitude import Innovation
 from .config import EkfConfig
+from .kalman_forms import inverse, joseph_update
 from .rotations import dcm_body_to_ned
 
 
@@ -53,17 +53,13 @@ class _PosVelFilter(ExtendedKalmanFilter):
     def update_linear(self, z: np.ndarray, H: np.ndarray, rows: slice, R: np.ndarray) -> None:
         """``ExtendedKalmanFilter.update`` (Joseph form) for ``h(x) = x[rows]`` = ``H x``."""
         P = self.P
-        PHT = np.dot(P, H.T)
-        self.S = np.dot(H, PHT) + R
-        S = self.S
+        B = P[:, rows]  # P Hᵀ of the selecting H
+        self.S = S = B[rows] + R
         if not np.isfinite(S).all():  # scipy's own check, without its input validation
             raise ValueError("array must not contain infs or NaNs")
-        self.SI = scipy.linalg.inv(S, check_finite=False)
-        self.K = K = PHT.dot(self.SI)
+        self.SI = inverse(S)
         self.y = np.subtract(z, self.x[rows])
-        self.x = self.x + np.dot(K, self.y)
-        I_KH = self._I - np.dot(K, H)
-        self.P = np.dot(I_KH, P).dot(I_KH.T) + np.dot(K, R).dot(K.T)
+        self.x, self.P = joseph_update(self.x, P, B, S, self.SI, self.y)  # (kalman_forms.py)
         self._log_likelihood = self._likelihood = self._mahalanobis = None
 
 

@@ -40,6 +40,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from .kalman_forms import largest_eigenvalue_2x2
+
 
 class CircleWind:
     """Kalman filter on θ = (w_N, w_E, V_a² − ‖w‖²) from GNSS ground velocities, eq. (1)."""
@@ -158,7 +160,7 @@ class CircleWind:
         cached = self._sigma  # asked for at every epoch; P is replaced (never edited) when it changes
         if cached is not None and cached[0] is self.P:
             return cached[1]
-        sigma = math.sqrt(max(float(np.linalg.eigvalsh(self.P[:2, :2]).max()), 0.0))
+        sigma = math.sqrt(max(largest_eigenvalue_2x2(self.P), 0.0))
         self._sigma = (self.P, sigma)
         return sigma
 
