@@ -35,7 +35,8 @@ from .fix_lateness import FixLateness
 from .gnss_validation import GnssValidator
 from .output_age import OutputAgeLimit
 from .position import PositionEkf, gnss_velocity_ned
-from .rotations import TWO_PI, dcm_body_to_ned, wrap_pi
+from .gnss_gravity import quat_rotate_inverse
+from .rotations import TWO_PI, dcm_body_to_ned, dcm_from_quat, wrap_pi
 from .wind_circle import CircleWind
 
 EKF_CHANNELS = (
@@ -73,11 +74,18 @@ def _finite(values) -> bool:
         return False
 
 
-def _finite3(v) -> bool:
-    """Three finite numbers (the per-sample check, without a generator)."""
+def _finite3(v, *more) -> bool:
+    """Three finite numbers in ``v`` (and in each of ``more``), checked as one sum: a NaN
+    or an infinity in any makes it non-finite (a sum overflowing past 1e308, from values
+    no sensor gives, is rejected as bad too)."""
     try:
-        return len(v) == 3 and isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2])
-    except TypeError:
+        x, y, z = v
+        total = x + y + z
+        for w in more:
+            x, y, z = w
+            total += x + y + z
+        return isfinite(total)
+    except (TypeError, ValueError):
         return False
 
 
@@ -103,6 +111,7 @@ class EkfComponent(Component):
         self._last_gnss_vel = None
         self._held_vyz = (0.0, 0.0)
         self._speed_history = deque()
+        self._gnss_rates_cache = (None, None)
         #: wind from the ground velocity alone (att_wind_circle); σψ of its heading
         self.circle_wind = CircleWind.from_config(config)
         #: the receiver fixes' lateness: against GLOBAL_POSITION_INT, else the AHRS
@@ -247,7 +256,7 @@ class EkfComponent(Component):
         gyro = sample.gyro_rad_s
         raw_accel = sample.specific_force_m_s2
         t = sample.time_s
-        if not (_finite3(gyro) and _finite3(raw_accel) and isfinite(t)):
+        if not (_finite3(gyro, raw_accel) and isfinite(t)):
             self.counters["bad_samples"] += 1
             return
         self.counters["imu"] += 1
@@ -279,9 +288,10 @@ class EkfComponent(Component):
         was_init = self.attitude.initialized
         vb = (self._velocity_body(t)
               if self.config.centripetal_compensation and self.attitude.will_step(dt) else None)
+        speed_rate, track_rate = self._gnss_rates(t) if vb else (0.0, None)
         self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
-                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0,
-                           track_rate_rad_s=self._track_rate(t) if vb and delay > 0.0 else None,
+                           velocity_body=vb, speed_rate_m_s2=speed_rate,
+                           track_rate_rad_s=track_rate if delay > 0.0 else None,
                            raw_accel=raw_accel)
         if not was_init:
             return
@@ -305,7 +315,7 @@ class EkfComponent(Component):
         mean_w = (acc[3] / span, acc[4] / span, acc[5] / span)
         self._pos_acc = [0.0] * 6
         self._pos_dt = 0.0
-        pos.predict(mean_f, self.attitude.attitude(), mean_w, span)
+        pos.predict(mean_f, None, mean_w, span, dcm_from_quat(self.attitude.attitude_quat()))
         if not self._gnss_outage(t):
             # 10 s average of v_y^b, v_z^b while GNSS is valid (held in outages)
             k = min(span / 10.0, 1.0)
@@ -334,6 +344,8 @@ class EkfComponent(Component):
                 # eq. (18) as printed; rotating it with the now crab-free ψ gives a
                 # lateral term that measured worse (docs/ekf.md)
                 att = (att[0], att[1], math.atan2(gv[1][1], gv[1][0]))
+            else:  # C_n^b v^n with the attitude's own quaternion (no trig)
+                return quat_rotate_inverse(self.attitude.attitude_quat(), gv[1])
             (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm_body_to_ned(*att)
             n, e, d = gv[1]
             return (c00 * n + c10 * e + c20 * d, c01 * n + c11 * e + c21 * d, c02 * n + c12 * e + c22 * d)
@@ -341,26 +353,27 @@ class EkfComponent(Component):
             return self.position.velocity_body
         return None
 
-    def _speed_rate(self, t: float) -> float:
-        """dV/dt of the GNSS speed over the last ~1 s (0 when unknown)."""
+    def _gnss_rates(self, t: float):
+        """(dV/dt of the GNSS speed, dχ/dt of its ground track) over the last ~1 s;
+        (0, None) without a recent fix, χ̇ None too slow for a course. Asked per IMU
+        sample, computed once per fix (they depend on the fixes only)."""
         hist = self._speed_history
         if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
-            return 0.0
-        t0, v0 = hist[0][:2]
-        t1, v1 = hist[-1][:2]
-        return (v1 - v0) / (t1 - t0) if t1 - t0 >= 0.5 else 0.0
-
-    def _track_rate(self, t: float) -> Optional[float]:
-        """dχ/dt of the GNSS ground track over the last ~1 s, rad/s; None when
-        unknown (no recent fix, too slow for a course)."""
-        hist = self._speed_history
-        if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
-            return None
-        t0, _, c0, h0 = hist[0]
-        t1, _, c1, h1 = hist[-1]
-        if t1 - t0 < 0.5 or min(h0, h1) < self.config.heading_min_speed_m_s:
-            return None
-        return wrap_pi(c1 - c0) / (t1 - t0)
+            return 0.0, None
+        cached = self._gnss_rates_cache
+        if cached[0] is hist[-1]:
+            return cached[1]
+        t0, v0, c0, h0 = hist[0]
+        t1, v1, c1, h1 = hist[-1]
+        span = t1 - t0
+        if span < 0.5:
+            rates = (0.0, None)
+        elif min(h0, h1) < self.config.heading_min_speed_m_s:
+            rates = ((v1 - v0) / span, None)
+        else:
+            rates = ((v1 - v0) / span, wrap_pi(c1 - c0) / span)
+        self._gnss_rates_cache = (hist[-1], rates)
+        return rates
 
     def _gnss_heading(self, t: float, vel, cache: SensorCache):
         """(ψ measurement, air) for the attitude filter. With wind states and a fresh,

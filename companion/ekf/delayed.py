@@ -267,9 +267,18 @@ class DelayedAttitudeEstimator:
         self.time_s = time_s
         if self._rates is not None:
             self._rates.add(time_s, gyro, dt)
-        if not self._acc.add(gyro, dt, q_extra):
+        acc = self._acc
+        if not acc.count and dt >= acc.period_s * 0.999 and dt > 0.0:
+            # one (sub-)sample covers the filter period (every IMU rate ≤ filter_rate_hz):
+            # the step is its own rate and interval, as add + take would give (there
+            # as (ω·dt)/dt, which may differ from ω in the last bit)
+            acc.q_start = self._q_raw  # (take's restart: nothing else was pending)
+            self._buffer.append(FilterStep(time_s, gyro, dt, self._q_raw, q_extra))
+            self._last_span = dt
+            return True
+        if not acc.add(gyro, dt, q_extra):
             return False
-        mean_gyro, span, q_pending = self._acc.take(self._q_raw, b)
+        mean_gyro, span, q_pending = acc.take(self._q_raw, b)
         self._buffer.append(FilterStep(time_s, mean_gyro, span, self._q_raw, q_pending))
         self._last_span = span
         return True
@@ -373,9 +382,14 @@ class DelayedAttitudeEstimator:
         key = (self._q_raw, self.delayed_time_s, self.ekf.revision)
         if self._attitude_cache is not None and self._attitude_cache[0] == key:
             return self._attitude_cache[1]
-        value = self._attitude_now()
-        self._attitude_cache = (key, value)
+        value, q_now = self._attitude_now()
+        self._attitude_cache = (key, value, q_now)
         return value
+
+    def attitude_quat(self) -> Optional[Quat]:
+        """The current attitude as its quaternion (body → NED; ±, to rounding, the
+        quaternion of :meth:`attitude`'s angles), or None."""
+        return None if self.attitude() is None else self._attitude_cache[2]
 
     def attitude_at(self, time_s: float) -> Optional[Tuple[float, float, float]]:
         """The attitude carried from the last IMU sample to ``time_s`` (an output epoch
@@ -416,11 +430,11 @@ class DelayedAttitudeEstimator:
 
     def _attitude_now(self):
         q_then = self._buffer[0].q_raw
-        if q_then is self._q_raw:
-            return self.ekf.angles()
         q_del = self.ekf.quat()  # q(Θ) of the delayed state (cached: state_trig.py)
+        if q_then is self._q_raw:
+            return self.ekf.angles(), q_del
         q_now = quat_mul(q_del, quat_mul(quat_conj(q_then), self._q_raw))
-        return euler_from_quat(q_now)
+        return euler_from_quat(q_now), q_now
 
     def last_innovations(self) -> List[Tuple[str, Innovation]]:
         out = []

@@ -14,7 +14,7 @@ from ..physics import TWO_PI, wrap_pi
 
 # TWO_PI and wrap_pi are re-exported: attitude.py and component.py import them from here
 __all__ = ["TWO_PI", "wrap_pi", "quat_mul", "quat_conj", "quat_normalize", "quat_from_rotvec", "quat_from_euler",
-           "euler_from_quat", "dcm_body_to_ned", "propagate_euler", "quat_mul_rotvec"]
+           "euler_from_quat", "dcm_body_to_ned", "dcm_from_quat", "propagate_euler", "quat_mul_rotvec"]
 
 Quat = Tuple[float, float, float, float]
 
@@ -95,6 +95,17 @@ def dcm_body_to_ned(roll: float, pitch: float, yaw: float):
     return ((cp * cy, -cr * sy + sr * sp * cy, sr * sy + cr * sp * cy),
             (cp * sy, cr * cy + sr * sp * sy, -sr * cy + cr * sp * sy),
             (-sp, sr * cp, cr * cp))
+
+
+def dcm_from_quat(q: Quat):
+    """C_b^n of a unit quaternion as nested tuples (rows): ``dcm_body_to_ned`` of its
+    Euler angles to rounding, without their sines and cosines."""
+    w, x, y, z = q
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    return ((1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)),
+            (2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)),
+            (2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)))
 
 
 def propagate_euler(roll: float, pitch: float, yaw: float,
