@@ -48,10 +48,9 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..physics import G0
 from .config import EkfConfig
-from .gnss_gravity import gravity_noise, gravity_yaw_consider_variance
+from .gnss_gravity import gravity_yaw_consider
 from .gravity_jacobian import gravity_h_jacobian
 from .kalman_forms import inverse, joseph_update, largest_eigenvalue_2x2
-from .small_update import update3
 from .rotations import euler_from_quat, quat_from_rotvec, quat_mul, wrap_pi
 from .state_trig import StateTrig
 
@@ -99,7 +98,6 @@ class AttitudeEkf:
                           else [math.radians(config.att_course_bias_p0_deg) ** 2] * (self.n - 6))
         self._crab_per_turn = config.att_course_bias_per_turn ** 2
         self._extra_diag = tuple(enumerate(self._extra_q, 6))  # (index, q) of states 6-7
-        self._gravity_keep = [i not in (2, 5, self.i_crab) for i in range(self.n)]
         self._F = np.eye(self.n)  # rows 0-2 rewritten per prediction; the rest stays I
         self._Q = np.zeros((self.n, self.n))  # Q = diag(q)·T (+ extras), refilled per prediction
         self._I = np.eye(self.n)
@@ -362,21 +360,26 @@ class AttitudeEkf:
         f = self._filter
         x = f.x
         dcm, h, (hr, hp, hy) = gravity_h_jacobian(*x[:3, 0].tolist(), w_ned)
-        H = [[hr[0], hp[0], hy[0]], [hr[1], hp[1], hy[1]], [hr[2], hp[2], hy[2]]]
-        R = gravity_noise(dcm, cov_ned, float(self._r_gravity_accel[0, 0]),
-                          (hy[0], hy[1], hy[2]), gravity_yaw_consider_variance(dt, self.config))
-        y = (f_body[0] - h[0], f_body[1] - h[1], f_body[2] - h[2])
+        h0 = np.array(((h[0],), (h[1],), (h[2],)))
+        H = np.zeros((3, self.n))
+        H[:, :3] = ((hr[0], hp[0], hy[0]), (hr[1], hp[1], hy[1]), (hr[2], hp[2], hy[2]))
+        c = np.array(dcm)
+        R = c.T @ np.asarray(cov_ned, float) @ c + self._r_gravity_accel
+        R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
+        y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
+        B = f.P @ H.T
+        S = H @ B + R
+        SI = np.linalg.inv(S)
+        nis = float((y.T @ SI @ y)[0, 0])
+        if gate_nis > 0.0 and nis > gate_nis:
+            return None
         # ψ and b_gz (and c) stay with the heading measurement unless aids_yaw (Joseph form)
-        keep = None if self.config.att_gnss_gravity_aids_yaw else self._gravity_keep
-        # on floats (small_update.py): ~500 operations instead of ~25 small-array calls
-        dx, P, S, SI, nis = update3(f.P.tolist(), (0, 1, 2), H, R, y, gate_nis, keep)
-        if dx is None:
-            return None  # NIS above the gate (or a singular S)
-        f.x = x + np.array(dx).reshape(self.n, 1)
-        f.P = np.array(P)
-        f.y, f.S, f.SI = np.array(y).reshape(3, 1), np.array(S), np.array(SI)
+        mask = None if self.config.att_gnss_gravity_aids_yaw else self._gain_mask(
+            tuple(i for i in range(self.n) if i not in (2, 5, self.i_crab)))
+        f.x, f.P = joseph_update(f.x, f.P, B, S, SI, y, mask)  # (kalman_forms.py)
+        f.y, f.S, f.SI = y, S, SI
         self._normalize()
-        self.last_gravity = Innovation(time_s, y, nis, 3)
+        self.last_gravity = Innovation(time_s, tuple(y[:, 0].tolist()), nis, 3)
         return self.last_gravity
 
     def set_attitude(self, roll: float, pitch: float, yaw: float, sigma_tilt: float,

@@ -234,28 +234,10 @@ def gravity_yaw_consider(h_yaw, dt: float, config) -> np.ndarray:
     simulated 10 Hz pitch 2.09/2.01/1.38/1.32°, real alfa_2hz median 2.36/2.26/2.14°
     (0/5/45). ``att_gnss_gravity_yaw_consider_deg = 0`` is the previous filter.
     """
-    h = np.asarray(h_yaw, float).reshape(3, 1)
-    return gravity_yaw_consider_variance(dt, config) * (h @ h.T)
-
-
-def gravity_yaw_consider_variance(dt: float, config) -> float:
-    """``σ² = σ_c²·T_c/Δt`` of :func:`gravity_yaw_consider` (rad²)."""
     sigma = math.radians(config.att_gnss_gravity_yaw_consider_deg)
     n = max(config.att_gnss_gravity_yaw_consider_time_s / dt, 1.0) if dt > 0.0 else 1.0
-    return sigma * sigma * n
-
-
-def gravity_noise(dcm, cov_ned, r_accel_var: float, h_yaw: Sequence[float],
-                  consider_var: float) -> List[List[float]]:
-    """R of eq. (2) in the body frame on floats: ``C_n^b Σ_w C_b^n + r·I +
-    σ²·h_ψ h_ψᵀ`` (``dcm`` = C_b^n rows, ``cov_ned`` = Σ_w 3×3, :func:`gravity_yaw_consider`)."""
-    cov = cov_ned.tolist() if hasattr(cov_ned, "tolist") else [list(r) for r in cov_ned]
-    # M = Σ_w C_b^n; R = C_b^nᵀ M
-    M = [[cov[i][0] * dcm[0][b] + cov[i][1] * dcm[1][b] + cov[i][2] * dcm[2][b]
-          for b in range(3)] for i in range(3)]
-    return [[dcm[0][a] * M[0][b] + dcm[1][a] * M[1][b] + dcm[2][a] * M[2][b]
-             + (r_accel_var if a == b else 0.0) + consider_var * h_yaw[a] * h_yaw[b]
-             for b in range(3)] for a in range(3)]
+    h = np.asarray(h_yaw, float).reshape(3, 1)
+    return (sigma * sigma * n) * (h @ h.T)
 
 
 def triad(f_body: Sequence[float], w_ned: Sequence[float],

@@ -30,10 +30,7 @@ from ..physics import G0
 from .attitude import Innovation
 from .config import EkfConfig
 from .kalman_forms import inverse, joseph_update
-from .small_update import update3
 from .rotations import dcm_body_to_ned
-
-_I3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
 class _PosVelFilter(ExtendedKalmanFilter):
@@ -80,6 +77,7 @@ class PositionEkf:
         self.last_position: Optional[Innovation] = None
         self.last_velocity: Optional[Innovation] = None
         self.last_perfect: Optional[Innovation] = None
+        self._H_pos = np.hstack([np.eye(3), np.zeros((3, 6))])
         self._H_vd = np.zeros((1, 9))
         self._H_vd[0, 5] = 1.0
         self._H_perfect = np.zeros((2, 9))
@@ -87,7 +85,7 @@ class PositionEkf:
         self._H_perfect[1, 5] = 1.0
         self._dcm = dcm_body_to_ned(0.0, 0.0, 0.0)
         self._R_pos_key: Optional[tuple] = None  # (σ_h, σ_v) of the cached R below
-        self._R_pos = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        self._R_pos = np.eye(3)
         self._Q_dt: Optional[float] = None  # dt of the cached Q = Q_base·dt
 
     @property
@@ -164,23 +162,11 @@ class PositionEkf:
                         time_s: float = 0.0) -> Innovation:
         """GNSS position measurement (eq. 25)."""
         if self._R_pos_key != (std_h_m, std_v_m):  # the receiver's accuracies change seldom
-            h2, v2 = float(std_h_m) ** 2, float(std_v_m) ** 2
-            self._R_pos = [[h2, 0.0, 0.0], [0.0, h2, 0.0], [0.0, 0.0, v2]]
+            self._R_pos = np.diag([std_h_m ** 2, std_h_m ** 2, std_v_m ** 2])
             self._R_pos_key = (std_h_m, std_v_m)
-        f = self._filter
-        x = f.x
-        pn, pe, pd = x[0:3, 0].tolist()
-        y = (ned[0] - pn, ned[1] - pe, ned[2] - pd)
-        # on floats (small_update.py), H = [I 0]: the Joseph form of update_linear
-        dx, P, S, SI, nis = update3(f.P.tolist(), (0, 1, 2), _I3, self._R_pos, y)
-        if not math.isfinite(sum(S[0]) + sum(S[1]) + sum(S[2])):
-            raise ValueError("array must not contain infs or NaNs")  # (as scipy's check)
-        if dx is None:
-            raise np.linalg.LinAlgError("Singular matrix")
-        f.x = x + np.array(dx).reshape(9, 1)
-        f.P = np.array(P)
-        f.y, f.S, f.SI = np.array(y).reshape(3, 1), np.array(S), np.array(SI)
-        self.last_position = Innovation(time_s, y, nis, 3)
+        z = np.array([[ned[0]], [ned[1]], [ned[2]]])
+        self._filter.update_linear(z, self._H_pos, slice(0, 3), self._R_pos)
+        self.last_position = self._innovation(time_s)
         return self.last_position
 
     def update_down_velocity(self, vel_ned: Sequence[float], std_m_s: float,
