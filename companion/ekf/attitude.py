@@ -484,14 +484,14 @@ class AttitudeEkf:
         ±90°; the equivalent Euler triple is then taken)."""
         self.revision += 1
         x = self._filter.x
-        pitch = x[1, 0]
+        roll, pitch, yaw = x[:3, 0].tolist()  # (floats: the same doubles, no numpy scalars)
         if abs(pitch) > 0.5 * math.pi:
             pitch = wrap_pi(pitch)
             if abs(pitch) > 0.5 * math.pi:
                 x[1, 0] = math.copysign(math.pi, pitch) - pitch
-                x[0, 0] += math.pi
-                x[2, 0] += math.pi
+                roll += math.pi
+                yaw += math.pi
             else:
                 x[1, 0] = pitch
-        x[0, 0] = wrap_pi(x[0, 0])
-        x[2, 0] = wrap_pi(x[2, 0])
+        x[0, 0] = wrap_pi(roll)
+        x[2, 0] = wrap_pi(yaw)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections import deque
 from math import isfinite
 from typing import Dict, Optional
 
@@ -32,11 +31,12 @@ from .config import EkfConfig
 from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
 from .fix_lateness import FixLateness
+from .gnss_track import GnssTrackHistory
 from .gnss_validation import GnssValidator
 from .output_age import OutputAgeLimit
 from .position import PositionEkf, gnss_velocity_ned
 from .gnss_gravity import quat_rotate_inverse
-from .rotations import TWO_PI, dcm_body_to_ned, dcm_from_quat, wrap_pi
+from .rotations import TWO_PI, dcm_body_to_ned, dcm_from_quat
 from .wind_circle import CircleWind
 
 EKF_CHANNELS = (
@@ -110,8 +110,7 @@ class EkfComponent(Component):
         self._pos_dt = 0.0
         self._last_gnss_vel = None
         self._held_vyz = (0.0, 0.0)
-        self._speed_history = deque()
-        self._gnss_rates_cache = (None, None)
+        self._track = GnssTrackHistory(config.gnss_timeout_s, config.heading_min_speed_m_s)
         #: wind from the ground velocity alone (att_wind_circle); σψ of its heading
         self.circle_wind = CircleWind.from_config(config)
         #: the receiver fixes' lateness: against GLOBAL_POSITION_INT, else the AHRS
@@ -288,7 +287,7 @@ class EkfComponent(Component):
         was_init = self.attitude.initialized
         vb = (self._velocity_body(t)
               if self.config.centripetal_compensation and self.attitude.will_step(dt) else None)
-        speed_rate, track_rate = self._gnss_rates(t) if vb else (0.0, None)
+        speed_rate, track_rate = self._track.rates(t) if vb else (0.0, None)
         self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
                            velocity_body=vb, speed_rate_m_s2=speed_rate,
                            track_rate_rad_s=track_rate if delay > 0.0 else None,
@@ -299,7 +298,7 @@ class EkfComponent(Component):
         if not pos.initialized or dt <= 0.0:
             return
         # pre-integrate to position_rate_hz: mean specific force and corrected rate
-        b = self.attitude.bias
+        b = self.attitude.ekf.bias
         acc = self._pos_acc  # (unrolled: this runs at every IMU sample)
         acc[0] += raw_accel[0] * dt
         acc[1] += raw_accel[1] * dt
@@ -352,28 +351,6 @@ class EkfComponent(Component):
         if self.position.initialized:
             return self.position.velocity_body
         return None
-
-    def _gnss_rates(self, t: float):
-        """(dV/dt of the GNSS speed, dχ/dt of its ground track) over the last ~1 s;
-        (0, None) without a recent fix, χ̇ None too slow for a course. Asked per IMU
-        sample, computed once per fix (they depend on the fixes only)."""
-        hist = self._speed_history
-        if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
-            return 0.0, None
-        cached = self._gnss_rates_cache
-        if cached[0] is hist[-1]:
-            return cached[1]
-        t0, v0, c0, h0 = hist[0]
-        t1, v1, c1, h1 = hist[-1]
-        span = t1 - t0
-        if span < 0.5:
-            rates = (0.0, None)
-        elif min(h0, h1) < self.config.heading_min_speed_m_s:
-            rates = ((v1 - v0) / span, None)
-        else:
-            rates = ((v1 - v0) / span, wrap_pi(c1 - c0) / span)
-        self._gnss_rates_cache = (hist[-1], rates)
-        return rates
 
     def _gnss_heading(self, t: float, vel, cache: SensorCache):
         """(ψ measurement, air) for the attitude filter. With wind states and a fresh,
@@ -465,13 +442,7 @@ class EkfComponent(Component):
         if vel is not None:
             v3 = tuple(0.0 if v is None else v for v in vel)
             self._last_gnss_vel = (gps.time_s, v3)
-            hist = self._speed_history
-            if hist and gps.time_s <= hist[-1][0]:
-                hist.clear()
-            hist.append((gps.time_s, math.sqrt(v3[0] ** 2 + v3[1] ** 2 + v3[2] ** 2),
-                         math.atan2(v3[1], v3[0]), math.hypot(v3[0], v3[1])))
-            while gps.time_s - hist[0][0] > 1.0:
-                hist.popleft()
+            self._track.add(gps.time_s, v3)
             if self.config.att_wind_circle:
                 self.circle_wind.update(gps.time_s, v3[0], v3[1])
         if vel is not None:

@@ -42,7 +42,7 @@ from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
 from .kinematics import compensation_rates, remove_kinematic_acceleration
 from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
 from .preintegration import FilterRateAccumulator, FilterStep, RateIntegral
-from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
+from .rotations import (Quat, euler_from_quat, quat_conj_mul, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_mul_rotvec, quat_normalize)
 
 
@@ -305,7 +305,8 @@ class DelayedAttitudeEstimator:
     def _try_initialize(self, time_s: float, gyro, accel) -> None:
         """Start on the first steady accelerometer window (thesis) or, sooner, on
         the GNSS gravity direction + ground velocity (TRIAD, issue 13)."""
-        if accel is not None and self._ready_to_initialize(time_s, gyro, accel):
+        if accel is not None and (not self.config.init_requires_steady
+                                  or self.detector.steady_at_rest(time_s, gyro, accel)):
             self.ekf.initialize(accel)
             self._start(time_s, gyro)
             self.init_source = "accel"
@@ -433,7 +434,7 @@ class DelayedAttitudeEstimator:
         q_del = self.ekf.quat()  # q(Θ) of the delayed state (cached: state_trig.py)
         if q_then is self._q_raw:
             return self.ekf.angles(), q_del
-        q_now = quat_mul(q_del, quat_mul(quat_conj(q_then), self._q_raw))
+        q_now = quat_mul(q_del, quat_conj_mul(q_then, self._q_raw))
         return euler_from_quat(q_now), q_now
 
     def last_innovations(self) -> List[Tuple[str, Innovation]]:
@@ -447,20 +448,6 @@ class DelayedAttitudeEstimator:
         return out
 
     # --------------------------------------------------------------- helpers
-    def _ready_to_initialize(self, time_s: float, gyro, accel) -> bool:
-        """Dynamics detector on raw rates and accelerometer-levelled angles."""
-        if not self.config.init_requires_steady:
-            return True
-        fx, fy, fz = accel
-        roll = math.atan2(-fy, -fz)
-        pitch = math.atan2(fx, math.hypot(fy, fz))
-        cp = max(math.cos(pitch), 0.1)
-        p, q, r = gyro
-        heading_rate = (q * math.sin(roll) + r * math.cos(roll)) / cp  # eq. (22)
-        self.detector.update_gyro(time_s, math.sqrt(p * p + q * q + r * r), heading_rate)
-        self.detector.update_accel(time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
-        return self.detector.evaluate(time_s)
-
     def _feed_detector_gyro(self, entry: FilterStep) -> None:
         b = self.ekf.bias
         p, q, r = entry.gyro[0] - b[0], entry.gyro[1] - b[1], entry.gyro[2] - b[2]

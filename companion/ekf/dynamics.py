@@ -66,6 +66,19 @@ class DynamicsDetector:
             self.reason = ""
         return self.steady
 
+    def steady_at_rest(self, time_s: float, gyro, accel) -> bool:
+        """The start's check: all three conditions on raw rates and the
+        accelerometer-levelled angles (no attitude yet); True once steady."""
+        fx, fy, fz = accel
+        roll = math.atan2(-fy, -fz)
+        pitch = math.atan2(fx, math.hypot(fy, fz))
+        cp = max(math.cos(pitch), 0.1)
+        p, q, r = gyro
+        heading_rate = (q * math.sin(roll) + r * math.cos(roll)) / cp  # eq. (22)
+        self.update_gyro(time_s, math.sqrt(p * p + q * q + r * r), heading_rate)
+        self.update_accel(time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
+        return self.evaluate(time_s)
+
     def _touch(self, time_s: float) -> None:
         if self._start_s is None:
             self._start_s = time_s

@@ -13,7 +13,7 @@ from typing import Tuple
 from ..physics import TWO_PI, wrap_pi
 
 # TWO_PI and wrap_pi are re-exported: attitude.py and component.py import them from here
-__all__ = ["TWO_PI", "wrap_pi", "quat_mul", "quat_conj", "quat_normalize", "quat_from_rotvec", "quat_from_euler",
+__all__ = ["TWO_PI", "wrap_pi", "quat_mul", "quat_conj", "quat_conj_mul", "quat_normalize", "quat_from_rotvec", "quat_from_euler",
            "euler_from_quat", "dcm_body_to_ned", "dcm_from_quat", "propagate_euler", "quat_mul_rotvec"]
 
 Quat = Tuple[float, float, float, float]
@@ -21,6 +21,17 @@ Quat = Tuple[float, float, float, float]
 
 def quat_mul(a: Quat, b: Quat) -> Quat:
     aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+def quat_conj_mul(a: Quat, b: Quat) -> Quat:
+    """``quat_mul(quat_conj(a), b)`` in one call (the same arithmetic)."""
+    aw, ax, ay, az = a
+    ax, ay, az = -ax, -ay, -az
     bw, bx, by, bz = b
     return (aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
