@@ -238,3 +238,18 @@ def test_one_sample_filter_step_is_the_accumulators_to_one_ulp():
         mean, span, _ = acc.take((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         assert span == dt
         assert all(abs(m - w) <= 2.3e-16 * abs(w) for m, w in zip(mean, g))
+
+
+def test_gravity_jacobian_in_closed_form_equals_the_central_differences():
+    """C and h the same doubles; the columns within 1e-9·‖w‖ of the ±1e-6 rad differences
+    (their own truncation and rounding error is of that size)."""
+    from companion.ekf.gravity_jacobian import gravity_h_jacobian, gravity_h_jacobian_analytic
+    rng = random.Random(21)
+    for _ in range(5000):
+        angles = (rng.uniform(-math.pi, math.pi), rng.uniform(-1.55, 1.55), rng.uniform(-math.pi, math.pi))
+        w = (rng.gauss(0.0, 3.0), rng.gauss(0.0, 3.0), rng.gauss(-9.8, 2.0))
+        c_ref, h_ref, cols_ref = gravity_h_jacobian(*angles, w)
+        c, h, cols = gravity_h_jacobian_analytic(*angles, w)
+        assert c == c_ref and h == h_ref
+        norm = math.sqrt(sum(v * v for v in w))
+        assert max(abs(a - b) for ca, cb in zip(cols, cols_ref) for a, b in zip(ca, cb)) <= 1e-9 * norm

@@ -49,7 +49,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ..physics import G0
 from .config import EkfConfig
 from .gnss_gravity import gravity_yaw_consider
-from .gravity_jacobian import gravity_h_jacobian
+from .gravity_jacobian import gravity_h_jacobian_analytic
 from .kalman_forms import inverse, joseph_update, largest_eigenvalue_2x2
 from .rotations import euler_from_quat, quat_from_rotvec, quat_mul, wrap_pi
 from .state_trig import StateTrig
@@ -98,6 +98,7 @@ class AttitudeEkf:
                           else [math.radians(config.att_course_bias_p0_deg) ** 2] * (self.n - 6))
         self._crab_per_turn = config.att_course_bias_per_turn ** 2
         self._extra_diag = tuple(enumerate(self._extra_q, 6))  # (index, q) of states 6-7
+        self._zero_tail = (0.0,) * (self.n - 3)
         self._F = np.eye(self.n)  # rows 0-2 rewritten per prediction; the rest stays I
         self._Q = np.zeros((self.n, self.n))  # Q = diag(q)·T (+ extras), refilled per prediction
         self._I = np.eye(self.n)
@@ -355,18 +356,18 @@ class AttitudeEkf:
         the accelerometer's share (``att_gnss_gravity_r_accel_m_s2``) is added in
         the body frame, and the unestimated yaw error along ``∂h/∂ψ`` (Schmidt
         consider term over the GNSS interval ``dt``, ``gnss_gravity.gravity_yaw_consider``).
-        Jacobian by central differences (three angles). Rejected (None) when the NIS
+        Jacobian in closed form (three angles; gravity_jacobian.py). Rejected (None) when the NIS
         exceeds ``gate_nis`` (> 0)."""
         f = self._filter
         x = f.x
-        dcm, h, (hr, hp, hy) = gravity_h_jacobian(*x[:3, 0].tolist(), w_ned)
-        h0 = np.array(((h[0],), (h[1],), (h[2],)))
-        H = np.zeros((3, self.n))
-        H[:, :3] = ((hr[0], hp[0], hy[0]), (hr[1], hp[1], hy[1]), (hr[2], hp[2], hy[2]))
+        dcm, h, (hr, hp, hy) = gravity_h_jacobian_analytic(*x[:3, 0].tolist(), w_ned)
+        z = self._zero_tail  # H in one array call (its columns past the angles are 0)
+        H = np.array(((hr[0], hp[0], hy[0], *z), (hr[1], hp[1], hy[1], *z), (hr[2], hp[2], hy[2], *z)))
         c = np.array(dcm)
         R = c.T @ np.asarray(cov_ned, float) @ c + self._r_gravity_accel
-        R = R + gravity_yaw_consider(H[:, 2], dt, self.config)
-        y = np.array([[f_body[0]], [f_body[1]], [f_body[2]]]) - h0
+        R = R + gravity_yaw_consider(hy, dt, self.config)
+        innovation = (f_body[0] - h[0], f_body[1] - h[1], f_body[2] - h[2])
+        y = np.array(innovation).reshape(3, 1)
         B = f.P @ H.T
         S = H @ B + R
         SI = np.linalg.inv(S)
@@ -379,7 +380,7 @@ class AttitudeEkf:
         f.x, f.P = joseph_update(f.x, f.P, B, S, SI, y, mask)  # (kalman_forms.py)
         f.y, f.S, f.SI = y, S, SI
         self._normalize()
-        self.last_gravity = Innovation(time_s, tuple(y[:, 0].tolist()), nis, 3)
+        self.last_gravity = Innovation(time_s, innovation, nis, 3)
         return self.last_gravity
 
     def set_attitude(self, roll: float, pitch: float, yaw: float, sigma_tilt: float,

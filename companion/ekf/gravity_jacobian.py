@@ -5,7 +5,9 @@ central differences (±1e-6 rad). Why a module: the update runs at every GNSS fi
 the seven direction cosine matrices (the state and ±step in each angle) share most
 of their sines and cosines; each is computed once here, with the same expressions as
 :func:`.rotations.dcm_body_to_ned`, so H, h and C are the same doubles as seven
-calls of it (``tests/test_ekf_fast_forms.py`` compares the two).
+calls of it (``tests/test_ekf_fast_forms.py`` compares the two). The filter now takes
+the closed-form Jacobian (:func:`gravity_h_jacobian_analytic`, issue 15's tolerance
+identity); the differences stay as its reference (``tests/test_ekf_kalman_forms.py``).
 """
 
 from __future__ import annotations
@@ -51,3 +53,25 @@ def gravity_h_jacobian(roll: float, pitch: float, yaw: float, w_ned: Sequence[fl
         hm = gravity_h(_dcm(*minus[0], *minus[1], *minus[2]), w_ned)
         columns.append(((hp[0] - hm[0]) / 2e-6, (hp[1] - hm[1]) / 2e-6, (hp[2] - hm[2]) / 2e-6))
     return c, gravity_h(c, w_ned), columns
+
+
+def gravity_h_jacobian_analytic(roll: float, pitch: float, yaw: float, w_ned: Sequence[float]):
+    """:func:`gravity_h_jacobian` with the exact derivatives instead of central
+    differences (issue 15: one DCM's trig instead of seven; the columns differ from the
+    differences by their truncation and rounding, ~1e-9 of ‖w‖). With ``C_n^b =
+    R_x(φ)ᵀ R_y(θ)ᵀ R_z(ψ)ᵀ``: ``u = R_z(ψ)ᵀ w``, ``v = R_y(θ)ᵀ u``, ``h = R_x(φ)ᵀ v``, so
+    ``∂h/∂φ = (0, h_z, −h_y)``, ``∂h/∂θ = R_x(φ)ᵀ ∂v/∂θ`` and ``∂h/∂ψ = R_x(φ)ᵀ R_y(θ)ᵀ (u_y, −u_x, 0)``.
+    ``h`` itself is :func:`gravity_h` of the DCM (the same doubles as before)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    c = _dcm(cr, sr, cp, sp, cy, sy)
+    h = gravity_h(c, w_ned)
+    w0, w1, w2 = w_ned
+    u0, u1 = cy * w0 + sy * w1, cy * w1 - sy * w0
+    v1, v2 = u1, sp * u0 + cp * w2
+    d0, d2 = -sp * u0 - cp * w2, cp * u0 - sp * w2  # ∂v/∂θ (its y part is 0)
+    col_roll = (0.0, -sr * v1 + cr * v2, -cr * v1 - sr * v2)
+    col_pitch = (d0, sr * d2, cr * d2)
+    col_yaw = (cp * u1, -cr * u0 + sr * sp * u1, sr * u0 + cr * sp * u1)
+    return c, h, [col_roll, col_pitch, col_yaw]
