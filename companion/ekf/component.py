@@ -190,10 +190,10 @@ class EkfComponent(Component):
                 innovations[name] = inn.as_dict()
         sigma = None
         if att.initialized:
-            P = att.ekf.P
-            var = [max(float(P[i, i]), 0.0) for i in range(3)]
+            var = [max(v, 0.0) for v in att.ekf.P.diagonal()[:3].tolist()]
             if epoch_s is not None and self.config.output_at_epoch:
-                var = [v + att.extrapolation_variance(epoch_s) for v in var]
+                extra = att.extrapolation_variance(epoch_s)  # (the same for the three axes)
+                var = [v + extra for v in var]
             if att.ekf.i_crab is not None:
                 pass  # the heading's bias (crab, or the circle wind's error) is state c: in P
             elif self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
