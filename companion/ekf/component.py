@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections import deque
 from math import isfinite
 from typing import Dict, Optional
 
@@ -32,10 +31,12 @@ from .config import EkfConfig
 from .delayed import DelayedAttitudeEstimator
 from .geodesy import LocalTangentPlane
 from .fix_lateness import FixLateness
+from .gnss_track import GnssTrackHistory
 from .gnss_validation import GnssValidator
 from .output_age import OutputAgeLimit
 from .position import PositionEkf, gnss_velocity_ned
-from .rotations import TWO_PI, dcm_body_to_ned, wrap_pi
+from .gnss_gravity import quat_rotate_inverse
+from .rotations import TWO_PI, dcm_body_to_ned, dcm_from_quat
 from .wind_circle import CircleWind
 
 EKF_CHANNELS = (
@@ -73,11 +74,18 @@ def _finite(values) -> bool:
         return False
 
 
-def _finite3(v) -> bool:
-    """Three finite numbers (the per-sample check, without a generator)."""
+def _finite3(v, *more) -> bool:
+    """Three finite numbers in ``v`` (and in each of ``more``), checked as one sum: a NaN
+    or an infinity in any makes it non-finite (a sum overflowing past 1e308, from values
+    no sensor gives, is rejected as bad too)."""
     try:
-        return len(v) == 3 and isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2])
-    except TypeError:
+        x, y, z = v
+        total = x + y + z
+        for w in more:
+            x, y, z = w
+            total += x + y + z
+        return isfinite(total)
+    except (TypeError, ValueError):
         return False
 
 
@@ -102,7 +110,7 @@ class EkfComponent(Component):
         self._pos_dt = 0.0
         self._last_gnss_vel = None
         self._held_vyz = (0.0, 0.0)
-        self._speed_history = deque()
+        self._track = GnssTrackHistory(config.gnss_timeout_s, config.heading_min_speed_m_s)
         #: wind from the ground velocity alone (att_wind_circle); σψ of its heading
         self.circle_wind = CircleWind.from_config(config)
         #: the receiver fixes' lateness: against GLOBAL_POSITION_INT, else the AHRS
@@ -182,10 +190,10 @@ class EkfComponent(Component):
                 innovations[name] = inn.as_dict()
         sigma = None
         if att.initialized:
-            P = att.ekf.P
-            var = [max(float(P[i, i]), 0.0) for i in range(3)]
+            var = [max(v, 0.0) for v in att.ekf.P.diagonal()[:3].tolist()]
             if epoch_s is not None and self.config.output_at_epoch:
-                var = [v + att.extrapolation_variance(epoch_s) for v in var]
+                extra = att.extrapolation_variance(epoch_s)  # (the same for the three axes)
+                var = [v + extra for v in var]
             if att.ekf.i_crab is not None:
                 pass  # the heading's bias (crab, or the circle wind's error) is state c: in P
             elif self._yaw_wind_sigma is not None:  # ψ from the air-relative velocity
@@ -247,7 +255,7 @@ class EkfComponent(Component):
         gyro = sample.gyro_rad_s
         raw_accel = sample.specific_force_m_s2
         t = sample.time_s
-        if not (_finite3(gyro) and _finite3(raw_accel) and isfinite(t)):
+        if not (_finite3(gyro, raw_accel) and isfinite(t)):
             self.counters["bad_samples"] += 1
             return
         self.counters["imu"] += 1
@@ -279,9 +287,10 @@ class EkfComponent(Component):
         was_init = self.attitude.initialized
         vb = (self._velocity_body(t)
               if self.config.centripetal_compensation and self.attitude.will_step(dt) else None)
+        speed_rate, track_rate = self._track.rates(t) if vb else (0.0, None)
         self.attitude.step(t, dt, gyro, accel, delay, accel_usable=self._usable["accel"],
-                           velocity_body=vb, speed_rate_m_s2=self._speed_rate(t) if vb else 0.0,
-                           track_rate_rad_s=self._track_rate(t) if vb and delay > 0.0 else None,
+                           velocity_body=vb, speed_rate_m_s2=speed_rate,
+                           track_rate_rad_s=track_rate if delay > 0.0 else None,
                            raw_accel=raw_accel)
         if not was_init:
             return
@@ -289,7 +298,7 @@ class EkfComponent(Component):
         if not pos.initialized or dt <= 0.0:
             return
         # pre-integrate to position_rate_hz: mean specific force and corrected rate
-        b = self.attitude.bias
+        b = self.attitude.ekf.bias
         acc = self._pos_acc  # (unrolled: this runs at every IMU sample)
         acc[0] += raw_accel[0] * dt
         acc[1] += raw_accel[1] * dt
@@ -305,7 +314,7 @@ class EkfComponent(Component):
         mean_w = (acc[3] / span, acc[4] / span, acc[5] / span)
         self._pos_acc = [0.0] * 6
         self._pos_dt = 0.0
-        pos.predict(mean_f, self.attitude.attitude(), mean_w, span)
+        pos.predict(mean_f, None, mean_w, span, dcm_from_quat(self.attitude.attitude_quat()))
         if not self._gnss_outage(t):
             # 10 s average of v_y^b, v_z^b while GNSS is valid (held in outages)
             k = min(span / 10.0, 1.0)
@@ -334,33 +343,14 @@ class EkfComponent(Component):
                 # eq. (18) as printed; rotating it with the now crab-free ψ gives a
                 # lateral term that measured worse (docs/ekf.md)
                 att = (att[0], att[1], math.atan2(gv[1][1], gv[1][0]))
+            else:  # C_n^b v^n with the attitude's own quaternion (no trig)
+                return quat_rotate_inverse(self.attitude.attitude_quat(), gv[1])
             (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = dcm_body_to_ned(*att)
             n, e, d = gv[1]
             return (c00 * n + c10 * e + c20 * d, c01 * n + c11 * e + c21 * d, c02 * n + c12 * e + c22 * d)
         if self.position.initialized:
             return self.position.velocity_body
         return None
-
-    def _speed_rate(self, t: float) -> float:
-        """dV/dt of the GNSS speed over the last ~1 s (0 when unknown)."""
-        hist = self._speed_history
-        if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
-            return 0.0
-        t0, v0 = hist[0][:2]
-        t1, v1 = hist[-1][:2]
-        return (v1 - v0) / (t1 - t0) if t1 - t0 >= 0.5 else 0.0
-
-    def _track_rate(self, t: float) -> Optional[float]:
-        """dχ/dt of the GNSS ground track over the last ~1 s, rad/s; None when
-        unknown (no recent fix, too slow for a course)."""
-        hist = self._speed_history
-        if len(hist) < 2 or t - hist[-1][0] > self.config.gnss_timeout_s:
-            return None
-        t0, _, c0, h0 = hist[0]
-        t1, _, c1, h1 = hist[-1]
-        if t1 - t0 < 0.5 or min(h0, h1) < self.config.heading_min_speed_m_s:
-            return None
-        return wrap_pi(c1 - c0) / (t1 - t0)
 
     def _gnss_heading(self, t: float, vel, cache: SensorCache):
         """(ψ measurement, air) for the attitude filter. With wind states and a fresh,
@@ -452,13 +442,7 @@ class EkfComponent(Component):
         if vel is not None:
             v3 = tuple(0.0 if v is None else v for v in vel)
             self._last_gnss_vel = (gps.time_s, v3)
-            hist = self._speed_history
-            if hist and gps.time_s <= hist[-1][0]:
-                hist.clear()
-            hist.append((gps.time_s, math.sqrt(v3[0] ** 2 + v3[1] ** 2 + v3[2] ** 2),
-                         math.atan2(v3[1], v3[0]), math.hypot(v3[0], v3[1])))
-            while gps.time_s - hist[0][0] > 1.0:
-                hist.popleft()
+            self._track.add(gps.time_s, v3)
             if self.config.att_wind_circle:
                 self.circle_wind.update(gps.time_s, v3[0], v3[1])
         if vel is not None:

@@ -42,7 +42,7 @@ from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
 from .kinematics import compensation_rates, remove_kinematic_acceleration
 from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
 from .preintegration import FilterRateAccumulator, FilterStep, RateIntegral
-from .rotations import (Quat, euler_from_quat, quat_conj, quat_from_euler,
+from .rotations import (Quat, euler_from_quat, quat_conj_mul, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_mul_rotvec, quat_normalize)
 
 
@@ -267,9 +267,18 @@ class DelayedAttitudeEstimator:
         self.time_s = time_s
         if self._rates is not None:
             self._rates.add(time_s, gyro, dt)
-        if not self._acc.add(gyro, dt, q_extra):
+        acc = self._acc
+        if not acc.count and dt >= acc.period_s * 0.999 and dt > 0.0:
+            # one (sub-)sample covers the filter period (every IMU rate ≤ filter_rate_hz):
+            # the step is its own rate and interval, as add + take would give (there
+            # as (ω·dt)/dt, which may differ from ω in the last bit)
+            acc.q_start = self._q_raw  # (take's restart: nothing else was pending)
+            self._buffer.append(FilterStep(time_s, gyro, dt, self._q_raw, q_extra))
+            self._last_span = dt
+            return True
+        if not acc.add(gyro, dt, q_extra):
             return False
-        mean_gyro, span, q_pending = self._acc.take(self._q_raw, b)
+        mean_gyro, span, q_pending = acc.take(self._q_raw, b)
         self._buffer.append(FilterStep(time_s, mean_gyro, span, self._q_raw, q_pending))
         self._last_span = span
         return True
@@ -296,7 +305,8 @@ class DelayedAttitudeEstimator:
     def _try_initialize(self, time_s: float, gyro, accel) -> None:
         """Start on the first steady accelerometer window (thesis) or, sooner, on
         the GNSS gravity direction + ground velocity (TRIAD, issue 13)."""
-        if accel is not None and self._ready_to_initialize(time_s, gyro, accel):
+        if accel is not None and (not self.config.init_requires_steady
+                                  or self.detector.steady_at_rest(time_s, gyro, accel)):
             self.ekf.initialize(accel)
             self._start(time_s, gyro)
             self.init_source = "accel"
@@ -373,9 +383,14 @@ class DelayedAttitudeEstimator:
         key = (self._q_raw, self.delayed_time_s, self.ekf.revision)
         if self._attitude_cache is not None and self._attitude_cache[0] == key:
             return self._attitude_cache[1]
-        value = self._attitude_now()
-        self._attitude_cache = (key, value)
+        value, q_now = self._attitude_now()
+        self._attitude_cache = (key, value, q_now)
         return value
+
+    def attitude_quat(self) -> Optional[Quat]:
+        """The current attitude as its quaternion (body → NED; ±, to rounding, the
+        quaternion of :meth:`attitude`'s angles), or None."""
+        return None if self.attitude() is None else self._attitude_cache[2]
 
     def attitude_at(self, time_s: float) -> Optional[Tuple[float, float, float]]:
         """The attitude carried from the last IMU sample to ``time_s`` (an output epoch
@@ -415,13 +430,12 @@ class DelayedAttitudeEstimator:
         return self._acc.due(dt)
 
     def _attitude_now(self):
-        roll, pitch, yaw = self.ekf.angles()
-        q_del = quat_from_euler(roll, pitch, yaw)
         q_then = self._buffer[0].q_raw
+        q_del = self.ekf.quat()  # q(Θ) of the delayed state (cached: state_trig.py)
         if q_then is self._q_raw:
-            return (roll, pitch, yaw)
-        q_now = quat_mul(q_del, quat_mul(quat_conj(q_then), self._q_raw))
-        return euler_from_quat(q_now)
+            return self.ekf.angles(), q_del
+        q_now = quat_mul(q_del, quat_conj_mul(q_then, self._q_raw))
+        return euler_from_quat(q_now), q_now
 
     def last_innovations(self) -> List[Tuple[str, Innovation]]:
         out = []
@@ -434,20 +448,6 @@ class DelayedAttitudeEstimator:
         return out
 
     # --------------------------------------------------------------- helpers
-    def _ready_to_initialize(self, time_s: float, gyro, accel) -> bool:
-        """Dynamics detector on raw rates and accelerometer-levelled angles."""
-        if not self.config.init_requires_steady:
-            return True
-        fx, fy, fz = accel
-        roll = math.atan2(-fy, -fz)
-        pitch = math.atan2(fx, math.hypot(fy, fz))
-        cp = max(math.cos(pitch), 0.1)
-        p, q, r = gyro
-        heading_rate = (q * math.sin(roll) + r * math.cos(roll)) / cp  # eq. (22)
-        self.detector.update_gyro(time_s, math.sqrt(p * p + q * q + r * r), heading_rate)
-        self.detector.update_accel(time_s, math.sqrt(fx * fx + fy * fy + fz * fz))
-        return self.detector.evaluate(time_s)
-
     def _feed_detector_gyro(self, entry: FilterStep) -> None:
         b = self.ekf.bias
         p, q, r = entry.gyro[0] - b[0], entry.gyro[1] - b[1], entry.gyro[2] - b[2]

@@ -24,12 +24,12 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
-import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..physics import G0
 from .attitude import Innovation
 from .config import EkfConfig
+from .kalman_forms import inverse, joseph_update
 from .rotations import dcm_body_to_ned
 
 
@@ -53,17 +53,13 @@ class _PosVelFilter(ExtendedKalmanFilter):
     def update_linear(self, z: np.ndarray, H: np.ndarray, rows: slice, R: np.ndarray) -> None:
         """``ExtendedKalmanFilter.update`` (Joseph form) for ``h(x) = x[rows]`` = ``H x``."""
         P = self.P
-        PHT = np.dot(P, H.T)
-        self.S = np.dot(H, PHT) + R
-        S = self.S
+        B = P[:, rows]  # P Hᵀ of the selecting H
+        self.S = S = B[rows] + R
         if not np.isfinite(S).all():  # scipy's own check, without its input validation
             raise ValueError("array must not contain infs or NaNs")
-        self.SI = scipy.linalg.inv(S, check_finite=False)
-        self.K = K = PHT.dot(self.SI)
+        self.SI = inverse(S)
         self.y = np.subtract(z, self.x[rows])
-        self.x = self.x + np.dot(K, self.y)
-        I_KH = self._I - np.dot(K, H)
-        self.P = np.dot(I_KH, P).dot(I_KH.T) + np.dot(K, R).dot(K.T)
+        self.x, self.P = joseph_update(self.x, P, B, S, self.SI, self.y)  # (kalman_forms.py)
         self._log_likelihood = self._likelihood = self._mahalanobis = None
 
 
@@ -124,13 +120,14 @@ class PositionEkf:
         self._filter.P = np.diag([pos_std_m ** 2] * 3 + [vel_std_m_s ** 2] * 3 + [pb] * 3)
         self.initialized = True
 
-    def predict(self, specific_force: Sequence[float], attitude: Sequence[float],
-                gyro_corrected: Sequence[float], dt: float) -> None:
-        """Time update (eq. 24) with ``f^b``, Θ and ω - b_g as control."""
+    def predict(self, specific_force: Sequence[float], attitude: Optional[Sequence[float]],
+                gyro_corrected: Sequence[float], dt: float, dcm=None) -> None:
+        """Time update (eq. 24) with ``f^b``, Θ and ω - b_g as control; ``dcm``: C_b^n
+        of Θ when the caller has it (then ``attitude`` is not read)."""
         f = self._filter
         # Python floats carry the same IEEE doubles as numpy's scalars, op for op
         px, py, pz, u, v, w, bx, by, bz = f.x[:, 0].tolist()
-        c = dcm_body_to_ned(*attitude)
+        c = dcm_body_to_ned(*attitude) if dcm is None else dcm
         self._dcm = c
         p, q, r = gyro_corrected
         # ACF = ω × v^b (eq. 26)
