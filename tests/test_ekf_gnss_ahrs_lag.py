@@ -83,7 +83,10 @@ def test_a_biased_ahrs_heading_is_fitted_not_taken_for_a_lag():
                                   dict(true_lag=0.15, manoeuvre=0.0)])
 def test_no_lag_is_accepted_on_lag_free_or_straight_flight(case):
     est = _synthetic(**case)
-    assert est.pairs > 300
+    if case.get("manoeuvre") == 0.0:  # straight and level: every pair is quiet
+        assert est.quiet > 300 and est.pairs == 0, (est.quiet, est.pairs)
+    else:
+        assert est.pairs > 300 and est.outliers == 0, (est.pairs, est.outliers)
     assert est.lag_s is None and est.information < 25.0, (est.lag_s, est.information)
 
 
@@ -218,5 +221,5 @@ def test_bad_input_and_a_clock_restart_do_not_stall_it():
                 est.add_fix(t + 0.05, 20.0, 0.0, None)
         if base == 100.0:
             est.add_fix(200.0, 20.0, 0.0, None)  # not covered yet: waits for the AHRS
-            before = est.pairs
-    assert before > 10 and est.pairs > before + 10
+            before = est.pairs + est.quiet  # level and still: quiet pairs
+    assert before > 10 and est.pairs + est.quiet > before + 10

@@ -200,14 +200,17 @@ class EkfConfig:
     #: while no estimate is accepted the fixes keep their stamps
     gnss_nav_lag: bool = True
     gnss_nav_lag_max_s: float = 0.4
-    #: without GLOBAL_POSITION_INT (none seen, or gnss_nav_lag off) measure the same
-    #: lateness against the autopilot's attitude while it is there: the lag that best
-    #: aligns the GNSS acceleration with the AHRS-rotated specific force, accepted only
-    #: when it fits better than no lag by gnss_ahrs_lag_min_information (χ²-like), and
-    #: frozen at the AHRS loss (companion/ekf/gnss_ahrs_lag.py; candidates as
-    #: gnss_nav_lag's; every pair kept: the lag is the receiver's constant)
+    #: while no GLOBAL_POSITION_INT has been seen measure the same lateness against the
+    #: autopilot's attitude while it is there (the first GLOBAL_POSITION_INT switches it
+    #: off for good, also with gnss_nav_lag off: such a log is fused as without it): the
+    #: lag that best aligns the GNSS acceleration with the AHRS-rotated specific force,
+    #: accepted only when it fits better than no lag by gnss_ahrs_lag_min_information
+    #: (χ²-like), and frozen at the AHRS loss (companion/ekf/gnss_ahrs_lag.py; candidates
+    #: as gnss_nav_lag's; informative pairs kept, outliers and quiet pairs skipped)
     gnss_ahrs_lag: bool = True
     gnss_ahrs_lag_min_information: float = 25.0
+    #: ... and not before this effective number of informative pairs, (Σk)²/Σk²
+    gnss_ahrs_lag_min_pairs: float = 30.0
     #: estimate the GNSS velocity's latency in flight for the GNSS-gravity measurement
     #: (companion/ekf/gnss_lag.py: the lag that best aligns velocity increments with
     #: the gyro-frame specific force, attitude-free); until it is known, and for the
@@ -361,6 +364,8 @@ class EkfConfig:
             raise ValueError("gnss_lag_memory_s must be > 0")
         if not self.gnss_ahrs_lag_min_information > 0.0:
             raise ValueError("gnss_ahrs_lag_min_information must be > 0")
+        if not self.gnss_ahrs_lag_min_pairs >= 1.0:
+            raise ValueError("gnss_ahrs_lag_min_pairs must be >= 1")
         if not -1.0 <= self.gnss_lag_min_s <= 1.0:
             raise ValueError("gnss_lag_min_s must be in [-1, 1] s")
         if not self.gnss_lag_min_s < self.gnss_lag_max_s <= 1.0:

@@ -32,15 +32,43 @@ significantly better than no lag at all:
 
     (J(0) − J_min) / (J_min / n) ≥ gnss_ahrs_lag_min_information                 (3)
 
-(χ²-like: J_min/n the residual variance per pair; n the number of pairs).
-Otherwise — a lag-free receiver, straight flight, turns of one direction only with a
-biased AHRS heading — the fixes keep their stamps (``lag_s`` None). The estimate
-stops with the AHRS: it freezes when ATTITUDE stops arriving or the health monitor
-declares the AHRS failed (``ahrs_usable``), so it cannot follow the virtual
-attitude it serves.
+(χ²-like: J_min/n the residual variance per pair), with four guards (issue 13,
+review20b) that keep noise from posing as a lag and one bad fix from hiding it:
+
+* **Noise power removed from S_ff** (derived here). The mean of the specific force
+  over [t₁−L, t₂−L] is read from the trapezoidal cumulative integral interpolated
+  linearly at both ends, i.e. f(L) = Σ_j c_j(L) f_j / Δt with c_j half the overlap of
+  the interval with each of sample j's two segments. White accelerometer noise of
+  σ_f per axis therefore adds E‖f_noise(L)‖² = 2 σ_f² Σ_j c_j(L)²/Δt² to S_ff — a
+  quantity that depends on where the ends fall between IMU samples: largest when they
+  fall on samples, so off-grid candidates looked better under vibration (review20b:
+  hover with vibration accepted a lag in every run; lag-free turns with 1 m/s² noise
+  0.045 s). Each pair's S_ff(L) is taken with that expectation subtracted. σ_f comes
+  from the IMU itself, the median of the squared second differences of successive
+  samples of the body x and y axes (var(f_{k+1} − 2f_k + f_{k−1}) = 6σ_f² for white
+  noise; a median because a manoeuvre's change is not noise; 0.4549 the median of χ²₁;
+  not z: its vibration differs and it is mostly vertical). The cross terms A, B
+  have no noise bias (w and the IMU noise are independent).
+* **Quiet pairs skipped**: a pair whose GNSS acceleration and whose mean specific
+  force over the whole window [t₁ − L_max, t₂] (not f(0): a choice by f(0) would
+  favour L ≠ 0) are both within 3σ of their noise carries no lag information and only
+  adds noise to J: not scored, counted (``quiet``).
+* **Outliers rejected**: a pair whose residual r² = k‖w − R(δψ) f(L̂)‖² at the current
+  best fit exceeds 5σ of a robust running scale (the median of the last
+  ``SCALE_WINDOW`` residuals over 2 ln 2, the median of χ²₂, each weighted by its k so
+  that pairs with a large reported speed accuracy do not pull it down; the reported speed
+  accuracy alone until ``SCALE_WARMUP`` are in) is not scored, counted
+  (``outliers``); the scale takes it clipped at the threshold, so a real change of the
+  residual level widens the scale instead of rejecting every later pair. One GPS
+  velocity spike otherwise stayed in J_min for good (review20b: +5 m/s on one fix
+  switched the lag off for the whole flight).
+* **Effective number of pairs** n = (Σk)²/Σk² (not the count: pairs with a large
+  reported speed accuracy add nothing to J), at least ``gnss_ahrs_lag_min_pairs``
+  before anything is accepted (a lag was accepted on 1 pair and frozen by an early
+  AHRS loss).
 
 Measured (docs/ekf.md "GNSS lag without GLOBAL_POSITION_INT"): the real 10 Hz tlog
-0.10 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
+0.12 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
 GLOBAL_POSITION_INT, which is itself 0.02-0.06 s ahead of the IMU-integrated
 velocity), the ten alfa_2hz flights none accepted (their best fit is at or below
 0), JSBSim's receiver (``latency_s`` 0.15 s, GLOBAL_POSITION_INT removed) 0.150 s.
@@ -64,15 +92,29 @@ MAX_GAP_S = 1.0
 MIN_DT_S, MAX_DT_S = 0.05, 1.5
 #: the residual variance's floor per pair (χ² units): a noise-free flight stays finite
 RESIDUAL_FLOOR = 1e-6
+#: a pair is quiet when ‖w‖ and the window's mean ‖f‖ are both within this many σ
+QUIET_SIGMAS = 3.0
+#: a pair whose residual exceeds this many σ of the running scale is an outlier
+OUTLIER_SIGMAS = 5.0
+#: residuals the running scale is the median of; before SCALE_WARMUP, σ = the reported accuracy
+SCALE_WINDOW, SCALE_WARMUP = 200, 20
+#: squared IMU second differences σ_f is the median of (body x and y: 2 per sample)
+NOISE_WINDOW = 2000
+#: the best lag's per-pair improvement over no lag, in standard errors, to be accepted
+MIN_IMPROVEMENT_Z = 5.0
+#: medians of χ²₁ (σ_f from second differences) and χ²₂ (2-D residuals)
+MEDIAN_CHI2_1, MEDIAN_CHI2_2 = 0.4549364, 2.0 * math.log(2.0)
 
 
 class AhrsFixLag:
     """The receiver fixes' lateness against the AHRS-rotated specific force, eq. (1-3)."""
 
-    def __init__(self, lags: Sequence[float], min_information: float, sigma_v_m_s: float) -> None:
+    def __init__(self, lags: Sequence[float], min_information: float, sigma_v_m_s: float,
+                 min_pairs: float = 30.0) -> None:
         self.lags = np.asarray(lags, float)
         self._lag_max = float(self.lags.max())
         self.min_information = min_information
+        self.min_pairs = min_pairs
         self.sigma_v = sigma_v_m_s
         #: False while the health monitor holds the AHRS failed: no attitude is taken
         self.ahrs_usable = True
@@ -85,7 +127,17 @@ class AhrsFixLag:
         self._b = np.zeros(n)
         self._sff = np.zeros(n)
         self._sww = 0.0
-        self.pairs = 0
+        self._k_sum = self._k2_sum = 0.0
+        self._d1 = np.zeros(n)   # Σ δ(L), δ = k(r²(L) − r²(0)) per pair at its time's fit
+        self._d2 = np.zeros(n)   # Σ δ(L)²
+        #: the best lag's improvement over no lag in standard errors of the per-pair δ
+        self.z = 0.0
+        self._d2f: Deque[float] = deque(maxlen=NOISE_WINDOW)   # squared 2nd differences
+        self._residuals: Deque[Tuple[float, float]] = deque(maxlen=SCALE_WINDOW)  # (r², k)
+        #: pairs scored; skipped as quiet (no excitation); rejected as outliers
+        self.pairs = self.quiet = self.outliers = 0
+        #: effective number of scored pairs (Σk)²/Σk²
+        self.n_eff = 0.0
         self.lag_s: Optional[float] = None
         self.information = 0.0
 
@@ -93,7 +145,8 @@ class AhrsFixLag:
     def from_config(cls, config) -> "AhrsFixLag":
         n = int(round(config.gnss_nav_lag_max_s / NAV_LAG_STEP_S))
         return cls([i * NAV_LAG_STEP_S for i in range(n + 1)],
-                   config.gnss_ahrs_lag_min_information, config.gnss_r_vel_m_s)
+                   config.gnss_ahrs_lag_min_information, config.gnss_r_vel_m_s,
+                   config.gnss_ahrs_lag_min_pairs)
 
     # ---------------------------------------------------------------- inputs
     def add_attitude(self, time_s: float, roll: float, pitch: float, yaw: float) -> None:
@@ -123,6 +176,12 @@ class AhrsFixLag:
                 imu.clear()
             else:
                 return
+        if len(imu) >= 2 and time_s - imu.array[-2, 0] <= MAX_GAP_S:
+            prev2, prev1 = imu.array[-2, 1:4], imu.array[-1, 1:4]
+            for j in range(2):  # body x, y: the horizontal plane's noise (vibration is anisotropic)
+                d2 = f_body[j] - 2.0 * prev1[j] + prev2[j]
+                if math.isfinite(d2):
+                    self._d2f.append(d2 * d2)
         imu.append((time_s, f_body[0], f_body[1], f_body[2]))
         self._trim(imu, time_s)
 
@@ -179,14 +238,61 @@ class AhrsFixLag:
         big = np.column_stack((np.interp(ends, ti, cum[:, 0]), np.interp(ends, ti, cum[:, 1])))
         n = self.lags.size
         f = (big[n:] - big[:n]) / dt                          # lags × 2
-        w = ((cur[1] - prev[1]) / dt, (cur[2] - prev[2]) / dt)
-        k = dt * dt / (prev[3] ** 2 + cur[3] ** 2)
-        self._a += k * (w[0] * f[:, 0] + w[1] * f[:, 1])
-        self._b += k * (w[1] * f[:, 0] - w[0] * f[:, 1])
-        self._sff += k * np.einsum("ij,ij->i", f, f)
-        self._sww += k * (w[0] * w[0] + w[1] * w[1])
+        w = np.array(((cur[1] - prev[1]) / dt, (cur[2] - prev[2]) / dt))
+        var_w = (prev[3] ** 2 + cur[3] ** 2) / (dt * dt)      # per axis
+        k = 1.0 / var_w
+        var_f = self.accel_noise_var()
+        gain = _interpolation_gain(ti, ends[:n], ends[n:]) / (dt * dt)  # Σc²/Δt² per lag
+        # the whole window's mean force: its noise is common to every candidate
+        span = cur[0] - prev[0] + self._lag_max
+        f_all = (big[n] - big[n - 1]) / span
+        var_all = var_f * float(_interpolation_gain(ti, ends[n - 1:n], ends[n:n + 1])[0]) / span ** 2
+        q2 = QUIET_SIGMAS * QUIET_SIGMAS
+        if float(w @ w) <= q2 * 2.0 * var_w and float(f_all @ f_all) <= q2 * 2.0 * var_all:
+            self.quiet += 1
+            return
+        if self._is_outlier(k, w, f):
+            self.outliers += 1
+            return
+        dot = w[0] * f[:, 0] + w[1] * f[:, 1]
+        cross = w[1] * f[:, 0] - w[0] * f[:, 1]
+        sff = np.einsum("ij,ij->i", f, f) - 2.0 * var_f * gain
+        psi = np.arctan2(self._b, self._a) if self.pairs else np.zeros_like(dot)
+        r2 = sff - 2.0 * (np.cos(psi) * dot + np.sin(psi) * cross)
+        delta = k * (r2 - r2[0])
+        self._d1 += delta
+        self._d2 += delta * delta
+        self._a += k * dot
+        self._b += k * cross
+        self._sff += k * sff
+        self._sww += k * float(w @ w)
+        self._k_sum += k
+        self._k2_sum += k * k
         self.pairs += 1
         self._decide()
+
+    def accel_noise_var(self) -> float:
+        """σ_f² per horizontal axis from the IMU's squared second differences (median / (6·0.4549))."""
+        if len(self._d2f) < 20:
+            return 0.0
+        return float(np.median(np.fromiter(self._d2f, float))) / (6.0 * MEDIAN_CHI2_1)
+
+    def _is_outlier(self, k: float, w: np.ndarray, f: np.ndarray) -> bool:
+        """Residual at the current best fit beyond OUTLIER_SIGMAS of the running scale;
+        the scale takes every residual clipped at the threshold."""
+        if self.pairs:
+            i = int(np.argmin(self.cost()))
+            psi = math.atan2(self._b[i], self._a[i])
+        else:
+            i, psi = 0, 0.0
+        c, s = math.cos(psi), math.sin(psi)
+        rotated = np.array((c * f[i, 0] - s * f[i, 1], s * f[i, 0] + c * f[i, 1]))
+        r2 = k * float(np.sum((w - rotated) ** 2))
+        res = self._residuals
+        scale = _weighted_median(res) / MEDIAN_CHI2_2 if len(res) >= SCALE_WARMUP else 1.0
+        limit = OUTLIER_SIGMAS * OUTLIER_SIGMAS * max(scale, RESIDUAL_FLOOR)
+        res.append((min(r2, limit), k))
+        return r2 > limit
 
     def cost(self) -> np.ndarray:
         """J(L) of eq. (2) over the grid (the rotation fitted per candidate)."""
@@ -201,9 +307,14 @@ class AhrsFixLag:
     def _decide(self) -> None:
         cost = self.cost()
         i = int(np.argmin(cost))
-        floor = max(float(cost[i]), RESIDUAL_FLOOR * self.pairs)
-        self.information = float((cost[0] - cost[i]) / (floor / self.pairs))
-        accepted = i > 0 and self.information >= self.min_information
+        self.n_eff = self._k_sum * self._k_sum / self._k2_sum
+        floor = max(float(cost[i]), RESIDUAL_FLOOR * self.n_eff)
+        self.information = float((cost[0] - cost[i]) / (floor / self.n_eff))
+        m = self.pairs
+        spread = max(self._d2[i] - self._d1[i] ** 2 / m, 0.0) * m / max(m - 1, 1)
+        self.z = float(-self._d1[i] / math.sqrt(spread)) if spread > 0.0 else 0.0
+        accepted = (i > 0 and self.n_eff >= self.min_pairs and self.z >= MIN_IMPROVEMENT_Z
+                    and self.information >= self.min_information)
         self.lag_s = parabolic_minimum(self.lags, cost) if accepted else None
 
 
@@ -217,3 +328,23 @@ def _rotate_horizontal(f_body: np.ndarray, roll: np.ndarray, pitch: np.ndarray,
     north = cp * cy * fx + (-cr * sy + sr * sp * cy) * fy + (sr * sy + cr * sp * cy) * fz
     east = cp * sy * fx + (cr * cy + sr * sp * sy) * fy + (-sr * cy + cr * sp * sy) * fz
     return np.column_stack((north, east))
+
+
+def _interpolation_gain(t: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Σ_j c_j² for the integral over [lo, hi] read from the trapezoidal cumulative
+    integral interpolated linearly at both ends: c_j is half the overlap of the
+    interval with each of sample j's two segments (one value per interval)."""
+    overlap = np.clip(np.minimum(hi[:, None], t[None, 1:]) - np.maximum(lo[:, None], t[None, :-1]),
+                      0.0, None)
+    c = np.zeros((lo.size, t.size))
+    c[:, :-1] += 0.5 * overlap
+    c[:, 1:] += 0.5 * overlap
+    return np.einsum("ij,ij->i", c, c)
+
+
+def _weighted_median(rows) -> float:
+    """The median of the first column weighted by the second."""
+    arr = np.array(rows, float)
+    order = np.argsort(arr[:, 0])
+    cum = np.cumsum(arr[order, 1])
+    return float(arr[order[int(np.searchsorted(cum, 0.5 * cum[-1]))], 0])
