@@ -5,6 +5,7 @@ synthetic flight and on the JSBSim receiver, nothing on lag-free flights, and th
 heading after the AHRS loss."""
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -27,11 +28,15 @@ def _turn_rate(t, manoeuvre):
 
 
 def _synthetic(true_lag, manoeuvre=1.0, yaw_bias_deg=0.0, seconds=90.0, imu_hz=50.0,
-               att_hz=10.0, fix_hz=5.0, noise=0.05, att_until=None, seed=2):
+               att_hz=10.0, fix_hz=5.0, noise=0.05, att_until=None, seed=2, accel_noise=0.0,
+               glitch=None, accepted=None):
     """A coordinated flight at 20 m/s: exact AHRS attitude (heading biased by
-    ``yaw_bias_deg``), specific force f^b = C_n^b (a^n − g^n), fixes stamped
-    ``true_lag`` after the instant their velocity describes."""
+    ``yaw_bias_deg``), specific force f^b = C_n^b (a^n − g^n) plus white noise of
+    ``accel_noise`` per axis, fixes stamped ``true_lag`` after the instant their
+    velocity describes; ``glitch`` = (time, Δv_N) adds a velocity spike to the first
+    fix from that time; ``accepted`` collects every lag accepted along the way."""
     rng = np.random.default_rng(seed)
+    imu_rng = np.random.default_rng(100 + seed)
     speed, dt = 20.0, 0.002
     t = np.arange(0.0, seconds + 1.0, dt)
     rate = _turn_rate(t, manoeuvre)
@@ -45,8 +50,8 @@ def _synthetic(true_lag, manoeuvre=1.0, yaw_bias_deg=0.0, seconds=90.0, imu_hz=5
         c, s, cr, sr = math.cos(chi[k]), math.sin(chi[k]), math.cos(roll[k]), math.sin(roll[k])
         a_n = np.array([an[k], ae[k], -G])                    # a^n − g^n, NED
         level = np.array([c * a_n[0] + s * a_n[1], -s * a_n[0] + c * a_n[1], a_n[2]])
-        f_b = (level[0], cr * level[1] + sr * level[2], -sr * level[1] + cr * level[2])
-        events.append((t[k], 0, f_b))
+        f_b = np.array((level[0], cr * level[1] + sr * level[2], -sr * level[1] + cr * level[2]))
+        events.append((t[k], 0, tuple(f_b + imu_rng.normal(0.0, accel_noise, 3))))
     for k in range(0, t.size, int(round(1.0 / (att_hz * dt)))):
         if att_until is None or t[k] <= att_until:
             events.append((t[k], 1, (roll[k], 0.0, (chi[k] + math.radians(yaw_bias_deg)) % (2 * math.pi))))
@@ -60,7 +65,12 @@ def _synthetic(true_lag, manoeuvre=1.0, yaw_bias_deg=0.0, seconds=90.0, imu_hz=5
         elif kind == 1:
             est.add_attitude(time_s, *data)
         else:
-            est.add_fix(time_s, data[0], data[1], noise)
+            spike = 0.0
+            if glitch is not None and glitch[0] <= time_s:
+                spike, glitch = glitch[1], None
+            est.add_fix(time_s, data[0] + spike, data[1], noise)
+            if accepted is not None and est.lag_s is not None:
+                accepted.append((time_s, est.pairs, est.lag_s))
     return est
 
 
@@ -111,6 +121,87 @@ def test_a_failed_ahrs_is_not_a_reference():
 def test_bad_threshold_is_refused():
     with pytest.raises(ValueError):
         EkfConfig(gnss_ahrs_lag_min_information=0.0)
+    with pytest.raises(ValueError):
+        EkfConfig(gnss_ahrs_lag_min_pairs=0.5)
+
+
+def test_one_velocity_spike_is_rejected_not_fatal():
+    """review20b F1: one fix +5 m/s (its two pairs) inflated J_min for the whole flight
+    and switched the lag off; it is now rejected as an outlier and the lag stays."""
+    clean = _synthetic(0.15, seconds=120.0)
+    est = _synthetic(0.15, seconds=120.0, glitch=(20.0, 5.0))
+    assert est.outliers == 2 and clean.outliers == 0, (est.outliers, clean.outliers)
+    assert est.lag_s is not None and abs(est.lag_s - clean.lag_s) < 2e-3, (est.lag_s, clean.lag_s)
+    assert est.information == pytest.approx(clean.information, rel=0.05)
+
+
+@pytest.mark.parametrize("rates", [(2.5, 2.5, 1.0), (10.0, 10.0, 5.0)])
+def test_too_few_pairs_accept_nothing(rates):
+    """review20b F2a: a lag was accepted on one pair and frozen by an early AHRS loss;
+    below gnss_ahrs_lag_min_pairs effective pairs nothing is, even with a true lag."""
+    for seed, accel_noise, true_lag in itertools.product(range(6), (0.0, 0.3), (0.0, 0.15)):
+        est = _synthetic(true_lag, seconds=60.0, imu_hz=rates[0], att_hz=rates[1],
+                         fix_hz=rates[2], noise=0.1, seed=seed, att_until=3.0, accel_noise=accel_noise)
+        assert est.n_eff < 30.0 and est.lag_s is None, (seed, est.n_eff, est.lag_s)
+
+
+@pytest.mark.parametrize("imu_hz, seed", [(10.0, 0), (10.0, 1), (10.0, 3), (50.0, 0)])
+def test_accelerometer_noise_does_not_pose_as_a_lag_in_lag_free_turns(imu_hz, seed):
+    """review20b F2b: with 1 m/s² accelerometer noise the interpolated window ends made
+    off-grid candidates look better (S_ff's noise power depends on L): a lag-free
+    receiver was given 0.045 s. Now never accepted along 450 s of reversal turns
+    (these seeds and rates accepted one with the raw S_ff)."""
+    accepted = []
+    est = _synthetic(0.0, seconds=450.0, imu_hz=imu_hz, att_hz=10.0, fix_hz=5.0, noise=0.1,
+                     seed=seed, accel_noise=1.0, accepted=accepted)
+    assert not accepted, accepted[:3]
+    assert est.pairs > 1500
+    assert est.accel_noise_var() == pytest.approx(1.0, rel=0.25)  # σ_f from the IMU itself
+
+
+def test_a_lag_is_still_found_through_accelerometer_noise():
+    est = _synthetic(0.15, seconds=300.0, imu_hz=50.0, accel_noise=1.0)
+    assert est.lag_s is not None and abs(est.lag_s - 0.15) < 0.02, est.lag_s
+
+
+@pytest.mark.parametrize("imu_hz, fix_hz, vibration", [(10.0, 5.0, 1.0), (50.0, 5.0, 2.0),
+                                                       (2.5, 1.0, 0.3)])
+def test_hover_or_ground_with_vibration_accepts_no_lag(imu_hz, fix_hz, vibration):
+    """review20b F2b: still on the ground / hovering (no true motion, level, AHRS
+    there) with vibration and GNSS velocity noise a lag was accepted in every run."""
+    rng = np.random.default_rng(5)
+    est = AhrsFixLag.from_config(EkfConfig())
+    seconds, accepted = 600.0, []
+    events = [(t, 0) for t in np.arange(0.0, seconds, 1.0 / imu_hz)]
+    events += [(t, 1) for t in np.arange(0.0, seconds, 0.1)]
+    events += [(t, 2) for t in np.arange(1.0 / fix_hz, seconds, 1.0 / fix_hz)]
+    for time_s, kind in sorted(events):
+        if kind == 0:
+            est.add_imu(time_s, tuple(rng.normal(0.0, vibration, 3) + (0.0, 0.0, -G)))
+        elif kind == 1:
+            est.add_attitude(time_s, 0.0, 0.0, 0.0)
+        else:
+            est.add_fix(time_s, rng.normal(0.0, 0.1), rng.normal(0.0, 0.1), 0.1)
+            if est.lag_s is not None:
+                accepted.append((time_s, est.lag_s))
+    assert not accepted, accepted[:3]
+    assert est.quiet > 0.9 * seconds * fix_hz, est.quiet
+
+
+def test_the_noise_power_of_an_interpolated_window_mean_is_derived_right():
+    """Σc² of _interpolation_gain against a Monte-Carlo of the very read-out the
+    estimator uses (trapezoidal cumulative integral, linear interpolation at the ends)."""
+    from companion.ekf.gnss_ahrs_lag import _interpolation_gain
+
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.05, 0.15, 30))
+    lo, hi = np.array([t[3] + 0.031, t[5], t[2] + 0.07]), np.array([t[9] + 0.012, t[20], t[4] + 0.01])
+    noise = rng.normal(size=(4000, t.size))
+    cum = np.concatenate((np.zeros((noise.shape[0], 1)),
+                          np.cumsum(0.5 * (noise[:, 1:] + noise[:, :-1]) * np.diff(t), axis=1)), axis=1)
+    for a, b, gain in zip(lo, hi, _interpolation_gain(t, lo, hi)):
+        read = np.array([np.interp(b, t, row) - np.interp(a, t, row) for row in cum])
+        assert np.var(read) == pytest.approx(gain, rel=0.08), (a, b)
 
 
 def _sim_chain_without_nav(tmp_path, latency_s):
