@@ -101,7 +101,7 @@ SCALE_WINDOW, SCALE_WARMUP = 200, 20
 #: squared IMU second differences σ_f is the median of (body x and y: 2 per sample)
 NOISE_WINDOW = 2000
 #: the best lag's per-pair improvement over no lag, in standard errors, to be accepted
-MIN_IMPROVEMENT_Z = 5.0
+MIN_IMPROVEMENT_Z = 3.0
 #: medians of χ²₁ (σ_f from second differences) and χ²₂ (2-D residuals)
 MEDIAN_CHI2_1, MEDIAN_CHI2_2 = 0.4549364, 2.0 * math.log(2.0)
 
