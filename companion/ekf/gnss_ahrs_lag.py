@@ -66,9 +66,15 @@ review20b) that keep noise from posing as a lag and one bad fix from hiding it:
   reported speed accuracy add nothing to J), at least ``gnss_ahrs_lag_min_pairs``
   before anything is accepted (a lag was accepted on 1 pair and frozen by an early
   AHRS loss).
+* **A paired test against no lag**: statistic (3) is not calibrated when the
+  candidates' noise differs (each window end sees other IMU samples, so J(L) − J(0)
+  has a noise of its own growing as √n, and the null value of (3) grows with n). Per
+  pair δ(L) = k(r²(L) − r²(0)), r² at the fit of its time (the noise power removed),
+  is summed with its square; the best lag must also improve on no lag by
+  ``MIN_IMPROVEMENT_Z`` standard errors of the mean δ.
 
-Measured (docs/ekf.md "GNSS lag without GLOBAL_POSITION_INT"): the real 10 Hz tlog
-0.12 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
+Measured (docs/ekf.md "GNSS lag without GLOBAL_POSITION_INT", "Hardening the
+AHRS-based lag"): the real 10 Hz tlog 0.122 s relative to the IMU clock (its GPS_RAW_INT is 0.16 s late against
 GLOBAL_POSITION_INT, which is itself 0.02-0.06 s ahead of the IMU-integrated
 velocity), the ten alfa_2hz flights none accepted (their best fit is at or below
 0), JSBSim's receiver (``latency_s`` 0.15 s, GLOBAL_POSITION_INT removed) 0.150 s.
