@@ -1,7 +1,7 @@
 """The receiver fixes' lateness measured against the AHRS when no GLOBAL_POSITION_INT
 arrives (issue 13, companion/ekf/gnss_ahrs_lag.py): a known lag recovered on a
 synthetic flight and on the JSBSim receiver, nothing on lag-free flights, and the real
-10 Hz log without GLOBAL_POSITION_INT (fixes 0.10 s late against its IMU) with its
+10 Hz log without GLOBAL_POSITION_INT (fixes 0.12 s late against its IMU) with its
 heading after the AHRS loss."""
 
 import dataclasses
@@ -266,8 +266,8 @@ def test_real_10hz_log_without_global_position_int(tmp_path):
     """The real 10 Hz tlog's GPS_RAW_INT is 0.16 s late against GLOBAL_POSITION_INT; with
     that message removed the fixes were fused at their stamps and the virtual heading
     after the AHRS loss was 9.02° RMS (bench_robust, before gnss_ahrs_lag). Measured
-    against the AHRS the fixes are 0.10 s late relative to the IMU (frozen at the loss,
-    40 s in); fused with that, 5.34°."""
+    against the AHRS the fixes are 0.12 s late relative to the IMU (frozen at the loss,
+    40 s in); fused with that, 5.32° (gpi20b; 5.34° before the hardening)."""
     from companion.testing import perturb as P
     from real_data import ALFA_TLOG, require
 
@@ -279,6 +279,8 @@ def test_real_10hz_log_without_global_position_int(tmp_path):
     assert lag.nav is not None and lag.nav.lag_s is None
     assert lag.ahrs is not None and 0.08 < lag.lag_s < 0.13, lag.lag_s
     assert heading < 6.0, heading
+    counts = lag.ahrs_diagnostics()
+    assert counts["pairs"] > 150 and counts["outliers"] <= 2 and counts["z"] >= 3.0, counts
 
 
 def test_only_the_primary_attitude_and_no_navigation_solution_feed_it():
@@ -293,8 +295,9 @@ def test_only_the_primary_attitude_and_no_navigation_solution_feed_it():
     assert len(lateness.ahrs._att) == 0
     lateness.add_attitude(AttitudeSample(0.1, 0.1, 0.1, 0.0, 0.0, source="ATTITUDE"))
     assert len(lateness.ahrs._att) == 1
+    assert lateness.ahrs_diagnostics()["pairs"] == 0
     lateness.add_nav(GpsSample(0.2, 0.2, 3, vel_ned_m_s=(20.0, 0.0, 0.0), instance=NAV_SOLUTION_INSTANCE))
-    assert lateness.ahrs is None
+    assert lateness.ahrs is None and lateness.ahrs_diagnostics() is None
 
 
 def test_bad_input_and_a_clock_restart_do_not_stall_it():

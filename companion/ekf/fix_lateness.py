@@ -61,6 +61,16 @@ class FixLateness:
             self.ahrs.add_fix(gps.time_s, vel[0], vel[1], gps.speed_acc_m_s)
         return self.lag_s
 
+    def ahrs_diagnostics(self) -> Optional[dict]:
+        """The AHRS-based estimate's counts (pairs scored, skipped as quiet, rejected as
+        outliers) and statistics; None once GLOBAL_POSITION_INT switched it off."""
+        a = self.ahrs
+        if a is None:
+            return None
+        return {"pairs": a.pairs, "quiet": a.quiet, "outliers": a.outliers,
+                "n_eff": round(a.n_eff, 1), "information": round(a.information, 1),
+                "z": round(a.z, 2), "lag_s": a.lag_s}
+
     @property
     def lag_s(self) -> Optional[float]:
         if self.nav is not None and self.nav.lag_s is not None:
