@@ -83,6 +83,7 @@ velocity), the ten alfa_2hz flights none accepted (their best fit is at or below
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 from typing import Deque, Optional, Sequence, Tuple
 
@@ -138,8 +139,10 @@ class AhrsFixLag:
         self._d2 = np.zeros(n)   # Σ δ(L)²
         #: the best lag's improvement over no lag in standard errors of the per-pair δ
         self.z = 0.0
-        self._d2f: Deque[float] = deque(maxlen=NOISE_WINDOW)   # squared 2nd differences
-        self._residuals: Deque[Tuple[float, float]] = deque(maxlen=SCALE_WINDOW)  # (r², k)
+        self._d2f = array("d", bytes(8 * NOISE_WINDOW))  # squared 2nd differences, body x, y
+        self._d2f_n = 0                        # how many went in (the ring's write index mod size)
+        self._tail: Tuple[float, ...] = ()     # (t, f_x, f_y) of the last two samples
+        self._residuals = _Ring(SCALE_WINDOW, 2)  # (r², k)
         #: pairs scored; skipped as quiet (no excitation); rejected as outliers
         self.pairs = self.quiet = self.outliers = 0
         #: effective number of scored pairs (Σk)²/Σk²
@@ -182,12 +185,14 @@ class AhrsFixLag:
                 imu.clear()
             else:
                 return
-        if len(imu) >= 2 and time_s - imu.array[-2, 0] <= MAX_GAP_S:
-            prev2, prev1 = imu.array[-2, 1:4], imu.array[-1, 1:4]
-            for j in range(2):  # body x, y: the horizontal plane's noise (vibration is anisotropic)
-                d2 = f_body[j] - 2.0 * prev1[j] + prev2[j]
-                if math.isfinite(d2):
-                    self._d2f.append(d2 * d2)
+        tail, fx, fy = self._tail, f_body[0], f_body[1]
+        if len(tail) == 6 and 0.0 < time_s - tail[0] <= MAX_GAP_S:
+            # body x, y: the horizontal plane's noise (vibration is anisotropic)
+            for d2 in (fx - 2.0 * tail[4] + tail[1], fy - 2.0 * tail[5] + tail[2]):
+                if math.isfinite(d2):  # a plain array: this runs at the IMU rate
+                    self._d2f[self._d2f_n % NOISE_WINDOW] = d2 * d2
+                    self._d2f_n += 1
+        self._tail = tail[-3:] + (time_s, fx, fy)
         imu.append((time_s, f_body[0], f_body[1], f_body[2]))
         self._trim(imu, time_s)
 
@@ -279,9 +284,10 @@ class AhrsFixLag:
 
     def accel_noise_var(self) -> float:
         """σ_f² per horizontal axis from the IMU's squared second differences (median / (6·0.4549))."""
-        if len(self._d2f) < 20:
+        if self._d2f_n < 20:
             return 0.0
-        return float(np.median(np.fromiter(self._d2f, float))) / (6.0 * MEDIAN_CHI2_1)
+        held = np.frombuffer(self._d2f, float)[:min(self._d2f_n, NOISE_WINDOW)]
+        return float(np.median(held)) / (6.0 * MEDIAN_CHI2_1)
 
     def _is_outlier(self, k: float, w: np.ndarray, f: np.ndarray) -> bool:
         """Residual at the current best fit beyond OUTLIER_SIGMAS of the running scale;
@@ -295,7 +301,7 @@ class AhrsFixLag:
         rotated = np.array((c * f[i, 0] - s * f[i, 1], s * f[i, 0] + c * f[i, 1]))
         r2 = k * float(np.sum((w - rotated) ** 2))
         res = self._residuals
-        scale = _weighted_median(res) / MEDIAN_CHI2_2 if len(res) >= SCALE_WARMUP else 1.0
+        scale = _weighted_median(res.rows()) / MEDIAN_CHI2_2 if len(res) >= SCALE_WARMUP else 1.0
         limit = OUTLIER_SIGMAS * OUTLIER_SIGMAS * max(scale, RESIDUAL_FLOOR)
         res.append((min(r2, limit), k))
         return r2 > limit
@@ -348,9 +354,28 @@ def _interpolation_gain(t: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nda
     return np.einsum("ij,ij->i", c, c)
 
 
-def _weighted_median(rows) -> float:
+class _Ring:
+    """The last ``size`` rows of a fixed width, in a preallocated array."""
+
+    def __init__(self, size: int, width: int) -> None:
+        self._buf = np.zeros((size, width))
+        self._n = self._i = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, row: Tuple[float, ...]) -> None:
+        self._buf[self._i] = row
+        self._i = (self._i + 1) % self._buf.shape[0]
+        self._n = min(self._n + 1, self._buf.shape[0])
+
+    def rows(self) -> np.ndarray:
+        """The rows held (in no particular order)."""
+        return self._buf[:self._n]
+
+
+def _weighted_median(arr: np.ndarray) -> float:
     """The median of the first column weighted by the second."""
-    arr = np.array(rows, float)
     order = np.argsort(arr[:, 0])
     cum = np.cumsum(arr[order, 1])
     return float(arr[order[int(np.searchsorted(cum, 0.5 * cum[-1]))], 0])
