@@ -223,7 +223,8 @@ class EkfComponent(Component):
             "last_reinit": self.last_reinit,
             "circle_wind": self.circle_wind.wind(),
             "yaw_from_air_velocity": self._yaw_wind_sigma is not None,
-            "gnss_fix_lag_s": self.fix_lag.lag_s, "gnss_ahrs_lag": self.fix_lag.ahrs_diagnostics(),
+            "gnss_fix_lag_s": self.fix_lag.lag_s,
+            "gnss_ahrs_lag": self.fix_lag.ahrs_diagnostics(),
         }
 
     # ------------------------------------------------------------------- IMU
