@@ -137,6 +137,68 @@ def test_mag_batch_gives_the_per_sample_outputs(monkeypatch, mag_unusable):
     assert fa.inputs.d_mag.rejected == fb.inputs.d_mag.rejected
 
 
+def _adversarial_compass(samples, seed):
+    """review20a's stream: duplicated and back-stepped times, NaN/inf/malformed fields,
+    time jumps back past the window's gap, 12-sample bursts between epochs, and a second
+    compass from 20 s."""
+    from dataclasses import replace
+
+    from companion.samples import MagSample
+
+    rng = random.Random(seed)
+    out, held = [], []
+    for s in samples:
+        if isinstance(s, MagSample):
+            r = rng.random()
+            if r < 0.05:
+                out += [s, replace(s)]
+                continue
+            if r < 0.08:
+                s = replace(s, time_s=s.time_s - 0.05)
+            elif r < 0.10:
+                s = replace(s, field_gauss=(math.nan, s.field_gauss[1], s.field_gauss[2]))
+            elif r < 0.105:
+                s = replace(s, field_gauss=(math.inf, 0.0, 0.0))
+            elif r < 0.107:
+                s = replace(s, field_gauss=("x", 0.1, 0.2))
+            elif r < 0.11:
+                s = replace(s, time_s=s.time_s - 3.0)
+            if 30.0 < s.time_s < 40.0:
+                held.append(s)
+                if len(held) >= 12:
+                    out += held
+                    held = []
+                continue
+            if s.time_s > 20.0:  # a second compass, calibrated later
+                out.append(replace(s, instance=1, field_gauss=tuple(
+                    f * 1.02 if isinstance(f, float) else f for f in s.field_gauss)))
+        out.append(s)
+    return out + held
+
+
+def test_mag_batch_on_an_adversarial_compass_stream(monkeypatch):
+    """The batched compass equals the per-sample one on a hostile stream, including the
+    flush before the calibration step resets the heading window (review20a F2: this test
+    fails without it). The flush before a compass switch is not proven by it: with that
+    one removed the outputs here are still the same."""
+    flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
+                              noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.003,
+                                          gps_vel_m_s=0.1, tas_m_s=0.2), seed=2)
+    samples = _adversarial_compass(flight.samples, 2)
+    core_a, per_sample = _run(samples, monkeypatch, former=True)
+    core_b, batched = _run(samples, monkeypatch, former=False)
+    assert len(per_sample) == len(batched) > 1000
+    for sa, sb in zip(per_sample, batched):
+        assert sa.labels == sb.labels
+        assert sa.values.keys() == sb.values.keys()
+        for key, va in sa.values.items():
+            vb = sb.values[key]
+            assert va == vb or (va != va and vb != vb), (sa.time_s, key, va, vb)
+    fa, fb = core_a.components[0].inputs, core_b.components[0].inputs
+    assert fa.bad_samples == fb.bad_samples > 0  # the malformed fields were counted
+    assert fa._mag_key == fb._mag_key
+
+
 def test_scaled_checked_is_scaled_then_checked():
     """The σ scales and the checked names of a quantity in one pass = ``scaled`` then
     ``checked`` (the former two passes), on two calibrators fed the same epochs."""
