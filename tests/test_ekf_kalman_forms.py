@@ -253,3 +253,33 @@ def test_gravity_jacobian_in_closed_form_equals_the_central_differences():
         assert c == c_ref and h == h_ref
         norm = math.sqrt(sum(v * v for v in w))
         assert max(abs(a - b) for ca, cb in zip(cols, cols_ref) for a, b in zip(ca, cb)) <= 1e-9 * norm
+
+
+def test_joseph_update_returns_a_symmetric_P_from_an_asymmetric_one():
+    """review20c F1: the prediction's rounding asymmetry must not survive the update
+    (it accumulated to 2e-9 relative over a 30-minute flight)."""
+    from companion.ekf.kalman_forms import inverse, joseph_update
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(9, 9))
+    P = A @ A.T + 9 * np.eye(9)
+    P[2, 5] += 1e-9  # an asymmetry
+    H = np.zeros((1, 9))
+    H[0, 2] = 1.0
+    B = P @ H.T
+    S = H @ P @ H.T + np.array([[0.5]])
+    _, P_new = joseph_update(np.zeros((9, 1)), P, B, S, inverse(S), np.array([[0.3]]))
+    assert np.array_equal(P_new, P_new.T)
+    assert np.all(np.linalg.eigvalsh(P_new) > 0)
+
+
+def test_gnss_fit_on_two_tight_bursts_of_fixes_falls_back_to_lstsq():
+    """review20c F2: fixes at 100, 100+ε, 101, 101+ε s flying north at 10 m/s; the
+    normal equations were 6 m off at ε = 0.1 µs and singular at 1 ns."""
+    from companion.ekf.gnss_validation import GnssValidator
+
+    for eps in (1e-3, 1e-7, 1e-9):
+        v = GnssValidator()
+        for t in (100.0, 100.0 + eps, 101.0, 101.0 + eps):
+            v._history.append((t, 10.0 * (t - 100.0), 0.0, 0.0))
+        assert abs(v.predict(102.0)[0] - 20.0) < 1e-3, eps

@@ -106,3 +106,46 @@ def test_a_rate_that_did_not_vary_gets_no_fit():
     fits = win.fits(MIN_SAMPLES, 0.0, CORR)
     assert fits[0] is None and fits[2] is None
     assert scale_moments.FLAT_SPREAD < 1e-9
+
+
+def test_a_non_finite_sample_leaves_the_sums_with_it():
+    """review20c F3: NaN − NaN is NaN, so the sums were NaN until the next turnover
+    rebuild, ~30 samples after the NaN had left a 40-sample window."""
+    rng = np.random.default_rng(0)
+    win = WindowMoments(0.1, 0.2)
+
+    def add(t, bad=False):
+        x = np.array([np.sin(3 * t), np.cos(2 * t), np.sin(t)])
+        y = 0.02 * x + rng.normal(size=3) * 1e-3
+        if bad:
+            y[0] = np.nan
+        win.append(t, x, y, [1.0, 1.0, 1.0])
+        while len(win) > 40:
+            win.popleft()
+
+    t = 0.0
+    for _ in range(100):
+        t += 0.02
+        add(t)
+    t += 0.02
+    add(t, bad=True)
+    for _ in range(41):
+        t += 0.02
+        add(t)
+    assert not any(np.isnan(r[2][0]) for r in win.rows)
+    fit = win.fits(20, 1.0, 0.3)[0]
+    assert fit is not None and np.isfinite(fit[0])
+
+
+def test_a_nan_air_data_time_does_not_enter_the_baro_history():
+    """review20c F5: a NaN time unsorted the ring, and its bisection then found no window."""
+    from companion.health.buffers import SampleBuffers
+    from companion.samples import AirDataSample
+
+    buffers = SampleBuffers()
+    for i in range(20):
+        buffers.add_air(AirDataSample(time_s=float(i), log_time_s=float(i), baro_alt_m=100.0 + i))
+    buffers.add_air(AirDataSample(time_s=float("nan"), log_time_s=20.0, baro_alt_m=120.0))
+    buffers.add_air(AirDataSample(time_s=21.0, log_time_s=21.0, baro_alt_m=121.0))
+    times = [row[0] for row in buffers.baro_hist]
+    assert all(np.isfinite(times)) and times[-1] == 21.0 and len(times) == 21

@@ -21,6 +21,10 @@ import numpy as np
 from .config import EkfConfig
 from .row_deque import RowDeque
 
+#: det(VᵀV) against the product of its diagonal (1 for orthogonal columns) below which
+#: the fit falls back to lstsq
+MIN_GRAM_RATIO = 1e-9
+
 
 class GnssValidator:
     """Rejects GNSS fixes that jump away from a polynomial fit of the recent track."""
@@ -51,11 +55,15 @@ class GnssValidator:
         vander[:, 0] = 1.0
         vander[:, 1] = t
         np.multiply(t, t, out=vander[:, 2])
-        # the normal equations (3×3; t spans ≤ window_s around 0, well conditioned):
-        # lstsq's solution to rounding, in three numpy calls instead of its ~15
+        # the normal equations (3×3; t spans ≤ window_s around 0): lstsq's solution to
+        # rounding, in three numpy calls instead of its ~15, while the times are spread;
+        # times in two tight bursts make VᵀV near singular (review20c: a 6 m error at
+        # 0.1 µs bursts, LinAlgError at 1 ns), and lstsq's SVD is used there
         vt = vander.T
-        coeffs = np.linalg.solve(vt @ vander, vt @ data[:, 1:])
-        return coeffs[0]  # value of the fit at t = time_s
+        gram = vt @ vander
+        if abs(np.linalg.det(gram)) > MIN_GRAM_RATIO * gram[0, 0] * gram[1, 1] * gram[2, 2]:
+            return np.linalg.solve(gram, vt @ data[:, 1:])[0]  # the fit at t = time_s
+        return np.linalg.lstsq(vander, data[:, 1:], rcond=None)[0][0]
 
     def check(self, time_s: float, ned: Tuple[float, float, float]) -> bool:
         """True if the fix is accepted (and then remembered)."""

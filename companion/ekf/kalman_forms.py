@@ -12,7 +12,11 @@ With ``B = P Hᵀ`` (n×m) and ``S = H P Hᵀ + R`` (m×m, m ≤ 3 ≪ n) and P 
 
 three small products instead of five n×n ones and an n×n identity: the same matrix
 up to rounding (reassociated: ``tests/test_ekf_kalman_forms.py`` compares both on
-random states). Written as ``E + Eᵀ`` the correction is exactly symmetric. (The
+random states). Written as ``E + Eᵀ`` the correction is exactly symmetric, and P is
+symmetrised first: the prediction ``F P Fᵀ`` leaves a rounding asymmetry that the
+five-product form washed out and ``P + E + Eᵀ`` would keep and accumulate (review20c:
+max|P − Pᵀ|/max|P| of the position filter 4e-16 → 2e-9 over a 30-minute flight without
+it, 0 with it). (The
 shorter ``P + (K S − B) Kᵀ − K Bᵀ`` is not: it reads ``H P`` as ``Bᵀ``, so a rounding
 asymmetry of P grows by ``K H (P − Pᵀ)`` per update; it diverged within minutes on
 the simulated 2.5 Hz flight.) For the optimal gain ``K = B S⁻¹`` this is the
@@ -44,7 +48,7 @@ def joseph_update(x: np.ndarray, P: np.ndarray, B: np.ndarray, S: np.ndarray, SI
         K = K * mask
     x = x + K @ y
     E = K @ (0.5 * (S @ K.T) - B.T)
-    return x, P + (E + E.T)
+    return x, 0.5 * (P + P.T) + (E + E.T)
 
 
 def largest_eigenvalue_2x2(P, i: int = 0) -> float:

@@ -124,7 +124,7 @@ class SampleBuffers:
             h = a.baro_alt_m
         if a.static_pressure_pa is not None:
             self._has_static = True
-        if h is not None:
+        if h is not None and math.isfinite(a.time_s):  # (a NaN time would unsort the ring)
             if self.baro_hist and a.time_s <= self.baro_hist[-1][0]:
                 return
             self.baro_hist.append((a.time_s, h))

@@ -84,6 +84,8 @@ class WindowMoments:
         if not rows:
             self._zero()
             self._since_rebuild = 0
+        elif not _finite_row(row):
+            self.rebuild()  # NaN − NaN is NaN: a non-finite sample leaves only by a rebuild
 
     def _join(self, left: list, mid: list, right: list) -> None:
         gap = max(mid[0] - left[0], right[0] - mid[0])
@@ -172,6 +174,11 @@ class WindowMoments:
                 fit = _instrumental(self.near[a], self.n_near, c2, c)
             out.append(fit)
         return out
+
+
+def _finite_row(row: list) -> bool:
+    _, x, y, w, _ = row
+    return math.isfinite(row[0]) and all(math.isfinite(v) for v in (*x, *y, *w))
 
 
 # Centred moments from the sums: Σw·(u − ū)(v − v̄) = Σwuv − Σwu·Σwv / Σw, written
