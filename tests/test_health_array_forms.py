@@ -19,7 +19,8 @@ import pytest
 from companion.health.buffers import SampleBuffers
 from companion.health.checkbase import slope
 from companion.health.residuals import LearnedResidual, ResidualSpec
-from companion.health.timed_ring import TimedRing, slope as array_slope
+from companion.health.checkbase import array_slope
+from companion.health.timed_ring import TimedRing
 from companion.replay import open_input
 from companion.samples import AirDataSample
 from tests.real_data import ALFA_TLOG, needs

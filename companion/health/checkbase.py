@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass
 from typing import Iterable, List, Mapping, Optional, Sequence, Tuple
 
+import numpy as np
+
 from .residuals import LearnedResidual, ResidualSpec, ResidualStatus
 
 _isfinite = math.isfinite
@@ -190,6 +192,9 @@ def finite3(v) -> bool:
         _isfinite(a) and _isfinite(b) and _isfinite(c)
 
 
+_add_reduce = np.add.reduce
+
+
 def slope(t, y) -> float:
     """Least-squares slope dy/dt (closed form; np.polyfit costs ~20x more)."""
     n = len(t)
@@ -201,6 +206,17 @@ def slope(t, y) -> float:
     if sxx <= 0.0:
         return 0.0
     return float(sum([d * (b - my) for d, b in zip(dev, y)]) / sxx)
+
+
+def array_slope(t: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope dy/dt of two arrays (:func:`slope`'s closed form;
+    numpy's sums, pairwise, not Python's sequential ones: equal to rounding)."""
+    n = t.size
+    dt = t - _add_reduce(t) / n  # t.mean(), without its Python wrapper (~3 µs)
+    sxx = float(dt @ dt)
+    if sxx <= 0.0:
+        return 0.0
+    return float(dt @ (y - _add_reduce(y) / n)) / sxx
 
 
 def slope_in_order(t, y) -> float:

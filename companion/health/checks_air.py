@@ -9,10 +9,9 @@ from typing import List, Optional
 import numpy as np
 
 from .buffers import SampleBuffers
-from .checkbase import CheckStatus, CrossCheck, EpochInputs, slope
+from .checkbase import CheckStatus, CrossCheck, EpochInputs, array_slope, slope
 from .geo import tilt_compensated_heading, wrap_pi
 from .residuals import LearnedResidual, ResidualSpec
-from .timed_ring import slope as array_slope
 
 
 class LearnedWind:

@@ -4,7 +4,7 @@ The baro history is read two ways: its newest entry (``baro~gps_alt``) and a tim
 window of it as arrays for a least-squares slope (``baro~gps_climb``, ~150 samples
 at 50 Hz over 3 s, five times a second). A deque of tuples made that a Python walk
 and a Python slope per evaluation (issue 15); here the window is a slice found by
-bisection and the slope is numpy's. The deque-like part (``append``, ``[-1]``,
+bisection and the slope is numpy's (``checkbase.array_slope``). The deque-like part (``append``, ``[-1]``,
 ``len``, iteration, ``clear``) is what every other reader uses.
 """
 
@@ -13,9 +13,6 @@ from __future__ import annotations
 from typing import Iterator, Tuple
 
 import numpy as np
-
-_add_reduce = np.add.reduce
-
 
 class TimedRing:
     """The last ``maxlen`` ``(t, x)`` pairs, oldest first, kept in two float arrays
@@ -69,13 +66,3 @@ class TimedRing:
         lo, hi = int(t.searchsorted(t0, "left")), int(t.searchsorted(t1, "right"))
         return t[lo:hi], self._x[self._head + lo:self._head + hi]
 
-
-def slope(t: np.ndarray, y: np.ndarray) -> float:
-    """Least-squares slope dy/dt of two arrays (``checkbase.slope``'s closed form;
-    numpy's sums, pairwise, not Python's sequential ones: equal to rounding)."""
-    n = t.size
-    dt = t - _add_reduce(t) / n  # t.mean(), without its Python wrapper (~3 µs)
-    sxx = float(dt @ dt)
-    if sxx <= 0.0:
-        return 0.0
-    return float(dt @ (y - _add_reduce(y) / n)) / sxx
