@@ -179,8 +179,9 @@ def _adversarial_compass(samples, seed):
 def test_mag_batch_on_an_adversarial_compass_stream(monkeypatch):
     """The batched compass equals the per-sample one on a hostile stream, including the
     flush before the calibration step resets the heading window (review20a F2: this test
-    fails without it). The flush before a compass switch is not proven by it: with that
-    one removed the outputs here are still the same."""
+    fails without it). The flush before a compass switch is not proven by it (with that
+    one removed the outputs here are still the same): ``test_mag_batch_across_a_compass_switch``
+    is the one that fails without it."""
     flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
                               noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.003,
                                           gps_vel_m_s=0.1, tas_m_s=0.2), seed=2)
@@ -398,3 +399,49 @@ def test_a_malformed_compass_sample_in_a_batch_is_counted_once():
     frontend = core.components[0]
     assert frontend.bad_samples == 1
     assert snaps[-1].time_s > 29.0 and snaps[-1].values["roll_mag_heading_rate"] is not None
+
+
+def _noisy_then_clean_compass(samples, seed, clean_from_s=15.0):
+    """Compass 0 noisy all flight; compass 1, clean, joins at ``clean_from_s``: once
+    calibrated its residual is far below compass 0's, so the frontend switches to it
+    between epochs, with compass 0's samples still pending."""
+    from dataclasses import replace
+
+    from companion.samples import MagSample
+
+    rng = random.Random(seed)
+    out = []
+    for s in samples:
+        if isinstance(s, MagSample):
+            out.append(replace(s, field_gauss=tuple(f + rng.gauss(0.0, 0.1)
+                                                    for f in s.field_gauss)))
+            if s.time_s >= clean_from_s:
+                out.append(replace(s, instance=1))
+            continue
+        out.append(s)
+    return out
+
+
+def test_mag_batch_across_a_compass_switch(monkeypatch):
+    """The flush before a compass switch (``_observe_mag``): the old compass's pending
+    samples are levelled into the heading window before it is reset for the new one, so
+    the batched outputs equal the per-sample ones across the switch. Without that flush
+    the old compass's samples enter the new compass's window after the reset, and this
+    test fails (checked by removing it)."""
+    flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
+                              noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.001,
+                                          gps_vel_m_s=0.1, tas_m_s=0.2), seed=3)
+    samples = _noisy_then_clean_compass(flight.samples, 3)
+    core_a, per_sample = _run(samples, monkeypatch, former=True)
+    core_b, batched = _run(samples, monkeypatch, former=False)
+    fa, fb = core_a.components[0].inputs, core_b.components[0].inputs
+    assert fa._mag_key[1] == fb._mag_key[1] == 1  # the switch to compass 1 happened
+    assert len(per_sample) == len(batched) > 1000
+    rates = 0
+    for sa, sb in zip(per_sample, batched):
+        assert sa.labels == sb.labels
+        for key, va in sa.values.items():
+            vb = sb.values[key]
+            assert va == vb or (va != va and vb != vb), (sa.time_s, key, va, vb)
+        rates += sa.values.get("roll_mag_heading_rate") is not None
+    assert rates > 100
