@@ -282,6 +282,9 @@ class EkfConfig:
     #: with the last bias-corrected rate (DelayedAttitudeEstimator.attitude_at);
     #: off = the attitude of the last IMU sample, held (up to 0.4 s old at 2.5 Hz)
     output_at_epoch: bool = True
+    #: memory of the per-axis rate correlation that forecasts the rate over that carry
+    #: (Gauss-Markov, rate_forecast.py), s; 0 = the last rate held
+    output_rate_memory_s: float = 60.0
     #: attitude is reported as unavailable when the IMU is older than this, s
     max_output_age_s: float = 0.5
     #: … or this many measured IMU intervals (median of the last 15), whichever is
@@ -322,6 +325,8 @@ class EkfConfig:
             raise ValueError("att_wind_circle_q_wind_m_s and _q_airspeed_m_s must be >= 0")
         if not 0.0 <= self.max_output_age_intervals <= 10.0:
             raise ValueError("max_output_age_intervals must be in [0, 10]")
+        if not 0.0 <= self.output_rate_memory_s <= 3600.0:
+            raise ValueError("output_rate_memory_s must be in [0, 3600] s")
         if not 0.0 <= self.att_yaw_air_consider_sigma_deg <= 90.0:
             raise ValueError("att_yaw_air_consider_sigma_deg must be in [0, 90]")
         if not 0.0 <= self.att_gnss_gravity_yaw_consider_deg <= 90.0:

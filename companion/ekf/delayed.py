@@ -42,6 +42,7 @@ from .gnss_gravity import GnssGravity, quat_rotate_inverse, triad
 from .kinematics import compensation_rates, remove_kinematic_acceleration
 from .late import MAX_LATE_S, RawAttitudeHistory, heading_change
 from .preintegration import FilterRateAccumulator, FilterStep, RateIntegral
+from .rate_forecast import RateForecast
 from .rotations import (Quat, euler_from_quat, quat_conj_mul, quat_from_euler,
                         quat_from_rotvec, quat_mul, quat_mul_rotvec, quat_normalize)
 
@@ -65,6 +66,8 @@ class DelayedAttitudeEstimator:
         #: the delayed clock runs at least this far behind the IMU (fusion_horizon.py)
         self._horizon_s = config.att_fusion_horizon_s
         self._queue = HorizonQueue()
+        #: the rate that carries the output to an epoch (attitude_at; rate_forecast.py)
+        self._forecast = RateForecast(config.output_rate_memory_s)
         self.reset()
 
     def reset(self) -> None:
@@ -99,6 +102,7 @@ class DelayedAttitudeEstimator:
         if self._gravity is not None:
             self._gravity.reset()
         self._attitude_cache = None
+        self._forecast.reset()
         if self._rates is not None:
             self._rates.restart(None)
 
@@ -155,6 +159,7 @@ class DelayedAttitudeEstimator:
         dw2 = d0 * d0 + d1 * d1 + d2 * d2
         if dt > 0.0:
             self._last_dw, self._last_h = math.sqrt(dw2), dt
+        self._forecast.add(gyro, dt)
         # (only for intervals that are sub-stepped: at faster rates the path is
         # sampled and A.2's white process noise covers it; a single large Δω there
         # is a glitch or noise, not an unknown path)
@@ -394,8 +399,10 @@ class DelayedAttitudeEstimator:
 
     def attitude_at(self, time_s: float) -> Optional[Tuple[float, float, float]]:
         """The attitude carried from the last IMU sample to ``time_s`` (an output epoch
-        between IMU samples) with the last bias-corrected rate held: eq. (16)'s
-        propagation over the gap, ``q(t) = q(t_k) ⊗ exp(½(ω_k − b)·(t − t_k))``.
+        between IMU samples): eq. (16)'s propagation over the gap,
+        ``q(t) = q(t_k) ⊗ exp(½ r)``, r the Gauss-Markov rate forecast of
+        rate_forecast.py (the last bias-corrected rate held, ``r = (ω_k − b)·(t − t_k)``,
+        until it has its moments or with ``output_rate_memory_s = 0``).
 
         At 2.5 Hz IMU and 4 Hz GNSS most epochs lie 0.1-0.4 s after the last IMU
         sample; holding the attitude there is a roll error of ω·Δt (real alfa_2hz
@@ -408,10 +415,8 @@ class DelayedAttitudeEstimator:
         gap = time_s - self.time_s if value is not None and self.time_s is not None else 0.0
         if gap <= 0.0 or self._last_gyro is None:
             return value
-        b = self.ekf.bias
-        g = self._last_gyro
         q_now = quat_from_euler(*value)
-        q = quat_mul(q_now, quat_from_rotvec((g[0] - b[0]) * gap, (g[1] - b[1]) * gap, (g[2] - b[2]) * gap))
+        q = quat_mul(q_now, quat_from_rotvec(*self._forecast.rotation(self._last_gyro, self.ekf.bias, gap)))
         return euler_from_quat(quat_normalize(q))
 
     def extrapolation_variance(self, time_s: float) -> float:
