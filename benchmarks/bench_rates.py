@@ -143,9 +143,10 @@ def flight_span_s(path: Path) -> tuple:
 
 
 # --------------------------------------------------------------- pipeline
-def drive(path: Path, out_dir: Path, injections=(), config=None) -> dict:
-    """Replay ``path`` in-process; returns estimates.csv's columns plus, per row,
-    each provider's σ from the diagnostics (rad)."""
+def drive(path: Path, out_dir: Path, injections=(), config=None, samples=None) -> dict:
+    """Replay ``path`` in-process (or its decoded ``samples``, e.g. altered by a
+    probe); returns estimates.csv's columns plus, per row, each provider's σ from the
+    diagnostics (rad)."""
     config = config or load_config()
     box = {}
     chain = SampleChain(config, parse_injections(list(injections)),
@@ -168,7 +169,7 @@ def drive(path: Path, out_dir: Path, injections=(), config=None) -> dict:
         sigmas.append(row)
 
     try:
-        for sample in _samples(path):
+        for sample in (_samples(path) if samples is None else samples):
             for snap in chain.push(sample):
                 keep(snap)
         for snap in chain.flush():
