@@ -9,6 +9,7 @@ import numpy as np
 from companion.ekf import EkfConfig
 from companion.ekf.delayed import DelayedAttitudeEstimator
 from companion.physics import G0
+from companion.samples import ImuSample
 from companion.ekf.rate_forecast import RateForecast
 
 
@@ -88,3 +89,49 @@ def test_a_turbulent_roll_is_carried_closer_to_the_truth_than_with_the_rate_held
     rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
     assert len(errs_new) > 300
     assert rms(errs_new) < 0.92 * rms(errs_held), (math.degrees(rms(errs_new)), math.degrees(rms(errs_held)))
+
+
+def _imu_times(log):
+    from mavlink_bridge.decode import Decoder
+    from mavlink_bridge.logs import open_log
+
+    decoder, source, times = Decoder(), open_log(log), []
+    for msg, log_time in source:
+        times += [s.time_s for s in decoder.decode(msg, log_time) if isinstance(s, ImuSample)]
+    source.close()
+    return np.array(sorted(times))
+
+
+def test_on_a_real_2_5_hz_flight_the_rows_between_imu_samples_get_closer(tmp_path):
+    """alfa_2hz ``engine`` 2018-10-18 (the worst 2.5 Hz log in bench_rates), AHRS lost at
+    30 % (32.6 s): on the rows ≥ 0.2 s after an IMU sample, from the loss + 5 s, where the
+    output is carried, the EKF roll is closer to the recorded attitude than with the
+    rate held (``output_rate_memory_s = 0``, the previous carry). Measured: 3.91 against
+    4.34° (on all rows after the loss + 5 s: 3.25 against 3.44°, bench_rates)."""
+    import csv
+    import dataclasses
+
+    from real_data import ALFA_2HZ_DIR, require
+
+    from companion.config import load_config
+    from companion.replay import replay_log
+
+    log = require(ALFA_2HZ_DIR / "alfa_engine__2018-10-18-11-04-35.tlog")
+    times = _imu_times(log)
+    base = load_config()
+    between = {}
+    for memory in (0.0, base.ekf.output_rate_memory_s):
+        cfg = dataclasses.replace(base, ekf=dataclasses.replace(base.ekf, output_rate_memory_s=memory))
+        out = tmp_path / f"m{memory:g}"
+        replay_log(log, out, ["ahrs:loss@32.6"], config=cfg)
+        with open(out / "estimates.csv", newline="") as fh:
+            rows = [r for r in csv.DictReader(fh)]
+        t0 = float(rows[0]["time_boot_s"])
+        rows = [r for r in rows if r["ekf_roll_deg"] and r["ref_roll_deg"] and float(r["time_boot_s"]) - t0 >= 37.6]
+        t = np.array([float(r["time_boot_s"]) for r in rows])
+        e = np.array([(float(r["ekf_roll_deg"]) - float(r["ref_roll_deg"]) + 180.0) % 360.0 - 180.0 for r in rows])
+        age = t - times[np.clip(np.searchsorted(times, t + 1e-6) - 1, 0, len(times) - 1)]
+        between[memory] = float(np.sqrt(np.mean(e[age >= 0.2] ** 2)))
+    held, forecast = between[0.0], between[base.ekf.output_rate_memory_s]
+    print(f"roll RMS on carried rows: held {held:.3f}, forecast {forecast:.3f} deg")
+    assert forecast < 0.95 * held, (forecast, held)
