@@ -26,10 +26,12 @@ forgetting over ``[ekf] output_rate_memory_s``. So nothing is tuned to a flight:
 gyro's own samples give the decay. Until ``MIN_PAIRS`` pairs are in, or with memory 0,
 the rate is held as before.
 
-Measured before the change, re-carrying the recorded EKF output offline
-(``/tmp/roll21/probe_carry.py``, whole-flight ρ): roll RMS after the AHRS loss got better
-on 8 of the 11 2.5 Hz logs (``alfa_engine`` 2018-10-18 3.44 → 3.25°) and worse on 2
-(+0.06°). Pitch moved by ±0.03°.
+Measured (``bench_rates.py --only real``, virtual roll after the AHRS loss, main →
+this): the 10 Hz log's 2.5 Hz decimation 2.81 → 2.55°, its 5 Hz one 1.38 → 1.33°, the
+worst alfa_2hz flight 3.44 → 3.25°. The 10 Hz log is unchanged. The alfa_2hz median
+moves 2.60 → 2.61°, and four logs get worse by at most 0.08°. The simulated sweep at
+10-250 Hz is unchanged in every printed figure (docs/ekf.md "Roll/pitch at 2.5 Hz: the
+error budget").
 """
 
 from __future__ import annotations
