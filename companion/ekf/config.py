@@ -279,7 +279,7 @@ class EkfConfig:
     #: accelerometer delays above this are clamped (ring-buffer length), s
     max_delay_s: float = 1.0
     #: report the attitude at the epoch's time, carried from the last IMU sample
-    #: with the last bias-corrected rate (DelayedAttitudeEstimator.attitude_at);
+    #: by the forecast bias-corrected rate (DelayedAttitudeEstimator.attitude_at);
     #: off = the attitude of the last IMU sample, held (up to 0.4 s old at 2.5 Hz)
     output_at_epoch: bool = True
     #: memory of the per-axis rate correlation that forecasts the rate over that carry

@@ -407,10 +407,10 @@ class DelayedAttitudeEstimator:
         At 2.5 Hz IMU and 4 Hz GNSS most epochs lie 0.1-0.4 s after the last IMU
         sample; holding the attitude there is a roll error of ω·Δt (real alfa_2hz
         flight: 2.1° roll RMS at IMU times, 4.4° 0.3-0.4 s after). A rate held constant is the
-        least-squares prediction when the rate's change is a zero-mean random walk
-        (the same model as the interpolation noise in :meth:`step`); its error
-        variance is :meth:`extrapolation_variance`. Never further back in time than
-        the last sample (then the last attitude)."""
+        least-squares forecast only for a random-walk rate; a body rate is mean-reverting,
+        so the forecast decays it as the gyro's own correlation says. The error variance
+        (:meth:`extrapolation_variance`) is still that of the held rate, which bounds it.
+        Never further back in time than the last sample (then the last attitude)."""
         value = self.attitude()
         gap = time_s - self.time_s if value is not None and self.time_s is not None else 0.0
         if gap <= 0.0 or self._last_gyro is None:
