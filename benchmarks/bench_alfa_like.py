@@ -53,7 +53,9 @@ def fly(name: str, wind: float, wind_from: float, turbulence: str, seed: int, du
     heading = (seed * 53.0 + 90.0) % 360.0
     res = simulate(source_scenario(name, wind, wind_from, turbulence, heading), duration_s=duration,
                    seed=seed, out_path=out_dir / f"src_{label}.tlog")
-    tlog = write_tlog(alfa_like_from_tlog(res.tlog_path, seed), out_dir / f"{label}.tlog")
+    frames = alfa_like_from_tlog(res.tlog_path, seed)
+    tlog = write_tlog(frames, out_dir / f"{label}.tlog")
+    gyro = np.degrees([(f.msg.xgyro, f.msg.ygyro, f.msg.zgyro) for f in frames if f.kind == "RAW_IMU"]) / 1000.0
     t0, t1 = flight_span_s(tlog)
     loss = round(LOSS_SHARE * (t1 - t0), 1)
     cols = drive(tlog, out_dir / label, [f"ahrs:loss@{loss}"], config)
@@ -64,6 +66,8 @@ def fly(name: str, wind: float, wind_from: float, turbulence: str, seed: int, du
     ref_recorded = {"roll": cols["ref_roll_deg"], "pitch": cols["ref_pitch_deg"], "yaw": cols["ref_yaw_deg"]}
     entry = {"scenario": name, "wind_m_s": wind, "wind_from_deg": wind_from, "turbulence": turbulence,
              "seed": seed, "flight_s": round(t1 - t0, 1), "ahrs_loss_at_s": loss,
+             # ALFA-likeness: the real alfa_2hz flights have 11-14 / 8-10 / 9-11 deg/s
+             "gyro_rms_deg_s": [round(float(v), 1) for v in np.sqrt(np.mean(gyro ** 2, axis=0))],
              "vs_truth": score_rows(cols, after, ref_truth),
              "vs_recorded": score_rows(cols, after, ref_recorded),
              "ekf_counters": {k: v for k, v in cols["counters"].items()

@@ -228,3 +228,33 @@ def test_own_sigma_check_raises_both_own_parts_when_their_difference_is_too_larg
     assert OwnSigmaCheck(30.0).update(0.0, 0.0, 0.01, 0.02) == 1.0
     off = OwnSigmaCheck(0.0)
     assert off.update(0.0, 1.0, 0.01, 0.02) == 1.0 and off.update(1.0, 1.0, 0.01, 0.02) == 1.0
+
+
+def test_two_providers_of_one_measurement_are_one_vote():
+    # §2.7 and the GNSS course are both the GNSS velocity's direction: where a crab the
+    # learned wind misses puts both 10 sigma from the EKF, they must not vote it out
+    # (and its roll and pitch with it); a third, independent voter still can
+    sensors = dict(SENSORS, heading_gps_wind=("gps",), heading_gps_course=("gps",))
+    order = {"heading": ("ekf", "heading_gps_wind", "heading_gps_course", "yaw"), "roll": ("ekf", "track")}
+
+    def run(same_source, with_yaw):
+        sel = ProviderSelector(order, sensors, 1.0, vote_k=3.0, vote_hold_s=0.5,
+                               same_source=same_source)
+        msgs = []
+        for i in range(40):
+            frame = _frame(0.1 * i)
+            cands = {"ekf": Estimate(1.0, 0.01), "heading_gps_wind": Estimate(1.2, 0.01),
+                     "heading_gps_course": Estimate(1.21, 0.01)}
+            if with_yaw:
+                cands["yaw"] = Estimate(1.2, 0.01)
+            sel.choose("heading", cands, frame)
+            sel.choose("roll", {"ekf": Estimate(0.0, 0.01), "track": Estimate(0.0, 0.01)}, frame)
+            msgs += frame.diagnostics.get("frontend_switches", [])
+        return [m for m in msgs if "voted out" in m]
+
+    pair = (("heading_gps_wind", "heading_gps_course"),)
+    assert run(pair, with_yaw=False) == []
+    assert run((), with_yaw=False) == [
+        "heading: ekf voted out (disagrees with heading_gps_wind, heading_gps_course)",
+        "roll: ekf voted out (with heading)"]
+    assert run(pair, with_yaw=True)[0] == "heading: ekf voted out (disagrees with heading_gps_wind, yaw)"

@@ -57,6 +57,8 @@ class Inputs:
     gps_speed: Optional[float] = None
     gps_course: Optional[float] = None
     gps_vel_ne: Optional[Tuple[float, float]] = None
+    #: GNSS vertical velocity (down, m/s), for the zero-sideslip heading (companion/sideslip.py)
+    gps_vel_d: Optional[float] = None
     #: how old the GPS fix behind gps_* is at ``now`` (s, ≥ 0): the fix is held between updates
     gps_age_s: float = 0.0
     course_rate: Optional[Tuple[float, float]] = None

@@ -46,6 +46,9 @@ class EstimatorsConfig:
     vote_k: float = 3.0
     vote_hold_s: float = 0.5
     vote_readmit_s: float = 2.0
+    #: providers that are one measurement (selector.SAME_SOURCE: §2.7 and the GNSS
+    #: course, both the GNSS velocity's direction) are one vote together, not two
+    vote_same_source_once: bool = True
     #: blend the agreeing providers by inverse variance instead of picking one
     blend: bool = True
     #: the provider the blend is built around: "sigma" (lowest calibrated σ: better
@@ -76,6 +79,13 @@ class EstimatorsConfig:
     #: so it keeps working after the loss), forgetting over this memory, s; raises both
     #: own σ by √E[z²] (sigma_scale.OwnSigmaCheck); 0 = off
     heading_own_sigma_check_s: float = 30.0
+    #: GNSS-velocity headings (§2.7, GNSS course) and the wind learned without airspeed
+    #: take the air velocity in the body x-z plane (no sideslip) with the roll/pitch,
+    #: not along the heading: in a banked turn it points atan(tanΦ·sinΘ) off the nose
+    #: (companion/sideslip.py). Off by default: right for coordinated turns (the
+    #: simulator's, bench_alfa_like), but on the real alfa_2hz flights it made §2.7's
+    #: heading worse on 9 of 10 (their turns are not coordinated; docs/estimators.md)
+    heading_zero_sideslip: bool = False
     #: scale each provider's σ by its normalised error against the trusted AHRS
     #: (learned in flight, frozen when the AHRS is lost; estimators/sigma_scale.py)
     sigma_calibrate: bool = True

@@ -43,7 +43,7 @@ from .pitch_fpa_aoa import PitchFpaAoa
 from .roll_mag_heading_rate import RollMagHeadingRate
 from .roll_track_rate import RollTrackRate
 from .roll_yaw_rate import RollYawRate
-from .selector import LINEAR_QUANTITIES, ProviderSelector
+from .selector import LINEAR_QUANTITIES, SAME_SOURCE, ProviderSelector
 from .error_correlation import ErrorCorrelation
 from .sigma_scale import OwnSigmaCheck, SigmaCalibrator
 from .wind import GroundspeedWind, TrackWind, WindLearner
@@ -105,7 +105,7 @@ class VirtualSensorFrontend(Component):
              "groundspeed": c.groundspeed_providers},
             sensors_of, c.switch_up_hold_s, c.vote_k, c.vote_hold_s, c.vote_readmit_s, c.blend,
             c.blend_base, c.blend_ekf_quantities, c.ekf_correlated_providers,
-            c.blend_checked_only and c.sigma_calibrate)
+            c.blend_checked_only and c.sigma_calibrate, SAME_SOURCE if c.vote_same_source_once else ())
         self.inputs = InputBuilder(c)
         self.wind = WindLearner(c)
         self.sigma_cal = SigmaCalibrator(c.sigma_cal_memory_s, c.sigma_cal_min_learn_s)

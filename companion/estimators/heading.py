@@ -24,6 +24,7 @@ import math
 from ..channels import Channel
 from ..physics import tilt_compensated_heading, wrap_2pi, wrap_pi
 from .base import Estimator, rss
+from ..sideslip import heading_slope_per_roll, zero_sideslip_heading
 from .signals import euler_rates
 
 
@@ -49,8 +50,20 @@ class HeadingGpsWind(Estimator):
         va = math.hypot(an, ae)
         if va < c.min_tas_m_s:
             return self.missing("air speed (GPS - wind) below minimum")
-        return (wrap_2pi(math.atan2(ae, an) + heading_change_since_fix(x)),
-                rss(self.wind_sigma / va, 0.03, c.model_sigma_rad))
+        psi, level = air_velocity_heading(x, an, ae, c)
+        return (wrap_2pi(psi + heading_change_since_fix(x)),
+                rss(self.wind_sigma / va, 0.03, level, c.model_sigma_rad))
+
+
+def air_velocity_heading(x, air_n: float, air_e: float, c):
+    """(heading, σ of its levelling) from the horizontal air velocity: the zero-sideslip
+    form with the frontend's roll/pitch (``heading_zero_sideslip``, companion/sideslip.py), the
+    vertical air velocity the GNSS one (no vertical wind); else atan2 and 0."""
+    if not c.heading_zero_sideslip:
+        return math.atan2(air_e, air_n), 0.0
+    air_d = x.gps_vel_d if x.gps_vel_d is not None else 0.0
+    return (zero_sideslip_heading(air_n, air_e, air_d, x.roll, x.pitch),
+            heading_slope_per_roll(x.roll, x.pitch) * x.level_sigma)
 
 
 def heading_change_since_fix(x, age_s: float = None) -> float:
@@ -83,8 +96,10 @@ class HeadingGpsCourse(Estimator):
             return self.missing("no GPS course")
         if x.gps_speed < self.config.min_groundspeed_m_s:
             return self.missing("ground speed below minimum")
-        return (wrap_2pi(x.gps_course + heading_change_since_fix(x)),
-                math.atan(self.typical_wind_m_s / x.gps_speed))
+        psi, level = air_velocity_heading(x, x.gps_speed * math.cos(x.gps_course),
+                                          x.gps_speed * math.sin(x.gps_course), self.config)
+        return (wrap_2pi(psi + heading_change_since_fix(x)),
+                rss(math.atan(self.typical_wind_m_s / x.gps_speed), level))
 
 
 class HeadingMag(Estimator):

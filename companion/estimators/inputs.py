@@ -413,6 +413,8 @@ class InputBuilder:
         v = gps.vel_ned_m_s
         if v is not None and finite(v[0]) and finite(v[1]):
             x.gps_vel_ne = (v[0], v[1])
+            if len(v) > 2 and finite(v[2]):
+                x.gps_vel_d = v[2]
         speed, course = gps.ground_speed_m_s, gps.course_rad
         if not finite(speed) and x.gps_vel_ne:
             speed = math.hypot(*x.gps_vel_ne)

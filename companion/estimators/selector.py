@@ -53,6 +53,12 @@ SYSTEMS = ("ekf",)
 #: chosen roll/pitch): they can be voted out but do not vote — their agreement
 #: with a wrong output would only echo it
 NON_VOTERS = ("roll_mag_heading_rate", "heading_mag")
+#: providers that are one measurement: both the direction of the same GNSS velocity
+#: (one minus a learned wind). Where that velocity misleads (a crab the learned wind
+#: misses) they agree by construction, so together they are one vote, not the two
+#: that may outvote a third (bench_alfa_like: the EKF's roll and pitch voted out with
+#: its heading by these two in a 14 m/s wind, the fallbacks 20° off)
+SAME_SOURCE = (("heading_gps_wind", "heading_gps_course"),)
 
 
 def agree(a: Estimate, b: Estimate, k: float, angle: bool = True) -> bool:
@@ -71,7 +77,7 @@ class ProviderSelector:
                  vote_k: float = 0.0, vote_hold_s: float = 0.5, vote_readmit_s: float = 2.0,
                  blend: bool = False, blend_base: str = "sigma",
                  blend_systems: Sequence[str] = None, correlated: Sequence[str] = (),
-                 blend_checked_only: bool = False):
+                 blend_checked_only: bool = False, same_source: Sequence[Sequence[str]] = ()):
         known = set(sensors_of)
         for quantity, order in orders.items():
             for name in order:
@@ -95,6 +101,9 @@ class ProviderSelector:
         self.correlated = frozenset(correlated)
         #: blend only providers whose σ has been checked (``voters``) while one is valid
         self.blend_checked_only = blend_checked_only
+        #: pairs of providers that are one measurement (``SAME_SOURCE``): one vote together
+        self.same_source = frozenset(frozenset((a, b)) for group in same_source
+                                     for a in group for b in group if a != b)
         #: "quantity:provider" -> since when it disagrees (in) / agrees again (out)
         self._disagree_since: Dict[str, float] = {}
         self._agree_since: Dict[str, float] = {}
@@ -222,7 +231,7 @@ class ProviderSelector:
                 self._disagree_since.pop(key, None)  # (not outvoted: the branch below)
                 continue
             others = [n for n in voters if n != name]
-            against = [] if agreed else _outvoted_by(name, others, valid, k, angle)
+            against = [] if agreed else _outvoted_by(name, others, valid, k, angle, self.same_source)
             if name not in out:
                 if against:
                     since = self._disagree_since.setdefault(key, now)
@@ -463,8 +472,9 @@ def _all_agree(valid: Mapping[str, Estimate], k: float, angle: bool) -> bool:
 
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
-                 angle: bool) -> List[str]:
-    """The pair (or more) of agreeing providers ``name`` disagrees with, else []."""
+                 angle: bool, same_source=frozenset()) -> List[str]:
+    """The pair (or more) of agreeing providers ``name`` disagrees with, else [] (a pair
+    in ``same_source`` is one measurement: it does not count)."""
     v0, s0 = valid[name]
     dis = []
     for n in others:  # agree(valid[name], valid[n], k, angle), written out (~40 per epoch)
@@ -478,6 +488,6 @@ def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k:
             dis.append(n)
     for i, a in enumerate(dis):
         for b in dis[i + 1:]:
-            if agree(valid[a], valid[b], k, angle):
+            if agree(valid[a], valid[b], k, angle) and frozenset((a, b)) not in same_source:
                 return [a, b]
     return []

@@ -23,10 +23,12 @@ to [0, 2π) as §2.6 asks). Heading comes from a provider that does not use GPS
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 from ..channels import Channel
 from ..physics import wrap_2pi
 from .base import Estimator, rss
+from ..sideslip import body_y_axis_ned
 
 
 class CrossTrackWind:
@@ -39,7 +41,13 @@ class CrossTrackWind:
     both components are solvable once the headings in memory spread (the normal
     matrix's smaller eigenvalue ≥ ``MIN_SPREAD`` of its trace: ≈ a 70° arc), i.e.
     after a turn. σ: residual scatter over the smaller eigenvalue, with one
-    independent residual per second assumed."""
+    independent residual per second assumed.
+
+    With the AHRS roll/pitch (``heading_zero_sideslip``) n is the body y axis in NED
+    (companion/sideslip.py): the air velocity lies in the body x–z plane, not along the heading,
+    and in a bank the two differ by ≈ α·sinΦ, a V·α·sinΦ (3–5 m/s in a loiter) bias
+    of the along-n wind otherwise. With a vertical wind taken as zero,
+    n_N·U_N + n_E·U_E = n·v_GPS (v_D from the GNSS, 0 if unknown)."""
 
     MIN_SPREAD = 0.1
 
@@ -51,10 +59,14 @@ class CrossTrackWind:
         self.wind_ne = None
         self.sigma_m_s = None
 
-    def update(self, dt: float, heading: float, vel_ne) -> None:
+    def update(self, dt: float, heading: float, vel_ne, roll: Optional[float] = None,
+               pitch: Optional[float] = None, vel_d: Optional[float] = None) -> None:
         lam = math.exp(-dt / self.tau_s)
-        nx, ny = -math.sin(heading), math.cos(heading)
-        z = nx * vel_ne[0] + ny * vel_ne[1]
+        if roll is None or pitch is None:
+            nx, ny, nz = -math.sin(heading), math.cos(heading), 0.0
+        else:
+            nx, ny, nz = body_y_axis_ned(roll, pitch, heading)
+        z = nx * vel_ne[0] + ny * vel_ne[1] + (nz * vel_d if vel_d is not None else 0.0)
         A, b = self.A, self.b
         for i, ni in enumerate((nx, ny)):
             b[i] = lam * b[i] + ni * z * dt
@@ -96,7 +108,10 @@ class WindLearner:
         if (x.tas is None and c.wind_without_airspeed and x.gps_vel_ne is not None
                 and x.ahrs_heading is not None and dt > 0.0
                 and math.hypot(*x.gps_vel_ne) >= c.min_groundspeed_m_s):
-            self._cross.update(dt, x.ahrs_heading, x.gps_vel_ne)
+            if c.heading_zero_sideslip:
+                self._cross.update(dt, x.ahrs_heading, x.gps_vel_ne, x.ahrs_roll, x.ahrs_pitch, x.gps_vel_d)
+            else:
+                self._cross.update(dt, x.ahrs_heading, x.gps_vel_ne)
             if self._cross.wind_ne is not None:
                 self.wind_ne, self._cross_sigma = self._cross.wind_ne, self._cross.sigma_m_s
                 self.learn_time_s += dt
