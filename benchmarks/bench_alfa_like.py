@@ -15,10 +15,13 @@ Prints a table per flight, then medians and worst cases over all flights, per
 scenario and per wind speed, then one JSON document (``--json`` only the JSON).
 
 Usage: ``python3 benchmarks/bench_alfa_like.py [--quick] [--scenarios turns,loiter]
-[--winds 0,5,10,14] [--seeds 1,2] [--turbulence calm,moderate] [--duration 110]
-[--out DIR] [--config FILE] [--json]``. Default grid: 6 scenarios × 4 winds × 2
-turbulence levels × 2 seeds = 96 flights (~5 min on a quiet 2-core box);
-``--quick``: winds 0 and 14 m/s, moderate turbulence, seed 1, 90 s (12 flights).
+[--winds 0,5,10,14] [--seeds 1,2] [--turbulence calm,moderate,severe] [--duration 90]
+[--out DIR] [--config FILE] [--json]``. Default grid: 6 scenarios × 4 winds (0, 5,
+10, 14 m/s, directions spread by seed and scenario) × 3 turbulence levels (calm,
+moderate, severe: only severe brings the body rates near ALFA's, see
+``gyro_rms_deg_s``) × 2 seeds = 144 flights of 90 s (≈ 165 s of CPU; 13 min wall on a
+box loaded by five other jobs); ``--quick``: winds 0 and 14 m/s, moderate turbulence,
+seed 1 (12 flights, ≈ 15 s of CPU).
 """
 
 from __future__ import annotations
@@ -147,13 +150,13 @@ def print_summary(title: str, groups: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="winds 0 and 14 m/s, moderate, seed 1, 90 s")
+    ap.add_argument("--quick", action="store_true", help="winds 0 and 14 m/s, moderate, seed 1")
     ap.add_argument("--scenarios", default=",".join(SCENARIOS), help=f"comma list of {list(SCENARIOS)}")
     ap.add_argument("--winds", default=None, help="comma list of wind speeds, m/s (default 0,5,10,14)")
     ap.add_argument("--seeds", default=None, help="comma list of seeds (default 1,2)")
     ap.add_argument("--turbulence", default=None, help="comma list: calm,light,moderate,severe "
-                                                       "(default calm,moderate)")
-    ap.add_argument("--duration", type=float, default=None, help="flight length, s (default 110)")
+                                                       "(default calm,moderate,severe)")
+    ap.add_argument("--duration", type=float, default=90.0, help="flight length, s (default 90)")
     ap.add_argument("--out", default=None, help="keep logs and outputs here")
     ap.add_argument("--config", default=None, help="a companion config file (TOML)")
     ap.add_argument("--json", action="store_true", help="print only the JSON document")
@@ -166,8 +169,8 @@ def main(argv=None) -> int:
         ([0.0, 14.0] if args.quick else list(WIND_SPEEDS_M_S))
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else ([1] if args.quick else [1, 2])
     turbs = args.turbulence.split(",") if args.turbulence else (["moderate"] if args.quick else
-                                                                 ["calm", "moderate"])
-    duration = args.duration or (90.0 if args.quick else 110.0)
+                                                                 ["calm", "moderate", "severe"])
+    duration = args.duration
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_alfa_like_"))
     out_dir.mkdir(parents=True, exist_ok=True)
     config = load_config(args.config)
