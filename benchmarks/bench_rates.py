@@ -26,7 +26,12 @@ The pipeline is driven in-process (``companion.chain.SampleChain`` +
 σ in the diagnostics can be read; estimates.csv is written as by a replay.
 
 Usage: ``python3 benchmarks/bench_rates.py [--quick] [--out DIR] [--only real,sim]
-[--config FILE] [--rates 10,50] [--turbulence calm,moderate]``. ``--quick``:
+[--config FILE] [--rates 10,50] [--turbulence calm,moderate]
+[--truncate full,30,45,60] [--truncate-from start,mid] [--loss-at 10,30,50,70]``.
+With any of the last three, ``real`` becomes ``real_cuts`` (``rates_cuts.py``): every
+real flight cut at run time to its first N s and/or N s from its middle, the AHRS lost
+at P % of the cut, one line per case, medians per (cut, loss %) group, the uncut log
+with the loss at the same time on the same rows beside each cut, and the flagged cases. ``--quick``:
 2.5/10/50/250 Hz, no vibration variant, 120 s. Every simulated flight carries the
 scenario's scheduler and link jitter (``[telemetry] sample_jitter_s``, ``link_jitter_s``).
 """
@@ -391,13 +396,31 @@ def main(argv=None):
     ap.add_argument("--rates", default=None, help="comma list of simulated IMU rates, Hz")
     ap.add_argument("--turbulence", default="moderate",
                     help="comma list of simulated turbulence levels (calm, light, moderate, severe)")
+    ap.add_argument("--truncate", default=None,
+                    help="comma list of real-log lengths, s ('full' = uncut): replay each real log cut "
+                         "to that length too (real_cuts)")
+    ap.add_argument("--truncate-from", default="start",
+                    help="comma list: where the cuts are taken (start, mid)")
+    ap.add_argument("--loss-at", default=None,
+                    help="comma list of AHRS-loss times, percent of the (cut) flight (default 30)")
     args = ap.parse_args(argv)
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_rates_"))
     out_dir.mkdir(parents=True, exist_ok=True)
     config = load_config(args.config)
     report = {"benchmark": "rates", "quick": args.quick, "out": str(out_dir)}
     parts = args.only.split(",")
-    if "real" in parts:
+    cuts = args.truncate is not None or args.loss_at is not None
+    if "real" in parts and cuts:
+        from benchmarks import rates_cuts
+
+        t0 = time.perf_counter()
+        lengths = [None if v == "full" else float(v) for v in (args.truncate or "full").split(",")]
+        losses = [float(v) for v in (args.loss_at or "30").split(",")]
+        report["real_cuts"] = rates_cuts.bench_cuts(
+            sys.modules[__name__], out_dir, config, lengths, args.truncate_from.split(","), losses,
+            Path(args.real_dir), args.flights.split(",") if args.flights else None)
+        report["real_cuts_wall_s"] = round(time.perf_counter() - t0, 1)
+    elif "real" in parts:
         t0 = time.perf_counter()
         pool = defaultdict(list)
         report["real"] = bench_real(out_dir, config, pool, Path(args.real_dir),
@@ -414,7 +437,12 @@ def main(argv=None):
                                   tuple(args.turbulence.split(",")))
         report["sigma_sim_vs_truth"] = sigma_table(pool)
         report["sim_wall_s"] = round(time.perf_counter() - t0, 1)
-    print(json.dumps(report, indent=1))
+    if cuts:
+        from benchmarks import rates_cuts
+
+        print(rates_cuts.dumps(report))
+    else:
+        print(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":
