@@ -3,15 +3,17 @@
 The issue's owner scores flights of 30-72 s, some of which do not start at take-off,
 with the AHRS lost at 30 % of the flight (9-22 s after the log starts). The real logs
 at hand are 43-233 s long. This cuts each one at run time
-(:func:`companion.testing.perturb.window`, by receive time: what a ground station that
+(:func:`companion.testing.tlog.tlog_excerpt`, by receive time: what a ground station that
 started or stopped logging late records) to its first N s (``start``) and to N s from
 its middle (``mid``: the log starts in flight, the EKF starts in a turn), then replays
 each cut with ``ahrs:loss@<P % of the cut's IMU span>`` and scores it like
 ``bench_rates.bench_real`` (from the loss + 5 s against the recorded attitude).
 
-Beside each cut case, the *uncut* log is replayed with the AHRS lost at the same
-autopilot time and scored on the same rows (``uncut_*``): what the short start costs,
-with the flight's own difficulty taken out. A case is ``flagged`` when a virtual
+Beside each ``mid`` cut case, the *uncut* log is replayed with the AHRS lost at the same
+autopilot time and scored on the same rows (``uncut_*``): what the late start costs,
+with the flight's own difficulty taken out. A ``start`` cut's rows are those of the uncut
+log with the same loss (the pipeline is causal: ``tests/test_rates_cuts.py``), so its
+``uncut_*`` is its own figure; it measures the early loss, compare it with ``full``. A case is ``flagged`` when a virtual
 availability is < 0.95, or a virtual RMS is > 1.5 × and > 1° above the uncut figure on
 the same rows.
 """
@@ -22,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.testing.perturb import read_frames, window, write_tlog
+from companion.testing.perturb import read_frames, span
+from companion.testing.tlog import tlog_excerpt
 
 QUANTITIES = ("roll", "pitch", "heading")
 #: a cut is "far above" its uncut flight beyond this ratio and margin (deg)
@@ -30,8 +33,13 @@ FLAG_RATIO, FLAG_MARGIN_DEG = 1.5, 1.0
 
 
 def cut_tlog(src: Path, dst: Path, length_s: float, where: str) -> Path:
-    """``src`` cut to ``length_s`` of receive time at ``where`` (start / mid), written to ``dst``."""
-    return write_tlog(window(read_frames(src), length_s, where), dst)
+    """``src`` cut to ``length_s`` of receive time from its start or centred in it
+    (``where`` = start / mid), written to ``dst``."""
+    if where not in ("start", "mid"):
+        raise ValueError(f"--truncate-from: 'start' or 'mid', not {where!r}")
+    t0, t1 = span(read_frames(src))
+    start = 0.0 if where == "start" else max(0.0, (t1 - t0 - length_s) / 2.0)
+    return Path(tlog_excerpt(src, dst, start, length_s))
 
 
 def _ref(cols):
@@ -82,7 +90,9 @@ def bench_cuts(br, out_dir: Path, config, lengths, froms, losses_pct, real_dir: 
                              "from": where, "loss_pct": pct, "flight_s": round(t1 - t0, 1),
                              "loss_at_s": loss, "ekf_first_value_s": br._first_value_s(cols)}
                     entry.update(_case(br, cols, after, _ref(cols)))
-                    if length is not None and after.any():
+                    if where == "start":  # the same rows of the uncut log: a causal pipeline gives the same
+                        entry.update({f"uncut_{q}_rms": entry[f"{q}_rms"] for q in QUANTITIES})
+                    elif length is not None and after.any():
                         entry.update(_uncut(br, path, out_dir, config, tag, full_t0, t0 + loss,
                                             tb[after][0], tb[-1], uncut_cache))
                     entry["flagged"] = _flags(entry)
