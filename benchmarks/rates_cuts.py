@@ -126,7 +126,8 @@ def _flags(c) -> list:
 
 
 def _medians(cases, keep) -> dict:
-    """Median per (length, from, loss %) group of the kept cases."""
+    """Median per (length, from, loss %) group of the kept cases, and how many of them are
+    flagged, have no EKF value, or are > 1.1 × the best single provider per quantity."""
     groups = {}
     for c in cases:
         if keep(c):
@@ -142,6 +143,8 @@ def _medians(cases, keep) -> dict:
             if vals:
                 row[k] = round(float(np.median(vals)), 3)
         row["ekf_no_value"] = sum(1 for c in group if c["ekf_first_value_s"] is None)
+        for q in QUANTITIES:  # the issue's "never worse than the best single provider by > 10 %"
+            row[f"{q}_over_1.1_best"] = sum(1 for c in group if (c.get(f"{q}_ratio_to_best") or 0.0) > 1.1)
         row["flagged"] = sum(1 for c in group if c["flagged"])
         out[label] = row
     return out
