@@ -262,14 +262,3 @@ def copter_at_rest(frames, rng: random.Random, duration_s: float = 300.0,
 
 #: name -> transform(frames, rng) -> frames; the perturbations of bench_robust.py
 Transform = Callable[[List[Frame], random.Random], List[Frame]]
-
-
-def window(frames: Sequence[Frame], length_s: float, where: str = "start") -> List[Frame]:
-    """The frames received within ``length_s`` of the log's start (``where = "start"``)
-    or of a window centred in it (``"mid"``): a log that a ground station started late
-    or stopped early (the short flights of issue 13)."""
-    if where not in ("start", "mid"):
-        raise ValueError(f"window: where must be 'start' or 'mid', not {where!r}")
-    t0, t1 = span(frames)
-    start = t0 if where == "start" else t0 + max(0.0, (t1 - t0 - length_s) / 2.0)
-    return [f for f in frames if start <= f.t < start + length_s]
