@@ -49,5 +49,5 @@ def test_a_mid_flight_cut_starts_the_ekf_and_holds_after_an_early_loss(tmp_path)
         assert np.isfinite(cols[f"{q}_deg"][after]).mean() >= 0.95, q
     err = bench_rates._wrap_deg(cols["roll_deg"] - cols["ref_roll_deg"])[after]
     err = err[np.isfinite(err)]
-    # measured 2.17° (main 32a3bf0); 2.09° on the same rows of the uncut flight
+    # measured 2.17° (main 32a3bf0), 2.21° (e8bef21); 2.09° on the uncut flight's same rows
     assert math.sqrt(float(np.mean(err ** 2))) < 3.5
