@@ -1,6 +1,6 @@
 """Probe for issue 15: what a Cython build of the UNCHANGED Python modules buys the replay.
 
-    pip install 'cython>=3.0,<4' 'setuptools>=68'   # extra "compiled-probe"; needs gcc + Python headers
+    pip install -e '.[compiled-probe]'   # Cython; needs gcc and the Python headers
     python benchmarks/bench_compiled_build.py [--modules hot|all] [--rounds 3] [--repeat 2] [LOG ...]
 
 Extracts this checkout's committed HEAD (``git archive``, so uncommitted edits are not
@@ -50,7 +50,14 @@ KEPT_AS_PY = {
     "companion/prefilter/kernels.py": "numba kernels (compiled by numba, not loaded in replay)",
     "companion/sim/": "offline simulator, not on the replay or service path",
     "companion/report/": "offline report", "companion/dashboard/": "separate command",
-    "companion/testing/": "test helpers", "companion/fleet/": "batch tooling",
+    "companion/testing/": "test helpers",
+    **{f"companion/fleet/{m}.py": "batch tooling (flight_stats, in every summary, is compiled)"
+       for m in ("dask_batch", "fleet_html", "manifest", "trends")},
+    "companion/demo.py": "offline demo", "companion/truth_scoring.py": "offline scoring",
+    "mavlink_bridge/sim_writer.py": "simulator output", "/synthetic.py": "test signal generators",
+    "companion/service/fake_autopilot.py": "test peer",
+    "companion/service/mavsdk_runtime.py": "optional MAVSDK source (extra not installed here)",
+    "mavlink_bridge/mavsdk_source.py": "optional MAVSDK source (extra not installed here)",
 }
 
 
@@ -120,7 +127,7 @@ def main() -> int:
         import setuptools  # noqa: F401
     except ImportError as exc:
         print(f"bench_compiled_build: {exc.name} is not installed "
-              "(pip install 'cython>=3.0,<4' 'setuptools>=68')", file=sys.stderr)
+              "(pip install -e '.[compiled-probe]')", file=sys.stderr)
         return 2
     logs = [p.resolve() for p in args.logs] or [alfa_tlog()]
     with tempfile.TemporaryDirectory(prefix="compiled_probe_") as tmp:
