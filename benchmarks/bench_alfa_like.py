@@ -179,7 +179,8 @@ def main(argv=None) -> int:
     for seed in seeds:
         for turb in turbs:
             for name in scenarios:
-                for k, wind in enumerate(winds):
+                for wind in winds:  # the direction from the wind's value, not its place in --winds
+                    k = WIND_SPEEDS_M_S.index(wind) if wind in WIND_SPEEDS_M_S else round(10 * wind)
                     wind_from = wind_from_deg(seed, k + list(SCENARIOS).index(name))
                     try:
                         label, entry = fly(name, wind, wind_from, turb, seed, duration, out_dir, config)

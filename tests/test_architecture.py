@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[1]
 LAYERS = {
     # 0: foundations, shared by everything
     "companion.samples": 0, "companion.channels": 0, "companion.health_types": 0,
-    "companion.physics": 0, "companion.lazy_names": 0,
+    "companion.physics": 0, "companion.lazy_names": 0, "companion.sideslip": 0,
     # 1: the pure core and its inputs' plumbing
     "companion.core": 1, "companion.sensor_cache": 1, "companion.timebase": 1, "companion.inject": 1, "companion.config": 1,
     # 2: components

@@ -230,10 +230,11 @@ def test_own_sigma_check_raises_both_own_parts_when_their_difference_is_too_larg
     assert off.update(0.0, 1.0, 0.01, 0.02) == 1.0 and off.update(1.0, 1.0, 0.01, 0.02) == 1.0
 
 
-def test_two_providers_of_one_measurement_are_one_vote():
+def test_two_providers_of_one_measurement_vote_one_quantity_only():
     # §2.7 and the GNSS course are both the GNSS velocity's direction: where a crab the
-    # learned wind misses puts both 10 sigma from the EKF, they must not vote it out
-    # (and its roll and pitch with it); a third, independent voter still can
+    # learned wind misses puts both 10 sigma from the EKF, they may vote its heading out
+    # (without a compass they are its only check: review21a F1) but not its roll and
+    # pitch with it; with a third, independent voter the EKF goes as a system
     sensors = dict(SENSORS, heading_gps_wind=("gps",), heading_gps_course=("gps",))
     order = {"heading": ("ekf", "heading_gps_wind", "heading_gps_course", "yaw"), "roll": ("ekf", "track")}
 
@@ -253,7 +254,8 @@ def test_two_providers_of_one_measurement_are_one_vote():
         return [m for m in msgs if "voted out" in m]
 
     pair = (("heading_gps_wind", "heading_gps_course"),)
-    assert run(pair, with_yaw=False) == []
+    assert run(pair, with_yaw=False) == [
+        "heading: ekf voted out (disagrees with heading_gps_wind, heading_gps_course)"]
     assert run((), with_yaw=False) == [
         "heading: ekf voted out (disagrees with heading_gps_wind, heading_gps_course)",
         "roll: ekf voted out (with heading)"]

@@ -19,21 +19,20 @@ T_LOSS, T_BIAS = 60.0, 100.0
 
 
 class ConstructedEkf(Component):
-    """Stands in for companion.ekf: truth + 0.3° noise, σ 0.6°, roll biased from T_BIAS."""
+    """Stands in for companion.ekf: truth + 0.3° noise, σ 0.6°, one axis biased from t_bias."""
 
     name = "ekf"
 
-    def __init__(self, flight, bias_rad):
-        self.flight, self.bias = flight, bias_rad
+    def __init__(self, flight, bias_rad, axis="roll", t_bias=T_BIAS):
+        self.flight, self.bias, self.axis, self.t_bias = flight, bias_rad, axis, t_bias
         self.rng = np.random.default_rng(4)
 
     def epoch(self, frame):
         t = frame.time_s
         noise = self.rng.normal(0.0, math.radians(0.3), 3)
-        frame.values["ekf_roll"] = float(self.flight.at("roll", t)) + noise[0] + (
-            self.bias if t >= T_BIAS else 0.0)
-        frame.values["ekf_pitch"] = float(self.flight.at("pitch", t)) + noise[1]
-        frame.values["ekf_yaw"] = float(self.flight.at("yaw", t)) + noise[2]
+        for i, axis in enumerate(("roll", "pitch", "yaw")):
+            bias = self.bias if axis == self.axis and t >= self.t_bias else 0.0
+            frame.values[f"ekf_{axis}"] = float(self.flight.at(axis, t)) + noise[i] + bias
         frame.diagnostics["ekf"] = {"attitude_sigma_rad": (math.radians(0.6),) * 3,
                                     "heading_initialized": True}
 
@@ -80,6 +79,33 @@ def test_biased_ekf_is_voted_out_within_2_s(flight, blend):
     assert after and all(s.labels["roll_source"] != "ekf" for s in after)
     err = [s.values["roll"] - float(flight.at("roll", s.time_s)) for s in after]
     assert math.degrees(float(np.sqrt(np.mean(np.square(err))))) < 3.0
+
+
+@pytest.mark.parametrize("same_source_once", [True, False])
+def test_heading_biased_ekf_is_voted_out_without_a_compass(flight, same_source_once):
+    """alfa_2hz's sensor set (no compass, no air data): the GNSS-velocity headings are the
+    only check on the EKF's heading. Though one measurement (``vote_same_source_once``),
+    they vote a 45° biased EKF heading out within 2 s (review21a F1); as one measurement
+    they take the heading only: the EKF's roll and pitch stay."""
+    from dataclasses import replace
+
+    from companion.samples import AirDataSample, MagSample
+
+    alfa_like = replace(flight, samples=[s for s in flight.samples
+                                         if not isinstance(s, (MagSample, AirDataSample))])
+    t_loss, t_bias = 100.0, 125.0  # after the cross-track wind is learned and checked
+    cfg = config_from_mapping({"estimators": {"vote_same_source_once": same_source_once}})
+    ekf = ConstructedEkf(flight, math.radians(45.0), axis="yaw", t_bias=t_bias)
+    snaps = _run(alfa_like, [ekf, build_frontend(cfg)], t_loss=t_loss)
+    out = [(t, m) for t, m in _announcements(snaps) if "ekf voted out" in m]
+    assert out and out[0][1].startswith("heading: ekf voted out (disagrees with "), out
+    assert t_bias <= out[0][0] <= t_bias + 2.0, out
+    after = [s for s in snaps if s.time_s > out[0][0] + 0.5 and s.values.get("heading") is not None]
+    err = [math.remainder(s.values["heading"] - float(flight.at("yaw", s.time_s)), 2 * math.pi)
+           for s in after]
+    assert len(after) > 100 and math.degrees(float(np.sqrt(np.mean(np.square(err))))) < 3.0
+    roll_kept = all(s.labels.get("roll_source") == "ekf" for s in after)
+    assert roll_kept == same_source_once, {m for _, m in out}
 
 
 @pytest.mark.parametrize("blend", [False, True])

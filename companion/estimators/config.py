@@ -47,7 +47,8 @@ class EstimatorsConfig:
     vote_hold_s: float = 0.5
     vote_readmit_s: float = 2.0
     #: providers that are one measurement (selector.SAME_SOURCE: §2.7 and the GNSS
-    #: course, both the GNSS velocity's direction) are one vote together, not two
+    #: course, both the GNSS velocity's direction) vote a system out of that quantity only
+    #: (the EKF keeps its roll and pitch when only they outvote its heading)
     vote_same_source_once: bool = True
     #: blend the agreeing providers by inverse variance instead of picking one
     blend: bool = True

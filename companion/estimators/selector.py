@@ -53,11 +53,11 @@ SYSTEMS = ("ekf",)
 #: chosen roll/pitch): they can be voted out but do not vote — their agreement
 #: with a wrong output would only echo it
 NON_VOTERS = ("roll_mag_heading_rate", "heading_mag")
-#: providers that are one measurement: both the direction of the same GNSS velocity
-#: (one minus a learned wind). Where that velocity misleads (a crab the learned wind
-#: misses) they agree by construction, so together they are one vote, not the two
-#: that may outvote a third (bench_alfa_like: the EKF's roll and pitch voted out with
-#: its heading by these two in a 14 m/s wind, the fallbacks 20° off)
+#: providers that are one measurement (the same GNSS velocity's direction, one minus a
+#: learned wind): where it misleads they agree by construction, so such a pair votes a
+#: provider out of that quantity only, not a system's roll and pitch with it (bench_alfa_like:
+#: 14 m/s wind, fallbacks 20° off); it still votes: without a compass they are the only check
+#: on the EKF's heading (review21a F1: a 45° heading bias was never dropped)
 SAME_SOURCE = (("heading_gps_wind", "heading_gps_course"),)
 
 
@@ -237,7 +237,9 @@ class ProviderSelector:
                     since = self._disagree_since.setdefault(key, now)
                     if now - since >= self.vote_hold_s and not dropped:
                         dropped = True
-                        self._vote_out(quantity, name, f"disagrees with {', '.join(against)}", frame)
+                        one_source = frozenset(against) in self.same_source
+                        self._vote_out(quantity, name, f"disagrees with {', '.join(against)}", frame,
+                                       this_quantity_only=one_source)
                 else:
                     self._disagree_since.pop(key, None)
             else:
@@ -256,10 +258,12 @@ class ProviderSelector:
                 else:
                     self._agree_since.pop(key, None)
 
-    def _vote_out(self, quantity: str, name: str, why: str, frame: EpochFrame) -> None:
-        """Drop ``name`` from ``quantity`` (a system: from every quantity), announced once."""
+    def _vote_out(self, quantity: str, name: str, why: str, frame: EpochFrame,
+                  this_quantity_only: bool = False) -> None:
+        """Drop ``name`` from ``quantity`` (a system: from every quantity, unless the voters
+        are one measurement), announced once."""
         quantities = [quantity] + ([q for q in self.orders if q != quantity and name in self.orders[q]]
-                                   if name in SYSTEMS else [])
+                                   if name in SYSTEMS and not this_quantity_only else [])
         for q in quantities:
             if name in self.voted_out[q]:
                 continue
@@ -473,8 +477,8 @@ def _all_agree(valid: Mapping[str, Estimate], k: float, angle: bool) -> bool:
 
 def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k: float,
                  angle: bool, same_source=frozenset()) -> List[str]:
-    """The pair (or more) of agreeing providers ``name`` disagrees with, else [] (a pair
-    in ``same_source`` is one measurement: it does not count)."""
+    """The pair of agreeing providers ``name`` disagrees with, else []; a pair not in
+    ``same_source`` first (a pair that is one measurement only where there is no other)."""
     v0, s0 = valid[name]
     dis = []
     for n in others:  # agree(valid[name], valid[n], k, angle), written out (~40 per epoch)
@@ -486,8 +490,11 @@ def _outvoted_by(name: str, others: List[str], valid: Mapping[str, Estimate], k:
                 d += TWO_PI
         if not abs(d) <= k * math.hypot(s0, s):
             dis.append(n)
+    one_source = []
     for i, a in enumerate(dis):
         for b in dis[i + 1:]:
-            if agree(valid[a], valid[b], k, angle) and frozenset((a, b)) not in same_source:
-                return [a, b]
-    return []
+            if agree(valid[a], valid[b], k, angle):
+                if frozenset((a, b)) not in same_source:
+                    return [a, b]
+                one_source = one_source or [a, b]
+    return one_source
