@@ -59,6 +59,10 @@ def _subcommand(argv: List[str]) -> Optional[str]:
     return None
 
 
+#: the values of --log-level (any case)
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
 def setup_logging(level: str) -> None:
     # journald-friendly: no timestamps (journald adds them), level and logger name.
     logging.basicConfig(stream=sys.stderr, level=getattr(logging, level.upper(), logging.INFO),
@@ -71,6 +75,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = build_parser(only).parse_args(argv)
     if not hasattr(args, "_module"):  # the guess was not the subcommand parsed: all of them
         args = build_parser().parse_args(argv)
+    if args.log_level.upper() not in LOG_LEVELS:
+        print(f"companion: --log-level must be one of {', '.join(LOG_LEVELS)}, "
+              f"got {args.log_level!r}", file=sys.stderr)
+        return 2
     setup_logging(args.log_level)
     try:
         return int(args._module.main(args) or 0)

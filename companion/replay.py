@@ -41,6 +41,9 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
                config_path: Optional[Union[str, Path]] = None, progress: bool = False) -> dict:
     """Replay ``path`` into ``out_dir``; returns the summary (also ``summary.json``).
 
+    Interrupted (KeyboardInterrupt): the rows and events so far are kept, the summary
+    of them is written with ``"interrupted": true``, and the interrupt is re-raised.
+
     ``injections`` are :class:`~companion.inject.Injection` objects or spec strings.
     """
     path = Path(path)
@@ -62,6 +65,7 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     samples = (s for batch in batches for s in batch) if bar is None else \
         _with_progress(batches, source, bar)
     add_snapshot, add_trend = writer.add_snapshot, trend.add
+    interrupted = False
     try:
         for snap in chain.feed(samples):
             add_snapshot(snap)
@@ -72,6 +76,8 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
             add_snapshot(snap)
             add_trend(snap)
             switches += _log_switches(snap)
+    except KeyboardInterrupt:  # Ctrl-C: keep what was computed, summary marked, re-raised
+        interrupted = True
     finally:
         writer.close()
         source.close()
@@ -112,7 +118,11 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
         summary["truth"] = str(truth)
         summary["estimators_vs_truth"] = score_against_truth(
             out_dir / "estimates.csv", truth, list(chain.core.registry), windows)
+    if interrupted:
+        summary["interrupted"] = True
     write_json_atomic(out_dir / "summary.json", _jsonable(summary))
+    if interrupted:
+        raise KeyboardInterrupt(f"replay interrupted; partial summary in {out_dir / 'summary.json'}")
     return summary
 
 

@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p) -> None:
-    p.add_argument("log", help="a .tlog or .bin file, or a folder / glob of them")
+    p.add_argument("log", help="a .tlog, .bin or .ulg file, or a folder / glob of them")
     p.add_argument("--out", help="output folder (required, except with --realtime)")
     p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                    help="SENSOR:MODE[=VALUE]@START[:END], repeatable (e.g. ahrs:loss@120)")
@@ -63,7 +63,28 @@ def _ignored_options(args) -> list:
     return ["--" + n.replace("_", "-") for n in given]
 
 
+def _value_problem(args) -> str:
+    """A numeric option out of its range ('' if none): refused, exit 2, not run as
+    some other value (``--speed 0`` was 1x, ``--jobs 0`` all cores)."""
+    import math
+
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0):
+        return f"--speed must be a finite number > 0, got {args.speed}"
+    if args.jobs is not None and args.jobs < 1:
+        return f"--jobs must be >= 1, got {args.jobs}"
+    from mavlink_bridge.connection_url import url_problem
+
+    for url in args.mavlink_out or ():
+        if url_problem(url):
+            return f"--mavlink-out {url_problem(url)}"
+    return ""
+
+
 def main(args) -> int:
+    problem = _value_problem(args)
+    if problem:
+        print(f"companion replay: {problem}", file=sys.stderr)
+        return 2
     ignored = _ignored_options(args)
     if ignored:
         mode = "with --realtime" if args.realtime else "without --realtime"
@@ -109,14 +130,25 @@ def main(args) -> int:
 
         from .service.realtime import DEFAULT_MAVLINK_OUT
 
-        return run_realtime_replay(Path(args.log), speed=args.speed or 1.0, config=config,
-                                   injections=injections,
-                                   mavlink_out=args.mavlink_out or [DEFAULT_MAVLINK_OUT],
-                                   zenoh_config=args.zenoh_config)
+        from .service.zenoh_feed import ZenohConfigError
+
+        try:
+            return run_realtime_replay(Path(args.log), speed=args.speed or 1.0, config=config,
+                                       injections=injections,
+                                       mavlink_out=args.mavlink_out or [DEFAULT_MAVLINK_OUT],
+                                       zenoh_config=args.zenoh_config)
+        except ZenohConfigError as exc:
+            print(f"companion replay: {exc}", file=sys.stderr)
+            return 2
     from .replay import replay_log
 
-    summary = replay_log(args.log, out, injections=injections, config=config,
-                         progress=not args.no_progress and sys.stderr.isatty())
+    try:
+        summary = replay_log(args.log, out, injections=injections, config=config,
+                             progress=not args.no_progress and sys.stderr.isatty())
+    except KeyboardInterrupt:
+        print(f"companion replay: interrupted; output so far kept in {out} "
+              f"(summary.json has \"interrupted\": true)", file=sys.stderr)
+        return 130
     if args.report:
         from .report import render_report
 

@@ -122,7 +122,14 @@ class MavLink:
         self._pending: Optional[list] = None
         self.signing = signing_key is not None
         self._signing = (signing_key, signing_require, signing_link_id)
-        self.conns = [self._open(u) for u in (url, *outputs)]
+        self.conns = []
+        for u in (url, *outputs):
+            try:
+                self.conns.append(self._open(u))
+            except OSError as exc:  # name the URL that failed; free the ones opened
+                for conn in self.conns:
+                    conn.close()
+                raise OSError(f"cannot open {u}: {exc}") from exc
         self.conn = self.conns[0]
         self.mav = self.conn.mav
         #: frames of a datagram not handed out yet (``_recv_datagram``)

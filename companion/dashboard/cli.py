@@ -43,9 +43,26 @@ def add_arguments(p) -> None:
                         "$COMPANION_DASHBOARD_TOKEN; none = open)")
 
 
+def _option_problem(args) -> str:
+    """A value that can never work ('' if none): exit 2 instead of "no vehicle seen"."""
+    import math
+
+    from ..service.config import endpoint_problem
+
+    if not (math.isfinite(args.stale_s) and args.stale_s > 0) or \
+            not (math.isfinite(args.wait) and args.wait >= 0):
+        return "--stale-s must be a finite number > 0 and --wait >= 0"
+    for endpoint in args.connect or ():
+        problem = endpoint_problem(endpoint)
+        if problem:
+            return f"--connect {problem}"
+    return ""
+
+
 def main(args) -> int:
-    if args.stale_s <= 0 or args.wait < 0:
-        print("companion dashboard: --stale-s must be > 0 and --wait >= 0", file=sys.stderr)
+    problem = _option_problem(args)
+    if problem:
+        print(f"companion dashboard: {problem}", file=sys.stderr)
         return 2
     if args.web and args.once:
         print("companion dashboard: --web and --once exclude each other", file=sys.stderr)

@@ -67,6 +67,16 @@ def _url_problem(args) -> str:
     bad = [u for u in args.mavlink_out if "://" in u]
     if bad:
         return f"--mavlink-out {bad[0]!r}: pymavlink syntax, e.g. udpout:127.0.0.1:14560"
+    from mavlink_bridge.connection_url import url_problem
+
+    # a typo can never open: refused now, not retried for ever (a missing device is)
+    urls = [("--mavlink-out", u) for u in args.mavlink_out]
+    if args.source == "mavlink":
+        urls.insert(0, ("--mavlink", args.mavlink))
+    for flag, url in urls:
+        problem = url_problem(url)
+        if problem:
+            return f"{flag} {problem}"
     return ""
 
 

@@ -16,6 +16,25 @@ def _check(ok: bool, key: str, message: str) -> None:
         raise ValueError(f"{key}: {message}")
 
 
+#: Zenoh link protocols whose endpoint address is HOST:PORT
+_HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def endpoint_problem(endpoint: str) -> str:
+    """What is wrong with a Zenoh endpoint such as ``tcp/127.0.0.1:7447`` ('' if
+    nothing): no ``PROTOCOL/ADDRESS``, or a HOST:PORT protocol whose port is not an
+    integer in 0..65535. Checked before any session opens, so a value that can never
+    work is refused (exit 2) instead of failing at run time like a busy port."""
+    proto, sep, address = endpoint.partition("/")
+    if not sep or not proto or not address:
+        return f"{endpoint!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447"
+    if proto in _HOST_PORT_PROTOCOLS:
+        host, colon, port = address.split("#", 1)[0].rpartition(":")
+        if not colon or not host or not port.isdigit() or int(port) > 65535:
+            return f"{endpoint!r}: {proto} needs HOST:PORT with a port in 0..65535"
+    return ""
+
+
 #: values of [service] attitude_output
 ATTITUDE_OUTPUT = ("fallback", "always", "never")
 
@@ -101,5 +120,5 @@ class ZenohSectionConfig:
         _check(0.0 < self.health_rate_hz <= 1000.0, "health_rate_hz", "must be in (0, 1000] Hz")
         _check(bool(self.key_prefix) and not any(c in self.key_prefix for c in "*$?#"),
                "key_prefix", "must be a plain, non-empty key expression")
-        _check("/" in self.listen or not self.listen, "listen",
-               "must be a Zenoh endpoint like tcp/127.0.0.1:7447")
+        _check(not self.listen or not endpoint_problem(self.listen), "listen",
+               endpoint_problem(self.listen))

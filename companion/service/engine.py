@@ -70,10 +70,15 @@ class Engine:
         self.config = config
         self.svc = config.service
         self.link = link
+        self.counters: Counter = Counter()
         self.zenoh = None
         if zenoh_factory is not None:
+            from .zenoh_feed import ZenohConfigError
+
             try:
                 self.zenoh = zenoh_factory()
+            except ZenohConfigError:
+                raise  # a setting that can never work: the command exits 2 naming it
             except Exception as exc:  # Zenoh trouble must not stop MAVLink output
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
@@ -83,7 +88,6 @@ class Engine:
         self.chain = self._new_chain(live_config(config), injections)
         self.registry = self.chain.core.registry
         self.decoder = decoder if decoder is not None else Decoder()
-        self.counters: Counter = Counter()
         # vehicle
         self.target_system: Optional[int] = self.svc.target_system or None
         self.target_component: Optional[int] = None
@@ -466,15 +470,22 @@ class Engine:
 
 def zenoh_factory_from_config(config, zenoh_config_file: Optional[str], status: Callable[[], dict]):
     """A function () -> ZenohFeed (session open, keys bound later), or None when
-    Zenoh is disabled."""
+    Zenoh is disabled. Raises ZenohConfigError for a config file or endpoint that can
+    never work (checked here, before the caller opens its MAVLink link)."""
     zc = config.zenoh
     if not zc.enabled:
         return None
 
-    def factory():
-        from .zenoh_feed import ZenohFeed, zenoh_config
+    from .zenoh_feed import zenoh_config
 
-        conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen)
+    # built now: a setting that can never work raises ZenohConfigError before any
+    # link opens; the session itself opens in the Engine (a busy port: warn, go on)
+    where = "--zenoh-config" if zenoh_config_file else "[zenoh] config_file"
+    conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen, where)
+
+    def factory():
+        from .zenoh_feed import ZenohFeed
+
         return ZenohFeed(conf, zc.key_prefix, status)
 
     return factory

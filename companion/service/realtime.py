@@ -54,13 +54,13 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     config = dataclasses.replace(config, service=dataclasses.replace(config.service,
                                                                      request_streams=False))
     svc = config.service
+    box = {}  # (a Zenoh setting that can never work raises here, before the link opens)
+    factory = zenoh_factory_from_config(config, zenoh_config, lambda: box["e"].status(time.monotonic()))
     key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
     link = MavLink(outs[0], component_id=svc.component_id, system_id=svc.system_id,
                    signing_key=key, signing_require=svc.signing_require,
                    signing_link_id=svc.signing_link_id, outputs=outs[1:])
     removed = _ForwardFilter(injections).removed if injections else (lambda *_: False)
-    box = {}
-    factory = zenoh_factory_from_config(config, zenoh_config, lambda: box["e"].status(time.monotonic()))
     engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
     box["e"] = engine
     source = open_log(Path(log_path))

@@ -105,10 +105,9 @@ def open_link(url: str, config, stop: StopFlag, notifier: Notifier, outputs: Seq
             return MavLink(url, component_id=svc.component_id, system_id=svc.system_id,
                            signing_key=key, signing_require=svc.signing_require,
                            signing_link_id=svc.signing_link_id, outputs=outputs)
-        except (OSError, ValueError) as exc:
-            if "pyserial" in str(exc):
-                raise  # an incomplete install: retrying will not help
-            log.warning("cannot open %s (%s); retrying in %.0f s", url, exc, OPEN_RETRY_S)
+        except OSError as exc:  # a missing device, a refused connection: may pass
+            # (a ValueError - a bad URL, no pyserial - never will: raised, exit 2)
+            log.warning("%s; retrying in %.0f s", exc, OPEN_RETRY_S)
             notifier.notify(f"STATUS=waiting for {url}")
             notifier.watchdog(time.monotonic())
             stop.event.wait(OPEN_RETRY_S)
@@ -138,9 +137,13 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
     from .engine import Engine, zenoh_factory_from_config
 
     engine_box = {}
-    factory = zenoh_factory_from_config(config, zenoh_config_file,
-                                        lambda: engine_box["e"].status(time.monotonic()))
-    engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
+    try:  # a Zenoh setting that can never work: ZenohConfigError, exit 2 (service.cli)
+        factory = zenoh_factory_from_config(config, zenoh_config_file,
+                                            lambda: engine_box["e"].status(time.monotonic()))
+        engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
+    except BaseException:
+        link.close()
+        raise
     engine_box["e"] = engine
     log.info("listening on %s as component %d; %d output channels%s", mavlink_url,
              config.service.component_id, len(engine.registry),

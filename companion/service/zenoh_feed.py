@@ -34,12 +34,27 @@ log = logging.getLogger(__name__)
 JSON = "application/json"
 
 
-def zenoh_config(config_file: Optional[str], listen: str):
-    """A ``zenoh.Config``: from ``config_file`` if given, else the localhost default."""
+class ZenohConfigError(ValueError):
+    """A Zenoh setting that can never work (missing or unparseable config file, a
+    malformed endpoint): the command exits 2 naming it. Trouble that may pass (a port
+    in use) is not this: the service warns and runs without Zenoh."""
+
+
+def zenoh_config(config_file: Optional[str], listen: str, where: str = "[zenoh] config_file"):
+    """A ``zenoh.Config``: from ``config_file`` if given (``where`` names the setting
+    in errors), else the localhost default."""
     import zenoh
 
+    from .config import endpoint_problem
+
     if config_file:
-        return zenoh.Config.from_file(str(config_file))
+        try:
+            return zenoh.Config.from_file(str(config_file))
+        except Exception as exc:  # zenoh's ZError: missing file, bad JSON5, unknown keys
+            raise ZenohConfigError(f"{where} {config_file!r}: {exc}") from exc
+    problem = endpoint_problem(listen) if listen else ""
+    if problem:
+        raise ZenohConfigError(f"[zenoh] listen: {problem}")
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
     conf.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
