@@ -114,6 +114,33 @@ class HealthMonitor(SampleIntake, Component):
         #: masks of each combination of states seen
         self._last_health: Dict[str, SensorHealth] = {}
         self._masks_of: Dict[tuple, Dict[str, int]] = {}
+        #: sensors carried over from a monitor this one replaced (carry_over): failed before?
+        self._carried: Dict[str, bool] = {}
+
+    def carry_over(self, health: Mapping[str, SensorHealth]) -> None:
+        """Seed this monitor with the verdicts of the one it replaces after a link
+        dropout (same autopilot boot; the live service's pipeline restart): a sensor that
+        had reported stays failed ("lost") while it sends nothing, never ``absent``; a failed
+        one keeps its FAILED state until data lets it earn recovery."""
+        for sensor, h in health.items():
+            m = self.machines.get(sensor)
+            if m is None or h.state in (HealthState.UNKNOWN, HealthState.ABSENT):
+                continue
+            failed = h.state in _RETESTED
+            if failed:
+                m.state, m.reason = HealthState.FAILED, h.reason
+            self._carried[sensor] = failed
+
+    def _carried_finding(self, sensor: str, data: bool, now: float, out: List[Finding]) -> None:
+        """A carried-over sensor silent since the restart: lost (a hard finding) at once
+        if it had failed, else once ``absent_after_s`` has passed (when it would be absent)."""
+        if data:
+            del self._carried[sensor]  # reporting again: judged as usual from here
+            return
+        first = self._first_sample_t
+        if self._carried[sensor] or (first is not None and now - first >= self.config.absent_after_s):
+            out.append(Finding(TIMEOUT, True, f"no {sensor} data since the link came back "
+                                              "(it reported before the dropout): lost"))
 
     # ---------------------------------------------------------------- epoch
     def epoch(self, frame: EpochFrame) -> None:
@@ -156,6 +183,8 @@ class HealthMonitor(SampleIntake, Component):
         for sensor in SENSORS:
             m = machines[sensor]
             data = has_data[sensor]
+            if self._carried and sensor in self._carried:
+                self._carried_finding(sensor, data, now, findings[sensor])
             # (read by the state machine in FAILED / RECOVERING only)
             evidence = m.state not in _RETESTED or sensor in checked_now or \
                 sensor not in self._ever_checked or not self._failed_by_residual.get(sensor, False)

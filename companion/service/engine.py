@@ -225,20 +225,25 @@ class Engine:
                      "requesting streams again", now - self.last_rx)
             self.counters["link_regained"] += 1
             self.link_ok = True
-            self._restart_pipeline()
+            self._restart_pipeline(carry_health=True)
             self.request_streams(now)
         self.link_ok = True
         self.last_rx = now
 
-    def _restart_pipeline(self) -> None:
+    def _restart_pipeline(self, carry_health: bool = False) -> None:
         """Fresh time base, estimators and health after a link loss or reboot.
 
         A gap in the *link* is not a sensor failure: carrying the state over would
         have the health monitor time out every sensor and hold them RECOVERING for
         its recovery delay, with no outputs meanwhile. The registry is unchanged.
+        After a link loss (same boot) the new monitor is told which sensors had reported
+        and which had failed (``HealthMonitor.carry_over``): a failed GPS stays failed.
         """
         self.counters["pipeline_restarts"] += 1
         self.chain = self._new_chain(self.chain.config, self._injections)
+        for comp in self.chain.core.components if carry_health and self.health else ():
+            if hasattr(comp, "carry_over"):
+                comp.carry_over(self.health)
         self._primary_imu = None
         self._rates = NAN3
         for lim in (self._lim_att, self._lim_named, self._lim_snap, self._lim_z):
