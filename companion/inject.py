@@ -20,7 +20,9 @@ jump=V      a step of V (gps: metres north; others: same as bias)
 ==========  =====================================================================
 
 Sensors: ``imu``, ``accel``, ``gyro``, ``mag``, ``gps``, ``airspeed``, ``baro``,
-``ahrs``. Injection acts on what the pipeline sees; the replay keeps the original
+``ahrs``. A ``baro`` fault moves the static pressure through its ISA altitude
+(pressure -> altitude -> faulty altitude -> pressure), which the pipeline prefers to
+``baro_alt_m``. Injection acts on what the pipeline sees; the replay keeps the original
 recorded attitude for the ``ref_*`` columns and scoring.
 
 Pure and deterministic: the noise generator is seeded from the spec text.
@@ -38,14 +40,12 @@ from typing import Dict, Iterable, List, Optional, Sequence
 import numpy as np
 
 from .health_types import SENSORS
-from .physics import G0, RHO0
+from .physics import RHO0, pressure_altitude_m, static_pressure_pa
 from .samples import AirDataSample, AttitudeSample, GpsSample, ImuSample, MagSample, Sample
 
 MODES = ("loss", "stuck", "bias", "drift", "noise", "scale", "jump")
 MODES_WITH_VALUE = ("bias", "drift", "noise", "scale", "jump")
 EARTH_RADIUS_M = 6_378_137.0
-#: barometric slope near sea level: dp/dh = -rho*g ≈ -12 Pa/m (ISA, 1.225 kg/m³)
-PA_PER_M = RHO0 * G0
 MICROTESLA_TO_GAUSS = 0.01
 
 _SPEC = re.compile(
@@ -277,16 +277,24 @@ def _baro(fault: _Fault, s: AirDataSample, dt: float):
         frozen = fault.frozen.setdefault(f"baro:{s.source}", (s.baro_alt_m, s.static_pressure_pa))
         return dataclasses.replace(s, baro_alt_m=frozen[0], static_pressure_pa=frozen[1],
                                    climb_rate_m_s=None if s.climb_rate_m_s is None else 0.0)
+    # the pipeline prefers the static pressure's ISA altitude to baro_alt_m: the fault
+    # acts on both (pressure -> altitude -> faulty altitude -> pressure)
+    h_p = pressure_altitude_m(s.static_pressure_pa)
     if inj.mode == "scale":
         alt = None if s.baro_alt_m is None else s.baro_alt_m * inj.value
         climb = None if s.climb_rate_m_s is None else s.climb_rate_m_s * inj.value
-        return dataclasses.replace(s, baro_alt_m=alt, climb_rate_m_s=climb)
-    (delta_h,) = fault.perturb("h", (0.0,), dt)  # metres of apparent altitude change
-    alt = None if s.baro_alt_m is None else s.baro_alt_m + delta_h
-    pressure = None if s.static_pressure_pa is None else s.static_pressure_pa - PA_PER_M * delta_h
-    climb = s.climb_rate_m_s
-    if climb is not None and inj.mode == "drift":
-        climb = climb + inj.value
+        new_h = None if h_p is None else h_p * inj.value
+    else:
+        (delta_h,) = fault.perturb("h", (0.0,), dt)  # metres of apparent altitude change
+        alt = None if s.baro_alt_m is None else s.baro_alt_m + delta_h
+        new_h = None if h_p is None else h_p + delta_h
+        climb = s.climb_rate_m_s
+        if climb is not None and inj.mode == "drift":
+            climb = climb + inj.value
+    pressure = s.static_pressure_pa
+    if new_h is not None:  # an altitude beyond the ISA law: a bad value (NaN), counted
+        p = static_pressure_pa(new_h)
+        pressure = math.nan if p is None else p
     return dataclasses.replace(s, baro_alt_m=alt, static_pressure_pa=pressure, climb_rate_m_s=climb)
 
 

@@ -58,6 +58,15 @@ def pressure_altitude_m(static_pressure_pa: Optional[float]) -> Optional[float]:
     return (T0 / LAPSE_K_M) * (1.0 - (static_pressure_pa / P0) ** ISA_EXPONENT)
 
 
+def static_pressure_pa(altitude_m: Optional[float]) -> Optional[float]:
+    """The inverse of :func:`pressure_altitude_m`, p = p0 · (1 − L·h/T0)^(g/(R·L));
+    None if h is missing or beyond the law (1 − L·h/T0 ≤ 0)."""
+    if not finite(altitude_m):
+        return None
+    base = 1.0 - LAPSE_K_M * altitude_m / T0
+    return P0 * base ** (1.0 / ISA_EXPONENT) if base > 0.0 else None
+
+
 def air_density_kg_m3(static_pressure_pa: Optional[float],
                       temperature_k: Optional[float]) -> Optional[float]:
     """Air density ρ = p / (R T) (ideal gas); None if p or T is missing or implausible."""
