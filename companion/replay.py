@@ -71,11 +71,11 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
             add_snapshot(snap)
             add_trend(snap)
             if snap.diagnostics.get("frontend_switches"):
-                switches += _log_switches(snap)
+                switches += _log_switches(snap, chain.injector.log_start_s())
         for snap in chain.flush():
             add_snapshot(snap)
             add_trend(snap)
-            switches += _log_switches(snap)
+            switches += _log_switches(snap, chain.injector.log_start_s())
     except KeyboardInterrupt:  # Ctrl-C: keep what was computed, summary marked, re-raised
         interrupted = True
     finally:
@@ -158,10 +158,13 @@ def _with_progress(batches, source, bar):
             last_pos = pos
 
 
-def _log_switches(snap) -> int:
+def _log_switches(snap, log_start_s: Optional[float]) -> int:
+    """Log each source switch at its autopilot time and at its time from the log's
+    start (the time base of ``--inject``: "ahrs:loss@300" shows as "log +300.0 s")."""
     messages = snap.diagnostics.get("frontend_switches") or ()
+    rel = "" if log_start_s is None else f" (log +{snap.time_s - log_start_s:.1f} s)"
     for message in messages:
-        log.info("t=%.2f s %s", snap.time_s, message)
+        log.info("t=%.2f s%s %s", snap.time_s, rel, message)
     return len(messages)
 
 
