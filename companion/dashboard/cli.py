@@ -55,7 +55,7 @@ def _option_problem(args) -> str:
     for endpoint in args.connect or ():
         problem = endpoint_problem(endpoint)
         if problem:
-            return f"--connect {problem}"
+            return f"cannot open the Zenoh session: --connect {problem}"
     return ""
 
 
