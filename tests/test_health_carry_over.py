@@ -1,0 +1,54 @@
+"""``HealthMonitor.carry_over``: a monitor that replaces another after a link dropout
+(the live service's pipeline restart) keeps what the old one knew. A sensor that had
+reported and sends nothing after the restart is failed (lost), never ``absent`` (a
+vehicle without one). Real ALFA samples: the first 40 s, then a fresh pipeline fed
+the rest with the GPS gone."""
+
+from __future__ import annotations
+
+from companion.chain import SampleChain
+from companion.health_types import HealthState
+from companion.replay import open_input
+from companion.samples import GpsSample
+from real_data import ALFA_TLOG, needs
+
+
+def _samples():
+    _source, batches, _stats = open_input(ALFA_TLOG)
+    return [s for batch in batches for s in batch]
+
+
+def _run(chain, samples):
+    snaps = [snap for s in samples for snap in chain.push(s)]
+    return snaps + chain.flush()
+
+
+def _after_restart(carry: bool):
+    samples = _samples()
+    t0 = samples[0].time_s
+    first = SampleChain()
+    before = _run(first, [s for s in samples if s.time_s < t0 + 40.0])
+    health = before[-1].health
+    second = SampleChain()
+    if carry:
+        second.core.components[-1].carry_over(health)
+    rest = [s for s in samples if t0 + 50.0 <= s.time_s < t0 + 80.0 and not isinstance(s, GpsSample)]
+    return health, _run(second, rest)
+
+
+@needs(ALFA_TLOG)
+def test_a_sensor_silent_after_a_restart_is_lost_not_absent():
+    health, after = _after_restart(carry=True)
+    assert health["gps"].state is HealthState.OK  # it had reported
+    gps_events = [e for snap in after for e in snap.events if e.sensor == "gps"]
+    assert [e.state for e in gps_events] == ["failed"], gps_events
+    assert "since the link came back" in gps_events[0].reason
+    assert after[-1].health["gps"].state is HealthState.FAILED
+    # the sensors still reporting are judged as usual
+    assert after[-1].health["imu"].state is HealthState.OK
+
+
+@needs(ALFA_TLOG)
+def test_without_the_carry_over_the_same_gps_would_read_absent():
+    _health, after = _after_restart(carry=False)
+    assert after[-1].health["gps"].state is HealthState.ABSENT  # what the service said before
