@@ -16,9 +16,13 @@ def url_problem(url: str) -> str:
     device or a refused connection is retried. A serial device is an absolute path
     (or COMn) with an optional integer baud rate."""
     kind, colon, rest = url.partition(":")
+    if colon and kind == "mcast":
+        return ""  # pymavlink's multicast link: its own defaults
     if colon and kind in NETWORK_KINDS:
         host, colon, port = rest.rpartition(":")
-        if not colon or not host or not port.isdigit() or int(port) > 65535:
+        # (an empty host listens on every interface: udpin::14550)
+        no_host = not host and kind not in ("udpin", "tcpin")
+        if not colon or no_host or not port.isdigit() or int(port) > 65535:
             return f"{url!r}: {kind} needs HOST:PORT with a port in 0..65535"
         return ""
     device, _, baud = url.partition(",")
