@@ -52,3 +52,21 @@ def test_a_sensor_silent_after_a_restart_is_lost_not_absent():
 def test_without_the_carry_over_the_same_gps_would_read_absent():
     _health, after = _after_restart(carry=False)
     assert after[-1].health["gps"].state is HealthState.ABSENT  # what the service said before
+
+
+@needs(ALFA_TLOG)
+def test_a_sensor_failed_before_a_restart_must_earn_its_recovery_when_data_returns():
+    samples = _samples()
+    t0 = samples[0].time_s
+    first = SampleChain()
+    # the GPS stops 20 s in: failed (timed out) by 40 s
+    before = _run(first, [s for s in samples if s.time_s < t0 + 40.0
+                          and not (isinstance(s, GpsSample) and s.time_s >= t0 + 20.0)])
+    assert before[-1].health["gps"].state is HealthState.FAILED
+    second = SampleChain()
+    second.core.components[-1].carry_over(before[-1].health)
+    after = _run(second, [s for s in samples if t0 + 50.0 <= s.time_s < t0 + 110.0])
+    states = [e.state for snap in after for e in snap.events if e.sensor == "gps"]
+    assert after[0].health["gps"].state is HealthState.FAILED  # at once, not unknown
+    # back through recovering (clean time with data), never straight to ok
+    assert states and states[0] == "recovering", states

@@ -2,7 +2,8 @@
 [--mavlink-out URL]...``
 
 Public interface (docs/service.md). Exit codes: 0 after SIGTERM/SIGINT, 2 for a bad
-command line, config or signing key (the message names the key or file).
+command line, config or signing key, a malformed URL or a Zenoh setting that can never
+work (the message names the key, flag or file).
 """
 
 from __future__ import annotations
