@@ -41,6 +41,9 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
                config_path: Optional[Union[str, Path]] = None, progress: bool = False) -> dict:
     """Replay ``path`` into ``out_dir``; returns the summary (also ``summary.json``).
 
+    Interrupted (KeyboardInterrupt): the rows and events so far are kept, the summary
+    of them is written with ``"interrupted": true``, and the interrupt is re-raised.
+
     ``injections`` are :class:`~companion.inject.Injection` objects or spec strings.
     """
     path = Path(path)
@@ -62,16 +65,19 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
     samples = (s for batch in batches for s in batch) if bar is None else \
         _with_progress(batches, source, bar)
     add_snapshot, add_trend = writer.add_snapshot, trend.add
+    interrupted = False
     try:
         for snap in chain.feed(samples):
             add_snapshot(snap)
             add_trend(snap)
             if snap.diagnostics.get("frontend_switches"):
-                switches += _log_switches(snap)
+                switches += _log_switches(snap, chain.injector.log_start_s())
         for snap in chain.flush():
             add_snapshot(snap)
             add_trend(snap)
-            switches += _log_switches(snap)
+            switches += _log_switches(snap, chain.injector.log_start_s())
+    except KeyboardInterrupt:  # Ctrl-C: keep what was computed, summary marked, re-raised
+        interrupted = True
     finally:
         writer.close()
         source.close()
@@ -112,7 +118,11 @@ def replay_log(path: Union[str, Path], out_dir: Union[str, Path],
         summary["truth"] = str(truth)
         summary["estimators_vs_truth"] = score_against_truth(
             out_dir / "estimates.csv", truth, list(chain.core.registry), windows)
+    if interrupted:
+        summary["interrupted"] = True
     write_json_atomic(out_dir / "summary.json", _jsonable(summary))
+    if interrupted:
+        raise KeyboardInterrupt(f"replay interrupted; partial summary in {out_dir / 'summary.json'}")
     return summary
 
 
@@ -148,10 +158,13 @@ def _with_progress(batches, source, bar):
             last_pos = pos
 
 
-def _log_switches(snap) -> int:
+def _log_switches(snap, log_start_s: Optional[float]) -> int:
+    """Log each source switch at its autopilot time and at its time from the log's
+    start (the time base of ``--inject``: "ahrs:loss@300" shows as "log +300.0 s")."""
     messages = snap.diagnostics.get("frontend_switches") or ()
+    rel = "" if log_start_s is None else f" (log +{snap.time_s - log_start_s:.1f} s)"
     for message in messages:
-        log.info("t=%.2f s %s", snap.time_s, message)
+        log.info("t=%.2f s%s %s", snap.time_s, rel, message)
     return len(messages)
 
 
