@@ -409,8 +409,10 @@ class DelayedAttitudeEstimator:
         flight: 2.1° roll RMS at IMU times, 4.4° 0.3-0.4 s after). A rate held constant is the
         least-squares forecast only for a random-walk rate; a body rate is mean-reverting,
         so the forecast decays it as the gyro's own correlation says. The error variance
-        (:meth:`extrapolation_variance`) is still that of the held rate, which bounds it.
-        Never further back in time than the last sample (then the last attitude)."""
+        (:meth:`extrapolation_variance`) is still that of the held rate: not a bound for
+        ~10 s after a sustained change of rate (a turn entry), while the forecast's 60 s
+        mean lags (review21a F3; the Gauss-Markov variance would be). Never further back
+        in time than the last sample (then the last attitude)."""
         value = self.attitude()
         gap = time_s - self.time_s if value is not None and self.time_s is not None else 0.0
         if gap <= 0.0 or self._last_gyro is None:
