@@ -128,6 +128,9 @@ class CrossCheck:
     name: str = ""
     sources: Tuple[str, ...] = ()
     unit: str = ""
+    #: sources the residual depends on but cannot see a fault of: a quiet verdict
+    #: does not vouch for them in the isolation (``voting.isolate``'s ``blind``)
+    blind_to: Tuple[str, ...] = ()
 
     def __init__(self) -> None:
         self._last: Optional[CheckStatus] = None

@@ -57,6 +57,7 @@ class GyroScaleVsAhrsRate(CrossCheck):
     filter remembers its slope)."""
 
     name, sources, unit = "gyro~ahrs_rate.scale", ("gyro", "ahrs"), "1"
+    blind_to = ("ahrs",)  # rates only (GyroVsAhrsRate)
 
     def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec, window_s: float = 4.0,
                  min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0,

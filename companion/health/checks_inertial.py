@@ -66,6 +66,8 @@ class GyroVsAhrsRate(CrossCheck):
     over the stamp misalignment (:class:`SkewSigma`)."""
 
     name, sources, unit = "gyro~ahrs_rate", ("gyro", "ahrs"), "rad/s"
+    #: the AHRS's rates, not its attitude: a biased attitude leaves this quiet
+    blind_to = ("ahrs",)
 
     def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
         super().__init__()
@@ -118,6 +120,7 @@ class GyroVsAhrsRateSlow(CrossCheck):
     check's, low-passed with this check's own time constant."""
 
     name, sources, unit = "gyro~ahrs_rate.slow", ("gyro", "ahrs"), "rad/s"
+    blind_to = ("ahrs",)  # rates only (GyroVsAhrsRate)
 
     def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec):
         super().__init__()

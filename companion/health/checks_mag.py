@@ -75,6 +75,7 @@ class MagVsAhrsRotation(CrossCheck):
     module docstring), per body axis, high-passed over τ_c."""
 
     name, sources, unit = "mag~ahrs_rotation", ("mag", "ahrs"), "G"
+    blind_to = ("ahrs",)  # the AHRS's rates, never its attitude
 
     def __init__(self, buffers: SampleBuffers, spec: ResidualSpec, tau_s: float = 5.0,
                  max_gap_s: float = 1.0):

@@ -321,13 +321,17 @@ class HealthMonitor(SampleIntake, Component):
             residual_sources = {n: tuple(x for x in src if x not in absent)
                                 for n, src in residual_sources.items()}
         available = [n for n, st in checks.items() if st.available]
+        exit_k = self.config.exit_k
+        elevated = [n for n, st in checks.items() if st.available and not st.active
+                    and st.z is not None and abs(st.z) >= exit_k]
         indirect = {n for n, src in residual_sources.items() if self.estimate_sources & set(src)}
         # prior knowledge for a second pass: residuals touching an already-doubted
         # sensor stay its own
         doubted = [s for s in SENSORS if self.machines[s].state in
                    (HealthState.SUSPECT, HealthState.FAILED, HealthState.RECOVERING)]
         iso, results = isolate_with_prior(residual_sources, active, available,
-                                          self.estimate_sources, doubted, indirect, ("imu",))
+                                          self.estimate_sources, doubted, indirect, ("imu",),
+                                          self.checks.blind, elevated)
         groups = [active] if iso.sensor is not None else [r[1] for r in results]
         for sensor, names, why in results:
             if sensor not in findings:

@@ -171,6 +171,8 @@ class CrossChecks:
         self.checks = checks
         #: every single-status check by its name (``gps_jump``, ``baro~gps_alt`` …)
         self.by_name: Dict[str, CrossCheck] = {c.name: c for c in checks}
+        #: check name -> the sources its quiet verdict does not vouch for (isolation)
+        self.blind: Dict[str, Tuple[str, ...]] = {c.name: c.blind_to for c in checks if c.blind_to}
         self.attitude = AttitudeVote(s.attitude, attitude_estimators(estimator_sensors or {}))
         self.vehicle = VehicleKind()
         self.coordinated = CoordinatedFlight(buf)

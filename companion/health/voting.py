@@ -19,6 +19,13 @@ A tie between a hardware source and an estimate goes to the hardware (architectu
 C) when nothing else checks either; any other tie is ambiguous and names no source.
 A hardware source is never named by residuals through estimates alone while one of
 its direct comparisons is quiet.
+
+Only real evidence vouches: a residual between ``exit_k`` and ``enter_k``
+(``elevated``: not active, not clearly quiet either) vouches for nobody, and a
+residual vouches only for the sources whose faults it can see (``blind``: the
+gyro~AHRS-rate checks read the AHRS's rates, not its attitude). Without that, an
+AHRS attitude bias that fired ``accel~gps.slow`` (accel, gps, ahrs) named the
+accelerometer: the AHRS "agreed" in four rate checks that cannot see an attitude.
 """
 
 from __future__ import annotations
@@ -62,7 +69,8 @@ def architecture_of(sources: Iterable[str], estimates: Iterable[str]) -> str:
 
 def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str],
             available: Iterable[str], estimates: Iterable[str] = (),
-            indirect: Iterable[str] = (), general: Iterable[str] = ()) -> Isolation:
+            indirect: Iterable[str] = (), general: Iterable[str] = (),
+            blind: Mapping[str, Iterable[str]] = None, elevated: Iterable[str] = ()) -> Isolation:
     """Name the single source that explains the active residuals.
 
     ``residual_sources``: residual name -> the sources it compares.
@@ -73,6 +81,9 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     estimates gyro bias): a quiet one exonerates less than a quiet direct
     comparison, so they only break ties. ``general``: sources implied by more
     specific ones (``imu`` by ``accel``/``gyro``): on a tie the specific one wins.
+    ``blind``: residual name -> sources a quiet verdict of it does not vouch for.
+    ``elevated``: available residuals between the exit and enter thresholds (no
+    evidence either way).
     """
     active = tuple(sorted(set(active)))
     available = set(available) | set(active)
@@ -89,11 +100,13 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
         return Isolation(None, arch, (), active, (),
                          f"{', '.join(active)} disagree with no common source (multiple faults?)")
 
-    quiet_pool = available - set(active)
+    quiet_pool = available - set(active) - set(elevated)
+    blind = blind or {}
     evidence_of: Dict[str, Tuple[int, int]] = {}  # evidence() is asked repeatedly per source
 
     def quiet(src: str) -> Tuple[str, ...]:
-        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]))
+        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]
+                            and src not in blind.get(n, ())))
 
     def evidence(src: str) -> Tuple[int, int]:
         ev = evidence_of.get(src)
@@ -144,7 +157,8 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
 def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Sequence[str],
                        available: Iterable[str], estimates: Iterable[str],
                        doubted: Sequence[str], indirect: Iterable[str] = (),
-                       general: Iterable[str] = ()) -> Tuple[Isolation, list]:
+                       general: Iterable[str] = (), blind: Mapping[str, Iterable[str]] = None,
+                       elevated: Iterable[str] = ()) -> Tuple[Isolation, list]:
     """:func:`isolate`, then, if no single source explains every active residual (two
     faults), a second pass with prior knowledge: residuals that involve an
     already-doubted source (``doubted``, in order) stay that source's own, and the
@@ -152,7 +166,7 @@ def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Se
 
     Returns the first-pass :class:`Isolation` and the findings as a list of
     ``(source, residual names, reason)``."""
-    kw = dict(indirect=indirect, general=general)
+    kw = dict(indirect=indirect, general=general, blind=blind, elevated=elevated)
     iso = isolate(residual_sources, active, available, estimates, **kw)
     if iso.sensor is not None:
         return iso, [(iso.sensor, list(iso.active), iso.reason)]
