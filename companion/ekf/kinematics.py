@@ -30,10 +30,12 @@ def compensation_rates(ekf, delay_s: float, track_rate_rad_s, rate_mean, gyro_no
     """(p, q, r) of the ω × v term: with a delayed (pre-filtered) accelerometer the
     ground track's rate χ̇ in body axes at the filter's attitude (ω_path = χ̇ times the
     body components of NED down), else (``compensate_filtered`` off) the same with
-    the heading rate for χ̇ (below), else the bias-corrected gyro (``rate_mean()``: its mean over [t − 2τ, t] when τ > 0).
+    the heading rate for χ̇ (below), else the bias-corrected gyro (``rate_mean()``:
+    its mean over [t − 2τ, t] when τ > 0).
 
     Without a track rate (a GNSS outage: no fix for ``gnss_timeout_s``) the path
-    rate is the heading rate ψ̇ of the mean gyro, eq. (22): in coordinated flight in
+    rate is the heading rate ψ̇, eq. (22), of the delayed filter step's gyro
+    (``gyro_now``: the state's own time, no extra history): in coordinated flight in
     a steady wind χ̇ ≈ ψ̇, and ψ̇ carries the body's roll/pitch oscillations in
     turbulence only through sinφ·q. Zero there (as before) let eq. (17) read the
     centripetal force of a turn as gravity: a 50 Hz flight in a 28° turn levelled
@@ -41,7 +43,7 @@ def compensation_rates(ekf, delay_s: float, track_rate_rad_s, rate_mean, gyro_no
     if delay_s > 0.0 and (track_rate_rad_s is not None or not compensate_filtered):
         sr, cr, sp, cp, _ = ekf.euler_rate_matrix()
         chi = track_rate_rad_s if track_rate_rad_s is not None else \
-            ekf.heading_rate(rate_mean())
+            ekf.heading_rate(gyro_now)
         return (-chi * sp, chi * sr * cp, chi * cr * cp)
     g = gyro_now if delay_s <= 0.0 else rate_mean()
     b = ekf.bias

@@ -11,7 +11,11 @@ PX4's AirspeedValidator fail/clear delays), driven only by the epoch time:
   RECOVERING after ``clear_after_s`` and OK only after ``recover_after_s`` more of
   clean data. Any finding while RECOVERING fails it again. Clean time counts only
   while some check that could see the fault runs (``evidence``), or once
-  ``retest_after_s`` has passed since the last finding.
+  ``retest_after_s`` has passed since the last finding;
+* a failure by **timeout alone** ends when the data returns with nothing found: the
+  stream is the same sensor's and fresh, there is nothing to re-test (a probation
+  held a good GPS out of the EKF for 12 s after a 1 s loss, issue H4). A repeated
+  failure within ``flap_window_s`` (an intermittent stream) takes the slow path.
 
 The findings themselves carry threshold hysteresis (see ``residuals.py``), so the
 time hysteresis here is a second guard against flapping. Every transition returns a
@@ -24,6 +28,7 @@ from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
 from ..health_types import HealthState
+from .validator_spec import TIMEOUT
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,8 @@ class SensorStateMachine:
         self.flags: Tuple[str, ...] = ()
         #: failures that followed the previous one within ``flap_window_s``
         self.flaps = 0
+        #: the current failure came from timeouts only (the stream stopped)
+        self._timed_out_only = False
 
     def step(self, now_s: float, has_data: bool, findings: Sequence[Finding],
              evidence: bool = True) -> Optional[Tuple[HealthState, str]]:
@@ -123,6 +130,8 @@ class SensorStateMachine:
         else:
             self._clean_since = None
             self._last_finding_s = now_s
+            if self._timed_out_only and any(f.flag != TIMEOUT for f in findings):
+                self._timed_out_only = False  # another fault while failed: the slow path
             if soft and self._soft_since is None:
                 self._soft_since = now_s
 
@@ -147,6 +156,8 @@ class SensorStateMachine:
             if state is HealthState.RECOVERING:
                 return self._go(HealthState.FAILED, f"fault returned while recovering: {_join(soft)}")
             return None
+        if state is HealthState.FAILED and self._timed_out_only and has_data and not self.flaps:
+            return self._go(HealthState.OK, "data back after a timeout, valid")
         clean = now_s - self._clean_since
         if state is HealthState.SUSPECT and clean >= t.clear_after_s:
             return self._go(HealthState.OK, f"consistent again for {clean:.1f} s")
@@ -176,6 +187,8 @@ class SensorStateMachine:
                            f"{self.timing.flap_window_s:.0f} s: recovery now needs "
                            f"{self.timing.clear_after_s + self.recover_s():.0f} s clean)")
             self._last_failure_s = self._time_last
+        if state is HealthState.FAILED:
+            self._timed_out_only = bool(self.flags) and all(f == TIMEOUT for f in self.flags)
         self.state = state
         self.reason = reason
         if state in (HealthState.FAILED, HealthState.SUSPECT):

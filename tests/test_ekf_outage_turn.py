@@ -1,0 +1,61 @@
+"""A GNSS outage in a turn at a high IMU rate: the EKF keeps the bank angle.
+
+With the pre-filtered (delayed) accelerometer the centripetal term of eq. (17)'s
+gravity measurement came from the GNSS track rate alone; in an outage it was zero,
+so the accelerometer updates read the turn's centripetal force as gravity and
+levelled the EKF (28° -> 10° within 0.2 s on this flight, issue H4). The heading
+rate of eq. (22) now stands in for the track rate (``kinematics.compensation_rates``).
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import math
+
+import pytest
+
+from companion.replay import replay_log
+from companion.sim import simulate
+
+
+@pytest.fixture(scope="module")
+def px4_turning(tmp_path_factory):
+    """The reviewer's 50 Hz-plus PX4-like flight: banked ~30° from 38 s to past 60 s."""
+    out = tmp_path_factory.mktemp("px4turn") / "px4.tlog"
+    res = simulate("px4_highrate", duration_s=60.0, seed=3, out_path=out)
+    return res.tlog_path, res.truth_path
+
+
+def _roll_errors(estimates, truth, lo, hi):
+    est = list(csv.DictReader(open(estimates)))
+    tru = list(csv.DictReader(open(truth)))
+    tt = [float(r["time_boot_s"]) for r in tru]
+    t0 = float(est[0]["time_boot_s"])
+    errs, truth_rolls = [], []
+    for r in est:
+        t = float(r["time_boot_s"])
+        if lo <= t - t0 <= hi and r["ekf_roll_deg"]:
+            i = min(bisect.bisect_left(tt, t), len(tt) - 1)
+            truth_rolls.append(float(tru[i]["roll_deg"]))
+            errs.append(abs(math.remainder(float(r["ekf_roll_deg"]) - truth_rolls[-1], 360.0)))
+    return errs, truth_rolls
+
+
+def test_ekf_keeps_the_bank_through_a_15_s_gnss_outage_in_a_turn(px4_turning, tmp_path):
+    tlog, truth = px4_turning
+    cfg = tmp_path / "nohealth.toml"
+    cfg.write_text("[health]\nenabled = false\n")  # the EKF alone, no health gating
+    replay_log(tlog, tmp_path / "out", ["gps:loss@40:55"], config_path=cfg)
+    errs, rolls = _roll_errors(tmp_path / "out" / "estimates.csv", truth, 40.0, 60.0)
+    assert len(errs) > 150
+    assert min(rolls) > 12.0  # the flight is in a turn throughout the window
+    # main: RMS 13.1°, max 19.6° (levelled to ~10° at 45.7 s); with the fix 1.6 / 2.1
+    assert max(errs) < 6.0, f"EKF roll error up to {max(errs):.1f}° in the outage"
+    assert not summary_errors(tmp_path / "out")
+
+
+def summary_errors(out):
+    import json
+
+    return json.loads((out / "summary.json").read_text())["component_errors"]
