@@ -1,5 +1,6 @@
 """Attitude EKF (eq. 15-19) and dynamics detector (eq. 20-22) on synthetic truth."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -95,10 +96,13 @@ def test_ungated_turn_would_be_wrong():
     flight = simulate_flight(segs, imu_rate_hz=25.0, seed=3)
     cfg = EkfConfig(centripetal_compensation=False, dyn_accel_threshold_g=10.0,
                     dyn_gyro_threshold_deg_s=1000.0, dyn_heading_rate_threshold_deg_s=1000.0,
-                    att_gnss_gravity=False)  # the thesis's accelerometer path alone
+                    att_gnss_gravity=False, att_accel_gate_nis=0.0)  # the thesis's path alone
     run = run_component(flight.samples, config=cfg)
     in_turn = (run.t > 45.0) & (run.t < 70.0)
     assert rms(_err_deg(run, flight, "roll", in_turn)) > 5.0
+    # the innovation gate on eq. 17 (issue H4) alone holds most of the bank
+    run = run_component(flight.samples, config=dataclasses.replace(cfg, att_accel_gate_nis=16.3))
+    assert rms(_err_deg(run, flight, "roll", in_turn)) < 2.0  # 0.98° (ungated: > 5°)
     # with the GNSS-gravity measurement (issue 13) the same ungated turn stays right
     run = run_component(flight.samples, config=EkfConfig(
         centripetal_compensation=False, dyn_accel_threshold_g=10.0,

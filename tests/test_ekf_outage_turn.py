@@ -50,7 +50,8 @@ def test_ekf_keeps_the_bank_through_a_15_s_gnss_outage_in_a_turn(px4_turning, tm
     errs, rolls = _roll_errors(tmp_path / "out" / "estimates.csv", truth, 40.0, 60.0)
     assert len(errs) > 150
     assert min(rolls) > 12.0  # the flight is in a turn throughout the window
-    # main: RMS 13.1°, max 19.6° (levelled to ~10° at 45.7 s); with the fix 1.6 / 2.1
+    # main: RMS 13.1°, max 19.6° (levelled to ~10° at 45.7 s); with the heading-rate
+    # compensation alone 5.8 / 9.3; with the eq. 17 innovation gate too 1.6 / 2.1
     assert max(errs) < 6.0, f"EKF roll error up to {max(errs):.1f}° in the outage"
     assert not summary_errors(tmp_path / "out")
 

@@ -29,9 +29,8 @@ in a turn, tells ψ from c. Without it the change of the crab through a turn is 
 as a z-gyro bias (JSBSim 30° turn: b_gz 0.01 → 0.53 °/s), which a bank turns into
 pitch (θ̇ = q cos φ − r sin φ, eq. 16).
 
-Filter mechanics: :class:`filterpy.kalman.ExtendedKalmanFilter` holds ``x``/``P``
-and does the updates (``update`` with Jacobian/measurement functions, which leaves
-the innovation ``y``, its covariance ``S`` and ``SI = S⁻¹`` readable for the NIS).
+Filter mechanics: :class:`filterpy.kalman.ExtendedKalmanFilter` holds ``x``/``P`` and
+does the updates (``update`` with Jacobian/measurement functions; ``y``, ``S``, ``SI``).
 The prediction is written out (issue 15): filterpy's ``predict`` is the same
 ``P = F P Fᵀ + Q`` (kept bit for bit) plus two copies of the prior nobody reads, and
 the Jacobian is filled into a preallocated F instead of a new ``np.eye`` per step.
@@ -50,7 +49,7 @@ from ..physics import G0
 from .config import EkfConfig
 from .gnss_gravity import gravity_yaw_consider
 from .gravity_jacobian import gravity_h_jacobian_analytic
-from .kalman_forms import inverse, joseph_update, largest_eigenvalue_2x2
+from .kalman_forms import inverse, joseph_update, largest_eigenvalue_2x2, nis
 from .rotations import euler_from_quat, quat_from_rotvec, quat_mul, wrap_pi
 from .state_trig import StateTrig
 
@@ -270,14 +269,17 @@ class AttitudeEkf:
         H[:, :2] = ((0.0, cp), (-cr * cp, sr * sp), (sr * cp, cr * sp))
         return H
 
-    def update_accel(self, specific_force: Sequence[float], time_s: float = 0.0) -> Optional[Innovation]:
-        """Measurement update with the gravity direction (eq. 17)."""
+    def update_accel(self, specific_force: Sequence[float], time_s: float = 0.0,
+                     gate_nis: float = 0.0) -> Optional[Innovation]:
+        """Update with the gravity direction (eq. 17); None past ``gate_nis`` (config)."""
         fx, fy, fz = specific_force
         norm = math.sqrt(fx * fx + fy * fy + fz * fz)
         if not norm > 1e-3:
             return None
         z = np.array([[fx / norm], [fy / norm], [fz / norm]])
         f = self._filter
+        if gate_nis > 0.0 and nis(f.P, self._accel_H(f.x), z - self._accel_h(f.x), self._r_accel) > gate_nis:
+            return None
         f.update(z, self._accel_H, self._accel_h, R=self._r_accel)
         self._normalize()
         self.last_accel = self._innovation(time_s)

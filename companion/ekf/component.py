@@ -206,7 +206,7 @@ class EkfComponent(Component):
         counters.update(accel_updates=att.accel_updates, heading_updates=att.heading_updates,
                         late_headings=att.late_headings,
                         stale_accel=att.stale_accel, gravity_updates=att.gravity_updates,
-                        gravity_rejected=att.gravity_rejected)
+                        gravity_rejected=att.gravity_rejected, accel_rejected=att.accel_rejected)
         return {
             "time_s": att.time_s,
             "delayed_time_s": att.delayed_time_s,

@@ -114,6 +114,11 @@ class EkfConfig:
     att_gnss_gravity_r_vertical_m_s2: float = 1.5
     #: updates with a normalised innovation above this are rejected (χ²₃, 0.999)
     att_gnss_gravity_gate_nis: float = 16.3
+    #: the same gate on the accelerometer's gravity direction (eq. 17; 0 = none):
+    #: eq. 17 takes f ≈ −g, so a direction that far off is a manoeuvre the detector
+    #: let through (issue H4: 5 s into a GNSS outage, a 29° bank with its turn rate
+    #: briefly under 5°/s read as 2-10°, and the EKF levelled to 10° in 0.2 s)
+    att_accel_gate_nis: float = 16.3
     #: before the first steady window, start from the GNSS gravity direction and the
     #: ground velocity (TRIAD, within a second of IMU + GNSS) rather than wait
     init_from_gnss: bool = True

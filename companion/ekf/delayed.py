@@ -85,6 +85,7 @@ class DelayedAttitudeEstimator:
         self.delay_s = 0.0
         self.accel_aiding = False
         self.accel_updates = 0
+        self.accel_rejected = 0
         self.heading_updates = 0
         self.late_headings = 0
         self.stale_accel = 0
@@ -247,9 +248,12 @@ class DelayedAttitudeEstimator:
             self.accel_aiding = True
             steady = False
         if steady and usable:
-            if self.ekf.update_accel(accel, self.delayed_time_s) is not None:
+            if self.ekf.update_accel(accel, self.delayed_time_s,
+                                     self.config.att_accel_gate_nis) is not None:
                 self.accel_updates += 1
                 self.accel_aiding = True
+            else:
+                self.accel_rejected += 1
 
     def _fuse_due(self) -> None:
         """The held measurements the delayed clock has reached (fusion_horizon.py)."""

@@ -38,6 +38,11 @@ def inverse(S: np.ndarray) -> np.ndarray:
     return 1.0 / S if S.shape[0] == 1 else np.linalg.inv(S)
 
 
+def nis(P: np.ndarray, H: np.ndarray, y: np.ndarray, R: np.ndarray) -> float:
+    """Normalised innovation squared yᵀ (H P Hᵀ + R)⁻¹ y (the χ² gates)."""
+    return float((y.T @ np.linalg.solve(H @ P @ H.T + R, y))[0, 0])
+
+
 def joseph_update(x: np.ndarray, P: np.ndarray, B: np.ndarray, S: np.ndarray, SI: np.ndarray,
                   y: np.ndarray, mask: Optional[np.ndarray] = None):
     """``(x⁺, P⁺)`` of the update with innovation ``y`` (m×1), ``B = P Hᵀ``,
