@@ -128,9 +128,10 @@ class CrossCheck:
     name: str = ""
     sources: Tuple[str, ...] = ()
     unit: str = ""
-    #: sources the residual depends on but cannot see a fault of: a quiet verdict
-    #: does not vouch for them in the isolation (``voting.isolate``'s ``blind``)
-    blind_to: Tuple[str, ...] = ()
+    #: the sources as the isolation sees them, when not ``sources``: the aspect of a
+    #: sensor the residual can see (``ahrs_rate``: the AHRS's rates, not its
+    #: attitude), without a source whose faults it cannot see (``voting.py``)
+    isolation_sources: Optional[Tuple[str, ...]] = None
 
     def __init__(self) -> None:
         self._last: Optional[CheckStatus] = None

@@ -9,6 +9,7 @@ import numpy as np
 
 from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual
 from .checks_inertial import GyroVsAhrsRate
+from .models import AHRS_RATE
 from .residuals import ResidualSpec
 from .scale_moments import WindowMoments
 
@@ -57,7 +58,7 @@ class GyroScaleVsAhrsRate(CrossCheck):
     filter remembers its slope)."""
 
     name, sources, unit = "gyro~ahrs_rate.scale", ("gyro", "ahrs"), "1"
-    blind_to = ("ahrs",)  # rates only (GyroVsAhrsRate)
+    isolation_sources = ("gyro", AHRS_RATE)  # rates only (GyroVsAhrsRate)
 
     def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec, window_s: float = 4.0,
                  min_samples: int = 12, max_span_s: float = 8.0, min_excitation: float = 3.0,

@@ -8,6 +8,7 @@ from .buffers import SampleBuffers
 from .checkbase import (CheckStatus, CrossCheck, EpochInputs, VectorResidual, finite3,
                         nearest, quadratic_coefficient, slope_in_order)
 from .geo import G, body_from_ned
+from .models import AHRS_RATE
 from .residuals import ResidualSpec
 
 
@@ -67,7 +68,7 @@ class GyroVsAhrsRate(CrossCheck):
 
     name, sources, unit = "gyro~ahrs_rate", ("gyro", "ahrs"), "rad/s"
     #: the AHRS's rates, not its attitude: a biased attitude leaves this quiet
-    blind_to = ("ahrs",)
+    isolation_sources = ("gyro", AHRS_RATE)
 
     def __init__(self, buffers: SampleBuffers, spec: ResidualSpec):
         super().__init__()
@@ -120,7 +121,7 @@ class GyroVsAhrsRateSlow(CrossCheck):
     check's, low-passed with this check's own time constant."""
 
     name, sources, unit = "gyro~ahrs_rate.slow", ("gyro", "ahrs"), "rad/s"
-    blind_to = ("ahrs",)  # rates only (GyroVsAhrsRate)
+    isolation_sources = ("gyro", AHRS_RATE)  # rates only (GyroVsAhrsRate)
 
     def __init__(self, fast: GyroVsAhrsRate, spec: ResidualSpec):
         super().__init__()

@@ -35,6 +35,7 @@ from typing import Deque, Optional, Tuple
 
 from .buffers import SampleBuffers
 from .checkbase import CheckStatus, CrossCheck, EpochInputs, VectorResidual, finite3
+from .models import AHRS_RATE
 from .residuals import ResidualSpec
 
 Vec = Tuple[float, float, float]
@@ -75,7 +76,7 @@ class MagVsAhrsRotation(CrossCheck):
     module docstring), per body axis, high-passed over τ_c."""
 
     name, sources, unit = "mag~ahrs_rotation", ("mag", "ahrs"), "G"
-    blind_to = ("ahrs",)  # the AHRS's rates, never its attitude
+    isolation_sources = ("mag", AHRS_RATE)  # the AHRS's rates, never its attitude
 
     def __init__(self, buffers: SampleBuffers, spec: ResidualSpec, tau_s: float = 5.0,
                  max_gap_s: float = 1.0):

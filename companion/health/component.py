@@ -18,6 +18,7 @@ from . import bitmask
 from .config import HealthConfig
 from .crosschecks import CheckStatus, CrossChecks, CrossCheckSpecs
 from .intake import SampleIntake
+from .models import AHRS_RATE, ASPECT_OF
 from .residuals import ResidualSpec
 from .state import Finding, SensorStateMachine, StateTiming
 from .validators import (HARD_FLAGS, HIGH_NOISE, STALE, TIMEOUT, SignalValidator,
@@ -315,8 +316,10 @@ class HealthMonitor(SampleIntake, Component):
         active = [n for n, st in checks.items() if st.active]
         if not active:
             return {"sensor": None, "reason": "all cross-checks consistent", "active": []}
-        residual_sources = {n: _normalise(st.sources) for n, st in checks.items()}
+        iso_sources = self.checks.isolation_sources
+        residual_sources = {n: _normalise(iso_sources.get(n, st.sources)) for n, st in checks.items()}
         absent = {s for s, m in self.machines.items() if m.state is HealthState.ABSENT}
+        absent |= {a for a, s in ASPECT_OF.items() if s in absent}
         if absent:  # a sensor the vehicle does not have cannot be the culprit
             residual_sources = {n: tuple(x for x in src if x not in absent)
                                 for n, src in residual_sources.items()}
@@ -329,25 +332,31 @@ class HealthMonitor(SampleIntake, Component):
         # sensor stay its own
         doubted = [s for s in SENSORS if self.machines[s].state in
                    (HealthState.SUSPECT, HealthState.FAILED, HealthState.RECOVERING)]
+        doubted += [a for a, s in ASPECT_OF.items() if s in doubted]
+        failed = [s for s in doubted if self.machines[ASPECT_OF.get(s, s)].state is HealthState.FAILED]
         iso, results = isolate_with_prior(residual_sources, active, available,
                                           self.estimate_sources, doubted, indirect, ("imu",),
-                                          self.checks.blind, elevated)
+                                          elevated, failed)
         groups = [active] if iso.sensor is not None else [r[1] for r in results]
         for sensor, names, why in results:
+            sensor = ASPECT_OF.get(sensor, sensor)  # ahrs_rate: the AHRS's own
             if sensor not in findings:
                 continue  # an estimate or the second IMU: reported, no health state
             worst = max((checks[n] for n in names), key=lambda st: abs(st.z or 0.0))
             hard = any(checks[n].hard for n in names)
             findings[sensor].append(Finding("inconsistent", hard,
                                             f"{worst.describe()} ({why})"))
-        return {"sensor": iso.sensor or (results[0][0] if results else None),
+        named = results[0][0] if results else iso.sensor
+        first = iso.sensor is not None and named == iso.sensor  # the first pass's verdict
+        return {"sensor": ASPECT_OF.get(named, named),
                 "architecture": iso.architecture, "candidates": list(iso.candidates),
-                "active": active, "reason": iso.reason if iso.sensor else
+                "active": active, "reason": iso.reason if first else
                 ("; ".join(r[2] for r in results) or iso.reason), "groups": groups}
 
 
 def _normalise(sources) -> Tuple[str, ...]:
-    """The IMU stream is implied by its accelerometer and gyro parts."""
+    """The IMU stream is implied by its accelerometer and gyro parts, the AHRS's
+    rates by its attitude."""
     # memoised: called for every check several times per epoch, on a few tuples
     try:
         return _NORMALISED[sources]
@@ -365,6 +374,11 @@ def _normalise_uncached(sources) -> Tuple[str, ...]:
     out = list(dict.fromkeys(sources))
     if ("accel" in out or "gyro" in out) and "imu" not in out:
         out.append("imu")
+    if "ahrs" in out and AHRS_RATE not in out:
+        # the AHRS integrates its rates into its attitude: what sees the attitude
+        # sees a rate fault in time too (not the other way round: a rate check
+        # cannot see an attitude bias, issue H3)
+        out.append(AHRS_RATE)
     return tuple(out)
 
 

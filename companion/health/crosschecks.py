@@ -171,8 +171,9 @@ class CrossChecks:
         self.checks = checks
         #: every single-status check by its name (``gps_jump``, ``baro~gps_alt`` …)
         self.by_name: Dict[str, CrossCheck] = {c.name: c for c in checks}
-        #: check name -> the sources its quiet verdict does not vouch for (isolation)
-        self.blind: Dict[str, Tuple[str, ...]] = {c.name: c.blind_to for c in checks if c.blind_to}
+        #: check name -> its sources as the isolation sees them, where they differ
+        self.isolation_sources: Dict[str, Tuple[str, ...]] = {
+            c.name: c.isolation_sources for c in checks if c.isolation_sources is not None}
         self.attitude = AttitudeVote(s.attitude, attitude_estimators(estimator_sensors or {}))
         self.vehicle = VehicleKind()
         self.coordinated = CoordinatedFlight(buf)

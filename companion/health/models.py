@@ -38,6 +38,12 @@ COORDINATED = "coordinated_flight"
 #: compensation falls short (a 50 Hz JSBSim flight: EKF and roll_gravity both 16°
 #: off the AHRS in a 15° turn, and the gyro was blamed)
 GRAVITY_REFERENCE = "gravity_reference"
+#: the AHRS's body rates as a source of their own in the isolation (the health
+#: sensor is ``ahrs``): a rate check cannot see the attitude, and an attitude
+#: check cannot see the rates (issue H3)
+AHRS_RATE = "ahrs_rate"
+#: such aspects -> the health sensor they belong to
+ASPECT_OF = {AHRS_RATE: "ahrs"}
 GRAVITY_ESTIMATORS = frozenset({"roll_gravity", "pitch_gravity"})
 #: estimators whose model assumes coordinated (zero-sideslip) flight
 COORDINATED_ESTIMATORS = frozenset({"roll_track_rate", "roll_yaw_rate", "roll_mag_heading_rate",

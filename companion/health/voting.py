@@ -20,12 +20,13 @@ C) when nothing else checks either; any other tie is ambiguous and names no sour
 A hardware source is never named by residuals through estimates alone while one of
 its direct comparisons is quiet.
 
-Only real evidence vouches: a residual between ``exit_k`` and ``enter_k``
-(``elevated``: not active, not clearly quiet either) vouches for nobody, and a
-residual vouches only for the sources whose faults it can see (``blind``: the
-gyro~AHRS-rate checks read the AHRS's rates, not its attitude). Without that, an
-AHRS attitude bias that fired ``accel~gps.slow`` (accel, gps, ahrs) named the
-accelerometer: the AHRS "agreed" in four rate checks that cannot see an attitude.
+A residual between ``exit_k`` and ``enter_k`` (``elevated``: not active, not
+clearly quiet either) vouches for nobody, and among the candidates those in the
+most elevated residuals are kept. (A residual names only the sources whose
+faults it can see: the AHRS's rate checks name ``ahrs_rate``, not the attitude,
+``CrossCheck.isolation_sources``. Issue H3: an AHRS attitude bias that fired
+``accel~gps.slow`` (accel, gps, ahrs) named the accelerometer, the AHRS "agreeing"
+in four rate checks that cannot see an attitude and in an ``ahrs~ekf`` at 3.9σ.)
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def architecture_of(sources: Iterable[str], estimates: Iterable[str]) -> str:
 def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str],
             available: Iterable[str], estimates: Iterable[str] = (),
             indirect: Iterable[str] = (), general: Iterable[str] = (),
-            blind: Mapping[str, Iterable[str]] = None, elevated: Iterable[str] = ()) -> Isolation:
+            elevated: Iterable[str] = ()) -> Isolation:
     """Name the single source that explains the active residuals.
 
     ``residual_sources``: residual name -> the sources it compares.
@@ -81,7 +82,6 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     estimates gyro bias): a quiet one exonerates less than a quiet direct
     comparison, so they only break ties. ``general``: sources implied by more
     specific ones (``imu`` by ``accel``/``gyro``): on a tie the specific one wins.
-    ``blind``: residual name -> sources a quiet verdict of it does not vouch for.
     ``elevated``: available residuals between the exit and enter thresholds (no
     evidence either way).
     """
@@ -100,13 +100,21 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
         return Isolation(None, arch, (), active, (),
                          f"{', '.join(active)} disagree with no common source (multiple faults?)")
 
-    quiet_pool = available - set(active) - set(elevated)
-    blind = blind or {}
+    elevated = set(elevated) - set(active)
+    if elevated:
+        # a fault that fired one residual raises the others that see it too: of the
+        # candidates, those that also explain the most elevated residuals (issue H3:
+        # an accelerometer bias fired accel~gps.slow and raised ahrs~pitch_accel and
+        # ekf~pitch_accel, both through the accelerometer, neither through the AHRS)
+        support = {c: sum(1 for n in elevated if c in residual_sources[n]) for c in candidates}
+        most = max(support.values())
+        if most > 0:
+            candidates = {c for c in candidates if support[c] == most}
+    quiet_pool = available - set(active) - elevated
     evidence_of: Dict[str, Tuple[int, int]] = {}  # evidence() is asked repeatedly per source
 
     def quiet(src: str) -> Tuple[str, ...]:
-        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]
-                            and src not in blind.get(n, ())))
+        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]))
 
     def evidence(src: str) -> Tuple[int, int]:
         ev = evidence_of.get(src)
@@ -157,17 +165,27 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
 def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Sequence[str],
                        available: Iterable[str], estimates: Iterable[str],
                        doubted: Sequence[str], indirect: Iterable[str] = (),
-                       general: Iterable[str] = (), blind: Mapping[str, Iterable[str]] = None,
-                       elevated: Iterable[str] = ()) -> Tuple[Isolation, list]:
+                       general: Iterable[str] = (),
+                       elevated: Iterable[str] = (), failed: Iterable[str] = ()) -> Tuple[Isolation, list]:
     """:func:`isolate`, then, if no single source explains every active residual (two
     faults), a second pass with prior knowledge: residuals that involve an
     already-doubted source (``doubted``, in order) stay that source's own, and the
     rest is isolated again.
 
+    A source already ``failed`` that every active residual involves keeps them (the
+    single-fault assumption: the known fault explains them; issue H3: the AHRS
+    failed for an attitude bias, its ``accel~gps.slow`` then made the GPS suspect).
+
     Returns the first-pass :class:`Isolation` and the findings as a list of
     ``(source, residual names, reason)``."""
-    kw = dict(indirect=indirect, general=general, blind=blind, elevated=elevated)
+    kw = dict(indirect=indirect, general=general, elevated=elevated)
     iso = isolate(residual_sources, active, available, estimates, **kw)
+    if active:
+        common = set.intersection(*(set(residual_sources[n]) for n in active))
+        for s in failed:
+            if s in common:
+                return iso, [(s, list(active), f"{', '.join(sorted(active))} still "
+                                                f"inconsistent ({s} failed)")]
     if iso.sensor is not None:
         return iso, [(iso.sensor, list(iso.active), iso.reason)]
     results = []
