@@ -5,47 +5,61 @@ force is rotated with the AHRS attitude). The AHRS's rate checks (gyro~ahrs_rate
 mag~ahrs_rotation) cannot see an attitude, and the attitude vote sat between 3σ
 and 5σ: counting those as "the AHRS agrees elsewhere" named the healthy
 accelerometer. ``voting.isolate`` now counts a quiet residual only for sources it
-can see (``blind``) and none between the thresholds (``elevated``).
+can see (the rate checks name ``ahrs_rate``) and none between the thresholds
+(``elevated``), which also narrow the candidates.
 """
 
 from __future__ import annotations
 
 import json
 
-from companion.health.voting import isolate
+from companion.health.voting import isolate, isolate_with_prior
 from companion.replay import replay_log
 
 from real_data import ALFA_TLOG, needs
 
-SOURCES = {
-    "accel~gps.slow": ("accel", "gps", "ahrs"),
-    "gyro~ahrs_rate": ("gyro", "ahrs"),
-    "gyro~ahrs_rate.slow": ("gyro", "ahrs"),
-    "ahrs~ekf": ("ahrs", "ekf", "gyro", "accel", "gps"),
+SOURCES = {  # (ALFA 10 Hz log, 30 s after an 11.5° AHRS attitude bias; sources normalised)
+    "accel~gps.slow": ("accel", "gps", "ahrs", "ahrs_rate"),
+    "accel~gps": ("accel", "gps", "ahrs", "ahrs_rate"),
+    "gyro~ahrs_rate": ("gyro", "ahrs", "ahrs_rate"),
+    "gyro~ahrs_rate.slow": ("gyro", "ahrs", "ahrs_rate"),
+    "ahrs~ekf": ("ahrs", "ahrs_rate", "ekf", "gyro", "accel", "gps"),
+    "ahrs~roll_track_rate": ("ahrs", "ahrs_rate", "roll_track_rate", "gps"),
+    # the EKF (which levels on the accelerometer) agrees with the estimators
     "ekf~roll_track_rate": ("ekf", "gyro", "accel", "gps", "roll_track_rate"),
+    "ekf~pitch_fpa_aoa": ("ekf", "gyro", "accel", "gps", "pitch_fpa_aoa", "airspeed"),
     "baro~gps_alt": ("baro", "gps"),
 }
-ESTIMATES = ("ekf", "roll_track_rate")
-INDIRECT = ("ahrs~ekf", "ekf~roll_track_rate")
+ESTIMATES = ("ekf", "roll_track_rate", "pitch_fpa_aoa")
+INDIRECT = ("ahrs~ekf", "ahrs~roll_track_rate", "ekf~roll_track_rate", "ekf~pitch_fpa_aoa")
+KW = dict(active=["accel~gps.slow"], available=SOURCES, estimates=ESTIMATES, indirect=INDIRECT)
 
 
 def test_rate_checks_do_not_vouch_for_the_ahrs_attitude():
-    kw = dict(active=["accel~gps.slow"], available=SOURCES, estimates=ESTIMATES,
-              indirect=INDIRECT)
-    # without the distinction the two rate checks "exonerate" the AHRS: accel named
-    assert isolate(SOURCES, **kw).sensor == "accel"
-    blind = {"gyro~ahrs_rate": ("ahrs",), "gyro~ahrs_rate.slow": ("ahrs",)}
-    # the quiet EKF-vs-estimator residual exonerates the accelerometer (through
-    # the EKF, which levels on it); nothing that sees the attitude vouches for the AHRS
-    iso = isolate(SOURCES, blind=blind, elevated=["ahrs~ekf"], **kw)
+    # as on main: the rate checks name the AHRS as a whole, and "exonerate" it
+    assert isolate(SOURCES, **KW).sensor == "accel"
+    # the rate checks see the AHRS's rates (ahrs_rate) only; ahrs~ekf at 3.9σ
+    # vouches for nobody: the AHRS is the candidate with the least in its favour
+    src = dict(SOURCES, **{n: ("gyro", "ahrs_rate") for n in ("gyro~ahrs_rate",
+                                                              "gyro~ahrs_rate.slow")})
+    iso = isolate(src, elevated=["ahrs~ekf"], **KW)
     assert iso.sensor == "ahrs", iso.reason
 
 
-def test_an_elevated_residual_vouches_for_nobody():
+def test_an_elevated_residual_vouches_for_nobody_and_narrows_the_candidates():
     src = {"r1": ("a", "b"), "r2": ("a", "c"), "r3": ("b", "c")}
     assert isolate(src, ["r1"], src).sensor is None  # a and b each vouched once: tie
-    # r2 at 4σ (between exit and enter) does not vouch for a: a has no quiet residual
+    # r2 at 4σ (between exit and enter): a explains it, b does not
     assert isolate(src, ["r1"], src, elevated=["r2"]).sensor == "a"
+    assert isolate(src, ["r1"], src, elevated=["r3"]).sensor == "b"
+
+
+def test_a_failed_sensor_keeps_the_residuals_it_explains():
+    src = {"r1": ("a", "b"), "r2": ("b", "c"), "r3": ("a", "c")}
+    iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"])
+    assert iso.sensor == "b" and found[0][0] == "b"  # only doubted: the first pass rules
+    iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"], failed=["a"])
+    assert found == [("a", ["r1"], "r1 still inconsistent (a failed)")]
 
 
 @needs(ALFA_TLOG)

@@ -170,10 +170,19 @@ def test_gyro_bias_vs_ahrs_rates():
 
 
 def test_accel_bias_vs_gps_kinematics():
+    """accel~gps fires; with nothing else that sees the AHRS attitude (this monitor
+    runs without the EKF and the estimators) an accelerometer bias and an AHRS
+    attitude bias look alike, so nobody is named. (Before issue H3 the AHRS's rate
+    checks, which cannot see an attitude, "exonerated" it and the accelerometer was
+    named; the same reasoning failed the healthy accelerometer for a biased AHRS.
+    With the attitude vote the bias is isolated: bench_health accel:bias=2.0.)"""
     fault = only(ImuSample, lambda s: dataclasses.replace(
         s, specific_force_m_s2=(s.specific_force_m_s2[0] + 5.0, *s.specific_force_m_s2[1:])))
-    _, _, alarms = run(flight(fault=fault))
-    _assert_isolated(alarms, "accel", 5.0, "accel~gps")
+    _, snaps, alarms = run(flight(fault=fault))
+    assert alarms == []
+    iso = snaps[-1].diagnostics["health_isolation"]
+    assert "accel~gps" in iso["active"] and iso["sensor"] is None
+    assert "cannot tell accel / ahrs apart" in iso["reason"]
 
 
 def test_two_imus_disagree_second_one_named_no_sensor_failed():
