@@ -60,3 +60,29 @@ def summary_errors(out):
     import json
 
     return json.loads((out / "summary.json").read_text())["component_errors"]
+
+
+def _events(out):
+    import json
+
+    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.parametrize("injections", [["gps:loss@40:41"], ["ahrs:loss@30", "gps:loss@40:45"]])
+def test_a_timed_out_gps_is_back_in_the_ekf_when_its_data_returns(px4_turning, tmp_path,
+                                                                    injections):
+    """Issue H4 with the health monitor on: main held the returned GPS out of the EKF
+    (failed 2 s, recovering 10 s more), the EKF's own outage error in ahrs~ekf then
+    failed the GPS again ("fault returned while recovering"): EKF roll 7.9° RMS, max
+    19.6°; with the AHRS lost too the virtual roll reached 51°."""
+    tlog, truth = px4_turning
+    out = tmp_path / "out"
+    replay_log(tlog, out, injections)
+    gps = [(e["time_boot_s"], e["state"], e["reason"]) for e in _events(out) if e["sensor"] == "gps"]
+    states = [s for _, s, _ in gps]
+    assert states == ["ok", "failed", "ok"], gps  # no probation, no re-fail
+    end = float(injections[-1].split(":")[-1])
+    t0 = gps[0][0] - 0.2  # the first fix comes within a GPS interval of the start
+    assert gps[2][0] - t0 < end + 1.0 and "timeout" in gps[2][2]
+    errs, _ = _roll_errors(out / "estimates.csv", truth, 40.0, 60.0)
+    assert max(errs) < 4.0, f"EKF roll error up to {max(errs):.1f}°"

@@ -26,6 +26,10 @@ _TWO_PI = TWO_PI
 #: the sensors the companion EKF fuses (its attitude residuals depend on all of
 #: them), and the gravity-reference model its roll/pitch correction rests on
 EKF_SOURCES = ("ekf", GRAVITY_REFERENCE, "gyro", "accel", "mag", "gps")
+#: the same in a GNSS outage (the EKF's ``gnss_outage``): the EKF's error then is
+#: its own coasting, not the GPS's (issue H4: a 1 s GPS loss in a turn, the EKF's
+#: outage error in ahrs~ekf failed the GPS again while it recovered)
+EKF_SOURCES_NO_GNSS = tuple(s for s in EKF_SOURCES if s != "gps")
 AXES = ("roll", "pitch", "yaw")
 #: the per-axis keys an EKF may publish its attitude σ under, in the order tried
 _SIGMA_KEYS = {a: (f"{a}_sigma", f"sigma_{a}", f"{a}_std") for a in AXES}
@@ -91,8 +95,10 @@ class AttitudeVote:
             else:
                 ekf_v[i] = None
         if any_ekf:
-            ekf_s = ekf_sigmas(diagnostics.get("ekf") if is_map else None)
-            sources["ekf"] = (EKF_SOURCES, ekf_v,
+            ekf_d = diagnostics.get("ekf") if is_map else None
+            ekf_s = ekf_sigmas(ekf_d)
+            outage = type(ekf_d) is dict and ekf_d.get("gnss_outage") is True
+            sources["ekf"] = (EKF_SOURCES_NO_GNSS if outage else EKF_SOURCES, ekf_v,
                               tuple(ekf_s[i] if ekf_v[i] is not None else 0.0 for i in range(3)))
         fixed_wing, coordinated_now = epoch.fixed_wing, epoch.coordinated
         axis_own = self._axis_own

@@ -342,6 +342,8 @@ class HealthMonitor(SampleIntake, Component):
             sensor = ASPECT_OF.get(sensor, sensor)  # ahrs_rate: the AHRS's own
             if sensor not in findings:
                 continue  # an estimate or the second IMU: reported, no health state
+            if any(f.flag == TIMEOUT for f in findings[sensor]):
+                continue  # a sensor that sends nothing is judged by its timeout alone
             worst = max((checks[n] for n in names), key=lambda st: abs(st.z or 0.0))
             hard = any(checks[n].hard for n in names)
             findings[sensor].append(Finding("inconsistent", hard,
