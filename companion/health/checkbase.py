@@ -132,6 +132,9 @@ class CrossCheck:
     #: sensor the residual can see (``ahrs_rate``: the AHRS's rates, not its
     #: attitude), without a source whose faults it cannot see (``voting.py``)
     isolation_sources: Optional[Tuple[str, ...]] = None
+    #: sources a fault of which could fire the residual but too weakly for its quiet
+    #: verdict to vouch for them (``voting.isolate``'s ``weak``)
+    weak_for: Tuple[str, ...] = ()
 
     def __init__(self) -> None:
         self._last: Optional[CheckStatus] = None

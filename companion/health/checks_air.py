@@ -32,6 +32,10 @@ class AirspeedVsGpsWind(CrossCheck):
     blockage, icing, scale errors."""
 
     name, sources, unit = "airspeed~gps_wind", ("airspeed", "gps", "ahrs"), "m/s"
+    #: the AHRS enters as cos θ: a pitch error δ moves the residual by TAS·sinθ·δ,
+    #: 0.35 m/s for 0.2 rad at θ = 5° (a third of the 1 m/s floor), more in a climb:
+    #: it may fire for the AHRS, its silence does not clear it (issue H3)
+    weak_for = ("ahrs",)
 
     def __init__(self, buffers: SampleBuffers, spec: ResidualSpec, wind: LearnedWind,
                  min_flight_speed_m_s: float):

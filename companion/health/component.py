@@ -336,7 +336,7 @@ class HealthMonitor(SampleIntake, Component):
         failed = [s for s in doubted if self.machines[ASPECT_OF.get(s, s)].state is HealthState.FAILED]
         iso, results = isolate_with_prior(residual_sources, active, available,
                                           self.estimate_sources, doubted, indirect, ("imu",),
-                                          elevated, failed)
+                                          elevated, failed, self.checks.weak)
         groups = [active] if iso.sensor is not None else [r[1] for r in results]
         for sensor, names, why in results:
             sensor = ASPECT_OF.get(sensor, sensor)  # ahrs_rate: the AHRS's own

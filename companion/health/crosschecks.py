@@ -174,6 +174,8 @@ class CrossChecks:
         #: check name -> its sources as the isolation sees them, where they differ
         self.isolation_sources: Dict[str, Tuple[str, ...]] = {
             c.name: c.isolation_sources for c in checks if c.isolation_sources is not None}
+        #: check name -> the sources its quiet verdict does not vouch for
+        self.weak: Dict[str, Tuple[str, ...]] = {c.name: c.weak_for for c in checks if c.weak_for}
         self.attitude = AttitudeVote(s.attitude, attitude_estimators(estimator_sensors or {}))
         self.vehicle = VehicleKind()
         self.coordinated = CoordinatedFlight(buf)

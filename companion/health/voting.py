@@ -22,7 +22,8 @@ its direct comparisons is quiet.
 
 A residual between ``exit_k`` and ``enter_k`` (``elevated``: not active, not
 clearly quiet either) vouches for nobody, and among the candidates those in the
-most elevated residuals are kept. (A residual names only the sources whose
+most elevated residuals are kept; nor does a residual vouch for a source it sees
+only weakly (``weak``: ``airspeed~gps_wind`` for the AHRS, through cos θ). (A residual names only the sources whose
 faults it can see: the AHRS's rate checks name ``ahrs_rate``, not the attitude,
 ``CrossCheck.isolation_sources``. Issue H3: an AHRS attitude bias that fired
 ``accel~gps.slow`` (accel, gps, ahrs) named the accelerometer, the AHRS "agreeing"
@@ -71,7 +72,7 @@ def architecture_of(sources: Iterable[str], estimates: Iterable[str]) -> str:
 def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str],
             available: Iterable[str], estimates: Iterable[str] = (),
             indirect: Iterable[str] = (), general: Iterable[str] = (),
-            elevated: Iterable[str] = ()) -> Isolation:
+            elevated: Iterable[str] = (), weak: Mapping[str, Iterable[str]] = None) -> Isolation:
     """Name the single source that explains the active residuals.
 
     ``residual_sources``: residual name -> the sources it compares.
@@ -82,7 +83,8 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     estimates gyro bias): a quiet one exonerates less than a quiet direct
     comparison, so they only break ties. ``general``: sources implied by more
     specific ones (``imu`` by ``accel``/``gyro``): on a tie the specific one wins.
-    ``elevated``: available residuals between the exit and enter thresholds (no
+    ``weak``: residual name -> sources it sees too weakly for a quiet verdict to
+    vouch for them. ``elevated``: available residuals between the exit and enter thresholds (no
     evidence either way).
     """
     active = tuple(sorted(set(active)))
@@ -111,10 +113,12 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
         if most > 0:
             candidates = {c for c in candidates if support[c] == most}
     quiet_pool = available - set(active) - elevated
+    weak = weak or {}
     evidence_of: Dict[str, Tuple[int, int]] = {}  # evidence() is asked repeatedly per source
 
     def quiet(src: str) -> Tuple[str, ...]:
-        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]))
+        return tuple(sorted(n for n in quiet_pool if src in residual_sources[n]
+                            and src not in weak.get(n, ())))
 
     def evidence(src: str) -> Tuple[int, int]:
         ev = evidence_of.get(src)
@@ -166,7 +170,8 @@ def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Se
                        available: Iterable[str], estimates: Iterable[str],
                        doubted: Sequence[str], indirect: Iterable[str] = (),
                        general: Iterable[str] = (),
-                       elevated: Iterable[str] = (), failed: Iterable[str] = ()) -> Tuple[Isolation, list]:
+                       elevated: Iterable[str] = (), failed: Iterable[str] = (),
+                       weak: Mapping[str, Iterable[str]] = None) -> Tuple[Isolation, list]:
     """:func:`isolate`, then, if no single source explains every active residual (two
     faults), a second pass with prior knowledge: residuals that involve an
     already-doubted source (``doubted``, in order) stay that source's own, and the
@@ -178,7 +183,7 @@ def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Se
 
     Returns the first-pass :class:`Isolation` and the findings as a list of
     ``(source, residual names, reason)``."""
-    kw = dict(indirect=indirect, general=general, elevated=elevated)
+    kw = dict(indirect=indirect, general=general, elevated=elevated, weak=weak)
     iso = isolate(residual_sources, active, available, estimates, **kw)
     if active:
         common = set.intersection(*(set(residual_sources[n]) for n in active))
