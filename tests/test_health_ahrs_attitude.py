@@ -74,3 +74,27 @@ def test_real_log_ahrs_bias_fails_the_ahrs_not_the_accelerometer(tmp_path):
     last_ahrs = [e["state"] for e in events if e["sensor"] == "ahrs"][-1]
     assert last_ahrs == "failed"
     assert not summary["component_errors"]
+
+
+def test_a_timeout_alone_ends_when_the_data_returns():
+    """Issue H4: a stream that stopped and came back is the same sensor, fresh: no
+    probation (main: failed -> recovering after 2 s -> ok after 10 s more)."""
+    from companion.health.state import Finding, SensorStateMachine
+    from companion.health_types import HealthState
+
+    m = SensorStateMachine("gps")
+    m.step(0.0, True, [])
+    lost = [Finding("timeout", True, "no gps data for 0.4 s")]
+    assert m.step(1.0, True, lost)[0] is HealthState.FAILED
+    assert m.step(1.1, True, lost) is None
+    assert m.step(2.0, True, []) == (HealthState.OK, "data back after a timeout, valid")
+    # a second loss within the flap window takes the slow path (an intermittent stream)
+    assert m.step(3.0, True, lost)[0] is HealthState.FAILED
+    assert m.step(3.1, True, []) is None
+    assert m.step(5.2, True, [])[0] is HealthState.RECOVERING
+    # another finding while failed (stuck on return) also takes the slow path
+    m = SensorStateMachine("baro")
+    m.step(0.0, True, [])
+    m.step(1.0, True, lost)
+    m.step(1.5, True, [Finding("stale", True, "stuck")])
+    assert m.step(2.0, True, []) is None and m.state is HealthState.FAILED
