@@ -1,0 +1,100 @@
+"""A biased AHRS attitude is the AHRS's fault, not the accelerometer's (issue H3).
+
+An attitude bias fires ``accel~gps.slow`` (accel, gps, ahrs: the expected specific
+force is rotated with the AHRS attitude). The AHRS's rate checks (gyro~ahrs_rate…,
+mag~ahrs_rotation) cannot see an attitude, and the attitude vote sat between 3σ
+and 5σ: counting those as "the AHRS agrees elsewhere" named the healthy
+accelerometer. ``voting.isolate`` now counts a quiet residual only for sources it
+can see (the rate checks name ``ahrs_rate``) and none between the thresholds
+(``elevated``), which also narrow the candidates.
+"""
+
+from __future__ import annotations
+
+import json
+
+from companion.health.voting import isolate, isolate_with_prior
+from companion.replay import replay_log
+
+from real_data import ALFA_TLOG, needs
+
+SOURCES = {  # (ALFA 10 Hz log, 30 s after an 11.5° AHRS attitude bias; sources normalised)
+    "accel~gps.slow": ("accel", "gps", "ahrs", "ahrs_rate"),
+    "accel~gps": ("accel", "gps", "ahrs", "ahrs_rate"),
+    "gyro~ahrs_rate": ("gyro", "ahrs", "ahrs_rate"),
+    "gyro~ahrs_rate.slow": ("gyro", "ahrs", "ahrs_rate"),
+    "ahrs~ekf": ("ahrs", "ahrs_rate", "ekf", "gyro", "accel", "gps"),
+    "ahrs~roll_track_rate": ("ahrs", "ahrs_rate", "roll_track_rate", "gps"),
+    # the EKF (which levels on the accelerometer) agrees with the estimators
+    "ekf~roll_track_rate": ("ekf", "gyro", "accel", "gps", "roll_track_rate"),
+    "ekf~pitch_fpa_aoa": ("ekf", "gyro", "accel", "gps", "pitch_fpa_aoa", "airspeed"),
+    "baro~gps_alt": ("baro", "gps"),
+}
+ESTIMATES = ("ekf", "roll_track_rate", "pitch_fpa_aoa")
+INDIRECT = ("ahrs~ekf", "ahrs~roll_track_rate", "ekf~roll_track_rate", "ekf~pitch_fpa_aoa")
+KW = dict(active=["accel~gps.slow"], available=SOURCES, estimates=ESTIMATES, indirect=INDIRECT)
+
+
+def test_rate_checks_do_not_vouch_for_the_ahrs_attitude():
+    # as on main: the rate checks name the AHRS as a whole, and "exonerate" it
+    assert isolate(SOURCES, **KW).sensor == "accel"
+    # the rate checks see the AHRS's rates (ahrs_rate) only; ahrs~ekf at 3.9σ
+    # vouches for nobody: the AHRS is the candidate with the least in its favour
+    src = dict(SOURCES, **{n: ("gyro", "ahrs_rate") for n in ("gyro~ahrs_rate",
+                                                              "gyro~ahrs_rate.slow")})
+    iso = isolate(src, elevated=["ahrs~ekf"], **KW)
+    assert iso.sensor == "ahrs", iso.reason
+
+
+def test_an_elevated_residual_vouches_for_nobody_and_narrows_the_candidates():
+    src = {"r1": ("a", "b"), "r2": ("a", "c"), "r3": ("b", "c")}
+    assert isolate(src, ["r1"], src).sensor is None  # a and b each vouched once: tie
+    # r2 at 4σ (between exit and enter): a explains it, b does not
+    assert isolate(src, ["r1"], src, elevated=["r2"]).sensor == "a"
+    assert isolate(src, ["r1"], src, elevated=["r3"]).sensor == "b"
+
+
+def test_a_failed_sensor_keeps_the_residuals_it_explains():
+    src = {"r1": ("a", "b"), "r2": ("b", "c"), "r3": ("a", "c")}
+    iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"])
+    assert iso.sensor == "b" and found[0][0] == "b"  # only doubted: the first pass rules
+    iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"], failed=["a"])
+    assert found == [("a", ["r1"], "r1 still inconsistent (a failed)")]
+
+
+@needs(ALFA_TLOG)
+def test_real_log_ahrs_bias_fails_the_ahrs_not_the_accelerometer(tmp_path):
+    summary = replay_log(ALFA_TLOG, tmp_path, ["ahrs:bias=0.2@40"])
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    failed = {e["sensor"] for e in events if e["state"] == "failed"}
+    # main: accel failed at 72 s ("accel is common to all; ahrs, gps, imu agree
+    # elsewhere"), the AHRS stayed ok and the virtual roll followed it (9.9° RMS)
+    assert "ahrs" in failed and "accel" not in failed, events
+    # the AHRS is not let back while the bias lasts (to the end of the log)
+    last_ahrs = [e["state"] for e in events if e["sensor"] == "ahrs"][-1]
+    assert last_ahrs == "failed"
+    assert not summary["component_errors"]
+
+
+def test_a_timeout_alone_ends_when_the_data_returns():
+    """Issue H4: a stream that stopped and came back is the same sensor, fresh: no
+    probation (main: failed -> recovering after 2 s -> ok after 10 s more)."""
+    from companion.health.state import Finding, SensorStateMachine
+    from companion.health_types import HealthState
+
+    m = SensorStateMachine("gps")
+    m.step(0.0, True, [])
+    lost = [Finding("timeout", True, "no gps data for 0.4 s")]
+    assert m.step(1.0, True, lost)[0] is HealthState.FAILED
+    assert m.step(1.1, True, lost) is None
+    assert m.step(2.0, True, []) == (HealthState.OK, "data back after a timeout, valid")
+    # a second loss within the flap window takes the slow path (an intermittent stream)
+    assert m.step(3.0, True, lost)[0] is HealthState.FAILED
+    assert m.step(3.1, True, []) is None
+    assert m.step(5.2, True, [])[0] is HealthState.RECOVERING
+    # another finding while failed (stuck on return) also takes the slow path
+    m = SensorStateMachine("baro")
+    m.step(0.0, True, [])
+    m.step(1.0, True, lost)
+    m.step(1.5, True, [Finding("stale", True, "stuck")])
+    assert m.step(2.0, True, []) is None and m.state is HealthState.FAILED
