@@ -176,25 +176,39 @@ def _adversarial_compass(samples, seed):
     return out + held
 
 
-def test_mag_batch_on_an_adversarial_compass_stream(monkeypatch):
-    """The batched compass equals the per-sample one on a hostile stream, including the
-    flush before the calibration step resets the heading window (review20a F2: this test
-    fails without it). The flush before a compass switch is not proven by it (with that
-    one removed the outputs here are still the same): ``test_mag_batch_across_a_compass_switch``
-    is the one that fails without it."""
+def _both_paths(monkeypatch, mag_gauss, seed, compass_stream):
+    """A 50 Hz circuit whose compass samples ``compass_stream(samples, seed)`` rewrites,
+    run per sample (the former code) and batched: (core, snapshots) of each."""
     flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
-                              noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.003,
-                                          gps_vel_m_s=0.1, tas_m_s=0.2), seed=2)
-    samples = _adversarial_compass(flight.samples, 2)
-    core_a, per_sample = _run(samples, monkeypatch, former=True)
-    core_b, batched = _run(samples, monkeypatch, former=False)
+                              noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=mag_gauss,
+                                          gps_vel_m_s=0.1, tas_m_s=0.2), seed=seed)
+    samples = compass_stream(flight.samples, seed)
+    return (*_run(samples, monkeypatch, former=True), *_run(samples, monkeypatch, former=False))
+
+
+def _assert_same_snapshots(per_sample, batched) -> int:
+    """Every label and value of every epoch equal (NaN = NaN); returns the number of
+    epochs with §2.5's compass-rate roll, so a caller can check ``d_mag`` was read."""
     assert len(per_sample) == len(batched) > 1000
+    rates = 0
     for sa, sb in zip(per_sample, batched):
         assert sa.labels == sb.labels
         assert sa.values.keys() == sb.values.keys()
         for key, va in sa.values.items():
             vb = sb.values[key]
             assert va == vb or (va != va and vb != vb), (sa.time_s, key, va, vb)
+        rates += sa.values.get("roll_mag_heading_rate") is not None
+    return rates
+
+
+def test_mag_batch_on_an_adversarial_compass_stream(monkeypatch):
+    """The batched compass equals the per-sample one on a hostile stream, including the
+    flush before the calibration step resets the heading window (review20a F2: this test
+    fails without it). The flush before a compass switch is not proven by it (with that
+    one removed the outputs here are still the same): ``test_mag_batch_across_a_compass_switch``
+    is the one that fails without it."""
+    core_a, per_sample, core_b, batched = _both_paths(monkeypatch, 0.003, 2, _adversarial_compass)
+    _assert_same_snapshots(per_sample, batched)
     fa, fb = core_a.components[0].inputs, core_b.components[0].inputs
     assert fa.bad_samples == fb.bad_samples > 0  # the malformed fields were counted
     assert fa._mag_key == fb._mag_key
@@ -428,20 +442,7 @@ def test_mag_batch_across_a_compass_switch(monkeypatch):
     the batched outputs equal the per-sample ones across the switch. Without that flush
     the old compass's samples enter the new compass's window after the reset, and this
     test fails (checked by removing it)."""
-    flight = kinematic_flight(circuit(), imu_rate_hz=50.0, wind_ne=(3.0, -4.0),
-                              noise=Noise(accel_m_s2=0.05, gyro_rad_s=0.002, mag_gauss=0.001,
-                                          gps_vel_m_s=0.1, tas_m_s=0.2), seed=3)
-    samples = _noisy_then_clean_compass(flight.samples, 3)
-    core_a, per_sample = _run(samples, monkeypatch, former=True)
-    core_b, batched = _run(samples, monkeypatch, former=False)
+    core_a, per_sample, core_b, batched = _both_paths(monkeypatch, 0.001, 3, _noisy_then_clean_compass)
     fa, fb = core_a.components[0].inputs, core_b.components[0].inputs
     assert fa._mag_key[1] == fb._mag_key[1] == 1  # the switch to compass 1 happened
-    assert len(per_sample) == len(batched) > 1000
-    rates = 0
-    for sa, sb in zip(per_sample, batched):
-        assert sa.labels == sb.labels
-        for key, va in sa.values.items():
-            vb = sb.values[key]
-            assert va == vb or (va != va and vb != vb), (sa.time_s, key, va, vb)
-        rates += sa.values.get("roll_mag_heading_rate") is not None
-    assert rates > 100
+    assert _assert_same_snapshots(per_sample, batched) > 100  # §2.5 read the heading rate
