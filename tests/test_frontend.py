@@ -200,12 +200,14 @@ def test_real_arduplane_log_fills_every_estimator_column(tmp_path):
 def test_real_log_ahrs_loss_switches_once_and_keeps_estimating(tmp_path, caplog):
     import csv
     import logging
+    import re
     from companion.replay import replay_log
     with caplog.at_level(logging.INFO, logger="companion.replay"):
         summary = replay_log(ALFA, tmp_path, injections=["ahrs:loss@60"])
     rows = list(csv.DictReader(open(tmp_path / "estimates.csv")))
     t0 = float(rows[0]["time_boot_s"])
-    announced = [r.getMessage().split(" s ", 1)[1] for r in caplog.records
+    # "t=977.57 s (log +60.6 s) roll: ahrs -> ekf": the message after both times
+    announced = [re.sub(r"^t=\S+ s (\(log \+\S+ s\) )?", "", r.getMessage()) for r in caplog.records
                  if r.name == "companion.replay" and r.getMessage().startswith("t=")]
     assert summary["source_switches"] == len(announced)
     for q in ("roll", "pitch", "heading"):

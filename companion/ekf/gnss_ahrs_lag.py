@@ -236,8 +236,9 @@ class AhrsFixLag:
         ti = rows[:, 0]
         a_lo = max(int(np.searchsorted(att[:, 0], t0, side="right")) - 1, 0)
         ta = att[a_lo:, 0]
+        ta = ta[ta <= t1 + MAX_GAP_S]  # (one row only: the AHRS stalled over the window)
         if (ti.size < 2 or np.max(np.diff(ti)) > MAX_GAP_S or ta.size < 2
-                or np.max(np.diff(ta[ta <= t1 + MAX_GAP_S])) > MAX_GAP_S):
+                or np.max(np.diff(ta)) > MAX_GAP_S):
             return
         f_ned = _rotate_horizontal(rows[:, 1:4], np.interp(ti, att[:, 0], att[:, 1]),
                                    np.interp(ti, att[:, 0], att[:, 2]),
