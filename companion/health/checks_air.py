@@ -22,6 +22,9 @@ class LearnedWind:
         self.ne: Optional[List[float]] = None
         self.time_s = 0.0
         self.last_t: Optional[float] = None
+        #: sensors carried over from a replaced monitor as failed by a residual, not yet
+        #: back to ok: a fresh wind is not seeded from them (it would learn their fault)
+        self.withheld: frozenset = frozenset()
 
     def ready(self) -> bool:
         return self.ne is not None and self.time_s >= 2.0 * self.tau_s
@@ -59,20 +62,20 @@ class AirspeedVsGpsWind(CrossCheck):
                 psi, theta = ahrs.yaw_rad, ahrs.pitch_rad
                 horiz = tas * math.cos(theta)
                 w_obs = (vn - horiz * math.cos(psi), ve - horiz * math.sin(psi))
-                if w.ne is None:
+                if w.ne is None and not w.withheld.intersection(self.sources):
                     w.ne = list(w_obs)
                     w.time_s = 0.0
-                wn, we = w.ne
-                res = horiz - math.hypot(vn - wn, ve - we)
-                z_prev = self.residual.status.z
-                learn_ok = sus.isdisjoint(self.sources) and (z_prev is None or abs(z_prev) < 2.0)
-                if learn_ok:
-                    dt = 0.02 if w.last_t is None else min(max(now - w.last_t, 0.0), 1.0)
-                    k = dt / (w.tau_s + dt)
-                    w.ne[0] += k * (w_obs[0] - wn)
-                    w.ne[1] += k * (w_obs[1] - we)
-                    w.time_s += dt
-                w.last_t = now
+                if w.ne is not None:
+                    wn, we = w.ne
+                    res = horiz - math.hypot(vn - wn, ve - we)
+                    z_prev = self.residual.status.z
+                    if sus.isdisjoint(self.sources) and (z_prev is None or abs(z_prev) < 2.0):
+                        dt = 0.02 if w.last_t is None else min(max(now - w.last_t, 0.0), 1.0)
+                        k = dt / (w.tau_s + dt)
+                        w.ne[0] += k * (w_obs[0] - wn)
+                        w.ne[1] += k * (w_obs[1] - we)
+                        w.time_s += dt
+                    w.last_t = now
         st = self.residual.update(now, res, learn=sus.isdisjoint(self.sources))
         return self.verdict(now, [st])
 

@@ -15,6 +15,7 @@ from ..channels import Channel
 from ..core import Component, EpochFrame
 from ..health_types import SENSORS, HealthEvent, HealthState, SensorHealth
 from . import bitmask
+from .carry import carry_references
 from .config import HealthConfig
 from .crosschecks import CheckStatus, CrossChecks, CrossCheckSpecs
 from .intake import SampleIntake
@@ -42,6 +43,8 @@ HEALTH_CHANNELS = (
 _CALM = (HealthState.OK, HealthState.UNKNOWN, HealthState.ABSENT)
 #: states in which a sensor's clean time needs evidence (``SensorStateMachine.step``)
 _RETESTED = (HealthState.FAILED, HealthState.RECOVERING)
+#: the flags of a residual (cross-check) failure, as opposed to a timeout or a range
+_RESIDUAL_FLAGS = ("inconsistent", "high_noise", "high_error_density")
 #: seconds of data before the stream rates are judged for the low-rate report
 LOW_RATE_AFTER_S = 20.0
 #: physical limits of the AHRS angles (a little margin for rounding at the edges)
@@ -118,11 +121,17 @@ class HealthMonitor(SampleIntake, Component):
         #: sensors carried over from a monitor this one replaced (carry_over): failed before?
         self._carried: Dict[str, bool] = {}
 
-    def carry_over(self, health: Mapping[str, SensorHealth]) -> None:
+    def carry_over(self, health: Mapping[str, SensorHealth],
+                   previous: Optional["HealthMonitor"] = None) -> None:
         """Seed this monitor with the verdicts of the one it replaces after a link
         dropout (same autopilot boot; the live service's pipeline restart): a sensor that
         had reported stays failed ("lost") while it sends nothing, never ``absent``; a failed
-        one keeps its FAILED state until data lets it earn recovery."""
+        one keeps its FAILED state until data lets it earn recovery. One failed by a
+        cross-check residual recovers only while a cross-check runs (as before the restart).
+        ``previous``: the monitor replaced; its learned references (wind, residual offsets
+        and σ, ``carry.py``) are kept, so a persisting fault still shows. Without it the
+        wind is not seeded from a sensor carried over as failed by a residual (it would
+        learn the fault and clear it)."""
         for sensor, h in health.items():
             m = self.machines.get(sensor)
             if m is None or h.state in (HealthState.UNKNOWN, HealthState.ABSENT):
@@ -130,7 +139,16 @@ class HealthMonitor(SampleIntake, Component):
             failed = h.state in _RETESTED
             if failed:
                 m.state, m.reason = HealthState.FAILED, h.reason
+                by_residual = bool(h.flags) and all(f in _RESIDUAL_FLAGS for f in h.flags)
+                self._failed_by_residual[sensor] = by_residual
+                if by_residual:
+                    self._ever_checked.add(sensor)
             self._carried[sensor] = failed
+        if previous is not None:
+            old, new = previous.checks, self.checks
+            carry_references(old.checks, new.checks, old.wind, new.wind)
+        self.checks.wind.withheld = frozenset(
+            s for s, by_res in self._failed_by_residual.items() if by_res)
 
     def _carried_finding(self, sensor: str, data: bool, now: float, out: List[Finding]) -> None:
         """A carried-over sensor silent since the restart: lost (a hard finding) at once
@@ -181,6 +199,7 @@ class HealthMonitor(SampleIntake, Component):
             checked_now.add("imu")  # implied by its parts (``_normalise``)
         health: Dict[str, SensorHealth] = {}
         last_health = self._last_health
+        withheld = self.checks.wind.withheld
         for sensor in SENSORS:
             m = machines[sensor]
             data = has_data[sensor]
@@ -197,8 +216,9 @@ class HealthMonitor(SampleIntake, Component):
                 state, reason = change
                 if state is HealthState.FAILED:
                     self._failed_by_residual[sensor] = all(
-                        f.flag == "inconsistent" or f.flag in ("high_noise", "high_error_density")
-                        for f in findings[sensor])
+                        f.flag in _RESIDUAL_FLAGS for f in findings[sensor])
+                elif withheld and sensor in withheld and state is HealthState.OK:
+                    withheld = self.checks.wind.withheld = withheld - {sensor}
                 self.transitions += 1
                 extra = {"flags": list(m.flags)}
                 if m.flaps:

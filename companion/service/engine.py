@@ -240,10 +240,12 @@ class Engine:
         and which had failed (``HealthMonitor.carry_over``): a failed GPS stays failed.
         """
         self.counters["pipeline_restarts"] += 1
+        old = self.chain.core.components
         self.chain = self._new_chain(self.chain.config, self._injections)
         for comp in self.chain.core.components if carry_health and self.health else ():
-            if hasattr(comp, "carry_over"):
-                comp.carry_over(self.health)
+            if hasattr(comp, "carry_over"):  # with the monitor it replaces (its references)
+                prev = next((c for c in old if type(c) is type(comp)), None)
+                comp.carry_over(self.health, prev)
         self._primary_imu = None
         self._rates = NAN3
         for lim in (self._lim_att, self._lim_named, self._lim_snap, self._lim_z):
