@@ -82,7 +82,10 @@ class MavLink:
     def __init__(self, url: str, component_id: int = MAV_COMP_ID_ONBOARD_COMPUTER,
                  system_id: int = 0, signing_key: Optional[bytes] = None,
                  signing_require: bool = True, signing_link_id: int = 0,
-                 outputs: Sequence[str] = ()):
+                 outputs: Sequence[str] = (),
+                 flags: Sequence[str] = ("--mavlink", "--mavlink-out")):
+        """``flags``: how the caller's command line names the first URL and the outputs
+        (in messages about one that does not open)."""
         self.url = url
         self.component_id = component_id
         self.system_id = system_id  # 0 until set from the autopilot (set_system_id)
@@ -94,13 +97,16 @@ class MavLink:
         self.signing = signing_key is not None
         self._signing = (signing_key, signing_require, signing_link_id)
         self.conns = []
-        for u in (url, *outputs):
+        for i, u in enumerate((url, *outputs)):
             try:
                 self.conns.append(self._open(u))
-            except OSError as exc:  # name the URL that failed; free the ones opened
+            except (OSError, ValueError) as exc:  # name the URL that failed; free the others
                 for conn in self.conns:
                     conn.close()
-                raise OSError(f"cannot open {u}: {exc}") from exc
+                flag = flags[min(i, 1)]
+                if isinstance(exc, ValueError):  # pymavlink's own syntax check: never opens
+                    raise ValueError(f"{flag} {u!r}: {exc}") from exc
+                raise OSError(f"cannot open {flag} {u}: {exc}") from exc
         self.conn = self.conns[0]
         self.mav = self.conn.mav
         #: frames of a datagram not handed out yet (``_recv_datagram``)

@@ -117,8 +117,8 @@ def test_a_link_that_does_not_open_yet_is_retried_naming_the_url_that_failed(tmp
         code = stop(service)
     stderr = (tmp_path / "service.stderr").read_text()
     assert code == 0
-    assert f"cannot open {missing}" in stderr
-    assert f"cannot open udpin:127.0.0.1:{mav_port}" not in stderr
+    assert f"cannot open --mavlink-out {missing}" in stderr
+    assert f"cannot open --mavlink udpin:127.0.0.1:{mav_port}" not in stderr
 
 
 # ------------------------------------------------------------- other values
@@ -129,6 +129,9 @@ def test_a_link_that_does_not_open_yet_is_retried_naming_the_url_that_failed(tmp
     (["replay", "LOG", "--out", "OUT", "--jobs", "0"], "--jobs must be >= 1"),
     (["replay", "LOG", "--out", "OUT", "--jobs", "-2"], "--jobs must be >= 1"),
     (["replay", "LOG", "--realtime", "--mavlink-out", "bogus"], "is not a MAVLink URL"),
+    # (host '//127.0.0.1': it sent nothing, rc 0)
+    (["replay", "LOG", "--realtime", "--mavlink-out", "udpout://127.0.0.1:25655"], "no '//'"),
+    (["run", "--mavlink", "/dev/ttyAMA0:921600"], "use DEVICE,BAUD"),  # was retried as UDP
     (["--log-level", "VERBOSE", "replay", "LOG", "--out", "OUT"], "--log-level must be one of"),
     (["dashboard", "--once", "--connect", "tcp/127.0.0.1:notaport"], "tcp needs HOST:PORT"),
     (["dashboard", "--once", "--connect", "tcp/127.0.0.1:99999"], "tcp needs HOST:PORT"),

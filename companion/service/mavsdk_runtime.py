@@ -76,7 +76,8 @@ def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None
         key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
         link = MavLink(mavlink_out[0], component_id=svc.component_id, system_id=svc.system_id,
                        signing_key=key, signing_require=svc.signing_require,
-                       signing_link_id=svc.signing_link_id, outputs=mavlink_out[1:])
+                       signing_link_id=svc.signing_link_id, outputs=mavlink_out[1:],
+                       flags=("--mavlink-out", "--mavlink-out"))
     else:
         log.warning("--source mavsdk without --mavlink-out: no MAVLink output (Zenoh only)")
     source = MavsdkSource(url, component_id=svc.component_id, system_id=svc.system_id,

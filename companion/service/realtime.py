@@ -59,7 +59,8 @@ def run_realtime_replay(log_path: Union[str, Path], speed: float = 1.0, config=N
     key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
     link = MavLink(outs[0], component_id=svc.component_id, system_id=svc.system_id,
                    signing_key=key, signing_require=svc.signing_require,
-                   signing_link_id=svc.signing_link_id, outputs=outs[1:])
+                   signing_link_id=svc.signing_link_id, outputs=outs[1:],
+                   flags=("--mavlink-out", "--mavlink-out"))
     removed = _ForwardFilter(injections).removed if injections else (lambda *_: False)
     engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
     box["e"] = engine
