@@ -66,17 +66,31 @@ def test_a_zenoh_port_in_use_loses_zenoh_but_not_the_mavlink_output(tmp_path):
     ('[zenoh]\nlisten = "tcp/127.0.0.1:99999"\n', [], "[zenoh]: listen:"),
     ('[zenoh]\nconfig_file = "/nonexistent/zenoh.json5"\n', [], "[zenoh] config_file"),
     ("", ["--zenoh-config", "BAD"], "--zenoh-config"),
+    # (these three only warned and ran without Zenoh)
+    ('[zenoh]\nlisten = "tpc/127.0.0.1:27702"\n', [], "unknown Zenoh protocol 'tpc'"),
+    ("", ["--zenoh-config", "BADEP"], "listen/endpoints: 'tcp/127.0.0.1:notaport'"),
+    ('[zenoh]\nlisten = "vsock/VMADDR_CID_ANY:27730"\n', [], "zenoh: cannot open session"),
 ])
 def test_a_zenoh_setting_that_can_never_work_exits_2_naming_it(tmp_path, toml, extra, needle):
     config = tmp_path / "c.toml"
     config.write_text(toml)
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: 'peer', nonsense")
-    extra = [str(bad) if a == "BAD" else a for a in extra]
+    badep = tmp_path / "badep.json5"
+    badep.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:notaport"] } }')
+    extra = [str(bad) if a == "BAD" else str(badep) if a == "BADEP" else a for a in extra]
     out = _companion("run", "--mavlink", f"udpin:127.0.0.1:{free_port()}", "--config", str(config),
                      *extra)
     assert out.returncode == 2, out.stderr[-2000:]
     assert needle in out.stderr and "Traceback" not in out.stderr, out.stderr[-2000:]
+
+
+def test_a_missing_zenoh_config_exits_2_before_a_missing_device_is_retried(tmp_path):
+    # (the Zenoh config was read only once the MAVLink link opened: never, here)
+    out = _companion("run", "--mavlink", f"/dev/companion-test-missing-{free_port()},57600",
+                     "--zenoh-config", "/nonexistent.json5", timeout=30)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "--zenoh-config '/nonexistent.json5'" in out.stderr and "retrying" not in out.stderr
 
 
 def test_replay_realtime_with_a_missing_zenoh_config_exits_2_naming_it():

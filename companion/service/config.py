@@ -18,18 +18,27 @@ def _check(ok: bool, key: str, message: str) -> None:
 
 #: Zenoh link protocols whose endpoint address is HOST:PORT
 _HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+#: every link protocol Zenoh knows (zenoh-link's ALL_SUPPORTED_LINKS; this build may
+#: lack some, which then fail at run time like a busy port would not: see zenoh_feed)
+ZENOH_PROTOCOLS = _HOST_PORT_PROTOCOLS + ("unixsock-stream", "unixpipe", "serial", "vsock")
 
 
 def endpoint_problem(endpoint: str) -> str:
     """What is wrong with a Zenoh endpoint such as ``tcp/127.0.0.1:7447`` ('' if
-    nothing): no ``PROTOCOL/ADDRESS``, or a HOST:PORT protocol whose port is not an
-    integer in 0..65535. Checked before any session opens, so a value that can never
-    work is refused (exit 2) instead of failing at run time like a busy port."""
+    nothing): no ``PROTOCOL/ADDRESS``, a protocol Zenoh does not know (``tpc``), or a
+    HOST:PORT protocol whose port is not an integer in 0..65535. Zenoh's form is
+    ``PROTO/ADDRESS[?METADATA][#CONFIG]``. Checked before any session opens, so a value
+    that can never work is refused (exit 2) instead of failing at run time."""
+    if not isinstance(endpoint, str):
+        return f"{endpoint!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447"
     proto, sep, address = endpoint.partition("/")
     if not sep or not proto or not address:
         return f"{endpoint!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447"
+    if proto not in ZENOH_PROTOCOLS:
+        return (f"{endpoint!r}: unknown Zenoh protocol {proto!r} "
+                f"(one of {', '.join(ZENOH_PROTOCOLS)})")
     if proto in _HOST_PORT_PROTOCOLS:
-        host, colon, port = address.split("#", 1)[0].rpartition(":")
+        host, colon, port = address.split("#", 1)[0].split("?", 1)[0].rpartition(":")
         if not colon or not host or not port.isdigit() or int(port) > 65535:
             return f"{endpoint!r}: {proto} needs HOST:PORT with a port in 0..65535"
     return ""

@@ -40,6 +40,8 @@ from ..samples import ImuSample, Sample
 from . import payloads as P
 from .freshness import OutputFreshness
 from .interval_acks import IntervalAcks
+# (moved to zenoh_feed.py, beside what it builds; still importable from here)
+from .zenoh_feed import zenoh_factory_from_config  # noqa: F401
 
 log = logging.getLogger("companion.service")
 
@@ -73,13 +75,15 @@ class Engine:
         self.counters: Counter = Counter()
         self.zenoh = None
         if zenoh_factory is not None:
-            from .zenoh_feed import ZenohConfigError
+            from .zenoh_feed import ZenohConfigError, session_error_passes
 
             try:
                 self.zenoh = zenoh_factory()
             except ZenohConfigError:
                 raise  # a setting that can never work: the command exits 2 naming it
-            except Exception as exc:  # Zenoh trouble must not stop MAVLink output
+            except Exception as exc:  # Zenoh trouble must not stop MAVLink output …
+                if not session_error_passes(exc):  # … unless it can never work
+                    raise ZenohConfigError(f"zenoh: cannot open session: {exc}") from exc
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
         self._now = 0.0  # the caller's time of the input being processed (fast outputs)
@@ -473,29 +477,6 @@ class Engine:
         if self.zenoh is not None:
             self.zenoh.close()
             self.zenoh = None
-
-
-def zenoh_factory_from_config(config, zenoh_config_file: Optional[str], status: Callable[[], dict]):
-    """A function () -> ZenohFeed (session open, keys bound later), or None when
-    Zenoh is disabled. Raises ZenohConfigError for a config file or endpoint that can
-    never work (checked here, before the caller opens its MAVLink link)."""
-    zc = config.zenoh
-    if not zc.enabled:
-        return None
-
-    from .zenoh_feed import zenoh_config
-
-    # built now: a setting that can never work raises ZenohConfigError before any
-    # link opens; the session itself opens in the Engine (a busy port: warn, go on)
-    where = "--zenoh-config" if zenoh_config_file else "[zenoh] config_file"
-    conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen, where)
-
-    def factory():
-        from .zenoh_feed import ZenohFeed
-
-        return ZenohFeed(conf, zc.key_prefix, status)
-
-    return factory
 
 
 __all__: List[str] = ["Engine", "live_config", "zenoh_factory_from_config"]

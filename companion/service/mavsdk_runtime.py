@@ -71,6 +71,9 @@ def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None
     notifier = Notifier()
     if isinstance(mavlink_out, str):
         mavlink_out = [mavlink_out]
+    box = {}
+    # before any link opens: a Zenoh setting that can never work exits 2 at once
+    factory = zenoh_factory_from_config(config, zenoh_config_file, lambda: box["e"].status(time.monotonic()))
     link = None
     if mavlink_out:
         key = load_signing_key(svc.signing_key_file) if svc.signing_key_file else None
@@ -80,12 +83,15 @@ def run_mavsdk_service(url: str, config, zenoh_config_file: Optional[str] = None
                        flags=("--mavlink-out", "--mavlink-out"))
     else:
         log.warning("--source mavsdk without --mavlink-out: no MAVLink output (Zenoh only)")
-    source = MavsdkSource(url, component_id=svc.component_id, system_id=svc.system_id,
-                          connect_timeout_s=1.0)
-    box = {}
-    factory = zenoh_factory_from_config(config, zenoh_config_file, lambda: box["e"].status(time.monotonic()))
     engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
     box["e"] = engine
+    if link is None and engine.zenoh is None and factory is not None:
+        # Zenoh was the only output and its session failed: a service with no output at
+        # all must not look alive (exit 1: systemd restarts it, the session may open then)
+        log.error("zenoh: no session and no --mavlink-out: no output at all; exiting (1)")
+        return 1
+    source = MavsdkSource(url, component_id=svc.component_id, system_id=svc.system_id,
+                          connect_timeout_s=1.0)
     requests = _StreamRequests(source, svc, engine)
     notifier.notify("READY=1")
     last_status = ""

@@ -131,15 +131,17 @@ def run_service(mavlink_url: str, config, zenoh_config_file: Optional[str] = Non
         from ..prefilter import compiled
 
         compiled.load_in_background()
-    link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
-    if link is None:
-        return 0
     from .engine import Engine, zenoh_factory_from_config
 
     engine_box = {}
-    try:  # a Zenoh setting that can never work: ZenohConfigError, exit 2 (service.cli)
-        factory = zenoh_factory_from_config(config, zenoh_config_file,
-                                            lambda: engine_box["e"].status(time.monotonic()))
+    # a Zenoh setting that can never work: ZenohConfigError, exit 2 (service.cli), at
+    # once - not after a missing MAVLink device has been retried for as long as it takes
+    factory = zenoh_factory_from_config(config, zenoh_config_file,
+                                        lambda: engine_box["e"].status(time.monotonic()))
+    link = open_link(mavlink_url, config, stop, notifier, outputs=mavlink_out)
+    if link is None:
+        return 0
+    try:
         engine = Engine(config, link=link, zenoh_factory=factory, injections=injections)
     except BaseException:
         link.close()

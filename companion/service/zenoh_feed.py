@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 import threading
 from typing import Callable, Optional
 
@@ -49,9 +50,15 @@ def zenoh_config(config_file: Optional[str], listen: str, where: str = "[zenoh] 
 
     if config_file:
         try:
-            return zenoh.Config.from_file(str(config_file))
+            conf = zenoh.Config.from_file(str(config_file))
         except Exception as exc:  # zenoh's ZError: missing file, bad JSON5, unknown keys
             raise ZenohConfigError(f"{where} {config_file!r}: {exc}") from exc
+        for key in ("listen/endpoints", "connect/endpoints"):
+            for endpoint in _endpoints(conf, key):
+                problem = endpoint_problem(endpoint)
+                if problem:
+                    raise ZenohConfigError(f"{where} {config_file!r}: {key}: {problem}")
+        return conf
     problem = endpoint_problem(listen) if listen else ""
     if problem:
         raise ZenohConfigError(f"[zenoh] listen: {problem}")
@@ -61,6 +68,30 @@ def zenoh_config(config_file: Optional[str], listen: str, where: str = "[zenoh] 
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     return conf
+
+
+def _endpoints(conf, key: str) -> list:
+    """The endpoints a config lists under ``key``: a list, or one per mode
+    (``{router: [...], peer: [...]}``)."""
+    try:
+        value = json.loads(conf.get_json(key))
+    except Exception:  # not set in this file
+        return []
+    if isinstance(value, dict):
+        return [e for v in value.values() for e in (v if isinstance(v, list) else [v])]
+    return value if isinstance(value, list) else [value]
+
+
+#: session errors that may pass (the service warns and runs without Zenoh): a port in
+#: use, an address not up yet (a LAN interface at boot), a router not reachable yet
+_PASSING = re.compile(r"os error (98|99|111)\b|Address already in use|Cannot assign requested"
+                      r"|Unable to connect|Connection refused")
+
+
+def session_error_passes(exc: BaseException) -> bool:
+    """A failed ``zenoh.open`` that may work later (see ``_PASSING``); anything else
+    (an unsupported protocol, a bad TLS file, …) never will: ZenohConfigError."""
+    return bool(_PASSING.search(str(exc)))
 
 
 def dumps(payload) -> str:
@@ -165,3 +196,17 @@ class ZenohFeed:
                 self.session.close()
             except Exception:  # pragma: no cover
                 pass
+
+
+def zenoh_factory_from_config(config, zenoh_config_file: Optional[str], status: Callable[[], dict]):
+    """A function () -> ZenohFeed (session open, keys bound later), or None when
+    Zenoh is disabled. Raises ZenohConfigError for a config file or endpoint that can
+    never work (checked here, before the caller opens its MAVLink link)."""
+    zc = config.zenoh
+    if not zc.enabled:
+        return None
+    # built now: a setting that can never work raises ZenohConfigError before any
+    # link opens; the session itself opens in the Engine (a busy port: warn, go on)
+    where = "--zenoh-config" if zenoh_config_file else "[zenoh] config_file"
+    conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen, where)
+    return lambda: ZenohFeed(conf, zc.key_prefix, status)
