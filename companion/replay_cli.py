@@ -137,9 +137,12 @@ def main(args) -> int:
                                        injections=injections,
                                        mavlink_out=args.mavlink_out or [DEFAULT_MAVLINK_OUT],
                                        zenoh_config=args.zenoh_config)
-        except ZenohConfigError as exc:
+        except (ZenohConfigError, ValueError) as exc:  # can never work (pymavlink's syntax too)
             print(f"companion replay: {exc}", file=sys.stderr)
             return 2
+        except OSError as exc:  # an output that does not open (no such host, a busy port)
+            print(f"companion replay: {exc}", file=sys.stderr)
+            return 1
     from .replay import replay_log
 
     try:

@@ -93,6 +93,15 @@ def test_a_missing_zenoh_config_exits_2_before_a_missing_device_is_retried(tmp_p
     assert "--zenoh-config '/nonexistent.json5'" in out.stderr and "retrying" not in out.stderr
 
 
+def test_replay_realtime_with_an_output_that_does_not_open_exits_1_naming_it():
+    log = require(ALFA_TLOG)
+    url = f"tcp:127.0.0.1:{free_port()}"  # nobody listens: refused (an OSError traceback before)
+    out = _companion("replay", str(log), "--realtime", "--mavlink-out", url, timeout=60)
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert f"companion replay: cannot open --mavlink-out {url}" in out.stderr, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
+
+
 def test_replay_realtime_with_a_missing_zenoh_config_exits_2_naming_it():
     log = require(ALFA_TLOG)
     out = _companion("replay", str(log), "--realtime", "--zenoh-config", "/nonexistent.json5",
