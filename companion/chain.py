@@ -44,6 +44,10 @@ class SampleChain:
                                    max_late_s=tb.max_late_s,
                                    adaptive_reorder_window_s=tb.adaptive_reorder_window_s)
         self.injector = Injector(injections)
+        #: the log's origin (``injector.log_start_s``: injection times, the log-relative
+        #: time of switch lines and the summary's ``log_start_time_boot_s``) is the first
+        #: sample's time, with or without faults (the injector alone set it only with them)
+        self._origin_unset = True
         self.core = core or build_core(self.config)
         if on_fast is not None:
             self.core.on_fast = on_fast
@@ -128,6 +132,10 @@ class SampleChain:
 
     def _admit(self, sample: Sample) -> Optional[Sample]:
         """Reference tap, then injection: the sample the core gets (None = dropped)."""
+        if self._origin_unset:
+            self._origin_unset = False
+            if self.injector.log_start_s() is None:  # (unless set from elsewhere)
+                self.injector.set_log_start(sample.time_s)
         if isinstance(sample, AttitudeSample):
             self._tap_reference(sample)
         elif isinstance(sample, GpsSample) and self.on_reference is not None:
