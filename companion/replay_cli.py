@@ -81,6 +81,17 @@ def _value_problem(args) -> str:
 
 
 def main(args) -> int:
+    """``companion replay``; Ctrl-C anywhere in it is exit 130 without a traceback (a
+    single log's replay also keeps its output and writes its summary, see below)."""
+    try:
+        return _main(args)
+    except KeyboardInterrupt:
+        where = f"; output so far kept in {args.out}" if args.out else ""
+        print(f"companion replay: interrupted{where}", file=sys.stderr)
+        return 130
+
+
+def _main(args) -> int:
     problem = _value_problem(args)
     if problem:
         print(f"companion replay: {problem}", file=sys.stderr)

@@ -197,3 +197,24 @@ def test_ctrl_c_during_a_replay_keeps_its_output_and_a_summary_marked_interrupte
     rows = (out / "estimates.csv").read_text().splitlines()
     assert summary["rows"] == len(rows) - 1 > 0  # every row written is counted, none cut
     assert summary["flight_duration_s"] < 130.0  # the log has 132 s: stopped early
+
+
+def test_ctrl_c_during_a_folder_replay_exits_130_without_a_traceback(tmp_path):
+    log = require(ALFA_TLOG)
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    for name in ("a.tlog", "b.tlog"):
+        (folder / name).symlink_to(log)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "replay", str(folder),
+                             "--out", str(out), "--no-progress", "--jobs", "1"], cwd=REPO,
+                            env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    # a log under way (its first rows on disk): inside run_batch
+    while not any(p.stat().st_size > 2000 for p in out.glob("*/estimates.csv")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr and "interrupted" in stderr.splitlines()[-1], stderr[-2000:]
