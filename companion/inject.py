@@ -22,7 +22,8 @@ jump=V      a step of V (gps: metres north; others: same as bias)
 Sensors: ``imu``, ``accel``, ``gyro``, ``mag``, ``gps``, ``airspeed``, ``baro``,
 ``ahrs``. A ``baro`` fault moves the static pressure through its ISA altitude
 (pressure -> altitude -> faulty altitude -> pressure), which the pipeline prefers to
-``baro_alt_m``. Injection acts on what the pipeline sees; the replay keeps the original
+``baro_alt_m``; its ``scale`` multiplies the altitude change since the fault's start
+(h0 + (h − h0)·V), not the altitude above ISA sea level. Injection acts on what the pipeline sees; the replay keeps the original
 recorded attitude for the ``ref_*`` columns and scoring.
 
 Pure and deterministic: the noise generator is seeded from the spec text.
@@ -267,6 +268,11 @@ def _airspeed(fault: _Fault, s: AirDataSample, dt: float):
     return dataclasses.replace(s, ias_m_s=new_ias, tas_m_s=new_tas, diff_pressure_pa=new_dp)
 
 
+def _scaled(h: float, h0: Optional[float], factor: float) -> float:
+    """``h0 + (h - h0)·factor`` (``h·factor`` when the stream had no value at the start)."""
+    return h * factor if h0 is None else h0 + (h - h0) * factor
+
+
 def _baro(fault: _Fault, s: AirDataSample, dt: float):
     if s.baro_alt_m is None and s.static_pressure_pa is None and s.climb_rate_m_s is None:
         return s
@@ -281,9 +287,13 @@ def _baro(fault: _Fault, s: AirDataSample, dt: float):
     # acts on both (pressure -> altitude -> faulty altitude -> pressure)
     h_p = pressure_altitude_m(s.static_pressure_pa)
     if inj.mode == "scale":
-        alt = None if s.baro_alt_m is None else s.baro_alt_m * inj.value
+        # altitude changes since the fault's start scaled (h' = h0 + (h - h0)·V, h0 at its
+        # first sample, per stream): scaling from ISA sea level would add (V-1)·h0 at once,
+        # a jump (75 m at 150 m, V 1.5), not the scale error of a sensor
+        h0, a0 = fault.frozen.setdefault(f"baro0:{s.source}", (h_p, s.baro_alt_m))
+        alt = None if s.baro_alt_m is None else _scaled(s.baro_alt_m, a0, inj.value)
         climb = None if s.climb_rate_m_s is None else s.climb_rate_m_s * inj.value
-        new_h = None if h_p is None else h_p * inj.value
+        new_h = None if h_p is None else _scaled(h_p, h0, inj.value)
     else:
         (delta_h,) = fault.perturb("h", (0.0,), dt)  # metres of apparent altitude change
         alt = None if s.baro_alt_m is None else s.baro_alt_m + delta_h

@@ -30,19 +30,23 @@ def test_static_pressure_is_the_inverse_of_the_isa_pressure_altitude():
 
 @needs(ALFA_TLOG)
 @pytest.mark.parametrize("spec, expected", [
-    ("baro:scale=1.5@0", lambda h, _dt: 1.5 * h),
-    ("baro:bias=20@0", lambda h, _dt: h + 20.0),
-    ("baro:jump=-30@0", lambda h, _dt: h - 30.0),
-    ("baro:drift=2@0", lambda h, dt: h + 2.0 * dt),
+    # the change since the fault's start scaled (h0 = the first sample's), not h from
+    # ISA sea level (a 0.5·h0 jump at the start); H0 stands for h0 in ``expected``
+    ("baro:scale=1.5@0", lambda h, _dt, h0: h0 + 1.5 * (h - h0)),
+    ("baro:bias=20@0", lambda h, _dt, _h0: h + 20.0),
+    ("baro:jump=-30@0", lambda h, _dt, _h0: h - 30.0),
+    ("baro:drift=2@0", lambda h, dt, _h0: h + 2.0 * dt),
 ])
 def test_every_baro_mode_moves_the_pressure_altitude_of_real_samples(spec, expected):
     samples = _pressure_samples()
     injector = Injector([parse_injection(spec)])
     injector.set_log_start(samples[0].time_s)
+    h0 = pressure_altitude_m(samples[0].static_pressure_pa)
+    assert h0 > 50.0  # (so that scaling from sea level would show)
     for s in samples:
         out = injector.apply(s)
         got = pressure_altitude_m(out.static_pressure_pa)
-        want = expected(pressure_altitude_m(s.static_pressure_pa), s.time_s - samples[0].time_s)
+        want = expected(pressure_altitude_m(s.static_pressure_pa), s.time_s - samples[0].time_s, h0)
         assert got == pytest.approx(want, abs=1e-6), (spec, s.time_s)
 
 
@@ -62,7 +66,9 @@ def test_baro_noise_changes_the_pressure_and_stuck_freezes_it():
 @needs(ALFA_TLOG)
 def test_baro_scale_changes_the_replay_of_a_log_with_static_pressure(tmp_path):
     plain = replay_log(ALFA_TLOG, tmp_path / "plain")
-    scaled = replay_log(ALFA_TLOG, tmp_path / "scaled", injections=["baro:scale=1.5@40"])
+    # (the scale acts on altitude changes since 40 s: ±4 m here, then -16 m near the end;
+    # 1.5 failed the baro before only through the 175 m jump of a scale from sea level)
+    scaled = replay_log(ALFA_TLOG, tmp_path / "scaled", injections=["baro:scale=5@40"])
     assert scaled["injections"] and plain["rows"] == scaled["rows"]
     assert (tmp_path / "plain" / "estimates.csv").read_bytes() != \
         (tmp_path / "scaled" / "estimates.csv").read_bytes()
