@@ -81,6 +81,17 @@ def _value_problem(args) -> str:
 
 
 def main(args) -> int:
+    """``companion replay``; Ctrl-C anywhere in it is exit 130 without a traceback (a
+    single log's replay also keeps its output and writes its summary, see below)."""
+    try:
+        return _main(args)
+    except KeyboardInterrupt:
+        where = f"; output so far kept in {args.out}" if args.out else ""
+        print(f"companion replay: interrupted{where}", file=sys.stderr)
+        return 130
+
+
+def _main(args) -> int:
     problem = _value_problem(args)
     if problem:
         print(f"companion replay: {problem}", file=sys.stderr)
@@ -137,9 +148,12 @@ def main(args) -> int:
                                        injections=injections,
                                        mavlink_out=args.mavlink_out or [DEFAULT_MAVLINK_OUT],
                                        zenoh_config=args.zenoh_config)
-        except ZenohConfigError as exc:
+        except (ZenohConfigError, ValueError) as exc:  # can never work (pymavlink's syntax too)
             print(f"companion replay: {exc}", file=sys.stderr)
             return 2
+        except OSError as exc:  # an output that does not open (no such host, a busy port)
+            print(f"companion replay: {exc}", file=sys.stderr)
+            return 1
     from .replay import replay_log
 
     try:

@@ -66,17 +66,40 @@ def test_a_zenoh_port_in_use_loses_zenoh_but_not_the_mavlink_output(tmp_path):
     ('[zenoh]\nlisten = "tcp/127.0.0.1:99999"\n', [], "[zenoh]: listen:"),
     ('[zenoh]\nconfig_file = "/nonexistent/zenoh.json5"\n', [], "[zenoh] config_file"),
     ("", ["--zenoh-config", "BAD"], "--zenoh-config"),
+    # (these three only warned and ran without Zenoh)
+    ('[zenoh]\nlisten = "tpc/127.0.0.1:27702"\n', [], "unknown Zenoh protocol 'tpc'"),
+    ("", ["--zenoh-config", "BADEP"], "listen/endpoints: 'tcp/127.0.0.1:notaport'"),
+    ('[zenoh]\nlisten = "vsock/VMADDR_CID_ANY:27730"\n', [], "zenoh: cannot open session"),
 ])
 def test_a_zenoh_setting_that_can_never_work_exits_2_naming_it(tmp_path, toml, extra, needle):
     config = tmp_path / "c.toml"
     config.write_text(toml)
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: 'peer', nonsense")
-    extra = [str(bad) if a == "BAD" else a for a in extra]
+    badep = tmp_path / "badep.json5"
+    badep.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:notaport"] } }')
+    extra = [str(bad) if a == "BAD" else str(badep) if a == "BADEP" else a for a in extra]
     out = _companion("run", "--mavlink", f"udpin:127.0.0.1:{free_port()}", "--config", str(config),
                      *extra)
     assert out.returncode == 2, out.stderr[-2000:]
     assert needle in out.stderr and "Traceback" not in out.stderr, out.stderr[-2000:]
+
+
+def test_a_missing_zenoh_config_exits_2_before_a_missing_device_is_retried(tmp_path):
+    # (the Zenoh config was read only once the MAVLink link opened: never, here)
+    out = _companion("run", "--mavlink", f"/dev/companion-test-missing-{free_port()},57600",
+                     "--zenoh-config", "/nonexistent.json5", timeout=30)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "--zenoh-config '/nonexistent.json5'" in out.stderr and "retrying" not in out.stderr
+
+
+def test_replay_realtime_with_an_output_that_does_not_open_exits_1_naming_it():
+    log = require(ALFA_TLOG)
+    url = f"tcp:127.0.0.1:{free_port()}"  # nobody listens: refused (an OSError traceback before)
+    out = _companion("replay", str(log), "--realtime", "--mavlink-out", url, timeout=60)
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert f"companion replay: cannot open --mavlink-out {url}" in out.stderr, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
 
 
 def test_replay_realtime_with_a_missing_zenoh_config_exits_2_naming_it():
@@ -117,8 +140,8 @@ def test_a_link_that_does_not_open_yet_is_retried_naming_the_url_that_failed(tmp
         code = stop(service)
     stderr = (tmp_path / "service.stderr").read_text()
     assert code == 0
-    assert f"cannot open {missing}" in stderr
-    assert f"cannot open udpin:127.0.0.1:{mav_port}" not in stderr
+    assert f"cannot open --mavlink-out {missing}" in stderr
+    assert f"cannot open --mavlink udpin:127.0.0.1:{mav_port}" not in stderr
 
 
 # ------------------------------------------------------------- other values
@@ -129,6 +152,9 @@ def test_a_link_that_does_not_open_yet_is_retried_naming_the_url_that_failed(tmp
     (["replay", "LOG", "--out", "OUT", "--jobs", "0"], "--jobs must be >= 1"),
     (["replay", "LOG", "--out", "OUT", "--jobs", "-2"], "--jobs must be >= 1"),
     (["replay", "LOG", "--realtime", "--mavlink-out", "bogus"], "is not a MAVLink URL"),
+    # (host '//127.0.0.1': it sent nothing, rc 0)
+    (["replay", "LOG", "--realtime", "--mavlink-out", "udpout://127.0.0.1:25655"], "no '//'"),
+    (["run", "--mavlink", "/dev/ttyAMA0:921600"], "use DEVICE,BAUD"),  # was retried as UDP
     (["--log-level", "VERBOSE", "replay", "LOG", "--out", "OUT"], "--log-level must be one of"),
     (["dashboard", "--once", "--connect", "tcp/127.0.0.1:notaport"], "tcp needs HOST:PORT"),
     (["dashboard", "--once", "--connect", "tcp/127.0.0.1:99999"], "tcp needs HOST:PORT"),
@@ -171,3 +197,24 @@ def test_ctrl_c_during_a_replay_keeps_its_output_and_a_summary_marked_interrupte
     rows = (out / "estimates.csv").read_text().splitlines()
     assert summary["rows"] == len(rows) - 1 > 0  # every row written is counted, none cut
     assert summary["flight_duration_s"] < 130.0  # the log has 132 s: stopped early
+
+
+def test_ctrl_c_during_a_folder_replay_exits_130_without_a_traceback(tmp_path):
+    log = require(ALFA_TLOG)
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    for name in ("a.tlog", "b.tlog"):
+        (folder / name).symlink_to(log)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "replay", str(folder),
+                             "--out", str(out), "--no-progress", "--jobs", "1"], cwd=REPO,
+                            env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    # a log under way (its first rows on disk): inside run_batch
+    while not any(p.stat().st_size > 2000 for p in out.glob("*/estimates.csv")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr and "interrupted" in stderr.splitlines()[-1], stderr[-2000:]

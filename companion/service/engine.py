@@ -40,6 +40,8 @@ from ..samples import ImuSample, Sample
 from . import payloads as P
 from .freshness import OutputFreshness
 from .interval_acks import IntervalAcks
+# (moved to zenoh_feed.py, beside what it builds; still importable from here)
+from .zenoh_feed import zenoh_factory_from_config  # noqa: F401
 
 log = logging.getLogger("companion.service")
 
@@ -73,13 +75,15 @@ class Engine:
         self.counters: Counter = Counter()
         self.zenoh = None
         if zenoh_factory is not None:
-            from .zenoh_feed import ZenohConfigError
+            from .zenoh_feed import ZenohConfigError, session_error_passes
 
             try:
                 self.zenoh = zenoh_factory()
             except ZenohConfigError:
                 raise  # a setting that can never work: the command exits 2 naming it
-            except Exception as exc:  # Zenoh trouble must not stop MAVLink output
+            except Exception as exc:  # Zenoh trouble must not stop MAVLink output …
+                if not session_error_passes(exc):  # … unless it can never work
+                    raise ZenohConfigError(f"zenoh: cannot open session: {exc}") from exc
                 self.counters["zenoh_errors"] += 1
                 log.error("zenoh: cannot open session (%s); continuing without Zenoh", exc)
         self._now = 0.0  # the caller's time of the input being processed (fast outputs)
@@ -240,10 +244,12 @@ class Engine:
         and which had failed (``HealthMonitor.carry_over``): a failed GPS stays failed.
         """
         self.counters["pipeline_restarts"] += 1
+        old = self.chain.core.components
         self.chain = self._new_chain(self.chain.config, self._injections)
         for comp in self.chain.core.components if carry_health and self.health else ():
-            if hasattr(comp, "carry_over"):
-                comp.carry_over(self.health)
+            if hasattr(comp, "carry_over"):  # with the monitor it replaces (its references)
+                prev = next((c for c in old if type(c) is type(comp)), None)
+                comp.carry_over(self.health, prev)
         self._primary_imu = None
         self._rates = NAN3
         for lim in (self._lim_att, self._lim_named, self._lim_snap, self._lim_z):
@@ -471,29 +477,6 @@ class Engine:
         if self.zenoh is not None:
             self.zenoh.close()
             self.zenoh = None
-
-
-def zenoh_factory_from_config(config, zenoh_config_file: Optional[str], status: Callable[[], dict]):
-    """A function () -> ZenohFeed (session open, keys bound later), or None when
-    Zenoh is disabled. Raises ZenohConfigError for a config file or endpoint that can
-    never work (checked here, before the caller opens its MAVLink link)."""
-    zc = config.zenoh
-    if not zc.enabled:
-        return None
-
-    from .zenoh_feed import zenoh_config
-
-    # built now: a setting that can never work raises ZenohConfigError before any
-    # link opens; the session itself opens in the Engine (a busy port: warn, go on)
-    where = "--zenoh-config" if zenoh_config_file else "[zenoh] config_file"
-    conf = zenoh_config(zenoh_config_file or zc.config_file or None, zc.listen, where)
-
-    def factory():
-        from .zenoh_feed import ZenohFeed
-
-        return ZenohFeed(conf, zc.key_prefix, status)
-
-    return factory
 
 
 __all__: List[str] = ["Engine", "live_config", "zenoh_factory_from_config"]
