@@ -202,3 +202,13 @@ def test_bad_imu_samples_are_counted_not_fatal(bad):
     run = run_component(samples)
     assert run.component.counters["bad_samples"] == 1
     assert np.isfinite(run.roll[-1])
+
+
+@pytest.mark.parametrize("name", ["att_accel_gate_nis", "att_gnss_gravity_gate_nis"])
+@pytest.mark.parametrize("bad", [-5.0, 0.01, 0.999, float("inf"), float("nan")])
+def test_a_chi_square_gate_is_off_or_a_finite_bound_of_at_least_one(name, bad):
+    """review21c: -5 and 0.01 (reject nearly everything) and inf were accepted."""
+    with pytest.raises(ValueError, match=name):
+        EkfConfig(**{name: bad})
+    assert getattr(EkfConfig(**{name: 0.0}), name) == 0.0  # 0: no gate
+    assert getattr(EkfConfig(**{name: 1.0}), name) == 1.0

@@ -3,8 +3,11 @@
 With the pre-filtered (delayed) accelerometer the centripetal term of eq. (17)'s
 gravity measurement came from the GNSS track rate alone; in an outage it was zero,
 so the accelerometer updates read the turn's centripetal force as gravity and
-levelled the EKF (28° -> 10° within 0.2 s on this flight, issue H4). The heading
-rate of eq. (22) now stands in for the track rate (``kinematics.compensation_rates``).
+levelled the EKF (28° -> 10° within 0.2 s on this flight, issue H4). The χ²
+innovation gate on eq. (17) (``att_accel_gate_nis``) keeps those updates out. A
+centripetal term from the heading rate of eq. (22) was tried with it and dropped: it
+multiplies the rate by the position EKF's dead-reckoned velocity, wrong by tens of
+m/s in a long outage (review21c; ``kinematics.compensation_rates``).
 """
 
 from __future__ import annotations
@@ -50,10 +53,23 @@ def test_ekf_keeps_the_bank_through_a_15_s_gnss_outage_in_a_turn(px4_turning, tm
     errs, rolls = _roll_errors(tmp_path / "out" / "estimates.csv", truth, 40.0, 60.0)
     assert len(errs) > 150
     assert min(rolls) > 12.0  # the flight is in a turn throughout the window
-    # main: RMS 13.1°, max 19.6° (levelled to ~10° at 45.7 s); with the heading-rate
-    # compensation alone 5.8 / 9.3; with the eq. 17 innovation gate too 1.6 / 2.1
+    # before the gate: RMS 13.1°, max 19.6° (levelled to ~10° at 45.7 s); with a
+    # heading-rate centripetal term alone 5.8 / 9.3; with the eq. 17 gate 1.6 / 2.1
     assert max(errs) < 6.0, f"EKF roll error up to {max(errs):.1f}° in the outage"
     assert not summary_errors(tmp_path / "out")
+
+
+def test_a_40_s_outage_does_not_feed_dead_reckoned_velocity_into_eq_17(px4_turning, tmp_path):
+    """review21c: a ψ̇ × (position EKF body velocity) term in an outage grows with the
+    dead-reckoning error: 20-60 s of this flight with the GPS lost from 20 s, EKF
+    roll max 7.5° (RMS 2.8°) with the term, 4.7° (2.4°) without."""
+    tlog, truth = px4_turning
+    cfg = tmp_path / "nohealth.toml"
+    cfg.write_text("[health]\nenabled = false\n")
+    replay_log(tlog, tmp_path / "out", ["gps:loss@20:60"], config_path=cfg)
+    errs, _ = _roll_errors(tmp_path / "out" / "estimates.csv", truth, 20.0, 60.0)
+    assert len(errs) > 300
+    assert max(errs) < 6.0, f"EKF roll error up to {max(errs):.1f}° in the outage"
 
 
 def summary_errors(out):

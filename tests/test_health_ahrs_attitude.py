@@ -58,8 +58,42 @@ def test_a_failed_sensor_keeps_the_residuals_it_explains():
     src = {"r1": ("a", "b"), "r2": ("b", "c"), "r3": ("a", "c")}
     iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"])
     assert iso.sensor == "b" and found[0][0] == "b"  # only doubted: the first pass rules
-    iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"], failed=["a"])
+    iso, found = isolate_with_prior(src, ["r1"], src, (), ["a"], elevated=["r2"],
+                                    failed={"a": ["r1", "r3"]})
     assert found == [("a", ["r1"], "r1 still inconsistent (a failed)")]
+
+
+def test_a_failed_sensor_does_not_absorb_a_residual_it_did_not_fail_for():
+    """review21c: the AHRS failed (for its attitude: accel~gps); a later gyro bias
+    fires the gyro~ahrs_rate pair. Main kept them for the failed AHRS (the gyro was
+    never flagged; real 10 Hz log: virtual roll 13.2° RMS vs 9.7° without the fault)."""
+    src = {"gyro~ahrs_rate": ("gyro", "ahrs_rate", "imu"),
+           "gyro~ahrs_rate.slow": ("gyro", "ahrs_rate", "imu"),
+           "mag~ahrs_rotation": ("mag", "ahrs_rate"),
+           "accel~gps": ("accel", "gps", "ahrs", "ahrs_rate", "imu")}
+    active = ["gyro~ahrs_rate", "gyro~ahrs_rate.slow"]
+    doubted = ["ahrs", "ahrs_rate"]
+    failed = {"ahrs": ["accel~gps"], "ahrs_rate": ["accel~gps"]}
+    iso, found = isolate_with_prior(src, active, src, (), doubted, (), ("imu",), (), failed)
+    assert [f[0] for f in found] == ["gyro"], found
+    # the residuals it did fail for stay its own
+    failed = {"ahrs": active, "ahrs_rate": active}
+    iso, found = isolate_with_prior(src, active, src, (), doubted, (), ("imu",), (), failed)
+    assert [f[0] for f in found] == ["ahrs_rate"], found
+
+
+def test_an_elevated_residual_only_breaks_ties_of_quiet_evidence():
+    """review21c: one noise-level baro~gps_alt (3-5σ) elevated turned an accelerometer
+    verdict into the GPS, overriding the quiet residuals that vouch for the GPS."""
+    src = dict(SOURCES, **{n: ("gyro", "ahrs_rate", "imu") for n in ("gyro~ahrs_rate",
+                                                                     "gyro~ahrs_rate.slow")})
+    src["gps_pos~vel"] = ("gps",)
+    src["gps_jump"] = ("gps",)
+    kw = dict(available=src, estimates=ESTIMATES, indirect=INDIRECT)
+    iso = isolate(src, ["accel~gps.slow"], elevated=["ekf~pitch_fpa_aoa"], **kw)
+    assert iso.sensor == "accel", iso.reason
+    iso = isolate(src, ["accel~gps.slow"], elevated=["ekf~pitch_fpa_aoa", "baro~gps_alt"], **kw)
+    assert iso.sensor == "accel", iso.reason
 
 
 @needs(ALFA_TLOG)
@@ -98,3 +132,52 @@ def test_a_timeout_alone_ends_when_the_data_returns():
     m.step(1.0, True, lost)
     m.step(1.5, True, [Finding("stale", True, "stuck")])
     assert m.step(2.0, True, []) is None and m.state is HealthState.FAILED
+
+
+def test_a_dropout_while_suspect_or_recovering_keeps_the_slow_path():
+    """review21c (sm_cases C, sm_case_d): the timeout fast path must not clear a fault
+    that was being judged when the stream stopped."""
+    from companion.health.state import Finding, SensorStateMachine
+    from companion.health_types import HealthState
+
+    lost = [Finding("timeout", True, "no gps data")]
+    bad = [Finding("inconsistent", False, "gps~x residual 6σ")]
+    # SUSPECT for an inconsistency, then a 1 s dropout: main went back to OK at once
+    m = SensorStateMachine("gps")
+    m.step(0.0, True, [])
+    for k in range(25):
+        m.step(1.0 + k / 10, True, bad)
+    assert m.state is HealthState.SUSPECT
+    assert m.step(3.5, True, lost)[0] is HealthState.FAILED
+    assert m.step(4.5, True, []) is None and m.state is HealthState.FAILED
+    # RECOVERING from a residual failure over 120 s old, then a 1 s dropout
+    m = SensorStateMachine("gps")
+    m.step(0.0, True, [])
+    for k in range(1300):
+        m.step(1.0 + k / 10, True, bad)
+    for k in range(40):
+        m.step(131.0 + k / 10, True, [])
+    assert m.state is HealthState.RECOVERING
+    assert m.step(135.0, True, lost)[0] is HealthState.FAILED
+    assert m.step(136.0, True, []) is None and m.state is HealthState.FAILED
+
+
+def test_an_early_flap_does_not_cost_the_flight_the_fast_path():
+    """review21c (sm_cases B): ``flaps`` never decayed, so two losses at 10 s and
+    13 s sent a single 1 s loss 2000 s later through the 2 s + 20 s probation."""
+    from companion.health.state import Finding, SensorStateMachine
+    from companion.health_types import HealthState
+
+    lost = [Finding("timeout", True, "no gps data")]
+    m = SensorStateMachine("gps")
+    m.step(0.0, True, [])
+    for start in (10.0, 13.0):
+        m.step(start, True, lost)
+        m.step(start + 1.0, True, [])
+    assert m.flaps == 1
+    for k in range(100, 2000, 10):
+        m.step(float(k), True, [])
+    assert m.state is HealthState.OK
+    assert m.step(2000.0, True, lost)[0] is HealthState.FAILED
+    assert m.flaps == 0
+    assert m.step(2001.0, True, []) == (HealthState.OK, "data back after a timeout, valid")

@@ -389,6 +389,12 @@ class EkfConfig:
             raise ValueError("gnss_validation_min_points must be >= 3 (quadratic fit)")
         if self.max_delay_s < 0.0:
             raise ValueError("max_delay_s must be >= 0")
+        for name in ("att_gnss_gravity_gate_nis", "att_accel_gate_nis"):
+            # a χ² bound below 1 rejects nearly every update (the mean NIS is its dof)
+            gate = getattr(self, name)
+            if not (gate == 0.0 or 1.0 <= gate < float("inf")):
+                raise ValueError(f"{name} must be 0 (no gate) or a finite χ² bound >= 1, "
+                                 f"got {gate!r}")
         if not 0.0 <= self.att_fusion_horizon_s <= 0.5:
             raise ValueError("att_fusion_horizon_s must be in [0, 0.5] s (the late-fusion "
                              "reach is 1 s)")

@@ -29,22 +29,23 @@ def compensation_rates(ekf, delay_s: float, track_rate_rad_s, rate_mean, gyro_no
                        compensate_filtered: bool) -> Vec3:
     """(p, q, r) of the ω × v term: with a delayed (pre-filtered) accelerometer the
     ground track's rate χ̇ in body axes at the filter's attitude (ω_path = χ̇ times the
-    body components of NED down), else (``compensate_filtered`` off) the same with
-    the heading rate for χ̇ (below), else the bias-corrected gyro (``rate_mean()``:
-    its mean over [t − 2τ, t] when τ > 0).
+    body components of NED down), else zero (``compensate_filtered`` off), else the
+    bias-corrected gyro (``rate_mean()``: its mean over [t − 2τ, t] when τ > 0).
 
-    Without a track rate (a GNSS outage: no fix for ``gnss_timeout_s``) the path
-    rate is the heading rate ψ̇, eq. (22), of the delayed filter step's gyro
-    (``gyro_now``: the state's own time, no extra history): in coordinated flight in
-    a steady wind χ̇ ≈ ψ̇, and ψ̇ carries the body's roll/pitch oscillations in
-    turbulence only through sinφ·q. Zero there (as before) let eq. (17) read the
-    centripetal force of a turn as gravity: a 50 Hz flight in a 28° turn levelled
-    to 10° within 0.2 s of accelerometer updates 5 s into an outage."""
-    if delay_s > 0.0 and (track_rate_rad_s is not None or not compensate_filtered):
+    Zero in a GNSS outage (no track rate), not the heading rate ψ̇ of eq. (22): ω × v
+    multiplies the rate by the position EKF's body velocity, which dead-reckons in an
+    outage (37-51 m/s wrong after 100 s), so the term pushed the attitude off by more
+    than the centripetal force it removed (px4_highrate 150 s, gps:loss@20:150: EKF
+    roll RMS 20-60 s 3.40° with ψ̇·v, 1.70° with zero; 120-150 s 2.60° / 0.92°). The
+    centripetal force of a turn in an outage is kept out of eq. (17) by its χ²
+    innovation gate (``att_accel_gate_nis``) instead, which alone gave the same
+    figures as gate + ψ̇ term on the 15 s outage in a turn (review21c, issue H4)."""
+    if delay_s > 0.0 and track_rate_rad_s is not None:
         sr, cr, sp, cp, _ = ekf.euler_rate_matrix()
-        chi = track_rate_rad_s if track_rate_rad_s is not None else \
-            ekf.heading_rate(gyro_now)
+        chi = track_rate_rad_s
         return (-chi * sp, chi * sr * cp, chi * cr * cp)
+    if delay_s > 0.0 and not compensate_filtered:
+        return (0.0, 0.0, 0.0)  # filtered accel: the smooth tangential term only
     g = gyro_now if delay_s <= 0.0 else rate_mean()
     b = ekf.bias
     return (g[0] - b[0], g[1] - b[1], g[2] - b[2])

@@ -111,6 +111,9 @@ class HealthMonitor(SampleIntake, Component):
         self._init_intake()
         self._ever_checked: set = set()
         self._failed_by_residual: Dict[str, bool] = {}
+        #: per sensor, the residuals isolation blamed it for since it was last OK: a
+        #: failed sensor keeps these, not every residual it takes part in (voting.py)
+        self._blamed_for: Dict[str, set] = {}
         self._link_reported = False
         self.transitions = 0
         self.last_checks: Dict[str, CheckStatus] = {}
@@ -214,6 +217,8 @@ class HealthMonitor(SampleIntake, Component):
                 change = m.mark_absent(self._absent_reason(sensor, now))
             if change is not None:
                 state, reason = change
+                if state is HealthState.OK:
+                    self._blamed_for.pop(sensor, None)
                 if state is HealthState.FAILED:
                     self._failed_by_residual[sensor] = all(
                         f.flag in _RESIDUAL_FLAGS for f in findings[sensor])
@@ -353,7 +358,13 @@ class HealthMonitor(SampleIntake, Component):
         doubted = [s for s in SENSORS if self.machines[s].state in
                    (HealthState.SUSPECT, HealthState.FAILED, HealthState.RECOVERING)]
         doubted += [a for a, s in ASPECT_OF.items() if s in doubted]
-        failed = [s for s in doubted if self.machines[ASPECT_OF.get(s, s)].state is HealthState.FAILED]
+        # a failed sensor keeps the residuals it was blamed for; one failed by its own
+        # data (stuck, timeout, non-finite) keeps all it takes part in (None): its
+        # values, rates included, explain any disagreement
+        blamed = self._blamed_for
+        failed = {s: blamed.get(ASPECT_OF.get(s, s), ()) if self._failed_by_residual.get(
+            ASPECT_OF.get(s, s), False) else None for s in doubted
+            if self.machines[ASPECT_OF.get(s, s)].state is HealthState.FAILED}
         iso, results = isolate_with_prior(residual_sources, active, available,
                                           self.estimate_sources, doubted, indirect, ("imu",),
                                           elevated, failed, self.checks.weak)
@@ -362,6 +373,7 @@ class HealthMonitor(SampleIntake, Component):
             sensor = ASPECT_OF.get(sensor, sensor)  # ahrs_rate: the AHRS's own
             if sensor not in findings:
                 continue  # an estimate or the second IMU: reported, no health state
+            blamed.setdefault(sensor, set()).update(names)
             if any(f.flag == TIMEOUT for f in findings[sensor]):
                 continue  # a sensor that sends nothing is judged by its timeout alone
             worst = max((checks[n] for n in names), key=lambda st: abs(st.z or 0.0))

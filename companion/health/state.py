@@ -14,8 +14,11 @@ PX4's AirspeedValidator fail/clear delays), driven only by the epoch time:
   ``retest_after_s`` has passed since the last finding;
 * a failure by **timeout alone** ends when the data returns with nothing found: the
   stream is the same sensor's and fresh, there is nothing to re-test (a probation
-  held a good GPS out of the EKF for 12 s after a 1 s loss, issue H4). A repeated
-  failure within ``flap_window_s`` (an intermittent stream) takes the slow path.
+  held a good GPS out of the EKF for 12 s after a 1 s loss, issue H4), if the sensor
+  was OK when it stopped (a dropout while SUSPECT or RECOVERING keeps the slow path:
+  the fault being judged is not cleared by a silence). A repeated failure within
+  ``flap_window_s`` (an intermittent stream) takes the slow path; a failure later
+  than that resets the count of repeats (``flaps``).
 
 The findings themselves carry threshold hysteresis (see ``residuals.py``), so the
 time hysteresis here is a second guard against flapping. Every transition returns a
@@ -181,14 +184,19 @@ class SensorStateMachine:
 
     def _go(self, state: HealthState, reason: str):
         if state is HealthState.FAILED and self._time_last is not None:
-            if self._time_last - self._last_failure_s <= self.timing.flap_window_s:
+            if self._time_last - self._last_failure_s > self.timing.flap_window_s:
+                self.flaps = 0  # not a repeat: an early flap does not cost the flight the fast path
+            else:
                 self.flaps += 1
                 reason += (f" (repeated failure #{self.flaps + 1} within "
                            f"{self.timing.flap_window_s:.0f} s: recovery now needs "
                            f"{self.timing.clear_after_s + self.recover_s():.0f} s clean)")
             self._last_failure_s = self._time_last
         if state is HealthState.FAILED:
-            self._timed_out_only = bool(self.flags) and all(f == TIMEOUT for f in self.flags)
+            # from OK only: a dropout while SUSPECT/RECOVERING must not skip the re-test
+            # of the fault that was being judged (the timeout masks its residuals)
+            self._timed_out_only = self.state is HealthState.OK and bool(self.flags) and \
+                all(f == TIMEOUT for f in self.flags)
         self.state = state
         self.reason = reason
         if state in (HealthState.FAILED, HealthState.SUSPECT):

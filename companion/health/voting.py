@@ -84,8 +84,9 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     comparison, so they only break ties. ``general``: sources implied by more
     specific ones (``imu`` by ``accel``/``gyro``): on a tie the specific one wins.
     ``weak``: residual name -> sources it sees too weakly for a quiet verdict to
-    vouch for them. ``elevated``: available residuals between the exit and enter thresholds (no
-    evidence either way).
+    vouch for them. ``elevated``: available residuals between the exit and enter
+    thresholds (no evidence either way; among the candidates with the least quiet
+    evidence, the one explaining the most of them is the likelier).
     """
     active = tuple(sorted(set(active)))
     available = set(available) | set(active)
@@ -103,15 +104,6 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
                          f"{', '.join(active)} disagree with no common source (multiple faults?)")
 
     elevated = set(elevated) - set(active)
-    if elevated:
-        # a fault that fired one residual raises the others that see it too: of the
-        # candidates, those that also explain the most elevated residuals (issue H3:
-        # an accelerometer bias fired accel~gps.slow and raised ahrs~pitch_accel and
-        # ekf~pitch_accel, both through the accelerometer, neither through the AHRS)
-        support = {c: sum(1 for n in elevated if c in residual_sources[n]) for c in candidates}
-        most = max(support.values())
-        if most > 0:
-            candidates = {c for c in candidates if support[c] == most}
     quiet_pool = available - set(active) - elevated
     weak = weak or {}
     evidence_of: Dict[str, Tuple[int, int]] = {}  # evidence() is asked repeatedly per source
@@ -131,6 +123,18 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     ranked = sorted(candidates, key=lambda c: (evidence(c), c in estimates, c in general, c))
     best = ranked[0]
     tied = [c for c in ranked if evidence(c) == evidence(best)]
+    if elevated and len(tied) > 1:
+        # a fault that fired one residual raises the others that see it too: among the
+        # candidates with the least quiet evidence for them, those that explain the most
+        # elevated residuals (issue H3: an accelerometer bias fired accel~gps.slow and
+        # raised ahrs~pitch_accel and ekf~pitch_accel, both through the accelerometer).
+        # A tie-break only: one noise-level residual at 3-5σ must not override quiet
+        # evidence (review21c: an elevated baro~gps_alt turned an accel verdict into gps)
+        support = {c: sum(1 for n in elevated if c in residual_sources[n]) for c in tied}
+        most = max(support.values())
+        if most > 0:
+            tied = [c for c in tied if support[c] == most]
+            best = tied[0]
     if len(tied) > 1:
         specific = [c for c in tied if c not in general]
         if specific and len(specific) < len(tied):
@@ -170,25 +174,30 @@ def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Se
                        available: Iterable[str], estimates: Iterable[str],
                        doubted: Sequence[str], indirect: Iterable[str] = (),
                        general: Iterable[str] = (),
-                       elevated: Iterable[str] = (), failed: Iterable[str] = (),
+                       elevated: Iterable[str] = (), failed: Mapping[str, Iterable[str]] = None,
                        weak: Mapping[str, Iterable[str]] = None) -> Tuple[Isolation, list]:
     """:func:`isolate`, then, if no single source explains every active residual (two
     faults), a second pass with prior knowledge: residuals that involve an
     already-doubted source (``doubted``, in order) stay that source's own, and the
     rest is isolated again.
 
-    A source already ``failed`` that every active residual involves keeps them (the
-    single-fault assumption: the known fault explains them; issue H3: the AHRS
-    failed for an attitude bias, its ``accel~gps.slow`` then made the GPS suspect).
+    A source already failed (``failed``: ``{source: the residuals recorded as its
+    failure's cause, or None for any}``) that every active residual involves keeps them
+    if they are all among its causes (the single-fault assumption: the known fault
+    explains them; issue H3: the AHRS failed for an attitude bias, its
+    ``accel~gps.slow`` then made the GPS suspect). A residual it did not fail for is
+    judged as usual: a later gyro fault firing ``gyro~ahrs_rate`` is the gyro's, not
+    that of an AHRS failed for its attitude (review21c).
 
     Returns the first-pass :class:`Isolation` and the findings as a list of
     ``(source, residual names, reason)``."""
     kw = dict(indirect=indirect, general=general, elevated=elevated, weak=weak)
+    failed = failed or {}
     iso = isolate(residual_sources, active, available, estimates, **kw)
     if active:
         common = set.intersection(*(set(residual_sources[n]) for n in active))
-        for s in failed:
-            if s in common:
+        for s, causes in failed.items():
+            if s in common and (causes is None or set(active) <= set(causes)):
                 return iso, [(s, list(active), f"{', '.join(sorted(active))} still "
                                                 f"inconsistent ({s} failed)")]
     if iso.sensor is not None:
