@@ -101,7 +101,7 @@ def test_ungated_turn_would_be_wrong():
     in_turn = (run.t > 45.0) & (run.t < 70.0)
     assert rms(_err_deg(run, flight, "roll", in_turn)) > 5.0
     # the innovation gate on eq. 17 (issue H4) alone holds most of the bank
-    run = run_component(flight.samples, config=dataclasses.replace(cfg, att_accel_gate_nis=16.3))
+    run = run_component(flight.samples, config=dataclasses.replace(cfg, att_accel_gate_nis=13.8))
     assert rms(_err_deg(run, flight, "roll", in_turn)) < 2.0  # 0.98° (ungated: > 5°)
     # with the GNSS-gravity measurement (issue 13) the same ungated turn stays right
     run = run_component(flight.samples, config=EkfConfig(

@@ -117,8 +117,12 @@ class EkfConfig:
     #: the same gate on the accelerometer's gravity direction (eq. 17; 0 = none):
     #: eq. 17 takes f ≈ −g, so a direction that far off is a manoeuvre the detector
     #: let through (issue H4: 5 s into a GNSS outage, a 29° bank with its turn rate
-    #: briefly under 5°/s read as 2-10°, and the EKF levelled to 10° in 0.2 s)
-    att_accel_gate_nis: float = 16.3
+    #: briefly under 5°/s read as 2-10°, and the EKF levelled to 10° in 0.2 s).
+    #: χ²₂(0.999), not χ²₃: the innovation of a unit vector lies in its tangent plane
+    #: to first order (H's columns are ⟂ h; the radial part 1 − cos δ is second
+    #: order), so its NIS has 2 degrees of freedom (16.3 was a 0.9997 gate; no
+    #: figure of bench_rates --only real or the px4_highrate outages moved)
+    att_accel_gate_nis: float = 13.8
     #: before the first steady window, start from the GNSS gravity direction and the
     #: ground velocity (TRIAD, within a second of IMU + GNSS) rather than wait
     init_from_gnss: bool = True
