@@ -212,3 +212,27 @@ def test_a_chi_square_gate_is_off_or_a_finite_bound_of_at_least_one(name, bad):
         EkfConfig(**{name: bad})
     assert getattr(EkfConfig(**{name: 0.0}), name) == 0.0  # 0: no gate
     assert getattr(EkfConfig(**{name: 1.0}), name) == 1.0
+
+
+@pytest.mark.parametrize("timeout_s", [10.0, 0.0])
+def test_the_eq17_gate_lets_a_wrong_state_back_after_its_timeout(timeout_s):
+    """review21c (gate_lockout): an EKF 15° off in roll with a converged P, level
+    flight, no GNSS: every eq. 17 update was rejected for 144 s. A 10 s run of
+    rejections now inflates the roll/pitch variance (accel_gravity.GateTimeout)."""
+    cfg = EkfConfig(att_accel_gate_timeout_s=timeout_s)
+    ekf = AttitudeEkf(cfg)
+    level = (0.0, 0.0, -9.81)
+    for k in range(3000):  # converge P on the right, level state
+        ekf.predict((0.0, 0.0, 0.0), 0.02)
+        ekf.update_accel(level, k * 0.02, cfg.att_accel_gate_nis)
+    ekf._filter.x[0, 0] = math.radians(15.0)  # now off (a manoeuvre the detector passed)
+    first = None
+    for k in range(50 * 60):
+        ekf.predict((0.0, 0.0, 0.0), 0.02)
+        if ekf.update_accel(level, 60.0 + k * 0.02, cfg.att_accel_gate_nis) is not None:
+            first = k * 0.02 if first is None else first
+    if timeout_s:
+        assert first is not None and first <= timeout_s + 0.1, first
+        assert abs(ekf.roll) < math.radians(1.0) and ekf.accel_gate.inflations == 1
+    else:  # no timeout: locked out for the minute
+        assert first is None and abs(ekf.roll) > math.radians(14.0)

@@ -46,6 +46,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..physics import G0
+from .accel_gravity import GateTimeout, accel_H, accel_h
 from .config import EkfConfig
 from .gnss_gravity import gravity_yaw_consider
 from .gravity_jacobian import gravity_h_jacobian_analytic
@@ -82,6 +83,8 @@ class AttitudeEkf:
         self._q_angle = (config.att_q_angle_deg * DEG) ** 2
         self._q_bias = config.att_q_bias_rad_s ** 2
         self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
+        self._p0_angle = (config.att_p0_angle_deg * DEG) ** 2
+        self.accel_gate = GateTimeout(config.att_accel_gate_timeout_s, config.att_accel_gate_timeout_count)
         self._r_gravity_accel = np.eye(3) * config.att_gnss_gravity_r_accel_m_s2 ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
@@ -253,21 +256,8 @@ class AttitudeEkf:
         self._bias_key = (self.revision, (bx, by, bz), x)  # the bias is not predicted
 
     # ----------------------------------------------------------------- updates
-    @staticmethod
-    def _accel_h(x):
-        roll, pitch = x[0, 0], x[1, 0]
-        sr, cr = math.sin(roll), math.cos(roll)
-        sp, cp = math.sin(pitch), math.cos(pitch)
-        return np.array([[sp], [-sr * cp], [-cr * cp]])  # eq. (17)/(8.3), FRD
-
-    @staticmethod
-    def _accel_H(x):
-        roll, pitch = x[0, 0], x[1, 0]
-        sr, cr = math.sin(roll), math.cos(roll)
-        sp, cp = math.sin(pitch), math.cos(pitch)
-        H = np.zeros((3, x.shape[0]))
-        H[:, :2] = ((0.0, cp), (-cr * cp, sr * sp), (sr * cp, cr * sp))
-        return H
+    _accel_h = staticmethod(accel_h)  # eq. (17), accel_gravity.py
+    _accel_H = staticmethod(accel_H)
 
     def update_accel(self, specific_force: Sequence[float], time_s: float = 0.0,
                      gate_nis: float = 0.0) -> Optional[Innovation]:
@@ -278,9 +268,14 @@ class AttitudeEkf:
             return None
         z = np.array([[fx / norm], [fy / norm], [fz / norm]])
         f = self._filter
-        if gate_nis > 0.0 and nis(f.P, self._accel_H(f.x), z - self._accel_h(f.x), self._r_accel) > gate_nis:
-            return None
-        f.update(z, self._accel_H, self._accel_h, R=self._r_accel)
+        if gate_nis > 0.0 and nis(f.P, accel_H(f.x), z - accel_h(f.x), self._r_accel) > gate_nis:
+            if not self.accel_gate.rejected(time_s):
+                return None
+            f.P[:2, :2] += self._p0_angle * np.eye(2)  # the gate's timeout (accel_gravity.py)
+            if nis(f.P, accel_H(f.x), z - accel_h(f.x), self._r_accel) > gate_nis:
+                return None
+        self.accel_gate.accepted()
+        f.update(z, accel_H, accel_h, R=self._r_accel)
         self._normalize()
         self.last_accel = self._innovation(time_s)
         return self.last_accel

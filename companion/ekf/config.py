@@ -123,6 +123,11 @@ class EkfConfig:
     #: order), so its NIS has 2 degrees of freedom (16.3 was a 0.9997 gate; no
     #: figure of bench_rates --only real or the px4_highrate outages moved)
     att_accel_gate_nis: float = 13.8
+    #: a run of eq. 17 rejections this long (s) and with at least this many updates
+    #: inflates the roll/pitch variance by att_p0_angle_deg² (0 s = never): the gate's
+    #: way back when the state is off (accel_gravity.py)
+    att_accel_gate_timeout_s: float = 10.0
+    att_accel_gate_timeout_count: int = 50
     #: before the first steady window, start from the GNSS gravity direction and the
     #: ground velocity (TRIAD, within a second of IMU + GNSS) rather than wait
     init_from_gnss: bool = True
@@ -399,6 +404,9 @@ class EkfConfig:
             if not (gate == 0.0 or 1.0 <= gate < float("inf")):
                 raise ValueError(f"{name} must be 0 (no gate) or a finite χ² bound >= 1, "
                                  f"got {gate!r}")
+        if not 0.0 <= self.att_accel_gate_timeout_s <= 3600.0 or self.att_accel_gate_timeout_count < 1:
+            raise ValueError("att_accel_gate_timeout_s must be in [0, 3600] s and "
+                             "att_accel_gate_timeout_count >= 1")
         if not 0.0 <= self.att_fusion_horizon_s <= 0.5:
             raise ValueError("att_fusion_horizon_s must be in [0, 0.5] s (the late-fusion "
                              "reach is 1 s)")
