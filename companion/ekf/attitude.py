@@ -84,7 +84,9 @@ class AttitudeEkf:
         self._q_bias = config.att_q_bias_rad_s ** 2
         self._r_accel = np.eye(3) * (config.att_r_accel_mg * 1e-3) ** 2
         self._p0_angle = (config.att_p0_angle_deg * DEG) ** 2
-        self.accel_gate = GateTimeout(config.att_accel_gate_timeout_s, config.att_accel_gate_timeout_count)
+        self.accel_gate = GateTimeout(config.att_accel_gate_timeout_s, config.att_accel_gate_timeout_count,
+                                      config.att_accel_gate_timeout_max_turn_deg_s * DEG)
+        self.turn_rate = 0.0
         self._r_gravity_accel = np.eye(3) * config.att_gnss_gravity_r_accel_m_s2 ** 2
         self._r_heading = np.array([[(config.att_r_heading_deg * DEG) ** 2]])
         self._cos_floor = math.cos(config.euler_jacobian_max_pitch_deg * DEG)
@@ -217,6 +219,7 @@ class AttitudeEkf:
         qs_rc = q * sr + r * cr
         qc_rs = q * cr - r * sr
         sec = 1.0 / cp
+        self.turn_rate = qs_rc * sec  # ψ̇, eq. (22): read by the eq. 17 gate's timeout
         # Jacobian of eq. (16): A = ∂Θ̇/∂x; F = I + A·T.
         # (element by element, cheaper than one nested sequence; the 0/1 entries stay)
         F = self._F  # bias and wind: random walks (identity rows)
@@ -269,7 +272,7 @@ class AttitudeEkf:
         z = np.array([[fx / norm], [fy / norm], [fz / norm]])
         f = self._filter
         if gate_nis > 0.0 and nis(f.P, accel_H(f.x), z - accel_h(f.x), self._r_accel) > gate_nis:
-            if not self.accel_gate.rejected(time_s):
+            if not self.accel_gate.rejected(time_s, abs(self.turn_rate)):
                 return None
             f.P[:2, :2] += self._p0_angle * np.eye(2)  # the gate's timeout (accel_gravity.py)
             if nis(f.P, accel_H(f.x), z - accel_h(f.x), self._r_accel) > gate_nis:

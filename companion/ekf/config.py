@@ -128,6 +128,9 @@ class EkfConfig:
     #: way back when the state is off (accel_gravity.py)
     att_accel_gate_timeout_s: float = 10.0
     att_accel_gate_timeout_count: int = 50
+    #: ... counting only rejections while the gyro's heading rate (eq. 22) is under
+    #: this, deg/s: in a turn the accelerometer is the one off, not the state
+    att_accel_gate_timeout_max_turn_deg_s: float = 2.0
     #: before the first steady window, start from the GNSS gravity direction and the
     #: ground velocity (TRIAD, within a second of IMU + GNSS) rather than wait
     init_from_gnss: bool = True
@@ -404,9 +407,11 @@ class EkfConfig:
             if not (gate == 0.0 or 1.0 <= gate < float("inf")):
                 raise ValueError(f"{name} must be 0 (no gate) or a finite χ² bound >= 1, "
                                  f"got {gate!r}")
-        if not 0.0 <= self.att_accel_gate_timeout_s <= 3600.0 or self.att_accel_gate_timeout_count < 1:
-            raise ValueError("att_accel_gate_timeout_s must be in [0, 3600] s and "
-                             "att_accel_gate_timeout_count >= 1")
+        if not 0.0 <= self.att_accel_gate_timeout_s <= 3600.0 or self.att_accel_gate_timeout_count < 1 \
+                or not 0.0 < self.att_accel_gate_timeout_max_turn_deg_s <= 90.0:
+            raise ValueError("att_accel_gate_timeout_s must be in [0, 3600] s, "
+                             "att_accel_gate_timeout_count >= 1 and "
+                             "att_accel_gate_timeout_max_turn_deg_s in (0, 90]")
         if not 0.0 <= self.att_fusion_horizon_s <= 0.5:
             raise ValueError("att_fusion_horizon_s must be in [0, 0.5] s (the late-fusion "
                              "reach is 1 s)")
