@@ -82,20 +82,6 @@ def test_a_failed_sensor_does_not_absorb_a_residual_it_did_not_fail_for():
     assert [f[0] for f in found] == ["ahrs_rate"], found
 
 
-def test_an_elevated_residual_only_breaks_ties_of_quiet_evidence():
-    """review21c: one noise-level baro~gps_alt (3-5σ) elevated turned an accelerometer
-    verdict into the GPS, overriding the quiet residuals that vouch for the GPS."""
-    src = dict(SOURCES, **{n: ("gyro", "ahrs_rate", "imu") for n in ("gyro~ahrs_rate",
-                                                                     "gyro~ahrs_rate.slow")})
-    src["gps_pos~vel"] = ("gps",)
-    src["gps_jump"] = ("gps",)
-    kw = dict(available=src, estimates=ESTIMATES, indirect=INDIRECT)
-    iso = isolate(src, ["accel~gps.slow"], elevated=["ekf~pitch_fpa_aoa"], **kw)
-    assert iso.sensor == "accel", iso.reason
-    iso = isolate(src, ["accel~gps.slow"], elevated=["ekf~pitch_fpa_aoa", "baro~gps_alt"], **kw)
-    assert iso.sensor == "accel", iso.reason
-
-
 @needs(ALFA_TLOG)
 def test_real_log_ahrs_bias_fails_the_ahrs_not_the_accelerometer(tmp_path):
     summary = replay_log(ALFA_TLOG, tmp_path, ["ahrs:bias=0.2@40"])

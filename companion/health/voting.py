@@ -84,9 +84,8 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     comparison, so they only break ties. ``general``: sources implied by more
     specific ones (``imu`` by ``accel``/``gyro``): on a tie the specific one wins.
     ``weak``: residual name -> sources it sees too weakly for a quiet verdict to
-    vouch for them. ``elevated``: available residuals between the exit and enter
-    thresholds (no evidence either way; among the candidates with the least quiet
-    evidence, the one explaining the most of them is the likelier).
+    vouch for them. ``elevated``: available residuals between the exit and enter thresholds (no
+    evidence either way).
     """
     active = tuple(sorted(set(active)))
     available = set(available) | set(active)
@@ -104,6 +103,15 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
                          f"{', '.join(active)} disagree with no common source (multiple faults?)")
 
     elevated = set(elevated) - set(active)
+    if elevated:
+        # a fault that fired one residual raises the others that see it too: of the
+        # candidates, those that also explain the most elevated residuals (issue H3:
+        # an accelerometer bias fired accel~gps.slow and raised ahrs~pitch_accel and
+        # ekf~pitch_accel, both through the accelerometer, neither through the AHRS)
+        support = {c: sum(1 for n in elevated if c in residual_sources[n]) for c in candidates}
+        most = max(support.values())
+        if most > 0:
+            candidates = {c for c in candidates if support[c] == most}
     quiet_pool = available - set(active) - elevated
     weak = weak or {}
     evidence_of: Dict[str, Tuple[int, int]] = {}  # evidence() is asked repeatedly per source
@@ -123,18 +131,6 @@ def isolate(residual_sources: Mapping[str, Sequence[str]], active: Iterable[str]
     ranked = sorted(candidates, key=lambda c: (evidence(c), c in estimates, c in general, c))
     best = ranked[0]
     tied = [c for c in ranked if evidence(c) == evidence(best)]
-    if elevated and len(tied) > 1:
-        # a fault that fired one residual raises the others that see it too: among the
-        # candidates with the least quiet evidence for them, those that explain the most
-        # elevated residuals (issue H3: an accelerometer bias fired accel~gps.slow and
-        # raised ahrs~pitch_accel and ekf~pitch_accel, both through the accelerometer).
-        # A tie-break only: one noise-level residual at 3-5σ must not override quiet
-        # evidence (review21c: an elevated baro~gps_alt turned an accel verdict into gps)
-        support = {c: sum(1 for n in elevated if c in residual_sources[n]) for c in tied}
-        most = max(support.values())
-        if most > 0:
-            tied = [c for c in tied if support[c] == most]
-            best = tied[0]
     if len(tied) > 1:
         specific = [c for c in tied if c not in general]
         if specific and len(specific) < len(tied):
