@@ -167,3 +167,15 @@ def test_an_early_flap_does_not_cost_the_flight_the_fast_path():
     assert m.step(2000.0, True, lost)[0] is HealthState.FAILED
     assert m.flaps == 0
     assert m.step(2001.0, True, []) == (HealthState.OK, "data back after a timeout, valid")
+
+
+def test_a_weak_residual_does_not_vouch_for_the_source_it_sees_weakly():
+    """``weak_for`` (checks_air: airspeed~gps_wind sees the AHRS heading only through
+    the wind triangle): quiet, it vouches for the others it compares, not for that one."""
+    from companion.health.component import HealthMonitor
+
+    assert HealthMonitor().checks.weak.get("airspeed~gps_wind") == ("ahrs",)
+    src = {"r1": ("a", "b"), "r2": ("a", "c")}
+    assert isolate(src, ["r1"], src).sensor == "b"  # quiet r2 vouches for a
+    iso = isolate(src, ["r1"], src, weak={"r2": ("a",)})
+    assert iso.sensor is None and "cannot tell a / b apart" in iso.reason
