@@ -360,9 +360,10 @@ class HealthMonitor(SampleIntake, Component):
         doubted += [a for a, s in ASPECT_OF.items() if s in doubted]
         # a failed sensor keeps the residuals it was blamed for; one failed by its own
         # data (stuck, timeout, non-finite) keeps all it takes part in (None): its
-        # values, rates included, explain any disagreement
+        # values, rates included, explain any disagreement; so does one carried over
+        # failed from a replaced monitor (carry_over: what it was blamed for is unknown)
         blamed = self._blamed_for
-        failed = {s: blamed.get(ASPECT_OF.get(s, s), ()) if self._failed_by_residual.get(
+        failed = {s: blamed.get(ASPECT_OF.get(s, s)) if self._failed_by_residual.get(
             ASPECT_OF.get(s, s), False) else None for s in doubted
             if self.machines[ASPECT_OF.get(s, s)].state is HealthState.FAILED}
         iso, results = isolate_with_prior(residual_sources, active, available,
