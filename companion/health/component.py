@@ -111,8 +111,8 @@ class HealthMonitor(SampleIntake, Component):
         self._init_intake()
         self._ever_checked: set = set()
         self._failed_by_residual: Dict[str, bool] = {}
-        #: per sensor, the residuals isolation blamed it for since it was last OK: a
-        #: failed sensor keeps these, not every residual it takes part in (voting.py)
+        #: per sensor, the residuals isolation blamed it for since it was last OK, until
+        #: it failed: a failed sensor keeps these, not every residual it takes part in
         self._blamed_for: Dict[str, set] = {}
         self._link_reported = False
         self.transitions = 0
@@ -374,7 +374,8 @@ class HealthMonitor(SampleIntake, Component):
             sensor = ASPECT_OF.get(sensor, sensor)  # ahrs_rate: the AHRS's own
             if sensor not in findings:
                 continue  # an estimate or the second IMU: reported, no health state
-            blamed.setdefault(sensor, set()).update(names)
+            if self.machines[sensor].state is not HealthState.FAILED:
+                blamed.setdefault(sensor, set()).update(names)  # the cause of its failure
             if any(f.flag == TIMEOUT for f in findings[sensor]):
                 continue  # a sensor that sends nothing is judged by its timeout alone
             worst = max((checks[n] for n in names), key=lambda st: abs(st.z or 0.0))
