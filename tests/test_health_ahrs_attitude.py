@@ -179,3 +179,15 @@ def test_a_weak_residual_does_not_vouch_for_the_source_it_sees_weakly():
     assert isolate(src, ["r1"], src).sensor == "b"  # quiet r2 vouches for a
     iso = isolate(src, ["r1"], src, weak={"r2": ("a",)})
     assert iso.sensor is None and "cannot tell a / b apart" in iso.reason
+
+
+@needs(ALFA_TLOG)
+def test_real_log_a_gyro_fault_after_a_failed_ahrs_is_flagged(tmp_path):
+    """review21c: with the AHRS failed for its attitude bias, a gyro bias from 70 s
+    was absorbed by the failed AHRS (gyro~ahrs_rate involves it): never flagged."""
+    summary = replay_log(ALFA_TLOG, tmp_path, ["ahrs:bias=0.3@40", "gyro:bias=0.1@70"])
+    t0 = summary["log_start_time_boot_s"]
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    late = [e for e in events if e["state"] == "failed" and e["sensor"] in ("gyro", "imu")
+            and e["time_boot_s"] - t0 > 70.0]
+    assert late, [(round(e["time_boot_s"] - t0, 1), e["sensor"], e["state"]) for e in events]
