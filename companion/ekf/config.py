@@ -117,8 +117,20 @@ class EkfConfig:
     #: the same gate on the accelerometer's gravity direction (eq. 17; 0 = none):
     #: eq. 17 takes f ≈ −g, so a direction that far off is a manoeuvre the detector
     #: let through (issue H4: 5 s into a GNSS outage, a 29° bank with its turn rate
-    #: briefly under 5°/s read as 2-10°, and the EKF levelled to 10° in 0.2 s)
-    att_accel_gate_nis: float = 16.3
+    #: briefly under 5°/s read as 2-10°, and the EKF levelled to 10° in 0.2 s).
+    #: χ²₂(0.999), not χ²₃: the innovation of a unit vector lies in its tangent plane
+    #: to first order (H's columns are ⟂ h; the radial part 1 − cos δ is second
+    #: order), so its NIS has 2 degrees of freedom (16.3 was a 0.9997 gate; no
+    #: figure of bench_rates --only real or the px4_highrate outages moved)
+    att_accel_gate_nis: float = 13.8
+    #: a run of eq. 17 rejections this long (s) and with at least this many updates
+    #: inflates the roll/pitch variance by att_p0_angle_deg² (0 s = never): the gate's
+    #: way back when the state is off (accel_gravity.py)
+    att_accel_gate_timeout_s: float = 10.0
+    att_accel_gate_timeout_count: int = 50
+    #: ... counting only rejections while the gyro's heading rate (eq. 22) is under
+    #: this, deg/s: in a turn the accelerometer is the one off, not the state
+    att_accel_gate_timeout_max_turn_deg_s: float = 2.0
     #: before the first steady window, start from the GNSS gravity direction and the
     #: ground velocity (TRIAD, within a second of IMU + GNSS) rather than wait
     init_from_gnss: bool = True
@@ -389,6 +401,17 @@ class EkfConfig:
             raise ValueError("gnss_validation_min_points must be >= 3 (quadratic fit)")
         if self.max_delay_s < 0.0:
             raise ValueError("max_delay_s must be >= 0")
+        for name in ("att_gnss_gravity_gate_nis", "att_accel_gate_nis"):
+            # a χ² bound below 1 rejects nearly every update (the mean NIS is its dof)
+            gate = getattr(self, name)
+            if not (gate == 0.0 or 1.0 <= gate < float("inf")):
+                raise ValueError(f"{name} must be 0 (no gate) or a finite χ² bound >= 1, "
+                                 f"got {gate!r}")
+        if not 0.0 <= self.att_accel_gate_timeout_s <= 3600.0 or self.att_accel_gate_timeout_count < 1 \
+                or not 0.0 < self.att_accel_gate_timeout_max_turn_deg_s <= 90.0:
+            raise ValueError("att_accel_gate_timeout_s must be in [0, 3600] s, "
+                             "att_accel_gate_timeout_count >= 1 and "
+                             "att_accel_gate_timeout_max_turn_deg_s in (0, 90]")
         if not 0.0 <= self.att_fusion_horizon_s <= 0.5:
             raise ValueError("att_fusion_horizon_s must be in [0, 0.5] s (the late-fusion "
                              "reach is 1 s)")

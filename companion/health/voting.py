@@ -170,25 +170,30 @@ def isolate_with_prior(residual_sources: Mapping[str, Sequence[str]], active: Se
                        available: Iterable[str], estimates: Iterable[str],
                        doubted: Sequence[str], indirect: Iterable[str] = (),
                        general: Iterable[str] = (),
-                       elevated: Iterable[str] = (), failed: Iterable[str] = (),
+                       elevated: Iterable[str] = (), failed: Mapping[str, Iterable[str]] = None,
                        weak: Mapping[str, Iterable[str]] = None) -> Tuple[Isolation, list]:
     """:func:`isolate`, then, if no single source explains every active residual (two
     faults), a second pass with prior knowledge: residuals that involve an
     already-doubted source (``doubted``, in order) stay that source's own, and the
     rest is isolated again.
 
-    A source already ``failed`` that every active residual involves keeps them (the
-    single-fault assumption: the known fault explains them; issue H3: the AHRS
-    failed for an attitude bias, its ``accel~gps.slow`` then made the GPS suspect).
+    A source already failed (``failed``: ``{source: the residuals recorded as its
+    failure's cause, or None for any}``) that every active residual involves keeps them
+    if they are all among its causes (the single-fault assumption: the known fault
+    explains them; issue H3: the AHRS failed for an attitude bias, its
+    ``accel~gps.slow`` then made the GPS suspect). A residual it did not fail for is
+    judged as usual: a later gyro fault firing ``gyro~ahrs_rate`` is the gyro's, not
+    that of an AHRS failed for its attitude (review21c).
 
     Returns the first-pass :class:`Isolation` and the findings as a list of
     ``(source, residual names, reason)``."""
     kw = dict(indirect=indirect, general=general, elevated=elevated, weak=weak)
+    failed = failed or {}
     iso = isolate(residual_sources, active, available, estimates, **kw)
     if active:
         common = set.intersection(*(set(residual_sources[n]) for n in active))
-        for s in failed:
-            if s in common:
+        for s, causes in failed.items():
+            if s in common and (causes is None or set(active) <= set(causes)):
                 return iso, [(s, list(active), f"{', '.join(sorted(active))} still "
                                                 f"inconsistent ({s} failed)")]
     if iso.sensor is not None:
