@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from companion.ekf import AttitudeEkf, DynamicsDetector, EkfConfig
+from companion.ekf.accel_gravity import accel_h
 from companion.ekf.rotations import (dcm_body_to_ned, euler_from_quat, propagate_euler,
                                      quat_from_euler)
 from companion.ekf.synthetic import (Segment, SensorErrors, angle_error, rms, run_component,
@@ -61,7 +62,7 @@ def test_accel_measurement_model_is_frd_gravity_direction():
         c = np.array(dcm_body_to_ned(roll, pitch, 0.3))
         f_body = c.T @ np.array([0.0, 0.0, -1.0])  # specific force at rest, in g
         x = np.array([[roll], [pitch], [0.3], [0], [0], [0]])
-        assert np.allclose(AttitudeEkf._accel_h(x)[:, 0], f_body, atol=1e-12)
+        assert np.allclose(accel_h(x)[:, 0], f_body, atol=1e-12)
 
 
 def test_static_level_converges_and_aids():

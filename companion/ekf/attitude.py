@@ -259,9 +259,6 @@ class AttitudeEkf:
         self._bias_key = (self.revision, (bx, by, bz), x)  # the bias is not predicted
 
     # ----------------------------------------------------------------- updates
-    _accel_h = staticmethod(accel_h)  # eq. (17), accel_gravity.py
-    _accel_H = staticmethod(accel_H)
-
     def update_accel(self, specific_force: Sequence[float], time_s: float = 0.0,
                      gate_nis: float = 0.0) -> Optional[Innovation]:
         """Update with the gravity direction (eq. 17); None past ``gate_nis`` (config)."""
