@@ -9,10 +9,6 @@ from typing import Iterable, Iterator
 
 from .residuals import LearnedResidual
 
-#: learned state kept across the restart; the filter and its times restart (new time base)
-_LEARNED = ("_offset", "_var", "_warmed")
-
-
 def _residuals(check) -> Iterator[LearnedResidual]:
     """The residual tests a check holds (one, a list per axis, or a dict by key)."""
     for value in vars(check).values():
@@ -38,9 +34,5 @@ def carry_references(old_checks: Iterable, new_checks: Iterable, old_wind, new_w
     for check in new_checks:
         for r in _residuals(check):
             src = old.get(r.name)
-            if src is None or src._var is None:
-                continue
-            for attr in _LEARNED:
-                setattr(r, attr, getattr(src, attr))
-            copied += 1
+            copied += src is not None and r.adopt_learned(src)
     return copied

@@ -112,6 +112,14 @@ class LearnedResidual:
                       ResidualStatus(self.name, None, None, None, True, False, False))
         self.status = self._idle[0]
 
+    def adopt_learned(self, other: "LearnedResidual") -> bool:
+        """Take ``other``'s learned offset and σ (its filter and times stay this one's:
+        a monitor replacing another on a new time base, ``carry.py``); False if it has none."""
+        if other._var is None:
+            return False
+        self._offset, self._var, self._warmed = other._offset, other._var, other._warmed
+        return True
+
     @property
     def dormant(self) -> bool:
         """An update without a value would change nothing: its last status was idle
