@@ -75,8 +75,9 @@ def _value_problem(args) -> str:
     from mavlink_bridge.connection_url import url_problem
 
     for url in args.mavlink_out or ():
-        if url_problem(url):
-            return f"--mavlink-out {url_problem(url)}"
+        problem = url_problem(url)
+        if problem:
+            return f"--mavlink-out {problem}"
     return ""
 
 
